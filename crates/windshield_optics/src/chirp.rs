@@ -1,0 +1,74 @@
+//! The Fresnel chirp `exp(jk(x²+y²)/(2d))`, computed so that f32 keeps it.
+//!
+//! On the grid `x = (i − ⌊N/2⌋)·Δx` the phase is `π·α·(i'² + j'²)` with
+//! `α = Δx²/(λd)`. The phase reaches 10³–10⁴ rad at the corners; cast to f32
+//! directly it loses ~1e-4 rad (reliability.md §0.1). Here it is reduced
+//! modulo 2π in f64 *per axis* (the chirp is separable) and only the unit
+//! phasor is cast: the 2-D phasor is the product of two f32 phasors,
+//! accurate to a few 1e-8 rad. LightPipes' `Forvard` and rustfft's Bluestein
+//! twiddles reduce their phases the same way (reliability.md §1.3).
+
+use crate::real::Real;
+use rustfft::num_complex::Complex;
+
+/// `exp(jπ·α·(i − ⌊N/2⌋)²)` for `i` in `0..n`, phases reduced in f64.
+pub fn axis_chirp<T: Real>(n: usize, alpha: f64, out: &mut Vec<Complex<T>>) {
+    out.clear();
+    let c = (n / 2) as f64;
+    out.extend((0..n).map(|i| {
+        let ip = i as f64 - c;
+        // (α·i'²) mod 2, then ·π: the reduced phase lies in [0, 2π).
+        let half_turns = (alpha * ip * ip).rem_euclid(2.0);
+        let (s, co) = (std::f64::consts::PI * half_turns).sin_cos();
+        Complex::new(T::of_f64(co), T::of_f64(s))
+    }));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// reliability.md B11: the f32 phasor against f64 `e^{jπα(i²+j²)}` at
+    /// N = 4096, d = z_c (α = 1/N), max phase error ≤ 1e-6 rad. A direct f32
+    /// phase evaluation reaches ~6e-4 rad here.
+    #[test]
+    fn f32_chirp_phase_error_is_below_a_microradian() {
+        let n = 4096usize;
+        let alpha = 1.0 / n as f64;
+        let mut chirp = Vec::new();
+        axis_chirp::<f32>(n, alpha, &mut chirp);
+        let c = (n / 2) as f64;
+        let mut worst = 0.0f64;
+        for &(i, j) in &[(0usize, 0usize), (1, 4095), (17, 3001), (2048, 0), (4095, 4095), (100, 2900)] {
+            let z = chirp[i] * chirp[j];
+            let got = (z.im as f64).atan2(z.re as f64);
+            let (ip, jp) = (i as f64 - c, j as f64 - c);
+            let want = (std::f64::consts::PI * ((alpha * (ip * ip + jp * jp)) % 2.0))
+                .sin()
+                .atan2((std::f64::consts::PI * ((alpha * (ip * ip + jp * jp)) % 2.0)).cos());
+            let mut d = (got - want).abs();
+            if d > std::f64::consts::PI {
+                d = 2.0 * std::f64::consts::PI - d;
+            }
+            worst = worst.max(d);
+        }
+        assert!(worst < 1e-6, "worst phase error {worst:e} rad");
+    }
+
+    #[test]
+    fn naive_f32_phase_would_fail_the_same_bound() {
+        // Guard that the test above is sharp: evaluating the phase in f32
+        // without reduction errs by far more than 1e-6 rad near the corners.
+        let n = 4096usize;
+        let mut worst = 0.0f64;
+        for (i, j) in [(-2048i64, -2048i64), (-1999, 1234), (2047, -1777), (-1500, 1999)] {
+            let s = (i * i + j * j) as f64;
+            let phase32 = std::f32::consts::PI * (1.0f32 / n as f32) * s as f32;
+            let phase64 = std::f64::consts::PI * s / n as f64;
+            let z32 = Complex::new(phase32.cos() as f64, phase32.sin() as f64);
+            let z64 = Complex::new(phase64.cos(), phase64.sin());
+            worst = worst.max((z32 - z64).norm());
+        }
+        assert!(worst > 1e-5, "{worst:e}");
+    }
+}

@@ -1,0 +1,232 @@
+//! The 2-D FFT behind every propagator: planned once, reused every call.
+//!
+//! Conventions (as rustfft's): forward is `X_k = Σ_n x_n e^{−2πi kn/N}`,
+//! unnormalised; the inverse has `+i` and is unnormalised too, so
+//! `inverse(forward(x)) = N²·x` in 2-D. The centred variant used by the
+//! propagators places index ⌊N/2⌋ at zero in both planes (see
+//! [`crate::grid`]); it costs nothing extra because the shift is folded into
+//! the copy that loads the input and the pass that reads the output.
+//!
+//! Layout of the work: rows are transformed in place; columns are gathered in
+//! blocks of [`COLUMN_BLOCK`] into a second buffer (transposed, so each column
+//! is contiguous for rustfft), transformed there, and read back by the caller
+//! in transposed order. Rows and column blocks are split into one contiguous
+//! range per rayon thread, each with its own preallocated scratch, so a call
+//! in steady state allocates nothing.
+
+use crate::real::Real;
+use rayon::prelude::*;
+use rustfft::num_complex::Complex;
+use rustfft::{Fft, FftPlanner};
+use std::sync::Arc;
+
+/// Columns gathered per block: 16 complex f32 are two cache lines per row read.
+pub const COLUMN_BLOCK: usize = 16;
+
+/// A planned N×N transform with its scratch.
+pub struct Fft2<T: Real> {
+    n: usize,
+    forward: Arc<dyn Fft<T>>,
+    inverse: Arc<dyn Fft<T>>,
+    scratch: Vec<Vec<Complex<T>>>,
+    transposed: Vec<Complex<T>>,
+}
+
+impl<T: Real> Fft2<T> {
+    /// Plans forward and inverse transforms of length `n`.
+    pub fn new(n: usize) -> Self {
+        let mut planner = FftPlanner::new();
+        let forward = planner.plan_fft_forward(n);
+        let inverse = planner.plan_fft_inverse(n);
+        Self { n, forward, inverse, scratch: Vec::new(), transposed: Vec::new() }
+    }
+
+    /// Samples per axis.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    fn prepare(&mut self) -> usize {
+        let tasks = rayon::current_num_threads().clamp(1, self.n);
+        let len = self.forward.get_inplace_scratch_len().max(self.inverse.get_inplace_scratch_len());
+        let zero = Complex::new(T::zero(), T::zero());
+        if self.scratch.len() < tasks {
+            self.scratch.resize_with(tasks, Vec::new);
+        }
+        for s in &mut self.scratch[..tasks] {
+            s.resize(len, zero);
+        }
+        self.transposed.resize(self.n * self.n, zero);
+        tasks
+    }
+
+    /// Fills each row with `fill(y, row)` and transforms it forward in place.
+    /// `fill` returns false for a row it left all zero: its FFT is skipped
+    /// (a padded mask's empty rows cost one `memset`).
+    pub fn rows_forward<F>(&mut self, buf: &mut [Complex<T>], fill: F)
+    where
+        F: Fn(usize, &mut [Complex<T>]) -> bool + Sync,
+    {
+        let n = self.n;
+        let tasks = self.prepare();
+        let rows_per_task = n.div_ceil(tasks);
+        let fft = &self.forward;
+        buf.par_chunks_mut(rows_per_task * n)
+            .zip(self.scratch.par_iter_mut())
+            .enumerate()
+            .for_each(|(t, (chunk, scratch))| {
+                for (i, row) in chunk.chunks_exact_mut(n).enumerate() {
+                    if fill(t * rows_per_task + i, row) {
+                        fft.process_with_scratch(row, scratch);
+                    }
+                }
+            });
+    }
+
+    /// Transforms the columns of `buf` forward. The result is left in
+    /// [`Self::transposed`]: element `x * n + y` holds column `x`, row `y`.
+    pub fn columns_forward_transposed(&mut self, buf: &[Complex<T>]) {
+        self.columns_transposed(buf, true);
+    }
+
+    fn columns_transposed(&mut self, buf: &[Complex<T>], forward: bool) {
+        let n = self.n;
+        let tasks = self.prepare();
+        let cols_per_task = n.div_ceil(tasks);
+        let fft = if forward { &self.forward } else { &self.inverse };
+        self.transposed
+            .par_chunks_mut(cols_per_task * n)
+            .zip(self.scratch.par_iter_mut())
+            .enumerate()
+            .for_each(|(t, (chunk, scratch))| {
+                let x_first = t * cols_per_task;
+                for (b, block) in chunk.chunks_mut(COLUMN_BLOCK * n).enumerate() {
+                    let x0 = x_first + b * COLUMN_BLOCK;
+                    let width = block.len() / n;
+                    for y in 0..n {
+                        let src = &buf[y * n + x0..y * n + x0 + width];
+                        for (c, &v) in src.iter().enumerate() {
+                            block[c * n + y] = v;
+                        }
+                    }
+                    fft.process_with_scratch(block, scratch);
+                }
+            });
+    }
+
+    /// The column transform left by [`Self::columns_forward_transposed`].
+    pub fn transposed(&self) -> &[Complex<T>] {
+        &self.transposed
+    }
+
+    /// Full forward 2-D transform in place (natural, unshifted order).
+    pub fn forward(&mut self, buf: &mut [Complex<T>]) {
+        self.full(buf, true);
+    }
+
+    /// Full inverse 2-D transform in place (unnormalised: divide by N²).
+    pub fn inverse(&mut self, buf: &mut [Complex<T>]) {
+        self.full(buf, false);
+    }
+
+    fn full(&mut self, buf: &mut [Complex<T>], forward: bool) {
+        let n = self.n;
+        let tasks = self.prepare();
+        let rows_per_task = n.div_ceil(tasks);
+        let fft = if forward { &self.forward } else { &self.inverse };
+        buf.par_chunks_mut(rows_per_task * n)
+            .zip(self.scratch.par_iter_mut())
+            .for_each(|(chunk, scratch)| fft.process_with_scratch(chunk, scratch));
+        self.columns_transposed(buf, forward);
+        // Transpose back, blocked over output rows.
+        let t = &self.transposed;
+        buf.par_chunks_mut(COLUMN_BLOCK * n).enumerate().for_each(|(b, rows)| {
+            let y0 = b * COLUMN_BLOCK;
+            let height = rows.len() / n;
+            for x in 0..n {
+                let src = &t[x * n + y0..x * n + y0 + height];
+                for (dy, &v) in src.iter().enumerate() {
+                    rows[dy * n + x] = v;
+                }
+            }
+        });
+    }
+}
+
+/// Index into FFT order of centred sample `i`: the ifftshift of numpy,
+/// `(i + ⌊N/2⌋) mod N` read as "centred sample at natural index".
+#[inline]
+pub fn ifftshift_index(i: usize, n: usize) -> usize {
+    (i + n / 2) % n
+}
+
+/// Natural (FFT-order) index that lands at centred output index `k`: the
+/// fftshift of numpy, `(k + N − ⌊N/2⌋) mod N`.
+#[inline]
+pub fn fftshift_source(k: usize, n: usize) -> usize {
+    (k + n - n / 2) % n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(input: &[Complex<f64>], n: usize, sign: f64) -> Vec<Complex<f64>> {
+        let mut out = vec![Complex::new(0.0, 0.0); n * n];
+        for ky in 0..n {
+            for kx in 0..n {
+                let mut s = Complex::new(0.0, 0.0);
+                for y in 0..n {
+                    for x in 0..n {
+                        // Index reduction in integers keeps the twiddle exact.
+                        let m = (ky * y + kx * x) % n;
+                        let a = sign * 2.0 * std::f64::consts::PI * m as f64 / n as f64;
+                        s += input[y * n + x] * Complex::new(a.cos(), a.sin());
+                    }
+                }
+                out[ky * n + kx] = s;
+            }
+        }
+        out
+    }
+
+    fn random(n: usize, seed: u64) -> Vec<Complex<f64>> {
+        let mut rng = crate::rng::SplitMix64::new(seed);
+        (0..n * n).map(|_| Complex::new(rng.next_f64() - 0.5, rng.next_f64() - 0.5)).collect()
+    }
+
+    #[test]
+    fn forward_and_inverse_match_a_naive_dft() {
+        for n in [2, 3, 8, 17, 24, 33] {
+            let x = random(n, n as u64);
+            let mut f = Fft2::<f64>::new(n);
+            let mut buf = x.clone();
+            f.forward(&mut buf);
+            let want = naive(&x, n, -1.0);
+            let err: f64 = buf.iter().zip(&want).map(|(a, b)| (a - b).norm_sqr()).sum::<f64>().sqrt();
+            let norm: f64 = want.iter().map(|b| b.norm_sqr()).sum::<f64>().sqrt();
+            // A correct f64 2-D FFT sits at ~1e-16·sqrt(log N); 1e-13 is the
+            // reliability.md A1 bound for the f64 path.
+            assert!(err / norm < 1e-13, "n={n}: rel L2 {}", err / norm);
+            f.inverse(&mut buf);
+            let back: f64 = buf
+                .iter()
+                .zip(&x)
+                .map(|(a, b)| (a / (n * n) as f64 - b).norm_sqr())
+                .sum::<f64>()
+                .sqrt();
+            assert!(back < 1e-13, "n={n}: round trip {back}");
+        }
+    }
+
+    #[test]
+    fn shift_indices_are_inverse_permutations() {
+        for n in [2, 5, 8, 9] {
+            for i in 0..n {
+                assert_eq!(fftshift_source(ifftshift_index(i, n), n), i, "n={n}");
+            }
+            // The centred axis sample maps to natural index 0.
+            assert_eq!(ifftshift_index(0, n), n / 2);
+        }
+    }
+}

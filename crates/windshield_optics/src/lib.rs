@@ -1,0 +1,55 @@
+//! # windshield_optics
+//!
+//! Diffraction of light by wiper residue on a windshield, with no Bevy:
+//! the optics core of `bevy_windshield_diffraction`, and of the
+//! `windshield-optics` command line that bakes PSFs for any engine.
+//!
+//! ```
+//! use windshield_optics::{Field, Grid, Method, Propagation, Propagator};
+//! // A 64² mask of 10 µm pitch: a clear square of 16² samples.
+//! let grid = Grid::try_new(64, 10e-6).unwrap();
+//! let mut alpha = vec![0.0f32; 64 * 64];
+//! for y in 24..40 { for x in 24..40 { alpha[y * 64 + x] = 1.0; } }
+//! let mask = Field::try_from_amplitude(grid, &alpha).unwrap();
+//! let prop = Propagation::try_new(587.5618e-9, 1.0).unwrap();
+//! let psf = Propagator::new(64).unwrap().psf(&mask, prop, Method::Fresnel).unwrap();
+//! // Energy is conserved (Parseval): Σ I·Δx2² = Σ |t|²·Δx1².
+//! assert!((psf.energy() / mask.energy() - 1.0).abs() < 1e-5);
+//! // Index ⌊N/2⌋ is the optical axis: the peak of a centred square.
+//! assert_eq!(psf.intensity[32 * 64 + 32], psf.intensity.iter().cloned().fold(0.0, f32::max));
+//! ```
+//!
+//! ## Conventions
+//! - Units: metres and radians throughout the API (nm only in user text).
+//! - Grids: N×N, sample `i` at `(i − ⌊N/2⌋)·Δx`, row-major `[y][x]`
+//!   ([`grid`]).
+//! - FFT: forward `e^{−2πi kn/N}`, unnormalised ([`fft2`]); the
+//!   propagators scale so that energy is conserved ([`propagate`]).
+//! - Phases, sums and normalisations in f64; storage and FFTs in f32 or
+//!   f64 ([`Real`]).
+//!
+//! ## Dependencies and why
+//! rustfft (the FFT), rayon (row/column parallelism with exact thread
+//! counts), glam (glass geometry), clap/serde_json/image (the command line
+//! only). The random generator is SplitMix64 in [`rng`], so that golden
+//! hashes depend on this crate alone.
+
+pub mod chirp;
+pub mod error;
+pub mod fft2;
+pub mod grid;
+pub mod huygens;
+pub mod masks;
+pub mod npy;
+pub mod propagate;
+pub mod real;
+pub mod rng;
+
+pub use error::OpticsError;
+pub use grid::{Field, Grid};
+pub use propagate::{Method, Propagation, Propagator, Psf, fresnel_limit_m};
+pub use real::Real;
+pub use rustfft::num_complex::Complex;
+
+/// The helium d-line, the paper's default wavelength, metres.
+pub const HELIUM_D_M: f64 = 587.5618e-9;

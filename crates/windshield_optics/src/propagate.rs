@@ -1,0 +1,331 @@
+//! Mask → PSF: the single-FFT Fresnel transform, the far field, and the
+//! band-limited angular spectrum for distances below the Fresnel sampling
+//! limit (the Huygens–Fresnel reference is in [`crate::huygens`]).
+//!
+//! Sources: PHYSICS.md §2 (the paper's eq. 5–8 with the Δx1² factor);
+//! Goodman, *Introduction to Fourier Optics*, 3rd ed., eq. 4-17 (Fresnel)
+//! and 4-25 (Fraunhofer); Matsushima & Shimobaba, Opt. Express 17(22):19662
+//! (2009), eq. 13 (the band limit of the angular spectrum).
+//!
+//! Output: the intensity `|u2|²` in W/m² for a unit-amplitude plane wave
+//! (1 W/m²) on the mask, on the grid of pitch `Δx2 = λd/(NΔx1)` (Fresnel,
+//! far field, Huygens) or `Δx1` (angular spectrum), centred at index ⌊N/2⌋.
+//! Energy `Σ I·Δx2²` equals `Σ |u1|²·Δx1²` (Parseval) up to rounding.
+
+use crate::chirp::axis_chirp;
+use crate::error::{OpticsError, positive};
+use crate::fft2::{Fft2, fftshift_source, ifftshift_index};
+use crate::grid::{Field, Grid};
+use crate::huygens;
+use crate::real::Real;
+use rayon::prelude::*;
+use rustfft::num_complex::Complex;
+
+/// Wavelength and distance of a propagation, validated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Propagation {
+    wavelength_m: f64,
+    distance_m: f64,
+}
+
+impl Propagation {
+    /// Wavelength in metres and distance in metres, both finite and > 0.
+    pub fn try_new(wavelength_m: f64, distance_m: f64) -> Result<Self, OpticsError> {
+        Ok(Self {
+            wavelength_m: positive("wavelength_m", wavelength_m)?,
+            distance_m: positive("distance_m", distance_m)?,
+        })
+    }
+
+    /// Wavelength in metres.
+    pub fn wavelength_m(&self) -> f64 {
+        self.wavelength_m
+    }
+
+    /// Distance from the mask to the observation plane, metres.
+    pub fn distance_m(&self) -> f64 {
+        self.distance_m
+    }
+
+    /// Output pitch of the single-FFT transforms, `λd/(NΔx1)` metres.
+    pub fn fft_pitch_m(&self, input: Grid) -> f64 {
+        self.wavelength_m * self.distance_m / input.extent_m()
+    }
+}
+
+/// How a PSF is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// Single-FFT Fresnel transform (PHYSICS.md eq. 5–8). Refuses distances
+    /// below the sampling limit `D·Δx/λ`.
+    Fresnel,
+    /// Far field: the same transform without the quadratic input phase.
+    Fraunhofer,
+    /// The direct Huygens–Fresnel integral (eq. 1–3): O(N⁴), the reference.
+    Huygens,
+    /// Band-limited angular spectrum on a 2N-padded grid: valid at short
+    /// distances; output pitch = input pitch.
+    AngularSpectrum,
+    /// Fresnel where it is valid, the angular spectrum below its limit.
+    Auto,
+}
+
+impl Method {
+    /// Name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fresnel => "fresnel",
+            Self::Fraunhofer => "fraunhofer",
+            Self::Huygens => "huygens",
+            Self::AngularSpectrum => "angular-spectrum",
+            Self::Auto => "auto",
+        }
+    }
+}
+
+/// A point-spread function: intensity on a known grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Psf<T: Real> {
+    /// The output grid (pitch in metres at `distance_m`).
+    pub grid: Grid,
+    /// Wavelength, metres.
+    pub wavelength_m: f64,
+    /// Distance, metres.
+    pub distance_m: f64,
+    /// The method that produced it (never `Auto`).
+    pub method: Method,
+    /// Intensity in W/m² for a 1 W/m² plane wave on the mask, `[y][x]`.
+    pub intensity: Vec<T>,
+}
+
+impl<T: Real> Psf<T> {
+    /// An empty PSF to be filled by [`Propagator::psf_into`].
+    pub fn empty(n: usize) -> Self {
+        Self {
+            grid: Grid::try_new(n.max(2), 1.0).expect("n >= 2, pitch 1"),
+            wavelength_m: 0.0,
+            distance_m: 0.0,
+            method: Method::Fresnel,
+            intensity: Vec::new(),
+        }
+    }
+
+    /// Energy `Σ I·Δx2²` in W, summed in f64.
+    pub fn energy(&self) -> f64 {
+        let p = self.grid.pitch_m();
+        self.intensity.iter().map(|v| v.as_f64()).sum::<f64>() * p * p
+    }
+
+    /// Angular pitch of the output samples, radians (`Δx2/d`, paraxial).
+    pub fn angular_pitch_rad(&self) -> f64 {
+        self.grid.pitch_m() / self.distance_m
+    }
+
+    /// Largest intensity.
+    pub fn peak(&self) -> f64 {
+        self.intensity.iter().fold(0.0f64, |m, v| m.max(v.as_f64()))
+    }
+}
+
+/// The smallest distance, metres, at which the single-FFT Fresnel transform
+/// of `mask` does not alias its chirp: `D·Δx/λ` with `D = 2·h·Δx` the
+/// support's width about the axis (`h`: [`Field::support_half_width`]).
+/// Reliability.md §2.1: the chirp's local frequency `x/(λd)` must stay
+/// below Nyquist `1/(2Δx)` over the support.
+pub fn fresnel_limit_m<T: Real>(mask: &Field<T>, wavelength_m: f64) -> f64 {
+    let dx = mask.grid().pitch_m();
+    2.0 * mask.support_half_width() as f64 * dx * dx / wavelength_m
+}
+
+/// Computes PSFs of N×N masks, reusing plans and buffers across calls: a
+/// PSF per frame allocates nothing once the first call has sized them.
+pub struct Propagator<T: Real> {
+    fft: Fft2<T>,
+    work: Vec<Complex<T>>,
+    chirp: Vec<Complex<T>>,
+    angular: Option<AngularSpectrum<T>>,
+}
+
+impl<T: Real> Propagator<T> {
+    /// A propagator for N×N masks (`2 ≤ n ≤ 16384`).
+    pub fn new(n: usize) -> Result<Self, OpticsError> {
+        Grid::try_new(n, 1.0)?;
+        Ok(Self { fft: Fft2::new(n), work: Vec::new(), chirp: Vec::new(), angular: None })
+    }
+
+    /// Samples per axis this propagator was planned for.
+    pub fn n(&self) -> usize {
+        self.fft.n()
+    }
+
+    /// Computes the PSF of `mask` into a new buffer.
+    pub fn psf(&mut self, mask: &Field<T>, prop: Propagation, method: Method) -> Result<Psf<T>, OpticsError> {
+        let mut out = Psf::empty(mask.grid().n());
+        self.psf_into(mask, prop, method, &mut out)?;
+        Ok(out)
+    }
+
+    /// Computes the PSF of `mask` into `out` (reusing its buffer) and returns
+    /// the method used (`Auto` resolved). On error `out` is left untouched.
+    pub fn psf_into(
+        &mut self,
+        mask: &Field<T>,
+        prop: Propagation,
+        method: Method,
+        out: &mut Psf<T>,
+    ) -> Result<Method, OpticsError> {
+        let n = self.n();
+        if mask.grid().n() != n {
+            return Err(OpticsError::SizeMismatch { name: "mask", expected: n * n, got: mask.grid().len() });
+        }
+        mask.check_finite()?;
+        let limit_m = fresnel_limit_m(mask, prop.wavelength_m);
+        let method = match method {
+            Method::Auto if prop.distance_m >= limit_m => Method::Fresnel,
+            Method::Auto => Method::AngularSpectrum,
+            Method::Fresnel if prop.distance_m < limit_m => {
+                return Err(OpticsError::BelowSamplingLimit { distance_m: prop.distance_m, limit_m });
+            }
+            m => m,
+        };
+        let input = mask.grid();
+        let out_grid = match method {
+            Method::AngularSpectrum => input,
+            _ => Grid::try_new(n, prop.fft_pitch_m(input))?,
+        };
+        out.grid = out_grid;
+        out.wavelength_m = prop.wavelength_m;
+        out.distance_m = prop.distance_m;
+        out.method = method;
+        out.intensity.resize(input.len(), T::zero());
+        match method {
+            Method::Fresnel | Method::Fraunhofer => {
+                self.single_fft(mask, prop, method == Method::Fresnel, &mut out.intensity);
+            }
+            Method::AngularSpectrum => {
+                let angular = self.angular.get_or_insert_with(|| AngularSpectrum::new(n));
+                angular.intensity(mask, prop, &mut out.intensity);
+            }
+            Method::Huygens => huygens::intensity_into(mask, prop, out_grid, &mut out.intensity),
+            Method::Auto => unreachable!("resolved above"),
+        }
+        Ok(method)
+    }
+
+    /// Chirp (optional) × mask → centred 2-D FFT → scaled |·|².
+    fn single_fft(&mut self, mask: &Field<T>, prop: Propagation, with_chirp: bool, out: &mut [T]) {
+        let grid = mask.grid();
+        let n = grid.n();
+        let alpha = if with_chirp { grid.pitch_m().powi(2) / (prop.wavelength_m * prop.distance_m) } else { 0.0 };
+        axis_chirp::<T>(n, alpha, &mut self.chirp);
+        self.work.resize(grid.len(), Complex::new(T::zero(), T::zero()));
+        let chirp = &self.chirp;
+        let data = mask.data();
+        let zero = Complex::new(T::zero(), T::zero());
+        self.fft.rows_forward(&mut self.work, |m, row| {
+            // Natural row m of the FFT holds centred mask row ys (ifftshift).
+            let ys = ifftshift_index(m, n);
+            let src = &data[ys * n..(ys + 1) * n];
+            if src.iter().all(|z| *z == zero) {
+                row.fill(zero);
+                return false;
+            }
+            let cy = chirp[ys];
+            for (mx, v) in row.iter_mut().enumerate() {
+                let xs = ifftshift_index(mx, n);
+                *v = src[xs] * (chirp[xs] * cy);
+            }
+            true
+        });
+        self.fft.columns_forward_transposed(&self.work);
+        // |K|²·Δx1⁴ = (Δx1²/(λd))², in f64 then cast once.
+        let scale = T::of_f64((grid.pitch_m().powi(2) / (prop.wavelength_m * prop.distance_m)).powi(2));
+        write_centred_intensity(self.fft.transposed(), n, scale, out);
+    }
+}
+
+/// `out[ky][kx] = scale·|t[sx][sy]|²` with the fftshift folded into the
+/// reads; `t` is column-major (as left by `columns_forward_transposed`).
+fn write_centred_intensity<T: Real>(t: &[Complex<T>], n: usize, scale: T, out: &mut [T]) {
+    const ROWS: usize = crate::fft2::COLUMN_BLOCK;
+    out.par_chunks_mut(ROWS * n).enumerate().for_each(|(b, rows)| {
+        let y0 = b * ROWS;
+        let height = rows.len() / n;
+        for kx in 0..n {
+            let column = &t[fftshift_source(kx, n) * n..][..n];
+            for dy in 0..height {
+                rows[dy * n + kx] = column[fftshift_source(y0 + dy, n)].norm_sqr() * scale;
+            }
+        }
+    });
+}
+
+/// The band-limited angular-spectrum method on a 2N-padded grid
+/// (Matsushima & Shimobaba 2009): `u2 = IFFT{FFT{u1}·H}`,
+/// `H = exp(j2πd(√(1/λ² − f²) − 1/λ))` for propagating waves inside the
+/// band limit `|f_x|,|f_y| ≤ 1/(λ√((2Δf·d)² + 1))`, `Δf = 1/(2NΔx)`, else 0.
+/// The constant phase `e^{jkd}` is dropped (intensity only).
+struct AngularSpectrum<T: Real> {
+    n: usize,
+    fft: Fft2<T>,
+    buf: Vec<Complex<T>>,
+    transfer: Vec<Complex<T>>,
+    transfer_key: Option<(f64, f64, f64)>,
+}
+
+impl<T: Real> AngularSpectrum<T> {
+    fn new(n: usize) -> Self {
+        Self { n, fft: Fft2::new(2 * n), buf: Vec::new(), transfer: Vec::new(), transfer_key: None }
+    }
+
+    fn intensity(&mut self, mask: &Field<T>, prop: Propagation, out: &mut [T]) {
+        let (n, m) = (self.n, 2 * self.n);
+        let dx = mask.grid().pitch_m();
+        self.update_transfer(dx, prop);
+        let zero = Complex::new(T::zero(), T::zero());
+        self.buf.clear();
+        self.buf.resize(m * m, zero);
+        // Centred sample i sits at padded index i − ⌊N/2⌋ + N, centre N = ⌊M/2⌋.
+        let off = n - n / 2;
+        for (y, row) in mask.data().chunks_exact(n).enumerate() {
+            self.buf[(y + off) * m + off..(y + off) * m + off + n].copy_from_slice(row);
+        }
+        self.fft.forward(&mut self.buf);
+        self.buf.par_iter_mut().zip(self.transfer.par_iter()).for_each(|(v, h)| *v = *v * *h);
+        self.fft.inverse(&mut self.buf);
+        let scale = T::of_f64(1.0 / (m as f64 * m as f64).powi(2));
+        for (y, dst) in out.chunks_exact_mut(n).enumerate() {
+            let src = &self.buf[(y + off) * m + off..][..n];
+            for (o, v) in dst.iter_mut().zip(src) {
+                *o = v.norm_sqr() * scale;
+            }
+        }
+    }
+
+    fn update_transfer(&mut self, dx: f64, prop: Propagation) {
+        let key = (dx, prop.wavelength_m, prop.distance_m);
+        if self.transfer_key == Some(key) {
+            return;
+        }
+        let m = 2 * self.n;
+        let (lambda, d) = (prop.wavelength_m, prop.distance_m);
+        let df = 1.0 / (m as f64 * dx);
+        let f_limit = 1.0 / (lambda * ((2.0 * df * d).powi(2) + 1.0).sqrt());
+        let inv_l2 = 1.0 / (lambda * lambda);
+        let freq = |k: usize| if k < m.div_ceil(2) { k as f64 * df } else { (k as f64 - m as f64) * df };
+        self.transfer.clear();
+        self.transfer.extend((0..m * m).map(|i| {
+            let (fy, fx) = (freq(i / m), freq(i % m));
+            let f2 = fx * fx + fy * fy;
+            if fx.abs() > f_limit || fy.abs() > f_limit || f2 >= inv_l2 {
+                return Complex::new(T::zero(), T::zero());
+            }
+            // √(1/λ² − f²) − 1/λ = −f²/(√(1/λ² − f²) + 1/λ): no cancellation.
+            let dkz = -f2 / ((inv_l2 - f2).sqrt() + 1.0 / lambda);
+            let turns = (d * dkz).rem_euclid(1.0);
+            let (s, c) = (2.0 * std::f64::consts::PI * turns).sin_cos();
+            Complex::new(T::of_f64(c), T::of_f64(s))
+        }));
+        self.transfer_key = Some(key);
+    }
+}
