@@ -44,6 +44,7 @@ pub mod npy;
 pub mod propagate;
 pub mod real;
 pub mod rng;
+pub mod wiper;
 
 pub use error::OpticsError;
 pub use grid::{Field, Grid};

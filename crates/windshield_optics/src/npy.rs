@@ -210,8 +210,9 @@ mod tests {
         let mut b = to_bytes(&[2, 2], &[1.0f32; 4]);
         b.pop();
         assert!(parse(&b, "m.npy").unwrap_err().to_string().contains("needs 16"));
-        let b = to_bytes(&[2, 2], &[1.0f32; 4]);
-        let s = String::from_utf8_lossy(&b).replace("<f4", "<i4");
-        assert!(parse(s.as_bytes(), "m.npy").unwrap_err().to_string().contains("dtype <i4"));
+        let mut b = to_bytes(&[2, 2], &[1.0f32; 4]);
+        let at = b.windows(3).position(|w| w == b"<f4").unwrap();
+        b[at + 1] = b'i';
+        assert!(parse(&b, "m.npy").unwrap_err().to_string().contains("dtype <i4"));
     }
 }

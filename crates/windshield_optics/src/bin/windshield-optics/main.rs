@@ -1,1 +1,75 @@
-fn main() {}
+//! `windshield-optics`: bake PSFs, wiper masks and timings for any engine.
+//!
+//! Every command prints one JSON object on standard output. Bad input exits
+//! with status 2 and one line on standard error naming the parameter and
+//! its valid range; no output file is left behind (outputs are written to a
+//! temporary file and renamed).
+
+mod bench;
+mod files;
+mod mask;
+mod psf;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "windshield-optics", version, about = "Diffraction glare of a wiper-streaked windshield: PSFs, masks, timings")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Compute the PSF (intensity) of a mask.
+    Psf(psf::PsfArgs),
+    /// Time the in-memory PSF computation on a built-in mask.
+    Bench(bench::BenchArgs),
+    /// Write a wiper residue mask (windshield-wide) or a micro patch.
+    Mask(mask::MaskArgs),
+}
+
+/// A user-facing failure: one line, exit status 2.
+pub struct UserError(pub String);
+
+impl<E: std::fmt::Display> From<E> for UserError {
+    fn from(e: E) -> Self {
+        Self(e.to_string())
+    }
+}
+
+/// Runs `f` on a rayon pool of exactly `threads` threads (0 = all cores).
+pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R, UserError> {
+    if threads > 1024 {
+        return Err(UserError(format!("--threads = {threads} is invalid: must be between 0 (all cores) and 1024")));
+    }
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    Ok(pool.install(f))
+}
+
+fn main() {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if matches!(e.kind(), clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion) => {
+            e.exit()
+        }
+        Err(e) => {
+            let text = e.to_string();
+            let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("invalid arguments");
+            eprintln!("{}", line.trim_start_matches("error: "));
+            std::process::exit(2);
+        }
+    };
+    let result = match cli.command {
+        Command::Psf(a) => psf::run(a),
+        Command::Bench(a) => bench::run(a),
+        Command::Mask(a) => mask::run(a),
+    };
+    match result {
+        Ok(json) => println!("{json}"),
+        Err(UserError(msg)) => {
+            eprintln!("{}", msg.lines().next().unwrap_or("error"));
+            std::process::exit(2);
+        }
+    }
+}

@@ -1,0 +1,103 @@
+//! Reading masks and writing PSFs and masks, with errors that name the file.
+
+use crate::UserError;
+use image::{ImageBuffer, Luma, Rgb};
+use std::path::Path;
+use windshield_optics::npy::{self, NpyData};
+use windshield_optics::{Complex, OpticsError};
+
+/// Complex transmittance samples of a square mask file, and its side.
+pub fn read_mask(path: &Path) -> Result<(usize, Vec<Complex<f64>>), UserError> {
+    let shown = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| UserError(format!("--mask {shown}: cannot read: {e}")))?;
+    let ext = extension(path);
+    let (shape, data): (Vec<usize>, Vec<Complex<f64>>) = match ext.as_str() {
+        "npy" => {
+            let a = npy::parse(&bytes, &shown)?;
+            let data = match a.data {
+                NpyData::F32(v) => v.into_iter().map(|x| Complex::new(x as f64, 0.0)).collect(),
+                NpyData::F64(v) => v.into_iter().map(|x| Complex::new(x, 0.0)).collect(),
+                NpyData::C64(v) => v.into_iter().map(|z| Complex::new(z.re as f64, z.im as f64)).collect(),
+                NpyData::C128(v) => v,
+            };
+            (a.shape, data)
+        }
+        "png" => {
+            let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+                .map_err(|e| UserError(format!("--mask {shown}: not a readable PNG: {e}")))?;
+            let (w, h) = (img.width() as usize, img.height() as usize);
+            let data = match img {
+                image::DynamicImage::ImageLuma8(b) => b.pixels().map(|p| Complex::new(p.0[0] as f64 / 255.0, 0.0)).collect(),
+                image::DynamicImage::ImageLuma16(b) => {
+                    b.pixels().map(|p| Complex::new(p.0[0] as f64 / 65535.0, 0.0)).collect()
+                }
+                _ => return Err(UserError(format!("--mask {shown}: PNG must be 8- or 16-bit greyscale"))),
+            };
+            (vec![h, w], data)
+        }
+        _ => return Err(UserError(format!("--mask {shown}: unknown extension: use .npy or .png"))),
+    };
+    if shape.len() != 2 || shape[0] != shape[1] {
+        return Err(UserError(format!("--mask {shown}: shape {shape:?} must be square N x N (2-D)")));
+    }
+    Ok((shape[0], data))
+}
+
+/// Lower-case extension of a path.
+pub fn extension(path: &Path) -> String {
+    path.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default()
+}
+
+/// Checks an output path's extension against `allowed` before any work.
+pub fn check_out(path: &Path, allowed: &[&str]) -> Result<(), UserError> {
+    let ext = extension(path);
+    if allowed.contains(&ext.as_str()) {
+        Ok(())
+    } else {
+        Err(UserError(format!("--out {}: extension must be one of .{}", path.display(), allowed.join(", ."))))
+    }
+}
+
+/// Encodes an N×N (or H×W) image of non-negative values by extension:
+/// `.npy` as `f64` or `f32`, `.exr` as float, `.png` as 16-bit grey
+/// (`log_png`: log10 of value/peak over 6 decades, else linear 0..1).
+pub fn write_scalar_image(path: &Path, w: usize, h: usize, values: &[f64], f64_npy: bool, log_png: bool) -> Result<(), UserError> {
+    let bytes = match extension(path).as_str() {
+        "npy" if f64_npy => npy::to_bytes(&[h, w], values),
+        "npy" => npy::to_bytes(&[h, w], &values.iter().map(|&v| v as f32).collect::<Vec<_>>()),
+        "exr" => {
+            let img: ImageBuffer<Rgb<f32>, Vec<f32>> =
+                ImageBuffer::from_fn(w as u32, h as u32, |x, y| {
+                    let v = values[y as usize * w + x as usize] as f32;
+                    Rgb([v, v, v])
+                });
+            encode(image::DynamicImage::ImageRgb32F(img), image::ImageFormat::OpenExr, path)?
+        }
+        "png" => {
+            let peak = values.iter().cloned().fold(0.0f64, f64::max);
+            let img: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_fn(w as u32, h as u32, |x, y| {
+                let v = values[y as usize * w + x as usize];
+                let t = if log_png {
+                    if peak > 0.0 && v > 0.0 { ((v / peak).log10() / 6.0 + 1.0).clamp(0.0, 1.0) } else { 0.0 }
+                } else {
+                    v.clamp(0.0, 1.0)
+                };
+                Luma([(t * 65535.0).round() as u16])
+            });
+            encode(image::DynamicImage::ImageLuma16(img), image::ImageFormat::Png, path)?
+        }
+        other => return Err(UserError(format!("--out {}: unknown extension .{other}", path.display()))),
+    };
+    npy::write_atomic(path, &bytes).map_err(|e: OpticsError| UserError(format!("--out {e}")))
+}
+
+/// Writes complex samples as `.npy` complex128.
+pub fn write_complex_npy(path: &Path, n: usize, data: &[Complex<f64>]) -> Result<(), UserError> {
+    npy::write_atomic(path, &npy::to_bytes(&[n, n], data)).map_err(|e| UserError(format!("--out {e}")))
+}
+
+fn encode(img: image::DynamicImage, format: image::ImageFormat, path: &Path) -> Result<Vec<u8>, UserError> {
+    let mut cursor = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut cursor, format).map_err(|e| UserError(format!("--out {}: cannot encode: {e}", path.display())))?;
+    Ok(cursor.into_inner())
+}

@@ -1,0 +1,149 @@
+//! `windshield-optics psf`: the PSF of a mask file (or the built-in mask).
+
+use crate::{UserError, files, with_threads};
+use clap::{Args, ValueEnum};
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Real, fresnel_limit_m, masks};
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum MethodArg {
+    Fresnel,
+    Fraunhofer,
+    Huygens,
+    AngularSpectrum,
+    Auto,
+}
+
+impl From<MethodArg> for Method {
+    fn from(m: MethodArg) -> Self {
+        match m {
+            MethodArg::Fresnel => Method::Fresnel,
+            MethodArg::Fraunhofer => Method::Fraunhofer,
+            MethodArg::Huygens => Method::Huygens,
+            MethodArg::AngularSpectrum => Method::AngularSpectrum,
+            MethodArg::Auto => Method::Auto,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum Precision {
+    F32,
+    F64,
+}
+
+#[derive(Args)]
+pub struct PsfArgs {
+    /// Mask: .npy (2-D float32/float64 amplitude in [0, 1], or complex64/complex128) or .png (8/16-bit grey). Default: a built-in streaked 6 mm patch.
+    #[arg(long)]
+    mask: Option<PathBuf>,
+    /// Mask sample pitch in micrometres (required with --mask; the built-in mask is 6 mm / N).
+    #[arg(long, allow_negative_numbers = true)]
+    pitch_um: Option<f64>,
+    /// Samples per side of the built-in mask (2-16384).
+    #[arg(long, default_value_t = 512)]
+    n: usize,
+    /// Wavelength in nanometres.
+    #[arg(long, default_value_t = HELIUM_D_M * 1e9, allow_negative_numbers = true)]
+    wavelength_nm: f64,
+    /// Distance from the mask to the observation plane, metres.
+    #[arg(long, default_value_t = 0.7, allow_negative_numbers = true)]
+    distance_m: f64,
+    #[arg(long, value_enum, default_value_t = MethodArg::Fresnel)]
+    method: MethodArg,
+    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    precision: Precision,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Output: .npy (intensity, W/m² for a 1 W/m² plane wave), .exr (float) or .png (log-scaled, 6 decades).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// The mask as a validated complex transmittance in f64, and its source.
+pub fn load_mask(path: Option<&PathBuf>, pitch_um: Option<f64>, n: usize) -> Result<(Field<f64>, String), UserError> {
+    match path {
+        Some(p) => {
+            let pitch_um = pitch_um.ok_or_else(|| UserError("--pitch-um is required with --mask: the mask's sample pitch in micrometres, finite and > 0".into()))?;
+            let pitch_m = positive_flag("--pitch-um", pitch_um)? * 1e-6;
+            let (side, data) = files::read_mask(p)?;
+            let grid = Grid::try_new(side, pitch_m).map_err(|e| UserError(format!("--mask {}: {e}", p.display())))?;
+            let field = Field::try_transmittance(grid, data).map_err(|e| UserError(format!("--mask {}: {e}", p.display())))?;
+            Ok((field, p.display().to_string()))
+        }
+        None => {
+            let grid = Grid::try_new(n, 1.0).map_err(|e| UserError(format!("--n: {e}")))?;
+            let (amp, default_pitch) = masks::default_patch(grid.n());
+            let pitch_m = match pitch_um {
+                Some(p) => positive_flag("--pitch-um", p)? * 1e-6,
+                None => default_pitch,
+            };
+            let grid = Grid::try_new(n, pitch_m)?;
+            Ok((Field::try_from_amplitude(grid, &amp)?, "built-in".into()))
+        }
+    }
+}
+
+/// Checks a flag is finite and > 0, naming it as the user typed it.
+pub fn positive_flag(name: &str, v: f64) -> Result<f64, UserError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(UserError(format!("{name} = {v} is invalid: must be finite and > 0")))
+    }
+}
+
+/// Intensity in f64 (whatever precision computed it) and compute seconds.
+pub fn compute<T: Real>(mask: &Field<f64>, prop: Propagation, method: Method) -> Result<(windshield_optics::Psf<f64>, f64), UserError> {
+    let mask_t = mask.cast::<T>();
+    let mut propagator = Propagator::<T>::new(mask.grid().n())?;
+    let start = Instant::now();
+    let psf = propagator.psf(&mask_t, prop, method)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let intensity = psf.intensity.iter().map(|v| v.as_f64()).collect();
+    Ok((windshield_optics::Psf { grid: psf.grid, wavelength_m: psf.wavelength_m, distance_m: psf.distance_m, method: psf.method, intensity }, seconds))
+}
+
+pub fn run(a: PsfArgs) -> Result<String, UserError> {
+    if let Some(out) = &a.out {
+        files::check_out(out, &["npy", "exr", "png"])?;
+    }
+    let wavelength_m = positive_flag("--wavelength-nm", a.wavelength_nm)? * 1e-9;
+    let distance_m = positive_flag("--distance-m", a.distance_m)?;
+    let prop = Propagation::try_new(wavelength_m, distance_m)?;
+    let (mask, source) = load_mask(a.mask.as_ref(), a.pitch_um, a.n)?;
+    let method: Method = a.method.into();
+    let n = mask.grid().n();
+    if method == Method::Huygens && n > 256 {
+        return Err(UserError(format!("--method huygens is O(N^4): N = {n} is too large, use N <= 256 (or --method fresnel)")));
+    }
+    let (psf, seconds) = with_threads(a.threads, || match a.precision {
+        Precision::F32 => compute::<f32>(&mask, prop, method),
+        Precision::F64 => compute::<f64>(&mask, prop, method),
+    })??;
+    if let Some(out) = &a.out {
+        files::write_scalar_image(out, n, n, &psf.intensity, a.precision == Precision::F64, true)?;
+    }
+    Ok(json!({
+        "n": n,
+        "mask": source,
+        "method": psf.method.name(),
+        "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
+        "threads": a.threads,
+        "pitch_in_m": mask.grid().pitch_m(),
+        "pitch_out_m": psf.grid.pitch_m(),
+        "angular_pitch_rad": psf.angular_pitch_rad(),
+        "wavelength_m": wavelength_m,
+        "distance_m": distance_m,
+        "fresnel_limit_m": fresnel_limit_m(&mask, wavelength_m),
+        "energy_in": mask.energy(),
+        "energy_out": psf.energy(),
+        "peak": psf.peak(),
+        "seconds": seconds,
+        "out": a.out.as_ref().map(|p| p.display().to_string()),
+    })
+    .to_string())
+}

@@ -1,0 +1,196 @@
+//! The micro view: the transmittance of any small square of the glass at
+//! any resolution, evaluated from the wiper state (not from the texture).
+//!
+//! Patch convention: `n`×`n` samples of pitch `size/n` centred on `center`
+//! with the grid convention of [`crate::grid`]; rows run *down* the glass
+//! (row `i` at `v = c_v − (i − ⌊n/2⌋)·pitch`), columns along +u, as in an
+//! image. Each sample is the box average of the blade profile over the
+//! sample's radial width, so fine streaks are filtered, not aliased.
+//!
+//! Speed: across a patch of millimetres the stroke accumulation `A(s)`
+//! varies smoothly with the sweep fraction `s` (chatter cells are 1.5°
+//! wide), so it is tabulated over the patch's range of `s` at 4n+1 points
+//! and interpolated linearly; the current stroke's edge, where `A` jumps,
+//! is resolved exactly per sample by keeping a second table with it.
+
+use super::WiperSystem;
+use crate::error::{OpticsError, in_range, positive};
+use crate::grid::{Field, Grid};
+use rayon::prelude::*;
+use rustfft::num_complex::Complex;
+
+/// A thin residue film that delays the phase (PHYSICS.md §3): thickness
+/// `thickness_m · Σρ`, phase `2π(n − 1)h/λ`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Film {
+    /// Film thickness where the residue is 1, metres (0–10 µm).
+    pub thickness_m: f64,
+    /// Refractive index of the film (1–2; water 1.333).
+    pub index: f64,
+}
+
+impl Film {
+    /// A water film up to 1 µm thick (water n = 1.333 at 589 nm: Hale &
+    /// Querry, Appl. Opt. 12(3):555, 1973).
+    pub const WATER: Film = Film { thickness_m: 1.0e-6, index: 1.333 };
+}
+
+struct AccumulationTable {
+    lo: f64,
+    step: f64,
+    completed: Vec<f64>,
+    with_current: Vec<f64>,
+}
+
+impl AccumulationTable {
+    #[inline]
+    fn lookup(table: &[f64], lo: f64, step: f64, s: f64) -> f64 {
+        let x = ((s - lo) / step).clamp(0.0, (table.len() - 1) as f64);
+        let i = (x as usize).min(table.len() - 2);
+        let f = x - i as f64;
+        table[i] + f * (table[i + 1] - table[i])
+    }
+}
+
+impl WiperSystem {
+    fn patch_position(center: [f64; 2], pitch: f64, n: usize, i: usize, j: usize) -> [f64; 2] {
+        let c = (n / 2) as f64;
+        [center[0] + (j as f64 - c) * pitch, center[1] - (i as f64 - c) * pitch]
+    }
+
+    fn accumulation_table(&self, w: usize, center: [f64; 2], size_m: f64, n: usize) -> Option<AccumulationTable> {
+        let arm = &self.wipers[w].arm;
+        // Range of sweep fraction over the patch, from its boundary.
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let h = 0.5 * size_m * (1.0 + 1e-3);
+        for k in 0..=64 {
+            let t = -h + 2.0 * h * k as f64 / 64.0;
+            for p in [[t, -h], [t, h], [-h, t], [h, t]] {
+                let (_, s) = arm.polar([center[0] + p[0], center[1] + p[1]]);
+                lo = lo.min(s);
+                hi = hi.max(s);
+            }
+        }
+        // A patch around the pivot spans all angles: no smooth table.
+        let (r_center, _) = arm.polar(center);
+        if r_center < size_m || hi - lo > 0.5 {
+            return None;
+        }
+        let len = 4 * n + 1;
+        let step = ((hi - lo) / (len - 1) as f64).max(f64::EPSILON);
+        let completed: Vec<f64> = (0..len).map(|k| self.completed_accumulation(w, lo + step * k as f64)).collect();
+        let with_current = match self.current_stroke() {
+            Some(s) => completed
+                .iter()
+                .enumerate()
+                .map(|(k, a)| {
+                    let frac = lo + step * k as f64;
+                    if (0.0..=1.0).contains(&frac) {
+                        s.deposit * self.chatter(&self.wipers[w], &s, frac) + (1.0 - s.removal) * a
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+            None => completed.clone(),
+        };
+        Some(AccumulationTable { lo, step, completed, with_current })
+    }
+
+    /// `A(s)` over completed strokes only.
+    fn completed_accumulation(&self, w: usize, frac: f64) -> f64 {
+        if !(0.0..=1.0).contains(&frac) {
+            return 0.0;
+        }
+        let wiper = &self.wipers[w];
+        let (mut weight, mut acc) = (1.0, 0.0);
+        for s in self.history.iter().rev() {
+            if weight < super::NEGLIGIBLE_WEIGHT {
+                break;
+            }
+            acc += weight * s.deposit * self.chatter(wiper, s, frac);
+            weight *= 1.0 - s.removal;
+        }
+        acc
+    }
+
+    /// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of each patch sample.
+    fn patch_residues(&self, center: [f64; 2], size_m: f64, n: usize) -> Vec<(f64, f64)> {
+        let pitch = size_m / n as f64;
+        let tables: Vec<_> = (0..self.wipers.len()).map(|w| self.accumulation_table(w, center, size_m, n)).collect();
+        let current = self.current_stroke().map(|s| (s, s.fraction_at(self.time_s)));
+        let mut out = vec![(0.0, 1.0); n * n];
+        out.par_chunks_mut(n).enumerate().for_each(|(i, row)| {
+            for (j, o) in row.iter_mut().enumerate() {
+                let p = Self::patch_position(center, pitch, n, i, j);
+                let (mut total, mut amp) = (0.0, 1.0);
+                for (w, table) in tables.iter().enumerate() {
+                    let wiper = &self.wipers[w];
+                    let (r, frac) = wiper.arm.polar(p);
+                    let delta = wiper.blade.mean(r, 0.5 * pitch);
+                    if delta == 0.0 || !(0.0..=1.0).contains(&frac) {
+                        continue;
+                    }
+                    let a = match table {
+                        Some(t) => {
+                            let passed = current.is_some_and(|(s, reached)| s.has_passed(frac, reached));
+                            let tab = if passed { &t.with_current } else { &t.completed };
+                            AccumulationTable::lookup(tab, t.lo, t.step, frac)
+                        }
+                        None => self.accumulation(w, frac),
+                    };
+                    let rho = delta * a;
+                    total += rho;
+                    amp *= 1.0 - rho;
+                }
+                *o = (total, amp);
+            }
+        });
+        out
+    }
+
+    fn check_patch(&self, center: [f64; 2], size_m: f64, n: usize) -> Result<(), OpticsError> {
+        let [w, h] = self.glass_size_m;
+        in_range("patch_u_m", center[0], 0.0, w, "inside the glass width")?;
+        in_range("patch_v_m", center[1], 0.0, h, "inside the glass height")?;
+        in_range("patch_size_m", size_m, 1e-5, 0.1, "between 0.01 mm and 100 mm")?;
+        Grid::try_new(n, size_m / n as f64).map(|_| ())
+    }
+
+    /// Amplitude transmittance of an `n`×`n` patch of side `size_m` centred
+    /// at `center` (glass metres), row-major; see the module docs.
+    pub fn micro_patch_amplitude(&self, center: [f64; 2], size_m: f64, n: usize) -> Vec<f64> {
+        self.patch_residues(center, size_m, n).into_iter().map(|(_, a)| a).collect()
+    }
+
+    /// The complex transmittance of a patch, validated, with an optional
+    /// phase film at `wavelength_m`: `t = Π(1 − ρ_w)·exp(j2π(n−1)h/λ)`.
+    pub fn micro_patch(
+        &self,
+        center: [f64; 2],
+        size_m: f64,
+        n: usize,
+        film: Option<Film>,
+        wavelength_m: f64,
+    ) -> Result<Field<f64>, OpticsError> {
+        self.check_patch(center, size_m, n)?;
+        positive("wavelength_m", wavelength_m)?;
+        if let Some(f) = film {
+            in_range("film_thickness_m", f.thickness_m, 0.0, 1e-5, "between 0 and 10 µm")?;
+            in_range("film_index", f.index, 1.0, 2.0, "between 1 and 2")?;
+        }
+        let grid = Grid::try_new(n, size_m / n as f64)?;
+        let data = self
+            .patch_residues(center, size_m, n)
+            .into_iter()
+            .map(|(total, amp)| match film {
+                Some(f) => {
+                    let turns = ((f.index - 1.0) * f.thickness_m * total / wavelength_m).rem_euclid(1.0);
+                    Complex::from_polar(amp, std::f64::consts::TAU * turns)
+                }
+                None => Complex::new(amp, 0.0),
+            })
+            .collect();
+        Field::try_transmittance(grid, data)
+    }
+}

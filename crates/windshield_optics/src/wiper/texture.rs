@@ -1,0 +1,205 @@
+//! The windshield-wide view: the residue on a texture in glass UV space,
+//! updated per frame only where the blades passed.
+//!
+//! Texel `(row, col)` of a `width`×`height` texture covers the glass
+//! rectangle whose centre is `u = (col + ½)·W/width`,
+//! `v = V − (row + ½)·V/height` (row 0 at the top, as in an image). A
+//! texel holds one residue layer per wiper, each the mean over the texel's
+//! radial width of the blade profile times the stroke accumulation, and the
+//! amplitude `Π(1 − ρ_w)` for display and for the plugin.
+//!
+//! Incremental update: each [`SweepSegment`] is an annular sector; only
+//! texels inside its bounding box are visited, and only those the segment
+//! covers are blended, `ρ ← (1 − e)ρ + g·m·δ̄`, exactly the rule the full
+//! evaluation sums in closed form.
+
+use super::{SweepSegment, WiperSystem};
+use crate::error::OpticsError;
+use std::f64::consts::FRAC_PI_2;
+
+/// A rectangle of texels, `[x0, x1) × [y0, y1)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TexelRect {
+    /// First column.
+    pub x0: usize,
+    /// First row.
+    pub y0: usize,
+    /// One past the last column.
+    pub x1: usize,
+    /// One past the last row.
+    pub y1: usize,
+}
+
+impl TexelRect {
+    /// Number of texels.
+    pub fn area(&self) -> usize {
+        (self.x1 - self.x0) * (self.y1 - self.y0)
+    }
+}
+
+/// The residue of a [`WiperSystem`] on a texture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResidueTexture {
+    width: usize,
+    height: usize,
+    glass_size_m: [f64; 2],
+    layers: Vec<Vec<f32>>,
+    amplitude: Vec<f32>,
+}
+
+impl ResidueTexture {
+    /// A texture of `width`×`height` texels (each 2–8192) evaluated in full
+    /// from the system's current state.
+    pub fn try_new(system: &WiperSystem, width: usize, height: usize) -> Result<Self, OpticsError> {
+        for (name, v) in [("width", width), ("height", height)] {
+            if !(2..=8192).contains(&v) {
+                return Err(OpticsError::BadSize { name, value: v, valid: "between 2 and 8192" });
+            }
+        }
+        let mut t = Self {
+            width,
+            height,
+            glass_size_m: system.glass_size_m(),
+            layers: vec![vec![0.0; width * height]; system.wipers().len()],
+            amplitude: vec![1.0; width * height],
+        };
+        t.recompute_full(system);
+        Ok(t)
+    }
+
+    /// Width in texels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in texels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Amplitude transmittance per texel, row-major, in [0, 1].
+    pub fn amplitude(&self) -> &[f32] {
+        &self.amplitude
+    }
+
+    /// Residue layer of wiper `w`, row-major.
+    pub fn layer(&self, w: usize) -> &[f32] {
+        &self.layers[w]
+    }
+
+    fn pitch(&self) -> (f64, f64) {
+        (self.glass_size_m[0] / self.width as f64, self.glass_size_m[1] / self.height as f64)
+    }
+
+    /// Glass position (metres) of texel `(row, col)`'s centre.
+    pub fn texel_center_m(&self, row: usize, col: usize) -> [f64; 2] {
+        let (pu, pv) = self.pitch();
+        [(col as f64 + 0.5) * pu, self.glass_size_m[1] - (row as f64 + 0.5) * pv]
+    }
+
+    fn footprint_m(&self) -> f64 {
+        let (pu, pv) = self.pitch();
+        0.5 * pu.max(pv)
+    }
+
+    /// Evaluates every texel from the system's state (the reference the
+    /// incremental update is tested against).
+    pub fn recompute_full(&mut self, system: &WiperSystem) {
+        let h = self.footprint_m();
+        for (w, layer) in self.layers.iter_mut().enumerate() {
+            for row in 0..self.height {
+                for col in 0..self.width {
+                    let (pu, pv) = (self.glass_size_m[0] / self.width as f64, self.glass_size_m[1] / self.height as f64);
+                    let p = [(col as f64 + 0.5) * pu, self.glass_size_m[1] - (row as f64 + 0.5) * pv];
+                    layer[row * self.width + col] = system.residue(w, p, h) as f32;
+                }
+            }
+        }
+        let all = TexelRect { x0: 0, y0: 0, x1: self.width, y1: self.height };
+        self.update_amplitude(all);
+    }
+
+    fn update_amplitude(&mut self, r: TexelRect) {
+        for row in r.y0..r.y1 {
+            for col in r.x0..r.x1 {
+                let i = row * self.width + col;
+                self.amplitude[i] = self.layers.iter().map(|l| 1.0 - l[i]).product();
+            }
+        }
+    }
+
+    /// Applies the segments the system just swept (from
+    /// [`WiperSystem::advance`]) and returns the texel rectangles changed.
+    /// Cost is proportional to the swept sectors' bounding boxes.
+    pub fn apply(&mut self, system: &WiperSystem, segments: &[SweepSegment]) -> Vec<TexelRect> {
+        let mut dirty = Vec::new();
+        let h = self.footprint_m();
+        let (pu, pv) = self.pitch();
+        for seg in segments {
+            for (w, wiper) in system.wipers().iter().enumerate() {
+                let Some(rect) = self.sector_rect(seg, &wiper.arm, wiper.blade.inner_m() - h, wiper.blade.inner_m() + wiper.blade.length_m() + h) else {
+                    continue;
+                };
+                let layer = &mut self.layers[w];
+                for row in rect.y0..rect.y1 {
+                    let v = self.glass_size_m[1] - (row as f64 + 0.5) * pv;
+                    for col in rect.x0..rect.x1 {
+                        let p = [(col as f64 + 0.5) * pu, v];
+                        let (r, frac) = wiper.arm.polar(p);
+                        if !seg.covers(frac) {
+                            continue;
+                        }
+                        let delta = wiper.blade.mean(r, h);
+                        if delta == 0.0 {
+                            continue;
+                        }
+                        let s = &seg.stroke;
+                        let i = row * self.width + col;
+                        let rho = (1.0 - s.removal) * layer[i] as f64 + s.deposit * system.chatter(wiper, s, frac) * delta;
+                        layer[i] = rho as f32;
+                    }
+                }
+                dirty.push(rect);
+            }
+        }
+        for r in &dirty {
+            self.update_amplitude(*r);
+        }
+        dirty
+    }
+
+    /// Bounding texel rectangle of the annular sector a segment swept.
+    fn sector_rect(&self, seg: &SweepSegment, arm: &super::WiperArm, r_in: f64, r_out: f64) -> Option<TexelRect> {
+        if seg.from == seg.to && !seg.from_stroke_start {
+            return None;
+        }
+        let (a0, a1) = (arm.angle_at(seg.from), arm.angle_at(seg.to));
+        let (lo, hi) = (a0.min(a1), a0.max(a1));
+        let mut pts = vec![];
+        for a in [lo, hi] {
+            for r in [r_in.max(0.0), r_out] {
+                pts.push([arm.pivot_m[0] + r * a.cos(), arm.pivot_m[1] + r * a.sin()]);
+            }
+        }
+        let mut k = (lo / FRAC_PI_2).ceil();
+        while k * FRAC_PI_2 <= hi {
+            let a = k * FRAC_PI_2;
+            pts.push([arm.pivot_m[0] + r_out * a.cos(), arm.pivot_m[1] + r_out * a.sin()]);
+            k += 1.0;
+        }
+        let (pu, pv) = self.pitch();
+        let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for p in &pts {
+            umin = umin.min(p[0]);
+            umax = umax.max(p[0]);
+            vmin = vmin.min(p[1]);
+            vmax = vmax.max(p[1]);
+        }
+        // One texel of margin either side covers the centre-sampling edge.
+        let x0 = ((umin / pu).floor() - 1.0).max(0.0) as usize;
+        let x1 = (((umax / pu).ceil() + 1.0).max(0.0) as usize).min(self.width);
+        let y0 = (((self.glass_size_m[1] - vmax) / pv).floor() - 1.0).max(0.0) as usize;
+        let y1 = ((((self.glass_size_m[1] - vmin) / pv).ceil() + 1.0).max(0.0) as usize).min(self.height);
+        (x0 < x1 && y0 < y1).then_some(TexelRect { x0, y0, x1, y1 })
+    }
+}
