@@ -74,10 +74,9 @@ impl fmt::Display for OpticsError {
             Self::BadSize { name, value, valid } => {
                 write!(f, "{name} = {value} is invalid: must be {valid}")
             }
-            Self::BadSample { name, row, col, value, valid } => write!(
-                f,
-                "{name} sample at row {row}, column {col} is {value:e}: every sample must be {valid}"
-            ),
+            Self::BadSample { name, row, col, value, valid } => {
+                write!(f, "{name} sample at row {row}, column {col} is {value:e}: every sample must be {valid}")
+            }
             Self::SizeMismatch { name, expected, got } => {
                 write!(f, "{name} has {got} elements, expected {expected}")
             }

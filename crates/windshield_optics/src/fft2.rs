@@ -71,16 +71,15 @@ impl<T: Real> Fft2<T> {
         let tasks = self.prepare();
         let rows_per_task = n.div_ceil(tasks);
         let fft = &self.forward;
-        buf.par_chunks_mut(rows_per_task * n)
-            .zip(self.scratch.par_iter_mut())
-            .enumerate()
-            .for_each(|(t, (chunk, scratch))| {
+        buf.par_chunks_mut(rows_per_task * n).zip(self.scratch.par_iter_mut()).enumerate().for_each(
+            |(t, (chunk, scratch))| {
                 for (i, row) in chunk.chunks_exact_mut(n).enumerate() {
                     if fill(t * rows_per_task + i, row) {
                         fft.process_with_scratch(row, scratch);
                     }
                 }
-            });
+            },
+        );
     }
 
     /// Transforms the columns of `buf` forward. The result is left in
@@ -94,11 +93,8 @@ impl<T: Real> Fft2<T> {
         let tasks = self.prepare();
         let cols_per_task = n.div_ceil(tasks);
         let fft = if forward { &self.forward } else { &self.inverse };
-        self.transposed
-            .par_chunks_mut(cols_per_task * n)
-            .zip(self.scratch.par_iter_mut())
-            .enumerate()
-            .for_each(|(t, (chunk, scratch))| {
+        self.transposed.par_chunks_mut(cols_per_task * n).zip(self.scratch.par_iter_mut()).enumerate().for_each(
+            |(t, (chunk, scratch))| {
                 let x_first = t * cols_per_task;
                 for (b, block) in chunk.chunks_mut(COLUMN_BLOCK * n).enumerate() {
                     let x0 = x_first + b * COLUMN_BLOCK;
@@ -111,7 +107,8 @@ impl<T: Real> Fft2<T> {
                     }
                     fft.process_with_scratch(block, scratch);
                 }
-            });
+            },
+        );
     }
 
     /// The column transform left by [`Self::columns_forward_transposed`].
@@ -209,12 +206,7 @@ mod tests {
             // reliability.md A1 bound for the f64 path.
             assert!(err / norm < 1e-13, "n={n}: rel L2 {}", err / norm);
             f.inverse(&mut buf);
-            let back: f64 = buf
-                .iter()
-                .zip(&x)
-                .map(|(a, b)| (a / (n * n) as f64 - b).norm_sqr())
-                .sum::<f64>()
-                .sqrt();
+            let back: f64 = buf.iter().zip(&x).map(|(a, b)| (a / (n * n) as f64 - b).norm_sqr()).sum::<f64>().sqrt();
             assert!(back < 1e-13, "n={n}: round trip {back}");
         }
     }

@@ -105,10 +105,7 @@ impl<T: Real> Field<T> {
     /// An amplitude transmittance (the paper's alpha): real samples in [0, 1].
     pub fn try_from_amplitude(grid: Grid, amplitude: &[T]) -> Result<Self, OpticsError> {
         check_len("mask", grid, amplitude.len())?;
-        if let Some(i) = amplitude
-            .iter()
-            .position(|a| !(a.is_finite() && *a >= T::zero() && *a <= T::one()))
-        {
+        if let Some(i) = amplitude.iter().position(|a| !(a.is_finite() && *a >= T::zero() && *a <= T::one())) {
             return Err(bad_sample("mask", grid, i, amplitude[i].as_f64(), "finite and in [0, 1]"));
         }
         let data = amplitude.iter().map(|&a| Complex::new(a, T::zero())).collect();
@@ -139,11 +136,7 @@ impl<T: Real> Field<T> {
 
     /// The same field in another precision (rounding once).
     pub fn cast<U: Real>(&self) -> Field<U> {
-        let data = self
-            .data
-            .iter()
-            .map(|z| Complex::new(U::of_f64(z.re.as_f64()), U::of_f64(z.im.as_f64())))
-            .collect();
+        let data = self.data.iter().map(|z| Complex::new(U::of_f64(z.re.as_f64()), U::of_f64(z.im.as_f64()))).collect();
         Field { grid: self.grid, data }
     }
 
@@ -178,11 +171,7 @@ impl<T: Real> Field<T> {
 }
 
 fn check_len(name: &'static str, grid: Grid, got: usize) -> Result<(), OpticsError> {
-    if got == grid.len() {
-        Ok(())
-    } else {
-        Err(OpticsError::SizeMismatch { name, expected: grid.len(), got })
-    }
+    if got == grid.len() { Ok(()) } else { Err(OpticsError::SizeMismatch { name, expected: grid.len(), got }) }
 }
 
 fn bad_sample(name: &'static str, grid: Grid, i: usize, value: f64, valid: &'static str) -> OpticsError {

@@ -75,9 +75,8 @@ fn rows_of<T: Real>(mask: &Field<T>, prop: Propagation, out_grid: Grid) -> impl 
         })
         .collect();
     // (x2 − x1)² per axis: N2 × N1 entries, shared by both axes (square grids).
-    let diff2: Vec<f64> = (0..n2)
-        .flat_map(|k| (0..n1).map(move |i| (out_grid.coord_m(k) - input.coord_m(i)).powi(2)))
-        .collect();
+    let diff2: Vec<f64> =
+        (0..n2).flat_map(|k| (0..n1).map(move |i| (out_grid.coord_m(k) - input.coord_m(i)).powi(2))).collect();
     // 1/(jλ)·e^{jkd}·Δx1²: the constant in front of the sum.
     let kd_turns = (d / lambda).rem_euclid(1.0);
     let (s, c) = (2.0 * std::f64::consts::PI * kd_turns).sin_cos();

@@ -69,12 +69,17 @@ pub fn parse(bytes: &[u8], path: &str) -> Result<NpyArray, OpticsError> {
         other => {
             return Err(err(
                 path,
-                format!("dtype {other} is not supported: use float32, float64, complex64 or complex128 (little-endian)"),
+                format!(
+                    "dtype {other} is not supported: use float32, float64, complex64 or complex128 (little-endian)"
+                ),
             ));
         }
     };
     if body.len() != count * item {
-        return Err(err(path, format!("data has {} bytes, shape {shape:?} of {descr} needs {}", body.len(), count * item)));
+        return Err(err(
+            path,
+            format!("data has {} bytes, shape {shape:?} of {descr} needs {}", body.len(), count * item),
+        ));
     }
     let f4 = |c: &[u8]| f32::from_le_bytes(c.try_into().expect("4 bytes"));
     let f8 = |c: &[u8]| f64::from_le_bytes(c.try_into().expect("8 bytes"));

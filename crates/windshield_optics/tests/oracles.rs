@@ -332,7 +332,10 @@ fn report_measured_errors() {
     let (n, pitch, lambda) = (1024usize, 10e-6, 550e-9);
     let zc = n as f64 * pitch * pitch / lambda;
     for ratio in [0.5, 1.0, 2.0, 5.0] {
-        println!("square N=1024 d={ratio} z_c: max|dI| = {:.3e}", square_error(n, 127, pitch, lambda, ratio * zc, Method::Fresnel));
+        println!(
+            "square N=1024 d={ratio} z_c: max|dI| = {:.3e}",
+            square_error(n, 127, pitch, lambda, ratio * zc, Method::Fresnel)
+        );
     }
     let zc256 = 256.0 * pitch * pitch / lambda;
     for ratio in [0.1, 0.5, 1.0] {

@@ -347,7 +347,12 @@ impl WiperSystem {
                         out.push(SweepSegment { stroke: s, from, to: s.fraction_at(end), from_stroke_start });
                         break;
                     }
-                    out.push(SweepSegment { stroke: s, from, to: if s.outward { 1.0 } else { 0.0 }, from_stroke_start });
+                    out.push(SweepSegment {
+                        stroke: s,
+                        from,
+                        to: if s.outward { 1.0 } else { 0.0 },
+                        from_stroke_start,
+                    });
                     self.push_history(s);
                     now = s.end_s();
                     self.phase = if s.outward {

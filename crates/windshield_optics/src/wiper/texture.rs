@@ -109,7 +109,8 @@ impl ResidueTexture {
         for (w, layer) in self.layers.iter_mut().enumerate() {
             for row in 0..self.height {
                 for col in 0..self.width {
-                    let (pu, pv) = (self.glass_size_m[0] / self.width as f64, self.glass_size_m[1] / self.height as f64);
+                    let (pu, pv) =
+                        (self.glass_size_m[0] / self.width as f64, self.glass_size_m[1] / self.height as f64);
                     let p = [(col as f64 + 0.5) * pu, self.glass_size_m[1] - (row as f64 + 0.5) * pv];
                     layer[row * self.width + col] = system.residue(w, p, h) as f32;
                 }
@@ -137,7 +138,12 @@ impl ResidueTexture {
         let (pu, pv) = self.pitch();
         for seg in segments {
             for (w, wiper) in system.wipers().iter().enumerate() {
-                let Some(rect) = self.sector_rect(seg, &wiper.arm, wiper.blade.inner_m() - h, wiper.blade.inner_m() + wiper.blade.length_m() + h) else {
+                let Some(rect) = self.sector_rect(
+                    seg,
+                    &wiper.arm,
+                    wiper.blade.inner_m() - h,
+                    wiper.blade.inner_m() + wiper.blade.length_m() + h,
+                ) else {
                     continue;
                 };
                 let layer = &mut self.layers[w];
@@ -155,7 +161,8 @@ impl ResidueTexture {
                         }
                         let s = &seg.stroke;
                         let i = row * self.width + col;
-                        let rho = (1.0 - s.removal) * layer[i] as f64 + s.deposit * system.chatter(wiper, s, frac) * delta;
+                        let rho =
+                            (1.0 - s.removal) * layer[i] as f64 + s.deposit * system.chatter(wiper, s, frac) * delta;
                         layer[i] = rho as f32;
                     }
                 }

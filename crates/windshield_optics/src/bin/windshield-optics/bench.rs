@@ -55,7 +55,11 @@ pub fn run(a: BenchArgs) -> Result<String, UserError> {
         Precision::F64 => time::<f64>(&mask, method, a.repeat),
     })??;
     times.sort_by(f64::total_cmp);
-    let median = if times.len() % 2 == 1 { times[times.len() / 2] } else { 0.5 * (times[times.len() / 2 - 1] + times[times.len() / 2]) };
+    let median = if times.len() % 2 == 1 {
+        times[times.len() / 2]
+    } else {
+        0.5 * (times[times.len() / 2 - 1] + times[times.len() / 2])
+    };
     Ok(json!({
         "n": a.n,
         "method": method.name(),

@@ -27,7 +27,9 @@ pub fn read_mask(path: &Path) -> Result<(usize, Vec<Complex<f64>>), UserError> {
                 .map_err(|e| UserError(format!("--mask {shown}: not a readable PNG: {e}")))?;
             let (w, h) = (img.width() as usize, img.height() as usize);
             let data = match img {
-                image::DynamicImage::ImageLuma8(b) => b.pixels().map(|p| Complex::new(p.0[0] as f64 / 255.0, 0.0)).collect(),
+                image::DynamicImage::ImageLuma8(b) => {
+                    b.pixels().map(|p| Complex::new(p.0[0] as f64 / 255.0, 0.0)).collect()
+                }
                 image::DynamicImage::ImageLuma16(b) => {
                     b.pixels().map(|p| Complex::new(p.0[0] as f64 / 65535.0, 0.0)).collect()
                 }
@@ -61,16 +63,22 @@ pub fn check_out(path: &Path, allowed: &[&str]) -> Result<(), UserError> {
 /// Encodes an N×N (or H×W) image of non-negative values by extension:
 /// `.npy` as `f64` or `f32`, `.exr` as float, `.png` as 16-bit grey
 /// (`log_png`: log10 of value/peak over 6 decades, else linear 0..1).
-pub fn write_scalar_image(path: &Path, w: usize, h: usize, values: &[f64], f64_npy: bool, log_png: bool) -> Result<(), UserError> {
+pub fn write_scalar_image(
+    path: &Path,
+    w: usize,
+    h: usize,
+    values: &[f64],
+    f64_npy: bool,
+    log_png: bool,
+) -> Result<(), UserError> {
     let bytes = match extension(path).as_str() {
         "npy" if f64_npy => npy::to_bytes(&[h, w], values),
         "npy" => npy::to_bytes(&[h, w], &values.iter().map(|&v| v as f32).collect::<Vec<_>>()),
         "exr" => {
-            let img: ImageBuffer<Rgb<f32>, Vec<f32>> =
-                ImageBuffer::from_fn(w as u32, h as u32, |x, y| {
-                    let v = values[y as usize * w + x as usize] as f32;
-                    Rgb([v, v, v])
-                });
+            let img: ImageBuffer<Rgb<f32>, Vec<f32>> = ImageBuffer::from_fn(w as u32, h as u32, |x, y| {
+                let v = values[y as usize * w + x as usize] as f32;
+                Rgb([v, v, v])
+            });
             encode(image::DynamicImage::ImageRgb32F(img), image::ImageFormat::OpenExr, path)?
         }
         "png" => {
@@ -98,6 +106,7 @@ pub fn write_complex_npy(path: &Path, n: usize, data: &[Complex<f64>]) -> Result
 
 fn encode(img: image::DynamicImage, format: image::ImageFormat, path: &Path) -> Result<Vec<u8>, UserError> {
     let mut cursor = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut cursor, format).map_err(|e| UserError(format!("--out {}: cannot encode: {e}", path.display())))?;
+    img.write_to(&mut cursor, format)
+        .map_err(|e| UserError(format!("--out {}: cannot encode: {e}", path.display())))?;
     Ok(cursor.into_inner())
 }

@@ -13,7 +13,11 @@ mod psf;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "windshield-optics", version, about = "Diffraction glare of a wiper-streaked windshield: PSFs, masks, timings")]
+#[command(
+    name = "windshield-optics",
+    version,
+    about = "Diffraction glare of a wiper-streaked windshield: PSFs, masks, timings"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -61,7 +61,8 @@ pub struct MaskArgs {
 }
 
 fn parse_size(s: &str) -> Result<(usize, usize), UserError> {
-    let bad = || UserError(format!("--size = {s} is invalid: must be WxH with integers between 2 and 8192, e.g. 1024x512"));
+    let bad =
+        || UserError(format!("--size = {s} is invalid: must be WxH with integers between 2 and 8192, e.g. 1024x512"));
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
     Ok((w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?))
 }
@@ -104,7 +105,13 @@ pub fn run(a: MaskArgs) -> Result<String, UserError> {
     }
     if let Some(p) = &a.patch {
         let [x_mm, y_mm, size_mm] = parse_patch(p)?;
-        let field = system.micro_patch([x_mm * 1e-3, y_mm * 1e-3], size_mm * 1e-3, a.samples, None, windshield_optics::HELIUM_D_M)?;
+        let field = system.micro_patch(
+            [x_mm * 1e-3, y_mm * 1e-3],
+            size_mm * 1e-3,
+            a.samples,
+            None,
+            windshield_optics::HELIUM_D_M,
+        )?;
         let n = field.grid().n();
         if files::extension(&a.out) == "npy" {
             files::write_complex_npy(&a.out, n, field.data())?;

@@ -67,11 +67,16 @@ pub struct PsfArgs {
 pub fn load_mask(path: Option<&PathBuf>, pitch_um: Option<f64>, n: usize) -> Result<(Field<f64>, String), UserError> {
     match path {
         Some(p) => {
-            let pitch_um = pitch_um.ok_or_else(|| UserError("--pitch-um is required with --mask: the mask's sample pitch in micrometres, finite and > 0".into()))?;
+            let pitch_um = pitch_um.ok_or_else(|| {
+                UserError(
+                    "--pitch-um is required with --mask: the mask's sample pitch in micrometres, finite and > 0".into(),
+                )
+            })?;
             let pitch_m = positive_flag("--pitch-um", pitch_um)? * 1e-6;
             let (side, data) = files::read_mask(p)?;
             let grid = Grid::try_new(side, pitch_m).map_err(|e| UserError(format!("--mask {}: {e}", p.display())))?;
-            let field = Field::try_transmittance(grid, data).map_err(|e| UserError(format!("--mask {}: {e}", p.display())))?;
+            let field =
+                Field::try_transmittance(grid, data).map_err(|e| UserError(format!("--mask {}: {e}", p.display())))?;
             Ok((field, p.display().to_string()))
         }
         None => {
@@ -97,14 +102,27 @@ pub fn positive_flag(name: &str, v: f64) -> Result<f64, UserError> {
 }
 
 /// Intensity in f64 (whatever precision computed it) and compute seconds.
-pub fn compute<T: Real>(mask: &Field<f64>, prop: Propagation, method: Method) -> Result<(windshield_optics::Psf<f64>, f64), UserError> {
+pub fn compute<T: Real>(
+    mask: &Field<f64>,
+    prop: Propagation,
+    method: Method,
+) -> Result<(windshield_optics::Psf<f64>, f64), UserError> {
     let mask_t = mask.cast::<T>();
     let mut propagator = Propagator::<T>::new(mask.grid().n())?;
     let start = Instant::now();
     let psf = propagator.psf(&mask_t, prop, method)?;
     let seconds = start.elapsed().as_secs_f64();
     let intensity = psf.intensity.iter().map(|v| v.as_f64()).collect();
-    Ok((windshield_optics::Psf { grid: psf.grid, wavelength_m: psf.wavelength_m, distance_m: psf.distance_m, method: psf.method, intensity }, seconds))
+    Ok((
+        windshield_optics::Psf {
+            grid: psf.grid,
+            wavelength_m: psf.wavelength_m,
+            distance_m: psf.distance_m,
+            method: psf.method,
+            intensity,
+        },
+        seconds,
+    ))
 }
 
 pub fn run(a: PsfArgs) -> Result<String, UserError> {
@@ -118,7 +136,9 @@ pub fn run(a: PsfArgs) -> Result<String, UserError> {
     let method: Method = a.method.into();
     let n = mask.grid().n();
     if method == Method::Huygens && n > 256 {
-        return Err(UserError(format!("--method huygens is O(N^4): N = {n} is too large, use N <= 256 (or --method fresnel)")));
+        return Err(UserError(format!(
+            "--method huygens is O(N^4): N = {n} is too large, use N <= 256 (or --method fresnel)"
+        )));
     }
     let (psf, seconds) = with_threads(a.threads, || match a.precision {
         Precision::F32 => compute::<f32>(&mask, prop, method),
