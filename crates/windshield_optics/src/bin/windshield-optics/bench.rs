@@ -5,7 +5,7 @@ use crate::{UserError, with_threads};
 use clap::Args;
 use serde_json::json;
 use std::time::Instant;
-use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, masks};
+use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
 
 #[derive(Args)]
 pub struct BenchArgs {
@@ -24,9 +24,15 @@ pub struct BenchArgs {
     repeat: usize,
 }
 
+/// Distance used: 0.7 m (windshield to eye), or the sampling limit of the
+/// built-in mask where that is farther (small N has a coarse pitch).
+fn distance_m(mask: &Field<f64>) -> f64 {
+    0.7f64.max(fresnel_limit_m(mask, HELIUM_D_M))
+}
+
 fn time<T: Real>(mask: &Field<f64>, method: Method, repeat: usize) -> Result<Vec<f64>, UserError> {
+    let prop = Propagation::try_new(HELIUM_D_M, distance_m(mask))?;
     let mask = mask.cast::<T>();
-    let prop = Propagation::try_new(HELIUM_D_M, 0.7)?;
     let mut propagator = Propagator::<T>::new(mask.grid().n())?;
     let mut out = Psf::empty(mask.grid().n());
     propagator.psf_into(&mask, prop, method, &mut out)?;
@@ -66,6 +72,7 @@ pub fn run(a: BenchArgs) -> Result<String, UserError> {
         "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
         "threads": if a.threads == 0 { rayon::current_num_threads() } else { a.threads },
         "repeat": a.repeat,
+        "distance_m": distance_m(&mask),
         "median_seconds": median,
         "min_seconds": times[0],
     })

@@ -1,0 +1,165 @@
+//! The command line end to end: outputs, JSON reports, and every bad input
+//! (exit status 2, one line on stderr naming the parameter, no output file).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use windshield_optics::npy;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_windshield-optics"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("wo-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
+}
+
+/// Runs and expects a refusal: exit 2, one non-empty stderr line that
+/// contains `needle`, and no file at `out`.
+fn refused(args: &[&str], needle: &str, out: &Path) {
+    let o = bin().args(args).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "args {args:?}: stderr {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line on stderr, got: {err}");
+    assert!(err.contains(needle), "stderr {err:?} should name {needle:?}");
+    assert!(!out.exists(), "no output file may be left at {}", out.display());
+    let dir = out.parent().unwrap();
+    let leftovers: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().contains(".tmp-")).collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn psf_on_defaults_writes_each_format_and_reports() {
+    for ext in ["npy", "png", "exr"] {
+        let out = tmp(&format!("default.{ext}"));
+        let v = json(&bin().args(["psf", "--n", "128", "--out", out.to_str().unwrap()]).output().unwrap());
+        assert!(out.exists());
+        for key in ["n", "method", "precision", "pitch_in_m", "pitch_out_m", "wavelength_m", "distance_m", "energy_in", "energy_out", "seconds"] {
+            assert!(v.get(key).is_some(), "report lacks {key}: {v}");
+        }
+        let (ei, eo) = (v["energy_in"].as_f64().unwrap(), v["energy_out"].as_f64().unwrap());
+        assert!((eo / ei - 1.0).abs() < 1e-5, "energy {ei} -> {eo}");
+        assert_eq!(v["n"], 128);
+    }
+    let a = npy::parse(&std::fs::read(tmp("default.npy")).unwrap(), "psf").unwrap();
+    assert_eq!(a.shape, vec![128, 128]);
+    assert!(matches!(a.data, npy::NpyData::F32(_)), "f32 precision writes float32");
+}
+
+#[test]
+fn psf_of_a_mask_file_matches_the_library() {
+    // A 32² square mask as float64 .npy, PSF in f64 through the CLI and the library.
+    let n = 32;
+    let amp = windshield_optics::masks::rect(n, 9, 9);
+    let mask = tmp("square.npy");
+    std::fs::write(&mask, npy::to_bytes(&[n, n], &amp)).unwrap();
+    let out = tmp("square_psf.npy");
+    let v = json(
+        &bin()
+            .args(["psf", "--mask", mask.to_str().unwrap(), "--pitch-um", "10", "--wavelength-nm", "550", "--distance-m", "0.5"])
+            .args(["--precision", "f64", "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(v["method"], "fresnel");
+    let got = match npy::parse(&std::fs::read(&out).unwrap(), "o").unwrap().data {
+        npy::NpyData::F64(v) => v,
+        other => panic!("expected float64, got {other:?}"),
+    };
+    let field = windshield_optics::Field::try_from_amplitude(windshield_optics::Grid::try_new(n, 10e-6).unwrap(), &amp).unwrap();
+    // The CLI converts nm with ·1e-9; so does the reference, bit for bit.
+    let prop = windshield_optics::Propagation::try_new(550.0 * 1e-9, 0.5).unwrap();
+    let want = windshield_optics::Propagator::<f64>::new(n).unwrap().psf(&field, prop, windshield_optics::Method::Fresnel).unwrap();
+    let worst = got.iter().zip(&want.intensity).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(got == want.intensity, "the CLI must write exactly the library's PSF: max diff {worst:e}");
+    // Huygens runs on the same grid.
+    let v = json(&bin().args(["psf", "--mask", mask.to_str().unwrap(), "--pitch-um", "10", "--method", "huygens"]).output().unwrap());
+    let want_pitch = 587.5618e-9 * 0.7 / (n as f64 * 10e-6);
+    assert!((v["pitch_out_m"].as_f64().unwrap() / want_pitch - 1.0).abs() < 1e-12, "{v}");
+    assert_eq!(v["method"], "huygens");
+}
+
+#[test]
+fn bench_reports_timings() {
+    let v = json(&bin().args(["bench", "--n", "64", "--repeat", "3", "--precision", "f64"]).output().unwrap());
+    for key in ["n", "method", "precision", "threads", "median_seconds", "min_seconds"] {
+        assert!(v.get(key).is_some(), "bench report lacks {key}: {v}");
+    }
+    assert!(v["min_seconds"].as_f64().unwrap() <= v["median_seconds"].as_f64().unwrap());
+}
+
+#[test]
+fn mask_texture_and_patch_feed_the_psf() {
+    let tex = tmp("mask.png");
+    let v = json(&bin().args(["mask", "--size", "256x128", "--seconds", "5", "--out", tex.to_str().unwrap()]).output().unwrap());
+    assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(256), Some(128)));
+    let patch = tmp("patch.npy");
+    let v = json(&bin().args(["mask", "--patch", "450,400,2", "--samples", "64", "--out", patch.to_str().unwrap()]).output().unwrap());
+    let pitch_um = v["pitch_m"].as_f64().unwrap() * 1e6;
+    let v = json(&bin().args(["psf", "--mask", patch.to_str().unwrap(), "--pitch-um", &pitch_um.to_string()]).output().unwrap());
+    assert_eq!(v["n"], 64);
+}
+
+#[test]
+fn bad_inputs_are_refused_cleanly() {
+    let out = tmp("never.npy");
+    let o = out.to_str().unwrap();
+    let good = tmp("good.npy");
+    std::fs::write(&good, npy::to_bytes(&[4, 4], &[0.5f32; 16])).unwrap();
+    let g = good.to_str().unwrap();
+    let mut nan = vec![0.5f64; 16];
+    nan[5] = f64::NAN;
+    let nan_path = tmp("nan.npy");
+    std::fs::write(&nan_path, npy::to_bytes(&[4, 4], &nan)).unwrap();
+    let mut over = vec![0.5f32; 16];
+    over[2] = 1.5;
+    let over_path = tmp("over.npy");
+    std::fs::write(&over_path, npy::to_bytes(&[4, 4], &over)).unwrap();
+    let rect_path = tmp("rect.npy");
+    std::fs::write(&rect_path, npy::to_bytes(&[4, 8], &[0.5f32; 32])).unwrap();
+    let (txt, png) = (tmp("never.txt"), tmp("never.png"));
+    let (txt, png) = (txt.to_str().unwrap(), png.to_str().unwrap());
+    let junk = tmp("junk.npy");
+    std::fs::write(&junk, b"not an array").unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["psf", "--mask", "/nonexistent/m.npy", "--pitch-um", "10", "--out", o], "cannot read"),
+        (vec!["psf", "--mask", rect_path.to_str().unwrap(), "--pitch-um", "10", "--out", o], "square"),
+        (vec!["psf", "--mask", nan_path.to_str().unwrap(), "--pitch-um", "10", "--out", o], "row 1, column 1"),
+        (vec!["psf", "--mask", over_path.to_str().unwrap(), "--pitch-um", "10", "--out", o], "modulus in [0, 1]"),
+        (vec!["psf", "--mask", junk.to_str().unwrap(), "--pitch-um", "10", "--out", o], "not a .npy"),
+        (vec!["psf", "--mask", g, "--out", o], "--pitch-um is required"),
+        (vec!["psf", "--mask", g, "--pitch-um", "0", "--out", o], "--pitch-um"),
+        (vec!["psf", "--mask", g, "--pitch-um", "-3", "--out", o], "--pitch-um"),
+        (vec!["psf", "--wavelength-nm", "0", "--out", o], "--wavelength-nm"),
+        (vec!["psf", "--wavelength-nm", "-550", "--out", o], "--wavelength-nm"),
+        (vec!["psf", "--distance-m", "0", "--out", o], "--distance-m"),
+        (vec!["psf", "--distance-m", "nan", "--out", o], "--distance-m"),
+        (vec!["psf", "--distance-m", "0.001", "--out", o], "sampling limit"),
+        (vec!["psf", "--n", "1", "--out", o], "between 2 and 16384"),
+        (vec!["psf", "--frobnicate", "--out", o], "--frobnicate"),
+        (vec!["psf", "--out", txt], "extension"),
+        (vec!["mask", "--size", "10x1", "--out", png], "between 2 and 8192"),
+        (vec!["mask", "--wetness", "2", "--out", png], "wetness"),
+        (vec!["mask", "--patch", "450,400", "--out", o], "--patch"),
+        (vec!["mask", "--patch", "4500,400,6", "--out", o], "patch_u_m"),
+        (vec!["bench", "--repeat", "0"], "--repeat"),
+    ];
+    for (args, needle) in cases {
+        refused(&args, needle, &out);
+    }
+}
+
+#[test]
+fn a_failed_run_keeps_an_existing_output() {
+    let out = tmp("keep.npy");
+    std::fs::write(&out, b"previous result").unwrap();
+    let o = bin().args(["psf", "--distance-m", "-1", "--out", out.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(std::fs::read(&out).unwrap(), b"previous result", "nothing already written is lost");
+}
