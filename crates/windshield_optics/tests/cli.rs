@@ -72,7 +72,7 @@ fn psf_of_a_mask_file_matches_the_library() {
         npy::NpyData::F64(v) => v,
         other => panic!("expected float64, got {other:?}"),
     };
-    let field = windshield_optics::Field::try_from_amplitude(windshield_optics::Grid::try_new(n, 10e-6).unwrap(), &amp).unwrap();
+    let field = windshield_optics::Field::try_from_amplitude(windshield_optics::Grid::try_new(n, 10.0 * 1e-6).unwrap(), &amp).unwrap();
     // The CLI converts nm with ·1e-9; so does the reference, bit for bit.
     let prop = windshield_optics::Propagation::try_new(550.0 * 1e-9, 0.5).unwrap();
     let want = windshield_optics::Propagator::<f64>::new(n).unwrap().psf(&field, prop, windshield_optics::Method::Fresnel).unwrap();
