@@ -30,7 +30,11 @@ fn refused(args: &[&str], needle: &str, out: &Path) {
     assert!(err.contains(needle), "stderr {err:?} should name {needle:?}");
     assert!(!out.exists(), "no output file may be left at {}", out.display());
     let dir = out.parent().unwrap();
-    let leftovers: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().contains(".tmp-")).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
 
@@ -40,7 +44,18 @@ fn psf_on_defaults_writes_each_format_and_reports() {
         let out = tmp(&format!("default.{ext}"));
         let v = json(&bin().args(["psf", "--n", "128", "--out", out.to_str().unwrap()]).output().unwrap());
         assert!(out.exists());
-        for key in ["n", "method", "precision", "pitch_in_m", "pitch_out_m", "wavelength_m", "distance_m", "energy_in", "energy_out", "seconds"] {
+        for key in [
+            "n",
+            "method",
+            "precision",
+            "pitch_in_m",
+            "pitch_out_m",
+            "wavelength_m",
+            "distance_m",
+            "energy_in",
+            "energy_out",
+            "seconds",
+        ] {
             assert!(v.get(key).is_some(), "report lacks {key}: {v}");
         }
         let (ei, eo) = (v["energy_in"].as_f64().unwrap(), v["energy_out"].as_f64().unwrap());
@@ -62,7 +77,17 @@ fn psf_of_a_mask_file_matches_the_library() {
     let out = tmp("square_psf.npy");
     let v = json(
         &bin()
-            .args(["psf", "--mask", mask.to_str().unwrap(), "--pitch-um", "10", "--wavelength-nm", "550", "--distance-m", "0.5"])
+            .args([
+                "psf",
+                "--mask",
+                mask.to_str().unwrap(),
+                "--pitch-um",
+                "10",
+                "--wavelength-nm",
+                "550",
+                "--distance-m",
+                "0.5",
+            ])
             .args(["--precision", "f64", "--out", out.to_str().unwrap()])
             .output()
             .unwrap(),
@@ -72,14 +97,24 @@ fn psf_of_a_mask_file_matches_the_library() {
         npy::NpyData::F64(v) => v,
         other => panic!("expected float64, got {other:?}"),
     };
-    let field = windshield_optics::Field::try_from_amplitude(windshield_optics::Grid::try_new(n, 10.0 * 1e-6).unwrap(), &amp).unwrap();
+    let field =
+        windshield_optics::Field::try_from_amplitude(windshield_optics::Grid::try_new(n, 10.0 * 1e-6).unwrap(), &amp)
+            .unwrap();
     // The CLI converts nm with ·1e-9; so does the reference, bit for bit.
     let prop = windshield_optics::Propagation::try_new(550.0 * 1e-9, 0.5).unwrap();
-    let want = windshield_optics::Propagator::<f64>::new(n).unwrap().psf(&field, prop, windshield_optics::Method::Fresnel).unwrap();
+    let want = windshield_optics::Propagator::<f64>::new(n)
+        .unwrap()
+        .psf(&field, prop, windshield_optics::Method::Fresnel)
+        .unwrap();
     let worst = got.iter().zip(&want.intensity).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(got == want.intensity, "the CLI must write exactly the library's PSF: max diff {worst:e}");
     // Huygens runs on the same grid.
-    let v = json(&bin().args(["psf", "--mask", mask.to_str().unwrap(), "--pitch-um", "10", "--method", "huygens"]).output().unwrap());
+    let v = json(
+        &bin()
+            .args(["psf", "--mask", mask.to_str().unwrap(), "--pitch-um", "10", "--method", "huygens"])
+            .output()
+            .unwrap(),
+    );
     let want_pitch = 587.5618e-9 * 0.7 / (n as f64 * 10e-6);
     assert!((v["pitch_out_m"].as_f64().unwrap() / want_pitch - 1.0).abs() < 1e-12, "{v}");
     assert_eq!(v["method"], "huygens");
@@ -97,12 +132,21 @@ fn bench_reports_timings() {
 #[test]
 fn mask_texture_and_patch_feed_the_psf() {
     let tex = tmp("mask.png");
-    let v = json(&bin().args(["mask", "--size", "256x128", "--seconds", "5", "--out", tex.to_str().unwrap()]).output().unwrap());
+    let v = json(
+        &bin().args(["mask", "--size", "256x128", "--seconds", "5", "--out", tex.to_str().unwrap()]).output().unwrap(),
+    );
     assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(256), Some(128)));
     let patch = tmp("patch.npy");
-    let v = json(&bin().args(["mask", "--patch", "450,400,2", "--samples", "64", "--out", patch.to_str().unwrap()]).output().unwrap());
+    let v = json(
+        &bin()
+            .args(["mask", "--patch", "450,400,2", "--samples", "64", "--out", patch.to_str().unwrap()])
+            .output()
+            .unwrap(),
+    );
     let pitch_um = v["pitch_m"].as_f64().unwrap() * 1e6;
-    let v = json(&bin().args(["psf", "--mask", patch.to_str().unwrap(), "--pitch-um", &pitch_um.to_string()]).output().unwrap());
+    let v = json(
+        &bin().args(["psf", "--mask", patch.to_str().unwrap(), "--pitch-um", &pitch_um.to_string()]).output().unwrap(),
+    );
     assert_eq!(v["n"], 64);
 }
 

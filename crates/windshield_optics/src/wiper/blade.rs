@@ -5,10 +5,11 @@
 //! built once from a seed: streaks as a renewal process with gaps uniform in
 //! 10–100 µm, each a Gaussian of σ 2–12 µm and a strength skewed to weak
 //! (`0.1 + 0.9·U³`); a few nicks (σ 20–50 µm, strong) every ~5 cm; and a
-//! faint smear varying over millimetres. It is tabulated at 1 µm with its
-//! running integral, so any footprint is a box average in O(1): a texel of a
-//! millimetre sees the mean, a 12 µm patch sample sees the streaks
-//! themselves, both from the same table (never upsampled from a texture).
+//! faint smear varying over millimetres. It is tabulated at 1 µm with two
+//! running integrals, so any footprint is a tent-filtered average in O(1):
+//! a texel of a millimetre sees the mean, a 12 µm patch sample sees the
+//! streaks themselves, both from the same table (never upsampled from a
+//! texture).
 
 use crate::rng::{SplitMix64, hash_unit};
 
@@ -21,6 +22,8 @@ pub struct BladeProfile {
     inner_m: f64,
     /// Running integral of δ at `inner_m + i·STEP`, in metres·(fraction).
     integral: Vec<f64>,
+    /// Running integral of `integral`, for the tent filter.
+    integral2: Vec<f64>,
 }
 
 impl BladeProfile {
@@ -63,7 +66,14 @@ impl BladeProfile {
             acc += 0.5 * (w[0] + w[1]) * PROFILE_STEP_M;
             integral.push(acc);
         }
-        Self { inner_m, integral }
+        let mut integral2 = Vec::with_capacity(n);
+        let mut acc2 = 0.0;
+        integral2.push(0.0);
+        for w in integral.windows(2) {
+            acc2 += 0.5 * (w[0] + w[1]) * PROFILE_STEP_M;
+            integral2.push(acc2);
+        }
+        Self { inner_m, integral, integral2 }
     }
 
     /// Inner radius of the blade, metres.
@@ -76,23 +86,40 @@ impl BladeProfile {
         (self.integral.len() - 1) as f64 * PROFILE_STEP_M
     }
 
-    fn integral_at(&self, r_m: f64) -> f64 {
-        let x = ((r_m - self.inner_m) / PROFILE_STEP_M).clamp(0.0, (self.integral.len() - 1) as f64);
-        let i = (x as usize).min(self.integral.len() - 2);
+    fn lookup(table: &[f64], inner_m: f64, r_m: f64) -> f64 {
+        let x = ((r_m - inner_m) / PROFILE_STEP_M).clamp(0.0, (table.len() - 1) as f64);
+        let i = (x as usize).min(table.len() - 2);
         let f = x - i as f64;
-        self.integral[i] + f * (self.integral[i + 1] - self.integral[i])
+        table[i] + f * (table[i + 1] - table[i])
     }
 
-    /// Mean of δ over radii `r_m ± half_width_m` (0 outside the blade); for
-    /// footprints below the table step, the linearly interpolated δ.
-    pub fn mean(&self, r_m: f64, half_width_m: f64) -> f64 {
-        let h = half_width_m.max(0.5 * PROFILE_STEP_M);
-        let (lo, hi) = (r_m - h, r_m + h);
+    /// Second integral at `r_m`, continued linearly past the blade's end
+    /// (where δ = 0, the first integral is constant).
+    fn integral2_at(&self, r_m: f64) -> f64 {
         let end = self.inner_m + self.length_m();
-        if hi <= self.inner_m || lo >= end {
+        if r_m <= self.inner_m {
+            0.0
+        } else if r_m >= end {
+            self.integral2[self.integral2.len() - 1] + self.integral[self.integral.len() - 1] * (r_m - end)
+        } else {
+            Self::lookup(&self.integral2, self.inner_m, r_m)
+        }
+    }
+
+    /// δ filtered at radius `r_m` by a tent of half-width `width_m` (the
+    /// sample pitch): the box filter of a pixel convolved with itself, which
+    /// suppresses the aliasing of streaks finer than the pitch far better
+    /// than a box. Computed from the second running integral in O(1):
+    /// `(I₂(r+h) − 2I₂(r) + I₂(r−h))/h²`. Below the table step it is the
+    /// interpolated δ. 0 outside the blade.
+    pub fn mean(&self, r_m: f64, width_m: f64) -> f64 {
+        let h = width_m.max(PROFILE_STEP_M);
+        let end = self.inner_m + self.length_m();
+        if r_m + h <= self.inner_m || r_m - h >= end {
             return 0.0;
         }
-        ((self.integral_at(hi) - self.integral_at(lo)) / (2.0 * h)).clamp(0.0, 1.0)
+        let v = (self.integral2_at(r_m + h) - 2.0 * self.integral2_at(r_m) + self.integral2_at(r_m - h)) / (h * h);
+        v.clamp(0.0, 1.0)
     }
 }
 

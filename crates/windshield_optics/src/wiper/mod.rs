@@ -236,9 +236,10 @@ impl WiperSystem {
         s
     }
 
-    /// A centre for micro patches in front of a left-hand driver's eyes.
+    /// A centre for micro patches in front of a left-hand driver's eyes,
+    /// swept by the driver's blade only (so one family of arcs).
     pub fn default_patch_center_m(&self) -> [f64; 2] {
-        [0.45, 0.40]
+        [0.35, 0.45]
     }
 
     /// The wipers.
@@ -405,23 +406,23 @@ impl WiperSystem {
         acc
     }
 
-    /// The residue `ρ_w` of wiper `w` at glass point `p` (metres), averaged
-    /// over a radial footprint of `half_width_m`.
-    pub fn residue(&self, w: usize, p: [f64; 2], half_width_m: f64) -> f64 {
+    /// The residue `ρ_w` of wiper `w` at glass point `p` (metres), filtered
+    /// radially over a sample pitch of `width_m`.
+    pub fn residue(&self, w: usize, p: [f64; 2], width_m: f64) -> f64 {
         let wiper = &self.wipers[w];
         let (r, frac) = wiper.arm.polar(p);
-        let delta = wiper.blade.mean(r, half_width_m);
+        let delta = wiper.blade.mean(r, width_m);
         if delta == 0.0 { 0.0 } else { delta * self.accumulation(w, frac) }
     }
 
     /// Amplitude transmittance `Π(1 − ρ_w)` at `p`.
-    pub fn amplitude(&self, p: [f64; 2], half_width_m: f64) -> f64 {
-        (0..self.wipers.len()).map(|w| 1.0 - self.residue(w, p, half_width_m)).product()
+    pub fn amplitude(&self, p: [f64; 2], width_m: f64) -> f64 {
+        (0..self.wipers.len()).map(|w| 1.0 - self.residue(w, p, width_m)).product()
     }
 
     /// Total residue `Σ ρ_w` at `p` (what sets a film's thickness).
-    pub fn total_residue(&self, p: [f64; 2], half_width_m: f64) -> f64 {
-        (0..self.wipers.len()).map(|w| self.residue(w, p, half_width_m)).sum()
+    pub fn total_residue(&self, p: [f64; 2], width_m: f64) -> f64 {
+        (0..self.wipers.len()).map(|w| self.residue(w, p, width_m)).sum()
     }
 
     /// Stroke currently in progress, if any.

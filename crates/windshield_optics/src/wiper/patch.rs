@@ -4,8 +4,9 @@
 //! Patch convention: `n`×`n` samples of pitch `size/n` centred on `center`
 //! with the grid convention of [`crate::grid`]; rows run *down* the glass
 //! (row `i` at `v = c_v − (i − ⌊n/2⌋)·pitch`), columns along +u, as in an
-//! image. Each sample is the box average of the blade profile over the
-//! sample's radial width, so fine streaks are filtered, not aliased.
+//! image. Each sample is the blade profile tent-filtered over one pitch
+//! radially (see [`super::blade`]), so fine streaks are filtered, not
+//! aliased.
 //!
 //! Speed: across a patch of millimetres the stroke accumulation `A(s)`
 //! varies smoothly with the sweep fraction `s` (chatter cells are 1.5°
@@ -127,7 +128,7 @@ impl WiperSystem {
                 for (w, table) in tables.iter().enumerate() {
                     let wiper = &self.wipers[w];
                     let (r, frac) = wiper.arm.polar(p);
-                    let delta = wiper.blade.mean(r, 0.5 * pitch);
+                    let delta = wiper.blade.mean(r, pitch);
                     if delta == 0.0 || !(0.0..=1.0).contains(&frac) {
                         continue;
                     }

@@ -97,9 +97,10 @@ impl ResidueTexture {
         [(col as f64 + 0.5) * pu, self.glass_size_m[1] - (row as f64 + 0.5) * pv]
     }
 
+    /// Radial filter half-width: one texel (the tent of [`super::blade`]).
     fn footprint_m(&self) -> f64 {
         let (pu, pv) = self.pitch();
-        0.5 * pu.max(pv)
+        pu.max(pv)
     }
 
     /// Evaluates every texel from the system's state (the reference the

@@ -1,0 +1,259 @@
+//! The wiper model: determinism, frame-rate independence, the residue
+//! bounds, incremental = full, orientation of streaks and of their PSF.
+
+use windshield_optics::wiper::texture::ResidueTexture;
+use windshield_optics::wiper::{WiperMode, WiperSystem};
+use windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
+
+fn both_wipers(seed: u64) -> WiperSystem {
+    WiperSystem::try_new(&[WiperSystem::driver_arm(), WiperSystem::passenger_tandem_arm()], [1.4, 0.75], seed).unwrap()
+}
+
+fn fnv1a(words: impl Iterator<Item = u64>) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for w in words {
+        for b in w.to_le_bytes() {
+            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// The golden state: 3 s of high-speed wiping in 1/60 s frames, texture
+/// (incremental) and a micro patch. If a change to the model is intended,
+/// replace GOLDEN with the value this test prints and say why in the commit.
+#[test]
+fn golden_hash_of_texture_and_patch() {
+    const GOLDEN: u64 = 0x7071238bef89c58e;
+    let mut s = both_wipers(7);
+    s.set_mode(WiperMode::High).unwrap();
+    let mut tex = ResidueTexture::try_new(&s, 256, 128).unwrap();
+    for _ in 0..180 {
+        let seg = s.advance(1.0 / 60.0);
+        tex.apply(&s, &seg);
+    }
+    let patch = s.micro_patch_amplitude([0.45, 0.40], 2e-3, 64);
+    let h = fnv1a(tex.amplitude().iter().map(|v| v.to_bits() as u64).chain(patch.iter().map(|v| v.to_bits())));
+    assert_eq!(h, GOLDEN, "golden hash changed to {h:#x}: if the model change is intended, set GOLDEN = {h:#x}");
+}
+
+#[test]
+fn equal_steps_are_bit_identical_and_other_splits_agree() {
+    let run = |steps: usize| {
+        let mut s = both_wipers(3);
+        s.set_mode(WiperMode::Low).unwrap();
+        let mut tex = ResidueTexture::try_new(&s, 256, 128).unwrap();
+        for _ in 0..steps {
+            let seg = s.advance(1.0 / steps as f64 * 2.5);
+            tex.apply(&s, &seg);
+        }
+        (s.micro_patch_amplitude([0.45, 0.40], 3e-3, 128), tex.amplitude().to_vec())
+    };
+    let (a, ta) = run(60);
+    let (b, tb) = run(60);
+    assert!(a == b && ta == tb, "same seed and steps must give bit-identical masks");
+    let (c, tc) = run(150);
+    // Patch: a pure function of the stroke history; the time sums of 60 and
+    // 150 steps differ by ~1e-16 s, which moves the blade edge by ~1e-16
+    // of the sweep: agreement to 1e-9 except samples on that edge.
+    let differ = a.iter().zip(&c).filter(|(x, y)| (*x - *y).abs() > 1e-9).count();
+    assert!(differ <= 2, "{differ} patch samples differ between 60 and 150 steps");
+    // Texture: f32 blends in a different grouping of passes: ≤ 1e-6.
+    let worst = ta.iter().zip(&tc).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(worst <= 1e-6, "texture differs by {worst:e} between 60 and 150 steps");
+}
+
+/// The incremental per-frame texture equals a full evaluation of the state
+/// (to f32 rounding of ~100 blends and the 1e-7 history cut: ≤ 1e-5).
+#[test]
+fn incremental_update_equals_full_recomputation() {
+    let mut s = both_wipers(11);
+    s.set_mode(WiperMode::High).unwrap();
+    let mut tex = ResidueTexture::try_new(&s, 320, 160).unwrap();
+    let mut touched = 0usize;
+    for frame in 0..400 {
+        if frame == 200 {
+            s.set_wetness(0.2).unwrap();
+        }
+        let seg = s.advance(1.0 / 60.0);
+        touched += tex.apply(&s, &seg).iter().map(|r| r.area()).sum::<usize>();
+    }
+    let mut full = tex.clone();
+    full.recompute_full(&s);
+    let worst = tex.amplitude().iter().zip(full.amplitude()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst <= 1e-5, "incremental vs full: {worst:e}");
+    // Per-frame work is the swept wedges, well below a full texture a frame.
+    assert!(touched < 400 * 320 * 160 / 4, "touched {touched} texels in 400 frames");
+}
+
+#[test]
+fn a_parked_wiper_changes_nothing_and_residue_stays_where_blades_passed() {
+    let mut s = WiperSystem::night_after_rain(5);
+    let before = s.micro_patch_amplitude([0.45, 0.40], 2e-3, 64);
+    let tex = ResidueTexture::try_new(&s, 256, 128).unwrap();
+    let seg = s.advance(10.0);
+    assert!(seg.is_empty(), "an Off system sweeps nothing");
+    let mut after = tex.clone();
+    assert!(after.apply(&s, &seg).is_empty());
+    assert_eq!(after, tex);
+    assert_eq!(before, s.micro_patch_amplitude([0.45, 0.40], 2e-3, 64));
+    // Outside every blade's annular sector the glass is clean: amplitude 1.
+    for row in 0..128 {
+        for col in 0..256 {
+            let p = tex.texel_center_m(row, col);
+            let reached = s.wipers().iter().any(|w| {
+                let (r, frac) = w.arm.polar(p);
+                let h = (1.4f64 / 256.0).max(0.75 / 128.0);
+                r >= w.blade.inner_m() - h
+                    && r <= w.blade.inner_m() + w.blade.length_m() + h
+                    && (-0.01..=1.01).contains(&frac)
+            });
+            if !reached {
+                assert_eq!(tex.amplitude()[row * 256 + col], 1.0, "residue at unreached texel ({row}, {col})");
+            }
+        }
+    }
+}
+
+/// ρ ∈ [0, 1] after every step and each pass moves ρ by at most max(g, e)
+/// (the paper's per-step bound in its continuous form); also after two
+/// simulated hours on high (no drift).
+#[test]
+fn residue_bounds_hold_at_every_step_and_after_hours() {
+    let mut s = both_wipers(9);
+    s.set_mode(WiperMode::High).unwrap();
+    let mut tex = ResidueTexture::try_new(&s, 128, 64).unwrap();
+    for frame in 0..240 {
+        s.set_wetness(if frame % 100 < 50 { 1.0 } else { 0.0 }).unwrap();
+        let before: Vec<Vec<f32>> = (0..2).map(|w| tex.layer(w).to_vec()).collect();
+        let seg = s.advance(1.0 / 30.0);
+        tex.apply(&s, &seg);
+        let bound = seg.iter().map(|g| g.stroke.deposit.max(g.stroke.removal)).fold(0.0, f64::max);
+        let passes = seg.len().max(1) as f64;
+        for (w, old) in before.iter().enumerate() {
+            for (a, b) in old.iter().zip(tex.layer(w)) {
+                assert!((0.0..=1.0).contains(b), "rho {b} out of [0, 1]");
+                assert!(
+                    ((b - a).abs() as f64) <= bound * passes + 1e-6,
+                    "step of {} > {bound} x {passes}",
+                    (b - a).abs()
+                );
+            }
+        }
+    }
+    for _ in 0..7200 {
+        s.advance(1.0);
+    }
+    let p = s.micro_patch_amplitude([0.45, 0.40], 2e-3, 128);
+    assert!(p.iter().all(|a| (0.0..=1.0).contains(a)), "amplitude left [0, 1] after 2 h");
+    assert!(p.iter().any(|a| *a < 0.99), "the glass still carries residue after 2 h");
+}
+
+/// Direction of the dominant gradient of an image (structure tensor), in
+/// image coordinates (x right, y down), radians modulo π.
+fn dominant_gradient_angle(img: &[f64], n: usize) -> f64 {
+    let (mut jxx, mut jxy, mut jyy) = (0.0, 0.0, 0.0);
+    for y in 1..n - 1 {
+        for x in 1..n - 1 {
+            let gx = 0.5 * (img[y * n + x + 1] - img[y * n + x - 1]);
+            let gy = 0.5 * (img[(y + 1) * n + x] - img[(y - 1) * n + x]);
+            jxx += gx * gx;
+            jxy += gx * gy;
+            jyy += gy * gy;
+        }
+    }
+    0.5 * (2.0 * jxy).atan2(jxx - jyy)
+}
+
+fn angle_between_mod_pi(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(std::f64::consts::PI);
+    d.min(std::f64::consts::PI - d)
+}
+
+/// Streaks follow the arc, so their gradients point along the radius from
+/// the pivot; the PSF's long axis (second moments) is along that radius.
+#[test]
+fn streaks_follow_the_arc_and_the_psf_is_elongated_along_the_radius() {
+    let s = WiperSystem::night_after_rain(1);
+    // Reached by the driver's blade only (the passenger's reaches 0.60 m).
+    let center = s.default_patch_center_m();
+    let passenger = s.wipers()[1].arm.pivot_m;
+    assert!(((center[0] - passenger[0]).hypot(center[1] - passenger[1])) > 0.62);
+    let pivot = s.wipers()[0].arm.pivot_m;
+    // Radius direction in image coordinates (v up → y down).
+    let radial = (-(center[1] - pivot[1])).atan2(center[0] - pivot[0]);
+    // Central differences are anisotropic for streaks only a few samples
+    // wide (they pull the angle towards the grid axes: 3.6° at 11.7 µm
+    // pitch), so the spatial structure tensor is taken at 2 µm pitch, where
+    // that bias is 0.9° (measured); bound 2°.
+    let (n, size) = (512, 1e-3);
+    let grad = dominant_gradient_angle(&s.micro_patch_amplitude(center, size, n), n);
+    let off = angle_between_mod_pi(grad, radial).to_degrees();
+    assert!(off < 2.0, "streak gradients {off:.2}° off the radius");
+
+    // The PSF's second moments are the exact (spectral) structure tensor.
+    let (n, size) = (256, 3e-3);
+    let amp = s.micro_patch_amplitude(center, size, n);
+
+    let pupil = masks::disc(n, n as f64, 4);
+    let masked: Vec<f64> = amp.iter().zip(&pupil).map(|(a, p)| a * p).collect();
+    let field = Field::try_from_amplitude(Grid::try_new(n, size / n as f64).unwrap(), &masked).unwrap();
+    let psf = Propagator::<f64>::new(n)
+        .unwrap()
+        .psf(&field, Propagation::try_new(550e-9, 1.0).unwrap(), Method::Fraunhofer)
+        .unwrap();
+    let c = (n / 2) as f64;
+    let (mut mxx, mut mxy, mut myy) = (0.0, 0.0, 0.0);
+    for (i, v) in psf.intensity.iter().enumerate() {
+        let (y, x) = ((i / n) as f64 - c, (i % n) as f64 - c);
+        mxx += v * x * x;
+        mxy += v * x * y;
+        myy += v * y * y;
+    }
+    let long_axis = 0.5 * (2.0 * mxy).atan2(mxx - myy);
+    let off = angle_between_mod_pi(long_axis, radial).to_degrees();
+    assert!(off < 2.0, "PSF long axis {off:.2}° off the radius");
+    let (l1, l2) = {
+        let t = 0.5 * (mxx + myy);
+        let d = (0.25 * (mxx - myy).powi(2) + mxy * mxy).sqrt();
+        (t + d, t - d)
+    };
+    assert!(l1 > 1.5 * l2, "PSF must be elongated: moments {l1:e} vs {l2:e}");
+}
+
+#[test]
+fn bad_wiper_values_are_refused_with_their_names() {
+    let mut arm = WiperSystem::driver_arm();
+    arm.blade_length_m = 3.0;
+    let e = WiperSystem::try_new(&[arm], [1.4, 0.75], 1).unwrap_err().to_string();
+    assert!(e.contains("blade_length_m") && e.contains("0.1 and 1.2"), "{e}");
+    let mut arm = WiperSystem::driver_arm();
+    arm.sweep_rad = f64::NAN;
+    assert!(WiperSystem::try_new(&[arm], [1.4, 0.75], 1).unwrap_err().to_string().contains("sweep_rad"));
+    let mut s = both_wipers(1);
+    assert!(s.set_mode(WiperMode::Intermittent { pause_s: 0.0 }).unwrap_err().to_string().contains("pause_s"));
+    assert_eq!(s.mode(), WiperMode::Off, "a refused mode keeps the old one");
+    assert!(s.set_wetness(-0.1).unwrap_err().to_string().contains("wetness"));
+    let mut out = vec![];
+    assert!(s.try_advance(f64::INFINITY, &mut out).unwrap_err().to_string().contains("dt_s"));
+    assert!(s.micro_patch([0.45, 0.40], 6e-3, 1, None, 550e-9).is_err());
+    assert!(s.micro_patch([5.0, 0.40], 6e-3, 64, None, 550e-9).unwrap_err().to_string().contains("patch_u_m"));
+}
+
+#[test]
+fn intermittent_mode_pauses_and_film_adds_phase() {
+    let mut s = both_wipers(2);
+    s.set_mode(WiperMode::Intermittent { pause_s: 3.0 }).unwrap();
+    s.advance(1.5); // one low cycle is 1.5 s
+    s.advance(0.01);
+    assert!(s.current_stroke().is_none(), "paused after one cycle");
+    s.advance(3.0);
+    assert!(s.current_stroke().is_some(), "wiping again after the pause");
+    let film =
+        s.micro_patch([0.45, 0.40], 1e-3, 32, Some(windshield_optics::wiper::patch::Film::WATER), 550e-9).unwrap();
+    let plain = s.micro_patch([0.45, 0.40], 1e-3, 32, None, 550e-9).unwrap();
+    for (a, b) in film.data().iter().zip(plain.data()) {
+        assert!((a.norm() - b.norm()).abs() < 1e-12, "the film changes phase, not amplitude");
+    }
+    assert!(film.data().iter().any(|z| z.im.abs() > 1e-3), "the film delays the phase");
+}
