@@ -30,6 +30,7 @@ pub struct Fft2<T: Real> {
     inverse: Arc<dyn Fft<T>>,
     scratch: Vec<Vec<Complex<T>>>,
     transposed: Vec<Complex<T>>,
+    blocks: Vec<Complex<T>>,
 }
 
 impl<T: Real> Fft2<T> {
@@ -38,7 +39,7 @@ impl<T: Real> Fft2<T> {
         let mut planner = FftPlanner::new();
         let forward = planner.plan_fft_forward(n);
         let inverse = planner.plan_fft_inverse(n);
-        Self { n, forward, inverse, scratch: Vec::new(), transposed: Vec::new() }
+        Self { n, forward, inverse, scratch: Vec::new(), transposed: Vec::new(), blocks: Vec::new() }
     }
 
     /// Samples per axis.
@@ -111,6 +112,44 @@ impl<T: Real> Fft2<T> {
         );
     }
 
+    /// Transforms the columns of `buf` forward, block by block, handing each
+    /// transformed block to `emit(x0, width, block)` while it is still in
+    /// cache: column `x0 + c`, row `y` is `block[c * BLOCK_STRIDE(n) + y]`
+    /// (see [`block_stride`]). Blocks run in parallel, each on distinct
+    /// columns. `buf` is left untouched.
+    pub fn columns_forward_each<F>(&mut self, buf: &[Complex<T>], emit: F)
+    where
+        F: Fn(usize, usize, &[Complex<T>]) + Sync,
+    {
+        let n = self.n;
+        let tasks = self.prepare();
+        let stride = block_stride(n);
+        let zero = Complex::new(T::zero(), T::zero());
+        self.blocks.resize(tasks * COLUMN_BLOCK * stride, zero);
+        let cols_per_task = n.div_ceil(tasks);
+        let fft = &self.forward;
+        self.blocks.par_chunks_mut(COLUMN_BLOCK * stride).zip(self.scratch.par_iter_mut()).enumerate().for_each(
+            |(t, (block, scratch))| {
+                let x_end = ((t + 1) * cols_per_task).min(n);
+                let mut x0 = t * cols_per_task;
+                while x0 < x_end {
+                    let width = COLUMN_BLOCK.min(x_end - x0);
+                    for y in 0..n {
+                        let src = &buf[y * n + x0..y * n + x0 + width];
+                        for (c, &v) in src.iter().enumerate() {
+                            block[c * stride + y] = v;
+                        }
+                    }
+                    for c in 0..width {
+                        fft.process_with_scratch(&mut block[c * stride..c * stride + n], scratch);
+                    }
+                    emit(x0, width, block);
+                    x0 += width;
+                }
+            },
+        );
+    }
+
     /// The column transform left by [`Self::columns_forward_transposed`].
     pub fn transposed(&self) -> &[Complex<T>] {
         &self.transposed
@@ -148,6 +187,15 @@ impl<T: Real> Fft2<T> {
             }
         });
     }
+}
+
+/// Distance between consecutive columns of a gathered block, in samples:
+/// `n` plus 8 so that the 16 columns of a block do not fall into one cache
+/// set when `n` is a power of two (a stride of 2^k bytes makes every
+/// strided write of the transpose evict the last).
+#[inline]
+pub fn block_stride(n: usize) -> usize {
+    n + 8
 }
 
 /// Index into FFT order of centred sample `i`: the ifftshift of numpy,

@@ -145,27 +145,45 @@ impl<T: Real> Field<T> {
     pub fn support_half_width(&self) -> usize {
         let n = self.grid.n;
         let c = self.grid.center() as isize;
+        let zero = Complex::new(T::zero(), T::zero());
         let mut half = 0usize;
         for (y, row) in self.data.chunks_exact(n).enumerate() {
-            let mut row_any = false;
-            for (x, z) in row.iter().enumerate() {
-                if z.re != T::zero() || z.im != T::zero() {
-                    row_any = true;
-                    half = half.max((x as isize - c).unsigned_abs());
-                }
-            }
-            if row_any {
-                half = half.max((y as isize - c).unsigned_abs());
-            }
+            // Scanning in from both ends stops at the first non-zero sample:
+            // a mask that fills its grid costs two reads per row.
+            let Some(first) = row.iter().position(|z| *z != zero) else { continue };
+            let last = row.iter().rposition(|z| *z != zero).expect("a non-zero sample exists");
+            let reach = (first as isize - c).unsigned_abs().max((last as isize - c).unsigned_abs());
+            half = half.max(reach).max((y as isize - c).unsigned_abs());
         }
         half
     }
 
     /// Checks every sample is finite (what each transform does first).
+    /// `x − x` is 0 for finite `x` and NaN for NaN or ±Inf; eight
+    /// independent lanes let the sum vectorise, and rows run in parallel.
     pub fn check_finite(&self) -> Result<(), OpticsError> {
-        match self.data.iter().position(|z| !(z.re.is_finite() && z.im.is_finite())) {
-            Some(i) => Err(bad_sample("mask", self.grid, i, self.data[i].norm().as_f64(), "finite")),
+        use rayon::prelude::*;
+        let n = self.grid.n;
+        let bad_row = self.data.par_chunks_exact(n).position_first(|row| {
+            let mut lanes = [T::zero(); 8];
+            let mut chunks = row.chunks_exact(4);
+            for ch in &mut chunks {
+                for (k, z) in ch.iter().enumerate() {
+                    lanes[2 * k] = lanes[2 * k] + (z.re - z.re);
+                    lanes[2 * k + 1] = lanes[2 * k + 1] + (z.im - z.im);
+                }
+            }
+            let rest = chunks.remainder().iter().fold(T::zero(), |a, z| a + (z.re - z.re) + (z.im - z.im));
+            let probe = lanes.iter().fold(rest, |a, &l| a + l);
+            probe != T::zero()
+        });
+        match bad_row {
             None => Ok(()),
+            Some(y) => {
+                let row = &self.data[y * n..(y + 1) * n];
+                let x = row.iter().position(|z| !(z.re.is_finite() && z.im.is_finite())).unwrap_or(0);
+                Err(bad_sample("mask", self.grid, y * n + x, row[x].norm().as_f64(), "finite"))
+            }
         }
     }
 }

@@ -14,7 +14,7 @@
 
 use crate::chirp::axis_chirp;
 use crate::error::{OpticsError, positive};
-use crate::fft2::{Fft2, fftshift_source, ifftshift_index};
+use crate::fft2::{Fft2, ifftshift_index};
 use crate::grid::{Field, Grid};
 use crate::huygens;
 use crate::real::Real;
@@ -222,6 +222,7 @@ impl<T: Real> Propagator<T> {
         let chirp = &self.chirp;
         let data = mask.data();
         let zero = Complex::new(T::zero(), T::zero());
+        let c = n / 2;
         self.fft.rows_forward(&mut self.work, |m, row| {
             // Natural row m of the FFT holds centred mask row ys (ifftshift).
             let ys = ifftshift_index(m, n);
@@ -231,34 +232,48 @@ impl<T: Real> Propagator<T> {
                 return false;
             }
             let cy = chirp[ys];
-            for (mx, v) in row.iter_mut().enumerate() {
-                let xs = ifftshift_index(mx, n);
-                *v = src[xs] * (chirp[xs] * cy);
+            // The ifftshift of the row is a rotation by ⌊N/2⌋: two runs.
+            let (head, tail) = row.split_at_mut(n - c);
+            for (v, (s, ch)) in head.iter_mut().zip(src[c..].iter().zip(&chirp[c..])) {
+                *v = *s * (*ch * cy);
+            }
+            for (v, (s, ch)) in tail.iter_mut().zip(src[..c].iter().zip(&chirp[..c])) {
+                *v = *s * (*ch * cy);
             }
             true
         });
-        self.fft.columns_forward_transposed(&self.work);
         // |K|²·Δx1⁴ = (Δx1²/(λd))², in f64 then cast once.
         let scale = T::of_f64((grid.pitch_m().powi(2) / (prop.wavelength_m * prop.distance_m)).powi(2));
-        write_centred_intensity(self.fft.transposed(), n, scale, out);
+        let out_ptr = SharedOut(out.as_mut_ptr());
+        let stride = crate::fft2::block_stride(n);
+        self.fft.columns_forward_each(&self.work, |x0, width, block| {
+            // Natural column x lands at centred column (x + ⌊N/2⌋) mod N.
+            let mut kx = [0usize; crate::fft2::COLUMN_BLOCK];
+            for (i, k) in kx.iter_mut().enumerate().take(width) {
+                *k = (x0 + i + c) % n;
+            }
+            let out = &out_ptr;
+            for y in 0..n {
+                let ky = if y + c >= n { y + c - n } else { y + c };
+                let row = ky * n;
+                for i in 0..width {
+                    // SAFETY: `out` has n² elements (resized by the caller);
+                    // each block owns columns x0..x0+width, and x -> kx is a
+                    // bijection, so no two blocks write the same element.
+                    unsafe { *out.0.add(row + kx[i]) = block[i * stride + y].norm_sqr() * scale };
+                }
+            }
+        });
     }
 }
 
-/// `out[ky][kx] = scale·|t[sx][sy]|²` with the fftshift folded into the
-/// reads; `t` is column-major (as left by `columns_forward_transposed`).
-fn write_centred_intensity<T: Real>(t: &[Complex<T>], n: usize, scale: T, out: &mut [T]) {
-    const ROWS: usize = crate::fft2::COLUMN_BLOCK;
-    out.par_chunks_mut(ROWS * n).enumerate().for_each(|(b, rows)| {
-        let y0 = b * ROWS;
-        let height = rows.len() / n;
-        for kx in 0..n {
-            let column = &t[fftshift_source(kx, n) * n..][..n];
-            for dy in 0..height {
-                rows[dy * n + kx] = column[fftshift_source(y0 + dy, n)].norm_sqr() * scale;
-            }
-        }
-    });
-}
+/// The output buffer shared by the column blocks, which write disjoint
+/// columns of it (see the SAFETY note at the write).
+struct SharedOut<T>(*mut T);
+// SAFETY: blocks write disjoint elements; the pointer outlives the scope of
+// `columns_forward_each`, which joins all tasks before returning.
+unsafe impl<T: Send> Sync for SharedOut<T> {}
+unsafe impl<T: Send> Send for SharedOut<T> {}
 
 /// The band-limited angular-spectrum method on a 2N-padded grid
 /// (Matsushima & Shimobaba 2009): `u2 = IFFT{FFT{u1}·H}`,
