@@ -24,7 +24,7 @@ fn fnv1a(words: impl Iterator<Item = u64>) -> u64 {
 /// replace GOLDEN with the value this test prints and say why in the commit.
 #[test]
 fn golden_hash_of_texture_and_patch() {
-    const GOLDEN: u64 = 0x7071238bef89c58e;
+    const GOLDEN: u64 = 0x71f644e74bb6f5f;
     let mut s = both_wipers(7);
     s.set_mode(WiperMode::High).unwrap();
     let mut tex = ResidueTexture::try_new(&s, 256, 128).unwrap();
@@ -256,4 +256,31 @@ fn intermittent_mode_pauses_and_film_adds_phase() {
         assert!((a.norm() - b.norm()).abs() < 1e-12, "the film changes phase, not amplitude");
     }
     assert!(film.data().iter().any(|z| z.im.abs() > 1e-3), "the film delays the phase");
+}
+
+/// The micro patch's fast path (tabulated accumulation, series angle,
+/// skipped wipers) against the exact point-by-point evaluation, both in the
+/// overlap of the two sweeps and mid-stroke with the blade edge inside the
+/// patch: ≤ 1e-6 everywhere.
+#[test]
+fn micro_patch_matches_pointwise_evaluation() {
+    let mut s = both_wipers(4);
+    s.set_mode(WiperMode::Low).unwrap();
+    // 6.3 s: 0.3 s into an outward stroke, the blade mid-glass.
+    s.advance(6.3);
+    for (center, size, n) in [([0.45, 0.40], 2e-3, 64), ([0.30, 0.45], 6e-3, 96)] {
+        let fast = s.micro_patch_amplitude(center, size, n);
+        let pitch = size / n as f64;
+        let c = (n / 2) as f64;
+        let mut bad = 0;
+        for i in 0..n {
+            for j in 0..n {
+                let p = [center[0] + (j as f64 - c) * pitch, center[1] - (i as f64 - c) * pitch];
+                if (fast[i * n + j] - s.amplitude(p, pitch)).abs() > 1e-6 {
+                    bad += 1;
+                }
+            }
+        }
+        assert_eq!(bad, 0, "samples of the {n}² patch at {center:?} differ by > 1e-6");
+    }
 }

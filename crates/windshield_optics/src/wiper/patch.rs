@@ -10,8 +10,9 @@
 //!
 //! Speed: across a patch of millimetres the stroke accumulation `A(s)`
 //! varies smoothly with the sweep fraction `s` (chatter cells are 1.5°
-//! wide), so it is tabulated over the patch's range of `s` at 4n+1 points
-//! and interpolated linearly; the current stroke's edge, where `A` jumps,
+//! wide), so it is tabulated over the patch's range of `s` at 257 points
+//! and interpolated linearly (a wiper whose blade misses the patch is
+//! skipped, and the angle is a short series instead of an atan2); the current stroke's edge, where `A` jumps,
 //! is resolved exactly per sample by keeping a second table with it.
 
 use super::WiperSystem;
@@ -41,6 +42,36 @@ struct AccumulationTable {
     step: f64,
     completed: Vec<f64>,
     with_current: Vec<f64>,
+    /// The blade never reaches the patch: the wiper adds nothing.
+    misses: bool,
+    /// Unit vector from the pivot to the patch centre, for the fast angle.
+    toward_center: [f64; 2],
+    /// Sweep fraction of the patch centre.
+    center_frac: f64,
+    /// Whether the patch is small enough against its radius for the fast
+    /// angle (offset |δ| ≤ 0.05: the series below errs by < δ⁷/7 ≈ 1e-10).
+    fast_angle: bool,
+}
+
+impl AccumulationTable {
+    /// Radius and sweep fraction of `p` about the pivot: the angle offset
+    /// from the centre's direction is `atan δ`, `δ = cross/dot`, by its
+    /// series `δ − δ³/3 + δ⁵/5 − δ⁷/7` (no atan2 per sample).
+    #[inline]
+    fn polar(&self, arm: &super::WiperArm, p: [f64; 2]) -> (f64, f64) {
+        if !self.fast_angle {
+            return arm.polar(p);
+        }
+        let d = [p[0] - arm.pivot_m[0], p[1] - arm.pivot_m[1]];
+        let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let e = self.toward_center;
+        let dot = d[0] * e[0] + d[1] * e[1];
+        let cross = e[0] * d[1] - e[1] * d[0];
+        let t = cross / dot;
+        let t2 = t * t;
+        let angle = t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 / 7.0)));
+        (r, self.center_frac + angle / arm.sweep_rad)
+    }
 }
 
 impl AccumulationTable {
@@ -73,11 +104,34 @@ impl WiperSystem {
             }
         }
         // A patch around the pivot spans all angles: no smooth table.
-        let (r_center, _) = arm.polar(center);
+        let (r_center, center_frac) = arm.polar(center);
         if r_center < size_m || hi - lo > 0.5 {
             return None;
         }
-        let len = 4 * n + 1;
+        let blade = &self.wipers[w].blade;
+        let reach = std::f64::consts::SQRT_2 * h + size_m / n as f64;
+        let misses = hi < 0.0
+            || lo > 1.0
+            || r_center + reach < blade.inner_m()
+            || r_center - reach > blade.inner_m() + blade.length_m();
+        let toward_center = [(center[0] - arm.pivot_m[0]) / r_center, (center[1] - arm.pivot_m[1]) / r_center];
+        let fast_angle = std::f64::consts::SQRT_2 * h < 0.05 * r_center;
+        if misses {
+            let (completed, with_current) = (vec![], vec![]);
+            return Some(AccumulationTable {
+                lo,
+                step: 1.0,
+                completed,
+                with_current,
+                misses,
+                toward_center,
+                center_frac,
+                fast_angle,
+            });
+        }
+        // The chatter varies over 1.5° cells and a patch spans a fraction of
+        // a cell: 257 points make linear interpolation exact to ~1e-9.
+        let len = 257;
         let step = ((hi - lo) / (len - 1) as f64).max(f64::EPSILON);
         let completed: Vec<f64> = (0..len).map(|k| self.completed_accumulation(w, lo + step * k as f64)).collect();
         let with_current = match self.current_stroke() {
@@ -95,7 +149,7 @@ impl WiperSystem {
                 .collect(),
             None => completed.clone(),
         };
-        Some(AccumulationTable { lo, step, completed, with_current })
+        Some(AccumulationTable { lo, step, completed, with_current, misses, toward_center, center_frac, fast_angle })
     }
 
     /// `A(s)` over completed strokes only.
@@ -127,7 +181,13 @@ impl WiperSystem {
                 let (mut total, mut amp) = (0.0, 1.0);
                 for (w, table) in tables.iter().enumerate() {
                     let wiper = &self.wipers[w];
-                    let (r, frac) = wiper.arm.polar(p);
+                    if table.as_ref().is_some_and(|t| t.misses) {
+                        continue;
+                    }
+                    let (r, frac) = match table {
+                        Some(t) => t.polar(&wiper.arm, p),
+                        None => wiper.arm.polar(p),
+                    };
                     let delta = wiper.blade.mean(r, pitch);
                     if delta == 0.0 || !(0.0..=1.0).contains(&frac) {
                         continue;

@@ -9,13 +9,16 @@
 //! amplitude `Π(1 − ρ_w)` for display and for the plugin.
 //!
 //! Incremental update: each [`SweepSegment`] is an annular sector; only
-//! texels inside its bounding box are visited, and only those the segment
-//! covers are blended, `ρ ← (1 − e)ρ + g·m·δ̄`, exactly the rule the full
+//! 16×16 tiles of its bounding box that the sector can touch are visited,
+//! and only texels the segment covers are blended, `ρ ← (1 − e)ρ + g·m·δ̄`, exactly the rule the full
 //! evaluation sums in closed form.
 
 use super::{SweepSegment, WiperSystem};
 use crate::error::OpticsError;
 use std::f64::consts::FRAC_PI_2;
+
+/// Side of the square tiles culled against a swept sector, texels.
+const TILE: usize = 16;
 
 /// A rectangle of texels, `[x0, x1) × [y0, y1)`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -135,6 +138,7 @@ impl ResidueTexture {
     /// Cost is proportional to the swept sectors' bounding boxes.
     pub fn apply(&mut self, system: &WiperSystem, segments: &[SweepSegment]) -> Vec<TexelRect> {
         let mut dirty = Vec::new();
+        let mut tiles = Vec::new();
         let h = self.footprint_m();
         let (pu, pv) = self.pitch();
         for seg in segments {
@@ -147,30 +151,52 @@ impl ResidueTexture {
                 ) else {
                     continue;
                 };
+                let (lo, hi) = if seg.from <= seg.to { (seg.from, seg.to) } else { (seg.to, seg.from) };
+                let (r_in, r_out) = (wiper.blade.inner_m() - h, wiper.blade.inner_m() + wiper.blade.length_m() + h);
+                let tile_radius = std::f64::consts::FRAC_1_SQRT_2 * TILE as f64 * pu.max(pv);
                 let layer = &mut self.layers[w];
-                for row in rect.y0..rect.y1 {
-                    let v = self.glass_size_m[1] - (row as f64 + 0.5) * pv;
-                    for col in rect.x0..rect.x1 {
-                        let p = [(col as f64 + 0.5) * pu, v];
-                        let (r, frac) = wiper.arm.polar(p);
-                        if !seg.covers(frac) {
+                for ty in (rect.y0..rect.y1).step_by(TILE) {
+                    for tx in (rect.x0..rect.x1).step_by(TILE) {
+                        let (y_end, x_end) = ((ty + TILE).min(rect.y1), (tx + TILE).min(rect.x1));
+                        // Cull tiles whose circumscribed circle misses the
+                        // annular sector: most of a thin wedge's bounding box.
+                        let q = [0.5 * (tx + x_end) as f64 * pu, self.glass_size_m[1] - 0.5 * (ty + y_end) as f64 * pv];
+                        let (rq, fq) = wiper.arm.polar(q);
+                        if rq + tile_radius < r_in || rq - tile_radius > r_out {
                             continue;
                         }
-                        let delta = wiper.blade.mean(r, h);
-                        if delta == 0.0 {
-                            continue;
+                        if rq > tile_radius {
+                            let half = (tile_radius / rq).asin() / wiper.arm.sweep_rad.abs();
+                            if fq + half < lo || fq - half > hi {
+                                continue;
+                            }
                         }
-                        let s = &seg.stroke;
-                        let i = row * self.width + col;
-                        let rho =
-                            (1.0 - s.removal) * layer[i] as f64 + s.deposit * system.chatter(wiper, s, frac) * delta;
-                        layer[i] = rho as f32;
+                        tiles.push(TexelRect { x0: tx, y0: ty, x1: x_end, y1: y_end });
+                        for row in ty..y_end {
+                            let v = self.glass_size_m[1] - (row as f64 + 0.5) * pv;
+                            for col in tx..x_end {
+                                let p = [(col as f64 + 0.5) * pu, v];
+                                let (r, frac) = wiper.arm.polar(p);
+                                if !seg.covers(frac) {
+                                    continue;
+                                }
+                                let delta = wiper.blade.mean(r, h);
+                                if delta == 0.0 {
+                                    continue;
+                                }
+                                let s = &seg.stroke;
+                                let i = row * self.width + col;
+                                let rho = (1.0 - s.removal) * layer[i] as f64
+                                    + s.deposit * system.chatter(wiper, s, frac) * delta;
+                                layer[i] = rho as f32;
+                            }
+                        }
                     }
                 }
                 dirty.push(rect);
             }
         }
-        for r in &dirty {
+        for r in &tiles {
             self.update_amplitude(*r);
         }
         dirty
