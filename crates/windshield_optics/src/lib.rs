@@ -44,6 +44,7 @@ pub mod npy;
 pub mod propagate;
 pub mod real;
 pub mod rng;
+pub mod spectral;
 pub mod wiper;
 
 pub use error::OpticsError;
