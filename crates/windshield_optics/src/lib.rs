@@ -37,6 +37,7 @@
 pub mod chirp;
 pub mod error;
 pub mod fft2;
+pub mod glass;
 pub mod grid;
 pub mod huygens;
 pub mod masks;
@@ -44,6 +45,7 @@ pub mod npy;
 pub mod propagate;
 pub mod real;
 pub mod rng;
+pub mod sampling;
 pub mod spectral;
 pub mod wiper;
 

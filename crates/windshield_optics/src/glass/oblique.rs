@@ -1,0 +1,88 @@
+//! How the glass's tilt reshapes the PSF: a residue patch seen along a ray
+//! at incidence θ is foreshortened by cos θ along the plane of incidence,
+//! so its diffraction pattern stretches by 1/cos θ along that direction
+//! (PHYSICS.md §3, first order; the paper's tilted-glass effect).
+//!
+//! The projected aperture (on the plane perpendicular to the ray, same
+//! grid as the patch) is `p(a, b) = m(a/cosθ·e_a + b·e_b)`, with `e_a` the
+//! unit direction of the plane of incidence in the patch's (x, y) frame
+//! (at `azimuth_rad` from +x; rows run along +y) and `e_b` ⟂ `e_a`; `m` is
+//! interpolated bilinearly (complex), 0 outside the patch. A uniform glass
+//! path adds a constant phase, which leaves the intensity unchanged; the
+//! curved shell's lens power, (n−1)·t/(R(R+t)) ≈ 1.6e-4 D for 5 mm at 4 m,
+//! changes the phase across a 6 mm pupil by ~0.01 rad and is neglected.
+
+use crate::error::{OpticsError, in_range};
+use crate::grid::Field;
+use crate::propagate::{Method, Propagation, Propagator, Psf};
+use crate::real::Real;
+use rustfft::num_complex::Complex;
+
+/// The direction a patch is seen from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObliqueView {
+    /// Angle between the ray and the glass normal, radians (0 ≤ θ < 89°).
+    pub incidence_rad: f64,
+    /// Direction of the plane of incidence in the patch, radians from +x.
+    pub azimuth_rad: f64,
+}
+
+impl ObliqueView {
+    /// Straight through the glass.
+    pub const NORMAL: ObliqueView = ObliqueView { incidence_rad: 0.0, azimuth_rad: 0.0 };
+
+    /// Checks the fields.
+    pub fn validate(&self) -> Result<Self, OpticsError> {
+        in_range("incidence_rad", self.incidence_rad, 0.0, 89f64.to_radians(), "between 0 and 89 degrees")?;
+        in_range("azimuth_rad", self.azimuth_rad, -7.0, 7.0, "finite, within ±7 rad")?;
+        Ok(*self)
+    }
+}
+
+/// The patch as seen along the ray (see the module docs). Normal
+/// incidence returns the patch unchanged, bit for bit.
+pub fn foreshorten<T: Real>(mask: &Field<T>, view: ObliqueView) -> Result<Field<T>, OpticsError> {
+    let view = view.validate()?;
+    if view.incidence_rad == 0.0 {
+        return Ok(mask.clone());
+    }
+    let grid = mask.grid();
+    let n = grid.n();
+    let c = grid.center() as f64;
+    let (sa, ca) = view.azimuth_rad.sin_cos();
+    let stretch = 1.0 / view.incidence_rad.cos();
+    let src = mask.data();
+    let zero = Complex::new(T::zero(), T::zero());
+    let at = |y: isize, x: isize| {
+        if y < 0 || x < 0 || y >= n as isize || x >= n as isize { zero } else { src[y as usize * n + x as usize] }
+    };
+    let mut out = Vec::with_capacity(n * n);
+    for i in 0..n {
+        for j in 0..n {
+            let (x, y) = (j as f64 - c, i as f64 - c);
+            let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
+            let a = a * stretch;
+            let (gx, gy) = (a * ca - b * sa + c, a * sa + b * ca + c);
+            let (x0, y0) = (gx.floor(), gy.floor());
+            let (fx, fy) = (T::of_f64(gx - x0), T::of_f64(gy - y0));
+            let (x0, y0) = (x0 as isize, y0 as isize);
+            let one = T::one();
+            let v = (at(y0, x0) * (one - fx) + at(y0, x0 + 1) * fx) * (one - fy)
+                + (at(y0 + 1, x0) * (one - fx) + at(y0 + 1, x0 + 1) * fx) * fy;
+            out.push(v);
+        }
+    }
+    Field::try_new(grid, out)
+}
+
+/// The PSF of `mask` seen at `view`: the foreshortened patch propagated.
+pub fn oblique_psf<T: Real>(
+    propagator: &mut Propagator<T>,
+    mask: &Field<T>,
+    view: ObliqueView,
+    prop: Propagation,
+    method: Method,
+) -> Result<Psf<T>, OpticsError> {
+    let seen = foreshorten(mask, view)?;
+    propagator.psf(&seen, prop, method)
+}
