@@ -207,3 +207,63 @@ fn a_failed_run_keeps_an_existing_output() {
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(std::fs::read(&out).unwrap(), b"previous result", "nothing already written is lost");
 }
+
+#[test]
+fn spectral_tilted_and_trace_commands() {
+    let out = tmp("rgb.npy");
+    let v = json(
+        &bin()
+            .args(["psf", "--n", "64", "--method", "fraunhofer", "--spectrum", "400:700:7", "--illuminant", "led"])
+            .args(["--out", out.to_str().unwrap()])
+            .output()
+            .unwrap(),
+    );
+    assert!(v["total_xyz"][1].as_f64().unwrap() > 0.0);
+    assert_eq!(npy::parse(&std::fs::read(&out).unwrap(), "rgb").unwrap().shape, vec![64, 64, 3]);
+    let table = tmp("lamp.csv");
+    std::fs::write(&table, "nm,power\n400,0.5\n550,1.0\n700,0.8\n").unwrap();
+    json(
+        &bin()
+            .args([
+                "psf",
+                "--n",
+                "32",
+                "--method",
+                "fraunhofer",
+                "--spectrum",
+                "400:700:4",
+                "--illuminant",
+                table.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap(),
+    );
+    let v = json(
+        &bin()
+            .args(["psf", "--n", "64", "--distance-m", "3", "--incidence-deg", "60", "--tilt-axis-deg", "30"])
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(v["incidence_deg"], 60.0);
+    let v = json(&bin().args(["trace", "--shape", "flat", "--glass-index", "1.52"]).output().unwrap());
+    assert_eq!(v["status"], "Transmitted");
+    assert!((v["inner_incidence_deg"].as_f64().unwrap() - 60.0).abs() < 1e-9);
+    let v = json(&bin().args(["trace", "--direction", "0,0,-1"]).output().unwrap());
+    assert_eq!(v["status"], "Missed");
+    let bad_table = tmp("bad.csv");
+    std::fs::write(&bad_table, "400,1\n300,1\n").unwrap();
+    let o = out.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["psf", "--spectrum", "700:400:5", "--out", o], "band_end_m"),
+        (vec!["psf", "--spectrum", "a:b:c", "--out", o], "--spectrum"),
+        (vec!["psf", "--spectrum", "400:700:5", "--illuminant", "/nope.csv", "--out", o], "--illuminant"),
+        (vec!["psf", "--spectrum", "400:700:5", "--illuminant", bad_table.to_str().unwrap(), "--out", o], "ascending"),
+        (vec!["psf", "--incidence-deg", "90", "--out", o], "--incidence-deg"),
+        (vec!["trace", "--direction", "0,0,0"], "direction"),
+        (vec!["trace", "--thickness-mm", "100"], "thickness_m"),
+        (vec!["trace", "--temperature-c", "-100"], "temperature_c"),
+    ] {
+        std::fs::remove_file(&out).ok();
+        refused(&args, needle, &out);
+    }
+}

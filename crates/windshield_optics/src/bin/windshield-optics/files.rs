@@ -110,3 +110,32 @@ fn encode(img: image::DynamicImage, format: image::ImageFormat, path: &Path) -> 
         .map_err(|e| UserError(format!("--out {}: cannot encode: {e}", path.display())))?;
     Ok(cursor.into_inner())
 }
+
+/// Writes an N×N linear RGB image: `.npy` (N×N×3 float64 or float32),
+/// `.exr` (float), `.png` (8-bit, log10 of value/peak over 6 decades per
+/// channel against the brightest channel, for looking at).
+pub fn write_rgb_image(path: &Path, n: usize, rgb: &[[f64; 3]], f64_npy: bool) -> Result<(), UserError> {
+    let bytes = match extension(path).as_str() {
+        "npy" if f64_npy => npy::to_bytes(&[n, n, 3], &rgb.iter().flatten().copied().collect::<Vec<f64>>()),
+        "npy" => npy::to_bytes(&[n, n, 3], &rgb.iter().flatten().map(|&v| v as f32).collect::<Vec<f32>>()),
+        "exr" => {
+            let img: ImageBuffer<Rgb<f32>, Vec<f32>> = ImageBuffer::from_fn(n as u32, n as u32, |x, y| {
+                let v = rgb[y as usize * n + x as usize];
+                Rgb([v[0] as f32, v[1] as f32, v[2] as f32])
+            });
+            encode(image::DynamicImage::ImageRgb32F(img), image::ImageFormat::OpenExr, path)?
+        }
+        "png" => {
+            let peak = rgb.iter().flatten().cloned().fold(0.0f64, f64::max);
+            let img: ImageBuffer<Rgb<u8>, Vec<u8>> = ImageBuffer::from_fn(n as u32, n as u32, |x, y| {
+                let v = rgb[y as usize * n + x as usize];
+                let t =
+                    |c: f64| if peak > 0.0 && c > 0.0 { ((c / peak).log10() / 6.0 + 1.0).clamp(0.0, 1.0) } else { 0.0 };
+                Rgb([(t(v[0]) * 255.0).round() as u8, (t(v[1]) * 255.0).round() as u8, (t(v[2]) * 255.0).round() as u8])
+            });
+            encode(image::DynamicImage::ImageRgb8(img), image::ImageFormat::Png, path)?
+        }
+        other => return Err(UserError(format!("--out {}: unknown extension .{other}", path.display()))),
+    };
+    npy::write_atomic(path, &bytes).map_err(|e| UserError(format!("--out {e}")))
+}

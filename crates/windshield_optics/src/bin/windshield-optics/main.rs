@@ -9,6 +9,7 @@ mod bench;
 mod files;
 mod mask;
 mod psf;
+mod trace;
 
 use clap::{Parser, Subcommand};
 
@@ -31,6 +32,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Write a wiper residue mask (windshield-wide) or a micro patch.
     Mask(mask::MaskArgs),
+    /// Trace one ray from the eye through the windshield (angles, transmittance, shift).
+    Trace(trace::TraceArgs),
 }
 
 /// A user-facing failure: one line, exit status 2.
@@ -68,6 +71,7 @@ fn main() {
         Command::Psf(a) => psf::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Mask(a) => mask::run(a),
+        Command::Trace(a) => trace::run(a),
     };
     match result {
         Ok(json) => println!("{json}"),

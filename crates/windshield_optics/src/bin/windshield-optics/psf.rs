@@ -5,6 +5,8 @@ use clap::{Args, ValueEnum};
 use serde_json::json;
 use std::path::PathBuf;
 use std::time::Instant;
+use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
+use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, spectral_psf};
 use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Real, fresnel_limit_m, masks};
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -58,9 +60,63 @@ pub struct PsfArgs {
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Output: .npy (intensity, W/m² for a 1 W/m² plane wave), .exr (float) or .png (log-scaled, 6 decades).
+    /// Output: .npy (intensity, W/m² for a 1 W/m² plane wave; H×W×3 linear Rec.709 with --spectrum), .exr (float) or .png (log-scaled, 6 decades).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Spectral PSF over START_NM:END_NM:COUNT (e.g. 380:780:41), weighted by --illuminant, output RGB.
+    #[arg(long)]
+    spectrum: Option<String>,
+    /// Source spectrum: a (CIE illuminant A, halogen), led (phosphor white), equal, or a CSV file of nm,power rows.
+    #[arg(long, default_value = "a")]
+    illuminant: String,
+    #[arg(long, value_enum, default_value_t = SpectralArg::PerWavelength)]
+    spectral_method: SpectralArg,
+    /// Angle between the line of sight and the glass normal, degrees (0-89): foreshortens the patch.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    incidence_deg: f64,
+    /// Direction of the plane of incidence in the patch, degrees from +x.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    tilt_axis_deg: f64,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum SpectralArg {
+    PerWavelength,
+    Rescale,
+}
+
+fn parse_band(s: &str) -> Result<Band, UserError> {
+    let bad = || UserError(format!("--spectrum = {s} is invalid: must be START_NM:END_NM:COUNT, e.g. 380:780:41"));
+    let parts: Vec<&str> = s.split(':').collect();
+    let [a, b, c] = parts[..] else { return Err(bad()) };
+    let (a, b): (f64, f64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+    let c: usize = c.trim().parse().map_err(|_| bad())?;
+    Band::try_new(a * 1e-9, b * 1e-9, c).map_err(|e| UserError(format!("--spectrum: {e}")))
+}
+
+fn parse_illuminant(s: &str) -> Result<SourceSpectrum, UserError> {
+    match s {
+        "a" | "A" => Ok(SourceSpectrum::IlluminantA),
+        "led" => Ok(SourceSpectrum::WhiteLed),
+        "equal" => Ok(SourceSpectrum::EqualEnergy),
+        path => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| UserError(format!("--illuminant {path}: cannot read ({e}); or use a, led, equal")))?;
+            let mut rows = Vec::new();
+            for (i, line) in text.lines().enumerate() {
+                let line = line.trim();
+                if line.is_empty() || line.starts_with('#') || line.chars().next().is_some_and(|c| c.is_alphabetic()) {
+                    continue;
+                }
+                let bad = || UserError(format!("--illuminant {path}: line {} is not 'nm,power': {line}", i + 1));
+                let (l, v) = line.split_once([',', ';', '\t', ' ']).ok_or_else(bad)?;
+                let l: f64 = l.trim().parse().map_err(|_| bad())?;
+                let v: f64 = v.trim().parse().map_err(|_| bad())?;
+                rows.push((l * 1e-9, v));
+            }
+            SourceSpectrum::try_table(rows).map_err(|e| UserError(format!("--illuminant {path}: {e}")))
+        }
+    }
 }
 
 /// The mask as a validated complex transmittance in f64, and its source.
@@ -133,12 +189,50 @@ pub fn run(a: PsfArgs) -> Result<String, UserError> {
     let distance_m = positive_flag("--distance-m", a.distance_m)?;
     let prop = Propagation::try_new(wavelength_m, distance_m)?;
     let (mask, source) = load_mask(a.mask.as_ref(), a.pitch_um, a.n)?;
+    let view = ObliqueView { incidence_rad: a.incidence_deg.to_radians(), azimuth_rad: a.tilt_axis_deg.to_radians() };
+    let view = view.validate().map_err(|_| {
+        UserError(format!("--incidence-deg = {} / --tilt-axis-deg = {} are invalid: incidence must be between 0 and 89 degrees, the axis finite", a.incidence_deg, a.tilt_axis_deg))
+    })?;
+    let mask = foreshorten(&mask, view)?;
     let method: Method = a.method.into();
     let n = mask.grid().n();
     if method == Method::Huygens && n > 256 {
         return Err(UserError(format!(
             "--method huygens is O(N^4): N = {n} is too large, use N <= 256 (or --method fresnel)"
         )));
+    }
+    let precision = match a.precision {
+        Precision::F32 => "f32",
+        Precision::F64 => "f64",
+    };
+    if let Some(spec) = &a.spectrum {
+        let band = parse_band(spec)?;
+        let illuminant = parse_illuminant(&a.illuminant)?;
+        let strategy = match a.spectral_method {
+            SpectralArg::PerWavelength => SpectralMethod::PerWavelength,
+            SpectralArg::Rescale => SpectralMethod::Rescale,
+        };
+        if !matches!(method, Method::Fresnel | Method::Fraunhofer) {
+            return Err(UserError("--spectrum needs --method fresnel or fraunhofer".into()));
+        }
+        let start = Instant::now();
+        let s = with_threads(a.threads, || match a.precision {
+            Precision::F32 => spectral_psf(&mask.cast::<f32>(), distance_m, &band, &illuminant, method, strategy),
+            Precision::F64 => spectral_psf(&mask, distance_m, &band, &illuminant, method, strategy),
+        })??;
+        let seconds = start.elapsed().as_secs_f64();
+        if let Some(out) = &a.out {
+            files::write_rgb_image(out, n, &s.rgb(), a.precision == Precision::F64)?;
+        }
+        return Ok(json!({
+            "n": n, "mask": source, "method": method.name(), "precision": precision, "threads": a.threads,
+            "spectrum": {"start_m": band.samples()[0].0, "count": band.samples().len(), "illuminant": a.illuminant,
+                         "spectral_method": match strategy { SpectralMethod::PerWavelength => "per-wavelength", SpectralMethod::Rescale => "rescale" }},
+            "pitch_in_m": mask.grid().pitch_m(), "pitch_out_m": s.grid.pitch_m(), "distance_m": distance_m,
+            "incidence_deg": a.incidence_deg, "energy_in": mask.energy(), "total_xyz": s.total_xyz(),
+            "seconds": seconds, "out": a.out.as_ref().map(|p| p.display().to_string()),
+        })
+        .to_string());
     }
     let (psf, seconds) = with_threads(a.threads, || match a.precision {
         Precision::F32 => compute::<f32>(&mask, prop, method),
@@ -151,13 +245,14 @@ pub fn run(a: PsfArgs) -> Result<String, UserError> {
         "n": n,
         "mask": source,
         "method": psf.method.name(),
-        "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
+        "precision": precision,
         "threads": a.threads,
         "pitch_in_m": mask.grid().pitch_m(),
         "pitch_out_m": psf.grid.pitch_m(),
         "angular_pitch_rad": psf.angular_pitch_rad(),
         "wavelength_m": wavelength_m,
         "distance_m": distance_m,
+        "incidence_deg": a.incidence_deg,
         "fresnel_limit_m": fresnel_limit_m(&mask, wavelength_m),
         "energy_in": mask.energy(),
         "energy_out": psf.energy(),
