@@ -50,6 +50,7 @@ pub mod spectral;
 pub mod wiper;
 
 pub use error::OpticsError;
+pub use glam;
 pub use grid::{Field, Grid};
 pub use propagate::{Method, Propagation, Propagator, Psf, fresnel_limit_m};
 pub use real::Real;

@@ -12,6 +12,7 @@
 //! texture).
 
 use crate::rng::{SplitMix64, hash_unit};
+use std::sync::Arc;
 
 /// Table resolution, metres.
 pub const PROFILE_STEP_M: f64 = 1e-6;
@@ -21,9 +22,11 @@ pub const PROFILE_STEP_M: f64 = 1e-6;
 pub struct BladeProfile {
     inner_m: f64,
     /// Running integral of δ at `inner_m + i·STEP`, in metres·(fraction).
-    integral: Vec<f64>,
+    /// Shared (`Arc`): a blade's tables are ~9 MB and never change, so a
+    /// snapshot of a wiper system for a background task costs nothing.
+    integral: Arc<[f64]>,
     /// Running integral of `integral`, for the tent filter.
-    integral2: Vec<f64>,
+    integral2: Arc<[f64]>,
 }
 
 impl BladeProfile {
@@ -73,7 +76,7 @@ impl BladeProfile {
             acc2 += 0.5 * (w[0] + w[1]) * PROFILE_STEP_M;
             integral2.push(acc2);
         }
-        Self { inner_m, integral, integral2 }
+        Self { inner_m, integral: integral.into(), integral2: integral2.into() }
     }
 
     /// Inner radius of the blade, metres.

@@ -1,0 +1,175 @@
+//! The CPU PSF path: each visible source's PSF, computed through the optics
+//! crate on Bevy's async compute pool (never blocking the frame) and cached
+//! until its patch is swept, its incidence moves, or a setting it depends
+//! on changes. The GPU path (issue 6) is checked against this one.
+
+use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
+use crate::state::WindshieldState;
+use crate::stats::WindshieldStats;
+use bevy::prelude::*;
+use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
+use std::sync::Arc;
+use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
+use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, spectral_psf};
+use windshield_optics::wiper::WiperSystem;
+use windshield_optics::{Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, masks};
+
+/// A source's glare PSF, ready to draw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GlarePsf {
+    /// Samples per side.
+    pub n: usize,
+    /// Angular pitch of the samples, radians (the shortest wavelength's for
+    /// spectral PSFs). Index ⌊n/2⌋ is the source's direction.
+    pub angular_pitch_rad: f64,
+    /// Luminance-like intensity per sample (Y for spectral PSFs),
+    /// normalised to sum to 1 over the grid (an opaque patch gives zeros).
+    pub intensity: Vec<f32>,
+    /// Linear Rec.709 per sample with the same normalisation (spectral only).
+    pub rgb: Option<Vec<[f32; 3]>>,
+    /// Fraction of the light the patch transmits (Σ|t|² / pupil area).
+    pub transmitted_fraction: f32,
+    /// 2-D FFTs this PSF took.
+    pub ffts: usize,
+}
+
+/// What a PSF was computed for: recompute when it moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PsfInputs {
+    pub glass_uv_m: Vec2,
+    pub incidence_rad: f32,
+    pub azimuth_rad: f32,
+    pub spectrum: SourceSpectrumKind,
+    pub settings_key: [u64; 12],
+}
+
+/// One source's cache entry.
+pub(crate) struct SourceRecord {
+    pub inputs: PsfInputs,
+    pub psf: Option<Arc<GlarePsf>>,
+    pub task: Option<Task<Result<GlarePsf, OpticsError>>>,
+    pub stale: bool,
+}
+
+/// Everything a PSF computation needs, owned, for a background task.
+pub(crate) struct PsfJob {
+    pub wipers: WiperSystem,
+    pub inputs: PsfInputs,
+    pub method: GlareMethod,
+    pub pupil_m: f64,
+    pub n: usize,
+    pub distance_m: f64,
+    pub spectral_samples: u32,
+    pub refraction: bool,
+}
+
+impl PsfJob {
+    pub(crate) fn new(settings: &Windshield, wipers: &WiperSystem, inputs: PsfInputs) -> Self {
+        Self {
+            wipers: wipers.clone(),
+            inputs,
+            method: settings.method,
+            pupil_m: settings.pupil_diameter_m as f64,
+            n: settings.patch_resolution as usize,
+            distance_m: settings.distance_m as f64,
+            spectral_samples: settings.spectral_samples,
+            refraction: settings.refraction,
+        }
+    }
+
+    /// The PSF: micro patch × circular pupil, foreshortened by the
+    /// incidence, propagated (per wavelength if spectral), normalised.
+    pub(crate) fn run(self) -> Result<GlarePsf, OpticsError> {
+        let n = self.n;
+        let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
+        let patch = self.wipers.micro_patch(uv, self.pupil_m, n, None, HELIUM_D_M)?;
+        let pupil = masks::disc(n, n as f64, 2);
+        let data = patch.data().iter().zip(&pupil).map(|(t, p)| t * *p).collect();
+        let mut mask = Field::try_transmittance(Grid::try_new(n, self.pupil_m / n as f64)?, data)?;
+        if self.refraction {
+            let view = ObliqueView {
+                incidence_rad: self.inputs.incidence_rad as f64,
+                azimuth_rad: self.inputs.azimuth_rad as f64,
+            };
+            mask = foreshorten(&mask, view)?;
+        }
+        let pupil_energy: f64 = pupil.iter().map(|p| p * p).sum::<f64>() * (self.pupil_m / n as f64).powi(2);
+        let transmitted_fraction = if pupil_energy > 0.0 { (mask.energy() / pupil_energy) as f32 } else { 0.0 };
+        let method = match self.method {
+            GlareMethod::Fraunhofer => Method::Fraunhofer,
+            GlareMethod::Fresnel => Method::Fresnel,
+        };
+        let mask32 = mask.cast::<f32>();
+        if self.spectral_samples <= 1 {
+            let method = if method == Method::Fresnel { Method::Auto } else { method };
+            let psf =
+                Propagator::<f32>::new(n)?.psf(&mask32, Propagation::try_new(HELIUM_D_M, self.distance_m)?, method)?;
+            let total: f64 = psf.intensity.iter().map(|v| *v as f64).sum();
+            let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
+            let intensity = psf.intensity.iter().map(|v| (*v as f64 * scale) as f32).collect();
+            return Ok(GlarePsf {
+                n,
+                angular_pitch_rad: psf.angular_pitch_rad(),
+                intensity,
+                rgb: None,
+                transmitted_fraction,
+                ffts: 1,
+            });
+        }
+        let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
+        let source = match self.inputs.spectrum {
+            SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
+            SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
+            SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
+        };
+        let s = spectral_psf(&mask32, self.distance_m, &band, &source, method, SpectralMethod::PerWavelength)?;
+        let total: f64 = s.xyz.iter().map(|v| v[1]).sum();
+        let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
+        let intensity = s.xyz.iter().map(|v| (v[1] * scale) as f32).collect();
+        let rgb =
+            s.rgb().iter().map(|c| [(c[0] * scale) as f32, (c[1] * scale) as f32, (c[2] * scale) as f32]).collect();
+        Ok(GlarePsf {
+            n,
+            angular_pitch_rad: s.grid.pitch_m() / self.distance_m,
+            intensity,
+            rgb: Some(rgb),
+            transmitted_fraction,
+            ffts: self.spectral_samples as usize,
+        })
+    }
+}
+
+/// Starts the PSFs that are stale and collects the finished ones.
+pub fn compute_psfs(mut shields: Query<(Entity, &mut WindshieldState, &mut WindshieldStats)>) {
+    for (shield, mut state, mut stats) in &mut shields {
+        let state = &mut *state;
+        let mut failures = Vec::new();
+        for (source, record) in state.sources.iter_mut() {
+            if let Some(task) = record.task.as_mut()
+                && let Some(result) = check_ready(task)
+            {
+                record.task = None;
+                match result {
+                    Ok(psf) => {
+                        stats.psfs_completed += 1;
+                        stats.ffts_run += psf.ffts;
+                        record.psf = Some(Arc::new(psf));
+                    }
+                    Err(e) => failures.push(format!("PSF of source {source}: {e}")),
+                }
+            }
+            if record.stale {
+                record.stale = false;
+                let job = PsfJob::new(&state.settings, &state.wipers, record.inputs);
+                // Dropping a running task cancels it: only the newest inputs count.
+                record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
+                stats.psfs_started += 1;
+            }
+        }
+        for f in failures {
+            if state.warned.insert(f.clone()) {
+                warn!("windshield {shield}: {f}");
+            }
+        }
+    }
+}

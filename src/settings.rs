@@ -1,0 +1,252 @@
+//! The user-facing settings: [`Windshield`] on a camera, with `const`
+//! presets (the style of Bevy's `Bloom`). Every field states its default,
+//! range and unit; [`Windshield::validate`] names the first bad field.
+
+use bevy::camera::Hdr;
+use bevy::prelude::*;
+
+/// How a PSF is computed (see `windshield_optics::Method`).
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum GlareMethod {
+    /// Far field (the paper's baseline; the eye focused at infinity).
+    #[default]
+    Fraunhofer,
+    /// Single-FFT Fresnel transform at `distance_m` (angular spectrum below its limit).
+    Fresnel,
+}
+
+/// How the glare is put into the image (the render side, issue 6).
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum GlareMode {
+    /// Each visible source's own PSF at its screen position (shift-variant).
+    #[default]
+    PerSource,
+    /// One PSF convolved with the bright parts of the whole frame.
+    Convolution,
+}
+
+/// What the glass carries before any [`crate::Wiper`] moves.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Residue {
+    /// Clean glass: no glare until wipers streak it.
+    Clean,
+    /// The streaks 20 s of tandem wipers left on wet glass.
+    #[default]
+    NightAfterRain,
+}
+
+/// Which scene lights are glare sources without a [`crate::GlareSource`] marker.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum SourceDiscovery {
+    /// Point and spot lights above `source_threshold_lm`.
+    Lights,
+    /// Emissive materials above `emissive_threshold_nits`.
+    Emissive,
+    /// Both.
+    #[default]
+    LightsAndEmissive,
+    /// Only entities marked with `GlareSource`.
+    MarkedOnly,
+}
+
+/// Diffraction glare through this camera's windshield. Requires [`Hdr`].
+///
+/// Frame: the eye at the camera; the glass straight ahead at `distance_m`,
+/// raked back by `rake_rad` from vertical, curved with inner radius
+/// `radius_m` (infinite = flat).
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component, Default, Clone)]
+#[require(Hdr)]
+pub struct Windshield {
+    /// Inner radius of curvature, metres. Default 4.0; 0.3–1000, or
+    /// `f32::INFINITY` for flat glass.
+    pub radius_m: f32,
+    /// Rake of the glass from vertical, radians. Default 60° (1.047); 0–80°.
+    pub rake_rad: f32,
+    /// Eye to glass straight ahead, metres. Default 0.7; 0.2–3.
+    pub distance_m: f32,
+    /// Glass thickness, metres. Default 5 mm; 0.5–20 mm.
+    pub thickness_m: f32,
+    /// Glass size (width, height), metres. Default 1.4 × 0.75; each 0.1–5.
+    pub glass_size_m: Vec2,
+    /// Where the straight-ahead line of sight meets the glass, in glass
+    /// coordinates (from its bottom-left corner), metres. Default (0.35, 0.45).
+    pub eye_on_glass_m: Vec2,
+    /// Air temperature, °C. Default 15; −40–60.
+    pub air_temperature_c: f32,
+    /// Air pressure, Pa. Default 101 325; 50 000–110 000.
+    pub air_pressure_pa: f32,
+    /// Entrance-pupil diameter, metres: 6 mm for a dark-adapted eye,
+    /// 2–4 mm for a car camera. Default 6 mm; 0.5–10 mm.
+    pub pupil_diameter_m: f32,
+    /// PSF method. Default `Fraunhofer`.
+    pub method: GlareMethod,
+    /// Wavelengths over 380–780 nm; 1 = monochrome at the helium d-line.
+    /// Default 1; 1–64.
+    pub spectral_samples: u32,
+    /// Trace the glass's refraction and foreshortening (incidence stretch).
+    /// Default true; off costs nothing.
+    pub refraction: bool,
+    /// How glare enters the frame. Default `PerSource`.
+    pub glare_mode: GlareMode,
+    /// Samples per side of a source's patch (power of two). Default 256;
+    /// 64–2048.
+    pub patch_resolution: u32,
+    /// Residue before any wiper moves. Default `NightAfterRain`.
+    pub residue: Residue,
+    /// Seed of the residue pattern. Default 1.
+    pub seed: u64,
+    /// Size of the windshield-wide mask texture, texels. Default 1024 × 512;
+    /// each 2–8192.
+    pub mask_size: UVec2,
+    /// Which lights count as sources. Default `LightsAndEmissive`.
+    pub discovery: SourceDiscovery,
+    /// Smallest point/spot light intensity that makes glare, lumens.
+    /// Default 400; ≥ 0.
+    pub source_threshold_lm: f32,
+    /// Smallest emissive luminance that makes glare, nits. Default 1000; ≥ 0.
+    pub emissive_threshold_nits: f32,
+    /// A source's PSF is recomputed when its incidence moves by more than
+    /// this, radians. Default 0.5° (0.0087); 0–0.2.
+    pub incidence_tolerance_rad: f32,
+}
+
+impl Windshield {
+    /// Streaked glass after rain, far field, monochrome: the default.
+    pub const NIGHT_AFTER_RAIN: Self = Self {
+        radius_m: 4.0,
+        rake_rad: 1.047_197_6,
+        distance_m: 0.7,
+        thickness_m: 5e-3,
+        glass_size_m: Vec2::new(1.4, 0.75),
+        eye_on_glass_m: Vec2::new(0.35, 0.45),
+        air_temperature_c: 15.0,
+        air_pressure_pa: 101_325.0,
+        pupil_diameter_m: 6e-3,
+        method: GlareMethod::Fraunhofer,
+        spectral_samples: 1,
+        refraction: true,
+        glare_mode: GlareMode::PerSource,
+        patch_resolution: 256,
+        residue: Residue::NightAfterRain,
+        seed: 1,
+        mask_size: UVec2::new(1024, 512),
+        discovery: SourceDiscovery::LightsAndEmissive,
+        source_threshold_lm: 400.0,
+        emissive_threshold_nits: 1000.0,
+        incidence_tolerance_rad: 0.008_726_646,
+    };
+
+    /// Clean glass: glare appears only where wipers streak it.
+    pub const CLEAN: Self = Self { residue: Residue::Clean, ..Self::NIGHT_AFTER_RAIN };
+
+    /// The most accurate the product offers: Fresnel, 16 wavelengths, 1024².
+    pub const REFERENCE: Self =
+        Self { method: GlareMethod::Fresnel, spectral_samples: 16, patch_resolution: 1024, ..Self::NIGHT_AFTER_RAIN };
+
+    /// Checks every field; the error names the field and its valid range.
+    pub fn validate(&self) -> Result<(), String> {
+        fn range(name: &str, v: f32, lo: f32, hi: f32, unit: &str) -> Result<(), String> {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!("Windshield.{name} = {v} is invalid: must be between {lo} and {hi} {unit}"))
+            }
+        }
+        if !(self.radius_m == f32::INFINITY) {
+            range("radius_m", self.radius_m, 0.3, 1000.0, "m (or infinity for flat glass)")?;
+        }
+        range("rake_rad", self.rake_rad, 0.0, 80f32.to_radians(), "rad (0-80 degrees)")?;
+        range("distance_m", self.distance_m, 0.2, 3.0, "m")?;
+        range("thickness_m", self.thickness_m, 0.5e-3, 20e-3, "m")?;
+        range("glass_size_m.x", self.glass_size_m.x, 0.1, 5.0, "m")?;
+        range("glass_size_m.y", self.glass_size_m.y, 0.1, 5.0, "m")?;
+        range("eye_on_glass_m.x", self.eye_on_glass_m.x, 0.0, self.glass_size_m.x, "m (inside the glass)")?;
+        range("eye_on_glass_m.y", self.eye_on_glass_m.y, 0.0, self.glass_size_m.y, "m (inside the glass)")?;
+        range("air_temperature_c", self.air_temperature_c, -40.0, 60.0, "°C")?;
+        range("air_pressure_pa", self.air_pressure_pa, 50_000.0, 110_000.0, "Pa")?;
+        range("pupil_diameter_m", self.pupil_diameter_m, 0.5e-3, 10e-3, "m")?;
+        if !(1..=64).contains(&self.spectral_samples) {
+            return Err(format!(
+                "Windshield.spectral_samples = {} is invalid: must be between 1 and 64",
+                self.spectral_samples
+            ));
+        }
+        if !(64..=2048).contains(&self.patch_resolution) || !self.patch_resolution.is_power_of_two() {
+            return Err(format!(
+                "Windshield.patch_resolution = {} is invalid: must be a power of two between 64 and 2048",
+                self.patch_resolution
+            ));
+        }
+        for (name, v) in [("mask_size.x", self.mask_size.x), ("mask_size.y", self.mask_size.y)] {
+            if !(2..=8192).contains(&v) {
+                return Err(format!("Windshield.{name} = {v} is invalid: must be between 2 and 8192"));
+            }
+        }
+        range("source_threshold_lm", self.source_threshold_lm, 0.0, f32::MAX, "lm")?;
+        range("emissive_threshold_nits", self.emissive_threshold_nits, 0.0, f32::MAX, "nits")?;
+        range("incidence_tolerance_rad", self.incidence_tolerance_rad, 0.0, 0.2, "rad")?;
+        Ok(())
+    }
+
+    /// The fields a source's PSF depends on, for change detection.
+    pub(crate) fn psf_key(&self) -> [u64; 12] {
+        [
+            self.radius_m.to_bits() as u64,
+            self.rake_rad.to_bits() as u64,
+            self.distance_m.to_bits() as u64,
+            self.thickness_m.to_bits() as u64,
+            self.air_temperature_c.to_bits() as u64 ^ ((self.air_pressure_pa.to_bits() as u64) << 32),
+            self.pupil_diameter_m.to_bits() as u64,
+            self.method as u64,
+            self.spectral_samples as u64,
+            self.refraction as u64,
+            self.patch_resolution as u64,
+            self.eye_on_glass_m.x.to_bits() as u64 ^ ((self.eye_on_glass_m.y.to_bits() as u64) << 32),
+            self.glass_size_m.x.to_bits() as u64 ^ ((self.glass_size_m.y.to_bits() as u64) << 32),
+        ]
+    }
+
+    /// The fields the glass's residue state depends on.
+    pub(crate) fn residue_key(&self) -> (Residue, u64, [u32; 2]) {
+        (self.residue, self.seed, [self.glass_size_m.x.to_bits(), self.glass_size_m.y.to_bits()])
+    }
+}
+
+impl Default for Windshield {
+    fn default() -> Self {
+        Self::NIGHT_AFTER_RAIN
+    }
+}
+
+/// Marks an entity as a glare source, with optional overrides. Sources
+/// without it are found from lights and emissive materials.
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component, Default)]
+pub struct GlareSource {
+    /// Multiplies the source's intensity. Default 1; ≥ 0.
+    pub intensity_scale: f32,
+    /// Luminous intensity to use instead of the light's, lumens (None =
+    /// the light's own, or 1000 for a marked non-light).
+    pub intensity_lm: Option<f32>,
+    /// The source's spectrum. Default `Halogen`.
+    pub spectrum: SourceSpectrumKind,
+}
+
+impl Default for GlareSource {
+    fn default() -> Self {
+        Self { intensity_scale: 1.0, intensity_lm: None, spectrum: SourceSpectrumKind::Halogen }
+    }
+}
+
+/// A source's spectrum (see `windshield_optics::spectral::SourceSpectrum`).
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum SourceSpectrumKind {
+    /// CIE illuminant A (halogen headlights, street lamps of old).
+    #[default]
+    Halogen,
+    /// Phosphor-white LED headlights.
+    Led,
+    /// Equal energy.
+    Equal,
+}

@@ -1,0 +1,65 @@
+//! Per-frame work counters: a component on each windshield camera (for
+//! tests and UIs) and Bevy diagnostics summed over all windshields.
+
+use bevy::diagnostic::{Diagnostic, DiagnosticPath, Diagnostics, RegisterDiagnostic};
+use bevy::prelude::*;
+
+/// Mask texels written this frame (all windshields).
+pub const MASK_TEXELS_WRITTEN: DiagnosticPath = DiagnosticPath::const_new("windshield/mask_texels_written");
+/// PSF computations started this frame.
+pub const PSFS_STARTED: DiagnosticPath = DiagnosticPath::const_new("windshield/psfs_started");
+/// PSF computations finished this frame.
+pub const PSFS_COMPLETED: DiagnosticPath = DiagnosticPath::const_new("windshield/psfs_completed");
+/// 2-D FFTs run by the PSFs finished this frame.
+pub const FFTS_RUN: DiagnosticPath = DiagnosticPath::const_new("windshield/ffts_run");
+/// Sources in view this frame.
+pub const SOURCES_VISIBLE: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_visible");
+/// Sources culled this frame (off-screen, behind, too faint, off the glass).
+pub const SOURCES_CULLED: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_culled");
+
+/// The work one windshield did this frame (reset at the start of each).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WindshieldStats {
+    /// Mask texels written.
+    pub mask_texels_written: usize,
+    /// PSF computations started.
+    pub psfs_started: usize,
+    /// PSF computations finished (results now in use).
+    pub psfs_completed: usize,
+    /// 2-D FFTs those PSFs ran (one per wavelength).
+    pub ffts_run: usize,
+    /// Sources in view.
+    pub sources_visible: usize,
+    /// Sources culled.
+    pub sources_culled: usize,
+}
+
+pub(crate) fn register(app: &mut App) {
+    for path in [MASK_TEXELS_WRITTEN, PSFS_STARTED, PSFS_COMPLETED, FFTS_RUN, SOURCES_VISIBLE, SOURCES_CULLED] {
+        app.register_diagnostic(Diagnostic::new(path));
+    }
+}
+
+pub(crate) fn reset_stats(mut stats: Query<&mut WindshieldStats>) {
+    for mut s in &mut stats {
+        *s = WindshieldStats::default();
+    }
+}
+
+pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Diagnostics) {
+    let mut sum = WindshieldStats::default();
+    for s in &stats {
+        sum.mask_texels_written += s.mask_texels_written;
+        sum.psfs_started += s.psfs_started;
+        sum.psfs_completed += s.psfs_completed;
+        sum.ffts_run += s.ffts_run;
+        sum.sources_visible += s.sources_visible;
+        sum.sources_culled += s.sources_culled;
+    }
+    diagnostics.add_measurement(&MASK_TEXELS_WRITTEN, || sum.mask_texels_written as f64);
+    diagnostics.add_measurement(&PSFS_STARTED, || sum.psfs_started as f64);
+    diagnostics.add_measurement(&PSFS_COMPLETED, || sum.psfs_completed as f64);
+    diagnostics.add_measurement(&FFTS_RUN, || sum.ffts_run as f64);
+    diagnostics.add_measurement(&SOURCES_VISIBLE, || sum.sources_visible as f64);
+    diagnostics.add_measurement(&SOURCES_CULLED, || sum.sources_culled as f64);
+}
