@@ -123,12 +123,16 @@ fn setup_windshields(
             // Only settings that the residue or the texture depend on
             // rebuild the state; the rest just update it (PSFs notice
             // through their settings key).
-            Some(mut state)
-                if state.settings.residue_key() == settings.residue_key()
-                    && state.settings.mask_size == settings.mask_size =>
-            {
+            Some(mut state) if state.settings.residue_key() == settings.residue_key() => {
+                let resized = state.settings.mask_size != settings.mask_size;
                 state.settings = settings.clone();
                 state.glass = state::glass_of(settings);
+                if resized {
+                    state.rewrite_texture(images.as_deref_mut());
+                    if let Some(mask) = state.mask.clone() {
+                        commands.entity(entity).insert(WindshieldMask { image: mask });
+                    }
+                }
             }
             old => {
                 if let (Some(old), Some(images)) = (old, images.as_deref_mut())

@@ -78,15 +78,51 @@ impl WindshieldState {
     }
 
     /// Replaces the blades (keeping the mask image handle) and re-evaluates
-    /// the whole texture once; every source's PSF is then stale.
-    pub(crate) fn rebuild_with_arms(&mut self, arms: &[WiperArm]) -> Result<(), String> {
+    /// the whole texture and image once; every source's PSF is then stale.
+    /// Returns the texels written.
+    pub(crate) fn rebuild_with_arms(
+        &mut self,
+        arms: &[WiperArm],
+        images: Option<&mut Assets<Image>>,
+    ) -> Result<usize, String> {
         let wipers = Self::wiper_system(&self.settings, arms)?;
         self.wipers = wipers;
         self.arms = arms.to_vec();
-        self.texture.recompute_full(&self.wipers);
-        let all = TexelRect { x0: 0, y0: 0, x1: self.texture.width(), y1: self.texture.height() };
-        self.dirty.push(all);
-        Ok(())
+        let written = self.rewrite_texture(images);
+        // The residue itself changed everywhere: every PSF is stale.
+        self.dirty.push(TexelRect { x0: 0, y0: 0, x1: self.texture.width(), y1: self.texture.height() });
+        Ok(written)
+    }
+
+    /// Re-evaluates the whole texture (e.g. for a new `mask_size`) into the
+    /// image, recreating the image if its size changed. Returns the texels
+    /// written. PSFs do not depend on the texture and stay cached.
+    pub(crate) fn rewrite_texture(&mut self, images: Option<&mut Assets<Image>>) -> usize {
+        let (w, h) = (self.settings.mask_size.x as usize, self.settings.mask_size.y as usize);
+        if (w, h) != (self.texture.width(), self.texture.height()) {
+            self.texture = ResidueTexture::try_new(&self.wipers, w, h).expect("validated mask_size");
+        } else {
+            self.texture.recompute_full(&self.wipers);
+        }
+        let all = TexelRect { x0: 0, y0: 0, x1: w, y1: h };
+        if let Some(images) = images {
+            let same_size = self
+                .mask
+                .as_ref()
+                .and_then(|m| images.get(m))
+                .is_some_and(|image| image.width() as usize == w && image.height() as usize == h);
+            if same_size {
+                if let Some(mut image) = self.mask.as_ref().and_then(|m| images.get_mut(m)) {
+                    write_rects(&mut image, &self.texture, &[all]);
+                }
+            } else {
+                if let Some(old) = self.mask.take() {
+                    images.remove(&old);
+                }
+                self.mask = Some(images.add(mask_image(&self.texture)));
+            }
+        }
+        w * h
     }
 
     /// Applies swept segments to the texture and the image; returns the

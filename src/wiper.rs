@@ -121,11 +121,14 @@ pub fn animate_wipers(
             // Arms changed (added, removed, moved): rebuild the glass from them.
             let arms: Vec<WiperArm> = mine.iter().map(|(_, w)| w.arm()).collect();
             if arms != state.arms {
-                if let Err(e) = state.rebuild_with_arms(&arms) {
-                    if state.warned.insert(format!("wiper:{e}")) {
-                        warn!("wipers of windshield {shield}: {e}; keeping the previous blades");
+                match state.rebuild_with_arms(&arms, images.as_deref_mut()) {
+                    Ok(written) => stats.mask_texels_written += written,
+                    Err(e) => {
+                        if state.warned.insert(format!("wiper:{e}")) {
+                            warn!("wipers of windshield {shield}: {e}; keeping the previous blades");
+                        }
+                        continue;
                     }
-                    continue;
                 }
             }
             let mode = mine.iter().map(|(_, w)| w.mode).max_by_key(|m| mode_rank(*m)).unwrap_or_default();

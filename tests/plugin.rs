@@ -1,0 +1,203 @@
+//! ECS integration tests of the plugin: no window, no GPU, manual time.
+
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_windshield_diffraction::prelude::*;
+use bevy_windshield_diffraction::{WindshieldDisabled, WindshieldState};
+use std::time::Duration;
+
+fn app() -> App {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default()));
+    app.init_asset::<Image>();
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)));
+    app.add_plugins(WindshieldDiffractionPlugin);
+    app
+}
+
+fn camera(app: &mut App, settings: Windshield) -> Entity {
+    let projection = Projection::Perspective(PerspectiveProjection { aspect_ratio: 16.0 / 9.0, ..default() });
+    app.world_mut().spawn((settings, GlobalTransform::IDENTITY, projection)).id()
+}
+
+fn light(app: &mut App, at: Vec3) -> Entity {
+    app.world_mut().spawn((PointLight { intensity: 1e5, ..default() }, GlobalTransform::from_translation(at))).id()
+}
+
+fn stats(app: &App, camera: Entity) -> WindshieldStats {
+    *app.world().get::<WindshieldStats>(camera).expect("an enabled windshield has stats")
+}
+
+/// Updates until every visible source has its PSF and nothing runs (the
+/// PSFs run on the async compute pool); returns the summed stats.
+fn settle(app: &mut App, camera: Entity) -> WindshieldStats {
+    let mut sum = WindshieldStats::default();
+    for _ in 0..3000 {
+        app.update();
+        let s = stats(app, camera);
+        sum.psfs_started += s.psfs_started;
+        sum.psfs_completed += s.psfs_completed;
+        sum.mask_texels_written += s.mask_texels_written;
+        let glare = app.world().get::<VisibleGlare>(camera).unwrap();
+        if sum.psfs_started == sum.psfs_completed && glare.sources.iter().all(|s| s.psf.is_some()) {
+            return sum;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    panic!("PSFs did not finish");
+}
+
+fn mask_bytes(app: &App, camera: Entity) -> Vec<u8> {
+    let mask = app.world().get::<WindshieldMask>(camera).unwrap();
+    app.world().resource::<Assets<Image>>().get(&mask.image).unwrap().data.clone().unwrap()
+}
+
+#[test]
+fn the_plugin_loads_without_a_render_app_and_streaked_glass_makes_glare_at_once() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    let _ = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+    assert_eq!(glare.sources.len(), 1);
+    let psf = glare.sources[0].psf.as_ref().unwrap();
+    assert_eq!(psf.n, 256);
+    let total: f64 = psf.intensity.iter().map(|v| *v as f64).sum();
+    assert!((total - 1.0).abs() < 1e-4, "normalised PSF sums to {total}");
+    assert!(psf.intensity.iter().all(|v| v.is_finite()));
+    // The default glass is streaked: the PSF is not a clean pupil's, it
+    // spreads energy away from the core.
+    let c = psf.n / 2;
+    assert!(psf.intensity[c * psf.n + c] < 0.5, "core holds {}", psf.intensity[c * psf.n + c]);
+    let bytes = mask_bytes(&app, cam);
+    assert_eq!(bytes.len(), 1024 * 512 * 4, "R32Float mask of mask_size");
+}
+
+#[test]
+fn the_mask_changes_while_wipers_run_and_not_while_parked() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    app.world_mut().spawn(Wiper::driver(cam));
+    app.world_mut().spawn(Wiper::passenger(cam));
+    app.update(); // adopts the blades: one full write
+    let before = mask_bytes(&app, cam);
+    for _ in 0..30 {
+        app.update();
+        assert_eq!(stats(&app, cam).mask_texels_written, 0, "parked wipers write nothing");
+    }
+    assert_eq!(mask_bytes(&app, cam), before);
+    for mut w in app.world_mut().query::<&mut Wiper>().iter_mut(app.world_mut()) {
+        w.mode = WiperMode::High;
+    }
+    let mut written = 0;
+    for _ in 0..20 {
+        app.update();
+        written += stats(&app, cam).mask_texels_written;
+    }
+    assert!(written > 0, "running wipers write their swept texels");
+    assert!(written < 20 * 1024 * 512 / 4, "only swept regions are written ({written})");
+    assert_ne!(mask_bytes(&app, cam), before);
+}
+
+#[test]
+fn a_static_scene_does_no_psf_work_after_the_first_frames_and_moving_one_light_recomputes_only_it() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    let a = light(&mut app, Vec3::new(-1.0, 0.0, -30.0));
+    let _b = light(&mut app, Vec3::new(1.0, 0.2, -30.0));
+    let first = settle(&mut app, cam);
+    assert_eq!(first.psfs_started, 2);
+    for _ in 0..20 {
+        app.update();
+        let s = stats(&app, cam);
+        assert_eq!((s.psfs_started, s.sources_visible), (0, 2), "static scene: cached PSFs only");
+    }
+    // Move light a far enough that its ray crosses the glass elsewhere.
+    *app.world_mut().get_mut::<GlobalTransform>(a).unwrap() =
+        GlobalTransform::from_translation(Vec3::new(-8.0, 1.0, -30.0));
+    app.update();
+    assert_eq!(stats(&app, cam).psfs_started, 1, "only the moved light's PSF is recomputed");
+    settle(&mut app, cam);
+    // Behind the camera: culled, its cache dropped, no work.
+    *app.world_mut().get_mut::<GlobalTransform>(a).unwrap() =
+        GlobalTransform::from_translation(Vec3::new(0.0, 0.0, 30.0));
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.sources_visible, s.sources_culled, s.psfs_started), (1, 1, 0));
+}
+
+#[test]
+fn toggling_a_setting_recomputes_exactly_what_depends_on_it() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    light(&mut app, Vec3::new(2.0, 0.5, -30.0));
+    settle(&mut app, cam);
+    app.world_mut().get_mut::<Windshield>(cam).unwrap().method = GlareMethod::Fresnel;
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.psfs_started, s.mask_texels_written), (2, 0), "method: every PSF, no mask");
+    settle(&mut app, cam);
+    app.world_mut().get_mut::<Windshield>(cam).unwrap().mask_size = UVec2::new(256, 128);
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!(s.psfs_started, 0, "mask size: no PSF depends on the texture");
+    assert_eq!(mask_bytes(&app, cam).len(), 256 * 128 * 4);
+    app.world_mut().get_mut::<Windshield>(cam).unwrap().source_threshold_lm = 1e6;
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.sources_visible, s.sources_culled, s.psfs_started), (0, 2, 0), "threshold: too faint");
+}
+
+#[test]
+fn removing_the_windshield_stops_all_work_and_frees_its_mask() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    assert_eq!(app.world().resource::<Assets<Image>>().len(), 1);
+    app.world_mut().entity_mut(cam).remove::<Windshield>();
+    app.update();
+    app.update();
+    assert!(app.world().get::<WindshieldState>(cam).is_none());
+    assert!(app.world().get::<WindshieldStats>(cam).is_none());
+    assert_eq!(app.world().resource::<Assets<Image>>().len(), 0, "the mask image is freed");
+}
+
+#[test]
+fn bad_settings_disable_one_windshield_without_panicking() {
+    let mut app = app();
+    let good = camera(&mut app, Windshield::default());
+    let bad = camera(&mut app, Windshield { pupil_diameter_m: 0.0, ..Windshield::default() });
+    let nan = camera(&mut app, Windshield { radius_m: f32::NAN, ..Windshield::CLEAN });
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, good);
+    let reason = &app.world().get::<WindshieldDisabled>(bad).unwrap().0;
+    assert!(reason.contains("pupil_diameter_m") && reason.contains("between"), "{reason}");
+    assert!(app.world().get::<WindshieldDisabled>(nan).unwrap().0.contains("radius_m"));
+    assert!(app.world().get::<WindshieldState>(bad).is_none());
+    // Fixing it brings it back.
+    app.world_mut().get_mut::<Windshield>(bad).unwrap().pupil_diameter_m = 4e-3;
+    settle(&mut app, bad);
+    assert!(app.world().get::<WindshieldDisabled>(bad).is_none());
+    assert_eq!(app.world().get::<VisibleGlare>(bad).unwrap().sources.len(), 1);
+    // A blade swept beyond 180° is refused; the previous blades stay.
+    let mut wiper = Wiper::driver(good).with_mode(WiperMode::Low);
+    wiper.sweep_rad = 4.0;
+    app.world_mut().spawn(wiper);
+    for _ in 0..5 {
+        app.update();
+    }
+    assert!(app.world().get::<WindshieldState>(good).is_some());
+}
+
+#[test]
+fn presets_validate_and_the_default_is_streaked_glass() {
+    for preset in [Windshield::NIGHT_AFTER_RAIN, Windshield::CLEAN, Windshield::REFERENCE] {
+        preset.validate().unwrap();
+    }
+    assert_eq!(Windshield::default(), Windshield::NIGHT_AFTER_RAIN);
+    assert_eq!(Windshield::default().residue, Residue::NightAfterRain);
+    let e = Windshield { patch_resolution: 300, ..default() }.validate().unwrap_err();
+    assert!(e.contains("patch_resolution") && e.contains("power of two"), "{e}");
+}
