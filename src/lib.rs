@@ -35,15 +35,15 @@ use bevy::transform::TransformSystems;
 pub use psf::GlarePsf;
 pub use settings::{GlareMethod, GlareMode, GlareSource, Residue, SourceDiscovery, SourceSpectrumKind, Windshield};
 pub use sources::{VisibleGlare, VisibleSource};
-pub use state::{WindshieldMask, WindshieldState};
+pub use state::{MaskChanges, WindshieldMask, WindshieldState};
 pub use stats::WindshieldStats;
 pub use wiper::{Wiper, WiperMode};
 
 /// `use bevy_windshield_diffraction::prelude::*;`
 pub mod prelude {
     pub use crate::{
-        GlareMethod, GlareMode, GlareSource, Residue, SourceDiscovery, SourceSpectrumKind, VisibleGlare, Windshield,
-        WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats, WindshieldSystems, Wiper, WiperMode,
+        GlareMethod, GlareMode, GlareSource, MaskChanges, Residue, SourceDiscovery, SourceSpectrumKind, VisibleGlare,
+        Windshield, WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats, WindshieldSystems, Wiper, WiperMode,
     };
 }
 
@@ -115,7 +115,7 @@ fn setup_windshields(
             }
             commands
                 .entity(entity)
-                .remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats)>()
+                .remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges)>()
                 .insert(WindshieldDisabled(reason));
             continue;
         }
@@ -146,7 +146,7 @@ fn setup_windshields(
                         if let Some(mask) = state.mask.clone() {
                             e.insert(WindshieldMask { image: mask });
                         }
-                        e.insert((state, VisibleGlare::default(), WindshieldStats::default()))
+                        e.insert((state, VisibleGlare::default(), WindshieldStats::default(), MaskChanges::default()))
                             .remove::<WindshieldDisabled>();
                     }
                     Err(reason) => {
@@ -173,7 +173,7 @@ fn free_removed(
             images.remove(mask);
         }
         if let Ok(mut e) = commands.get_entity(entity) {
-            e.remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, WindshieldDisabled)>();
+            e.remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges, WindshieldDisabled)>();
         }
     }
 }

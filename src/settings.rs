@@ -76,6 +76,9 @@ pub struct Windshield {
     pub air_temperature_c: f32,
     /// Air pressure, Pa. Default 101 325; 50 000–110 000.
     pub air_pressure_pa: f32,
+    /// Partial pressure of water vapour in the air, Pa (humidity). Default
+    /// 0; 0–10 000.
+    pub air_water_vapour_pa: f32,
     /// Entrance-pupil diameter, metres: 6 mm for a dark-adapted eye,
     /// 2–4 mm for a car camera. Default 6 mm; 0.5–10 mm.
     pub pupil_diameter_m: f32,
@@ -122,6 +125,7 @@ impl Windshield {
         eye_on_glass_m: Vec2::new(0.35, 0.45),
         air_temperature_c: 15.0,
         air_pressure_pa: 101_325.0,
+        air_water_vapour_pa: 0.0,
         pupil_diameter_m: 6e-3,
         method: GlareMethod::Fraunhofer,
         spectral_samples: 1,
@@ -165,6 +169,7 @@ impl Windshield {
         range("eye_on_glass_m.y", self.eye_on_glass_m.y, 0.0, self.glass_size_m.y, "m (inside the glass)")?;
         range("air_temperature_c", self.air_temperature_c, -40.0, 60.0, "°C")?;
         range("air_pressure_pa", self.air_pressure_pa, 50_000.0, 110_000.0, "Pa")?;
+        range("air_water_vapour_pa", self.air_water_vapour_pa, 0.0, 10_000.0, "Pa")?;
         range("pupil_diameter_m", self.pupil_diameter_m, 0.5e-3, 10e-3, "m")?;
         if !(1..=64).contains(&self.spectral_samples) {
             return Err(format!(
@@ -196,7 +201,9 @@ impl Windshield {
             self.rake_rad.to_bits() as u64,
             self.distance_m.to_bits() as u64,
             self.thickness_m.to_bits() as u64,
-            self.air_temperature_c.to_bits() as u64 ^ ((self.air_pressure_pa.to_bits() as u64) << 32),
+            self.air_temperature_c.to_bits() as u64
+                ^ ((self.air_pressure_pa.to_bits() as u64) << 32)
+                ^ ((self.air_water_vapour_pa.to_bits() as u64) << 11),
             self.pupil_diameter_m.to_bits() as u64,
             self.method as u64,
             self.spectral_samples as u64,

@@ -67,7 +67,7 @@ pub fn discover_sources(
         let air = Air {
             temperature_c: settings.air_temperature_c as f64,
             pressure_pa: settings.air_pressure_pa as f64,
-            water_vapour_pa: 0.0,
+            water_vapour_pa: settings.air_water_vapour_pa as f64,
         };
         let key = settings.psf_key();
         let dirty = std::mem::take(&mut state.dirty);

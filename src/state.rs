@@ -22,6 +22,14 @@ pub struct WindshieldMask {
     pub image: Handle<Image>,
 }
 
+/// The mask texels written this frame, as rectangles (for uploading only
+/// what changed; empty on frames the wipers were parked).
+#[derive(Component, Clone, Debug, Default, PartialEq, Eq)]
+pub struct MaskChanges {
+    /// `[min, max)` texel rectangles.
+    pub rects: Vec<URect>,
+}
+
 /// Internal state of one windshield (on its camera).
 #[derive(Component)]
 pub struct WindshieldState {

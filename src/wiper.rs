@@ -1,6 +1,6 @@
 //! [`Wiper`]: one blade on a windshield, and the system that sweeps it.
 
-use crate::state::WindshieldState;
+use crate::state::{MaskChanges, WindshieldState};
 use crate::stats::WindshieldStats;
 use bevy::prelude::*;
 use windshield_optics::wiper::{WiperArm, WiperMode as OpticsMode, WiperSystem};
@@ -112,10 +112,14 @@ fn mode_rank(m: WiperMode) -> u8 {
 pub fn animate_wipers(
     time: Res<Time>,
     wipers: Query<(Entity, &Wiper)>,
-    mut shields: Query<(Entity, &mut WindshieldState, &mut WindshieldStats)>,
+    mut shields: Query<(Entity, &mut WindshieldState, &mut WindshieldStats, &mut MaskChanges)>,
     mut images: Option<ResMut<Assets<Image>>>,
 ) {
-    for (shield, mut state, mut stats) in &mut shields {
+    for (shield, mut state, mut stats, mut changes) in &mut shields {
+        if !changes.rects.is_empty() {
+            changes.rects.clear();
+        }
+        let dirty_before = state.dirty.len();
         let mine: Vec<(Entity, &Wiper)> = wipers.iter().filter(|(_, w)| w.windshield == shield).collect();
         if !mine.is_empty() {
             // Arms changed (added, removed, moved): rebuild the glass from them.
@@ -150,5 +154,8 @@ pub fn animate_wipers(
         let written = state.apply_segments(&segments, images.as_deref_mut());
         state.segments = segments;
         stats.mask_texels_written += written;
+        let rects =
+            state.dirty[dirty_before..].iter().map(|r| URect::new(r.x0 as u32, r.y0 as u32, r.x1 as u32, r.y1 as u32));
+        changes.rects.extend(rects);
     }
 }

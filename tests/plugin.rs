@@ -95,6 +95,8 @@ fn the_mask_changes_while_wipers_run_and_not_while_parked() {
         written += stats(&app, cam).mask_texels_written;
     }
     assert!(written > 0, "running wipers write their swept texels");
+    let changes = app.world().get::<MaskChanges>(cam).unwrap();
+    assert!(!changes.rects.is_empty(), "this frame's written rectangles are published");
     assert!(written < 20 * 1024 * 512 / 4, "only swept regions are written ({written})");
     assert_ne!(mask_bytes(&app, cam), before);
 }
@@ -200,4 +202,25 @@ fn presets_validate_and_the_default_is_streaked_glass() {
     assert_eq!(Windshield::default().residue, Residue::NightAfterRain);
     let e = Windshield { patch_resolution: 300, ..default() }.validate().unwrap_err();
     assert!(e.contains("patch_resolution") && e.contains("power of two"), "{e}");
+}
+
+#[test]
+fn emissive_materials_above_the_threshold_are_sources() {
+    use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+    let mut app = app();
+    app.init_asset::<StandardMaterial>();
+    let cam = camera(&mut app, Windshield { discovery: SourceDiscovery::Emissive, ..default() });
+    let mut materials = app.world_mut().resource_mut::<Assets<StandardMaterial>>();
+    let bright = materials.add(StandardMaterial { emissive: LinearRgba::rgb(5000.0, 4500.0, 4000.0), ..default() });
+    let dim = materials.add(StandardMaterial { emissive: LinearRgba::rgb(10.0, 10.0, 10.0), ..default() });
+    let headlight = app
+        .world_mut()
+        .spawn((MeshMaterial3d(bright), GlobalTransform::from_translation(Vec3::new(0.5, 0.0, -40.0))))
+        .id();
+    app.world_mut().spawn((MeshMaterial3d(dim), GlobalTransform::from_translation(Vec3::new(-0.5, 0.0, -40.0))));
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0)); // a light, but discovery is Emissive only
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.sources_visible, s.sources_culled), (1, 1), "the bright one is a source, the dim one culled");
+    assert_eq!(app.world().get::<VisibleGlare>(cam).unwrap().sources[0].entity, headlight);
 }
