@@ -47,6 +47,7 @@ pub mod real;
 pub mod rng;
 pub mod sampling;
 pub mod spectral;
+pub mod storage;
 pub mod wiper;
 
 pub use error::OpticsError;
