@@ -267,3 +267,25 @@ fn spectral_tilted_and_trace_commands() {
         refused(&args, needle, &out);
     }
 }
+
+/// The quick accuracy sweep runs, writes its table, plots and JSON, and
+/// every knob's error falls as the knob is raised.
+#[test]
+fn accuracy_quick_sweep_shows_error_falling_with_each_knob() {
+    let out = tmp("accuracy");
+    json(&bin().args(["accuracy", "--quick", "--out", out.to_str().unwrap()]).output().unwrap());
+    for f in ["accuracy.md", "accuracy.json", "knob0.svg", "knob5.svg"] {
+        assert!(out.join(f).exists(), "{f} written");
+    }
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("accuracy.json")).unwrap()).unwrap();
+    let errors = |knob: &str| -> Vec<f64> {
+        report["knobs"][knob].as_array().unwrap().iter().map(|p| p["rel_l2"].as_f64().unwrap()).collect()
+    };
+    for knob in ["patch resolution (far field, f32)", "wavelength count (Y, far field)"] {
+        let e = errors(knob);
+        assert!(e.windows(2).all(|w| w[1] < w[0]), "{knob}: errors {e:?} must fall");
+    }
+    assert!(errors("precision (Fresnel)")[0] < 1e-5, "f32 against f64");
+    assert!(errors("spectral strategy (16 wavelengths)")[1] < 1e-6, "far-field rescale is exact");
+    assert!(errors("method (against Huygens)")[2] < 1e-3, "Fresnel approaches Huygens");
+}

@@ -5,6 +5,7 @@
 //! its valid range; no output file is left behind (outputs are written to a
 //! temporary file and renamed).
 
+mod accuracy;
 mod bench;
 mod files;
 mod mask;
@@ -32,6 +33,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Write a wiper residue mask (windshield-wide) or a micro patch.
     Mask(mask::MaskArgs),
+    /// Sweep every quality knob: error against time, table and plots.
+    Accuracy(accuracy::AccuracyArgs),
     /// Trace one ray from the eye through the windshield (angles, transmittance, shift).
     Trace(trace::TraceArgs),
 }
@@ -72,6 +75,7 @@ fn main() {
         Command::Bench(a) => bench::run(a),
         Command::Mask(a) => mask::run(a),
         Command::Trace(a) => trace::run(a),
+        Command::Accuracy(a) => accuracy::run(a),
     };
     match result {
         Ok(json) => println!("{json}"),
