@@ -122,7 +122,12 @@ impl PsfJob {
             SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
             SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
         };
-        let s = spectral_psf(&mask32, self.distance_m, &band, &source, method, SpectralMethod::PerWavelength)?;
+        // In the far field one FFT rescaled per wavelength is exact (and
+        // ~2.4× faster, docs/ACCURACY.md); with the Fresnel phase it errs by
+        // ~19 %, so Fresnel runs a transform per wavelength.
+        let strategy =
+            if method == Method::Fraunhofer { SpectralMethod::Rescale } else { SpectralMethod::PerWavelength };
+        let s = spectral_psf(&mask32, self.distance_m, &band, &source, method, strategy)?;
         let total: f64 = s.xyz.iter().map(|v| v[1]).sum();
         let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
         let intensity = s.xyz.iter().map(|v| (v[1] * scale) as f32).collect();
@@ -134,7 +139,7 @@ impl PsfJob {
             intensity,
             rgb: Some(rgb),
             transmitted_fraction,
-            ffts: self.spectral_samples as usize,
+            ffts: if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize },
         })
     }
 }

@@ -195,7 +195,13 @@ fn bad_settings_disable_one_windshield_without_panicking() {
 
 #[test]
 fn presets_validate_and_the_default_is_streaked_glass() {
-    for preset in [Windshield::NIGHT_AFTER_RAIN, Windshield::CLEAN, Windshield::REFERENCE] {
+    for preset in [
+        Windshield::NIGHT_AFTER_RAIN,
+        Windshield::CLEAN,
+        Windshield::INTERACTIVE,
+        Windshield::BALANCED,
+        Windshield::REFERENCE,
+    ] {
         preset.validate().unwrap();
     }
     assert_eq!(Windshield::default(), Windshield::NIGHT_AFTER_RAIN);
