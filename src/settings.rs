@@ -144,9 +144,19 @@ impl Windshield {
     /// Clean glass: glare appears only where wipers streak it.
     pub const CLEAN: Self = Self { residue: Residue::Clean, ..Self::NIGHT_AFTER_RAIN };
 
-    /// The most accurate the product offers: Fresnel, 16 wavelengths, 1024².
+    /// "interactive" of docs/ACCURACY.md: far field, 256², monochrome
+    /// (0.5 ms per PSF here; rel-L2 8e-3 against 2048²). The default's
+    /// quality.
+    pub const INTERACTIVE: Self = Self::NIGHT_AFTER_RAIN;
+
+    /// "balanced" of docs/ACCURACY.md: far field, 512², 8 wavelengths
+    /// rescaled from one FFT (rel-L2 3.4e-3 in resolution, 3e-3 in colour).
+    pub const BALANCED: Self = Self { spectral_samples: 8, patch_resolution: 512, ..Self::NIGHT_AFTER_RAIN };
+
+    /// "reference" of docs/ACCURACY.md: Fresnel, 1024², 64 wavelengths
+    /// (rel-L2 9e-4 in resolution, 1.6e-5 in colour; ~0.7 s per PSF).
     pub const REFERENCE: Self =
-        Self { method: GlareMethod::Fresnel, spectral_samples: 16, patch_resolution: 1024, ..Self::NIGHT_AFTER_RAIN };
+        Self { method: GlareMethod::Fresnel, spectral_samples: 64, patch_resolution: 1024, ..Self::NIGHT_AFTER_RAIN };
 
     /// Checks every field; the error names the field and its valid range.
     pub fn validate(&self) -> Result<(), String> {
