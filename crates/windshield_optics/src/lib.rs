@@ -40,6 +40,7 @@ pub mod fft2;
 pub mod glass;
 pub mod grid;
 pub mod huygens;
+pub mod io;
 pub mod masks;
 pub mod npy;
 pub mod propagate;

@@ -3,46 +3,14 @@
 use crate::UserError;
 use image::{ImageBuffer, Luma, Rgb};
 use std::path::Path;
-use windshield_optics::npy::{self, NpyData};
+use windshield_optics::npy;
 use windshield_optics::{Complex, OpticsError};
 
 /// Complex transmittance samples of a square mask file, and its side.
 pub fn read_mask(path: &Path) -> Result<(usize, Vec<Complex<f64>>), UserError> {
     let shown = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| UserError(format!("--mask {shown}: cannot read: {e}")))?;
-    let ext = extension(path);
-    let (shape, data): (Vec<usize>, Vec<Complex<f64>>) = match ext.as_str() {
-        "npy" => {
-            let a = npy::parse(&bytes, &shown)?;
-            let data = match a.data {
-                NpyData::F32(v) => v.into_iter().map(|x| Complex::new(x as f64, 0.0)).collect(),
-                NpyData::F64(v) => v.into_iter().map(|x| Complex::new(x, 0.0)).collect(),
-                NpyData::C64(v) => v.into_iter().map(|z| Complex::new(z.re as f64, z.im as f64)).collect(),
-                NpyData::C128(v) => v,
-            };
-            (a.shape, data)
-        }
-        "png" => {
-            let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-                .map_err(|e| UserError(format!("--mask {shown}: not a readable PNG: {e}")))?;
-            let (w, h) = (img.width() as usize, img.height() as usize);
-            let data = match img {
-                image::DynamicImage::ImageLuma8(b) => {
-                    b.pixels().map(|p| Complex::new(p.0[0] as f64 / 255.0, 0.0)).collect()
-                }
-                image::DynamicImage::ImageLuma16(b) => {
-                    b.pixels().map(|p| Complex::new(p.0[0] as f64 / 65535.0, 0.0)).collect()
-                }
-                _ => return Err(UserError(format!("--mask {shown}: PNG must be 8- or 16-bit greyscale"))),
-            };
-            (vec![h, w], data)
-        }
-        _ => return Err(UserError(format!("--mask {shown}: unknown extension: use .npy or .png"))),
-    };
-    if shape.len() != 2 || shape[0] != shape[1] {
-        return Err(UserError(format!("--mask {shown}: shape {shape:?} must be square N x N (2-D)")));
-    }
-    Ok((shape[0], data))
+    windshield_optics::io::read_mask(&bytes, &extension(path), &shown).map_err(|e| UserError(format!("--mask {e}")))
 }
 
 /// Lower-case extension of a path.

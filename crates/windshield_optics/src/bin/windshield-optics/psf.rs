@@ -102,19 +102,7 @@ fn parse_illuminant(s: &str) -> Result<SourceSpectrum, UserError> {
         path => {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| UserError(format!("--illuminant {path}: cannot read ({e}); or use a, led, equal")))?;
-            let mut rows = Vec::new();
-            for (i, line) in text.lines().enumerate() {
-                let line = line.trim();
-                if line.is_empty() || line.starts_with('#') || line.chars().next().is_some_and(|c| c.is_alphabetic()) {
-                    continue;
-                }
-                let bad = || UserError(format!("--illuminant {path}: line {} is not 'nm,power': {line}", i + 1));
-                let (l, v) = line.split_once([',', ';', '\t', ' ']).ok_or_else(bad)?;
-                let l: f64 = l.trim().parse().map_err(|_| bad())?;
-                let v: f64 = v.trim().parse().map_err(|_| bad())?;
-                rows.push((l * 1e-9, v));
-            }
-            SourceSpectrum::try_table(rows).map_err(|e| UserError(format!("--illuminant {path}: {e}")))
+            windshield_optics::io::parse_spectrum_csv(&text, path).map_err(|e| UserError(format!("--illuminant {e}")))
         }
     }
 }
