@@ -8,11 +8,13 @@
 //! the copy that loads the input and the pass that reads the output.
 //!
 //! Layout of the work: rows are transformed in place; columns are gathered in
-//! blocks of [`COLUMN_BLOCK`] into a second buffer (transposed, so each column
-//! is contiguous for rustfft), transformed there, and read back by the caller
-//! in transposed order. Rows and column blocks are split into one contiguous
-//! range per rayon thread, each with its own preallocated scratch, so a call
-//! in steady state allocates nothing.
+//! blocks of [`COLUMN_BLOCK`] into a per-thread block (transposed, stride
+//! N + 8 so a power-of-two N does not alias one cache set), transformed
+//! there, and handed to the caller while still in cache
+//! ([`Fft2::columns_forward_each`]: the propagators write |·|² straight from
+//! it). Rows and column blocks are split into one contiguous range per rayon
+//! thread, each with its own preallocated scratch, so a call in steady state
+//! allocates nothing (tests/no_alloc.rs counts it).
 
 use crate::real::Real;
 use rayon::prelude::*;
@@ -83,12 +85,6 @@ impl<T: Real> Fft2<T> {
         );
     }
 
-    /// Transforms the columns of `buf` forward. The result is left in
-    /// [`Self::transposed`]: element `x * n + y` holds column `x`, row `y`.
-    pub fn columns_forward_transposed(&mut self, buf: &[Complex<T>]) {
-        self.columns_transposed(buf, true);
-    }
-
     fn columns_transposed(&mut self, buf: &[Complex<T>], forward: bool) {
         let n = self.n;
         let tasks = self.prepare();
@@ -148,11 +144,6 @@ impl<T: Real> Fft2<T> {
                 }
             },
         );
-    }
-
-    /// The column transform left by [`Self::columns_forward_transposed`].
-    pub fn transposed(&self) -> &[Complex<T>] {
-        &self.transposed
     }
 
     /// Full forward 2-D transform in place (natural, unshifted order).

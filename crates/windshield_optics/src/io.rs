@@ -38,7 +38,9 @@ pub fn read_mask(bytes: &[u8], extension: &str, name: &str) -> Result<(usize, Ve
             let img = reader.decode().map_err(|e| err(name, format!("not a readable PNG: {e}")))?;
             let (w, h) = (img.width() as usize, img.height() as usize);
             let data = match img {
-                image::DynamicImage::ImageLuma8(b) => b.pixels().map(|p| Complex::new(p.0[0] as f64 / 255.0, 0.0)).collect(),
+                image::DynamicImage::ImageLuma8(b) => {
+                    b.pixels().map(|p| Complex::new(p.0[0] as f64 / 255.0, 0.0)).collect()
+                }
                 image::DynamicImage::ImageLuma16(b) => {
                     b.pixels().map(|p| Complex::new(p.0[0] as f64 / 65535.0, 0.0)).collect()
                 }

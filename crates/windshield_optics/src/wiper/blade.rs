@@ -62,20 +62,8 @@ impl BladeProfile {
             let x = i as f64 * PROFILE_STEP_M / 2e-3;
             *d = (*d + 0.08 * value_noise(seed ^ 0x5BEA2, x)).min(1.0);
         }
-        let mut integral = Vec::with_capacity(n);
-        let mut acc = 0.0;
-        integral.push(0.0);
-        for w in delta.windows(2) {
-            acc += 0.5 * (w[0] + w[1]) * PROFILE_STEP_M;
-            integral.push(acc);
-        }
-        let mut integral2 = Vec::with_capacity(n);
-        let mut acc2 = 0.0;
-        integral2.push(0.0);
-        for w in integral.windows(2) {
-            acc2 += 0.5 * (w[0] + w[1]) * PROFILE_STEP_M;
-            integral2.push(acc2);
-        }
+        let integral = running_integral(&delta);
+        let integral2 = running_integral(&integral);
         Self { inner_m, integral: integral.into(), integral2: integral2.into() }
     }
 
@@ -124,6 +112,17 @@ impl BladeProfile {
         let v = (self.integral2_at(r_m + h) - 2.0 * self.integral2_at(r_m) + self.integral2_at(r_m - h)) / (h * h);
         v.clamp(0.0, 1.0)
     }
+}
+
+/// Trapezoid running integral of samples `PROFILE_STEP_M` apart, from 0.
+fn running_integral(values: &[f64]) -> Vec<f64> {
+    let mut acc = 0.0;
+    std::iter::once(0.0)
+        .chain(values.windows(2).map(|w| {
+            acc += 0.5 * (w[0] + w[1]) * PROFILE_STEP_M;
+            acc
+        }))
+        .collect()
 }
 
 /// Smooth value noise in [0, 1]: hashed lattice values at integers of `x`,

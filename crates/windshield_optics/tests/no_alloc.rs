@@ -1,0 +1,50 @@
+//! A PSF per frame must not allocate: after a first call has sized the
+//! buffers, `Propagator::psf_into` makes no heap allocation (counted by a
+//! global allocator that wraps the system one), on one thread and on two.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use windshield_optics::{Field, Grid, Method, Propagation, Propagator, Psf, masks};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn psf_into_does_not_allocate_in_steady_state() {
+    let n = 256;
+    let (amp, pitch) = masks::default_patch(n);
+    let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap().cast::<f32>();
+    let prop = Propagation::try_new(550e-9, 0.7).unwrap();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut p = Propagator::<f32>::new(n).unwrap();
+            let mut out = Psf::empty(n);
+            let start = ALLOCATIONS.load(Ordering::Relaxed);
+            p.psf_into(&mask, prop, Method::Fresnel, &mut out).unwrap();
+            assert!(ALLOCATIONS.load(Ordering::Relaxed) > start, "the counter sees the first call size its buffers");
+            for method in [Method::Fresnel, Method::Fraunhofer] {
+                p.psf_into(&mask, prop, method, &mut out).unwrap();
+                let before = ALLOCATIONS.load(Ordering::Relaxed);
+                for _ in 0..5 {
+                    p.psf_into(&mask, prop, method, &mut out).unwrap();
+                }
+                let made = ALLOCATIONS.load(Ordering::Relaxed) - before;
+                assert_eq!(made, 0, "{threads} thread(s), {method:?}: {made} allocations in 5 PSFs");
+            }
+        });
+    }
+}
