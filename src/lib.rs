@@ -22,6 +22,7 @@
 //! and the diagnostics in [`stats`] count the work per frame.
 
 pub mod psf;
+pub mod render;
 pub mod settings;
 pub mod sources;
 pub mod state;
