@@ -97,3 +97,38 @@ fn gpu_fft_matches_rustfft() {
     assert!(GpuFft2::new(&device, 2048, &twiddles(2048)).is_err(), "beyond workgroup memory: refused");
     assert!(GpuFft2::new(&device, 100, &twiddles(100)).is_err(), "not a power of two: refused");
 }
+
+/// The PSF of a wiper patch on the GPU against the optics crate's (f64):
+/// rel-L2 ≤ 1e-5 and max error ≤ 1e-5 × peak (issue 6, reliability.md A10),
+/// Fresnel and far field, N = 256 and 1024.
+#[test]
+fn gpu_psf_matches_the_optics_crate() {
+    use bevy_windshield_diffraction::render::fft::GpuPsf;
+    use bevy_windshield_diffraction::windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
+    let Some((device, queue)) = device() else { return };
+    for n in [256usize, 1024] {
+        let (amp, pitch) = masks::default_patch(n);
+        let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap();
+        let input: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re as f32, z.im as f32]).collect();
+        let gpu = GpuPsf::new(&device, n).unwrap();
+        for (method, chirp) in [(Method::Fresnel, true), (Method::Fraunhofer, false)] {
+            let (lambda, d) = (587.5618e-9, 0.7);
+            let want = Propagator::<f64>::new(n)
+                .unwrap()
+                .psf(&mask, Propagation::try_new(lambda, d).unwrap(), method)
+                .unwrap();
+            let got = gpu.psf_blocking(&device, &queue, &input, pitch, lambda, d, chirp).unwrap();
+            let peak = want.intensity.iter().cloned().fold(0.0, f64::max);
+            let worst = got.iter().zip(&want.intensity).map(|(g, w)| (*g as f64 - w).abs()).fold(0.0, f64::max);
+            let num: f64 = got.iter().zip(&want.intensity).map(|(g, w)| (*g as f64 - w).powi(2)).sum();
+            let den: f64 = want.intensity.iter().map(|w| w * w).sum();
+            let rel = (num / den).sqrt();
+            eprintln!("N = {n} {method:?}: rel-L2 {rel:.3e}, max {:.3e} x peak", worst / peak);
+            assert!(
+                rel <= 1e-5 && worst <= 1e-5 * peak,
+                "N = {n} {method:?}: rel {rel:e}, max {:e} x peak",
+                worst / peak
+            );
+        }
+    }
+}

@@ -125,6 +125,23 @@ impl GpuFft2 {
         Ok(Self { n, pipeline, data, readback, rows, columns })
     }
 
+    /// Records the row and column passes over the data buffer.
+    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+        for (group, label) in [(&self.rows, "windshield:fft:rows_pass"), (&self.columns, "windshield:fft:columns_pass")]
+        {
+            let mut pass =
+                encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, group, &[]);
+            pass.dispatch_workgroups(self.n as u32, 1, 1);
+        }
+    }
+
+    /// Samples per side.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
     /// Forward 2-D transform of `input` (N², row-major), blocking on the
     /// readback.
     pub fn forward_blocking(
@@ -151,22 +168,168 @@ impl GpuFft2 {
         }
         encoder.copy_buffer_to_buffer(&self.data, 0, &self.readback, 0, (n * n * 8) as u64);
         queue.submit([encoder.finish()]);
-        let slice = self.readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
+        let raw = read_back(device, &self.readback)?;
+        Ok(raw
+            .chunks_exact(8)
+            .map(|c| [f32::from_le_bytes(c[..4].try_into().unwrap()), f32::from_le_bytes(c[4..].try_into().unwrap())])
+            .collect())
+    }
+}
+
+/// Blocks until `buffer` (mapped for reading) holds the GPU's results and
+/// returns its bytes.
+fn read_back(device: &wgpu::Device, buffer: &wgpu::Buffer) -> Result<Vec<u8>, String> {
+    let slice = buffer.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| format!("GPU poll failed: {e}"))?;
+    rx.recv().map_err(|e| e.to_string())?.map_err(|e| format!("readback failed: {e}"))?;
+    let bytes = slice.get_mapped_range().to_vec();
+    buffer.unmap();
+    Ok(bytes)
+}
+
+/// The single-FFT Fresnel (or far-field) PSF on the GPU, the same
+/// computation as `windshield_optics::Propagator` with `Method::Fresnel` /
+/// `Method::Fraunhofer`: chirp (f64-reduced table), FFT, scaled |·|².
+pub struct GpuPsf {
+    fft: GpuFft2,
+    chirp_pipeline: wgpu::ComputePipeline,
+    intensity_pipeline: wgpu::ComputePipeline,
+    mask: wgpu::Buffer,
+    chirp: wgpu::Buffer,
+    intensity: wgpu::Buffer,
+    params: wgpu::Buffer,
+    readback: wgpu::Buffer,
+}
+
+impl GpuPsf {
+    /// Plans N×N PSFs (N a power of two, 2 … [`MAX_N`]).
+    pub fn new(device: &wgpu::Device, n: usize) -> Result<Self, String> {
+        let fft = GpuFft2::new(device, n, &twiddles(n))?;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("windshield:psf:shader"),
+            source: wgpu::ShaderSource::Wgsl(FFT_WGSL.into()),
         });
-        device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| format!("GPU poll failed: {e}"))?;
-        rx.recv().map_err(|e| e.to_string())?.map_err(|e| format!("readback failed: {e}"))?;
-        let out = {
-            let view = slice.get_mapped_range();
-            view.chunks_exact(8)
-                .map(|c| {
-                    [f32::from_le_bytes(c[..4].try_into().unwrap()), f32::from_le_bytes(c[4..].try_into().unwrap())]
-                })
-                .collect()
+        let pipeline = |entry: &str, label: &str| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
         };
-        self.readback.unmap();
-        Ok(out)
+        let chirp_pipeline = pipeline("chirp_and_shift", "windshield:psf:chirp");
+        let intensity_pipeline = pipeline("shifted_intensity", "windshield:psf:intensity");
+        let buffer = |size: usize, usage: wgpu::BufferUsages, label: &str| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size as u64,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        Ok(Self {
+            mask: buffer(n * n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:mask"),
+            chirp: buffer(n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:chirp_table"),
+            intensity: buffer(n * n * 4, U::STORAGE | U::COPY_SRC, "windshield:psf:intensity"),
+            params: buffer(16, U::UNIFORM | U::COPY_DST, "windshield:psf:params"),
+            readback: buffer(n * n * 4, U::MAP_READ | U::COPY_DST, "windshield:psf:readback"),
+            fft,
+            chirp_pipeline,
+            intensity_pipeline,
+        })
+    }
+
+    /// The PSF of `mask` (complex transmittance, centred grid of pitch
+    /// `pitch_m`) at `wavelength_m`, `distance_m`; `with_chirp` false gives
+    /// the far field. Intensity for a 1 W/m² plane wave, as the optics crate.
+    pub fn psf_blocking(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        mask: &[[f32; 2]],
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+    ) -> Result<Vec<f32>, String> {
+        let n = self.fft.n();
+        if mask.len() != n * n {
+            return Err(format!("mask has {} samples, expected {}", mask.len(), n * n));
+        }
+        let alpha = if with_chirp { pitch_m * pitch_m / (wavelength_m * distance_m) } else { 0.0 };
+        let mut table = Vec::new();
+        windshield_optics::chirp::axis_chirp::<f32>(n, alpha, &mut table);
+        let bytes =
+            |v: &[[f32; 2]]| -> Vec<u8> { v.iter().flat_map(|c| c.iter().flat_map(|x| x.to_le_bytes())).collect() };
+        queue.write_buffer(&self.mask, 0, &bytes(mask));
+        queue.write_buffer(&self.chirp, 0, &bytes(&table.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>()));
+        // (Δx²/(λd))² in f64, cast once.
+        let scale = ((pitch_m * pitch_m / (wavelength_m * distance_m)).powi(2)) as f32;
+        let mut p = (n as u32).to_le_bytes().to_vec();
+        p.extend_from_slice(&scale.to_le_bytes());
+        p.extend_from_slice(&[0; 8]);
+        queue.write_buffer(&self.params, 0, &p);
+        let group = |pipeline: &wgpu::ComputePipeline, index: u32, entries: &[wgpu::BindGroupEntry]| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("windshield:psf:bind"),
+                layout: &pipeline.get_bind_group_layout(index),
+                entries,
+            })
+        };
+        let params_entry = [wgpu::BindGroupEntry { binding: 0, resource: self.params.as_entire_binding() }];
+        let chirp0 = group(
+            &self.chirp_pipeline,
+            0,
+            &[
+                wgpu::BindGroupEntry { binding: 0, resource: self.fft.data.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: self.mask.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: self.chirp.as_entire_binding() },
+            ],
+        );
+        let chirp1 = group(&self.chirp_pipeline, 1, &params_entry);
+        let int0 = group(
+            &self.intensity_pipeline,
+            0,
+            &[
+                wgpu::BindGroupEntry { binding: 0, resource: self.fft.data.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: self.intensity.as_entire_binding() },
+            ],
+        );
+        let int1 = group(&self.intensity_pipeline, 1, &params_entry);
+        let groups = (n as u32).div_ceil(16);
+        let mut encoder =
+            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("windshield:psf:chirp_pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.chirp_pipeline);
+            pass.set_bind_group(0, &chirp0, &[]);
+            pass.set_bind_group(1, &chirp1, &[]);
+            pass.dispatch_workgroups(groups, groups, 1);
+        }
+        self.fft.encode(&mut encoder);
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("windshield:psf:intensity_pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.intensity_pipeline);
+            pass.set_bind_group(0, &int0, &[]);
+            pass.set_bind_group(1, &int1, &[]);
+            pass.dispatch_workgroups(groups, groups, 1);
+        }
+        encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (n * n * 4) as u64);
+        queue.submit([encoder.finish()]);
+        let raw = read_back(device, &self.readback)?;
+        Ok(raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
     }
 }

@@ -84,3 +84,46 @@ fn fft_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_ind
         data[base + i * params.elem_stride] = v;
     }
 }
+
+// ---- Fresnel PSF: chirp × mask with the ifftshift folded in, then the FFT
+// passes above, then |·|² with the fftshift folded in (optics crate's
+// propagate.rs conventions). The chirp is the optics crate's axis table,
+// reduced mod 2π in f64 before the cast: chirp2d = chirp[y]·chirp[x].
+
+@group(0) @binding(3) var<storage, read> mask: array<vec2<f32>>;
+@group(0) @binding(4) var<storage, read> chirp: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read_write> intensity: array<f32>;
+
+struct PsfParams {
+    n: u32,
+    scale: f32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(1) @binding(0) var<uniform> psf: PsfParams;
+
+@compute @workgroup_size(16, 16)
+fn chirp_and_shift(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = psf.n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    // Natural FFT index m holds centred sample (m + ⌊N/2⌋) mod N.
+    let ys = (id.y + n / 2u) % n;
+    let xs = (id.x + n / 2u) % n;
+    data[id.y * n + id.x] = cmul(mask[ys * n + xs], cmul(chirp[ys], chirp[xs]));
+}
+
+@compute @workgroup_size(16, 16)
+fn shifted_intensity(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = psf.n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    // Centred output k reads natural index (k + N − ⌊N/2⌋) mod N.
+    let sy = (id.y + n - n / 2u) % n;
+    let sx = (id.x + n - n / 2u) % n;
+    let v = data[sy * n + sx];
+    intensity[id.y * n + id.x] = dot(v, v) * psf.scale;
+}
