@@ -163,10 +163,12 @@ pub fn compute_psfs(mut shields: Query<(Entity, &mut WindshieldState, &mut Winds
                     Err(e) => failures.push(format!("PSF of source {source}: {e}")),
                 }
             }
-            if record.stale {
+            // A source that changes every frame (a passing car) must still
+            // get PSFs: a running task is never cancelled; the newest inputs
+            // start as soon as it finishes, its result is shown meanwhile.
+            if record.stale && record.task.is_none() {
                 record.stale = false;
                 let job = PsfJob::new(&state.settings, &state.wipers, record.inputs);
-                // Dropping a running task cancels it: only the newest inputs count.
                 record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
                 stats.psfs_started += 1;
             }

@@ -8,6 +8,7 @@ use crate::state::{WindshieldState, tangent_axes};
 use crate::stats::WindshieldStats;
 use bevy::camera::Projection;
 use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
 use std::sync::Arc;
 use windshield_optics::glam::DVec3;
@@ -71,7 +72,7 @@ pub fn discover_sources(
         };
         let key = settings.psf_key();
         let dirty = std::mem::take(&mut state.dirty);
-        let mut seen = Vec::new();
+        let mut seen = HashSet::new();
         for (entity, gt, point, spot, marker, material) in &candidates {
             let light_lm = point.map(|p| p.intensity).or(spot.map(|s| s.intensity));
             let emissive_nits = material
@@ -157,7 +158,7 @@ pub fn discover_sources(
                 record.inputs = inputs;
                 record.stale = true;
             }
-            seen.push(entity);
+            seen.insert(entity);
             stats.sources_visible += 1;
             visible.sources.push(VisibleSource {
                 entity,

@@ -230,3 +230,26 @@ fn emissive_materials_above_the_threshold_are_sources() {
     assert_eq!((s.sources_visible, s.sources_culled), (1, 1), "the bright one is a source, the dim one culled");
     assert_eq!(app.world().get::<VisibleGlare>(cam).unwrap().sources[0].entity, headlight);
 }
+
+/// A source that moves every frame (a passing car) still gets PSFs: running
+/// computations are not cancelled by newer inputs.
+#[test]
+fn a_source_moving_every_frame_still_gets_psfs() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    let car = light(&mut app, Vec3::new(-3.0, 0.0, -30.0));
+    let mut completed = 0;
+    for frame in 0..600 {
+        let x = -3.0 + 0.02 * frame as f32;
+        *app.world_mut().get_mut::<GlobalTransform>(car).unwrap() =
+            GlobalTransform::from_translation(Vec3::new(x, 0.0, -30.0));
+        app.update();
+        completed += stats(&app, cam).psfs_completed;
+        if completed >= 3 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(completed >= 3, "only {completed} PSFs finished for a moving source");
+    assert!(app.world().get::<VisibleGlare>(cam).unwrap().sources[0].psf.is_some());
+}
