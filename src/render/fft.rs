@@ -306,27 +306,18 @@ impl GpuPsf {
         let groups = (n as u32).div_ceil(16);
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("windshield:psf:chirp_pass"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.chirp_pipeline);
-            pass.set_bind_group(0, &chirp0, &[]);
-            pass.set_bind_group(1, &chirp1, &[]);
-            pass.dispatch_workgroups(groups, groups, 1);
-        }
+        let pass2d =
+            |encoder: &mut wgpu::CommandEncoder, label, pipeline, g0: &wgpu::BindGroup, g1: &wgpu::BindGroup| {
+                let mut pass = encoder
+                    .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, g0, &[]);
+                pass.set_bind_group(1, g1, &[]);
+                pass.dispatch_workgroups(groups, groups, 1);
+            };
+        pass2d(&mut encoder, "windshield:psf:chirp_pass", &self.chirp_pipeline, &chirp0, &chirp1);
         self.fft.encode(&mut encoder);
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("windshield:psf:intensity_pass"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.intensity_pipeline);
-            pass.set_bind_group(0, &int0, &[]);
-            pass.set_bind_group(1, &int1, &[]);
-            pass.dispatch_workgroups(groups, groups, 1);
-        }
+        pass2d(&mut encoder, "windshield:psf:intensity_pass", &self.intensity_pipeline, &int0, &int1);
         encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (n * n * 4) as u64);
         queue.submit([encoder.finish()]);
         let raw = read_back(device, &self.readback)?;
