@@ -21,6 +21,7 @@
 //! patch and incidence → the cached PSF. [`WindshieldStats`] (per camera)
 //! and the diagnostics in [`stats`] count the work per frame.
 
+pub mod draw;
 pub mod psf;
 pub mod render;
 pub mod settings;
@@ -33,6 +34,7 @@ pub use windshield_optics;
 
 use bevy::prelude::*;
 use bevy::transform::TransformSystems;
+pub use draw::GlareSprite;
 pub use psf::GlarePsf;
 pub use settings::{GlareMethod, GlareMode, GlareSource, Residue, SourceDiscovery, SourceSpectrumKind, Windshield};
 pub use sources::{VisibleGlare, VisibleSource};
@@ -60,6 +62,8 @@ pub enum WindshieldSystems {
     DiscoverSources,
     /// Starts stale PSFs on the async compute pool, collects finished ones.
     ComputePsfs,
+    /// Draws each visible source's PSF as an additive quad (interim CPU path).
+    Draw,
     /// Publishes the per-frame counters as diagnostics.
     Diagnostics,
 }
@@ -78,6 +82,7 @@ impl Plugin for WindshieldDiffractionPlugin {
                 WindshieldSystems::AnimateWipers,
                 WindshieldSystems::DiscoverSources,
                 WindshieldSystems::ComputePsfs,
+                WindshieldSystems::Draw,
                 WindshieldSystems::Diagnostics,
             )
                 .chain()
@@ -90,6 +95,7 @@ impl Plugin for WindshieldDiffractionPlugin {
                 wiper::animate_wipers.in_set(WindshieldSystems::AnimateWipers),
                 sources::discover_sources.in_set(WindshieldSystems::DiscoverSources),
                 psf::compute_psfs.in_set(WindshieldSystems::ComputePsfs),
+                draw::draw_glare_sprites.in_set(WindshieldSystems::Draw),
                 stats::publish_stats.in_set(WindshieldSystems::Diagnostics),
             ),
         );
@@ -116,7 +122,7 @@ fn setup_windshields(
             }
             commands
                 .entity(entity)
-                .remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges)>()
+                .remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges, draw::GlareSprites)>()
                 .insert(WindshieldDisabled(reason));
             continue;
         }
@@ -175,6 +181,7 @@ fn free_removed(
         }
         if let Ok(mut e) = commands.get_entity(entity) {
             e.remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges, WindshieldDisabled)>();
+            e.remove::<draw::GlareSprites>();
         }
     }
 }

@@ -56,7 +56,7 @@ fn luminance(c: LinearRgba) -> f32 {
 /// Finds, culls and classifies the glare sources of every windshield.
 pub fn discover_sources(
     mut shields: Query<(&GlobalTransform, &Projection, &mut WindshieldState, &mut WindshieldStats, &mut VisibleGlare)>,
-    candidates: Query<Candidate>,
+    candidates: Query<Candidate, Without<crate::draw::GlareSprite>>,
     materials: Option<Res<Assets<StandardMaterial>>>,
 ) {
     for (camera_gt, projection, mut state, mut stats, mut visible) in &mut shields {
@@ -120,6 +120,10 @@ pub fn discover_sources(
                 stats.sources_culled += 1; // not seen through the glass
                 continue;
             };
+            if d.length() <= trace.outer_hit_m.length() {
+                stats.sources_culled += 1; // inside the car: its light never crosses the glass
+                continue;
+            }
             let uv = state.glass_coords(trace.outer_hit_m);
             if uv.cmplt(Vec2::ZERO).any() || uv.cmpgt(settings.glass_size_m).any() {
                 stats.sources_culled += 1;

@@ -253,3 +253,49 @@ fn a_source_moving_every_frame_still_gets_psfs() {
     assert!(completed >= 3, "only {completed} PSFs finished for a moving source");
     assert!(app.world().get::<VisibleGlare>(cam).unwrap().sources[0].psf.is_some());
 }
+
+/// With meshes and standard materials present, each visible source with a
+/// PSF gets one additive glare quad facing the camera, textured with its
+/// PSF and bright in proportion to the light; it goes with its source.
+#[test]
+fn glare_quads_follow_their_sources() {
+    use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+    use bevy_windshield_diffraction::GlareSprite;
+    let mut app = app();
+    app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    let cam = camera(&mut app, Windshield::default());
+    let a = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    app.update();
+    let mut q = app.world_mut().query::<(&GlareSprite, &MeshMaterial3d<StandardMaterial>, &GlobalTransform)>();
+    let sprites: Vec<_> = q.iter(app.world()).map(|(s, m, g)| (*s, m.0.clone(), *g)).collect();
+    assert_eq!(sprites.len(), 1);
+    let (sprite, material, gt) = &sprites[0];
+    assert_eq!((sprite.camera, sprite.source), (cam, a));
+    let m = app.world().resource::<Assets<StandardMaterial>>().get(material).unwrap();
+    assert_eq!(m.alpha_mode, AlphaMode::Add);
+    assert!(m.emissive_texture.is_some() && m.emissive.red > 0.0 && m.emissive.red.is_finite());
+    // In front of the camera (−z), on the line to the light.
+    assert!((gt.translation() - Vec3::new(0.0, 0.0, -0.12)).length() < 1e-4, "{}", gt.translation());
+    let bright = m.emissive.red;
+    // A second light 4× as intense at the same place makes glare 4× as bright.
+    let b = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    app.world_mut().get_mut::<PointLight>(b).unwrap().intensity = 4e5;
+    settle(&mut app, cam);
+    app.update();
+    let mut q = app.world_mut().query::<(&GlareSprite, &MeshMaterial3d<StandardMaterial>)>();
+    let mb = q.iter(app.world()).find(|(s, _)| s.source == b).map(|(_, m)| m.0.clone()).unwrap();
+    let eb = app.world().resource::<Assets<StandardMaterial>>().get(&mb).unwrap().emissive.red;
+    assert!((eb / bright - 4.0).abs() < 1e-3, "glare scales with intensity: {eb} vs {bright}");
+    // Remove the light: its quad goes.
+    app.world_mut().despawn(a);
+    app.world_mut().despawn(b);
+    app.update();
+    app.update();
+    assert_eq!(app.world_mut().query::<&GlareSprite>().iter(app.world()).count(), 0);
+    // A light inside the car (nearer than the glass) makes no glare.
+    light(&mut app, Vec3::new(0.0, -0.1, -0.3));
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.sources_visible, s.sources_culled), (0, 1));
+}

@@ -1,0 +1,174 @@
+//! Drawing the glare, interim CPU path: each visible source's PSF as an
+//! additive, camera-facing quad just beyond the near plane, textured with
+//! the PSF (so it lands in the HDR target before tonemapping, through
+//! Bevy's own transparent pass). Shift-variant by construction: every
+//! source has its own PSF. The render-world passes of issue 6 replace this.
+//!
+//! Radiometry (small angles): a point light of `I` lumens at distance r
+//! gives the pupil an illuminance `E = I/(4π r²)` lux; sample i of a
+//! unit-sum PSF of angular pitch Δθ then has luminance `E·T·τ·p_i/Δθ²`
+//! nits (T: the glass's Fresnel transmittance, τ: the patch's transmitted
+//! fraction). The central 5×5 samples (the Airy core, ±2.5 λ/D) are left
+//! out: that is the direct image of the source, which the scene renders.
+
+use crate::psf::GlarePsf;
+use crate::sources::VisibleGlare;
+use bevy::asset::RenderAssetUsages;
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use std::sync::Arc;
+
+/// Distance of the glare quads from the eye, metres (beyond Bevy's default
+/// 0.1 m near plane, in front of any cockpit geometry).
+pub const GLARE_QUAD_DISTANCE_M: f32 = 0.12;
+
+/// A glare quad drawn for `source` by camera `camera`.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GlareSprite {
+    /// The camera whose windshield makes this glare.
+    pub camera: Entity,
+    /// The light it belongs to.
+    pub source: Entity,
+}
+
+struct SpriteRecord {
+    entity: Entity,
+    image: Handle<Image>,
+    material: Handle<StandardMaterial>,
+    psf: Arc<GlarePsf>,
+}
+
+/// The glare quads of one camera.
+#[derive(Component, Default)]
+pub struct GlareSprites {
+    by_source: HashMap<Entity, SpriteRecord>,
+    mesh: Option<Handle<Mesh>>,
+}
+
+/// Peak-normalised PSF (core removed) as an Rgba16Float image, and the
+/// peak's share of the light.
+fn psf_image(psf: &GlarePsf) -> (Image, f32) {
+    let n = psf.n;
+    let c = n / 2;
+    let core = |i: usize| (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2;
+    let rgb: Vec<[f32; 3]> = match &psf.rgb {
+        Some(rgb) => rgb.clone(),
+        None => psf.intensity.iter().map(|v| [*v; 3]).collect(),
+    };
+    let peak = rgb.iter().enumerate().filter(|(i, _)| !core(*i)).flat_map(|(_, v)| *v).fold(0.0f32, f32::max);
+    let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
+    let mut data = Vec::with_capacity(n * n * 8);
+    for (i, v) in rgb.iter().enumerate() {
+        let px = if core(i) { [0.0; 3] } else { [v[0] * inv, v[1] * inv, v[2] * inv] };
+        for ch in [px[0], px[1], px[2], 1.0] {
+            data.extend_from_slice(&half::f16::from_f32(ch.max(0.0)).to_le_bytes());
+        }
+    }
+    let size = Extent3d { width: n as u32, height: n as u32, depth_or_array_layers: 1 };
+    let image =
+        Image::new(size, TextureDimension::D2, data, TextureFormat::Rgba16Float, RenderAssetUsages::RENDER_WORLD);
+    (image, peak)
+}
+
+/// Spawns, updates and removes the glare quads of every windshield camera.
+/// Does nothing in apps without meshes and standard materials (no PBR).
+#[allow(clippy::too_many_arguments)]
+pub fn draw_glare_sprites(
+    mut commands: Commands,
+    mut cameras: Query<(Entity, &GlobalTransform, &VisibleGlare, Option<&mut GlareSprites>), Without<GlareSprite>>,
+    sources: Query<&GlobalTransform, Without<GlareSprite>>,
+    mut transforms: Query<(&mut Transform, &mut GlobalTransform), With<GlareSprite>>,
+    all_sprites: Query<(Entity, &GlareSprite)>,
+    meshes: Option<ResMut<Assets<Mesh>>>,
+    materials: Option<ResMut<Assets<StandardMaterial>>>,
+    images: Option<ResMut<Assets<Image>>>,
+) {
+    let (Some(mut meshes), Some(mut materials), Some(mut images)) = (meshes, materials, images) else { return };
+    // Quads whose camera lost its windshield go with it (their assets are
+    // freed with their last handle).
+    for (sprite, g) in &all_sprites {
+        if cameras.get(g.camera).is_err() {
+            commands.entity(sprite).despawn();
+        }
+    }
+    for (camera, camera_gt, glare, sprites) in &mut cameras {
+        let Some(mut sprites) = sprites else {
+            commands.entity(camera).insert(GlareSprites::default());
+            continue;
+        };
+        let mesh = sprites.mesh.get_or_insert_with(|| meshes.add(Rectangle::new(1.0, 1.0))).clone();
+        let eye = camera_gt.translation();
+        let mut seen = Vec::with_capacity(glare.sources.len());
+        for s in &glare.sources {
+            let Some(psf) = &s.psf else { continue };
+            let Ok(source_gt) = sources.get(s.entity) else { continue };
+            seen.push(s.entity);
+            let to_source = source_gt.translation() - eye;
+            let r2 = to_source.length_squared().max(1e-6);
+            let illuminance_lux = s.intensity / (4.0 * std::f32::consts::PI * r2);
+            let pitch = psf.angular_pitch_rad as f32;
+            let record = sprites.by_source.get(&s.entity);
+            if record.is_none_or(|r| !Arc::ptr_eq(&r.psf, psf)) {
+                let (image, peak) = psf_image(psf);
+                let nits = illuminance_lux * s.transmittance * psf.transmitted_fraction * peak / (pitch * pitch);
+                match sprites.by_source.get_mut(&s.entity) {
+                    Some(r) => {
+                        images.insert(&r.image, image).ok();
+                        if let Some(mut m) = materials.get_mut(&r.material) {
+                            m.emissive = LinearRgba::rgb(nits, nits, nits);
+                        }
+                        r.psf = psf.clone();
+                    }
+                    None => {
+                        let image = images.add(image);
+                        let material = materials.add(StandardMaterial {
+                            base_color: Color::BLACK,
+                            emissive: LinearRgba::rgb(nits, nits, nits),
+                            emissive_texture: Some(image.clone()),
+                            alpha_mode: AlphaMode::Add,
+                            unlit: false,
+                            ..default()
+                        });
+                        let entity = commands
+                            .spawn((
+                                GlareSprite { camera, source: s.entity },
+                                Mesh3d(mesh.clone()),
+                                MeshMaterial3d(material.clone()),
+                                Transform::default(),
+                            ))
+                            .id();
+                        sprites.by_source.insert(s.entity, SpriteRecord { entity, image, material, psf: psf.clone() });
+                    }
+                }
+            }
+            let r = &sprites.by_source[&s.entity];
+            let side = GLARE_QUAD_DISTANCE_M * psf.n as f32 * pitch;
+            let transform = Transform {
+                translation: eye + to_source.normalize_or_zero() * GLARE_QUAD_DISTANCE_M,
+                rotation: camera_gt.rotation(),
+                scale: Vec3::new(side, side, 1.0),
+            };
+            // Set the global transform too: this runs after transform
+            // propagation, and the glare must not lag the camera a frame.
+            match transforms.get_mut(r.entity) {
+                Ok((mut t, mut g)) => {
+                    *t = transform;
+                    *g = GlobalTransform::from(transform);
+                }
+                Err(_) => {
+                    commands.entity(r.entity).insert((transform, GlobalTransform::from(transform)));
+                }
+            }
+        }
+        sprites.by_source.retain(|source, r| {
+            let keep = seen.contains(source);
+            if !keep {
+                commands.entity(r.entity).despawn();
+                images.remove(&r.image);
+                materials.remove(&r.material);
+            }
+            keep
+        });
+    }
+}
