@@ -47,10 +47,23 @@ pub struct GlareSprites {
 }
 
 /// Peak-normalised PSF (core removed) as an Rgba16Float image, and the
-/// peak's share of the light.
+/// peak's share of the light. The PSF's window is finite (±λ/(2Δx)), so a
+/// radial cos² taper over its outer 40 % (zero beyond the inscribed circle)
+/// keeps the quad's square edge from showing.
 fn psf_image(psf: &GlarePsf) -> (Image, f32) {
     let n = psf.n;
     let c = n / 2;
+    let taper = |i: usize| {
+        let (y, x) = ((i / n) as f32 - c as f32, (i % n) as f32 - c as f32);
+        let r = (x * x + y * y).sqrt() / c as f32;
+        if r <= 0.6 {
+            1.0
+        } else if r >= 1.0 {
+            0.0
+        } else {
+            (std::f32::consts::FRAC_PI_2 * (r - 0.6) / 0.4).cos().powi(2)
+        }
+    };
     let core = |i: usize| (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2;
     let rgb: Vec<[f32; 3]> = match &psf.rgb {
         Some(rgb) => rgb.clone(),
@@ -60,7 +73,8 @@ fn psf_image(psf: &GlarePsf) -> (Image, f32) {
     let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
     let mut data = Vec::with_capacity(n * n * 8);
     for (i, v) in rgb.iter().enumerate() {
-        let px = if core(i) { [0.0; 3] } else { [v[0] * inv, v[1] * inv, v[2] * inv] };
+        let t = taper(i) * inv;
+        let px = if core(i) { [0.0; 3] } else { [v[0] * t, v[1] * t, v[2] * t] };
         for ch in [px[0], px[1], px[2], 1.0] {
             data.extend_from_slice(&half::f16::from_f32(ch.max(0.0)).to_le_bytes());
         }

@@ -22,6 +22,7 @@
 //! and the diagnostics in [`stats`] count the work per frame.
 
 pub mod draw;
+pub mod headless;
 pub mod psf;
 pub mod render;
 pub mod settings;
