@@ -123,7 +123,7 @@ impl PsfJob {
             SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
         };
         // In the far field one FFT rescaled per wavelength is exact (and
-        // ~2.4× faster, docs/ACCURACY.md); with the Fresnel phase it errs by
+        // 2.1× faster at 16 wavelengths, docs/ACCURACY.md); with the Fresnel phase it errs by
         // ~19 %, so Fresnel runs a transform per wavelength.
         let strategy =
             if method == Method::Fraunhofer { SpectralMethod::Rescale } else { SpectralMethod::PerWavelength };

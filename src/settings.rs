@@ -145,17 +145,17 @@ impl Windshield {
     pub const CLEAN: Self = Self { residue: Residue::Clean, ..Self::NIGHT_AFTER_RAIN };
 
     /// "interactive" of docs/ACCURACY.md: far field, 256², monochrome
-    /// (0.5 ms per PSF here; rel-L2 8e-3 against 2048²). The default's
+    /// (0.18 ms per PSF here; rel-L2 8e-3 against 2048²). The default's
     /// quality.
     pub const INTERACTIVE: Self = Self::NIGHT_AFTER_RAIN;
 
     /// "balanced" of docs/ACCURACY.md: far field, 512², 8 wavelengths
     /// rescaled from one FFT (rel-L2 3.4e-3 in resolution, 3e-3 in colour;
-    /// 28 ms per PSF here).
+    /// 18 ms per PSF here).
     pub const BALANCED: Self = Self { spectral_samples: 8, patch_resolution: 512, ..Self::NIGHT_AFTER_RAIN };
 
     /// "reference" of docs/ACCURACY.md: Fresnel, 1024², 64 wavelengths
-    /// (rel-L2 9e-4 in resolution, 1.6e-5 in colour; 1.2 s per PSF here).
+    /// (rel-L2 9e-4 in resolution, 1.6e-5 in colour; 0.63 s per PSF here).
     pub const REFERENCE: Self =
         Self { method: GlareMethod::Fresnel, spectral_samples: 64, patch_resolution: 1024, ..Self::NIGHT_AFTER_RAIN };
 
