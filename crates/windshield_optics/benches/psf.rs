@@ -21,6 +21,25 @@ fn bench_one<T: Real>(c: &mut Criterion, n: usize, threads: usize) {
     group.finish();
 }
 
+/// The FFT work alone: 2N length-N rustfft transforms over contiguous rows
+/// (no chirp, no transpose, no |·|²), one thread: the floor under the PSF.
+fn fft_floor(c: &mut Criterion) {
+    use rustfft::{FftPlanner, num_complex::Complex};
+    let n = 1024;
+    let fft = FftPlanner::<f32>::new().plan_fft_forward(n);
+    let mut buf = vec![Complex::new(0.5f32, 0.25); n * n];
+    let mut scratch = vec![Complex::new(0.0f32, 0.0); fft.get_inplace_scratch_len()];
+    let mut group = c.benchmark_group("rustfft_rows_only_f32_1t");
+    group.sample_size(20).measurement_time(Duration::from_secs(2));
+    group.bench_function(BenchmarkId::from_parameter(n), |b| {
+        b.iter(|| {
+            fft.process_with_scratch(&mut buf, &mut scratch);
+            fft.process_with_scratch(&mut buf, &mut scratch);
+        })
+    });
+    group.finish();
+}
+
 fn psf(c: &mut Criterion) {
     for n in [256, 512, 1024, 2048] {
         for threads in [1, 2] {
@@ -30,5 +49,5 @@ fn psf(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, psf);
+criterion_group!(benches, fft_floor, psf);
 criterion_main!(benches);
