@@ -110,12 +110,12 @@ impl ResidueTexture {
     /// incremental update is tested against).
     pub fn recompute_full(&mut self, system: &WiperSystem) {
         let h = self.footprint_m();
+        let (pu, pv) = self.pitch();
+        let top = self.glass_size_m[1];
         for (w, layer) in self.layers.iter_mut().enumerate() {
             for row in 0..self.height {
                 for col in 0..self.width {
-                    let (pu, pv) =
-                        (self.glass_size_m[0] / self.width as f64, self.glass_size_m[1] / self.height as f64);
-                    let p = [(col as f64 + 0.5) * pu, self.glass_size_m[1] - (row as f64 + 0.5) * pv];
+                    let p = [(col as f64 + 0.5) * pu, top - (row as f64 + 0.5) * pv];
                     layer[row * self.width + col] = system.residue(w, p, h) as f32;
                 }
             }
