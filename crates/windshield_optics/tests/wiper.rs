@@ -24,7 +24,7 @@ fn fnv1a(words: impl Iterator<Item = u64>) -> u64 {
 /// replace GOLDEN with the value this test prints and say why in the commit.
 #[test]
 fn golden_hash_of_texture_and_patch() {
-    const GOLDEN: u64 = 0x71f644e74bb6f5f;
+    const GOLDEN: u64 = 0x360ce068aa939f18;
     let mut s = both_wipers(7);
     s.set_mode(WiperMode::High).unwrap();
     let mut tex = ResidueTexture::try_new(&s, 256, 128).unwrap();
@@ -283,4 +283,25 @@ fn micro_patch_matches_pointwise_evaluation() {
         }
         assert_eq!(bad, 0, "samples of the {n}² patch at {center:?} differ by > 1e-6");
     }
+}
+
+/// The texture's tabulated footprint filter (1/16 texel steps) against the
+/// exact one: measured max 2.3e-4 in ρ here (the display view; micro
+/// patches use the exact filter); bound 5e-4.
+#[test]
+fn texture_filter_table_matches_the_exact_filter() {
+    let s = WiperSystem::night_after_rain(3);
+    let tex = ResidueTexture::try_new(&s, 256, 128).unwrap();
+    let h = (1.4f64 / 256.0).max(0.75 / 128.0);
+    let mut worst = 0.0f64;
+    for row in 0..128 {
+        for col in 0..256 {
+            let p = tex.texel_center_m(row, col);
+            for w in 0..2 {
+                worst = worst.max((tex.layer(w)[row * 256 + col] as f64 - s.residue(w, p, h)).abs());
+            }
+        }
+    }
+    println!("texture filter table vs exact: max {worst:.3e}");
+    assert!(worst < 5e-4, "{worst:e}");
 }

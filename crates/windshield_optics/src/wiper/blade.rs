@@ -114,6 +114,48 @@ impl BladeProfile {
     }
 }
 
+/// The blade profile pre-filtered at one footprint (a texture's texel),
+/// tabulated at 1/16 of it: a texel lookup is one linear interpolation in
+/// a table that fits in cache, instead of three far-apart reads of the
+/// 1 µm integrals (38 % of a texture frame before, by perf).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilteredProfile {
+    start_m: f64,
+    end_m: f64,
+    inv_step: f64,
+    values: Vec<f32>,
+}
+
+impl FilteredProfile {
+    /// δ filtered at this table's footprint at radius `r_m` (0 off the blade).
+    #[inline]
+    pub fn at(&self, r_m: f64) -> f64 {
+        // Exactly zero where the exact filter is (beyond the blade ± h).
+        if !(r_m > self.start_m && r_m < self.end_m) {
+            return 0.0;
+        }
+        let x = (r_m - self.start_m) * self.inv_step;
+        if x >= (self.values.len() - 1) as f64 {
+            return 0.0;
+        }
+        let i = x as usize;
+        let f = (x - i as f64) as f32;
+        (self.values[i] + f * (self.values[i + 1] - self.values[i])) as f64
+    }
+}
+
+impl BladeProfile {
+    /// Tabulates [`BladeProfile::mean`] at footprint `width_m` (> 0).
+    pub fn filtered(&self, width_m: f64) -> FilteredProfile {
+        let h = width_m.max(PROFILE_STEP_M);
+        let step = h / 16.0;
+        let start_m = self.inner_m - h;
+        let count = ((self.length_m() + 2.0 * h) / step).ceil() as usize + 2;
+        let values = (0..count).map(|k| self.mean(start_m + k as f64 * step, h) as f32).collect();
+        FilteredProfile { start_m, end_m: self.inner_m + self.length_m() + h, inv_step: 1.0 / step, values }
+    }
+}
+
 /// Trapezoid running integral of samples `PROFILE_STEP_M` apart, from 0.
 fn running_integral(values: &[f64]) -> Vec<f64> {
     let mut acc = 0.0;
