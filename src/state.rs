@@ -36,6 +36,8 @@ pub struct WindshieldState {
     pub(crate) settings: Windshield,
     pub(crate) wipers: WiperSystem,
     pub(crate) arms: Vec<WiperArm>,
+    /// The last blades refused (so they are not rebuilt every frame).
+    pub(crate) rejected_arms: Vec<WiperArm>,
     pub(crate) texture: ResidueTexture,
     pub(crate) mask: Option<Handle<Image>>,
     pub(crate) glass: Glass,
@@ -66,6 +68,7 @@ impl WindshieldState {
             settings: settings.clone(),
             wipers,
             arms: Vec::new(),
+            rejected_arms: Vec::new(),
             texture,
             mask,
             glass: glass_of(settings),

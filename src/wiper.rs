@@ -120,26 +120,28 @@ pub fn animate_wipers(
             changes.rects.clear();
         }
         let dirty_before = state.dirty.len();
-        let mine: Vec<(Entity, &Wiper)> = wipers.iter().filter(|(_, w)| w.windshield == shield).collect();
-        if !mine.is_empty() {
-            // Arms changed (added, removed, moved): rebuild the glass from them.
-            let arms: Vec<WiperArm> = mine.iter().map(|(_, w)| w.arm()).collect();
-            if arms != state.arms {
+        // Iterated, not collected: this runs every frame.
+        let mine = || wipers.iter().filter(move |(_, w)| w.windshield == shield).map(|(_, w)| w);
+        if mine().next().is_some() {
+            // Blades changed (added, removed, moved): rebuild the glass from
+            // them, once; blades already refused are not retried every frame
+            // (building a blade's tables costs tens of milliseconds).
+            let same = |list: &[WiperArm]| list.iter().copied().eq(mine().map(Wiper::arm));
+            if !same(&state.arms) && !same(&state.rejected_arms) {
+                let arms: Vec<WiperArm> = mine().map(Wiper::arm).collect();
                 match state.rebuild_with_arms(&arms, images.as_deref_mut()) {
                     Ok(written) => stats.mask_texels_written += written,
                     Err(e) => {
-                        if state.warned.insert(format!("wiper:{e}")) {
-                            warn!("wipers of windshield {shield}: {e}; keeping the previous blades");
-                        }
-                        continue;
+                        warn!("wipers of windshield {shield}: {e}; keeping the previous blades");
+                        state.rejected_arms = arms;
                     }
                 }
             }
-            let mode = mine.iter().map(|(_, w)| w.mode).max_by_key(|m| mode_rank(*m)).unwrap_or_default();
-            if let Err(e) = state.wipers.set_mode(mode.to_optics()) {
-                if state.warned.insert(format!("mode:{e}")) {
-                    warn!("wiper mode of windshield {shield}: {e}; keeping the previous mode");
-                }
+            let mode = mine().map(|w| w.mode).max_by_key(|m| mode_rank(*m)).unwrap_or_default();
+            if let Err(e) = state.wipers.set_mode(mode.to_optics())
+                && state.warned.insert(format!("mode:{e}"))
+            {
+                warn!("wiper mode of windshield {shield}: {e}; keeping the previous mode");
             }
         }
         if state.wipers.is_parked() && state.wipers.mode() == OpticsMode::Off {

@@ -187,10 +187,14 @@ fn bad_settings_disable_one_windshield_without_panicking() {
     let mut wiper = Wiper::driver(good).with_mode(WiperMode::Low);
     wiper.sweep_rad = 4.0;
     app.world_mut().spawn(wiper);
-    for _ in 0..5 {
+    let mut written = 0;
+    for _ in 0..30 {
         app.update();
+        written += stats(&app, good).mask_texels_written;
     }
     assert!(app.world().get::<WindshieldState>(good).is_some());
+    // The previous blades keep wiping at the switch's mode.
+    assert!(written > 0, "the glass keeps its previous blades, which run");
 }
 
 #[test]
