@@ -14,6 +14,7 @@
 use crate::psf::GlarePsf;
 use crate::sources::VisibleGlare;
 use bevy::asset::RenderAssetUsages;
+use bevy::camera::visibility::NoFrustumCulling;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
@@ -32,11 +33,32 @@ pub struct GlareSprite {
     pub source: Entity,
 }
 
-struct SpriteRecord {
-    entity: Entity,
+/// Frames a new PSF's image and material get to reach the GPU before the
+/// quad switches to them. Bevy hides an entity whose material is being
+/// re-prepared (its render assets drop the old version as soon as a new
+/// one is extracted, and a material waits a frame for a just-changed
+/// image), so editing the assets in place blanks a source whose PSF
+/// changes every frame, e.g. a passing car. New assets, switched to when
+/// ready, keep the old glare on screen meanwhile.
+const SWAP_AFTER_FRAMES: u8 = 2;
+
+struct SpriteAssets {
     image: Handle<Image>,
     material: Handle<StandardMaterial>,
     psf: Arc<GlarePsf>,
+    /// The light at the pupil the material's brightness was set for, lux.
+    illuminance_lux: f32,
+}
+
+/// New assets also when the light at the pupil changed by more than this
+/// fraction (a source approaching head-on keeps its PSF but brightens).
+const RELATIVE_BRIGHTNESS_STEP: f32 = 0.1;
+
+struct SpriteRecord {
+    entity: Entity,
+    shown: SpriteAssets,
+    /// The next PSF's assets and the frames they have had to upload.
+    pending: Option<(SpriteAssets, u8)>,
 }
 
 /// The glare quads of one camera.
@@ -121,43 +143,57 @@ pub fn draw_glare_sprites(
             let to_source = source_gt.translation() - eye;
             let r2 = to_source.length_squared().max(1e-6);
             let illuminance_lux = s.intensity / (4.0 * std::f32::consts::PI * r2);
-            let pitch = psf.angular_pitch_rad as f32;
-            let record = sprites.by_source.get(&s.entity);
-            if record.is_none_or(|r| !Arc::ptr_eq(&r.psf, psf)) {
+            let mut make_assets = |psf: &Arc<GlarePsf>| {
                 let (image, peak) = psf_image(psf);
+                let pitch = psf.angular_pitch_rad as f32;
                 let nits = illuminance_lux * s.transmittance * psf.transmitted_fraction * peak / (pitch * pitch);
-                match sprites.by_source.get_mut(&s.entity) {
-                    Some(r) => {
-                        images.insert(&r.image, image).ok();
-                        if let Some(mut m) = materials.get_mut(&r.material) {
-                            m.emissive = LinearRgba::rgb(nits, nits, nits);
+                let image = images.add(image);
+                let material = materials.add(StandardMaterial {
+                    base_color: Color::BLACK,
+                    emissive: LinearRgba::rgb(nits, nits, nits),
+                    emissive_texture: Some(image.clone()),
+                    alpha_mode: AlphaMode::Add,
+                    unlit: false,
+                    ..default()
+                });
+                SpriteAssets { image, material, psf: psf.clone(), illuminance_lux }
+            };
+            match sprites.by_source.get_mut(&s.entity) {
+                None => {
+                    let shown = make_assets(psf);
+                    let entity = commands
+                        .spawn((
+                            GlareSprite { camera, source: s.entity },
+                            Mesh3d(mesh.clone()),
+                            MeshMaterial3d(shown.material.clone()),
+                            Transform::default(),
+                            // Always in front of the camera, towards a source it sees.
+                            NoFrustumCulling,
+                        ))
+                        .id();
+                    sprites.by_source.insert(s.entity, SpriteRecord { entity, shown, pending: None });
+                }
+                Some(r) => match &mut r.pending {
+                    Some((_, age)) if *age + 1 < SWAP_AFTER_FRAMES => *age += 1,
+                    Some(_) => {
+                        if let Some((next, _)) = r.pending.take() {
+                            commands.entity(r.entity).insert(MeshMaterial3d(next.material.clone()));
+                            let old = std::mem::replace(&mut r.shown, next);
+                            images.remove(&old.image);
+                            materials.remove(&old.material);
                         }
-                        r.psf = psf.clone();
                     }
                     None => {
-                        let image = images.add(image);
-                        let material = materials.add(StandardMaterial {
-                            base_color: Color::BLACK,
-                            emissive: LinearRgba::rgb(nits, nits, nits),
-                            emissive_texture: Some(image.clone()),
-                            alpha_mode: AlphaMode::Add,
-                            unlit: false,
-                            ..default()
-                        });
-                        let entity = commands
-                            .spawn((
-                                GlareSprite { camera, source: s.entity },
-                                Mesh3d(mesh.clone()),
-                                MeshMaterial3d(material.clone()),
-                                Transform::default(),
-                            ))
-                            .id();
-                        sprites.by_source.insert(s.entity, SpriteRecord { entity, image, material, psf: psf.clone() });
+                        let ratio = illuminance_lux / r.shown.illuminance_lux.max(f32::MIN_POSITIVE);
+                        if !Arc::ptr_eq(&r.shown.psf, psf) || (ratio - 1.0).abs() > RELATIVE_BRIGHTNESS_STEP {
+                            r.pending = Some((make_assets(psf), 0));
+                        }
                     }
-                }
+                },
             }
             let r = &sprites.by_source[&s.entity];
-            let side = GLARE_QUAD_DISTANCE_M * psf.n as f32 * pitch;
+            let (shown, pitch) = (&r.shown.psf, r.shown.psf.angular_pitch_rad as f32);
+            let side = GLARE_QUAD_DISTANCE_M * shown.n as f32 * pitch;
             let transform = Transform {
                 translation: eye + to_source.normalize_or_zero() * GLARE_QUAD_DISTANCE_M,
                 rotation: camera_gt.rotation(),
@@ -179,8 +215,10 @@ pub fn draw_glare_sprites(
             let keep = seen.contains(source);
             if !keep {
                 commands.entity(r.entity).despawn();
-                images.remove(&r.image);
-                materials.remove(&r.material);
+                for a in std::iter::once(&r.shown).chain(r.pending.as_ref().map(|(a, _)| a)) {
+                    images.remove(&a.image);
+                    materials.remove(&a.material);
+                }
             }
             keep
         });

@@ -1,6 +1,7 @@
-//! Headless frames for tests, examples and docs: a dark road with one
-//! oncoming headlight 30 m ahead, rendered without a window (any Vulkan
-//! adapter, Mesa's lavapipe included), with or without a windshield.
+//! Headless frames for tests, examples and docs: an app without windows
+//! that renders to an image on any Vulkan adapter (Mesa's lavapipe
+//! included) and reads frames back, plus the test scene of one oncoming
+//! headlight.
 
 use bevy::{
     app::SubApps,
@@ -18,6 +19,121 @@ use bevy::{
 };
 use std::sync::{Arc, Mutex};
 
+type Captured = Arc<Mutex<Vec<(u64, Image)>>>;
+
+/// An app rendering into an sRGB RGBA8 image instead of a window, stepped
+/// by hand. Frames are read back with [`HeadlessRenderer::capture`].
+pub struct HeadlessRenderer {
+    apps: SubApps,
+    target: Handle<Image>,
+    size: UVec2,
+    captured: Captured,
+    pending: usize,
+}
+
+impl HeadlessRenderer {
+    /// Default plugins without a window, the windshield plugin, and a
+    /// `width`×`height` target image; `configure` adds the scene (its
+    /// camera renders to the handle it is given, `RenderTarget::Image`).
+    pub fn new(width: u32, height: u32, configure: impl FnOnce(&mut App, Handle<Image>)) -> Self {
+        let mut app = App::new();
+        app.add_plugins(
+            DefaultPlugins
+                .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
+                .set(RenderPlugin { synchronous_pipeline_compilation: true, ..default() })
+                .disable::<WinitPlugin>(),
+        )
+        .add_plugins(crate::WindshieldDiffractionPlugin);
+        let mut target = Image::new_uninit(
+            Extent3d { width, height, depth_or_array_layers: 1 },
+            TextureDimension::D2,
+            TextureFormat::Rgba8UnormSrgb,
+            RenderAssetUsages::RENDER_WORLD,
+        );
+        target.texture_descriptor.usage |= TextureUsages::RENDER_ATTACHMENT | TextureUsages::COPY_SRC;
+        let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
+        configure(&mut app, target.clone());
+        app.finish();
+        app.cleanup();
+        // Stepped through the sub-apps so that each step can wait for the GPU.
+        let apps = std::mem::take(app.sub_apps_mut());
+        Self { apps, target, size: UVec2::new(width, height), captured: Arc::default(), pending: 0 }
+    }
+
+    /// The image the camera renders to.
+    pub fn target(&self) -> &Handle<Image> {
+        &self.target
+    }
+
+    /// Target size, pixels.
+    pub fn size(&self) -> UVec2 {
+        self.size
+    }
+
+    /// The main world.
+    pub fn world(&self) -> &World {
+        self.apps.main.world()
+    }
+
+    /// The main world, mutably.
+    pub fn world_mut(&mut self) -> &mut World {
+        self.apps.main.world_mut()
+    }
+
+    /// Runs one frame (main and render world) and waits for the GPU.
+    pub fn step(&mut self) -> Result<(), String> {
+        self.apps.update();
+        self.apps
+            .main
+            .world()
+            .resource::<RenderDevice>()
+            .wgpu_device()
+            .poll(PollType::Wait { submission_index: None, timeout: None })
+            .map(|_| ())
+            .map_err(|e| format!("GPU poll failed: {e}"))
+    }
+
+    /// Asks for the next frame [`HeadlessRenderer::step`] renders, tagged
+    /// `tag`; it arrives a few steps later (see `take_captured`).
+    pub fn capture(&mut self, tag: u64) {
+        let sink = self.captured.clone();
+        let target = self.target.clone();
+        self.world_mut().spawn(Screenshot::image(target)).observe(move |shot: On<ScreenshotCaptured>| {
+            sink.lock().expect("not poisoned").push((tag, shot.image.clone()));
+        });
+        self.pending += 1;
+    }
+
+    /// The asked-for frames that have arrived so far, without stepping, as
+    /// (tag, RGBA8 sRGB rows).
+    pub fn take_arrived(&mut self) -> Vec<(u64, Vec<u8>)> {
+        let frames = std::mem::take(&mut *self.captured.lock().expect("not poisoned"));
+        self.pending -= frames.len().min(self.pending);
+        frames.into_iter().filter_map(|(tag, image)| image.data.map(|d| (tag, d))).collect()
+    }
+
+    /// Steps (at most 30 more frames) until every asked-for frame has
+    /// arrived; returns them as (tag, RGBA8 sRGB rows) in the order asked.
+    pub fn take_captured(&mut self) -> Result<Vec<(u64, Vec<u8>)>, String> {
+        for _ in 0..30 {
+            if self.captured.lock().expect("not poisoned").len() >= self.pending {
+                break;
+            }
+            self.step()?;
+        }
+        let mut frames = std::mem::take(&mut *self.captured.lock().expect("not poisoned"));
+        if frames.len() < self.pending {
+            return Err(format!("{} of {} frames arrived", frames.len(), self.pending));
+        }
+        self.pending = 0;
+        frames.sort_by_key(|(tag, _)| *tag);
+        frames
+            .into_iter()
+            .map(|(tag, image)| image.data.map(|d| (tag, d)).ok_or_else(|| format!("frame {tag} has no data")))
+            .collect()
+    }
+}
+
 /// Where the headlight is, camera space (metres; the camera looks along −z).
 pub const HEADLIGHT_M: Vec3 = Vec3::new(-1.5, -0.5, -30.0);
 
@@ -29,83 +145,48 @@ pub fn render_headlight_frame(
     width: u32,
     height: u32,
 ) -> Result<Vec<u8>, String> {
-    let mut app = App::new();
-    app.add_plugins(
-        DefaultPlugins
-            .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
-            .set(RenderPlugin { synchronous_pipeline_compilation: true, ..default() })
-            .disable::<WinitPlugin>(),
-    )
-    .add_plugins(crate::WindshieldDiffractionPlugin);
-    app.finish();
-    app.cleanup();
-    let mut apps: SubApps = std::mem::take(app.sub_apps_mut());
     let glare = windshield.is_some();
-    let world = apps.main.world_mut();
-    let mut target = Image::new_uninit(
-        Extent3d { width, height, depth_or_array_layers: 1 },
-        TextureDimension::D2,
-        TextureFormat::Rgba8UnormSrgb,
-        RenderAssetUsages::RENDER_WORLD,
-    );
-    target.texture_descriptor.usage |= TextureUsages::RENDER_ATTACHMENT | TextureUsages::COPY_SRC;
-    let target = world.resource_mut::<Assets<Image>>().add(target);
-    let road = world.resource_mut::<Assets<Mesh>>().add(Plane3d::default().mesh().size(20.0, 200.0));
-    let asphalt = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
-        base_color: Color::srgb(0.05, 0.05, 0.05),
-        perceptual_roughness: 0.9,
-        ..default()
+    let mut renderer = HeadlessRenderer::new(width, height, |app, target| {
+        let world = app.world_mut();
+        let road = world.resource_mut::<Assets<Mesh>>().add(Plane3d::default().mesh().size(20.0, 200.0));
+        let asphalt = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
+            base_color: Color::srgb(0.05, 0.05, 0.05),
+            perceptual_roughness: 0.9,
+            ..default()
+        });
+        world.spawn((Mesh3d(road), MeshMaterial3d(asphalt), Transform::from_xyz(0.0, -1.2, -90.0)));
+        let bulb = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.08));
+        let hot = world
+            .resource_mut::<Assets<StandardMaterial>>()
+            .add(StandardMaterial { emissive: LinearRgba::rgb(20000.0, 18000.0, 15000.0), ..default() });
+        world.spawn((
+            Mesh3d(bulb),
+            MeshMaterial3d(hot),
+            PointLight { intensity: 2e6, range: 100.0, ..default() },
+            Transform::from_translation(HEADLIGHT_M),
+        ));
+        // Both frames are HDR (a Windshield requires Hdr), so they differ
+        // only by the glare.
+        let mut camera = world.spawn((Camera3d::default(), RenderTarget::Image(target.into()), Transform::IDENTITY));
+        camera.insert(bevy::camera::Hdr);
+        if let Some(w) = windshield {
+            camera.insert(w);
+        }
     });
-    world.spawn((Mesh3d(road), MeshMaterial3d(asphalt), Transform::from_xyz(0.0, -1.2, -90.0)));
-    let bulb = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.08));
-    let hot = world
-        .resource_mut::<Assets<StandardMaterial>>()
-        .add(StandardMaterial { emissive: LinearRgba::rgb(20000.0, 18000.0, 15000.0), ..default() });
-    world.spawn((
-        Mesh3d(bulb),
-        MeshMaterial3d(hot),
-        PointLight { intensity: 2e6, range: 100.0, ..default() },
-        Transform::from_translation(HEADLIGHT_M),
-    ));
-    let mut camera =
-        world.spawn((Camera3d::default(), RenderTarget::Image(target.clone().into()), Transform::IDENTITY));
-    // Both frames are HDR (a Windshield requires Hdr), so they differ only
-    // by the glare.
-    camera.insert(bevy::camera::Hdr);
-    if let Some(w) = windshield {
-        camera.insert(w);
-    }
-    let step = |apps: &mut SubApps| -> Result<(), String> {
-        apps.update();
-        apps.main
-            .world()
-            .resource::<RenderDevice>()
-            .wgpu_device()
-            .poll(PollType::Wait { submission_index: None, timeout: None })
-            .map(|_| ())
-            .map_err(|e| format!("GPU poll failed: {e}"))
-    };
     for _ in 0..4000 {
-        step(&mut apps)?;
-        let sprites = apps.main.world_mut().query::<&crate::GlareSprite>().iter(apps.main.world()).count();
+        renderer.step()?;
+        let world = renderer.world_mut();
+        let sprites = world.query::<&crate::GlareSprite>().iter(world).count();
         if !glare || sprites > 0 {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
     for _ in 0..3 {
-        step(&mut apps)?;
+        renderer.step()?;
     }
-    let captured: Arc<Mutex<Option<Image>>> = Arc::default();
-    let sink = captured.clone();
-    apps.main.world_mut().spawn(Screenshot::image(target)).observe(move |shot: On<ScreenshotCaptured>| {
-        *sink.lock().expect("not poisoned") = Some(shot.image.clone());
-    });
-    for _ in 0..10 {
-        step(&mut apps)?;
-        if let Some(image) = captured.lock().expect("not poisoned").take() {
-            return image.data.ok_or_else(|| "the screenshot has no data".into());
-        }
-    }
-    Err("no screenshot arrived".into())
+    renderer.capture(0);
+    renderer.step()?;
+    let mut frames = renderer.take_captured()?;
+    Ok(frames.remove(0).1)
 }

@@ -33,10 +33,11 @@ pub mod wiper;
 
 pub use windshield_optics;
 
+use bevy::camera::visibility::VisibilitySystems;
 use bevy::prelude::*;
 use bevy::transform::TransformSystems;
 pub use draw::GlareSprite;
-pub use psf::GlarePsf;
+pub use psf::{GlarePsf, PsfScheduling};
 pub use settings::{GlareMethod, GlareMode, GlareSource, Residue, SourceDiscovery, SourceSpectrumKind, Windshield};
 pub use sources::{VisibleGlare, VisibleSource};
 pub use state::{MaskChanges, WindshieldMask, WindshieldState};
@@ -46,13 +47,14 @@ pub use wiper::{Wiper, WiperMode};
 /// `use bevy_windshield_diffraction::prelude::*;`
 pub mod prelude {
     pub use crate::{
-        GlareMethod, GlareMode, GlareSource, MaskChanges, Residue, SourceDiscovery, SourceSpectrumKind, VisibleGlare,
-        Windshield, WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats, WindshieldSystems, Wiper, WiperMode,
+        GlareMethod, GlareMode, GlareSource, MaskChanges, PsfScheduling, Residue, SourceDiscovery, SourceSpectrumKind,
+        VisibleGlare, Windshield, WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats, WindshieldSystems,
+        Wiper, WiperMode,
     };
 }
 
-/// The plugin's systems, in `PostUpdate` after transform propagation, in
-/// this order. Schedule your own systems around them.
+/// The plugin's systems, in `PostUpdate` after transform propagation and
+/// before visibility checking, in this order. Schedule your own systems around them.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum WindshieldSystems {
     /// Validates changed `Windshield`s, creates and frees per-camera state.
@@ -87,7 +89,11 @@ impl Plugin for WindshieldDiffractionPlugin {
                 WindshieldSystems::Diagnostics,
             )
                 .chain()
-                .after(TransformSystems::Propagate),
+                .after(TransformSystems::Propagate)
+                // The glare quads are placed from this frame's camera; culled
+                // with last frame's transforms, a quad 0.12 m ahead of a
+                // camera moving 0.5 m per frame is behind it.
+                .before(VisibilitySystems::CheckVisibility),
         )
         .add_systems(
             PostUpdate,

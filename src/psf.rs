@@ -4,6 +4,7 @@
 //! on changes. The GPU path (issue 6) is checked against this one.
 
 use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
+use crate::sources::VisibleGlare;
 use crate::state::WindshieldState;
 use crate::stats::WindshieldStats;
 use bevy::prelude::*;
@@ -31,6 +32,25 @@ pub struct GlarePsf {
     pub transmitted_fraction: f32,
     /// 2-D FFTs this PSF took.
     pub ffts: usize,
+    /// CPU time the computation took (one thread of the pool), seconds.
+    pub compute_s: f32,
+}
+
+/// When the CPU PSFs are waited for.
+///
+/// `Background` (the default) never blocks a frame: a changed source shows
+/// its previous PSF until the new one is ready, so what appears depends on
+/// the machine's speed. `WithinFrame` waits for every PSF started this
+/// frame (still spread over the async pool's threads): frames are then a
+/// function of the inputs and the time step only, for recording,
+/// regression pictures and tests.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PsfScheduling {
+    /// Results are picked up in a later frame when they are done.
+    #[default]
+    Background,
+    /// Results are used in the frame that asked for them.
+    WithinFrame,
 }
 
 /// What a PSF was computed for: recompute when it moves.
@@ -80,6 +100,13 @@ impl PsfJob {
     /// The PSF: micro patch × circular pupil, foreshortened by the
     /// incidence, propagated (per wavelength if spectral), normalised.
     pub(crate) fn run(self) -> Result<GlarePsf, OpticsError> {
+        let start = std::time::Instant::now();
+        let mut psf = self.compute()?;
+        psf.compute_s = start.elapsed().as_secs_f32();
+        Ok(psf)
+    }
+
+    fn compute(self) -> Result<GlarePsf, OpticsError> {
         let n = self.n;
         let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
         let patch = self.wipers.micro_patch(uv, self.pupil_m, n, None, HELIUM_D_M)?;
@@ -114,6 +141,7 @@ impl PsfJob {
                 rgb: None,
                 transmitted_fraction,
                 ffts: 1,
+                compute_s: 0.0,
             });
         }
         let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
@@ -140,37 +168,60 @@ impl PsfJob {
             rgb: Some(rgb),
             transmitted_fraction,
             ffts: if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize },
+            compute_s: 0.0,
         })
     }
 }
 
-/// Starts the PSFs that are stale and collects the finished ones.
-pub fn compute_psfs(mut shields: Query<(Entity, &mut WindshieldState, &mut WindshieldStats)>) {
-    for (shield, mut state, mut stats) in &mut shields {
+/// Starts the PSFs that are stale and collects the finished ones (in the
+/// same frame under [`PsfScheduling::WithinFrame`]).
+pub fn compute_psfs(
+    mut shields: Query<(Entity, &mut WindshieldState, &mut WindshieldStats, &mut VisibleGlare)>,
+    scheduling: Option<Res<PsfScheduling>>,
+) {
+    let wait = scheduling.is_some_and(|s| *s == PsfScheduling::WithinFrame);
+    for (shield, mut state, mut stats, mut visible) in &mut shields {
         let state = &mut *state;
         let mut failures = Vec::new();
-        for (source, record) in state.sources.iter_mut() {
-            if let Some(task) = record.task.as_mut()
-                && let Some(result) = check_ready(task)
-            {
-                record.task = None;
-                match result {
-                    Ok(psf) => {
-                        stats.psfs_completed += 1;
-                        stats.ffts_run += psf.ffts;
-                        record.psf = Some(Arc::new(psf));
+        let completed_before = stats.psfs_completed;
+        // Two rounds when waiting: start every stale job, then wait for
+        // them all (the pool runs them side by side meanwhile).
+        for round in 0..if wait { 2 } else { 1 } {
+            for (source, record) in state.sources.iter_mut() {
+                let ready = match record.task.as_mut() {
+                    Some(task) if wait && round == 1 => Some(bevy::tasks::block_on(task)),
+                    Some(task) => check_ready(task),
+                    None => None,
+                };
+                if let Some(result) = ready {
+                    record.task = None;
+                    match result {
+                        Ok(psf) => {
+                            stats.psfs_completed += 1;
+                            stats.ffts_run += psf.ffts;
+                            stats.psf_cpu_time_s += psf.compute_s;
+                            record.psf = Some(Arc::new(psf));
+                        }
+                        Err(e) => failures.push(format!("PSF of source {source}: {e}")),
                     }
-                    Err(e) => failures.push(format!("PSF of source {source}: {e}")),
+                }
+                // A source that changes every frame (a passing car) must still
+                // get PSFs: a running task is never cancelled; the newest inputs
+                // start as soon as it finishes, its result is shown meanwhile.
+                if round == 0 && record.stale && record.task.is_none() {
+                    record.stale = false;
+                    let job = PsfJob::new(&state.settings, &state.wipers, record.inputs);
+                    record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
+                    stats.psfs_started += 1;
                 }
             }
-            // A source that changes every frame (a passing car) must still
-            // get PSFs: a running task is never cancelled; the newest inputs
-            // start as soon as it finishes, its result is shown meanwhile.
-            if record.stale && record.task.is_none() {
-                record.stale = false;
-                let job = PsfJob::new(&state.settings, &state.wipers, record.inputs);
-                record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
-                stats.psfs_started += 1;
+        }
+        // What finished is drawn this frame, not the next.
+        if stats.psfs_completed > completed_before {
+            for s in &mut visible.sources {
+                if let Some(record) = state.sources.get(&s.entity) {
+                    s.psf.clone_from(&record.psf);
+                }
             }
         }
         for f in failures {

@@ -82,6 +82,10 @@ pub struct Windshield {
     /// Entrance-pupil diameter, metres: 6 mm for a dark-adapted eye,
     /// 2–4 mm for a car camera. Default 6 mm; 0.5–10 mm.
     pub pupil_diameter_m: f32,
+    /// Whether glare is made at all. Off, no source is looked for and no
+    /// PSF computed, while the wipers keep sweeping and writing the mask.
+    /// Default true.
+    pub glare: bool,
     /// PSF method. Default `Fraunhofer`.
     pub method: GlareMethod,
     /// Wavelengths over 380–780 nm; 1 = monochrome at the helium d-line.
@@ -97,6 +101,11 @@ pub struct Windshield {
     pub patch_resolution: u32,
     /// Residue before any wiper moves. Default `NightAfterRain`.
     pub residue: Residue,
+    /// Wetness of the glass for the next wiper strokes, 0 (dry) to 1
+    /// (running water): wetter glass gets more residue deposited and less
+    /// removed per pass (`windshield_optics::wiper::motion::pass_coefficients`).
+    /// Default 1; 0–1. Changing it leaves the residue already there.
+    pub wetness: f32,
     /// Seed of the residue pattern. Default 1.
     pub seed: u64,
     /// Size of the windshield-wide mask texture, texels. Default 1024 × 512;
@@ -127,12 +136,14 @@ impl Windshield {
         air_pressure_pa: 101_325.0,
         air_water_vapour_pa: 0.0,
         pupil_diameter_m: 6e-3,
+        glare: true,
         method: GlareMethod::Fraunhofer,
         spectral_samples: 1,
         refraction: true,
         glare_mode: GlareMode::PerSource,
         patch_resolution: 256,
         residue: Residue::NightAfterRain,
+        wetness: 1.0,
         seed: 1,
         mask_size: UVec2::new(1024, 512),
         discovery: SourceDiscovery::LightsAndEmissive,
@@ -182,6 +193,7 @@ impl Windshield {
         range("air_pressure_pa", self.air_pressure_pa, 50_000.0, 110_000.0, "Pa")?;
         range("air_water_vapour_pa", self.air_water_vapour_pa, 0.0, 10_000.0, "Pa")?;
         range("pupil_diameter_m", self.pupil_diameter_m, 0.5e-3, 10e-3, "m")?;
+        range("wetness", self.wetness, 0.0, 1.0, "(0 dry, 1 running water)")?;
         if !(1..=64).contains(&self.spectral_samples) {
             return Err(format!(
                 "Windshield.spectral_samples = {} is invalid: must be between 1 and 64",
@@ -242,7 +254,8 @@ impl Default for Windshield {
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 pub struct GlareSource {
-    /// Multiplies the source's intensity. Default 1; ≥ 0.
+    /// Multiplies the source's intensity. Default 1; ≥ 0 (0: this light
+    /// makes no glare, e.g. the own car's headlights).
     pub intensity_scale: f32,
     /// Luminous intensity to use instead of the light's, lumens (None =
     /// the light's own, or 1000 for a marked non-light).

@@ -63,6 +63,10 @@ pub fn discover_sources(
         let state = &mut *state;
         let settings = state.settings.clone();
         visible.sources.clear();
+        if !state.settings.glare {
+            state.sources.clear(); // nothing to keep up to date
+            continue;
+        }
         let view_from_world = camera_gt.affine().inverse();
         let clip_from_view = projection.get_clip_from_view();
         let air = Air {
@@ -103,6 +107,10 @@ pub fn discover_sources(
                     }
                 }
             };
+            if !(intensity > 0.0) {
+                stats.sources_culled += 1; // a marker with intensity_scale 0 turns a light's glare off
+                continue;
+            }
             let v = view_from_world.transform_point3(gt.translation());
             let clip = clip_from_view * v.extend(1.0);
             if v.z >= 0.0 || clip.w <= 0.0 {

@@ -150,6 +150,48 @@ impl WindshieldState {
         written
     }
 
+    /// The settings this state was built or last updated from.
+    pub fn settings(&self) -> &Windshield {
+        &self.settings
+    }
+
+    /// Current sweep fraction of the blades: 0 parked, 1 at the far end.
+    pub fn blade_fraction(&self) -> f32 {
+        self.wipers.blade_fraction() as f32
+    }
+
+    /// Each blade's (inner end, tip) now, glass metres, in the order of
+    /// the [`crate::Wiper`]s (the default pair when none was added).
+    pub fn blades_m(&self) -> impl Iterator<Item = (Vec2, Vec2)> + '_ {
+        let s = self.wipers.blade_fraction();
+        self.wipers.wipers().iter().map(move |w| {
+            let a = w.arm.angle_at(s);
+            let dir = Vec2::new(a.cos() as f32, a.sin() as f32);
+            let pivot = Vec2::new(w.arm.pivot_m[0] as f32, w.arm.pivot_m[1] as f32);
+            (
+                pivot + dir * w.arm.blade_inner_m as f32,
+                pivot + dir * (w.arm.blade_inner_m + w.arm.blade_length_m) as f32,
+            )
+        })
+    }
+
+    /// The point of the glass's outer surface at glass coordinates `uv`
+    /// (metres), in the camera's view space (Bevy's: −z forward), metres:
+    /// for drawing blades and frames where the glass is. The eye's ray
+    /// through the tangent-plane point, traced to the curved surface; the
+    /// tangent-plane point itself where the ray misses the glass.
+    pub fn glass_point_in_view(&self, uv: Vec2) -> Vec3 {
+        let (e_u, e_v) = tangent_axes(&self.settings);
+        let d = uv - self.settings.eye_on_glass_m;
+        let p = self.glass.center_m + d.x as f64 * e_u + d.y as f64 * e_v;
+        let air = windshield_optics::glass::Air::STANDARD;
+        let hit = match self.glass.trace(p.normalize(), windshield_optics::HELIUM_D_M, &air) {
+            Ok(Ok(trace)) => trace.outer_hit_m,
+            _ => p,
+        };
+        Vec3::new(hit.x as f32, hit.y as f32, -hit.z as f32)
+    }
+
     /// Glass coordinates (metres) of a point of the glass in the eye frame.
     pub(crate) fn glass_coords(&self, p: DVec3) -> Vec2 {
         let (e_u, e_v) = tangent_axes(&self.settings);

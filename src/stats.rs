@@ -12,13 +12,15 @@ pub const PSFS_STARTED: DiagnosticPath = DiagnosticPath::const_new("windshield/p
 pub const PSFS_COMPLETED: DiagnosticPath = DiagnosticPath::const_new("windshield/psfs_completed");
 /// 2-D FFTs run by the PSFs finished this frame.
 pub const FFTS_RUN: DiagnosticPath = DiagnosticPath::const_new("windshield/ffts_run");
+/// CPU seconds the PSFs finished this frame took (summed over threads).
+pub const PSF_CPU_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/psf_cpu_time_s");
 /// Sources in view this frame.
 pub const SOURCES_VISIBLE: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_visible");
 /// Sources culled this frame (off-screen, behind, too faint, off the glass).
 pub const SOURCES_CULLED: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_culled");
 
 /// The work one windshield did this frame (reset at the start of each).
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
 pub struct WindshieldStats {
     /// Mask texels written.
     pub mask_texels_written: usize,
@@ -28,6 +30,8 @@ pub struct WindshieldStats {
     pub psfs_completed: usize,
     /// 2-D FFTs those PSFs ran (one per wavelength).
     pub ffts_run: usize,
+    /// CPU time those PSFs took, seconds (summed over the pool's threads).
+    pub psf_cpu_time_s: f32,
     /// Sources in view.
     pub sources_visible: usize,
     /// Sources culled.
@@ -35,7 +39,9 @@ pub struct WindshieldStats {
 }
 
 pub(crate) fn register(app: &mut App) {
-    for path in [MASK_TEXELS_WRITTEN, PSFS_STARTED, PSFS_COMPLETED, FFTS_RUN, SOURCES_VISIBLE, SOURCES_CULLED] {
+    for path in
+        [MASK_TEXELS_WRITTEN, PSFS_STARTED, PSFS_COMPLETED, FFTS_RUN, PSF_CPU_TIME, SOURCES_VISIBLE, SOURCES_CULLED]
+    {
         app.register_diagnostic(Diagnostic::new(path));
     }
 }
@@ -53,6 +59,7 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
         sum.psfs_started += s.psfs_started;
         sum.psfs_completed += s.psfs_completed;
         sum.ffts_run += s.ffts_run;
+        sum.psf_cpu_time_s += s.psf_cpu_time_s;
         sum.sources_visible += s.sources_visible;
         sum.sources_culled += s.sources_culled;
     }
@@ -60,6 +67,7 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
     diagnostics.add_measurement(&PSFS_STARTED, || sum.psfs_started as f64);
     diagnostics.add_measurement(&PSFS_COMPLETED, || sum.psfs_completed as f64);
     diagnostics.add_measurement(&FFTS_RUN, || sum.ffts_run as f64);
+    diagnostics.add_measurement(&PSF_CPU_TIME, || sum.psf_cpu_time_s as f64);
     diagnostics.add_measurement(&SOURCES_VISIBLE, || sum.sources_visible as f64);
     diagnostics.add_measurement(&SOURCES_CULLED, || sum.sources_culled as f64);
 }

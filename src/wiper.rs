@@ -144,6 +144,10 @@ pub fn animate_wipers(
                 warn!("wiper mode of windshield {shield}: {e}; keeping the previous mode");
             }
         }
+        let wetness = state.settings.wetness as f64;
+        if state.wipers.wetness() != wetness && state.wipers.set_wetness(wetness).is_err() {
+            continue; // validated with the settings: unreachable
+        }
         if state.wipers.is_parked() && state.wipers.mode() == OpticsMode::Off {
             continue;
         }

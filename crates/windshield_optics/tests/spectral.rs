@@ -176,3 +176,25 @@ fn bad_bands_and_tables_are_refused() {
     let t = SourceSpectrum::try_table(vec![(400e-9, 1.0), (500e-9, 3.0)]).unwrap();
     assert_eq!((t.power(450e-9), t.power(399e-9), t.power(501e-9)), (2.0, 0.0, 0.0));
 }
+
+/// The total colour of a spectrum with a narrow peak (the white LED's 12 nm
+/// blue pump) does not depend on how few wavelengths carry it: each weight
+/// is its bin's integral. Against 401 wavelengths (1 nm): xy within 1e-3
+/// for 4…64 wavelengths (measured ≤ 1.3e-5). And the LED model is a cool
+/// white: within 0.01 of D65's (0.3127, 0.3290) (CIE 015:2004 Table T.3).
+#[test]
+fn few_wavelengths_keep_the_colour_of_a_peaked_spectrum() {
+    let total = |count: usize| {
+        let w = xyz_weights(&Band::try_new(380e-9, 780e-9, count).unwrap(), &SourceSpectrum::WhiteLed);
+        chromaticity(w.iter().fold([0.0; 3], |a, x| [a[0] + x.1[0], a[1] + x.1[1], a[2] + x.1[2]]))
+    };
+    let dense = total(401);
+    for count in [4, 8, 16, 41, 64] {
+        let xy = total(count);
+        let err = (xy[0] - dense[0]).hypot(xy[1] - dense[1]);
+        println!("{count} wavelengths: xy {xy:?} vs {dense:?}, error {err:.1e}");
+        assert!(err < 1e-3, "{count} wavelengths: {xy:?} vs {dense:?}");
+    }
+    let d65 = (dense[0] - 0.3127).hypot(dense[1] - 0.3290);
+    assert!(d65 < 0.01, "the white LED is white: {dense:?}, {d65:.4} from D65");
+}

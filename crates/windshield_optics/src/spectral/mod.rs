@@ -108,16 +108,42 @@ impl SpectralPsf {
     }
 }
 
-/// Tristimulus weights `S(λ)·x̄ȳz̄(λ)·w` of each wavelength, normalised so
-/// the source has Y = 1 over the band (all-zero if the band sees no light).
+/// Tristimulus weights of each wavelength, normalised so the source has
+/// Y = 1 over the band (all-zero if the band sees no light).
+///
+/// Each wavelength carries its bin of the band (half-way to each
+/// neighbour, clipped to the band): `∫ S(λ)·x̄ȳz̄(λ) dλ` over the bin, by the
+/// midpoint rule at ≤ 1 nm steps (the CIE table's own spacing, CIE
+/// 015:2004 §7.1 recommends 5 nm or finer). Point samples `S(λᵢ)·x̄ȳz̄(λᵢ)·Δλ`
+/// lose spectra with narrow peaks: a white LED's 12 nm pump falls between
+/// 8 samples 57 nm apart and the white turns yellow-green. With bins the
+/// total colour is right for any count; only the diffraction pattern is
+/// that of the bin's own wavelength. A single wavelength weighs 1.
 pub fn xyz_weights(band: &Band, source: &SourceSpectrum) -> Vec<(f64, [f64; 3])> {
-    let raw: Vec<(f64, [f64; 3])> = band
-        .samples()
+    let samples = band.samples();
+    let step = if band.count > 1 { (band.end_m - band.start_m) / (band.count - 1) as f64 } else { 0.0 };
+    let raw: Vec<(f64, [f64; 3])> = samples
         .into_iter()
         .map(|(l, w)| {
-            let c = cie::cmf(l);
-            let p = source.power(l) * w;
-            (l, [p * c[0], p * c[1], p * c[2]])
+            if band.count == 1 {
+                let c = cie::cmf(l);
+                let p = source.power(l) * w;
+                return (l, [p * c[0], p * c[1], p * c[2]]);
+            }
+            let lo = (l - 0.5 * step).max(band.start_m);
+            let hi = (l + 0.5 * step).min(band.end_m);
+            let parts = ((hi - lo) / 1e-9).ceil().max(1.0) as usize;
+            let dl = (hi - lo) / parts as f64;
+            let mut sum = [0.0; 3];
+            for k in 0..parts {
+                let x = lo + (k as f64 + 0.5) * dl;
+                let c = cie::cmf(x);
+                let p = source.power(x) * dl;
+                for j in 0..3 {
+                    sum[j] += p * c[j];
+                }
+            }
+            (l, sum)
         })
         .collect();
     let y: f64 = raw.iter().map(|r| r.1[1]).sum();

@@ -84,14 +84,16 @@ pub fn illuminant_a(wavelength_m: f64) -> f64 {
 /// A phosphor-converted white LED, modelled as in Y. Ohno, "Spectral design
 /// considerations for white LED color rendering", Opt. Eng. 44(11):111302
 /// (2005): each band `[g + 2g⁵]/3` with `g = exp(−((λ − λ₀)/Δ)²)`. Here a
-/// blue InGaN pump at 450 nm (Δ = 12 nm) and a YAG:Ce phosphor at 560 nm
-/// (Δ = 70 nm) at 1 : 1.35, a cool white near 6000 K. A model, not a CIE
-/// table: use `SourceSpectrum::Table` for a measured lamp.
+/// blue InGaN pump at 450 nm (Δ = 12 nm) and a YAG:Ce phosphor at 565 nm
+/// (Δ = 80 nm) at 1 : 0.38: a cool white at xy (0.316, 0.336), integrated
+/// against the CIE table at 0.1 nm (0.008 from D65, near the Planckian
+/// locus at ~6200 K; tests/spectral.rs). A model, not a CIE table: use
+/// `SourceSpectrum::Table` for a measured lamp.
 pub fn white_led(wavelength_m: f64) -> f64 {
     let l = wavelength_m * 1e9;
     let band = |l0: f64, width: f64| {
         let g = (-((l - l0) / width).powi(2)).exp();
         (g + 2.0 * g.powi(5)) / 3.0
     };
-    band(450.0, 12.0) + 1.35 * band(560.0, 70.0)
+    band(450.0, 12.0) + 0.38 * band(565.0, 80.0)
 }

@@ -1,0 +1,288 @@
+//! Headless mode: renders the drive into images (no window; any Vulkan
+//! adapter, Mesa's lavapipe included) with a fixed time step and the PSFs
+//! waited for within each frame, so a seed gives the same frames on every
+//! run; writes PNG frames and `summary.json`. With `--compare`, a second
+//! app runs the same drive with the glare off in lock step, and each frame
+//! is also written as off | on side by side.
+
+use crate::scene::{DriverCamera, RenderTo};
+use crate::{Args, NightDrivePlugin};
+use bevy::asset::RenderAssetUsages;
+use bevy::prelude::*;
+use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use bevy::render::renderer::RenderAdapterInfo;
+use bevy::time::TimeUpdateStrategy;
+use bevy_windshield_diffraction::headless::HeadlessRenderer;
+use bevy_windshield_diffraction::prelude::*;
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// The fixed simulation step, seconds (30 frames per second of drive).
+pub const STEP_S: f64 = 1.0 / 30.0;
+
+/// One run of the drive (glare on, or off for the comparison).
+pub struct Run {
+    pub renderer: HeadlessRenderer,
+    /// Frames read back and not yet written, by index.
+    pub arrived: BTreeMap<u64, Vec<u8>>,
+}
+
+impl Run {
+    /// The drive `args` describe, with the glare forced off if `glare` is false.
+    pub fn new(args: &Args, glare: bool) -> Self {
+        let mut args = args.clone();
+        args.no_glare |= !glare;
+        let size = args.size;
+        let renderer = HeadlessRenderer::new(size.x, size.y, move |app, target| {
+            app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(STEP_S)))
+                .insert_resource(PsfScheduling::WithinFrame)
+                .insert_resource(RenderTo(target))
+                .add_plugins(NightDrivePlugin { args });
+        });
+        Self { renderer, arrived: BTreeMap::new() }
+    }
+
+    /// The driver camera's work counters and visible sources this frame.
+    pub fn camera_stats(&mut self) -> (WindshieldStats, Vec<Vec2>) {
+        let world = self.renderer.world_mut();
+        let mut q = world.query_filtered::<(Option<&WindshieldStats>, Option<&VisibleGlare>), With<DriverCamera>>();
+        match q.iter(world).next() {
+            Some((stats, glare)) => (
+                stats.copied().unwrap_or_default(),
+                glare
+                    .map(|g| g.sources.iter().filter(|s| s.psf.is_some()).map(|s| s.ndc).collect())
+                    .unwrap_or_default(),
+            ),
+            None => (WindshieldStats::default(), Vec::new()),
+        }
+    }
+
+    fn collect(&mut self) {
+        for (tag, rgba) in self.renderer.take_arrived() {
+            self.arrived.insert(tag, rgba);
+        }
+    }
+}
+
+fn save_png(path: &Path, width: u32, height: u32, rgba: Vec<u8>) -> Result<(), String> {
+    let image = Image::new(
+        Extent3d { width, height, depth_or_array_layers: 1 },
+        TextureDimension::D2,
+        rgba,
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::MAIN_WORLD,
+    );
+    let dynamic = image.try_into_dynamic().map_err(|e| format!("cannot convert a frame: {e}"))?;
+    // Written beside and renamed: a frame file is whole or absent.
+    let tmp = path.with_extension("part.png");
+    dynamic.to_rgb8().save(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Off | on, side by side.
+pub fn side_by_side(off: &[u8], on: &[u8], width: u32, height: u32) -> Vec<u8> {
+    let row = 4 * width as usize;
+    let mut out = Vec::with_capacity(2 * off.len());
+    for y in 0..height as usize {
+        out.extend_from_slice(&off[y * row..(y + 1) * row]);
+        out.extend_from_slice(&on[y * row..(y + 1) * row]);
+    }
+    out
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs the headless drive; returns the summary (also written as JSON).
+pub fn run(args: &Args) -> Result<String, String> {
+    std::fs::create_dir_all(&args.out).map_err(|e| format!("--out {}: {e}", args.out.display()))?;
+    let (w, h) = (args.size.x, args.size.y);
+    let mut runs = vec![Run::new(args, !args.no_glare)];
+    if args.compare {
+        runs.push(Run::new(args, false));
+    }
+    let warmup = (args.start_s as f64 / STEP_S).round() as u64;
+    for _ in 0..warmup {
+        for run in &mut runs {
+            run.renderer.step()?;
+        }
+    }
+    let mut records = Vec::new();
+    let mut written = 0u64;
+    let write_ready = |runs: &mut [Run], written: &mut u64| -> Result<(), String> {
+        while runs.iter().all(|r| r.arrived.contains_key(written)) {
+            let mut frames: Vec<Vec<u8>> =
+                runs.iter_mut().map(|r| r.arrived.remove(written).unwrap_or_default()).collect();
+            if frames.len() == 2 {
+                let pair = side_by_side(&frames[1], &frames[0], w, h);
+                save_png(&args.out.join(format!("compare_{written:04}.png")), 2 * w, h, pair)?;
+            }
+            save_png(&args.out.join(format!("frame_{written:04}.png")), w, h, frames.swap_remove(0))?;
+            *written += 1;
+        }
+        Ok(())
+    };
+    for i in 0..args.frames as u64 {
+        let start = Instant::now();
+        for run in &mut runs {
+            run.renderer.capture(i);
+            run.renderer.step()?;
+        }
+        let wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        let (stats, sources) = runs[0].camera_stats();
+        records.push(json!({
+            "frame": i,
+            "time_s": (warmup + i) as f64 * STEP_S,
+            "wall_ms": wall_ms,
+            "sources_visible": stats.sources_visible,
+            "sources_with_psf": sources.len(),
+            "sources_culled": stats.sources_culled,
+            "psfs_started": stats.psfs_started,
+            "psfs_completed": stats.psfs_completed,
+            "ffts_run": stats.ffts_run,
+            "psf_cpu_ms": stats.psf_cpu_time_s as f64 * 1e3,
+            "mask_texels_written": stats.mask_texels_written,
+        }));
+        for run in &mut runs {
+            run.collect();
+        }
+        write_ready(&mut runs, &mut written)?;
+    }
+    for run in &mut runs {
+        for (tag, rgba) in run.renderer.take_captured()? {
+            run.arrived.insert(tag, rgba);
+        }
+    }
+    write_ready(&mut runs, &mut written)?;
+    let adapter = runs[0].renderer.world().get_resource::<RenderAdapterInfo>().map(|a| a.0.name.clone());
+    let shield = args.windshield();
+    let wall: Vec<f64> = records.iter().filter_map(|r| r["wall_ms"].as_f64()).collect();
+    let summary = json!({
+        "frames": written,
+        "size": [w, h],
+        "seed": args.seed,
+        "step_s": STEP_S,
+        "start_s": warmup as f64 * STEP_S,
+        "adapter": adapter,
+        "glare": shield.glare,
+        "compare": args.compare,
+        "method": format!("{:?}", shield.method),
+        "patch_resolution": shield.patch_resolution,
+        "spectral_samples": shield.spectral_samples,
+        "median_wall_ms": median(wall),
+        "per_frame": records,
+    });
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
+    let path = args.out.join("summary.json");
+    let tmp = args.out.join("summary.json.part");
+    std::fs::write(&tmp, &text)
+        .and_then(|_| std::fs::rename(&tmp, &path))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(format!(
+        "{{\"out\": \"{}\", \"frames\": {written}, \"median_wall_ms\": {:.1}}}",
+        args.out.display(),
+        summary["median_wall_ms"].as_f64().unwrap_or(0.0)
+    ))
+}
+
+#[cfg(test)]
+mod smoke {
+    //! CI smoke test (lavapipe): a few headless frames are not blank, the
+    //! glare adds light around a headlight on screen, and nothing is NaN.
+
+    use super::*;
+    use clap::Parser;
+
+    fn has_adapter() -> bool {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+            backends: wgpu::Backends::VULKAN,
+            ..wgpu::InstanceDescriptor::new_without_display_handle()
+        });
+        let ok = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).is_ok();
+        assert!(ok || std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe)");
+        ok
+    }
+
+    fn luminance(px: &[u8], w: usize, x0: usize, y0: usize, x1: usize, y1: usize) -> f64 {
+        let mut s = 0.0;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let i = 4 * (y * w + x);
+                s += 0.2126 * px[i] as f64 + 0.7152 * px[i + 1] as f64 + 0.0722 * px[i + 2] as f64;
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn headless_frames_show_the_road_and_glare_around_headlights() {
+        if !has_adapter() {
+            eprintln!("skipped: no adapter");
+            return;
+        }
+        let args = Args::parse_from(["night_drive", "--headless", "--size", "320x180", "--quality", "interactive"]);
+        let (w, h) = (320usize, 180usize);
+        let mut on = Run::new(&args, true);
+        let mut off = Run::new(&args, false);
+        let mut sources = Vec::new();
+        let mut psf_finite = true;
+        for i in 0..3u64 {
+            for run in [&mut on, &mut off] {
+                run.renderer.capture(i);
+                run.renderer.step().unwrap();
+            }
+            sources = on.camera_stats().1;
+            let world = on.renderer.world_mut();
+            let mut q = world.query::<&VisibleGlare>();
+            for glare in q.iter(world) {
+                for s in &glare.sources {
+                    if let Some(psf) = &s.psf {
+                        psf_finite &= psf.intensity.iter().all(|v| v.is_finite());
+                    }
+                }
+            }
+        }
+        let on = on.renderer.take_captured().unwrap();
+        let off = off.renderer.take_captured().unwrap();
+        assert_eq!(on.len(), 3);
+        assert!(psf_finite, "every PSF is finite");
+        let (last_on, last_off) = (&on[2].1, &off[2].1);
+        // Not blank: the lamp-lit road and the lights make a range of values.
+        let lit = last_off.chunks(4).filter(|p| p[0] as u32 + p[1] as u32 + p[2] as u32 > 60).count();
+        let black = last_off.chunks(4).filter(|p| p[..3] == [0, 0, 0]).count();
+        eprintln!("{lit} lit and {black} black pixels of {}", w * h);
+        assert!(lit > 50 && black < w * h / 2, "the frame shows the scene");
+        assert!(!sources.is_empty(), "an oncoming headlight or lamp is on screen and has a PSF");
+        // Around each source with a PSF, the glare frame is brighter.
+        let mut gained = 0;
+        for ndc in &sources {
+            let cx = ((1.0 + ndc.x) / 2.0 * w as f32) as usize;
+            let cy = ((1.0 - ndc.y) / 2.0 * h as f32) as usize;
+            let r = 10;
+            let (x0, y0) = (cx.saturating_sub(r), cy.saturating_sub(r));
+            let (x1, y1) = ((cx + r).min(w), (cy + r).min(h));
+            let (a, b) = (luminance(last_on, w, x0, y0, x1, y1), luminance(last_off, w, x0, y0, x1, y1));
+            eprintln!("source at ({cx}, {cy}): {b:.0} without glare, {a:.0} with");
+            assert!(a >= b, "glare never darkens: {a} < {b}");
+            if a > b {
+                gained += 1;
+            }
+        }
+        assert!(gained > 0, "the glare adds light around at least one source");
+        // A NaN or Inf in the HDR target comes out of tonemapping black; the
+        // glare only adds light, so no pixel lit without it is black with it.
+        let blackened = last_on
+            .chunks(4)
+            .zip(last_off.chunks(4))
+            .filter(|(a, b)| a[..3] == [0, 0, 0] && b[..3] != [0, 0, 0])
+            .count();
+        assert_eq!(blackened, 0, "pixels turned black by the glare (NaN/Inf in the HDR frame)");
+    }
+}

@@ -1,0 +1,185 @@
+//! Night drive: a road at night seen from the driver's seat, through a
+//! wiper-streaked windshield, with oncoming traffic whose headlights
+//! diffract into streaks perpendicular to the wiper arcs.
+//!
+//! In a window, with a control panel:
+//! `cargo run --release --example night_drive`
+//!
+//! Headless (any Vulkan adapter, Mesa's lavapipe included), PNG frames and
+//! a JSON summary, reproducible for a seed (fixed time step, PSFs waited
+//! for within each frame):
+//! `cargo run --release --example night_drive -- --headless --frames 30 --out frames [--size 1280x720] [--seed 7] [--compare]`
+
+mod cockpit;
+mod headless;
+mod panel;
+mod scene;
+mod traffic;
+
+use bevy::prelude::*;
+use bevy_windshield_diffraction::prelude::*;
+use clap::{Parser, ValueEnum};
+use std::path::PathBuf;
+
+/// Quality presets of `Windshield` (docs/ACCURACY.md).
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quality {
+    /// Far field, 256², monochrome.
+    Interactive,
+    /// Far field, 512², 8 wavelengths.
+    Balanced,
+    /// Fresnel, 1024², 64 wavelengths.
+    Reference,
+}
+
+impl Quality {
+    pub fn windshield(self) -> Windshield {
+        match self {
+            Self::Interactive => Windshield::INTERACTIVE,
+            Self::Balanced => Windshield::BALANCED,
+            Self::Reference => Windshield::REFERENCE,
+        }
+    }
+}
+
+/// PSF method override.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MethodArg {
+    Fraunhofer,
+    Fresnel,
+}
+
+#[derive(Parser, Debug, Clone)]
+#[command(about = "A night drive through a wiper-streaked windshield")]
+pub struct Args {
+    /// Render without a window and write PNG frames and summary.json.
+    #[arg(long)]
+    pub headless: bool,
+    /// Frames to render headless (1-10000).
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub frames: u32,
+    /// Output folder for headless frames.
+    #[arg(long, default_value = "night_drive_frames")]
+    pub out: PathBuf,
+    /// Frame size WxH, pixels (each 16-8192).
+    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    pub size: UVec2,
+    /// Seed of the traffic and the windshield's residue.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Headless: write each frame with glare off and on side by side.
+    #[arg(long)]
+    pub compare: bool,
+    /// Quality preset.
+    #[arg(long, value_enum, default_value_t = Quality::Balanced)]
+    pub quality: Quality,
+    /// PSF method (default: the preset's).
+    #[arg(long, value_enum)]
+    pub method: Option<MethodArg>,
+    /// Wavelengths (1-64; default: the preset's).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub spectral: Option<u32>,
+    /// No glare (the wipers still run).
+    #[arg(long)]
+    pub no_glare: bool,
+    /// Wiper switch at start.
+    #[arg(long, value_enum, default_value_t = WiperArg::Low)]
+    pub wipers: WiperArg,
+    /// Seconds of driving simulated before the first headless frame.
+    #[arg(long, default_value_t = 0.0)]
+    pub start_s: f32,
+}
+
+/// Wiper switch positions on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WiperArg {
+    Off,
+    Intermittent,
+    Low,
+    High,
+}
+
+impl WiperArg {
+    pub fn mode(self) -> WiperMode {
+        match self {
+            Self::Off => WiperMode::Off,
+            Self::Intermittent => WiperMode::Intermittent(4.0),
+            Self::Low => WiperMode::Low,
+            Self::High => WiperMode::High,
+        }
+    }
+}
+
+fn parse_size(s: &str) -> Result<UVec2, String> {
+    let bad = || format!("--size {s:?} is invalid: must be WxH with each between 16 and 8192 pixels, e.g. 1280x720");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
+        return Err(bad());
+    }
+    Ok(UVec2::new(w, h))
+}
+
+impl Args {
+    /// The windshield these arguments ask for.
+    pub fn windshield(&self) -> Windshield {
+        let mut w = Windshield { seed: self.seed, ..self.quality.windshield() };
+        match self.method {
+            Some(MethodArg::Fraunhofer) => w.method = GlareMethod::Fraunhofer,
+            Some(MethodArg::Fresnel) => w.method = GlareMethod::Fresnel,
+            None => {}
+        }
+        if let Some(n) = self.spectral {
+            w.spectral_samples = n;
+        }
+        w.glare = !self.no_glare;
+        w
+    }
+}
+
+/// The scene, traffic, cockpit and wipers (shared by both modes).
+pub struct NightDrivePlugin {
+    pub args: Args,
+}
+
+impl Plugin for NightDrivePlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(scene::DriveConfig::new(&self.args))
+            .insert_resource(ClearColor(Color::srgb(0.004, 0.005, 0.012)))
+            .insert_resource(GlobalAmbientLight { brightness: 0.02, ..default() })
+            .add_systems(Startup, (scene::spawn_world, traffic::spawn_traffic, cockpit::spawn_cockpit).chain())
+            .add_systems(Update, (scene::apply_config, scene::drive, traffic::move_traffic, scene::recycle).chain())
+            .add_systems(
+                PostUpdate,
+                (
+                    cockpit::build_cockpit.after(WindshieldSystems::Setup).before(WindshieldSystems::AnimateWipers),
+                    cockpit::place_blades
+                        .after(WindshieldSystems::AnimateWipers)
+                        .before(bevy::camera::visibility::VisibilitySystems::CheckVisibility),
+                ),
+            );
+    }
+}
+
+fn main() {
+    let args = Args::parse();
+    if args.headless {
+        match headless::run(&args) {
+            Ok(summary) => println!("{summary}"),
+            Err(e) => {
+                eprintln!("night_drive: {e}");
+                std::process::exit(1);
+            }
+        }
+        return;
+    }
+    App::new()
+        .add_plugins(DefaultPlugins.set(WindowPlugin {
+            primary_window: Some(Window { title: "Night drive — windshield diffraction".into(), ..default() }),
+            ..default()
+        }))
+        .add_plugins((WindshieldDiffractionPlugin, bevy_egui::EguiPlugin::default()))
+        .add_plugins(NightDrivePlugin { args })
+        .add_plugins(panel::PanelPlugin)
+        .run();
+}
