@@ -22,6 +22,7 @@
 //! and the diagnostics in [`stats`] count the work per frame.
 
 pub mod draw;
+pub mod gpu_psf;
 pub mod headless;
 pub mod psf;
 pub mod render;
@@ -37,6 +38,7 @@ use bevy::camera::visibility::VisibilitySystems;
 use bevy::prelude::*;
 use bevy::transform::TransformSystems;
 pub use draw::GlareSprite;
+pub use gpu_psf::{GpuPsfSupport, PsfCompute};
 pub use psf::{GlarePsf, PsfScheduling};
 pub use settings::{GlareMethod, GlareMode, GlareSource, Residue, SourceDiscovery, SourceSpectrumKind, Windshield};
 pub use sources::{VisibleGlare, VisibleSource};
@@ -47,9 +49,9 @@ pub use wiper::{Wiper, WiperMode};
 /// `use bevy_windshield_diffraction::prelude::*;`
 pub mod prelude {
     pub use crate::{
-        GlareMethod, GlareMode, GlareSource, MaskChanges, PsfScheduling, Residue, SourceDiscovery, SourceSpectrumKind,
-        VisibleGlare, Windshield, WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats, WindshieldSystems,
-        Wiper, WiperMode,
+        GlareMethod, GlareMode, GlareSource, MaskChanges, PsfCompute, PsfScheduling, Residue, SourceDiscovery,
+        SourceSpectrumKind, VisibleGlare, Windshield, WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats,
+        WindshieldSystems, Wiper, WiperMode,
     };
 }
 
@@ -77,6 +79,9 @@ pub struct WindshieldDiffractionPlugin;
 impl Plugin for WindshieldDiffractionPlugin {
     fn build(&self, app: &mut App) {
         app.register_type::<Windshield>().register_type::<Wiper>().register_type::<GlareSource>();
+        // The GPU is checked when a render device appears (and again if it
+        // is recreated after a loss), before any PSF is started.
+        app.add_systems(PreUpdate, gpu_psf::detect_gpu);
         stats::register(app);
         app.configure_sets(
             PostUpdate,

@@ -3,6 +3,8 @@
 //! until its patch is swept, its incidence moves, or a setting it depends
 //! on changes. The GPU path (issue 6) is checked against this one.
 
+use crate::gpu_psf::{GpuContext, GpuPsfContext, GpuPsfSupport, PsfCompute};
+use crate::render::fft::MAX_N;
 use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use crate::sources::VisibleGlare;
 use crate::state::WindshieldState;
@@ -13,7 +15,9 @@ use std::sync::Arc;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, spectral_psf};
 use windshield_optics::wiper::WiperSystem;
-use windshield_optics::{Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, masks};
+use windshield_optics::{
+    Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, fresnel_limit_m, masks,
+};
 
 /// A source's glare PSF, ready to draw.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,8 +36,13 @@ pub struct GlarePsf {
     pub transmitted_fraction: f32,
     /// 2-D FFTs this PSF took.
     pub ffts: usize,
-    /// CPU time the computation took (one thread of the pool), seconds.
+    /// CPU time the computation took (one thread of the pool), seconds;
+    /// with the transform on the GPU, including the wait for it.
     pub compute_s: f32,
+    /// Whether the transform ran on the GPU.
+    pub on_gpu: bool,
+    /// Why the GPU was asked and the CPU did it (the PSF is still right).
+    pub gpu_error: Option<String>,
 }
 
 /// When the CPU PSFs are waited for.
@@ -81,10 +90,17 @@ pub(crate) struct PsfJob {
     pub distance_m: f64,
     pub spectral_samples: u32,
     pub refraction: bool,
+    /// Run monochrome single-FFT transforms here (None: the CPU).
+    pub gpu: Option<Arc<GpuContext>>,
 }
 
 impl PsfJob {
-    pub(crate) fn new(settings: &Windshield, wipers: &WiperSystem, inputs: PsfInputs) -> Self {
+    pub(crate) fn new(
+        settings: &Windshield,
+        wipers: &WiperSystem,
+        inputs: PsfInputs,
+        gpu: Option<Arc<GpuContext>>,
+    ) -> Self {
         Self {
             wipers: wipers.clone(),
             inputs,
@@ -94,6 +110,7 @@ impl PsfJob {
             distance_m: settings.distance_m as f64,
             spectral_samples: settings.spectral_samples,
             refraction: settings.refraction,
+            gpu,
         }
     }
 
@@ -127,6 +144,30 @@ impl PsfJob {
             GlareMethod::Fresnel => Method::Fresnel,
         };
         let mask32 = mask.cast::<f32>();
+        let mut gpu_error = None;
+        if self.spectral_samples <= 1
+            && let Some(gpu) = &self.gpu
+        {
+            match self.transform_on_gpu(gpu, &mask32, method) {
+                Ok(Some((intensity, angular_pitch_rad))) => {
+                    let total: f64 = intensity.iter().map(|v| *v as f64).sum();
+                    let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
+                    return Ok(GlarePsf {
+                        n,
+                        angular_pitch_rad,
+                        intensity: intensity.iter().map(|v| (*v as f64 * scale) as f32).collect(),
+                        rgb: None,
+                        transmitted_fraction,
+                        ffts: 1,
+                        compute_s: 0.0,
+                        on_gpu: true,
+                        gpu_error: None,
+                    });
+                }
+                Ok(None) => {}
+                Err(e) => gpu_error = Some(e),
+            }
+        }
         if self.spectral_samples <= 1 {
             let method = if method == Method::Fresnel { Method::Auto } else { method };
             let psf =
@@ -142,6 +183,8 @@ impl PsfJob {
                 transmitted_fraction,
                 ffts: 1,
                 compute_s: 0.0,
+                on_gpu: false,
+                gpu_error,
             });
         }
         let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
@@ -169,7 +212,33 @@ impl PsfJob {
             transmitted_fraction,
             ffts: if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize },
             compute_s: 0.0,
+            on_gpu: false,
+            gpu_error,
         })
+    }
+
+    /// The monochrome transform on the GPU: intensity and angular pitch,
+    /// or None where the GPU kernel does not apply (N above its limit, or a
+    /// distance below the single-FFT Fresnel limit, which the CPU's angular
+    /// spectrum handles).
+    fn transform_on_gpu(
+        &self,
+        gpu: &GpuContext,
+        mask: &Field<f32>,
+        method: Method,
+    ) -> Result<Option<(Vec<f32>, f64)>, String> {
+        let n = self.n;
+        let chirp = method != Method::Fraunhofer;
+        if n > MAX_N || (chirp && self.distance_m < fresnel_limit_m(mask, HELIUM_D_M)) {
+            return Ok(None);
+        }
+        let pitch = mask.grid().pitch_m();
+        let (plan, device, queue) = gpu.plan(n)?;
+        let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+        let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
+        let intensity = plan.psf_blocking(device, queue, &data, pitch, HELIUM_D_M, self.distance_m, chirp)?;
+        // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
+        Ok(Some((intensity, HELIUM_D_M / (n as f64 * pitch))))
     }
 }
 
@@ -178,10 +247,18 @@ impl PsfJob {
 pub fn compute_psfs(
     mut shields: Query<(Entity, &mut WindshieldState, &mut WindshieldStats, &mut VisibleGlare)>,
     scheduling: Option<Res<PsfScheduling>>,
+    gpu: Option<Res<GpuPsfContext>>,
+    support: Option<Res<GpuPsfSupport>>,
 ) {
     let wait = scheduling.is_some_and(|s| *s == PsfScheduling::WithinFrame);
+    let hardware = support.is_some_and(|s| !s.software);
     for (shield, mut state, mut stats, mut visible) in &mut shields {
         let state = &mut *state;
+        let gpu = match state.settings.psf_compute {
+            PsfCompute::Cpu => None,
+            PsfCompute::Gpu => gpu.as_ref().map(|g| g.0.clone()),
+            PsfCompute::Auto => gpu.as_ref().filter(|_| hardware).map(|g| g.0.clone()),
+        };
         let mut failures = Vec::new();
         let completed_before = stats.psfs_completed;
         // Two rounds when waiting: start every stale job, then wait for
@@ -200,6 +277,10 @@ pub fn compute_psfs(
                             stats.psfs_completed += 1;
                             stats.ffts_run += psf.ffts;
                             stats.psf_cpu_time_s += psf.compute_s;
+                            stats.psfs_on_gpu += psf.on_gpu as usize;
+                            if let Some(e) = &psf.gpu_error {
+                                failures.push(format!("GPU PSF failed, computed on the CPU: {e}"));
+                            }
                             record.psf = Some(Arc::new(psf));
                         }
                         Err(e) => failures.push(format!("PSF of source {source}: {e}")),
@@ -210,7 +291,7 @@ pub fn compute_psfs(
                 // start as soon as it finishes, its result is shown meanwhile.
                 if round == 0 && record.stale && record.task.is_none() {
                     record.stale = false;
-                    let job = PsfJob::new(&state.settings, &state.wipers, record.inputs);
+                    let job = PsfJob::new(&state.settings, &state.wipers, record.inputs, gpu.clone());
                     record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
                     stats.psfs_started += 1;
                 }

@@ -2,6 +2,7 @@
 //! presets (the style of Bevy's `Bloom`). Every field states its default,
 //! range and unit; [`Windshield::validate`] names the first bad field.
 
+use crate::gpu_psf::PsfCompute;
 use bevy::camera::Hdr;
 use bevy::prelude::*;
 
@@ -96,6 +97,10 @@ pub struct Windshield {
     pub refraction: bool,
     /// How glare enters the frame. Default `PerSource`.
     pub glare_mode: GlareMode,
+    /// Where the PSF transforms run. Default `Auto` (a hardware GPU that
+    /// passed the capability check, else the CPU). The GPU runs monochrome
+    /// single-FFT transforms up to 1024²; the rest stays on the CPU.
+    pub psf_compute: PsfCompute,
     /// Samples per side of a source's patch (power of two). Default 256;
     /// 64–2048.
     pub patch_resolution: u32,
@@ -141,6 +146,7 @@ impl Windshield {
         spectral_samples: 1,
         refraction: true,
         glare_mode: GlareMode::PerSource,
+        psf_compute: PsfCompute::Auto,
         patch_resolution: 256,
         residue: Residue::NightAfterRain,
         wetness: 1.0,

@@ -14,6 +14,8 @@ pub const PSFS_COMPLETED: DiagnosticPath = DiagnosticPath::const_new("windshield
 pub const FFTS_RUN: DiagnosticPath = DiagnosticPath::const_new("windshield/ffts_run");
 /// CPU seconds the PSFs finished this frame took (summed over threads).
 pub const PSF_CPU_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/psf_cpu_time_s");
+/// PSFs finished this frame whose transform ran on the GPU.
+pub const PSFS_ON_GPU: DiagnosticPath = DiagnosticPath::const_new("windshield/psfs_on_gpu");
 /// Sources in view this frame.
 pub const SOURCES_VISIBLE: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_visible");
 /// Sources culled this frame (off-screen, behind, too faint, off the glass).
@@ -32,6 +34,8 @@ pub struct WindshieldStats {
     pub ffts_run: usize,
     /// CPU time those PSFs took, seconds (summed over the pool's threads).
     pub psf_cpu_time_s: f32,
+    /// Those of them whose transform ran on the GPU.
+    pub psfs_on_gpu: usize,
     /// Sources in view.
     pub sources_visible: usize,
     /// Sources culled.
@@ -39,9 +43,16 @@ pub struct WindshieldStats {
 }
 
 pub(crate) fn register(app: &mut App) {
-    for path in
-        [MASK_TEXELS_WRITTEN, PSFS_STARTED, PSFS_COMPLETED, FFTS_RUN, PSF_CPU_TIME, SOURCES_VISIBLE, SOURCES_CULLED]
-    {
+    for path in [
+        MASK_TEXELS_WRITTEN,
+        PSFS_STARTED,
+        PSFS_COMPLETED,
+        FFTS_RUN,
+        PSF_CPU_TIME,
+        PSFS_ON_GPU,
+        SOURCES_VISIBLE,
+        SOURCES_CULLED,
+    ] {
         app.register_diagnostic(Diagnostic::new(path));
     }
 }
@@ -60,6 +71,7 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
         sum.psfs_completed += s.psfs_completed;
         sum.ffts_run += s.ffts_run;
         sum.psf_cpu_time_s += s.psf_cpu_time_s;
+        sum.psfs_on_gpu += s.psfs_on_gpu;
         sum.sources_visible += s.sources_visible;
         sum.sources_culled += s.sources_culled;
     }
@@ -68,6 +80,7 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
     diagnostics.add_measurement(&PSFS_COMPLETED, || sum.psfs_completed as f64);
     diagnostics.add_measurement(&FFTS_RUN, || sum.ffts_run as f64);
     diagnostics.add_measurement(&PSF_CPU_TIME, || sum.psf_cpu_time_s as f64);
+    diagnostics.add_measurement(&PSFS_ON_GPU, || sum.psfs_on_gpu as f64);
     diagnostics.add_measurement(&SOURCES_VISIBLE, || sum.sources_visible as f64);
     diagnostics.add_measurement(&SOURCES_CULLED, || sum.sources_culled as f64);
 }

@@ -132,3 +132,63 @@ fn gpu_psf_matches_the_optics_crate() {
         }
     }
 }
+
+/// The GPU path's hard cases (issue 9): an opaque mask gives zeros, no NaN;
+/// one open sample gives a flat far field of exactly the scale; a clear
+/// mask gives a delta; subnormal transmittances stay finite and ≥ 0 (the
+/// GPU may flush them to zero); a NaN, a magnitude above 1 or a zero
+/// distance is refused with the field named; the energy matches the CPU's.
+#[test]
+fn gpu_psf_hard_cases() {
+    use bevy_windshield_diffraction::render::fft::GpuPsf;
+    use bevy_windshield_diffraction::windshield_optics::{Field, Grid, Method, Propagation, Propagator};
+    let Some((device, queue)) = device() else { return };
+    let (n, pitch, lambda, d) = (64usize, 10e-6, 550e-9, 0.7);
+    let gpu = GpuPsf::new(&device, n).unwrap();
+    let run = |mask: &[[f32; 2]]| gpu.psf_blocking(&device, &queue, mask, pitch, lambda, d, false);
+    let scale = ((pitch * pitch / (lambda * d)) as f32).powi(2);
+
+    let opaque = run(&vec![[0.0; 2]; n * n]).unwrap();
+    assert!(opaque.iter().all(|v| *v == 0.0), "opaque: all zero");
+
+    let mut one = vec![[0.0f32; 2]; n * n];
+    one[(n / 2) * n + n / 2] = [1.0, 0.0];
+    let flat = run(&one).unwrap();
+    let spread = flat.iter().map(|v| (v / scale - 1.0).abs()).fold(0.0f32, f32::max);
+    assert!(spread < 1e-6, "one open sample: flat at the scale (worst {spread:e})");
+
+    let clear = run(&vec![[1.0, 0.0]; n * n]).unwrap();
+    let peak = clear[(n / 2) * n + n / 2];
+    let side = clear.iter().enumerate().filter(|(i, _)| *i != (n / 2) * n + n / 2).map(|(_, v)| *v).fold(0.0, f32::max);
+    assert!((peak / (scale * (n * n) as f32 * (n * n) as f32) - 1.0).abs() < 1e-5, "clear: the delta's height");
+    assert!(side <= 1e-6 * peak, "clear: nothing off the delta ({side:e} vs {peak:e})");
+
+    let tiny = run(&vec![[1e-40, 0.0]; n * n]).unwrap();
+    assert!(tiny.iter().all(|v| v.is_finite() && *v >= 0.0), "subnormal input: finite and non-negative");
+
+    let mut nan = vec![[0.5f32, 0.0]; n * n];
+    nan[7] = [f32::NAN, 0.0];
+    assert!(run(&nan).unwrap_err().contains("mask[7]"), "NaN refused, the sample named");
+    let mut bright = vec![[0.5f32, 0.0]; n * n];
+    bright[3] = [1.5, 0.0];
+    assert!(run(&bright).unwrap_err().contains("magnitude at most 1"));
+    let err = gpu.psf_blocking(&device, &queue, &bright, pitch, lambda, 0.0, false).unwrap_err();
+    assert!(err.contains("mask[3]") || err.contains("distance_m"));
+    let err = gpu.psf_blocking(&device, &queue, &one, pitch, lambda, 0.0, true).unwrap_err();
+    assert!(err.contains("distance_m"), "{err}");
+    // After refusals the planned pipeline still works.
+    assert_eq!(run(&one).unwrap(), flat, "refusals leave the GPU PSF usable");
+
+    // Energy: the GPU sum over the CPU's for a random half-open mask.
+    let mut r = windshield_optics_rng(5);
+    let half: Vec<f64> = (0..n * n).map(|_| if r() < 0.5 { 1.0 } else { 0.0 }).collect();
+    let field = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &half).unwrap();
+    let want = Propagator::<f64>::new(n)
+        .unwrap()
+        .psf(&field, Propagation::try_new(lambda, d).unwrap(), Method::Fraunhofer)
+        .unwrap();
+    let input: Vec<[f32; 2]> = half.iter().map(|a| [*a as f32, 0.0]).collect();
+    let got: f64 = run(&input).unwrap().iter().map(|v| *v as f64).sum();
+    let cpu: f64 = want.intensity.iter().sum();
+    assert!((got / cpu - 1.0).abs() < 1e-5, "energy: GPU {got:e} vs CPU {cpu:e}");
+}

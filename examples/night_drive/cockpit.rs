@@ -23,7 +23,6 @@ pub struct CockpitLook {
     trim: Handle<StandardMaterial>,
     rubber: Handle<StandardMaterial>,
     paint: Handle<StandardMaterial>,
-    cluster: Handle<StandardMaterial>,
 }
 
 pub fn spawn_cockpit(
@@ -47,13 +46,6 @@ pub fn spawn_cockpit(
             base_color: Color::srgb(0.05, 0.06, 0.09),
             metallic: 0.7,
             perceptual_roughness: 0.35,
-            ..default()
-        }),
-        // The instrument cluster's faint glow (a few nits, far below the
-        // glare threshold).
-        cluster: materials.add(StandardMaterial {
-            base_color: Color::BLACK,
-            emissive: LinearRgba::rgb(0.05, 0.12, 0.2),
             ..default()
         }),
     });
@@ -114,7 +106,6 @@ pub fn build_cockpit(
             )),
             &look.trim,
         );
-        piece(Transform::from_xyz(0.0, dash_top + 0.005, -0.6).with_scale(Vec3::new(0.3, 0.01, 0.08)), &look.cluster);
         // The bonnet beyond the glass's lower edge (the car's centre is
         // 0.35 m right of the driver's eye).
         piece(

@@ -17,6 +17,7 @@ mod scene;
 mod traffic;
 
 use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_windshield_diffraction::prelude::*;
 use clap::{Parser, ValueEnum};
 use std::path::PathBuf;
@@ -79,6 +80,9 @@ pub struct Args {
     /// Wavelengths (1-64; default: the preset's).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub spectral: Option<u32>,
+    /// Patch samples per side (power of two, 64-2048; default: the preset's).
+    #[arg(long)]
+    pub patch: Option<u32>,
     /// No glare (the wipers still run).
     #[arg(long)]
     pub no_glare: bool,
@@ -88,6 +92,13 @@ pub struct Args {
     /// Seconds of driving simulated before the first headless frame.
     #[arg(long, default_value_t = 0.0)]
     pub start_s: f32,
+    /// In a window: save a screenshot of the window (panel included) after
+    /// `--screenshot-frame` frames, then quit.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// The frame of `--screenshot`.
+    #[arg(long, default_value_t = 120)]
+    pub screenshot_frame: u32,
 }
 
 /// Wiper switch positions on the command line.
@@ -132,6 +143,9 @@ impl Args {
         if let Some(n) = self.spectral {
             w.spectral_samples = n;
         }
+        if let Some(n) = self.patch {
+            w.patch_resolution = n;
+        }
         w.glare = !self.no_glare;
         w
     }
@@ -163,6 +177,10 @@ impl Plugin for NightDrivePlugin {
 
 fn main() {
     let args = Args::parse();
+    if let Err(e) = args.windshield().validate() {
+        eprintln!("night_drive: {e}");
+        std::process::exit(2);
+    }
     if args.headless {
         match headless::run(&args) {
             Ok(summary) => println!("{summary}"),
@@ -173,13 +191,27 @@ fn main() {
         }
         return;
     }
-    App::new()
-        .add_plugins(DefaultPlugins.set(WindowPlugin {
-            primary_window: Some(Window { title: "Night drive — windshield diffraction".into(), ..default() }),
-            ..default()
-        }))
-        .add_plugins((WindshieldDiffractionPlugin, bevy_egui::EguiPlugin::default()))
-        .add_plugins(NightDrivePlugin { args })
-        .add_plugins(panel::PanelPlugin)
-        .run();
+    let screenshot = args.screenshot.clone().map(|path| (path, args.screenshot_frame));
+    let mut app = App::new();
+    app.add_plugins(DefaultPlugins.set(WindowPlugin {
+        primary_window: Some(Window { title: "Night drive — windshield diffraction".into(), ..default() }),
+        ..default()
+    }))
+    .add_plugins((WindshieldDiffractionPlugin, bevy_egui::EguiPlugin::default()))
+    .add_plugins(NightDrivePlugin { args })
+    .add_plugins(panel::PanelPlugin);
+    if let Some((path, frame)) = screenshot {
+        app.add_systems(
+            Update,
+            move |mut commands: Commands, mut frames: Local<u32>, mut exit: MessageWriter<AppExit>| {
+                *frames += 1;
+                if *frames == frame {
+                    commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path.clone()));
+                } else if *frames == frame + 30 {
+                    exit.write(AppExit::Success);
+                }
+            },
+        );
+    }
+    app.run();
 }

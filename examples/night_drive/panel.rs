@@ -7,7 +7,7 @@ use bevy::diagnostic::{DiagnosticPath, DiagnosticsStore, FrameTimeDiagnosticsPlu
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui, input::egui_wants_any_keyboard_input};
 use bevy_windshield_diffraction::prelude::*;
-use bevy_windshield_diffraction::{WindshieldDisabled, stats};
+use bevy_windshield_diffraction::{GpuPsfSupport, WindshieldDisabled, stats};
 
 pub struct PanelPlugin;
 
@@ -121,6 +121,7 @@ fn panel(
     mut wipers: Query<&mut Wiper>,
     mut config: ResMut<DriveConfig>,
     store: Res<DiagnosticsStore>,
+    gpu: Option<Res<GpuPsfSupport>>,
 ) -> Result {
     if !state.visible {
         return Ok(());
@@ -159,6 +160,12 @@ fn panel(
         });
         ui.checkbox(&mut w.refraction, "glass refraction and foreshortening (R)");
         ui.add(egui::Slider::new(&mut w.spectral_samples, 1..=64).text("wavelengths"));
+        ui.horizontal(|ui| {
+            ui.label("PSFs on:");
+            ui.radio_value(&mut w.psf_compute, PsfCompute::Auto, "auto");
+            ui.radio_value(&mut w.psf_compute, PsfCompute::Cpu, "CPU");
+            ui.radio_value(&mut w.psf_compute, PsfCompute::Gpu, "GPU");
+        });
         ui.label("glare mode: per source (the convolution mode is not built yet)");
 
         ui.separator();
@@ -201,7 +208,15 @@ fn panel(
             "glare PSFs, CPU: {:.2} ms of pool time per frame",
             1e3 * smoothed(&store, &stats::PSF_CPU_TIME)
         ));
-        ui.label("glare GPU passes: none (PSFs on the CPU, drawn as quads)");
+        ui.label(format!(
+            "PSF transforms on the GPU: {:.1} per frame{}",
+            smoothed(&store, &stats::PSFS_ON_GPU),
+            match &gpu {
+                Some(g) if g.missing.is_some() => " (the GPU cannot: see the log)".to_string(),
+                Some(g) => format!(" ({}{})", g.adapter, if g.software { ", software" } else { "" }),
+                None => " (no render device)".to_string(),
+            }
+        ));
         ui.label(format!(
             "PSFs started / finished per frame: {:.1} / {:.1}",
             smoothed(&store, &stats::PSFS_STARTED),
@@ -234,4 +249,48 @@ fn panel(
         *config = c;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    //! The shortcuts change the components the plugin reads (the plugin's
+    //! own tests show that changed components change the glare).
+
+    use super::*;
+    use crate::Args;
+    use clap::Parser;
+
+    #[test]
+    fn shortcuts_switch_glare_method_presets_wipers_and_traffic() {
+        let mut app = App::new();
+        let args = Args::parse_from(["night_drive"]);
+        app.insert_resource(PanelState { visible: true, intermittent_pause_s: 4.0 })
+            .insert_resource(DriveConfig::new(&args))
+            .init_resource::<ButtonInput<KeyCode>>()
+            .add_systems(Update, shortcuts);
+        let camera = app.world_mut().spawn((DriverCamera, args.windshield())).id();
+        app.world_mut().spawn(Wiper::driver(camera).with_mode(WiperMode::Low));
+        let press = |app: &mut App, key: KeyCode| {
+            let mut keys = app.world_mut().resource_mut::<ButtonInput<KeyCode>>();
+            keys.release_all();
+            keys.clear();
+            keys.press(key);
+            app.update();
+        };
+        let shield = |app: &App| app.world().get::<Windshield>(camera).unwrap().clone();
+        assert!(shield(&app).glare);
+        press(&mut app, KeyCode::KeyG);
+        assert!(!shield(&app).glare, "G turns the glare off");
+        press(&mut app, KeyCode::KeyF);
+        assert_eq!(shield(&app).method, GlareMethod::Fresnel, "F switches to Fresnel");
+        press(&mut app, KeyCode::Digit3);
+        let w = shield(&app);
+        assert_eq!((w.patch_resolution, w.spectral_samples), (1024, 64), "3 is the reference preset");
+        assert!(!w.glare && w.seed == args.seed, "a preset keeps the scene's own fields");
+        press(&mut app, KeyCode::KeyW);
+        let mode = app.world_mut().query::<&Wiper>().single(app.world()).unwrap().mode;
+        assert_eq!(mode, WiperMode::High, "W steps low → high");
+        press(&mut app, KeyCode::KeyP);
+        assert!(app.world().resource::<DriveConfig>().traffic_paused, "P pauses the traffic");
+    }
 }

@@ -224,6 +224,8 @@ pub fn spawn_world(
                         color: Color::srgb(1.0, 0.93, 0.8),
                         ..default()
                     },
+                    // LED luminaires: the glare's colour from the LED model.
+                    GlareSource { spectrum: SourceSpectrumKind::Led, ..default() },
                     Transform::from_xyz(-side * 1.5, 7.9, 0.0).looking_to(Vec3::NEG_Y, Vec3::Z),
                 ));
             });

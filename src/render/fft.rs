@@ -263,6 +263,21 @@ impl GpuPsf {
         if mask.len() != n * n {
             return Err(format!("mask has {} samples, expected {}", mask.len(), n * n));
         }
+        // Refused before anything is uploaded: a NaN would spread through
+        // every sample of the transform, a transmittance above 1 makes light.
+        if let Some(i) =
+            mask.iter().position(|t| !(t[0].is_finite() && t[1].is_finite() && t[0].hypot(t[1]) <= 1.0 + 1e-6))
+        {
+            return Err(format!(
+                "mask[{i}] = {:?} is invalid: must be finite with magnitude at most 1 (a transmittance)",
+                mask[i]
+            ));
+        }
+        for (name, v) in [("pitch_m", pitch_m), ("wavelength_m", wavelength_m), ("distance_m", distance_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v} is invalid: must be finite and greater than 0"));
+            }
+        }
         let alpha = if with_chirp { pitch_m * pitch_m / (wavelength_m * distance_m) } else { 0.0 };
         let mut table = Vec::new();
         windshield_optics::chirp::axis_chirp::<f32>(n, alpha, &mut table);
