@@ -224,3 +224,71 @@ pub fn draw_glare_sprites(
         });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A PSF spanning 1e5 : 1 and more (the headlight-to-background ratio
+    /// of issue 9) survives the Rgba16Float texture: no Inf or NaN, 1e-5 ×
+    /// peak is not flushed to zero, and each texel is within f16's half
+    /// ulp (2⁻¹¹ relative, 2⁻²⁵ absolute for subnormals) of value/peak ×
+    /// taper. The peak's own scale stays in f32 (the material's emissive).
+    #[test]
+    fn psf_textures_keep_a_1e5_to_1_range_within_f16_rounding() {
+        let n = 64;
+        let mut intensity = vec![0.0f32; n * n];
+        for (i, v) in intensity.iter_mut().enumerate() {
+            // Decades from 1e-7 to 1 across the grid, one at 3e30.
+            *v = 10f32.powf(-7.0 * ((i * 37) % (n * n)) as f32 / (n * n) as f32);
+        }
+        intensity[5] = 3e30;
+        let psf = GlarePsf {
+            n,
+            angular_pitch_rad: 1e-4,
+            intensity: intensity.clone(),
+            rgb: None,
+            transmitted_fraction: 0.5,
+            ffts: 1,
+            compute_s: 0.0,
+            on_gpu: false,
+            gpu_error: None,
+        };
+        let (image, peak) = psf_image(&psf);
+        assert_eq!(peak, 3e30, "the peak's scale is kept in f32");
+        let data = image.data.as_ref().unwrap();
+        let c = n / 2;
+        for (i, v) in intensity.iter().enumerate() {
+            let got = half::f16::from_le_bytes([data[8 * i], data[8 * i + 1]]).to_f32();
+            assert!(got.is_finite() && got >= 0.0, "texel {i}: {got}");
+            let (y, x) = ((i / n) as f32 - c as f32, (i % n) as f32 - c as f32);
+            let r = (x * x + y * y).sqrt() / c as f32;
+            let taper = if r <= 0.6 {
+                1.0
+            } else if r >= 1.0 {
+                0.0
+            } else {
+                (std::f32::consts::FRAC_PI_2 * (r - 0.6) / 0.4).cos().powi(2)
+            };
+            let core = (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2;
+            let want = if core { 0.0 } else { v / peak * taper };
+            assert!((got - want).abs() <= want * 2f32.powi(-11) + 2f32.powi(-25), "texel {i}: {got} vs {want}");
+        }
+        // Peak-normalised to the brightest texel (the usual case): 1e-5 of
+        // it is an f16 subnormal (below 6.1e-5), kept to ±3e-8 × peak (0.3 %
+        // of itself), never zero; far below the f32 bound of 2e-6 × peak.
+        let mut psf = psf;
+        psf.intensity[5] = 1.0;
+        let (image, peak) = psf_image(&psf);
+        assert_eq!(peak, 1.0);
+        let data = image.data.as_ref().unwrap();
+        for (i, v) in psf.intensity.iter().enumerate() {
+            let got = half::f16::from_le_bytes([data[8 * i], data[8 * i + 1]]).to_f32();
+            let (y, x) = ((i / n) as f32 - c as f32, (i % n) as f32 - c as f32);
+            let core = (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2;
+            if !core && (x * x + y * y).sqrt() / (c as f32) <= 0.6 && *v >= 1e-5 {
+                assert!(got > 0.0 && (got - v).abs() <= v * 2f32.powi(-11) + 2f32.powi(-25), "texel {i}: {got} vs {v}");
+            }
+        }
+    }
+}

@@ -127,10 +127,22 @@ impl GpuFft2 {
 
     /// Records the row and column passes over the data buffer.
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
-        for (group, label) in [(&self.rows, "windshield:fft:rows_pass"), (&self.columns, "windshield:fft:columns_pass")]
-        {
+        self.encode_timed(encoder, None);
+    }
+
+    /// As [`GpuFft2::encode`], writing each pass's start and end into
+    /// `timestamps` from index `first` (rows: first, first+1; columns:
+    /// first+2, first+3).
+    pub fn encode_timed(&self, encoder: &mut wgpu::CommandEncoder, timestamps: Option<(&wgpu::QuerySet, u32)>) {
+        let passes = [(&self.rows, "windshield:fft:rows_pass"), (&self.columns, "windshield:fft:columns_pass")];
+        for (i, (group, label)) in passes.into_iter().enumerate() {
+            let timestamp_writes = timestamps.map(|(set, first)| wgpu::ComputePassTimestampWrites {
+                query_set: set,
+                beginning_of_pass_write_index: Some(first + 2 * i as u32),
+                end_of_pass_write_index: Some(first + 2 * i as u32 + 1),
+            });
             let mut pass =
-                encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+                encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes });
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, group, &[]);
             pass.dispatch_workgroups(self.n as u32, 1, 1);
@@ -191,11 +203,36 @@ fn read_back(device: &wgpu::Device, buffer: &wgpu::Buffer) -> Result<Vec<u8>, St
     Ok(bytes)
 }
 
+/// Passes of one GPU PSF: chirp, FFT rows, FFT columns, intensity.
+const PASSES: usize = 4;
+
+/// GPU time of each pass of one PSF, seconds (from timestamp queries).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PassTimes {
+    /// Mask × chirp with the shift folded in.
+    pub chirp_s: f64,
+    /// FFT along rows.
+    pub rows_s: f64,
+    /// FFT along columns.
+    pub columns_s: f64,
+    /// Scaled |·|² with the shift folded in.
+    pub intensity_s: f64,
+}
+
+struct PassTimer {
+    set: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    readback: wgpu::Buffer,
+    period_ns: f64,
+    last: std::cell::Cell<Option<PassTimes>>,
+}
+
 /// The single-FFT Fresnel (or far-field) PSF on the GPU, the same
 /// computation as `windshield_optics::Propagator` with `Method::Fresnel` /
 /// `Method::Fraunhofer`: chirp (f64-reduced table), FFT, scaled |·|².
 pub struct GpuPsf {
     fft: GpuFft2,
+    timer: Option<PassTimer>,
     chirp_pipeline: wgpu::ComputePipeline,
     intensity_pipeline: wgpu::ComputePipeline,
     mask: wgpu::Buffer,
@@ -241,9 +278,46 @@ impl GpuPsf {
             params: buffer(16, U::UNIFORM | U::COPY_DST, "windshield:psf:params"),
             readback: buffer(n * n * 4, U::MAP_READ | U::COPY_DST, "windshield:psf:readback"),
             fft,
+            timer: None,
             chirp_pipeline,
             intensity_pipeline,
         })
+    }
+
+    /// Times every pass with GPU timestamps from now on, where the device
+    /// was created with `Features::TIMESTAMP_QUERY`; returns whether it was.
+    pub fn enable_timestamps(&mut self, device: &wgpu::Device, queue: &wgpu::Queue) -> bool {
+        if !device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            return false;
+        }
+        let count = PASSES as u32 * 2;
+        let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("windshield:psf:timestamps"),
+            ty: wgpu::QueryType::Timestamp,
+            count,
+        });
+        let buffer = |usage, label| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: count as u64 * 8,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        self.timer = Some(PassTimer {
+            resolve: buffer(U::QUERY_RESOLVE | U::COPY_SRC, "windshield:psf:timestamps_resolve"),
+            readback: buffer(U::MAP_READ | U::COPY_DST, "windshield:psf:timestamps_readback"),
+            set,
+            period_ns: queue.get_timestamp_period() as f64,
+            last: std::cell::Cell::new(None),
+        });
+        true
+    }
+
+    /// GPU time of each pass of the last PSF, when timestamps are on.
+    pub fn last_pass_times(&self) -> Option<PassTimes> {
+        self.timer.as_ref().and_then(|t| t.last.get())
     }
 
     /// The PSF of `mask` (complex transmittance, centred grid of pitch
@@ -321,21 +395,42 @@ impl GpuPsf {
         let groups = (n as u32).div_ceil(16);
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
+        let stamps = |first: u32| {
+            self.timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
+                query_set: &t.set,
+                beginning_of_pass_write_index: Some(first),
+                end_of_pass_write_index: Some(first + 1),
+            })
+        };
         let pass2d =
-            |encoder: &mut wgpu::CommandEncoder, label, pipeline, g0: &wgpu::BindGroup, g1: &wgpu::BindGroup| {
-                let mut pass = encoder
-                    .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+            |encoder: &mut wgpu::CommandEncoder, label, pipeline, g0: &wgpu::BindGroup, g1: &wgpu::BindGroup, first| {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some(label),
+                    timestamp_writes: stamps(first),
+                });
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, g0, &[]);
                 pass.set_bind_group(1, g1, &[]);
                 pass.dispatch_workgroups(groups, groups, 1);
             };
-        pass2d(&mut encoder, "windshield:psf:chirp_pass", &self.chirp_pipeline, &chirp0, &chirp1);
-        self.fft.encode(&mut encoder);
-        pass2d(&mut encoder, "windshield:psf:intensity_pass", &self.intensity_pipeline, &int0, &int1);
+        pass2d(&mut encoder, "windshield:psf:chirp_pass", &self.chirp_pipeline, &chirp0, &chirp1, 0);
+        self.fft.encode_timed(&mut encoder, self.timer.as_ref().map(|t| (&t.set, 2)));
+        pass2d(&mut encoder, "windshield:psf:intensity_pass", &self.intensity_pipeline, &int0, &int1, 6);
         encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (n * n * 4) as u64);
+        if let Some(t) = &self.timer {
+            encoder.resolve_query_set(&t.set, 0..PASSES as u32 * 2, &t.resolve, 0);
+            encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, PASSES as u64 * 16);
+        }
         queue.submit([encoder.finish()]);
         let raw = read_back(device, &self.readback)?;
+        if let Some(t) = &self.timer {
+            let ticks: Vec<u64> = read_back(device, &t.readback)?
+                .chunks_exact(8)
+                .map(|c| u64::from_le_bytes(c.try_into().unwrap()))
+                .collect();
+            let span = |i: usize| ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * t.period_ns * 1e-9;
+            t.last.set(Some(PassTimes { chirp_s: span(0), rows_s: span(1), columns_s: span(2), intensity_s: span(3) }));
+        }
         Ok(raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
     }
 }

@@ -1,0 +1,114 @@
+//! GPU PSF timings (issue 6's benchmark, not a test): for N = 64 … 1024,
+//! the GPU's time per pass from timestamp queries where the adapter has
+//! them, the wall time of a whole PSF (upload, passes, readback) and the
+//! CPU's for the same far-field PSF, with the GPU's error against the f64
+//! CPU PSF; and 16 sources at 512² one after another (the product's batch
+//! goal is 0.5 ms on a discrete GPU: the kernel is not batched yet).
+//!
+//! `cargo bench --bench gpu_psf` (any Vulkan adapter; lavapipe runs it on
+//! the CPU, where only the split across passes means something).
+
+use bevy_windshield_diffraction::render::fft::{GpuPsf, PassTimes};
+use bevy_windshield_diffraction::windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
+use std::time::Instant;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Median wall time of the far-field f32 PSF on the CPU, seconds, per N;
+/// measured before any GPU device exists (a software adapter's worker
+/// threads would share the cores).
+fn cpu_times(sizes: &[usize]) -> Vec<f64> {
+    let (lambda, d) = (587.5618e-9, 0.7);
+    sizes
+        .iter()
+        .map(|&n| {
+            let (amp, pitch) = masks::default_patch(n);
+            let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap().cast::<f32>();
+            let mut cpu = Propagator::<f32>::new(n).unwrap();
+            let prop = Propagation::try_new(lambda, d).unwrap();
+            let runs = if n <= 256 { 30 } else { 10 };
+            let mut wall = Vec::new();
+            for _ in 0..runs + 2 {
+                let t = Instant::now();
+                let _ = cpu.psf(&mask, prop, Method::Fraunhofer).unwrap();
+                wall.push(t.elapsed().as_secs_f64());
+            }
+            median(wall[2..].to_vec())
+        })
+        .collect()
+}
+
+fn main() {
+    let sizes = [64usize, 128, 256, 512, 1024];
+    let cpu = cpu_times(&sizes);
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
+    let Ok(adapter) = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())) else {
+        eprintln!("no Vulkan adapter: nothing to measure");
+        return;
+    };
+    let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+    let descriptor = wgpu::DeviceDescriptor { required_features: features, ..Default::default() };
+    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&descriptor)).expect("a device");
+    let info = adapter.get_info();
+    println!("adapter: {} ({:?}), timestamps: {}", info.name, info.device_type, !features.is_empty());
+    println!();
+    println!(
+        "| N | GPU chirp ms | GPU rows ms | GPU columns ms | GPU intensity ms | GPU PSF wall ms | CPU PSF ms (f32) | GPU rel-L2 vs f64 |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let (lambda, d) = (587.5618e-9, 0.7);
+    for (&n, cpu_s) in sizes.iter().zip(&cpu) {
+        let (amp, pitch) = masks::default_patch(n);
+        let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap();
+        let input: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re as f32, z.im as f32]).collect();
+        let mut gpu = GpuPsf::new(&device, n).unwrap();
+        let timed = gpu.enable_timestamps(&device, &queue);
+        let runs = if n <= 256 { 30 } else { 10 };
+        let (mut wall, mut passes) = (Vec::new(), Vec::<PassTimes>::new());
+        let mut got = Vec::new();
+        for _ in 0..runs + 2 {
+            let t = Instant::now();
+            got = gpu.psf_blocking(&device, &queue, &input, pitch, lambda, d, false).unwrap();
+            wall.push(t.elapsed().as_secs_f64());
+            passes.extend(gpu.last_pass_times());
+        }
+        let prop = Propagation::try_new(lambda, d).unwrap();
+        let want = Propagator::<f64>::new(n).unwrap().psf(&mask, prop, Method::Fraunhofer).unwrap();
+        let num: f64 = got.iter().zip(&want.intensity).map(|(g, w)| (*g as f64 - w).powi(2)).sum();
+        let den: f64 = want.intensity.iter().map(|w| w * w).sum();
+        let ms = |v: Vec<f64>| format!("{:.3}", 1e3 * median(v));
+        let pass = |f: fn(&PassTimes) -> f64| {
+            if timed { ms(passes.iter().skip(2).map(f).collect()) } else { "-".into() }
+        };
+        println!(
+            "| {n} | {} | {} | {} | {} | {} | {} | {:.1e} |",
+            pass(|p| p.chirp_s),
+            pass(|p| p.rows_s),
+            pass(|p| p.columns_s),
+            pass(|p| p.intensity_s),
+            ms(wall[2..].to_vec()),
+            format!("{:.3}", 1e3 * cpu_s),
+            (num / den).sqrt()
+        );
+    }
+    let n = 512;
+    let (amp, pitch) = masks::default_patch(n);
+    let input: Vec<[f32; 2]> = amp.iter().map(|a| [*a as f32, 0.0]).collect();
+    let gpu = GpuPsf::new(&device, n).unwrap();
+    let mut batch = Vec::new();
+    for _ in 0..5 {
+        let t = Instant::now();
+        for _ in 0..16 {
+            gpu.psf_blocking(&device, &queue, &input, pitch, lambda, d, false).unwrap();
+        }
+        batch.push(t.elapsed().as_secs_f64());
+    }
+    println!();
+    println!("16 sources x 512^2, one after another (wall, median of 5): {:.1} ms", 1e3 * median(batch));
+}
