@@ -1,4 +1,4 @@
-//! GPU PSF timings (issue 6's benchmark, not a test): for N = 64 … 1024,
+//! GPU PSF timings (issue 6's benchmark, not a test): for N = 64 … 2048,
 //! the GPU's time per pass from timestamp queries where the adapter has
 //! them, the wall time of a whole PSF (upload, passes, readback) and the
 //! CPU's for the same far-field PSF, with the GPU's error against the f64
@@ -42,7 +42,7 @@ fn cpu_times(sizes: &[usize]) -> Vec<f64> {
 }
 
 fn main() {
-    let sizes = [64usize, 128, 256, 512, 1024];
+    let sizes = [64usize, 128, 256, 512, 1024, 2048];
     let cpu = cpu_times(&sizes);
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
         backends: wgpu::Backends::VULKAN,

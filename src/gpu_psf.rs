@@ -4,7 +4,7 @@
 //! on Bevy's own device and queue, from the async compute pool. Where the
 //! adapter cannot, a `warn!` and the CPU path.
 
-use crate::render::fft::{GpuPsf, MAX_N};
+use crate::render::fft::{GpuPsf, MAX_N, MAX_WORKGROUP_N};
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::renderer::{RenderAdapter, RenderAdapterInfo, RenderDevice, RenderQueue};
@@ -38,8 +38,8 @@ pub struct GpuPsfSupport {
 }
 
 /// The limits the WGSL FFT needs (src/render/fft.wgsl): two N-point complex
-/// f32 rows in workgroup memory at N = [`MAX_N`], 256 invocations per
-/// workgroup, and an N² complex buffer bound whole.
+/// f32 rows in workgroup memory at N = [`MAX_WORKGROUP_N`], 256 invocations
+/// per workgroup, and an N² complex buffer bound whole at N = [`MAX_N`].
 pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), String> {
     if !compute_shaders {
         return Err("the adapter has no compute shaders".into());
@@ -48,7 +48,7 @@ pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), 
         (
             "max_compute_workgroup_storage_size",
             limits.max_compute_workgroup_storage_size as u64,
-            (2 * MAX_N * 8) as u64,
+            (2 * MAX_WORKGROUP_N * 8) as u64,
         ),
         ("max_compute_invocations_per_workgroup", limits.max_compute_invocations_per_workgroup as u64, 256),
         ("max_storage_buffer_binding_size", limits.max_storage_buffer_binding_size as u64, (MAX_N * MAX_N * 8) as u64),

@@ -99,7 +99,7 @@ pub struct Windshield {
     pub glare_mode: GlareMode,
     /// Where the PSF transforms run. Default `Auto` (a hardware GPU that
     /// passed the capability check, else the CPU). The GPU runs monochrome
-    /// single-FFT transforms up to 1024²; the rest stays on the CPU.
+    /// single-FFT transforms up to 2048²; the rest stays on the CPU.
     pub psf_compute: PsfCompute,
     /// Samples per side of a source's patch (power of two). Default 256;
     /// 64–2048.

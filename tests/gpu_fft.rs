@@ -3,16 +3,18 @@
 //! exists the GPU tests say so and pass, except under CI (`CI` set), where
 //! they fail: CI installs lavapipe, so a missing adapter is a broken setup.
 
-use bevy_windshield_diffraction::render::fft::{FFT_WGSL, GpuFft2, MAX_N, twiddles};
+use bevy_windshield_diffraction::render::fft::{FFT_GLOBAL_WGSL, FFT_WGSL, GpuFft2, MAX_N, twiddles};
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
 
 #[test]
 fn wgsl_validates_without_a_device() {
-    let module = naga::front::wgsl::parse_str(FFT_WGSL).expect("the FFT shader parses");
-    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
-        .validate(&module)
-        .expect("the FFT shader validates");
+    for (name, source) in [("fft.wgsl", FFT_WGSL), ("fft_global.wgsl", FFT_GLOBAL_WGSL)] {
+        let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name} parses: {e}"));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{name} validates: {e:?}"));
+    }
 }
 
 fn device() -> Option<(wgpu::Device, wgpu::Queue)> {
@@ -68,7 +70,7 @@ fn rel_l2(got: &[[f32; 2]], want: &[Complex<f64>]) -> f64 {
     (num / den).sqrt()
 }
 
-/// Random complex input, N = 64 … 1024: rel-L2 against rustfft (f64)
+/// Random complex input, N = 64 … 2048: rel-L2 against rustfft (f64)
 /// ≤ 2e-6 (reliability.md A1, GPU tier). A table perturbed by the WGSL
 /// sin/cos bound (±2⁻¹¹) must fail the same bound: the test is sharp enough
 /// to catch a shader that computes its twiddles with in-shader sin/cos on a
@@ -76,7 +78,8 @@ fn rel_l2(got: &[[f32; 2]], want: &[Complex<f64>]) -> f64 {
 #[test]
 fn gpu_fft_matches_rustfft() {
     let Some((device, queue)) = device() else { return };
-    for n in [64usize, 256, MAX_N] {
+    // 64 … 1024 in workgroup memory, 2048 one global stage per dispatch.
+    for n in [64usize, 256, 1024, MAX_N] {
         let x = random(n, n as u64);
         let input: Vec<[f32; 2]> = x.iter().map(|z| [z.re as f32, z.im as f32]).collect();
         let want = reference(&x, n);
@@ -94,19 +97,19 @@ fn gpu_fft_matches_rustfft() {
         let e_bad = rel_l2(&bad, &want);
         assert!(e_bad > 2e-6, "N = {n}: twiddles at the WGSL sin/cos bound must fail (got {e_bad:e})");
     }
-    assert!(GpuFft2::new(&device, 2048, &twiddles(2048)).is_err(), "beyond workgroup memory: refused");
+    assert!(GpuFft2::new(&device, 2 * MAX_N, &twiddles(2 * MAX_N)).is_err(), "beyond MAX_N: refused");
     assert!(GpuFft2::new(&device, 100, &twiddles(100)).is_err(), "not a power of two: refused");
 }
 
 /// The PSF of a wiper patch on the GPU against the optics crate's (f64):
 /// rel-L2 ≤ 1e-5 and max error ≤ 1e-5 × peak (issue 6, reliability.md A10),
-/// Fresnel and far field, N = 256 and 1024.
+/// Fresnel and far field, N = 256, 1024 and 2048 (the global-memory path).
 #[test]
 fn gpu_psf_matches_the_optics_crate() {
     use bevy_windshield_diffraction::render::fft::GpuPsf;
     use bevy_windshield_diffraction::windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
     let Some((device, queue)) = device() else { return };
-    for n in [256usize, 1024] {
+    for n in [256usize, 1024, 2048] {
         let (amp, pitch) = masks::default_patch(n);
         let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap();
         let input: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re as f32, z.im as f32]).collect();

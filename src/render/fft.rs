@@ -10,9 +10,14 @@ use wgpu::util::DeviceExt;
 
 /// The shader source.
 pub const FFT_WGSL: &str = include_str!("fft.wgsl");
-/// Largest N the shader holds in workgroup memory (2 × N × 8 bytes ≤ 16 KiB,
+/// The global-memory stage kernel for N beyond workgroup memory.
+pub const FFT_GLOBAL_WGSL: &str = include_str!("fft_global.wgsl");
+/// Largest N the workgroup-memory kernel holds (2 × N × 8 bytes ≤ 16 KiB,
 /// WebGPU's guaranteed `maxComputeWorkgroupStorageSize`).
-pub const MAX_N: usize = 1024;
+pub const MAX_WORKGROUP_N: usize = 1024;
+/// Largest N planned: above [`MAX_WORKGROUP_N`] every radix-2 stage is
+/// its own dispatch over global memory (2 log2 N dispatches, ping-pong).
+pub const MAX_N: usize = 2048;
 
 /// `exp(−2πi·m/N)` for m in 0 … N/2 − 1, computed in f64, rounded once.
 pub fn twiddles(n: usize) -> Vec<[f32; 2]> {
@@ -44,14 +49,21 @@ impl Params {
     }
 }
 
+/// How the lines are transformed.
+enum Lines {
+    /// One workgroup per line, all stages in workgroup memory.
+    Workgroup { pipeline: wgpu::ComputePipeline, rows: wgpu::BindGroup, columns: wgpu::BindGroup },
+    /// One dispatch per stage over every line; 2·log2 N stages (even), so
+    /// the result ends in the data buffer. Kept alive: the scratch buffer.
+    Global { pipeline: wgpu::ComputePipeline, stages: Vec<wgpu::BindGroup>, _scratch: wgpu::Buffer },
+}
+
 /// A planned N×N GPU FFT with its buffers.
 pub struct GpuFft2 {
     n: usize,
-    pipeline: wgpu::ComputePipeline,
+    lines: Lines,
     data: wgpu::Buffer,
     readback: wgpu::Buffer,
-    rows: wgpu::BindGroup,
-    columns: wgpu::BindGroup,
 }
 
 impl GpuFft2 {
@@ -64,18 +76,6 @@ impl GpuFft2 {
         if twiddle_table.len() != n / 2 {
             return Err(format!("twiddle table has {} entries, expected {}", twiddle_table.len(), n / 2));
         }
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("windshield:fft:shader"),
-            source: wgpu::ShaderSource::Wgsl(FFT_WGSL.into()),
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("windshield:fft:lines"),
-            layout: None,
-            module: &module,
-            entry_point: Some("fft_lines"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
         let bytes = (n * n * 8) as u64;
         let data = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("windshield:fft:data"),
@@ -95,6 +95,31 @@ impl GpuFft2 {
             contents: &tw_bytes,
             usage: wgpu::BufferUsages::STORAGE,
         });
+        let lines = if n <= MAX_WORKGROUP_N {
+            Self::plan_workgroup(device, n, &data, &tw)
+        } else {
+            Self::plan_global(device, n, &data, &tw)
+        };
+        Ok(Self { n, lines, data, readback })
+    }
+
+    fn pipeline(device: &wgpu::Device, source: &str, entry: &str, label: &str) -> wgpu::ComputePipeline {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(label),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        });
+        device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(label),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        })
+    }
+
+    fn plan_workgroup(device: &wgpu::Device, n: usize, data: &wgpu::Buffer, tw: &wgpu::Buffer) -> Lines {
+        let pipeline = Self::pipeline(device, FFT_WGSL, "fft_lines", "windshield:fft:lines");
         let log2_n = n.trailing_zeros();
         let bind = |line_stride: usize, elem_stride: usize, label: &str| {
             let p = Params {
@@ -122,7 +147,41 @@ impl GpuFft2 {
         };
         let rows = bind(n, 1, "windshield:fft:rows");
         let columns = bind(1, n, "windshield:fft:columns");
-        Ok(Self { n, pipeline, data, readback, rows, columns })
+        Lines::Workgroup { pipeline, rows, columns }
+    }
+
+    fn plan_global(device: &wgpu::Device, n: usize, data: &wgpu::Buffer, tw: &wgpu::Buffer) -> Lines {
+        let pipeline = Self::pipeline(device, FFT_GLOBAL_WGSL, "stockham_stage", "windshield:fft:stage");
+        let scratch = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("windshield:fft:scratch"),
+            size: (n * n * 8) as u64,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        let log2_n = n.trailing_zeros() as usize;
+        let mut stages = Vec::with_capacity(2 * log2_n);
+        for (line_stride, elem_stride) in [(n, 1), (1, n)] {
+            for s in 0..log2_n {
+                let (src, dst) = if stages.len() % 2 == 0 { (data, &scratch) } else { (&scratch, data) };
+                let words = [n as u32, 1u32 << s, line_stride as u32, elem_stride as u32];
+                let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("windshield:fft:stage_params"),
+                    contents: &words.iter().flat_map(|w| w.to_le_bytes()).collect::<Vec<u8>>(),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                stages.push(device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("windshield:fft:stage"),
+                    layout: &pipeline.get_bind_group_layout(0),
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: src.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: dst.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: tw.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 3, resource: uniform.as_entire_binding() },
+                    ],
+                }));
+            }
+        }
+        Lines::Global { pipeline, stages, _scratch: scratch }
     }
 
     /// Records the row and column passes over the data buffer.
@@ -134,8 +193,7 @@ impl GpuFft2 {
     /// `timestamps` from index `first` (rows: first, first+1; columns:
     /// first+2, first+3).
     pub fn encode_timed(&self, encoder: &mut wgpu::CommandEncoder, timestamps: Option<(&wgpu::QuerySet, u32)>) {
-        let passes = [(&self.rows, "windshield:fft:rows_pass"), (&self.columns, "windshield:fft:columns_pass")];
-        for (i, (group, label)) in passes.into_iter().enumerate() {
+        for (i, label) in ["windshield:fft:rows_pass", "windshield:fft:columns_pass"].into_iter().enumerate() {
             let timestamp_writes = timestamps.map(|(set, first)| wgpu::ComputePassTimestampWrites {
                 query_set: set,
                 beginning_of_pass_write_index: Some(first + 2 * i as u32),
@@ -143,9 +201,23 @@ impl GpuFft2 {
             });
             let mut pass =
                 encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, group, &[]);
-            pass.dispatch_workgroups(self.n as u32, 1, 1);
+            match &self.lines {
+                Lines::Workgroup { pipeline, rows, columns } => {
+                    pass.set_pipeline(pipeline);
+                    pass.set_bind_group(0, if i == 0 { rows } else { columns }, &[]);
+                    pass.dispatch_workgroups(self.n as u32, 1, 1);
+                }
+                Lines::Global { pipeline, stages, .. } => {
+                    // Dispatches in one pass are ordered, each seeing the
+                    // previous one's writes (WebGPU's usage scopes).
+                    pass.set_pipeline(pipeline);
+                    let half = stages.len() / 2;
+                    for group in &stages[i * half..(i + 1) * half] {
+                        pass.set_bind_group(0, group, &[]);
+                        pass.dispatch_workgroups((self.n as u32 / 2).div_ceil(256), self.n as u32, 1);
+                    }
+                }
+            }
         }
     }
 
@@ -170,14 +242,7 @@ impl GpuFft2 {
         queue.write_buffer(&self.data, 0, &bytes);
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:fft") });
-        for (group, label) in [(&self.rows, "windshield:fft:rows_pass"), (&self.columns, "windshield:fft:columns_pass")]
-        {
-            let mut pass =
-                encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, group, &[]);
-            pass.dispatch_workgroups(n as u32, 1, 1);
-        }
+        self.encode(&mut encoder);
         encoder.copy_buffer_to_buffer(&self.data, 0, &self.readback, 0, (n * n * 8) as u64);
         queue.submit([encoder.finish()]);
         let raw = read_back(device, &self.readback)?;
