@@ -13,7 +13,7 @@ use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use std::sync::Arc;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
-use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, spectral_psf};
+use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, SpectralPsf, common_grid, spectral_psf};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{
     Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, fresnel_limit_m, masks,
@@ -90,7 +90,8 @@ pub(crate) struct PsfJob {
     pub distance_m: f64,
     pub spectral_samples: u32,
     pub refraction: bool,
-    /// Run monochrome single-FFT transforms here (None: the CPU).
+    /// Run single-FFT transforms (monochrome, or spectral far field) here
+    /// (None: the CPU).
     pub gpu: Option<Arc<GpuContext>>,
 }
 
@@ -198,7 +199,26 @@ impl PsfJob {
         // ~19 %, so Fresnel runs a transform per wavelength.
         let strategy =
             if method == Method::Fraunhofer { SpectralMethod::Rescale } else { SpectralMethod::PerWavelength };
-        let s = spectral_psf(&mask32, self.distance_m, &band, &source, method, strategy)?;
+        let mut on_gpu = false;
+        let gpu_spectral = match (&self.gpu, strategy) {
+            (Some(gpu), SpectralMethod::Rescale) if n <= MAX_N => {
+                match Self::spectral_on_gpu(gpu, &mask32, self.distance_m, &band, &source) {
+                    Ok(s) => Some(s),
+                    Err(e) => {
+                        gpu_error = Some(e);
+                        None
+                    }
+                }
+            }
+            _ => None,
+        };
+        let s = match gpu_spectral {
+            Some(s) => {
+                on_gpu = true;
+                s
+            }
+            None => spectral_psf(&mask32, self.distance_m, &band, &source, method, strategy)?,
+        };
         let total: f64 = s.xyz.iter().map(|v| v[1]).sum();
         let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
         let intensity = s.xyz.iter().map(|v| (v[1] * scale) as f32).collect();
@@ -212,9 +232,28 @@ impl PsfJob {
             transmitted_fraction,
             ffts: if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize },
             compute_s: 0.0,
-            on_gpu: false,
+            on_gpu,
             gpu_error,
         })
+    }
+
+    /// The far-field spectral PSF on the GPU (one transform, rescaled and
+    /// summed per wavelength there), as the optics crate's `SpectralPsf`.
+    fn spectral_on_gpu(
+        gpu: &GpuContext,
+        mask: &Field<f32>,
+        distance_m: f64,
+        band: &Band,
+        source: &SourceSpectrum,
+    ) -> Result<SpectralPsf, String> {
+        let n = mask.grid().n();
+        let (plan, device, queue) = gpu.plan(n)?;
+        let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+        let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
+        let xyz =
+            plan.spectral_far_field_blocking(device, queue, &data, mask.grid().pitch_m(), distance_m, band, source)?;
+        let grid = common_grid(mask.grid(), band, distance_m).map_err(|e| e.to_string())?;
+        Ok(SpectralPsf { grid, distance_m, xyz: xyz.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]).collect() })
     }
 
     /// The monochrome transform on the GPU: intensity and angular pitch,

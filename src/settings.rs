@@ -98,8 +98,9 @@ pub struct Windshield {
     /// How glare enters the frame. Default `PerSource`.
     pub glare_mode: GlareMode,
     /// Where the PSF transforms run. Default `Auto` (a hardware GPU that
-    /// passed the capability check, else the CPU). The GPU runs monochrome
-    /// single-FFT transforms up to 2048²; the rest stays on the CPU.
+    /// passed the capability check, else the CPU). The GPU runs single-FFT
+    /// transforms up to 2048², monochrome or spectral far field (rescaled
+    /// and summed there); spectral Fresnel stays on the CPU.
     pub psf_compute: PsfCompute,
     /// Samples per side of a source's patch (power of two). Default 256;
     /// 64–2048.

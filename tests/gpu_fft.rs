@@ -195,3 +195,40 @@ fn gpu_psf_hard_cases() {
     let cpu: f64 = want.intensity.iter().sum();
     assert!((got / cpu - 1.0).abs() < 1e-5, "energy: GPU {got:e} vs CPU {cpu:e}");
 }
+
+/// The far-field spectral PSF summed on the GPU (one transform at the
+/// band's centre, rescaled per wavelength) against the optics crate's
+/// `spectral_psf` with `SpectralMethod::Rescale` in f64: XYZ rel-L2 ≤ 1e-5,
+/// max ≤ 1e-5 × peak, for an LED and illuminant A over 8 and 64
+/// wavelengths at N = 256.
+#[test]
+fn gpu_spectral_far_field_matches_the_optics_crate() {
+    use bevy_windshield_diffraction::render::fft::GpuPsf;
+    use bevy_windshield_diffraction::windshield_optics::spectral::{
+        Band, SourceSpectrum, SpectralMethod, spectral_psf,
+    };
+    use bevy_windshield_diffraction::windshield_optics::{Field, Grid, Method, masks};
+    let Some((device, queue)) = device() else { return };
+    let n = 256;
+    let (amp, pitch) = masks::default_patch(n);
+    let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap();
+    let input: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re as f32, z.im as f32]).collect();
+    let gpu = GpuPsf::new(&device, n).unwrap();
+    for (source, count) in [(SourceSpectrum::WhiteLed, 8), (SourceSpectrum::IlluminantA, 64)] {
+        let band = Band::try_new(380e-9, 780e-9, count).unwrap();
+        let want = spectral_psf(&mask, 0.7, &band, &source, Method::Fraunhofer, SpectralMethod::Rescale).unwrap().xyz;
+        let got = gpu.spectral_far_field_blocking(&device, &queue, &input, pitch, 0.7, &band, &source).unwrap();
+        let peak = want.iter().map(|v| v[1]).fold(0.0, f64::max);
+        let (mut num, mut den, mut worst) = (0.0, 0.0, 0.0f64);
+        for (g, w) in got.iter().zip(&want) {
+            for k in 0..3 {
+                num += (g[k] as f64 - w[k]).powi(2);
+                den += w[k] * w[k];
+                worst = worst.max((g[k] as f64 - w[k]).abs());
+            }
+        }
+        let rel = (num / den).sqrt();
+        eprintln!("{source:?}, {count} wavelengths: rel-L2 {rel:.2e}, max {:.2e} x peak", worst / peak);
+        assert!(rel <= 1e-5 && worst <= 1e-5 * peak, "{source:?}: rel {rel:e}, max {:e} x peak", worst / peak);
+    }
+}

@@ -20,8 +20,9 @@ fn has_adapter() -> bool {
     ok
 }
 
-/// The PSF of one headlight 30 m ahead, computed where `compute` says.
-fn psf_with(compute: PsfCompute, method: GlareMethod) -> (Vec<f32>, bool, GpuPsfSupport) {
+/// The PSF of one headlight 30 m ahead (with `spectral` wavelengths),
+/// computed where `compute` says: Y per sample (then R, G, B when spectral).
+fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32>, bool, GpuPsfSupport) {
     let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
         app.insert_resource(PsfScheduling::WithinFrame);
         let world = app.world_mut();
@@ -29,7 +30,7 @@ fn psf_with(compute: PsfCompute, method: GlareMethod) -> (Vec<f32>, bool, GpuPsf
         world.spawn((
             Camera3d::default(),
             RenderTarget::Image(target.into()),
-            Windshield { psf_compute: compute, method, ..Windshield::default() },
+            Windshield { psf_compute: compute, method, spectral_samples: spectral, ..Windshield::default() },
         ));
     });
     for _ in 0..20 {
@@ -39,7 +40,11 @@ fn psf_with(compute: PsfCompute, method: GlareMethod) -> (Vec<f32>, bool, GpuPsf
         let found = q.iter(world).find_map(|(g, _)| g.sources.first().and_then(|s| s.psf.clone()));
         if let Some(psf) = found {
             let support = r.world().resource::<GpuPsfSupport>().clone();
-            return (psf.intensity.clone(), psf.on_gpu, support);
+            let mut values = psf.intensity.clone();
+            for c in psf.rgb.iter().flatten() {
+                values.extend_from_slice(c);
+            }
+            return (values, psf.on_gpu, support);
         }
     }
     panic!("no PSF after 20 frames");
@@ -51,21 +56,23 @@ fn gpu_psfs_match_the_cpu_and_the_check_ran() {
         eprintln!("skipped: no adapter");
         return;
     }
-    for method in [GlareMethod::Fraunhofer, GlareMethod::Fresnel] {
-        let (cpu, cpu_on_gpu, support) = psf_with(PsfCompute::Cpu, method);
+    // Monochrome far field and Fresnel, and the far field over 8
+    // wavelengths (rescaled and summed on the GPU).
+    for (method, spectral) in [(GlareMethod::Fraunhofer, 1), (GlareMethod::Fresnel, 1), (GlareMethod::Fraunhofer, 8)] {
+        let (cpu, cpu_on_gpu, support) = psf_with(PsfCompute::Cpu, method, spectral);
         eprintln!("adapter {:?}, software {}, missing {:?}", support.adapter, support.software, support.missing);
         assert_eq!(support.missing, None, "lavapipe passes the capability check");
         assert!(!cpu_on_gpu);
-        let (auto, auto_on_gpu, _) = psf_with(PsfCompute::Auto, method);
+        let (auto, auto_on_gpu, _) = psf_with(PsfCompute::Auto, method, spectral);
         assert_eq!(auto_on_gpu, !support.software, "Auto uses hardware GPUs only");
-        let (gpu, on_gpu, _) = psf_with(PsfCompute::Gpu, method);
+        let (gpu, on_gpu, _) = psf_with(PsfCompute::Gpu, method, spectral);
         assert!(on_gpu, "{method:?}: Gpu ran the transform on the GPU");
         let peak = cpu.iter().cloned().fold(0.0f32, f32::max) as f64;
         let num: f64 = gpu.iter().zip(&cpu).map(|(g, c)| (*g as f64 - *c as f64).powi(2)).sum();
         let den: f64 = cpu.iter().map(|c| (*c as f64).powi(2)).sum();
         let worst = gpu.iter().zip(&cpu).map(|(g, c)| (*g as f64 - *c as f64).abs()).fold(0.0, f64::max);
         let rel = (num / den).sqrt();
-        eprintln!("{method:?}: GPU vs CPU rel-L2 {rel:.2e}, max {:.2e} x peak", worst / peak);
+        eprintln!("{method:?}, {spectral} wavelengths: GPU vs CPU rel-L2 {rel:.2e}, max {:.2e} x peak", worst / peak);
         assert!(rel <= 1e-5 && worst <= 1e-5 * peak, "{method:?}: rel {rel:e}, max {:e} x peak", worst / peak);
         if !support.software {
             assert_eq!(auto, gpu);

@@ -268,6 +268,49 @@ fn read_back(device: &wgpu::Device, buffer: &wgpu::Buffer) -> Result<Vec<u8>, St
     Ok(bytes)
 }
 
+/// Most wavelengths one spectral GPU PSF sums (the plugin's limit).
+pub const MAX_WAVELENGTHS: usize = 64;
+
+/// The spectral pass's pipeline and buffers.
+struct SpectralBuffers {
+    pipeline: wgpu::ComputePipeline,
+    weights: wgpu::Buffer,
+    xyz: wgpu::Buffer,
+    readback: wgpu::Buffer,
+}
+
+impl SpectralBuffers {
+    fn new(device: &wgpu::Device, n: usize) -> Self {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("windshield:psf:spectral_shader"),
+            source: wgpu::ShaderSource::Wgsl(FFT_WGSL.into()),
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("windshield:psf:spectral"),
+            layout: None,
+            module: &module,
+            entry_point: Some("spectral_accumulate"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        let buffer = |size: usize, usage, label| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size as u64,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        Self {
+            pipeline,
+            weights: buffer(MAX_WAVELENGTHS * 32, U::STORAGE | U::COPY_DST, "windshield:psf:spectral_weights"),
+            xyz: buffer(n * n * 16, U::STORAGE | U::COPY_SRC, "windshield:psf:xyz"),
+            readback: buffer(n * n * 16, U::MAP_READ | U::COPY_DST, "windshield:psf:xyz_readback"),
+        }
+    }
+}
+
 /// Passes of one GPU PSF: chirp, FFT rows, FFT columns, intensity.
 const PASSES: usize = 4;
 
@@ -298,6 +341,8 @@ struct PassTimer {
 pub struct GpuPsf {
     fft: GpuFft2,
     timer: Option<PassTimer>,
+    /// Made on the first spectral PSF (N² XYZ buffers are large).
+    spectral: std::sync::OnceLock<SpectralBuffers>,
     chirp_pipeline: wgpu::ComputePipeline,
     intensity_pipeline: wgpu::ComputePipeline,
     mask: wgpu::Buffer,
@@ -344,6 +389,7 @@ impl GpuPsf {
             readback: buffer(n * n * 4, U::MAP_READ | U::COPY_DST, "windshield:psf:readback"),
             fft,
             timer: None,
+            spectral: std::sync::OnceLock::new(),
             chirp_pipeline,
             intensity_pipeline,
         })
@@ -398,6 +444,62 @@ impl GpuPsf {
         distance_m: f64,
         with_chirp: bool,
     ) -> Result<Vec<f32>, String> {
+        let raw = self.run(device, queue, mask, pitch_m, wavelength_m, distance_m, with_chirp, None)?;
+        Ok(raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+    }
+
+    /// The far-field spectral PSF of `mask` over `band` for `source`, CIE
+    /// XYZ per sample on the common grid (the shortest wavelength's pitch),
+    /// for a source of Y = 1: one transform at the band's centre, rescaled
+    /// and summed per wavelength on the GPU — the optics crate's
+    /// `spectral_psf(…, Method::Fraunhofer, SpectralMethod::Rescale)`.
+    pub fn spectral_far_field_blocking(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        mask: &[[f32; 2]],
+        pitch_m: f64,
+        distance_m: f64,
+        band: &windshield_optics::spectral::Band,
+        source: &windshield_optics::spectral::SourceSpectrum,
+    ) -> Result<Vec<[f32; 3]>, String> {
+        let weights = windshield_optics::spectral::xyz_weights(band, source);
+        if weights.len() > MAX_WAVELENGTHS {
+            return Err(format!("band has {} wavelengths, at most {MAX_WAVELENGTHS}", weights.len()));
+        }
+        let l_min = weights.iter().map(|w| w.0).fold(f64::INFINITY, f64::min);
+        let lc = 0.5 * (band.start_m() + band.end_m());
+        // Per wavelength, in f64: target index step over source index step
+        // (λ_min/λc)·(λc/λ) = λ_min/λ, and the gain (λc/λ)².
+        let rows: Vec<[f32; 8]> = weights
+            .iter()
+            .map(|&(l, w)| {
+                let s = lc / l;
+                [(l_min / l) as f32, (s * s) as f32, 0.0, 0.0, w[0] as f32, w[1] as f32, w[2] as f32, 0.0]
+            })
+            .collect();
+        let raw = self.run(device, queue, mask, pitch_m, lc, distance_m, false, Some(&rows))?;
+        Ok(raw
+            .chunks_exact(16)
+            .map(|c| {
+                let f = |k: usize| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().unwrap());
+                [f(0), f(1), f(2)]
+            })
+            .collect())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        mask: &[[f32; 2]],
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+        spectral: Option<&[[f32; 8]]>,
+    ) -> Result<Vec<u8>, String> {
         let n = self.fft.n();
         if mask.len() != n * n {
             return Err(format!("mask has {} samples, expected {}", mask.len(), n * n));
@@ -428,7 +530,8 @@ impl GpuPsf {
         let scale = ((pitch_m * pitch_m / (wavelength_m * distance_m)).powi(2)) as f32;
         let mut p = (n as u32).to_le_bytes().to_vec();
         p.extend_from_slice(&scale.to_le_bytes());
-        p.extend_from_slice(&[0; 8]);
+        p.extend_from_slice(&(spectral.map_or(0, |w| w.len()) as u32).to_le_bytes());
+        p.extend_from_slice(&[0; 4]);
         queue.write_buffer(&self.params, 0, &p);
         let group = |pipeline: &wgpu::ComputePipeline, index: u32, entries: &[wgpu::BindGroupEntry]| {
             device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -481,13 +584,44 @@ impl GpuPsf {
         pass2d(&mut encoder, "windshield:psf:chirp_pass", &self.chirp_pipeline, &chirp0, &chirp1, 0);
         self.fft.encode_timed(&mut encoder, self.timer.as_ref().map(|t| (&t.set, 2)));
         pass2d(&mut encoder, "windshield:psf:intensity_pass", &self.intensity_pipeline, &int0, &int1, 6);
-        encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (n * n * 4) as u64);
+        let spectral_buffers = match spectral {
+            Some(rows) => {
+                let b = self.spectral.get_or_init(|| SpectralBuffers::new(device, n));
+                let words: Vec<u8> = rows.iter().flat_map(|r| r.iter().flat_map(|v| v.to_le_bytes())).collect();
+                queue.write_buffer(&b.weights, 0, &words);
+                let g0 = group(
+                    &b.pipeline,
+                    0,
+                    &[
+                        wgpu::BindGroupEntry { binding: 5, resource: self.intensity.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 6, resource: b.weights.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 7, resource: b.xyz.as_entire_binding() },
+                    ],
+                );
+                let g1 = group(&b.pipeline, 1, &params_entry);
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("windshield:psf:spectral_pass"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&b.pipeline);
+                pass.set_bind_group(0, &g0, &[]);
+                pass.set_bind_group(1, &g1, &[]);
+                pass.dispatch_workgroups(groups, groups, 1);
+                drop(pass);
+                encoder.copy_buffer_to_buffer(&b.xyz, 0, &b.readback, 0, (n * n * 16) as u64);
+                Some(b)
+            }
+            None => {
+                encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (n * n * 4) as u64);
+                None
+            }
+        };
         if let Some(t) = &self.timer {
             encoder.resolve_query_set(&t.set, 0..PASSES as u32 * 2, &t.resolve, 0);
             encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, PASSES as u64 * 16);
         }
         queue.submit([encoder.finish()]);
-        let raw = read_back(device, &self.readback)?;
+        let raw = read_back(device, spectral_buffers.map_or(&self.readback, |b| &b.readback))?;
         if let Some(t) = &self.timer {
             let ticks: Vec<u64> = read_back(device, &t.readback)?
                 .chunks_exact(8)
@@ -496,6 +630,6 @@ impl GpuPsf {
             let span = |i: usize| ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * t.period_ns * 1e-9;
             t.last.set(Some(PassTimes { chirp_s: span(0), rows_s: span(1), columns_s: span(2), intensity_s: span(3) }));
         }
-        Ok(raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+        Ok(raw)
     }
 }

@@ -97,7 +97,8 @@ fn fft_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_ind
 struct PsfParams {
     n: u32,
     scale: f32,
-    _pad0: u32,
+    // Wavelengths of the spectral accumulation (0 outside it).
+    wavelengths: u32,
     _pad1: u32,
 }
 
@@ -126,4 +127,50 @@ fn shifted_intensity(@builtin(global_invocation_id) id: vec3<u32>) {
     let sx = (id.x + n - n / 2u) % n;
     let v = data[sy * n + sx];
     intensity[id.y * n + id.x] = dot(v, v) * psf.scale;
+}
+
+// ---- Spectral far field: the PSF above, computed once at the band's
+// centre λc, rescaled to each wavelength and summed in XYZ on the common
+// grid (the optics crate's spectral::resample with SpectralMethod::Rescale:
+// I_λ(x) = (λc/λ)²·I_c(x·λc/λ), exact in the far field). Per wavelength the
+// CPU supplies, in f64 then rounded once: the index ratio λ_min/λ, the gain
+// (λc/λ)² and the XYZ weight.
+
+struct SpectralWeight {
+    ratio: f32,
+    gain: f32,
+    _pad0: f32,
+    _pad1: f32,
+    xyz: vec4<f32>,
+}
+
+@group(0) @binding(6) var<storage, read> spectral: array<SpectralWeight>;
+@group(0) @binding(7) var<storage, read_write> xyz_out: array<vec4<f32>>;
+
+@compute @workgroup_size(16, 16)
+fn spectral_accumulate(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = psf.n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    let c = f32(n / 2u);
+    let last = f32(n - 1u);
+    var acc = vec3<f32>(0.0);
+    for (var w = 0u; w < psf.wavelengths; w += 1u) {
+        let sw = spectral[w];
+        let sy = c + (f32(id.y) - c) * sw.ratio;
+        let sx = c + (f32(id.x) - c) * sw.ratio;
+        if sy < 0.0 || sy > last || sx < 0.0 || sx > last {
+            continue;
+        }
+        let iy = min(u32(floor(sy)), n - 2u);
+        let ix = min(u32(floor(sx)), n - 2u);
+        let fy = sy - f32(iy);
+        let fx = sx - f32(ix);
+        let i0 = iy * n + ix;
+        let top = (1.0 - fx) * intensity[i0] + fx * intensity[i0 + 1u];
+        let bottom = (1.0 - fx) * intensity[i0 + n] + fx * intensity[i0 + n + 1u];
+        acc += sw.gain * ((1.0 - fy) * top + fy * bottom) * sw.xyz.xyz;
+    }
+    xyz_out[id.y * n + id.x] = vec4<f32>(acc, 0.0);
 }

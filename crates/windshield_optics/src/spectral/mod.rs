@@ -52,6 +52,21 @@ impl Band {
         Ok(Self { start_m, end_m, count })
     }
 
+    /// Shortest wavelength, metres.
+    pub fn start_m(&self) -> f64 {
+        self.start_m
+    }
+
+    /// Longest wavelength, metres.
+    pub fn end_m(&self) -> f64 {
+        self.end_m
+    }
+
+    /// Number of wavelengths.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
     /// The wavelengths (metres) and their quadrature weights (metres,
     /// trapezoid rule; a single wavelength weighs 1).
     pub fn samples(&self) -> Vec<(f64, f64)> {
