@@ -138,6 +138,9 @@ fn setup_windshields(
                 .insert(WindshieldDisabled(reason));
             continue;
         }
+        if settings.glare_mode == GlareMode::Convolution {
+            warn!("windshield {entity}: glare_mode Convolution is not built yet; the glare is drawn per source");
+        }
         match state {
             // Only settings that the residue or the texture depend on
             // rebuild the state; the rest just update it (PSFs notice

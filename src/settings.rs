@@ -22,7 +22,8 @@ pub enum GlareMode {
     /// Each visible source's own PSF at its screen position (shift-variant).
     #[default]
     PerSource,
-    /// One PSF convolved with the bright parts of the whole frame.
+    /// One PSF convolved with the bright parts of the whole frame. Not
+    /// built yet: falls back to `PerSource`, with a warning.
     Convolution,
 }
 
