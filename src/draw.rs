@@ -56,6 +56,8 @@ const RELATIVE_BRIGHTNESS_STEP: f32 = 0.1;
 
 struct SpriteRecord {
     entity: Entity,
+    /// The last frame its source was visible with a PSF.
+    seen_frame: u32,
     shown: SpriteAssets,
     /// The next PSF's assets and the frames they have had to upload.
     pending: Option<(SpriteAssets, u8)>,
@@ -65,6 +67,7 @@ struct SpriteRecord {
 #[derive(Component, Default)]
 pub struct GlareSprites {
     by_source: HashMap<Entity, SpriteRecord>,
+    frame: u32,
     mesh: Option<Handle<Mesh>>,
 }
 
@@ -135,11 +138,13 @@ pub fn draw_glare_sprites(
         };
         let mesh = sprites.mesh.get_or_insert_with(|| meshes.add(Rectangle::new(1.0, 1.0))).clone();
         let eye = camera_gt.translation();
-        let mut seen = Vec::with_capacity(glare.sources.len());
+        // Records not stamped with this frame lost their source (no
+        // per-frame collection: this runs every frame).
+        sprites.frame = sprites.frame.wrapping_add(1);
+        let frame = sprites.frame;
         for s in &glare.sources {
             let Some(psf) = &s.psf else { continue };
             let Ok(source_gt) = sources.get(s.entity) else { continue };
-            seen.push(s.entity);
             let to_source = source_gt.translation() - eye;
             let r2 = to_source.length_squared().max(1e-6);
             let illuminance_lux = s.intensity / (4.0 * std::f32::consts::PI * r2);
@@ -171,7 +176,9 @@ pub fn draw_glare_sprites(
                             NoFrustumCulling,
                         ))
                         .id();
-                    sprites.by_source.insert(s.entity, SpriteRecord { entity, shown, pending: None });
+                    sprites
+                        .by_source
+                        .insert(s.entity, SpriteRecord { entity, seen_frame: frame, shown, pending: None });
                 }
                 Some(r) => match &mut r.pending {
                     Some((_, age)) if *age + 1 < SWAP_AFTER_FRAMES => *age += 1,
@@ -191,7 +198,8 @@ pub fn draw_glare_sprites(
                     }
                 },
             }
-            let r = &sprites.by_source[&s.entity];
+            let Some(r) = sprites.by_source.get_mut(&s.entity) else { continue };
+            r.seen_frame = frame;
             let (shown, pitch) = (&r.shown.psf, r.shown.psf.angular_pitch_rad as f32);
             let side = GLARE_QUAD_DISTANCE_M * shown.n as f32 * pitch;
             let transform = Transform {
@@ -211,8 +219,8 @@ pub fn draw_glare_sprites(
                 }
             }
         }
-        sprites.by_source.retain(|source, r| {
-            let keep = seen.contains(source);
+        sprites.by_source.retain(|_, r| {
+            let keep = r.seen_frame == frame;
             if !keep {
                 commands.entity(r.entity).despawn();
                 for a in std::iter::once(&r.shown).chain(r.pending.as_ref().map(|(a, _)| a)) {
