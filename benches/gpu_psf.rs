@@ -1,9 +1,12 @@
 //! GPU PSF timings (issue 6's benchmark, not a test): for N = 64 … 2048,
 //! the GPU's time per pass from timestamp queries where the adapter has
-//! them, the wall time of a whole PSF (upload, passes, readback) and the
-//! CPU's for the same far-field PSF, with the GPU's error against the f64
-//! CPU PSF; and 16 sources at 512² one after another (the product's batch
-//! goal is 0.5 ms on a discrete GPU: the kernel is not batched yet).
+//! them, the wall time of a whole PSF (upload, passes, readback), and the
+//! GPU's error against the f64 CPU PSF; and 16 sources at 512² one after
+//! another (the product's batch goal is 0.5 ms on a discrete GPU: the
+//! kernel is not batched yet). The CPU's times for the same PSFs are the
+//! optics crate's criterion benchmark (`cargo bench -p windshield_optics
+//! --bench psf`): measured here they would be the unoptimised instances of
+//! its generics (see the root Cargo.toml).
 //!
 //! `cargo bench --bench gpu_psf` (any Vulkan adapter; lavapipe runs it on
 //! the CPU, where only the split across passes means something).
@@ -17,33 +20,8 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Median wall time of the far-field f32 PSF on the CPU, seconds, per N;
-/// measured before any GPU device exists (a software adapter's worker
-/// threads would share the cores).
-fn cpu_times(sizes: &[usize]) -> Vec<f64> {
-    let (lambda, d) = (587.5618e-9, 0.7);
-    sizes
-        .iter()
-        .map(|&n| {
-            let (amp, pitch) = masks::default_patch(n);
-            let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap().cast::<f32>();
-            let mut cpu = Propagator::<f32>::new(n).unwrap();
-            let prop = Propagation::try_new(lambda, d).unwrap();
-            let runs = if n <= 256 { 30 } else { 10 };
-            let mut wall = Vec::new();
-            for _ in 0..runs + 2 {
-                let t = Instant::now();
-                let _ = cpu.psf(&mask, prop, Method::Fraunhofer).unwrap();
-                wall.push(t.elapsed().as_secs_f64());
-            }
-            median(wall[2..].to_vec())
-        })
-        .collect()
-}
-
 fn main() {
     let sizes = [64usize, 128, 256, 512, 1024, 2048];
-    let cpu = cpu_times(&sizes);
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
         backends: wgpu::Backends::VULKAN,
         ..wgpu::InstanceDescriptor::new_without_display_handle()
@@ -59,11 +37,11 @@ fn main() {
     println!("adapter: {} ({:?}), timestamps: {}", info.name, info.device_type, !features.is_empty());
     println!();
     println!(
-        "| N | GPU chirp ms | GPU rows ms | GPU columns ms | GPU intensity ms | GPU PSF wall ms | CPU PSF ms (f32) | GPU rel-L2 vs f64 |"
+        "| N | GPU chirp ms | GPU rows ms | GPU columns ms | GPU intensity ms | GPU PSF wall ms | GPU rel-L2 vs f64 |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     let (lambda, d) = (587.5618e-9, 0.7);
-    for (&n, cpu_s) in sizes.iter().zip(&cpu) {
+    for &n in &sizes {
         let (amp, pitch) = masks::default_patch(n);
         let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap();
         let input: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re as f32, z.im as f32]).collect();
@@ -87,13 +65,12 @@ fn main() {
             if timed { ms(passes.iter().skip(2).map(f).collect()) } else { "-".into() }
         };
         println!(
-            "| {n} | {} | {} | {} | {} | {} | {} | {:.1e} |",
+            "| {n} | {} | {} | {} | {} | {} | {:.1e} |",
             pass(|p| p.chirp_s),
             pass(|p| p.rows_s),
             pass(|p| p.columns_s),
             pass(|p| p.intensity_s),
             ms(wall[2..].to_vec()),
-            format!("{:.3}", 1e3 * cpu_s),
             (num / den).sqrt()
         );
     }
