@@ -14,6 +14,7 @@
 use crate::psf::GlarePsf;
 use crate::sources::VisibleGlare;
 use bevy::asset::RenderAssetUsages;
+use bevy::camera::Exposure;
 use bevy::camera::visibility::NoFrustumCulling;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
@@ -49,6 +50,13 @@ struct SpriteAssets {
     /// The light at the pupil the material's brightness was set for, lux.
     illuminance_lux: f32,
 }
+
+/// Largest value a glare quad writes into the HDR target (after the
+/// camera's exposure). Bevy's HDR target is Rgba16Float (max 65 504): a
+/// brighter quad, or two overlapping ones, would store Inf, which comes out
+/// of tonemapping black. Half of the range leaves room for the scene's own
+/// light under the quad; the display saturates long before (1.0 is white).
+pub const MAX_GLARE_HDR_VALUE: f32 = 32_768.0;
 
 /// New assets also when the light at the pupil changed by more than this
 /// fraction (a source approaching head-on keeps its PSF but brightens).
@@ -115,7 +123,10 @@ fn psf_image(psf: &GlarePsf) -> (Image, f32) {
 #[allow(clippy::too_many_arguments)]
 pub fn draw_glare_sprites(
     mut commands: Commands,
-    mut cameras: Query<(Entity, &GlobalTransform, &VisibleGlare, Option<&mut GlareSprites>), Without<GlareSprite>>,
+    mut cameras: Query<
+        (Entity, &GlobalTransform, &VisibleGlare, Option<&mut GlareSprites>, Option<&Exposure>),
+        Without<GlareSprite>,
+    >,
     sources: Query<&GlobalTransform, Without<GlareSprite>>,
     mut transforms: Query<(&mut Transform, &mut GlobalTransform), With<GlareSprite>>,
     all_sprites: Query<(Entity, &GlareSprite)>,
@@ -131,7 +142,8 @@ pub fn draw_glare_sprites(
             commands.entity(sprite).despawn();
         }
     }
-    for (camera, camera_gt, glare, sprites) in &mut cameras {
+    for (camera, camera_gt, glare, sprites, exposure) in &mut cameras {
+        let max_nits = MAX_GLARE_HDR_VALUE / exposure.copied().unwrap_or_default().exposure();
         let Some(mut sprites) = sprites else {
             commands.entity(camera).insert(GlareSprites::default());
             continue;
@@ -151,7 +163,8 @@ pub fn draw_glare_sprites(
             let mut make_assets = |psf: &Arc<GlarePsf>| {
                 let (image, peak) = psf_image(psf);
                 let pitch = psf.angular_pitch_rad as f32;
-                let nits = illuminance_lux * s.transmittance * psf.transmitted_fraction * peak / (pitch * pitch);
+                let nits = (illuminance_lux * s.transmittance * psf.transmitted_fraction * peak / (pitch * pitch))
+                    .min(max_nits);
                 let image = images.add(image);
                 let material = materials.add(StandardMaterial {
                     base_color: Color::BLACK,

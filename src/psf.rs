@@ -195,8 +195,8 @@ impl PsfJob {
             SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
         };
         // In the far field one FFT rescaled per wavelength is exact (and
-        // 2.1× faster at 16 wavelengths, docs/ACCURACY.md); with the Fresnel phase it errs by
-        // ~19 %, so Fresnel runs a transform per wavelength.
+        // 1.6× faster at 16 wavelengths, docs/ACCURACY.md); with the Fresnel
+        // phase it errs by ~17 %, so Fresnel runs a transform per wavelength.
         let strategy =
             if method == Method::Fraunhofer { SpectralMethod::Rescale } else { SpectralMethod::PerWavelength };
         let mut on_gpu = false;

@@ -169,7 +169,7 @@ impl Windshield {
     pub const INTERACTIVE: Self = Self::NIGHT_AFTER_RAIN;
 
     /// "balanced" of docs/ACCURACY.md: far field, 512², 8 wavelengths
-    /// rescaled from one FFT (rel-L2 3.4e-3 in resolution, 3e-3 in colour;
+    /// rescaled from one FFT (rel-L2 3.4e-3 in resolution, 5.2e-3 in colour;
     /// 18 ms per PSF here).
     pub const BALANCED: Self = Self { spectral_samples: 8, patch_resolution: 512, ..Self::NIGHT_AFTER_RAIN };
 
