@@ -273,6 +273,7 @@ mod tests {
             ffts: 1,
             compute_s: 0.0,
             on_gpu: false,
+            gpu_passes: None,
             gpu_error: None,
         };
         let (image, peak) = psf_image(&psf);

@@ -76,7 +76,11 @@ impl GpuContext {
         let plan = match plans.get(&n) {
             Some(p) => p.clone(),
             None => {
-                let p = Arc::new(Mutex::new(GpuPsf::new(&self.device, n)?));
+                let mut plan = GpuPsf::new(&self.device, n)?;
+                // Each pass timed where the device has timestamp queries
+                // (Bevy asks for every feature the adapter has).
+                plan.enable_timestamps(&self.device, &self.queue);
+                let p = Arc::new(Mutex::new(plan));
                 plans.insert(n, p.clone());
                 p
             }

@@ -4,7 +4,7 @@
 //! on changes. The GPU path (issue 6) is checked against this one.
 
 use crate::gpu_psf::{GpuContext, GpuPsfContext, GpuPsfSupport, PsfCompute};
-use crate::render::fft::MAX_N;
+use crate::render::fft::{MAX_N, PassTimes};
 use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use crate::sources::VisibleGlare;
 use crate::state::WindshieldState;
@@ -41,6 +41,8 @@ pub struct GlarePsf {
     pub compute_s: f32,
     /// Whether the transform ran on the GPU.
     pub on_gpu: bool,
+    /// The GPU time of each of its passes, where the device times them.
+    pub gpu_passes: Option<PassTimes>,
     /// Why the GPU was asked and the CPU did it (the PSF is still right).
     pub gpu_error: Option<String>,
 }
@@ -150,7 +152,7 @@ impl PsfJob {
             && let Some(gpu) = &self.gpu
         {
             match self.transform_on_gpu(gpu, &mask32, method) {
-                Ok(Some((intensity, angular_pitch_rad))) => {
+                Ok(Some((intensity, angular_pitch_rad, gpu_passes))) => {
                     let total: f64 = intensity.iter().map(|v| *v as f64).sum();
                     let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
                     return Ok(GlarePsf {
@@ -162,6 +164,7 @@ impl PsfJob {
                         ffts: 1,
                         compute_s: 0.0,
                         on_gpu: true,
+                        gpu_passes,
                         gpu_error: None,
                     });
                 }
@@ -185,6 +188,7 @@ impl PsfJob {
                 ffts: 1,
                 compute_s: 0.0,
                 on_gpu: false,
+                gpu_passes: None,
                 gpu_error,
             });
         }
@@ -199,7 +203,7 @@ impl PsfJob {
         // phase it errs by ~17 %, so Fresnel runs a transform per wavelength.
         let strategy =
             if method == Method::Fraunhofer { SpectralMethod::Rescale } else { SpectralMethod::PerWavelength };
-        let mut on_gpu = false;
+        let (mut on_gpu, mut gpu_passes) = (false, None);
         let gpu_spectral = match (&self.gpu, strategy) {
             (Some(gpu), SpectralMethod::Rescale) if n <= MAX_N => {
                 match Self::spectral_on_gpu(gpu, &mask32, self.distance_m, &band, &source) {
@@ -213,8 +217,8 @@ impl PsfJob {
             _ => None,
         };
         let s = match gpu_spectral {
-            Some(s) => {
-                on_gpu = true;
+            Some((s, passes)) => {
+                (on_gpu, gpu_passes) = (true, passes);
                 s
             }
             None => spectral_psf(&mask32, self.distance_m, &band, &source, method, strategy)?,
@@ -233,6 +237,7 @@ impl PsfJob {
             ffts: if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize },
             compute_s: 0.0,
             on_gpu,
+            gpu_passes,
             gpu_error,
         })
     }
@@ -245,7 +250,7 @@ impl PsfJob {
         distance_m: f64,
         band: &Band,
         source: &SourceSpectrum,
-    ) -> Result<SpectralPsf, String> {
+    ) -> Result<(SpectralPsf, Option<PassTimes>), String> {
         let n = mask.grid().n();
         let (plan, device, queue) = gpu.plan(n)?;
         let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
@@ -253,7 +258,8 @@ impl PsfJob {
         let xyz =
             plan.spectral_far_field_blocking(device, queue, &data, mask.grid().pitch_m(), distance_m, band, source)?;
         let grid = common_grid(mask.grid(), band, distance_m).map_err(|e| e.to_string())?;
-        Ok(SpectralPsf { grid, distance_m, xyz: xyz.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]).collect() })
+        let xyz = xyz.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]).collect();
+        Ok((SpectralPsf { grid, distance_m, xyz }, plan.last_pass_times()))
     }
 
     /// The monochrome transform on the GPU: intensity and angular pitch,
@@ -265,7 +271,7 @@ impl PsfJob {
         gpu: &GpuContext,
         mask: &Field<f32>,
         method: Method,
-    ) -> Result<Option<(Vec<f32>, f64)>, String> {
+    ) -> Result<Option<(Vec<f32>, f64, Option<PassTimes>)>, String> {
         let n = self.n;
         let chirp = method != Method::Fraunhofer;
         if n > MAX_N || (chirp && self.distance_m < fresnel_limit_m(mask, HELIUM_D_M)) {
@@ -277,7 +283,7 @@ impl PsfJob {
         let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
         let intensity = plan.psf_blocking(device, queue, &data, pitch, HELIUM_D_M, self.distance_m, chirp)?;
         // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
-        Ok(Some((intensity, HELIUM_D_M / (n as f64 * pitch))))
+        Ok(Some((intensity, HELIUM_D_M / (n as f64 * pitch), plan.last_pass_times())))
     }
 }
 
@@ -317,6 +323,9 @@ pub fn compute_psfs(
                             stats.ffts_run += psf.ffts;
                             stats.psf_cpu_time_s += psf.compute_s;
                             stats.psfs_on_gpu += psf.on_gpu as usize;
+                            if let Some(p) = psf.gpu_passes {
+                                stats.psf_gpu_passes += p;
+                            }
                             if let Some(e) = &psf.gpu_error {
                                 failures.push(format!("GPU PSF failed, computed on the CPU: {e}"));
                             }

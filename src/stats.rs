@@ -1,6 +1,7 @@
 //! Per-frame work counters: a component on each windshield camera (for
 //! tests and UIs) and Bevy diagnostics summed over all windshields.
 
+use crate::render::fft::PassTimes;
 use bevy::diagnostic::{Diagnostic, DiagnosticPath, Diagnostics, RegisterDiagnostic};
 use bevy::prelude::*;
 
@@ -16,6 +17,10 @@ pub const FFTS_RUN: DiagnosticPath = DiagnosticPath::const_new("windshield/ffts_
 pub const PSF_CPU_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/psf_cpu_time_s");
 /// PSFs finished this frame whose transform ran on the GPU.
 pub const PSFS_ON_GPU: DiagnosticPath = DiagnosticPath::const_new("windshield/psfs_on_gpu");
+/// GPU seconds of the PSF passes finished this frame (all passes).
+pub const PSF_GPU_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/psf_gpu_time_s");
+/// … of which the FFT passes (rows and columns).
+pub const PSF_GPU_FFT_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/psf_gpu_fft_time_s");
 /// Sources in view this frame.
 pub const SOURCES_VISIBLE: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_visible");
 /// Sources culled this frame (off-screen, behind, too faint, off the glass).
@@ -36,6 +41,9 @@ pub struct WindshieldStats {
     pub psf_cpu_time_s: f32,
     /// Those of them whose transform ran on the GPU.
     pub psfs_on_gpu: usize,
+    /// Their GPU time per pass, seconds (zero where the device has no
+    /// timestamp queries).
+    pub psf_gpu_passes: PassTimes,
     /// Sources in view.
     pub sources_visible: usize,
     /// Sources culled.
@@ -72,6 +80,7 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
         sum.ffts_run += s.ffts_run;
         sum.psf_cpu_time_s += s.psf_cpu_time_s;
         sum.psfs_on_gpu += s.psfs_on_gpu;
+        sum.psf_gpu_passes += s.psf_gpu_passes;
         sum.sources_visible += s.sources_visible;
         sum.sources_culled += s.sources_culled;
     }
@@ -81,6 +90,8 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
     diagnostics.add_measurement(&FFTS_RUN, || sum.ffts_run as f64);
     diagnostics.add_measurement(&PSF_CPU_TIME, || sum.psf_cpu_time_s as f64);
     diagnostics.add_measurement(&PSFS_ON_GPU, || sum.psfs_on_gpu as f64);
+    diagnostics.add_measurement(&PSF_GPU_TIME, || sum.psf_gpu_passes.total_s());
+    diagnostics.add_measurement(&PSF_GPU_FFT_TIME, || sum.psf_gpu_passes.rows_s + sum.psf_gpu_passes.columns_s);
     diagnostics.add_measurement(&SOURCES_VISIBLE, || sum.sources_visible as f64);
     diagnostics.add_measurement(&SOURCES_CULLED, || sum.sources_culled as f64);
 }

@@ -22,7 +22,7 @@ fn has_adapter() -> bool {
 
 /// The PSF of one headlight 30 m ahead (with `spectral` wavelengths),
 /// computed where `compute` says: Y per sample (then R, G, B when spectral).
-fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32>, bool, GpuPsfSupport) {
+fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32>, bool, GpuPsfSupport, bool) {
     let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
         app.insert_resource(PsfScheduling::WithinFrame);
         let world = app.world_mut();
@@ -44,7 +44,14 @@ fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32
             for c in psf.rgb.iter().flatten() {
                 values.extend_from_slice(c);
             }
-            return (values, psf.on_gpu, support);
+            // Timed where Bevy's device has timestamp queries.
+            let timestamps = r
+                .world()
+                .resource::<bevy::render::renderer::RenderDevice>()
+                .features()
+                .contains(wgpu::Features::TIMESTAMP_QUERY);
+            assert_eq!(psf.gpu_passes.is_some_and(|p| p.total_s() > 0.0), psf.on_gpu && timestamps, "GPU passes timed");
+            return (values, psf.on_gpu, support, timestamps);
         }
     }
     panic!("no PSF after 20 frames");
@@ -59,13 +66,14 @@ fn gpu_psfs_match_the_cpu_and_the_check_ran() {
     // Monochrome far field and Fresnel, and the far field over 8
     // wavelengths (rescaled and summed on the GPU).
     for (method, spectral) in [(GlareMethod::Fraunhofer, 1), (GlareMethod::Fresnel, 1), (GlareMethod::Fraunhofer, 8)] {
-        let (cpu, cpu_on_gpu, support) = psf_with(PsfCompute::Cpu, method, spectral);
+        let (cpu, cpu_on_gpu, support, timestamps) = psf_with(PsfCompute::Cpu, method, spectral);
+        eprintln!("timestamp queries on Bevy's device: {timestamps}");
         eprintln!("adapter {:?}, software {}, missing {:?}", support.adapter, support.software, support.missing);
         assert_eq!(support.missing, None, "lavapipe passes the capability check");
         assert!(!cpu_on_gpu);
-        let (auto, auto_on_gpu, _) = psf_with(PsfCompute::Auto, method, spectral);
+        let (auto, auto_on_gpu, _, _) = psf_with(PsfCompute::Auto, method, spectral);
         assert_eq!(auto_on_gpu, !support.software, "Auto uses hardware GPUs only");
-        let (gpu, on_gpu, _) = psf_with(PsfCompute::Gpu, method, spectral);
+        let (gpu, on_gpu, _, _) = psf_with(PsfCompute::Gpu, method, spectral);
         assert!(on_gpu, "{method:?}: Gpu ran the transform on the GPU");
         let peak = cpu.iter().cloned().fold(0.0f32, f32::max) as f64;
         let num: f64 = gpu.iter().zip(&cpu).map(|(g, c)| (*g as f64 - *c as f64).powi(2)).sum();

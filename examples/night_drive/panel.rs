@@ -218,6 +218,11 @@ fn panel(
             }
         ));
         ui.label(format!(
+            "glare PSFs, GPU: {:.2} ms per frame, of which FFT {:.2} ms (timestamp queries)",
+            1e3 * smoothed(&store, &stats::PSF_GPU_TIME),
+            1e3 * smoothed(&store, &stats::PSF_GPU_FFT_TIME)
+        ));
+        ui.label(format!(
             "PSFs started / finished per frame: {:.1} / {:.1}",
             smoothed(&store, &stats::PSFS_STARTED),
             smoothed(&store, &stats::PSFS_COMPLETED)

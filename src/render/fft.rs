@@ -6,6 +6,7 @@
 //! fallback compare against rustfft. Conventions as the optics crate's
 //! `fft2`: forward `e^{−2πi kn/N}`, unnormalised, natural order.
 
+use bevy::reflect::Reflect;
 use wgpu::util::DeviceExt;
 
 /// The shader source.
@@ -315,7 +316,7 @@ impl SpectralBuffers {
 const PASSES: usize = 4;
 
 /// GPU time of each pass of one PSF, seconds (from timestamp queries).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
 pub struct PassTimes {
     /// Mask × chirp with the shift folded in.
     pub chirp_s: f64,
@@ -325,6 +326,22 @@ pub struct PassTimes {
     pub columns_s: f64,
     /// Scaled |·|² with the shift folded in.
     pub intensity_s: f64,
+}
+
+impl PassTimes {
+    /// All passes, seconds.
+    pub fn total_s(&self) -> f64 {
+        self.chirp_s + self.rows_s + self.columns_s + self.intensity_s
+    }
+}
+
+impl std::ops::AddAssign for PassTimes {
+    fn add_assign(&mut self, o: Self) {
+        self.chirp_s += o.chirp_s;
+        self.rows_s += o.rows_s;
+        self.columns_s += o.columns_s;
+        self.intensity_s += o.intensity_s;
+    }
 }
 
 struct PassTimer {
