@@ -84,6 +84,20 @@ pub struct GlareSprites {
 /// radial cos² taper over its outer 40 % (zero beyond the inscribed circle)
 /// keeps the quad's square edge from showing.
 fn psf_image(psf: &GlarePsf) -> (Image, f32) {
+    let n = psf.n as u32;
+    let (data, peak) = match &psf.texture {
+        // Made by the PSF's job on the pool, off the frame.
+        Some(t) => (t.0.clone(), t.1),
+        None => psf_texture(psf),
+    };
+    let size = Extent3d { width: n, height: n, depth_or_array_layers: 1 };
+    let image =
+        Image::new(size, TextureDimension::D2, data, TextureFormat::Rgba16Float, RenderAssetUsages::RENDER_WORLD);
+    (image, peak)
+}
+
+/// The Rgba16Float bytes of [`psf_image`] and the peak.
+pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
     let n = psf.n;
     let c = n / 2;
     let taper = |i: usize| {
@@ -112,10 +126,7 @@ fn psf_image(psf: &GlarePsf) -> (Image, f32) {
             data.extend_from_slice(&half::f16::from_f32(ch.max(0.0)).to_le_bytes());
         }
     }
-    let size = Extent3d { width: n as u32, height: n as u32, depth_or_array_layers: 1 };
-    let image =
-        Image::new(size, TextureDimension::D2, data, TextureFormat::Rgba16Float, RenderAssetUsages::RENDER_WORLD);
-    (image, peak)
+    (data, peak)
 }
 
 /// Spawns, updates and removes the glare quads of every windshield camera.
@@ -275,6 +286,7 @@ mod tests {
             on_gpu: false,
             gpu_passes: None,
             gpu_error: None,
+            texture: None,
         };
         let (image, peak) = psf_image(&psf);
         assert_eq!(peak, 3e30, "the peak's scale is kept in f32");

@@ -93,6 +93,33 @@ impl HeadlessRenderer {
             .map_err(|e| format!("GPU poll failed: {e}"))
     }
 
+    /// Steps with virtual time paused (nothing moves, no wiper sweeps)
+    /// until the renderer is ready: at least 5 frames, then until two frames
+    /// in a row had no pipeline waiting (shaders load asynchronously; before
+    /// they do, frames show only the clear colour). At most 600 frames.
+    /// Returns the frames it took. Recordings that start after it are the
+    /// same on a fast or a slow machine.
+    pub fn warm_up(&mut self) -> Result<usize, String> {
+        use bevy::app::AppLabel;
+        use bevy::render::{RenderApp, render_resource::PipelineCache};
+        self.world_mut().resource_mut::<Time<Virtual>>().pause();
+        let mut quiet = 0;
+        let mut steps = 0;
+        while steps < 600 {
+            self.step()?;
+            steps += 1;
+            let waiting = self.apps.sub_apps.get(&RenderApp.intern()).is_some_and(|render| {
+                render.world().get_resource::<PipelineCache>().is_some_and(|c| c.waiting_pipelines().next().is_some())
+            });
+            quiet = if waiting { 0 } else { quiet + 1 };
+            if steps >= 5 && quiet >= 2 {
+                break;
+            }
+        }
+        self.world_mut().resource_mut::<Time<Virtual>>().unpause();
+        Ok(steps)
+    }
+
     /// Asks for the next frame [`HeadlessRenderer::step`] renders, tagged
     /// `tag`; it arrives a few steps later (see `take_captured`).
     pub fn capture(&mut self, tag: u64) {

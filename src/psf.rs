@@ -45,6 +45,9 @@ pub struct GlarePsf {
     pub gpu_passes: Option<PassTimes>,
     /// Why the GPU was asked and the CPU did it (the PSF is still right).
     pub gpu_error: Option<String>,
+    /// Its glare texture (Rgba16Float bytes) and peak, made by the job so
+    /// that the frame only uploads it.
+    pub(crate) texture: Option<Arc<(Vec<u8>, f32)>>,
 }
 
 /// When the CPU PSFs are waited for.
@@ -122,6 +125,7 @@ impl PsfJob {
     pub(crate) fn run(self) -> Result<GlarePsf, OpticsError> {
         let start = std::time::Instant::now();
         let mut psf = self.compute()?;
+        psf.texture = Some(Arc::new(crate::draw::psf_texture(&psf)));
         psf.compute_s = start.elapsed().as_secs_f32();
         Ok(psf)
     }
@@ -166,6 +170,7 @@ impl PsfJob {
                         on_gpu: true,
                         gpu_passes,
                         gpu_error: None,
+                        texture: None,
                     });
                 }
                 Ok(None) => {}
@@ -190,6 +195,7 @@ impl PsfJob {
                 on_gpu: false,
                 gpu_passes: None,
                 gpu_error,
+                texture: None,
             });
         }
         let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
@@ -239,6 +245,7 @@ impl PsfJob {
             on_gpu,
             gpu_passes,
             gpu_error,
+            texture: None,
         })
     }
 

@@ -30,8 +30,9 @@ pub struct Run {
 }
 
 impl Run {
-    /// The drive `args` describe, with the glare forced off if `glare` is false.
-    pub fn new(args: &Args, glare: bool) -> Self {
+    /// The drive `args` describe, with the glare forced off if `glare` is
+    /// false, warmed up (time paused until every shader is in).
+    pub fn new(args: &Args, glare: bool) -> Result<Self, String> {
         let mut args = args.clone();
         args.no_glare |= !glare;
         let size = args.size;
@@ -41,7 +42,9 @@ impl Run {
                 .insert_resource(RenderTo(target))
                 .add_plugins(NightDrivePlugin { args });
         });
-        Self { renderer, arrived: BTreeMap::new() }
+        let mut run = Self { renderer, arrived: BTreeMap::new() };
+        run.renderer.warm_up()?;
+        Ok(run)
     }
 
     /// The driver camera's work counters and visible sources this frame.
@@ -104,9 +107,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 pub fn run(args: &Args) -> Result<String, String> {
     std::fs::create_dir_all(&args.out).map_err(|e| format!("--out {}: {e}", args.out.display()))?;
     let (w, h) = (args.size.x, args.size.y);
-    let mut runs = vec![Run::new(args, !args.no_glare)];
+    let mut runs = vec![Run::new(args, !args.no_glare)?];
     if args.compare {
-        runs.push(Run::new(args, false));
+        runs.push(Run::new(args, false)?);
     }
     let warmup = (args.start_s as f64 / STEP_S).round() as u64;
     for _ in 0..warmup {
@@ -229,8 +232,8 @@ mod smoke {
         }
         let args = Args::parse_from(["night_drive", "--headless", "--size", "320x180", "--quality", "interactive"]);
         let (w, h) = (320usize, 180usize);
-        let mut on = Run::new(&args, true);
-        let mut off = Run::new(&args, false);
+        let mut on = Run::new(&args, true).unwrap();
+        let mut off = Run::new(&args, false).unwrap();
         let mut sources = Vec::new();
         let mut psf_finite = true;
         for i in 0..3u64 {
