@@ -288,4 +288,26 @@ mod smoke {
             .count();
         assert_eq!(blackened, 0, "pixels turned black by the glare (NaN/Inf in the HDR frame)");
     }
+
+    /// A seed and the fixed step give the same frames twice (PSFs waited
+    /// for, warm-up with time paused): bit-identical RGBA.
+    #[test]
+    fn a_seed_gives_the_same_frames_twice() {
+        if !has_adapter() {
+            eprintln!("skipped: no adapter");
+            return;
+        }
+        let args = Args::parse_from(["night_drive", "--headless", "--size", "160x90", "--quality", "interactive"]);
+        let frames = || {
+            let mut run = Run::new(&args, true).unwrap();
+            for i in 0..2u64 {
+                run.renderer.capture(i);
+                run.renderer.step().unwrap();
+            }
+            run.renderer.take_captured().unwrap()
+        };
+        let (a, b) = (frames(), frames());
+        assert_eq!(a.len(), 2);
+        assert!(a == b, "two runs of the same seed differ");
+    }
 }
