@@ -217,3 +217,20 @@ pub fn render_headlight_frame(
     let mut frames = renderer.take_captured()?;
     Ok(frames.remove(0).1)
 }
+
+/// For tests: whether a Vulkan adapter exists. Without one it prints
+/// "skipped: no adapter" and returns false, except when `CI` is set: CI
+/// installs lavapipe, so a missing adapter there is a broken setup and this
+/// panics (the GPU tests fail, not skip).
+pub fn vulkan_adapter_or_skip() -> bool {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
+    let found = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).is_ok();
+    assert!(found || std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe)");
+    if !found {
+        eprintln!("skipped: no adapter");
+    }
+    found
+}

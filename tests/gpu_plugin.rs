@@ -10,16 +10,6 @@ use bevy_windshield_diffraction::headless::HeadlessRenderer;
 use bevy_windshield_diffraction::prelude::*;
 use bevy_windshield_diffraction::{GpuPsfSupport, WindshieldStats};
 
-fn has_adapter() -> bool {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
-        ..wgpu::InstanceDescriptor::new_without_display_handle()
-    });
-    let ok = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).is_ok();
-    assert!(ok || std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe)");
-    ok
-}
-
 /// The PSF of one headlight 30 m ahead (with `spectral` wavelengths),
 /// computed where `compute` says: Y per sample (then R, G, B when spectral).
 fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32>, bool, GpuPsfSupport, bool) {
@@ -59,8 +49,7 @@ fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32
 
 #[test]
 fn gpu_psfs_match_the_cpu_and_the_check_ran() {
-    if !has_adapter() {
-        eprintln!("skipped: no adapter");
+    if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
         return;
     }
     // Monochrome far field and Fresnel, and the far field over 8

@@ -6,19 +6,6 @@
 use bevy_windshield_diffraction::Windshield;
 use bevy_windshield_diffraction::headless::{HEADLIGHT_M, render_headlight_frame};
 
-fn has_adapter() -> bool {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
-        ..wgpu::InstanceDescriptor::new_without_display_handle()
-    });
-    let ok = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).is_ok();
-    assert!(ok || std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe)");
-    if !ok {
-        eprintln!("skipped: no adapter");
-    }
-    ok
-}
-
 fn luminance_in(px: &[u8], w: usize, x0: usize, y0: usize, x1: usize, y1: usize) -> f64 {
     let mut s = 0.0;
     for y in y0..y1 {
@@ -32,7 +19,7 @@ fn luminance_in(px: &[u8], w: usize, x0: usize, y0: usize, x1: usize, y1: usize)
 
 #[test]
 fn glare_adds_light_around_the_headlight_only() {
-    if !has_adapter() {
+    if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
         return;
     }
     let (w, h) = (320usize, 180usize);
@@ -72,7 +59,7 @@ fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
     use bevy::prelude::*;
     use bevy_windshield_diffraction::headless::HeadlessRenderer;
     use bevy_windshield_diffraction::prelude::*;
-    if !has_adapter() {
+    if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
         return;
     }
     let (w, h) = (160usize, 90usize);

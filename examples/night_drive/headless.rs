@@ -203,16 +203,6 @@ mod smoke {
     use super::*;
     use clap::Parser;
 
-    fn has_adapter() -> bool {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-            backends: wgpu::Backends::VULKAN,
-            ..wgpu::InstanceDescriptor::new_without_display_handle()
-        });
-        let ok = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).is_ok();
-        assert!(ok || std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe)");
-        ok
-    }
-
     fn luminance(px: &[u8], w: usize, x0: usize, y0: usize, x1: usize, y1: usize) -> f64 {
         let mut s = 0.0;
         for y in y0..y1 {
@@ -226,8 +216,7 @@ mod smoke {
 
     #[test]
     fn headless_frames_show_the_road_and_glare_around_headlights() {
-        if !has_adapter() {
-            eprintln!("skipped: no adapter");
+        if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
             return;
         }
         let args = Args::parse_from(["night_drive", "--headless", "--size", "320x180", "--quality", "interactive"]);
@@ -293,8 +282,7 @@ mod smoke {
     /// for, warm-up with time paused): bit-identical RGBA.
     #[test]
     fn a_seed_gives_the_same_frames_twice() {
-        if !has_adapter() {
-            eprintln!("skipped: no adapter");
+        if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
             return;
         }
         let args = Args::parse_from(["night_drive", "--headless", "--size", "160x90", "--quality", "interactive"]);

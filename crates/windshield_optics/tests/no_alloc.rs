@@ -1,17 +1,31 @@
 //! A PSF per frame must not allocate: after a first call has sized the
 //! buffers, `Propagator::psf_into` makes no heap allocation (counted by a
 //! global allocator that wraps the system one), on one thread and on two.
+//! Only the threads doing the work count (the calling thread and the
+//! pool's: the test harness's own threads allocate when they please), and
+//! every pool thread has run a job before the count starts: a thread still
+//! starting up allocates its own bookkeeping. The count once saw 2 such
+//! allocations in CI with two threads.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use windshield_optics::{Field, Grid, Method, Propagation, Propagator, Psf, masks};
 
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Whether this thread's allocations count (const-initialised: reading
+    /// it never allocates).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if COUNTED.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -30,6 +44,8 @@ fn psf_into_does_not_allocate_in_steady_state() {
     let prop = Propagation::try_new(550e-9, 0.7).unwrap();
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.broadcast(|_| COUNTED.with(|c| c.set(true)));
+        COUNTED.with(|c| c.set(true));
         pool.install(|| {
             let mut p = Propagator::<f32>::new(n).unwrap();
             let mut out = Psf::empty(n);
