@@ -94,25 +94,29 @@ impl HeadlessRenderer {
     }
 
     /// Steps with virtual time paused (nothing moves, no wiper sweeps)
-    /// until the renderer is ready: at least 5 frames, then until two frames
-    /// in a row had no pipeline waiting (shaders load asynchronously; before
-    /// they do, frames show only the clear colour). At most 600 frames.
-    /// Returns the frames it took. Recordings that start after it are the
-    /// same on a fast or a slow machine.
+    /// until the renderer is ready: at least 8 frames, then until for 3
+    /// frames in a row no pipeline waited and none was added (shaders load
+    /// asynchronously, and glare quads add pipelines a few frames in;
+    /// before that, frames lack what they should show). At most 600
+    /// frames. Returns the frames it took. Recordings that start after it
+    /// are the same on a fast or a slow machine.
     pub fn warm_up(&mut self) -> Result<usize, String> {
         use bevy::app::AppLabel;
         use bevy::render::{RenderApp, render_resource::PipelineCache};
         self.world_mut().resource_mut::<Time<Virtual>>().pause();
-        let mut quiet = 0;
-        let mut steps = 0;
+        let (mut quiet, mut steps, mut last_count) = (0, 0, usize::MAX);
         while steps < 600 {
             self.step()?;
             steps += 1;
-            let waiting = self.apps.sub_apps.get(&RenderApp.intern()).is_some_and(|render| {
-                render.world().get_resource::<PipelineCache>().is_some_and(|c| c.waiting_pipelines().next().is_some())
-            });
-            quiet = if waiting { 0 } else { quiet + 1 };
-            if steps >= 5 && quiet >= 2 {
+            let (waiting, count) = self
+                .apps
+                .sub_apps
+                .get(&RenderApp.intern())
+                .and_then(|render| render.world().get_resource::<PipelineCache>())
+                .map_or((false, 0), |c| (c.waiting_pipelines().next().is_some(), c.pipelines().count()));
+            quiet = if waiting || count != last_count { 0 } else { quiet + 1 };
+            last_count = count;
+            if steps >= 8 && quiet >= 3 {
                 break;
             }
         }
