@@ -238,3 +238,16 @@ pub fn vulkan_adapter_or_skip() -> bool {
     }
     found
 }
+
+/// For tests: the summed Rec. 709 luma of the pixels in `[x0, x1) × [y0,
+/// y1)` of an RGBA8 frame `width` pixels wide.
+pub fn luminance_in(rgba: &[u8], width: usize, x0: usize, y0: usize, x1: usize, y1: usize) -> f64 {
+    let mut s = 0.0;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let i = 4 * (y * width + x);
+            s += 0.2126 * rgba[i] as f64 + 0.7152 * rgba[i + 1] as f64 + 0.0722 * rgba[i + 2] as f64;
+        }
+    }
+    s
+}

@@ -6,16 +6,7 @@
 use bevy_windshield_diffraction::Windshield;
 use bevy_windshield_diffraction::headless::{HEADLIGHT_M, render_headlight_frame};
 
-fn luminance_in(px: &[u8], w: usize, x0: usize, y0: usize, x1: usize, y1: usize) -> f64 {
-    let mut s = 0.0;
-    for y in y0..y1 {
-        for x in x0..x1 {
-            let i = 4 * (y * w + x);
-            s += 0.2126 * px[i] as f64 + 0.7152 * px[i + 1] as f64 + 0.0722 * px[i + 2] as f64;
-        }
-    }
-    s
-}
+use bevy_windshield_diffraction::headless::luminance_in;
 
 #[test]
 fn glare_adds_light_around_the_headlight_only() {

@@ -203,16 +203,7 @@ mod smoke {
     use super::*;
     use clap::Parser;
 
-    fn luminance(px: &[u8], w: usize, x0: usize, y0: usize, x1: usize, y1: usize) -> f64 {
-        let mut s = 0.0;
-        for y in y0..y1 {
-            for x in x0..x1 {
-                let i = 4 * (y * w + x);
-                s += 0.2126 * px[i] as f64 + 0.7152 * px[i + 1] as f64 + 0.0722 * px[i + 2] as f64;
-            }
-        }
-        s
-    }
+    use bevy_windshield_diffraction::headless::luminance_in;
 
     #[test]
     fn headless_frames_show_the_road_and_glare_around_headlights() {
@@ -260,7 +251,7 @@ mod smoke {
             let r = 10;
             let (x0, y0) = (cx.saturating_sub(r), cy.saturating_sub(r));
             let (x1, y1) = ((cx + r).min(w), (cy + r).min(h));
-            let (a, b) = (luminance(last_on, w, x0, y0, x1, y1), luminance(last_off, w, x0, y0, x1, y1));
+            let (a, b) = (luminance_in(last_on, w, x0, y0, x1, y1), luminance_in(last_off, w, x0, y0, x1, y1));
             eprintln!("source at ({cx}, {cy}): {b:.0} without glare, {a:.0} with");
             assert!(a >= b, "glare never darkens: {a} < {b}");
             if a > b {

@@ -282,18 +282,7 @@ struct SpectralBuffers {
 
 impl SpectralBuffers {
     fn new(device: &wgpu::Device, n: usize) -> Self {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("windshield:psf:spectral_shader"),
-            source: wgpu::ShaderSource::Wgsl(FFT_WGSL.into()),
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("windshield:psf:spectral"),
-            layout: None,
-            module: &module,
-            entry_point: Some("spectral_accumulate"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = GpuFft2::pipeline(device, FFT_WGSL, "spectral_accumulate", "windshield:psf:spectral");
         let buffer = |size: usize, usage, label| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -373,20 +362,7 @@ impl GpuPsf {
     /// Plans N×N PSFs (N a power of two, 2 … [`MAX_N`]).
     pub fn new(device: &wgpu::Device, n: usize) -> Result<Self, String> {
         let fft = GpuFft2::new(device, n, &twiddles(n))?;
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("windshield:psf:shader"),
-            source: wgpu::ShaderSource::Wgsl(FFT_WGSL.into()),
-        });
-        let pipeline = |entry: &str, label: &str| {
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(label),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            })
-        };
+        let pipeline = |entry: &str, label: &str| GpuFft2::pipeline(device, FFT_WGSL, entry, label);
         let chirp_pipeline = pipeline("chirp_and_shift", "windshield:psf:chirp");
         let intensity_pipeline = pipeline("shifted_intensity", "windshield:psf:intensity");
         let buffer = |size: usize, usage: wgpu::BufferUsages, label: &str| {
