@@ -64,10 +64,26 @@ pub struct GpuFft2 {
     n: usize,
     lines: Lines,
     data: wgpu::Buffer,
-    readback: wgpu::Buffer,
+    /// For [`GpuFft2::forward_blocking`]; None for transforms that stay on
+    /// the GPU ([`GpuFft2::new_resident`]).
+    readback: Option<wgpu::Buffer>,
 }
 
 impl GpuFft2 {
+    /// As [`GpuFft2::new`] with [`twiddles`]`(n)` and no readback buffer:
+    /// for transforms whose input and output stay on the GPU (the glare
+    /// convolution), written and read through [`GpuFft2::data`].
+    pub fn new_resident(device: &wgpu::Device, n: usize) -> Result<Self, String> {
+        let mut fft = Self::new(device, n, &twiddles(n))?;
+        fft.readback = None;
+        Ok(fft)
+    }
+
+    /// The N² complex f32 buffer transformed in place (row-major, `vec2`).
+    pub fn data(&self) -> &wgpu::Buffer {
+        &self.data
+    }
+
     /// Plans an N×N transform (N a power of two, 2 … [`MAX_N`]) with the
     /// given twiddle table (normally [`twiddles`]`(n)`; tests pass others).
     pub fn new(device: &wgpu::Device, n: usize, twiddle_table: &[[f32; 2]]) -> Result<Self, String> {
@@ -84,12 +100,12 @@ impl GpuFft2 {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+        let readback = Some(device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("windshield:fft:readback"),
             size: bytes,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
-        });
+        }));
         let tw_bytes: Vec<u8> = twiddle_table.iter().flat_map(|t| t.iter().flat_map(|v| v.to_le_bytes())).collect();
         let tw = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("windshield:fft:twiddles"),
@@ -104,7 +120,7 @@ impl GpuFft2 {
         Ok(Self { n, lines, data, readback })
     }
 
-    fn pipeline(device: &wgpu::Device, source: &str, entry: &str, label: &str) -> wgpu::ComputePipeline {
+    pub(crate) fn pipeline(device: &wgpu::Device, source: &str, entry: &str, label: &str) -> wgpu::ComputePipeline {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(label),
             source: wgpu::ShaderSource::Wgsl(source.into()),
@@ -239,14 +255,15 @@ impl GpuFft2 {
         if input.len() != n * n {
             return Err(format!("input has {} samples, expected {}", input.len(), n * n));
         }
+        let readback = self.readback.as_ref().ok_or("this FFT plan has no readback buffer (new_resident)")?;
         let bytes: Vec<u8> = input.iter().flat_map(|c| c.iter().flat_map(|v| v.to_le_bytes())).collect();
         queue.write_buffer(&self.data, 0, &bytes);
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:fft") });
         self.encode(&mut encoder);
-        encoder.copy_buffer_to_buffer(&self.data, 0, &self.readback, 0, (n * n * 8) as u64);
+        encoder.copy_buffer_to_buffer(&self.data, 0, readback, 0, (n * n * 8) as u64);
         queue.submit([encoder.finish()]);
-        let raw = read_back(device, &self.readback)?;
+        let raw = read_back(device, readback)?;
         Ok(raw
             .chunks_exact(8)
             .map(|c| [f32::from_le_bytes(c[..4].try_into().unwrap()), f32::from_le_bytes(c[4..].try_into().unwrap())])
@@ -256,7 +273,7 @@ impl GpuFft2 {
 
 /// Blocks until `buffer` (mapped for reading) holds the GPU's results and
 /// returns its bytes.
-fn read_back(device: &wgpu::Device, buffer: &wgpu::Buffer) -> Result<Vec<u8>, String> {
+pub(crate) fn read_back(device: &wgpu::Device, buffer: &wgpu::Buffer) -> Result<Vec<u8>, String> {
     let slice = buffer.slice(..);
     let (tx, rx) = std::sync::mpsc::channel();
     slice.map_async(wgpu::MapMode::Read, move |r| {

@@ -1,5 +1,7 @@
-//! The GPU side. So far: the 2-D FFT compute shader and a standalone
-//! runner used by the GPU-vs-CPU parity tests; the render systems that add
-//! glare to the HDR frame come next (issue 6).
+//! The GPU side: the 2-D FFT compute shader with its PSF runner ([`fft`]),
+//! used by the PSF jobs and the GPU-vs-CPU parity tests, and the
+//! convolution glare ([`convolution`]) that the plugin's `Core3d` system
+//! records into the frame ([`crate::convolution`]).
 
+pub mod convolution;
 pub mod fft;
