@@ -79,10 +79,8 @@ pub struct GlareSprites {
     mesh: Option<Handle<Mesh>>,
 }
 
-/// Peak-normalised PSF (core removed) as an Rgba16Float image, and the
-/// peak's share of the light. The PSF's window is finite (±λ/(2Δx)), so a
-/// radial cos² taper over its outer 40 % (zero beyond the inscribed circle)
-/// keeps the quad's square edge from showing.
+/// Peak-normalised [`glare_weights`] as an Rgba16Float image, and the
+/// peak's share of the light.
 fn psf_image(psf: &GlarePsf) -> (Image, f32) {
     let n = psf.n as u32;
     let (data, peak) = match &psf.texture {
@@ -96,8 +94,11 @@ fn psf_image(psf: &GlarePsf) -> (Image, f32) {
     (image, peak)
 }
 
-/// The Rgba16Float bytes of [`psf_image`] and the peak.
-pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
+/// The PSF's glare per sample, linear RGB, with the unit-sum normalisation
+/// of [`GlarePsf`]: the Airy core (central 5×5, the direct image the scene
+/// renders) removed, and a radial cos² taper over the window's outer 40 %
+/// (zero beyond the inscribed circle) so that its square edge never shows.
+pub(crate) fn glare_weights(psf: &GlarePsf) -> Vec<[f32; 3]> {
     let n = psf.n;
     let c = n / 2;
     let taper = |i: usize| {
@@ -112,17 +113,31 @@ pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
         }
     };
     let core = |i: usize| (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2;
-    let rgb: Vec<[f32; 3]> = match &psf.rgb {
-        Some(rgb) => rgb.clone(),
-        None => psf.intensity.iter().map(|v| [*v; 3]).collect(),
+    let weight = |i: usize, v: [f32; 3]| {
+        let t = if core(i) { 0.0 } else { taper(i) };
+        [v[0] * t, v[1] * t, v[2] * t]
     };
-    let peak = rgb.iter().enumerate().filter(|(i, _)| !core(*i)).flat_map(|(_, v)| *v).fold(0.0f32, f32::max);
+    match &psf.rgb {
+        Some(rgb) => rgb.iter().enumerate().map(|(i, v)| weight(i, *v)).collect(),
+        None => psf.intensity.iter().enumerate().map(|(i, v)| weight(i, [*v; 3])).collect(),
+    }
+}
+
+/// The Rgba16Float bytes of [`psf_image`] (the [`glare_weights`] over
+/// their peak) and the peak.
+pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
+    let weights = glare_weights(psf);
+    // The peak of the untapered glare (the core left out), kept in f32.
+    let (n, c) = (psf.n, psf.n / 2);
+    let core = |i: usize| (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2;
+    let peak = match &psf.rgb {
+        Some(rgb) => rgb.iter().enumerate().filter(|(i, _)| !core(*i)).flat_map(|(_, v)| *v).fold(0.0f32, f32::max),
+        None => psf.intensity.iter().enumerate().filter(|(i, _)| !core(*i)).map(|(_, v)| *v).fold(0.0f32, f32::max),
+    };
     let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
-    let mut data = Vec::with_capacity(n * n * 8);
-    for (i, v) in rgb.iter().enumerate() {
-        let t = taper(i) * inv;
-        let px = if core(i) { [0.0; 3] } else { [v[0] * t, v[1] * t, v[2] * t] };
-        for ch in [px[0], px[1], px[2], 1.0] {
+    let mut data = Vec::with_capacity(weights.len() * 8);
+    for v in &weights {
+        for ch in [v[0] * inv, v[1] * inv, v[2] * inv, 1.0] {
             data.extend_from_slice(&half::f16::from_f32(ch.max(0.0)).to_le_bytes());
         }
     }

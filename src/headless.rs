@@ -176,6 +176,23 @@ pub fn render_headlight_frame(
     width: u32,
     height: u32,
 ) -> Result<Vec<u8>, String> {
+    render_headlight_frame_with(windshield, width, height, None)
+}
+
+/// The headlight's emissive luminance (linear RGB, nits) and radius
+/// (metres) in [`render_headlight_frame`]'s scene.
+pub const HEADLIGHT_NITS: [f32; 3] = [20000.0, 18000.0, 15000.0];
+/// See [`HEADLIGHT_NITS`].
+pub const HEADLIGHT_RADIUS_M: f32 = 0.08;
+
+/// As [`render_headlight_frame`], the headlight carrying `marker` (e.g. an
+/// intensity matching its emissive disc rather than its point light).
+pub fn render_headlight_frame_with(
+    windshield: Option<crate::Windshield>,
+    width: u32,
+    height: u32,
+    marker: Option<crate::GlareSource>,
+) -> Result<Vec<u8>, String> {
     let glare = windshield.is_some();
     let mut renderer = HeadlessRenderer::new(width, height, |app, target| {
         let world = app.world_mut();
@@ -186,16 +203,20 @@ pub fn render_headlight_frame(
             ..default()
         });
         world.spawn((Mesh3d(road), MeshMaterial3d(asphalt), Transform::from_xyz(0.0, -1.2, -90.0)));
-        let bulb = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(0.08));
+        let bulb = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(HEADLIGHT_RADIUS_M));
+        let [r, g, b] = HEADLIGHT_NITS;
         let hot = world
             .resource_mut::<Assets<StandardMaterial>>()
-            .add(StandardMaterial { emissive: LinearRgba::rgb(20000.0, 18000.0, 15000.0), ..default() });
-        world.spawn((
+            .add(StandardMaterial { emissive: LinearRgba::rgb(r, g, b), ..default() });
+        let mut light = world.spawn((
             Mesh3d(bulb),
             MeshMaterial3d(hot),
             PointLight { intensity: 2e6, range: 100.0, ..default() },
             Transform::from_translation(HEADLIGHT_M),
         ));
+        if let Some(marker) = marker {
+            light.insert(marker);
+        }
         // Both frames are HDR (a Windshield requires Hdr), so they differ
         // only by the glare.
         let mut camera = world.spawn((Camera3d::default(), RenderTarget::Image(target.into()), Transform::IDENTITY));
@@ -208,7 +229,8 @@ pub fn render_headlight_frame(
         renderer.step()?;
         let world = renderer.world_mut();
         let sprites = world.query::<&crate::GlareSprite>().iter(world).count();
-        if !glare || sprites > 0 {
+        let kernels = world.query::<&crate::ConvolutionGlare>().iter(world).count();
+        if !glare || sprites + kernels > 0 {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(5));

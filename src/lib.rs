@@ -21,6 +21,7 @@
 //! patch and incidence → the cached PSF. [`WindshieldStats`] (per camera)
 //! and the diagnostics in [`stats`] count the work per frame.
 
+pub mod convolution;
 pub mod draw;
 pub mod gpu_psf;
 pub mod headless;
@@ -37,6 +38,7 @@ pub use windshield_optics;
 use bevy::camera::visibility::VisibilitySystems;
 use bevy::prelude::*;
 use bevy::transform::TransformSystems;
+pub use convolution::ConvolutionGlare;
 pub use draw::GlareSprite;
 pub use gpu_psf::{GpuPsfSupport, PsfCompute};
 pub use psf::{GlarePsf, PsfScheduling};
@@ -67,7 +69,8 @@ pub enum WindshieldSystems {
     DiscoverSources,
     /// Starts stale PSFs on the async compute pool, collects finished ones.
     ComputePsfs,
-    /// Draws each visible source's PSF as an additive quad (interim CPU path).
+    /// Draws each visible source's PSF as an additive quad, or hands the
+    /// view's kernel to the render world's convolution.
     Draw,
     /// Publishes the per-frame counters as diagnostics.
     Diagnostics,
@@ -82,6 +85,7 @@ impl Plugin for WindshieldDiffractionPlugin {
         // The GPU is checked when a render device appears (and again if it
         // is recreated after a loss), before any PSF is started.
         app.add_systems(PreUpdate, gpu_psf::detect_gpu);
+        app.add_plugins(convolution::ConvolutionPlugin);
         stats::register(app);
         app.configure_sets(
             PostUpdate,
@@ -107,7 +111,7 @@ impl Plugin for WindshieldDiffractionPlugin {
                 wiper::animate_wipers.in_set(WindshieldSystems::AnimateWipers),
                 sources::discover_sources.in_set(WindshieldSystems::DiscoverSources),
                 psf::compute_psfs.in_set(WindshieldSystems::ComputePsfs),
-                draw::draw_glare_sprites.in_set(WindshieldSystems::Draw),
+                (draw::draw_glare_sprites, convolution::sync_convolution_glare).in_set(WindshieldSystems::Draw),
                 stats::publish_stats.in_set(WindshieldSystems::Diagnostics),
             ),
         );
@@ -135,11 +139,9 @@ fn setup_windshields(
             commands
                 .entity(entity)
                 .remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges, draw::GlareSprites)>()
+                .remove::<ConvolutionGlare>()
                 .insert(WindshieldDisabled(reason));
             continue;
-        }
-        if settings.glare_mode == GlareMode::Convolution {
-            warn!("windshield {entity}: glare_mode Convolution is not built yet; the glare is drawn per source");
         }
         match state {
             // Only settings that the residue or the texture depend on
@@ -196,7 +198,7 @@ fn free_removed(
         }
         if let Ok(mut e) = commands.get_entity(entity) {
             e.remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges, WindshieldDisabled)>();
-            e.remove::<draw::GlareSprites>();
+            e.remove::<(draw::GlareSprites, ConvolutionGlare)>();
         }
     }
 }

@@ -354,7 +354,8 @@ pub fn compute_psfs(
         }
         // What finished is drawn this frame, not the next.
         if stats.psfs_completed > completed_before {
-            for s in &mut visible.sources {
+            let visible = &mut *visible;
+            for s in visible.sources.iter_mut().chain(visible.kernel.as_mut()) {
                 if let Some(record) = state.sources.get(&s.entity) {
                     s.psf.clone_from(&record.psf);
                 }

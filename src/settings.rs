@@ -16,14 +16,20 @@ pub enum GlareMethod {
     Fresnel,
 }
 
-/// How the glare is put into the image (the render side, issue 6).
+/// How the glare is put into the image.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum GlareMode {
-    /// Each visible source's own PSF at its screen position (shift-variant).
+    /// Each visible source's own PSF at its screen position (shift-variant:
+    /// every source its own patch and incidence), drawn as additive quads
+    /// in the transparent pass. Cost grows with the sources; cheap for a few
+    /// headlights.
     #[default]
     PerSource,
-    /// One PSF convolved with the bright parts of the whole frame. Not
-    /// built yet: falls back to `PerSource`, with a warning.
+    /// One PSF, that of the glass at the view's centre, convolved with the
+    /// whole HDR frame by FFT on the GPU before bloom and tonemapping
+    /// ([`crate::convolution`]): every bright pixel glares, extended ones
+    /// (wet-road reflections, lit signs) and occluded lamps included, at a
+    /// cost that does not grow with the sources; shift-invariant.
     Convolution,
 }
 
@@ -103,6 +109,16 @@ pub struct Windshield {
     /// transforms up to 2048², monochrome or spectral far field (rescaled
     /// and summed there); spectral Fresnel stays on the CPU.
     pub psf_compute: PsfCompute,
+    /// Largest FFT side of [`GlareMode::Convolution`]; the frame is
+    /// convolved at the finest power-of-two downsampling (1, 2, 4 … 16
+    /// texels a cell) whose grid, with the kernel's reach, fits it.
+    /// Default 1024 (1280×720 at half resolution); power of two, 64–2048.
+    pub convolution_max_n: u32,
+    /// Luminance below which a pixel makes no glare in
+    /// [`GlareMode::Convolution`], nits (the excess above it glares). Default
+    /// 0: all light scatters, as it does through real glass; it costs the
+    /// same at any threshold. ≥ 0.
+    pub convolution_threshold_nits: f32,
     /// Samples per side of a source's patch (power of two). Default 256;
     /// 64–2048.
     pub patch_resolution: u32,
@@ -149,6 +165,8 @@ impl Windshield {
         refraction: true,
         glare_mode: GlareMode::PerSource,
         psf_compute: PsfCompute::Auto,
+        convolution_max_n: 1024,
+        convolution_threshold_nits: 0.0,
         patch_resolution: 256,
         residue: Residue::NightAfterRain,
         wetness: 1.0,
@@ -214,6 +232,13 @@ impl Windshield {
                 self.patch_resolution
             ));
         }
+        if !(64..=2048).contains(&self.convolution_max_n) || !self.convolution_max_n.is_power_of_two() {
+            return Err(format!(
+                "Windshield.convolution_max_n = {} is invalid: must be a power of two between 64 and 2048",
+                self.convolution_max_n
+            ));
+        }
+        range("convolution_threshold_nits", self.convolution_threshold_nits, 0.0, f32::MAX, "nits")?;
         for (name, v) in [("mask_size.x", self.mask_size.x), ("mask_size.y", self.mask_size.y)] {
             if !(2..=8192).contains(&v) {
                 return Err(format!("Windshield.{name} = {v} is invalid: must be between 2 and 8192"));

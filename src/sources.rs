@@ -3,7 +3,7 @@
 //! whether their cached PSF still holds.
 
 use crate::psf::{GlarePsf, PsfInputs, SourceRecord};
-use crate::settings::{GlareSource, SourceDiscovery, SourceSpectrumKind};
+use crate::settings::{GlareMode, GlareSource, SourceDiscovery, SourceSpectrumKind};
 use crate::state::{WindshieldState, tangent_axes};
 use crate::stats::WindshieldStats;
 use bevy::camera::Projection;
@@ -36,8 +36,55 @@ pub struct VisibleSource {
 /// The sources this camera's windshield makes glare for, this frame.
 #[derive(Component, Debug, Clone, Default)]
 pub struct VisibleGlare {
-    /// Visible sources, in no particular order.
+    /// Visible sources, in no particular order (none in
+    /// [`GlareMode::Convolution`]: the frame itself is the source).
     pub sources: Vec<VisibleSource>,
+    /// In [`GlareMode::Convolution`], the view's centre as a source (the
+    /// camera's own entity, an equal-energy spectrum): its PSF is the kernel.
+    pub kernel: Option<VisibleSource>,
+}
+
+/// Where a ray from the eye crosses the glass: glass coordinates, metres;
+/// incidence and azimuth of the plane of incidence in the patch frame,
+/// radians; the two surfaces' transmittance. None when the ray misses it.
+struct Crossing {
+    uv: Vec2,
+    incidence_rad: f32,
+    azimuth_rad: f32,
+    transmittance: f32,
+    outer_hit_distance_m: f64,
+}
+
+fn crossing(state: &WindshieldState, d: DVec3, air: &Air) -> Option<Crossing> {
+    let settings = &state.settings;
+    let Ok(Ok(trace)) = state.glass.trace(d, windshield_optics::HELIUM_D_M, air) else { return None };
+    let uv = state.glass_coords(trace.outer_hit_m);
+    if uv.cmplt(Vec2::ZERO).any() || uv.cmpgt(settings.glass_size_m).any() {
+        return None;
+    }
+    let (incidence_rad, azimuth_rad, transmittance) = if settings.refraction {
+        // The plane of incidence in the patch frame (x = +u, y = −v).
+        let (e_u, e_v) = tangent_axes(settings);
+        let t = trace.exit_direction - trace.exit_direction.dot(trace.outer_normal) * trace.outer_normal;
+        let azimuth = (-(t.dot(e_v))).atan2(t.dot(e_u));
+        (trace.outer_incidence_rad as f32, azimuth as f32, trace.transmittance() as f32)
+    } else {
+        (0.0, 0.0, 1.0)
+    };
+    Some(Crossing { uv, incidence_rad, azimuth_rad, transmittance, outer_hit_distance_m: trace.outer_hit_m.length() })
+}
+
+/// Marks `record` stale when its inputs moved past the tolerances or its
+/// patch was swept.
+fn refresh(record: &mut SourceRecord, inputs: PsfInputs, swept: bool, settings: &crate::Windshield) {
+    let moved = (record.inputs.glass_uv_m - inputs.glass_uv_m).length() > 0.25 * settings.pupil_diameter_m
+        || (record.inputs.incidence_rad - inputs.incidence_rad).abs() > settings.incidence_tolerance_rad
+        || record.inputs.spectrum != inputs.spectrum
+        || record.inputs.settings_key != inputs.settings_key;
+    if moved || swept {
+        record.inputs = inputs;
+        record.stale = true;
+    }
 }
 
 type Candidate<'a> = (
@@ -55,14 +102,22 @@ fn luminance(c: LinearRgba) -> f32 {
 
 /// Finds, culls and classifies the glare sources of every windshield.
 pub fn discover_sources(
-    mut shields: Query<(&GlobalTransform, &Projection, &mut WindshieldState, &mut WindshieldStats, &mut VisibleGlare)>,
+    mut shields: Query<(
+        Entity,
+        &GlobalTransform,
+        &Projection,
+        &mut WindshieldState,
+        &mut WindshieldStats,
+        &mut VisibleGlare,
+    )>,
     candidates: Query<Candidate, Without<crate::draw::GlareSprite>>,
     materials: Option<Res<Assets<StandardMaterial>>>,
 ) {
-    for (camera_gt, projection, mut state, mut stats, mut visible) in &mut shields {
+    for (camera, camera_gt, projection, mut state, mut stats, mut visible) in &mut shields {
         let state = &mut *state;
         let settings = state.settings.clone();
         visible.sources.clear();
+        visible.kernel = None;
         if !state.settings.glare {
             state.sources.clear(); // nothing to keep up to date
             continue;
@@ -76,7 +131,44 @@ pub fn discover_sources(
         };
         let key = settings.psf_key();
         let dirty = std::mem::take(&mut state.dirty);
+        let swept = |state: &WindshieldState, uv: Vec2| {
+            let (row, col) = state.texel_of(uv);
+            dirty.iter().any(|r| row + 1 >= r.y0 && row < r.y1 + 1 && col + 1 >= r.x0 && col < r.x1 + 1)
+        };
         let mut seen = HashSet::new();
+        if settings.glare_mode == GlareMode::Convolution {
+            // One kernel: the glass on the view axis (+z in the eye frame).
+            let kernel = crossing(state, DVec3::Z, &air).map(|c| {
+                let inputs = PsfInputs {
+                    glass_uv_m: c.uv,
+                    incidence_rad: c.incidence_rad,
+                    azimuth_rad: c.azimuth_rad,
+                    spectrum: SourceSpectrumKind::Equal,
+                    settings_key: key,
+                };
+                let swept = swept(state, c.uv);
+                let record = state.sources.entry(camera).or_insert_with(|| SourceRecord {
+                    inputs,
+                    psf: None,
+                    task: None,
+                    stale: true,
+                });
+                refresh(record, inputs, swept, &settings);
+                seen.insert(camera);
+                VisibleSource {
+                    entity: camera,
+                    ndc: Vec2::ZERO,
+                    glass_uv_m: c.uv,
+                    incidence_rad: c.incidence_rad,
+                    intensity: 0.0,
+                    transmittance: c.transmittance,
+                    psf: record.psf.clone(),
+                }
+            });
+            visible.kernel = kernel;
+            state.sources.retain(|e, _| seen.contains(e));
+            continue;
+        }
         for (entity, gt, point, spot, marker, material) in &candidates {
             let light_lm = point.map(|p| p.intensity).or(spot.map(|s| s.intensity));
             let emissive_nits = material
@@ -124,61 +216,39 @@ pub fn discover_sources(
             }
             // Eye frame of the optics crate: +z forward (Bevy views along −z).
             let d = DVec3::new(v.x as f64, v.y as f64, -v.z as f64);
-            let Ok(Ok(trace)) = state.glass.trace(d, windshield_optics::HELIUM_D_M, &air) else {
+            let Some(c) = crossing(state, d, &air) else {
                 stats.sources_culled += 1; // not seen through the glass
                 continue;
             };
-            if d.length() <= trace.outer_hit_m.length() {
+            if d.length() <= c.outer_hit_distance_m {
                 stats.sources_culled += 1; // inside the car: its light never crosses the glass
                 continue;
             }
-            let uv = state.glass_coords(trace.outer_hit_m);
-            if uv.cmplt(Vec2::ZERO).any() || uv.cmpgt(settings.glass_size_m).any() {
-                stats.sources_culled += 1;
-                continue;
-            }
-            let (incidence, azimuth, transmittance) = if settings.refraction {
-                // The plane of incidence in the patch frame (x = +u, y = −v).
-                let (e_u, e_v) = tangent_axes(&settings);
-                let t = trace.exit_direction - trace.exit_direction.dot(trace.outer_normal) * trace.outer_normal;
-                let azimuth = (-(t.dot(e_v))).atan2(t.dot(e_u));
-                (trace.outer_incidence_rad as f32, azimuth as f32, trace.transmittance() as f32)
-            } else {
-                (0.0, 0.0, 1.0)
-            };
             let spectrum = marker.map(|g| g.spectrum).unwrap_or(SourceSpectrumKind::Halogen);
             let inputs = PsfInputs {
-                glass_uv_m: uv,
-                incidence_rad: incidence,
-                azimuth_rad: azimuth,
+                glass_uv_m: c.uv,
+                incidence_rad: c.incidence_rad,
+                azimuth_rad: c.azimuth_rad,
                 spectrum,
                 settings_key: key,
             };
-            let (row, col) = state.texel_of(uv);
-            let swept = dirty.iter().any(|r| row + 1 >= r.y0 && row < r.y1 + 1 && col + 1 >= r.x0 && col < r.x1 + 1);
+            let swept = swept(state, c.uv);
             let record = state.sources.entry(entity).or_insert_with(|| SourceRecord {
                 inputs,
                 psf: None,
                 task: None,
                 stale: true,
             });
-            let moved = (record.inputs.glass_uv_m - uv).length() > 0.25 * settings.pupil_diameter_m
-                || (record.inputs.incidence_rad - incidence).abs() > settings.incidence_tolerance_rad
-                || record.inputs.spectrum != spectrum
-                || record.inputs.settings_key != key;
-            if moved || swept {
-                record.inputs = inputs;
-                record.stale = true;
-            }
+            refresh(record, inputs, swept, &settings);
             seen.insert(entity);
             stats.sources_visible += 1;
             visible.sources.push(VisibleSource {
                 entity,
                 ndc,
-                glass_uv_m: uv,
-                incidence_rad: incidence,
+                glass_uv_m: c.uv,
+                incidence_rad: c.incidence_rad,
                 intensity,
-                transmittance,
+                transmittance: c.transmittance,
                 psf: record.psf.clone(),
             });
         }

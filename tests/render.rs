@@ -111,3 +111,95 @@ fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
         assert!(total(&on) > total(&off), "the glare adds light");
     }
 }
+
+/// The principal axis (radians, x right, y down, modulo π) and the summed
+/// luma of the light `on` adds to `off` within `r` pixels of (cx, cy).
+fn added_light_axis(on: &[u8], off: &[u8], w: usize, (cx, cy): (usize, usize), r: usize) -> (f64, f64) {
+    let (mut sxx, mut syy, mut sxy, mut total) = (0.0, 0.0, 0.0, 0.0);
+    for y in cy - r..=cy + r {
+        for x in cx - r..=cx + r {
+            let i = 4 * (y * w + x);
+            let luma = |f: &[u8]| 0.2126 * f[i] as f64 + 0.7152 * f[i + 1] as f64 + 0.0722 * f[i + 2] as f64;
+            let d = (luma(on) - luma(off)).max(0.0);
+            let (dx, dy) = (x as f64 - cx as f64, y as f64 - cy as f64);
+            sxx += d * dx * dx;
+            syy += d * dy * dy;
+            sxy += d * dx * dy;
+            total += d;
+        }
+    }
+    (0.5 * (2.0 * sxy).atan2(sxx - syy), total)
+}
+
+/// `GlareMode::Convolution` through Bevy's frame (the `Core3d` pass before
+/// bloom): it adds light around the headlight, blackens no pixel, and its
+/// streak runs the way the per-source quad's does, with a comparable amount
+/// of light (the headlight sits 3° off the view axis, so the kernel's glass
+/// point is 4 cm from the quad's). `WINDSHIELD_TEST_DUMP=dir` writes the frames.
+#[test]
+fn convolution_glare_adds_the_same_streak_as_the_per_source_quad() {
+    use bevy_windshield_diffraction::GlareMode;
+    if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
+        return;
+    }
+    let (w, h) = (320usize, 180usize);
+    // Only the bulb (20 000 nits) glares: with every pixel glaring (the
+    // default threshold 0) the road the headlight lights adds its own veil.
+    // 1024² patches: a ±2.9° window, ±11 pixels here (256² spans ±3,
+    // too few pixels for an axis).
+    let per_source = Windshield { patch_resolution: 1024, ..Windshield::default() };
+    let convolution =
+        Windshield { glare_mode: GlareMode::Convolution, convolution_threshold_nits: 5000.0, ..per_source.clone() };
+    let conv = render_headlight_frame(Some(convolution), w as u32, h as u32).unwrap();
+    // The per-source glare from the light the bulb's disc sends (the scene's
+    // point light is far stronger than its emissive sphere): E = L·πR²/d²,
+    // and the quads take E = I/(4πd²), so I = 4π²R²L.
+    use bevy_windshield_diffraction::GlareSource;
+    use bevy_windshield_diffraction::headless::{HEADLIGHT_NITS, HEADLIGHT_RADIUS_M, render_headlight_frame_with};
+    let [r_nits, g_nits, b_nits] = HEADLIGHT_NITS;
+    let luminance = 0.2126 * r_nits + 0.7152 * g_nits + 0.0722 * b_nits;
+    let disc_lm = 4.0 * std::f32::consts::PI.powi(2) * HEADLIGHT_RADIUS_M.powi(2) * luminance;
+    let marker = GlareSource { intensity_lm: Some(disc_lm), ..GlareSource::default() };
+    let quad = render_headlight_frame_with(Some(per_source), w as u32, h as u32, Some(marker)).unwrap();
+    let off = render_headlight_frame(None, w as u32, h as u32).unwrap();
+    let t = (22.5f64).to_radians().tan();
+    let ndc_x = (HEADLIGHT_M.x as f64 / -HEADLIGHT_M.z as f64) / (t * w as f64 / h as f64);
+    let ndc_y = (HEADLIGHT_M.y as f64 / -HEADLIGHT_M.z as f64) / t;
+    let c = (((1.0 + ndc_x) / 2.0 * w as f64) as usize, ((1.0 - ndc_y) / 2.0 * h as f64) as usize);
+    let r = 16;
+    let near = |f: &[u8]| luminance_in(f, w, c.0 - r, c.1 - r, c.0 + r, c.1 + r);
+    eprintln!(
+        "around the headlight: off {:.0}, per source {:.0}, convolution {:.0}",
+        near(&off),
+        near(&quad),
+        near(&conv)
+    );
+    assert!(near(&conv) > 1.05 * near(&off), "convolution glare adds light: {} vs {}", near(&conv), near(&off));
+    for (i, (a, b)) in conv.chunks_exact(4).zip(off.chunks_exact(4)).enumerate() {
+        let (la, lb) = (a[0] as u32 + a[1] as u32 + a[2] as u32, b[0] as u32 + b[1] as u32 + b[2] as u32);
+        assert!(la + 3 >= lb, "pixel {i} darkened by the glare: {a:?} vs {b:?}");
+    }
+    if let Some(dir) = std::env::var_os("WINDSHIELD_TEST_DUMP") {
+        for (name, f) in [("conv", &conv), ("quad", &quad), ("off", &off)] {
+            let mut ppm = format!("P6 {w} {h} 255\n").into_bytes();
+            f.chunks_exact(4).for_each(|p| ppm.extend_from_slice(&p[..3]));
+            std::fs::write(std::path::Path::new(&dir).join(format!("{name}.ppm")), ppm).unwrap();
+        }
+    }
+    let (axis_conv, added_conv) = added_light_axis(&conv, &off, w, c, r);
+    let (axis_quad, added_quad) = added_light_axis(&quad, &off, w, c, r);
+    let diff = ((axis_conv - axis_quad).rem_euclid(std::f64::consts::PI))
+        .min(std::f64::consts::PI - (axis_conv - axis_quad).rem_euclid(std::f64::consts::PI));
+    eprintln!(
+        "streak axis: per source {:.1}°, convolution {:.1}°; added luma {added_quad:.0} vs {added_conv:.0}",
+        axis_quad.to_degrees(),
+        axis_conv.to_degrees()
+    );
+    assert!(diff.to_degrees() < 15.0, "streaks differ by {:.1}°", diff.to_degrees());
+    // The same light either way, to within what the two paths sample
+    // differently (measured: the convolution adds 1.57× the quads' luma;
+    // the quad's 1024² texture squeezed onto ~22 pixels is point-sampled
+    // and loses thin streaks, the kernel's splat keeps every sample).
+    let ratio = added_conv / added_quad;
+    assert!((0.5..2.5).contains(&ratio), "added light differs {ratio:.2}x between the modes");
+}
