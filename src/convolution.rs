@@ -104,12 +104,22 @@ struct KernelKey {
     grid: ConvolutionGrid,
 }
 
-/// Adds the convolution mode: extraction, preparation and the `Core3d` pass.
+/// Adds the convolution mode: extraction, preparation and the `Core3d` pass
+/// (only in apps that render: add the windshield plugin after Bevy's).
 pub(crate) struct ConvolutionPlugin;
+
+/// Present when the app renders (the plugin was added after the render
+/// plugin): without it no [`ConvolutionGlare`] is made, since there is no
+/// render world to take it.
+#[derive(Resource)]
+pub(crate) struct ConvolutionRenders;
 
 impl Plugin for ConvolutionPlugin {
     fn build(&self, app: &mut App) {
-        app.add_plugins(ExtractComponentPlugin::<ConvolutionGlare>::default());
+        if app.get_sub_app(RenderApp).is_none() {
+            return; // e.g. MinimalPlugins: the main-world systems still run
+        }
+        app.add_plugins(ExtractComponentPlugin::<ConvolutionGlare>::default()).insert_resource(ConvolutionRenders);
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
         render_app.add_systems(Render, prepare_convolution.in_set(RenderSystems::PrepareResources)).add_systems(
             Core3d,
@@ -173,7 +183,11 @@ fn texels_per_rad(clip_from_view: Mat4, size: UVec2) -> Option<[f32; 2]> {
 pub(crate) fn sync_convolution_glare(
     mut commands: Commands,
     cameras: Query<(Entity, &WindshieldState, &VisibleGlare, Option<&ConvolutionGlare>, Option<&Exposure>)>,
+    renders: Option<Res<ConvolutionRenders>>,
 ) {
+    if renders.is_none() {
+        return;
+    }
     for (camera, state, visible, current, exposure) in &cameras {
         let settings = state.settings();
         let wanted = (settings.glare && settings.glare_mode == GlareMode::Convolution)

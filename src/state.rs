@@ -160,6 +160,13 @@ impl WindshieldState {
         self.wipers.blade_fraction() as f32
     }
 
+    /// Each wiper's pivot, glass metres, in the order of the
+    /// [`crate::Wiper`]s: a blade's residue streaks run along circles about
+    /// its pivot, so their diffraction streaks run along the radii.
+    pub fn wiper_pivots_m(&self) -> impl Iterator<Item = Vec2> + '_ {
+        self.wipers.wipers().iter().map(|w| Vec2::new(w.arm.pivot_m[0] as f32, w.arm.pivot_m[1] as f32))
+    }
+
     /// Each blade's (inner end, tip) now, glass metres, in the order of
     /// the [`crate::Wiper`]s (the default pair when none was added).
     pub fn blades_m(&self) -> impl Iterator<Item = (Vec2, Vec2)> + '_ {

@@ -303,3 +303,44 @@ fn glare_quads_follow_their_sources() {
     let s = stats(&app, cam);
     assert_eq!((s.sources_visible, s.sources_culled), (0, 1));
 }
+
+/// `GlareMode::Convolution`: no source is drawn on its own; one kernel, the
+/// glass on the view axis (`eye_on_glass_m`), gets a PSF, once, however
+/// many lights are in view; back to per-source, the lights get theirs; the
+/// wipers' strokes over the view axis recompute the kernel.
+#[test]
+fn convolution_mode_computes_one_kernel_for_the_view_centre_only() {
+    let mut app = app();
+    let settings = Windshield { glare_mode: GlareMode::Convolution, ..Windshield::default() };
+    let cam = camera(&mut app, settings.clone());
+    for x in [-3.0, 0.0, 3.0] {
+        light(&mut app, Vec3::new(x, 0.0, -30.0));
+    }
+    let mut kernel = None;
+    for _ in 0..3000 {
+        app.update();
+        let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+        assert!(glare.sources.is_empty(), "no per-source glare in convolution mode");
+        if let Some(k) = glare.kernel.as_ref().filter(|k| k.psf.is_some()) {
+            kernel = Some(k.clone());
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let kernel = kernel.expect("the kernel's PSF finishes");
+    assert_eq!(kernel.entity, cam, "the kernel is keyed by the camera");
+    // On the outer surface, 5 mm beyond the inner one: raked 60°, the view
+    // axis meets it 3.5 mm below `eye_on_glass_m` (measured).
+    assert!((kernel.glass_uv_m - settings.eye_on_glass_m).length() < 0.01, "view axis at {:?}", kernel.glass_uv_m);
+    assert!(kernel.transmittance > 0.5 && kernel.transmittance < 1.0);
+    let psf = kernel.psf.unwrap();
+    assert!(psf.intensity.iter().all(|v| v.is_finite()) && psf.transmitted_fraction > 0.0);
+    let after = settle(&mut app, cam);
+    assert_eq!(after.psfs_started, 0, "a static view computes its kernel once");
+    app.world_mut().get_mut::<Windshield>(cam).unwrap().glare_mode = GlareMode::PerSource;
+    settle(&mut app, cam);
+    let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+    assert_eq!((glare.sources.len(), glare.kernel.is_none()), (3, true), "per source again");
+    // Without a render app no ConvolutionGlare is made (nothing would take it).
+    assert!(app.world().get::<bevy_windshield_diffraction::ConvolutionGlare>(cam).is_none());
+}

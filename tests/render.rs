@@ -160,7 +160,7 @@ fn convolution_glare_adds_the_same_streak_as_the_per_source_quad() {
     let luminance = 0.2126 * r_nits + 0.7152 * g_nits + 0.0722 * b_nits;
     let disc_lm = 4.0 * std::f32::consts::PI.powi(2) * HEADLIGHT_RADIUS_M.powi(2) * luminance;
     let marker = GlareSource { intensity_lm: Some(disc_lm), ..GlareSource::default() };
-    let quad = render_headlight_frame_with(Some(per_source), w as u32, h as u32, Some(marker)).unwrap();
+    let quad = render_headlight_frame_with(Some(per_source.clone()), w as u32, h as u32, Some(marker)).unwrap();
     let off = render_headlight_frame(None, w as u32, h as u32).unwrap();
     let t = (22.5f64).to_radians().tan();
     let ndc_x = (HEADLIGHT_M.x as f64 / -HEADLIGHT_M.z as f64) / (t * w as f64 / h as f64);
@@ -200,6 +200,45 @@ fn convolution_glare_adds_the_same_streak_as_the_per_source_quad() {
     // differently (measured: the convolution adds 1.57× the quads' luma;
     // the quad's 1024² texture squeezed onto ~22 pixels is point-sampled
     // and loses thin streaks, the kernel's splat keeps every sample).
+    // Both perpendicular, on screen, to the residue streaks where the light
+    // crosses the glass: arcs about the driver's wiper pivot (the only blade
+    // reaching the view axis, 0.49 m out), projected to the screen.
+    let expected = residue_streak_normal_on_screen(&per_source, w, h);
+    let off_by = |a: f64| {
+        let d = (a - expected).rem_euclid(std::f64::consts::PI);
+        d.min(std::f64::consts::PI - d).to_degrees()
+    };
+    eprintln!("perpendicular to the residue on screen: {:.1}°", expected.to_degrees());
+    assert!(off_by(axis_quad) < 15.0, "per-source streak {:.1}° off the residue's normal", off_by(axis_quad));
+    assert!(off_by(axis_conv) < 15.0, "convolution streak {:.1}° off the residue's normal", off_by(axis_conv));
     let ratio = added_conv / added_quad;
     assert!((0.5..2.5).contains(&ratio), "added light differs {ratio:.2}x between the modes");
+}
+
+/// The screen direction (radians, x right, y down, modulo π) perpendicular
+/// to the projected residue streak at the view axis's glass point: the arc
+/// about the nearest wiper pivot, its tangent carried through
+/// `WindshieldState::glass_point_in_view` and the 45° camera.
+fn residue_streak_normal_on_screen(settings: &Windshield, w: usize, h: usize) -> f64 {
+    use bevy::prelude::*;
+    use bevy_windshield_diffraction::{WindshieldDiffractionPlugin, WindshieldState};
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default()))
+        .init_asset::<Image>()
+        .add_plugins(WindshieldDiffractionPlugin);
+    let cam = app.world_mut().spawn((settings.clone(), GlobalTransform::IDENTITY, Projection::default())).id();
+    app.update();
+    let state = app.world().get::<WindshieldState>(cam).expect("a windshield state");
+    let uv = settings.eye_on_glass_m;
+    let pivot = state.wiper_pivots_m().min_by(|a, b| a.distance(uv).total_cmp(&b.distance(uv))).unwrap();
+    let radial = (uv - pivot).normalize();
+    let tangent = Vec2::new(-radial.y, radial.x);
+    let t = (22.5f32).to_radians().tan();
+    let aspect = w as f32 / h as f32;
+    let screen = |p: Vec3| {
+        let ndc = Vec2::new(p.x / -p.z / (t * aspect), p.y / -p.z / t);
+        Vec2::new((1.0 + ndc.x) / 2.0 * w as f32, (1.0 - ndc.y) / 2.0 * h as f32)
+    };
+    let s = screen(state.glass_point_in_view(uv + 0.01 * tangent)) - screen(state.glass_point_in_view(uv));
+    (s.x as f64).atan2(-s.y as f64)
 }

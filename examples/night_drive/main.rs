@@ -86,6 +86,10 @@ pub struct Args {
     /// No glare (the wipers still run).
     #[arg(long)]
     pub no_glare: bool,
+    /// Convolve the whole frame with the view centre's PSF on the GPU
+    /// (`GlareMode::Convolution`) instead of drawing each source's own.
+    #[arg(long)]
+    pub convolution: bool,
     /// Wiper switch at start.
     #[arg(long, value_enum, default_value_t = WiperArg::Low)]
     pub wipers: WiperArg,
@@ -147,6 +151,9 @@ impl Args {
             w.patch_resolution = n;
         }
         w.glare = !self.no_glare;
+        if self.convolution {
+            w.glare_mode = GlareMode::Convolution;
+        }
         w
     }
 }

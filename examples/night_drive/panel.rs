@@ -30,6 +30,7 @@ const KEYS: &[(&str, &str)] = &[
     ("W", "next wiper mode"),
     ("G", "glare on/off"),
     ("F", "Fraunhofer / Fresnel"),
+    ("C", "per-source / convolution glare"),
     ("R", "refraction on/off"),
     ("1 2 3", "interactive / balanced / reference"),
     ("P", "pause traffic"),
@@ -48,7 +49,14 @@ fn next_mode(m: WiperMode, pause_s: f32) -> WiperMode {
 
 /// A preset's quality with this windshield's scene-specific fields kept.
 fn with_preset(w: &Windshield, preset: Windshield) -> Windshield {
-    Windshield { seed: w.seed, glare: w.glare, wetness: w.wetness, residue: w.residue, ..preset }
+    Windshield {
+        seed: w.seed,
+        glare: w.glare,
+        glare_mode: w.glare_mode,
+        wetness: w.wetness,
+        residue: w.residue,
+        ..preset
+    }
 }
 
 fn set_wipers(wipers: &mut Query<&mut Wiper>, mode: WiperMode) {
@@ -82,6 +90,12 @@ fn shortcuts(
     }
     if keys.just_pressed(KeyCode::KeyR) {
         w.refraction = !w.refraction;
+    }
+    if keys.just_pressed(KeyCode::KeyC) {
+        w.glare_mode = match w.glare_mode {
+            GlareMode::PerSource => GlareMode::Convolution,
+            GlareMode::Convolution => GlareMode::PerSource,
+        };
     }
     for (key, preset) in [
         (KeyCode::Digit1, Windshield::INTERACTIVE),
@@ -166,7 +180,11 @@ fn panel(
             ui.radio_value(&mut w.psf_compute, PsfCompute::Cpu, "CPU");
             ui.radio_value(&mut w.psf_compute, PsfCompute::Gpu, "GPU");
         });
-        ui.label("glare mode: per source (the convolution mode is not built yet)");
+        ui.horizontal(|ui| {
+            ui.label("glare mode (C):");
+            ui.radio_value(&mut w.glare_mode, GlareMode::PerSource, "per source");
+            ui.radio_value(&mut w.glare_mode, GlareMode::Convolution, "convolution (GPU)");
+        });
 
         ui.separator();
         ui.heading("Quality");
@@ -288,10 +306,13 @@ mod tests {
         assert!(!shield(&app).glare, "G turns the glare off");
         press(&mut app, KeyCode::KeyF);
         assert_eq!(shield(&app).method, GlareMethod::Fresnel, "F switches to Fresnel");
+        press(&mut app, KeyCode::KeyC);
+        assert_eq!(shield(&app).glare_mode, GlareMode::Convolution, "C switches to the convolution");
         press(&mut app, KeyCode::Digit3);
         let w = shield(&app);
         assert_eq!((w.patch_resolution, w.spectral_samples), (1024, 64), "3 is the reference preset");
         assert!(!w.glare && w.seed == args.seed, "a preset keeps the scene's own fields");
+        assert_eq!(w.glare_mode, GlareMode::Convolution, "and the glare mode");
         press(&mut app, KeyCode::KeyW);
         let mode = app.world_mut().query::<&Wiper>().single(app.world()).unwrap().mode;
         assert_eq!(mode, WiperMode::High, "W steps low → high");
