@@ -89,9 +89,21 @@ fn psf_image(psf: &GlarePsf) -> (Image, f32) {
         None => psf_texture(psf),
     };
     let size = Extent3d { width: n, height: n, depth_or_array_layers: 1 };
-    let image =
-        Image::new(size, TextureDimension::D2, data, TextureFormat::Rgba16Float, RenderAssetUsages::RENDER_WORLD);
+    let mut image = Image::default();
+    image.texture_descriptor.size = size;
+    image.texture_descriptor.dimension = TextureDimension::D2;
+    image.texture_descriptor.format = TextureFormat::Rgba16Float;
+    image.texture_descriptor.mip_level_count = mip_levels(psf.n) as u32;
+    image.data = Some(data);
+    image.asset_usage = RenderAssetUsages::RENDER_WORLD;
+    // The whole chain, sampled trilinearly whatever the app's default.
+    image.sampler = bevy::image::ImageSampler::linear();
     (image, peak)
+}
+
+/// Mip levels of an n×n PSF texture (n a power of two): n, n/2 … 1.
+fn mip_levels(n: usize) -> usize {
+    n.max(1).trailing_zeros() as usize + 1
 }
 
 /// The PSF's glare per sample, linear RGB, with the unit-sum normalisation
@@ -124,7 +136,11 @@ pub(crate) fn glare_weights(psf: &GlarePsf) -> Vec<[f32; 3]> {
 }
 
 /// The Rgba16Float bytes of [`psf_image`] (the [`glare_weights`] over
-/// their peak) and the peak.
+/// their peak) with their mip chain, and the peak. Each level is the 2×2
+/// mean of the one above: a 1024² PSF drawn on a quad 20 pixels wide is
+/// then sampled from a level near its footprint, and keeps the light of
+/// streaks thinner than a pixel (sampled from level 0 alone it speckled
+/// and lost a third of its light in `tests/render.rs`).
 pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
     let weights = glare_weights(psf);
     // The peak of the untapered glare (the core left out), kept in f32.
@@ -135,11 +151,28 @@ pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
         None => psf.intensity.iter().enumerate().filter(|(i, _)| !core(*i)).map(|(_, v)| *v).fold(0.0f32, f32::max),
     };
     let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
-    let mut data = Vec::with_capacity(weights.len() * 8);
-    for v in &weights {
-        for ch in [v[0] * inv, v[1] * inv, v[2] * inv, 1.0] {
-            data.extend_from_slice(&half::f16::from_f32(ch.max(0.0)).to_le_bytes());
+    let mut level: Vec<[f32; 3]> = weights.iter().map(|v| v.map(|c| (c * inv).max(0.0))).collect();
+    let mut side = n;
+    let mut data = Vec::with_capacity(weights.len() * 8 * 4 / 3 + 8);
+    for _ in 0..mip_levels(n) {
+        for v in &level {
+            for ch in [v[0], v[1], v[2], 1.0] {
+                data.extend_from_slice(&half::f16::from_f32(ch).to_le_bytes());
+            }
         }
+        if side == 1 {
+            break;
+        }
+        let half_side = side / 2;
+        level = (0..half_side * half_side)
+            .map(|i| {
+                let (y, x) = (2 * (i / half_side), 2 * (i % half_side));
+                let at = |yy: usize, xx: usize| level[yy * side + xx];
+                let q = [at(y, x), at(y, x + 1), at(y + 1, x), at(y + 1, x + 1)];
+                std::array::from_fn(|c| 0.25 * (q[0][c] + q[1][c] + q[2][c] + q[3][c]))
+            })
+            .collect();
+        side = half_side;
     }
     (data, peak)
 }
@@ -338,6 +371,21 @@ mod tests {
             if !core && (x * x + y * y).sqrt() / (c as f32) <= 0.6 && *v >= 1e-5 {
                 assert!(got > 0.0 && (got - v).abs() <= v * 2f32.powi(-11) + 2f32.powi(-25), "texel {i}: {got} vs {v}");
             }
+        }
+        // The mip chain: every level down to 1×1, each keeping the light.
+        let texels: usize = (0..mip_levels(n)).map(|k| (n >> k) * (n >> k)).sum();
+        assert_eq!((data.len(), image.texture_descriptor.mip_level_count), (texels * 8, 7));
+        let level_sum = |k: usize| {
+            let start: usize = (0..k).map(|j| (n >> j) * (n >> j)).sum();
+            let side = n >> k;
+            (start..start + side * side)
+                .map(|i| half::f16::from_le_bytes([data[8 * i + 2], data[8 * i + 3]]).to_f64())
+                .sum::<f64>()
+                * (1 << (2 * k)) as f64
+        };
+        for k in 1..7 {
+            let (a, b) = (level_sum(0), level_sum(k));
+            assert!((a - b).abs() <= 2e-3 * a, "level {k} keeps the light: {b} vs {a}");
         }
     }
 }

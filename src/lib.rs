@@ -43,7 +43,7 @@ pub use draw::GlareSprite;
 pub use gpu_psf::{GpuPsfSupport, PsfCompute};
 pub use psf::{GlarePsf, PsfScheduling};
 pub use settings::{GlareMethod, GlareMode, GlareSource, Residue, SourceDiscovery, SourceSpectrumKind, Windshield};
-pub use sources::{VisibleGlare, VisibleSource};
+pub use sources::{SourcePsf, VisibleGlare, VisibleSource};
 pub use state::{MaskChanges, WindshieldMask, WindshieldState};
 pub use stats::WindshieldStats;
 pub use wiper::{Wiper, WiperMode};

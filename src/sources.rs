@@ -2,7 +2,7 @@
 //! windshield, where their light crosses the glass, at what incidence, and
 //! whether their cached PSF still holds.
 
-use crate::psf::{GlarePsf, PsfInputs, SourceRecord};
+use crate::psf::{GlarePsf, PsfInputs, PsfJob, SourceRecord};
 use crate::settings::{GlareMode, GlareSource, SourceDiscovery, SourceSpectrumKind};
 use crate::state::{WindshieldState, tangent_axes};
 use crate::stats::WindshieldStats;
@@ -12,6 +12,7 @@ use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
 use std::sync::Arc;
 use windshield_optics::glam::DVec3;
+use windshield_optics::OpticsError;
 use windshield_optics::glass::Air;
 
 /// A source seen through the windshield this frame.
@@ -72,6 +73,53 @@ fn crossing(state: &WindshieldState, d: DVec3, air: &Air) -> Option<Crossing> {
         (0.0, 0.0, 1.0)
     };
     Some(Crossing { uv, incidence_rad, azimuth_rad, transmittance, outer_hit_distance_m: trace.outer_hit_m.length() })
+}
+
+/// What [`WindshieldState::psf_towards`] finds for one direction.
+#[derive(Debug, Clone)]
+pub struct SourcePsf {
+    /// The PSF, as the plugin's jobs compute it.
+    pub psf: GlarePsf,
+    /// Where the direction crosses the glass's outer surface, glass metres.
+    pub glass_uv_m: Vec2,
+    /// Angle of incidence there, radians (0 with refraction off).
+    pub incidence_rad: f32,
+    /// Transmittance of the two surfaces (1 with refraction off).
+    pub transmittance: f32,
+}
+
+impl WindshieldState {
+    /// The PSF this windshield gives a source in `direction` (view space,
+    /// Bevy's: −z forward; any length), computed now on the calling thread
+    /// on the CPU exactly as the plugin's jobs do; None where the direction
+    /// does not cross the glass. For tools and tests (e.g. the convolution
+    /// mode's error off axis).
+    pub fn psf_towards(&self, direction: Vec3, spectrum: SourceSpectrumKind) -> Option<Result<SourcePsf, OpticsError>> {
+        let s = &self.settings;
+        let air = Air {
+            temperature_c: s.air_temperature_c as f64,
+            pressure_pa: s.air_pressure_pa as f64,
+            water_vapour_pa: s.air_water_vapour_pa as f64,
+        };
+        let d = DVec3::new(direction.x as f64, direction.y as f64, -direction.z as f64);
+        if !(d.length() > 0.0) {
+            return None;
+        }
+        let c = crossing(self, d.normalize(), &air)?;
+        let inputs = PsfInputs {
+            glass_uv_m: c.uv,
+            incidence_rad: c.incidence_rad,
+            azimuth_rad: c.azimuth_rad,
+            spectrum,
+            settings_key: s.psf_key(),
+        };
+        Some(PsfJob::new(s, &self.wipers, inputs, None).run().map(|psf| SourcePsf {
+            psf,
+            glass_uv_m: c.uv,
+            incidence_rad: c.incidence_rad,
+            transmittance: c.transmittance,
+        }))
+    }
 }
 
 /// Marks `record` stale when its inputs moved past the tolerances or its

@@ -27,9 +27,9 @@ fn glare_adds_light_around_the_headlight_only() {
     let near_on = luminance_in(&on, w, cx - r, cy - r, cx + r, cy + r);
     let near_off = luminance_in(&off, w, cx - r, cy - r, cx + r, cy + r);
     eprintln!("around the headlight: {near_off:.0} without glare, {near_on:.0} with");
-    // Measured here: +7.4 % in the 32×32 window (the default 256² PSF spans
-    // ±0.7°, a few pixels); the rest of the frame is bit-identical, so half
-    // of that is a safe floor.
+    // Measured here: +11.7 % in the 32×32 window (+7.4 % before the PSF
+    // textures had mip levels; the default 256² PSF spans ±0.7°, a few
+    // pixels); the rest of the frame is bit-identical, so 5 % is a safe floor.
     assert!(near_on > 1.05 * near_off, "the glare adds light around the source: {near_on} vs {near_off}");
     // Far from the source (top-left corner region) nothing changes.
     let corner_on = luminance_in(&on, w, 0, 0, far, far);
