@@ -32,7 +32,9 @@ fn rel_l2(a: &[f64], b: &[f64]) -> f64 {
 fn main() {
     println!("Sources off the view axis: their own PSF (per-source mode) vs the view axis's (convolution mode).");
     println!();
-    println!("| preset | source direction | glass point moved, mm | rel-L2 of the glare | gain error | per-source PSF CPU ms |");
+    println!(
+        "| preset | source direction | glass point moved, mm | rel-L2 of the glare | gain error | per-source PSF CPU ms |"
+    );
     println!("|---|---|---|---|---|---|");
     for (name, settings) in [("interactive", Windshield::INTERACTIVE), ("balanced", Windshield::BALANCED)] {
         let mut app = App::new();

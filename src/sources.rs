@@ -11,8 +11,8 @@ use bevy::pbr::{MeshMaterial3d, StandardMaterial};
 use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
 use std::sync::Arc;
-use windshield_optics::glam::DVec3;
 use windshield_optics::OpticsError;
+use windshield_optics::glam::DVec3;
 use windshield_optics::glass::Air;
 
 /// A source seen through the windshield this frame.

@@ -288,4 +288,12 @@ fn accuracy_quick_sweep_shows_error_falling_with_each_knob() {
     assert!(errors("precision (Fresnel)")[0] < 1e-5, "f32 against f64");
     assert!(errors("spectral strategy (16 wavelengths)")[1] < 1e-6, "far-field rescale is exact");
     assert!(errors("method (against Huygens)")[2] < 1e-3, "Fresnel approaches Huygens");
+    // The perceptual metric: zero for a reference against itself, falling
+    // with resolution like the others.
+    let delta_e = |knob: &str| -> Vec<f64> {
+        report["knobs"][knob].as_array().unwrap().iter().map(|p| p["delta_e"].as_f64().unwrap()).collect()
+    };
+    assert_eq!(delta_e("precision (Fresnel)")[1], 0.0, "f64 against itself");
+    let e = delta_e("patch resolution (far field, f32)");
+    assert!(e.windows(2).all(|w| w[1] < w[0]), "ΔE* {e:?} must fall with resolution");
 }

@@ -11,7 +11,16 @@
 //!   core (what a 1e5 headlight turns into visible error, reliability.md);
 //! - `energy`: |Σa − Σb| over the compared window (light lost or gained);
 //! - `log_delta`: mean |Δ| of the log-scaled display mapping (6 decades to
-//!   [0, 1], as the PNGs), a perceptual proxy for the tone-mapped glare.
+//!   [0, 1], as the PNGs), a perceptual proxy for the tone-mapped glare;
+//! - `delta_e`: mean CIE 1976 colour difference ΔE*ab of the tone-mapped
+//!   glare as a display shows it, and `delta_e_visible`, the share of
+//!   samples where it exceeds 2.3, the just-noticeable difference (Sharma,
+//!   "Digital Color Imaging Handbook", 2003, §1.7). The headlight is exposed
+//!   so that 1e-4 of the reference's peak has luminance 0.18 (a 1e5 : 1
+//!   core saturates, the streaks sit mid-scale), tone-mapped by Reinhard's
+//!   global operator Y/(1 + Y) (Reinhard et al., "Photographic tone
+//!   reproduction", SIGGRAPH 2002, eq. 3), then L* = 116 f(Y) − 16 (CIE
+//!   15:2004, §8.2.1). The PSFs here are luminance only, so ΔE*ab = |ΔL*|.
 
 use crate::UserError;
 use clap::Args;
@@ -42,6 +51,36 @@ struct Point {
     max_over_peak: f64,
     energy: f64,
     log_delta: f64,
+    delta_e: f64,
+    delta_e_visible: f64,
+}
+
+/// CIE L* of relative luminance `y` (CIE 15:2004, §8.2.1, Yn = 1).
+fn lightness(y: f64) -> f64 {
+    let e = 216.0 / 24389.0;
+    let f = if y > e { y.cbrt() } else { (24389.0 / 27.0 * y + 16.0) / 116.0 };
+    116.0 * f - 16.0
+}
+
+/// Mean ΔE*ab and the share above the JND (2.3) of the tone-mapped display
+/// of `a` against `b` (see the module docs for the exposure and operator).
+fn delta_e(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let peak = b.iter().cloned().fold(0.0, f64::max);
+    if !(peak > 0.0) {
+        return (0.0, 0.0);
+    }
+    let exposure = 0.18 / (1e-4 * peak);
+    let display = |v: f64| {
+        let y = (v * exposure).max(0.0);
+        lightness(y / (1.0 + y))
+    };
+    let (mut sum, mut visible) = (0.0, 0usize);
+    for (x, y) in a.iter().zip(b) {
+        let d = (display(*x) - display(*y)).abs();
+        sum += d;
+        visible += (d > 2.3) as usize;
+    }
+    (sum / a.len() as f64, visible as f64 / a.len() as f64)
 }
 
 fn patch(n: usize) -> Field<f64> {
@@ -106,7 +145,8 @@ fn timed_mono<T: Real>(mask: &Field<f64>, method: Method, repeat: usize) -> (Vec
 
 fn point(label: impl Into<String>, seconds: f64, a: &[f64], b: &[f64]) -> Point {
     let (rel_l2, max_over_peak, energy, log_delta) = metrics(a, b);
-    Point { label: label.into(), seconds, rel_l2, max_over_peak, energy, log_delta }
+    let (delta_e, delta_e_visible) = delta_e(a, b);
+    Point { label: label.into(), seconds, rel_l2, max_over_peak, energy, log_delta, delta_e, delta_e_visible }
 }
 
 /// Patch resolution: far field, f32, against the finest N in f64. The
@@ -283,7 +323,7 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
     eprintln!("accuracy: glass geometry…");
     knobs.push(("glass geometry (60° rake)", geometry(a.quick)));
     let mut md = format!(
-        "# Accuracy against time ({})\n\nScene: the built-in streaked 6 mm patch, 587.6 nm, d = 0.7 m (or just above the single-FFT sampling limit where a coarse patch needs more). Times are medians of {repeat} runs on this machine ({} cores). Errors on unit-sum PSFs against each knob's reference; `log Δ` is the mean difference of the 6-decade log display (a perceptual proxy). Not yet measurable here: CPU vs GPU and per-source vs convolution glare (the GPU path is not built yet). Note on the method knob: Huygens and Fresnel give the field on a plane at d without a lens; the far field is the exact model for an eye (or camera) focused at infinity, so its large error there measures how far from the far field the plane at d is, not an error of the glare model.\n\n",
+        "# Accuracy against time ({})\n\nScene: the built-in streaked 6 mm patch, 587.6 nm, d = 0.7 m (or just above the single-FFT sampling limit where a coarse patch needs more). Times are medians of {repeat} runs on this machine ({} cores). Errors on unit-sum PSFs against each knob's reference; `log Δ` is the mean difference of the 6-decade log display; `ΔE*` the mean CIE 1976 colour difference of the tone-mapped glare (1e-4 × peak exposed to 0.18, Reinhard, L*), `ΔE* > 2.3` the share of samples above the just-noticeable difference. CPU vs GPU and per-source vs convolution glare are measured by the plugin's tests and benchmarks (docs/ACCURACY.md). Note on the method knob: Huygens and Fresnel give the field on a plane at d without a lens; the far field is the exact model for an eye (or camera) focused at infinity, so its large error there measures how far from the far field the plane at d is, not an error of the glare model.\n\n",
         if a.quick { "quick" } else { "full" },
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
     );
@@ -291,17 +331,19 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
     for (i, (name, points)) in knobs.iter().enumerate() {
         let front = pareto(points);
         md += &format!(
-            "## {name}\n\n![{name}](knob{i}.svg)\n\n| setting | time (ms) | rel-L2 | max/peak | energy | log Δ | Pareto |\n|---|---|---|---|---|---|---|\n"
+            "## {name}\n\n![{name}](knob{i}.svg)\n\n| setting | time (ms) | rel-L2 | max/peak | energy | log Δ | ΔE* | ΔE* > 2.3 | Pareto |\n|---|---|---|---|---|---|---|---|---|\n"
         );
         for (k, p) in points.iter().enumerate() {
             md += &format!(
-                "| {} | {:.3} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {} |\n",
+                "| {} | {:.3} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2} | {:.1} % | {} |\n",
                 p.label,
                 p.seconds * 1e3,
                 p.rel_l2,
                 p.max_over_peak,
                 p.energy,
                 p.log_delta,
+                p.delta_e,
+                100.0 * p.delta_e_visible,
                 if front.contains(&k) { "●" } else { "" }
             );
         }
@@ -310,7 +352,7 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
         windshield_optics::npy::write_atomic(&svg_path, svg(name, points).as_bytes())?;
         let rows: Vec<_> = points
             .iter()
-            .map(|p| json!({"label": p.label, "seconds": p.seconds, "rel_l2": p.rel_l2, "max_over_peak": p.max_over_peak, "energy": p.energy, "log_delta": p.log_delta}))
+            .map(|p| json!({"label": p.label, "seconds": p.seconds, "rel_l2": p.rel_l2, "max_over_peak": p.max_over_peak, "energy": p.energy, "log_delta": p.log_delta, "delta_e": p.delta_e, "delta_e_visible": p.delta_e_visible}))
             .collect();
         summary.insert(name.to_string(), json!(rows));
     }
@@ -319,4 +361,34 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
     windshield_optics::npy::write_atomic(&a.out.join("accuracy.json"), report.to_string().as_bytes())?;
     Ok(json!({"out": a.out.display().to_string(), "seconds": start.elapsed().as_secs_f64(), "knobs": knobs.len()})
         .to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// CIE L*: white 100, 18 % grey 49.5 (the photographers' mid-grey), the
+    /// linear toe continuous with the cube root at 216/24389.
+    #[test]
+    fn lightness_matches_cie_values() {
+        assert!((lightness(1.0) - 100.0).abs() < 1e-12);
+        assert!((lightness(0.18) - 49.496).abs() < 1e-3);
+        let e = 216.0 / 24389.0;
+        assert!((lightness(e * (1.0 - 1e-12)) - lightness(e * (1.0 + 1e-12))).abs() < 1e-6);
+        assert_eq!(lightness(0.0), 0.0);
+    }
+
+    /// Identical images differ by nothing; a uniform 1 % change of a
+    /// streak at mid-scale is below the JND, a 2× change far above it.
+    #[test]
+    fn delta_e_sees_what_a_display_shows() {
+        let b: Vec<f64> = (0..100).map(|i| if i == 0 { 1.0 } else { 1e-4 }).collect();
+        assert_eq!(delta_e(&b, &b), (0.0, 0.0));
+        let a: Vec<f64> = b.iter().map(|v| v * 1.01).collect();
+        let (mean, visible) = delta_e(&a, &b);
+        assert!(mean > 0.0 && mean < 1.0 && visible == 0.0, "{mean} {visible}");
+        let a: Vec<f64> = b.iter().enumerate().map(|(i, v)| if i == 0 { *v } else { 2.0 * v }).collect();
+        let (mean, visible) = delta_e(&a, &b);
+        assert!(mean > 10.0 && visible > 0.95, "{mean} {visible}");
+    }
 }
