@@ -232,3 +232,50 @@ fn gpu_spectral_far_field_matches_the_optics_crate() {
         assert!(rel <= 1e-5 && worst <= 1e-5 * peak, "{source:?}: rel {rel:e}, max {:e} x peak", worst / peak);
     }
 }
+
+/// Batched PSFs (a frame's sources in one dispatch per pass): each equals
+/// the unbatched PSF of its mask bit for bit, on the workgroup kernel (256²,
+/// 5 masks in a plan of 8) and the global-memory one (2048², 2 of 2); a
+/// partial batch reads back only its own PSFs; a bad mask is named by index
+/// and too many masks are refused.
+#[test]
+fn batched_psfs_equal_single_ones() {
+    use bevy_windshield_diffraction::render::fft::GpuPsf;
+    use bevy_windshield_diffraction::windshield_optics::masks;
+    let Some((device, queue)) = device() else { return };
+    let (lambda, d) = (587.5618e-9, 0.7);
+    for (n, capacity, count) in [(256usize, 8usize, 5usize), (2048, 2, 2)] {
+        let (amp, pitch) = masks::default_patch(n);
+        // Different masks: the patch rolled by b rows and dimmed by b/10.
+        let inputs: Vec<Vec<[f32; 2]>> = (0..count)
+            .map(|b| {
+                (0..n * n).map(|i| [amp[(i + b * 7 * n) % (n * n)] as f32 * (1.0 - 0.1 * b as f32), 0.0]).collect()
+            })
+            .collect();
+        let single = GpuPsf::new(&device, n).unwrap();
+        let batched = GpuPsf::new_batched(&device, n, capacity).unwrap();
+        assert_eq!(batched.batch(), capacity);
+        for chirp in [false, true] {
+            let refs: Vec<&[[f32; 2]]> = inputs.iter().map(|v| v.as_slice()).collect();
+            let got = batched.psf_batch_blocking(&device, &queue, &refs, pitch, lambda, d, chirp).unwrap();
+            assert_eq!(got.len(), count, "one PSF per mask");
+            for (b, input) in inputs.iter().enumerate() {
+                let want = single.psf_blocking(&device, &queue, input, pitch, lambda, d, chirp).unwrap();
+                assert!(got[b] == want, "N = {n}, chirp {chirp}: batched PSF {b} differs from its single PSF");
+            }
+            // A batched plan also serves single PSFs.
+            let one = batched.psf_blocking(&device, &queue, &inputs[count - 1], pitch, lambda, d, chirp).unwrap();
+            assert!(one == got[count - 1], "a batch of one");
+        }
+    }
+    let (n, pitch) = (64usize, 1e-5);
+    let batched = GpuPsf::new_batched(&device, n, 2).unwrap();
+    let good = vec![[0.5f32, 0.0]; n * n];
+    let mut bad = good.clone();
+    bad[9] = [f32::NAN, 0.0];
+    let err = batched.psf_batch_blocking(&device, &queue, &[&good, &bad], pitch, lambda, d, false).unwrap_err();
+    assert!(err.contains("masks[1][9]"), "{err}");
+    let err = batched.psf_batch_blocking(&device, &queue, &[&good, &good, &good], pitch, lambda, d, false).unwrap_err();
+    assert!(err.contains("1 to 2"), "{err}");
+    assert!(GpuPsf::new_batched(&device, 2048, 1000).is_err(), "beyond MAX_BATCH and the binding limit");
+}

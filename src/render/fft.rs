@@ -16,6 +16,8 @@ pub const FFT_GLOBAL_WGSL: &str = include_str!("fft_global.wgsl");
 /// Largest N the workgroup-memory kernel holds (2 × N × 8 bytes ≤ 16 KiB,
 /// WebGPU's guaranteed `maxComputeWorkgroupStorageSize`).
 pub const MAX_WORKGROUP_N: usize = 1024;
+/// Most transforms one plan batches (the PSFs of a frame's sources).
+pub const MAX_BATCH: usize = 64;
 /// Largest N planned: above [`MAX_WORKGROUP_N`] every radix-2 stage is
 /// its own dispatch over global memory (2 log2 N dispatches, ping-pong).
 pub const MAX_N: usize = 2048;
@@ -43,7 +45,7 @@ struct Params {
 
 impl Params {
     fn bytes(&self) -> Vec<u8> {
-        [self.n, self.log2_n, self.line_stride, self.elem_stride, self.inverse, 0, 0, 0]
+        [self.n, self.log2_n, self.line_stride, self.elem_stride, self.inverse, self.n * self.n, 0, 0]
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect()
@@ -59,9 +61,11 @@ enum Lines {
     Global { pipeline: wgpu::ComputePipeline, stages: Vec<wgpu::BindGroup>, _scratch: wgpu::Buffer },
 }
 
-/// A planned N×N GPU FFT with its buffers.
+/// A planned N×N GPU FFT with its buffers: `batch` transforms side by
+/// side (transform b at samples b·N² …), done by the same dispatches.
 pub struct GpuFft2 {
     n: usize,
+    batch: usize,
     lines: Lines,
     data: wgpu::Buffer,
     /// For [`GpuFft2::forward_blocking`]; None for transforms that stay on
@@ -79,6 +83,32 @@ impl GpuFft2 {
         Ok(fft)
     }
 
+    /// Plans `batch` N×N transforms in one buffer (1 … [`MAX_BATCH`], and
+    /// at most the device's largest storage binding).
+    pub fn new_batched(
+        device: &wgpu::Device,
+        n: usize,
+        batch: usize,
+        twiddle_table: &[[f32; 2]],
+    ) -> Result<Self, String> {
+        if !(1..=MAX_BATCH).contains(&batch) {
+            return Err(format!("batch = {batch} is invalid: must be between 1 and {MAX_BATCH}"));
+        }
+        let bytes = (batch * n * n * 8) as u64;
+        let limit = device.limits().max_storage_buffer_binding_size as u64;
+        if bytes > limit {
+            return Err(format!(
+                "batch = {batch} of {n}² needs a {bytes}-byte buffer, above the device's max_storage_buffer_binding_size {limit}"
+            ));
+        }
+        Self::plan(device, n, batch, twiddle_table)
+    }
+
+    /// How many transforms it holds.
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
     /// The N² complex f32 buffer transformed in place (row-major, `vec2`).
     pub fn data(&self) -> &wgpu::Buffer {
         &self.data
@@ -87,13 +117,17 @@ impl GpuFft2 {
     /// Plans an N×N transform (N a power of two, 2 … [`MAX_N`]) with the
     /// given twiddle table (normally [`twiddles`]`(n)`; tests pass others).
     pub fn new(device: &wgpu::Device, n: usize, twiddle_table: &[[f32; 2]]) -> Result<Self, String> {
+        Self::plan(device, n, 1, twiddle_table)
+    }
+
+    fn plan(device: &wgpu::Device, n: usize, batch: usize, twiddle_table: &[[f32; 2]]) -> Result<Self, String> {
         if !(2..=MAX_N).contains(&n) || !n.is_power_of_two() {
             return Err(format!("n = {n} is invalid for the GPU FFT: must be a power of two between 2 and {MAX_N}"));
         }
         if twiddle_table.len() != n / 2 {
             return Err(format!("twiddle table has {} entries, expected {}", twiddle_table.len(), n / 2));
         }
-        let bytes = (n * n * 8) as u64;
+        let bytes = (batch * n * n * 8) as u64;
         let data = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("windshield:fft:data"),
             size: bytes,
@@ -115,9 +149,9 @@ impl GpuFft2 {
         let lines = if n <= MAX_WORKGROUP_N {
             Self::plan_workgroup(device, n, &data, &tw)
         } else {
-            Self::plan_global(device, n, &data, &tw)
+            Self::plan_global(device, n, batch, &data, &tw)
         };
-        Ok(Self { n, lines, data, readback })
+        Ok(Self { n, batch, lines, data, readback })
     }
 
     pub(crate) fn pipeline(device: &wgpu::Device, source: &str, entry: &str, label: &str) -> wgpu::ComputePipeline {
@@ -167,11 +201,11 @@ impl GpuFft2 {
         Lines::Workgroup { pipeline, rows, columns }
     }
 
-    fn plan_global(device: &wgpu::Device, n: usize, data: &wgpu::Buffer, tw: &wgpu::Buffer) -> Lines {
+    fn plan_global(device: &wgpu::Device, n: usize, batch: usize, data: &wgpu::Buffer, tw: &wgpu::Buffer) -> Lines {
         let pipeline = Self::pipeline(device, FFT_GLOBAL_WGSL, "stockham_stage", "windshield:fft:stage");
         let scratch = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("windshield:fft:scratch"),
-            size: (n * n * 8) as u64,
+            size: (batch * n * n * 8) as u64,
             usage: wgpu::BufferUsages::STORAGE,
             mapped_at_creation: false,
         });
@@ -180,7 +214,7 @@ impl GpuFft2 {
         for (line_stride, elem_stride) in [(n, 1), (1, n)] {
             for s in 0..log2_n {
                 let (src, dst) = if stages.len() % 2 == 0 { (data, &scratch) } else { (&scratch, data) };
-                let words = [n as u32, 1u32 << s, line_stride as u32, elem_stride as u32];
+                let words = [n as u32, 1u32 << s, line_stride as u32, elem_stride as u32, (n * n) as u32, 0, 0, 0];
                 let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("windshield:fft:stage_params"),
                     contents: &words.iter().flat_map(|w| w.to_le_bytes()).collect::<Vec<u8>>(),
@@ -210,6 +244,18 @@ impl GpuFft2 {
     /// `timestamps` from index `first` (rows: first, first+1; columns:
     /// first+2, first+3).
     pub fn encode_timed(&self, encoder: &mut wgpu::CommandEncoder, timestamps: Option<(&wgpu::QuerySet, u32)>) {
+        self.encode_batch(encoder, timestamps, self.batch);
+    }
+
+    /// As [`GpuFft2::encode_timed`] for the first `count` transforms of the
+    /// batch only (clamped to 1 … batch).
+    pub fn encode_batch(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        timestamps: Option<(&wgpu::QuerySet, u32)>,
+        count: usize,
+    ) {
+        let count = count.clamp(1, self.batch) as u32;
         for (i, label) in ["windshield:fft:rows_pass", "windshield:fft:columns_pass"].into_iter().enumerate() {
             let timestamp_writes = timestamps.map(|(set, first)| wgpu::ComputePassTimestampWrites {
                 query_set: set,
@@ -222,7 +268,7 @@ impl GpuFft2 {
                 Lines::Workgroup { pipeline, rows, columns } => {
                     pass.set_pipeline(pipeline);
                     pass.set_bind_group(0, if i == 0 { rows } else { columns }, &[]);
-                    pass.dispatch_workgroups(self.n as u32, 1, 1);
+                    pass.dispatch_workgroups(self.n as u32, count, 1);
                 }
                 Lines::Global { pipeline, stages, .. } => {
                     // Dispatches in one pass are ordered, each seeing the
@@ -231,7 +277,7 @@ impl GpuFft2 {
                     let half = stages.len() / 2;
                     for group in &stages[i * half..(i + 1) * half] {
                         pass.set_bind_group(0, group, &[]);
-                        pass.dispatch_workgroups((self.n as u32 / 2).div_ceil(256), self.n as u32, 1);
+                        pass.dispatch_workgroups((self.n as u32 / 2).div_ceil(256), self.n as u32, count);
                     }
                 }
             }
@@ -243,8 +289,8 @@ impl GpuFft2 {
         self.n
     }
 
-    /// Forward 2-D transform of `input` (N², row-major), blocking on the
-    /// readback.
+    /// Forward 2-D transforms of `input` (batch × N², row-major, one
+    /// transform after the other), blocking on the readback.
     pub fn forward_blocking(
         &self,
         device: &wgpu::Device,
@@ -252,8 +298,8 @@ impl GpuFft2 {
         input: &[[f32; 2]],
     ) -> Result<Vec<[f32; 2]>, String> {
         let n = self.n;
-        if input.len() != n * n {
-            return Err(format!("input has {} samples, expected {}", input.len(), n * n));
+        if input.len() != self.batch * n * n {
+            return Err(format!("input has {} samples, expected {}", input.len(), self.batch * n * n));
         }
         let readback = self.readback.as_ref().ok_or("this FFT plan has no readback buffer (new_resident)")?;
         let bytes: Vec<u8> = input.iter().flat_map(|c| c.iter().flat_map(|v| v.to_le_bytes())).collect();
@@ -261,7 +307,7 @@ impl GpuFft2 {
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:fft") });
         self.encode(&mut encoder);
-        encoder.copy_buffer_to_buffer(&self.data, 0, readback, 0, (n * n * 8) as u64);
+        encoder.copy_buffer_to_buffer(&self.data, 0, readback, 0, (self.batch * n * n * 8) as u64);
         queue.submit([encoder.finish()]);
         let raw = read_back(device, readback)?;
         Ok(raw
@@ -378,7 +424,13 @@ pub struct GpuPsf {
 impl GpuPsf {
     /// Plans N×N PSFs (N a power of two, 2 … [`MAX_N`]).
     pub fn new(device: &wgpu::Device, n: usize) -> Result<Self, String> {
-        let fft = GpuFft2::new(device, n, &twiddles(n))?;
+        Self::new_batched(device, n, 1)
+    }
+
+    /// Plans up to `batch` N×N PSFs computed together
+    /// ([`GpuPsf::psf_batch_blocking`]): one dispatch per pass for all.
+    pub fn new_batched(device: &wgpu::Device, n: usize, batch: usize) -> Result<Self, String> {
+        let fft = GpuFft2::new_batched(device, n, batch, &twiddles(n))?;
         let pipeline = |entry: &str, label: &str| GpuFft2::pipeline(device, FFT_WGSL, entry, label);
         let chirp_pipeline = pipeline("chirp_and_shift", "windshield:psf:chirp");
         let intensity_pipeline = pipeline("shifted_intensity", "windshield:psf:intensity");
@@ -392,11 +444,11 @@ impl GpuPsf {
         };
         use wgpu::BufferUsages as U;
         Ok(Self {
-            mask: buffer(n * n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:mask"),
+            mask: buffer(batch * n * n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:mask"),
             chirp: buffer(n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:chirp_table"),
-            intensity: buffer(n * n * 4, U::STORAGE | U::COPY_SRC, "windshield:psf:intensity"),
+            intensity: buffer(batch * n * n * 4, U::STORAGE | U::COPY_SRC, "windshield:psf:intensity"),
             params: buffer(16, U::UNIFORM | U::COPY_DST, "windshield:psf:params"),
-            readback: buffer(n * n * 4, U::MAP_READ | U::COPY_DST, "windshield:psf:readback"),
+            readback: buffer(batch * n * n * 4, U::MAP_READ | U::COPY_DST, "windshield:psf:readback"),
             fft,
             timer: None,
             spectral: std::sync::OnceLock::new(),
@@ -454,8 +506,33 @@ impl GpuPsf {
         distance_m: f64,
         with_chirp: bool,
     ) -> Result<Vec<f32>, String> {
-        let raw = self.run(device, queue, mask, pitch_m, wavelength_m, distance_m, with_chirp, None)?;
+        let raw = self.run(device, queue, &[mask], pitch_m, wavelength_m, distance_m, with_chirp, None)?;
         Ok(raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+    }
+
+    /// The PSFs of several masks on the same grid, wavelength and distance
+    /// (a frame's sources), as [`GpuPsf::psf_blocking`] each, computed by
+    /// one dispatch per pass: at most [`GpuPsf::batch`] masks.
+    #[allow(clippy::too_many_arguments)]
+    pub fn psf_batch_blocking(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        masks: &[&[[f32; 2]]],
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+    ) -> Result<Vec<Vec<f32>>, String> {
+        let raw = self.run(device, queue, masks, pitch_m, wavelength_m, distance_m, with_chirp, None)?;
+        let n2 = self.fft.n() * self.fft.n();
+        let all: Vec<f32> = raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+        Ok(all.chunks_exact(n2).map(|c| c.to_vec()).collect())
+    }
+
+    /// How many PSFs one call computes at most.
+    pub fn batch(&self) -> usize {
+        self.fft.batch()
     }
 
     /// The far-field spectral PSF of `mask` over `band` for `source`, CIE
@@ -488,7 +565,7 @@ impl GpuPsf {
                 [(l_min / l) as f32, (s * s) as f32, 0.0, 0.0, w[0] as f32, w[1] as f32, w[2] as f32, 0.0]
             })
             .collect();
-        let raw = self.run(device, queue, mask, pitch_m, lc, distance_m, false, Some(&rows))?;
+        let raw = self.run(device, queue, &[mask], pitch_m, lc, distance_m, false, Some(&rows))?;
         Ok(raw
             .chunks_exact(16)
             .map(|c| {
@@ -503,7 +580,7 @@ impl GpuPsf {
         &self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
-        mask: &[[f32; 2]],
+        masks: &[&[[f32; 2]]],
         pitch_m: f64,
         wavelength_m: f64,
         distance_m: f64,
@@ -511,19 +588,26 @@ impl GpuPsf {
         spectral: Option<&[[f32; 8]]>,
     ) -> Result<Vec<u8>, String> {
         let n = self.fft.n();
-        if mask.len() != n * n {
-            return Err(format!("mask has {} samples, expected {}", mask.len(), n * n));
+        if masks.is_empty() || masks.len() > self.fft.batch() {
+            return Err(format!("{} masks given: this plan takes 1 to {}", masks.len(), self.fft.batch()));
         }
-        // Refused before anything is uploaded: a NaN would spread through
-        // every sample of the transform, a transmittance above 1 makes light.
-        if let Some(i) =
-            mask.iter().position(|t| !(t[0].is_finite() && t[1].is_finite() && t[0].hypot(t[1]) <= 1.0 + 1e-6))
-        {
-            return Err(format!(
-                "mask[{i}] = {:?} is invalid: must be finite with magnitude at most 1 (a transmittance)",
-                mask[i]
-            ));
+        for (b, mask) in masks.iter().enumerate() {
+            let name = if masks.len() == 1 { "mask".to_string() } else { format!("masks[{b}]") };
+            if mask.len() != n * n {
+                return Err(format!("{name} has {} samples, expected {}", mask.len(), n * n));
+            }
+            // Refused before anything is uploaded: a NaN would spread through
+            // every sample of the transform, a transmittance above 1 makes light.
+            if let Some(i) =
+                mask.iter().position(|t| !(t[0].is_finite() && t[1].is_finite() && t[0].hypot(t[1]) <= 1.0 + 1e-6))
+            {
+                return Err(format!(
+                    "{name}[{i}] = {:?} is invalid: must be finite with magnitude at most 1 (a transmittance)",
+                    mask[i]
+                ));
+            }
         }
+        let count = masks.len();
         for (name, v) in [("pitch_m", pitch_m), ("wavelength_m", wavelength_m), ("distance_m", distance_m)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{name} = {v} is invalid: must be finite and greater than 0"));
@@ -534,7 +618,9 @@ impl GpuPsf {
         windshield_optics::chirp::axis_chirp::<f32>(n, alpha, &mut table);
         let bytes =
             |v: &[[f32; 2]]| -> Vec<u8> { v.iter().flat_map(|c| c.iter().flat_map(|x| x.to_le_bytes())).collect() };
-        queue.write_buffer(&self.mask, 0, &bytes(mask));
+        for (b, mask) in masks.iter().enumerate() {
+            queue.write_buffer(&self.mask, (b * n * n * 8) as u64, &bytes(mask));
+        }
         queue.write_buffer(&self.chirp, 0, &bytes(&table.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>()));
         // (Δx²/(λd))² in f64, cast once.
         let scale = ((pitch_m * pitch_m / (wavelength_m * distance_m)).powi(2)) as f32;
@@ -589,10 +675,10 @@ impl GpuPsf {
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, g0, &[]);
                 pass.set_bind_group(1, g1, &[]);
-                pass.dispatch_workgroups(groups, groups, 1);
+                pass.dispatch_workgroups(groups, groups, count as u32);
             };
         pass2d(&mut encoder, "windshield:psf:chirp_pass", &self.chirp_pipeline, &chirp0, &chirp1, 0);
-        self.fft.encode_timed(&mut encoder, self.timer.as_ref().map(|t| (&t.set, 2)));
+        self.fft.encode_batch(&mut encoder, self.timer.as_ref().map(|t| (&t.set, 2)), count);
         pass2d(&mut encoder, "windshield:psf:intensity_pass", &self.intensity_pipeline, &int0, &int1, 6);
         let spectral_buffers = match spectral {
             Some(rows) => {
@@ -622,7 +708,7 @@ impl GpuPsf {
                 Some(b)
             }
             None => {
-                encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (n * n * 4) as u64);
+                encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (count * n * n * 4) as u64);
                 None
             }
         };
@@ -631,7 +717,10 @@ impl GpuPsf {
             encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, PASSES as u64 * 16);
         }
         queue.submit([encoder.finish()]);
-        let raw = read_back(device, spectral_buffers.map_or(&self.readback, |b| &b.readback))?;
+        let mut raw = read_back(device, spectral_buffers.map_or(&self.readback, |b| &b.readback))?;
+        if spectral_buffers.is_none() {
+            raw.truncate(count * n * n * 4); // the PSFs asked for, not the whole batch
+        }
         if let Some(t) = &self.timer {
             let ticks: Vec<u64> = read_back(device, &t.readback)?
                 .chunks_exact(8)

@@ -13,7 +13,8 @@ struct FftParams {
     line_stride: u32,
     elem_stride: u32,
     inverse: u32,
-    _pad0: u32,
+    // Samples between the transforms of a batch (N²); workgroup y picks one.
+    batch_stride: u32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -37,7 +38,7 @@ fn cmul(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
 fn fft_lines(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) li: u32) {
     let n = params.n;
     let half = n / 2u;
-    let base = wg.x * params.line_stride;
+    let base = wg.y * params.batch_stride + wg.x * params.line_stride;
     for (var i = li; i < n; i += WORKGROUP_SIZE) {
         ping[i] = data[base + i * params.elem_stride];
     }
@@ -110,10 +111,12 @@ fn chirp_and_shift(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= n || id.y >= n {
         return;
     }
-    // Natural FFT index m holds centred sample (m + ⌊N/2⌋) mod N.
+    // Natural FFT index m holds centred sample (m + ⌊N/2⌋) mod N; z is the
+    // mask of a batch (one chirp: same grid, wavelength and distance).
+    let b = id.z * n * n;
     let ys = (id.y + n / 2u) % n;
     let xs = (id.x + n / 2u) % n;
-    data[id.y * n + id.x] = cmul(mask[ys * n + xs], cmul(chirp[ys], chirp[xs]));
+    data[b + id.y * n + id.x] = cmul(mask[b + ys * n + xs], cmul(chirp[ys], chirp[xs]));
 }
 
 @compute @workgroup_size(16, 16)
@@ -123,10 +126,11 @@ fn shifted_intensity(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     // Centred output k reads natural index (k + N − ⌊N/2⌋) mod N.
+    let b = id.z * n * n;
     let sy = (id.y + n - n / 2u) % n;
     let sx = (id.x + n - n / 2u) % n;
-    let v = data[sy * n + sx];
-    intensity[id.y * n + id.x] = dot(v, v) * psf.scale;
+    let v = data[b + sy * n + sx];
+    intensity[b + id.y * n + id.x] = dot(v, v) * psf.scale;
 }
 
 // ---- Spectral far field: the PSF above, computed once at the band's

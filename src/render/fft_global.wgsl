@@ -10,6 +10,11 @@ struct StageParams {
     p: u32,
     line_stride: u32,
     elem_stride: u32,
+    // Samples between the transforms of a batch (N²); z picks one.
+    batch_stride: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<storage, read> src: array<vec2<f32>>;
@@ -22,7 +27,7 @@ fn cmul(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x);
 }
 
-// x: butterfly j of the line (N/2 per line), y: the line.
+// x: butterfly j of the line (N/2 per line), y: the line, z: the transform.
 @compute @workgroup_size(256)
 fn stockham_stage(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = stage.n;
@@ -31,7 +36,7 @@ fn stockham_stage(@builtin(global_invocation_id) id: vec3<u32>) {
     if j >= half || id.y >= n {
         return;
     }
-    let base = id.y * stage.line_stride;
+    let base = id.z * stage.batch_stride + id.y * stage.line_stride;
     let es = stage.elem_stride;
     let p = stage.p;
     let k = j & (p - 1u);
