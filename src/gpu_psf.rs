@@ -62,6 +62,13 @@ pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), 
     Ok(())
 }
 
+/// PSFs one GPU plan of side `n` batches: 16 MiB of complex f32 data (with
+/// the mask, intensity and readback buffers, 48 MiB of device memory), at
+/// most 16: 16 at 256², 8 at 512², 2 at 1024², 1 at 2048².
+pub(crate) fn psf_batch(n: usize) -> usize {
+    ((16 << 20) / (n * n * 8).max(1)).clamp(1, 16)
+}
+
 /// The device, queue and one planned [`GpuPsf`] per size, shared by jobs.
 pub(crate) struct GpuContext {
     device: wgpu::Device,
@@ -76,7 +83,7 @@ impl GpuContext {
         let plan = match plans.get(&n) {
             Some(p) => p.clone(),
             None => {
-                let mut plan = GpuPsf::new(&self.device, n)?;
+                let mut plan = GpuPsf::new_batched(&self.device, n, psf_batch(n))?;
                 // Each pass timed where the device has timestamp queries
                 // (Bevy asks for every feature the adapter has).
                 plan.enable_timestamps(&self.device, &self.queue);

@@ -82,7 +82,15 @@ pub(crate) struct SourceRecord {
     pub inputs: PsfInputs,
     pub psf: Option<Arc<GlarePsf>>,
     pub task: Option<Task<Result<GlarePsf, OpticsError>>>,
+    /// Its PSF is being computed in one of the state's [`PsfBatch`]es.
+    pub batched: bool,
     pub stale: bool,
+}
+
+/// Several sources' PSFs computed by one task, the GPU transforms batched.
+pub(crate) struct PsfBatch {
+    sources: Vec<Entity>,
+    task: Task<Vec<Result<GlarePsf, OpticsError>>>,
 }
 
 /// Everything a PSF computation needs, owned, for a background task.
@@ -130,7 +138,9 @@ impl PsfJob {
         Ok(psf)
     }
 
-    fn compute(self) -> Result<GlarePsf, OpticsError> {
+    /// The patch × pupil, foreshortened, in f32; its transmitted fraction
+    /// (Σ|t|² / pupil area); the optics method.
+    fn prepare(&self) -> Result<(Field<f32>, f32, Method), OpticsError> {
         let n = self.n;
         let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
         let patch = self.wipers.micro_patch(uv, self.pupil_m, n, None, HELIUM_D_M)?;
@@ -150,28 +160,143 @@ impl PsfJob {
             GlareMethod::Fraunhofer => Method::Fraunhofer,
             GlareMethod::Fresnel => Method::Fresnel,
         };
-        let mask32 = mask.cast::<f32>();
-        let mut gpu_error = None;
-        if self.spectral_samples <= 1
+        Ok((mask.cast::<f32>(), transmitted_fraction, method))
+    }
+
+    /// A monochrome GPU result as a unit-sum [`GlarePsf`].
+    fn from_gpu(
+        n: usize,
+        intensity: &[f32],
+        angular_pitch_rad: f64,
+        transmitted_fraction: f32,
+        gpu_passes: Option<PassTimes>,
+    ) -> GlarePsf {
+        let total: f64 = intensity.iter().map(|v| *v as f64).sum();
+        let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
+        GlarePsf {
+            n,
+            angular_pitch_rad,
+            intensity: intensity.iter().map(|v| (*v as f64 * scale) as f32).collect(),
+            rgb: None,
+            transmitted_fraction,
+            ffts: 1,
+            compute_s: 0.0,
+            on_gpu: true,
+            gpu_passes,
+            gpu_error: None,
+            texture: None,
+        }
+    }
+
+    /// Whether the GPU's single-FFT kernel computes this job's transform
+    /// (monochrome; N within its plans; a distance at or beyond the
+    /// single-FFT Fresnel limit, the CPU's angular spectrum below it).
+    fn gpu_kernel_applies(&self, mask: &Field<f32>, method: Method) -> bool {
+        self.spectral_samples <= 1
+            && self.n <= MAX_N
+            && (method == Method::Fraunhofer || self.distance_m >= fresnel_limit_m(mask, HELIUM_D_M))
+    }
+
+    /// Several jobs' PSFs with one batched GPU transform per plan-full
+    /// (the frame's changed sources, [`GpuPsf::psf_batch_blocking`]); jobs
+    /// the kernel does not apply to, or whose batch failed, run as
+    /// [`PsfJob::run`] does (the failure kept in `gpu_error`). Each PSF's
+    /// `compute_s` is its share of the batch's time.
+    pub(crate) fn run_batch(jobs: Vec<PsfJob>, gpu: Arc<GpuContext>) -> Vec<Result<GlarePsf, OpticsError>> {
+        let start = std::time::Instant::now();
+        let mut out: Vec<Option<Result<GlarePsf, OpticsError>>> = (0..jobs.len()).map(|_| None).collect();
+        let prepared: Vec<Result<(Field<f32>, f32, Method), OpticsError>> = jobs.iter().map(|j| j.prepare()).collect();
+        // Batched by what one transform shares: N, pitch, chirp.
+        let mut groups: Vec<((usize, u64, bool), Vec<usize>)> = Vec::new();
+        for (i, (job, p)) in jobs.iter().zip(&prepared).enumerate() {
+            if let Ok((mask, _, method)) = p
+                && job.gpu_kernel_applies(mask, *method)
+            {
+                let key = (job.n, mask.grid().pitch_m().to_bits(), *method != Method::Fraunhofer);
+                match groups.iter_mut().find(|(k, _)| *k == key) {
+                    Some((_, v)) => v.push(i),
+                    None => groups.push((key, vec![i])),
+                }
+            }
+        }
+        let mut gpu_errors: Vec<Option<String>> = vec![None; jobs.len()];
+        for ((n, pitch_bits, chirp), members) in groups {
+            let pitch = f64::from_bits(pitch_bits);
+            let distance = jobs[members[0]].distance_m;
+            let result = gpu.plan(n).and_then(|(plan, device, queue)| {
+                let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+                let mut psfs = Vec::with_capacity(members.len());
+                for chunk in members.chunks(plan.batch()) {
+                    let data: Vec<Vec<[f32; 2]>> = chunk
+                        .iter()
+                        .map(|&i| match &prepared[i] {
+                            Ok((m, ..)) => m.data().iter().map(|z| [z.re, z.im]).collect(),
+                            Err(_) => unreachable!("only prepared jobs are grouped"),
+                        })
+                        .collect();
+                    let refs: Vec<&[[f32; 2]]> = data.iter().map(|v| v.as_slice()).collect();
+                    let got = plan.psf_batch_blocking(device, queue, &refs, pitch, HELIUM_D_M, distance, chirp)?;
+                    let passes = plan.last_pass_times();
+                    psfs.extend(got.into_iter().map(|g| (g, passes)));
+                }
+                Ok(psfs)
+            });
+            match result {
+                Ok(psfs) => {
+                    for (&i, (intensity, passes)) in members.iter().zip(psfs) {
+                        let Ok((_, fraction, _)) = &prepared[i] else { continue };
+                        // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
+                        let angular_pitch = HELIUM_D_M / (n as f64 * pitch);
+                        out[i] = Some(Ok(Self::from_gpu(n, &intensity, angular_pitch, *fraction, passes)));
+                    }
+                }
+                Err(e) => members.iter().for_each(|&i| gpu_errors[i] = Some(e.clone())),
+            }
+        }
+        let batched = out.iter().filter(|o| o.is_some()).count().max(1);
+        let share = start.elapsed().as_secs_f32() / batched as f32;
+        jobs.into_iter()
+            .zip(prepared)
+            .zip(out)
+            .zip(gpu_errors)
+            .map(|(((job, prepared), done), gpu_error)| match done {
+                Some(Ok(mut psf)) => {
+                    psf.texture = Some(Arc::new(crate::draw::psf_texture(&psf)));
+                    psf.compute_s = share;
+                    Ok(psf)
+                }
+                _ => {
+                    let t = std::time::Instant::now();
+                    let mut psf = job.finish(prepared?, gpu_error, false)?;
+                    psf.texture = Some(Arc::new(crate::draw::psf_texture(&psf)));
+                    psf.compute_s = t.elapsed().as_secs_f32();
+                    Ok(psf)
+                }
+            })
+            .collect()
+    }
+
+    fn compute(self) -> Result<GlarePsf, OpticsError> {
+        let prepared = self.prepare()?;
+        self.finish(prepared, None, true)
+    }
+
+    /// The PSF of a prepared mask: on the GPU first where `try_gpu` and the
+    /// job has one (monochrome), else the CPU.
+    fn finish(
+        self,
+        (mask32, transmitted_fraction, method): (Field<f32>, f32, Method),
+        mut gpu_error: Option<String>,
+        try_gpu: bool,
+    ) -> Result<GlarePsf, OpticsError> {
+        let n = self.n;
+        if try_gpu
+            && self.spectral_samples <= 1
             && let Some(gpu) = &self.gpu
         {
             match self.transform_on_gpu(gpu, &mask32, method) {
                 Ok(Some((intensity, angular_pitch_rad, gpu_passes))) => {
-                    let total: f64 = intensity.iter().map(|v| *v as f64).sum();
-                    let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
-                    return Ok(GlarePsf {
-                        n,
-                        angular_pitch_rad,
-                        intensity: intensity.iter().map(|v| (*v as f64 * scale) as f32).collect(),
-                        rgb: None,
-                        transmitted_fraction,
-                        ffts: 1,
-                        compute_s: 0.0,
-                        on_gpu: true,
-                        gpu_passes,
-                        gpu_error: None,
-                        texture: None,
-                    });
+                    return Ok(Self::from_gpu(n, &intensity, angular_pitch_rad, transmitted_fraction, gpu_passes));
                 }
                 Ok(None) => {}
                 Err(e) => gpu_error = Some(e),
@@ -294,8 +419,35 @@ impl PsfJob {
     }
 }
 
+/// Takes one finished PSF into its source's record and the stats.
+fn collect(
+    record: &mut SourceRecord,
+    source: Entity,
+    result: Result<GlarePsf, OpticsError>,
+    stats: &mut WindshieldStats,
+    failures: &mut Vec<String>,
+) {
+    match result {
+        Ok(psf) => {
+            stats.psfs_completed += 1;
+            stats.ffts_run += psf.ffts;
+            stats.psf_cpu_time_s += psf.compute_s;
+            stats.psfs_on_gpu += psf.on_gpu as usize;
+            if let Some(p) = psf.gpu_passes {
+                stats.psf_gpu_passes += p;
+            }
+            if let Some(e) = &psf.gpu_error {
+                failures.push(format!("GPU PSF failed, computed on the CPU: {e}"));
+            }
+            record.psf = Some(Arc::new(psf));
+        }
+        Err(e) => failures.push(format!("PSF of source {source}: {e}")),
+    }
+}
+
 /// Starts the PSFs that are stale and collects the finished ones (in the
-/// same frame under [`PsfScheduling::WithinFrame`]).
+/// same frame under [`PsfScheduling::WithinFrame`]). With a GPU, a frame's
+/// monochrome jobs run as one batch.
 pub fn compute_psfs(
     mut shields: Query<(Entity, &mut WindshieldState, &mut WindshieldStats, &mut VisibleGlare)>,
     scheduling: Option<Res<PsfScheduling>>,
@@ -313,9 +465,38 @@ pub fn compute_psfs(
         };
         let mut failures = Vec::new();
         let completed_before = stats.psfs_completed;
+        // Monochrome jobs for the GPU start together: one batched transform
+        // per pass instead of one chain of dispatches per source.
+        let batchable = gpu.is_some() && state.settings.spectral_samples <= 1;
         // Two rounds when waiting: start every stale job, then wait for
         // them all (the pool runs them side by side meanwhile).
         for round in 0..if wait { 2 } else { 1 } {
+            let mut finished = Vec::new();
+            state.batches.retain_mut(|batch| {
+                let ready = if wait && round == 1 {
+                    Some(bevy::tasks::block_on(&mut batch.task))
+                } else {
+                    check_ready(&mut batch.task)
+                };
+                match ready {
+                    Some(results) => {
+                        finished.push((std::mem::take(&mut batch.sources), results));
+                        false
+                    }
+                    None => true,
+                }
+            });
+            for (sources, results) in finished {
+                stats.psf_gpu_batches += 1;
+                for (source, result) in sources.into_iter().zip(results) {
+                    // A source that left the view meanwhile has no record.
+                    if let Some(record) = state.sources.get_mut(&source) {
+                        record.batched = false;
+                        collect(record, source, result, &mut stats, &mut failures);
+                    }
+                }
+            }
+            let mut pending: Vec<(Entity, PsfJob)> = Vec::new();
             for (source, record) in state.sources.iter_mut() {
                 let ready = match record.task.as_mut() {
                     Some(task) if wait && round == 1 => Some(bevy::tasks::block_on(task)),
@@ -324,31 +505,38 @@ pub fn compute_psfs(
                 };
                 if let Some(result) = ready {
                     record.task = None;
-                    match result {
-                        Ok(psf) => {
-                            stats.psfs_completed += 1;
-                            stats.ffts_run += psf.ffts;
-                            stats.psf_cpu_time_s += psf.compute_s;
-                            stats.psfs_on_gpu += psf.on_gpu as usize;
-                            if let Some(p) = psf.gpu_passes {
-                                stats.psf_gpu_passes += p;
-                            }
-                            if let Some(e) = &psf.gpu_error {
-                                failures.push(format!("GPU PSF failed, computed on the CPU: {e}"));
-                            }
-                            record.psf = Some(Arc::new(psf));
-                        }
-                        Err(e) => failures.push(format!("PSF of source {source}: {e}")),
-                    }
+                    collect(record, *source, result, &mut stats, &mut failures);
                 }
                 // A source that changes every frame (a passing car) must still
                 // get PSFs: a running task is never cancelled; the newest inputs
                 // start as soon as it finishes, its result is shown meanwhile.
-                if round == 0 && record.stale && record.task.is_none() {
+                if round == 0 && record.stale && record.task.is_none() && !record.batched {
                     record.stale = false;
                     let job = PsfJob::new(&state.settings, &state.wipers, record.inputs, gpu.clone());
-                    record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
                     stats.psfs_started += 1;
+                    if batchable {
+                        record.batched = true;
+                        pending.push((*source, job));
+                    } else {
+                        record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
+                    }
+                }
+            }
+            match (pending.len(), &gpu) {
+                (0, _) => {}
+                (1, _) | (_, None) => {
+                    for (source, job) in pending {
+                        if let Some(record) = state.sources.get_mut(&source) {
+                            record.batched = false;
+                            record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
+                        }
+                    }
+                }
+                (_, Some(gpu)) => {
+                    let (sources, jobs): (Vec<Entity>, Vec<PsfJob>) = pending.into_iter().unzip();
+                    let gpu = gpu.clone();
+                    let task = AsyncComputeTaskPool::get().spawn(async move { PsfJob::run_batch(jobs, gpu) });
+                    state.batches.push(PsfBatch { sources, task });
                 }
             }
         }

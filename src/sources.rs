@@ -199,6 +199,7 @@ pub fn discover_sources(
                     inputs,
                     psf: None,
                     task: None,
+                    batched: false,
                     stale: true,
                 });
                 refresh(record, inputs, swept, &settings);
@@ -285,6 +286,7 @@ pub fn discover_sources(
                 inputs,
                 psf: None,
                 task: None,
+                batched: false,
                 stale: true,
             });
             refresh(record, inputs, swept, &settings);

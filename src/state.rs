@@ -42,6 +42,8 @@ pub struct WindshieldState {
     pub(crate) mask: Option<Handle<Image>>,
     pub(crate) glass: Glass,
     pub(crate) sources: HashMap<Entity, SourceRecord>,
+    /// GPU PSF batches running: their sources (in order) and the task.
+    pub(crate) batches: Vec<crate::psf::PsfBatch>,
     pub(crate) segments: Vec<SweepSegment>,
     pub(crate) dirty: Vec<TexelRect>,
     pub(crate) warned: HashSet<String>,
@@ -73,6 +75,7 @@ impl WindshieldState {
             mask,
             glass: glass_of(settings),
             sources: HashMap::default(),
+            batches: Vec::new(),
             segments: Vec::new(),
             dirty: Vec::new(),
             warned: HashSet::default(),

@@ -41,6 +41,8 @@ pub struct WindshieldStats {
     pub psf_cpu_time_s: f32,
     /// Those of them whose transform ran on the GPU.
     pub psfs_on_gpu: usize,
+    /// GPU batches finished (a frame's monochrome GPU PSFs run as one).
+    pub psf_gpu_batches: usize,
     /// Their GPU time per pass, seconds (zero where the device has no
     /// timestamp queries).
     pub psf_gpu_passes: PassTimes,

@@ -76,3 +76,60 @@ fn gpu_psfs_match_the_cpu_and_the_check_ran() {
         }
     }
 }
+
+/// Several sources changing in one frame: with the GPU their monochrome
+/// PSFs run as one batch (one dispatch per pass), each equal to its CPU
+/// PSF within the parity bounds.
+#[test]
+fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
+    if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
+        return;
+    }
+    let psfs = |compute: PsfCompute| -> (Vec<(f32, Vec<f32>, bool)>, usize) {
+        let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
+            app.insert_resource(PsfScheduling::WithinFrame);
+            let world = app.world_mut();
+            for x in [-3.0, -1.0, 1.0, 3.0] {
+                world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(x, -0.3, -30.0)));
+            }
+            world.spawn((
+                Camera3d::default(),
+                RenderTarget::Image(target.into()),
+                Windshield { psf_compute: compute, ..Windshield::default() },
+            ));
+        });
+        let mut batches = 0;
+        for _ in 0..20 {
+            r.step().unwrap();
+            let world = r.world_mut();
+            let (glare, stats) = world.query::<(&VisibleGlare, &WindshieldStats)>().single(world).unwrap();
+            batches += stats.psf_gpu_batches;
+            if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
+                let mut out: Vec<_> = glare
+                    .sources
+                    .iter()
+                    .map(|s| {
+                        let p = s.psf.as_ref().unwrap();
+                        (s.ndc.x, p.intensity.clone(), p.on_gpu)
+                    })
+                    .collect();
+                out.sort_by(|a, b| a.0.total_cmp(&b.0));
+                return (out, batches);
+            }
+        }
+        panic!("no PSFs after 20 frames");
+    };
+    let (cpu, cpu_batches) = psfs(PsfCompute::Cpu);
+    let (gpu, gpu_batches) = psfs(PsfCompute::Gpu);
+    assert_eq!((cpu_batches, gpu_batches), (0, 1), "the four GPU PSFs ran as one batch");
+    for ((xc, c, c_gpu), (xg, g, g_gpu)) in cpu.iter().zip(&gpu) {
+        assert!(!c_gpu && *g_gpu && (xc - xg).abs() < 1e-6);
+        let peak = c.iter().cloned().fold(0.0f32, f32::max) as f64;
+        let num: f64 = g.iter().zip(c).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
+        let den: f64 = c.iter().map(|b| (*b as f64).powi(2)).sum();
+        let worst = g.iter().zip(c).map(|(a, b)| (*a as f64 - *b as f64).abs()).fold(0.0, f64::max);
+        let rel = (num / den).sqrt();
+        eprintln!("source at ndc x {xc:+.3}: batched GPU vs CPU rel-L2 {rel:.2e}, max {:.2e} x peak", worst / peak);
+        assert!(rel <= 1e-5 && worst <= 1e-5 * peak);
+    }
+}
