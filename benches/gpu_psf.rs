@@ -2,8 +2,8 @@
 //! the GPU's time per pass from timestamp queries where the adapter has
 //! them, the wall time of a whole PSF (upload, passes, readback), and the
 //! GPU's error against the f64 CPU PSF; and 16 sources at 512² one after
-//! another (the product's batch goal is 0.5 ms on a discrete GPU: the
-//! kernel is not batched yet). The CPU's times for the same PSFs are the
+//! another and as one batch (the product's goal for 16 sources × 8
+//! wavelengths is 0.5 ms on a discrete GPU). The CPU's times for the same PSFs are the
 //! optics crate's criterion benchmark (`cargo bench -p windshield_optics
 //! --bench psf`): measured here they would be the unoptimised instances of
 //! its generics (see the root Cargo.toml).
@@ -88,4 +88,17 @@ fn main() {
     }
     println!();
     println!("16 sources x 512^2, one after another (wall, median of 5): {:.1} ms", 1e3 * median(batch));
+    // The same 16 as one batch: one dispatch per pass for all.
+    let mut batched = GpuPsf::new_batched(&device, n, 16).unwrap();
+    batched.enable_timestamps(&device, &queue);
+    let masks: Vec<&[[f32; 2]]> = (0..16).map(|_| input.as_slice()).collect();
+    let (mut wall, mut gpu_s) = (Vec::new(), Vec::new());
+    for _ in 0..5 {
+        let t = Instant::now();
+        batched.psf_batch_blocking(&device, &queue, &masks, pitch, lambda, d, false).unwrap();
+        wall.push(t.elapsed().as_secs_f64());
+        gpu_s.extend(batched.last_pass_times().map(|p| p.total_s()));
+    }
+    let gpu_ms = if gpu_s.is_empty() { "-".to_string() } else { format!("{:.1}", 1e3 * median(gpu_s)) };
+    println!("16 sources x 512^2, one batch (wall, median of 5): {:.1} ms; GPU passes {gpu_ms} ms", 1e3 * median(wall));
 }

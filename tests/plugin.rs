@@ -212,6 +212,16 @@ fn presets_validate_and_the_default_is_streaked_glass() {
     assert_eq!(Windshield::default().residue, Residue::NightAfterRain);
     let e = Windshield { patch_resolution: 300, ..default() }.validate().unwrap_err();
     assert!(e.contains("patch_resolution") && e.contains("power of two"), "{e}");
+    // The convolution mode's fields, each named with its range.
+    for (bad, field, range) in [
+        (Windshield { convolution_max_n: 32, ..default() }, "convolution_max_n", "between 64 and 2048"),
+        (Windshield { convolution_max_n: 1000, ..default() }, "convolution_max_n", "power of two"),
+        (Windshield { convolution_threshold_nits: -1.0, ..default() }, "convolution_threshold_nits", "between 0"),
+        (Windshield { convolution_threshold_nits: f32::NAN, ..default() }, "convolution_threshold_nits", "between 0"),
+    ] {
+        let e = bad.validate().unwrap_err();
+        assert!(e.contains(field) && e.contains(range), "{e}");
+    }
 }
 
 #[test]

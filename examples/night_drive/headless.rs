@@ -269,6 +269,44 @@ mod smoke {
         assert_eq!(blackened, 0, "pixels turned black by the glare (NaN/Inf in the HDR frame)");
     }
 
+    /// `--convolution`: the whole frame convolved on the GPU. The camera
+    /// carries its kernel, the glare adds light and darkens or blackens no
+    /// pixel (the composite only adds; a NaN would show black).
+    #[test]
+    fn convolution_frames_add_glare_and_blacken_nothing() {
+        if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
+            return;
+        }
+        let args = Args::parse_from([
+            "night_drive",
+            "--headless",
+            "--size",
+            "320x180",
+            "--quality",
+            "interactive",
+            "--convolution",
+        ]);
+        let mut on = Run::new(&args, true).unwrap();
+        let mut off = Run::new(&args, false).unwrap();
+        for i in 0..3u64 {
+            for run in [&mut on, &mut off] {
+                run.renderer.capture(i);
+                run.renderer.step().unwrap();
+            }
+        }
+        let world = on.renderer.world_mut();
+        let kernels = world.query::<&bevy_windshield_diffraction::ConvolutionGlare>().iter(world).count();
+        assert_eq!(kernels, 1, "the driver's camera has its convolution kernel");
+        let (a, b) = (on.renderer.take_captured().unwrap(), off.renderer.take_captured().unwrap());
+        let (a, b) = (&a[2].1, &b[2].1);
+        let (sum_a, sum_b) = (luminance_in(a, 320, 0, 0, 320, 180), luminance_in(b, 320, 0, 0, 320, 180));
+        eprintln!("frame luma: {sum_b:.0} without glare, {sum_a:.0} with the convolution");
+        assert!(sum_a > sum_b, "the convolution adds light");
+        for (i, (p, q)) in a.chunks(4).zip(b.chunks(4)).enumerate() {
+            assert!((0..3).all(|c| p[c] as i32 >= q[c] as i32 - 1), "pixel {i} darkened: {p:?} vs {q:?}");
+        }
+    }
+
     /// A seed and the fixed step give the same frames twice (PSFs waited
     /// for, warm-up with time paused): bit-identical RGBA.
     #[test]
