@@ -329,3 +329,46 @@ fn bad_kernels_and_grids_are_refused() {
     let short = [vec![[0.0; 2]; 10], vec![[0.0; 2]; 10]];
     assert!(conv.set_kernel(&queue, &mut encoder, &short).unwrap_err().contains("expected 4096"));
 }
+
+/// `max_value` bounds what the glare adds to a texel (the f16 target's
+/// headroom; the plugin passes `MAX_GLARE_HDR_VALUE`): with a tiny bound
+/// and 2e4 headlights, no texel gains more than it, none becomes non-finite.
+#[test]
+fn max_value_bounds_the_added_glare() {
+    let Some((device, queue)) = device() else { return };
+    let (w, h) = (100, 60);
+    let px = frame(w, h, 3);
+    let taps = taps([0.0, 1.0], 8);
+    let grid = plan_grid([w as u32, h as u32], 8.0, 1024);
+    let conv = GlareConvolver::new(&device, grid, wgpu::TextureFormat::Rgba16Float).expect("plans");
+    let source = texture(&device, &queue, w, h, &px);
+    let target = texture(&device, &queue, w, h, &px);
+    let mut encoder = device.create_command_encoder(&Default::default());
+    conv.set_kernel(&queue, &mut encoder, &kernel_fields(&taps, grid.n)).expect("kernel");
+    let bound = 0.5f32;
+    conv.set_params(
+        &queue,
+        &ConvolutionParams { origin: [0, 0], view: [w as u32, h as u32], threshold: 0.0, max_value: bound },
+    );
+    conv.encode(
+        &device,
+        &mut encoder,
+        &source.create_view(&Default::default()),
+        &target.create_view(&Default::default()),
+    );
+    queue.submit([encoder.finish()]);
+    let out = read_texture(&device, &queue, &target);
+    let mut most = 0.0f32;
+    for (i, o) in out.iter().enumerate() {
+        for c in 0..3 {
+            let before = px[i][c].to_f32();
+            let added = o[c] - before;
+            assert!(o[c].is_finite(), "texel {i} not finite");
+            // Two f16 roundings of the sum on top of the bound.
+            assert!(added <= bound + 2.0 * (before + bound) * 2f32.powi(-11), "texel {i} gained {added}");
+            most = most.max(added);
+        }
+    }
+    eprintln!("largest gain {most} with max_value {bound}");
+    assert!(most > 0.9 * bound, "the bound is reached near the headlights ({most})");
+}

@@ -270,8 +270,8 @@ mod smoke {
     }
 
     /// `--convolution`: the whole frame convolved on the GPU. The camera
-    /// carries its kernel, the glare adds light and darkens or blackens no
-    /// pixel (the composite only adds; a NaN would show black).
+    /// carries its kernel, the glare adds light and darkens (in luma) or
+    /// blackens no pixel (the composite only adds; a NaN would show black).
     #[test]
     fn convolution_frames_add_glare_and_blacken_nothing() {
         if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
@@ -302,8 +302,12 @@ mod smoke {
         let (sum_a, sum_b) = (luminance_in(a, 320, 0, 0, 320, 180), luminance_in(b, 320, 0, 0, 320, 180));
         eprintln!("frame luma: {sum_b:.0} without glare, {sum_a:.0} with the convolution");
         assert!(sum_a > sum_b, "the convolution adds light");
+        // Per pixel in luma: the tonemapper is not monotone per channel
+        // (red glare on a grey pixel can lower its green by a step).
+        let luma = |p: &[u8]| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
         for (i, (p, q)) in a.chunks(4).zip(b.chunks(4)).enumerate() {
-            assert!((0..3).all(|c| p[c] as i32 >= q[c] as i32 - 1), "pixel {i} darkened: {p:?} vs {q:?}");
+            assert!(luma(p) >= luma(q) - 1.0, "pixel {i} darkened: {p:?} vs {q:?}");
+            assert!(p[..3] != [0, 0, 0] || q[..3] == [0, 0, 0], "pixel {i} blackened (NaN/Inf in the HDR frame)");
         }
     }
 

@@ -61,7 +61,8 @@ pub struct ConvolutionParams {
     pub view: [u32; 2],
     /// Luminance (HDR units, Rec.709 weights) below which a cell makes no glare.
     pub threshold: f32,
-    /// Inputs and outputs clamped to this (e.g. the f16 target's headroom).
+    /// Most glare added to one texel (e.g. the f16 target's headroom);
+    /// inputs are read up to f16's largest finite value.
     pub max_value: f32,
 }
 

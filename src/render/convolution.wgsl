@@ -29,7 +29,7 @@ struct ConvParams {
     view_h: u32,
     // Luminance (HDR units) below which a cell makes no glare.
     threshold: f32,
-    // Inputs and outputs are clamped to this (the f16 target's headroom).
+    // The glare added to a texel is clamped to this (the f16 target's headroom).
     max_value: f32,
     // 1 / N².
     inv_n2: f32,
@@ -37,6 +37,8 @@ struct ConvParams {
 }
 
 const LUMA: vec3<f32> = vec3<f32>(0.2126, 0.7152, 0.0722);
+// Largest finite f16: the HDR target holds nothing brighter.
+const F16_MAX: f32 = 65504.0;
 
 fn conj(z: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(z.x, -z.y);
@@ -78,7 +80,7 @@ fn bright_pass(@builtin(global_invocation_id) id: vec3<u32>) {
                 let px = id.xy * p.downsample + vec2<u32>(dx, dy);
                 if px.x < p.view_w && px.y < p.view_h {
                     let c = textureLoad(hdr, vec2<u32>(p.origin_x, p.origin_y) + px, 0).rgb;
-                    rgb += finite_or_zero(c, p.max_value);
+                    rgb += finite_or_zero(c, F16_MAX);
                     count += 1u;
                 }
             }
