@@ -93,6 +93,10 @@ pub(crate) struct PsfBatch {
     task: Task<Vec<Result<GlarePsf, OpticsError>>>,
 }
 
+/// A job's mask ready to transform: patch × pupil, foreshortened, f32; its
+/// transmitted fraction; the method.
+type Prepared = (Field<f32>, f32, Method);
+
 /// Everything a PSF computation needs, owned, for a background task.
 pub(crate) struct PsfJob {
     pub wipers: WiperSystem,
@@ -140,7 +144,7 @@ impl PsfJob {
 
     /// The patch × pupil, foreshortened, in f32; its transmitted fraction
     /// (Σ|t|² / pupil area); the optics method.
-    fn prepare(&self) -> Result<(Field<f32>, f32, Method), OpticsError> {
+    fn prepare(&self) -> Result<Prepared, OpticsError> {
         let n = self.n;
         let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
         let patch = self.wipers.micro_patch(uv, self.pupil_m, n, None, HELIUM_D_M)?;
@@ -205,7 +209,7 @@ impl PsfJob {
     pub(crate) fn run_batch(jobs: Vec<PsfJob>, gpu: Arc<GpuContext>) -> Vec<Result<GlarePsf, OpticsError>> {
         let start = std::time::Instant::now();
         let mut out: Vec<Option<Result<GlarePsf, OpticsError>>> = (0..jobs.len()).map(|_| None).collect();
-        let prepared: Vec<Result<(Field<f32>, f32, Method), OpticsError>> = jobs.iter().map(|j| j.prepare()).collect();
+        let prepared: Vec<Result<Prepared, OpticsError>> = jobs.iter().map(|j| j.prepare()).collect();
         // Batched by what one transform shares: N, pitch, chirp.
         let mut groups: Vec<((usize, u64, bool), Vec<usize>)> = Vec::new();
         for (i, (job, p)) in jobs.iter().zip(&prepared).enumerate() {
@@ -285,7 +289,7 @@ impl PsfJob {
     /// job has one (monochrome), else the CPU.
     fn finish(
         self,
-        (mask32, transmitted_fraction, method): (Field<f32>, f32, Method),
+        (mask32, transmitted_fraction, method): Prepared,
         mut gpu_error: Option<String>,
         try_gpu: bool,
     ) -> Result<GlarePsf, OpticsError> {

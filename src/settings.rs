@@ -150,7 +150,7 @@ impl Windshield {
     /// Streaked glass after rain, far field, monochrome: the default.
     pub const NIGHT_AFTER_RAIN: Self = Self {
         radius_m: 4.0,
-        rake_rad: 1.047_197_6,
+        rake_rad: std::f32::consts::FRAC_PI_3,
         distance_m: 0.7,
         thickness_m: 5e-3,
         glass_size_m: Vec2::new(1.4, 0.75),

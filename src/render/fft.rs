@@ -95,7 +95,7 @@ impl GpuFft2 {
             return Err(format!("batch = {batch} is invalid: must be between 1 and {MAX_BATCH}"));
         }
         let bytes = (batch * n * n * 8) as u64;
-        let limit = device.limits().max_storage_buffer_binding_size as u64;
+        let limit = device.limits().max_storage_buffer_binding_size;
         if bytes > limit {
             return Err(format!(
                 "batch = {batch} of {n}² needs a {bytes}-byte buffer, above the device's max_storage_buffer_binding_size {limit}"

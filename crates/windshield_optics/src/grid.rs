@@ -161,6 +161,7 @@ impl<T: Real> Field<T> {
     /// Checks every sample is finite (what each transform does first).
     /// `x − x` is 0 for finite `x` and NaN for NaN or ±Inf; eight
     /// independent lanes let the sum vectorise, and rows run in parallel.
+    #[allow(clippy::eq_op)] // `x − x` is the point: it is NaN exactly for non-finite x
     pub fn check_finite(&self) -> Result<(), OpticsError> {
         use rayon::prelude::*;
         let n = self.grid.n;
