@@ -235,14 +235,10 @@ fn prepare_convolution(
         let psf = &glare.psf;
         let radius = (psf.n / 2) as f32 * psf.angular_pitch_rad as f32 * texels_per_rad[0].max(texels_per_rad[1]);
         let grid = plan_grid(size.to_array(), radius, glare.max_n as usize);
-        let fits = existing
-            .as_ref()
-            .is_some_and(|v| v.convolver.grid() == grid && v.convolver.target_format() == view.target_format);
         let mut created = None;
-        let convolution = if fits {
-            existing.as_deref_mut().expect("checked")
-        } else {
-            match GlareConvolver::new(wgpu_device, grid, view.target_format) {
+        let convolution = match existing.as_deref_mut() {
+            Some(v) if v.convolver.grid() == grid && v.convolver.target_format() == view.target_format => v,
+            _ => match GlareConvolver::new(wgpu_device, grid, view.target_format) {
                 Ok(convolver) => created.insert(ConvolutionView { convolver, kernel_key: None }),
                 Err(e) => {
                     if warned.insert(e.clone()) {
@@ -250,7 +246,7 @@ fn prepare_convolution(
                     }
                     continue;
                 }
-            }
+            },
         };
         let key = KernelKey { psf: Arc::as_ptr(psf) as usize, gain: glare.gain, texels_per_rad, grid };
         if convolution.kernel_key != Some(key) {

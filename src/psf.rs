@@ -231,12 +231,11 @@ impl PsfJob {
                 let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
                 let mut psfs = Vec::with_capacity(members.len());
                 for chunk in members.chunks(plan.batch()) {
+                    // Only prepared jobs were grouped: every member is Ok.
                     let data: Vec<Vec<[f32; 2]>> = chunk
                         .iter()
-                        .map(|&i| match &prepared[i] {
-                            Ok((m, ..)) => m.data().iter().map(|z| [z.re, z.im]).collect(),
-                            Err(_) => unreachable!("only prepared jobs are grouped"),
-                        })
+                        .filter_map(|&i| prepared[i].as_ref().ok())
+                        .map(|(m, ..)| m.data().iter().map(|z| [z.re, z.im]).collect())
                         .collect();
                     let refs: Vec<&[[f32; 2]]> = data.iter().map(|v| v.as_slice()).collect();
                     let got = plan.psf_batch_blocking(device, queue, &refs, pitch, HELIUM_D_M, distance, chirp)?;
