@@ -7,6 +7,7 @@
 //! `cargo bench --bench gpu_convolution` (any Vulkan adapter; lavapipe runs
 //! it on the CPU, where only the split across stages means something).
 
+use bevy_windshield_diffraction::draw::MAX_GLARE_HDR_VALUE;
 use bevy_windshield_diffraction::render::convolution::{
     ConvolutionParams, ConvolutionTimes, GlareConvolver, plan_grid,
 };
@@ -65,7 +66,7 @@ fn main() {
             queue.submit([encoder.finish()]);
             conv.set_params(
                 &queue,
-                &ConvolutionParams { origin: [0, 0], view: [w, h], threshold: 0.0, max_value: 32768.0 },
+                &ConvolutionParams { origin: [0, 0], view: [w, h], threshold: 0.0, max_value: MAX_GLARE_HDR_VALUE },
             );
             let runs = if n <= 512 { 20 } else { 6 };
             let (mut wall, mut stages) = (Vec::new(), Vec::<ConvolutionTimes>::new());

@@ -51,12 +51,14 @@ struct SpriteAssets {
     illuminance_lux: f32,
 }
 
-/// Largest value a glare quad writes into the HDR target (after the
-/// camera's exposure). Bevy's HDR target is Rgba16Float (max 65 504): a
-/// brighter quad, or two overlapping ones, would store Inf, which comes out
-/// of tonemapping black. Half of the range leaves room for the scene's own
-/// light under the quad; the display saturates long before (1.0 is white).
-pub const MAX_GLARE_HDR_VALUE: f32 = 32_768.0;
+/// Largest value a glare quad (or the convolution) writes into the HDR
+/// target (after the camera's exposure). Bevy's HDR target is Rgba16Float
+/// (max 65 504): a brighter sum stores Inf, which comes out of tonemapping
+/// black. A quarter of the range leaves room for two overlapping clamped
+/// quads and as much of the scene's own light again (half, 32 768, did not:
+/// two such quads alone sum to 65 536, tests/plugin.rs); the display
+/// saturates long before (1.0 is white).
+pub const MAX_GLARE_HDR_VALUE: f32 = 16_384.0;
 
 /// New assets also when the light at the pupil changed by more than this
 /// fraction (a source approaching head-on keeps its PSF but brightens).

@@ -354,3 +354,39 @@ fn convolution_mode_computes_one_kernel_for_the_view_centre_only() {
     // Without a render app no ConvolutionGlare is made (nothing would take it).
     assert!(app.world().get::<bevy_windshield_diffraction::ConvolutionGlare>(cam).is_none());
 }
+
+/// A light far beyond any real headlight (1e15 lm at 30 m) gets a quad
+/// whose emissive stays below the f16 HDR target's range after the
+/// camera's exposure (`MAX_GLARE_HDR_VALUE`), at two exposures: two
+/// overlapping quads and the scene's own light still fit below 65 504, so
+/// no Inf reaches tonemapping. (With the old bound, half the range, this
+/// test failed: two clamped quads summed to 65 536.)
+#[test]
+fn glare_quads_are_clamped_below_the_f16_hdr_range() {
+    use bevy::camera::Exposure;
+    use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+    use bevy_windshield_diffraction::GlareSprite;
+    use bevy_windshield_diffraction::draw::MAX_GLARE_HDR_VALUE;
+    for exposure in [Exposure::default(), Exposure { ev100: 0.0 }] {
+        let mut app = app();
+        app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+        let cam = camera(&mut app, Windshield::default());
+        app.world_mut().entity_mut(cam).insert(exposure);
+        let l = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+        app.world_mut().get_mut::<PointLight>(l).unwrap().intensity = 1e15;
+        settle(&mut app, cam);
+        app.update();
+        let mut q = app.world_mut().query::<(&GlareSprite, &MeshMaterial3d<StandardMaterial>)>();
+        let material = q.iter(app.world()).map(|(_, m)| m.0.clone()).next().expect("a quad");
+        let m = app.world().resource::<Assets<StandardMaterial>>().get(&material).unwrap();
+        let hdr = m.emissive.red * exposure.exposure();
+        assert!(
+            hdr.is_finite() && hdr <= MAX_GLARE_HDR_VALUE * 1.0001,
+            "ev100 {}: {hdr} in the HDR target",
+            exposure.ev100
+        );
+        assert!(hdr >= 0.99 * MAX_GLARE_HDR_VALUE, "the clamp, not the light, set it: {hdr}");
+        // Two overlapping clamped quads and as much scene light again fit f16.
+        assert!(2.0 * hdr + MAX_GLARE_HDR_VALUE <= 65_504.0, "two overlapping quads overflow f16: {hdr}");
+    }
+}
