@@ -15,15 +15,18 @@ run psf --method fraunhofer --spectrum 380:780:41 --illuminant led --out docs/ps
 # Headless frames need a Vulkan adapter (Mesa's lavapipe works: apt-get install mesa-vulkan-drivers).
 cargo run --profile "$profile" -q --example headless_glare -- --out docs/headless_glare_on.png
 cargo run --profile "$profile" -q --example headless_glare -- --off --out docs/headless_glare_off.png
-# The night drive, 1.5 s in, seed 7: glare off | on (far field), Fresnel, and 16 wavelengths.
+# The night drive, 1.5 s in, seed 7: glare off | on (far field), Fresnel, 16 wavelengths, and
+# off | the convolution mode.
 drive() { cargo run --profile "$profile" -q --example night_drive -- --headless --frames 1 --start-s 1.5 \
   --size 960x540 --patch 1024 "$@"; }
 tmp="$(mktemp -d)"
 drive --quality interactive --compare --out "$tmp/fraunhofer"
 drive --quality interactive --method fresnel --out "$tmp/fresnel"
 drive --quality balanced --spectral 16 --out "$tmp/spectral"
+drive --quality interactive --convolution --compare --out "$tmp/convolution"
 cp "$tmp/fraunhofer/compare_0000.png" docs/night_drive_compare.png
 cp "$tmp/fraunhofer/frame_0000.png" docs/night_drive_fraunhofer.png
 cp "$tmp/fresnel/frame_0000.png" docs/night_drive_fresnel.png
 cp "$tmp/spectral/frame_0000.png" docs/night_drive_spectral.png
+cp "$tmp/convolution/compare_0000.png" docs/night_drive_convolution.png
 rm -rf "$tmp"
