@@ -43,7 +43,8 @@ fn glare_adds_light_around_the_headlight_only() {
 /// black with it (a NaN in the HDR target shows black), the backdrop's
 /// corners are unchanged, the glare adds light. (Overflow of the f16 target
 /// itself is prevented by `draw::MAX_GLARE_HDR_VALUE`; with the clamp
-/// removed this test still passed on lavapipe, so it does not prove it.)
+/// removed this test still passed on lavapipe, so the clamp has its own
+/// test: tests/plugin.rs, `glare_quads_are_clamped_below_the_f16_hdr_range`.)
 #[test]
 fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
     use bevy::camera::{Exposure, RenderTarget};
