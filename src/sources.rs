@@ -56,6 +56,19 @@ struct Crossing {
     outer_hit_distance_m: f64,
 }
 
+impl Crossing {
+    /// What a PSF for a source of `spectrum` crossing here depends on.
+    fn inputs(&self, spectrum: SourceSpectrumKind, settings_key: [u64; 12]) -> PsfInputs {
+        PsfInputs {
+            glass_uv_m: self.uv,
+            incidence_rad: self.incidence_rad,
+            azimuth_rad: self.azimuth_rad,
+            spectrum,
+            settings_key,
+        }
+    }
+}
+
 fn crossing(state: &WindshieldState, d: DVec3, air: &Air) -> Option<Crossing> {
     let settings = &state.settings;
     let Ok(Ok(trace)) = state.glass.trace(d, windshield_optics::HELIUM_D_M, air) else { return None };
@@ -106,13 +119,7 @@ impl WindshieldState {
             return None;
         }
         let c = crossing(self, d.normalize(), &air)?;
-        let inputs = PsfInputs {
-            glass_uv_m: c.uv,
-            incidence_rad: c.incidence_rad,
-            azimuth_rad: c.azimuth_rad,
-            spectrum,
-            settings_key: s.psf_key(),
-        };
+        let inputs = c.inputs(spectrum, s.psf_key());
         Some(PsfJob::new(s, &self.wipers, inputs, None).run().map(|psf| SourcePsf {
             psf,
             glass_uv_m: c.uv,
@@ -120,6 +127,26 @@ impl WindshieldState {
             transmittance: c.transmittance,
         }))
     }
+}
+
+/// The cache entry of `source` (new ones stale), marked stale when its
+/// inputs moved past the tolerances or its patch was swept.
+fn track<'a>(
+    state: &'a mut WindshieldState,
+    source: Entity,
+    inputs: PsfInputs,
+    swept: bool,
+    settings: &crate::Windshield,
+) -> &'a SourceRecord {
+    let record = state.sources.entry(source).or_insert_with(|| SourceRecord {
+        inputs,
+        psf: None,
+        task: None,
+        batched: false,
+        stale: true,
+    });
+    refresh(record, inputs, swept, settings);
+    record
 }
 
 /// Marks `record` stale when its inputs moved past the tolerances or its
@@ -187,22 +214,8 @@ pub fn discover_sources(
         if settings.glare_mode == GlareMode::Convolution {
             // One kernel: the glass on the view axis (+z in the eye frame).
             let kernel = crossing(state, DVec3::Z, &air).map(|c| {
-                let inputs = PsfInputs {
-                    glass_uv_m: c.uv,
-                    incidence_rad: c.incidence_rad,
-                    azimuth_rad: c.azimuth_rad,
-                    spectrum: SourceSpectrumKind::Equal,
-                    settings_key: key,
-                };
                 let swept = swept(state, c.uv);
-                let record = state.sources.entry(camera).or_insert_with(|| SourceRecord {
-                    inputs,
-                    psf: None,
-                    task: None,
-                    batched: false,
-                    stale: true,
-                });
-                refresh(record, inputs, swept, &settings);
+                let record = track(state, camera, c.inputs(SourceSpectrumKind::Equal, key), swept, &settings);
                 seen.insert(camera);
                 VisibleSource {
                     entity: camera,
@@ -274,22 +287,8 @@ pub fn discover_sources(
                 continue;
             }
             let spectrum = marker.map(|g| g.spectrum).unwrap_or(SourceSpectrumKind::Halogen);
-            let inputs = PsfInputs {
-                glass_uv_m: c.uv,
-                incidence_rad: c.incidence_rad,
-                azimuth_rad: c.azimuth_rad,
-                spectrum,
-                settings_key: key,
-            };
             let swept = swept(state, c.uv);
-            let record = state.sources.entry(entity).or_insert_with(|| SourceRecord {
-                inputs,
-                psf: None,
-                task: None,
-                batched: false,
-                stale: true,
-            });
-            refresh(record, inputs, swept, &settings);
+            let record = track(state, entity, c.inputs(spectrum, key), swept, &settings);
             seen.insert(entity);
             stats.sources_visible += 1;
             visible.sources.push(VisibleSource {
