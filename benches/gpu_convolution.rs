@@ -19,19 +19,15 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
-        ..wgpu::InstanceDescriptor::new_without_display_handle()
-    });
-    let Ok(adapter) = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())) else {
-        eprintln!("no Vulkan adapter: nothing to measure");
-        return;
+    let (device, queue, info) = match bevy_windshield_diffraction::headless::vulkan_device() {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("no Vulkan adapter: nothing to measure ({e})");
+            return;
+        }
     };
-    let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
-    let descriptor = wgpu::DeviceDescriptor { required_features: features, ..Default::default() };
-    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&descriptor)).expect("a device");
-    let info = adapter.get_info();
-    println!("adapter: {} ({:?}), timestamps: {}", info.name, info.device_type, !features.is_empty());
+    let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+    println!("adapter: {} ({:?}), timestamps: {timestamps}", info.name, info.device_type);
     println!();
     println!("Kernel reach 16 texels (the default 256² PSF, ±0.7°, at 1080p and a 45° field of view).");
     println!();

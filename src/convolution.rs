@@ -314,19 +314,8 @@ mod tests {
         intensity[c * n + c] = 50.0; // the core
         let total: f32 = intensity.iter().sum();
         intensity.iter_mut().for_each(|v| *v /= total);
-        GlarePsf {
-            n,
-            angular_pitch_rad: 1e-4,
-            rgb: rgb.then(|| intensity.iter().map(|v| [*v * 1.2, *v, *v * 0.8]).collect()),
-            intensity,
-            transmitted_fraction: 0.9,
-            ffts: 1,
-            compute_s: 0.0,
-            on_gpu: false,
-            gpu_passes: None,
-            gpu_error: None,
-            texture: None,
-        }
+        let rgb = rgb.then(|| intensity.iter().map(|v| [*v * 1.2, *v, *v * 0.8]).collect());
+        GlarePsf::new(n, 1e-4, intensity, rgb, 0.9)
     }
 
     /// The kernel's channels each sum to gain × the share of the light

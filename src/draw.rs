@@ -325,19 +325,7 @@ mod tests {
             *v = 10f32.powf(-7.0 * ((i * 37) % (n * n)) as f32 / (n * n) as f32);
         }
         intensity[5] = 3e30;
-        let psf = GlarePsf {
-            n,
-            angular_pitch_rad: 1e-4,
-            intensity: intensity.clone(),
-            rgb: None,
-            transmitted_fraction: 0.5,
-            ffts: 1,
-            compute_s: 0.0,
-            on_gpu: false,
-            gpu_passes: None,
-            gpu_error: None,
-            texture: None,
-        };
+        let psf = GlarePsf::new(n, 1e-4, intensity.clone(), None, 0.5);
         let (image, peak) = psf_image(&psf);
         assert_eq!(peak, 3e30, "the peak's scale is kept in f32");
         let data = image.data.as_ref().unwrap();

@@ -244,21 +244,49 @@ pub fn render_headlight_frame_with(
     Ok(frames.remove(0).1)
 }
 
+fn vulkan_adapter() -> Result<wgpu::Adapter, String> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
+    bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).map_err(|e| e.to_string())
+}
+
 /// For tests: whether a Vulkan adapter exists. Without one it prints
 /// "skipped: no adapter" and returns false, except when `CI` is set: CI
 /// installs lavapipe, so a missing adapter there is a broken setup and this
 /// panics (the GPU tests fail, not skip).
 pub fn vulkan_adapter_or_skip() -> bool {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
-        ..wgpu::InstanceDescriptor::new_without_display_handle()
-    });
-    let found = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).is_ok();
-    assert!(found || std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe)");
-    if !found {
-        eprintln!("skipped: no adapter");
+    vulkan_device_or_skip().is_some()
+}
+
+/// For tests and benchmarks: a device on the first Vulkan adapter, with
+/// timestamp queries where the adapter has them, and the adapter's
+/// description; or why there is none.
+pub fn vulkan_device() -> Result<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo), String> {
+    let adapter = vulkan_adapter()?;
+    let descriptor = wgpu::DeviceDescriptor {
+        required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
+        ..Default::default()
+    };
+    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&descriptor)).map_err(|e| e.to_string())?;
+    Ok((device, queue, adapter.get_info()))
+}
+
+/// For tests: [`vulkan_device`], or "skipped: no adapter" and None — except
+/// under CI (`CI` set), where a missing adapter panics.
+pub fn vulkan_device_or_skip() -> Option<(wgpu::Device, wgpu::Queue)> {
+    match vulkan_device() {
+        Ok((device, queue, info)) => {
+            eprintln!("adapter: {} ({:?})", info.name, info.device_type);
+            Some((device, queue))
+        }
+        Err(e) => {
+            assert!(std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe): {e}");
+            eprintln!("skipped: no adapter ({e})");
+            None
+        }
     }
-    found
 }
 
 /// For tests: the summed Rec. 709 luma of the pixels in `[x0, x1) × [y0,

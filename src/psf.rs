@@ -50,6 +50,39 @@ pub struct GlarePsf {
     pub(crate) texture: Option<Arc<(Vec<u8>, f32)>>,
 }
 
+impl GlarePsf {
+    /// A PSF from unit-sum samples, with the bookkeeping of a CPU one (one
+    /// FFT, no GPU, no time or texture yet); callers override the rest.
+    pub(crate) fn new(
+        n: usize,
+        angular_pitch_rad: f64,
+        intensity: Vec<f32>,
+        rgb: Option<Vec<[f32; 3]>>,
+        transmitted_fraction: f32,
+    ) -> Self {
+        Self {
+            n,
+            angular_pitch_rad,
+            intensity,
+            rgb,
+            transmitted_fraction,
+            ffts: 1,
+            compute_s: 0.0,
+            on_gpu: false,
+            gpu_passes: None,
+            gpu_error: None,
+            texture: None,
+        }
+    }
+}
+
+/// `v` scaled to unit sum, summed in f64 (all zeros stay zeros).
+fn unit_sum(v: &[f32]) -> Vec<f32> {
+    let total: f64 = v.iter().map(|x| *x as f64).sum();
+    let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
+    v.iter().map(|x| (*x as f64 * scale) as f32).collect()
+}
+
 /// When the CPU PSFs are waited for.
 ///
 /// `Background` (the default) never blocks a frame: a changed source shows
@@ -175,21 +208,8 @@ impl PsfJob {
         transmitted_fraction: f32,
         gpu_passes: Option<PassTimes>,
     ) -> GlarePsf {
-        let total: f64 = intensity.iter().map(|v| *v as f64).sum();
-        let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
-        GlarePsf {
-            n,
-            angular_pitch_rad,
-            intensity: intensity.iter().map(|v| (*v as f64 * scale) as f32).collect(),
-            rgb: None,
-            transmitted_fraction,
-            ffts: 1,
-            compute_s: 0.0,
-            on_gpu: true,
-            gpu_passes,
-            gpu_error: None,
-            texture: None,
-        }
+        let psf = GlarePsf::new(n, angular_pitch_rad, unit_sum(intensity), None, transmitted_fraction);
+        GlarePsf { on_gpu: true, gpu_passes, ..psf }
     }
 
     /// Whether the GPU's single-FFT kernel computes this job's transform
@@ -309,22 +329,8 @@ impl PsfJob {
             let method = if method == Method::Fresnel { Method::Auto } else { method };
             let psf =
                 Propagator::<f32>::new(n)?.psf(&mask32, Propagation::try_new(HELIUM_D_M, self.distance_m)?, method)?;
-            let total: f64 = psf.intensity.iter().map(|v| *v as f64).sum();
-            let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
-            let intensity = psf.intensity.iter().map(|v| (*v as f64 * scale) as f32).collect();
-            return Ok(GlarePsf {
-                n,
-                angular_pitch_rad: psf.angular_pitch_rad(),
-                intensity,
-                rgb: None,
-                transmitted_fraction,
-                ffts: 1,
-                compute_s: 0.0,
-                on_gpu: false,
-                gpu_passes: None,
-                gpu_error,
-                texture: None,
-            });
+            let out = GlarePsf::new(n, psf.angular_pitch_rad(), unit_sum(&psf.intensity), None, transmitted_fraction);
+            return Ok(GlarePsf { gpu_error, ..out });
         }
         let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
         let source = match self.inputs.spectrum {
@@ -362,19 +368,9 @@ impl PsfJob {
         let intensity = s.xyz.iter().map(|v| (v[1] * scale) as f32).collect();
         let rgb =
             s.rgb().iter().map(|c| [(c[0] * scale) as f32, (c[1] * scale) as f32, (c[2] * scale) as f32]).collect();
-        Ok(GlarePsf {
-            n,
-            angular_pitch_rad: s.grid.pitch_m() / self.distance_m,
-            intensity,
-            rgb: Some(rgb),
-            transmitted_fraction,
-            ffts: if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize },
-            compute_s: 0.0,
-            on_gpu,
-            gpu_passes,
-            gpu_error,
-            texture: None,
-        })
+        let psf = GlarePsf::new(n, s.grid.pitch_m() / self.distance_m, intensity, Some(rgb), transmitted_fraction);
+        let ffts = if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize };
+        Ok(GlarePsf { ffts, on_gpu, gpu_passes, gpu_error, ..psf })
     }
 
     /// The far-field spectral PSF on the GPU (one transform, rescaled and

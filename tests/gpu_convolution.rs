@@ -36,23 +36,7 @@ fn grids_leave_no_wrap_around_and_downsample_only_when_needed() {
 }
 
 fn device() -> Option<(wgpu::Device, wgpu::Queue)> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
-        ..wgpu::InstanceDescriptor::new_without_display_handle()
-    });
-    let adapter = match bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())) {
-        Ok(a) => a,
-        Err(e) => {
-            assert!(std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe): {e}");
-            eprintln!("skipped: no adapter ({e})");
-            return None;
-        }
-    };
-    let desc = wgpu::DeviceDescriptor {
-        required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
-        ..Default::default()
-    };
-    bevy::tasks::block_on(adapter.request_device(&desc)).ok()
+    bevy_windshield_diffraction::headless::vulkan_device_or_skip()
 }
 
 /// A kernel as taps (dx, dy, rgb): a streak along `dir`, each channel its

@@ -18,21 +18,7 @@ fn wgsl_validates_without_a_device() {
 }
 
 fn device() -> Option<(wgpu::Device, wgpu::Queue)> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
-        ..wgpu::InstanceDescriptor::new_without_display_handle()
-    });
-    let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()));
-    let adapter = match adapter {
-        Ok(a) => a,
-        Err(e) => {
-            assert!(std::env::var_os("CI").is_none(), "CI must have a Vulkan adapter (lavapipe): {e}");
-            eprintln!("skipped: no adapter ({e})");
-            return None;
-        }
-    };
-    eprintln!("adapter: {:?}", adapter.get_info());
-    bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default())).ok()
+    bevy_windshield_diffraction::headless::vulkan_device_or_skip()
 }
 
 fn random(n: usize, seed: u64) -> Vec<Complex<f64>> {

@@ -12,7 +12,7 @@
 //! into the others. The result is the circular convolution, so N must
 //! exceed the view's cells plus the kernel's radius ([`plan_grid`]).
 
-use super::fft::{GpuFft2, MAX_N, read_back};
+use super::fft::{GpuFft2, MAX_N, Timestamps, read_back};
 
 /// The shader source.
 pub const CONVOLUTION_WGSL: &str = include_str!("convolution.wgsl");
@@ -125,7 +125,7 @@ pub struct GlareConvolver {
     multiply_groups: [wgpu::BindGroup; 2],
     composite_group: wgpu::BindGroup,
     target_format: wgpu::TextureFormat,
-    timer: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer, f64)>,
+    timer: Option<Timestamps>,
 }
 
 impl GlareConvolver {
@@ -275,27 +275,8 @@ impl GlareConvolver {
     /// Times every stage with GPU timestamps from now on, where the device
     /// has `Features::TIMESTAMP_QUERY`; returns whether it has.
     pub fn enable_timestamps(&mut self, device: &wgpu::Device, queue: &wgpu::Queue) -> bool {
-        if !device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
-            return false;
-        }
-        let set = device.create_query_set(&wgpu::QuerySetDescriptor {
-            label: Some("windshield:convolution:timestamps"),
-            ty: wgpu::QueryType::Timestamp,
-            count: TIMESTAMPS,
-        });
-        let buffer = |usage, label| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: TIMESTAMPS as u64 * 8,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
-        use wgpu::BufferUsages as U;
-        let resolve = buffer(U::QUERY_RESOLVE | U::COPY_SRC, "windshield:convolution:timestamps_resolve");
-        let readback = buffer(U::MAP_READ | U::COPY_DST, "windshield:convolution:timestamps_readback");
-        self.timer = Some((set, resolve, readback, queue.get_timestamp_period() as f64));
-        true
+        self.timer = Timestamps::new(device, queue, TIMESTAMPS, "windshield:convolution:timestamps");
+        self.timer.is_some()
     }
 
     /// Records the whole convolution: reads `hdr` (the view's HDR texels),
@@ -309,8 +290,8 @@ impl GlareConvolver {
         target: &wgpu::TextureView,
     ) {
         let ts = |first: u32| {
-            self.timer.as_ref().map(|(set, ..)| wgpu::ComputePassTimestampWrites {
-                query_set: set,
+            self.timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
+                query_set: &t.set,
                 beginning_of_pass_write_index: Some(first),
                 end_of_pass_write_index: Some(first + 1),
             })
@@ -335,7 +316,7 @@ impl GlareConvolver {
             pass.set_bind_group(0, &bright_group, &[]);
             pass.dispatch_workgroups(groups, groups, 1);
         }
-        let set = self.timer.as_ref().map(|t| &t.0);
+        let set = self.timer.as_ref().map(|t| &t.set);
         for (i, fft) in self.image.iter().enumerate() {
             fft.encode_timed(encoder, set.map(|s| (s, 2 + 4 * i as u32)));
         }
@@ -363,8 +344,8 @@ impl GlareConvolver {
                     ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
                 })],
                 depth_stencil_attachment: None,
-                timestamp_writes: self.timer.as_ref().map(|(set, ..)| wgpu::RenderPassTimestampWrites {
-                    query_set: set,
+                timestamp_writes: self.timer.as_ref().map(|t| wgpu::RenderPassTimestampWrites {
+                    query_set: &t.set,
                     beginning_of_pass_write_index: Some(20),
                     end_of_pass_write_index: Some(21),
                 }),
@@ -375,26 +356,24 @@ impl GlareConvolver {
             pass.set_bind_group(0, &self.composite_group, &[]);
             pass.draw(0..3, 0..1);
         }
-        if let Some((set, resolve, readback, _)) = &self.timer {
-            encoder.resolve_query_set(set, 0..TIMESTAMPS, resolve, 0);
-            encoder.copy_buffer_to_buffer(resolve, 0, readback, 0, TIMESTAMPS as u64 * 8);
+        if let Some(t) = &self.timer {
+            t.resolve(encoder);
         }
     }
 
     /// The stage times of the last submitted [`GlareConvolver::encode`],
     /// blocking until the GPU has finished it (benchmarks and tests).
     pub fn read_times_blocking(&self, device: &wgpu::Device) -> Result<Option<ConvolutionTimes>, String> {
-        let Some((_, _, readback, period_ns)) = &self.timer else { return Ok(None) };
-        let raw = read_back(device, readback)?;
-        let t: Vec<u64> = raw.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap())).collect();
-        let span = |a: usize| t[a + 1].saturating_sub(t[a]) as f64 * period_ns * 1e-9;
-        let fft = |first: usize| (0..4).step_by(2).map(|k| span(first + k) + span(first + 4 + k)).sum::<f64>();
+        let Some(t) = &self.timer else { return Ok(None) };
+        // Pairs: bright 0; forward transforms 1-4 (rows, columns each);
+        // multiply 5; transforms back 6-9; composite 10.
+        let span = t.pair_spans_blocking(device)?;
         Ok(Some(ConvolutionTimes {
-            bright_s: span(0),
-            forward_fft_s: fft(2),
-            multiply_s: span(10),
-            inverse_fft_s: fft(12),
-            composite_s: span(20),
+            bright_s: span[0],
+            forward_fft_s: span[1..5].iter().sum(),
+            multiply_s: span[5],
+            inverse_fft_s: span[6..10].iter().sum(),
+            composite_s: span[10],
         }))
     }
 

@@ -396,11 +396,61 @@ impl std::ops::AddAssign for PassTimes {
     }
 }
 
-struct PassTimer {
-    set: wgpu::QuerySet,
+/// GPU timestamp queries written in begin/end pairs by the passes of one
+/// submission, resolved into a readable buffer (shared by the PSF and the
+/// convolution timers).
+pub(crate) struct Timestamps {
+    /// Pair k is written at indices 2k (begin) and 2k + 1 (end).
+    pub(crate) set: wgpu::QuerySet,
     resolve: wgpu::Buffer,
     readback: wgpu::Buffer,
+    count: u32,
     period_ns: f64,
+}
+
+impl Timestamps {
+    /// `count` timestamps, or None where the device lacks `TIMESTAMP_QUERY`.
+    pub(crate) fn new(device: &wgpu::Device, queue: &wgpu::Queue, count: u32, label: &str) -> Option<Self> {
+        if !device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            return None;
+        }
+        let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some(label),
+            ty: wgpu::QueryType::Timestamp,
+            count,
+        });
+        let buffer = |usage| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: count as u64 * 8,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        let (resolve, readback) = (buffer(U::QUERY_RESOLVE | U::COPY_SRC), buffer(U::MAP_READ | U::COPY_DST));
+        Some(Self { set, resolve, readback, count, period_ns: queue.get_timestamp_period() as f64 })
+    }
+
+    /// Records the resolve and the copy for [`Timestamps::pair_spans_blocking`].
+    pub(crate) fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
+        encoder.resolve_query_set(&self.set, 0..self.count, &self.resolve, 0);
+        encoder.copy_buffer_to_buffer(&self.resolve, 0, &self.readback, 0, self.count as u64 * 8);
+    }
+
+    /// Seconds between each pair's begin and end, once the submission that
+    /// resolved them is done (blocks).
+    pub(crate) fn pair_spans_blocking(&self, device: &wgpu::Device) -> Result<Vec<f64>, String> {
+        let ticks: Vec<u64> = read_back(device, &self.readback)?
+            .chunks_exact(8)
+            .map(|c| u64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        Ok(ticks.chunks_exact(2).map(|p| p[1].saturating_sub(p[0]) as f64 * self.period_ns * 1e-9).collect())
+    }
+}
+
+struct PassTimer {
+    stamps: Timestamps,
     last: std::cell::Cell<Option<PassTimes>>,
 }
 
@@ -460,32 +510,9 @@ impl GpuPsf {
     /// Times every pass with GPU timestamps from now on, where the device
     /// was created with `Features::TIMESTAMP_QUERY`; returns whether it was.
     pub fn enable_timestamps(&mut self, device: &wgpu::Device, queue: &wgpu::Queue) -> bool {
-        if !device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
-            return false;
-        }
-        let count = PASSES as u32 * 2;
-        let set = device.create_query_set(&wgpu::QuerySetDescriptor {
-            label: Some("windshield:psf:timestamps"),
-            ty: wgpu::QueryType::Timestamp,
-            count,
-        });
-        let buffer = |usage, label| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: count as u64 * 8,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
-        use wgpu::BufferUsages as U;
-        self.timer = Some(PassTimer {
-            resolve: buffer(U::QUERY_RESOLVE | U::COPY_SRC, "windshield:psf:timestamps_resolve"),
-            readback: buffer(U::MAP_READ | U::COPY_DST, "windshield:psf:timestamps_readback"),
-            set,
-            period_ns: queue.get_timestamp_period() as f64,
-            last: std::cell::Cell::new(None),
-        });
-        true
+        let stamps = Timestamps::new(device, queue, PASSES as u32 * 2, "windshield:psf:timestamps");
+        self.timer = stamps.map(|stamps| PassTimer { stamps, last: std::cell::Cell::new(None) });
+        self.timer.is_some()
     }
 
     /// GPU time of each pass of the last PSF, when timestamps are on.
@@ -506,8 +533,9 @@ impl GpuPsf {
         distance_m: f64,
         with_chirp: bool,
     ) -> Result<Vec<f32>, String> {
-        let raw = self.run(device, queue, &[mask], pitch_m, wavelength_m, distance_m, with_chirp, None)?;
-        Ok(raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+        let mut psfs =
+            self.psf_batch_blocking(device, queue, &[mask], pitch_m, wavelength_m, distance_m, with_chirp)?;
+        Ok(psfs.swap_remove(0))
     }
 
     /// The PSFs of several masks on the same grid, wavelength and distance
@@ -661,7 +689,7 @@ impl GpuPsf {
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
         let stamps = |first: u32| {
             self.timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
-                query_set: &t.set,
+                query_set: &t.stamps.set,
                 beginning_of_pass_write_index: Some(first),
                 end_of_pass_write_index: Some(first + 1),
             })
@@ -678,7 +706,7 @@ impl GpuPsf {
                 pass.dispatch_workgroups(groups, groups, count as u32);
             };
         pass2d(&mut encoder, "windshield:psf:chirp_pass", &self.chirp_pipeline, &chirp0, &chirp1, 0);
-        self.fft.encode_batch(&mut encoder, self.timer.as_ref().map(|t| (&t.set, 2)), count);
+        self.fft.encode_batch(&mut encoder, self.timer.as_ref().map(|t| (&t.stamps.set, 2)), count);
         pass2d(&mut encoder, "windshield:psf:intensity_pass", &self.intensity_pipeline, &int0, &int1, 6);
         let spectral_buffers = match spectral {
             Some(rows) => {
@@ -713,8 +741,7 @@ impl GpuPsf {
             }
         };
         if let Some(t) = &self.timer {
-            encoder.resolve_query_set(&t.set, 0..PASSES as u32 * 2, &t.resolve, 0);
-            encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, PASSES as u64 * 16);
+            t.stamps.resolve(&mut encoder);
         }
         queue.submit([encoder.finish()]);
         let mut raw = read_back(device, spectral_buffers.map_or(&self.readback, |b| &b.readback))?;
@@ -722,12 +749,8 @@ impl GpuPsf {
             raw.truncate(count * n * n * 4); // the PSFs asked for, not the whole batch
         }
         if let Some(t) = &self.timer {
-            let ticks: Vec<u64> = read_back(device, &t.readback)?
-                .chunks_exact(8)
-                .map(|c| u64::from_le_bytes(c.try_into().unwrap()))
-                .collect();
-            let span = |i: usize| ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * t.period_ns * 1e-9;
-            t.last.set(Some(PassTimes { chirp_s: span(0), rows_s: span(1), columns_s: span(2), intensity_s: span(3) }));
+            let span = t.stamps.pair_spans_blocking(device)?;
+            t.last.set(Some(PassTimes { chirp_s: span[0], rows_s: span[1], columns_s: span[2], intensity_s: span[3] }));
         }
         Ok(raw)
     }
