@@ -12,7 +12,7 @@
 
 use bevy::prelude::*;
 use bevy_windshield_diffraction::prelude::*;
-use bevy_windshield_diffraction::{GlarePsf, WindshieldState};
+use bevy_windshield_diffraction::{GlarePsf, psf_towards};
 
 fn glare(psf: &GlarePsf) -> Vec<f64> {
     let (n, c) = (psf.n, psf.n / 2);
@@ -42,9 +42,9 @@ fn main() {
         app.add_plugins(WindshieldDiffractionPlugin);
         let cam = app.world_mut().spawn((settings.clone(), GlobalTransform::IDENTITY, Projection::default())).id();
         app.update();
-        let state = app.world().get::<WindshieldState>(cam).expect("a windshield state");
+        let world = app.world();
         let spectrum = SourceSpectrumKind::Equal;
-        let axis = state.psf_towards(Vec3::NEG_Z, spectrum).expect("the view axis crosses the glass").unwrap();
+        let axis = psf_towards(world, cam, Vec3::NEG_Z, spectrum).expect("the view axis crosses the glass").unwrap();
         let (kernel, kernel_gain) = (glare(&axis.psf), axis.transmittance * axis.psf.transmitted_fraction);
         for (label, yaw_deg, pitch_deg) in [
             ("on axis", 0.0f32, 0.0f32),
@@ -58,12 +58,12 @@ fn main() {
             ("10° down", 0.0, -10.0),
         ] {
             let dir = Quat::from_euler(EulerRot::YXZ, yaw_deg.to_radians(), pitch_deg.to_radians(), 0.0) * Vec3::NEG_Z;
-            let Some(Ok(source)) = state.psf_towards(dir, spectrum) else {
+            let Some(Ok(source)) = psf_towards(world, cam, dir, spectrum) else {
                 println!("| {name} | {label} | - | misses the glass | - | - |");
                 continue;
             };
             let mut times: Vec<f32> = (0..5)
-                .filter_map(|_| state.psf_towards(dir, spectrum).and_then(|r| r.ok()).map(|s| s.psf.compute_s))
+                .filter_map(|_| psf_towards(world, cam, dir, spectrum).and_then(|r| r.ok()).map(|s| s.psf.compute_s))
                 .collect();
             times.sort_by(f32::total_cmp);
             let moved_mm = 1e3 * (source.glass_uv_m - axis.glass_uv_m).length();

@@ -7,8 +7,8 @@
 //! `cargo bench --bench gpu_convolution` (any Vulkan adapter; lavapipe runs
 //! it on the CPU, where only the split across stages means something).
 
-use bevy_windshield_diffraction::draw::MAX_GLARE_HDR_VALUE;
-use bevy_windshield_diffraction::render::convolution::{
+use bevy_windshield_diffraction::maths::psf_texture::MAX_GLARE_HDR_VALUE;
+use bevy_windshield_diffraction::gpu::{GpuKernels, 
     ConvolutionParams, ConvolutionTimes, GlareConvolver, plan_grid,
 };
 use std::time::Instant;
@@ -19,13 +19,14 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let (device, queue, info) = match bevy_windshield_diffraction::headless::vulkan_device() {
+    let (device, queue, info) = match bevy_windshield_diffraction::test_utils::vulkan_device() {
         Ok(d) => d,
         Err(e) => {
             eprintln!("no Vulkan adapter: nothing to measure ({e})");
             return;
         }
     };
+    let kernels = GpuKernels::new(&device);
     let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
     println!("adapter: {} ({:?}), timestamps: {timestamps}", info.name, info.device_type);
     println!();
@@ -38,8 +39,8 @@ fn main() {
     for (w, h) in [(320u32, 180u32), (640, 360), (1280, 720), (1920, 1080)] {
         for max_n in [1024usize, 2048] {
             let grid = plan_grid([w, h], 16.0 * h as f32 / 1080.0, max_n);
-            let mut conv = GlareConvolver::new(&device, grid, wgpu::TextureFormat::Rgba16Float).unwrap();
-            let timed = conv.enable_timestamps(&device, &queue);
+            let mut conv = GlareConvolver::new(&kernels, grid, wgpu::TextureFormat::Rgba16Float).unwrap();
+            let timed = conv.enable_timestamps(&queue);
             let texture = device.create_texture(&wgpu::TextureDescriptor {
                 label: Some("bench:hdr"),
                 size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
@@ -70,11 +71,11 @@ fn main() {
             for run in 0..runs + 2 {
                 let t = Instant::now();
                 let mut encoder = device.create_command_encoder(&Default::default());
-                conv.encode(&device, &mut encoder, &view, &view);
+                conv.encode(&mut encoder, &view, &view);
                 queue.submit([encoder.finish()]);
                 device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
                 let elapsed = t.elapsed().as_secs_f64();
-                let times = conv.read_times_blocking(&device).unwrap();
+                let times = conv.read_times_blocking().unwrap();
                 if run >= 2 {
                     wall.push(elapsed);
                     stages.extend(times);

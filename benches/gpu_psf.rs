@@ -11,7 +11,7 @@
 //! `cargo bench --bench gpu_psf` (any Vulkan adapter; lavapipe runs it on
 //! the CPU, where only the split across passes means something).
 
-use bevy_windshield_diffraction::render::fft::{GpuPsf, PassTimes};
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuPsf, PassTimes};
 use bevy_windshield_diffraction::windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
 use std::time::Instant;
 
@@ -22,13 +22,14 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn main() {
     let sizes = [64usize, 128, 256, 512, 1024, 2048];
-    let (device, queue, info) = match bevy_windshield_diffraction::headless::vulkan_device() {
+    let (device, queue, info) = match bevy_windshield_diffraction::test_utils::vulkan_device() {
         Ok(d) => d,
         Err(e) => {
             eprintln!("no Vulkan adapter: nothing to measure ({e})");
             return;
         }
     };
+    let kernels = GpuKernels::new(&device);
     let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
     println!("adapter: {} ({:?}), timestamps: {timestamps}", info.name, info.device_type);
     println!();
@@ -41,14 +42,14 @@ fn main() {
         let (amp, pitch) = masks::default_patch(n);
         let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap();
         let input: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re as f32, z.im as f32]).collect();
-        let mut gpu = GpuPsf::new(&device, n).unwrap();
-        let timed = gpu.enable_timestamps(&device, &queue);
+        let mut gpu = GpuPsf::new(&kernels, n).unwrap();
+        let timed = gpu.enable_timestamps(&queue);
         let runs = if n <= 256 { 30 } else { 10 };
         let (mut wall, mut passes) = (Vec::new(), Vec::<PassTimes>::new());
         let mut got = Vec::new();
         for _ in 0..runs + 2 {
             let t = Instant::now();
-            got = gpu.psf_blocking(&device, &queue, &input, pitch, lambda, d, false).unwrap();
+            got = gpu.psf_blocking(&queue, &input, pitch, lambda, d, false).unwrap();
             wall.push(t.elapsed().as_secs_f64());
             passes.extend(gpu.last_pass_times());
         }
@@ -73,25 +74,25 @@ fn main() {
     let n = 512;
     let (amp, pitch) = masks::default_patch(n);
     let input: Vec<[f32; 2]> = amp.iter().map(|a| [*a as f32, 0.0]).collect();
-    let gpu = GpuPsf::new(&device, n).unwrap();
+    let gpu = GpuPsf::new(&kernels, n).unwrap();
     let mut batch = Vec::new();
     for _ in 0..5 {
         let t = Instant::now();
         for _ in 0..16 {
-            gpu.psf_blocking(&device, &queue, &input, pitch, lambda, d, false).unwrap();
+            gpu.psf_blocking(&queue, &input, pitch, lambda, d, false).unwrap();
         }
         batch.push(t.elapsed().as_secs_f64());
     }
     println!();
     println!("16 sources x 512^2, one after another (wall, median of 5): {:.1} ms", 1e3 * median(batch));
     // The same 16 as one batch: one dispatch per pass for all.
-    let mut batched = GpuPsf::new_batched(&device, n, 16).unwrap();
-    batched.enable_timestamps(&device, &queue);
+    let mut batched = GpuPsf::new_batched(&kernels, n, 16).unwrap();
+    batched.enable_timestamps(&queue);
     let masks: Vec<&[[f32; 2]]> = (0..16).map(|_| input.as_slice()).collect();
     let (mut wall, mut gpu_s) = (Vec::new(), Vec::new());
     for _ in 0..5 {
         let t = Instant::now();
-        batched.psf_batch_blocking(&device, &queue, &masks, pitch, lambda, d, false).unwrap();
+        batched.psf_batch_blocking(&queue, &masks, pitch, lambda, d, false).unwrap();
         wall.push(t.elapsed().as_secs_f64());
         gpu_s.extend(batched.last_pass_times().map(|p| p.total_s()));
     }

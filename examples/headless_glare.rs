@@ -8,7 +8,7 @@ use bevy::asset::RenderAssetUsages;
 use bevy::image::{Image, ImageSampler};
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use bevy_windshield_diffraction::Windshield;
-use bevy_windshield_diffraction::headless::render_headlight_frame;
+use bevy_windshield_diffraction::test_utils::render_headlight_frame;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

@@ -4,8 +4,13 @@
 //! windshield, for driving simulators built on Bevy. The optics are the
 //! crate [`windshield_optics`]; this crate animates the wipers, keeps the
 //! windshield's residue mask as an [`Image`], finds the bright sources seen
-//! through the glass and computes their PSFs (on the CPU here; the GPU path
-//! and the drawing into the HDR frame are the render side).
+//! through the glass, computes their PSFs (CPU or GPU) and adds their glare
+//! to the HDR frame before bloom and tonemapping.
+//!
+//! Layout, one way down: [`settings`] (what an app writes) and [`stats`];
+//! [`gpu`], Bevy-free wgpu kernels; [`maths`], pure CPU maths; [`main_world`],
+//! the components and systems of the main world; the render-world pass;
+//! this file, the plugin that schedules them.
 //!
 //! ```no_run
 //! use bevy::prelude::*;
@@ -21,34 +26,37 @@
 //! patch and incidence → the cached PSF. [`WindshieldStats`] (per camera)
 //! and the diagnostics in [`stats`] count the work per frame.
 
-pub mod convolution;
-pub mod draw;
-pub mod gpu_psf;
-pub mod headless;
-pub mod psf;
-pub mod render;
+pub mod gpu;
+pub mod main_world;
+pub mod maths;
+mod render_world;
 pub mod settings;
-pub mod sources;
-pub mod state;
 pub mod stats;
-pub mod wiper;
+#[cfg(feature = "test-utils")]
+pub mod test_utils;
 
 pub use windshield_optics;
 
 use bevy::camera::visibility::VisibilitySystems;
 use bevy::prelude::*;
 use bevy::transform::TransformSystems;
-pub use convolution::ConvolutionGlare;
-pub use draw::GlareSprite;
-pub use gpu_psf::{GpuPsfSupport, PsfCompute};
-pub use psf::{GlarePsf, PsfScheduling};
-pub use settings::{GlareMethod, GlareMode, GlareSource, Residue, SourceDiscovery, SourceSpectrumKind, Windshield};
-pub use sources::{SourcePsf, VisibleGlare, VisibleSource};
-pub use state::{MaskChanges, WindshieldMask, WindshieldState};
+use main_world::{convolution_glare, per_source_glare, psf, setup, sources, wipers};
+pub use main_world::convolution_glare::ConvolutionGlare;
+pub use main_world::glass::WindshieldGlass;
+pub use main_world::psf::cache::PsfCache;
+pub use main_world::psf::gpu_support::{GpuPsfContext, GpuPsfSupport};
+pub use main_world::residue::{MaskChanges, WindshieldMask, WindshieldResidue};
+pub use main_world::setup::WindshieldDisabled;
+pub use main_world::sources::{GlareSprite, SourcePsf, VisibleGlare, VisibleSource, psf_towards};
+pub use main_world::wipers::{Wiper, WiperMode};
+pub use maths::GlarePsf;
+pub use settings::{
+    GlareMethod, GlareMode, GlareSource, PsfCompute, PsfScheduling, Residue, SourceDiscovery, SourceSpectrumKind,
+    Windshield,
+};
 pub use stats::WindshieldStats;
-pub use wiper::{Wiper, WiperMode};
 
-/// `use bevy_windshield_diffraction::prelude::*;`
+/// `use bevy_windshield_diffraction::prelude::*;`: what an app writes.
 pub mod prelude {
     pub use crate::{
         GlareMethod, GlareMode, GlareSource, MaskChanges, PsfCompute, PsfScheduling, Residue, SourceDiscovery,
@@ -84,8 +92,8 @@ impl Plugin for WindshieldDiffractionPlugin {
         app.register_type::<Windshield>().register_type::<Wiper>().register_type::<GlareSource>();
         // The GPU is checked when a render device appears (and again if it
         // is recreated after a loss), before any PSF is started.
-        app.add_systems(PreUpdate, gpu_psf::detect_gpu);
-        app.add_plugins(convolution::ConvolutionPlugin);
+        app.add_systems(PreUpdate, psf::gpu_support::detect_gpu);
+        app.add_plugins(render_world::convolution::ConvolutionPlugin);
         stats::register(app);
         app.configure_sets(
             PostUpdate,
@@ -107,98 +115,16 @@ impl Plugin for WindshieldDiffractionPlugin {
         .add_systems(
             PostUpdate,
             (
-                (stats::reset_stats, setup_windshields, free_removed).chain().in_set(WindshieldSystems::Setup),
-                wiper::animate_wipers.in_set(WindshieldSystems::AnimateWipers),
+                (stats::reset_stats, setup::setup_windshields, setup::free_removed)
+                    .chain()
+                    .in_set(WindshieldSystems::Setup),
+                wipers::animate_wipers.in_set(WindshieldSystems::AnimateWipers),
                 sources::discover_sources.in_set(WindshieldSystems::DiscoverSources),
-                psf::compute_psfs.in_set(WindshieldSystems::ComputePsfs),
-                (draw::draw_glare_sprites, convolution::sync_convolution_glare).in_set(WindshieldSystems::Draw),
+                (psf::compute_psfs, sources::attach_psfs).chain().in_set(WindshieldSystems::ComputePsfs),
+                (per_source_glare::draw_glare_sprites, convolution_glare::sync_convolution_glare)
+                    .in_set(WindshieldSystems::Draw),
                 stats::publish_stats.in_set(WindshieldSystems::Diagnostics),
             ),
         );
-    }
-}
-
-/// Marks a windshield whose settings are invalid: it does nothing until
-/// they are fixed (the reason was logged once).
-#[derive(Component, Debug, Clone, PartialEq, Eq)]
-pub struct WindshieldDisabled(pub String);
-
-fn setup_windshields(
-    mut commands: Commands,
-    mut shields: Query<(Entity, &Windshield, Option<&mut WindshieldState>), Changed<Windshield>>,
-    mut images: Option<ResMut<Assets<Image>>>,
-) {
-    for (entity, settings, state) in &mut shields {
-        if let Err(reason) = settings.validate() {
-            warn!("windshield {entity} disabled: {reason}");
-            if let Some(state) = state
-                && let (Some(images), Some(mask)) = (images.as_deref_mut(), &state.mask)
-            {
-                images.remove(mask);
-            }
-            commands
-                .entity(entity)
-                .remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges, draw::GlareSprites)>()
-                .remove::<ConvolutionGlare>()
-                .insert(WindshieldDisabled(reason));
-            continue;
-        }
-        match state {
-            // Only settings that the residue or the texture depend on
-            // rebuild the state; the rest just update it (PSFs notice
-            // through their settings key).
-            Some(mut state) if state.settings.residue_key() == settings.residue_key() => {
-                let resized = state.settings.mask_size != settings.mask_size;
-                state.settings = settings.clone();
-                state.glass = state::glass_of(settings);
-                if resized {
-                    state.rewrite_texture(images.as_deref_mut());
-                    if let Some(mask) = state.mask.clone() {
-                        commands.entity(entity).insert(WindshieldMask { image: mask });
-                    }
-                }
-            }
-            old => {
-                if let (Some(old), Some(images)) = (old, images.as_deref_mut())
-                    && let Some(mask) = &old.mask
-                {
-                    images.remove(mask);
-                }
-                match WindshieldState::new(settings, images.as_deref_mut()) {
-                    Ok(state) => {
-                        let mut e = commands.entity(entity);
-                        if let Some(mask) = state.mask.clone() {
-                            e.insert(WindshieldMask { image: mask });
-                        }
-                        e.insert((state, VisibleGlare::default(), WindshieldStats::default(), MaskChanges::default()))
-                            .remove::<WindshieldDisabled>();
-                    }
-                    Err(reason) => {
-                        warn!("windshield {entity} disabled: {reason}");
-                        commands.entity(entity).insert(WindshieldDisabled(reason));
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// Frees the state and the mask image of windshields that were removed.
-fn free_removed(
-    mut commands: Commands,
-    mut removed: RemovedComponents<Windshield>,
-    states: Query<&WindshieldState>,
-    mut images: Option<ResMut<Assets<Image>>>,
-) {
-    for entity in removed.read() {
-        if let Ok(state) = states.get(entity)
-            && let (Some(images), Some(mask)) = (images.as_deref_mut(), &state.mask)
-        {
-            images.remove(mask);
-        }
-        if let Ok(mut e) = commands.get_entity(entity) {
-            e.remove::<(WindshieldState, WindshieldMask, VisibleGlare, WindshieldStats, MaskChanges, WindshieldDisabled)>();
-            e.remove::<(draw::GlareSprites, ConvolutionGlare)>();
-        }
     }
 }

@@ -1,10 +1,44 @@
 //! The user-facing settings: [`Windshield`] on a camera, with `const`
-//! presets (the style of Bevy's `Bloom`). Every field states its default,
-//! range and unit; [`Windshield::validate`] names the first bad field.
+//! presets (the style of Bevy's `Bloom`), [`GlareSource`] on a light, and
+//! the [`PsfScheduling`] resource. Every field states its default, range
+//! and unit; [`Windshield::validate`] names the first bad field. Nothing
+//! here depends on the rest of the plugin.
 
-use crate::gpu_psf::PsfCompute;
 use bevy::camera::Hdr;
 use bevy::prelude::*;
+
+/// Where a windshield's PSF transforms run.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum PsfCompute {
+    /// The GPU when it is a hardware adapter that passed the capability
+    /// check, else the CPU (a software adapter such as lavapipe runs the
+    /// shaders on the same CPU cores, slower than rustfft).
+    #[default]
+    Auto,
+    /// Always the CPU.
+    Cpu,
+    /// The GPU whenever it passed the capability check (software adapters
+    /// included), else the CPU.
+    Gpu,
+}
+
+/// When the CPU PSFs are waited for.
+///
+/// `Background` (the default) never blocks a frame: a changed source shows
+/// its previous PSF until the new one is ready, so what appears depends on
+/// the machine's speed. `WithinFrame` waits for every PSF started this
+/// frame (still spread over the async pool's threads): frames are then a
+/// function of the inputs and the time step only, for recording,
+/// regression pictures and tests.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PsfScheduling {
+    /// Results are picked up in a later frame when they are done.
+    #[default]
+    Background,
+    /// Results are used in the frame that asked for them.
+    WithinFrame,
+}
+
 
 /// How a PSF is computed (see `windshield_optics::Method`).
 #[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -27,7 +61,7 @@ pub enum GlareMode {
     PerSource,
     /// One PSF, that of the glass at the view's centre, convolved with the
     /// whole HDR frame by FFT on the GPU before bloom and tonemapping
-    /// ([`crate::convolution`]): every bright pixel glares, extended ones
+    /// (the render world's convolution pass): every bright pixel glares, extended ones
     /// (wet-road reflections, lit signs) and occluded lamps included, at a
     /// cost that does not grow with the sources; shift-invariant.
     Convolution,
@@ -250,30 +284,41 @@ impl Windshield {
         Ok(())
     }
 
-    /// The fields a source's PSF depends on, for change detection.
-    pub(crate) fn psf_key(&self) -> [u64; 12] {
-        [
-            self.radius_m.to_bits() as u64,
-            self.rake_rad.to_bits() as u64,
-            self.distance_m.to_bits() as u64,
-            self.thickness_m.to_bits() as u64,
-            self.air_temperature_c.to_bits() as u64
-                ^ ((self.air_pressure_pa.to_bits() as u64) << 32)
-                ^ ((self.air_water_vapour_pa.to_bits() as u64) << 11),
-            self.pupil_diameter_m.to_bits() as u64,
-            self.method as u64,
-            self.spectral_samples as u64,
-            self.refraction as u64,
-            self.patch_resolution as u64,
-            self.eye_on_glass_m.x.to_bits() as u64 ^ ((self.eye_on_glass_m.y.to_bits() as u64) << 32),
-            self.glass_size_m.x.to_bits() as u64 ^ ((self.glass_size_m.y.to_bits() as u64) << 32),
-        ]
+    /// Every field a source's PSF depends on, exactly (compared whole: two
+    /// settings that differ in any of them never share a cached PSF).
+    pub(crate) fn psf_settings(&self) -> PsfSettings {
+        let f = |v: f32| v.to_bits();
+        PsfSettings {
+            bits: [
+                f(self.radius_m),
+                f(self.rake_rad),
+                f(self.distance_m),
+                f(self.thickness_m),
+                f(self.air_temperature_c),
+                f(self.air_pressure_pa),
+                f(self.air_water_vapour_pa),
+                f(self.pupil_diameter_m),
+                f(self.eye_on_glass_m.x),
+                f(self.eye_on_glass_m.y),
+                f(self.glass_size_m.x),
+                f(self.glass_size_m.y),
+            ],
+            method: self.method,
+            spectral_samples: self.spectral_samples,
+            refraction: self.refraction,
+            patch_resolution: self.patch_resolution,
+        }
     }
+}
 
-    /// The fields the glass's residue state depends on.
-    pub(crate) fn residue_key(&self) -> (Residue, u64, [u32; 2]) {
-        (self.residue, self.seed, [self.glass_size_m.x.to_bits(), self.glass_size_m.y.to_bits()])
-    }
+/// The settings a PSF was computed with, field for field (f32s as bits).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) struct PsfSettings {
+    bits: [u32; 12],
+    method: GlareMethod,
+    spectral_samples: u32,
+    refraction: bool,
+    patch_resolution: u32,
 }
 
 impl Default for Windshield {

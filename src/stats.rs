@@ -1,7 +1,7 @@
 //! Per-frame work counters: a component on each windshield camera (for
 //! tests and UIs) and Bevy diagnostics summed over all windshields.
 
-use crate::render::fft::PassTimes;
+use crate::gpu::PassTimes;
 use bevy::diagnostic::{Diagnostic, DiagnosticPath, Diagnostics, RegisterDiagnostic};
 use bevy::prelude::*;
 
@@ -52,17 +52,24 @@ pub struct WindshieldStats {
     pub sources_culled: usize,
 }
 
+/// Every diagnostic with the counter it publishes: the one table that both
+/// registers and publishes them (a path published but not registered is
+/// dropped by Bevy).
+pub const DIAGNOSTICS: [(DiagnosticPath, fn(&WindshieldStats) -> f64); 10] = [
+    (MASK_TEXELS_WRITTEN, |s| s.mask_texels_written as f64),
+    (PSFS_STARTED, |s| s.psfs_started as f64),
+    (PSFS_COMPLETED, |s| s.psfs_completed as f64),
+    (FFTS_RUN, |s| s.ffts_run as f64),
+    (PSF_CPU_TIME, |s| s.psf_cpu_time_s as f64),
+    (PSFS_ON_GPU, |s| s.psfs_on_gpu as f64),
+    (PSF_GPU_TIME, |s| s.psf_gpu_passes.total_s()),
+    (PSF_GPU_FFT_TIME, |s| s.psf_gpu_passes.fft_s()),
+    (SOURCES_VISIBLE, |s| s.sources_visible as f64),
+    (SOURCES_CULLED, |s| s.sources_culled as f64),
+];
+
 pub(crate) fn register(app: &mut App) {
-    for path in [
-        MASK_TEXELS_WRITTEN,
-        PSFS_STARTED,
-        PSFS_COMPLETED,
-        FFTS_RUN,
-        PSF_CPU_TIME,
-        PSFS_ON_GPU,
-        SOURCES_VISIBLE,
-        SOURCES_CULLED,
-    ] {
+    for (path, _) in DIAGNOSTICS {
         app.register_diagnostic(Diagnostic::new(path));
     }
 }
@@ -82,18 +89,12 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
         sum.ffts_run += s.ffts_run;
         sum.psf_cpu_time_s += s.psf_cpu_time_s;
         sum.psfs_on_gpu += s.psfs_on_gpu;
+        sum.psf_gpu_batches += s.psf_gpu_batches;
         sum.psf_gpu_passes += s.psf_gpu_passes;
         sum.sources_visible += s.sources_visible;
         sum.sources_culled += s.sources_culled;
     }
-    diagnostics.add_measurement(&MASK_TEXELS_WRITTEN, || sum.mask_texels_written as f64);
-    diagnostics.add_measurement(&PSFS_STARTED, || sum.psfs_started as f64);
-    diagnostics.add_measurement(&PSFS_COMPLETED, || sum.psfs_completed as f64);
-    diagnostics.add_measurement(&FFTS_RUN, || sum.ffts_run as f64);
-    diagnostics.add_measurement(&PSF_CPU_TIME, || sum.psf_cpu_time_s as f64);
-    diagnostics.add_measurement(&PSFS_ON_GPU, || sum.psfs_on_gpu as f64);
-    diagnostics.add_measurement(&PSF_GPU_TIME, || sum.psf_gpu_passes.total_s());
-    diagnostics.add_measurement(&PSF_GPU_FFT_TIME, || sum.psf_gpu_passes.rows_s + sum.psf_gpu_passes.columns_s);
-    diagnostics.add_measurement(&SOURCES_VISIBLE, || sum.sources_visible as f64);
-    diagnostics.add_measurement(&SOURCES_CULLED, || sum.sources_culled as f64);
+    for (path, value) in DIAGNOSTICS {
+        diagnostics.add_measurement(&path, || value(&sum));
+    }
 }

@@ -5,7 +5,7 @@
 
 use crate::scene::DriverCamera;
 use bevy::prelude::*;
-use bevy_windshield_diffraction::WindshieldState;
+use bevy_windshield_diffraction::{Windshield, WindshieldGlass, WindshieldResidue};
 
 /// A piece of the cockpit (rebuilt when the windshield's state is).
 #[derive(Component)]
@@ -64,22 +64,22 @@ fn beam(a: Vec3, b: Vec3, width: f32, depth: f32, up: Vec3) -> Transform {
     }
 }
 
-/// Builds the cockpit around each new windshield state (in view space: the
+/// Builds the cockpit around each new or changed windshield glass (in view space: the
 /// pieces are children of the camera).
 pub fn build_cockpit(
     mut commands: Commands,
     look: Res<CockpitLook>,
-    new: Query<(Entity, &WindshieldState, Option<&Children>), (With<DriverCamera>, Added<WindshieldState>)>,
+    new: Query<(Entity, &Windshield, &WindshieldGlass, Option<&Children>), (With<DriverCamera>, Changed<WindshieldGlass>)>,
     pieces: Query<(), With<CockpitPiece>>,
 ) {
-    for (camera, state, children) in &new {
+    for (camera, settings, glass, children) in &new {
         for child in children.into_iter().flatten() {
             if pieces.contains(*child) {
                 commands.entity(*child).despawn();
             }
         }
-        let size = state.settings().glass_size_m;
-        let at = |u: f32, v: f32| state.glass_point_in_view(Vec2::new(u, v));
+        let size = settings.glass_size_m;
+        let at = |u: f32, v: f32| glass.glass_point_in_view(Vec2::new(u, v));
         let (bl, br, tl, tr) = (at(0.0, 0.0), at(size.x, 0.0), at(0.0, size.y), at(size.x, size.y));
         let mut piece = |t: Transform, m: &Handle<StandardMaterial>| {
             commands.spawn((CockpitPiece, Mesh3d(look.beam.clone()), MeshMaterial3d(m.clone()), t, ChildOf(camera)));
@@ -120,13 +120,13 @@ pub fn build_cockpit(
 pub fn place_blades(
     mut commands: Commands,
     look: Option<Res<CockpitLook>>,
-    cameras: Query<(Entity, &WindshieldState, &GlobalTransform), With<DriverCamera>>,
+    cameras: Query<(Entity, &WindshieldGlass, &WindshieldResidue, &GlobalTransform), With<DriverCamera>>,
     mut blades: Query<(&BladeVisual, &ChildOf, &mut Transform, &mut GlobalTransform), Without<DriverCamera>>,
 ) {
     let Some(look) = look else { return };
-    for (camera, state, camera_gt) in &cameras {
-        for (i, (inner, tip)) in state.blades_m().enumerate() {
-            let (a, b) = (state.glass_point_in_view(inner), state.glass_point_in_view(tip));
+    for (camera, glass, residue, camera_gt) in &cameras {
+        for (i, (inner, tip)) in residue.blades_m().enumerate() {
+            let (a, b) = (glass.glass_point_in_view(inner), glass.glass_point_in_view(tip));
             // 1 cm outside the glass, as the eye sees it.
             let (a, b) = (a * 1.015, b * 1.015);
             let t = beam(a, b, 0.025, 0.02, Vec3::new(0.0, 0.5, 0.87));

@@ -12,7 +12,7 @@ use bevy::prelude::*;
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use bevy::render::renderer::RenderAdapterInfo;
 use bevy::time::TimeUpdateStrategy;
-use bevy_windshield_diffraction::headless::HeadlessRenderer;
+use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 use bevy_windshield_diffraction::prelude::*;
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -203,11 +203,11 @@ mod smoke {
     use super::*;
     use clap::Parser;
 
-    use bevy_windshield_diffraction::headless::luminance_in;
+    use bevy_windshield_diffraction::test_utils::luminance_in;
 
     #[test]
     fn headless_frames_show_the_road_and_glare_around_headlights() {
-        if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
+        if !bevy_windshield_diffraction::test_utils::vulkan_adapter_or_skip() {
             return;
         }
         let args = Args::parse_from(["night_drive", "--headless", "--size", "320x180", "--quality", "interactive"]);
@@ -274,7 +274,7 @@ mod smoke {
     /// blackens no pixel (the composite only adds; a NaN would show black).
     #[test]
     fn convolution_frames_add_glare_and_blacken_nothing() {
-        if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
+        if !bevy_windshield_diffraction::test_utils::vulkan_adapter_or_skip() {
             return;
         }
         let args = Args::parse_from([
@@ -315,7 +315,7 @@ mod smoke {
     /// for, warm-up with time paused): bit-identical RGBA.
     #[test]
     fn a_seed_gives_the_same_frames_twice() {
-        if !bevy_windshield_diffraction::headless::vulkan_adapter_or_skip() {
+        if !bevy_windshield_diffraction::test_utils::vulkan_adapter_or_skip() {
             return;
         }
         let args = Args::parse_from(["night_drive", "--headless", "--size", "160x90", "--quality", "interactive"]);

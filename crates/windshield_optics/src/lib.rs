@@ -30,8 +30,9 @@
 //!
 //! ## Dependencies and why
 //! rustfft (the FFT), rayon (row/column parallelism with exact thread
-//! counts), glam (glass geometry), clap/serde_json/image (the command line
-//! only). The random generator is SplitMix64 in [`rng`], so that golden
+//! counts), glam (glass geometry, the version Bevy uses), half (f16 storage);
+//! behind the default features, image (feature `io`, file readers) and
+//! clap/serde/serde_json (feature `cli`, the command line). The random generator is SplitMix64 in [`rng`], so that golden
 //! hashes depend on this crate alone.
 
 pub mod chirp;
@@ -40,6 +41,7 @@ pub mod fft2;
 pub mod glass;
 pub mod grid;
 pub mod huygens;
+#[cfg(feature = "io")]
 pub mod io;
 pub mod masks;
 pub mod npy;

@@ -1,0 +1,189 @@
+//! The shader sources and their pipelines, compiled once per device and
+//! shared by plans of every size: a new FFT side, batch or view size (a
+//! window resize) makes buffers and bind groups, never a shader.
+//!
+//! Every source is `common.wgsl` (complex arithmetic, the uniform structs)
+//! followed by the pass's own file; pipelines use the layouts wgpu derives
+//! from each entry point (`layout: None`).
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// The FFT of one line per workgroup (`fft.wgsl`), N ≤ 1024.
+pub const FFT_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft.wgsl"));
+/// One global-memory radix-2 stage (`fft_global.wgsl`), for N = 2048.
+pub const FFT_GLOBAL_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft_global.wgsl"));
+/// The PSF's chirp, intensity and spectral passes (`psf.wgsl`).
+pub const PSF_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("psf.wgsl"));
+/// The convolution glare's bright pass, multiply and composite (`convolution.wgsl`).
+pub const CONVOLUTION_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("convolution.wgsl"));
+
+/// The compute entry points, each compiled on first use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) enum Kernel {
+    FftLines,
+    FftStage,
+    PsfChirp,
+    PsfIntensity,
+    PsfSpectral,
+    ConvolutionBright,
+    ConvolutionMultiply,
+}
+
+impl Kernel {
+    const ALL: [Kernel; 7] = [
+        Kernel::FftLines,
+        Kernel::FftStage,
+        Kernel::PsfChirp,
+        Kernel::PsfIntensity,
+        Kernel::PsfSpectral,
+        Kernel::ConvolutionBright,
+        Kernel::ConvolutionMultiply,
+    ];
+
+    /// (source, entry point, label).
+    fn source(self) -> (&'static str, &'static str, &'static str) {
+        match self {
+            Kernel::FftLines => (FFT_WGSL, "fft_lines", "windshield:fft:lines"),
+            Kernel::FftStage => (FFT_GLOBAL_WGSL, "stockham_stage", "windshield:fft:stage"),
+            Kernel::PsfChirp => (PSF_WGSL, "chirp_and_shift", "windshield:psf:chirp"),
+            Kernel::PsfIntensity => (PSF_WGSL, "shifted_intensity", "windshield:psf:intensity"),
+            Kernel::PsfSpectral => (PSF_WGSL, "spectral_accumulate", "windshield:psf:spectral"),
+            Kernel::ConvolutionBright => (CONVOLUTION_WGSL, "bright_pass", "windshield:convolution:bright"),
+            Kernel::ConvolutionMultiply => (CONVOLUTION_WGSL, "multiply", "windshield:convolution:multiply"),
+        }
+    }
+
+    fn index(self) -> usize {
+        Self::ALL.iter().position(|k| *k == self).unwrap_or(0)
+    }
+}
+
+struct Shared {
+    device: wgpu::Device,
+    compute: [OnceLock<wgpu::ComputePipeline>; 7],
+    composite: Mutex<HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>>,
+    compiled: AtomicUsize,
+}
+
+/// One device's pipelines (cheap to clone: a shared handle). Make one per
+/// device and hand it to every plan.
+#[derive(Clone)]
+pub struct GpuKernels(Arc<Shared>);
+
+impl GpuKernels {
+    /// The kernels of `device`; nothing is compiled until a plan needs it.
+    pub fn new(device: &wgpu::Device) -> Self {
+        Self(Arc::new(Shared {
+            device: device.clone(),
+            compute: std::array::from_fn(|_| OnceLock::new()),
+            composite: Mutex::default(),
+            compiled: AtomicUsize::new(0),
+        }))
+    }
+
+    /// The device they run on.
+    pub fn device(&self) -> &wgpu::Device {
+        &self.0.device
+    }
+
+    /// Pipelines compiled so far (for tests: a resize must add none).
+    pub fn pipelines_compiled(&self) -> usize {
+        self.0.compiled.load(Ordering::Relaxed)
+    }
+
+    fn module(&self, source: &str, label: &str) -> wgpu::ShaderModule {
+        self.0.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(label),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        })
+    }
+
+    pub(crate) fn compute(&self, kernel: Kernel) -> &wgpu::ComputePipeline {
+        self.0.compute[kernel.index()].get_or_init(|| {
+            let (source, entry, label) = kernel.source();
+            self.0.compiled.fetch_add(1, Ordering::Relaxed);
+            self.0.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: None,
+                module: &self.module(source, label),
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        })
+    }
+
+    /// The convolution's additive fullscreen composite into `format`.
+    pub(crate) fn composite(&self, format: wgpu::TextureFormat) -> Result<wgpu::RenderPipeline, String> {
+        let mut pipelines = self.0.composite.lock().map_err(|_| "composite pipeline cache poisoned".to_string())?;
+        if let Some(p) = pipelines.get(&format) {
+            return Ok(p.clone());
+        }
+        let module = self.module(CONVOLUTION_WGSL, "windshield:convolution");
+        let additive = wgpu::BlendComponent {
+            src_factor: wgpu::BlendFactor::One,
+            dst_factor: wgpu::BlendFactor::One,
+            operation: wgpu::BlendOperation::Add,
+        };
+        let keep_alpha = wgpu::BlendComponent {
+            src_factor: wgpu::BlendFactor::Zero,
+            dst_factor: wgpu::BlendFactor::One,
+            operation: wgpu::BlendOperation::Add,
+        };
+        self.0.compiled.fetch_add(1, Ordering::Relaxed);
+        let pipeline = self.0.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("windshield:convolution:composite"),
+            layout: None,
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("fullscreen"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("composite"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format,
+                    blend: Some(wgpu::BlendState { color: additive, alpha: keep_alpha }),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            multiview_mask: None,
+            cache: None,
+        });
+        pipelines.insert(format, pipeline.clone());
+        Ok(pipeline)
+    }
+
+    /// A bind group for group `index` of `pipeline` over `buffers`, given
+    /// as (binding, buffer) pairs.
+    pub(crate) fn bind_buffers(
+        &self,
+        layout: &wgpu::BindGroupLayout,
+        label: &str,
+        buffers: &[(u32, &wgpu::Buffer)],
+    ) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .map(|(binding, b)| wgpu::BindGroupEntry { binding: *binding, resource: b.as_entire_binding() })
+            .collect();
+        self.0.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
+    }
+
+    /// A buffer of `size` bytes.
+    pub(crate) fn buffer(&self, size: usize, usage: wgpu::BufferUsages, label: &str) -> wgpu::Buffer {
+        self.0.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: size as u64,
+            usage,
+            mapped_at_creation: false,
+        })
+    }
+}

@@ -1,0 +1,26 @@
+//! Bevy-free GPU kernels: plain `wgpu` and WGSL, usable on any device
+//! (Bevy's render device, a test's, a benchmark's). Nothing here imports
+//! the plugin; the plugin's PSF jobs and its render-world pass use these.
+//!
+//! - [`kernels`]: the shader sources (`common.wgsl` + one file per pass)
+//!   and their pipelines, compiled once per device ([`GpuKernels`]).
+//! - [`fft`]: the planned 2-D FFT ([`GpuFft2`]), batched.
+//! - [`psf`]: the single-FFT Fresnel / far-field PSF and the spectral far
+//!   field ([`GpuPsf`]).
+//! - [`convolution`]: the HDR frame convolved with a glare kernel ([`GlareConvolver`]).
+//! - [`params`]: the uniform structs, as the WGSL declares them.
+//! - [`timestamps`]: named timestamp pairs and the pass times read from them.
+
+pub mod convolution;
+pub mod fft;
+pub mod kernels;
+pub mod params;
+pub mod psf;
+mod readback;
+pub mod timestamps;
+
+pub use convolution::{ConvolutionGrid, ConvolutionParams, ConvolutionTimes, GlareConvolver, plan_grid};
+pub use fft::{GpuFft2, MAX_N, MAX_WORKGROUP_N, twiddles};
+pub use kernels::GpuKernels;
+pub use psf::GpuPsf;
+pub use timestamps::PassTimes;

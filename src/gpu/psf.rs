@@ -1,0 +1,318 @@
+//! The single-FFT Fresnel (or far-field) PSF on the GPU (`psf.wgsl` around
+//! the transforms of [`super::fft`]): the same computation as
+//! `windshield_optics::Propagator` with `Method::Fresnel` /
+//! `Method::Fraunhofer`: chirp (f64-reduced table), FFT, scaled |·|²; and
+//! the far-field spectral PSF, one transform rescaled and summed per
+//! wavelength on the GPU.
+
+use super::fft::{GpuFft2, twiddles};
+use super::kernels::{GpuKernels, Kernel};
+use super::params::{PsfParams, SpectralWeight};
+use super::readback::{f32s, read_back};
+use super::timestamps::{PassTimes, PsfPass, Timestamps};
+
+/// Most wavelengths one spectral GPU PSF sums (the plugin's limit).
+pub const MAX_WAVELENGTHS: usize = 64;
+
+/// The spectral pass's buffers (made on the first spectral PSF: N² XYZ
+/// buffers are large).
+struct SpectralBuffers {
+    weights: wgpu::Buffer,
+    xyz: wgpu::Buffer,
+    readback: wgpu::Buffer,
+}
+
+impl SpectralBuffers {
+    fn new(kernels: &GpuKernels, n: usize) -> Self {
+        use wgpu::BufferUsages as U;
+        let weight_bytes = MAX_WAVELENGTHS * std::mem::size_of::<SpectralWeight>();
+        Self {
+            weights: kernels.buffer(weight_bytes, U::STORAGE | U::COPY_DST, "windshield:psf:spectral_weights"),
+            xyz: kernels.buffer(n * n * 16, U::STORAGE | U::COPY_SRC, "windshield:psf:xyz"),
+            readback: kernels.buffer(n * n * 16, U::MAP_READ | U::COPY_DST, "windshield:psf:xyz_readback"),
+        }
+    }
+}
+
+struct PassTimer {
+    stamps: Timestamps,
+    last: std::cell::Cell<Option<PassTimes>>,
+}
+
+/// A planned GPU PSF of side N for up to [`GpuPsf::batch`] masks at once.
+pub struct GpuPsf {
+    kernels: GpuKernels,
+    fft: GpuFft2,
+    timer: Option<PassTimer>,
+    spectral: std::sync::OnceLock<SpectralBuffers>,
+    mask: wgpu::Buffer,
+    chirp: wgpu::Buffer,
+    intensity: wgpu::Buffer,
+    params: wgpu::Buffer,
+    readback: wgpu::Buffer,
+}
+
+/// What one run computes: every mask's intensity, or one mask's spectral XYZ.
+enum Output<'a> {
+    Intensity,
+    Spectral(&'a [SpectralWeight]),
+}
+
+impl GpuPsf {
+    /// Plans N×N PSFs (N a power of two, 2 … [`super::fft::MAX_N`]).
+    pub fn new(kernels: &GpuKernels, n: usize) -> Result<Self, String> {
+        Self::new_batched(kernels, n, 1)
+    }
+
+    /// Plans up to `batch` N×N PSFs computed together
+    /// ([`GpuPsf::psf_batch_blocking`]): one dispatch per pass for all.
+    pub fn new_batched(kernels: &GpuKernels, n: usize, batch: usize) -> Result<Self, String> {
+        let fft = GpuFft2::new_batched(kernels, n, batch, &twiddles(n))?;
+        use wgpu::BufferUsages as U;
+        Ok(Self {
+            mask: kernels.buffer(batch * n * n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:mask"),
+            chirp: kernels.buffer(n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:chirp_table"),
+            intensity: kernels.buffer(batch * n * n * 4, U::STORAGE | U::COPY_SRC, "windshield:psf:intensity"),
+            params: kernels.buffer(
+                std::mem::size_of::<PsfParams>(),
+                U::UNIFORM | U::COPY_DST,
+                "windshield:psf:params",
+            ),
+            readback: kernels.buffer(batch * n * n * 4, U::MAP_READ | U::COPY_DST, "windshield:psf:readback"),
+            kernels: kernels.clone(),
+            fft,
+            timer: None,
+            spectral: std::sync::OnceLock::new(),
+        })
+    }
+
+    /// Times every pass with GPU timestamps from now on, where the device
+    /// was created with `Features::TIMESTAMP_QUERY`; returns whether it was.
+    pub fn enable_timestamps(&mut self, queue: &wgpu::Queue) -> bool {
+        let pairs = PsfPass::ALL.len() as u32;
+        let stamps = Timestamps::new(self.kernels.device(), queue, pairs, "windshield:psf:timestamps");
+        self.timer = stamps.map(|stamps| PassTimer { stamps, last: std::cell::Cell::new(None) });
+        self.timer.is_some()
+    }
+
+    /// GPU time of each pass of the last PSF, when timestamps are on.
+    pub fn last_pass_times(&self) -> Option<PassTimes> {
+        self.timer.as_ref().and_then(|t| t.last.get())
+    }
+
+    /// How many PSFs one call computes at most.
+    pub fn batch(&self) -> usize {
+        self.fft.batch()
+    }
+
+    /// Samples per side.
+    pub fn n(&self) -> usize {
+        self.fft.n()
+    }
+
+    /// The PSF of `mask` (complex transmittance, centred grid of pitch
+    /// `pitch_m`) at `wavelength_m`, `distance_m`; `with_chirp` false gives
+    /// the far field. Intensity for a 1 W/m² plane wave, as the optics crate.
+    pub fn psf_blocking(
+        &self,
+        queue: &wgpu::Queue,
+        mask: &[[f32; 2]],
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+    ) -> Result<Vec<f32>, String> {
+        let mut psfs = self.psf_batch_blocking(queue, &[mask], pitch_m, wavelength_m, distance_m, with_chirp)?;
+        Ok(psfs.swap_remove(0))
+    }
+
+    /// The PSFs of several masks on the same grid, wavelength and distance
+    /// (a frame's sources), as [`GpuPsf::psf_blocking`] each, computed by
+    /// one dispatch per pass: at most [`GpuPsf::batch`] masks.
+    pub fn psf_batch_blocking(
+        &self,
+        queue: &wgpu::Queue,
+        masks: &[&[[f32; 2]]],
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+    ) -> Result<Vec<Vec<f32>>, String> {
+        let raw = self.run(queue, masks, pitch_m, wavelength_m, distance_m, with_chirp, Output::Intensity)?;
+        let n2 = self.n() * self.n();
+        Ok(f32s(&raw).chunks_exact(n2).map(|c| c.to_vec()).collect())
+    }
+
+    /// The far-field spectral PSF of `mask` over `band` for `source`, CIE
+    /// XYZ per sample on the common grid (the shortest wavelength's pitch),
+    /// for a source of Y = 1: one transform at the band's centre, rescaled
+    /// and summed per wavelength on the GPU — the optics crate's
+    /// `spectral_psf(…, Method::Fraunhofer, SpectralMethod::Rescale)`.
+    pub fn spectral_far_field_blocking(
+        &self,
+        queue: &wgpu::Queue,
+        mask: &[[f32; 2]],
+        pitch_m: f64,
+        distance_m: f64,
+        band: &windshield_optics::spectral::Band,
+        source: &windshield_optics::spectral::SourceSpectrum,
+    ) -> Result<Vec<[f32; 3]>, String> {
+        let weights = windshield_optics::spectral::xyz_weights(band, source);
+        if weights.len() > MAX_WAVELENGTHS {
+            return Err(format!("band has {} wavelengths, at most {MAX_WAVELENGTHS}", weights.len()));
+        }
+        let l_min = weights.iter().map(|w| w.0).fold(f64::INFINITY, f64::min);
+        let lc = 0.5 * (band.start_m() + band.end_m());
+        // Per wavelength, in f64: target index step over source index step
+        // (λ_min/λc)·(λc/λ) = λ_min/λ, and the gain (λc/λ)².
+        let rows: Vec<SpectralWeight> = weights
+            .iter()
+            .map(|&(l, w)| {
+                let s = lc / l;
+                SpectralWeight {
+                    ratio: (l_min / l) as f32,
+                    gain: (s * s) as f32,
+                    xyz: [w[0] as f32, w[1] as f32, w[2] as f32, 0.0],
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let raw = self.run(queue, &[mask], pitch_m, lc, distance_m, false, Output::Spectral(&rows))?;
+        Ok(f32s(&raw).chunks_exact(4).map(|c| [c[0], c[1], c[2]]).collect())
+    }
+
+    /// Refuses masks of the wrong size, non-finite samples and
+    /// transmittances above 1 before anything is uploaded: a NaN would
+    /// spread through every sample of the transform, |t| > 1 makes light.
+    fn check(&self, masks: &[&[[f32; 2]]], pitch_m: f64, wavelength_m: f64, distance_m: f64) -> Result<(), String> {
+        let n = self.n();
+        if masks.is_empty() || masks.len() > self.batch() {
+            return Err(format!("{} masks given: this plan takes 1 to {}", masks.len(), self.batch()));
+        }
+        for (b, mask) in masks.iter().enumerate() {
+            let name = if masks.len() == 1 { "mask".to_string() } else { format!("masks[{b}]") };
+            if mask.len() != n * n {
+                return Err(format!("{name} has {} samples, expected {}", mask.len(), n * n));
+            }
+            if let Some(i) =
+                mask.iter().position(|t| !(t[0].is_finite() && t[1].is_finite() && t[0].hypot(t[1]) <= 1.0 + 1e-6))
+            {
+                return Err(format!(
+                    "{name}[{i}] = {:?} is invalid: must be finite with magnitude at most 1 (a transmittance)",
+                    mask[i]
+                ));
+            }
+        }
+        for (name, v) in [("pitch_m", pitch_m), ("wavelength_m", wavelength_m), ("distance_m", distance_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v} is invalid: must be finite and greater than 0"));
+            }
+        }
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        queue: &wgpu::Queue,
+        masks: &[&[[f32; 2]]],
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+        output: Output,
+    ) -> Result<Vec<u8>, String> {
+        self.check(masks, pitch_m, wavelength_m, distance_m)?;
+        let (n, count) = (self.n(), masks.len());
+        let device = self.kernels.device();
+        let alpha = if with_chirp { pitch_m * pitch_m / (wavelength_m * distance_m) } else { 0.0 };
+        let mut table = Vec::new();
+        windshield_optics::chirp::axis_chirp::<f32>(n, alpha, &mut table);
+        let table: Vec<[f32; 2]> = table.iter().map(|z| [z.re, z.im]).collect();
+        for (b, mask) in masks.iter().enumerate() {
+            queue.write_buffer(&self.mask, (b * n * n * 8) as u64, bytemuck::cast_slice(mask));
+        }
+        queue.write_buffer(&self.chirp, 0, bytemuck::cast_slice(&table));
+        let wavelengths = match output {
+            Output::Spectral(rows) => rows.len() as u32,
+            Output::Intensity => 0,
+        };
+        let params = PsfParams {
+            n: n as u32,
+            // (Δx²/(λd))² in f64, cast once.
+            scale: ((pitch_m * pitch_m / (wavelength_m * distance_m)).powi(2)) as f32,
+            wavelengths,
+            _pad0: 0,
+        };
+        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        let k = &self.kernels;
+        let (chirp, intensity) = (k.compute(Kernel::PsfChirp), k.compute(Kernel::PsfIntensity));
+        let data = self.fft.data();
+        let chirp0 = k.bind_buffers(
+            &chirp.get_bind_group_layout(0),
+            "windshield:psf:chirp",
+            &[(0, data), (3, &self.mask), (4, &self.chirp)],
+        );
+        let chirp1 = k.bind_buffers(&chirp.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
+        let int0 = k.bind_buffers(
+            &intensity.get_bind_group_layout(0),
+            "windshield:psf:intensity",
+            &[(0, data), (5, &self.intensity)],
+        );
+        let int1 =
+            k.bind_buffers(&intensity.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
+        let groups = (n as u32).div_ceil(16);
+        let mut encoder =
+            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
+        let stamps = self.timer.as_ref().map(|t| &t.stamps);
+        let pass2d = |encoder: &mut wgpu::CommandEncoder,
+                      label,
+                      pipeline: &wgpu::ComputePipeline,
+                      g: [&wgpu::BindGroup; 2],
+                      timed: Option<PsfPass>,
+                      layers: u32| {
+            let timestamp_writes = stamps.zip(timed).map(|(t, p)| t.compute_writes(p.pair()));
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, g[0], &[]);
+            pass.set_bind_group(1, g[1], &[]);
+            pass.dispatch_workgroups(groups, groups, layers);
+        };
+        let c = count as u32;
+        pass2d(&mut encoder, "windshield:psf:chirp_pass", chirp, [&chirp0, &chirp1], Some(PsfPass::Chirp), c);
+        self.fft.encode_batch(&mut encoder, stamps.map(|t| (t, PsfPass::Rows.pair())), count);
+        pass2d(&mut encoder, "windshield:psf:intensity_pass", intensity, [&int0, &int1], Some(PsfPass::Intensity), c);
+        let spectral_buffers = match output {
+            Output::Spectral(rows) => {
+                let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n));
+                queue.write_buffer(&b.weights, 0, bytemuck::cast_slice(rows));
+                let p = k.compute(Kernel::PsfSpectral);
+                let g0 = k.bind_buffers(
+                    &p.get_bind_group_layout(0),
+                    "windshield:psf:spectral",
+                    &[(5, &self.intensity), (6, &b.weights), (7, &b.xyz)],
+                );
+                let g1 = k.bind_buffers(&p.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
+                pass2d(&mut encoder, "windshield:psf:spectral_pass", p, [&g0, &g1], None, 1);
+                encoder.copy_buffer_to_buffer(&b.xyz, 0, &b.readback, 0, (n * n * 16) as u64);
+                Some(b)
+            }
+            Output::Intensity => {
+                encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (count * n * n * 4) as u64);
+                None
+            }
+        };
+        if let Some(t) = stamps {
+            t.resolve(&mut encoder);
+        }
+        queue.submit([encoder.finish()]);
+        let mut raw = read_back(device, spectral_buffers.map_or(&self.readback, |b| &b.readback))?;
+        if spectral_buffers.is_none() {
+            raw.truncate(count * n * n * 4); // the PSFs asked for, not the whole batch
+        }
+        if let Some(t) = &self.timer {
+            t.last.set(Some(PassTimes::from_spans(&t.stamps.pair_spans_blocking(device)?)));
+        }
+        Ok(raw)
+    }
+}

@@ -1,0 +1,78 @@
+// The Fresnel (or far-field) PSF around the FFT of fft.wgsl: chirp × mask
+// with the ifftshift folded in, then the FFT passes, then |·|² with the
+// fftshift folded in (the optics crate's propagate.rs conventions). The chirp is the optics crate's axis table,
+// reduced mod 2π in f64 before the cast: chirp2d = chirp[y]·chirp[x].
+
+// The FFT's field (fft.wgsl binds it at the same slot).
+@group(0) @binding(0) var<storage, read_write> data: array<vec2<f32>>;
+@group(0) @binding(3) var<storage, read> mask: array<vec2<f32>>;
+@group(0) @binding(4) var<storage, read> chirp: array<vec2<f32>>;
+@group(0) @binding(5) var<storage, read_write> intensity: array<f32>;
+
+@group(1) @binding(0) var<uniform> psf: PsfParams;
+
+@compute @workgroup_size(16, 16)
+fn chirp_and_shift(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = psf.n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    // Natural FFT index m holds centred sample (m + ⌊N/2⌋) mod N; z is the
+    // mask of a batch (one chirp: same grid, wavelength and distance).
+    let b = id.z * n * n;
+    let ys = (id.y + n / 2u) % n;
+    let xs = (id.x + n / 2u) % n;
+    data[b + id.y * n + id.x] = cmul(mask[b + ys * n + xs], cmul(chirp[ys], chirp[xs]));
+}
+
+@compute @workgroup_size(16, 16)
+fn shifted_intensity(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = psf.n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    // Centred output k reads natural index (k + N − ⌊N/2⌋) mod N.
+    let b = id.z * n * n;
+    let sy = (id.y + n - n / 2u) % n;
+    let sx = (id.x + n - n / 2u) % n;
+    let v = data[b + sy * n + sx];
+    intensity[b + id.y * n + id.x] = dot(v, v) * psf.scale;
+}
+
+// Spectral far field: the PSF above, computed once at the band's
+// centre λc, rescaled to each wavelength and summed in XYZ on the common
+// grid (the optics crate's spectral::resample with SpectralMethod::Rescale:
+// I_λ(x) = (λc/λ)²·I_c(x·λc/λ), exact in the far field). Per wavelength the
+// CPU supplies, in f64 then rounded once: the index ratio λ_min/λ, the gain
+// (λc/λ)² and the XYZ weight.
+
+@group(0) @binding(6) var<storage, read> spectral: array<SpectralWeight>;
+@group(0) @binding(7) var<storage, read_write> xyz_out: array<vec4<f32>>;
+
+@compute @workgroup_size(16, 16)
+fn spectral_accumulate(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = psf.n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    let c = f32(n / 2u);
+    let last = f32(n - 1u);
+    var acc = vec3<f32>(0.0);
+    for (var w = 0u; w < psf.wavelengths; w += 1u) {
+        let sw = spectral[w];
+        let sy = c + (f32(id.y) - c) * sw.ratio;
+        let sx = c + (f32(id.x) - c) * sw.ratio;
+        if sy < 0.0 || sy > last || sx < 0.0 || sx > last {
+            continue;
+        }
+        let iy = min(u32(floor(sy)), n - 2u);
+        let ix = min(u32(floor(sx)), n - 2u);
+        let fy = sy - f32(iy);
+        let fx = sx - f32(ix);
+        let i0 = iy * n + ix;
+        let top = (1.0 - fx) * intensity[i0] + fx * intensity[i0 + 1u];
+        let bottom = (1.0 - fx) * intensity[i0 + n] + fx * intensity[i0 + n + 1u];
+        acc += sw.gain * ((1.0 - fy) * top + fy * bottom) * sw.xyz.xyz;
+    }
+    xyz_out[id.y * n + id.x] = vec4<f32>(acc, 0.0);
+}

@@ -1,0 +1,22 @@
+//! Main-world components and systems, one concern a module, in the order
+//! they run each frame (`PostUpdate`, after transform propagation):
+//!
+//! - [`setup`]: validates changed settings, makes and frees the per-camera
+//!   components below.
+//! - [`glass`]: [`glass::WindshieldGlass`], the glass geometry.
+//! - [`residue`], [`wipers`]: the residue, its mask image, and the
+//!   [`wipers::Wiper`]s that write it.
+//! - [`sources`]: which lights are seen through the glass, and where.
+//! - [`psf`]: the PSF cache and its jobs on the async compute pool (CPU or GPU).
+//! - [`per_source_glare`]: the additive quads of [`crate::GlareMode::PerSource`].
+//! - [`convolution_glare`]: the kernel handed to the render world in
+//!   [`crate::GlareMode::Convolution`].
+
+pub mod convolution_glare;
+pub mod glass;
+pub mod per_source_glare;
+pub mod psf;
+pub mod residue;
+pub(crate) mod setup;
+pub mod sources;
+pub mod wipers;

@@ -1,0 +1,206 @@
+//! Per-source glare ([`crate::GlareMode::PerSource`]): each visible
+//! source's PSF as an additive, camera-facing quad just beyond the near
+//! plane, textured with its drawn glare, so that it lands in the HDR target
+//! before bloom and tonemapping through Bevy's own transparent pass.
+//! Shift-variant by construction: every source has its own PSF.
+//!
+//! Radiometry (small angles): a point light of `I` lumens at distance r
+//! gives the pupil an illuminance `E = I/(4π r²)` lux; sample i of a
+//! unit-sum PSF of angular pitch Δθ then has luminance `E·T·τ·p_i/Δθ²`
+//! nits (T: the glass's Fresnel transmittance, τ: the patch's transmitted
+//! fraction).
+//!
+//! The app owns its entities: a quad it despawned (a level change that
+//! clears every mesh) is forgotten and drawn anew, never written to.
+
+use super::sources::{GlareSprite, VisibleGlare};
+use crate::maths::GlarePsf;
+use crate::maths::psf_texture::{MAX_GLARE_HDR_VALUE, psf_image};
+use bevy::camera::Exposure;
+use bevy::camera::visibility::NoFrustumCulling;
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+use std::sync::Arc;
+
+/// Distance of the glare quads from the eye, metres (beyond Bevy's default
+/// 0.1 m near plane, in front of any cockpit geometry).
+pub const GLARE_QUAD_DISTANCE_M: f32 = 0.12;
+
+/// Frames a new PSF's image and material get to reach the GPU before the
+/// quad switches to them. Bevy hides an entity whose material is being
+/// re-prepared (its render assets drop the old version as soon as a new
+/// one is extracted, and a material waits a frame for a just-changed
+/// image), so editing the assets in place blanks a source whose PSF
+/// changes every frame, e.g. a passing car. New assets, switched to when
+/// ready, keep the old glare on screen meanwhile.
+const SWAP_AFTER_FRAMES: u8 = 2;
+
+struct SpriteAssets {
+    image: Handle<Image>,
+    material: Handle<StandardMaterial>,
+    psf: Arc<GlarePsf>,
+    /// The light at the pupil the material's brightness was set for, lux.
+    illuminance_lux: f32,
+}
+
+/// New assets also when the light at the pupil changed by more than this
+/// fraction (a source approaching head-on keeps its PSF but brightens).
+const RELATIVE_BRIGHTNESS_STEP: f32 = 0.1;
+
+struct SpriteRecord {
+    entity: Entity,
+    /// The last frame its source was visible with a PSF.
+    seen_frame: u32,
+    shown: SpriteAssets,
+    /// The next PSF's assets and the frames they have had to upload.
+    pending: Option<(SpriteAssets, u8)>,
+}
+
+/// The glare quads of one camera.
+#[derive(Component, Default)]
+pub struct GlareSprites {
+    by_source: HashMap<Entity, SpriteRecord>,
+    frame: u32,
+    mesh: Option<Handle<Mesh>>,
+}
+
+/// Spawns, updates and removes the glare quads of every windshield camera.
+/// Does nothing in apps without meshes and standard materials (no PBR).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn draw_glare_sprites(
+    mut commands: Commands,
+    mut cameras: Query<
+        (Entity, &GlobalTransform, &VisibleGlare, Option<&mut GlareSprites>, Option<&Exposure>),
+        Without<GlareSprite>,
+    >,
+    sources: Query<&GlobalTransform, Without<GlareSprite>>,
+    mut transforms: Query<(&mut Transform, &mut GlobalTransform), With<GlareSprite>>,
+    all_sprites: Query<(Entity, &GlareSprite)>,
+    meshes: Option<ResMut<Assets<Mesh>>>,
+    materials: Option<ResMut<Assets<StandardMaterial>>>,
+    images: Option<ResMut<Assets<Image>>>,
+) {
+    let (Some(mut meshes), Some(mut materials), Some(mut images)) = (meshes, materials, images) else { return };
+    // Quads whose camera lost its windshield go with it (their assets are
+    // freed with their last handle).
+    for (sprite, g) in &all_sprites {
+        if cameras.get(g.camera).is_err() {
+            commands.entity(sprite).try_despawn();
+        }
+    }
+    for (camera, camera_gt, glare, sprites, exposure) in &mut cameras {
+        let max_nits = MAX_GLARE_HDR_VALUE / exposure.copied().unwrap_or_default().exposure();
+        let Some(mut sprites) = sprites else {
+            commands.entity(camera).try_insert(GlareSprites::default());
+            continue;
+        };
+        // Quads the app despawned: their records go (with their assets), and
+        // their sources get new quads below.
+        sprites.by_source.retain(|_, r| {
+            let alive = all_sprites.contains(r.entity);
+            if !alive {
+                for a in std::iter::once(&r.shown).chain(r.pending.as_ref().map(|(a, _)| a)) {
+                    images.remove(&a.image);
+                    materials.remove(&a.material);
+                }
+            }
+            alive
+        });
+        let mesh = sprites.mesh.get_or_insert_with(|| meshes.add(Rectangle::new(1.0, 1.0))).clone();
+        let eye = camera_gt.translation();
+        // Records not stamped with this frame lost their source (no
+        // per-frame collection: this runs every frame).
+        sprites.frame = sprites.frame.wrapping_add(1);
+        let frame = sprites.frame;
+        for s in &glare.sources {
+            let Some(psf) = &s.psf else { continue };
+            let Ok(source_gt) = sources.get(s.entity) else { continue };
+            let to_source = source_gt.translation() - eye;
+            let r2 = to_source.length_squared().max(1e-6);
+            let illuminance_lux = s.intensity / (4.0 * std::f32::consts::PI * r2);
+            let mut make_assets = |psf: &Arc<GlarePsf>| {
+                let (image, peak) = psf_image(psf);
+                let pitch = psf.angular_pitch_rad as f32;
+                let nits = (illuminance_lux * s.transmittance * psf.transmitted_fraction * peak / (pitch * pitch))
+                    .min(max_nits);
+                let image = images.add(image);
+                let material = materials.add(StandardMaterial {
+                    base_color: Color::BLACK,
+                    emissive: LinearRgba::rgb(nits, nits, nits),
+                    emissive_texture: Some(image.clone()),
+                    alpha_mode: AlphaMode::Add,
+                    unlit: false,
+                    ..default()
+                });
+                SpriteAssets { image, material, psf: psf.clone(), illuminance_lux }
+            };
+            match sprites.by_source.get_mut(&s.entity) {
+                None => {
+                    let shown = make_assets(psf);
+                    let entity = commands
+                        .spawn((
+                            GlareSprite { camera, source: s.entity },
+                            Mesh3d(mesh.clone()),
+                            MeshMaterial3d(shown.material.clone()),
+                            Transform::default(),
+                            // Always in front of the camera, towards a source it sees.
+                            NoFrustumCulling,
+                        ))
+                        .id();
+                    sprites
+                        .by_source
+                        .insert(s.entity, SpriteRecord { entity, seen_frame: frame, shown, pending: None });
+                }
+                Some(r) => match &mut r.pending {
+                    Some((_, age)) if *age + 1 < SWAP_AFTER_FRAMES => *age += 1,
+                    Some(_) => {
+                        if let Some((next, _)) = r.pending.take() {
+                            commands.entity(r.entity).try_insert(MeshMaterial3d(next.material.clone()));
+                            let old = std::mem::replace(&mut r.shown, next);
+                            images.remove(&old.image);
+                            materials.remove(&old.material);
+                        }
+                    }
+                    None => {
+                        let ratio = illuminance_lux / r.shown.illuminance_lux.max(f32::MIN_POSITIVE);
+                        if !Arc::ptr_eq(&r.shown.psf, psf) || (ratio - 1.0).abs() > RELATIVE_BRIGHTNESS_STEP {
+                            r.pending = Some((make_assets(psf), 0));
+                        }
+                    }
+                },
+            }
+            let Some(r) = sprites.by_source.get_mut(&s.entity) else { continue };
+            r.seen_frame = frame;
+            let (shown, pitch) = (&r.shown.psf, r.shown.psf.angular_pitch_rad as f32);
+            let side = GLARE_QUAD_DISTANCE_M * shown.n as f32 * pitch;
+            let transform = Transform {
+                translation: eye + to_source.normalize_or_zero() * GLARE_QUAD_DISTANCE_M,
+                rotation: camera_gt.rotation(),
+                scale: Vec3::new(side, side, 1.0),
+            };
+            // Set the global transform too: this runs after transform
+            // propagation, and the glare must not lag the camera a frame.
+            match transforms.get_mut(r.entity) {
+                Ok((mut t, mut g)) => {
+                    *t = transform;
+                    *g = GlobalTransform::from(transform);
+                }
+                Err(_) => {
+                    commands.entity(r.entity).try_insert((transform, GlobalTransform::from(transform)));
+                }
+            }
+        }
+        sprites.by_source.retain(|_, r| {
+            let keep = r.seen_frame == frame;
+            if !keep {
+                commands.entity(r.entity).try_despawn();
+                for a in std::iter::once(&r.shown).chain(r.pending.as_ref().map(|(a, _)| a)) {
+                    images.remove(&a.image);
+                    materials.remove(&a.material);
+                }
+            }
+            keep
+        });
+    }
+}
+

@@ -1,0 +1,131 @@
+//! PSFs on the GPU: the adapter's capabilities checked once (and again if
+//! the render device is recreated), and a context the PSF jobs share to
+//! run the WGSL Fresnel/far-field transform ([`crate::gpu::GpuPsf`]) on
+//! Bevy's own device and queue, from the async compute pool. Where the
+//! adapter cannot, a `warn!` and the CPU path.
+
+use crate::gpu::{GpuKernels, GpuPsf, MAX_N, MAX_WORKGROUP_N};
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+use bevy::render::renderer::{RenderAdapter, RenderAdapterInfo, RenderDevice, RenderQueue};
+use std::sync::{Arc, Mutex};
+
+/// What the capability check found (a resource of the main world, present
+/// once a render device exists).
+#[derive(Resource, Clone, Debug, PartialEq, Eq)]
+pub struct GpuPsfSupport {
+    /// The adapter's name.
+    pub adapter: String,
+    /// Whether it is a software rasteriser (then `Auto` keeps the CPU).
+    pub software: bool,
+    /// Why PSFs cannot run on it, if they cannot.
+    pub missing: Option<String>,
+}
+
+/// The limits the WGSL FFT needs (src/gpu/fft.wgsl): two N-point complex
+/// f32 rows in workgroup memory at N = [`MAX_WORKGROUP_N`], 256 invocations
+/// per workgroup, and an N² complex buffer bound whole at N = [`MAX_N`].
+pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), String> {
+    if !compute_shaders {
+        return Err("the adapter has no compute shaders".into());
+    }
+    let need = [
+        (
+            "max_compute_workgroup_storage_size",
+            limits.max_compute_workgroup_storage_size as u64,
+            (2 * MAX_WORKGROUP_N * 8) as u64,
+        ),
+        ("max_compute_invocations_per_workgroup", limits.max_compute_invocations_per_workgroup as u64, 256),
+        ("max_storage_buffer_binding_size", limits.max_storage_buffer_binding_size as u64, (MAX_N * MAX_N * 8) as u64),
+        ("max_storage_buffers_per_shader_stage", limits.max_storage_buffers_per_shader_stage as u64, 3),
+    ];
+    for (name, have, want) in need {
+        if have < want {
+            return Err(format!("{name} is {have}, the FFT needs {want}"));
+        }
+    }
+    Ok(())
+}
+
+/// PSFs one GPU plan of side `n` batches: 16 MiB of complex f32 data (with
+/// the mask, intensity and readback buffers, 48 MiB of device memory), at
+/// most 16: 16 at 256², 8 at 512², 2 at 1024², 1 at 2048².
+pub(crate) fn psf_batch(n: usize) -> usize {
+    ((16 << 20) / (n * n * 8).max(1)).clamp(1, 16)
+}
+
+/// The device's kernels, its queue and one planned [`GpuPsf`] per size,
+/// shared by jobs.
+pub(crate) struct GpuContext {
+    kernels: GpuKernels,
+    queue: wgpu::Queue,
+    plans: Mutex<HashMap<usize, Arc<Mutex<GpuPsf>>>>,
+}
+
+impl GpuContext {
+    /// The N×N plan (made on first use), or why there is none.
+    pub(crate) fn plan(&self, n: usize) -> Result<(Arc<Mutex<GpuPsf>>, &wgpu::Queue), String> {
+        let mut plans = self.plans.lock().map_err(|_| "GPU plan cache poisoned".to_string())?;
+        let plan = match plans.get(&n) {
+            Some(p) => p.clone(),
+            None => {
+                let mut plan = GpuPsf::new_batched(&self.kernels, n, psf_batch(n))?;
+                // Each pass timed where the device has timestamp queries
+                // (Bevy asks for every feature the adapter has).
+                plan.enable_timestamps(&self.queue);
+                let p = Arc::new(Mutex::new(plan));
+                plans.insert(n, p.clone());
+                p
+            }
+        };
+        Ok((plan, &self.queue))
+    }
+}
+
+/// The device the PSF jobs use, present when the check passed (remove it to
+/// keep every PSF on the CPU).
+#[derive(Resource, Clone)]
+pub struct GpuPsfContext(pub(crate) Arc<GpuContext>);
+
+/// Checks the render device whenever it appears or is replaced.
+pub(crate) fn detect_gpu(
+    mut commands: Commands,
+    device: Option<Res<RenderDevice>>,
+    queue: Option<Res<RenderQueue>>,
+    adapter: Option<Res<RenderAdapter>>,
+    info: Option<Res<RenderAdapterInfo>>,
+) {
+    let (Some(device), Some(queue), Some(adapter), Some(info)) = (device, queue, adapter, info) else { return };
+    if !device.is_changed() {
+        return;
+    }
+    let compute = adapter.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS);
+    let missing = check_limits(&device.limits(), compute).err();
+    let software = info.device_type == wgpu::DeviceType::Cpu;
+    if let Some(why) = &missing {
+        warn!("windshield diffraction: PSFs stay on the CPU, the GPU ({}) cannot run them: {why}", info.name);
+        commands.remove_resource::<GpuPsfContext>();
+    } else {
+        let device = device.wgpu_device().clone();
+        let queue: wgpu::Queue = (****queue).clone();
+        let kernels = GpuKernels::new(&device);
+        commands.insert_resource(GpuPsfContext(Arc::new(GpuContext { kernels, queue, plans: Mutex::default() })));
+    }
+    commands.insert_resource(GpuPsfSupport { adapter: info.name.clone(), software, missing });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_capabilities_are_named() {
+        let good = wgpu::Limits::default();
+        assert_eq!(check_limits(&good, true), Ok(()));
+        assert!(check_limits(&good, false).unwrap_err().contains("compute shaders"));
+        let small = wgpu::Limits { max_compute_workgroup_storage_size: 8192, ..good.clone() };
+        assert!(check_limits(&small, true).unwrap_err().contains("max_compute_workgroup_storage_size is 8192"));
+        let webgl = wgpu::Limits::downlevel_webgl2_defaults();
+        assert!(check_limits(&webgl, true).is_err(), "WebGL2 limits cannot run the FFT");
+    }
+}

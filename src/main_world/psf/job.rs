@@ -1,0 +1,310 @@
+//! One PSF computation, owned, for a pool thread: the micro patch of the
+//! residue × the pupil, foreshortened by the incidence, transformed on the
+//! CPU (the optics crate) or the GPU (the Bevy-free kernels), per
+//! wavelength if spectral, normalised, and baked into its texture.
+
+use super::cache::PsfInputs;
+use super::gpu_support::GpuContext;
+use crate::gpu::{MAX_N, PassTimes};
+use crate::maths::glare_psf::{GlarePsf, unit_sum};
+use crate::maths::psf_texture::psf_texture;
+use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
+use std::sync::Arc;
+use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
+use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, SpectralPsf, common_grid, spectral_psf};
+use windshield_optics::wiper::WiperSystem;
+use windshield_optics::{
+    Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, fresnel_limit_m, masks,
+};
+
+/// A job's mask ready to transform: patch × pupil, foreshortened, f32; its
+/// transmitted fraction; the method.
+type Prepared = (Field<f32>, f32, Method);
+
+/// Everything a PSF computation needs, owned, for a background task.
+pub(crate) struct PsfJob {
+    pub wipers: WiperSystem,
+    pub inputs: PsfInputs,
+    pub method: GlareMethod,
+    pub pupil_m: f64,
+    pub n: usize,
+    pub distance_m: f64,
+    pub spectral_samples: u32,
+    pub refraction: bool,
+    /// Run single-FFT transforms (monochrome, or spectral far field) here
+    /// (None: the CPU).
+    pub gpu: Option<Arc<GpuContext>>,
+}
+
+impl PsfJob {
+    pub(crate) fn new(
+        settings: &Windshield,
+        wipers: &WiperSystem,
+        inputs: PsfInputs,
+        gpu: Option<Arc<GpuContext>>,
+    ) -> Self {
+        Self {
+            wipers: wipers.clone(),
+            inputs,
+            method: settings.method,
+            pupil_m: settings.pupil_diameter_m as f64,
+            n: settings.patch_resolution as usize,
+            distance_m: settings.distance_m as f64,
+            spectral_samples: settings.spectral_samples,
+            refraction: settings.refraction,
+            gpu,
+        }
+    }
+
+    /// The PSF: micro patch × circular pupil, foreshortened by the
+    /// incidence, propagated (per wavelength if spectral), normalised.
+    pub(crate) fn run(self) -> Result<GlarePsf, OpticsError> {
+        let start = std::time::Instant::now();
+        let mut psf = self.compute()?;
+        psf.texture = Some(Arc::new(psf_texture(&psf)));
+        psf.compute_s = start.elapsed().as_secs_f32();
+        Ok(psf)
+    }
+
+    /// The patch × pupil, foreshortened, in f32; its transmitted fraction
+    /// (Σ|t|² / pupil area); the optics method.
+    fn prepare(&self) -> Result<Prepared, OpticsError> {
+        let n = self.n;
+        let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
+        let patch = self.wipers.micro_patch(uv, self.pupil_m, n, None, HELIUM_D_M)?;
+        let pupil = masks::disc(n, n as f64, 2);
+        let data = patch.data().iter().zip(&pupil).map(|(t, p)| t * *p).collect();
+        let mut mask = Field::try_transmittance(Grid::try_new(n, self.pupil_m / n as f64)?, data)?;
+        if self.refraction {
+            let view = ObliqueView {
+                incidence_rad: self.inputs.incidence_rad as f64,
+                azimuth_rad: self.inputs.azimuth_rad as f64,
+            };
+            mask = foreshorten(&mask, view)?;
+        }
+        let pupil_energy: f64 = pupil.iter().map(|p| p * p).sum::<f64>() * (self.pupil_m / n as f64).powi(2);
+        let transmitted_fraction = if pupil_energy > 0.0 { (mask.energy() / pupil_energy) as f32 } else { 0.0 };
+        let method = match self.method {
+            GlareMethod::Fraunhofer => Method::Fraunhofer,
+            GlareMethod::Fresnel => Method::Fresnel,
+        };
+        Ok((mask.cast::<f32>(), transmitted_fraction, method))
+    }
+
+    /// A monochrome GPU result as a unit-sum [`GlarePsf`].
+    fn from_gpu(
+        n: usize,
+        intensity: &[f32],
+        angular_pitch_rad: f64,
+        transmitted_fraction: f32,
+        gpu_passes: Option<PassTimes>,
+    ) -> GlarePsf {
+        let psf = GlarePsf::new(n, angular_pitch_rad, unit_sum(intensity), None, transmitted_fraction);
+        GlarePsf { on_gpu: true, gpu_passes, ..psf }
+    }
+
+    /// Whether the GPU's single-FFT kernel computes this job's transform
+    /// (monochrome; N within its plans; a distance at or beyond the
+    /// single-FFT Fresnel limit, the CPU's angular spectrum below it).
+    fn gpu_kernel_applies(&self, mask: &Field<f32>, method: Method) -> bool {
+        self.spectral_samples <= 1
+            && self.n <= MAX_N
+            && (method == Method::Fraunhofer || self.distance_m >= fresnel_limit_m(mask, HELIUM_D_M))
+    }
+
+    /// Several jobs' PSFs with one batched GPU transform per plan-full
+    /// (the frame's changed sources, [`crate::gpu::GpuPsf::psf_batch_blocking`]); jobs
+    /// the kernel does not apply to, or whose batch failed, run as
+    /// [`PsfJob::run`] does (the failure kept in `gpu_error`). Each PSF's
+    /// `compute_s` is its share of the batch's time.
+    pub(crate) fn run_batch(jobs: Vec<PsfJob>, gpu: Arc<GpuContext>) -> Vec<Result<GlarePsf, OpticsError>> {
+        let start = std::time::Instant::now();
+        let mut out: Vec<Option<Result<GlarePsf, OpticsError>>> = (0..jobs.len()).map(|_| None).collect();
+        let prepared: Vec<Result<Prepared, OpticsError>> = jobs.iter().map(|j| j.prepare()).collect();
+        // Batched by what one transform shares: N, pitch, chirp.
+        let mut groups: Vec<((usize, u64, bool), Vec<usize>)> = Vec::new();
+        for (i, (job, p)) in jobs.iter().zip(&prepared).enumerate() {
+            if let Ok((mask, _, method)) = p
+                && job.gpu_kernel_applies(mask, *method)
+            {
+                let key = (job.n, mask.grid().pitch_m().to_bits(), *method != Method::Fraunhofer);
+                match groups.iter_mut().find(|(k, _)| *k == key) {
+                    Some((_, v)) => v.push(i),
+                    None => groups.push((key, vec![i])),
+                }
+            }
+        }
+        let mut gpu_errors: Vec<Option<String>> = vec![None; jobs.len()];
+        for ((n, pitch_bits, chirp), members) in groups {
+            let pitch = f64::from_bits(pitch_bits);
+            let distance = jobs[members[0]].distance_m;
+            let result = gpu.plan(n).and_then(|(plan, queue)| {
+                let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+                let mut psfs = Vec::with_capacity(members.len());
+                for chunk in members.chunks(plan.batch()) {
+                    // Only prepared jobs were grouped: every member is Ok.
+                    let data: Vec<Vec<[f32; 2]>> = chunk
+                        .iter()
+                        .filter_map(|&i| prepared[i].as_ref().ok())
+                        .map(|(m, ..)| m.data().iter().map(|z| [z.re, z.im]).collect())
+                        .collect();
+                    let refs: Vec<&[[f32; 2]]> = data.iter().map(|v| v.as_slice()).collect();
+                    let got = plan.psf_batch_blocking(queue, &refs, pitch, HELIUM_D_M, distance, chirp)?;
+                    let passes = plan.last_pass_times();
+                    psfs.extend(got.into_iter().map(|g| (g, passes)));
+                }
+                Ok(psfs)
+            });
+            match result {
+                Ok(psfs) => {
+                    for (&i, (intensity, passes)) in members.iter().zip(psfs) {
+                        let Ok((_, fraction, _)) = &prepared[i] else { continue };
+                        // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
+                        let angular_pitch = HELIUM_D_M / (n as f64 * pitch);
+                        out[i] = Some(Ok(Self::from_gpu(n, &intensity, angular_pitch, *fraction, passes)));
+                    }
+                }
+                Err(e) => members.iter().for_each(|&i| gpu_errors[i] = Some(e.clone())),
+            }
+        }
+        let batched = out.iter().filter(|o| o.is_some()).count().max(1);
+        let share = start.elapsed().as_secs_f32() / batched as f32;
+        jobs.into_iter()
+            .zip(prepared)
+            .zip(out)
+            .zip(gpu_errors)
+            .map(|(((job, prepared), done), gpu_error)| match done {
+                Some(Ok(mut psf)) => {
+                    psf.texture = Some(Arc::new(psf_texture(&psf)));
+                    psf.compute_s = share;
+                    Ok(psf)
+                }
+                _ => {
+                    let t = std::time::Instant::now();
+                    let mut psf = job.finish(prepared?, gpu_error, false)?;
+                    psf.texture = Some(Arc::new(psf_texture(&psf)));
+                    psf.compute_s = t.elapsed().as_secs_f32();
+                    Ok(psf)
+                }
+            })
+            .collect()
+    }
+
+    fn compute(self) -> Result<GlarePsf, OpticsError> {
+        let prepared = self.prepare()?;
+        self.finish(prepared, None, true)
+    }
+
+    /// The PSF of a prepared mask: on the GPU first where `try_gpu` and the
+    /// job has one (monochrome), else the CPU.
+    fn finish(
+        self,
+        (mask32, transmitted_fraction, method): Prepared,
+        mut gpu_error: Option<String>,
+        try_gpu: bool,
+    ) -> Result<GlarePsf, OpticsError> {
+        let n = self.n;
+        if try_gpu
+            && self.spectral_samples <= 1
+            && let Some(gpu) = &self.gpu
+        {
+            match self.transform_on_gpu(gpu, &mask32, method) {
+                Ok(Some((intensity, angular_pitch_rad, gpu_passes))) => {
+                    return Ok(Self::from_gpu(n, &intensity, angular_pitch_rad, transmitted_fraction, gpu_passes));
+                }
+                Ok(None) => {}
+                Err(e) => gpu_error = Some(e),
+            }
+        }
+        if self.spectral_samples <= 1 {
+            let method = if method == Method::Fresnel { Method::Auto } else { method };
+            let psf =
+                Propagator::<f32>::new(n)?.psf(&mask32, Propagation::try_new(HELIUM_D_M, self.distance_m)?, method)?;
+            let out = GlarePsf::new(n, psf.angular_pitch_rad(), unit_sum(&psf.intensity), None, transmitted_fraction);
+            return Ok(GlarePsf { gpu_error, ..out });
+        }
+        let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
+        let source = match self.inputs.spectrum {
+            SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
+            SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
+            SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
+        };
+        // In the far field one FFT rescaled per wavelength is exact (and
+        // 1.6× faster at 16 wavelengths, docs/ACCURACY.md); with the Fresnel
+        // phase it errs by ~17 %, so Fresnel runs a transform per wavelength.
+        let strategy =
+            if method == Method::Fraunhofer { SpectralMethod::Rescale } else { SpectralMethod::PerWavelength };
+        let (mut on_gpu, mut gpu_passes) = (false, None);
+        let gpu_spectral = match (&self.gpu, strategy) {
+            (Some(gpu), SpectralMethod::Rescale) if n <= MAX_N => {
+                match Self::spectral_on_gpu(gpu, &mask32, self.distance_m, &band, &source) {
+                    Ok(s) => Some(s),
+                    Err(e) => {
+                        gpu_error = Some(e);
+                        None
+                    }
+                }
+            }
+            _ => None,
+        };
+        let s = match gpu_spectral {
+            Some((s, passes)) => {
+                (on_gpu, gpu_passes) = (true, passes);
+                s
+            }
+            None => spectral_psf(&mask32, self.distance_m, &band, &source, method, strategy)?,
+        };
+        let total: f64 = s.xyz.iter().map(|v| v[1]).sum();
+        let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
+        let intensity = s.xyz.iter().map(|v| (v[1] * scale) as f32).collect();
+        let rgb =
+            s.rgb().iter().map(|c| [(c[0] * scale) as f32, (c[1] * scale) as f32, (c[2] * scale) as f32]).collect();
+        let psf = GlarePsf::new(n, s.grid.pitch_m() / self.distance_m, intensity, Some(rgb), transmitted_fraction);
+        let ffts = if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize };
+        Ok(GlarePsf { ffts, on_gpu, gpu_passes, gpu_error, ..psf })
+    }
+
+    /// The far-field spectral PSF on the GPU (one transform, rescaled and
+    /// summed per wavelength there), as the optics crate's `SpectralPsf`.
+    fn spectral_on_gpu(
+        gpu: &GpuContext,
+        mask: &Field<f32>,
+        distance_m: f64,
+        band: &Band,
+        source: &SourceSpectrum,
+    ) -> Result<(SpectralPsf, Option<PassTimes>), String> {
+        let n = mask.grid().n();
+        let (plan, queue) = gpu.plan(n)?;
+        let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+        let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
+        let xyz = plan.spectral_far_field_blocking(queue, &data, mask.grid().pitch_m(), distance_m, band, source)?;
+        let grid = common_grid(mask.grid(), band, distance_m).map_err(|e| e.to_string())?;
+        let xyz = xyz.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]).collect();
+        Ok((SpectralPsf { grid, distance_m, xyz }, plan.last_pass_times()))
+    }
+
+    /// The monochrome transform on the GPU: intensity and angular pitch,
+    /// or None where the GPU kernel does not apply (N above its limit, or a
+    /// distance below the single-FFT Fresnel limit, which the CPU's angular
+    /// spectrum handles).
+    fn transform_on_gpu(
+        &self,
+        gpu: &GpuContext,
+        mask: &Field<f32>,
+        method: Method,
+    ) -> Result<Option<(Vec<f32>, f64, Option<PassTimes>)>, String> {
+        let n = self.n;
+        let chirp = method != Method::Fraunhofer;
+        if n > MAX_N || (chirp && self.distance_m < fresnel_limit_m(mask, HELIUM_D_M)) {
+            return Ok(None);
+        }
+        let pitch = mask.grid().pitch_m();
+        let (plan, queue) = gpu.plan(n)?;
+        let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+        let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
+        let intensity = plan.psf_blocking(queue, &data, pitch, HELIUM_D_M, self.distance_m, chirp)?;
+        // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
+        Ok(Some((intensity, HELIUM_D_M / (n as f64 * pitch), plan.last_pass_times())))
+    }
+}
+

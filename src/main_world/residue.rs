@@ -1,0 +1,238 @@
+//! The residue on one windshield: the optics crate's wiper system (the
+//! stroke history), the windshield-wide texture, and the mask image the app
+//! can read. Built from the settings' residue, seed, glass size and mask
+//! size; the blades come from the [`crate::Wiper`]s.
+
+use crate::settings::{Residue, Windshield};
+use bevy::asset::RenderAssetUsages;
+use bevy::prelude::*;
+use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use windshield_optics::wiper::texture::{ResidueTexture, TexelRect};
+use windshield_optics::wiper::{SweepSegment, WiperArm, WiperMode, WiperSystem};
+
+/// The windshield's residue as an image the user can read: `R32Float`
+/// amplitude transmittance in [0, 1], glass UV space (row 0 at the top of
+/// the glass), `Windshield::mask_size` texels, updated only where blades pass.
+#[derive(Component, Clone, Debug, PartialEq, Eq)]
+pub struct WindshieldMask {
+    /// The image asset.
+    pub image: Handle<Image>,
+}
+
+/// The mask texels written this frame, as rectangles (for uploading only
+/// what changed; empty on frames the wipers were parked).
+#[derive(Component, Clone, Debug, Default, PartialEq, Eq)]
+pub struct MaskChanges {
+    /// `[min, max)` texel rectangles.
+    pub rects: Vec<URect>,
+}
+
+/// The residue state of one windshield (on its camera, made by the plugin).
+#[derive(Component)]
+pub struct WindshieldResidue {
+    pub(crate) wipers: WiperSystem,
+    pub(crate) arms: Vec<WiperArm>,
+    /// The last blades refused (so they are not rebuilt every frame).
+    pub(crate) rejected_arms: Vec<WiperArm>,
+    pub(crate) texture: ResidueTexture,
+    pub(crate) mask: Option<Handle<Image>>,
+    residue: Residue,
+    seed: u64,
+    glass_size_m: Vec2,
+    /// Scratch for the frame's stroke segments.
+    pub(crate) segments: Vec<SweepSegment>,
+    /// Texels swept since the sources last looked (their PSFs are stale).
+    pub(crate) dirty: Vec<TexelRect>,
+    /// Warnings already logged (each once).
+    pub(crate) warned: bevy::platform::collections::HashSet<String>,
+}
+
+/// Streaks clean glass as `Residue::NightAfterRain` describes: 20 s of
+/// low-speed wiping on wet glass, then parked.
+fn prestreak(system: &mut WiperSystem) -> Result<(), String> {
+    system.set_mode(WiperMode::Low).map_err(|e| e.to_string())?;
+    system.advance(20.0);
+    system.set_mode(WiperMode::Off).map_err(|e| e.to_string())?;
+    system.advance(2.0);
+    Ok(())
+}
+
+impl WindshieldResidue {
+    /// The residue for validated `settings`, with the default blade pair
+    /// until [`crate::Wiper`]s say otherwise.
+    pub(crate) fn new(settings: &Windshield, images: Option<&mut Assets<Image>>) -> Result<Self, String> {
+        let arms = vec![WiperSystem::driver_arm(), WiperSystem::passenger_tandem_arm()];
+        let (residue, seed, glass_size_m) = (settings.residue, settings.seed, settings.glass_size_m);
+        let wipers = wiper_system(residue, seed, glass_size_m, &arms)?;
+        let texture = ResidueTexture::try_new(&wipers, settings.mask_size.x as usize, settings.mask_size.y as usize)
+            .map_err(|e| format!("Windshield.mask_size: {e}"))?;
+        let mask = images.map(|images| images.add(mask_image(&texture)));
+        Ok(Self {
+            wipers,
+            arms: Vec::new(),
+            rejected_arms: Vec::new(),
+            texture,
+            mask,
+            residue,
+            seed,
+            glass_size_m,
+            segments: Vec::new(),
+            dirty: Vec::new(),
+            warned: Default::default(),
+        })
+    }
+
+    /// Whether `settings` describe this residue (else it is rebuilt).
+    pub(crate) fn matches(&self, settings: &Windshield) -> bool {
+        (self.residue, self.seed, self.glass_size_m.to_array().map(f32::to_bits))
+            == (settings.residue, settings.seed, settings.glass_size_m.to_array().map(f32::to_bits))
+    }
+
+    /// Replaces the blades (keeping the mask image handle) and re-evaluates
+    /// the whole texture and image once; every source's PSF is then stale.
+    /// Returns the texels written.
+    pub(crate) fn rebuild_with_arms(
+        &mut self,
+        arms: &[WiperArm],
+        images: Option<&mut Assets<Image>>,
+    ) -> Result<usize, String> {
+        self.wipers = wiper_system(self.residue, self.seed, self.glass_size_m, arms)?;
+        self.arms = arms.to_vec();
+        let size = UVec2::new(self.texture.width() as u32, self.texture.height() as u32);
+        let written = self.rewrite_texture(size, images);
+        // The residue itself changed everywhere: every PSF is stale.
+        self.dirty.push(TexelRect { x0: 0, y0: 0, x1: self.texture.width(), y1: self.texture.height() });
+        Ok(written)
+    }
+
+    /// Re-evaluates the whole texture at `size` texels (a validated
+    /// `mask_size`) into the image, recreating the image if its size
+    /// changed. Returns the texels written. PSFs do not depend on the
+    /// texture and stay cached.
+    pub(crate) fn rewrite_texture(&mut self, size: UVec2, images: Option<&mut Assets<Image>>) -> usize {
+        let (w, h) = (size.x as usize, size.y as usize);
+        if (w, h) != (self.texture.width(), self.texture.height()) {
+            match ResidueTexture::try_new(&self.wipers, w, h) {
+                Ok(texture) => self.texture = texture,
+                Err(e) => {
+                    // Validated before: keep the old texture rather than fail.
+                    warn!("windshield mask not resized: {e}");
+                    return 0;
+                }
+            }
+        } else {
+            self.texture.recompute_full(&self.wipers);
+        }
+        let all = TexelRect { x0: 0, y0: 0, x1: w, y1: h };
+        if let Some(images) = images {
+            let same_size = self
+                .mask
+                .as_ref()
+                .and_then(|m| images.get(m))
+                .is_some_and(|image| image.width() as usize == w && image.height() as usize == h);
+            if same_size {
+                if let Some(mut image) = self.mask.as_ref().and_then(|m| images.get_mut(m)) {
+                    write_rects(&mut image, &self.texture, &[all]);
+                }
+            } else {
+                if let Some(old) = self.mask.take() {
+                    images.remove(&old);
+                }
+                self.mask = Some(images.add(mask_image(&self.texture)));
+            }
+        }
+        w * h
+    }
+
+    /// Applies swept segments to the texture and the image; returns the
+    /// number of texels written.
+    pub(crate) fn apply_segments(&mut self, segments: &[SweepSegment], images: Option<&mut Assets<Image>>) -> usize {
+        let rects = self.texture.apply(&self.wipers, segments);
+        let written = rects.iter().map(|r| r.area()).sum();
+        if let (Some(images), Some(handle)) = (images, &self.mask)
+            && let Some(mut image) = images.get_mut(handle)
+        {
+            write_rects(&mut image, &self.texture, &rects);
+        }
+        self.dirty.extend(rects);
+        written
+    }
+
+    /// The optics crate's wiper system (stroke history and blades): the
+    /// state a PSF's micro patch is evaluated from.
+    pub fn wipers(&self) -> &WiperSystem {
+        &self.wipers
+    }
+
+    /// Current sweep fraction of the blades: 0 parked, 1 at the far end.
+    pub fn blade_fraction(&self) -> f32 {
+        self.wipers.blade_fraction() as f32
+    }
+
+    /// Each wiper's pivot, glass metres, in the order of the
+    /// [`crate::Wiper`]s: a blade's residue streaks run along circles about
+    /// its pivot, so their diffraction streaks run along the radii.
+    pub fn wiper_pivots_m(&self) -> impl Iterator<Item = Vec2> + '_ {
+        self.wipers.wipers().iter().map(|w| Vec2::new(w.arm.pivot_m[0] as f32, w.arm.pivot_m[1] as f32))
+    }
+
+    /// Each blade's (inner end, tip) now, glass metres, in the order of
+    /// the [`crate::Wiper`]s (the default pair when none was added).
+    pub fn blades_m(&self) -> impl Iterator<Item = (Vec2, Vec2)> + '_ {
+        let s = self.wipers.blade_fraction();
+        self.wipers.wipers().iter().map(move |w| {
+            let a = w.arm.angle_at(s);
+            let dir = Vec2::new(a.cos() as f32, a.sin() as f32);
+            let pivot = Vec2::new(w.arm.pivot_m[0] as f32, w.arm.pivot_m[1] as f32);
+            (
+                pivot + dir * w.arm.blade_inner_m as f32,
+                pivot + dir * (w.arm.blade_inner_m + w.arm.blade_length_m) as f32,
+            )
+        })
+    }
+
+    /// The texel holding glass point `uv` (metres).
+    pub(crate) fn texel_of(&self, uv: Vec2) -> (usize, usize) {
+        let (w, h) = (self.texture.width() as f32, self.texture.height() as f32);
+        let col = (uv.x / self.glass_size_m.x * w).clamp(0.0, w - 1.0) as usize;
+        let row = ((1.0 - uv.y / self.glass_size_m.y) * h).clamp(0.0, h - 1.0) as usize;
+        (row, col)
+    }
+}
+
+fn wiper_system(residue: Residue, seed: u64, glass_size_m: Vec2, arms: &[WiperArm]) -> Result<WiperSystem, String> {
+    let size = [glass_size_m.x as f64, glass_size_m.y as f64];
+    let mut system = WiperSystem::try_new(arms, size, seed).map_err(|e| e.to_string())?;
+    if residue == Residue::NightAfterRain {
+        prestreak(&mut system)?;
+    }
+    Ok(system)
+}
+
+fn mask_image(texture: &ResidueTexture) -> Image {
+    let size = Extent3d { width: texture.width() as u32, height: texture.height() as u32, depth_or_array_layers: 1 };
+    let mut image = Image::new_fill(
+        size,
+        TextureDimension::D2,
+        &1f32.to_le_bytes(),
+        TextureFormat::R32Float,
+        RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
+    );
+    let all = TexelRect { x0: 0, y0: 0, x1: texture.width(), y1: texture.height() };
+    write_rects(&mut image, texture, &[all]);
+    image
+}
+
+fn write_rects(image: &mut Image, texture: &ResidueTexture, rects: &[TexelRect]) {
+    let w = texture.width();
+    let Some(data) = image.data.as_mut() else { return };
+    let amp = texture.amplitude();
+    for r in rects {
+        for row in r.y0..r.y1 {
+            for col in r.x0..r.x1 {
+                let i = row * w + col;
+                data[4 * i..4 * i + 4].copy_from_slice(&amp[i].to_le_bytes());
+            }
+        }
+    }
+}

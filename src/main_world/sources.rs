@@ -1,0 +1,269 @@
+//! Glare-source discovery: which bright lights this camera sees through its
+//! windshield, where their light crosses the glass, at what incidence, and
+//! whether their cached PSF still holds; then, once the PSFs are collected,
+//! each visible source's PSF.
+
+use super::glass::WindshieldGlass;
+use super::psf::cache::{PsfCache, PsfInputs};
+use super::psf::job::PsfJob;
+use super::residue::WindshieldResidue;
+use crate::maths::GlarePsf;
+use crate::maths::glass::Crossing;
+use crate::settings::{GlareMode, GlareSource, PsfSettings, SourceDiscovery, SourceSpectrumKind, Windshield};
+use crate::stats::WindshieldStats;
+use bevy::camera::Projection;
+use bevy::math::DVec3;
+use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+use bevy::platform::collections::HashSet;
+use bevy::prelude::*;
+use std::sync::Arc;
+use windshield_optics::OpticsError;
+
+/// Marks the entities the plugin draws glare with: never glare sources
+/// themselves (their emissive material would otherwise be discovered).
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GlareSprite {
+    /// The camera whose windshield makes this glare.
+    pub camera: Entity,
+    /// The light it belongs to.
+    pub source: Entity,
+}
+
+/// A source seen through the windshield this frame.
+#[derive(Debug, Clone)]
+pub struct VisibleSource {
+    /// The source entity.
+    pub entity: Entity,
+    /// Normalised device coordinates of the source (x right, y up, −1…1).
+    pub ndc: Vec2,
+    /// Where its light crosses the glass, glass metres.
+    pub glass_uv_m: Vec2,
+    /// Angle of incidence on the outer surface, radians.
+    pub incidence_rad: f32,
+    /// Luminous intensity (lm for lights; nits for emissive surfaces).
+    pub intensity: f32,
+    /// Transmittance of the two glass surfaces (1 with refraction off).
+    pub transmittance: f32,
+    /// The PSF to draw, once computed (the previous one while it updates).
+    pub psf: Option<Arc<GlarePsf>>,
+}
+
+/// The sources this camera's windshield makes glare for, this frame.
+#[derive(Component, Debug, Clone, Default)]
+pub struct VisibleGlare {
+    /// Visible sources, in no particular order (none in
+    /// [`GlareMode::Convolution`]: the frame itself is the source).
+    pub sources: Vec<VisibleSource>,
+    /// In [`GlareMode::Convolution`], the view's centre as a source (the
+    /// camera's own entity, an equal-energy spectrum): its PSF is the kernel.
+    pub kernel: Option<VisibleSource>,
+}
+
+/// What a PSF for a source of `spectrum` crossing at `c` depends on.
+fn inputs(c: &Crossing, spectrum: SourceSpectrumKind, settings: PsfSettings) -> PsfInputs {
+    PsfInputs {
+        glass_uv_m: c.uv,
+        incidence_rad: c.incidence_rad,
+        azimuth_rad: c.azimuth_rad,
+        spectrum,
+        settings,
+    }
+}
+
+/// What [`psf_towards`] finds for one direction.
+#[derive(Debug, Clone)]
+pub struct SourcePsf {
+    /// The PSF, as the plugin's jobs compute it.
+    pub psf: GlarePsf,
+    /// Where the direction crosses the glass's outer surface, glass metres.
+    pub glass_uv_m: Vec2,
+    /// Angle of incidence there, radians (0 with refraction off).
+    pub incidence_rad: f32,
+    /// Transmittance of the two surfaces (1 with refraction off).
+    pub transmittance: f32,
+}
+
+/// The PSF the windshield of `camera` gives a source in `direction` (view
+/// space, Bevy's: −z forward; any length), computed now on the calling
+/// thread on the CPU exactly as the plugin's jobs do; None where the camera
+/// has no working windshield or the direction does not cross the glass. For
+/// tools and tests (e.g. the convolution mode's error off axis).
+pub fn psf_towards(
+    world: &World,
+    camera: Entity,
+    direction: Vec3,
+    spectrum: SourceSpectrumKind,
+) -> Option<Result<SourcePsf, OpticsError>> {
+    let entity = world.get_entity(camera).ok()?;
+    let (settings, glass, residue) =
+        (entity.get::<Windshield>()?, entity.get::<WindshieldGlass>()?, entity.get::<WindshieldResidue>()?);
+    let d = DVec3::new(direction.x as f64, direction.y as f64, -direction.z as f64);
+    if !(d.length() > 0.0) {
+        return None;
+    }
+    let c = glass.crossing(d.normalize())?;
+    let inputs = inputs(&c, spectrum, settings.psf_settings());
+    Some(PsfJob::new(settings, residue.wipers(), inputs, None).run().map(|psf| SourcePsf {
+        psf,
+        glass_uv_m: c.uv,
+        incidence_rad: c.incidence_rad,
+        transmittance: c.transmittance,
+    }))
+}
+
+type Candidate<'a> = (
+    Entity,
+    &'a GlobalTransform,
+    Option<&'a PointLight>,
+    Option<&'a SpotLight>,
+    Option<&'a GlareSource>,
+    Option<&'a MeshMaterial3d<StandardMaterial>>,
+);
+
+fn luminance(c: LinearRgba) -> f32 {
+    0.2126 * c.red + 0.7152 * c.green + 0.0722 * c.blue
+}
+
+/// Finds, culls and classifies the glare sources of every windshield.
+#[allow(clippy::type_complexity)]
+pub(crate) fn discover_sources(
+    mut shields: Query<(
+        Entity,
+        &GlobalTransform,
+        &Projection,
+        &Windshield,
+        &WindshieldGlass,
+        &mut WindshieldResidue,
+        &mut PsfCache,
+        &mut WindshieldStats,
+        &mut VisibleGlare,
+    )>,
+    candidates: Query<Candidate, Without<GlareSprite>>,
+    materials: Option<Res<Assets<StandardMaterial>>>,
+) {
+    for (camera, camera_gt, projection, settings, glass, mut residue, mut cache, mut stats, mut visible) in &mut shields
+    {
+        let cache = &mut *cache;
+        visible.sources.clear();
+        visible.kernel = None;
+        if !settings.glare {
+            cache.sources.clear(); // nothing to keep up to date
+            continue;
+        }
+        let view_from_world = camera_gt.affine().inverse();
+        let clip_from_view = projection.get_clip_from_view();
+        let key = settings.psf_settings();
+        let dirty = std::mem::take(&mut residue.dirty);
+        let residue = &*residue;
+        let swept = |uv: Vec2| {
+            let (row, col) = residue.texel_of(uv);
+            dirty.iter().any(|r| row + 1 >= r.y0 && row < r.y1 + 1 && col + 1 >= r.x0 && col < r.x1 + 1)
+        };
+        let mut seen = HashSet::new();
+        if settings.glare_mode == GlareMode::Convolution {
+            // One kernel: the glass on the view axis (+z in the eye frame).
+            let kernel = glass.crossing(DVec3::Z).map(|c| {
+                let record = cache.track(camera, inputs(&c, SourceSpectrumKind::Equal, key), swept(c.uv), settings);
+                seen.insert(camera);
+                VisibleSource {
+                    entity: camera,
+                    ndc: Vec2::ZERO,
+                    glass_uv_m: c.uv,
+                    incidence_rad: c.incidence_rad,
+                    intensity: 0.0,
+                    transmittance: c.transmittance,
+                    psf: record.psf.clone(),
+                }
+            });
+            visible.kernel = kernel;
+            cache.sources.retain(|e, _| seen.contains(e));
+            continue;
+        }
+        for (entity, gt, point, spot, marker, material) in &candidates {
+            let light_lm = point.map(|p| p.intensity).or(spot.map(|s| s.intensity));
+            let emissive_nits = material
+                .and_then(|m| materials.as_ref().and_then(|mats| mats.get(&m.0)))
+                .map(|m| luminance(m.emissive));
+            let intensity = match (marker, settings.discovery) {
+                (Some(g), _) => g.intensity_lm.or(light_lm).or(emissive_nits).unwrap_or(1000.0) * g.intensity_scale,
+                (None, SourceDiscovery::MarkedOnly) => continue,
+                (None, d) => {
+                    let lights = matches!(d, SourceDiscovery::Lights | SourceDiscovery::LightsAndEmissive);
+                    let emissive = matches!(d, SourceDiscovery::Emissive | SourceDiscovery::LightsAndEmissive);
+                    match (light_lm, emissive_nits) {
+                        (Some(lm), _) if lights => {
+                            if lm < settings.source_threshold_lm {
+                                stats.sources_culled += 1;
+                                continue;
+                            }
+                            lm
+                        }
+                        (_, Some(nits)) if emissive && nits > 0.0 => {
+                            if nits < settings.emissive_threshold_nits {
+                                stats.sources_culled += 1;
+                                continue;
+                            }
+                            nits
+                        }
+                        _ => continue,
+                    }
+                }
+            };
+            if !(intensity > 0.0) {
+                stats.sources_culled += 1; // a marker with intensity_scale 0 turns a light's glare off
+                continue;
+            }
+            let v = view_from_world.transform_point3(gt.translation());
+            let clip = clip_from_view * v.extend(1.0);
+            if v.z >= 0.0 || clip.w <= 0.0 {
+                stats.sources_culled += 1; // behind the camera
+                continue;
+            }
+            let ndc = clip.truncate().truncate() / clip.w;
+            if ndc.x.abs() > 1.0 || ndc.y.abs() > 1.0 {
+                stats.sources_culled += 1; // off-screen
+                continue;
+            }
+            // Eye frame of the optics crate: +z forward (Bevy views along −z).
+            let d = DVec3::new(v.x as f64, v.y as f64, -v.z as f64);
+            let Some(c) = glass.crossing(d) else {
+                stats.sources_culled += 1; // not seen through the glass
+                continue;
+            };
+            if d.length() <= c.outer_hit_distance_m {
+                stats.sources_culled += 1; // inside the car: its light never crosses the glass
+                continue;
+            }
+            let spectrum = marker.map(|g| g.spectrum).unwrap_or(SourceSpectrumKind::Halogen);
+            let record = cache.track(entity, inputs(&c, spectrum, key), swept(c.uv), settings);
+            seen.insert(entity);
+            stats.sources_visible += 1;
+            visible.sources.push(VisibleSource {
+                entity,
+                ndc,
+                glass_uv_m: c.uv,
+                incidence_rad: c.incidence_rad,
+                intensity,
+                transmittance: c.transmittance,
+                psf: record.psf.clone(),
+            });
+        }
+        // Sources out of view: drop their cache (and cancel their tasks).
+        cache.sources.retain(|e, _| seen.contains(e));
+    }
+}
+
+/// Gives each visible source the PSF its cache holds now, so that what
+/// finished this frame is drawn this frame, not the next.
+pub(crate) fn attach_psfs(mut shields: Query<(&PsfCache, &mut VisibleGlare)>) {
+    for (cache, mut visible) in &mut shields {
+        let visible = &mut *visible;
+        for s in visible.sources.iter_mut().chain(visible.kernel.as_mut()) {
+            if let Some(psf) = cache.psf(s.entity)
+                && !s.psf.as_ref().is_some_and(|p| Arc::ptr_eq(p, psf))
+            {
+                s.psf = Some(psf.clone());
+            }
+        }
+    }
+}

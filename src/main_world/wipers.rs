@@ -1,0 +1,168 @@
+//! [`Wiper`]: one blade on a windshield, and the system that sweeps it.
+
+use super::residue::{MaskChanges, WindshieldResidue};
+use crate::settings::Windshield;
+use crate::stats::WindshieldStats;
+use bevy::prelude::*;
+use windshield_optics::wiper::{WiperArm, WiperMode as OpticsMode, WiperSystem};
+
+/// The wiper switch.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Default)]
+pub enum WiperMode {
+    /// Parked (a running cycle finishes first).
+    #[default]
+    Off,
+    /// One slow cycle, then a pause, seconds (1–30).
+    Intermittent(f32),
+    /// 40 cycles per minute.
+    Low,
+    /// 65 cycles per minute.
+    High,
+}
+
+impl WiperMode {
+    pub(crate) fn to_optics(self) -> OpticsMode {
+        match self {
+            Self::Off => OpticsMode::Off,
+            Self::Intermittent(p) => OpticsMode::Intermittent { pause_s: p as f64 },
+            Self::Low => OpticsMode::Low,
+            Self::High => OpticsMode::High,
+        }
+    }
+}
+
+/// One wiper blade on the windshield of camera `windshield`. All blades of
+/// one windshield share a motor: its mode is the highest of theirs.
+///
+/// Geometry in glass coordinates (metres from the glass's bottom-left
+/// corner; angles from +u, counter-clockwise, radians).
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component)]
+pub struct Wiper {
+    /// The camera entity carrying the [`crate::Windshield`].
+    pub windshield: Entity,
+    /// Pivot, metres (may lie below the glass).
+    pub pivot_m: Vec2,
+    /// Blade inner radius from the pivot, metres (> 0).
+    pub blade_inner_m: f32,
+    /// Blade length, metres (0.1–1.2).
+    pub blade_length_m: f32,
+    /// Parked angle, radians.
+    pub park_angle_rad: f32,
+    /// Signed sweep, radians (0 < |sweep| ≤ π; + = counter-clockwise).
+    pub sweep_rad: f32,
+    /// Seed of the blade's defects.
+    pub blade_seed: u64,
+    /// The switch; change it at run time.
+    pub mode: WiperMode,
+}
+
+impl Wiper {
+    fn from_arm(windshield: Entity, arm: WiperArm) -> Self {
+        Self {
+            windshield,
+            pivot_m: Vec2::new(arm.pivot_m[0] as f32, arm.pivot_m[1] as f32),
+            blade_inner_m: arm.blade_inner_m as f32,
+            blade_length_m: arm.blade_length_m as f32,
+            park_angle_rad: arm.park_angle_rad as f32,
+            sweep_rad: arm.sweep_rad as f32,
+            blade_seed: arm.blade_seed,
+            mode: WiperMode::Off,
+        }
+    }
+
+    /// The driver's blade of a left-hand-drive car.
+    pub fn driver(windshield: Entity) -> Self {
+        Self::from_arm(windshield, WiperSystem::driver_arm())
+    }
+
+    /// The passenger's blade, tandem with [`Wiper::driver`].
+    pub fn passenger(windshield: Entity) -> Self {
+        Self::from_arm(windshield, WiperSystem::passenger_tandem_arm())
+    }
+
+    /// With the switch at `mode`.
+    pub fn with_mode(mut self, mode: WiperMode) -> Self {
+        self.mode = mode;
+        self
+    }
+
+    pub(crate) fn arm(&self) -> WiperArm {
+        WiperArm {
+            pivot_m: [self.pivot_m.x as f64, self.pivot_m.y as f64],
+            blade_inner_m: self.blade_inner_m as f64,
+            blade_length_m: self.blade_length_m as f64,
+            park_angle_rad: self.park_angle_rad as f64,
+            sweep_rad: self.sweep_rad as f64,
+            blade_seed: self.blade_seed,
+        }
+    }
+}
+
+fn mode_rank(m: WiperMode) -> u8 {
+    match m {
+        WiperMode::Off => 0,
+        WiperMode::Intermittent(_) => 1,
+        WiperMode::Low => 2,
+        WiperMode::High => 3,
+    }
+}
+
+/// Advances each windshield's wipers by the frame's time and writes only
+/// the swept texels into its mask image. Parked wipers cost nothing.
+pub fn animate_wipers(
+    time: Res<Time>,
+    wipers: Query<(Entity, &Wiper)>,
+    mut shields: Query<(Entity, &Windshield, &mut WindshieldResidue, &mut WindshieldStats, &mut MaskChanges)>,
+    mut images: Option<ResMut<Assets<Image>>>,
+) {
+    for (shield, settings, mut residue, mut stats, mut changes) in &mut shields {
+        if !changes.rects.is_empty() {
+            changes.rects.clear();
+        }
+        let dirty_before = residue.dirty.len();
+        // Iterated, not collected: this runs every frame.
+        let mine = || wipers.iter().filter(move |(_, w)| w.windshield == shield).map(|(_, w)| w);
+        if mine().next().is_some() {
+            // Blades changed (added, removed, moved): rebuild the glass from
+            // them, once; blades already refused are not retried every frame
+            // (building a blade's tables costs tens of milliseconds).
+            let same = |list: &[WiperArm]| list.iter().copied().eq(mine().map(Wiper::arm));
+            if !same(&residue.arms) && !same(&residue.rejected_arms) {
+                let arms: Vec<WiperArm> = mine().map(Wiper::arm).collect();
+                match residue.rebuild_with_arms(&arms, images.as_deref_mut()) {
+                    Ok(written) => stats.mask_texels_written += written,
+                    Err(e) => {
+                        warn!("wipers of windshield {shield}: {e}; keeping the previous blades");
+                        residue.rejected_arms = arms;
+                    }
+                }
+            }
+            let mode = mine().map(|w| w.mode).max_by_key(|m| mode_rank(*m)).unwrap_or_default();
+            if let Err(e) = residue.wipers.set_mode(mode.to_optics())
+                && residue.warned.insert(format!("mode:{e}"))
+            {
+                warn!("wiper mode of windshield {shield}: {e}; keeping the previous mode");
+            }
+        }
+        let wetness = settings.wetness as f64;
+        if residue.wipers.wetness() != wetness && residue.wipers.set_wetness(wetness).is_err() {
+            continue; // validated with the settings: unreachable
+        }
+        if residue.wipers.is_parked() && residue.wipers.mode() == OpticsMode::Off {
+            continue;
+        }
+        let dt = time.delta_secs_f64();
+        let mut segments = std::mem::take(&mut residue.segments);
+        if residue.wipers.try_advance(dt, &mut segments).is_err() {
+            residue.segments = segments;
+            continue;
+        }
+        let written = residue.apply_segments(&segments, images.as_deref_mut());
+        residue.segments = segments;
+        stats.mask_texels_written += written;
+        let rects =
+            residue.dirty[dirty_before..].iter().map(|r| URect::new(r.x0 as u32, r.y0 as u32, r.x1 as u32, r.y1 as u32));
+        changes.rects.extend(rects);
+    }
+}

@@ -1,0 +1,69 @@
+//! [`GlarePsf`]: one source's PSF as the plugin keeps and draws it.
+
+use crate::gpu::PassTimes;
+use std::sync::Arc;
+
+/// A source's glare PSF, ready to draw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GlarePsf {
+    /// Samples per side.
+    pub n: usize,
+    /// Angular pitch of the samples, radians (the shortest wavelength's for
+    /// spectral PSFs). Index ⌊n/2⌋ is the source's direction.
+    pub angular_pitch_rad: f64,
+    /// Luminance-like intensity per sample (Y for spectral PSFs),
+    /// normalised to sum to 1 over the grid (an opaque patch gives zeros).
+    pub intensity: Vec<f32>,
+    /// Linear Rec.709 per sample with the same normalisation (spectral only).
+    pub rgb: Option<Vec<[f32; 3]>>,
+    /// Fraction of the light the patch transmits (Σ|t|² / pupil area).
+    pub transmitted_fraction: f32,
+    /// 2-D FFTs this PSF took.
+    pub ffts: usize,
+    /// CPU time the computation took (one thread of the pool), seconds;
+    /// with the transform on the GPU, including the wait for it.
+    pub compute_s: f32,
+    /// Whether the transform ran on the GPU.
+    pub on_gpu: bool,
+    /// The GPU time of each of its passes, where the device times them.
+    pub gpu_passes: Option<PassTimes>,
+    /// Why the GPU was asked and the CPU did it (the PSF is still right).
+    pub gpu_error: Option<String>,
+    /// Its glare texture (Rgba16Float bytes) and peak, made by the job so
+    /// that the frame only uploads it.
+    pub(crate) texture: Option<Arc<(Vec<u8>, f32)>>,
+}
+
+impl GlarePsf {
+    /// A PSF from unit-sum samples, with the bookkeeping of a CPU one (one
+    /// FFT, no GPU, no time or texture yet); callers override the rest.
+    pub(crate) fn new(
+        n: usize,
+        angular_pitch_rad: f64,
+        intensity: Vec<f32>,
+        rgb: Option<Vec<[f32; 3]>>,
+        transmitted_fraction: f32,
+    ) -> Self {
+        Self {
+            n,
+            angular_pitch_rad,
+            intensity,
+            rgb,
+            transmitted_fraction,
+            ffts: 1,
+            compute_s: 0.0,
+            on_gpu: false,
+            gpu_passes: None,
+            gpu_error: None,
+            texture: None,
+        }
+    }
+}
+
+/// `v` scaled to unit sum, summed in f64 (all zeros stay zeros).
+pub(crate) fn unit_sum(v: &[f32]) -> Vec<f32> {
+    let total: f64 = v.iter().map(|x| *x as f64).sum();
+    let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
+    v.iter().map(|x| (*x as f64 * scale) as f32).collect()
+}
+

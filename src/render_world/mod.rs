@@ -1,0 +1,7 @@
+//! Render-world systems: what runs in Bevy's render sub-app on extracted
+//! data, recording the Bevy-free kernels of [`crate::gpu`] into the frame.
+//!
+//! - [`convolution`]: the convolution glare's prepare step and its `Core3d`
+//!   pass, before bloom and tonemapping.
+
+pub(crate) mod convolution;

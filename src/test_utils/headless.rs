@@ -1,0 +1,246 @@
+//! Headless frames for tests, examples and docs: an app without windows
+//! that renders to an image on any Vulkan adapter (Mesa's lavapipe
+//! included) and reads frames back, and the test scene of one oncoming
+//! headlight.
+
+use bevy::{
+    app::SubApps,
+    asset::RenderAssetUsages,
+    camera::RenderTarget,
+    prelude::*,
+    render::{
+        RenderPlugin,
+        render_resource::{Extent3d, PollType, TextureDimension, TextureFormat, TextureUsages},
+        renderer::RenderDevice,
+        view::screenshot::{Screenshot, ScreenshotCaptured},
+    },
+    window::ExitCondition,
+    winit::WinitPlugin,
+};
+use std::sync::{Arc, Mutex};
+
+type Captured = Arc<Mutex<Vec<(u64, Image)>>>;
+
+/// An app rendering into an sRGB RGBA8 image instead of a window, stepped
+/// by hand. Frames are read back with [`HeadlessRenderer::capture`].
+pub struct HeadlessRenderer {
+    apps: SubApps,
+    target: Handle<Image>,
+    size: UVec2,
+    captured: Captured,
+    pending: usize,
+}
+
+impl HeadlessRenderer {
+    /// Default plugins without a window, the windshield plugin, and a
+    /// `width`×`height` target image; `configure` adds the scene (its
+    /// camera renders to the handle it is given, `RenderTarget::Image`).
+    pub fn new(width: u32, height: u32, configure: impl FnOnce(&mut App, Handle<Image>)) -> Self {
+        let mut app = App::new();
+        app.add_plugins(
+            DefaultPlugins
+                .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
+                .set(RenderPlugin { synchronous_pipeline_compilation: true, ..default() })
+                .disable::<WinitPlugin>(),
+        )
+        .add_plugins(crate::WindshieldDiffractionPlugin);
+        let mut target = Image::new_uninit(
+            Extent3d { width, height, depth_or_array_layers: 1 },
+            TextureDimension::D2,
+            TextureFormat::Rgba8UnormSrgb,
+            RenderAssetUsages::RENDER_WORLD,
+        );
+        target.texture_descriptor.usage |= TextureUsages::RENDER_ATTACHMENT | TextureUsages::COPY_SRC;
+        let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
+        configure(&mut app, target.clone());
+        app.finish();
+        app.cleanup();
+        // Stepped through the sub-apps so that each step can wait for the GPU.
+        let apps = std::mem::take(app.sub_apps_mut());
+        Self { apps, target, size: UVec2::new(width, height), captured: Arc::default(), pending: 0 }
+    }
+
+    /// The image the camera renders to.
+    pub fn target(&self) -> &Handle<Image> {
+        &self.target
+    }
+
+    /// Target size, pixels.
+    pub fn size(&self) -> UVec2 {
+        self.size
+    }
+
+    /// The main world.
+    pub fn world(&self) -> &World {
+        self.apps.main.world()
+    }
+
+    /// The main world, mutably.
+    pub fn world_mut(&mut self) -> &mut World {
+        self.apps.main.world_mut()
+    }
+
+    /// Runs one frame (main and render world) and waits for the GPU.
+    pub fn step(&mut self) -> Result<(), String> {
+        self.apps.update();
+        self.apps
+            .main
+            .world()
+            .resource::<RenderDevice>()
+            .wgpu_device()
+            .poll(PollType::Wait { submission_index: None, timeout: None })
+            .map(|_| ())
+            .map_err(|e| format!("GPU poll failed: {e}"))
+    }
+
+    /// Steps with virtual time paused (nothing moves, no wiper sweeps)
+    /// until the renderer is ready: at least 8 frames, then until for 3
+    /// frames in a row no pipeline waited and none was added (shaders load
+    /// asynchronously, and glare quads add pipelines a few frames in;
+    /// before that, frames lack what they should show). At most 600
+    /// frames. Returns the frames it took. Recordings that start after it
+    /// are the same on a fast or a slow machine.
+    pub fn warm_up(&mut self) -> Result<usize, String> {
+        use bevy::app::AppLabel;
+        use bevy::render::{RenderApp, render_resource::PipelineCache};
+        self.world_mut().resource_mut::<Time<Virtual>>().pause();
+        let (mut quiet, mut steps, mut last_count) = (0, 0, usize::MAX);
+        while steps < 600 {
+            self.step()?;
+            steps += 1;
+            let (waiting, count) = self
+                .apps
+                .sub_apps
+                .get(&RenderApp.intern())
+                .and_then(|render| render.world().get_resource::<PipelineCache>())
+                .map_or((false, 0), |c| (c.waiting_pipelines().next().is_some(), c.pipelines().count()));
+            quiet = if waiting || count != last_count { 0 } else { quiet + 1 };
+            last_count = count;
+            if steps >= 8 && quiet >= 3 {
+                break;
+            }
+        }
+        self.world_mut().resource_mut::<Time<Virtual>>().unpause();
+        Ok(steps)
+    }
+
+    /// Asks for the next frame [`HeadlessRenderer::step`] renders, tagged
+    /// `tag`; it arrives a few steps later (see `take_captured`).
+    pub fn capture(&mut self, tag: u64) {
+        let sink = self.captured.clone();
+        let target = self.target.clone();
+        self.world_mut().spawn(Screenshot::image(target)).observe(move |shot: On<ScreenshotCaptured>| {
+            sink.lock().expect("not poisoned").push((tag, shot.image.clone()));
+        });
+        self.pending += 1;
+    }
+
+    /// The asked-for frames that have arrived so far, without stepping, as
+    /// (tag, RGBA8 sRGB rows).
+    pub fn take_arrived(&mut self) -> Vec<(u64, Vec<u8>)> {
+        let frames = std::mem::take(&mut *self.captured.lock().expect("not poisoned"));
+        self.pending -= frames.len().min(self.pending);
+        frames.into_iter().filter_map(|(tag, image)| image.data.map(|d| (tag, d))).collect()
+    }
+
+    /// Steps (at most 30 more frames) until every asked-for frame has
+    /// arrived; returns them as (tag, RGBA8 sRGB rows) in the order asked.
+    pub fn take_captured(&mut self) -> Result<Vec<(u64, Vec<u8>)>, String> {
+        for _ in 0..30 {
+            if self.captured.lock().expect("not poisoned").len() >= self.pending {
+                break;
+            }
+            self.step()?;
+        }
+        let mut frames = std::mem::take(&mut *self.captured.lock().expect("not poisoned"));
+        if frames.len() < self.pending {
+            return Err(format!("{} of {} frames arrived", frames.len(), self.pending));
+        }
+        self.pending = 0;
+        frames.sort_by_key(|(tag, _)| *tag);
+        frames
+            .into_iter()
+            .map(|(tag, image)| image.data.map(|d| (tag, d)).ok_or_else(|| format!("frame {tag} has no data")))
+            .collect()
+    }
+}
+
+/// Where the headlight is, camera space (metres; the camera looks along −z).
+pub const HEADLIGHT_M: Vec3 = Vec3::new(-1.5, -0.5, -30.0);
+
+/// Renders one `width`×`height` frame (sRGB RGBA8, row-major) of the test
+/// scene through `windshield` (None: no glare). Waits (up to ~20 s) for the
+/// glare PSFs, which run on the async pool.
+pub fn render_headlight_frame(
+    windshield: Option<crate::Windshield>,
+    width: u32,
+    height: u32,
+) -> Result<Vec<u8>, String> {
+    render_headlight_frame_with(windshield, width, height, None)
+}
+
+/// The headlight's emissive luminance (linear RGB, nits) and radius
+/// (metres) in [`render_headlight_frame`]'s scene.
+pub const HEADLIGHT_NITS: [f32; 3] = [20000.0, 18000.0, 15000.0];
+/// See [`HEADLIGHT_NITS`].
+pub const HEADLIGHT_RADIUS_M: f32 = 0.08;
+
+/// As [`render_headlight_frame`], the headlight carrying `marker` (e.g. an
+/// intensity matching its emissive disc rather than its point light).
+pub fn render_headlight_frame_with(
+    windshield: Option<crate::Windshield>,
+    width: u32,
+    height: u32,
+    marker: Option<crate::GlareSource>,
+) -> Result<Vec<u8>, String> {
+    let glare = windshield.is_some();
+    let mut renderer = HeadlessRenderer::new(width, height, |app, target| {
+        let world = app.world_mut();
+        let road = world.resource_mut::<Assets<Mesh>>().add(Plane3d::default().mesh().size(20.0, 200.0));
+        let asphalt = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
+            base_color: Color::srgb(0.05, 0.05, 0.05),
+            perceptual_roughness: 0.9,
+            ..default()
+        });
+        world.spawn((Mesh3d(road), MeshMaterial3d(asphalt), Transform::from_xyz(0.0, -1.2, -90.0)));
+        let bulb = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(HEADLIGHT_RADIUS_M));
+        let [r, g, b] = HEADLIGHT_NITS;
+        let hot = world
+            .resource_mut::<Assets<StandardMaterial>>()
+            .add(StandardMaterial { emissive: LinearRgba::rgb(r, g, b), ..default() });
+        let mut light = world.spawn((
+            Mesh3d(bulb),
+            MeshMaterial3d(hot),
+            PointLight { intensity: 2e6, range: 100.0, ..default() },
+            Transform::from_translation(HEADLIGHT_M),
+        ));
+        if let Some(marker) = marker {
+            light.insert(marker);
+        }
+        // Both frames are HDR (a Windshield requires Hdr), so they differ
+        // only by the glare.
+        let mut camera = world.spawn((Camera3d::default(), RenderTarget::Image(target.into()), Transform::IDENTITY));
+        camera.insert(bevy::camera::Hdr);
+        if let Some(w) = windshield {
+            camera.insert(w);
+        }
+    });
+    for _ in 0..4000 {
+        renderer.step()?;
+        let world = renderer.world_mut();
+        let sprites = world.query::<&crate::GlareSprite>().iter(world).count();
+        let kernels = world.query::<&crate::ConvolutionGlare>().iter(world).count();
+        if !glare || sprites + kernels > 0 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    for _ in 0..3 {
+        renderer.step()?;
+    }
+    renderer.capture(0);
+    renderer.step()?;
+    let mut frames = renderer.take_captured()?;
+    Ok(frames.remove(0).1)
+}
+

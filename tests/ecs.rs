@@ -1,0 +1,392 @@
+//! ECS integration tests of the plugin: no window, no GPU, manual time.
+
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_windshield_diffraction::prelude::*;
+use bevy_windshield_diffraction::{PsfCache, WindshieldDisabled, WindshieldResidue};
+use std::time::Duration;
+
+fn app() -> App {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default()));
+    app.init_asset::<Image>();
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)));
+    app.add_plugins(WindshieldDiffractionPlugin);
+    app
+}
+
+fn camera(app: &mut App, settings: Windshield) -> Entity {
+    let projection = Projection::Perspective(PerspectiveProjection { aspect_ratio: 16.0 / 9.0, ..default() });
+    app.world_mut().spawn((settings, GlobalTransform::IDENTITY, projection)).id()
+}
+
+fn light(app: &mut App, at: Vec3) -> Entity {
+    app.world_mut().spawn((PointLight { intensity: 1e5, ..default() }, GlobalTransform::from_translation(at))).id()
+}
+
+fn stats(app: &App, camera: Entity) -> WindshieldStats {
+    *app.world().get::<WindshieldStats>(camera).expect("an enabled windshield has stats")
+}
+
+/// Updates until every visible source has its PSF and nothing runs (the
+/// PSFs run on the async compute pool); returns the summed stats.
+fn settle(app: &mut App, camera: Entity) -> WindshieldStats {
+    let mut sum = WindshieldStats::default();
+    for _ in 0..3000 {
+        app.update();
+        let s = stats(app, camera);
+        sum.psfs_started += s.psfs_started;
+        sum.psfs_completed += s.psfs_completed;
+        sum.mask_texels_written += s.mask_texels_written;
+        let glare = app.world().get::<VisibleGlare>(camera).unwrap();
+        if sum.psfs_started == sum.psfs_completed && glare.sources.iter().all(|s| s.psf.is_some()) {
+            return sum;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    panic!("PSFs did not finish");
+}
+
+fn mask_bytes(app: &App, camera: Entity) -> Vec<u8> {
+    let mask = app.world().get::<WindshieldMask>(camera).unwrap();
+    app.world().resource::<Assets<Image>>().get(&mask.image).unwrap().data.clone().unwrap()
+}
+
+#[test]
+fn the_plugin_loads_without_a_render_app_and_streaked_glass_makes_glare_at_once() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    let _ = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+    assert_eq!(glare.sources.len(), 1);
+    let psf = glare.sources[0].psf.as_ref().unwrap();
+    assert_eq!(psf.n, 256);
+    let total: f64 = psf.intensity.iter().map(|v| *v as f64).sum();
+    assert!((total - 1.0).abs() < 1e-4, "normalised PSF sums to {total}");
+    assert!(psf.intensity.iter().all(|v| v.is_finite()));
+    // The default glass is streaked: the PSF is not a clean pupil's, it
+    // spreads energy away from the core.
+    let c = psf.n / 2;
+    assert!(psf.intensity[c * psf.n + c] < 0.5, "core holds {}", psf.intensity[c * psf.n + c]);
+    let bytes = mask_bytes(&app, cam);
+    assert_eq!(bytes.len(), 1024 * 512 * 4, "R32Float mask of mask_size");
+}
+
+#[test]
+fn the_mask_changes_while_wipers_run_and_not_while_parked() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    app.world_mut().spawn(Wiper::driver(cam));
+    app.world_mut().spawn(Wiper::passenger(cam));
+    app.update(); // adopts the blades: one full write
+    let before = mask_bytes(&app, cam);
+    for _ in 0..30 {
+        app.update();
+        assert_eq!(stats(&app, cam).mask_texels_written, 0, "parked wipers write nothing");
+    }
+    assert_eq!(mask_bytes(&app, cam), before);
+    for mut w in app.world_mut().query::<&mut Wiper>().iter_mut(app.world_mut()) {
+        w.mode = WiperMode::High;
+    }
+    let mut written = 0;
+    for _ in 0..20 {
+        app.update();
+        written += stats(&app, cam).mask_texels_written;
+    }
+    assert!(written > 0, "running wipers write their swept texels");
+    let changes = app.world().get::<MaskChanges>(cam).unwrap();
+    assert!(!changes.rects.is_empty(), "this frame's written rectangles are published");
+    assert!(written < 20 * 1024 * 512 / 4, "only swept regions are written ({written})");
+    assert_ne!(mask_bytes(&app, cam), before);
+}
+
+#[test]
+fn a_static_scene_does_no_psf_work_after_the_first_frames_and_moving_one_light_recomputes_only_it() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    let a = light(&mut app, Vec3::new(-1.0, 0.0, -30.0));
+    let _b = light(&mut app, Vec3::new(1.0, 0.2, -30.0));
+    let first = settle(&mut app, cam);
+    assert_eq!(first.psfs_started, 2);
+    for _ in 0..20 {
+        app.update();
+        let s = stats(&app, cam);
+        assert_eq!((s.psfs_started, s.sources_visible), (0, 2), "static scene: cached PSFs only");
+    }
+    // Move light a far enough that its ray crosses the glass elsewhere.
+    *app.world_mut().get_mut::<GlobalTransform>(a).unwrap() =
+        GlobalTransform::from_translation(Vec3::new(-8.0, 1.0, -30.0));
+    app.update();
+    assert_eq!(stats(&app, cam).psfs_started, 1, "only the moved light's PSF is recomputed");
+    settle(&mut app, cam);
+    // Behind the camera: culled, its cache dropped, no work.
+    *app.world_mut().get_mut::<GlobalTransform>(a).unwrap() =
+        GlobalTransform::from_translation(Vec3::new(0.0, 0.0, 30.0));
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.sources_visible, s.sources_culled, s.psfs_started), (1, 1, 0));
+}
+
+#[test]
+fn toggling_a_setting_recomputes_exactly_what_depends_on_it() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    light(&mut app, Vec3::new(2.0, 0.5, -30.0));
+    settle(&mut app, cam);
+    app.world_mut().get_mut::<Windshield>(cam).unwrap().method = GlareMethod::Fresnel;
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.psfs_started, s.mask_texels_written), (2, 0), "method: every PSF, no mask");
+    settle(&mut app, cam);
+    app.world_mut().get_mut::<Windshield>(cam).unwrap().mask_size = UVec2::new(256, 128);
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!(s.psfs_started, 0, "mask size: no PSF depends on the texture");
+    assert_eq!(mask_bytes(&app, cam).len(), 256 * 128 * 4);
+    app.world_mut().get_mut::<Windshield>(cam).unwrap().source_threshold_lm = 1e6;
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.sources_visible, s.sources_culled, s.psfs_started), (0, 2, 0), "threshold: too faint");
+}
+
+#[test]
+fn removing_the_windshield_stops_all_work_and_frees_its_mask() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    assert_eq!(app.world().resource::<Assets<Image>>().len(), 1);
+    app.world_mut().entity_mut(cam).remove::<Windshield>();
+    app.update();
+    app.update();
+    assert!(app.world().get::<WindshieldResidue>(cam).is_none() && app.world().get::<PsfCache>(cam).is_none());
+    assert!(app.world().get::<WindshieldStats>(cam).is_none());
+    assert_eq!(app.world().resource::<Assets<Image>>().len(), 0, "the mask image is freed");
+}
+
+#[test]
+fn bad_settings_disable_one_windshield_without_panicking() {
+    let mut app = app();
+    let good = camera(&mut app, Windshield::default());
+    let bad = camera(&mut app, Windshield { pupil_diameter_m: 0.0, ..Windshield::default() });
+    let nan = camera(&mut app, Windshield { radius_m: f32::NAN, ..Windshield::CLEAN });
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, good);
+    let reason = &app.world().get::<WindshieldDisabled>(bad).unwrap().0;
+    assert!(reason.contains("pupil_diameter_m") && reason.contains("between"), "{reason}");
+    assert!(app.world().get::<WindshieldDisabled>(nan).unwrap().0.contains("radius_m"));
+    assert!(app.world().get::<WindshieldResidue>(bad).is_none() && app.world().get::<PsfCache>(bad).is_none());
+    // Fixing it brings it back.
+    app.world_mut().get_mut::<Windshield>(bad).unwrap().pupil_diameter_m = 4e-3;
+    settle(&mut app, bad);
+    assert!(app.world().get::<WindshieldDisabled>(bad).is_none());
+    assert_eq!(app.world().get::<VisibleGlare>(bad).unwrap().sources.len(), 1);
+    // A blade swept beyond 180° is refused; the previous blades stay.
+    let mut wiper = Wiper::driver(good).with_mode(WiperMode::Low);
+    wiper.sweep_rad = 4.0;
+    app.world_mut().spawn(wiper);
+    let mut written = 0;
+    for _ in 0..30 {
+        app.update();
+        written += stats(&app, good).mask_texels_written;
+    }
+    assert!(app.world().get::<WindshieldResidue>(good).is_some() && app.world().get::<PsfCache>(good).is_some());
+    // The previous blades keep wiping at the switch's mode.
+    assert!(written > 0, "the glass keeps its previous blades, which run");
+}
+
+#[test]
+fn presets_validate_and_the_default_is_streaked_glass() {
+    for preset in [
+        Windshield::NIGHT_AFTER_RAIN,
+        Windshield::CLEAN,
+        Windshield::INTERACTIVE,
+        Windshield::BALANCED,
+        Windshield::REFERENCE,
+    ] {
+        preset.validate().unwrap();
+    }
+    assert_eq!(Windshield::default(), Windshield::NIGHT_AFTER_RAIN);
+    assert_eq!(Windshield::default().residue, Residue::NightAfterRain);
+    let e = Windshield { patch_resolution: 300, ..default() }.validate().unwrap_err();
+    assert!(e.contains("patch_resolution") && e.contains("power of two"), "{e}");
+    // The convolution mode's fields, each named with its range.
+    for (bad, field, range) in [
+        (Windshield { convolution_max_n: 32, ..default() }, "convolution_max_n", "between 64 and 2048"),
+        (Windshield { convolution_max_n: 1000, ..default() }, "convolution_max_n", "power of two"),
+        (Windshield { convolution_threshold_nits: -1.0, ..default() }, "convolution_threshold_nits", "between 0"),
+        (Windshield { convolution_threshold_nits: f32::NAN, ..default() }, "convolution_threshold_nits", "between 0"),
+    ] {
+        let e = bad.validate().unwrap_err();
+        assert!(e.contains(field) && e.contains(range), "{e}");
+    }
+}
+
+#[test]
+fn emissive_materials_above_the_threshold_are_sources() {
+    use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+    let mut app = app();
+    app.init_asset::<StandardMaterial>();
+    let cam = camera(&mut app, Windshield { discovery: SourceDiscovery::Emissive, ..default() });
+    let mut materials = app.world_mut().resource_mut::<Assets<StandardMaterial>>();
+    let bright = materials.add(StandardMaterial { emissive: LinearRgba::rgb(5000.0, 4500.0, 4000.0), ..default() });
+    let dim = materials.add(StandardMaterial { emissive: LinearRgba::rgb(10.0, 10.0, 10.0), ..default() });
+    let headlight = app
+        .world_mut()
+        .spawn((MeshMaterial3d(bright), GlobalTransform::from_translation(Vec3::new(0.5, 0.0, -40.0))))
+        .id();
+    app.world_mut().spawn((MeshMaterial3d(dim), GlobalTransform::from_translation(Vec3::new(-0.5, 0.0, -40.0))));
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0)); // a light, but discovery is Emissive only
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.sources_visible, s.sources_culled), (1, 1), "the bright one is a source, the dim one culled");
+    assert_eq!(app.world().get::<VisibleGlare>(cam).unwrap().sources[0].entity, headlight);
+}
+
+/// A source that moves every frame (a passing car) still gets PSFs: running
+/// computations are not cancelled by newer inputs.
+#[test]
+fn a_source_moving_every_frame_still_gets_psfs() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    let car = light(&mut app, Vec3::new(-3.0, 0.0, -30.0));
+    let mut completed = 0;
+    for frame in 0..600 {
+        let x = -3.0 + 0.02 * frame as f32;
+        *app.world_mut().get_mut::<GlobalTransform>(car).unwrap() =
+            GlobalTransform::from_translation(Vec3::new(x, 0.0, -30.0));
+        app.update();
+        completed += stats(&app, cam).psfs_completed;
+        if completed >= 3 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(completed >= 3, "only {completed} PSFs finished for a moving source");
+    assert!(app.world().get::<VisibleGlare>(cam).unwrap().sources[0].psf.is_some());
+}
+
+/// With meshes and standard materials present, each visible source with a
+/// PSF gets one additive glare quad facing the camera, textured with its
+/// PSF and bright in proportion to the light; it goes with its source.
+#[test]
+fn glare_quads_follow_their_sources() {
+    use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+    use bevy_windshield_diffraction::GlareSprite;
+    let mut app = app();
+    app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    let cam = camera(&mut app, Windshield::default());
+    let a = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    app.update();
+    let mut q = app.world_mut().query::<(&GlareSprite, &MeshMaterial3d<StandardMaterial>, &GlobalTransform)>();
+    let sprites: Vec<_> = q.iter(app.world()).map(|(s, m, g)| (*s, m.0.clone(), *g)).collect();
+    assert_eq!(sprites.len(), 1);
+    let (sprite, material, gt) = &sprites[0];
+    assert_eq!((sprite.camera, sprite.source), (cam, a));
+    let m = app.world().resource::<Assets<StandardMaterial>>().get(material).unwrap();
+    assert_eq!(m.alpha_mode, AlphaMode::Add);
+    assert!(m.emissive_texture.is_some() && m.emissive.red > 0.0 && m.emissive.red.is_finite());
+    // In front of the camera (−z), on the line to the light.
+    assert!((gt.translation() - Vec3::new(0.0, 0.0, -0.12)).length() < 1e-4, "{}", gt.translation());
+    let bright = m.emissive.red;
+    // A second light 4× as intense at the same place makes glare 4× as bright.
+    let b = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    app.world_mut().get_mut::<PointLight>(b).unwrap().intensity = 4e5;
+    settle(&mut app, cam);
+    app.update();
+    let mut q = app.world_mut().query::<(&GlareSprite, &MeshMaterial3d<StandardMaterial>)>();
+    let mb = q.iter(app.world()).find(|(s, _)| s.source == b).map(|(_, m)| m.0.clone()).unwrap();
+    let eb = app.world().resource::<Assets<StandardMaterial>>().get(&mb).unwrap().emissive.red;
+    assert!((eb / bright - 4.0).abs() < 1e-3, "glare scales with intensity: {eb} vs {bright}");
+    // Remove the light: its quad goes.
+    app.world_mut().despawn(a);
+    app.world_mut().despawn(b);
+    app.update();
+    app.update();
+    assert_eq!(app.world_mut().query::<&GlareSprite>().iter(app.world()).count(), 0);
+    // A light inside the car (nearer than the glass) makes no glare.
+    light(&mut app, Vec3::new(0.0, -0.1, -0.3));
+    app.update();
+    let s = stats(&app, cam);
+    assert_eq!((s.sources_visible, s.sources_culled), (0, 1));
+}
+
+/// `GlareMode::Convolution`: no source is drawn on its own; one kernel, the
+/// glass on the view axis (`eye_on_glass_m`), gets a PSF, once, however
+/// many lights are in view; back to per-source, the lights get theirs; the
+/// wipers' strokes over the view axis recompute the kernel.
+#[test]
+fn convolution_mode_computes_one_kernel_for_the_view_centre_only() {
+    let mut app = app();
+    let settings = Windshield { glare_mode: GlareMode::Convolution, ..Windshield::default() };
+    let cam = camera(&mut app, settings.clone());
+    for x in [-3.0, 0.0, 3.0] {
+        light(&mut app, Vec3::new(x, 0.0, -30.0));
+    }
+    let mut kernel = None;
+    for _ in 0..3000 {
+        app.update();
+        let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+        assert!(glare.sources.is_empty(), "no per-source glare in convolution mode");
+        if let Some(k) = glare.kernel.as_ref().filter(|k| k.psf.is_some()) {
+            kernel = Some(k.clone());
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let kernel = kernel.expect("the kernel's PSF finishes");
+    assert_eq!(kernel.entity, cam, "the kernel is keyed by the camera");
+    // On the outer surface, 5 mm beyond the inner one: raked 60°, the view
+    // axis meets it 3.5 mm below `eye_on_glass_m` (measured).
+    assert!((kernel.glass_uv_m - settings.eye_on_glass_m).length() < 0.01, "view axis at {:?}", kernel.glass_uv_m);
+    assert!(kernel.transmittance > 0.5 && kernel.transmittance < 1.0);
+    let psf = kernel.psf.unwrap();
+    assert!(psf.intensity.iter().all(|v| v.is_finite()) && psf.transmitted_fraction > 0.0);
+    let after = settle(&mut app, cam);
+    assert_eq!(after.psfs_started, 0, "a static view computes its kernel once");
+    app.world_mut().get_mut::<Windshield>(cam).unwrap().glare_mode = GlareMode::PerSource;
+    settle(&mut app, cam);
+    let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+    assert_eq!((glare.sources.len(), glare.kernel.is_none()), (3, true), "per source again");
+    // Without a render app no ConvolutionGlare is made (nothing would take it).
+    assert!(app.world().get::<bevy_windshield_diffraction::ConvolutionGlare>(cam).is_none());
+}
+
+/// A light far beyond any real headlight (1e15 lm at 30 m) gets a quad
+/// whose emissive stays below the f16 HDR target's range after the
+/// camera's exposure (`MAX_GLARE_HDR_VALUE`), at two exposures: two
+/// overlapping quads and the scene's own light still fit below 65 504, so
+/// no Inf reaches tonemapping. (With the old bound, half the range, this
+/// test failed: two clamped quads summed to 65 536.)
+#[test]
+fn glare_quads_are_clamped_below_the_f16_hdr_range() {
+    use bevy::camera::Exposure;
+    use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+    use bevy_windshield_diffraction::GlareSprite;
+    use bevy_windshield_diffraction::maths::psf_texture::MAX_GLARE_HDR_VALUE;
+    for exposure in [Exposure::default(), Exposure { ev100: 0.0 }] {
+        let mut app = app();
+        app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+        let cam = camera(&mut app, Windshield::default());
+        app.world_mut().entity_mut(cam).insert(exposure);
+        let l = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+        app.world_mut().get_mut::<PointLight>(l).unwrap().intensity = 1e15;
+        settle(&mut app, cam);
+        app.update();
+        let mut q = app.world_mut().query::<(&GlareSprite, &MeshMaterial3d<StandardMaterial>)>();
+        let material = q.iter(app.world()).map(|(_, m)| m.0.clone()).next().expect("a quad");
+        let m = app.world().resource::<Assets<StandardMaterial>>().get(&material).unwrap();
+        let hdr = m.emissive.red * exposure.exposure();
+        assert!(
+            hdr.is_finite() && hdr <= MAX_GLARE_HDR_VALUE * 1.0001,
+            "ev100 {}: {hdr} in the HDR target",
+            exposure.ev100
+        );
+        assert!(hdr >= 0.99 * MAX_GLARE_HDR_VALUE, "the clamp, not the light, set it: {hdr}");
+        // Two overlapping clamped quads and as much scene light again fit f16.
+        assert!(2.0 * hdr + MAX_GLARE_HDR_VALUE <= 65_504.0, "two overlapping quads overflow f16: {hdr}");
+    }
+}

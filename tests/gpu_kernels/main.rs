@@ -1,0 +1,11 @@
+//! The Bevy-free GPU kernels (`src/gpu/`) on a real adapter, with no Bevy
+//! app: Mesa's lavapipe in CI. When no adapter exists the tests say so and
+//! pass, except under CI (`CI` set), where they fail: CI installs lavapipe,
+//! so a missing adapter is a broken setup.
+
+#[path = "../support/mod.rs"]
+mod support;
+
+mod convolution;
+mod fft;
+mod pipelines;

@@ -1,0 +1,135 @@
+//! The plugin's GPU PSF path on a real adapter (lavapipe in CI): the
+//! capability check runs when the render device appears, and a source's
+//! PSF computed on the GPU matches the CPU's (rel-L2 ≤ 1e-5, max ≤ 1e-5 ×
+//! peak, the GPU parity bounds of tests/gpu_fft.rs). Without an adapter:
+//! skipped, except under CI, where it fails.
+
+use bevy::camera::RenderTarget;
+use bevy::prelude::*;
+use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
+use bevy_windshield_diffraction::prelude::*;
+use bevy_windshield_diffraction::{GpuPsfSupport, WindshieldStats};
+
+/// The PSF of one headlight 30 m ahead (with `spectral` wavelengths),
+/// computed where `compute` says: Y per sample (then R, G, B when spectral).
+fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32>, bool, GpuPsfSupport, bool) {
+    let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
+        app.insert_resource(PsfScheduling::WithinFrame);
+        let world = app.world_mut();
+        world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(-1.0, -0.3, -30.0)));
+        world.spawn((
+            Camera3d::default(),
+            RenderTarget::Image(target.into()),
+            Windshield { psf_compute: compute, method, spectral_samples: spectral, ..Windshield::default() },
+        ));
+    });
+    for _ in 0..20 {
+        r.step().unwrap();
+        let world = r.world_mut();
+        let mut q = world.query::<(&VisibleGlare, &WindshieldStats)>();
+        let found = q.iter(world).find_map(|(g, _)| g.sources.first().and_then(|s| s.psf.clone()));
+        if let Some(psf) = found {
+            let support = r.world().resource::<GpuPsfSupport>().clone();
+            let mut values = psf.intensity.clone();
+            for c in psf.rgb.iter().flatten() {
+                values.extend_from_slice(c);
+            }
+            // Timed where Bevy's device has timestamp queries.
+            let timestamps = r
+                .world()
+                .resource::<bevy::render::renderer::RenderDevice>()
+                .features()
+                .contains(wgpu::Features::TIMESTAMP_QUERY);
+            assert_eq!(psf.gpu_passes.is_some_and(|p| p.total_s() > 0.0), psf.on_gpu && timestamps, "GPU passes timed");
+            return (values, psf.on_gpu, support, timestamps);
+        }
+    }
+    panic!("no PSF after 20 frames");
+}
+
+#[test]
+fn gpu_psfs_match_the_cpu_and_the_check_ran() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    // Monochrome far field and Fresnel, and the far field over 8
+    // wavelengths (rescaled and summed on the GPU).
+    for (method, spectral) in [(GlareMethod::Fraunhofer, 1), (GlareMethod::Fresnel, 1), (GlareMethod::Fraunhofer, 8)] {
+        let (cpu, cpu_on_gpu, support, timestamps) = psf_with(PsfCompute::Cpu, method, spectral);
+        eprintln!("timestamp queries on Bevy's device: {timestamps}");
+        eprintln!("adapter {:?}, software {}, missing {:?}", support.adapter, support.software, support.missing);
+        assert_eq!(support.missing, None, "lavapipe passes the capability check");
+        assert!(!cpu_on_gpu);
+        let (auto, auto_on_gpu, _, _) = psf_with(PsfCompute::Auto, method, spectral);
+        assert_eq!(auto_on_gpu, !support.software, "Auto uses hardware GPUs only");
+        let (gpu, on_gpu, _, _) = psf_with(PsfCompute::Gpu, method, spectral);
+        assert!(on_gpu, "{method:?}: Gpu ran the transform on the GPU");
+        let peak = cpu.iter().cloned().fold(0.0f32, f32::max) as f64;
+        let num: f64 = gpu.iter().zip(&cpu).map(|(g, c)| (*g as f64 - *c as f64).powi(2)).sum();
+        let den: f64 = cpu.iter().map(|c| (*c as f64).powi(2)).sum();
+        let worst = gpu.iter().zip(&cpu).map(|(g, c)| (*g as f64 - *c as f64).abs()).fold(0.0, f64::max);
+        let rel = (num / den).sqrt();
+        eprintln!("{method:?}, {spectral} wavelengths: GPU vs CPU rel-L2 {rel:.2e}, max {:.2e} x peak", worst / peak);
+        assert!(rel <= 1e-5 && worst <= 1e-5 * peak, "{method:?}: rel {rel:e}, max {:e} x peak", worst / peak);
+        if !support.software {
+            assert_eq!(auto, gpu);
+        }
+    }
+}
+
+/// Several sources changing in one frame: with the GPU their monochrome
+/// PSFs run as one batch (one dispatch per pass), each equal to its CPU
+/// PSF within the parity bounds.
+#[test]
+fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let psfs = |compute: PsfCompute| -> (Vec<(f32, Vec<f32>, bool)>, usize) {
+        let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
+            app.insert_resource(PsfScheduling::WithinFrame);
+            let world = app.world_mut();
+            for x in [-3.0, -1.0, 1.0, 3.0] {
+                world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(x, -0.3, -30.0)));
+            }
+            world.spawn((
+                Camera3d::default(),
+                RenderTarget::Image(target.into()),
+                Windshield { psf_compute: compute, ..Windshield::default() },
+            ));
+        });
+        let mut batches = 0;
+        for _ in 0..20 {
+            r.step().unwrap();
+            let world = r.world_mut();
+            let (glare, stats) = world.query::<(&VisibleGlare, &WindshieldStats)>().single(world).unwrap();
+            batches += stats.psf_gpu_batches;
+            if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
+                let mut out: Vec<_> = glare
+                    .sources
+                    .iter()
+                    .map(|s| {
+                        let p = s.psf.as_ref().unwrap();
+                        (s.ndc.x, p.intensity.clone(), p.on_gpu)
+                    })
+                    .collect();
+                out.sort_by(|a, b| a.0.total_cmp(&b.0));
+                return (out, batches);
+            }
+        }
+        panic!("no PSFs after 20 frames");
+    };
+    let (cpu, cpu_batches) = psfs(PsfCompute::Cpu);
+    let (gpu, gpu_batches) = psfs(PsfCompute::Gpu);
+    assert_eq!((cpu_batches, gpu_batches), (0, 1), "the four GPU PSFs ran as one batch");
+    for ((xc, c, c_gpu), (xg, g, g_gpu)) in cpu.iter().zip(&gpu) {
+        assert!(!c_gpu && *g_gpu && (xc - xg).abs() < 1e-6);
+        let peak = c.iter().cloned().fold(0.0f32, f32::max) as f64;
+        let num: f64 = g.iter().zip(c).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
+        let den: f64 = c.iter().map(|b| (*b as f64).powi(2)).sum();
+        let worst = g.iter().zip(c).map(|(a, b)| (*a as f64 - *b as f64).abs()).fold(0.0, f64::max);
+        let rel = (num / den).sqrt();
+        eprintln!("source at ndc x {xc:+.3}: batched GPU vs CPU rel-L2 {rel:.2e}, max {:.2e} x peak", worst / peak);
+        assert!(rel <= 1e-5 && worst <= 1e-5 * peak);
+    }
+}

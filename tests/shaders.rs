@@ -1,0 +1,91 @@
+//! The shader tier: every WGSL source the kernels compile, parsed and
+//! validated by naga without a device, and each uniform struct's layout in
+//! WGSL checked field by field against its `#[repr(C)]` mirror in Rust.
+
+use bevy_windshield_diffraction::gpu::kernels::{CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, PSF_WGSL};
+use bevy_windshield_diffraction::gpu::params::{ConvParams, FftParams, PsfParams, SpectralWeight, StageParams};
+use std::mem::{offset_of, size_of};
+
+const SOURCES: [(&str, &str); 4] = [
+    ("fft.wgsl", FFT_WGSL),
+    ("fft_global.wgsl", FFT_GLOBAL_WGSL),
+    ("psf.wgsl", PSF_WGSL),
+    ("convolution.wgsl", CONVOLUTION_WGSL),
+];
+
+fn module(name: &str, source: &str) -> naga::Module {
+    naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name} parses: {e}"))
+}
+
+#[test]
+fn wgsl_validates_without_a_device() {
+    for (name, source) in SOURCES {
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+            .validate(&module(name, source))
+            .unwrap_or_else(|e| panic!("{name} validates: {e:?}"));
+    }
+}
+
+/// The complex helpers exist once, in common.wgsl: no pass file defines
+/// its own (a copy could drift, e.g. a sign in one shader's product).
+#[test]
+fn complex_arithmetic_is_defined_once() {
+    for (name, source) in SOURCES {
+        for f in ["fn cmul(", "fn conj(", "fn mul_i("] {
+            assert_eq!(source.matches(f).count(), 1, "{name}: {f} defined once (in common.wgsl)");
+        }
+    }
+}
+
+/// (size, [(member, offset)]) of a WGSL struct, as naga lays it out.
+fn wgsl_layout(module: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
+    let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).expect(name);
+    let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("{name} is not a struct") };
+    (*span, members.iter().map(|m| (m.name.clone().unwrap_or_default(), m.offset)).collect())
+}
+
+#[test]
+fn uniform_structs_match_their_rust_mirrors() {
+    let m = module("fft.wgsl", FFT_WGSL);
+    let check = |name: &str, size: usize, offsets: &[(&str, usize)]| {
+        let (wgsl_size, members) = wgsl_layout(&m, name);
+        assert_eq!(wgsl_size as usize, size, "{name}: size");
+        assert_eq!(members.len(), offsets.len(), "{name}: member count");
+        for ((wname, woff), (rname, roff)) in members.iter().zip(offsets) {
+            assert_eq!((wname.as_str(), *woff as usize), (*rname, *roff), "{name}: member {rname}");
+        }
+    };
+    macro_rules! fields {
+        ($t:ty: $($f:ident),*) => { [$((stringify!($f), offset_of!($t, $f))),*] };
+    }
+    check(
+        "FftParams",
+        size_of::<FftParams>(),
+        &fields!(FftParams: n, log2_n, line_stride, elem_stride, inverse, batch_stride, _pad0, _pad1),
+    );
+    check(
+        "StageParams",
+        size_of::<StageParams>(),
+        &fields!(StageParams: n, p, line_stride, elem_stride, batch_stride, _pad0, _pad1, _pad2),
+    );
+    check("PsfParams", size_of::<PsfParams>(), &fields!(PsfParams: n, scale, wavelengths, _pad0));
+    check("SpectralWeight", size_of::<SpectralWeight>(), &fields!(SpectralWeight: ratio, gain, _pad0, _pad1, xyz));
+    check(
+        "ConvParams",
+        size_of::<ConvParams>(),
+        &fields!(
+            ConvParams: n,
+            downsample,
+            width,
+            height,
+            origin_x,
+            origin_y,
+            view_w,
+            view_h,
+            threshold,
+            max_value,
+            inv_n2,
+            _pad0
+        ),
+    );
+}
