@@ -40,7 +40,6 @@ pub use windshield_optics;
 use bevy::camera::visibility::VisibilitySystems;
 use bevy::prelude::*;
 use bevy::transform::TransformSystems;
-use main_world::{convolution_glare, per_source_glare, psf, setup, sources, wipers};
 pub use main_world::convolution_glare::ConvolutionGlare;
 pub use main_world::glass::WindshieldGlass;
 pub use main_world::psf::cache::PsfCache;
@@ -49,6 +48,7 @@ pub use main_world::residue::{MaskChanges, WindshieldMask, WindshieldResidue};
 pub use main_world::setup::WindshieldDisabled;
 pub use main_world::sources::{GlareSprite, SourcePsf, VisibleGlare, VisibleSource, psf_towards};
 pub use main_world::wipers::{Wiper, WiperMode};
+use main_world::{convolution_glare, per_source_glare, psf, setup, sources, wipers};
 pub use maths::GlarePsf;
 pub use settings::{
     GlareMethod, GlareMode, GlareSource, PsfCompute, PsfScheduling, Residue, SourceDiscovery, SourceSpectrumKind,

@@ -39,7 +39,6 @@ pub enum PsfScheduling {
     WithinFrame,
 }
 
-
 /// How a PSF is computed (see `windshield_optics::Method`).
 #[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum GlareMethod {

@@ -390,3 +390,87 @@ fn glare_quads_are_clamped_below_the_f16_hdr_range() {
         assert!(2.0 * hdr + MAX_GLARE_HDR_VALUE <= 65_504.0, "two overlapping quads overflow f16: {hdr}");
     }
 }
+
+/// An app that clears its scene (a level change: every `Mesh3d` entity
+/// despawned, the plugin's glare quads with them) keeps running: no command
+/// of the plugin touches a despawned quad (Bevy's default error handler
+/// panics on one), and the lights still in view get new quads.
+#[test]
+fn despawning_every_mesh_mid_drive_neither_panics_nor_loses_the_glare() {
+    use bevy::pbr::StandardMaterial;
+    use bevy_windshield_diffraction::GlareSprite;
+    let mut app = app();
+    app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    let cam = camera(&mut app, Windshield::default());
+    // Traffic: three lights drifting across the view, and the scene's meshes
+    // (a bulb beside each light, the road).
+    let bulb = app.world_mut().resource_mut::<Assets<Mesh>>().add(Sphere::new(0.1));
+    let lights: Vec<Entity> = (0..3)
+        .map(|i| {
+            let at = Vec3::new(-2.0 + 2.0 * i as f32, -0.5, -25.0 - 5.0 * i as f32);
+            app.world_mut().spawn((Mesh3d(bulb.clone()), GlobalTransform::from_translation(at + Vec3::Y)));
+            light(&mut app, at)
+        })
+        .collect();
+    for frame in 0..120 {
+        for (i, l) in lights.iter().enumerate() {
+            let x = -2.0 + 2.0 * i as f32 + 0.01 * frame as f32;
+            *app.world_mut().get_mut::<GlobalTransform>(*l).unwrap() =
+                GlobalTransform::from_translation(Vec3::new(x, -0.5, -25.0 - 5.0 * i as f32));
+        }
+        app.update();
+    }
+    settle(&mut app, cam);
+    app.update();
+    let quads = |app: &mut App| app.world_mut().query::<&GlareSprite>().iter(app.world()).count();
+    assert_eq!(quads(&mut app), 3, "one quad per light before the level change");
+    // The level change: every mesh goes, the glare quads included.
+    let meshes: Vec<Entity> = app.world_mut().query_filtered::<Entity, With<Mesh3d>>().iter(app.world()).collect();
+    assert!(meshes.len() >= 6, "bulbs and quads are meshes: {}", meshes.len());
+    for e in meshes {
+        app.world_mut().despawn(e);
+    }
+    for _ in 0..5 {
+        app.update();
+    }
+    assert_eq!(quads(&mut app), 3, "the lights still in view get their glare back");
+}
+
+/// Every diagnostic the plugin publishes is registered (Bevy drops
+/// measurements of unregistered paths), the GPU times included.
+#[test]
+fn every_published_diagnostic_is_registered_and_measured() {
+    use bevy::diagnostic::DiagnosticsStore;
+    use bevy_windshield_diffraction::stats::{DIAGNOSTICS, PSF_GPU_FFT_TIME, PSF_GPU_TIME};
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    let store = app.world().resource::<DiagnosticsStore>();
+    for path in [PSF_GPU_TIME, PSF_GPU_FFT_TIME].iter().chain(DIAGNOSTICS.iter().map(|(p, _)| p)) {
+        let d = store.get(path).unwrap_or_else(|| panic!("{path} is not registered"));
+        assert!(d.measurement().is_some(), "{path} has no measurement");
+    }
+}
+
+/// Two settings that differ only in fields a packed key once XOR-ed
+/// together (air temperature 15 °C with no water vapour, and 11 °C with
+/// 2.9e-42 Pa: the same bits after the XOR) get different PSFs: the cache
+/// compares every field.
+#[test]
+fn settings_that_differ_in_any_field_never_share_a_cached_psf() {
+    let mut app = app();
+    let a = Windshield { air_temperature_c: 15.0, air_water_vapour_pa: 0.0, ..Windshield::default() };
+    let b = Windshield { air_temperature_c: 11.0, air_water_vapour_pa: f32::from_bits(1 << 11), ..a.clone() };
+    assert!(b.validate().is_ok());
+    // The collision the old key had: temperature bits ^ (vapour bits << 11).
+    let packed =
+        |w: &Windshield| w.air_temperature_c.to_bits() as u64 ^ ((w.air_water_vapour_pa.to_bits() as u64) << 11);
+    assert_eq!(packed(&a), packed(&b), "the two settings collide under the packed key");
+    let cam = camera(&mut app, a);
+    light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    *app.world_mut().get_mut::<Windshield>(cam).unwrap() = b;
+    let redo = settle(&mut app, cam);
+    assert_eq!(redo.psfs_started, 1, "the changed air recomputes the light's PSF");
+}

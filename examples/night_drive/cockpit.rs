@@ -69,7 +69,10 @@ fn beam(a: Vec3, b: Vec3, width: f32, depth: f32, up: Vec3) -> Transform {
 pub fn build_cockpit(
     mut commands: Commands,
     look: Res<CockpitLook>,
-    new: Query<(Entity, &Windshield, &WindshieldGlass, Option<&Children>), (With<DriverCamera>, Changed<WindshieldGlass>)>,
+    new: Query<
+        (Entity, &Windshield, &WindshieldGlass, Option<&Children>),
+        (With<DriverCamera>, Changed<WindshieldGlass>),
+    >,
     pieces: Query<(), With<CockpitPiece>>,
 ) {
     for (camera, settings, glass, children) in &new {

@@ -339,10 +339,8 @@ impl GlareConvolver {
             encoder.copy_buffer_to_buffer(fft.data(), 0, buffer, 0, bytes);
         }
         queue.submit([encoder.finish()]);
-        let fields: Vec<Vec<f32>> = staging
-            .iter()
-            .map(|b| read_back(device, b).map(|raw| f32s(&raw)))
-            .collect::<Result<_, _>>()?;
+        let fields: Vec<Vec<f32>> =
+            staging.iter().map(|b| read_back(device, b).map(|raw| f32s(&raw))).collect::<Result<_, _>>()?;
         let scale = 1.0 / (n as f64 * n as f64);
         let [w, h] = self.grid.cells.map(|c| c as usize);
         Ok((0..w * h)

@@ -73,11 +73,7 @@ impl GpuPsf {
             mask: kernels.buffer(batch * n * n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:mask"),
             chirp: kernels.buffer(n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:chirp_table"),
             intensity: kernels.buffer(batch * n * n * 4, U::STORAGE | U::COPY_SRC, "windshield:psf:intensity"),
-            params: kernels.buffer(
-                std::mem::size_of::<PsfParams>(),
-                U::UNIFORM | U::COPY_DST,
-                "windshield:psf:params",
-            ),
+            params: kernels.buffer(std::mem::size_of::<PsfParams>(), U::UNIFORM | U::COPY_DST, "windshield:psf:params"),
             readback: kernels.buffer(batch * n * n * 4, U::MAP_READ | U::COPY_DST, "windshield:psf:readback"),
             kernels: kernels.clone(),
             fft,
@@ -259,8 +255,7 @@ impl GpuPsf {
             "windshield:psf:intensity",
             &[(0, data), (5, &self.intensity)],
         );
-        let int1 =
-            k.bind_buffers(&intensity.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
+        let int1 = k.bind_buffers(&intensity.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
         let groups = (n as u32).div_ceil(16);
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
@@ -272,7 +267,8 @@ impl GpuPsf {
                       timed: Option<PsfPass>,
                       layers: u32| {
             let timestamp_writes = stamps.zip(timed).map(|(t, p)| t.compute_writes(p.pair()));
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes });
+            let mut pass =
+                encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes });
             pass.set_pipeline(pipeline);
             pass.set_bind_group(0, g[0], &[]);
             pass.set_bind_group(1, g[1], &[]);

@@ -110,4 +110,3 @@ pub(crate) fn sync_convolution_glare(
         }
     }
 }
-

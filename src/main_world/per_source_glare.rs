@@ -203,4 +203,3 @@ pub(crate) fn draw_glare_sprites(
         });
     }
 }
-

@@ -161,8 +161,9 @@ pub fn animate_wipers(
         let written = residue.apply_segments(&segments, images.as_deref_mut());
         residue.segments = segments;
         stats.mask_texels_written += written;
-        let rects =
-            residue.dirty[dirty_before..].iter().map(|r| URect::new(r.x0 as u32, r.y0 as u32, r.x1 as u32, r.y1 as u32));
+        let rects = residue.dirty[dirty_before..]
+            .iter()
+            .map(|r| URect::new(r.x0 as u32, r.y0 as u32, r.x1 as u32, r.y1 as u32));
         changes.rects.extend(rects);
     }
 }

@@ -66,4 +66,3 @@ pub(crate) fn unit_sum(v: &[f32]) -> Vec<f32> {
     let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
     v.iter().map(|x| (*x as f64 * scale) as f32).collect()
 }
-

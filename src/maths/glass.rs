@@ -3,8 +3,8 @@
 //! bottom-left corner along the glass), and where a line of sight crosses it.
 
 use crate::settings::Windshield;
-use bevy::math::{Vec2, Vec3};
 use bevy::math::DVec3;
+use bevy::math::{Vec2, Vec3};
 use windshield_optics::glass::{Air, GlassIndex, Surface, Windshield as Glass};
 
 /// The glass of one [`Windshield`], with what a crossing needs.
@@ -113,7 +113,13 @@ impl GlassGeometry {
         } else {
             (0.0, 0.0, 1.0)
         };
-        Some(Crossing { uv, incidence_rad, azimuth_rad, transmittance, outer_hit_distance_m: trace.outer_hit_m.length() })
+        Some(Crossing {
+            uv,
+            incidence_rad,
+            azimuth_rad,
+            transmittance,
+            outer_hit_distance_m: trace.outer_hit_m.length(),
+        })
     }
 }
 

@@ -51,7 +51,6 @@ pub(crate) struct ConvolutionPlugin;
 #[derive(Resource)]
 struct ConvolutionKernels(GpuKernels);
 
-
 impl Plugin for ConvolutionPlugin {
     fn build(&self, app: &mut App) {
         if app.get_sub_app(RenderApp).is_none() {
@@ -163,4 +162,3 @@ fn convolution_glare(view: ViewQuery<(&ExtractedCamera, &ViewTarget, &Convolutio
     encoder.pop_debug_group();
     span.end(ctx.command_encoder());
 }
-

@@ -36,6 +36,18 @@ impl HeadlessRenderer {
     /// `width`×`height` target image; `configure` adds the scene (its
     /// camera renders to the handle it is given, `RenderTarget::Image`).
     pub fn new(width: u32, height: u32, configure: impl FnOnce(&mut App, Handle<Image>)) -> Self {
+        Self::with_format(width, height, TextureFormat::Rgba8UnormSrgb, configure)
+    }
+
+    /// As [`HeadlessRenderer::new`] with a target of `format`: e.g.
+    /// `Rgba16Float` with `Tonemapping::None` reads back the HDR values
+    /// themselves (8 bytes a pixel), where an overflow shows as Inf.
+    pub fn with_format(
+        width: u32,
+        height: u32,
+        format: TextureFormat,
+        configure: impl FnOnce(&mut App, Handle<Image>),
+    ) -> Self {
         let mut app = App::new();
         app.add_plugins(
             DefaultPlugins
@@ -47,7 +59,7 @@ impl HeadlessRenderer {
         let mut target = Image::new_uninit(
             Extent3d { width, height, depth_or_array_layers: 1 },
             TextureDimension::D2,
-            TextureFormat::Rgba8UnormSrgb,
+            format,
             RenderAssetUsages::RENDER_WORLD,
         );
         target.texture_descriptor.usage |= TextureUsages::RENDER_ATTACHMENT | TextureUsages::COPY_SRC;
@@ -136,7 +148,7 @@ impl HeadlessRenderer {
     }
 
     /// The asked-for frames that have arrived so far, without stepping, as
-    /// (tag, RGBA8 sRGB rows).
+    /// (tag, rows of the target's format: RGBA8 sRGB by default).
     pub fn take_arrived(&mut self) -> Vec<(u64, Vec<u8>)> {
         let frames = std::mem::take(&mut *self.captured.lock().expect("not poisoned"));
         self.pending -= frames.len().min(self.pending);
@@ -144,7 +156,8 @@ impl HeadlessRenderer {
     }
 
     /// Steps (at most 30 more frames) until every asked-for frame has
-    /// arrived; returns them as (tag, RGBA8 sRGB rows) in the order asked.
+    /// arrived; returns them as (tag, rows of the target's format) in the
+    /// order asked.
     pub fn take_captured(&mut self) -> Result<Vec<(u64, Vec<u8>)>, String> {
         for _ in 0..30 {
             if self.captured.lock().expect("not poisoned").len() >= self.pending {
@@ -243,4 +256,3 @@ pub fn render_headlight_frame_with(
     let mut frames = renderer.take_captured()?;
     Ok(frames.remove(0).1)
 }
-

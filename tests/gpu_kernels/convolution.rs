@@ -23,7 +23,6 @@ fn grids_leave_no_wrap_around_and_downsample_only_when_needed() {
     assert_eq!(plan_grid([0, 0], -5.0, 0).n, 64);
 }
 
-
 /// A kernel as taps (dx, dy, rgb): a streak along `dir`, each channel its
 /// own length (as a spectral PSF is), and a weak halo.
 fn taps(dir: [f32; 2], radius: i32) -> Vec<(i32, i32, [f32; 3])> {
@@ -202,11 +201,7 @@ fn run(
         queue,
         &ConvolutionParams { origin: [0, 0], view: [w as u32, h as u32], threshold, max_value: 65504.0 },
     );
-    conv.encode(
-        &mut encoder,
-        &source.create_view(&Default::default()),
-        &target.create_view(&Default::default()),
-    );
+    conv.encode(&mut encoder, &source.create_view(&Default::default()), &target.create_view(&Default::default()));
     queue.submit([encoder.finish()]);
     (conv, target)
 }
@@ -323,11 +318,7 @@ fn max_value_bounds_the_added_glare() {
         &queue,
         &ConvolutionParams { origin: [0, 0], view: [w as u32, h as u32], threshold: 0.0, max_value: bound },
     );
-    conv.encode(
-        &mut encoder,
-        &source.create_view(&Default::default()),
-        &target.create_view(&Default::default()),
-    );
+    conv.encode(&mut encoder, &source.create_view(&Default::default()), &target.create_view(&Default::default()));
     queue.submit([encoder.finish()]);
     let out = read_texture(&device, &queue, &target);
     let mut most = 0.0f32;

@@ -5,7 +5,6 @@ use bevy_windshield_diffraction::gpu::{GpuFft2, MAX_N, twiddles};
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
 
-
 fn random(n: usize, seed: u64) -> Vec<Complex<f64>> {
     let mut rng = windshield_optics_rng(seed);
     (0..n * n).map(|_| Complex::new(rng() - 0.5, rng() - 0.5)).collect()

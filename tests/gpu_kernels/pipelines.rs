@@ -22,9 +22,7 @@ fn plans_of_new_sizes_compile_no_shader() {
     GpuFft2::new(&kernels, 64, &twiddles(64)).expect("plans");
     assert_eq!(kernels.pipelines_compiled(), compiled, "a new size compiled a shader");
     // A new target format is a new composite pipeline, once.
-    GlareConvolver::new(&kernels, plan_grid([320, 180], 20.0, 1024), wgpu::TextureFormat::Rgba8Unorm)
-        .expect("plans");
-    GlareConvolver::new(&kernels, plan_grid([640, 360], 20.0, 1024), wgpu::TextureFormat::Rgba8Unorm)
-        .expect("plans");
+    GlareConvolver::new(&kernels, plan_grid([320, 180], 20.0, 1024), wgpu::TextureFormat::Rgba8Unorm).expect("plans");
+    GlareConvolver::new(&kernels, plan_grid([640, 360], 20.0, 1024), wgpu::TextureFormat::Rgba8Unorm).expect("plans");
     assert_eq!(kernels.pipelines_compiled(), compiled + 1);
 }

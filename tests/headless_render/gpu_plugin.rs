@@ -6,8 +6,8 @@
 
 use bevy::camera::RenderTarget;
 use bevy::prelude::*;
-use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 use bevy_windshield_diffraction::prelude::*;
+use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 use bevy_windshield_diffraction::{GpuPsfSupport, WindshieldStats};
 
 /// The PSF of one headlight 30 m ahead (with `spectral` wavelengths),

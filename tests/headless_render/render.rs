@@ -39,18 +39,24 @@ fn glare_adds_light_around_the_headlight_only() {
 
 /// 1e5 : 1 through the HDR path: a headlight 1e5 times brighter
 /// than a uniform emissive backdrop, and a light 1e6 times stronger again,
-/// with glare on and off, bloom on: no pixel lit without the glare is
-/// black with it (a NaN in the HDR target shows black), the backdrop's
-/// corners are unchanged, the glare adds light. (Overflow of the f16 target
-/// itself is prevented by `draw::MAX_GLARE_HDR_VALUE`; with the clamp
-/// removed this test still passed on lavapipe, so the clamp has its own
-/// test: tests/plugin.rs, `glare_quads_are_clamped_below_the_f16_hdr_range`.)
+/// with glare on and off: no pixel lit without the glare is black with it
+/// (a NaN in the HDR target shows black), the backdrop's corners are
+/// unchanged, the glare adds light. The displayed frame hides an overflow
+/// (a saturated or Inf texel shows white), so the HDR values themselves are
+/// read back too (an Rgba16Float target, no tonemapping): the glare adds at
+/// most the clamp to any of them, none is Inf or NaN.
+/// Without the glare clamp (`MAX_GLARE_HDR_VALUE`) the stronger light's
+/// glare stores Inf and this fails.
 #[test]
 fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
     use bevy::camera::{Exposure, RenderTarget};
+    use bevy::core_pipeline::tonemapping::Tonemapping;
     use bevy::prelude::*;
-    use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
+    use bevy::render::render_resource::TextureFormat;
+    use bevy_windshield_diffraction::maths::psf_texture::MAX_GLARE_HDR_VALUE;
     use bevy_windshield_diffraction::prelude::*;
+    use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
+    use half::f16;
     if !super::support::adapter_or_skip() {
         return;
     }
@@ -58,8 +64,9 @@ fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
     // The low beam of the night drive, then a light 1e6 times stronger
     // (whose glare would overflow f16 unless the quad is clamped).
     for intensity_lm in [4.0 * std::f32::consts::PI * 500.0, 6.3e9] {
-        let frame = |glare: bool| {
-            let mut r = HeadlessRenderer::new(w as u32, h as u32, move |app, target| {
+        let frame = |glare: bool, hdr: bool| {
+            let format = if hdr { TextureFormat::Rgba16Float } else { TextureFormat::Rgba8UnormSrgb };
+            let mut r = HeadlessRenderer::with_format(w as u32, h as u32, format, move |app, target| {
                 app.insert_resource(PsfScheduling::WithinFrame);
                 let world = app.world_mut();
                 let backdrop_nits = 1.0;
@@ -86,6 +93,9 @@ fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
                 let mut camera =
                     world.spawn((Camera3d::default(), RenderTarget::Image(target.into()), Exposure { ev100: 2.2 }));
                 camera.insert(Windshield { glare, patch_resolution: 512, ..Windshield::default() });
+                if hdr {
+                    camera.insert(Tonemapping::None);
+                }
             });
             for _ in 0..6 {
                 r.step().unwrap();
@@ -94,8 +104,24 @@ fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
             r.step().unwrap();
             r.take_captured().unwrap().remove(0).1
         };
-        let on = frame(true);
-        let off = frame(false);
+        // The glare added to each HDR value (the bulb itself may saturate
+        // f16 in both frames: it is the scene's, not the glare's).
+        let values =
+            |f: &[u8]| -> Vec<f32> { f.chunks_exact(2).map(|b| f16::from_le_bytes([b[0], b[1]]).to_f32()).collect() };
+        let (hdr_on, hdr_off) = (values(&frame(true, true)), values(&frame(false, true)));
+        let broken = hdr_on.iter().filter(|v| !v.is_finite()).count();
+        let most_added = hdr_on.iter().zip(&hdr_off).map(|(a, b)| a - b).fold(0.0f32, f32::max);
+        eprintln!("{intensity_lm:.0} lm: most glare added to an HDR value {most_added:.0}, {broken} non-finite");
+        // One quad adds at most MAX_GLARE_HDR_VALUE (16 384) to a texel; an
+        // unclamped quad reaches f16's limit, stored as Inf or (lavapipe)
+        // saturated to 65 504.
+        assert!(
+            broken == 0 && most_added <= 1.01 * MAX_GLARE_HDR_VALUE,
+            "glare overflowed the f16 HDR target: {most_added} added, {broken} Inf/NaN"
+        );
+        assert!(most_added > 0.0, "the HDR frame holds the glare");
+        let on = frame(true, false);
+        let off = frame(false, false);
         let lum = |p: &[u8]| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
         let backdrop = lum(&off[..4]);
         eprintln!("backdrop pixel {backdrop:.0} of 255");

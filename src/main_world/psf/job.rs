@@ -307,4 +307,3 @@ impl PsfJob {
         Ok(Some((intensity, HELIUM_D_M / (n as f64 * pitch), plan.last_pass_times())))
     }
 }
-
