@@ -9,8 +9,12 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_windshield-optics"))
 }
 
+/// `name` in a folder of this test's own (the test harness names each
+/// test's thread after it): a test that checks for leftover temporary files
+/// never sees another test's work in progress.
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("wo-cli-{}", std::process::id()));
+    let test = std::thread::current().name().unwrap_or("main").replace("::", "-");
+    let dir = std::env::temp_dir().join(format!("wo-cli-{}", std::process::id())).join(test);
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }
@@ -288,12 +292,14 @@ fn accuracy_quick_sweep_shows_error_falling_with_each_knob() {
     assert!(errors("precision (Fresnel)")[0] < 1e-5, "f32 against f64");
     assert!(errors("spectral strategy (16 wavelengths)")[1] < 1e-6, "far-field rescale is exact");
     assert!(errors("method (against Huygens)")[2] < 1e-3, "Fresnel approaches Huygens");
-    // The perceptual metric: zero for a reference against itself, falling
-    // with resolution like the others.
+    // The perceptual metric falls with resolution like the others.
     let delta_e = |knob: &str| -> Vec<f64> {
         report["knobs"][knob].as_array().unwrap().iter().map(|p| p["delta_e"].as_f64().unwrap()).collect()
     };
-    assert_eq!(delta_e("precision (Fresnel)")[1], 0.0, "f64 against itself");
+    // f32 against f64: the metric sees the difference, and it is far below
+    // the just-noticeable ΔE* of 2.3.
+    let p = delta_e("precision (Fresnel)");
+    assert!(p[0] > 0.0 && p[0] < 0.01, "ΔE* of f32 against f64: {}", p[0]);
     let e = delta_e("patch resolution (far field, f32)");
     assert!(e.windows(2).all(|w| w[1] < w[0]), "ΔE* {e:?} must fall with resolution");
 }

@@ -7,7 +7,7 @@ use windshield_optics::glass::index::{Air, soda_lime_glass};
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten, oblique_psf};
 use windshield_optics::glass::{Blocked, GlassIndex, Surface, Windshield};
 use windshield_optics::sampling::{spiral_cap, uniform_plane};
-use windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
+use windshield_optics::{Field, Grid, Method, Propagation, Propagator};
 
 fn at_angle(deg: f64) -> DVec3 {
     let a = deg.to_radians();
@@ -213,5 +213,4 @@ fn spiral_points_are_even() {
     let grid = uniform_plane(4, 1.0, 10.0);
     assert_eq!(grid.len(), 16);
     assert!((grid[1].x - grid[0].x - 0.5).abs() < 1e-12 && grid.iter().all(|p| p.z == 10.0));
-    let _ = masks::rect(4, 1, 1);
 }

@@ -306,14 +306,33 @@ proptest! {
         }
     }
 
-    /// Invalid parameters are errors, never panics.
+    /// Invalid parameters are errors that name the parameter, never
+    /// panics; valid ones are accepted and propagate to a finite PSF.
     #[test]
     fn invalid_parameters_are_errors(n in 0usize..4, pitch in prop::num::f64::ANY, lambda in prop::num::f64::ANY, d in prop::num::f64::ANY) {
-        let _ = Grid::try_new(n, pitch);
-        let _ = Propagation::try_new(lambda, d);
+        let ok = |v: f64| v.is_finite() && v > 0.0;
+        match Grid::try_new(n, pitch) {
+            Ok(_) => prop_assert!(n >= 2 && ok(pitch)),
+            Err(e) => {
+                prop_assert!(n < 2 || !ok(pitch));
+                let named = if n < 2 { "n" } else { "pitch_m" };
+                prop_assert!(e.to_string().contains(named), "{e} names {named}");
+            }
+        }
+        match Propagation::try_new(lambda, d) {
+            Ok(_) => prop_assert!(ok(lambda) && ok(d)),
+            Err(e) => {
+                prop_assert!(!ok(lambda) || !ok(d));
+                let named = if !ok(lambda) { "wavelength_m" } else { "distance_m" };
+                prop_assert!(e.to_string().contains(named), "{e} names {named}");
+            }
+        }
         if let (Ok(g), Ok(prop)) = (Grid::try_new(n.max(2), pitch), Propagation::try_new(lambda, d)) {
             let m = Field::<f64>::try_from_amplitude(g, &vec![1.0; g.len()]).unwrap();
-            let _ = Propagator::<f64>::new(g.n()).unwrap().psf(&m, prop, Method::Auto);
+            // Auto picks a method that applies, or refuses with a reason.
+            if let Ok(psf) = Propagator::<f64>::new(g.n()).unwrap().psf(&m, prop, Method::Auto) {
+                prop_assert!(psf.intensity.iter().all(|v| v.is_finite() && *v >= 0.0));
+            }
         }
     }
 }

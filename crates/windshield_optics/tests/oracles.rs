@@ -326,24 +326,25 @@ fn mirrored_mask_gives_mirrored_psf() {
     }
 }
 
-/// Prints the measured errors quoted in docs/ (run with --nocapture).
+/// Below the single-FFT limit z_c the band-limited angular spectrum is the
+/// better of the two (what `Method::Auto` picks there), and its error
+/// against the Fresnel integrals falls as the distance grows (a square of
+/// 63 samples at N = 256; measured rel-L2 8.9e-2, 2.0e-2, 7.7e-3 at 0.1,
+/// 0.5, 1 z_c, single-FFT Fresnel 2.4e-2 at 0.5 z_c).
 #[test]
-fn report_measured_errors() {
-    let (n, pitch, lambda) = (1024usize, 10e-6, 550e-9);
+fn angular_spectrum_error_falls_with_distance_and_beats_single_fft_below_z_c() {
+    let (n, pitch, lambda) = (256usize, 10e-6, 550e-9);
     let zc = n as f64 * pitch * pitch / lambda;
-    for ratio in [0.5, 1.0, 2.0, 5.0] {
-        println!(
-            "square N=1024 d={ratio} z_c: max|dI| = {:.3e}",
-            square_error(n, 127, pitch, lambda, ratio * zc, Method::Fresnel)
-        );
+    let errors: Vec<(f64, f64)> =
+        [0.1, 0.5, 1.0].iter().map(|r| square_errors(n, 63, pitch, lambda, r * zc, Method::AngularSpectrum)).collect();
+    for w in errors.windows(2) {
+        assert!(w[1].0 < w[0].0 && w[1].1 < w[0].1, "the error must fall with distance: {errors:?}");
     }
-    let zc256 = 256.0 * pitch * pitch / lambda;
-    for ratio in [0.1, 0.5, 1.0] {
-        let (m, l) = square_errors(256, 63, pitch, lambda, ratio * zc256, Method::AngularSpectrum);
-        println!("angular spectrum N=256 d={ratio} z_c: max|dI| = {m:.3e}, rel-L2 = {l:.3e}");
-    }
-    for ratio in [0.5, 1.0] {
-        let (m, l) = square_errors(256, 63, pitch, lambda, ratio * zc256, Method::Fresnel);
-        println!("fresnel N=256 d={ratio} z_c: max|dI| = {m:.3e}, rel-L2 = {l:.3e}");
-    }
+    let (as_max, as_l2) = errors[1];
+    let (fr_max, fr_l2) = square_errors(n, 63, pitch, lambda, 0.5 * zc, Method::Fresnel);
+    assert!(
+        as_max < fr_max && as_l2 < fr_l2,
+        "at 0.5 z_c: AS ({as_max:e}, {as_l2:e}) vs Fresnel ({fr_max:e}, {fr_l2:e})"
+    );
+    assert!(as_l2 < 4e-2, "angular spectrum at 0.5 z_c: rel-L2 {as_l2:e} (measured 2.0e-2)");
 }

@@ -2,9 +2,7 @@
 //! chromatic ordering, energy at the band edges, the two strategies.
 
 use windshield_optics::spectral::cie::{self, chromaticity};
-use windshield_optics::spectral::{
-    Band, SourceSpectrum, SpectralMethod, common_grid, resample, spectral_psf, xyz_weights,
-};
+use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, resample, spectral_psf, xyz_weights};
 use windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
 
 fn gaussian_mask(n: usize, sigma_px: f64, pitch: f64) -> Field<f64> {
@@ -47,34 +45,85 @@ fn neutral_mask_keeps_the_total_xyz_and_energy() {
     }
 }
 
-/// The polychromatic PSF is the weighted sum of single-wavelength PSFs,
-/// each computed alone and resampled onto the common grid (poppy's
-/// multiwavelength test; 1e-12 relative in f64).
+/// The polychromatic PSF is the weighted sum of single-wavelength PSFs
+/// (poppy's multiwavelength test), with an expected value built without the
+/// code under test: a source whose power lies in two triangular lines 10 nm
+/// wide, around 457 nm (in the bin of the band's shortest wavelength, whose
+/// grid is the common grid: no resampling) and 600 nm (resampled here by
+/// bilinear interpolation written out). Each line's XYZ is integrated here
+/// from the CIE 1931 table at 0.01 nm steps; the line's diffraction is that
+/// of its band sample (450 and 600 nm).
 #[test]
 fn polychromatic_is_the_weighted_sum_of_monochromatic() {
+    use windshield_optics::spectral::cie::{CIE_1931_2DEG, CMF_START_M, CMF_STEP_M};
     let (n, pitch, d) = (64, 10e-6, 0.5);
     let (amp, _) = masks::default_patch(n);
     let mask = Field::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap();
     let band = Band::try_new(450e-9, 650e-9, 5).unwrap();
-    let src = SourceSpectrum::IlluminantA;
+    let nm = 1e-9;
+    // (start, peak, end, peak power) of each line, nm.
+    let lines = [(452.0, 457.0, 462.0, 1.0), (595.0, 600.0, 605.0, 2.0)];
+    let mut rows = Vec::new();
+    for (a, m, b, p) in lines {
+        rows.extend([(a * nm, 0.0), (m * nm, p), (b * nm, 0.0)]);
+    }
+    let src = SourceSpectrum::try_table(rows).unwrap();
     let all = spectral_psf(&mask, d, &band, &src, Method::Fresnel, SpectralMethod::PerWavelength).unwrap();
-    let target = common_grid(mask.grid(), &band, d).unwrap();
-    assert_eq!(all.grid, target);
-    let mut want = vec![[0.0f64; 3]; n * n];
+    // ∫ S·x̄ȳz̄ over a line: the table's 5 nm rows linearly interpolated.
+    let cmf = |l_nm: f64| -> [f64; 3] {
+        let t = (l_nm * nm - CMF_START_M) / CMF_STEP_M;
+        let (i, f) = (t.floor() as usize, t - t.floor());
+        std::array::from_fn(|k| (1.0 - f) * CIE_1931_2DEG[i][k] + f * CIE_1931_2DEG[i + 1][k])
+    };
+    let xyz = |(a, m, b, p): (f64, f64, f64, f64)| -> [f64; 3] {
+        let steps = ((b - a) / 0.01).round() as usize;
+        let mut sum = [0.0; 3];
+        for k in 0..steps {
+            let l = a + (k as f64 + 0.5) * 0.01;
+            let s = if l < m { p * (l - a) / (m - a) } else { p * (b - l) / (b - m) };
+            let c = cmf(l);
+            (0..3).for_each(|ch| sum[ch] += s * c[ch] * 0.01);
+        }
+        sum
+    };
+    let (w450, w600) = (xyz(lines[0]), xyz(lines[1]));
+    let y = w450[1] + w600[1];
+    let (w450, w600) = (w450.map(|v| v / y), w600.map(|v| v / y));
     let mut p = Propagator::<f64>::new(n).unwrap();
-    let mut values = vec![0.0; n * n];
-    for (l, w) in xyz_weights(&band, &src) {
-        let mono = p.psf(&mask, Propagation::try_new(l, d).unwrap(), Method::Fresnel).unwrap();
-        resample(&mono, target, 1.0, 1.0, &mut values);
-        for (a, v) in want.iter_mut().zip(&values) {
-            for k in 0..3 {
-                a[k] += w[k] * v;
-            }
+    let mono =
+        |p: &mut Propagator<f64>, l: f64| p.psf(&mask, Propagation::try_new(l, d).unwrap(), Method::Fresnel).unwrap();
+    let a = mono(&mut p, 450e-9);
+    let b = mono(&mut p, 600e-9);
+    assert_eq!(all.grid, a.grid, "the common grid is the shortest wavelength's");
+    // b on a's grid: sample k of a's grid at (k − c)·Δa is b's index c + (k − c)·Δa/Δb.
+    let ratio = a.grid.pitch_m() / b.grid.pitch_m();
+    let c = (n / 2) as f64;
+    let b_on_a = |ky: usize, kx: usize| -> f64 {
+        let (sy, sx) = (c + (ky as f64 - c) * ratio, c + (kx as f64 - c) * ratio);
+        let (iy, ix) = (sy.floor() as usize, sx.floor() as usize);
+        let (fy, fx) = (sy - iy as f64, sx - ix as f64);
+        let at = |y: usize, x: usize| b.intensity[y * n + x];
+        (1.0 - fy) * ((1.0 - fx) * at(iy, ix) + fx * at(iy, ix + 1))
+            + fy * ((1.0 - fx) * at(iy + 1, ix) + fx * at(iy + 1, ix + 1))
+    };
+    let (mut num, mut den) = ([0.0f64; 3], [0.0f64; 3]);
+    for k in 0..n * n {
+        let (ia, ib) = (a.intensity[k], b_on_a(k / n, k % n));
+        let want: [f64; 3] = std::array::from_fn(|ch| w450[ch] * ia + w600[ch] * ib);
+        for ch in 0..3 {
+            num[ch] += (all.xyz[k][ch] - want[ch]).powi(2);
+            den[ch] += want[ch] * want[ch];
         }
     }
-    let num: f64 = all.xyz.iter().zip(&want).map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>()).sum();
-    let den: f64 = want.iter().map(|b| b.iter().map(|v| v * v).sum::<f64>()).sum();
-    assert!((num / den).sqrt() < 1e-12, "rel L2 {:e}", (num / den).sqrt());
+    // The code integrates each bin by the midpoint rule at ≤ 1 nm steps
+    // (25/26 nm in the 450 nm bin, cells not aligned with the line's
+    // corners), here at 0.01 nm: a line 10 nm wide differs by its
+    // quadrature error, measured 0.23 % in the 450 nm line's Y; 5e-3 bounds
+    // it, while a wrong weight, grid or resampling errs by far more.
+    for (ch, bound) in [(0, 5e-3), (1, 5e-3), (2, 5e-3)] {
+        let rel = (num[ch] / den[ch]).sqrt();
+        assert!(rel < bound, "channel {ch}: rel-L2 {rel:e}");
+    }
 }
 
 /// Resampling onto the same grid is the identity (exactly), and features
