@@ -1,4 +1,4 @@
-//! What the convolution mode's shift invariance costs in accuracy (issue 8's
+//! What the convolution mode's shift invariance costs in accuracy (the accuracy
 //! per-source vs convolution point; a benchmark, not a test). A source off
 //! the view axis gets, in `GlareMode::Convolution`, the kernel of the glass
 //! on the axis instead of its own patch and incidence. For sources at a

@@ -1,4 +1,4 @@
-//! GPU PSF timings (issue 6's benchmark, not a test): for N = 64 … 2048,
+//! GPU PSF timings (a benchmark, not a test): for N = 64 … 2048,
 //! the GPU's time per pass from timestamp queries where the adapter has
 //! them, the wall time of a whole PSF (upload, passes, readback), and the
 //! GPU's error against the f64 CPU PSF; and 16 sources at 512² one after

@@ -122,7 +122,7 @@ mod tests {
     use super::*;
 
     /// A PSF spanning 1e5 : 1 and more (the headlight-to-background ratio
-    /// of issue 9) survives the Rgba16Float texture: no Inf or NaN, 1e-5 ×
+    /// of a night scene) survives the Rgba16Float texture: no Inf or NaN, 1e-5 ×
     /// peak is not flushed to zero, and each texel is within f16's half
     /// ulp (2⁻¹¹ relative, 2⁻²⁵ absolute for subnormals) of value/peak ×
     /// taper. The peak's own scale stays in f32 (the material's emissive).

@@ -2,11 +2,11 @@
 //!
 //! On the grid `x = (i − ⌊N/2⌋)·Δx` the phase is `π·α·(i'² + j'²)` with
 //! `α = Δx²/(λd)`. The phase reaches 10³–10⁴ rad at the corners; cast to f32
-//! directly it loses ~1e-4 rad (reliability.md §0.1). Here it is reduced
+//! directly it loses ~1e-4 rad (docs/PHYSICS.md §4). Here it is reduced
 //! modulo 2π in f64 *per axis* (the chirp is separable) and only the unit
 //! phasor is cast: the 2-D phasor is the product of two f32 phasors,
 //! accurate to a few 1e-8 rad. LightPipes' `Forvard` and rustfft's Bluestein
-//! twiddles reduce their phases the same way (reliability.md §1.3).
+//! twiddles reduce their phases the same way (docs/PHYSICS.md §4).
 
 use crate::real::Real;
 use rustfft::num_complex::Complex;
@@ -28,7 +28,7 @@ pub fn axis_chirp<T: Real>(n: usize, alpha: f64, out: &mut Vec<Complex<T>>) {
 mod tests {
     use super::*;
 
-    /// reliability.md B11: the f32 phasor against f64 `e^{jπα(i²+j²)}` at
+    /// docs/PHYSICS.md §6 B11: the f32 phasor against f64 `e^{jπα(i²+j²)}` at
     /// N = 4096, d = z_c (α = 1/N), max phase error ≤ 1e-6 rad. A direct f32
     /// phase evaluation reaches ~6e-4 rad here.
     #[test]

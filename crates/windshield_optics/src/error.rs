@@ -48,7 +48,7 @@ pub enum OpticsError {
         got: usize,
     },
     /// The single-FFT Fresnel transform would alias its chirp: the distance
-    /// is below `D·Δx/λ` (PHYSICS.md §4). Use the angular-spectrum method
+    /// is below `D·Δx/λ` (docs/PHYSICS.md §2). Use the angular-spectrum method
     /// (`Method::AngularSpectrum`, or `Method::Auto`) there.
     BelowSamplingLimit {
         /// The requested distance in metres.

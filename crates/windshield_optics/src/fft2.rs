@@ -242,7 +242,7 @@ mod tests {
             let err: f64 = buf.iter().zip(&want).map(|(a, b)| (a - b).norm_sqr()).sum::<f64>().sqrt();
             let norm: f64 = want.iter().map(|b| b.norm_sqr()).sum::<f64>().sqrt();
             // A correct f64 2-D FFT sits at ~1e-16·sqrt(log N); 1e-13 is the
-            // reliability.md A1 bound for the f64 path.
+            // docs/PHYSICS.md §6 A1 bound for the f64 path.
             assert!(err / norm < 1e-13, "n={n}: rel L2 {}", err / norm);
             f.inverse(&mut buf);
             let back: f64 = buf.iter().zip(&x).map(|(a, b)| (a / (n * n) as f64 - b).norm_sqr()).sum::<f64>().sqrt();

@@ -1,6 +1,6 @@
 //! Sampled planes and the complex fields on them.
 //!
-//! Convention (PHYSICS.md §2, the fftshift convention of numpy and
+//! Convention (docs/PHYSICS.md §2, the fftshift convention of numpy and
 //! LightPipes): an N-sample axis with pitch Δx has sample `i` at
 //! `x = (i − ⌊N/2⌋)·Δx`, so index `⌊N/2⌋` is the optical axis for even and
 //! odd N alike. Arrays are row-major `[y][x]`: element `y * n + x`.

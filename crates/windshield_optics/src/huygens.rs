@@ -1,4 +1,4 @@
-//! The direct Huygens–Fresnel integral (PHYSICS.md eq. 1–3): the slow,
+//! The direct Huygens–Fresnel integral (docs/PHYSICS.md §2, eq. 1–3): the slow,
 //! accurate reference every fast path is checked against.
 //!
 //! `u2(X2) = 1/(jλ) Σ u1(X1)·exp(jkr)/r·cosθ·Δx1²`, `r = √(|X2−X1|² + d²)`,

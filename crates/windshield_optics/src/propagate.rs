@@ -2,7 +2,7 @@
 //! band-limited angular spectrum for distances below the Fresnel sampling
 //! limit (the Huygens–Fresnel reference is in [`crate::huygens`]).
 //!
-//! Sources: PHYSICS.md §2 (the paper's eq. 5–8 with the Δx1² factor);
+//! Sources: docs/PHYSICS.md §2 (the paper's eq. 5–8 with the Δx1² factor);
 //! Goodman, *Introduction to Fourier Optics*, 3rd ed., eq. 4-17 (Fresnel)
 //! and 4-25 (Fraunhofer); Matsushima & Shimobaba, Opt. Express 17(22):19662
 //! (2009), eq. 13 (the band limit of the angular spectrum).
@@ -56,7 +56,7 @@ impl Propagation {
 /// How a PSF is computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Method {
-    /// Single-FFT Fresnel transform (PHYSICS.md eq. 5–8). Refuses distances
+    /// Single-FFT Fresnel transform (docs/PHYSICS.md §2, eq. 5–8). Refuses distances
     /// below the sampling limit `D·Δx/λ`.
     Fresnel,
     /// Far field: the same transform without the quadratic input phase.

@@ -7,7 +7,7 @@ use rustfft::num_traits::Float;
 /// A floating-point type a field can be sampled in (`f32` or `f64`).
 ///
 /// Phases, normalisations and sums are always computed in `f64` and cast
-/// once (PHYSICS.md §4); `Real` is only the storage and FFT precision.
+/// once (docs/PHYSICS.md §4); `Real` is only the storage and FFT precision.
 pub trait Real: FftNum + Float + Default + Send + Sync + 'static {
     /// Name used in reports: `"f32"` or `"f64"`.
     const NAME: &'static str;

@@ -2,7 +2,7 @@
 //!
 //! f16 cannot hold raw PSFs: its largest value is 65504 (a 1e5 headlight
 //! overflows to Inf) and its smallest normal is 6.1e-5 (a unit-energy 2048²
-//! PSF averages 2.4e-7 per sample), reliability.md §0.5. So values are
+//! PSF averages 2.4e-7 per sample), docs/PHYSICS.md §4. So values are
 //! stored divided by the peak (all in [0, 1]) with the peak kept as an f32
 //! scale; subnormals below 6.1e-5 × peak keep ~3 digits down to 6e-8.
 

@@ -1,5 +1,5 @@
 //! The windshield's geometry: Snell, Fresnel, air, the two surfaces, the
-//! foreshortened PSF, and even source sampling (reliability.md §6 F).
+//! foreshortened PSF, and even source sampling (docs/PHYSICS.md §6).
 
 use glam::DVec3;
 use windshield_optics::glass::fresnel::{Interface, brewster_rad, critical_rad, refract};
@@ -15,7 +15,7 @@ fn at_angle(deg: f64) -> DVec3 {
 }
 
 /// n = 1.52 at normal incidence: R = ((n−1)/(n+1))² = 0.042580, T = 0.957420
-/// per surface (1e-5, reliability.md F35); Brewster 56.66° with R_p < 1e-10;
+/// per surface (1e-5, docs/PHYSICS.md §6 F35); Brewster 56.66° with R_p < 1e-10;
 /// critical angle glass → air 41.140° ± 0.01°, beyond it TIR, not NaN.
 #[test]
 fn fresnel_brewster_and_critical_angles() {
@@ -32,7 +32,7 @@ fn fresnel_brewster_and_critical_angles() {
     assert!((c - 41.140).abs() < 0.01, "critical angle {c}");
     assert!(matches!(refract(at_angle(c + 0.1), normal, 1.52, 1.0), Interface::TotalInternalReflection { .. }));
     assert!(critical_rad(1.0, 1.52).is_none(), "air -> glass has no TIR");
-    // Unpolarised T per surface from the table of reliability.md §3 (1e-3).
+    // Unpolarised T per surface from the table of docs/PHYSICS.md §3 (1e-3).
     for (deg, want) in [(45.0, 0.947), (60.0, 0.908), (70.0, 0.825), (80.0, 0.609), (89.0, 0.095)] {
         let Interface::Refracted { transmittance, .. } = refract(at_angle(deg), normal, 1.0, 1.52) else { panic!() };
         assert!((transmittance - want).abs() < 1e-3, "{deg}°: {transmittance}");

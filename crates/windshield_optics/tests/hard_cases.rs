@@ -1,4 +1,4 @@
-//! Hard cases stay numerically stable (issue 9): each case with its
+//! Hard cases stay numerically stable: each case with its
 //! tolerance and why. Property tests at the end search for the rest.
 
 mod support;
@@ -35,7 +35,7 @@ fn opaque_mask_gives_a_zero_psf() {
 }
 
 /// A fully clear mask in the far field puts all energy in the DC sample
-/// (≥ 1 − 1e-6 of it; exactly 1 in exact arithmetic, reliability.md D23).
+/// (≥ 1 − 1e-6 of it; exactly 1 in exact arithmetic, docs/PHYSICS.md §6 D23).
 #[test]
 fn fully_clear_mask_is_a_delta_in_the_far_field() {
     let n = 64;
@@ -54,7 +54,7 @@ fn fully_clear_mask_is_a_delta_in_the_far_field() {
 }
 
 /// A single open pixel has a flat |DFT|: (max − min)/mean ≤ 1e-12 (f64),
-/// 5e-6 (f32), centred and off-centre (reliability.md D24: measured
+/// 5e-6 (f32), centred and off-centre (docs/PHYSICS.md §6 D24: measured
 /// ≤ 1.25e-6 off-centre in f32). A direct test of |twiddle| = 1.
 #[test]
 fn single_open_pixel_is_flat() {
@@ -162,7 +162,7 @@ fn distances_around_the_sampling_limit() {
 }
 
 /// Very large distances reach the far field smoothly: at 1000·z_c the
-/// Fresnel PSF equals the far-field one to 1e-3 rel-L2 (reliability.md D30;
+/// Fresnel PSF equals the far-field one to 1e-3 rel-L2 (docs/PHYSICS.md §6 D30;
 /// the residual chirp phase is π·N²/4/1000 rad at the corner).
 #[test]
 fn far_distances_approach_the_far_field() {
@@ -203,7 +203,7 @@ fn bad_scalars_are_named_errors() {
 }
 
 /// Summing 64 wavelengths in f32 against f64: rel-L2 ≤ 1e-5
-/// (reliability.md E34: naive f32 accumulation errs ~1e-6 at 401 terms).
+/// (docs/PHYSICS.md §6 E34: naive f32 accumulation errs ~1e-6 at 401 terms).
 #[test]
 fn many_wavelengths_in_f32_match_f64() {
     let n = 64;

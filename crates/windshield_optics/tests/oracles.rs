@@ -1,7 +1,7 @@
 //! The propagators against references independent of their code:
 //! a naive DFT, Parseval, Airy, slit zeros, grating orders, Talbot
 //! self-imaging, analytic Fresnel integrals, and the Huygens integral.
-//! Tolerances and their sources are stated per test (reliability.md §6).
+//! Tolerances and their sources are stated per test (docs/PHYSICS.md §6).
 
 mod support;
 
@@ -21,7 +21,7 @@ fn intensity<T: Real>(mask: &Field<T>, lambda: f64, d: f64, method: Method) -> (
 }
 
 /// Fresnel and far field against the naive f64 DFT of the chirped mask:
-/// f64 rel-L2 ≤ 1e-12 (reliability.md A1 gives 1e-13 for the bare FFT; the
+/// f64 rel-L2 ≤ 1e-12 (docs/PHYSICS.md §6 A1 gives 1e-13 for the bare FFT; the
 /// chirp product adds a few ulps), for even and odd N.
 #[test]
 fn fresnel_and_fraunhofer_match_a_naive_dft() {
@@ -49,7 +49,7 @@ fn fresnel_and_fraunhofer_match_a_naive_dft() {
 }
 
 /// Parseval with the physical K: Σ I·Δx2² = Σ|t|²·Δx1². f64 ≤ 1e-12, f32
-/// ≤ 1e-6 (reliability.md C19), at d ∈ {1, 10}·z_c and λ ∈ {380, 550, 780} nm.
+/// ≤ 1e-6 (docs/PHYSICS.md §6 C19), at d ∈ {1, 10}·z_c and λ ∈ {380, 550, 780} nm.
 #[test]
 fn energy_is_conserved_by_the_fft_methods() {
     let n = 256;
@@ -93,7 +93,7 @@ fn energy_of_huygens_and_angular_spectrum() {
 
 /// Airy: a disc of M = 64 px in a 1024² far field has its first zero at
 /// 1.2197·N/M = 19.515 px (Goodman eq. 4-31) within 1 % (measured 0.1 %,
-/// reliability.md §2.6), 83.8 % of the energy inside it (± 2 %: the
+/// docs/PHYSICS.md §6 C16), 83.8 % of the energy inside it (± 2 %: the
 /// pixel-sum discretisation), and its peak on the axis sample.
 #[test]
 fn airy_first_zero_and_encircled_energy() {
@@ -122,7 +122,7 @@ fn airy_first_zero_and_encircled_energy() {
 }
 
 /// A slit of W samples with W dividing N has exact far-field zeros at bins
-/// m·N/W: |X|²/peak ≤ 1e-20 (f64) and 1e-10 (f32) (reliability.md C17).
+/// m·N/W: |X|²/peak ≤ 1e-20 (f64) and 1e-10 (f32) (docs/PHYSICS.md §6 C17).
 #[test]
 fn slit_has_exact_zeros() {
     let (n, w) = (256usize, 16usize);
@@ -150,7 +150,7 @@ fn slit_has_exact_zeros() {
 
 /// 50 % grating of period P = 16 px: orders at m·N/P with the discrete
 /// ratios [sin(πm/2)/((P/2)·sin(πm/P))]² (I₁/I₀ = 0.4105), even orders
-/// zero; 1e-9 relative in f64 (reliability.md C18).
+/// zero; 1e-9 relative in f64 (docs/PHYSICS.md §6 C18).
 #[test]
 fn grating_order_ratios() {
     let (n, p) = (256usize, 16usize);
@@ -173,8 +173,8 @@ fn grating_order_ratios() {
 }
 
 /// Talbot self-imaging: grating period P px, N = 2P², d = 2p²/λ: the
-/// intensity equals |t|² to 1e-10 (f64) and 1e-5 (f32) (reliability.md
-/// C15, measured 6.7e-14). Catches chirp sign, centring and |K| at once.
+/// intensity equals |t|² to 1e-10 (f64) and 1e-5 (f32) (docs/PHYSICS.md
+/// §6 C15, measured 6.7e-14). Catches chirp sign, centring and |K| at once.
 #[test]
 fn talbot_self_image() {
     let (p, n) = (16usize, 512usize);
@@ -210,8 +210,8 @@ fn square_errors(n: usize, side: usize, pitch: f64, lambda: f64, d: f64, method:
     (worst, rel_l2(&i, &want))
 }
 
-/// Square of side L/8 against Fresnel integrals at N = 1024 (reliability.md
-/// C13: measured 4.1e-2, 1.3e-2, 4.3e-3, 1.7e-3 at 0.5, 1, 2, 5·z_c; bounds
+/// Square of side L/8 against Fresnel integrals at N = 1024 (docs/PHYSICS.md
+/// §6 C13: measured 4.1e-2, 1.3e-2, 4.3e-3, 1.7e-3 at 0.5, 1, 2, 5·z_c; bounds
 /// are ~2× what this code measures, 2.08e-2, 6.28e-3, 2.05e-3, 8.63e-4,
 /// since the error is deterministic discretisation). The error falls as d
 /// grows.
@@ -240,7 +240,7 @@ fn square_aperture_error_shrinks_with_n() {
     assert!(errors[0] > errors[1] && errors[1] > errors[2], "errors {errors:?}");
 }
 
-/// Below the sampling limit the single FFT refuses (reliability.md C14);
+/// Below the sampling limit the single FFT refuses (docs/PHYSICS.md §6 C14);
 /// the band-limited angular spectrum is valid there. Against Fresnel
 /// integrals at 0.1·z_c its rel-L2 is 8.9e-2 (bound 0.18), dominated by the
 /// hard edge's discretisation at Fresnel number 62, as for any sampled
@@ -294,7 +294,7 @@ fn huygens_converges_to_fresnel_with_distance() {
 }
 
 /// f32 against f64 on a streaked 1024² patch at d = z_c: max |ΔI| ≤ 2e-6 ×
-/// peak (reliability.md B12: measured 4.3e-7 with the reduced chirp,
+/// peak (docs/PHYSICS.md §6 B12: measured 4.3e-7 with the reduced chirp,
 /// 1.4e-5 without).
 #[test]
 fn f32_matches_f64_to_the_hdr_floor() {
@@ -309,7 +309,7 @@ fn f32_matches_f64_to_the_hdr_floor() {
     assert!(worst <= 2e-6 * peak, "max |dI| = {:e} x peak", worst / peak);
 }
 
-/// Mirroring the mask left-right mirrors the PSF (reliability.md C21).
+/// Mirroring the mask left-right mirrors the PSF (docs/PHYSICS.md §6 C21).
 #[test]
 fn mirrored_mask_gives_mirrored_psf() {
     let n = 65; // odd: the mirror about the axis sample is exact

@@ -21,7 +21,7 @@ fn gaussian_mask(n: usize, sigma_px: f64, pitch: f64) -> Field<f64> {
 /// mask's energy times the source's XYZ (Y normalised to 1). The common
 /// grid interpolates the longer wavelengths bilinearly: measured errors
 /// 3.2e-4 … 7.7e-4 over the three sources and channels for this
-/// well-sampled Gaussian; bound 1e-3 (reliability.md E32).
+/// well-sampled Gaussian; bound 1e-3 (docs/PHYSICS.md §6 E32).
 #[test]
 fn neutral_mask_keeps_the_total_xyz_and_energy() {
     let (n, pitch, d) = (256, 10e-6, 1.0);
@@ -128,7 +128,7 @@ fn polychromatic_is_the_weighted_sum_of_monochromatic() {
 
 /// Resampling onto the same grid is the identity (exactly), and features
 /// land where λ puts them: the Airy first zero on the common grid scales
-/// as 650/450 within half a sample (reliability.md C20). Red fringes lie
+/// as 650/450 within half a sample (docs/PHYSICS.md §6 C20). Red fringes lie
 /// outside blue ones.
 #[test]
 fn resampling_is_exact_on_its_own_grid_and_scales_with_wavelength() {
@@ -157,7 +157,7 @@ fn resampling_is_exact_on_its_own_grid_and_scales_with_wavelength() {
 
 /// One narrow-band wavelength gives the chromaticity the CIE table gives
 /// for it (1e-9), and an equal-energy band over 380–780 nm is at the
-/// equal-energy point (1/3, 1/3) within 2e-3 (reliability.md E32).
+/// equal-energy point (1/3, 1/3) within 2e-3 (docs/PHYSICS.md §6 E32).
 #[test]
 fn chromaticities_follow_the_cie_table() {
     let (n, pitch, d) = (32, 10e-6, 0.5);

@@ -1,6 +1,6 @@
 //! The windshield's geometry: a spherical shell (or a flat tilted plate),
 //! the two refractions of the light of a source on its way to the eye, and
-//! how the glass's tilt reshapes the PSF (PHYSICS.md §2, §3).
+//! how the glass's tilt reshapes the PSF (docs/PHYSICS.md §2, §3).
 //!
 //! Frame: the eye (or camera pupil) at the origin, metres; +z forward,
 //! +y up, +x to the right. Rays are traced from the eye towards the source

@@ -1,7 +1,7 @@
 //! How the glass's tilt reshapes the PSF: a residue patch seen along a ray
 //! at incidence θ is foreshortened by cos θ along the plane of incidence,
 //! so its diffraction pattern stretches by 1/cos θ along that direction
-//! (PHYSICS.md §3, first order; the paper's tilted-glass effect).
+//! (docs/PHYSICS.md §3, first order; the paper's tilted-glass effect).
 //!
 //! The projected aperture (on the plane perpendicular to the ray, same
 //! grid as the patch) is `p(a, b) = m(a/cosθ·e_a + b·e_b)`, with `e_a` the

@@ -1,6 +1,6 @@
 //! Spectral glare: PSFs over a band of wavelengths, weighted by the
 //! source's spectrum and the CIE 1931 observer, on one angular grid, as
-//! CIE XYZ and linear Rec.709 (PHYSICS.md §3).
+//! CIE XYZ and linear Rec.709 (docs/PHYSICS.md §3).
 //!
 //! Each wavelength's PSF lives on its own grid, `Δx2(λ) = λd/(NΔx1)`. They
 //! are resampled onto the grid of the *shortest* wavelength (the finest

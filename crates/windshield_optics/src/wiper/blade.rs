@@ -1,7 +1,7 @@
 //! The blade's defect profile: what residue a pass leaves at each radius.
 //!
 //! A worn blade leaves fine streaks where its edge is nicked or lifted:
-//! PHYSICS.md §3 puts them 10–100 µm apart. The profile `δ(r) ∈ [0, 1]` is
+//! docs/PHYSICS.md §3 puts them 10–100 µm apart. The profile `δ(r) ∈ [0, 1]` is
 //! built once from a seed: streaks as a renewal process with gaps uniform in
 //! 10–100 µm, each a Gaussian of σ 2–12 µm and a strength skewed to weak
 //! (`0.1 + 0.9·U³`); a few nicks (σ 20–50 µm, strong) every ~5 cm; and a

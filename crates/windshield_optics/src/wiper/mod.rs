@@ -1,4 +1,4 @@
-//! The wiper sweep model and the residue it leaves (PHYSICS.md §2, §3).
+//! The wiper sweep model and the residue it leaves (docs/PHYSICS.md §2, §3).
 //!
 //! Geometry: glass coordinates in metres, `u` to the right from the glass's
 //! left edge, `v` up from its bottom edge. Each [`WiperArm`] turns about a

@@ -21,7 +21,7 @@ use crate::grid::{Field, Grid};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex;
 
-/// A thin residue film that delays the phase (PHYSICS.md §3): thickness
+/// A thin residue film that delays the phase (docs/PHYSICS.md §3): thickness
 /// `thickness_m · Σρ`, phase `2π(n − 1)h/λ`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Film {

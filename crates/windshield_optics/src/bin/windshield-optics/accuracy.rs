@@ -8,7 +8,7 @@
 //! angular grid of the pair, summed in f64):
 //! - `rel_l2`: ‖a − b‖₂/‖b‖₂, the overall shape error;
 //! - `max_over_peak`: max|a − b| / max b, the worst sample against the
-//!   core (what a 1e5 headlight turns into visible error, reliability.md);
+//!   core (what a 1e5 headlight turns into visible error, docs/PHYSICS.md §4);
 //! - `energy`: |Σa − Σb| over the compared window (light lost or gained);
 //! - `log_delta`: mean |Δ| of the log-scaled display mapping (6 decades to
 //!   [0, 1], as the PNGs), a perceptual proxy for the tone-mapped glare;
