@@ -7,8 +7,8 @@
 //! `cargo bench --bench gpu_convolution` (any Vulkan adapter; lavapipe runs
 //! it on the CPU, where only the split across stages means something).
 
+use bevy_windshield_diffraction::MAX_GLARE_HDR_VALUE;
 use bevy_windshield_diffraction::gpu::{ConvolutionParams, ConvolutionTimes, GlareConvolver, GpuKernels, plan_grid};
-use bevy_windshield_diffraction::maths::psf_texture::MAX_GLARE_HDR_VALUE;
 use std::time::Instant;
 
 fn median(mut v: Vec<f64>) -> f64 {

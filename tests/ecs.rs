@@ -366,7 +366,7 @@ fn glare_quads_are_clamped_below_the_f16_hdr_range() {
     use bevy::camera::Exposure;
     use bevy::pbr::{MeshMaterial3d, StandardMaterial};
     use bevy_windshield_diffraction::GlareSprite;
-    use bevy_windshield_diffraction::maths::psf_texture::MAX_GLARE_HDR_VALUE;
+    use bevy_windshield_diffraction::MAX_GLARE_HDR_VALUE;
     for exposure in [Exposure::default(), Exposure { ev100: 0.0 }] {
         let mut app = app();
         app.init_asset::<Mesh>().init_asset::<StandardMaterial>();

@@ -1,12 +1,12 @@
-//! [`GlareMode::Convolution`](crate::GlareMode::Convolution): the whole
+//! [`crate::GlareMode::Convolution`]: the whole
 //! HDR frame convolved with one glare kernel, on the GPU, in the `Core3d`
 //! schedule before bloom and tonemapping.
 //!
 //! Main world: the PSF of the glass on the view axis (computed like any
-//! source's, [`crate::sources`]) becomes a [`ConvolutionGlare`] on the
+//! source's, [`super::sources`]) becomes a [`ConvolutionGlare`] on the
 //! camera, extracted to the render world. Render world: per view a
-//! [`GlareConvolver`] on the finest grid that fits `convolution_max_n`
-//! ([`plan_grid`]), its kernel spectrum recomputed only when the PSF, the
+//! [`crate::gpu::GlareConvolver`] on the finest grid that fits `convolution_max_n`
+//! ([`crate::gpu::plan_grid`]), its kernel spectrum recomputed only when the PSF, the
 //! gain, the projection or the grid change; then each frame bright pass →
 //! FFT → × kernel spectrum → FFT → additive composite.
 //!
@@ -18,7 +18,7 @@
 //! effect stack order themselves only against tonemapping, so they may run
 //! either side of it.
 //!
-//! Radiometry as [`crate::draw`]'s: a pixel of luminance L over solid angle
+//! Radiometry as [`super::per_source_glare`]'s: a pixel of luminance L over solid angle
 //! Ω gives the pupil E = L·Ω; sample i of the unit-sum PSF sends E·g·pᵢ
 //! into the cell it falls in, g = T·τ (the glass's transmittance times the
 //! patch's transmitted fraction), so the kernel is g·Σ pᵢ per cell. Each

@@ -1,7 +1,7 @@
 //! Main-world components and systems, one concern a module, in the order
 //! they run each frame (`PostUpdate`, after transform propagation):
 //!
-//! - [`setup`]: validates changed settings, makes and frees the per-camera
+//! - `setup`: validates changed settings, makes and frees the per-camera
 //!   components below.
 //! - [`glass`]: [`glass::WindshieldGlass`], the glass geometry.
 //! - [`residue`], [`wipers`]: the residue, its mask image, and the

@@ -7,8 +7,8 @@ use bevy::math::{Mat4, UVec2};
 
 /// The kernel of `psf` on cells of `cells_per_rad` (x right, y down) per
 /// radian of view angle, N×N in wrap-around order, as the two complex
-/// fields `[R + iG, B + i0]` of [`GlareConvolver::set_kernel`]: each PSF
-/// sample (core removed, tapered: [`glare_weights`]) splatted bilinearly
+/// fields `[R + iG, B + i0]` of [`crate::gpu::GlareConvolver::set_kernel`]: each PSF
+/// sample (core removed, tapered: the drawn glare of [`super::psf_texture`]) splatted bilinearly
 /// into the cells around its angle, each channel scaled to `gain` × its
 /// share outside the core. Small-angle (the window spans a few degrees).
 pub fn convolution_kernel(psf: &GlarePsf, gain: f32, cells_per_rad: [f32; 2], n: usize) -> [Vec<[f32; 2]>; 2] {

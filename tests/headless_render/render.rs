@@ -53,7 +53,7 @@ fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
     use bevy::core_pipeline::tonemapping::Tonemapping;
     use bevy::prelude::*;
     use bevy::render::render_resource::TextureFormat;
-    use bevy_windshield_diffraction::maths::psf_texture::MAX_GLARE_HDR_VALUE;
+    use bevy_windshield_diffraction::MAX_GLARE_HDR_VALUE;
     use bevy_windshield_diffraction::prelude::*;
     use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
     use half::f16;

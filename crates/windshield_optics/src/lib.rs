@@ -51,6 +51,7 @@ pub mod rng;
 pub mod sampling;
 pub mod spectral;
 pub mod storage;
+pub mod straylight;
 pub mod wiper;
 
 pub use error::OpticsError;

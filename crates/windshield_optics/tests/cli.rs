@@ -303,3 +303,34 @@ fn accuracy_quick_sweep_shows_error_falling_with_each_knob() {
     let e = delta_e("patch resolution (far field, f32)");
     assert!(e.windows(2).all(|w| w[1] < w[0]), "ΔE* {e:?} must fall with resolution");
 }
+
+/// The straylight report: the eye term is CIE 146's (log s 0.887 at 5°,
+/// 0.869 at 10° for a 25-year-old with blue-green eyes), the total is the
+/// glass's plus the eye's where the glass PSF reaches, and the glass's
+/// scattered fraction is a fraction; bad angles and eyes are refused by name.
+#[test]
+fn straylight_reports_the_glass_the_eye_and_both() {
+    let out = bin().args(["straylight", "--n", "256", "--angles-deg", "0.3,0.5,5,10"]).output().unwrap();
+    let r = json(&out);
+    let rows = r["angles"].as_array().unwrap();
+    let log_s = |i: usize| rows[i]["observer_s"].as_f64().unwrap().log10();
+    assert!((log_s(2) - 0.887).abs() < 2e-3 && (log_s(3) - 0.869).abs() < 2e-3, "{} {}", log_s(2), log_s(3));
+    // 256² over 6 mm reaches ±0.72°: 0.3° and 0.5° are inside, 5° is not.
+    for row in &rows[..2] {
+        let (g, o, t) = (
+            row["glass_psf_sr"].as_f64().unwrap(),
+            row["observer_psf_sr"].as_f64().unwrap(),
+            row["total_psf_sr"].as_f64().unwrap(),
+        );
+        assert!(g > 0.0 && (t - g - o).abs() <= 1e-9 * t, "{row}");
+    }
+    assert!(rows[2]["glass_psf_sr"].is_null() && rows[2]["total_psf_sr"].is_null(), "beyond the reach: unknown");
+    let scattered = r["glass_scattered_fraction"].as_f64().unwrap();
+    assert!(scattered > 0.0 && scattered < r["glass_passed_fraction"].as_f64().unwrap(), "{scattered}");
+    let glass_only = json(&bin().args(["straylight", "--n", "64", "--observer", "none"]).output().unwrap());
+    assert!(glass_only["angles"][0]["observer_psf_sr"].is_null());
+    let never = tmp("never.json");
+    refused(&["straylight", "--angles-deg", "0.01"], "--angles-deg", &never);
+    refused(&["straylight", "--age", "0"], "age_years", &never);
+    refused(&["straylight", "--pigmentation", "3"], "pigmentation", &never);
+}

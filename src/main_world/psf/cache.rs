@@ -24,7 +24,7 @@ pub(crate) struct SourceRecord {
     pub inputs: PsfInputs,
     pub psf: Option<Arc<GlarePsf>>,
     pub task: Option<Task<Result<GlarePsf, OpticsError>>>,
-    /// Its PSF is being computed in one of the state's [`PsfBatch`]es.
+    /// Its PSF is being computed in one of the cache's [`PsfBatch`]es.
     pub batched: bool,
     pub stale: bool,
 }

@@ -10,6 +10,7 @@ mod bench;
 mod files;
 mod mask;
 mod psf;
+mod straylight;
 mod trace;
 
 use clap::{Parser, Subcommand};
@@ -37,6 +38,8 @@ enum Command {
     Accuracy(accuracy::AccuracyArgs),
     /// Trace one ray from the eye through the windshield (angles, transmittance, shift).
     Trace(trace::TraceArgs),
+    /// Straylight report: the glass's and the observer's PSF in sr⁻¹ and s = θ²·PSF per angle.
+    Straylight(straylight::StraylightArgs),
 }
 
 /// A user-facing failure: one line, exit status 2.
@@ -76,6 +79,7 @@ fn main() {
         Command::Mask(a) => mask::run(a),
         Command::Trace(a) => trace::run(a),
         Command::Accuracy(a) => accuracy::run(a),
+        Command::Straylight(a) => straylight::run(a),
     };
     match result {
         Ok(json) => println!("{json}"),
