@@ -52,10 +52,13 @@ pub struct WindshieldStats {
     pub sources_culled: usize,
 }
 
+/// Reads one counter of the summed stats as a diagnostic's value.
+pub type StatGetter = fn(&WindshieldStats) -> f64;
+
 /// Every diagnostic with the counter it publishes: the one table that both
 /// registers and publishes them (a path published but not registered is
 /// dropped by Bevy).
-pub const DIAGNOSTICS: [(DiagnosticPath, fn(&WindshieldStats) -> f64); 10] = [
+pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 10] = [
     (MASK_TEXELS_WRITTEN, |s| s.mask_texels_written as f64),
     (PSFS_STARTED, |s| s.psfs_started as f64),
     (PSFS_COMPLETED, |s| s.psfs_completed as f64),

@@ -79,6 +79,7 @@ pub(crate) struct ConvolutionRenders;
 
 /// Keeps each windshield camera's [`ConvolutionGlare`] in step with its
 /// settings and its kernel PSF (main world, after the PSFs are collected).
+#[allow(clippy::type_complexity)]
 pub(crate) fn sync_convolution_glare(
     mut commands: Commands,
     cameras: Query<(Entity, &Windshield, &VisibleGlare, Option<&ConvolutionGlare>, Option<&Exposure>)>,

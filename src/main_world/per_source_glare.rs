@@ -66,6 +66,7 @@ pub struct GlareSprites {
 
 /// Spawns, updates and removes the glare quads of every windshield camera.
 /// Does nothing in apps without meshes and standard materials (no PBR).
+#[allow(clippy::type_complexity)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn draw_glare_sprites(
     mut commands: Commands,

@@ -92,6 +92,8 @@ pub fn psf_towards(
     let (settings, glass, residue) =
         (entity.get::<Windshield>()?, entity.get::<WindshieldGlass>()?, entity.get::<WindshieldResidue>()?);
     let d = DVec3::new(direction.x as f64, direction.y as f64, -direction.z as f64);
+    // Negated so that a NaN direction is refused too.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     if !(d.length() > 0.0) {
         return None;
     }
@@ -203,6 +205,7 @@ pub(crate) fn discover_sources(
                     }
                 }
             };
+            #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN intensities are culled too
             if !(intensity > 0.0) {
                 stats.sources_culled += 1; // a marker with intensity_scale 0 turns a light's glare off
                 continue;

@@ -229,7 +229,7 @@ fn convolution_matches_direct_sum_and_composite_adds_it() {
         eprintln!("GPU stages at {}²: {t:?}", grid.n);
         assert!(t.total_s() > 0.0 && t.total_s().is_finite());
     }
-    let out = read_texture(&device, &queue, &target);
+    let out = read_texture(device, &queue, &target);
     let glare_peak = want.iter().flat_map(|v| *v).fold(0.0, f64::max);
     let (mut worst_ulps, mut worst_abs) = (0.0f64, 0.0f64);
     for (i, o) in out.iter().enumerate() {
@@ -268,7 +268,7 @@ fn downsampled_thresholded_convolution_ignores_non_finite_texels() {
     let (rel_l2, max_rel) = errors(&got, &want);
     eprintln!("downsampled convolution vs direct: rel-L2 {rel_l2:.2e}, max {max_rel:.2e} x peak");
     assert!(rel_l2 <= 1e-5 && max_rel <= 1e-5, "rel-L2 {rel_l2:.2e}, max {max_rel:.2e} x peak");
-    let out = read_texture(&device, &queue, &target);
+    let out = read_texture(device, &queue, &target);
     for (i, o) in out.iter().enumerate() {
         let bad = i == 5 * w + 140 || i == 80 * w + 7;
         if !bad {
@@ -309,8 +309,8 @@ fn max_value_bounds_the_added_glare() {
     let taps = taps([0.0, 1.0], 8);
     let grid = plan_grid([w as u32, h as u32], 8.0, 1024);
     let conv = GlareConvolver::new(&kernels, grid, wgpu::TextureFormat::Rgba16Float).expect("plans");
-    let source = texture(&device, &queue, w, h, &px);
-    let target = texture(&device, &queue, w, h, &px);
+    let source = texture(device, &queue, w, h, &px);
+    let target = texture(device, &queue, w, h, &px);
     let mut encoder = device.create_command_encoder(&Default::default());
     conv.set_kernel(&queue, &mut encoder, &kernel_fields(&taps, grid.n)).expect("kernel");
     let bound = 0.5f32;
@@ -320,7 +320,7 @@ fn max_value_bounds_the_added_glare() {
     );
     conv.encode(&mut encoder, &source.create_view(&Default::default()), &target.create_view(&Default::default()));
     queue.submit([encoder.finish()]);
-    let out = read_texture(&device, &queue, &target);
+    let out = read_texture(device, &queue, &target);
     let mut most = 0.0f32;
     for (i, o) in out.iter().enumerate() {
         for c in 0..3 {

@@ -36,7 +36,7 @@ pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), 
             (2 * MAX_WORKGROUP_N * 8) as u64,
         ),
         ("max_compute_invocations_per_workgroup", limits.max_compute_invocations_per_workgroup as u64, 256),
-        ("max_storage_buffer_binding_size", limits.max_storage_buffer_binding_size as u64, (MAX_N * MAX_N * 8) as u64),
+        ("max_storage_buffer_binding_size", limits.max_storage_buffer_binding_size, (MAX_N * MAX_N * 8) as u64),
         ("max_storage_buffers_per_shader_stage", limits.max_storage_buffers_per_shader_stage as u64, 3),
     ];
     for (name, have, want) in need {

@@ -17,6 +17,9 @@ use windshield_optics::{
     Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, fresnel_limit_m, masks,
 };
 
+/// A GPU transform's intensity, angular pitch (radians) and pass times.
+type GpuTransform = (Vec<f32>, f64, Option<PassTimes>);
+
 /// A job's mask ready to transform: patch × pupil, foreshortened, f32; its
 /// transmitted fraction; the method.
 type Prepared = (Field<f32>, f32, Method);
@@ -292,7 +295,7 @@ impl PsfJob {
         gpu: &GpuContext,
         mask: &Field<f32>,
         method: Method,
-    ) -> Result<Option<(Vec<f32>, f64, Option<PassTimes>)>, String> {
+    ) -> Result<Option<GpuTransform>, String> {
         let n = self.n;
         let chirp = method != Method::Fraunhofer;
         if n > MAX_N || (chirp && self.distance_m < fresnel_limit_m(mask, HELIUM_D_M)) {
