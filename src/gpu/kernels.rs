@@ -19,7 +19,8 @@ pub const PSF_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("ps
 /// The convolution glare's bright pass, multiply and composite (`convolution.wgsl`).
 pub const CONVOLUTION_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("convolution.wgsl"));
 
-/// The compute entry points, each compiled on first use.
+/// The compute entry points, each compiled on first use (the discriminant
+/// indexes `Shared::compute`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub(crate) enum Kernel {
     FftLines,
@@ -32,16 +33,6 @@ pub(crate) enum Kernel {
 }
 
 impl Kernel {
-    const ALL: [Kernel; 7] = [
-        Kernel::FftLines,
-        Kernel::FftStage,
-        Kernel::PsfChirp,
-        Kernel::PsfIntensity,
-        Kernel::PsfSpectral,
-        Kernel::ConvolutionBright,
-        Kernel::ConvolutionMultiply,
-    ];
-
     /// (source, entry point, label).
     fn source(self) -> (&'static str, &'static str, &'static str) {
         match self {
@@ -54,15 +45,14 @@ impl Kernel {
             Kernel::ConvolutionMultiply => (CONVOLUTION_WGSL, "multiply", "windshield:convolution:multiply"),
         }
     }
-
-    fn index(self) -> usize {
-        Self::ALL.iter().position(|k| *k == self).unwrap_or(0)
-    }
 }
+
+/// How many [`Kernel`]s there are.
+const KERNELS: usize = Kernel::ConvolutionMultiply as usize + 1;
 
 struct Shared {
     device: wgpu::Device,
-    compute: [OnceLock<wgpu::ComputePipeline>; 7],
+    compute: [OnceLock<wgpu::ComputePipeline>; KERNELS],
     composite: Mutex<HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>>,
     compiled: AtomicUsize,
 }
@@ -101,7 +91,7 @@ impl GpuKernels {
     }
 
     pub(crate) fn compute(&self, kernel: Kernel) -> &wgpu::ComputePipeline {
-        self.0.compute[kernel.index()].get_or_init(|| {
+        self.0.compute[kernel as usize].get_or_init(|| {
             let (source, entry, label) = kernel.source();
             self.0.compiled.fetch_add(1, Ordering::Relaxed);
             self.0.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {

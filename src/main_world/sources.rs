@@ -159,7 +159,7 @@ pub(crate) fn discover_sources(
         if settings.glare_mode == GlareMode::Convolution {
             // One kernel: the glass on the view axis (+z in the eye frame).
             let kernel = glass.crossing(DVec3::Z).map(|c| {
-                let record = cache.track(camera, inputs(&c, SourceSpectrumKind::Equal, key), swept(c.uv), settings);
+                cache.track(camera, inputs(&c, SourceSpectrumKind::Equal, key), swept(c.uv), settings);
                 seen.insert(camera);
                 VisibleSource {
                     entity: camera,
@@ -168,7 +168,7 @@ pub(crate) fn discover_sources(
                     incidence_rad: c.incidence_rad,
                     intensity: 0.0,
                     transmittance: c.transmittance,
-                    psf: record.psf.clone(),
+                    psf: None, // attach_psfs, once the PSFs are collected
                 }
             });
             visible.kernel = kernel;
@@ -232,7 +232,7 @@ pub(crate) fn discover_sources(
                 continue;
             }
             let spectrum = marker.map(|g| g.spectrum).unwrap_or(SourceSpectrumKind::Halogen);
-            let record = cache.track(entity, inputs(&c, spectrum, key), swept(c.uv), settings);
+            cache.track(entity, inputs(&c, spectrum, key), swept(c.uv), settings);
             seen.insert(entity);
             stats.sources_visible += 1;
             visible.sources.push(VisibleSource {
@@ -242,7 +242,7 @@ pub(crate) fn discover_sources(
                 incidence_rad: c.incidence_rad,
                 intensity,
                 transmittance: c.transmittance,
-                psf: record.psf.clone(),
+                psf: None, // attach_psfs, once the PSFs are collected
             });
         }
         // Sources out of view: drop their cache (and cancel their tasks).
@@ -256,11 +256,7 @@ pub(crate) fn attach_psfs(mut shields: Query<(&PsfCache, &mut VisibleGlare)>) {
     for (cache, mut visible) in &mut shields {
         let visible = &mut *visible;
         for s in visible.sources.iter_mut().chain(visible.kernel.as_mut()) {
-            if let Some(psf) = cache.psf(s.entity)
-                && !s.psf.as_ref().is_some_and(|p| Arc::ptr_eq(p, psf))
-            {
-                s.psf = Some(psf.clone());
-            }
+            s.psf = cache.psf(s.entity).cloned();
         }
     }
 }

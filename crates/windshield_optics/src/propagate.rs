@@ -130,8 +130,8 @@ impl<T: Real> Psf<T> {
 /// The smallest distance, metres, at which the single-FFT Fresnel transform
 /// of `mask` does not alias its chirp: `D·Δx/λ` with `D = 2·h·Δx` the
 /// support's width about the axis (`h`: [`Field::support_half_width`]).
-/// Reliability.md §2.1: the chirp's local frequency `x/(λd)` must stay
-/// below Nyquist `1/(2Δx)` over the support.
+/// The chirp's local frequency `x/(λd)` must stay below Nyquist `1/(2Δx)`
+/// over the support (docs/PHYSICS.md §2; Voelz and Roggemann 2009).
 pub fn fresnel_limit_m<T: Real>(mask: &Field<T>, wavelength_m: f64) -> f64 {
     let dx = mask.grid().pitch_m();
     2.0 * mask.support_half_width() as f64 * dx * dx / wavelength_m

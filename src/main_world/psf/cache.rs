@@ -51,15 +51,9 @@ impl PsfCache {
         self.sources.get(&source).and_then(|r| r.psf.as_ref())
     }
 
-    /// The cache entry of `source` (new ones stale), marked stale when its
-    /// inputs moved past the tolerances or its patch was swept.
-    pub(crate) fn track(
-        &mut self,
-        source: Entity,
-        inputs: PsfInputs,
-        swept: bool,
-        settings: &Windshield,
-    ) -> &SourceRecord {
+    /// Keeps a cache entry for `source` (new ones stale), marked stale when
+    /// its inputs moved past the tolerances or its patch was swept.
+    pub(crate) fn track(&mut self, source: Entity, inputs: PsfInputs, swept: bool, settings: &Windshield) {
         let record = self.sources.entry(source).or_insert_with(|| SourceRecord {
             inputs,
             psf: None,
@@ -68,7 +62,6 @@ impl PsfCache {
             stale: true,
         });
         record.refresh(inputs, swept, settings);
-        record
     }
 }
 

@@ -23,7 +23,7 @@ enum Observer {
 
 #[derive(Args)]
 pub struct StraylightArgs {
-    /// Mask: .npy or .png as for `psf` (default: the built-in streaked 6 mm patch).
+    /// Mask: .npy or .png as for `psf`, its own aperture (its PSF then holds all the light); default: the built-in streaked 6 mm patch, whose PSF holds the fraction its pupil passes.
     #[arg(long)]
     mask: Option<PathBuf>,
     /// Mask sample pitch in micrometres (required with --mask).
