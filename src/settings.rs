@@ -153,8 +153,20 @@ pub struct Windshield {
     /// same at any threshold. ≥ 0.
     pub convolution_threshold_nits: f32,
     /// Samples per side of a source's patch (power of two). Default 256;
-    /// 64–2048.
+    /// 64–2048. With a reach, the whole-pupil level of the multi-scale PSF
+    /// and the side of the drawn glare's grid.
     pub patch_resolution: u32,
+    /// Half-width of the glare drawn around each source, radians, for
+    /// monochrome far-field PSFs: computed multi-scale
+    /// (`windshield_optics::multiscale`: the whole pupil for the core, rows
+    /// along the streaks at the reach's pitch beyond), drawn untapered out to
+    /// it. Default 5° (0.0873): 99.5 % of the light the built-in residue and
+    /// a 6 mm pupil scatter beyond 0.1° falls inside (99.97 % of the
+    /// residue's own; docs/ACCURACY.md). 0: the single-window PSF of
+    /// `patch_resolution`² samples, reaching ±λN/(2D) and tapered (what the
+    /// GPU transforms, and every spectral or Fresnel PSF uses). 0, or
+    /// 0.1°–20°.
+    pub glare_reach_rad: f32,
     /// Residue before any wiper moves. Default `NightAfterRain`.
     pub residue: Residue,
     /// Wetness of the glass for the next wiper strokes, 0 (dry) to 1
@@ -201,6 +213,7 @@ impl Windshield {
         convolution_max_n: 1024,
         convolution_threshold_nits: 0.0,
         patch_resolution: 256,
+        glare_reach_rad: 0.087_266_46,
         residue: Residue::NightAfterRain,
         wetness: 1.0,
         seed: 1,
@@ -271,6 +284,9 @@ impl Windshield {
                 self.convolution_max_n
             ));
         }
+        if self.glare_reach_rad != 0.0 {
+            range("glare_reach_rad", self.glare_reach_rad, 0.1f32.to_radians(), 20f32.to_radians(), "rad (0, or 0.1-20 degrees)")?;
+        }
         range("convolution_threshold_nits", self.convolution_threshold_nits, 0.0, f32::MAX, "nits")?;
         for (name, v) in [("mask_size.x", self.mask_size.x), ("mask_size.y", self.mask_size.y)] {
             if !(2..=8192).contains(&v) {
@@ -301,6 +317,7 @@ impl Windshield {
                 f(self.eye_on_glass_m.y),
                 f(self.glass_size_m.x),
                 f(self.glass_size_m.y),
+                f(self.glare_reach_rad),
             ],
             method: self.method,
             spectral_samples: self.spectral_samples,
@@ -313,7 +330,7 @@ impl Windshield {
 /// The settings a PSF was computed with, field for field (f32s as bits).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub(crate) struct PsfSettings {
-    bits: [u32; 12],
+    bits: [u32; 13],
     method: GlareMethod,
     spectral_samples: u32,
     refraction: bool,

@@ -218,6 +218,9 @@ fn presets_validate_and_the_default_is_streaked_glass() {
         (Windshield { convolution_max_n: 1000, ..default() }, "convolution_max_n", "power of two"),
         (Windshield { convolution_threshold_nits: -1.0, ..default() }, "convolution_threshold_nits", "between 0"),
         (Windshield { convolution_threshold_nits: f32::NAN, ..default() }, "convolution_threshold_nits", "between 0"),
+        (Windshield { glare_reach_rad: -0.01, ..default() }, "glare_reach_rad", "0.1-20 degrees"),
+        (Windshield { glare_reach_rad: 1.0, ..default() }, "glare_reach_rad", "0.1-20 degrees"),
+        (Windshield { glare_reach_rad: f32::NAN, ..default() }, "glare_reach_rad", "0.1-20 degrees"),
     ] {
         let e = bad.validate().unwrap_err();
         assert!(e.contains(field) && e.contains(range), "{e}");

@@ -18,6 +18,15 @@ pub struct GlarePsf {
     pub rgb: Option<Vec<[f32; 3]>>,
     /// Fraction of the light the patch transmits (Σ|t|² / pupil area).
     pub transmitted_fraction: f32,
+    /// Half-width of the direct image (the core, which the scene draws
+    /// itself) around index ⌊n/2⌋, samples: 2 (±2.5 λ/D) for a single-window
+    /// PSF, 0 for a multi-scale one (its centre sample holds the core).
+    pub core_half_width: usize,
+    /// Whether the drawn glare is tapered to zero at the window's edge: a
+    /// single-window PSF ends where its samples do, mid-glare; a
+    /// multi-scale one ends at its reach, where the light has fallen to
+    /// nothing visible, and is drawn as it is.
+    pub edge_taper: bool,
     /// 2-D FFTs this PSF took.
     pub ffts: usize,
     /// CPU time the computation took (one thread of the pool), seconds;
@@ -50,6 +59,8 @@ impl GlarePsf {
             intensity,
             rgb,
             transmitted_fraction,
+            core_half_width: 2,
+            edge_taper: true,
             ffts: 1,
             compute_s: 0.0,
             on_gpu: false,

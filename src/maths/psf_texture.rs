@@ -47,13 +47,19 @@ fn mip_levels(n: usize) -> usize {
 }
 
 /// The PSF's glare per sample, linear RGB, with the unit-sum normalisation
-/// of [`GlarePsf`]: the Airy core (central 5×5, the direct image the scene
-/// renders) removed, and a radial cos² taper over the window's outer 40 %
-/// (zero beyond the inscribed circle) so that its square edge never shows.
+/// of [`GlarePsf`]: the core (the direct image the scene renders, the
+/// central (2·core_half_width + 1)² samples) removed, and for a
+/// single-window PSF a radial cos² taper over the window's outer 40 % (zero
+/// beyond the inscribed circle) so that its square edge never shows. A
+/// multi-scale PSF is drawn untapered: it ends at its reach.
 pub(crate) fn glare_weights(psf: &GlarePsf) -> Vec<[f32; 3]> {
     let n = psf.n;
     let c = n / 2;
+    let (k, tapered) = (psf.core_half_width, psf.edge_taper);
     let taper = |i: usize| {
+        if !tapered {
+            return 1.0;
+        }
         let (y, x) = ((i / n) as f32 - c as f32, (i % n) as f32 - c as f32);
         let r = (x * x + y * y).sqrt() / c as f32;
         if r <= 0.6 {
@@ -64,7 +70,7 @@ pub(crate) fn glare_weights(psf: &GlarePsf) -> Vec<[f32; 3]> {
             (std::f32::consts::FRAC_PI_2 * (r - 0.6) / 0.4).cos().powi(2)
         }
     };
-    let core = |i: usize| (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2;
+    let core = |i: usize| (i / n).abs_diff(c) <= k && (i % n).abs_diff(c) <= k;
     let weight = |i: usize, v: [f32; 3]| {
         let t = if core(i) { 0.0 } else { taper(i) };
         [v[0] * t, v[1] * t, v[2] * t]
@@ -84,8 +90,8 @@ pub(crate) fn glare_weights(psf: &GlarePsf) -> Vec<[f32; 3]> {
 pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
     let weights = glare_weights(psf);
     // The peak of the untapered glare (the core left out), kept in f32.
-    let (n, c) = (psf.n, psf.n / 2);
-    let core = |i: usize| (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2;
+    let (n, c, k) = (psf.n, psf.n / 2, psf.core_half_width);
+    let core = |i: usize| (i / n).abs_diff(c) <= k && (i % n).abs_diff(c) <= k;
     let peak = match &psf.rgb {
         Some(rgb) => rgb.iter().enumerate().filter(|(i, _)| !core(*i)).flat_map(|(_, v)| *v).fold(0.0f32, f32::max),
         None => psf.intensity.iter().enumerate().filter(|(i, _)| !core(*i)).map(|(_, v)| *v).fold(0.0f32, f32::max),

@@ -20,7 +20,7 @@ fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32
         world.spawn((
             Camera3d::default(),
             RenderTarget::Image(target.into()),
-            Windshield { psf_compute: compute, method, spectral_samples: spectral, ..Windshield::default() },
+            Windshield { psf_compute: compute, method, spectral_samples: spectral, glare_reach_rad: 0.0, ..Windshield::default() },
         ));
     });
     for _ in 0..20 {
@@ -95,7 +95,7 @@ fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
             world.spawn((
                 Camera3d::default(),
                 RenderTarget::Image(target.into()),
-                Windshield { psf_compute: compute, ..Windshield::default() },
+                Windshield { psf_compute: compute, glare_reach_rad: 0.0, ..Windshield::default() },
             ));
         });
         let mut batches = 0;

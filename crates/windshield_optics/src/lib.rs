@@ -44,6 +44,7 @@ pub mod huygens;
 #[cfg(feature = "io")]
 pub mod io;
 pub mod masks;
+pub mod multiscale;
 pub mod npy;
 pub mod propagate;
 pub mod real;

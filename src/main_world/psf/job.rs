@@ -11,11 +11,47 @@ use crate::maths::psf_texture::psf_texture;
 use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use std::sync::Arc;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
+use windshield_optics::multiscale::{MultiScale, multiscale_psf};
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, SpectralPsf, common_grid, spectral_psf};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{
     Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, fresnel_limit_m, masks,
 };
+
+/// A glare density on an `n`² angular grid seen along an oblique ray: the
+/// patch foreshortened by cos θ along the plane of incidence stretches its
+/// far field by 1/cos θ there (the first-order effect of
+/// `windshield_optics::glass::oblique`), so the view's density at α is
+/// cos θ × the glass's at α with its component along the plane scaled by
+/// cos θ (energy kept), sampled bilinearly.
+fn foreshorten_glare(density: &[f64], n: usize, view: ObliqueView) -> Result<Vec<f64>, OpticsError> {
+    let view = view.validate()?;
+    if view.incidence_rad == 0.0 {
+        return Ok(density.to_vec());
+    }
+    let (sa, ca) = view.azimuth_rad.sin_cos();
+    let squash = view.incidence_rad.cos();
+    let c = (n / 2) as f64;
+    let at = |y: isize, x: isize| {
+        if y < 0 || x < 0 || y >= n as isize || x >= n as isize { 0.0 } else { density[y as usize * n + x as usize] }
+    };
+    let mut out = Vec::with_capacity(n * n);
+    for i in 0..n {
+        for j in 0..n {
+            let (x, y) = (j as f64 - c, i as f64 - c);
+            let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
+            let a = a * squash;
+            let (gx, gy) = (a * ca - b * sa + c, a * sa + b * ca + c);
+            let (x0, y0) = (gx.floor(), gy.floor());
+            let (fx, fy) = (gx - x0, gy - y0);
+            let (x0, y0) = (x0 as isize, y0 as isize);
+            let v = (at(y0, x0) * (1.0 - fx) + at(y0, x0 + 1) * fx) * (1.0 - fy)
+                + (at(y0 + 1, x0) * (1.0 - fx) + at(y0 + 1, x0 + 1) * fx) * fy;
+            out.push(squash * v);
+        }
+    }
+    Ok(out)
+}
 
 /// A GPU transform's intensity, angular pitch (radians) and pass times.
 type GpuTransform = (Vec<f32>, f64, Option<PassTimes>);
@@ -34,6 +70,8 @@ pub(crate) struct PsfJob {
     pub distance_m: f64,
     pub spectral_samples: u32,
     pub refraction: bool,
+    /// Half-width of a multi-scale PSF, radians (0: the single window).
+    pub reach_rad: f64,
     /// Run single-FFT transforms (monochrome, or spectral far field) here
     /// (None: the CPU).
     pub gpu: Option<Arc<GpuContext>>,
@@ -55,8 +93,42 @@ impl PsfJob {
             distance_m: settings.distance_m as f64,
             spectral_samples: settings.spectral_samples,
             refraction: settings.refraction,
+            reach_rad: settings.glare_reach_rad as f64,
             gpu,
         }
+    }
+
+    /// Whether this job's PSF is multi-scale: monochrome far field with a
+    /// reach (the CPU computes it; see `Windshield::glare_reach_rad`).
+    fn multiscale(&self) -> bool {
+        self.reach_rad > 0.0 && self.spectral_samples <= 1 && self.method == GlareMethod::Fraunhofer
+    }
+
+    /// The multi-scale PSF of the glass at the source's point, seen along
+    /// its ray (the foreshortening applied in angle, where it is exact),
+    /// as a unit-sum [`GlarePsf`] whose centre sample is the core.
+    fn run_multiscale(&self) -> Result<GlarePsf, OpticsError> {
+        let n = self.n;
+        let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
+        let ms = MultiScale {
+            pupil_m: self.pupil_m,
+            core_n: n,
+            reach_rad: self.reach_rad,
+            out_n: n,
+            ..MultiScale::DEFAULT
+        };
+        let grid = multiscale_psf(&self.wipers, uv, &ms)?;
+        let view = ObliqueView {
+            incidence_rad: if self.refraction { self.inputs.incidence_rad as f64 } else { 0.0 },
+            azimuth_rad: self.inputs.azimuth_rad as f64,
+        };
+        let omega = grid.angular_pitch_rad * grid.angular_pitch_rad;
+        let mut energy: Vec<f64> = foreshorten_glare(&grid.psf_sr, n, view)?.iter().map(|d| d * omega).collect();
+        energy[(n / 2) * n + n / 2] = grid.core_fraction;
+        let total: f64 = energy.iter().sum();
+        let intensity = unit_sum(&energy.iter().map(|v| *v as f32).collect::<Vec<_>>());
+        let psf = GlarePsf::new(n, grid.angular_pitch_rad, intensity, None, total as f32);
+        Ok(GlarePsf { core_half_width: 0, edge_taper: false, ffts: grid.ffts, ..psf })
     }
 
     /// The PSF: micro patch × circular pupil, foreshortened by the
@@ -110,7 +182,8 @@ impl PsfJob {
     /// (monochrome; N within its plans; a distance at or beyond the
     /// single-FFT Fresnel limit, the CPU's angular spectrum below it).
     fn gpu_kernel_applies(&self, mask: &Field<f32>, method: Method) -> bool {
-        self.spectral_samples <= 1
+        !self.multiscale()
+            && self.spectral_samples <= 1
             && self.n <= MAX_N
             && (method == Method::Fraunhofer || self.distance_m >= fresnel_limit_m(mask, HELIUM_D_M))
     }
@@ -184,7 +257,8 @@ impl PsfJob {
                 }
                 _ => {
                     let t = std::time::Instant::now();
-                    let mut psf = job.finish(prepared?, gpu_error, false)?;
+                    let mut psf =
+                        if job.multiscale() { job.run_multiscale()? } else { job.finish(prepared?, gpu_error, false)? };
                     psf.texture = Some(Arc::new(psf_texture(&psf)));
                     psf.compute_s = t.elapsed().as_secs_f32();
                     Ok(psf)
@@ -194,6 +268,9 @@ impl PsfJob {
     }
 
     fn compute(self) -> Result<GlarePsf, OpticsError> {
+        if self.multiscale() {
+            return self.run_multiscale();
+        }
         let prepared = self.prepare()?;
         self.finish(prepared, None, true)
     }

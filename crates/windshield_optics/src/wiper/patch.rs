@@ -21,6 +21,33 @@ use crate::grid::{Field, Grid};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex;
 
+/// How each patch sample sees the residue beneath it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PatchSampling {
+    /// The blade profile tent-filtered over one pitch radially (the
+    /// default): fine streaks are filtered, not aliased, at the price of
+    /// damping the far field by sinc⁴(θΔx/λ) across the arcs
+    /// ([`tent_transfer`]).
+    #[default]
+    Tent,
+    /// The profile at the sample's radius itself (its 1 µm table
+    /// interpolated): no damping, and every streak finer than two pitches
+    /// aliased. Right for a reference sampled finely enough that the
+    /// residue holds no light beyond its Nyquist angle.
+    Point,
+}
+
+/// The intensity transfer of [`PatchSampling::Tent`] at a spatial frequency
+/// `f_per_m` across the arcs, pitch `pitch_m`: a tent of half-width Δx has
+/// the amplitude transfer sinc²(fΔx) (sinc x = sin πx / πx), so the
+/// intensity is damped by sinc⁴(fΔx). Divide a tent-sampled spectrum by it
+/// to undo the filter inside its passband.
+pub fn tent_transfer(f_per_m: f64, pitch_m: f64) -> f64 {
+    let x = std::f64::consts::PI * f_per_m * pitch_m;
+    let sinc = if x.abs() < 1e-8 { 1.0 } else { x.sin() / x };
+    sinc.powi(4)
+}
+
 /// A thin residue film that delays the phase (docs/PHYSICS.md §3): thickness
 /// `thickness_m · Σρ`, phase `2π(n − 1)h/λ`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,10 +111,75 @@ impl AccumulationTable {
     }
 }
 
+/// Rows of samples along any direction on the glass: sample `j` of row
+/// `i` at `center + (j − ⌊n/2⌋)·Δx·a + (⌊rows/2⌋ − i)·Δy·a⊥`, with `a` the
+/// unit direction `along` (glass u, v) and `a⊥` it turned +90° (towards +v
+/// for `a` = +u): with `a` = +u and Δy = Δx, the patch convention above.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleGrid {
+    /// Centre, glass metres.
+    pub center: [f64; 2],
+    /// Unit direction of the rows, glass (u, v).
+    pub along: [f64; 2],
+    /// Pitch along a row, metres (also the tent's half-width).
+    pub pitch_along_m: f64,
+    /// Samples per row.
+    pub n_along: usize,
+    /// Distance between rows, metres.
+    pub pitch_across_m: f64,
+    /// Rows.
+    pub rows: usize,
+}
+
+impl SampleGrid {
+    #[inline]
+    fn position(&self, i: usize, j: usize) -> [f64; 2] {
+        let x = (j as f64 - (self.n_along / 2) as f64) * self.pitch_along_m;
+        let y = ((self.rows / 2) as f64 - i as f64) * self.pitch_across_m;
+        let [a, b] = self.along;
+        [self.center[0] + x * a - y * b, self.center[1] + x * b + y * a]
+    }
+}
+
 impl WiperSystem {
-    fn patch_position(center: [f64; 2], pitch: f64, n: usize, i: usize, j: usize) -> [f64; 2] {
-        let c = (n / 2) as f64;
-        [center[0] + (j as f64 - c) * pitch, center[1] - (i as f64 - c) * pitch]
+    /// Amplitude transmittance `Π(1 − ρ_w)` at every sample of `grid`,
+    /// row-major (`rows` × `n_along`), each sample seen through `sampling`'s
+    /// filter along the arcs' normal.
+    pub fn sample_grid_amplitude(&self, grid: &SampleGrid, sampling: PatchSampling) -> Result<Vec<f64>, OpticsError> {
+        let [w, h] = self.glass_size_m;
+        in_range("grid_center_u_m", grid.center[0], 0.0, w, "inside the glass width")?;
+        in_range("grid_center_v_m", grid.center[1], 0.0, h, "inside the glass height")?;
+        in_range("grid_pitch_along_m", grid.pitch_along_m, 1e-7, 1e-3, "between 0.1 µm and 1 mm")?;
+        in_range("grid_pitch_across_m", grid.pitch_across_m, 1e-7, 1e-2, "between 0.1 µm and 10 mm")?;
+        let norm = grid.along[0].hypot(grid.along[1]);
+        in_range("grid_along", norm, 0.999, 1.001, "a unit vector")?;
+        if grid.n_along == 0 || grid.rows == 0 || grid.n_along * grid.rows > 1 << 26 {
+            return Err(OpticsError::BadSize {
+                name: "grid_samples",
+                value: grid.n_along * grid.rows,
+                valid: "between 1 and 2^26",
+            });
+        }
+        Ok(self.grid_residues(grid, sampling).into_iter().map(|(_, a)| a).collect())
+    }
+
+    /// The directions (unit glass (u, v), from the pivot outwards) across
+    /// which the residue at `center` is streaked: the arcs' normal of every
+    /// blade that has swept it. Wide-angle glare lies along these.
+    pub fn streak_directions(&self, center: [f64; 2]) -> Vec<[f64; 2]> {
+        self.wipers
+            .iter()
+            .enumerate()
+            .filter_map(|(w, wiper)| {
+                let (r, frac) = wiper.arm.polar(center);
+                let on_blade = r >= wiper.blade.inner_m() && r <= wiper.blade.inner_m() + wiper.blade.length_m();
+                if !on_blade || !(0.0..=1.0).contains(&frac) || self.accumulation(w, frac) <= 0.0 {
+                    return None;
+                }
+                let d = [center[0] - wiper.arm.pivot_m[0], center[1] - wiper.arm.pivot_m[1]];
+                Some([d[0] / r, d[1] / r])
+            })
+            .collect()
     }
 
     fn accumulation_table(&self, w: usize, center: [f64; 2], size_m: f64, n: usize) -> Option<AccumulationTable> {
@@ -170,14 +262,33 @@ impl WiperSystem {
     }
 
     /// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of each patch sample.
-    fn patch_residues(&self, center: [f64; 2], size_m: f64, n: usize) -> Vec<(f64, f64)> {
+    fn patch_residues(&self, center: [f64; 2], size_m: f64, n: usize, sampling: PatchSampling) -> Vec<(f64, f64)> {
         let pitch = size_m / n as f64;
-        let tables: Vec<_> = (0..self.wipers.len()).map(|w| self.accumulation_table(w, center, size_m, n)).collect();
+        let grid = SampleGrid { center, along: [1.0, 0.0], pitch_along_m: pitch, n_along: n, pitch_across_m: pitch, rows: n };
+        self.grid_residues(&grid, sampling)
+    }
+
+    /// Residue and amplitude at every sample of `grid` (see [`SampleGrid`]).
+    fn grid_residues(&self, grid: &SampleGrid, sampling: PatchSampling) -> Vec<(f64, f64)> {
+        let pitch = grid.pitch_along_m;
+        let filter_m = match sampling {
+            PatchSampling::Tent => pitch,
+            PatchSampling::Point => 0.0,
+        };
+        // The tables span the grid's bounding square (the patch itself
+        // when it is axis-aligned and square, as before rows existed).
+        let (la, lc) = (grid.n_along as f64 * grid.pitch_along_m, grid.rows as f64 * grid.pitch_across_m);
+        let extent = if grid.along == [1.0, 0.0] { la.max(lc) } else { la.hypot(lc) };
+        let (center, n) = (grid.center, grid.n_along);
+        let size_m = extent;
+        let tables: Vec<_> = (0..self.wipers.len())
+            .map(|w| self.accumulation_table(w, center, size_m, (size_m / pitch).ceil() as usize))
+            .collect();
         let current = self.current_stroke().map(|s| (s, s.fraction_at(self.time_s)));
-        let mut out = vec![(0.0, 1.0); n * n];
+        let mut out = vec![(0.0, 1.0); n * grid.rows];
         out.par_chunks_mut(n).enumerate().for_each(|(i, row)| {
             for (j, o) in row.iter_mut().enumerate() {
-                let p = Self::patch_position(center, pitch, n, i, j);
+                let p = grid.position(i, j);
                 let (mut total, mut amp) = (0.0, 1.0);
                 for (w, table) in tables.iter().enumerate() {
                     let wiper = &self.wipers[w];
@@ -188,7 +299,7 @@ impl WiperSystem {
                         Some(t) => t.polar(&wiper.arm, p),
                         None => wiper.arm.polar(p),
                     };
-                    let delta = wiper.blade.mean(r, pitch);
+                    let delta = wiper.blade.mean(r, filter_m);
                     if delta == 0.0 || !(0.0..=1.0).contains(&frac) {
                         continue;
                     }
@@ -221,7 +332,7 @@ impl WiperSystem {
     /// Amplitude transmittance of an `n`×`n` patch of side `size_m` centred
     /// at `center` (glass metres), row-major; see the module docs.
     pub fn micro_patch_amplitude(&self, center: [f64; 2], size_m: f64, n: usize) -> Vec<f64> {
-        self.patch_residues(center, size_m, n).into_iter().map(|(_, a)| a).collect()
+        self.patch_residues(center, size_m, n, PatchSampling::Tent).into_iter().map(|(_, a)| a).collect()
     }
 
     /// The complex transmittance of a patch, validated, with an optional
@@ -234,6 +345,19 @@ impl WiperSystem {
         film: Option<Film>,
         wavelength_m: f64,
     ) -> Result<Field<f64>, OpticsError> {
+        self.micro_patch_sampled(center, size_m, n, film, wavelength_m, PatchSampling::Tent)
+    }
+
+    /// [`WiperSystem::micro_patch`] with a chosen [`PatchSampling`].
+    pub fn micro_patch_sampled(
+        &self,
+        center: [f64; 2],
+        size_m: f64,
+        n: usize,
+        film: Option<Film>,
+        wavelength_m: f64,
+        sampling: PatchSampling,
+    ) -> Result<Field<f64>, OpticsError> {
         self.check_patch(center, size_m, n)?;
         positive("wavelength_m", wavelength_m)?;
         if let Some(f) = film {
@@ -242,7 +366,7 @@ impl WiperSystem {
         }
         let grid = Grid::try_new(n, size_m / n as f64)?;
         let data = self
-            .patch_residues(center, size_m, n)
+            .patch_residues(center, size_m, n, sampling)
             .into_iter()
             .map(|(total, amp)| match film {
                 Some(f) => {

@@ -1,0 +1,605 @@
+//! Glare as wide as the residue scatters, at a cost that does not grow
+//! with the reach: a multi-scale far-field PSF.
+//!
+//! A PSF from an N² patch of side D reaches only ±λ/(2Δx), Δx = D/N, and
+//! widening it by refining Δx over the whole pupil costs (D/Δx)² samples.
+//! The light far from the source, though, is smooth at the scale of a
+//! screen pixel once the speckle of a coherent point is averaged away (a
+//! headlight is extended and incoherent), so it needs only a coarse
+//! angular resolution. The PSF is therefore built from levels:
+//!
+//! - **Level 0**: the whole pupil at `core_n`² samples, its intensity
+//!   |FFT|² (J. W. Goodman, *Introduction to Fourier Optics*, 3rd ed.,
+//!   §4.3: the far field, which an eye or camera focused at infinity
+//!   images), for the direct image (the core) and the fine streaks near it,
+//!   used out to half its Nyquist angle.
+//! - **Levels 1…L**: sub-patches of `sub_n`² samples at ever finer pitch,
+//!   each used over one band of angles out to half its own Nyquist angle;
+//!   their mean-removed, Hann-windowed periodograms are averaged (the
+//!   estimator of P. D. Welch, IEEE Trans. Audio Electroacoust. 15:70,
+//!   1967). The mean field of the pupil diffracts as the pupil's Airy
+//!   pattern, whose ring-averaged tail `4/(πx³)·A/λ²` (x = πDθ/λ; Born &
+//!   Wolf, *Principles of Optics*, 7th ed., §8.5.2) is added analytically:
+//!   the windowed sub-patches do not see the pupil's edge.
+//!
+//! The levels are joined by weights that sum to one at every angle
+//! (a smoothstep over the outer 30 % of each level's band), so the
+//! energy is kept and no seam shows. Each patch is sampled with the tent
+//! filter of [`crate::wiper::patch`], whose known damping sinc⁴(θΔx/λ) is
+//! divided out inside the band used.
+//!
+//! **The focused observer.** A plane-wave component leaving the glass at
+//! angle θ travels d·θ sideways on its way to the eye d behind it, so the
+//! light seen at θ from the source left the glass d·θ from the pupil's
+//! footprint, in the direction of θ (the eye, looking that way, looks
+//! through that point). With `observer_distance_m` = d > 0 each level's
+//! sub-patches sit on the ring of glass its band of angles comes from,
+//! each weighted towards the directions that look through it; with 0 they
+//! all lie inside the pupil's footprint (the PSF of that one patch).
+//!
+//! Conventions: the output grid is `out_n`² samples, index ⌊n/2⌋ the
+//! source's direction, rows running down the patch (−v) and columns along
+//! +u, as the patch itself ([`crate::grid`]); angles small (a sample covers
+//! Δθ² sr). [`GlareGrid::psf_sr`] is the glare in sr⁻¹ with the core left
+//! out; with [`GlareGrid::core_fraction`] it integrates to the fraction of
+//! the light the pupil passes (less what scatters beyond the reach).
+
+use crate::error::{OpticsError, in_range};
+use crate::fft2::Fft2;
+use crate::masks::disc;
+use crate::wiper::WiperSystem;
+use crate::wiper::patch::{PatchSampling, SampleGrid, tent_transfer};
+use rayon::prelude::*;
+use rustfft::num_complex::Complex;
+
+/// Anything that can sample its complex transmittance on a square patch.
+pub trait PatchSampler: Sync {
+    /// `n`×`n` samples of side `size_m` centred at `center_m` (glass metres,
+    /// rows down the glass), row-major. A centre off the sampler's glass is
+    /// moved onto it.
+    fn sample(
+        &self,
+        center_m: [f64; 2],
+        size_m: f64,
+        n: usize,
+        sampling: PatchSampling,
+    ) -> Result<Vec<Complex<f64>>, OpticsError>;
+
+    /// The directions (unit glass (u, v)) across which the transmittance
+    /// at `center_m` is streaked; none if it is not (the default).
+    fn streak_directions(&self, _center_m: [f64; 2]) -> Vec<[f64; 2]> {
+        Vec::new()
+    }
+
+    /// Rows of samples along any direction (see [`SampleGrid`]), tent
+    /// filtered along the rows; only asked of a sampler with streak directions.
+    fn sample_rows(&self, grid: &SampleGrid) -> Result<Vec<Complex<f64>>, OpticsError>;
+}
+
+impl PatchSampler for WiperSystem {
+    fn sample(
+        &self,
+        center_m: [f64; 2],
+        size_m: f64,
+        n: usize,
+        sampling: PatchSampling,
+    ) -> Result<Vec<Complex<f64>>, OpticsError> {
+        let [w, h] = self.glass_size_m();
+        let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
+        let field = self.micro_patch_sampled(center, size_m, n, None, crate::HELIUM_D_M, sampling)?;
+        Ok(field.data().to_vec())
+    }
+
+    fn streak_directions(&self, center_m: [f64; 2]) -> Vec<[f64; 2]> {
+        WiperSystem::streak_directions(self, center_m)
+    }
+
+    fn sample_rows(&self, grid: &SampleGrid) -> Result<Vec<Complex<f64>>, OpticsError> {
+        let [w, h] = self.glass_size_m();
+        let grid = SampleGrid { center: [grid.center[0].clamp(0.0, w), grid.center[1].clamp(0.0, h)], ..*grid };
+        Ok(self.sample_grid_amplitude(&grid, PatchSampling::Tent)?.into_iter().map(|a| Complex::new(a, 0.0)).collect())
+    }
+}
+
+/// The knobs of a multi-scale PSF. Every one is measured in the accuracy
+/// sweep (`windshield-optics accuracy`): error on the glare as drawn
+/// against time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MultiScale {
+    /// Entrance-pupil diameter, metres (0.5–10 mm).
+    pub pupil_m: f64,
+    /// Samples per side of level 0, the whole pupil (power of two, 32–2048).
+    pub core_n: usize,
+    /// Half-width of the glare computed, radians (0.05°–20°): nothing is
+    /// drawn beyond it.
+    pub reach_rad: f64,
+    /// Samples per side of the output grid (power of two, 32–2048).
+    pub out_n: usize,
+    /// Samples per side of a sub-patch (power of two, 16–512).
+    pub sub_n: usize,
+    /// Sub-patches averaged per level (1–256).
+    pub sub_patches: usize,
+    /// Largest ratio of one level's outer angle to the previous one's
+    /// (1.5–8); the levels are spaced evenly in log θ.
+    pub level_ratio: f64,
+    /// Rows of the streak sampling (0: never; 2–256): across the pupil,
+    /// D/rows apart, each the pupil's chord along the arcs' normal at the
+    /// pitch of the reach. Where the sampler names streak directions, these
+    /// replace the sub-patch levels (see the module docs).
+    pub line_rows: usize,
+    /// Eye (or camera) to glass, metres: where each band of angles is
+    /// taken from (see the module docs); 0 takes every band from the
+    /// pupil's own footprint. 0–3.
+    pub observer_distance_m: f64,
+    /// Wavelength, metres (200 nm–2 µm).
+    pub wavelength_m: f64,
+}
+
+/// Fraction of a level's Nyquist angle it is used to: the tent's damping
+/// there is sinc⁴(¼) = 0.66, divided out, and light aliased from beyond
+/// 1.5× the Nyquist angle is damped by sinc⁴(¾) = 0.008 before it folds in.
+const BAND_FRACTION: f64 = 0.5;
+
+/// Width of the blend between two levels, as the inner angle over the outer.
+const BLEND_START: f64 = 0.7;
+
+/// Half-width of the core at level 0, samples (±2.5 λ/D: the Airy disc and
+/// its first ring, the direct image the scene draws itself).
+pub const CORE_HALF_WIDTH: usize = 2;
+
+impl MultiScale {
+    /// The plugin's default: a 6 mm pupil at 256², 5° of reach (99.5 % of
+    /// the light the built-in patch and pupil scatter beyond 0.1°; 99.97 %
+    /// of the residue's own) on a 256² grid, 8 streak rows, and for
+    /// unstreaked samplers 16 sub-patches of 64² per level taken from the
+    /// pupil's footprint.
+    pub const DEFAULT: Self = Self {
+        pupil_m: 6e-3,
+        core_n: 256,
+        reach_rad: 0.087_266_46,
+        out_n: 256,
+        sub_n: 64,
+        sub_patches: 16,
+        level_ratio: 2.0,
+        line_rows: 8,
+        observer_distance_m: 0.0,
+        wavelength_m: crate::HELIUM_D_M,
+    };
+
+    /// Checks every field; the error names it and its range.
+    pub fn validate(&self) -> Result<Self, OpticsError> {
+        let pow2 = |name: &'static str, v: usize, lo: usize, hi: usize, valid: &'static str| {
+            if v.is_power_of_two() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(OpticsError::BadSize { name, value: v, valid })
+            }
+        };
+        in_range("pupil_m", self.pupil_m, 0.5e-3, 10e-3, "between 0.5 and 10 mm")?;
+        pow2("core_n", self.core_n, 32, 2048, "a power of two between 32 and 2048")?;
+        in_range("reach_rad", self.reach_rad, 0.05f64.to_radians(), 20f64.to_radians(), "between 0.05 and 20 degrees")?;
+        pow2("out_n", self.out_n, 32, 2048, "a power of two between 32 and 2048")?;
+        pow2("sub_n", self.sub_n, 16, 512, "a power of two between 16 and 512")?;
+        if !(1..=256).contains(&self.sub_patches) {
+            return Err(OpticsError::BadSize { name: "sub_patches", value: self.sub_patches, valid: "between 1 and 256" });
+        }
+        if self.line_rows == 1 || self.line_rows > 256 {
+            return Err(OpticsError::BadSize { name: "line_rows", value: self.line_rows, valid: "0 or between 2 and 256" });
+        }
+        in_range("level_ratio", self.level_ratio, 1.5, 8.0, "between 1.5 and 8")?;
+        in_range("observer_distance_m", self.observer_distance_m, 0.0, 3.0, "between 0 and 3 m")?;
+        in_range("wavelength_m", self.wavelength_m, 200e-9, 2e-6, "between 200 nm and 2 µm")?;
+        Ok(*self)
+    }
+
+    /// The outer angle of each level, radians: level 0's is half its
+    /// Nyquist angle, the last one's the reach (none past level 0 when
+    /// level 0 already holds the reach).
+    pub fn level_edges_rad(&self) -> Vec<f64> {
+        let u0 = BAND_FRACTION * self.wavelength_m * self.core_n as f64 / (2.0 * self.pupil_m);
+        if u0 >= self.reach_rad {
+            return vec![self.reach_rad];
+        }
+        let levels = ((self.reach_rad / u0).ln() / self.level_ratio.ln()).ceil().max(1.0) as usize;
+        let ratio = (self.reach_rad / u0).powf(1.0 / levels as f64);
+        (0..=levels).map(|l| u0 * ratio.powi(l as i32)).collect()
+    }
+
+    /// Samples the PSF takes from the glass (its cost, with the FFTs).
+    pub fn samples(&self) -> usize {
+        self.core_n * self.core_n + (self.level_edges_rad().len() - 1) * self.sub_patches * self.sub_n * self.sub_n
+    }
+}
+
+/// A glare PSF on a uniform angular grid (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GlareGrid {
+    /// Samples per side.
+    pub n: usize,
+    /// Angular pitch, radians; the grid spans ±reach.
+    pub angular_pitch_rad: f64,
+    /// Glare per steradian of the light reaching the pupil, core excluded
+    /// (0 at the centre sample and beyond the reach).
+    pub psf_sr: Vec<f64>,
+    /// Fraction of the incident light in the direct image (the core).
+    pub core_fraction: f64,
+    /// Fraction of the incident light the pupil's patch passes (Σ|t|²
+    /// over the pupil's area).
+    pub transmitted_fraction: f64,
+    /// 2-D FFTs taken.
+    pub ffts: usize,
+    /// Glass samples taken.
+    pub samples: usize,
+}
+
+impl GlareGrid {
+    /// Glare energy in the grid (fraction of the incident light).
+    pub fn glare_fraction(&self) -> f64 {
+        self.psf_sr.iter().sum::<f64>() * self.angular_pitch_rad.powi(2)
+    }
+}
+
+/// One level's density on its own DFT grid (natural order), sr⁻¹.
+struct Level {
+    n: usize,
+    pitch_rad: f64,
+    density: Vec<f64>,
+}
+
+impl Level {
+    /// Density at angle (row, col) radians, bilinear, 0 outside.
+    fn at(&self, ty: f64, tx: f64) -> f64 {
+        let n = self.n as isize;
+        let (fy, fx) = (ty / self.pitch_rad, tx / self.pitch_rad);
+        let (y0, x0) = (fy.floor(), fx.floor());
+        let (wy, wx) = (fy - y0, fx - x0);
+        let half = n / 2;
+        let get = |y: isize, x: isize| {
+            if y < -half || y >= half || x < -half || x >= half {
+                0.0
+            } else {
+                self.density[(y.rem_euclid(n) * n + x.rem_euclid(n)) as usize]
+            }
+        };
+        let (y0, x0) = (y0 as isize, x0 as isize);
+        (get(y0, x0) * (1.0 - wx) + get(y0, x0 + 1) * wx) * (1.0 - wy)
+            + (get(y0 + 1, x0) * (1.0 - wx) + get(y0 + 1, x0 + 1) * wx) * wy
+    }
+}
+
+/// Smoothstep from 0 at `a` to 1 at `b`.
+fn ramp(theta: f64, a: f64, b: f64) -> f64 {
+    if theta <= a {
+        0.0
+    } else if theta >= b {
+        1.0
+    } else {
+        let t = (theta - a) / (b - a);
+        t * t * (3.0 - 2.0 * t)
+    }
+}
+
+/// The weight of level `l` at |θ| = `theta` (the weights of all levels sum
+/// to one inside the reach).
+fn level_weight(edges: &[f64], l: usize, theta: f64) -> f64 {
+    let rise = if l == 0 { 1.0 } else { ramp(theta, BLEND_START * edges[l - 1], edges[l - 1]) };
+    let fall = if l + 1 == edges.len() {
+        f64::from(theta <= edges[l])
+    } else {
+        1.0 - ramp(theta, BLEND_START * edges[l], edges[l])
+    };
+    rise * fall
+}
+
+/// Signed DFT frequency index of natural-order index `k`.
+fn signed(k: usize, n: usize) -> f64 {
+    if k < n / 2 { k as f64 } else { k as f64 - n as f64 }
+}
+
+/// The multi-scale PSF of the glass around `center_m` (see the module docs).
+pub fn multiscale_psf<S: PatchSampler + ?Sized>(
+    glass: &S,
+    center_m: [f64; 2],
+    ms: &MultiScale,
+) -> Result<GlareGrid, OpticsError> {
+    let ms = ms.validate()?;
+    let lambda = ms.wavelength_m;
+    let edges = ms.level_edges_rad();
+    let out_n = ms.out_n;
+    let out_pitch = 2.0 * ms.reach_rad / out_n as f64;
+    let out_omega = out_pitch * out_pitch;
+    let oc = (out_n / 2) as f64;
+    let mut out = vec![0.0f64; out_n * out_n];
+
+    // Level 0: the whole pupil.
+    let n0 = ms.core_n;
+    let dx0 = ms.pupil_m / n0 as f64;
+    let t = glass.sample(center_m, ms.pupil_m, n0, PatchSampling::Tent)?;
+    let pupil = disc(n0, n0 as f64, 2);
+    let pupil_area: f64 = pupil.iter().map(|p| p * p).sum();
+    let mut buf: Vec<Complex<f64>> = t.iter().zip(&pupil).map(|(t, p)| t * *p).collect();
+    let passed: f64 = buf.iter().map(|z| z.norm_sqr()).sum();
+    let transmitted_fraction = passed / pupil_area;
+    let mean_field = buf.iter().zip(&pupil).map(|(z, p)| z * *p).sum::<Complex<f64>>() / pupil_area;
+    Fft2::<f64>::new(n0).forward(&mut buf);
+    let pitch0 = lambda / ms.pupil_m;
+    let norm0 = 1.0 / ((n0 * n0) as f64 * pupil_area * pitch0 * pitch0);
+    let mut core_fraction = 0.0;
+    for (k, z) in buf.iter().enumerate() {
+        let (my, mx) = (signed(k / n0, n0), signed(k % n0, n0));
+        let density = z.norm_sqr() * norm0;
+        if my.abs() <= CORE_HALF_WIDTH as f64 && mx.abs() <= CORE_HALF_WIDTH as f64 {
+            core_fraction += density * pitch0 * pitch0;
+            continue;
+        }
+        let (ty, tx) = (my * pitch0, mx * pitch0);
+        let theta = ty.hypot(tx);
+        let w = level_weight(&edges, 0, theta);
+        if w == 0.0 {
+            continue;
+        }
+        let energy = w * density / tent_transfer(theta / lambda, dx0) * pitch0 * pitch0;
+        splat(&mut out, out_n, (ty / out_pitch + oc, tx / out_pitch + oc), energy / out_omega);
+    }
+
+    let mut ffts = 1;
+    let mut samples = n0 * n0;
+    let airy_peak_sr = std::f64::consts::PI * ms.pupil_m * ms.pupil_m / (4.0 * lambda * lambda);
+    let coherent = mean_field.norm_sqr();
+    let airy_tail = |theta: f64| {
+        let x = std::f64::consts::PI * ms.pupil_m * theta / lambda;
+        coherent * airy_peak_sr * 4.0 / (std::f64::consts::PI * x * x * x)
+    };
+
+    // Streaked glass: the rows along each streak direction hold every angle
+    // from level 0's edge to the reach.
+    let directions = if ms.line_rows > 0 && edges.len() > 1 { glass.streak_directions(center_m) } else { Vec::new() };
+    if !directions.is_empty() {
+        let band = [edges[0], ms.reach_rad];
+        for along in &directions {
+            let geometry = LineGeometry { center_m, along: *along, out_n, out_pitch, band };
+            samples += line_level(glass, &ms, mean_field, &geometry, &mut out)?;
+            ffts += 1;
+        }
+        out.par_chunks_mut(out_n).enumerate().for_each(|(i, row)| {
+            for (j, o) in row.iter_mut().enumerate() {
+                let theta = ((i as f64 - oc) * out_pitch).hypot((j as f64 - oc) * out_pitch);
+                let w = level_weight(&band, 1, theta);
+                if w > 0.0 {
+                    *o += w * airy_tail(theta);
+                }
+            }
+        });
+    }
+
+    // Levels 1…L elsewhere: averaged sub-patches, each band from where its
+    // light leaves.
+    let sub_levels = if directions.is_empty() { edges.len() } else { 1 };
+    for l in 1..sub_levels {
+        let m = ms.sub_n;
+        let dx = BAND_FRACTION * lambda / (2.0 * edges[l]);
+        let size = m as f64 * dx;
+        let theta_mid = (edges[l - 1] * BLEND_START * edges[l]).sqrt();
+        let centres = sub_patch_centres(&ms, center_m, size, theta_mid, l);
+        let levels: Vec<Result<(Level, f64), OpticsError>> =
+            centres.par_iter().map(|&(c, _)| sub_patch_level(glass, c, size, m, dx, lambda)).collect();
+        let mut parts = Vec::with_capacity(levels.len());
+        for r in levels {
+            parts.push(r?);
+        }
+        ffts += parts.len();
+        samples += parts.len() * m * m;
+        let azimuths: Vec<f64> = centres.iter().map(|c| c.1).collect();
+        let spread = if ms.observer_distance_m > 0.0 { Some(azimuth_concentration(parts.len())) } else { None };
+        out.par_chunks_mut(out_n).enumerate().for_each(|(i, row)| {
+            for (j, o) in row.iter_mut().enumerate() {
+                let (ty, tx) = ((i as f64 - oc) * out_pitch, (j as f64 - oc) * out_pitch);
+                let theta = ty.hypot(tx);
+                let w = level_weight(&edges, l, theta);
+                if w == 0.0 || theta == 0.0 {
+                    continue;
+                }
+                let diffuse = match spread {
+                    None => parts.iter().map(|(p, _)| p.at(ty, tx)).sum::<f64>() / parts.len() as f64,
+                    Some(kappa) => {
+                        // Direction on the glass of this angle: (u, v) = (col, −row).
+                        let phi = (-ty).atan2(tx);
+                        let (mut sum, mut wsum) = (0.0, 0.0);
+                        for ((p, _), a) in parts.iter().zip(&azimuths) {
+                            let wk = (kappa * ((phi - a).cos() - 1.0)).exp();
+                            sum += wk * p.at(ty, tx);
+                            wsum += wk;
+                        }
+                        sum / wsum
+                    }
+                };
+                *o += w * (diffuse + airy_tail(theta));
+            }
+        });
+    }
+    // Nothing beyond the reach, and the centre sample is the core's.
+    let c = out_n / 2;
+    for (i, o) in out.iter_mut().enumerate() {
+        let (ty, tx) = ((i / out_n) as f64 - oc, (i % out_n) as f64 - oc);
+        if ty.hypot(tx) * out_pitch > ms.reach_rad {
+            *o = 0.0;
+        }
+    }
+    core_fraction += out[c * out_n + c] * out_omega;
+    out[c * out_n + c] = 0.0;
+    Ok(GlareGrid {
+        n: out_n,
+        angular_pitch_rad: out_pitch,
+        psf_sr: out,
+        core_fraction,
+        transmitted_fraction,
+        ffts,
+        samples,
+    })
+}
+
+/// Adds `value` at fractional index (row, col), split bilinearly.
+fn splat(out: &mut [f64], n: usize, (fy, fx): (f64, f64), value: f64) {
+    let (y0, x0) = (fy.floor(), fx.floor());
+    let (wy, wx) = (fy - y0, fx - x0);
+    for (dy, wy) in [(0, 1.0 - wy), (1, wy)] {
+        for (dx, wx) in [(0, 1.0 - wx), (1, wx)] {
+            let (y, x) = (y0 as isize + dy, x0 as isize + dx);
+            if y >= 0 && x >= 0 && (y as usize) < n && (x as usize) < n {
+                out[y as usize * n + x as usize] += value * wy * wx;
+            }
+        }
+    }
+}
+
+/// The von Mises concentration that spreads `count` sub-patches' azimuths
+/// so that about three share each direction.
+fn azimuth_concentration(count: usize) -> f64 {
+    let spacing = std::f64::consts::TAU / count as f64;
+    1.0 / (1.5 * spacing).powi(2)
+}
+
+/// Where level `level`'s sub-patches sit on the glass, with the azimuth
+/// (on the glass, from +u towards +v) each looks towards. Without an
+/// observer distance: a sunflower spiral (H. Vogel, Math. Biosci. 44:179,
+/// 1979) filling the pupil's footprint, so that the average is that of the
+/// one patch. With it: evenly around the ring `d·θ_mid` the level's light
+/// leaves from, the first turned by the golden angle per level.
+fn sub_patch_centres(ms: &MultiScale, center: [f64; 2], size: f64, theta_mid: f64, level: usize) -> Vec<([f64; 2], f64)> {
+    let k = ms.sub_patches;
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    if ms.observer_distance_m == 0.0 {
+        let r_max = (0.5 * ms.pupil_m - 0.5 * size).max(0.0);
+        return (0..k)
+            .map(|i| {
+                let r = r_max * ((i as f64 + 0.5) / k as f64).sqrt();
+                let a = i as f64 * golden + level as f64;
+                ([center[0] + r * a.cos(), center[1] + r * a.sin()], a)
+            })
+            .collect();
+    }
+    let r = ms.observer_distance_m * theta_mid;
+    (0..k)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / k as f64 + level as f64 * golden;
+            ([center[0] + r * a.cos(), center[1] + r * a.sin()], a)
+        })
+        .collect()
+}
+
+/// One sub-patch's diffuse density (mean removed, Hann window, the tent
+/// undone), sr⁻¹ per unit incident light, on its DFT grid.
+fn sub_patch_level<S: PatchSampler + ?Sized>(
+    glass: &S,
+    center: [f64; 2],
+    size: f64,
+    m: usize,
+    dx: f64,
+    lambda: f64,
+) -> Result<(Level, f64), OpticsError> {
+    let t = glass.sample(center, size, m, PatchSampling::Tent)?;
+    let hann: Vec<f64> = (0..m).map(|j| (std::f64::consts::PI * (j as f64 + 0.5) / m as f64).sin().powi(2)).collect();
+    let w = |k: usize| hann[k / m] * hann[k % m];
+    let (mut wsum, mut w2sum, mut mean) = (0.0, 0.0, Complex::new(0.0, 0.0));
+    for (k, z) in t.iter().enumerate() {
+        let wk = w(k);
+        wsum += wk;
+        w2sum += wk * wk;
+        mean += z * wk;
+    }
+    mean /= wsum;
+    let mut buf: Vec<Complex<f64>> = t.iter().enumerate().map(|(k, z)| (z - mean) * w(k)).collect();
+    Fft2::<f64>::new(m).forward(&mut buf);
+    let pitch = lambda / size;
+    let norm = 1.0 / ((m * m) as f64 * w2sum * pitch * pitch);
+    let density = buf
+        .iter()
+        .enumerate()
+        .map(|(k, z)| {
+            let (my, mx) = (signed(k / m, m), signed(k % m, m));
+            let theta = (my * pitch).hypot(mx * pitch);
+            z.norm_sqr() * norm / tent_transfer(theta / lambda, dx)
+        })
+        .collect();
+    Ok((Level { n: m, pitch_rad: pitch, density }, mean.norm_sqr()))
+}
+
+/// Where a streak level sits and what it fills.
+struct LineGeometry {
+    center_m: [f64; 2],
+    along: [f64; 2],
+    out_n: usize,
+    out_pitch: f64,
+    band: [f64; 2],
+}
+
+/// The streak level along `g.along`: `line_rows` chords of the pupil
+/// sampled at half the reach's Nyquist pitch, the pupil's mean field
+/// removed (its Airy tail is added analytically), transformed in 2-D
+/// (rows D/rows apart hold the light within ±rows·λ/(2D) of the streak's
+/// line), the tent undone, splatted into `out` with the band's weight.
+/// Returns the samples taken.
+fn line_level<S: PatchSampler + ?Sized>(
+    glass: &S,
+    ms: &MultiScale,
+    mean_field: Complex<f64>,
+    g: &LineGeometry,
+    out: &mut [f64],
+) -> Result<usize, OpticsError> {
+    let lambda = ms.wavelength_m;
+    let dx = BAND_FRACTION * lambda / (2.0 * ms.reach_rad);
+    let m = (((ms.pupil_m / dx).ceil() as usize) + 2) & !1;
+    let k = ms.line_rows;
+    let dy = ms.pupil_m / k as f64;
+    let grid = SampleGrid { center: g.center_m, along: g.along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
+    let t = glass.sample_rows(&grid)?;
+    // The pupil's chord on each row, its ends weighted by the part of the
+    // sample inside.
+    let radius = 0.5 * ms.pupil_m;
+    let mut area = 0.0;
+    let mut buf: Vec<Complex<f64>> = t
+        .iter()
+        .enumerate()
+        .map(|(idx, z)| {
+            let (i, j) = (idx / m, idx % m);
+            let y = ((k / 2) as f64 - i as f64) * dy;
+            let x = (j as f64 - (m / 2) as f64) * dx;
+            let half = (radius * radius - y * y).max(0.0).sqrt();
+            let inside = ((half - (x.abs() - 0.5 * dx)) / dx).clamp(0.0, 1.0);
+            area += inside * dx * dy;
+            (z - mean_field) * inside
+        })
+        .collect();
+    let mut planner = rustfft::FftPlanner::<f64>::new();
+    let along = planner.plan_fft_forward(m);
+    buf.chunks_mut(m).for_each(|row| along.process(row));
+    let across = planner.plan_fft_forward(k);
+    let mut column = vec![Complex::new(0.0, 0.0); k];
+    for j in 0..m {
+        for i in 0..k {
+            column[i] = buf[i * m + j];
+        }
+        across.process(&mut column);
+        for i in 0..k {
+            buf[i * m + j] = column[i];
+        }
+    }
+    let (pitch_r, pitch_t) = (lambda / (m as f64 * dx), lambda / (k as f64 * dy));
+    let norm = (dx * dy).powi(2) / (lambda * lambda * area);
+    let scale = pitch_r * pitch_t / (g.out_pitch * g.out_pitch);
+    let oc = (g.out_n / 2) as f64;
+    let [a, b] = g.along;
+    for (idx, z) in buf.iter().enumerate() {
+        let (theta_r, theta_t) = (signed(idx % m, m) * pitch_r, signed(idx / m, k) * pitch_t);
+        // Rows run towards −a⊥: a frequency along them points that way.
+        let (u, v) = (theta_r * a + theta_t * b, theta_r * b - theta_t * a);
+        let theta = u.hypot(v);
+        let w = level_weight(&g.band, 1, theta);
+        if w == 0.0 {
+            continue;
+        }
+        let density = z.norm_sqr() * norm / tent_transfer(theta_r / lambda, dx);
+        splat(out, g.out_n, (-v / g.out_pitch + oc, u / g.out_pitch + oc), w * density * scale);
+    }
+    Ok(m * k)
+}
