@@ -69,8 +69,8 @@ fn main() {
     println!("total {total:.5} beyond 0.1°: {scattered:.5}; beyond 0.2° {:.5}", radial.iter().filter(|r| r.0 > 0.2).map(|r| r.1).sum::<f64>());
     let configs: Vec<(String, MultiScale)> = std::env::args().nth(1).map(|_| vec![]).unwrap_or_else(|| {
         let mut v = vec![];
-        for (sub_n, k, ratio) in [(64, 16, 2.0)] { for (rows, core_n) in [(8usize, 256usize), (8, 128)] {
-            v.push((format!("rows {rows} core {core_n}"), MultiScale { observer_distance_m: 0.0, sub_n, sub_patches: k, level_ratio: ratio, line_rows: rows, core_n, ..MultiScale::DEFAULT })); }
+        for (sub_n, k, ratio) in [(64, 16, 2.0)] { for (rows, core_n, d) in [(8usize, 256usize, 0.0f64), (8, 256, 0.7), (4, 256, 0.7)] {
+            v.push((format!("rows {rows} core {core_n} d {d}"), MultiScale { observer_distance_m: d, sub_n, sub_patches: k, level_ratio: ratio, line_rows: rows, core_n, out_n: std::env::var("OUT_N").map(|v| v.parse().unwrap()).unwrap_or(256), ..MultiScale::DEFAULT })); }
         }
         v
     });
@@ -82,6 +82,20 @@ fn main() {
         let got = pool.install(|| multiscale_psf(&g, c, &ms)).unwrap();
         let dt = t0.elapsed().as_secs_f64();
         let a = azimuthal(got.n, got.angular_pitch_rad, |k| got.psf_sr[k], false, &edges);
+        // The reference drawn on the same grid: its energy splatted bilinearly.
+        let on = got.n; let op = got.angular_pitch_rad; let oc = (on / 2) as f64;
+        let mut drawn = vec![0.0f64; on * on];
+        for k in 0..n * n {
+            let (my, mx) = (sg(k / n), sg(k % n));
+            if my.abs() <= 2.0 && mx.abs() <= 2.0 { continue; }
+            let (fy, fx) = (my * pitch / op + oc, mx * pitch / op + oc);
+            let (y0, x0) = (fy.floor(), fx.floor()); let (wy, wx) = (fy - y0, fx - x0);
+            for (dy, wy) in [(0isize, 1.0 - wy), (1, wy)] { for (dx, wx) in [(0isize, 1.0 - wx), (1, wx)] {
+                let (y, x) = (y0 as isize + dy, x0 as isize + dx);
+                if y >= 0 && x >= 0 && (y as usize) < on && (x as usize) < on { drawn[y as usize * on + x as usize] += dens[k] * pitch * pitch / (op * op) * wy * wx; }
+            } }
+        }
+        let reference = azimuthal(on, op, |k| drawn[k], false, &edges);
         print!("{:>7}", "err%");
         let reach = ms.reach_rad.to_degrees();
         for (i, (x, r)) in a.iter().zip(&reference).enumerate().take(edges.len() - 1) { if edges[i + 1] <= reach { print!("{:>8.1}", 100.0 * (x / r - 1.0)); } }

@@ -140,6 +140,13 @@ pub struct MultiScale {
 /// 1.5× the Nyquist angle is damped by sinc⁴(¾) = 0.008 before it folds in.
 const BAND_FRACTION: f64 = 0.5;
 
+/// Fraction of level 0's Nyquist angle it is used to: less than the other
+/// levels', because its pupil's area-weighted edge damps the pupil's own
+/// diffraction by a box (sinc²) while the residue's tent damps by sinc⁴,
+/// and one division cannot undo both (measured on the built-in patch: used
+/// to 0.5 its glare was 9 % high at 0.2–0.28°, to 0.25 4 %).
+const CORE_BAND_FRACTION: f64 = 0.25;
+
 /// Width of the blend between two levels, as the inner angle over the outer.
 const BLEND_START: f64 = 0.7;
 
@@ -196,7 +203,7 @@ impl MultiScale {
     /// Nyquist angle, the last one's the reach (none past level 0 when
     /// level 0 already holds the reach).
     pub fn level_edges_rad(&self) -> Vec<f64> {
-        let u0 = BAND_FRACTION * self.wavelength_m * self.core_n as f64 / (2.0 * self.pupil_m);
+        let u0 = CORE_BAND_FRACTION * self.wavelength_m * self.core_n as f64 / (2.0 * self.pupil_m);
         if u0 >= self.reach_rad {
             return vec![self.reach_rad];
         }
@@ -333,7 +340,7 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
             continue;
         }
         let (ty, tx) = (my * pitch0, mx * pitch0);
-        let theta = ty.hypot(tx);
+        let theta = (ty * ty + tx * tx).sqrt();
         let w = level_weight(&edges, 0, theta);
         if w == 0.0 {
             continue;
@@ -357,13 +364,33 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
     if !directions.is_empty() {
         let band = [edges[0], ms.reach_rad];
         for along in &directions {
-            let geometry = LineGeometry { center_m, along: *along, out_n, out_pitch, band };
-            samples += line_level(glass, &ms, mean_field, &geometry, &mut out)?;
-            ffts += 1;
+            if ms.observer_distance_m == 0.0 {
+                // Every angle from the pupil's footprint: one set of rows.
+                let geometry =
+                    LineGeometry { center_m, along: *along, out_n, out_pitch, edges: band.to_vec(), level: 1, side: None };
+                samples += line_level(glass, &ms, Some(mean_field), &geometry, &mut out)?;
+                ffts += 1;
+                continue;
+            }
+            // The focused observer: each band of `edges` on each side of the
+            // source from the glass d·θ_mid away along the streak, at that
+            // band's own pitch.
+            for l in 1..edges.len() {
+                let theta_mid = (BLEND_START * edges[l - 1] * edges[l]).sqrt();
+                for side in [1.0, -1.0] {
+                    let offset = side * ms.observer_distance_m * theta_mid;
+                    let c = [center_m[0] + offset * along[0], center_m[1] + offset * along[1]];
+                    let geometry =
+                        LineGeometry { center_m: c, along: *along, out_n, out_pitch, edges: edges.clone(), level: l, side: Some(side) };
+                    samples += line_level(glass, &ms, None, &geometry, &mut out)?;
+                    ffts += 1;
+                }
+            }
         }
         out.par_chunks_mut(out_n).enumerate().for_each(|(i, row)| {
             for (j, o) in row.iter_mut().enumerate() {
-                let theta = ((i as f64 - oc) * out_pitch).hypot((j as f64 - oc) * out_pitch);
+                let (ty, tx) = ((i as f64 - oc) * out_pitch, (j as f64 - oc) * out_pitch);
+                let theta = (ty * ty + tx * tx).sqrt();
                 let w = level_weight(&band, 1, theta);
                 if w > 0.0 {
                     *o += w * airy_tail(theta);
@@ -394,7 +421,7 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
         out.par_chunks_mut(out_n).enumerate().for_each(|(i, row)| {
             for (j, o) in row.iter_mut().enumerate() {
                 let (ty, tx) = ((i as f64 - oc) * out_pitch, (j as f64 - oc) * out_pitch);
-                let theta = ty.hypot(tx);
+                let theta = (ty * ty + tx * tx).sqrt();
                 let w = level_weight(&edges, l, theta);
                 if w == 0.0 || theta == 0.0 {
                     continue;
@@ -421,7 +448,7 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
     let c = out_n / 2;
     for (i, o) in out.iter_mut().enumerate() {
         let (ty, tx) = ((i / out_n) as f64 - oc, (i % out_n) as f64 - oc);
-        if ty.hypot(tx) * out_pitch > ms.reach_rad {
+        if (ty * ty + tx * tx).sqrt() * out_pitch > ms.reach_rad {
             *o = 0.0;
         }
     }
@@ -517,7 +544,7 @@ fn sub_patch_level<S: PatchSampler + ?Sized>(
         .enumerate()
         .map(|(k, z)| {
             let (my, mx) = (signed(k / m, m), signed(k % m, m));
-            let theta = (my * pitch).hypot(mx * pitch);
+            let theta = pitch * (my * my + mx * mx).sqrt();
             z.norm_sqr() * norm / tent_transfer(theta / lambda, dx)
         })
         .collect();
@@ -530,24 +557,30 @@ struct LineGeometry {
     along: [f64; 2],
     out_n: usize,
     out_pitch: f64,
-    band: [f64; 2],
+    /// The level edges it is weighted by, and its level among them.
+    edges: Vec<f64>,
+    level: usize,
+    /// Only the half-plane of angles on this side along the streak (+1:
+    /// towards `along`), for rows taken off the footprint.
+    side: Option<f64>,
 }
 
-/// The streak level along `g.along`: `line_rows` chords of the pupil
-/// sampled at half the reach's Nyquist pitch, the pupil's mean field
-/// removed (its Airy tail is added analytically), transformed in 2-D
-/// (rows D/rows apart hold the light within ±rows·λ/(2D) of the streak's
-/// line), the tent undone, splatted into `out` with the band's weight.
-/// Returns the samples taken.
+/// A streak level along `g.along`: `line_rows` chords of a pupil-sized
+/// disc sampled at half the Nyquist pitch of the level's outer angle, the
+/// mean field removed (the pupil's `mean_field`, whose Airy tail is added
+/// analytically, or the disc's own where it lies off the footprint),
+/// transformed in 2-D (rows D/rows apart hold the light within
+/// ±rows·λ/(2D) of the streak's line), the tent undone, splatted into
+/// `out` with the level's weight. Returns the samples taken.
 fn line_level<S: PatchSampler + ?Sized>(
     glass: &S,
     ms: &MultiScale,
-    mean_field: Complex<f64>,
+    mean_field: Option<Complex<f64>>,
     g: &LineGeometry,
     out: &mut [f64],
 ) -> Result<usize, OpticsError> {
     let lambda = ms.wavelength_m;
-    let dx = BAND_FRACTION * lambda / (2.0 * ms.reach_rad);
+    let dx = BAND_FRACTION * lambda / (2.0 * g.edges[g.level]);
     let m = (((ms.pupil_m / dx).ceil() as usize) + 2) & !1;
     let k = ms.line_rows;
     let dy = ms.pupil_m / k as f64;
@@ -556,20 +589,21 @@ fn line_level<S: PatchSampler + ?Sized>(
     // The pupil's chord on each row, its ends weighted by the part of the
     // sample inside.
     let radius = 0.5 * ms.pupil_m;
-    let mut area = 0.0;
-    let mut buf: Vec<Complex<f64>> = t
-        .iter()
-        .enumerate()
-        .map(|(idx, z)| {
+    let weights: Vec<f64> = (0..t.len())
+        .map(|idx| {
             let (i, j) = (idx / m, idx % m);
             let y = ((k / 2) as f64 - i as f64) * dy;
             let x = (j as f64 - (m / 2) as f64) * dx;
             let half = (radius * radius - y * y).max(0.0).sqrt();
-            let inside = ((half - (x.abs() - 0.5 * dx)) / dx).clamp(0.0, 1.0);
-            area += inside * dx * dy;
-            (z - mean_field) * inside
+            ((half - (x.abs() - 0.5 * dx)) / dx).clamp(0.0, 1.0)
         })
         .collect();
+    let area_samples: f64 = weights.iter().sum();
+    let area = area_samples * dx * dy;
+    let mean = mean_field.unwrap_or_else(|| {
+        t.iter().zip(&weights).map(|(z, w)| z * *w).sum::<Complex<f64>>() / area_samples.max(f64::MIN_POSITIVE)
+    });
+    let mut buf: Vec<Complex<f64>> = t.iter().zip(&weights).map(|(z, w)| (z - mean) * *w).collect();
     let mut planner = rustfft::FftPlanner::<f64>::new();
     let along = planner.plan_fft_forward(m);
     buf.chunks_mut(m).for_each(|row| along.process(row));
@@ -593,9 +627,9 @@ fn line_level<S: PatchSampler + ?Sized>(
         let (theta_r, theta_t) = (signed(idx % m, m) * pitch_r, signed(idx / m, k) * pitch_t);
         // Rows run towards −a⊥: a frequency along them points that way.
         let (u, v) = (theta_r * a + theta_t * b, theta_r * b - theta_t * a);
-        let theta = u.hypot(v);
-        let w = level_weight(&g.band, 1, theta);
-        if w == 0.0 {
+        let theta = (u * u + v * v).sqrt();
+        let w = level_weight(&g.edges, g.level, theta);
+        if w == 0.0 || g.side.is_some_and(|s| s * theta_r <= 0.0) {
             continue;
         }
         let density = z.norm_sqr() * norm / tent_transfer(theta_r / lambda, dx);
