@@ -2,7 +2,8 @@
 //! streaked windshield, with the glare on or off, to a PNG. Runs on any
 //! Vulkan adapter, Mesa's lavapipe included.
 //!
-//! `cargo run --example headless_glare -- [--off] [--out glare.png] [--size 640x360]`
+//! `cargo run --example headless_glare -- [--off] [--out glare.png] [--size 640x360] [--spectral N]`
+//! (`Windshield::default()`, or with N wavelengths)
 
 use bevy::asset::RenderAssetUsages;
 use bevy::image::{Image, ImageSampler};
@@ -22,9 +23,14 @@ fn main() {
         .and_then(|s| s.split_once('x'))
         .and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
         .unwrap_or((640u32, 360u32));
-    // 1024² reaches ±2.9° around the source (the window λ/(2Δx) of a 6 mm
-    // pupil); 8 wavelengths give the colour fringes.
-    let shield = glare.then(|| Windshield { patch_resolution: 1024, spectral_samples: 8, ..Windshield::default() });
+    // The defaults: a multi-scale far-field PSF, 5° of reach around the source.
+    let spectral = args
+        .iter()
+        .position(|a| a == "--spectral")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1u32);
+    let shield = glare.then(|| Windshield { spectral_samples: spectral, ..Windshield::default() });
     let rgba = match render_headlight_frame(shield, w, h) {
         Ok(p) => p,
         Err(e) => {

@@ -130,7 +130,14 @@ pub(crate) fn draw_glare_sprites(
                     emissive: LinearRgba::rgb(nits, nits, nits),
                     emissive_texture: Some(image.clone()),
                     alpha_mode: AlphaMode::Add,
+                    // Lit, because an unlit material ignores its emissive;
+                    // black with no specular (F0 = 0.16·reflectance² = 0), so
+                    // that the scene's lights add nothing to the quad (with
+                    // the default reflectance the lamp's own highlight drew
+                    // the whole quad as a faint square).
                     unlit: false,
+                    reflectance: 0.0,
+                    perceptual_roughness: 1.0,
                     ..default()
                 });
                 SpriteAssets { image, material, psf: psf.clone(), illuminance_lux }

@@ -17,10 +17,21 @@
 //!   each used over one band of angles out to half its own Nyquist angle;
 //!   their mean-removed, Hann-windowed periodograms are averaged (the
 //!   estimator of P. D. Welch, IEEE Trans. Audio Electroacoust. 15:70,
-//!   1967). The mean field of the pupil diffracts as the pupil's Airy
-//!   pattern, whose ring-averaged tail `4/(πx³)·A/λ²` (x = πDθ/λ; Born &
-//!   Wolf, *Principles of Optics*, 7th ed., §8.5.2) is added analytically:
-//!   the windowed sub-patches do not see the pupil's edge.
+//!   1967).
+//! - **Streak rows** replace levels 1…L where the sampler names the
+//!   directions its residue is streaked across (wiper arcs): rows of the
+//!   pupil's chord along each direction at the reach's pitch, D/rows apart,
+//!   transformed in 2-D. The residue's wide-angle light lies within a
+//!   fraction of a degree of the streak's line (1.5 % of it beyond 0.05° on
+//!   the built-in patch), which the rows hold without aliasing, and they
+//!   cover the whole pupil's width at every angle, as one patch does.
+//!
+//! The mean field (the clean pupil) is removed: the glare is the light
+//! the residue scatters. With [`MultiScale::pupil_diffraction`] the clean
+//! pupil's Airy pattern is kept, and beyond level 0 its ring-averaged tail
+//! `4/(πx³)·A/λ²` (x = πDθ/λ; Born & Wolf, *Principles of Optics*, 7th ed.,
+//! §8.5.2) is added analytically: the windowed sub-patches and rows do not
+//! see the pupil's edge.
 //!
 //! The levels are joined by weights that sum to one at every angle
 //! (a smoothstep over the outer 30 % of each level's band), so the
@@ -127,6 +138,12 @@ pub struct MultiScale {
     /// pitch of the reach. Where the sampler names streak directions, these
     /// replace the sub-patch levels (see the module docs).
     pub line_rows: usize,
+    /// Whether the clean pupil's own diffraction (its Airy pattern, from
+    /// its hard edge) is part of the glare. Off, the glare is the light the
+    /// residue scatters, which is what the glass adds; an eye's pupil is
+    /// part of the eye's own straylight ([`crate::straylight::Eye`]), a
+    /// camera's aperture of the camera's PSF (on for one).
+    pub pupil_diffraction: bool,
     /// Eye (or camera) to glass, metres: where each band of angles is
     /// taken from (see the module docs); 0 takes every band from the
     /// pupil's own footprint. 0–3.
@@ -139,6 +156,12 @@ pub struct MultiScale {
 /// there is sinc⁴(¼) = 0.66, divided out, and light aliased from beyond
 /// 1.5× the Nyquist angle is damped by sinc⁴(¾) = 0.008 before it folds in.
 const BAND_FRACTION: f64 = 0.5;
+
+/// Fraction of the streak rows' Nyquist angle the reach is set at: the
+/// residue holds next to no light beyond the reach (0.1 % beyond 3.3° on
+/// the built-in patch), so little folds back from beyond it, and the tent's
+/// sinc⁴(0.35) = 0.45 there is divided out.
+const LINE_BAND_FRACTION: f64 = 0.5;
 
 /// Fraction of level 0's Nyquist angle it is used to: less than the other
 /// levels', because its pupil's area-weighted edge damps the pupil's own
@@ -155,11 +178,12 @@ const BLEND_START: f64 = 0.7;
 pub const CORE_HALF_WIDTH: usize = 2;
 
 impl MultiScale {
-    /// The plugin's default: a 6 mm pupil at 256², 5° of reach (99.5 % of
-    /// the light the built-in patch and pupil scatter beyond 0.1°; 99.97 %
-    /// of the residue's own) on a 256² grid, 8 streak rows, and for
-    /// unstreaked samplers 16 sub-patches of 64² per level taken from the
-    /// pupil's footprint.
+    /// The plugin's default: a 6 mm pupil at 256², 5° of reach on a 256²
+    /// grid (the built-in patch scatters 99.5 % of its light beyond 0.1°
+    /// within 2.2°, 99.9 % within 3.3°; there its glare has fallen to
+    /// 3·10⁻⁶ of its level at 0.2°), 8 streak rows, for unstreaked
+    /// samplers 16 sub-patches of 64² per level, every angle from the
+    /// pupil's footprint, the pupil's own diffraction not drawn.
     pub const DEFAULT: Self = Self {
         pupil_m: 6e-3,
         core_n: 256,
@@ -168,7 +192,8 @@ impl MultiScale {
         sub_n: 64,
         sub_patches: 16,
         level_ratio: 2.0,
-        line_rows: 8,
+        line_rows: 24,
+        pupil_diffraction: false,
         observer_distance_m: 0.0,
         wavelength_m: crate::HELIUM_D_M,
     };
@@ -228,7 +253,9 @@ pub struct GlareGrid {
     /// Glare per steradian of the light reaching the pupil, core excluded
     /// (0 at the centre sample and beyond the reach).
     pub psf_sr: Vec<f64>,
-    /// Fraction of the incident light in the direct image (the core).
+    /// Fraction of the incident light not in the glare: the direct image
+    /// (the core), with the pupil's own diffraction when that is not drawn
+    /// and the little beyond the reach (transmitted − glare).
     pub core_fraction: f64,
     /// Fraction of the incident light the pupil's patch passes (Σ|t|²
     /// over the pupil's area).
@@ -328,15 +355,18 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
     let passed: f64 = buf.iter().map(|z| z.norm_sqr()).sum();
     let transmitted_fraction = passed / pupil_area;
     let mean_field = buf.iter().zip(&pupil).map(|(z, p)| z * *p).sum::<Complex<f64>>() / pupil_area;
+    if !ms.pupil_diffraction {
+        // The residue's light alone: the mean field (the clean pupil's own
+        // diffraction) removed.
+        buf.iter_mut().zip(&pupil).for_each(|(z, p)| *z -= mean_field * *p);
+    }
     Fft2::<f64>::new(n0).forward(&mut buf);
     let pitch0 = lambda / ms.pupil_m;
     let norm0 = 1.0 / ((n0 * n0) as f64 * pupil_area * pitch0 * pitch0);
-    let mut core_fraction = 0.0;
     for (k, z) in buf.iter().enumerate() {
         let (my, mx) = (signed(k / n0, n0), signed(k % n0, n0));
         let density = z.norm_sqr() * norm0;
         if my.abs() <= CORE_HALF_WIDTH as f64 && mx.abs() <= CORE_HALF_WIDTH as f64 {
-            core_fraction += density * pitch0 * pitch0;
             continue;
         }
         let (ty, tx) = (my * pitch0, mx * pitch0);
@@ -352,7 +382,7 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
     let mut ffts = 1;
     let mut samples = n0 * n0;
     let airy_peak_sr = std::f64::consts::PI * ms.pupil_m * ms.pupil_m / (4.0 * lambda * lambda);
-    let coherent = mean_field.norm_sqr();
+    let coherent = if ms.pupil_diffraction { mean_field.norm_sqr() } else { 0.0 };
     let airy_tail = |theta: f64| {
         let x = std::f64::consts::PI * ms.pupil_m * theta / lambda;
         coherent * airy_peak_sr * 4.0 / (std::f64::consts::PI * x * x * x)
@@ -452,8 +482,12 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
             *o = 0.0;
         }
     }
-    core_fraction += out[c * out_n + c] * out_omega;
     out[c * out_n + c] = 0.0;
+    // The core is all the light not drawn: the direct image, with the
+    // clean pupil's diffraction unless that is drawn, and what lies beyond
+    // the reach.
+    let glare: f64 = out.iter().sum::<f64>() * out_omega;
+    let core_fraction = (transmitted_fraction - glare).max(0.0);
     Ok(GlareGrid {
         n: out_n,
         angular_pitch_rad: out_pitch,
@@ -580,7 +614,7 @@ fn line_level<S: PatchSampler + ?Sized>(
     out: &mut [f64],
 ) -> Result<usize, OpticsError> {
     let lambda = ms.wavelength_m;
-    let dx = BAND_FRACTION * lambda / (2.0 * g.edges[g.level]);
+    let dx = LINE_BAND_FRACTION * lambda / (2.0 * g.edges[g.level]);
     let m = (((ms.pupil_m / dx).ceil() as usize) + 2) & !1;
     let k = ms.line_rows;
     let dy = ms.pupil_m / k as f64;

@@ -45,12 +45,19 @@ fn binned(grid: &[f64], n: usize, pitch_rad: f64, edges: &[f64]) -> Vec<f64> {
 /// sinc²(f_xΔx)·sinc²(f_yΔx) (measured on a clean disc against the Airy
 /// tail: 0.92 at 4°), and the residue's 1 µm table is seen through a tent
 /// of about the same transfer there.
-fn reference_on(glass: &WiperSystem, center: [f64; 2], out_n: usize, out_pitch: f64) -> Vec<f64> {
+fn reference_on(glass: &WiperSystem, center: [f64; 2], out_n: usize, out_pitch: f64, pupil_diffraction: bool) -> Vec<f64> {
     let (n, pupil_m) = (4096usize, 6e-3);
     let t = glass.micro_patch_sampled(center, pupil_m, n, None, HELIUM_D_M, PatchSampling::Point).unwrap();
     let pupil = masks::disc(n, n as f64, 2);
     let area: f64 = pupil.iter().map(|p| p * p).sum();
-    let mut buf: Vec<Complex<f64>> = t.data().iter().zip(&pupil).map(|(t, p)| t * *p).collect();
+    // Without the pupil's own diffraction: the residue's light, the
+    // pupil-weighted mean field removed.
+    let mean = if pupil_diffraction {
+        Complex::new(0.0, 0.0)
+    } else {
+        t.data().iter().zip(&pupil).map(|(t, p)| t * *p * *p).sum::<Complex<f64>>() / area
+    };
+    let mut buf: Vec<Complex<f64>> = t.data().iter().zip(&pupil).map(|(t, p)| (t - mean) * *p).collect();
     Fft2::<f64>::new(n).forward(&mut buf);
     let pitch = HELIUM_D_M / pupil_m;
     // |X|²/(N²·Σp²) is the fraction of the incident light per sample.
@@ -80,41 +87,53 @@ fn reference_on(glass: &WiperSystem, center: [f64; 2], out_n: usize, out_pitch: 
     out
 }
 
-/// The default multi-scale PSF of the built-in patch (a 6 mm pupil at 256²,
-/// 5° of reach, every angle from the footprint) holds the reference's
+/// The multi-scale PSF of the built-in patch (a 6 mm pupil at 256², 5° of
+/// reach, every angle from the footprint) holds the reference's
 /// azimuthally averaged glare within 10 % in every half-octave bin from
-/// 0.2° to the reach, and its glare energy there within 2 % (measured: at
-/// most 5.1 %, in the outermost bin; energy +0.2 %; docs/ACCURACY.md). The single 256² window it replaces misses the light
+/// 0.2° to the reach, and its glare energy there within 2 %: the residue's
+/// light alone (the default, the pupil's mean field removed from both), and
+/// with the clean pupil's diffraction. Measured errors are in
+/// docs/ACCURACY.md. The single 256² window it replaces misses the light
 /// beyond 0.72° altogether.
 #[test]
 fn multiscale_psf_matches_a_4096_sampling_of_the_whole_pupil() {
     let glass = WiperSystem::night_after_rain(0x5EED);
     let center = glass.default_patch_center_m();
-    let ms = MultiScale { observer_distance_m: 0.0, ..MultiScale::DEFAULT };
-    let got = multiscale_psf(&glass, center, &ms).unwrap();
-    let reference = reference_on(&glass, center, got.n, got.angular_pitch_rad);
-    let edges = bin_edges(ms.reach_rad.to_degrees());
-    let (a, b) = (binned(&got.psf_sr, got.n, got.angular_pitch_rad, &edges), binned(&reference, got.n, got.angular_pitch_rad, &edges));
-    for (i, (g, r)) in a.iter().zip(&b).enumerate() {
-        assert!(*r > 0.0 && (g / r - 1.0).abs() <= 0.10, "bin {:.2}–{:.2}°: {g:.4e} vs {r:.4e} sr⁻¹", edges[i], edges[i + 1]);
+    for pupil_diffraction in [false, true] {
+        let ms = MultiScale { observer_distance_m: 0.0, pupil_diffraction, ..MultiScale::DEFAULT };
+        let got = multiscale_psf(&glass, center, &ms).unwrap();
+        let (n, pitch) = (got.n, got.angular_pitch_rad);
+        let reference = reference_on(&glass, center, n, pitch, pupil_diffraction);
+        let edges = bin_edges(ms.reach_rad.to_degrees());
+        let (a, b) = (binned(&got.psf_sr, n, pitch, &edges), binned(&reference, n, pitch, &edges));
+        let errors: Vec<f64> = a.iter().zip(&b).map(|(g, r)| (1000.0 * (g / r - 1.0)).round() / 10.0).collect();
+        eprintln!("pupil diffraction {pupil_diffraction}: bin errors % {errors:?}");
+        for (i, (g, r)) in a.iter().zip(&b).enumerate() {
+            assert!(
+                *r > 0.0 && (g / r - 1.0).abs() <= 0.10,
+                "pupil diffraction {pupil_diffraction}, bin {:.2}–{:.2}°: {g:.4e} vs {r:.4e} sr⁻¹",
+                edges[i],
+                edges[i + 1]
+            );
+        }
+        let energy = |v: &[f64]| {
+            let c = (n / 2) as f64;
+            v.iter()
+                .enumerate()
+                .filter(|(k, _)| {
+                    let t = ((k / n) as f64 - c).hypot((k % n) as f64 - c) * pitch.to_degrees();
+                    t >= 0.2 && t <= ms.reach_rad.to_degrees()
+                })
+                .map(|(_, v)| v)
+                .sum::<f64>()
+        };
+        let (eg, er) = (energy(&got.psf_sr), energy(&reference));
+        eprintln!("energy 0.2°–reach {:+.2} %", 100.0 * (eg / er - 1.0));
+        assert!((eg / er - 1.0).abs() <= 0.02, "glare energy 0.2°–reach: {eg:.4e} vs {er:.4e}");
+        // What the sampling takes: the whole pupil and 24 rows of the
+        // pupil's width at the reach's pitch along the streak.
+        assert_eq!(got.samples, 256 * 256 + 24 * 3566);
     }
-    let energy = |v: &[f64]| {
-        let c = (got.n / 2) as f64;
-        v.iter()
-            .enumerate()
-            .filter(|(k, _)| {
-                let t = ((k / got.n) as f64 - c).hypot((k % got.n) as f64 - c) * got.angular_pitch_rad.to_degrees();
-                t >= 0.2 && t <= ms.reach_rad.to_degrees()
-            })
-            .map(|(_, v)| v)
-            .sum::<f64>()
-    };
-    let (eg, er) = (energy(&got.psf_sr), energy(&reference));
-    eprintln!("energy {:+.2}%, bins {:?}", 100.0 * (eg / er - 1.0), a.iter().zip(&b).map(|(g, r)| (1000.0 * (g / r - 1.0)).round() / 10.0).collect::<Vec<_>>());
-    assert!((eg / er - 1.0).abs() <= 0.02, "glare energy 0.2°–reach: {eg:.4e} vs {er:.4e}");
-    // What the sampling takes: the whole pupil and eight rows of the pupil's
-    // width at the reach's pitch (1.68 µm) along the streak.
-    assert_eq!(got.samples, 256 * 256 + 8 * 3566);
 }
 
 /// Glass clean over the pupil's footprint and streaked (a grating of 40 µm

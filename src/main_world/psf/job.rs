@@ -18,39 +18,48 @@ use windshield_optics::{
     Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, fresnel_limit_m, masks,
 };
 
-/// A glare density on an `n`² angular grid seen along an oblique ray: the
-/// patch foreshortened by cos θ along the plane of incidence stretches its
-/// far field by 1/cos θ there (the first-order effect of
-/// `windshield_optics::glass::oblique`), so the view's density at α is
-/// cos θ × the glass's at α with its component along the plane scaled by
-/// cos θ (energy kept), sampled bilinearly.
-fn foreshorten_glare(density: &[f64], n: usize, view: ObliqueView) -> Result<Vec<f64>, OpticsError> {
+/// A glare density on an `n`² angular grid of pitch `pitch_rad`, seen
+/// along an oblique ray: the patch foreshortened by cos θ along the plane
+/// of incidence stretches its far field by 1/cos θ there (the first-order
+/// effect of `windshield_optics::glass::oblique`). The view's grid has the
+/// same samples at pitch `pitch_rad / cos θ`, so that it holds all of the
+/// stretched glare; each glass sample's light is splatted bilinearly where
+/// the stretch takes it (energy kept, and a streak one sample wide stays
+/// whole where sampling the glass grid would step along it). Returns the
+/// view's density and pitch.
+fn foreshorten_glare(density: &[f64], n: usize, pitch_rad: f64, view: ObliqueView) -> Result<(Vec<f64>, f64), OpticsError> {
     let view = view.validate()?;
     if view.incidence_rad == 0.0 {
-        return Ok(density.to_vec());
+        return Ok((density.to_vec(), pitch_rad));
     }
     let (sa, ca) = view.azimuth_rad.sin_cos();
     let squash = view.incidence_rad.cos();
     let c = (n / 2) as f64;
-    let at = |y: isize, x: isize| {
-        if y < 0 || x < 0 || y >= n as isize || x >= n as isize { 0.0 } else { density[y as usize * n + x as usize] }
-    };
-    let mut out = Vec::with_capacity(n * n);
-    for i in 0..n {
-        for j in 0..n {
-            let (x, y) = (j as f64 - c, i as f64 - c);
-            let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
-            let a = a * squash;
-            let (gx, gy) = (a * ca - b * sa + c, a * sa + b * ca + c);
-            let (x0, y0) = (gx.floor(), gy.floor());
-            let (fx, fy) = (gx - x0, gy - y0);
-            let (x0, y0) = (x0 as isize, y0 as isize);
-            let v = (at(y0, x0) * (1.0 - fx) + at(y0, x0 + 1) * fx) * (1.0 - fy)
-                + (at(y0 + 1, x0) * (1.0 - fx) + at(y0 + 1, x0 + 1) * fx) * fy;
-            out.push(squash * v);
+    // Glass samples cover pitch², view samples (pitch/cos θ)².
+    let gain = squash * squash;
+    let mut out = vec![0.0; n * n];
+    for (k, d) in density.iter().enumerate() {
+        if *d == 0.0 {
+            continue;
+        }
+        // In view samples: along the plane the glass's index itself, across
+        // it the glass's × cos θ.
+        let (x, y) = ((k % n) as f64 - c, (k / n) as f64 - c);
+        let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
+        let b = b * squash;
+        let (vx, vy) = (a * ca - b * sa + c, a * sa + b * ca + c);
+        let (x0, y0) = (vx.floor(), vy.floor());
+        let (fx, fy) = (vx - x0, vy - y0);
+        for (dy, wy) in [(0.0, 1.0 - fy), (1.0, fy)] {
+            for (dx, wx) in [(0.0, 1.0 - fx), (1.0, fx)] {
+                let (yy, xx) = (y0 + dy, x0 + dx);
+                if yy >= 0.0 && xx >= 0.0 && yy < n as f64 && xx < n as f64 {
+                    out[yy as usize * n + xx as usize] += d * gain * wy * wx;
+                }
+            }
         }
     }
-    Ok(out)
+    Ok((out, pitch_rad / squash))
 }
 
 /// A GPU transform's intensity, angular pitch (radians) and pass times.
@@ -105,7 +114,8 @@ impl PsfJob {
     }
 
     /// The multi-scale PSF of the glass at the source's point, seen along
-    /// its ray (the foreshortening applied in angle, where it is exact),
+    /// its ray (the foreshortening applied in angle, where it is exact; the
+    /// reach is the glass's, stretched by 1/cos θ along the plane of incidence),
     /// as a unit-sum [`GlarePsf`] whose centre sample is the core.
     fn run_multiscale(&self) -> Result<GlarePsf, OpticsError> {
         let n = self.n;
@@ -122,12 +132,12 @@ impl PsfJob {
             incidence_rad: if self.refraction { self.inputs.incidence_rad as f64 } else { 0.0 },
             azimuth_rad: self.inputs.azimuth_rad as f64,
         };
-        let omega = grid.angular_pitch_rad * grid.angular_pitch_rad;
-        let mut energy: Vec<f64> = foreshorten_glare(&grid.psf_sr, n, view)?.iter().map(|d| d * omega).collect();
+        let (density, pitch) = foreshorten_glare(&grid.psf_sr, n, grid.angular_pitch_rad, view)?;
+        let mut energy: Vec<f64> = density.iter().map(|d| d * pitch * pitch).collect();
         energy[(n / 2) * n + n / 2] = grid.core_fraction;
         let total: f64 = energy.iter().sum();
         let intensity = unit_sum(&energy.iter().map(|v| *v as f32).collect::<Vec<_>>());
-        let psf = GlarePsf::new(n, grid.angular_pitch_rad, intensity, None, total as f32);
+        let psf = GlarePsf::new(n, pitch, intensity, None, total as f32);
         Ok(GlarePsf { core_half_width: 0, edge_taper: false, ffts: grid.ffts, ..psf })
     }
 
