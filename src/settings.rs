@@ -153,8 +153,8 @@ pub struct Windshield {
     /// same at any threshold. ≥ 0.
     pub convolution_threshold_nits: f32,
     /// Samples per side of a source's patch (power of two). Default 256;
-    /// 64–2048. With a reach, the whole-pupil level of the multi-scale PSF
-    /// and the side of the drawn glare's grid.
+    /// 64–2048. With a reach, the side of the drawn glare's grid, and twice
+    /// that of the multi-scale PSF's whole-pupil level.
     pub patch_resolution: u32,
     /// Half-width of the glare drawn around each source, radians, for
     /// monochrome far-field PSFs: computed multi-scale

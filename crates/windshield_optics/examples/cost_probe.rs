@@ -9,10 +9,10 @@ fn main() {
         let g = WiperSystem::night_after_rain(0x5EED);
         let c = g.default_patch_center_m();
         let reps = std::env::var("REPS").map(|v| v.parse().unwrap()).unwrap_or(15);
-        for core_n in [128usize, 256] {
-            let ms = MultiScale { core_n, ..MultiScale::DEFAULT };
+        for (core_n, line_rows) in [(128usize, 16usize), (128, 24), (256, 24)] {
+            let ms = MultiScale { core_n, line_rows, ..MultiScale::DEFAULT };
             let t: Vec<f64> = (0..reps).map(|_| { let t = Instant::now(); multiscale_psf(&g, c, &ms).unwrap(); t.elapsed().as_secs_f64() }).collect();
-            println!("multiscale core {core_n}: {:.2} ms", median(t) * 1e3);
+            println!("multiscale core {core_n} rows {line_rows}: {:.2} ms", median(t) * 1e3);
         }
         let t: Vec<f64> = (0..reps).map(|_| {
             let t = Instant::now();

@@ -178,21 +178,21 @@ const BLEND_START: f64 = 0.7;
 pub const CORE_HALF_WIDTH: usize = 2;
 
 impl MultiScale {
-    /// The plugin's default: a 6 mm pupil at 256², 5° of reach on a 256²
-    /// grid (the built-in patch scatters 99.5 % of its light beyond 0.1°
+    /// The plugin's default: a 6 mm pupil at 128² (its core, to 0.09°), 5°
+    /// of reach on a 256² grid (the built-in patch scatters 99.5 % of its light beyond 0.1°
     /// within 2.2°, 99.9 % within 3.3°; there its glare has fallen to
-    /// 3·10⁻⁶ of its level at 0.2°), 8 streak rows, for unstreaked
+    /// 3·10⁻⁶ of its level at 0.2°), 16 streak rows, for unstreaked
     /// samplers 16 sub-patches of 64² per level, every angle from the
     /// pupil's footprint, the pupil's own diffraction not drawn.
     pub const DEFAULT: Self = Self {
         pupil_m: 6e-3,
-        core_n: 256,
+        core_n: 128,
         reach_rad: 0.087_266_46,
         out_n: 256,
         sub_n: 64,
         sub_patches: 16,
         level_ratio: 2.0,
-        line_rows: 24,
+        line_rows: 16,
         pupil_diffraction: false,
         observer_distance_m: 0.0,
         wavelength_m: crate::HELIUM_D_M,
@@ -349,16 +349,16 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
     let n0 = ms.core_n;
     let dx0 = ms.pupil_m / n0 as f64;
     let t = glass.sample(center_m, ms.pupil_m, n0, PatchSampling::Tent)?;
-    let pupil = disc(n0, n0 as f64, 2);
+    let pupil = pupil_disc(n0);
     let pupil_area: f64 = pupil.iter().map(|p| p * p).sum();
-    let mut buf: Vec<Complex<f64>> = t.iter().zip(&pupil).map(|(t, p)| t * *p).collect();
+    let mut buf: Vec<Complex<f64>> = t.iter().zip(pupil.iter()).map(|(t, p)| t * *p).collect();
     let passed: f64 = buf.iter().map(|z| z.norm_sqr()).sum();
     let transmitted_fraction = passed / pupil_area;
-    let mean_field = buf.iter().zip(&pupil).map(|(z, p)| z * *p).sum::<Complex<f64>>() / pupil_area;
+    let mean_field = buf.iter().zip(pupil.iter()).map(|(z, p)| z * *p).sum::<Complex<f64>>() / pupil_area;
     if !ms.pupil_diffraction {
         // The residue's light alone: the mean field (the clean pupil's own
         // diffraction) removed.
-        buf.iter_mut().zip(&pupil).for_each(|(z, p)| *z -= mean_field * *p);
+        buf.iter_mut().zip(pupil.iter()).for_each(|(z, p)| *z -= mean_field * *p);
     }
     Fft2::<f64>::new(n0).forward(&mut buf);
     let pitch0 = lambda / ms.pupil_m;
@@ -615,7 +615,7 @@ fn line_level<S: PatchSampler + ?Sized>(
 ) -> Result<usize, OpticsError> {
     let lambda = ms.wavelength_m;
     let dx = LINE_BAND_FRACTION * lambda / (2.0 * g.edges[g.level]);
-    let m = (((ms.pupil_m / dx).ceil() as usize) + 2) & !1;
+    let m = smooth_length((ms.pupil_m / dx).ceil() as usize + 2);
     let k = ms.line_rows;
     let dy = ms.pupil_m / k as f64;
     let grid = SampleGrid { center: g.center_m, along: g.along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
@@ -670,4 +670,36 @@ fn line_level<S: PatchSampler + ?Sized>(
         splat(out, g.out_n, (-v / g.out_pitch + oc, u / g.out_pitch + oc), w * density * scale);
     }
     Ok(m * k)
+}
+
+/// The least even length ≥ `n` whose only prime factors are 2, 3 and 5:
+/// rustfft transforms those with its fast radices, where a length with a
+/// large prime factor (3566 = 2·1783) falls back to Rader's algorithm and
+/// its planning cost.
+fn smooth_length(n: usize) -> usize {
+    (n.max(2)..)
+        .find(|&m| {
+            let mut r = m;
+            for p in [2, 3, 5] {
+                while r % p == 0 {
+                    r /= p;
+                }
+            }
+            r == 1 && m % 2 == 0
+        })
+        .unwrap_or(n)
+}
+
+/// The area-weighted pupil disc of level 0, computed once per size (it is
+/// the same for every PSF of that size).
+fn pupil_disc(n: usize) -> std::sync::Arc<Vec<f64>> {
+    use std::collections::HashMap;
+    use std::sync::{Arc, Mutex, OnceLock};
+    static DISCS: OnceLock<Mutex<HashMap<usize, Arc<Vec<f64>>>>> = OnceLock::new();
+    let discs = DISCS.get_or_init(|| Mutex::new(HashMap::new()));
+    let mut map = match discs.lock() {
+        Ok(m) => m,
+        Err(poisoned) => poisoned.into_inner(),
+    };
+    map.entry(n).or_insert_with(|| Arc::new(disc(n, n as f64, 2))).clone()
 }

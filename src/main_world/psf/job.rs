@@ -122,7 +122,10 @@ impl PsfJob {
         let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
         let ms = MultiScale {
             pupil_m: self.pupil_m,
-            core_n: n,
+            // The core needs a quarter of its Nyquist angle only; the rows
+            // hold the rest (docs/ACCURACY.md: 128² for a 256² grid cost
+            // 1.5× the single window, 256² 2.8×, for the same accuracy).
+            core_n: (n / 2).max(32),
             reach_rad: self.reach_rad,
             out_n: n,
             ..MultiScale::DEFAULT
