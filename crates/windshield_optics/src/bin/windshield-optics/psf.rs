@@ -77,6 +77,62 @@ pub struct PsfArgs {
     /// Direction of the plane of incidence in the patch, degrees from +x.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     tilt_axis_deg: f64,
+    /// Multi-scale far field out to this half-width, degrees (0.05-20): the
+    /// built-in glass's glare (the residue's light, core left out) in sr^-1
+    /// on an N x N grid, from a whole-pupil level at N/2 and rows along the
+    /// streaks. Needs the built-in mask and --method fraunhofer.
+    #[arg(long, allow_negative_numbers = true)]
+    reach_deg: Option<f64>,
+    /// With --reach-deg: take each band of angles from the glass its light
+    /// leaves, this far in front of the pupil (the focused observer), metres;
+    /// 0 takes every angle from the pupil's footprint.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    observer_distance_m: f64,
+    /// With --reach-deg: keep the clean pupil's own diffraction (its Airy
+    /// pattern) in the glare.
+    #[arg(long)]
+    pupil_diffraction: bool,
+}
+
+/// `--reach-deg`: the multi-scale glare of the built-in glass.
+fn run_multiscale(a: &PsfArgs, reach_deg: f64, wavelength_m: f64) -> Result<String, UserError> {
+    use windshield_optics::multiscale::{MultiScale, multiscale_psf};
+    if a.mask.is_some() {
+        return Err(UserError(
+            "--reach-deg resamples the glass at several pitches: it needs the built-in mask, not --mask".into(),
+        ));
+    }
+    if a.method != MethodArg::Fraunhofer {
+        return Err(UserError("--reach-deg is a far-field PSF: use --method fraunhofer".into()));
+    }
+    let n = a.n;
+    let ms = MultiScale {
+        core_n: (n / 2).max(32),
+        out_n: n,
+        reach_rad: reach_deg.to_radians(),
+        wavelength_m,
+        observer_distance_m: a.observer_distance_m,
+        pupil_diffraction: a.pupil_diffraction,
+        ..MultiScale::DEFAULT
+    };
+    let glass = windshield_optics::wiper::WiperSystem::night_after_rain(0x5EED);
+    let start = Instant::now();
+    let grid = with_threads(a.threads, || multiscale_psf(&glass, glass.default_patch_center_m(), &ms))?
+        .map_err(|e| UserError(format!("--reach-deg / --n / --observer-distance-m: {e}")))?;
+    let seconds = start.elapsed().as_secs_f64();
+    if let Some(out) = &a.out {
+        files::write_scalar_image(out, n, n, &grid.psf_sr, a.precision == Precision::F64, true)?;
+    }
+    Ok(json!({
+        "n": n, "mask": "built-in", "method": "multi-scale far field", "reach_deg": reach_deg,
+        "angular_pitch_rad": grid.angular_pitch_rad, "wavelength_m": wavelength_m,
+        "observer_distance_m": a.observer_distance_m, "pupil_diffraction": a.pupil_diffraction,
+        "core_n": ms.core_n, "line_rows": ms.line_rows, "samples": grid.samples, "ffts": grid.ffts,
+        "transmitted_fraction": grid.transmitted_fraction, "core_fraction": grid.core_fraction,
+        "glare_fraction": grid.glare_fraction(), "units": "sr^-1 of the incident light, core excluded",
+        "seconds": seconds, "out": a.out.as_ref().map(|p| p.display().to_string()),
+    })
+    .to_string())
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -174,6 +230,9 @@ pub fn run(a: PsfArgs) -> Result<String, UserError> {
         files::check_out(out, &["npy", "exr", "png"])?;
     }
     let wavelength_m = positive_flag("--wavelength-nm", a.wavelength_nm)? * 1e-9;
+    if let Some(reach) = a.reach_deg {
+        return run_multiscale(&a, reach, wavelength_m);
+    }
     let distance_m = positive_flag("--distance-m", a.distance_m)?;
     let prop = Propagation::try_new(wavelength_m, distance_m)?;
     let (mask, source) = load_mask(a.mask.as_ref(), a.pitch_um, a.n)?;
