@@ -54,15 +54,15 @@ use main_world::{convolution_glare, per_source_glare, psf, setup, sources, wiper
 pub use maths::GlarePsf;
 pub use maths::psf_texture::MAX_GLARE_HDR_VALUE;
 pub use settings::{
-    GlareMethod, GlareMode, GlareSource, PsfCompute, PsfScheduling, Residue, SourceDiscovery, SourceSpectrumKind,
-    Windshield,
+    EyeGlare, GlareMethod, GlareMode, GlareSource, PsfCompute, PsfScheduling, Residue, SourceDiscovery,
+    SourceSpectrumKind, Windshield,
 };
 pub use stats::WindshieldStats;
 
 /// `use bevy_windshield_diffraction::prelude::*;`: what an app writes.
 pub mod prelude {
     pub use crate::{
-        GlareMethod, GlareMode, GlareSource, MaskChanges, PsfCompute, PsfScheduling, Residue, SourceDiscovery,
+        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, PsfCompute, PsfScheduling, Residue, SourceDiscovery,
         SourceSpectrumKind, VisibleGlare, Windshield, WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats,
         WindshieldSystems, Wiper, WiperMode,
     };

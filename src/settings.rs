@@ -104,7 +104,8 @@ pub struct Windshield {
     pub radius_m: f32,
     /// Rake of the glass from vertical, radians. Default 60° (1.047); 0–80°.
     pub rake_rad: f32,
-    /// Eye to glass straight ahead, metres. Default 0.7; 0.2–3.
+    /// Eye (or camera) to glass straight ahead, metres. Default 0.7;
+    /// 0.02–3 (a camera sits a few centimetres behind the glass).
     pub distance_m: f32,
     /// Glass thickness, metres. Default 5 mm; 0.5–20 mm.
     pub thickness_m: f32,
@@ -167,6 +168,23 @@ pub struct Windshield {
     /// GPU transforms, and every spectral or Fresnel PSF uses). 0, or
     /// 0.1°–20°.
     pub glare_reach_rad: f32,
+    /// Whether each band of glare angles is taken from the glass its light
+    /// leaves, `distance_m`·θ from the pupil's footprint (the exact model of
+    /// an eye or camera focused on the distant lamp), instead of from the
+    /// footprint alone (the same on average for residue that looks alike
+    /// across centimetres; about 1.9× the cost). Multi-scale PSFs only.
+    /// Default false.
+    pub focused_observer: bool,
+    /// Whether the clean pupil's own diffraction (the Airy pattern of its
+    /// hard edge) is drawn as glare: a camera's aperture is part of what it
+    /// records; an eye's pupil is part of the eye's own straylight
+    /// ([`Windshield::eye_glare`]). Multi-scale PSFs only. Default false.
+    pub pupil_diffraction: bool,
+    /// The observer's own glare, added to the glass's on the same grid: a
+    /// display cannot make the viewer's eye glare as a real headlight does,
+    /// so a simulator that wants it must draw it. Multi-scale PSFs only.
+    /// Default None.
+    pub eye_glare: Option<EyeGlare>,
     /// Residue before any wiper moves. Default `NightAfterRain`.
     pub residue: Residue,
     /// Wetness of the glass for the next wiper strokes, 0 (dry) to 1
@@ -214,6 +232,9 @@ impl Windshield {
         convolution_threshold_nits: 0.0,
         patch_resolution: 256,
         glare_reach_rad: 0.087_266_46,
+        focused_observer: false,
+        pupil_diffraction: false,
+        eye_glare: None,
         residue: Residue::NightAfterRain,
         wetness: 1.0,
         seed: 1,
@@ -242,6 +263,17 @@ impl Windshield {
     pub const REFERENCE: Self =
         Self { method: GlareMethod::Fresnel, spectral_samples: 64, patch_resolution: 1024, ..Self::NIGHT_AFTER_RAIN };
 
+    /// A driver-assistance camera behind the glass: a 3 mm entrance pupil
+    /// 5 cm behind the windshield, its aperture's diffraction recorded, no
+    /// eye; each angle from the glass its light leaves.
+    pub const ADAS_CAMERA: Self = Self {
+        pupil_diameter_m: 3e-3,
+        distance_m: 0.05,
+        pupil_diffraction: true,
+        focused_observer: true,
+        ..Self::NIGHT_AFTER_RAIN
+    };
+
     /// Checks every field; the error names the field and its valid range.
     pub fn validate(&self) -> Result<(), String> {
         fn range(name: &str, v: f32, lo: f32, hi: f32, unit: &str) -> Result<(), String> {
@@ -255,7 +287,7 @@ impl Windshield {
             range("radius_m", self.radius_m, 0.3, 1000.0, "m (or infinity for flat glass)")?;
         }
         range("rake_rad", self.rake_rad, 0.0, 80f32.to_radians(), "rad (0-80 degrees)")?;
-        range("distance_m", self.distance_m, 0.2, 3.0, "m")?;
+        range("distance_m", self.distance_m, 0.02, 3.0, "m")?;
         range("thickness_m", self.thickness_m, 0.5e-3, 20e-3, "m")?;
         range("glass_size_m.x", self.glass_size_m.x, 0.1, 5.0, "m")?;
         range("glass_size_m.y", self.glass_size_m.y, 0.1, 5.0, "m")?;
@@ -286,6 +318,10 @@ impl Windshield {
         }
         if self.glare_reach_rad != 0.0 {
             range("glare_reach_rad", self.glare_reach_rad, 0.1f32.to_radians(), 20f32.to_radians(), "rad (0, or 0.1-20 degrees)")?;
+        }
+        if let Some(eye) = &self.eye_glare {
+            range("eye_glare.age_years", eye.age_years, 1.0, 100.0, "years")?;
+            range("eye_glare.pigmentation", eye.pigmentation, 0.0, 1.2, "(0 very dark eyes, 1.2 very light)")?;
         }
         range("convolution_threshold_nits", self.convolution_threshold_nits, 0.0, f32::MAX, "nits")?;
         for (name, v) in [("mask_size.x", self.mask_size.x), ("mask_size.y", self.mask_size.y)] {
@@ -323,6 +359,9 @@ impl Windshield {
             spectral_samples: self.spectral_samples,
             refraction: self.refraction,
             patch_resolution: self.patch_resolution,
+            focused_observer: self.focused_observer,
+            pupil_diffraction: self.pupil_diffraction,
+            eye_glare: self.eye_glare.map(|e| [e.age_years.to_bits(), e.pigmentation.to_bits()]),
         }
     }
 }
@@ -335,6 +374,27 @@ pub(crate) struct PsfSettings {
     spectral_samples: u32,
     refraction: bool,
     patch_resolution: u32,
+    focused_observer: bool,
+    pupil_diffraction: bool,
+    eye_glare: Option<[u32; 2]>,
+}
+
+/// An eye's own glare, the CIE 146:2002 general disability glare function
+/// (`windshield_optics::straylight::Eye`): veiling luminance over glare
+/// illuminance, sr⁻¹, from 0.1° out.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq)]
+pub struct EyeGlare {
+    /// Age, years. 1–100.
+    pub age_years: f32,
+    /// Ocular pigmentation: 0 very dark eyes, 0.5 brown, 1 blue-green, 1.2
+    /// very light. 0–1.2.
+    pub pigmentation: f32,
+}
+
+impl EyeGlare {
+    /// A 25-year-old with blue-green eyes (log s ≈ 0.87 at 5–10°, as
+    /// straylight measurements of normal young eyes report).
+    pub const YOUNG: Self = Self { age_years: 25.0, pigmentation: 1.0 };
 }
 
 impl Default for Windshield {

@@ -477,3 +477,79 @@ fn settings_that_differ_in_any_field_never_share_a_cached_psf() {
     let redo = settle(&mut app, cam);
     assert_eq!(redo.psfs_started, 1, "the changed air recomputes the light's PSF");
 }
+
+/// The azimuthal mean of a drawn PSF (the centre sample, the core, left
+/// out) at each whole radius in samples.
+fn azimuthal_profile(psf: &bevy_windshield_diffraction::GlarePsf) -> Vec<f64> {
+    let (n, c) = (psf.n, (psf.n / 2) as f64);
+    let (mut sum, mut count) = (vec![0.0f64; n], vec![0usize; n]);
+    for (k, v) in psf.intensity.iter().enumerate() {
+        let r = ((k / n) as f64 - c).hypot((k % n) as f64 - c).round() as usize;
+        if r > 0 && r < n {
+            sum[r] += *v as f64;
+            count[r] += 1;
+        }
+    }
+    sum.iter().zip(&count).map(|(s, c)| if *c > 0 { s / *c as f64 } else { 0.0 }).collect()
+}
+
+/// The default glare is drawn without a window's edge: its PSF reaches 5°
+/// on the glass (stretched along the plane of incidence on screen), its
+/// azimuthal profile falls smoothly to the reach (averaged over 8 radii, as
+/// a coherent point source's PSF speckles from sample to sample: no step
+/// between neighbouring averages larger than three times their neighbours'
+/// change), and at the reach the residue's light has fallen to nothing
+/// visible (below 10⁻⁵ of its level at 0.2°), not because a taper cut it;
+/// the single-window PSF of before, tapered, ended ±0.72° out.
+#[test]
+fn the_default_glare_has_no_window_edge() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    app.update();
+    let found = bevy_windshield_diffraction::psf_towards(app.world(), cam, Vec3::new(0.0, 0.0, -1.0), default())
+        .expect("the view axis crosses the glass")
+        .unwrap();
+    let psf = &found.psf;
+    assert!(!psf.edge_taper && psf.core_half_width == 0, "a multi-scale PSF, drawn as it is");
+    let reach_on_glass = psf.n as f64 / 2.0 * psf.angular_pitch_rad * found.incidence_rad.cos() as f64;
+    assert!((reach_on_glass.to_degrees() - 5.0).abs() < 0.01, "reach {:.3}°", reach_on_glass.to_degrees());
+    let p = azimuthal_profile(psf);
+    let last = psf.n / 2;
+    let means: Vec<f64> = (0..last / 8).map(|b| p[8 * b..8 * b + 8].iter().sum::<f64>() / 8.0).collect();
+    for b in 1..means.len() - 2 {
+        let step = (means[b] - means[b + 1]).abs();
+        let neighbours = (means[b - 1] - means[b]).abs().max((means[b + 1] - means[b + 2]).abs());
+        assert!(step <= 3.0 * neighbours, "a step after radius {}: {step:.3e} vs {neighbours:.3e}", 8 * b + 8);
+    }
+    let at_02 = (0.2f64.to_radians() / psf.angular_pitch_rad).round() as usize;
+    eprintln!("drawn glare at the reach {:.2e} of its level at 0.2°", means[means.len() - 1] / p[at_02]);
+    assert!(means[means.len() - 1] < 1e-5 * p[at_02], "at the reach the light is gone: {:.3e} vs {:.3e}", means[means.len() - 1], p[at_02]);
+}
+
+/// The eye's own glare (CIE 146) added on the grid: from 0.1° out the
+/// drawn glare gains the CIE function × the light that passes, and the core
+/// gives up what it gains.
+#[test]
+fn the_eye_glare_adds_the_cie_146_function() {
+    use bevy_windshield_diffraction::EyeGlare;
+    let mut app = app();
+    let plain = camera(&mut app, Windshield { refraction: false, ..Windshield::default() });
+    let eye = camera(&mut app, Windshield { refraction: false, eye_glare: Some(EyeGlare::YOUNG), ..Windshield::default() });
+    app.update();
+    let get = |cam| bevy_windshield_diffraction::psf_towards(app.world(), cam, Vec3::NEG_Z, default()).unwrap().unwrap().psf;
+    let (a, b) = (get(plain), get(eye));
+    assert_eq!((a.n, a.angular_pitch_rad), (b.n, b.angular_pitch_rad));
+    let (n, c) = (a.n, a.n / 2);
+    // Back to sr⁻¹ of the incident light: intensity × passed / solid angle.
+    let sr = |p: &bevy_windshield_diffraction::GlarePsf, k: usize| {
+        p.intensity[k] as f64 * p.transmitted_fraction as f64 / p.angular_pitch_rad.powi(2)
+    };
+    let young = windshield_optics::straylight::Eye::YOUNG;
+    for deg in [0.5f64, 1.0, 2.0, 4.0] {
+        let k = c * n + c + (deg.to_radians() / a.angular_pitch_rad).round() as usize;
+        let theta = ((k % n) - c) as f64 * a.angular_pitch_rad;
+        let added = sr(&b, k) - sr(&a, k);
+        let want = young.psf_sr(theta.to_degrees()).unwrap() * a.transmitted_fraction as f64;
+        assert!((added / want - 1.0).abs() < 0.01, "{deg}°: added {added:.4e} sr⁻¹, CIE 146 × passed {want:.4e}");
+    }
+}

@@ -37,6 +37,58 @@ fn glare_adds_light_around_the_headlight_only() {
     assert_eq!(corner_on, corner_off, "far from the source the frame is unchanged");
 }
 
+/// What a new user sees: `Windshield::default()` on the README's scene
+/// (an emissive headlight and its point light 30 m ahead, 480×270, Bevy's
+/// 45° field of view). The glare is a streak, not a bigger dot: it adds
+/// light more than 6 pixels from the lamp over more than 100 pixels (the
+/// single 256² window of before added none beyond 6), those pixels lie
+/// along one line (their spread across it under a tenth of their spread
+/// along it) perpendicular, on screen, to the residue's arcs, and its
+/// profile along the line falls with no step at the end of the quad.
+#[test]
+fn the_default_glare_is_a_streak_not_a_dot() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let (w, h) = (480usize, 270usize);
+    let on = render_headlight_frame(Some(Windshield::default()), w as u32, h as u32).unwrap();
+    let off = render_headlight_frame(None, w as u32, h as u32).unwrap();
+    if let Some(dir) = std::env::var_os("WINDSHIELD_TEST_DUMP") {
+        for (name, f) in [("streak_on", &on), ("streak_off", &off)] {
+            let mut ppm = format!("P6 {w} {h} 255\n").into_bytes();
+            f.chunks_exact(4).for_each(|p| ppm.extend_from_slice(&p[..3]));
+            std::fs::write(std::path::Path::new(&dir).join(format!("{name}.ppm")), ppm).unwrap();
+        }
+    }
+    let t = (22.5f64).to_radians().tan();
+    let ndc_x = (HEADLIGHT_M.x as f64 / -HEADLIGHT_M.z as f64) / (t * w as f64 / h as f64);
+    let ndc_y = (HEADLIGHT_M.y as f64 / -HEADLIGHT_M.z as f64) / t;
+    let (cx, cy) = ((1.0 + ndc_x) / 2.0 * w as f64, (1.0 - ndc_y) / 2.0 * h as f64);
+    let luma = |f: &[u8], i: usize| 0.2126 * f[4 * i] as f64 + 0.7152 * f[4 * i + 1] as f64 + 0.0722 * f[4 * i + 2] as f64;
+    let mut lit = Vec::new();
+    for i in 0..w * h {
+        let (x, y) = ((i % w) as f64 + 0.5 - cx, (i / w) as f64 + 0.5 - cy);
+        if x.hypot(y) > 6.0 && luma(&on, i) > luma(&off, i) + 1.0 {
+            lit.push((x, y));
+        }
+    }
+    eprintln!("pixels lit by the glare beyond 6 px: {}", lit.len());
+    assert!(lit.len() > 100, "the glare reaches beyond 6 pixels over {} pixels only", lit.len());
+    let m = |f: &dyn Fn(&(f64, f64)) -> f64| lit.iter().map(f).sum::<f64>() / lit.len() as f64;
+    let (sxx, syy, sxy) = (m(&|p| p.0 * p.0), m(&|p| p.1 * p.1), m(&|p| p.0 * p.1));
+    let axis = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let (along, across) = (
+        lit.iter().map(|p| (p.0 * axis.cos() + p.1 * axis.sin()).powi(2)).sum::<f64>(),
+        lit.iter().map(|p| (-p.0 * axis.sin() + p.1 * axis.cos()).powi(2)).sum::<f64>(),
+    );
+    eprintln!("streak axis {:.1}°, spread across/along {:.3}", axis.to_degrees(), (across / along).sqrt());
+    assert!((across / along).sqrt() < 0.1, "a line, not a blob: spread ratio {:.3}", (across / along).sqrt());
+    let expected = residue_streak_normal_on_screen(&Windshield::default(), w, h);
+    let d = (axis - expected).rem_euclid(std::f64::consts::PI);
+    let off_by = d.min(std::f64::consts::PI - d).to_degrees();
+    assert!(off_by < 15.0, "streak {off_by:.1}° off the residue's normal");
+}
+
 /// 1e5 : 1 through the HDR path: a headlight 1e5 times brighter
 /// than a uniform emissive backdrop, and a light 1e6 times stronger again,
 /// with glare on and off: no pixel lit without the glare is black with it

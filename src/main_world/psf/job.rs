@@ -12,6 +12,7 @@ use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use std::sync::Arc;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
 use windshield_optics::multiscale::{MultiScale, multiscale_psf};
+use windshield_optics::straylight::Eye;
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, SpectralPsf, common_grid, spectral_psf};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{
@@ -81,6 +82,12 @@ pub(crate) struct PsfJob {
     pub refraction: bool,
     /// Half-width of a multi-scale PSF, radians (0: the single window).
     pub reach_rad: f64,
+    /// Multi-scale only: each band of angles from the glass d·θ away.
+    pub focused_observer: bool,
+    /// Multi-scale only: the clean pupil's diffraction drawn.
+    pub pupil_diffraction: bool,
+    /// Multi-scale only: the eye's own glare added.
+    pub eye: Option<Eye>,
     /// Run single-FFT transforms (monochrome, or spectral far field) here
     /// (None: the CPU).
     pub gpu: Option<Arc<GpuContext>>,
@@ -103,6 +110,10 @@ impl PsfJob {
             spectral_samples: settings.spectral_samples,
             refraction: settings.refraction,
             reach_rad: settings.glare_reach_rad as f64,
+            focused_observer: settings.focused_observer,
+            pupil_diffraction: settings.pupil_diffraction,
+            // Validated with the Windshield: in range.
+            eye: settings.eye_glare.and_then(|e| Eye::try_new(e.age_years as f64, e.pigmentation as f64).ok()),
             gpu,
         }
     }
@@ -128,6 +139,8 @@ impl PsfJob {
             core_n: (n / 2).max(32),
             reach_rad: self.reach_rad,
             out_n: n,
+            pupil_diffraction: self.pupil_diffraction,
+            observer_distance_m: if self.focused_observer { self.distance_m } else { 0.0 },
             ..MultiScale::DEFAULT
         };
         let grid = multiscale_psf(&self.wipers, uv, &ms)?;
@@ -135,9 +148,26 @@ impl PsfJob {
             incidence_rad: if self.refraction { self.inputs.incidence_rad as f64 } else { 0.0 },
             azimuth_rad: self.inputs.azimuth_rad as f64,
         };
-        let (density, pitch) = foreshorten_glare(&grid.psf_sr, n, grid.angular_pitch_rad, view)?;
+        let (mut density, pitch) = foreshorten_glare(&grid.psf_sr, n, grid.angular_pitch_rad, view)?;
+        let mut core = grid.core_fraction;
+        if let Some(eye) = &self.eye {
+            // The eye scatters the light that reaches it (the glass's
+            // transmitted fraction), from 0.1° (the equation's range) out;
+            // what it scatters leaves the direct image.
+            let c = (n / 2) as f64;
+            let mut added = 0.0;
+            for (k, d) in density.iter_mut().enumerate() {
+                let theta = ((k / n) as f64 - c).hypot((k % n) as f64 - c) * pitch;
+                if theta.to_degrees() >= 0.1 && theta <= pitch * c {
+                    let v = eye.psf_sr(theta.to_degrees()).unwrap_or(0.0) * grid.transmitted_fraction;
+                    *d += v;
+                    added += v * pitch * pitch;
+                }
+            }
+            core = (core - added).max(0.0);
+        }
         let mut energy: Vec<f64> = density.iter().map(|d| d * pitch * pitch).collect();
-        energy[(n / 2) * n + n / 2] = grid.core_fraction;
+        energy[(n / 2) * n + n / 2] = core;
         let total: f64 = energy.iter().sum();
         let intensity = unit_sum(&energy.iter().map(|v| *v as f32).collect::<Vec<_>>());
         let psf = GlarePsf::new(n, pitch, intensity, None, total as f32);
