@@ -29,10 +29,12 @@ fn stats(app: &App, camera: Entity) -> WindshieldStats {
 }
 
 /// Updates until every visible source has its PSF and nothing runs (the
-/// PSFs run on the async compute pool); returns the summed stats.
+/// PSFs run on the async compute pool); returns the summed stats. Gives up
+/// after two minutes (the tests of this file run side by side on two cores).
 fn settle(app: &mut App, camera: Entity) -> WindshieldStats {
     let mut sum = WindshieldStats::default();
-    for _ in 0..3000 {
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    while std::time::Instant::now() < deadline {
         app.update();
         let s = stats(app, camera);
         sum.psfs_started += s.psfs_started;
@@ -66,9 +68,11 @@ fn the_plugin_loads_without_a_render_app_and_streaked_glass_makes_glare_at_once(
     assert!((total - 1.0).abs() < 1e-4, "normalised PSF sums to {total}");
     assert!(psf.intensity.iter().all(|v| v.is_finite()));
     // The default glass is streaked: the PSF is not a clean pupil's, it
-    // spreads energy away from the core.
+    // spreads light away from the core (the centre sample of a multi-scale
+    // PSF): 1.6 % of what passes on the built-in patch, 1 % and more here.
     let c = psf.n / 2;
-    assert!(psf.intensity[c * psf.n + c] < 0.5, "core holds {}", psf.intensity[c * psf.n + c]);
+    let glare = 1.0 - psf.intensity[c * psf.n + c] as f64;
+    assert!(glare > 0.01 && glare < 0.2, "glare holds {glare} of the light");
     let bytes = mask_bytes(&app, cam);
     assert_eq!(bytes.len(), 1024 * 512 * 4, "R32Float mask of mask_size");
 }

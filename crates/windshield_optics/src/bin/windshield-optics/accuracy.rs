@@ -64,7 +64,7 @@ fn lightness(y: f64) -> f64 {
 
 /// Mean ΔE*ab and the share above the JND (2.3) of the tone-mapped display
 /// of `a` against `b` (see the module docs for the exposure and operator).
-fn delta_e(a: &[f64], b: &[f64]) -> (f64, f64) {
+pub(crate) fn delta_e(a: &[f64], b: &[f64]) -> (f64, f64) {
     let peak = b.iter().cloned().fold(0.0, f64::max);
     if !(peak > 0.0) {
         return (0.0, 0.0);
@@ -257,7 +257,7 @@ fn pareto(points: &[Point]) -> Vec<usize> {
         .collect()
 }
 
-fn svg(title: &str, points: &[Point]) -> String {
+fn svg(title: &str, points: &[Point], y_label: &str) -> String {
     let (w, h, m) = (640.0, 400.0, 60.0);
     let lg = |v: f64| v.max(1e-16).log10();
     let xs: Vec<f64> = points.iter().map(|p| lg(p.seconds)).collect();
@@ -273,7 +273,7 @@ fn svg(title: &str, points: &[Point]) -> String {
         "<svg xmlns='http://www.w3.org/2000/svg' width='{w}' height='{h}' font-family='sans-serif' font-size='11'>\n\
          <rect width='100%' height='100%' fill='white'/>\n<text x='{m}' y='20' font-size='14'>{title}</text>\n\
          <line x1='{m}' y1='{}' x2='{}' y2='{}' stroke='black'/>\n<line x1='{m}' y1='{m}' x2='{m}' y2='{}' stroke='black'/>\n\
-         <text x='{}' y='{}'>log10 time (s)</text>\n<text x='5' y='{m}'>log10 rel-L2</text>\n",
+         <text x='{}' y='{}'>log10 time (s)</text>\n<text x='5' y='{m}'>log10 {y_label}</text>\n",
         h - m,
         w - m,
         h - m,
@@ -349,13 +349,39 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
         }
         md += "\n";
         let svg_path = a.out.join(format!("knob{i}.svg"));
-        windshield_optics::npy::write_atomic(&svg_path, svg(name, points).as_bytes())?;
+        windshield_optics::npy::write_atomic(&svg_path, svg(name, points, "rel-L2").as_bytes())?;
         let rows: Vec<_> = points
             .iter()
             .map(|p| json!({"label": p.label, "seconds": p.seconds, "rel_l2": p.rel_l2, "max_over_peak": p.max_over_peak, "energy": p.energy, "log_delta": p.log_delta, "delta_e": p.delta_e, "delta_e_visible": p.delta_e_visible}))
             .collect();
         summary.insert(name.to_string(), json!(rows));
     }
+    eprintln!("accuracy: the glare as drawn…");
+    let (glare, glare_md) = crate::with_threads(1, || super::glare_sweep::sweep(a.quick, repeat))?;
+    md += &glare_md;
+    let as_points: Vec<Point> = glare
+        .iter()
+        .map(|g| Point {
+            label: g.label.split(" (").next().unwrap_or(&g.label).to_string(),
+            seconds: g.seconds,
+            rel_l2: g.max_bin_error,
+            max_over_peak: 0.0,
+            energy: g.energy_error.abs(),
+            log_delta: 0.0,
+            delta_e: g.delta_e,
+            delta_e_visible: g.delta_e_visible,
+        })
+        .collect();
+    md += &format!("![the glare as drawn](knob{}.svg)\n", knobs.len());
+    windshield_optics::npy::write_atomic(
+        &a.out.join(format!("knob{}.svg", knobs.len())),
+        svg("the glare as drawn", &as_points, "largest bin error").as_bytes(),
+    )?;
+    let rows: Vec<_> = glare
+        .iter()
+        .map(|g| json!({"label": g.label, "seconds": g.seconds, "max_bin_error": g.max_bin_error, "energy_error": g.energy_error, "delta_e": g.delta_e, "delta_e_visible": g.delta_e_visible}))
+        .collect();
+    summary.insert("the glare as drawn".to_string(), json!(rows));
     windshield_optics::npy::write_atomic(&a.out.join("accuracy.md"), md.as_bytes())?;
     let report = json!({"quick": a.quick, "seconds": start.elapsed().as_secs_f64(), "knobs": summary});
     windshield_optics::npy::write_atomic(&a.out.join("accuracy.json"), report.to_string().as_bytes())?;

@@ -8,6 +8,7 @@
 mod accuracy;
 mod bench;
 mod files;
+mod glare_sweep;
 mod mask;
 mod psf;
 mod straylight;
