@@ -42,10 +42,14 @@ pub enum PsfScheduling {
 /// How a PSF is computed (see `windshield_optics::Method`).
 #[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum GlareMethod {
-    /// Far field (the paper's baseline; the eye focused at infinity).
+    /// Far field: what an eye or camera focused on the distant lamp sees
+    /// (the paper's baseline), multi-scale out to `glare_reach_rad`.
     #[default]
     Fraunhofer,
-    /// Single-FFT Fresnel transform at `distance_m` (angular spectrum below its limit).
+    /// The field on a plane at `distance_m` (a screen, or a sensor not
+    /// focused on the lamp): the single-FFT Fresnel transform (angular
+    /// spectrum below its limit), one window. A different model from the
+    /// far field, not a more accurate one.
     Fresnel,
 }
 
@@ -248,20 +252,32 @@ impl Windshield {
     /// Clean glass: glare appears only where wipers streak it.
     pub const CLEAN: Self = Self { residue: Residue::Clean, ..Self::NIGHT_AFTER_RAIN };
 
-    /// "interactive" of docs/ACCURACY.md: far field, 256², monochrome
-    /// (0.18 ms per PSF here; rel-L2 8e-3 against 2048²). The default's
-    /// quality.
+    /// "interactive" of docs/ACCURACY.md: the default. Multi-scale far
+    /// field out to 5°, drawn on 256² (a 128² core, 16 streak rows),
+    /// monochrome, every angle from the pupil's footprint.
     pub const INTERACTIVE: Self = Self::NIGHT_AFTER_RAIN;
 
-    /// "balanced" of docs/ACCURACY.md: far field, 512², 8 wavelengths
-    /// rescaled from one FFT (rel-L2 3.4e-3 in resolution, 5.2e-3 in colour;
-    /// 18 ms per PSF here).
-    pub const BALANCED: Self = Self { spectral_samples: 8, patch_resolution: 512, ..Self::NIGHT_AFTER_RAIN };
+    /// "balanced" of docs/ACCURACY.md: the interactive glare in colour (8
+    /// wavelengths rescaled from one far field).
+    pub const BALANCED: Self = Self { spectral_samples: 8, ..Self::NIGHT_AFTER_RAIN };
 
-    /// "reference" of docs/ACCURACY.md: Fresnel, 1024², 64 wavelengths
-    /// (rel-L2 9e-4 in resolution, 1.6e-5 in colour; 0.63 s per PSF here).
+    /// "reference" of docs/ACCURACY.md: the focused observer (each band of
+    /// angles from the glass its light leaves), drawn on 512² (a 256² core),
+    /// 16 wavelengths.
     pub const REFERENCE: Self =
-        Self { method: GlareMethod::Fresnel, spectral_samples: 64, patch_resolution: 1024, ..Self::NIGHT_AFTER_RAIN };
+        Self { focused_observer: true, patch_resolution: 512, spectral_samples: 16, ..Self::NIGHT_AFTER_RAIN };
+
+    /// The field on a plane at `distance_m` behind the glass (a screen, or a
+    /// sensor not focused on the lamp): the single-window Fresnel pattern,
+    /// 1024², 64 wavelengths. Not what a focused eye sees (that is the far
+    /// field, [`Windshield::REFERENCE`]); its reach is the window's, ±2.9°.
+    pub const FIELD_ON_A_PLANE: Self = Self {
+        method: GlareMethod::Fresnel,
+        spectral_samples: 64,
+        patch_resolution: 1024,
+        glare_reach_rad: 0.0,
+        ..Self::NIGHT_AFTER_RAIN
+    };
 
     /// A driver-assistance camera behind the glass: a 3 mm entrance pupil
     /// 5 cm behind the windshield, its aperture's diffraction recorded, no

@@ -41,7 +41,12 @@ fn settle(app: &mut App, camera: Entity) -> WindshieldStats {
         sum.psfs_completed += s.psfs_completed;
         sum.mask_texels_written += s.mask_texels_written;
         let glare = app.world().get::<VisibleGlare>(camera).unwrap();
-        if sum.psfs_started == sum.psfs_completed && glare.sources.iter().all(|s| s.psf.is_some()) {
+        // Tasks started before this call may finish during it: at least as
+        // many finished as started here, and nothing new this frame.
+        if sum.psfs_completed >= sum.psfs_started
+            && s.psfs_started == 0
+            && glare.sources.iter().all(|s| s.psf.is_some())
+        {
             return sum;
         }
         std::thread::sleep(Duration::from_millis(2));

@@ -170,7 +170,7 @@ fn panel(
         ui.horizontal(|ui| {
             ui.label("method (F):");
             ui.radio_value(&mut w.method, GlareMethod::Fraunhofer, "Fraunhofer");
-            ui.radio_value(&mut w.method, GlareMethod::Fresnel, "Fresnel");
+            ui.radio_value(&mut w.method, GlareMethod::Fresnel, "Fresnel (field on a plane at d)");
         });
         ui.checkbox(&mut w.refraction, "glass refraction and foreshortening (R)");
         ui.add(egui::Slider::new(&mut w.spectral_samples, 1..=64).text("wavelengths"));
@@ -310,7 +310,8 @@ mod tests {
         assert_eq!(shield(&app).glare_mode, GlareMode::Convolution, "C switches to the convolution");
         press(&mut app, KeyCode::Digit3);
         let w = shield(&app);
-        assert_eq!((w.patch_resolution, w.spectral_samples), (1024, 64), "3 is the reference preset");
+        assert_eq!((w.patch_resolution, w.spectral_samples), (512, 16), "3 is the reference preset");
+        assert!(w.focused_observer, "the focused observer");
         assert!(!w.glare && w.seed == args.seed, "a preset keeps the scene's own fields");
         assert_eq!(w.glare_mode, GlareMode::Convolution, "and the glare mode");
         press(&mut app, KeyCode::KeyW);

@@ -5,63 +5,19 @@
 
 use super::cache::PsfInputs;
 use super::gpu_support::GpuContext;
+use super::multiscale_job::WideGlare;
 use crate::gpu::{MAX_N, PassTimes};
 use crate::maths::glare_psf::{GlarePsf, unit_sum};
 use crate::maths::psf_texture::psf_texture;
 use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use std::sync::Arc;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
-use windshield_optics::multiscale::{MultiScale, multiscale_psf};
 use windshield_optics::straylight::Eye;
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, SpectralPsf, common_grid, spectral_psf};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{
     Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, fresnel_limit_m, masks,
 };
-
-/// A glare density on an `n`² angular grid of pitch `pitch_rad`, seen
-/// along an oblique ray: the patch foreshortened by cos θ along the plane
-/// of incidence stretches its far field by 1/cos θ there (the first-order
-/// effect of `windshield_optics::glass::oblique`). The view's grid has the
-/// same samples at pitch `pitch_rad / cos θ`, so that it holds all of the
-/// stretched glare; each glass sample's light is splatted bilinearly where
-/// the stretch takes it (energy kept, and a streak one sample wide stays
-/// whole where sampling the glass grid would step along it). Returns the
-/// view's density and pitch.
-fn foreshorten_glare(density: &[f64], n: usize, pitch_rad: f64, view: ObliqueView) -> Result<(Vec<f64>, f64), OpticsError> {
-    let view = view.validate()?;
-    if view.incidence_rad == 0.0 {
-        return Ok((density.to_vec(), pitch_rad));
-    }
-    let (sa, ca) = view.azimuth_rad.sin_cos();
-    let squash = view.incidence_rad.cos();
-    let c = (n / 2) as f64;
-    // Glass samples cover pitch², view samples (pitch/cos θ)².
-    let gain = squash * squash;
-    let mut out = vec![0.0; n * n];
-    for (k, d) in density.iter().enumerate() {
-        if *d == 0.0 {
-            continue;
-        }
-        // In view samples: along the plane the glass's index itself, across
-        // it the glass's × cos θ.
-        let (x, y) = ((k % n) as f64 - c, (k / n) as f64 - c);
-        let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
-        let b = b * squash;
-        let (vx, vy) = (a * ca - b * sa + c, a * sa + b * ca + c);
-        let (x0, y0) = (vx.floor(), vy.floor());
-        let (fx, fy) = (vx - x0, vy - y0);
-        for (dy, wy) in [(0.0, 1.0 - fy), (1.0, fy)] {
-            for (dx, wx) in [(0.0, 1.0 - fx), (1.0, fx)] {
-                let (yy, xx) = (y0 + dy, x0 + dx);
-                if yy >= 0.0 && xx >= 0.0 && yy < n as f64 && xx < n as f64 {
-                    out[yy as usize * n + xx as usize] += d * gain * wy * wx;
-                }
-            }
-        }
-    }
-    Ok((out, pitch_rad / squash))
-}
 
 /// A GPU transform's intensity, angular pitch (radians) and pass times.
 type GpuTransform = (Vec<f32>, f64, Option<PassTimes>);
@@ -118,60 +74,30 @@ impl PsfJob {
         }
     }
 
-    /// Whether this job's PSF is multi-scale: monochrome far field with a
-    /// reach (the CPU computes it; see `Windshield::glare_reach_rad`).
-    fn multiscale(&self) -> bool {
-        self.reach_rad > 0.0 && self.spectral_samples <= 1 && self.method == GlareMethod::Fraunhofer
+    /// Whether this job's PSF is multi-scale: far field with a reach (the
+    /// CPU computes it; see `Windshield::glare_reach_rad`).
+    /// The inputs of this job's multi-scale PSF.
+    fn wide(&self) -> WideGlare<'_> {
+        WideGlare {
+            wipers: &self.wipers,
+            glass_uv_m: [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64],
+            view: ObliqueView {
+                incidence_rad: if self.refraction { self.inputs.incidence_rad as f64 } else { 0.0 },
+                azimuth_rad: self.inputs.azimuth_rad as f64,
+            },
+            pupil_m: self.pupil_m,
+            n: self.n,
+            reach_rad: self.reach_rad,
+            observer_distance_m: if self.focused_observer { self.distance_m } else { 0.0 },
+            pupil_diffraction: self.pupil_diffraction,
+            eye: self.eye,
+            spectral_samples: self.spectral_samples,
+            spectrum: self.inputs.spectrum,
+        }
     }
 
-    /// The multi-scale PSF of the glass at the source's point, seen along
-    /// its ray (the foreshortening applied in angle, where it is exact; the
-    /// reach is the glass's, stretched by 1/cos θ along the plane of incidence),
-    /// as a unit-sum [`GlarePsf`] whose centre sample is the core.
-    fn run_multiscale(&self) -> Result<GlarePsf, OpticsError> {
-        let n = self.n;
-        let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
-        let ms = MultiScale {
-            pupil_m: self.pupil_m,
-            // The core needs a quarter of its Nyquist angle only; the rows
-            // hold the rest (docs/ACCURACY.md: 128² for a 256² grid cost
-            // 1.5× the single window, 256² 2.8×, for the same accuracy).
-            core_n: (n / 2).max(32),
-            reach_rad: self.reach_rad,
-            out_n: n,
-            pupil_diffraction: self.pupil_diffraction,
-            observer_distance_m: if self.focused_observer { self.distance_m } else { 0.0 },
-            ..MultiScale::DEFAULT
-        };
-        let grid = multiscale_psf(&self.wipers, uv, &ms)?;
-        let view = ObliqueView {
-            incidence_rad: if self.refraction { self.inputs.incidence_rad as f64 } else { 0.0 },
-            azimuth_rad: self.inputs.azimuth_rad as f64,
-        };
-        let (mut density, pitch) = foreshorten_glare(&grid.psf_sr, n, grid.angular_pitch_rad, view)?;
-        let mut core = grid.core_fraction;
-        if let Some(eye) = &self.eye {
-            // The eye scatters the light that reaches it (the glass's
-            // transmitted fraction), from 0.1° (the equation's range) out;
-            // what it scatters leaves the direct image.
-            let c = (n / 2) as f64;
-            let mut added = 0.0;
-            for (k, d) in density.iter_mut().enumerate() {
-                let theta = ((k / n) as f64 - c).hypot((k % n) as f64 - c) * pitch;
-                if theta.to_degrees() >= 0.1 && theta <= pitch * c {
-                    let v = eye.psf_sr(theta.to_degrees()).unwrap_or(0.0) * grid.transmitted_fraction;
-                    *d += v;
-                    added += v * pitch * pitch;
-                }
-            }
-            core = (core - added).max(0.0);
-        }
-        let mut energy: Vec<f64> = density.iter().map(|d| d * pitch * pitch).collect();
-        energy[(n / 2) * n + n / 2] = core;
-        let total: f64 = energy.iter().sum();
-        let intensity = unit_sum(&energy.iter().map(|v| *v as f32).collect::<Vec<_>>());
-        let psf = GlarePsf::new(n, pitch, intensity, None, total as f32);
-        Ok(GlarePsf { core_half_width: 0, edge_taper: false, ffts: grid.ffts, ..psf })
+    pub(crate) fn multiscale(&self) -> bool {
+        self.reach_rad > 0.0 && self.method == GlareMethod::Fraunhofer
     }
 
     /// The PSF: micro patch × circular pupil, foreshortened by the
@@ -301,7 +227,7 @@ impl PsfJob {
                 _ => {
                     let t = std::time::Instant::now();
                     let mut psf =
-                        if job.multiscale() { job.run_multiscale()? } else { job.finish(prepared?, gpu_error, false)? };
+                        if job.multiscale() { super::multiscale_job::run(&job.wide())? } else { job.finish(prepared?, gpu_error, false)? };
                     psf.texture = Some(Arc::new(psf_texture(&psf)));
                     psf.compute_s = t.elapsed().as_secs_f32();
                     Ok(psf)
@@ -312,7 +238,7 @@ impl PsfJob {
 
     fn compute(self) -> Result<GlarePsf, OpticsError> {
         if self.multiscale() {
-            return self.run_multiscale();
+            return super::multiscale_job::run(&self.wide());
         }
         let prepared = self.prepare()?;
         self.finish(prepared, None, true)

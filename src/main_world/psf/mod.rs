@@ -6,6 +6,7 @@
 pub mod cache;
 pub mod gpu_support;
 pub(crate) mod job;
+mod multiscale_job;
 
 use super::residue::WindshieldResidue;
 use crate::maths::GlarePsf;

@@ -1,0 +1,203 @@
+//! One multi-scale PSF for a pool thread: the glass's glare at the
+//! source's point out to the reach (`windshield_optics::multiscale`), in
+//! colour by rescaling one far field per wavelength (exact in the far field
+//! of a residue that only absorbs), the eye's own glare added, seen along
+//! the source's ray, as a unit-sum [`GlarePsf`] whose centre sample is the
+//! core.
+
+use crate::maths::glare_psf::{GlarePsf, unit_sum};
+use crate::settings::SourceSpectrumKind;
+use windshield_optics::glass::oblique::ObliqueView;
+use windshield_optics::multiscale::{GlareGrid, MultiScale, multiscale_psf};
+use windshield_optics::spectral::cie::xyz_to_linear_rec709;
+use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
+use windshield_optics::straylight::Eye;
+use windshield_optics::wiper::WiperSystem;
+use windshield_optics::{HELIUM_D_M, OpticsError};
+
+/// What one multi-scale PSF depends on.
+pub(crate) struct WideGlare<'a> {
+    pub wipers: &'a WiperSystem,
+    pub glass_uv_m: [f64; 2],
+    /// The ray's incidence and plane of incidence (incidence 0: no
+    /// foreshortening).
+    pub view: ObliqueView,
+    pub pupil_m: f64,
+    /// Samples per side of the drawn grid.
+    pub n: usize,
+    pub reach_rad: f64,
+    /// Eye to glass where each band of angles is taken from its glass (0:
+    /// every angle from the footprint).
+    pub observer_distance_m: f64,
+    pub pupil_diffraction: bool,
+    pub eye: Option<Eye>,
+    /// Wavelengths over 380–780 nm (1: monochrome at the helium d-line).
+    pub spectral_samples: u32,
+    pub spectrum: SourceSpectrumKind,
+}
+
+/// The PSF (see the module docs).
+pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
+    let n = w.n;
+    let band = (w.spectral_samples > 1).then(|| Band::try_new(380e-9, 780e-9, w.spectral_samples as usize)).transpose()?;
+    let ms = MultiScale {
+        pupil_m: w.pupil_m,
+        // The core needs a quarter of its Nyquist angle only; the rows hold
+        // the rest (docs/ACCURACY.md: a 128² core for a 256² grid costs
+        // 1.5× the single window, 256² 2.8×, for the same accuracy).
+        core_n: (n / 2).max(32),
+        reach_rad: w.reach_rad,
+        out_n: n,
+        pupil_diffraction: w.pupil_diffraction,
+        observer_distance_m: w.observer_distance_m,
+        // In colour, the far field at the shortest wavelength: every longer
+        // one is the same pattern shrunk, inside the grid.
+        wavelength_m: band.as_ref().map_or(HELIUM_D_M, |b| b.start_m()),
+        ..MultiScale::DEFAULT
+    };
+    let grid = multiscale_psf(w.wipers, w.glass_uv_m, &ms)?;
+    // Tristimulus density per channel: Y alone when monochrome.
+    let (channels, source_xyz) = match &band {
+        None => (vec![grid.psf_sr.clone()], [1.0, 1.0, 1.0]),
+        Some(band) => rescaled_xyz(&grid, band, ms.wavelength_m, w.spectrum),
+    };
+    let mut views = Vec::with_capacity(channels.len());
+    let mut pitch = grid.angular_pitch_rad;
+    for c in &channels {
+        let (v, p) = foreshorten_glare(c, n, grid.angular_pitch_rad, w.view)?;
+        views.push(v);
+        pitch = p;
+    }
+    let mut core = grid.core_fraction;
+    if let Some(eye) = &w.eye {
+        // The eye scatters the light that reaches it (the glass's
+        // transmitted fraction) in the source's colour, from 0.1° (the
+        // equation's range) out; what it scatters leaves the direct image.
+        let c = (n / 2) as f64;
+        let mut added = 0.0;
+        for k in 0..n * n {
+            let theta = ((k / n) as f64 - c).hypot((k % n) as f64 - c) * pitch;
+            if theta.to_degrees() >= 0.1 && theta <= pitch * c {
+                let v = eye.psf_sr(theta.to_degrees()).unwrap_or(0.0) * grid.transmitted_fraction;
+                // Monochrome: one channel, source_xyz = 1.
+                for (ch, view) in views.iter_mut().enumerate() {
+                    view[k] += v * source_xyz[ch];
+                }
+                added += v * pitch * pitch;
+            }
+        }
+        core = (core - added).max(0.0);
+    }
+    let y = if views.len() == 1 { 0 } else { 1 };
+    let omega = pitch * pitch;
+    let mut energy: Vec<f64> = views[y].iter().map(|d| d * omega).collect();
+    let centre = (n / 2) * n + n / 2;
+    energy[centre] = core;
+    let total: f64 = energy.iter().sum();
+    let intensity = unit_sum(&energy.iter().map(|v| *v as f32).collect::<Vec<_>>());
+    let rgb = (views.len() == 3).then(|| {
+        let scale = if total > 0.0 { omega / total } else { 0.0 };
+        (0..n * n)
+            .map(|k| {
+                let xyz = if k == centre {
+                    [core * source_xyz[0] / omega, core / omega, core * source_xyz[2] / omega]
+                } else {
+                    [views[0][k], views[1][k], views[2][k]]
+                };
+                xyz_to_linear_rec709(xyz).map(|c| (c * scale) as f32)
+            })
+            .collect()
+    });
+    let psf = GlarePsf::new(n, pitch, intensity, rgb, total as f32);
+    Ok(GlarePsf { core_half_width: 0, edge_taper: false, ffts: grid.ffts, ..psf })
+}
+
+/// The XYZ densities of a far-field grid computed at `base_m`: at each
+/// band wavelength λ the pattern is the base one shrunk by base/λ, its
+/// density scaled by (base/λ)² (energy kept; Goodman, *Introduction to
+/// Fourier Optics*, §4.2: the far field of a fixed amplitude mask depends
+/// on θ/λ alone), weighted by the source × colour-matching functions
+/// (Y = 1 over the band). Also the source's own XYZ (Y = 1).
+fn rescaled_xyz(grid: &GlareGrid, band: &Band, base_m: f64, spectrum: SourceSpectrumKind) -> (Vec<Vec<f64>>, [f64; 3]) {
+    let source = match spectrum {
+        SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
+        SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
+        SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
+    };
+    let weights = xyz_weights(band, &source);
+    let n = grid.n;
+    let c = (n / 2) as f64;
+    let mut out = vec![vec![0.0; n * n]; 3];
+    let mut total = [0.0; 3];
+    for (lambda, w) in &weights {
+        let s = base_m / lambda;
+        for (t, wc) in total.iter_mut().zip(w) {
+            *t += wc;
+        }
+        for k in 0..n * n {
+            let (y, x) = (((k / n) as f64 - c) * s + c, ((k % n) as f64 - c) * s + c);
+            let v = bilinear(&grid.psf_sr, n, y, x) * s * s;
+            if v != 0.0 {
+                for ch in 0..3 {
+                    out[ch][k] += w[ch] * v;
+                }
+            }
+        }
+    }
+    (out, total)
+}
+
+/// `v` (n², row-major) at fractional index (y, x), 0 outside.
+fn bilinear(v: &[f64], n: usize, y: f64, x: f64) -> f64 {
+    let (y0, x0) = (y.floor(), x.floor());
+    let (fy, fx) = (y - y0, x - x0);
+    let at = |yy: f64, xx: f64| {
+        if yy < 0.0 || xx < 0.0 || yy >= n as f64 || xx >= n as f64 { 0.0 } else { v[yy as usize * n + xx as usize] }
+    };
+    (at(y0, x0) * (1.0 - fx) + at(y0, x0 + 1.0) * fx) * (1.0 - fy) + (at(y0 + 1.0, x0) * (1.0 - fx) + at(y0 + 1.0, x0 + 1.0) * fx) * fy
+}
+
+/// A glare density on an `n`² angular grid of pitch `pitch_rad`, seen
+/// along an oblique ray: the patch foreshortened by cos θ along the plane
+/// of incidence stretches its far field by 1/cos θ there (the first-order
+/// effect of `windshield_optics::glass::oblique`). The view's grid has the
+/// same samples at pitch `pitch_rad / cos θ`, so that it holds all of the
+/// stretched glare; each glass sample's light is splatted bilinearly where
+/// the stretch takes it (energy kept, and a streak one sample wide stays
+/// whole where sampling the glass grid would step along it). Returns the
+/// view's density and pitch.
+fn foreshorten_glare(density: &[f64], n: usize, pitch_rad: f64, view: ObliqueView) -> Result<(Vec<f64>, f64), OpticsError> {
+    let view = view.validate()?;
+    if view.incidence_rad == 0.0 {
+        return Ok((density.to_vec(), pitch_rad));
+    }
+    let (sa, ca) = view.azimuth_rad.sin_cos();
+    let squash = view.incidence_rad.cos();
+    let c = (n / 2) as f64;
+    // Glass samples cover pitch², view samples (pitch/cos θ)².
+    let gain = squash * squash;
+    let mut out = vec![0.0; n * n];
+    for (k, d) in density.iter().enumerate() {
+        if *d == 0.0 {
+            continue;
+        }
+        // In view samples: along the plane the glass's index itself, across
+        // it the glass's × cos θ.
+        let (x, y) = ((k % n) as f64 - c, (k / n) as f64 - c);
+        let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
+        let b = b * squash;
+        let (vx, vy) = (a * ca - b * sa + c, a * sa + b * ca + c);
+        let (x0, y0) = (vx.floor(), vy.floor());
+        let (fx, fy) = (vx - x0, vy - y0);
+        for (dy, wy) in [(0.0, 1.0 - fy), (1.0, fy)] {
+            for (dx, wx) in [(0.0, 1.0 - fx), (1.0, fx)] {
+                let (yy, xx) = (y0 + dy, x0 + dx);
+                if yy >= 0.0 && xx >= 0.0 && yy < n as f64 && xx < n as f64 {
+                    out[yy as usize * n + xx as usize] += d * gain * wy * wx;
+                }
+            }
+        }
+    }
+    Ok((out, pitch_rad / squash))
+}
+
