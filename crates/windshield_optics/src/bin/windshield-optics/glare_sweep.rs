@@ -121,20 +121,23 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// The single tapered window of `n`² (the plugin's drawing before the
-/// multi-scale PSF): far field f32 of the built-in patch, unit sum scaled
-/// to the transmitted light, the 5×5 core removed, the cos² taper over the
-/// window's outer 40 %.
-fn single_window(n: usize) -> (Vec<(f64, f64, f64)>, f64) {
+/// multi-scale PSF): the built-in glass's patch × pupil, far field in f32,
+/// unit sum scaled to the transmitted light, the 5×5 core removed, the cos²
+/// taper over the window's outer 40 %. Timed from the sampling to the PSF,
+/// as the multi-scale PSF is.
+fn single_window(glass: &WiperSystem, n: usize) -> (Vec<(f64, f64, f64)>, f64) {
     let start = Instant::now();
-    let (amp, pitch_m) = masks::default_patch(n);
-    let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch_m).expect("grid"), &amp).expect("mask");
-    let pupil = masks::disc(n, n as f64, 4);
-    let transmitted = mask.energy() / (pupil.iter().map(|p| p * p).sum::<f64>() * pitch_m * pitch_m);
+    let pitch_m = PUPIL_M / n as f64;
+    let amp = glass.micro_patch_amplitude(glass.default_patch_center_m(), PUPIL_M, n);
+    let pupil = masks::disc(n, n as f64, 2);
+    let masked: Vec<f64> = amp.iter().zip(&pupil).map(|(a, p)| a * p).collect();
+    let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch_m).expect("grid"), &masked).expect("mask");
     let psf = Propagator::<f32>::new(n)
         .expect("plan")
         .psf(&mask.cast::<f32>(), Propagation::try_new(HELIUM_D_M, 0.7).expect("prop"), Method::Fraunhofer)
         .expect("psf");
     let seconds = start.elapsed().as_secs_f64();
+    let transmitted = mask.energy() / (pupil.iter().map(|p| p * p).sum::<f64>() * pitch_m * pitch_m);
     let total: f64 = psf.intensity.iter().map(|v| *v as f64).sum();
     let (c, pitch) = (n / 2, psf.angular_pitch_rad());
     let samples = psf
@@ -172,10 +175,10 @@ pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
     let mut points = Vec::new();
     let windows: &[usize] = if quick { &[128, 256] } else { &[256, 512, 1024] };
     for &n in windows {
-        let times: Vec<f64> = (0..repeat).map(|_| single_window(n).1).collect();
+        let times: Vec<f64> = (0..repeat).map(|_| single_window(&glass, n).1).collect();
         let d = drawn(256);
         let (max_bin, energy, de, vis) =
-            compare(&drawn_from(&single_window(n).0, d), &drawn_from(&with_pupil, d), d, reach_deg);
+            compare(&drawn_from(&single_window(&glass, n).0, d), &drawn_from(&with_pupil, d), d, reach_deg);
         points.push(GlarePoint {
             label: format!("single window {n}² (tapered, ±{:.2}°; pupil's diffraction drawn)", HELIUM_D_M * n as f64 / (2.0 * PUPIL_M) * 57.2958),
             seconds: median(times),
