@@ -12,7 +12,7 @@ run psf --out docs/psf_fresnel.png
 run psf --method fraunhofer --out docs/psf_farfield.png
 run psf --method fraunhofer --incidence-deg 60 --tilt-axis-deg 90 --out docs/psf_farfield_60deg.png
 run psf --method fraunhofer --spectrum 380:780:41 --illuminant led --out docs/psf_spectral_led.png
-run psf --method fraunhofer --reach-deg 5 --n 256 --out docs/psf_multiscale.png
+run psf --method fraunhofer --reach-deg 6.4 --n 256 --out docs/psf_multiscale.png
 # Headless frames need a Vulkan adapter (Mesa's lavapipe works: apt-get install mesa-vulkan-drivers).
 cargo run --profile "$profile" -q --example headless_glare -- --out docs/headless_glare_on.png
 cargo run --profile "$profile" -q --example headless_glare -- --off --out docs/headless_glare_off.png

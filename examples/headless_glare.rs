@@ -23,7 +23,7 @@ fn main() {
         .and_then(|s| s.split_once('x'))
         .and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
         .unwrap_or((640u32, 360u32));
-    // The defaults: a multi-scale far-field PSF, 5° of reach around the source.
+    // The defaults: a multi-scale far-field PSF, 6.4° of reach around the source.
     let spectral = args
         .iter()
         .position(|a| a == "--spectral")

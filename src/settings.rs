@@ -165,9 +165,11 @@ pub struct Windshield {
     /// monochrome far-field PSFs: computed multi-scale
     /// (`windshield_optics::multiscale`: the whole pupil for the core, rows
     /// along the streaks at the reach's pitch beyond), drawn untapered out to
-    /// it. Default 5° (0.0873): 99.5 % of the light the built-in residue and
-    /// a 6 mm pupil scatter beyond 0.1° falls inside (99.97 % of the
-    /// residue's own; docs/ACCURACY.md). 0: the single-window PSF of
+    /// it. Default 6.4° (0.1117): the built-in residue scatters 99.5 % of
+    /// its light beyond 0.1° within 2.2°, 99.9 % within 3.3°, and at 6.4° its
+    /// glare has fallen to about 10⁻⁷ of its level at 0.2° (azimuthal mean;
+    /// along the streak a headlight of 180 lux at the eye still shows it
+    /// faintly there; docs/ACCURACY.md). 0: the single-window PSF of
     /// `patch_resolution`² samples, reaching ±λN/(2D) and tapered (what the
     /// GPU transforms, and every spectral or Fresnel PSF uses). 0, or
     /// 0.1°–20°.
@@ -235,7 +237,7 @@ impl Windshield {
         convolution_max_n: 1024,
         convolution_threshold_nits: 0.0,
         patch_resolution: 256,
-        glare_reach_rad: 0.087_266_46,
+        glare_reach_rad: 0.111_701_07,
         focused_observer: false,
         pupil_diffraction: false,
         eye_glare: None,
@@ -253,7 +255,7 @@ impl Windshield {
     pub const CLEAN: Self = Self { residue: Residue::Clean, ..Self::NIGHT_AFTER_RAIN };
 
     /// "interactive" of docs/ACCURACY.md: the default. Multi-scale far
-    /// field out to 5°, drawn on 256² (a 128² core, 16 streak rows),
+    /// field out to 6.4°, drawn on 256² (a 128² core, 16 streak rows),
     /// monochrome, every angle from the pupil's footprint.
     pub const INTERACTIVE: Self = Self::NIGHT_AFTER_RAIN;
 

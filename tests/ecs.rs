@@ -502,7 +502,7 @@ fn azimuthal_profile(psf: &bevy_windshield_diffraction::GlarePsf) -> Vec<f64> {
     sum.iter().zip(&count).map(|(s, c)| if *c > 0 { s / *c as f64 } else { 0.0 }).collect()
 }
 
-/// The default glare is drawn without a window's edge: its PSF reaches 5°
+/// The default glare is drawn without a window's edge: its PSF reaches 6.4°
 /// on the glass (stretched along the plane of incidence on screen), its
 /// azimuthal profile falls smoothly to the reach (averaged over 8 radii, as
 /// a coherent point source's PSF speckles from sample to sample: no step
@@ -521,7 +521,7 @@ fn the_default_glare_has_no_window_edge() {
     let psf = &found.psf;
     assert!(!psf.edge_taper && psf.core_half_width == 0, "a multi-scale PSF, drawn as it is");
     let reach_on_glass = psf.n as f64 / 2.0 * psf.angular_pitch_rad * found.incidence_rad.cos() as f64;
-    assert!((reach_on_glass.to_degrees() - 5.0).abs() < 0.01, "reach {:.3}°", reach_on_glass.to_degrees());
+    assert!((reach_on_glass.to_degrees() - 6.4).abs() < 0.01, "reach {:.3}°", reach_on_glass.to_degrees());
     let p = azimuthal_profile(psf);
     let last = psf.n / 2;
     let means: Vec<f64> = (0..last / 8).map(|b| p[8 * b..8 * b + 8].iter().sum::<f64>() / 8.0).collect();

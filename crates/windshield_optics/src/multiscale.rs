@@ -178,16 +178,16 @@ const BLEND_START: f64 = 0.7;
 pub const CORE_HALF_WIDTH: usize = 2;
 
 impl MultiScale {
-    /// The plugin's default: a 6 mm pupil at 128² (its core, to 0.09°), 5°
+    /// The plugin's default: a 6 mm pupil at 128² (its core, to 0.09°), 6.4°
     /// of reach on a 256² grid (the built-in patch scatters 99.5 % of its light beyond 0.1°
     /// within 2.2°, 99.9 % within 3.3°; there its glare has fallen to
-    /// 3·10⁻⁶ of its level at 0.2°), 16 streak rows, for unstreaked
+    /// about 10⁻⁷ of its level at 0.2°), 16 streak rows, for unstreaked
     /// samplers 16 sub-patches of 64² per level, every angle from the
     /// pupil's footprint, the pupil's own diffraction not drawn.
     pub const DEFAULT: Self = Self {
         pupil_m: 6e-3,
         core_n: 128,
-        reach_rad: 0.087_266_46,
+        reach_rad: 0.111_701_07,
         out_n: 256,
         sub_n: 64,
         sub_patches: 16,

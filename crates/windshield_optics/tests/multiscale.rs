@@ -87,7 +87,7 @@ fn reference_on(glass: &WiperSystem, center: [f64; 2], out_n: usize, out_pitch: 
     out
 }
 
-/// The multi-scale PSF of the built-in patch (a 6 mm pupil at 128², 5° of
+/// The multi-scale PSF of the built-in patch (a 6 mm pupil at 128², 6.4° of
 /// reach, every angle from the footprint) holds the reference's
 /// azimuthally averaged glare within 10 % in every half-octave bin from
 /// 0.2° to the reach, and its glare energy there within 2 %: the residue's
@@ -131,8 +131,8 @@ fn multiscale_psf_matches_a_4096_sampling_of_the_whole_pupil() {
         eprintln!("energy 0.2°–reach {:+.2} %", 100.0 * (eg / er - 1.0));
         assert!((eg / er - 1.0).abs() <= 0.02, "glare energy 0.2°–reach: {eg:.4e} vs {er:.4e}");
         // What the sampling takes: the whole pupil at 128² and 16 rows of
-        // the pupil's width at the reach's pitch (1.68 µm, 3600 samples).
-        assert_eq!(got.samples, 128 * 128 + 16 * 3600);
+        // the pupil's width at the reach's pitch (1.32 µm, 4608 samples).
+        assert_eq!(got.samples, 128 * 128 + 16 * 4608);
     }
 }
 
