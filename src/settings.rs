@@ -145,7 +145,8 @@ pub struct Windshield {
     /// Where the PSF transforms run. Default `Auto` (a hardware GPU that
     /// passed the capability check, else the CPU). The GPU runs single-FFT
     /// transforms up to 2048², monochrome or spectral far field (rescaled
-    /// and summed there); spectral Fresnel stays on the CPU.
+    /// and summed there), for single-window PSFs (`glare_reach_rad` 0);
+    /// multi-scale PSFs (the default) and spectral Fresnel run on the CPU.
     pub psf_compute: PsfCompute,
     /// Largest FFT side of [`GlareMode::Convolution`]; the frame is
     /// convolved at the finest power-of-two downsampling (1, 2, 4 … 16

@@ -46,6 +46,11 @@ pub struct StraylightArgs {
     /// Angles from the source, degrees, comma-separated (each 0.1-100).
     #[arg(long, default_value = "0.5,1,2,5,10")]
     angles_deg: String,
+    /// The built-in glass's multi-scale far field out to this half-width,
+    /// degrees (0.05-20), on an N x N grid (as `psf --reach-deg`, the pupil's
+    /// own diffraction kept), instead of one N x N window.
+    #[arg(long, allow_negative_numbers = true)]
+    reach_deg: Option<f64>,
 }
 
 pub fn run(a: StraylightArgs) -> Result<String, UserError> {
@@ -69,20 +74,11 @@ pub fn run(a: StraylightArgs) -> Result<String, UserError> {
     if !(a.wavelength_nm.is_finite() && a.wavelength_nm > 0.0) {
         return Err(UserError(format!("--wavelength-nm = {} is invalid: must be finite and > 0", a.wavelength_nm)));
     }
-    let (mask, source) = load_mask(a.mask.as_ref(), a.pitch_um, a.n)?;
-    let n = mask.grid().n();
-    // The far field: an eye or camera focused at infinity (distance only
-    // scales the observation plane; angles are what count).
-    let psf = Propagator::<f64>::new(n)?.psf(
-        &mask,
-        Propagation::try_new(a.wavelength_nm * 1e-9, 1.0)?,
-        Method::Fraunhofer,
-    )?;
-    let pupil = masks::disc(n, n as f64, 4);
-    let pupil_energy: f64 = pupil.iter().map(|p| p * p).sum::<f64>() * mask.grid().pitch_m().powi(2);
-    let passed = if a.mask.is_some() || pupil_energy <= 0.0 { 1.0 } else { (mask.energy() / pupil_energy).min(1.0) };
-    let grid =
-        PsfGrid { intensity: &psf.intensity, n, angular_pitch_rad: psf.angular_pitch_rad(), passed_fraction: passed };
+    let (intensity, n, angular_pitch_rad, passed, source, core_rad) = match a.reach_deg {
+        Some(reach) => multiscale_grid(&a, reach)?,
+        None => single_window_grid(&a)?,
+    };
+    let grid = PsfGrid { intensity: &intensity, n, angular_pitch_rad, passed_fraction: passed };
     let reach_deg = ((n / 2 - 1) as f64 * grid.angular_pitch_rad).to_degrees();
     let rows: Vec<_> = angles
         .iter()
@@ -106,8 +102,6 @@ pub fn run(a: StraylightArgs) -> Result<String, UserError> {
             }))
         })
         .collect::<Result<_, windshield_optics::OpticsError>>()?;
-    // Scattered: everything beyond the diffraction core of the pupil (2.5 λ/D).
-    let core_rad = 2.5 * a.wavelength_nm * 1e-9 / (n as f64 * mask.grid().pitch_m());
     Ok(json!({
         "mask": source,
         "n": n,
@@ -121,4 +115,54 @@ pub fn run(a: StraylightArgs) -> Result<String, UserError> {
         "angles": rows,
     })
     .to_string())
+}
+
+/// A far-field grid, its side, pitch, passed fraction, what it is of, and
+/// the core's half-width (radians) that the scattered fraction leaves out.
+type Grid = (Vec<f64>, usize, f64, f64, String, f64);
+
+/// One N×N far-field window of the mask (or the built-in patch).
+fn single_window_grid(a: &StraylightArgs) -> Result<Grid, UserError> {
+    let (mask, source) = load_mask(a.mask.as_ref(), a.pitch_um, a.n)?;
+    let n = mask.grid().n();
+    // The far field: an eye or camera focused at infinity (distance only
+    // scales the observation plane; angles are what count).
+    let psf = Propagator::<f64>::new(n)?.psf(
+        &mask,
+        Propagation::try_new(a.wavelength_nm * 1e-9, 1.0)?,
+        Method::Fraunhofer,
+    )?;
+    let pupil = masks::disc(n, n as f64, 4);
+    let pupil_energy: f64 = pupil.iter().map(|p| p * p).sum::<f64>() * mask.grid().pitch_m().powi(2);
+    let passed = if a.mask.is_some() || pupil_energy <= 0.0 { 1.0 } else { (mask.energy() / pupil_energy).min(1.0) };
+    // Scattered: everything beyond the diffraction core of the pupil (2.5 λ/D).
+    let core_rad = 2.5 * a.wavelength_nm * 1e-9 / (n as f64 * mask.grid().pitch_m());
+    let pitch = psf.angular_pitch_rad();
+    Ok((psf.intensity, n, pitch, passed, source, core_rad))
+}
+
+/// The built-in glass's multi-scale far field, the pupil's diffraction
+/// kept, the core's light put back at the centre sample.
+fn multiscale_grid(a: &StraylightArgs, reach_deg: f64) -> Result<Grid, UserError> {
+    use windshield_optics::multiscale::{MultiScale, multiscale_psf};
+    if a.mask.is_some() {
+        return Err(UserError("--reach-deg resamples the glass: it needs the built-in mask, not --mask".into()));
+    }
+    let ms = MultiScale {
+        core_n: (a.n / 2).max(32),
+        out_n: a.n,
+        reach_rad: reach_deg.to_radians(),
+        wavelength_m: a.wavelength_nm * 1e-9,
+        pupil_diffraction: true,
+        ..MultiScale::DEFAULT
+    };
+    let glass = windshield_optics::wiper::WiperSystem::night_after_rain(0x5EED);
+    let g = multiscale_psf(&glass, glass.default_patch_center_m(), &ms)
+        .map_err(|e| UserError(format!("--reach-deg / --n / --wavelength-nm: {e}")))?;
+    let mut intensity = g.psf_sr.clone();
+    let c = (g.n / 2) * g.n + g.n / 2;
+    intensity[c] = g.core_fraction / (g.angular_pitch_rad * g.angular_pitch_rad);
+    // The core is the centre sample: the scattered light is all the rest.
+    let core_rad = 0.5 * g.angular_pitch_rad;
+    Ok((intensity, g.n, g.angular_pitch_rad, g.transmitted_fraction, "built-in (multi-scale)".into(), core_rad))
 }
