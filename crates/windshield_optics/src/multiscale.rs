@@ -181,7 +181,7 @@ impl MultiScale {
     /// The plugin's default: a 6 mm pupil at 128² (its core, to 0.09°), 6.4°
     /// of reach on a 256² grid (the built-in patch scatters 99.5 % of its light beyond 0.1°
     /// within 2.2°, 99.9 % within 3.3°; there its glare has fallen to
-    /// about 10⁻⁷ of its level at 0.2°), 16 streak rows, for unstreaked
+    /// about 10⁻⁶ of its level at 0.2°), 16 streak rows, for unstreaked
     /// samplers 16 sub-patches of 64² per level, every angle from the
     /// pupil's footprint, the pupil's own diffraction not drawn.
     pub const DEFAULT: Self = Self {
