@@ -1,0 +1,42 @@
+//! The README's app, complete: a camera behind a streaked windshield with
+//! both wipers on low, an oncoming headlight 30 m ahead, and the own car's
+//! headlight kept from glaring. `cargo run --release --example minimal`.
+
+use bevy::prelude::*;
+use bevy_windshield_diffraction::prelude::*;
+
+fn main() {
+    App::new()
+        .add_plugins((DefaultPlugins, WindshieldDiffractionPlugin))
+        .add_systems(Startup, setup)
+        .run();
+}
+
+fn setup(
+    mut commands: Commands,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
+    // The driver's eye; `Windshield` brings `Hdr` with it. World units are
+    // metres, and the glass moves with the camera.
+    let camera = commands.spawn((Camera3d::default(), Windshield::default())).id();
+    // Both blades: the residue is the one they leave (one blade alone
+    // leaves the passenger's side clean).
+    commands.spawn(Wiper::driver(camera).with_mode(WiperMode::Low));
+    commands.spawn(Wiper::passenger(camera).with_mode(WiperMode::Low));
+    // An oncoming headlight: an emissive bulb and its light.
+    let bulb = meshes.add(Sphere::new(0.08));
+    let hot = materials.add(StandardMaterial { emissive: LinearRgba::rgb(2e4, 1.8e4, 1.5e4), ..default() });
+    commands.spawn((
+        Mesh3d(bulb),
+        MeshMaterial3d(hot),
+        PointLight { intensity: 1e6, range: 100.0, ..default() },
+        Transform::from_xyz(-1.5, -0.5, -30.0),
+    ));
+    // The own car's headlight lights the road but makes no glare.
+    commands.spawn((
+        SpotLight { intensity: 1e6, range: 80.0, ..default() },
+        GlareSource { intensity_scale: 0.0, ..default() },
+        Transform::from_xyz(0.6, -0.7, 0.5).looking_at(Vec3::new(0.6, -1.2, -20.0), Vec3::Y),
+    ));
+}
