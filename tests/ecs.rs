@@ -562,3 +562,71 @@ fn the_eye_glare_adds_the_cie_146_function() {
         assert!((added / want - 1.0).abs() < 0.01, "{deg}°: added {added:.4e} sr⁻¹, CIE 146 × passed {want:.4e}");
     }
 }
+
+/// A coloured source glares in its own colour: red, amber and green lights
+/// (and a red emissive bulb, with no light) tint their quads' emissive with
+/// their linear RGB, scaled to unit luminance, so the glare's chromaticity
+/// is the source's; a white light stays white.
+#[test]
+fn coloured_sources_glare_in_their_own_colour() {
+    use bevy::pbr::StandardMaterial;
+    use bevy_windshield_diffraction::GlareSprite;
+    let mut app = app();
+    app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    let cam = camera(&mut app, Windshield::default());
+    let colours = [
+        Color::srgb(1.0, 0.0, 0.0),
+        Color::srgb(1.0, 0.5, 0.0),
+        Color::srgb(0.0, 1.0, 0.2),
+        Color::WHITE,
+    ];
+    let lights: Vec<(Entity, LinearRgba)> = colours
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let at = Vec3::new(-3.0 + 2.0 * i as f32, -0.5, -30.0);
+            let e = app
+                .world_mut()
+                .spawn((PointLight { intensity: 1e5, color: *c, ..default() }, GlobalTransform::from_translation(at)))
+                .id();
+            (e, LinearRgba::from(*c))
+        })
+        .collect();
+    let red = app.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
+        emissive: LinearRgba::rgb(5000.0, 0.0, 0.0),
+        ..default()
+    });
+    let bulb = app.world_mut().resource_mut::<Assets<Mesh>>().add(Sphere::new(0.1));
+    let tail = app
+        .world_mut()
+        .spawn((Mesh3d(bulb), MeshMaterial3d(red), GlobalTransform::from_translation(Vec3::new(0.0, -1.0, -20.0))))
+        .id();
+    settle(&mut app, cam);
+    app.update();
+    let xy = |c: [f32; 3]| {
+        // Linear Rec.709 to CIE XYZ (IEC 61966-2-1), then chromaticity.
+        let [r, g, b] = c.map(|v| v as f64);
+        let (x, y, z) =
+            (0.4124 * r + 0.3576 * g + 0.1805 * b, 0.2126 * r + 0.7152 * g + 0.0722 * b, 0.0193 * r + 0.1192 * g + 0.9505 * b);
+        (x / (x + y + z), y / (x + y + z))
+    };
+    let sprites: Vec<(Entity, Handle<StandardMaterial>)> = app
+        .world_mut()
+        .query::<(&GlareSprite, &MeshMaterial3d<StandardMaterial>)>()
+        .iter(app.world())
+        .map(|(s, m)| (s.source, m.0.clone()))
+        .collect();
+    let materials = app.world().resource::<Assets<StandardMaterial>>();
+    let emissive_of = |source: Entity| {
+        let (_, m) = sprites.iter().find(|(s, _)| *s == source).expect("a quad for every source");
+        let e = materials.get(m).unwrap().emissive;
+        [e.red, e.green, e.blue]
+    };
+    for (source, want) in lights.iter().map(|(e, c)| (*e, [c.red, c.green, c.blue])).chain([(tail, [1.0, 0.0, 0.0])]) {
+        let (got, want_xy) = (xy(emissive_of(source)), xy(want));
+        assert!(
+            (got.0 - want_xy.0).abs() < 0.02 && (got.1 - want_xy.1).abs() < 0.02,
+            "glare chromaticity {got:?}, the source's {want_xy:?}"
+        );
+    }
+}

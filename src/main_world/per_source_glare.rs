@@ -41,6 +41,8 @@ struct SpriteAssets {
     psf: Arc<GlarePsf>,
     /// The light at the pupil the material's brightness was set for, lux.
     illuminance_lux: f32,
+    /// The source colour the material was tinted with.
+    color: Vec3,
 }
 
 /// New assets also when the light at the pupil changed by more than this
@@ -122,12 +124,15 @@ pub(crate) fn draw_glare_sprites(
             let mut make_assets = |psf: &Arc<GlarePsf>| {
                 let (image, peak) = psf_image(psf);
                 let pitch = psf.angular_pitch_rad as f32;
+                // Tinted by the source's colour (unit luminance), the
+                // brightest channel kept under the clamp.
+                let color = s.color;
                 let nits = (illuminance_lux * s.transmittance * psf.transmitted_fraction * peak / (pitch * pitch))
-                    .min(max_nits);
+                    .min(max_nits / color.max_element().max(1.0));
                 let image = images.add(image);
                 let material = materials.add(StandardMaterial {
                     base_color: Color::BLACK,
-                    emissive: LinearRgba::rgb(nits, nits, nits),
+                    emissive: LinearRgba::rgb(nits * color.x, nits * color.y, nits * color.z),
                     emissive_texture: Some(image.clone()),
                     alpha_mode: AlphaMode::Add,
                     // Lit, because an unlit material ignores its emissive;
@@ -140,7 +145,7 @@ pub(crate) fn draw_glare_sprites(
                     perceptual_roughness: 1.0,
                     ..default()
                 });
-                SpriteAssets { image, material, psf: psf.clone(), illuminance_lux }
+                SpriteAssets { image, material, psf: psf.clone(), illuminance_lux, color }
             };
             match sprites.by_source.get_mut(&s.entity) {
                 None => {
@@ -153,6 +158,9 @@ pub(crate) fn draw_glare_sprites(
                             Transform::default(),
                             // Always in front of the camera, towards a source it sees.
                             NoFrustumCulling,
+                            // Light, not a surface: it neither casts nor takes shadows.
+                            bevy::light::NotShadowCaster,
+                            bevy::light::NotShadowReceiver,
                         ))
                         .id();
                     sprites
@@ -171,7 +179,8 @@ pub(crate) fn draw_glare_sprites(
                     }
                     None => {
                         let ratio = illuminance_lux / r.shown.illuminance_lux.max(f32::MIN_POSITIVE);
-                        if !Arc::ptr_eq(&r.shown.psf, psf) || (ratio - 1.0).abs() > RELATIVE_BRIGHTNESS_STEP {
+                        let recoloured = (r.shown.color - s.color).abs().max_element() > 1e-3;
+                        if !Arc::ptr_eq(&r.shown.psf, psf) || (ratio - 1.0).abs() > RELATIVE_BRIGHTNESS_STEP || recoloured {
                             r.pending = Some((make_assets(psf), 0));
                         }
                     }

@@ -44,6 +44,11 @@ pub struct VisibleSource {
     pub intensity: f32,
     /// Transmittance of the two glass surfaces (1 with refraction off).
     pub transmittance: f32,
+    /// The source's colour, linear Rec.709 scaled to unit luminance (Y =
+    /// 0.2126 R + 0.7152 G + 0.0722 B = 1): its light's colour, or its
+    /// emissive material's where that is what made it a source. Tints its
+    /// glare (a red tail light glares red).
+    pub color: Vec3,
     /// The PSF to draw, once computed (the previous one while it updates).
     pub psf: Option<Arc<GlarePsf>>,
 }
@@ -120,6 +125,14 @@ fn luminance(c: LinearRgba) -> f32 {
     0.2126 * c.red + 0.7152 * c.green + 0.0722 * c.blue
 }
 
+/// `c` as linear RGB of unit luminance; white for a colour with none (or
+/// not finite, or negative).
+fn unit_luminance(c: LinearRgba) -> Vec3 {
+    let y = luminance(c);
+    let v = Vec3::new(c.red, c.green, c.blue);
+    if y > 0.0 && y.is_finite() && v.min_element() >= 0.0 { v / y } else { Vec3::ONE }
+}
+
 /// Finds, culls and classifies the glare sources of every windshield.
 #[allow(clippy::type_complexity)]
 pub(crate) fn discover_sources(
@@ -168,6 +181,7 @@ pub(crate) fn discover_sources(
                     incidence_rad: c.incidence_rad,
                     intensity: 0.0,
                     transmittance: c.transmittance,
+                    color: Vec3::ONE,
                     psf: None, // attach_psfs, once the PSFs are collected
                 }
             });
@@ -177,9 +191,11 @@ pub(crate) fn discover_sources(
         }
         for (entity, gt, point, spot, marker, material) in &candidates {
             let light_lm = point.map(|p| p.intensity).or(spot.map(|s| s.intensity));
-            let emissive_nits = material
-                .and_then(|m| materials.as_ref().and_then(|mats| mats.get(&m.0)))
-                .map(|m| luminance(m.emissive));
+            let light_color = point.map(|p| p.color).or(spot.map(|s| s.color)).map(LinearRgba::from);
+            let emissive = material.and_then(|m| materials.as_ref().and_then(|mats| mats.get(&m.0))).map(|m| m.emissive);
+            let emissive_nits = emissive.map(luminance);
+            // The colour of what made it a source: its light, else its surface.
+            let mut color = light_color.or(emissive).unwrap_or(LinearRgba::WHITE);
             let intensity = match (marker, settings.discovery) {
                 (Some(g), _) => g.intensity_lm.or(light_lm).or(emissive_nits).unwrap_or(1000.0) * g.intensity_scale,
                 (None, SourceDiscovery::MarkedOnly) => continue,
@@ -199,6 +215,9 @@ pub(crate) fn discover_sources(
                                 stats.sources_culled += 1;
                                 continue;
                             }
+                            color = material
+                                .and_then(|m| materials.as_ref().and_then(|mats| mats.get(&m.0)))
+                                .map_or(color, |m| m.emissive);
                             nits
                         }
                         _ => continue,
@@ -242,6 +261,7 @@ pub(crate) fn discover_sources(
                 incidence_rad: c.incidence_rad,
                 intensity,
                 transmittance: c.transmittance,
+                color: unit_luminance(color),
                 psf: None, // attach_psfs, once the PSFs are collected
             });
         }
