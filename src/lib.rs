@@ -43,7 +43,7 @@ use bevy::prelude::*;
 use bevy::transform::TransformSystems;
 pub use main_world::convolution_glare::ConvolutionGlare;
 pub use main_world::glass::WindshieldGlass;
-pub use main_world::per_source_glare::{GLARE_QUAD_DISTANCE_M, GlareSprites};
+pub use main_world::per_source_glare::{GLARE_LAYER_BASE, GLARE_QUAD_DISTANCE_M, GlareSprites};
 pub use main_world::psf::cache::PsfCache;
 pub use main_world::psf::gpu_support::{GpuPsfContext, GpuPsfSupport};
 pub use main_world::residue::{MaskChanges, WindshieldMask, WindshieldResidue};

@@ -630,3 +630,46 @@ fn coloured_sources_glare_in_their_own_colour() {
         );
     }
 }
+
+/// Each camera sees its own glare only: a windshield camera's quads are on
+/// a render layer of their own, which that camera (and no other) is given
+/// on top of its own layers; a second windshield camera gets another; a
+/// camera without a windshield keeps the default layers, which hold none
+/// of the quads; an app that replaces its camera's layers gets the glare
+/// layer put back.
+#[test]
+fn each_camera_sees_its_own_glare_only() {
+    use bevy::camera::visibility::RenderLayers;
+    use bevy::pbr::StandardMaterial;
+    use bevy_windshield_diffraction::GlareSprite;
+    let mut app = app();
+    app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    let a = camera(&mut app, Windshield::default());
+    let b = camera(&mut app, Windshield::default());
+    let mirror = app.world_mut().spawn((GlobalTransform::IDENTITY, Projection::default())).id();
+    light(&mut app, Vec3::new(0.0, -0.5, -30.0));
+    settle(&mut app, a);
+    settle(&mut app, b);
+    app.update();
+    app.update();
+    let layers_of = |app: &App, e: Entity| app.world().get::<RenderLayers>(e).cloned().unwrap_or_default();
+    let quads: Vec<(Entity, RenderLayers)> = app
+        .world_mut()
+        .query::<(&GlareSprite, &RenderLayers)>()
+        .iter(app.world())
+        .map(|(s, l)| (s.camera, l.clone()))
+        .collect();
+    assert_eq!(quads.len(), 2, "one quad per windshield camera");
+    for (owner, quad_layers) in &quads {
+        let other = if *owner == a { b } else { a };
+        assert!(layers_of(&app, *owner).intersects(quad_layers), "its camera sees the quad");
+        assert!(!layers_of(&app, other).intersects(quad_layers), "the other windshield camera does not");
+        assert!(!layers_of(&app, mirror).intersects(quad_layers), "a camera without a windshield does not");
+        assert!(!RenderLayers::default().intersects(quad_layers), "nor does the scene's default layer");
+    }
+    // The app replaces camera a's layers: the glare layer comes back.
+    app.world_mut().entity_mut(a).insert(RenderLayers::layer(3));
+    app.update();
+    let (_, quad_a) = quads.iter().find(|(o, _)| *o == a).unwrap();
+    assert!(layers_of(&app, a).intersects(quad_a) && layers_of(&app, a).intersects(&RenderLayers::layer(3)));
+}

@@ -18,6 +18,7 @@ use crate::maths::GlarePsf;
 use crate::maths::psf_texture::{MAX_GLARE_HDR_VALUE, psf_image};
 use bevy::camera::Exposure;
 use bevy::camera::visibility::NoFrustumCulling;
+use bevy::camera::visibility::RenderLayers;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use std::sync::Arc;
@@ -59,11 +60,31 @@ struct SpriteRecord {
 }
 
 /// The glare quads of one camera.
-#[derive(Component, Default)]
+#[derive(Component)]
 pub struct GlareSprites {
     by_source: HashMap<Entity, SpriteRecord>,
     frame: u32,
     mesh: Option<Handle<Mesh>>,
+    /// The render layer of this camera's quads, which this camera alone is
+    /// given: another camera (a mirror, a second monitor) never sees them.
+    layer: usize,
+}
+
+/// The first of the render layers the plugin gives glare quads, one per
+/// windshield camera (`GLARE_LAYERS` of them, reused in turn): apps keep
+/// the low layers for themselves.
+pub const GLARE_LAYER_BASE: usize = 16;
+
+/// How many cameras' quads get layers of their own before they are reused
+/// (one 64-bit block of layers).
+const GLARE_LAYERS: usize = 48;
+
+impl Default for GlareSprites {
+    fn default() -> Self {
+        static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed) % GLARE_LAYERS;
+        Self { by_source: HashMap::new(), frame: 0, mesh: None, layer: GLARE_LAYER_BASE + k }
+    }
 }
 
 /// Spawns, updates and removes the glare quads of every windshield camera.
@@ -73,7 +94,7 @@ pub struct GlareSprites {
 pub(crate) fn draw_glare_sprites(
     mut commands: Commands,
     mut cameras: Query<
-        (Entity, &GlobalTransform, &VisibleGlare, Option<&mut GlareSprites>, Option<&Exposure>),
+        (Entity, &GlobalTransform, &VisibleGlare, Option<&mut GlareSprites>, Option<&Exposure>, Option<&RenderLayers>),
         Without<GlareSprite>,
     >,
     sources: Query<&GlobalTransform, Without<GlareSprite>>,
@@ -91,12 +112,19 @@ pub(crate) fn draw_glare_sprites(
             commands.entity(sprite).try_despawn();
         }
     }
-    for (camera, camera_gt, glare, sprites, exposure) in &mut cameras {
+    for (camera, camera_gt, glare, sprites, exposure, layers) in &mut cameras {
         let max_nits = MAX_GLARE_HDR_VALUE / exposure.copied().unwrap_or_default().exposure();
         let Some(mut sprites) = sprites else {
             commands.entity(camera).try_insert(GlareSprites::default());
             continue;
         };
+        // The camera sees its own quads' layer, whatever layers the app
+        // gives it (put back if the app replaces them).
+        let layer = sprites.layer;
+        let layers = layers.cloned().unwrap_or_default();
+        if !layers.iter().any(|l| l == layer) {
+            commands.entity(camera).try_insert(layers.with(layer));
+        }
         // Quads the app despawned: their records go (with their assets), and
         // their sources get new quads below.
         sprites.by_source.retain(|_, r| {
@@ -161,6 +189,7 @@ pub(crate) fn draw_glare_sprites(
                             // Light, not a surface: it neither casts nor takes shadows.
                             bevy::light::NotShadowCaster,
                             bevy::light::NotShadowReceiver,
+                            RenderLayers::layer(layer),
                         ))
                         .id();
                     sprites
