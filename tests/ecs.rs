@@ -673,3 +673,32 @@ fn each_camera_sees_its_own_glare_only() {
     let (_, quad_a) = quads.iter().find(|(o, _)| *o == a).unwrap();
     assert!(layers_of(&app, a).intersects(quad_a) && layers_of(&app, a).intersects(&RenderLayers::layer(3)));
 }
+
+/// The wipers' lifecycle: with every `Wiper` despawned the motor stops (the
+/// blades finish their stroke and park, then no texel is written), and with
+/// `glare: false` the swept rectangles are not kept (they grew by one per
+/// wiping frame before).
+#[test]
+fn despawned_wipers_stop_and_glare_off_keeps_nothing_swept() {
+    use bevy_windshield_diffraction::WindshieldResidue;
+    let mut app = app();
+    let cam = camera(&mut app, Windshield { glare: false, ..Windshield::default() });
+    let wiper = app.world_mut().spawn(Wiper::driver(cam).with_mode(WiperMode::High)).id();
+    let mut written = 0;
+    for _ in 0..120 {
+        app.update();
+        written += stats(&app, cam).mask_texels_written;
+        let pending = app.world().get::<WindshieldResidue>(cam).unwrap().pending_swept_rects();
+        assert_eq!(pending, 0, "glare off: nothing swept is kept");
+    }
+    assert!(written > 0, "the wiper wipes");
+    app.world_mut().despawn(wiper);
+    // High speed: a stroke takes well under a second; 3 s to park.
+    for _ in 0..180 {
+        app.update();
+    }
+    for _ in 0..60 {
+        app.update();
+        assert_eq!(stats(&app, cam).mask_texels_written, 0, "parked: the mask is left alone");
+    }
+}

@@ -58,6 +58,13 @@ fn prestreak(system: &mut WiperSystem) -> Result<(), String> {
 }
 
 impl WindshieldResidue {
+    /// Rectangles the wipers swept that the sources' PSFs have not been
+    /// checked against yet (drained every frame glare is on, dropped while
+    /// it is off).
+    pub fn pending_swept_rects(&self) -> usize {
+        self.dirty.len()
+    }
+
     /// The residue for validated `settings`, with the default blade pair
     /// until [`crate::Wiper`]s say otherwise.
     pub(crate) fn new(settings: &Windshield, images: Option<&mut Assets<Image>>) -> Result<Self, String> {

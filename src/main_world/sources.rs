@@ -156,7 +156,11 @@ pub(crate) fn discover_sources(
         visible.sources.clear();
         visible.kernel = None;
         if !settings.glare {
-            cache.sources.clear(); // nothing to keep up to date
+            // Nothing to keep up to date: no PSF to invalidate, so the swept
+            // rectangles are not kept either (they grew without bound while
+            // the wipers ran); glare turned back on recomputes every PSF.
+            cache.sources.clear();
+            residue.dirty.clear();
             continue;
         }
         let view_from_world = camera_gt.affine().inverse();

@@ -138,12 +138,16 @@ pub fn animate_wipers(
                     }
                 }
             }
-            let mode = mine().map(|w| w.mode).max_by_key(|m| mode_rank(*m)).unwrap_or_default();
-            if let Err(e) = residue.wipers.set_mode(mode.to_optics())
-                && residue.warned.insert(format!("mode:{e}"))
-            {
-                warn!("wiper mode of windshield {shield}: {e}; keeping the previous mode");
-            }
+        }
+        // The motor runs at the fastest mode its wipers ask for; with every
+        // `Wiper` despawned it stops (the blades finish their stroke and
+        // park), the residue they left staying on the glass.
+        let mode = mine().map(|w| w.mode).max_by_key(|m| mode_rank(*m)).unwrap_or(WiperMode::Off);
+        if residue.wipers.mode() != mode.to_optics()
+            && let Err(e) = residue.wipers.set_mode(mode.to_optics())
+            && residue.warned.insert(format!("mode:{e}"))
+        {
+            warn!("wiper mode of windshield {shield}: {e}; keeping the previous mode");
         }
         let wetness = settings.wetness as f64;
         if residue.wipers.wetness() != wetness && residue.wipers.set_wetness(wetness).is_err() {
