@@ -169,9 +169,9 @@ pub struct Windshield {
     /// it. Default 6.4° (0.1117): the built-in residue scatters 99.5 % of
     /// its light beyond 0.1° within 2.2°, 99.9 % within 3.3°, and at 6.4° its
     /// glare has fallen to about 10⁻⁶ of its level at 0.2° (azimuthal mean;
-    /// along the streak the light falls far more slowly: the streak of a
-    /// headlight of 180 lux at the eye is still bright there and ends
-    /// abruptly; docs/ACCURACY.md). 0: the single-window PSF of
+    /// along the streak the light falls far more slowly: a source whose
+    /// drawn streak is still brighter than one 8-bit step there gets this
+    /// reach doubled, up to 20°, its grid with it; docs/ACCURACY.md). 0: the single-window PSF of
     /// `patch_resolution`² samples, reaching ±λN/(2D) and tapered (what the
     /// GPU transforms, and every spectral or Fresnel PSF uses). 0, or
     /// 0.1°–20°.

@@ -702,3 +702,43 @@ fn despawned_wipers_stop_and_glare_off_keeps_nothing_swept() {
         assert_eq!(stats(&app, cam).mask_texels_written, 0, "parked: the mask is left alone");
     }
 }
+
+/// A source whose streak is still visible where its PSF ends (brighter than
+/// one 8-bit step after the camera's exposure) gets its reach doubled (the
+/// drawn grid with it, at the same pitch), up to 20°: a lamp of 2·10⁶ lm
+/// 30 m ahead (180 lux at the eye) is drawn out to 12.8° on a 512² grid,
+/// where its streak has fallen below that step (measured: 4·10⁻⁵ against
+/// 1.2·10⁻³ at 6.4°), and stays there; a 500 lm lamp keeps the default.
+#[test]
+fn a_bright_source_gets_a_wider_reach_and_a_dim_one_does_not() {
+    use bevy::pbr::StandardMaterial;
+    let mut app = app();
+    app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    let cam = camera(&mut app, Windshield::default());
+    let spawn = |app: &mut App, lm: f32, x: f32| {
+        app.world_mut()
+            .spawn((PointLight { intensity: lm, ..default() }, GlobalTransform::from_translation(Vec3::new(x, -0.5, -30.0))))
+            .id()
+    };
+    let bright = spawn(&mut app, 2e6, -1.5);
+    let dim = spawn(&mut app, 500.0, 1.5);
+    settle(&mut app, cam);
+    // Each widening is a new PSF, computed in the background: wait for the
+    // second (two minutes at most, the tests running side by side).
+    let n_of = |app: &App, e: Entity| {
+        let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+        glare.sources.iter().find(|s| s.entity == e).and_then(|s| s.psf.as_ref()).map(|p| p.n)
+    };
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    while n_of(&app, bright) != Some(512) && std::time::Instant::now() < deadline {
+        app.update();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for _ in 0..3 {
+        settle(&mut app, cam);
+        app.update();
+    }
+    let n_of = |e: Entity| n_of(&app, e);
+    assert_eq!(n_of(dim), Some(256), "the dim lamp keeps the default reach");
+    assert_eq!(n_of(bright), Some(512), "the bright lamp's reach doubled once, and no more");
+}

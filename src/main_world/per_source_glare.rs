@@ -13,6 +13,7 @@
 //! The app owns its entities: a quad it despawned (a level change that
 //! clears every mesh) is forgotten and drawn anew, never written to.
 
+use super::psf::cache::PsfCache;
 use super::sources::{GlareSprite, VisibleGlare};
 use crate::maths::GlarePsf;
 use crate::maths::psf_texture::{MAX_GLARE_HDR_VALUE, psf_image};
@@ -70,6 +71,12 @@ pub struct GlareSprites {
     layer: usize,
 }
 
+/// The least HDR value (after the camera's exposure) that shows: about one
+/// 8-bit sRGB step above black (sRGB 1/255 is linear 3·10⁻⁴; IEC
+/// 61966-2-1). A source whose streak is brighter than this where its PSF
+/// ends gets its reach doubled.
+const VISIBLE_HDR_VALUE: f32 = 3e-4;
+
 /// The first of the render layers the plugin gives glare quads, one per
 /// windshield camera (`GLARE_LAYERS` of them, reused in turn): apps keep
 /// the low layers for themselves.
@@ -94,7 +101,15 @@ impl Default for GlareSprites {
 pub(crate) fn draw_glare_sprites(
     mut commands: Commands,
     mut cameras: Query<
-        (Entity, &GlobalTransform, &VisibleGlare, Option<&mut GlareSprites>, Option<&Exposure>, Option<&RenderLayers>),
+        (
+            Entity,
+            &GlobalTransform,
+            &VisibleGlare,
+            Option<&mut GlareSprites>,
+            Option<&Exposure>,
+            Option<&RenderLayers>,
+            Option<&mut PsfCache>,
+        ),
         Without<GlareSprite>,
     >,
     sources: Query<&GlobalTransform, Without<GlareSprite>>,
@@ -112,8 +127,9 @@ pub(crate) fn draw_glare_sprites(
             commands.entity(sprite).try_despawn();
         }
     }
-    for (camera, camera_gt, glare, sprites, exposure, layers) in &mut cameras {
-        let max_nits = MAX_GLARE_HDR_VALUE / exposure.copied().unwrap_or_default().exposure();
+    for (camera, camera_gt, glare, sprites, exposure, layers, mut cache) in &mut cameras {
+        let exposure = exposure.copied().unwrap_or_default().exposure();
+        let max_nits = MAX_GLARE_HDR_VALUE / exposure;
         let Some(mut sprites) = sprites else {
             commands.entity(camera).try_insert(GlareSprites::default());
             continue;
@@ -157,6 +173,14 @@ pub(crate) fn draw_glare_sprites(
                 let color = s.color;
                 let nits = (illuminance_lux * s.transmittance * psf.transmitted_fraction * peak / (pitch * pitch))
                     .min(max_nits / color.max_element().max(1.0));
+                // Still visible where the drawing ends: a bright source's
+                // streak. Ask for its PSF with the reach doubled.
+                let edge_hdr = nits * exposure * color.max_element() * psf.edge_over_peak;
+                if edge_hdr > VISIBLE_HDR_VALUE
+                    && let Some(cache) = cache.as_deref_mut()
+                {
+                    cache.widen(s.entity);
+                }
                 let image = images.add(image);
                 let material = materials.add(StandardMaterial {
                     base_color: Color::BLACK,

@@ -66,7 +66,14 @@ pub struct VisibleGlare {
 
 /// What a PSF for a source of `spectrum` crossing at `c` depends on.
 fn inputs(c: &Crossing, spectrum: SourceSpectrumKind, settings: PsfSettings) -> PsfInputs {
-    PsfInputs { glass_uv_m: c.uv, incidence_rad: c.incidence_rad, azimuth_rad: c.azimuth_rad, spectrum, settings }
+    PsfInputs {
+        glass_uv_m: c.uv,
+        incidence_rad: c.incidence_rad,
+        azimuth_rad: c.azimuth_rad,
+        spectrum,
+        settings,
+        reach_level: 0,
+    }
 }
 
 /// What [`psf_towards`] finds for one direction.

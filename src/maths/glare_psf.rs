@@ -27,6 +27,10 @@ pub struct GlarePsf {
     /// multi-scale one ends at its reach, where the light has fallen to
     /// nothing visible, and is drawn as it is.
     pub edge_taper: bool,
+    /// The brightest glare within the outer tenth of the reach over the
+    /// brightest glare (the core left out): how much of the streak is still
+    /// there where the drawing ends. 0 for a tapered single window.
+    pub edge_over_peak: f32,
     /// 2-D FFTs this PSF took.
     pub ffts: usize,
     /// CPU time the computation took (one thread of the pool), seconds;
@@ -61,6 +65,7 @@ impl GlarePsf {
             transmitted_fraction,
             core_half_width: 2,
             edge_taper: true,
+            edge_over_peak: 0.0,
             ffts: 1,
             compute_s: 0.0,
             on_gpu: false,

@@ -17,7 +17,13 @@ pub(crate) struct PsfInputs {
     pub azimuth_rad: f32,
     pub spectrum: SourceSpectrumKind,
     pub settings: PsfSettings,
+    /// The reach's doublings for this source (see [`SourceRecord::reach_level`]).
+    pub reach_level: u8,
 }
+
+/// The most doublings of `Windshield::glare_reach_rad` a bright source gets
+/// (6.4° → 12.8° → 20°, the reach's limit).
+pub(crate) const MAX_REACH_LEVEL: u8 = 2;
 
 /// One source's cache entry.
 pub(crate) struct SourceRecord {
@@ -27,6 +33,10 @@ pub(crate) struct SourceRecord {
     /// Its PSF is being computed in one of the cache's [`PsfBatch`]es.
     pub batched: bool,
     pub stale: bool,
+    /// How many times its reach was doubled because its drawn glare was
+    /// still visible at the reach (a bright source's streak); never lowered
+    /// while it stays in view.
+    pub reach_level: u8,
 }
 
 /// Several sources' PSFs computed by one task, the GPU transforms batched.
@@ -60,8 +70,21 @@ impl PsfCache {
             task: None,
             batched: false,
             stale: true,
+            reach_level: 0,
         });
+        let inputs = PsfInputs { reach_level: record.reach_level, ..inputs };
         record.refresh(inputs, swept, settings);
+    }
+
+    /// Asks for `source`'s PSF again with its reach doubled, up to
+    /// [`MAX_REACH_LEVEL`] (its next `track` marks it stale).
+    pub(crate) fn widen(&mut self, source: Entity) {
+        if let Some(r) = self.sources.get_mut(&source)
+            && r.reach_level < MAX_REACH_LEVEL
+            && r.inputs.reach_level == r.reach_level
+        {
+            r.reach_level += 1;
+        }
     }
 }
 
@@ -72,7 +95,8 @@ impl SourceRecord {
         let moved = (self.inputs.glass_uv_m - inputs.glass_uv_m).length() > 0.25 * settings.pupil_diameter_m
             || (self.inputs.incidence_rad - inputs.incidence_rad).abs() > settings.incidence_tolerance_rad
             || self.inputs.spectrum != inputs.spectrum
-            || self.inputs.settings != inputs.settings;
+            || self.inputs.settings != inputs.settings
+            || self.inputs.reach_level != inputs.reach_level;
         if moved || swept {
             self.inputs = inputs;
             self.stale = true;

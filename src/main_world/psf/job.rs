@@ -65,7 +65,10 @@ impl PsfJob {
             distance_m: settings.distance_m as f64,
             spectral_samples: settings.spectral_samples,
             refraction: settings.refraction,
-            reach_rad: settings.glare_reach_rad as f64,
+            // A bright source's reach doubled per level, its drawn grid
+            // with it (the same pitch), to the limits of both.
+            reach_rad: (settings.glare_reach_rad as f64 * (1u32 << inputs.reach_level) as f64)
+                .min(20f64.to_radians()),
             focused_observer: settings.focused_observer,
             pupil_diffraction: settings.pupil_diffraction,
             // Validated with the Windshield: in range.
@@ -86,7 +89,8 @@ impl PsfJob {
                 azimuth_rad: self.inputs.azimuth_rad as f64,
             },
             pupil_m: self.pupil_m,
-            n: self.n,
+            core_n: (self.n / 2).max(32),
+            n: (self.n << self.inputs.reach_level).min(2048),
             reach_rad: self.reach_rad,
             observer_distance_m: if self.focused_observer { self.distance_m } else { 0.0 },
             pupil_diffraction: self.pupil_diffraction,

@@ -23,6 +23,8 @@ pub(crate) struct WideGlare<'a> {
     /// foreshortening).
     pub view: ObliqueView,
     pub pupil_m: f64,
+    /// Samples per side of the whole-pupil level.
+    pub core_n: usize,
     /// Samples per side of the drawn grid.
     pub n: usize,
     pub reach_rad: f64,
@@ -44,8 +46,8 @@ pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
         pupil_m: w.pupil_m,
         // The core needs a quarter of its Nyquist angle only; the rows hold
         // the rest (docs/ACCURACY.md: a 128² core for a 256² grid costs
-        // 1.5× the single window, 256² 2.8×, for the same accuracy).
-        core_n: (n / 2).max(32),
+        // 1.2–1.8× the single window, and 256² changes nothing measured).
+        core_n: w.core_n,
         reach_rad: w.reach_rad,
         out_n: n,
         pupil_diffraction: w.pupil_diffraction,
@@ -109,7 +111,22 @@ pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
             .collect()
     });
     let psf = GlarePsf::new(n, pitch, intensity, rgb, total as f32);
-    Ok(GlarePsf { core_half_width: 0, edge_taper: false, ffts: grid.ffts, ..psf })
+    Ok(GlarePsf { core_half_width: 0, edge_taper: false, edge_over_peak: edge_over_peak(&grid), ffts: grid.ffts, ..psf })
+}
+
+/// The brightest glare in the outer tenth of the reach over the brightest
+/// glare (the centre, the core, is 0 already), on the glass's grid.
+fn edge_over_peak(grid: &GlareGrid) -> f32 {
+    let (n, c) = (grid.n, (grid.n / 2) as f64);
+    let (mut edge, mut peak) = (0.0f64, 0.0f64);
+    for (k, v) in grid.psf_sr.iter().enumerate() {
+        let r = ((k / n) as f64 - c).hypot((k % n) as f64 - c) / c;
+        peak = peak.max(*v);
+        if (0.9..=1.0).contains(&r) {
+            edge = edge.max(*v);
+        }
+    }
+    if peak > 0.0 { (edge / peak) as f32 } else { 0.0 }
 }
 
 /// The XYZ densities of a far-field grid computed at `base_m`: at each
