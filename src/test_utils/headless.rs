@@ -208,6 +208,9 @@ pub fn render_headlight_frame_with(
 ) -> Result<Vec<u8>, String> {
     let glare = windshield.is_some();
     let mut renderer = HeadlessRenderer::new(width, height, |app, target| {
+        // Every frame's PSFs waited for: the frame is a function of the
+        // scene alone (a bright source's widened PSF included).
+        app.insert_resource(crate::PsfScheduling::WithinFrame);
         let world = app.world_mut();
         let road = world.resource_mut::<Assets<Mesh>>().add(Plane3d::default().mesh().size(20.0, 200.0));
         let asphalt = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {

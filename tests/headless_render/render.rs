@@ -87,6 +87,29 @@ fn the_default_glare_is_a_streak_not_a_dot() {
     let d = (axis - expected).rem_euclid(std::f64::consts::PI);
     let off_by = d.min(std::f64::consts::PI - d).to_degrees();
     assert!(off_by < 15.0, "streak {off_by:.1}° off the residue's normal");
+    // No window edge along the streak: on each side it either runs out of
+    // the frame or fades out (at most 8 of 255 in its last 3 pixels), not a
+    // bright line cut off at the reach (110–150 of 255 falling to 0 within
+    // two pixels, before a bright source's reach was widened).
+    let (c, s) = (axis.cos(), axis.sin());
+    let mut profile = std::collections::BTreeMap::<i64, f64>::new();
+    for i in 0..w * h {
+        let (x, y) = ((i % w) as f64 + 0.5 - cx, (i / w) as f64 + 0.5 - cy);
+        if (-x * s + y * c).abs() <= 2.5 {
+            let k = (x * c + y * s).round() as i64;
+            let added = (luma(&on, i) - luma(&off, i)).max(0.0);
+            let e = profile.entry(k).or_insert(0.0);
+            *e = e.max(added);
+        }
+    }
+    for side in [1i64, -1] {
+        let along: Vec<(i64, f64)> = profile.iter().filter(|(k, _)| **k * side > 6).map(|(k, v)| (*k * side, *v)).collect();
+        let (frame_end, _) = *along.iter().max_by_key(|(k, _)| *k).expect("the axis leaves the lamp");
+        let Some(&(end, _)) = along.iter().filter(|(_, v)| *v > 1.0).max_by_key(|(k, _)| *k) else { continue };
+        let tail: Vec<f64> = along.iter().filter(|(k, _)| *k > end - 3 && *k <= end).map(|(_, v)| *v).collect();
+        eprintln!("side {side}: lit to {end} of {frame_end} px along the streak, its last pixels {tail:?}");
+        assert!(end >= frame_end - 3 || tail.iter().all(|v| *v <= 8.0), "side {side}: the streak is cut off at {end} px: {tail:?}");
+    }
 }
 
 /// 1e5 : 1 through the HDR path: a headlight 1e5 times brighter

@@ -90,7 +90,9 @@ impl PsfJob {
             },
             pupil_m: self.pupil_m,
             core_n: (self.n / 2).max(32),
-            n: (self.n << self.inputs.reach_level).min(2048),
+            // Widened grids stop at 1024² (a 2048² one, 32 MiB of texture with
+            // its mips, for one source): past that the pitch coarsens.
+            n: (self.n << self.inputs.reach_level).min(1024.max(self.n)),
             reach_rad: self.reach_rad,
             observer_distance_m: if self.focused_observer { self.distance_m } else { 0.0 },
             pupil_diffraction: self.pupil_diffraction,
