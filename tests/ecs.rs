@@ -742,3 +742,25 @@ fn a_bright_source_gets_a_wider_reach_and_a_dim_one_does_not() {
     assert_eq!(n_of(dim), Some(256), "the dim lamp keeps the default reach");
     assert_eq!(n_of(bright), Some(512), "the bright lamp's reach doubled once, and no more");
 }
+
+/// The camera preset works as a preset: a 3 mm pupil 5 cm behind the
+/// glass, its aperture's diffraction drawn, each angle from the glass its
+/// light leaves; a source ahead gets a multi-scale PSF with more light in
+/// its glare than the eye's default (the aperture's Airy pattern is in it).
+#[test]
+fn the_adas_camera_preset_makes_its_glare() {
+    let mut app = app();
+    let camera_cam = camera(&mut app, Windshield::ADAS_CAMERA);
+    let eye_cam = camera(&mut app, Windshield::default());
+    light(&mut app, Vec3::new(0.0, -0.5, -30.0));
+    settle(&mut app, camera_cam);
+    settle(&mut app, eye_cam);
+    let glare_share = |cam: Entity| {
+        let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+        let psf = glare.sources[0].psf.as_ref().expect("a PSF");
+        assert!(!psf.edge_taper && psf.intensity.iter().all(|v| v.is_finite()));
+        1.0 - psf.intensity[(psf.n / 2) * psf.n + psf.n / 2] as f64
+    };
+    let (camera_glare, eye_glare) = (glare_share(camera_cam), glare_share(eye_cam));
+    assert!(camera_glare > eye_glare, "aperture diffraction drawn: {camera_glare} vs {eye_glare}");
+}
