@@ -55,7 +55,33 @@ pub struct PsfCache {
     pub(crate) warned: HashSet<String>,
 }
 
+/// Whether a PSF warning is to be logged (see [`PsfCache::note_warning`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Warning {
+    /// First seen: log it.
+    New,
+    /// First seen, and the last one logged: log it and say so.
+    Last,
+    /// Seen before, or past the limit.
+    Seen,
+}
+
+/// Distinct PSF warnings a windshield logs (and keeps) at most: a failure
+/// that recurs with new values each time (a source moving along the glass)
+/// neither floods the log nor grows the set.
+pub(crate) const MAX_WARNINGS: usize = 32;
+
 impl PsfCache {
+    /// Remembers `message` and says whether to log it: each once, the
+    /// first [`MAX_WARNINGS`] only.
+    pub(crate) fn note_warning(&mut self, message: &str) -> Warning {
+        if self.warned.len() >= MAX_WARNINGS || self.warned.contains(message) {
+            return Warning::Seen;
+        }
+        self.warned.insert(message.to_string());
+        if self.warned.len() == MAX_WARNINGS { Warning::Last } else { Warning::New }
+    }
+
     /// The PSF cached for `source`, if one is done.
     pub fn psf(&self, source: Entity) -> Option<&Arc<GlarePsf>> {
         self.sources.get(&source).and_then(|r| r.psf.as_ref())
@@ -101,5 +127,27 @@ impl SourceRecord {
             self.inputs = inputs;
             self.stale = true;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each warning once; past the limit none, and the set stays bounded
+    /// (it grew by one per failing recompute before).
+    #[test]
+    fn warnings_are_logged_once_and_bounded() {
+        let mut cache = PsfCache::default();
+        assert_eq!(cache.note_warning("a"), Warning::New);
+        assert_eq!(cache.note_warning("a"), Warning::Seen);
+        for i in 1..MAX_WARNINGS - 1 {
+            assert_eq!(cache.note_warning(&format!("failure {i}")), Warning::New);
+        }
+        assert_eq!(cache.note_warning("the last one"), Warning::Last);
+        for i in 0..1000 {
+            assert_eq!(cache.note_warning(&format!("value {i}")), Warning::Seen);
+        }
+        assert_eq!(cache.warned.len(), MAX_WARNINGS);
     }
 }

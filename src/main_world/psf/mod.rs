@@ -14,7 +14,7 @@ use crate::settings::{PsfCompute, PsfScheduling, Windshield};
 use crate::stats::WindshieldStats;
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, futures::check_ready};
-use cache::{PsfBatch, PsfCache, SourceRecord};
+use cache::{PsfBatch, PsfCache, SourceRecord, Warning};
 use gpu_support::{GpuPsfContext, GpuPsfSupport};
 use job::PsfJob;
 use std::sync::Arc;
@@ -141,8 +141,10 @@ pub(crate) fn compute_psfs(
             }
         }
         for f in failures {
-            if cache.warned.insert(f.clone()) {
-                warn!("windshield {shield}: {f}");
+            match cache.note_warning(&f) {
+                Warning::New => warn!("windshield {shield}: {f}"),
+                Warning::Last => warn!("windshield {shield}: {f} (further PSF warnings of this windshield are not shown)"),
+                Warning::Seen => {}
             }
         }
     }
