@@ -31,10 +31,14 @@
 //! ## Dependencies and why
 //! rustfft (the FFT), rayon (row/column parallelism with exact thread
 //! counts), glam (glass geometry, the version Bevy uses), half (f16 storage);
-//! behind the default features, image (feature `io`, file readers) and
-//! clap/serde/serde_json (feature `cli`, the command line). The random generator is SplitMix64 in [`rng`], so that golden
-//! hashes depend on this crate alone.
+//! behind the default features, image (feature `io`, file readers),
+//! sha2 and serde_json (feature `batch`, sharded runs with checksums) and
+//! clap/serde (feature `cli`, the command line, which takes both others).
+//! The random generator is SplitMix64 in [`rng`], so that golden hashes
+//! depend on this crate alone.
 
+#[cfg(feature = "batch")]
+pub mod batch;
 pub mod chirp;
 pub mod error;
 pub mod fft2;

@@ -86,3 +86,51 @@ pub fn oblique_psf<T: Real>(
     let seen = foreshorten(mask, view)?;
     propagator.psf(&seen, prop, method)
 }
+
+/// A glare density on an `n`² angular grid of pitch `pitch_rad`, seen
+/// along an oblique ray: the patch foreshortened by cos θ along the plane
+/// of incidence stretches its far field by 1/cos θ there (the first-order
+/// effect of [`foreshorten`]). The view's grid has the
+/// same samples at pitch `pitch_rad / cos θ`, so that it holds all of the
+/// stretched glare; each glass sample's light is splatted bilinearly where
+/// the stretch takes it (energy kept, and a streak one sample wide stays
+/// whole where sampling the glass grid would step along it). Returns the
+/// view's density and pitch.
+pub fn foreshorten_glare(density: &[f64], n: usize, pitch_rad: f64, view: ObliqueView) -> Result<(Vec<f64>, f64), OpticsError> {
+    let view = view.validate()?;
+    if density.len() != n * n {
+        return Err(OpticsError::SizeMismatch { name: "glare density", expected: n * n, got: density.len() });
+    }
+    if view.incidence_rad == 0.0 {
+        return Ok((density.to_vec(), pitch_rad));
+    }
+    let (sa, ca) = view.azimuth_rad.sin_cos();
+    let squash = view.incidence_rad.cos();
+    let c = (n / 2) as f64;
+    // Glass samples cover pitch², view samples (pitch/cos θ)².
+    let gain = squash * squash;
+    let mut out = vec![0.0; n * n];
+    for (k, d) in density.iter().enumerate() {
+        if *d == 0.0 {
+            continue;
+        }
+        // In view samples: along the plane the glass's index itself, across
+        // it the glass's × cos θ.
+        let (x, y) = ((k % n) as f64 - c, (k / n) as f64 - c);
+        let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
+        let b = b * squash;
+        let (vx, vy) = (a * ca - b * sa + c, a * sa + b * ca + c);
+        let (x0, y0) = (vx.floor(), vy.floor());
+        let (fx, fy) = (vx - x0, vy - y0);
+        for (dy, wy) in [(0.0, 1.0 - fy), (1.0, fy)] {
+            for (dx, wx) in [(0.0, 1.0 - fx), (1.0, fx)] {
+                let (yy, xx) = (y0 + dy, x0 + dx);
+                if yy >= 0.0 && xx >= 0.0 && yy < n as f64 && xx < n as f64 {
+                    out[yy as usize * n + xx as usize] += d * gain * wy * wx;
+                }
+            }
+        }
+    }
+    Ok((out, pitch_rad / squash))
+}
+

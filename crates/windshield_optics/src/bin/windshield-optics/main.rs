@@ -6,6 +6,7 @@
 //! temporary file and renamed).
 
 mod accuracy;
+mod bake;
 mod bench;
 mod files;
 mod glare_sweep;
@@ -39,6 +40,8 @@ enum Command {
     Accuracy(accuracy::AccuracyArgs),
     /// Trace one ray from the eye through the windshield (angles, transmittance, shift).
     Trace(trace::TraceArgs),
+    /// Bake a PSF library over glass points, incidences, wavelengths and presets, sharded for a batch engine.
+    Bake(bake::BakeArgs),
     /// Straylight report: the glass's and the observer's PSF in sr⁻¹ and s = θ²·PSF per angle.
     Straylight(straylight::StraylightArgs),
 }
@@ -81,6 +84,7 @@ fn main() {
         Command::Trace(a) => trace::run(a),
         Command::Accuracy(a) => accuracy::run(a),
         Command::Straylight(a) => straylight::run(a),
+        Command::Bake(a) => bake::run(a),
     };
     match result {
         Ok(json) => println!("{json}"),
