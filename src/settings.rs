@@ -431,8 +431,10 @@ pub struct GlareSource {
     /// Multiplies the source's intensity. Default 1; ≥ 0 (0: this light
     /// makes no glare, e.g. the own car's headlights).
     pub intensity_scale: f32,
-    /// Luminous intensity to use instead of the light's, lumens (None =
-    /// the light's own, or 1000 for a marked non-light).
+    /// Luminous flux to use instead of the light's, lumens, as Bevy's
+    /// `PointLight::intensity` (the glare takes its isotropic intensity
+    /// Φ/(4π) candela). None = the light's own, or 1000 lm for a marked
+    /// non-light.
     pub intensity_lm: Option<f32>,
     /// The source's spectrum. Default `Halogen`.
     pub spectrum: SourceSpectrumKind,

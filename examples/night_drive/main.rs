@@ -13,6 +13,7 @@
 mod cockpit;
 mod headless;
 mod panel;
+mod run_list;
 mod scene;
 mod traffic;
 
@@ -25,11 +26,11 @@ use std::path::PathBuf;
 /// Quality presets of `Windshield` (docs/ACCURACY.md).
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {
-    /// Far field, 256², monochrome.
+    /// Far field, multi-scale to 6.4°, 256², monochrome (`Windshield::default()`).
     Interactive,
-    /// Far field, 512², 8 wavelengths.
+    /// The same, 8 wavelengths.
     Balanced,
-    /// Fresnel, 1024², 64 wavelengths.
+    /// The focused observer, 512², 16 wavelengths.
     Reference,
 }
 
@@ -71,8 +72,8 @@ pub struct Args {
     /// Headless: write each frame with glare off and on side by side.
     #[arg(long)]
     pub compare: bool,
-    /// Quality preset.
-    #[arg(long, value_enum, default_value_t = Quality::Balanced)]
+    /// Quality preset (the default is `Windshield::default()`'s).
+    #[arg(long, value_enum, default_value_t = Quality::Interactive)]
     pub quality: Quality,
     /// PSF method (default: the preset's).
     #[arg(long, value_enum)]
@@ -103,6 +104,21 @@ pub struct Args {
     /// The frame of `--screenshot`.
     #[arg(long, default_value_t = 120)]
     pub screenshot_frame: u32,
+    /// Headless drives from a JSON run list (seeds, presets, wiper modes,
+    /// start times; docs/BATCH.md) into `--out`, each item's frames
+    /// depending on the item alone.
+    #[arg(long)]
+    pub run_list: Option<PathBuf>,
+    /// With --run-list: this process's shard, INDEX/COUNT.
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// With --run-list: shards in the run, the index from
+    /// JOB_COMPLETION_INDEX (Kubernetes) or SLURM_ARRAY_TASK_ID (Slurm).
+    #[arg(long)]
+    pub shard_count: Option<usize>,
+    /// Check a run-list folder (every item with its checksums) and write its index.json.
+    #[arg(long)]
+    pub verify: Option<PathBuf>,
 }
 
 /// Wiper switch positions on the command line.
@@ -125,7 +141,7 @@ impl WiperArg {
     }
 }
 
-fn parse_size(s: &str) -> Result<UVec2, String> {
+pub fn parse_size(s: &str) -> Result<UVec2, String> {
     let bad = || format!("--size {s:?} is invalid: must be WxH with each between 16 and 8192 pixels, e.g. 1280x720");
     let (w, h) = s.split_once('x').ok_or_else(bad)?;
     let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
@@ -187,6 +203,36 @@ fn main() {
     if let Err(e) = args.windshield().validate() {
         eprintln!("night_drive: {e}");
         std::process::exit(2);
+    }
+    if let Some(dir) = &args.verify {
+        match run_list::verify(dir) {
+            Ok(summary) => println!("{summary}"),
+            Err(e) => {
+                eprintln!("night_drive: {e}");
+                std::process::exit(2);
+            }
+        }
+        return;
+    }
+    if let Some(list) = &args.run_list {
+        // Bad lists and shards are refused before anything renders.
+        let shard = windshield_optics::batch::Shard::resolve(args.shard.as_deref(), args.shard_count, |k| {
+            std::env::var(k).ok()
+        })
+        .map_err(|e| e.to_string())
+        .and_then(|s| run_list::load(list, &args).map(|_| s));
+        let shard = shard.unwrap_or_else(|e| {
+            eprintln!("night_drive: {e}");
+            std::process::exit(2);
+        });
+        match run_list::run(&args, list, &args.out, shard) {
+            Ok(summary) => println!("{summary}"),
+            Err(e) => {
+                eprintln!("night_drive: {e}");
+                std::process::exit(1);
+            }
+        }
+        return;
     }
     if args.headless {
         match headless::run(&args) {

@@ -223,6 +223,12 @@ fn spectral_tilted_and_trace_commands() {
             .unwrap(),
     );
     assert!(v["total_xyz"][1].as_f64().unwrap() > 0.0);
+    // The report says where each sample points: the far field's angular
+    // pitch is the shortest wavelength's λ/(N·Δx) (Goodman §4.2).
+    let pitch = v["angular_pitch_rad"].as_f64().expect("angular_pitch_rad in the spectral report");
+    let expected = 400e-9 / (64.0 * v["pitch_in_m"].as_f64().unwrap());
+    assert!((pitch / expected - 1.0).abs() < 1e-9, "{pitch} vs {expected}");
+    assert!(v["units"].as_str().unwrap().contains("Rec.709"));
     assert_eq!(npy::parse(&std::fs::read(&out).unwrap(), "rgb").unwrap().shape, vec![64, 64, 3]);
     let table = tmp("lamp.csv");
     std::fs::write(&table, "nm,power\n400,0.5\n550,1.0\n700,0.8\n").unwrap();

@@ -35,6 +35,7 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     std::fs::read_dir(dir)
         .unwrap()
         .flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
         .map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap()))
         .collect()
 }
@@ -104,9 +105,12 @@ fn yaml_docs(rel: &str) -> Vec<Yaml> {
     YamlLoader::load_from_str(&read(rel)).unwrap_or_else(|e| panic!("{rel} is not valid YAML: {e}"))
 }
 
-#[test]
-fn each_kubernetes_pod_runs_its_shard_and_the_set_matches_one_process() {
-    let docs = yaml_docs("deploy/kubernetes/bake-job.yaml");
+/// A Job manifest's pods run here: checks the manifest, runs each pod's
+/// command as a local process with its index and its volumes as local
+/// folders (`programs`: what the image's /usr/local/bin holds). Returns
+/// the spec file (from the ConfigMap) and the output folder.
+fn run_job_locally(manifest: &str, name: &str, programs: &Path) -> (PathBuf, PathBuf) {
+    let docs = yaml_docs(manifest);
     let config = docs.iter().find(|d| d["kind"].as_str() == Some("ConfigMap")).expect("a ConfigMap with the spec");
     let job = docs.iter().find(|d| d["kind"].as_str() == Some("Job")).expect("a Job");
     assert_eq!(job["apiVersion"].as_str(), Some("batch/v1"));
@@ -131,25 +135,24 @@ fn each_kubernetes_pod_runs_its_shard_and_the_set_matches_one_process() {
     assert_eq!(command[0], "/usr/local/bin/run-shard.sh");
     assert_eq!(command[4], completions.to_string(), "the shard count is the Job's completions");
 
-    // The pod's volumes, as local folders: the ConfigMap's spec and the
-    // shared data volume.
+    // The pod's volumes as local folders: the ConfigMap and the data volume.
     let mounts = container["volumeMounts"].as_vec().unwrap();
     let mount = |name: &str| {
         mounts.iter().find(|m| m["name"].as_str() == Some(name)).unwrap()["mountPath"].as_str().unwrap().to_string()
     };
     let (spec_mount, data_mount) = (mount("spec"), mount("data"));
-    let spec_dir = tmp("k8s-spec");
+    let spec_dir = tmp(&format!("{name}-spec"));
     for (k, v) in config["data"].as_hash().unwrap() {
         std::fs::write(spec_dir.join(k.as_str().unwrap()), v.as_str().unwrap()).unwrap();
     }
-    let data_dir = tmp("k8s-data");
-    let local = |p: &str| -> String {
+    let data_dir = tmp(&format!("{name}-data"));
+    let local = |p: &str| -> PathBuf {
         if let Some(rest) = p.strip_prefix(&format!("{spec_mount}/")) {
-            spec_dir.join(rest).display().to_string()
+            spec_dir.join(rest)
         } else if let Some(rest) = p.strip_prefix(&format!("{data_mount}/")) {
-            data_dir.join(rest).display().to_string()
+            data_dir.join(rest)
         } else {
-            p.to_string()
+            PathBuf::from(p)
         }
     };
     let script = repo().join("deploy/run-shard.sh");
@@ -157,16 +160,59 @@ fn each_kubernetes_pod_runs_its_shard_and_the_set_matches_one_process() {
         let o = pod_command(Path::new("bash"))
             .arg(&script)
             .args(command[1..].iter().map(|a| local(a)))
-            .env("WINDSHIELD_BIN_DIR", bin_dir())
+            .env("WINDSHIELD_BIN_DIR", programs)
             .env("JOB_COMPLETION_INDEX", k.to_string())
             .output()
             .unwrap();
         assert!(o.status.success(), "pod {k}: {}", String::from_utf8_lossy(&o.stderr));
     }
-    let library = PathBuf::from(local(&command[3]));
+    (local(&command[2]), local(&command[3]))
+}
+
+#[test]
+fn each_kubernetes_pod_bakes_its_shard_and_the_set_matches_one_process() {
+    let (spec, library) = run_job_locally("deploy/kubernetes/bake-job.yaml", "k8s-bake", &bin_dir());
     let sharded = verify(&library);
-    let whole = one_process(&spec_dir.join("spec.json"), "k8s-whole");
+    let whole = one_process(&spec, "k8s-whole");
     assert_eq!(sharded, whole, "the pods' library differs from one process's");
+}
+
+/// The night drive the workspace's tests built (`cargo test --workspace`
+/// builds every example before it runs a test).
+fn night_drive() -> Option<PathBuf> {
+    let p = bin_dir().join("examples").join(format!("night_drive{}", std::env::consts::EXE_SUFFIX));
+    p.exists().then_some(p)
+}
+
+#[test]
+fn each_kubernetes_pod_renders_its_drives_and_the_set_matches_one_process() {
+    let Some(drive) = night_drive() else {
+        // Only `cargo test -p windshield_optics` gets here: CI runs the
+        // workspace, which builds the example.
+        assert!(std::env::var_os("CI").is_none(), "under CI the night drive example must be built");
+        eprintln!("skipped: the night drive example is not built (run cargo test --workspace)");
+        return;
+    };
+    // The image's bin folder: both programs side by side.
+    let programs = tmp("k8s-drive-bin");
+    std::os::unix::fs::symlink(&drive, programs.join("night_drive")).unwrap();
+    std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_windshield-optics"), programs.join("windshield-optics")).unwrap();
+    let (list, drives) = run_job_locally("deploy/kubernetes/drive-job.yaml", "k8s-drive", &programs);
+    let run = |args: &[&std::ffi::OsStr]| {
+        let o = pod_command(&drive).args(args).output().unwrap();
+        assert!(o.status.success(), "night_drive {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    };
+    run(&["--verify".as_ref(), drives.as_os_str()]);
+    let whole = tmp("k8s-drive-whole");
+    run(&["--run-list".as_ref(), list.as_os_str(), "--out".as_ref(), whole.as_os_str()]);
+    let without_timings = |d: &Path| {
+        let mut f = files(d);
+        f.retain(|n, _| !n.ends_with("-summary.json"));
+        f
+    };
+    let (a, b) = (without_timings(&drives), without_timings(&whole));
+    assert_eq!(a.len(), 4 * 2 + 2, "{:?}", a.keys());
+    assert!(a == b, "the pods' frames differ from one process's");
 }
 
 #[test]

@@ -44,7 +44,10 @@ pub struct MaskArgs {
     /// Glass wetness during the run, 0 (dry) to 1 (wet).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     wetness: f64,
-    #[arg(long, default_value_t = 1)]
+    /// Residue seed. The default, 24301, is the built-in glass that `psf`'s
+    /// built-in patch comes from (`--patch 350,450,6` is that patch, without
+    /// its pupil).
+    #[arg(long, default_value_t = 24301)]
     seed: u64,
     /// Texture size WxH (each 2-8192).
     #[arg(long, default_value = "1024x512")]

@@ -276,6 +276,8 @@ pub fn run(a: PsfArgs) -> Result<String, UserError> {
             "spectrum": {"start_m": band.samples()[0].0, "count": band.samples().len(), "illuminant": a.illuminant,
                          "spectral_method": match strategy { SpectralMethod::PerWavelength => "per-wavelength", SpectralMethod::Rescale => "rescale" }},
             "pitch_in_m": mask.grid().pitch_m(), "pitch_out_m": s.grid.pitch_m(), "distance_m": distance_m,
+            "angular_pitch_rad": s.grid.pitch_m() / distance_m,
+            "units": "linear Rec.709 RGB from CIE 1931 XYZ, the source normalised to Y = 1: sum of Y x pitch_out_m^2 is the fraction of the light the mask passes",
             "incidence_deg": a.incidence_deg, "energy_in": mask.energy(), "total_xyz": s.total_xyz(),
             "seconds": seconds, "out": a.out.as_ref().map(|p| p.display().to_string()),
         })
