@@ -1,6 +1,7 @@
 //! The README's app, complete: a camera behind a streaked windshield with
 //! both wipers on low, an oncoming headlight 30 m ahead, and the own car's
 //! headlight kept from glaring. `cargo run --release --example minimal`.
+//! (crates/windshield_optics/tests/docs.rs checks that this is the README's code.)
 
 use bevy::prelude::*;
 use bevy_windshield_diffraction::prelude::*;
@@ -12,24 +13,16 @@ fn main() {
         .run();
 }
 
-fn setup(
-    mut commands: Commands,
-    mut meshes: ResMut<Assets<Mesh>>,
-    mut materials: ResMut<Assets<StandardMaterial>>,
-) {
-    // The driver's eye; `Windshield` brings `Hdr` with it. World units are
-    // metres, and the glass moves with the camera.
+fn setup(mut commands: Commands, mut meshes: ResMut<Assets<Mesh>>, mut materials: ResMut<Assets<StandardMaterial>>) {
+    // The driver's eye; `Windshield` brings `Hdr` with it.
     let camera = commands.spawn((Camera3d::default(), Windshield::default())).id();
-    // Both blades: the residue is the one they leave (one blade alone
-    // leaves the passenger's side clean).
+    // Both blades: one alone leaves the passenger's side clean.
     commands.spawn(Wiper::driver(camera).with_mode(WiperMode::Low));
     commands.spawn(Wiper::passenger(camera).with_mode(WiperMode::Low));
-    // An oncoming headlight: an emissive bulb and its light.
-    let bulb = meshes.add(Sphere::new(0.08));
-    let hot = materials.add(StandardMaterial { emissive: LinearRgba::rgb(2e4, 1.8e4, 1.5e4), ..default() });
+    // An oncoming headlight 30 m ahead: an emissive bulb and its light.
     commands.spawn((
-        Mesh3d(bulb),
-        MeshMaterial3d(hot),
+        Mesh3d(meshes.add(Sphere::new(0.08))),
+        MeshMaterial3d(materials.add(StandardMaterial { emissive: LinearRgba::rgb(2e4, 1.8e4, 1.5e4), ..default() })),
         PointLight { intensity: 1e6, range: 100.0, ..default() },
         Transform::from_xyz(-1.5, -0.5, -30.0),
     ));

@@ -19,6 +19,22 @@
 //! assert_eq!(psf.intensity[32 * 64 + 32], psf.intensity.iter().cloned().fold(0.0, f32::max));
 //! ```
 //!
+//! The glare an eye focused on a lamp sees through the built-in streaked
+//! glass, out to 6.4° ([`multiscale`]):
+//!
+//! ```
+//! use windshield_optics::multiscale::{MultiScale, multiscale_psf};
+//! use windshield_optics::wiper::WiperSystem;
+//!
+//! let glass = WiperSystem::night_after_rain(24301);
+//! let glare = multiscale_psf(&glass, glass.default_patch_center_m(), &MultiScale::DEFAULT).unwrap();
+//! // n² samples in sr⁻¹ of the incident light, the core left out; with the
+//! // core's fraction they hold the light the pupil passes.
+//! let sum: f64 = glare.psf_sr.iter().sum::<f64>() * glare.angular_pitch_rad.powi(2);
+//! assert!((sum - glare.glare_fraction()).abs() < 1e-9);
+//! assert!(glare.glare_fraction() > 0.0 && glare.core_fraction < glare.transmitted_fraction);
+//! ```
+//!
 //! ## Conventions
 //! - Units: metres and radians throughout the API (nm only in user text).
 //! - Grids: N×N, sample `i` at `(i − ⌊N/2⌋)·Δx`, row-major `[y][x]`

@@ -90,3 +90,15 @@ fn the_command_line_reference_lists_every_flag() {
     }
     assert!(missing.is_empty(), "flags missing from docs/CLI.md: {missing:?}");
 }
+
+#[test]
+fn the_readme_app_is_the_minimal_example() {
+    // The README's code block must be what `examples/minimal.rs` compiles,
+    // so the app a newcomer copies is one the build checks.
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    let start = readme.find("```rust\n").expect("a rust block in the README") + "```rust\n".len();
+    let code = &readme[start..start + readme[start..].find("```").unwrap()];
+    let example = std::fs::read_to_string(repo().join("examples/minimal.rs")).unwrap();
+    let body: String = example.lines().skip_while(|l| l.starts_with("//!") || l.is_empty()).map(|l| format!("{l}\n")).collect();
+    assert_eq!(body, code, "examples/minimal.rs differs from the README's app");
+}
