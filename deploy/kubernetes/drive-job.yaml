@@ -3,7 +3,8 @@
 # renders on Mesa's lavapipe; on GPU nodes add the vendor's resource
 # (e.g. `nvidia.com/gpu: 1` under limits) and its runtime mounts the driver.
 # When every pod has succeeded: night_drive --verify /data/drives
-# Memory and time per frame: docs/BATCH.md.
+# The list below is a small demonstration (the project's tests run it);
+# put your own in its place. Memory and time per frame: docs/BATCH.md.
 apiVersion: v1
 kind: ConfigMap
 metadata:
@@ -11,15 +12,15 @@ metadata:
 data:
   run_list.json: |
     {
-      "size": "320x180",
+      "size": "160x90",
       "quality": "interactive",
-      "start_s": 0.2,
+      "start_s": 0.1,
       "frames": 1,
       "items": [
         {"seed": 7},
         {"seed": 8, "wipers": "off"},
         {"seed": 9, "wipers": "high"},
-        {"seed": 10, "quality": "balanced"}
+        {"seed": 10, "start_s": 0.2}
       ]
     }
 ---

@@ -198,38 +198,37 @@ impl Plugin for NightDrivePlugin {
     }
 }
 
+/// `--verify` and `--run-list`: the batch modes (docs/BATCH.md), or None.
+/// Errors carry the exit status: 2 for a bad list, shard or folder
+/// (refused before anything renders), 1 for a failed render.
+pub fn batch_main(args: &Args) -> Option<Result<String, (i32, String)>> {
+    if let Some(dir) = &args.verify {
+        return Some(run_list::verify(dir).map_err(|e| (2, e)));
+    }
+    let list = args.run_list.as_ref()?;
+    let shard = windshield_optics::batch::Shard::resolve(args.shard.as_deref(), args.shard_count, |k| {
+        std::env::var(k).ok()
+    })
+    .map_err(|e| e.to_string())
+    .and_then(|s| run_list::load(list, args).map(|_| s));
+    Some(match shard {
+        Err(e) => Err((2, e)),
+        Ok(shard) => run_list::run(args, list, &args.out, shard).map_err(|e| (1, e)),
+    })
+}
+
 fn main() {
     let args = Args::parse();
     if let Err(e) = args.windshield().validate() {
         eprintln!("night_drive: {e}");
         std::process::exit(2);
     }
-    if let Some(dir) = &args.verify {
-        match run_list::verify(dir) {
+    if let Some(result) = batch_main(&args) {
+        match result {
             Ok(summary) => println!("{summary}"),
-            Err(e) => {
+            Err((code, e)) => {
                 eprintln!("night_drive: {e}");
-                std::process::exit(2);
-            }
-        }
-        return;
-    }
-    if let Some(list) = &args.run_list {
-        // Bad lists and shards are refused before anything renders.
-        let shard = windshield_optics::batch::Shard::resolve(args.shard.as_deref(), args.shard_count, |k| {
-            std::env::var(k).ok()
-        })
-        .map_err(|e| e.to_string())
-        .and_then(|s| run_list::load(list, &args).map(|_| s));
-        let shard = shard.unwrap_or_else(|e| {
-            eprintln!("night_drive: {e}");
-            std::process::exit(2);
-        });
-        match run_list::run(&args, list, &args.out, shard) {
-            Ok(summary) => println!("{summary}"),
-            Err(e) => {
-                eprintln!("night_drive: {e}");
-                std::process::exit(1);
+                std::process::exit(code);
             }
         }
         return;

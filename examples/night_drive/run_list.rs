@@ -213,42 +213,53 @@ pub fn verify(dir: &Path) -> Result<String, String> {
 
 #[cfg(test)]
 mod tests {
-    //! One process against four shard processes (this test binary run
-    //! again as the child, with the engine's index variable set).
+    //! The run list as a batch engine runs it: the Kubernetes manifest's
+    //! pods (deploy/kubernetes/drive-job.yaml, its ConfigMap's list, its
+    //! command through deploy/run-shard.sh, each pod's index in
+    //! JOB_COMPLETION_INDEX) against one process, bit for bit. The
+    //! `night_drive` program the pods start is this test binary run again
+    //! as the `main_child` test with the same arguments (a test build has
+    //! no plain example binary).
 
     use super::*;
     use clap::Parser;
     use std::collections::BTreeMap;
     use std::path::PathBuf;
+    use yaml_rust2::YamlLoader;
 
-    const CHILD: &str = "NIGHT_DRIVE_RUN_LIST_CHILD";
+    const ARGS: &str = "NIGHT_DRIVE_ARGS";
 
-    /// The child: runs the list named in its environment as one shard
-    /// process would (`--shard-count 4` and `JOB_COMPLETION_INDEX`), or
-    /// whole; does nothing in an ordinary test run.
+    /// The stand-in's body: `night_drive` with the arguments in its
+    /// environment; does nothing in an ordinary test run.
     #[test]
-    fn run_list_child() {
-        let Ok(spec) = std::env::var(CHILD) else { return };
-        let (list, out, count) = {
-            let v: Value = serde_json::from_str(&spec).unwrap();
-            (PathBuf::from(v[0].as_str().unwrap()), PathBuf::from(v[1].as_str().unwrap()), v[2].as_u64())
-        };
-        let shard = Shard::resolve(None, count.map(|c| c as usize), |k| std::env::var(k).ok()).unwrap();
-        let base = Args::parse_from(["night_drive"]);
-        println!("{}", run(&base, &list, &out, shard).unwrap());
+    fn main_child() {
+        let Ok(text) = std::env::var(ARGS) else { return };
+        let args = Args::parse_from(std::iter::once("night_drive").chain(text.lines()));
+        match crate::batch_main(&args).expect("a batch mode") {
+            Ok(summary) => println!("{summary}"),
+            Err((code, e)) => panic!("exit {code}: {e}"),
+        }
     }
 
-    fn child(list: &Path, out: &Path, count: Option<usize>, index: Option<usize>) {
-        let mut c = std::process::Command::new(std::env::current_exe().unwrap());
-        c.args(["--exact", "run_list::tests::run_list_child", "--nocapture", "--test-threads", "1"])
-            .env(CHILD, json!([list, out, count]).to_string())
-            .env_remove("JOB_COMPLETION_INDEX")
-            .env_remove("SLURM_ARRAY_TASK_ID");
-        if let Some(i) = index {
-            c.env("JOB_COMPLETION_INDEX", i.to_string());
-        }
-        let o = c.output().unwrap();
-        assert!(o.status.success(), "child {index:?}: {}", String::from_utf8_lossy(&o.stdout));
+    fn repo() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    }
+
+    /// A folder holding `night_drive`: a script that runs this binary's
+    /// `main_child` with its arguments.
+    fn stand_in(root: &Path) -> PathBuf {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = root.join("bin");
+        std::fs::create_dir_all(&dir).unwrap();
+        let exe = std::env::current_exe().unwrap();
+        let script = format!(
+            "#!/bin/sh\n{ARGS}=\"$(printf '%s\\n' \"$@\")\" exec '{}' --exact run_list::tests::main_child --nocapture --test-threads 1\n",
+            exe.display()
+        );
+        let path = dir.join("night_drive");
+        std::fs::write(&path, script).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        dir
     }
 
     fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
@@ -261,36 +272,63 @@ mod tests {
             .collect()
     }
 
+    fn clean(cmd: &mut std::process::Command) -> &mut std::process::Command {
+        cmd.env_remove("JOB_COMPLETION_INDEX").env_remove("SLURM_ARRAY_TASK_ID").env_remove(ARGS)
+    }
+
     #[test]
-    fn four_shard_processes_render_the_one_process_frames_bit_for_bit() {
+    fn the_manifests_pods_render_the_one_process_frames_bit_for_bit() {
         if !bevy_windshield_diffraction::test_utils::vulkan_adapter_or_skip() {
             return;
         }
-        let root = std::env::temp_dir().join(format!("nd-runlist-{}", std::process::id()));
+        let text = std::fs::read_to_string(repo().join("deploy/kubernetes/drive-job.yaml")).unwrap();
+        let docs = YamlLoader::load_from_str(&text).expect("valid YAML");
+        let config = docs.iter().find(|d| d["kind"].as_str() == Some("ConfigMap")).unwrap();
+        let job = docs.iter().find(|d| d["kind"].as_str() == Some("Job")).unwrap();
+        assert_eq!(job["spec"]["completionMode"].as_str(), Some("Indexed"));
+        let pods = job["spec"]["completions"].as_i64().unwrap() as usize;
+        let container = &job["spec"]["template"]["spec"]["containers"][0];
+        assert!(container["image"].as_str().is_some_and(|i| i.starts_with("windshield-optics:")));
+        assert!(container["resources"]["requests"]["memory"].as_str().is_some());
+        let command: Vec<String> =
+            container["command"].as_vec().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
+        assert_eq!((command[0].as_str(), command[1].as_str()), ("/usr/local/bin/run-shard.sh", "drive"));
+        assert_eq!(command[4], pods.to_string());
+
+        let root = std::env::temp_dir().join(format!("nd-pods-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         std::fs::create_dir_all(&root).unwrap();
-        let list = root.join("list.json");
-        std::fs::write(
-            &list,
-            r#"{"size": "96x54", "quality": "interactive", "start_s": 0.1,
-                "items": [{"seed": 7}, {"seed": 8, "wipers": "off"}, {"seed": 9, "start_s": 0.2}, {"seed": 7, "wipers": "high"}]}"#,
-        )
-        .unwrap();
-        let (whole, sharded) = (root.join("whole"), root.join("sharded"));
-        child(&list, &whole, None, None);
-        for k in 0..4 {
-            child(&list, &sharded, Some(4), Some(k));
+        let bin = stand_in(&root);
+        // The ConfigMap's list, where the pod mounts it; the data volume.
+        let list = root.join("run_list.json");
+        std::fs::write(&list, config["data"]["run_list.json"].as_str().unwrap()).unwrap();
+        let (sharded, whole) = (root.join("pods"), root.join("whole"));
+        for k in 0..pods {
+            let o = clean(&mut std::process::Command::new("bash"))
+                .arg(repo().join("deploy/run-shard.sh"))
+                .args(["drive".as_ref(), list.as_os_str(), sharded.as_os_str(), command[4].as_ref()])
+                .env("WINDSHIELD_BIN_DIR", &bin)
+                .env("JOB_COMPLETION_INDEX", k.to_string())
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "pod {k}: {}", String::from_utf8_lossy(&o.stdout));
         }
         assert!(!sharded.join("index.json").exists(), "shards leave the index to --verify");
+        let o = clean(&mut std::process::Command::new(bin.join("night_drive")))
+            .args(["--run-list".as_ref(), list.as_os_str(), "--out".as_ref(), whole.as_os_str()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "one process: {}", String::from_utf8_lossy(&o.stdout));
         verify(&sharded).unwrap();
         let (a, b) = (files(&whole), files(&sharded));
-        assert_eq!(a.len(), 4 * 2 + 2, "4 frames, 4 records, run_list.json, index.json: {:?}", a.keys());
+        let items = load(&list, &Args::parse_from(["night_drive"])).unwrap();
+        let frames: u32 = items.iter().map(|i| i.frames).sum();
+        assert_eq!(a.len(), frames as usize + items.len() + 2, "frames, records, run_list.json, index.json");
         assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
         for (name, bytes) in &a {
-            assert!(bytes == &b[name], "{name} differs between one process and four shards");
+            assert!(bytes == &b[name], "{name} differs between one process and the pods");
         }
-        // Items differ from each other (the list is not four copies).
-        assert_ne!(a["item-000000-frame_0000.png"], a["item-000003-frame_0000.png"]);
+        assert_ne!(a["item-000000-frame_0000.png"], a["item-000001-frame_0000.png"], "items differ");
         std::fs::remove_file(sharded.join("item-000002-frame_0000.png")).unwrap();
         let e = verify(&sharded).unwrap_err();
         assert!(e.contains("item-000002-frame_0000.png is missing"), "{e}");

@@ -177,44 +177,6 @@ fn each_kubernetes_pod_bakes_its_shard_and_the_set_matches_one_process() {
     assert_eq!(sharded, whole, "the pods' library differs from one process's");
 }
 
-/// The night drive the workspace's tests built (`cargo test --workspace`
-/// builds every example before it runs a test).
-fn night_drive() -> Option<PathBuf> {
-    let p = bin_dir().join("examples").join(format!("night_drive{}", std::env::consts::EXE_SUFFIX));
-    p.exists().then_some(p)
-}
-
-#[test]
-fn each_kubernetes_pod_renders_its_drives_and_the_set_matches_one_process() {
-    let Some(drive) = night_drive() else {
-        // Only `cargo test -p windshield_optics` gets here: CI runs the
-        // workspace, which builds the example.
-        assert!(std::env::var_os("CI").is_none(), "under CI the night drive example must be built");
-        eprintln!("skipped: the night drive example is not built (run cargo test --workspace)");
-        return;
-    };
-    // The image's bin folder: both programs side by side.
-    let programs = tmp("k8s-drive-bin");
-    std::os::unix::fs::symlink(&drive, programs.join("night_drive")).unwrap();
-    std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_windshield-optics"), programs.join("windshield-optics")).unwrap();
-    let (list, drives) = run_job_locally("deploy/kubernetes/drive-job.yaml", "k8s-drive", &programs);
-    let run = |args: &[&std::ffi::OsStr]| {
-        let o = pod_command(&drive).args(args).output().unwrap();
-        assert!(o.status.success(), "night_drive {args:?}: {}", String::from_utf8_lossy(&o.stderr));
-    };
-    run(&["--verify".as_ref(), drives.as_os_str()]);
-    let whole = tmp("k8s-drive-whole");
-    run(&["--run-list".as_ref(), list.as_os_str(), "--out".as_ref(), whole.as_os_str()]);
-    let without_timings = |d: &Path| {
-        let mut f = files(d);
-        f.retain(|n, _| !n.ends_with("-summary.json"));
-        f
-    };
-    let (a, b) = (without_timings(&drives), without_timings(&whole));
-    assert_eq!(a.len(), 4 * 2 + 2, "{:?}", a.keys());
-    assert!(a == b, "the pods' frames differ from one process's");
-}
-
 #[test]
 fn each_slurm_task_runs_its_shard_and_the_set_matches_one_process() {
     let script = read("deploy/slurm/bake.sbatch");
