@@ -22,9 +22,15 @@ pub struct GpuPsfSupport {
     pub missing: Option<String>,
 }
 
-/// The limits the WGSL FFT needs (src/gpu/fft.wgsl): two N-point complex
-/// f32 rows in workgroup memory at N = [`MAX_WORKGROUP_N`], 256 invocations
-/// per workgroup, and an N² complex buffer bound whole at N = [`MAX_N`].
+/// The spectral XYZ sum at N = [`MAX_N`]: 16 bytes a sample.
+const LARGEST_BINDING_BYTES: u64 = (MAX_N * MAX_N * 16) as u64;
+
+/// The limits the GPU PSFs need (src/gpu/fft.wgsl, src/gpu/psf.rs): two
+/// N-point complex f32 rows in workgroup memory at N = [`MAX_WORKGROUP_N`],
+/// 256 invocations per workgroup, and the largest buffer they bind whole:
+/// the spectral far field's XYZ sum, one `vec4<f32>` per sample at
+/// N = [`MAX_N`] (64 MiB at 2048²; a batch's complex field stays at or
+/// below 32 MiB there: one field a batch at 2048²).
 pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), String> {
     if !compute_shaders {
         return Err("the adapter has no compute shaders".into());
@@ -36,12 +42,13 @@ pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), 
             (2 * MAX_WORKGROUP_N * 8) as u64,
         ),
         ("max_compute_invocations_per_workgroup", limits.max_compute_invocations_per_workgroup as u64, 256),
-        ("max_storage_buffer_binding_size", limits.max_storage_buffer_binding_size, (MAX_N * MAX_N * 8) as u64),
+        ("max_storage_buffer_binding_size", limits.max_storage_buffer_binding_size, LARGEST_BINDING_BYTES),
+        ("max_buffer_size", limits.max_buffer_size, LARGEST_BINDING_BYTES),
         ("max_storage_buffers_per_shader_stage", limits.max_storage_buffers_per_shader_stage as u64, 3),
     ];
     for (name, have, want) in need {
         if have < want {
-            return Err(format!("{name} is {have}, the FFT needs {want}"));
+            return Err(format!("{name} is {have}, the GPU PSFs need {want}"));
         }
     }
     Ok(())
@@ -125,6 +132,13 @@ mod tests {
         assert!(check_limits(&good, false).unwrap_err().contains("compute shaders"));
         let small = wgpu::Limits { max_compute_workgroup_storage_size: 8192, ..good.clone() };
         assert!(check_limits(&small, true).unwrap_err().contains("max_compute_workgroup_storage_size is 8192"));
+        // The spectral path binds 64 MiB at 2048²: a device that allows only
+        // the 32 MiB of one complex field is refused, by name.
+        let mib32 = wgpu::Limits { max_storage_buffer_binding_size: 32 << 20, ..good.clone() };
+        let e = check_limits(&mib32, true).unwrap_err();
+        assert!(e.contains("max_storage_buffer_binding_size is 33554432") && e.contains("67108864"), "{e}");
+        let small_buffers = wgpu::Limits { max_buffer_size: 48 << 20, ..good.clone() };
+        assert!(check_limits(&small_buffers, true).unwrap_err().contains("max_buffer_size"));
         let webgl = wgpu::Limits::downlevel_webgl2_defaults();
         assert!(check_limits(&webgl, true).is_err(), "WebGL2 limits cannot run the FFT");
     }
