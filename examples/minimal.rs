@@ -7,10 +7,7 @@ use bevy::prelude::*;
 use bevy_windshield_diffraction::prelude::*;
 
 fn main() {
-    App::new()
-        .add_plugins((DefaultPlugins, WindshieldDiffractionPlugin))
-        .add_systems(Startup, setup)
-        .run();
+    App::new().add_plugins((DefaultPlugins, WindshieldDiffractionPlugin)).add_systems(Startup, setup).run();
 }
 
 fn setup(mut commands: Commands, mut meshes: ResMut<Assets<Mesh>>, mut materials: ResMut<Assets<StandardMaterial>>) {

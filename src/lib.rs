@@ -62,9 +62,9 @@ pub use stats::WindshieldStats;
 /// `use bevy_windshield_diffraction::prelude::*;`: what an app writes.
 pub mod prelude {
     pub use crate::{
-        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, PsfCompute, PsfScheduling, Residue, SourceDiscovery,
-        SourceSpectrumKind, VisibleGlare, Windshield, WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats,
-        WindshieldSystems, Wiper, WiperMode,
+        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, PsfCompute, PsfScheduling, Residue,
+        SourceDiscovery, SourceSpectrumKind, VisibleGlare, Windshield, WindshieldDiffractionPlugin, WindshieldMask,
+        WindshieldStats, WindshieldSystems, Wiper, WiperMode,
     };
 }
 

@@ -337,7 +337,13 @@ impl Windshield {
             ));
         }
         if self.glare_reach_rad != 0.0 {
-            range("glare_reach_rad", self.glare_reach_rad, 0.1f32.to_radians(), 20f32.to_radians(), "rad (0, or 0.1-20 degrees)")?;
+            range(
+                "glare_reach_rad",
+                self.glare_reach_rad,
+                0.1f32.to_radians(),
+                20f32.to_radians(),
+                "rad (0, or 0.1-20 degrees)",
+            )?;
         }
         if let Some(eye) = &self.eye_glare {
             range("eye_glare.age_years", eye.age_years, 1.0, 100.0, "years")?;

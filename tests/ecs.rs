@@ -532,7 +532,12 @@ fn the_default_glare_has_no_window_edge() {
     }
     let at_02 = (0.2f64.to_radians() / psf.angular_pitch_rad).round() as usize;
     eprintln!("drawn glare at the reach {:.2e} of its level at 0.2°", means[means.len() - 1] / p[at_02]);
-    assert!(means[means.len() - 1] < 1e-5 * p[at_02], "at the reach the light is gone: {:.3e} vs {:.3e}", means[means.len() - 1], p[at_02]);
+    assert!(
+        means[means.len() - 1] < 1e-5 * p[at_02],
+        "at the reach the light is gone: {:.3e} vs {:.3e}",
+        means[means.len() - 1],
+        p[at_02]
+    );
 }
 
 /// The eye's own glare (CIE 146) added on the grid: from 0.1° out the
@@ -543,9 +548,11 @@ fn the_eye_glare_adds_the_cie_146_function() {
     use bevy_windshield_diffraction::EyeGlare;
     let mut app = app();
     let plain = camera(&mut app, Windshield { refraction: false, ..Windshield::default() });
-    let eye = camera(&mut app, Windshield { refraction: false, eye_glare: Some(EyeGlare::YOUNG), ..Windshield::default() });
+    let eye =
+        camera(&mut app, Windshield { refraction: false, eye_glare: Some(EyeGlare::YOUNG), ..Windshield::default() });
     app.update();
-    let get = |cam| bevy_windshield_diffraction::psf_towards(app.world(), cam, Vec3::NEG_Z, default()).unwrap().unwrap().psf;
+    let get =
+        |cam| bevy_windshield_diffraction::psf_towards(app.world(), cam, Vec3::NEG_Z, default()).unwrap().unwrap().psf;
     let (a, b) = (get(plain), get(eye));
     assert_eq!((a.n, a.angular_pitch_rad), (b.n, b.angular_pitch_rad));
     let (n, c) = (a.n, a.n / 2);
@@ -574,12 +581,7 @@ fn coloured_sources_glare_in_their_own_colour() {
     let mut app = app();
     app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
     let cam = camera(&mut app, Windshield::default());
-    let colours = [
-        Color::srgb(1.0, 0.0, 0.0),
-        Color::srgb(1.0, 0.5, 0.0),
-        Color::srgb(0.0, 1.0, 0.2),
-        Color::WHITE,
-    ];
+    let colours = [Color::srgb(1.0, 0.0, 0.0), Color::srgb(1.0, 0.5, 0.0), Color::srgb(0.0, 1.0, 0.2), Color::WHITE];
     let lights: Vec<(Entity, LinearRgba)> = colours
         .iter()
         .enumerate()
@@ -592,10 +594,10 @@ fn coloured_sources_glare_in_their_own_colour() {
             (e, LinearRgba::from(*c))
         })
         .collect();
-    let red = app.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial {
-        emissive: LinearRgba::rgb(5000.0, 0.0, 0.0),
-        ..default()
-    });
+    let red = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial { emissive: LinearRgba::rgb(5000.0, 0.0, 0.0), ..default() });
     let bulb = app.world_mut().resource_mut::<Assets<Mesh>>().add(Sphere::new(0.1));
     let tail = app
         .world_mut()
@@ -606,8 +608,11 @@ fn coloured_sources_glare_in_their_own_colour() {
     let xy = |c: [f32; 3]| {
         // Linear Rec.709 to CIE XYZ (IEC 61966-2-1), then chromaticity.
         let [r, g, b] = c.map(|v| v as f64);
-        let (x, y, z) =
-            (0.4124 * r + 0.3576 * g + 0.1805 * b, 0.2126 * r + 0.7152 * g + 0.0722 * b, 0.0193 * r + 0.1192 * g + 0.9505 * b);
+        let (x, y, z) = (
+            0.4124 * r + 0.3576 * g + 0.1805 * b,
+            0.2126 * r + 0.7152 * g + 0.0722 * b,
+            0.0193 * r + 0.1192 * g + 0.9505 * b,
+        );
         (x / (x + y + z), y / (x + y + z))
     };
     let sprites: Vec<(Entity, Handle<StandardMaterial>)> = app
@@ -717,7 +722,10 @@ fn a_bright_source_gets_a_wider_reach_and_a_dim_one_does_not() {
     let cam = camera(&mut app, Windshield::default());
     let spawn = |app: &mut App, lm: f32, x: f32| {
         app.world_mut()
-            .spawn((PointLight { intensity: lm, ..default() }, GlobalTransform::from_translation(Vec3::new(x, -0.5, -30.0))))
+            .spawn((
+                PointLight { intensity: lm, ..default() },
+                GlobalTransform::from_translation(Vec3::new(x, -0.5, -30.0)),
+            ))
             .id()
     };
     let bright = spawn(&mut app, 2e6, -1.5);

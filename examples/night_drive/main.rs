@@ -206,11 +206,10 @@ pub fn batch_main(args: &Args) -> Option<Result<String, (i32, String)>> {
         return Some(run_list::verify(dir).map_err(|e| (2, e)));
     }
     let list = args.run_list.as_ref()?;
-    let shard = windshield_optics::batch::Shard::resolve(args.shard.as_deref(), args.shard_count, |k| {
-        std::env::var(k).ok()
-    })
-    .map_err(|e| e.to_string())
-    .and_then(|s| run_list::load(list, args).map(|_| s));
+    let shard =
+        windshield_optics::batch::Shard::resolve(args.shard.as_deref(), args.shard_count, |k| std::env::var(k).ok())
+            .map_err(|e| e.to_string())
+            .and_then(|s| run_list::load(list, args).map(|_| s));
     Some(match shard {
         Err(e) => Err((2, e)),
         Ok(shard) => run_list::run(args, list, &args.out, shard).map_err(|e| (1, e)),

@@ -72,27 +72,32 @@ fn field(obj: &Map<String, Value>, defaults: &RunItem, at: &str) -> Result<RunIt
     let mut item = defaults.clone();
     let name = |k: &str| format!("{at}{k}");
     if let Some(v) = obj.get("seed") {
-        item.seed = v.as_u64().ok_or_else(|| format!("run list: {} = {v} is invalid: must be an integer >= 0", name("seed")))?;
+        item.seed = v
+            .as_u64()
+            .ok_or_else(|| format!("run list: {} = {v} is invalid: must be an integer >= 0", name("seed")))?;
     }
     let choice = |v: &Value, k: &str, valid: &str| -> Result<String, String> {
-        v.as_str().map(str::to_string).ok_or_else(|| format!("run list: {} = {v} is invalid: must be one of {valid}", name(k)))
+        v.as_str()
+            .map(str::to_string)
+            .ok_or_else(|| format!("run list: {} = {v} is invalid: must be one of {valid}", name(k)))
     };
     if let Some(v) = obj.get("quality") {
         let s = choice(v, "quality", "interactive, balanced, reference")?;
-        item.quality = Quality::from_str(&s, true)
-            .map_err(|_| format!("run list: {} = {s:?} is invalid: must be interactive, balanced or reference", name("quality")))?;
+        item.quality = Quality::from_str(&s, true).map_err(|_| {
+            format!("run list: {} = {s:?} is invalid: must be interactive, balanced or reference", name("quality"))
+        })?;
     }
     if let Some(v) = obj.get("wipers") {
         let s = choice(v, "wipers", "off, intermittent, low, high")?;
-        item.wipers = WiperArg::from_str(&s, true)
-            .map_err(|_| format!("run list: {} = {s:?} is invalid: must be off, intermittent, low or high", name("wipers")))?;
+        item.wipers = WiperArg::from_str(&s, true).map_err(|_| {
+            format!("run list: {} = {s:?} is invalid: must be off, intermittent, low or high", name("wipers"))
+        })?;
     }
     if let Some(v) = obj.get("start_s") {
-        item.start_s = v
-            .as_f64()
-            .filter(|s| (0.0..=3600.0).contains(s))
-            .ok_or_else(|| format!("run list: {} = {v} is invalid: must be between 0 and 3600 s", name("start_s")))?
-            as f32;
+        item.start_s =
+            v.as_f64().filter(|s| (0.0..=3600.0).contains(s)).ok_or_else(|| {
+                format!("run list: {} = {v} is invalid: must be between 0 and 3600 s", name("start_s"))
+            })? as f32;
     }
     if let Some(v) = obj.get("frames") {
         item.frames = v
@@ -113,9 +118,11 @@ fn field(obj: &Map<String, Value>, defaults: &RunItem, at: &str) -> Result<RunIt
 
 /// The items of a run list, in its order.
 pub fn load(path: &Path, base: &Args) -> Result<Vec<RunItem>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("--run-list {}: cannot read ({e})", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| format!("--run-list {}: cannot read ({e})", path.display()))?;
     let value: Value = serde_json::from_str(&text).map_err(|e| format!("run list {}: {e}", path.display()))?;
-    let mut top = value.as_object().cloned().ok_or_else(|| "run list: must be a JSON object with \"items\"".to_string())?;
+    let mut top =
+        value.as_object().cloned().ok_or_else(|| "run list: must be a JSON object with \"items\"".to_string())?;
     let items = top.remove("items").ok_or_else(|| "run list: items is missing: a list of runs".to_string())?;
     let defaults = RunItem {
         seed: base.seed,
@@ -126,9 +133,10 @@ pub fn load(path: &Path, base: &Args) -> Result<Vec<RunItem>, String> {
         size: [base.size.x, base.size.y],
     };
     let defaults = field(&top, &defaults, "")?;
-    let items = items.as_array().filter(|a| !a.is_empty() && a.len() <= 100_000).ok_or_else(|| {
-        "run list: items is invalid: must be a list of 1 to 100000 objects".to_string()
-    })?;
+    let items = items
+        .as_array()
+        .filter(|a| !a.is_empty() && a.len() <= 100_000)
+        .ok_or_else(|| "run list: items is invalid: must be a list of 1 to 100000 objects".to_string())?;
     items
         .iter()
         .enumerate()
@@ -196,7 +204,8 @@ pub fn run(base: &Args, list: &Path, out: &Path, shard: Shard) -> Result<String,
 /// writes `index.json`.
 pub fn verify(dir: &Path) -> Result<String, String> {
     let list = dir.join("run_list.json");
-    let text = std::fs::read_to_string(&list).map_err(|_| format!("--verify {}: run_list.json is missing", dir.display()))?;
+    let text =
+        std::fs::read_to_string(&list).map_err(|_| format!("--verify {}: run_list.json is missing", dir.display()))?;
     let value: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", list.display()))?;
     let params: Vec<Value> = value["items"].as_array().cloned().unwrap_or_default();
     let expected: Vec<_> = params.iter().enumerate().map(|(k, p)| (stem(k), p.clone())).collect();

@@ -233,7 +233,10 @@ pub(crate) fn draw_glare_sprites(
                     None => {
                         let ratio = illuminance_lux / r.shown.illuminance_lux.max(f32::MIN_POSITIVE);
                         let recoloured = (r.shown.color - s.color).abs().max_element() > 1e-3;
-                        if !Arc::ptr_eq(&r.shown.psf, psf) || (ratio - 1.0).abs() > RELATIVE_BRIGHTNESS_STEP || recoloured {
+                        if !Arc::ptr_eq(&r.shown.psf, psf)
+                            || (ratio - 1.0).abs() > RELATIVE_BRIGHTNESS_STEP
+                            || recoloured
+                        {
                             r.pending = Some((make_assets(psf), 0));
                         }
                     }

@@ -203,7 +203,8 @@ pub(crate) fn discover_sources(
         for (entity, gt, point, spot, marker, material) in &candidates {
             let light_lm = point.map(|p| p.intensity).or(spot.map(|s| s.intensity));
             let light_color = point.map(|p| p.color).or(spot.map(|s| s.color)).map(LinearRgba::from);
-            let emissive = material.and_then(|m| materials.as_ref().and_then(|mats| mats.get(&m.0))).map(|m| m.emissive);
+            let emissive =
+                material.and_then(|m| materials.as_ref().and_then(|mats| mats.get(&m.0))).map(|m| m.emissive);
             let emissive_nits = emissive.map(luminance);
             // The colour of what made it a source: its light, else its surface.
             let mut color = light_color.or(emissive).unwrap_or(LinearRgba::WHITE);

@@ -20,7 +20,13 @@ fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32
         world.spawn((
             Camera3d::default(),
             RenderTarget::Image(target.into()),
-            Windshield { psf_compute: compute, method, spectral_samples: spectral, glare_reach_rad: 0.0, ..Windshield::default() },
+            Windshield {
+                psf_compute: compute,
+                method,
+                spectral_samples: spectral,
+                glare_reach_rad: 0.0,
+                ..Windshield::default()
+            },
         ));
     });
     for _ in 0..20 {

@@ -64,7 +64,8 @@ fn the_default_glare_is_a_streak_not_a_dot() {
     let ndc_x = (HEADLIGHT_M.x as f64 / -HEADLIGHT_M.z as f64) / (t * w as f64 / h as f64);
     let ndc_y = (HEADLIGHT_M.y as f64 / -HEADLIGHT_M.z as f64) / t;
     let (cx, cy) = ((1.0 + ndc_x) / 2.0 * w as f64, (1.0 - ndc_y) / 2.0 * h as f64);
-    let luma = |f: &[u8], i: usize| 0.2126 * f[4 * i] as f64 + 0.7152 * f[4 * i + 1] as f64 + 0.0722 * f[4 * i + 2] as f64;
+    let luma =
+        |f: &[u8], i: usize| 0.2126 * f[4 * i] as f64 + 0.7152 * f[4 * i + 1] as f64 + 0.0722 * f[4 * i + 2] as f64;
     let mut lit = Vec::new();
     for i in 0..w * h {
         let (x, y) = ((i % w) as f64 + 0.5 - cx, (i / w) as f64 + 0.5 - cy);
@@ -103,12 +104,16 @@ fn the_default_glare_is_a_streak_not_a_dot() {
         }
     }
     for side in [1i64, -1] {
-        let along: Vec<(i64, f64)> = profile.iter().filter(|(k, _)| **k * side > 6).map(|(k, v)| (*k * side, *v)).collect();
+        let along: Vec<(i64, f64)> =
+            profile.iter().filter(|(k, _)| **k * side > 6).map(|(k, v)| (*k * side, *v)).collect();
         let (frame_end, _) = *along.iter().max_by_key(|(k, _)| *k).expect("the axis leaves the lamp");
         let Some(&(end, _)) = along.iter().filter(|(_, v)| *v > 1.0).max_by_key(|(k, _)| *k) else { continue };
         let tail: Vec<f64> = along.iter().filter(|(k, _)| *k > end - 3 && *k <= end).map(|(_, v)| *v).collect();
         eprintln!("side {side}: lit to {end} of {frame_end} px along the streak, its last pixels {tail:?}");
-        assert!(end >= frame_end - 3 || tail.iter().all(|v| *v <= 8.0), "side {side}: the streak is cut off at {end} px: {tail:?}");
+        assert!(
+            end >= frame_end - 3 || tail.iter().all(|v| *v <= 8.0),
+            "side {side}: the streak is cut off at {end} px: {tail:?}"
+        );
     }
 }
 

@@ -50,7 +50,11 @@ impl Shard {
             return Err(OpticsError::BadSize { name: "shard count", value: count, valid: "between 1 and 1000000" });
         }
         if index >= count {
-            return Err(OpticsError::BadSize { name, value: index, valid: "below the shard count (indices are 0-based)" });
+            return Err(OpticsError::BadSize {
+                name,
+                value: index,
+                valid: "below the shard count (indices are 0-based)",
+            });
         }
         Ok(Self { index, count })
     }
@@ -79,8 +83,9 @@ impl Shard {
             if count.is_some() {
                 return Err(OpticsError::File {
                     path: "--shard-count".into(),
-                    reason: "give either --shard INDEX/COUNT or --shard-count (with the index from the engine), not both"
-                        .into(),
+                    reason:
+                        "give either --shard INDEX/COUNT or --shard-count (with the index from the engine), not both"
+                            .into(),
                 });
             }
             return Self::parse(text);

@@ -213,10 +213,18 @@ impl MultiScale {
         pow2("out_n", self.out_n, 32, 2048, "a power of two between 32 and 2048")?;
         pow2("sub_n", self.sub_n, 16, 512, "a power of two between 16 and 512")?;
         if !(1..=256).contains(&self.sub_patches) {
-            return Err(OpticsError::BadSize { name: "sub_patches", value: self.sub_patches, valid: "between 1 and 256" });
+            return Err(OpticsError::BadSize {
+                name: "sub_patches",
+                value: self.sub_patches,
+                valid: "between 1 and 256",
+            });
         }
         if self.line_rows == 1 || self.line_rows > 256 {
-            return Err(OpticsError::BadSize { name: "line_rows", value: self.line_rows, valid: "0 or between 2 and 256" });
+            return Err(OpticsError::BadSize {
+                name: "line_rows",
+                value: self.line_rows,
+                valid: "0 or between 2 and 256",
+            });
         }
         in_range("level_ratio", self.level_ratio, 1.5, 8.0, "between 1.5 and 8")?;
         in_range("observer_distance_m", self.observer_distance_m, 0.0, 3.0, "between 0 and 3 m")?;
@@ -396,8 +404,15 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
         for along in &directions {
             if ms.observer_distance_m == 0.0 {
                 // Every angle from the pupil's footprint: one set of rows.
-                let geometry =
-                    LineGeometry { center_m, along: *along, out_n, out_pitch, edges: band.to_vec(), level: 1, side: None };
+                let geometry = LineGeometry {
+                    center_m,
+                    along: *along,
+                    out_n,
+                    out_pitch,
+                    edges: band.to_vec(),
+                    level: 1,
+                    side: None,
+                };
                 samples += line_level(glass, &ms, Some(mean_field), &geometry, &mut out)?;
                 ffts += 1;
                 continue;
@@ -410,8 +425,15 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
                 for side in [1.0, -1.0] {
                     let offset = side * ms.observer_distance_m * theta_mid;
                     let c = [center_m[0] + offset * along[0], center_m[1] + offset * along[1]];
-                    let geometry =
-                        LineGeometry { center_m: c, along: *along, out_n, out_pitch, edges: edges.clone(), level: l, side: Some(side) };
+                    let geometry = LineGeometry {
+                        center_m: c,
+                        along: *along,
+                        out_n,
+                        out_pitch,
+                        edges: edges.clone(),
+                        level: l,
+                        side: Some(side),
+                    };
                     samples += line_level(glass, &ms, None, &geometry, &mut out)?;
                     ffts += 1;
                 }
@@ -526,7 +548,13 @@ fn azimuth_concentration(count: usize) -> f64 {
 /// 1979) filling the pupil's footprint, so that the average is that of the
 /// one patch. With it: evenly around the ring `d·θ_mid` the level's light
 /// leaves from, the first turned by the golden angle per level.
-fn sub_patch_centres(ms: &MultiScale, center: [f64; 2], size: f64, theta_mid: f64, level: usize) -> Vec<([f64; 2], f64)> {
+fn sub_patch_centres(
+    ms: &MultiScale,
+    center: [f64; 2],
+    size: f64,
+    theta_mid: f64,
+    level: usize,
+) -> Vec<([f64; 2], f64)> {
     let k = ms.sub_patches;
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
     if ms.observer_distance_m == 0.0 {
@@ -618,7 +646,8 @@ fn line_level<S: PatchSampler + ?Sized>(
     let m = smooth_length((ms.pupil_m / dx).ceil() as usize + 2);
     let k = ms.line_rows;
     let dy = ms.pupil_m / k as f64;
-    let grid = SampleGrid { center: g.center_m, along: g.along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
+    let grid =
+        SampleGrid { center: g.center_m, along: g.along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
     let t = glass.sample_rows(&grid)?;
     // The pupil's chord on each row, its ends weighted by the part of the
     // sample inside.

@@ -121,8 +121,9 @@ fn four_shards_give_the_one_process_run_bit_for_bit() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("psf-000005.npy is missing") && err.contains("1 of 8"), "{err}");
     std::fs::remove_file(sharded.join("psf-000006.json")).unwrap();
-    let err = String::from_utf8_lossy(&bin().args(["bake", "--verify", sharded.to_str().unwrap()]).output().unwrap().stderr)
-        .into_owned();
+    let err =
+        String::from_utf8_lossy(&bin().args(["bake", "--verify", sharded.to_str().unwrap()]).output().unwrap().stderr)
+            .into_owned();
     assert!(err.contains("psf-000006.json is missing") && err.contains("2 of 8"), "{err}");
 }
 
@@ -180,7 +181,8 @@ fn refused(cmd: &mut Command, needle: &str, out: &Path) {
     assert_eq!(o.status.code(), Some(2), "stderr {err}");
     assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
     assert!(err.contains(needle), "{err:?} should name {needle:?}");
-    let psfs = std::fs::read_dir(out).map(|r| r.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("psf-")).count());
+    let psfs = std::fs::read_dir(out)
+        .map(|r| r.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("psf-")).count());
     assert_eq!(psfs.unwrap_or(0), 0, "no PSF may be written");
 }
 
@@ -191,14 +193,32 @@ fn bad_specs_and_shards_are_refused_by_name() {
     let o = out.to_str().unwrap();
     let good = r#"{"glass_points_m": [[0.35, 0.45]], "wavelengths_nm": [550], "presets": ["interactive"]}"#;
     for (text, needle) in [
-        (r#"{"glass_points_m": [[0.35, 0.45]], "wavelengths_nm": [550], "presets": ["interactive"], "colour": 1}"#, "unknown field `colour`"),
-        (r#"{"glass_points_m": [[0.35, 0.45]], "wavelengths_nm": [900], "presets": ["interactive"]}"#, "wavelengths_nm[0]"),
-        (r#"{"glass_points_m": [[2.0, 0.45]], "wavelengths_nm": [550], "presets": ["interactive"]}"#, "glass_points_m[0][0]"),
-        (r#"{"glass_points_m": [[0.3, 0.4]], "incidences_deg": [95], "wavelengths_nm": [550], "presets": ["interactive"]}"#, "incidences_deg[0]"),
+        (
+            r#"{"glass_points_m": [[0.35, 0.45]], "wavelengths_nm": [550], "presets": ["interactive"], "colour": 1}"#,
+            "unknown field `colour`",
+        ),
+        (
+            r#"{"glass_points_m": [[0.35, 0.45]], "wavelengths_nm": [900], "presets": ["interactive"]}"#,
+            "wavelengths_nm[0]",
+        ),
+        (
+            r#"{"glass_points_m": [[2.0, 0.45]], "wavelengths_nm": [550], "presets": ["interactive"]}"#,
+            "glass_points_m[0][0]",
+        ),
+        (
+            r#"{"glass_points_m": [[0.3, 0.4]], "incidences_deg": [95], "wavelengths_nm": [550], "presets": ["interactive"]}"#,
+            "incidences_deg[0]",
+        ),
         (r#"{"glass_points_m": [], "wavelengths_nm": [550], "presets": ["interactive"]}"#, "glass_points_m"),
         (r#"{"glass_points_m": [[0.3, 0.4]], "wavelengths_nm": [550], "presets": ["ultra"]}"#, "presets[0]"),
-        (r#"{"glass_points_m": [[0.3, 0.4]], "wavelengths_nm": [550], "presets": [{"name": "x", "n": 100, "reach_deg": 3, "pupil_mm": 6, "observer_distance_m": 0, "pupil_diffraction": false}]}"#, "presets[0].n"),
-        (r#"{"glass_points_m": [[0.3, 0.4]], "wavelengths_nm": [550], "presets": ["interactive"], "format": "tiff"}"#, "format"),
+        (
+            r#"{"glass_points_m": [[0.3, 0.4]], "wavelengths_nm": [550], "presets": [{"name": "x", "n": 100, "reach_deg": 3, "pupil_mm": 6, "observer_distance_m": 0, "pupil_diffraction": false}]}"#,
+            "presets[0].n",
+        ),
+        (
+            r#"{"glass_points_m": [[0.3, 0.4]], "wavelengths_nm": [550], "presets": ["interactive"], "format": "tiff"}"#,
+            "format",
+        ),
         (r#"{"glass_points_m": [[0.3, 0.4]], "wavelengths_nm": [550]"#, "EOF"),
     ] {
         let spec = write_spec(&dir.join("bad.json"), text);

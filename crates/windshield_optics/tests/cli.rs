@@ -317,16 +317,22 @@ fn accuracy_quick_sweep_shows_error_falling_with_each_knob() {
 #[test]
 fn straylight_reaches_wide_angles_multi_scale() {
     let wide = json(
-        &bin().args(["straylight", "--reach-deg", "6", "--n", "256", "--observer", "none", "--angles-deg", "1,2,5"]).output().unwrap(),
+        &bin()
+            .args(["straylight", "--reach-deg", "6", "--n", "256", "--observer", "none", "--angles-deg", "1,2,5"])
+            .output()
+            .unwrap(),
     );
-    let fine = json(&bin().args(["straylight", "--n", "2048", "--observer", "none", "--angles-deg", "1,2,5"]).output().unwrap());
+    let fine = json(
+        &bin().args(["straylight", "--n", "2048", "--observer", "none", "--angles-deg", "1,2,5"]).output().unwrap(),
+    );
     let at = |r: &serde_json::Value, i: usize| r["angles"][i]["glass_psf_sr"].as_f64();
     for i in 0..2 {
         let (w, f) = (at(&wide, i).unwrap(), at(&fine, i).unwrap());
         assert!((w / f - 1.0).abs() < 0.15, "angle {i}: multi-scale {w:.4} vs 2048² {f:.4} sr⁻¹");
     }
     assert!(at(&wide, 2).is_some_and(|v| v > 0.0), "5° is inside the reach");
-    let refused = bin().args(["straylight", "--reach-deg", "6", "--mask", "x.npy", "--pitch-um", "1"]).output().unwrap();
+    let refused =
+        bin().args(["straylight", "--reach-deg", "6", "--mask", "x.npy", "--pitch-um", "1"]).output().unwrap();
     assert!(!refused.status.success() && String::from_utf8_lossy(&refused.stderr).contains("--reach-deg"));
 }
 

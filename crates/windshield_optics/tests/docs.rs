@@ -99,6 +99,7 @@ fn the_readme_app_is_the_minimal_example() {
     let start = readme.find("```rust\n").expect("a rust block in the README") + "```rust\n".len();
     let code = &readme[start..start + readme[start..].find("```").unwrap()];
     let example = std::fs::read_to_string(repo().join("examples/minimal.rs")).unwrap();
-    let body: String = example.lines().skip_while(|l| l.starts_with("//!") || l.is_empty()).map(|l| format!("{l}\n")).collect();
+    let body: String =
+        example.lines().skip_while(|l| l.starts_with("//!") || l.is_empty()).map(|l| format!("{l}\n")).collect();
     assert_eq!(body, code, "examples/minimal.rs differs from the README's app");
 }

@@ -45,7 +45,13 @@ fn binned(grid: &[f64], n: usize, pitch_rad: f64, edges: &[f64]) -> Vec<f64> {
 /// sinc²(f_xΔx)·sinc²(f_yΔx) (measured on a clean disc against the Airy
 /// tail: 0.92 at 4°), and the residue's 1 µm table is seen through a tent
 /// of about the same transfer there.
-fn reference_on(glass: &WiperSystem, center: [f64; 2], out_n: usize, out_pitch: f64, pupil_diffraction: bool) -> Vec<f64> {
+fn reference_on(
+    glass: &WiperSystem,
+    center: [f64; 2],
+    out_n: usize,
+    out_pitch: f64,
+    pupil_diffraction: bool,
+) -> Vec<f64> {
     let (n, pupil_m) = (4096usize, 6e-3);
     let t = glass.micro_patch_sampled(center, pupil_m, n, None, HELIUM_D_M, PatchSampling::Point).unwrap();
     let pupil = masks::disc(n, n as f64, 2);
@@ -153,7 +159,13 @@ fn the_focused_observer_sees_each_angle_through_the_glass_it_looks_through() {
         }
     }
     impl PatchSampler for OffsetGrating {
-        fn sample(&self, c: [f64; 2], size_m: f64, n: usize, _: PatchSampling) -> Result<Vec<Complex<f64>>, OpticsError> {
+        fn sample(
+            &self,
+            c: [f64; 2],
+            size_m: f64,
+            n: usize,
+            _: PatchSampling,
+        ) -> Result<Vec<Complex<f64>>, OpticsError> {
             let pitch = size_m / n as f64;
             Ok((0..n * n)
                 .map(|k| {
@@ -170,7 +182,8 @@ fn the_focused_observer_sees_each_angle_through_the_glass_it_looks_through() {
                 .map(|k| {
                     let x = ((k % g.n_along) as f64 - (g.n_along / 2) as f64) * g.pitch_along_m;
                     let y = ((g.rows / 2) as f64 - (k / g.n_along) as f64) * g.pitch_across_m;
-                    let p = [g.center[0] + x * g.along[0] - y * g.along[1], g.center[1] + x * g.along[1] + y * g.along[0]];
+                    let p =
+                        [g.center[0] + x * g.along[0] - y * g.along[1], g.center[1] + x * g.along[1] + y * g.along[0]];
                     Complex::new(Self::t(p), 0.0)
                 })
                 .collect())

@@ -12,8 +12,8 @@ use crate::maths::psf_texture::psf_texture;
 use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use std::sync::Arc;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
-use windshield_optics::straylight::Eye;
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, SpectralPsf, common_grid, spectral_psf};
+use windshield_optics::straylight::Eye;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{
     Field, Grid, HELIUM_D_M, Method, OpticsError, Propagation, Propagator, fresnel_limit_m, masks,
@@ -67,8 +67,7 @@ impl PsfJob {
             refraction: settings.refraction,
             // A bright source's reach doubled per level, its drawn grid
             // with it (the same pitch), to the limits of both.
-            reach_rad: (settings.glare_reach_rad as f64 * (1u32 << inputs.reach_level) as f64)
-                .min(20f64.to_radians()),
+            reach_rad: (settings.glare_reach_rad as f64 * (1u32 << inputs.reach_level) as f64).min(20f64.to_radians()),
             focused_observer: settings.focused_observer,
             pupil_diffraction: settings.pupil_diffraction,
             // Validated with the Windshield: in range.
@@ -232,8 +231,11 @@ impl PsfJob {
                 }
                 _ => {
                     let t = std::time::Instant::now();
-                    let mut psf =
-                        if job.multiscale() { super::multiscale_job::run(&job.wide())? } else { job.finish(prepared?, gpu_error, false)? };
+                    let mut psf = if job.multiscale() {
+                        super::multiscale_job::run(&job.wide())?
+                    } else {
+                        job.finish(prepared?, gpu_error, false)?
+                    };
                     psf.texture = Some(Arc::new(psf_texture(&psf)));
                     psf.compute_s = t.elapsed().as_secs_f32();
                     Ok(psf)

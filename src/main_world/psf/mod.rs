@@ -143,7 +143,9 @@ pub(crate) fn compute_psfs(
         for f in failures {
             match cache.note_warning(&f) {
                 Warning::New => warn!("windshield {shield}: {f}"),
-                Warning::Last => warn!("windshield {shield}: {f} (further PSF warnings of this windshield are not shown)"),
+                Warning::Last => {
+                    warn!("windshield {shield}: {f} (further PSF warnings of this windshield are not shown)")
+                }
                 Warning::Seen => {}
             }
         }

@@ -41,7 +41,8 @@ pub(crate) struct WideGlare<'a> {
 /// The PSF (see the module docs).
 pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
     let n = w.n;
-    let band = (w.spectral_samples > 1).then(|| Band::try_new(380e-9, 780e-9, w.spectral_samples as usize)).transpose()?;
+    let band =
+        (w.spectral_samples > 1).then(|| Band::try_new(380e-9, 780e-9, w.spectral_samples as usize)).transpose()?;
     let ms = MultiScale {
         pupil_m: w.pupil_m,
         // The core needs a quarter of its Nyquist angle only; the rows hold
@@ -111,7 +112,13 @@ pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
             .collect()
     });
     let psf = GlarePsf::new(n, pitch, intensity, rgb, total as f32);
-    Ok(GlarePsf { core_half_width: 0, edge_taper: false, edge_over_peak: edge_over_peak(&grid), ffts: grid.ffts, ..psf })
+    Ok(GlarePsf {
+        core_half_width: 0,
+        edge_taper: false,
+        edge_over_peak: edge_over_peak(&grid),
+        ffts: grid.ffts,
+        ..psf
+    })
 }
 
 /// The brightest glare in the outer tenth of the reach over the brightest
@@ -171,5 +178,6 @@ fn bilinear(v: &[f64], n: usize, y: f64, x: f64) -> f64 {
     let at = |yy: f64, xx: f64| {
         if yy < 0.0 || xx < 0.0 || yy >= n as f64 || xx >= n as f64 { 0.0 } else { v[yy as usize * n + xx as usize] }
     };
-    (at(y0, x0) * (1.0 - fx) + at(y0, x0 + 1.0) * fx) * (1.0 - fy) + (at(y0 + 1.0, x0) * (1.0 - fx) + at(y0 + 1.0, x0 + 1.0) * fx) * fy
+    (at(y0, x0) * (1.0 - fx) + at(y0, x0 + 1.0) * fx) * (1.0 - fy)
+        + (at(y0 + 1.0, x0) * (1.0 - fx) + at(y0 + 1.0, x0 + 1.0) * fx) * fy
 }

@@ -96,7 +96,12 @@ pub fn oblique_psf<T: Real>(
 /// the stretch takes it (energy kept, and a streak one sample wide stays
 /// whole where sampling the glass grid would step along it). Returns the
 /// view's density and pitch.
-pub fn foreshorten_glare(density: &[f64], n: usize, pitch_rad: f64, view: ObliqueView) -> Result<(Vec<f64>, f64), OpticsError> {
+pub fn foreshorten_glare(
+    density: &[f64],
+    n: usize,
+    pitch_rad: f64,
+    view: ObliqueView,
+) -> Result<(Vec<f64>, f64), OpticsError> {
     let view = view.validate()?;
     if density.len() != n * n {
         return Err(OpticsError::SizeMismatch { name: "glare density", expected: n * n, got: density.len() });
@@ -133,4 +138,3 @@ pub fn foreshorten_glare(density: &[f64], n: usize, pitch_rad: f64, view: Obliqu
     }
     Ok((out, pitch_rad / squash))
 }
-

@@ -264,7 +264,8 @@ impl WiperSystem {
     /// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of each patch sample.
     fn patch_residues(&self, center: [f64; 2], size_m: f64, n: usize, sampling: PatchSampling) -> Vec<(f64, f64)> {
         let pitch = size_m / n as f64;
-        let grid = SampleGrid { center, along: [1.0, 0.0], pitch_along_m: pitch, n_along: n, pitch_across_m: pitch, rows: n };
+        let grid =
+            SampleGrid { center, along: [1.0, 0.0], pitch_along_m: pitch, n_along: n, pitch_across_m: pitch, rows: n };
         self.grid_residues(&grid, sampling)
     }
 

@@ -224,7 +224,13 @@ fn load_spec(path: &Path) -> Result<(Spec, Vec<Preset>, Vec<Item>), UserError> {
             for &incidence_deg in &spec.incidences_deg {
                 for &plane_deg in &spec.planes_of_incidence_deg {
                     for &wavelength_nm in &spec.wavelengths_nm {
-                        items.push(Item { preset: preset.clone(), glass_point_m, incidence_deg, plane_deg, wavelength_nm });
+                        items.push(Item {
+                            preset: preset.clone(),
+                            glass_point_m,
+                            incidence_deg,
+                            plane_deg,
+                            wavelength_nm,
+                        });
                     }
                 }
             }
@@ -364,7 +370,9 @@ fn verify(dir: &Path, spec_path: Option<&Path>) -> Result<String, UserError> {
     match std::fs::read_to_string(&own) {
         Ok(t) if t == canonical => {}
         Ok(_) => return Err(UserError(format!("--verify {}: spec.json differs from --spec", dir.display()))),
-        Err(_) => return Err(UserError(format!("--verify {}: spec.json is missing (not a bake folder)", dir.display()))),
+        Err(_) => {
+            return Err(UserError(format!("--verify {}: spec.json is missing (not a bake folder)", dir.display())));
+        }
     }
     let expected: Vec<_> = items.iter().enumerate().map(|(k, it)| (stem(k), it.params(&spec))).collect();
     batch::verify(dir, &expected, index_header(&canonical, items.len()))?;

@@ -180,7 +180,10 @@ pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
         let (max_bin, energy, de, vis) =
             compare(&drawn_from(&single_window(&glass, n).0, d), &drawn_from(&with_pupil, d), d, reach_deg);
         points.push(GlarePoint {
-            label: format!("single window {n}² (tapered, ±{:.2}°; pupil's diffraction drawn)", HELIUM_D_M * n as f64 / (2.0 * PUPIL_M) * 57.2958),
+            label: format!(
+                "single window {n}² (tapered, ±{:.2}°; pupil's diffraction drawn)",
+                HELIUM_D_M * n as f64 / (2.0 * PUPIL_M) * 57.2958
+            ),
             seconds: median(times),
             max_bin_error: max_bin,
             energy_error: energy,
@@ -189,8 +192,10 @@ pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
         });
     }
     let default = MultiScale { reach_rad: reach, out_n: if quick { 128 } else { 256 }, ..MultiScale::DEFAULT };
-    let mut configs: Vec<(String, MultiScale)> =
-        vec![("multi-scale default, pupil's diffraction drawn".into(), MultiScale { pupil_diffraction: true, ..default })];
+    let mut configs: Vec<(String, MultiScale)> = vec![(
+        "multi-scale default, pupil's diffraction drawn".into(),
+        MultiScale { pupil_diffraction: true, ..default },
+    )];
     for rows in [8usize, 16, 32] {
         configs.push((format!("multi-scale, {rows} rows"), MultiScale { line_rows: rows, ..default }));
     }
