@@ -106,8 +106,9 @@ fn four_shards_give_the_one_process_run_bit_for_bit() {
     let glare = item["result"]["glare_fraction"].as_f64().unwrap();
     assert!(glare > 0.0 && (sum / glare - 1.0).abs() < 1e-5, "file sum {sum} vs record {glare}");
     assert!(index["psf"]["units"].as_str().unwrap().contains("sr^-1"));
-    // Item 3 is (point 0, 40°, 650 nm): oblique, so its pitch is the
-    // glass's stretched by 1/cos 40° (the foreshortening).
+    // Items run point × incidence × wavelength, the last fastest: item 2
+    // is (point 0, 40°, 450 nm), oblique, so its pitch is item 0's (the
+    // same point and wavelength at 0°) stretched by 1/cos 40°.
     let item2 = &index["items"][2];
     assert_eq!(item2["params"]["incidence_deg"], 40.0);
     let p0 = index["items"][0]["result"]["angular_pitch_rad"].as_f64().unwrap();
