@@ -215,6 +215,12 @@ pub struct Windshield {
     /// A source's PSF is recomputed when its incidence moves by more than
     /// this, radians. Default 0.5° (0.0087); 0–0.2.
     pub incidence_tolerance_rad: f32,
+    /// A source's PSF is recomputed when its point on the glass moves by
+    /// more than this many pupil diameters. Default 0.25 (1.5 mm for the
+    /// eye's 6 mm); 0–4. `windshield-optics accuracy` measures what each
+    /// tolerance costs in error against how often a moving source then
+    /// needs a new PSF.
+    pub glass_tolerance_pupils: f32,
 }
 
 impl Windshield {
@@ -251,6 +257,7 @@ impl Windshield {
         source_threshold_lm: 400.0,
         emissive_threshold_nits: 1000.0,
         incidence_tolerance_rad: 0.008_726_646,
+        glass_tolerance_pupils: 0.25,
     };
 
     /// Clean glass: glare appears only where wipers streak it.
@@ -358,6 +365,7 @@ impl Windshield {
         range("source_threshold_lm", self.source_threshold_lm, 0.0, f32::MAX, "lm")?;
         range("emissive_threshold_nits", self.emissive_threshold_nits, 0.0, f32::MAX, "nits")?;
         range("incidence_tolerance_rad", self.incidence_tolerance_rad, 0.0, 0.2, "rad")?;
+        range("glass_tolerance_pupils", self.glass_tolerance_pupils, 0.0, 4.0, "pupil diameters")?;
         Ok(())
     }
 

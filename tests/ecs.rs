@@ -137,6 +137,24 @@ fn a_static_scene_does_no_psf_work_after_the_first_frames_and_moving_one_light_r
     assert_eq!((s.sources_visible, s.sources_culled, s.psfs_started), (1, 1, 0));
 }
 
+/// The glass tolerance is a setting: a light whose ray moves about 0.8 mm
+/// on the glass (3.4 cm sideways at 30 m, seen from 0.7 m) keeps its PSF
+/// under the default quarter pupil (1.5 mm) and gets a new one under 0.05
+/// pupil (0.3 mm). Its incidence changes by 0.07°, under the 0.5° tolerance.
+#[test]
+fn the_glass_tolerance_decides_when_a_moving_source_is_recomputed() {
+    for (tolerance, recomputed) in [(0.25, 0), (0.05, 1)] {
+        let mut app = app();
+        let cam = camera(&mut app, Windshield { glass_tolerance_pupils: tolerance, ..default() });
+        let a = light(&mut app, Vec3::new(-1.0, 0.0, -30.0));
+        settle(&mut app, cam);
+        *app.world_mut().get_mut::<GlobalTransform>(a).unwrap() =
+            GlobalTransform::from_translation(Vec3::new(-1.034, 0.0, -30.0));
+        app.update();
+        assert_eq!(stats(&app, cam).psfs_started, recomputed, "tolerance {tolerance} pupils");
+    }
+}
+
 #[test]
 fn toggling_a_setting_recomputes_exactly_what_depends_on_it() {
     let mut app = app();
@@ -230,6 +248,12 @@ fn presets_validate_and_the_default_is_streaked_glass() {
         (Windshield { glare_reach_rad: -0.01, ..default() }, "glare_reach_rad", "0.1-20 degrees"),
         (Windshield { glare_reach_rad: 1.0, ..default() }, "glare_reach_rad", "0.1-20 degrees"),
         (Windshield { glare_reach_rad: f32::NAN, ..default() }, "glare_reach_rad", "0.1-20 degrees"),
+        (Windshield { glass_tolerance_pupils: -0.1, ..default() }, "glass_tolerance_pupils", "between 0 and 4"),
+        (
+            Windshield { glass_tolerance_pupils: f32::INFINITY, ..default() },
+            "glass_tolerance_pupils",
+            "between 0 and 4",
+        ),
     ] {
         let e = bad.validate().unwrap_err();
         assert!(e.contains(field) && e.contains(range), "{e}");

@@ -1,18 +1,47 @@
 #!/usr/bin/env bash
-# Times windshield-optics' Fresnel PSF (mask -> intensity, f32) against
-# FFTW's complex 2-D FFT of the same size, in one run on one machine.
-# Needs: apt-get install -y libfftw3-dev. Output: JSON lines on stdout.
+# The CPU path's three ratios in one run on one machine, interleaved so that
+# a slow spell of a shared machine falls on both sides of each ratio:
+#   - windshield-optics' Fresnel PSF (mask -> intensity, f32) against FFTW's
+#     complex 2-D FFT of the same size (fftwf, FFTW_MEASURE), one and two
+#     threads;
+#   - the PSF on two threads against one;
+#   - the 512² micro patch against the 512² PSF, one thread.
+# Needs: apt-get install -y libfftw3-dev. Output: JSON lines on stdout, then
+# one summary line per ratio (medians of the rounds' medians).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/bevy_windshield_diffraction-target}"
-cargo build --release -q -p windshield_optics --bin windshield-optics
+cargo build --release -q -p windshield_optics --features cli --bin windshield-optics
 bin="$CARGO_TARGET_DIR/release/windshield-optics"
 fftw="$CARGO_TARGET_DIR/fftw_c2c"
 gcc -O3 -march=native docs/bench/fftw_c2c.c -o "$fftw" -lfftw3f_threads -lfftw3f -lm -lpthread
+repeat="${REPEAT:-30}"
+log="$(mktemp)"
 echo "# $(nproc) cores: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
-for n in ${SIZES:-256 512 1024 2048}; do
-  for t in 1 2; do
-    "$fftw" "$n" "$t" "${REPEAT:-30}"
-    "$bin" bench --n "$n" --method fresnel --precision f32 --threads "$t" --repeat "${REPEAT:-30}"
+for round in $(seq "${ROUNDS:-3}"); do
+  for n in ${SIZES:-512 1024 2048}; do
+    for t in 1 2; do
+      "$fftw" "$n" "$t" "$repeat" | sed "s/^{/{\"round\":$round,\"what\":\"fftw\",/" | tee -a "$log"
+      "$bin" bench --what psf --n "$n" --threads "$t" --repeat "$repeat" | sed "s/^{/{\"round\":$round,/" | tee -a "$log"
+    done
   done
+  "$bin" bench --what patch --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,/" | tee -a "$log"
 done
+python3 - "$log" <<'EOF'
+import json, statistics, sys
+rows = [json.loads(l) for l in open(sys.argv[1])]
+def med(what, n, t, r):
+    return next(x["median_seconds"] for x in rows if x["what"] == what and x["n"] == n and x["threads"] == t and x["round"] == r)
+rounds = sorted({x["round"] for x in rows})
+sizes = sorted({x["n"] for x in rows if x["what"] == "fftw"})
+for n in sizes:
+    for t in (1, 2):
+        r = [med("psf", n, t, k) / med("fftw", n, t, k) for k in rounds]
+        print(json.dumps({"ratio": "psf/fftw", "n": n, "threads": t, "median": statistics.median(r), "rounds": r}))
+    r = [med("psf", n, 1, k) / med("psf", n, 2, k) for k in rounds]
+    print(json.dumps({"ratio": "psf 1 thread / 2 threads", "n": n, "median": statistics.median(r), "rounds": r}))
+if 512 in sizes:
+    r = [med("patch", 512, 1, k) / med("psf", 512, 1, k) for k in rounds]
+    print(json.dumps({"ratio": "patch/psf", "n": 512, "threads": 1, "median": statistics.median(r), "rounds": r}))
+EOF
+rm -f "$log"

@@ -84,6 +84,10 @@ pub struct Args {
     /// Patch samples per side (power of two, 64-2048; default: the preset's).
     #[arg(long)]
     pub patch: Option<u32>,
+    /// How far a source's point on the glass may move before its PSF is
+    /// recomputed, pupil diameters (0-4; default: the preset's, 0.25).
+    #[arg(long)]
+    pub glass_tolerance_pupils: Option<f32>,
     /// No glare (the wipers still run).
     #[arg(long)]
     pub no_glare: bool,
@@ -165,6 +169,10 @@ impl Args {
         }
         if let Some(n) = self.patch {
             w.patch_resolution = n;
+        }
+        if let Some(t) = self.glass_tolerance_pupils {
+            // Validated with the rest of the Windshield when it is spawned.
+            w.glass_tolerance_pupils = t;
         }
         w.glare = !self.no_glare;
         if self.convolution {

@@ -9,6 +9,7 @@ use super::GlarePsf;
 use bevy::asset::RenderAssetUsages;
 use bevy::image::Image;
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use windshield_optics::storage::{mip_levels, rgba16f_mip_chain};
 
 /// Largest value a glare quad (or the convolution) writes into the HDR
 /// target (after the camera's exposure). Bevy's HDR target is Rgba16Float
@@ -39,11 +40,6 @@ pub(crate) fn psf_image(psf: &GlarePsf) -> (Image, f32) {
     // The whole chain, sampled trilinearly whatever the app's default.
     image.sampler = bevy::image::ImageSampler::linear();
     (image, peak)
-}
-
-/// Mip levels of an n×n PSF texture (n a power of two): n, n/2 … 1.
-fn mip_levels(n: usize) -> usize {
-    n.max(1).trailing_zeros() as usize + 1
 }
 
 /// The PSF's glare per sample, linear RGB, with the unit-sum normalisation
@@ -97,30 +93,8 @@ pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
         None => psf.intensity.iter().enumerate().filter(|(i, _)| !core(*i)).map(|(_, v)| *v).fold(0.0f32, f32::max),
     };
     let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
-    let mut level: Vec<[f32; 3]> = weights.iter().map(|v| v.map(|c| (c * inv).max(0.0))).collect();
-    let mut side = n;
-    let mut data = Vec::with_capacity(weights.len() * 8 * 4 / 3 + 8);
-    for _ in 0..mip_levels(n) {
-        for v in &level {
-            for ch in [v[0], v[1], v[2], 1.0] {
-                data.extend_from_slice(&half::f16::from_f32(ch).to_le_bytes());
-            }
-        }
-        if side == 1 {
-            break;
-        }
-        let half_side = side / 2;
-        level = (0..half_side * half_side)
-            .map(|i| {
-                let (y, x) = (2 * (i / half_side), 2 * (i % half_side));
-                let at = |yy: usize, xx: usize| level[yy * side + xx];
-                let q = [at(y, x), at(y, x + 1), at(y + 1, x), at(y + 1, x + 1)];
-                std::array::from_fn(|c| 0.25 * (q[0][c] + q[1][c] + q[2][c] + q[3][c]))
-            })
-            .collect();
-        side = half_side;
-    }
-    (data, peak)
+    let level: Vec<[f32; 3]> = weights.iter().map(|v| v.map(|c| c * inv)).collect();
+    (rgba16f_mip_chain(&level, n), peak)
 }
 
 #[cfg(test)]

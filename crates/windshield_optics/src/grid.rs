@@ -84,7 +84,10 @@ impl<T: Real> Field<T> {
     /// A field from complex samples; every sample must be finite.
     pub fn try_new(grid: Grid, data: Vec<Complex<T>>) -> Result<Self, OpticsError> {
         check_len("field", grid, data.len())?;
-        if let Some(i) = data.iter().position(|z| !(z.re.is_finite() && z.im.is_finite())) {
+        // One branch-free pass; the position only on failure.
+        if !all_finite(&data)
+            && let Some(i) = data.iter().position(|z| !(z.re.is_finite() && z.im.is_finite()))
+        {
             return Err(bad_sample("field", grid, i, data[i].norm().as_f64(), "finite"));
         }
         Ok(Self { grid, data })
@@ -95,7 +98,12 @@ impl<T: Real> Field<T> {
     /// 16-bit files and phase factors.
     pub fn try_transmittance(grid: Grid, data: Vec<Complex<T>>) -> Result<Self, OpticsError> {
         let field = Self::try_new(grid, data)?;
-        if let Some(i) = field.data.iter().position(|z| z.norm().as_f64() > 1.0 + 1e-6) {
+        // |z|² against the squared bound (no hypot per sample), in one
+        // branch-free pass; the position only on failure.
+        let too_bright = |z: &Complex<T>| z.norm_sqr().as_f64() > (1.0 + 1e-6f64).powi(2);
+        if max_norm_sqr(&field.data).as_f64() > (1.0 + 1e-6f64).powi(2)
+            && let Some(i) = field.data.iter().position(too_bright)
+        {
             let value = field.data[i].norm().as_f64();
             return Err(bad_sample("mask", grid, i, value, "finite with modulus in [0, 1]"));
         }
@@ -165,19 +173,7 @@ impl<T: Real> Field<T> {
     pub fn check_finite(&self) -> Result<(), OpticsError> {
         use rayon::prelude::*;
         let n = self.grid.n;
-        let bad_row = self.data.par_chunks_exact(n).position_first(|row| {
-            let mut lanes = [T::zero(); 8];
-            let mut chunks = row.chunks_exact(4);
-            for ch in &mut chunks {
-                for (k, z) in ch.iter().enumerate() {
-                    lanes[2 * k] = lanes[2 * k] + (z.re - z.re);
-                    lanes[2 * k + 1] = lanes[2 * k + 1] + (z.im - z.im);
-                }
-            }
-            let rest = chunks.remainder().iter().fold(T::zero(), |a, z| a + (z.re - z.re) + (z.im - z.im));
-            let probe = lanes.iter().fold(rest, |a, &l| a + l);
-            probe != T::zero()
-        });
+        let bad_row = self.data.par_chunks_exact(n).position_first(|row| !all_finite(row));
         match bad_row {
             None => Ok(()),
             Some(y) => {
@@ -187,6 +183,36 @@ impl<T: Real> Field<T> {
             }
         }
     }
+}
+
+/// Whether every sample is finite, in one branch-free pass: `x − x` is 0
+/// for a finite `x` and NaN for ±∞ or NaN, summed in eight independent lanes
+/// so that the loop vectorises.
+fn all_finite<T: Real>(data: &[Complex<T>]) -> bool {
+    let mut lanes = [T::zero(); 8];
+    let mut chunks = data.chunks_exact(4);
+    for ch in &mut chunks {
+        for (k, z) in ch.iter().enumerate() {
+            lanes[2 * k] = lanes[2 * k] + (z.re - z.re);
+            lanes[2 * k + 1] = lanes[2 * k + 1] + (z.im - z.im);
+        }
+    }
+    let rest = chunks.remainder().iter().fold(T::zero(), |a, z| a + (z.re - z.re) + (z.im - z.im));
+    lanes.iter().fold(rest, |a, &l| a + l) == T::zero()
+}
+
+/// The largest |z|² of finite samples, in eight independent lanes.
+fn max_norm_sqr<T: Real>(data: &[Complex<T>]) -> T {
+    let mut lanes = [T::zero(); 8];
+    let mut chunks = data.chunks_exact(8);
+    for ch in &mut chunks {
+        for (l, z) in lanes.iter_mut().zip(ch) {
+            let m = z.norm_sqr();
+            *l = if m > *l { m } else { *l };
+        }
+    }
+    let rest = chunks.remainder().iter().map(|z| z.norm_sqr());
+    lanes.into_iter().chain(rest).fold(T::zero(), |a, m| if m > a { m } else { a })
 }
 
 fn check_len(name: &'static str, grid: Grid, got: usize) -> Result<(), OpticsError> {

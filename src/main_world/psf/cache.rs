@@ -118,7 +118,8 @@ impl SourceRecord {
     /// Marks it stale when its inputs moved past the tolerances or its
     /// patch was swept.
     fn refresh(&mut self, inputs: PsfInputs, swept: bool, settings: &Windshield) {
-        let moved = (self.inputs.glass_uv_m - inputs.glass_uv_m).length() > 0.25 * settings.pupil_diameter_m
+        let moved = (self.inputs.glass_uv_m - inputs.glass_uv_m).length()
+            > settings.glass_tolerance_pupils * settings.pupil_diameter_m
             || (self.inputs.incidence_rad - inputs.incidence_rad).abs() > settings.incidence_tolerance_rad
             || self.inputs.spectrum != inputs.spectrum
             || self.inputs.settings != inputs.settings

@@ -156,6 +156,125 @@ impl BladeProfile {
     }
 }
 
+/// [`BladeProfile::mean`] at one footprint over a range of radii, as the
+/// piecewise-linear function it is: `I₂` is linear between its 1 µm
+/// samples, so `(I₂(r+h) − 2I₂(r) + I₂(r−h))/h²` is linear in `r` wherever
+/// none of `r`, `r ± h` crosses a sample, i.e. between knots at the offsets
+/// 0, `frac(h/step)` and `1 − frac(h/step)` of each 1 µm cell. Tabulated at
+/// those knots it is [`BladeProfile::mean`] itself up to the rounding of
+/// that second difference (tested), read with one interpolation instead of three far-apart ones: what
+/// a micro patch of 262 144 samples per source pays per sample.
+#[derive(Debug, Clone)]
+pub struct TentTable {
+    /// Radius of cell 0's first knot (a 1 µm sample of the profile), metres.
+    pub(crate) r0_m: f64,
+    /// The two inner knots of every cell, as fractions of the cell, a ≤ b.
+    pub(crate) knots: [f64; 2],
+    /// Per segment (three a cell): the value at its first knot and the
+    /// slope per cell fraction, interleaved.
+    pub(crate) segments: Vec<[f64; 2]>,
+    /// Radii outside which the filtered profile is exactly 0.
+    pub(crate) zero_below_m: f64,
+    pub(crate) zero_above_m: f64,
+    /// The largest cell coordinate read: just below the number of cells.
+    pub(crate) last_x: f64,
+}
+
+impl TentTable {
+    /// δ filtered at this table's footprint at radius `r_m`, in [0, 1]
+    /// (0 off the blade; radii outside the tabulated range read its ends).
+    /// Branch-free, so that a row of samples runs several to an instruction.
+    #[inline(always)]
+    pub fn at(&self, r_m: f64) -> f64 {
+        let inside = r_m > self.zero_below_m && r_m < self.zero_above_m;
+        let x = ((r_m - self.r0_m) * (1.0 / PROFILE_STEP_M)).clamp(0.0, self.last_x);
+        // SAFETY: x is finite and in [0, cells) after the clamp (NaN radii
+        // cannot occur: they come from sqrt of a sum of squares of finite
+        // glass coordinates), so it fits an i32 (cells < 2^31).
+        let k = unsafe { x.to_int_unchecked::<i32>() } as usize;
+        let f = x - k as f64;
+        let [a, b] = self.knots;
+        let (above_a, above_b) = (f >= a, f >= b);
+        let seg = 3 * k + above_a as usize + above_b as usize;
+        let start = if above_b {
+            b
+        } else if above_a {
+            a
+        } else {
+            0.0
+        };
+        // SAFETY: k < cells and seg < 3·cells = segments.len().
+        let [v, slope] = unsafe { *self.segments.get_unchecked(seg) };
+        let value = (v + (f - start) * slope).clamp(0.0, 1.0);
+        if inside { value } else { 0.0 }
+    }
+}
+
+impl BladeProfile {
+    /// [`BladeProfile::mean`] at footprint `width_m` tabulated exactly over
+    /// radii `r_lo_m … r_hi_m` (see [`TentTable`]).
+    pub fn tent_table(&self, width_m: f64, r_lo_m: f64, r_hi_m: f64) -> TentTable {
+        let h = width_m.max(PROFILE_STEP_M);
+        let end = self.inner_m + self.length_m();
+        let (lo, hi) = (r_lo_m.max(self.inner_m - h), r_hi_m.min(end + h).max(r_lo_m.max(self.inner_m - h)));
+        // Cells on the profile's own 1 µm lattice, anchored at the inner end.
+        let k0 = ((lo - self.inner_m) / PROFILE_STEP_M).floor() - 1.0;
+        let k1 = ((hi - self.inner_m) / PROFILE_STEP_M).ceil() + 1.0;
+        let r0_m = self.inner_m + k0 * PROFILE_STEP_M;
+        let cells = (k1 - k0).max(1.0) as usize;
+        let hs = h / PROFILE_STEP_M;
+        let fh = hs.fract();
+        let knots = [fh.min(1.0 - fh), fh.max(1.0 - fh)];
+        // I₂ on the lattice the knots and the knots ± h fall between, from
+        // cell −(⌊h⌋ + 2) to cells + ⌊h⌋ + 3 (continued as integral2_at is:
+        // 0 below the blade, linearly beyond it).
+        let m = hs.floor() as i64;
+        let q_lo = -(m + 2);
+        let last = self.integral2.len() as i64 - 1;
+        let lattice: Vec<f64> = (q_lo..=cells as i64 + m + 3)
+            .map(|q| {
+                let i = k0 as i64 + q;
+                if i <= 0 {
+                    0.0
+                } else if i >= last {
+                    self.integral2[last as usize] + self.integral[last as usize] * (i - last) as f64 * PROFILE_STEP_M
+                } else {
+                    self.integral2[i as usize]
+                }
+            })
+            .collect();
+        // The unclamped filter at offset `o` (cell fractions) of every cell
+        // (and one cell more): three interpolations of I₂ whose fractions are
+        // the same for every cell, so each pass is a plain loop.
+        let at_offset = |o: f64, count: usize| -> Vec<f64> {
+            let lerp = |shift: f64| {
+                let c = o + shift;
+                let i = c.floor();
+                let phi = c - i;
+                let start = (i as i64 - q_lo) as usize;
+                let (p, q) = (&lattice[start..start + count], &lattice[start + 1..start + 1 + count]);
+                p.iter().zip(q).map(|(a, b)| a + phi * (b - a)).collect::<Vec<f64>>()
+            };
+            let (plus, mid, minus) = (lerp(hs), lerp(0.0), lerp(-hs));
+            let inv_h2 = 1.0 / (h * h);
+            plus.iter().zip(&mid).zip(&minus).map(|((p, c), q)| (p - 2.0 * c + q) * inv_h2).collect()
+        };
+        let (at_0, at_a, at_b) = (at_offset(0.0, cells + 1), at_offset(knots[0], cells), at_offset(knots[1], cells));
+        let offsets = [0.0, knots[0], knots[1], 1.0];
+        let mut segments = Vec::with_capacity(3 * cells);
+        for k in 0..cells {
+            let values = [at_0[k], at_a[k], at_b[k], at_0[k + 1]];
+            for s in 0..3 {
+                let width = offsets[s + 1] - offsets[s];
+                let slope = if width > 0.0 { (values[s + 1] - values[s]) / width } else { 0.0 };
+                segments.push([values[s], slope]);
+            }
+        }
+        let last_x = cells as f64 * (1.0 - f64::EPSILON);
+        TentTable { r0_m, knots, segments, zero_below_m: self.inner_m - h, zero_above_m: end + h, last_x }
+    }
+}
+
 /// Trapezoid running integral of samples `PROFILE_STEP_M` apart, from 0.
 fn running_integral(values: &[f64]) -> Vec<f64> {
     let mut acc = 0.0;
@@ -176,4 +295,41 @@ pub fn value_noise(seed: u64, x: f64) -> f64 {
     let a = hash_unit(seed, i as i64 as u64);
     let b = hash_unit(seed, (i as i64 + 1) as u64);
     a + s * (b - a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The exact table against the filter it tabulates, over the whole blade
+    /// and past both ends, at footprints that put the knots anywhere in a
+    /// cell: on the lattice (5 µm, 1 µm), below it (0.4 µm reads 1 µm),
+    /// between (a 512² patch's 11.71875 µm, 37.3 µm).
+    #[test]
+    fn the_tent_table_is_the_tent_filter() {
+        let blade = BladeProfile::new(7, 0.12, 0.6);
+        let mut rng = SplitMix64::new(3);
+        for width in [11.71875e-6, 5e-6, 1e-6, 0.4e-6, 37.3e-6] {
+            for (lo, hi) in [(0.119, 0.131), (0.40, 0.41), (0.715, 0.73)] {
+                let table = blade.tent_table(width, lo, hi);
+                let mut worst = 0.0f64;
+                for _ in 0..20_000 {
+                    let r = lo + (hi - lo) * rng.next_f64();
+                    worst = worst.max((table.at(r) - blade.mean(r, width)).abs());
+                }
+                // The filter is a second difference of I₂ over h², so its own
+                // rounding is a few ε·I₂/h², growing along the blade: 1e-10
+                // near the inner end and 3e-7 at 0.72 m for 11.7 µm, 5e-5 for
+                // point sampling. Measured, the two differ by 30-70 % of that
+                // bound; a real error in the table (a knot misplaced, a cell
+                // off by one) would show at the scale of δ itself.
+                let h = width.max(PROFILE_STEP_M);
+                let rounding = 8.0 * f64::EPSILON * blade.integral2_at(hi + h) / (h * h);
+                assert!(
+                    worst <= rounding + 1e-12,
+                    "width {width:e}, radii {lo}..{hi}: off by {worst:e} ({rounding:e})"
+                );
+            }
+        }
+    }
 }

@@ -34,6 +34,7 @@
 pub mod blade;
 pub mod motion;
 pub mod patch;
+mod patch_kernel;
 pub mod texture;
 
 use crate::error::{OpticsError, in_range, positive};

@@ -11,11 +11,18 @@
 //! Speed: across a patch of millimetres the stroke accumulation `A(s)`
 //! varies smoothly with the sweep fraction `s` (chatter cells are 1.5°
 //! wide), so it is tabulated over the patch's range of `s` at 257 points
-//! and interpolated linearly (a wiper whose blade misses the patch is
-//! skipped, and the angle is a short series instead of an atan2); the current stroke's edge, where `A` jumps,
-//! is resolved exactly per sample by keeping a second table with it.
+//! and interpolated linearly, with a second table that holds the current
+//! stroke's pass, so its edge, where `A` jumps, is resolved exactly per
+//! sample. The blade profile filtered at the sample's footprint is tabulated
+//! over the patch's radii as the piecewise-linear function it is
+//! ([`super::blade::TentTable`]). A wiper whose blade misses the patch is
+//! skipped, and where the patch is small against its radius the angle is a
+//! short series instead of an atan2 and a row runs through
+//! the branch-free loop of `patch_kernel.rs`.
 
 use super::WiperSystem;
+use super::blade::TentTable;
+use super::patch_kernel::{RowWiper, fast_row};
 use crate::error::{OpticsError, in_range, positive};
 use crate::grid::{Field, Grid};
 use rayon::prelude::*;
@@ -64,11 +71,22 @@ impl Film {
     pub const WATER: Film = Film { thickness_m: 1.0e-6, index: 1.333 };
 }
 
+/// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of each sample, row-major.
+struct Residues {
+    total: Vec<f64>,
+    amplitude: Vec<f64>,
+}
+
 struct AccumulationTable {
     lo: f64,
     step: f64,
-    completed: Vec<f64>,
-    with_current: Vec<f64>,
+    /// `A(s)` at `lo + k·step` over completed strokes (the first `len`),
+    /// then with the current stroke's pass (the next `len`).
+    values: Vec<f64>,
+    len: usize,
+    /// Radii the patch spans about the pivot, metres (its boundary's, with
+    /// a sample's margin).
+    r_range: [f64; 2],
     /// The blade never reaches the patch: the wiper adds nothing.
     misses: bool,
     /// Unit vector from the pivot to the patch centre, for the fast angle.
@@ -81,27 +99,14 @@ struct AccumulationTable {
 }
 
 impl AccumulationTable {
-    /// Radius and sweep fraction of `p` about the pivot: the angle offset
-    /// from the centre's direction is `atan δ`, `δ = cross/dot`, by its
-    /// series `δ − δ³/3 + δ⁵/5 − δ⁷/7` (no atan2 per sample).
-    #[inline]
-    fn polar(&self, arm: &super::WiperArm, p: [f64; 2]) -> (f64, f64) {
-        if !self.fast_angle {
-            return arm.polar(p);
-        }
-        let d = [p[0] - arm.pivot_m[0], p[1] - arm.pivot_m[1]];
-        let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
-        let e = self.toward_center;
-        let dot = d[0] * e[0] + d[1] * e[1];
-        let cross = e[0] * d[1] - e[1] * d[0];
-        let t = cross / dot;
-        let t2 = t * t;
-        let angle = t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 / 7.0)));
-        (r, self.center_frac + angle / arm.sweep_rad)
+    fn completed(&self) -> &[f64] {
+        &self.values[..self.len]
     }
-}
 
-impl AccumulationTable {
+    fn with_current(&self) -> &[f64] {
+        &self.values[self.len..]
+    }
+
     #[inline]
     fn lookup(table: &[f64], lo: f64, step: f64, s: f64) -> f64 {
         let x = ((s - lo) / step).clamp(0.0, (table.len() - 1) as f64);
@@ -160,7 +165,7 @@ impl WiperSystem {
                 valid: "between 1 and 2^26",
             });
         }
-        Ok(self.grid_residues(grid, sampling).into_iter().map(|(_, a)| a).collect())
+        Ok(self.grid_residues(grid, sampling).amplitude)
     }
 
     /// The directions (unit glass (u, v), from the pivot outwards) across
@@ -186,15 +191,20 @@ impl WiperSystem {
         let arm = &self.wipers[w].arm;
         // Range of sweep fraction over the patch, from its boundary.
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut r_lo, mut r_hi) = (f64::INFINITY, f64::NEG_INFINITY);
         let h = 0.5 * size_m * (1.0 + 1e-3);
         for k in 0..=64 {
             let t = -h + 2.0 * h * k as f64 / 64.0;
             for p in [[t, -h], [t, h], [-h, t], [h, t]] {
-                let (_, s) = arm.polar([center[0] + p[0], center[1] + p[1]]);
-                lo = lo.min(s);
-                hi = hi.max(s);
+                let (r, s) = arm.polar([center[0] + p[0], center[1] + p[1]]);
+                (lo, hi) = (lo.min(s), hi.max(s));
+                (r_lo, r_hi) = (r_lo.min(r), r_hi.max(r));
             }
         }
+        // Between boundary points r bows by (side/64)²/(8r) at most, far
+        // less than the sample's margin.
+        let margin = size_m / n as f64;
+        let r_range = [(r_lo - margin).max(0.0), r_hi + margin];
         // A patch around the pivot spans all angles: no smooth table.
         let (r_center, center_frac) = arm.polar(center);
         if r_center < size_m || hi - lo > 0.5 {
@@ -209,12 +219,12 @@ impl WiperSystem {
         let toward_center = [(center[0] - arm.pivot_m[0]) / r_center, (center[1] - arm.pivot_m[1]) / r_center];
         let fast_angle = std::f64::consts::SQRT_2 * h < 0.05 * r_center;
         if misses {
-            let (completed, with_current) = (vec![], vec![]);
             return Some(AccumulationTable {
                 lo,
                 step: 1.0,
-                completed,
-                with_current,
+                values: vec![],
+                len: 0,
+                r_range,
                 misses,
                 toward_center,
                 center_frac,
@@ -225,23 +235,22 @@ impl WiperSystem {
         // a cell: 257 points make linear interpolation exact to ~1e-9.
         let len = 257;
         let step = ((hi - lo) / (len - 1) as f64).max(f64::EPSILON);
-        let completed: Vec<f64> = (0..len).map(|k| self.completed_accumulation(w, lo + step * k as f64)).collect();
-        let with_current = match self.current_stroke() {
-            Some(s) => completed
-                .iter()
-                .enumerate()
-                .map(|(k, a)| {
+        let mut values: Vec<f64> = (0..len).map(|k| self.completed_accumulation(w, lo + step * k as f64)).collect();
+        for k in 0..len {
+            let a = values[k];
+            values.push(match self.current_stroke() {
+                Some(s) => {
                     let frac = lo + step * k as f64;
                     if (0.0..=1.0).contains(&frac) {
                         s.deposit * self.chatter(&self.wipers[w], &s, frac) + (1.0 - s.removal) * a
                     } else {
                         0.0
                     }
-                })
-                .collect(),
-            None => completed.clone(),
-        };
-        Some(AccumulationTable { lo, step, completed, with_current, misses, toward_center, center_frac, fast_angle })
+                }
+                None => a,
+            });
+        }
+        Some(AccumulationTable { lo, step, values, len, r_range, misses, toward_center, center_frac, fast_angle })
     }
 
     /// `A(s)` over completed strokes only.
@@ -262,7 +271,7 @@ impl WiperSystem {
     }
 
     /// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of each patch sample.
-    fn patch_residues(&self, center: [f64; 2], size_m: f64, n: usize, sampling: PatchSampling) -> Vec<(f64, f64)> {
+    fn patch_residues(&self, center: [f64; 2], size_m: f64, n: usize, sampling: PatchSampling) -> Residues {
         let pitch = size_m / n as f64;
         let grid =
             SampleGrid { center, along: [1.0, 0.0], pitch_along_m: pitch, n_along: n, pitch_across_m: pitch, rows: n };
@@ -270,7 +279,7 @@ impl WiperSystem {
     }
 
     /// Residue and amplitude at every sample of `grid` (see [`SampleGrid`]).
-    fn grid_residues(&self, grid: &SampleGrid, sampling: PatchSampling) -> Vec<(f64, f64)> {
+    fn grid_residues(&self, grid: &SampleGrid, sampling: PatchSampling) -> Residues {
         let pitch = grid.pitch_along_m;
         let filter_m = match sampling {
             PatchSampling::Tent => pitch,
@@ -286,39 +295,77 @@ impl WiperSystem {
             .map(|w| self.accumulation_table(w, center, size_m, (size_m / pitch).ceil() as usize))
             .collect();
         let current = self.current_stroke().map(|s| (s, s.fraction_at(self.time_s)));
-        let mut out = vec![(0.0, 1.0); n * grid.rows];
-        out.par_chunks_mut(n).enumerate().for_each(|(i, row)| {
-            for (j, o) in row.iter_mut().enumerate() {
-                let p = grid.position(i, j);
-                let (mut total, mut amp) = (0.0, 1.0);
-                for (w, table) in tables.iter().enumerate() {
-                    let wiper = &self.wipers[w];
-                    if table.as_ref().is_some_and(|t| t.misses) {
-                        continue;
-                    }
-                    let (r, frac) = match table {
-                        Some(t) => t.polar(&wiper.arm, p),
-                        None => wiper.arm.polar(p),
-                    };
-                    let delta = wiper.blade.mean(r, filter_m);
-                    if delta == 0.0 || !(0.0..=1.0).contains(&frac) {
-                        continue;
-                    }
-                    let a = match table {
-                        Some(t) => {
-                            let passed = current.is_some_and(|(s, reached)| s.has_passed(frac, reached));
-                            let tab = if passed { &t.with_current } else { &t.completed };
-                            AccumulationTable::lookup(tab, t.lo, t.step, frac)
-                        }
-                        None => self.accumulation(w, frac),
-                    };
-                    let rho = delta * a;
-                    total += rho;
-                    amp *= 1.0 - rho;
+        // Each blade's filtered profile tabulated over the radii the grid
+        // spans (around a pivot: every radius out to the far corner).
+        let tents: Vec<Option<TentTable>> = tables
+            .iter()
+            .zip(&self.wipers)
+            .map(|(table, wiper)| match table {
+                Some(t) if t.misses => None,
+                Some(t) => Some(wiper.blade.tent_table(filter_m, t.r_range[0], t.r_range[1])),
+                None => {
+                    let (r_center, _) = wiper.arm.polar(center);
+                    Some(wiper.blade.tent_table(filter_m, 0.0, r_center + std::f64::consts::SQRT_2 * size_m + pitch))
                 }
-                *o = (total, amp);
-            }
-        });
+            })
+            .collect();
+        let kernels: Vec<Option<RowWiper>> = tables
+            .iter()
+            .zip(&tents)
+            .zip(&self.wipers)
+            .map(|((table, tent), wiper)| match (table, tent) {
+                (Some(t), Some(tent)) if t.fast_angle => Some(RowWiper {
+                    tent,
+                    table: &t.values,
+                    len: t.len,
+                    lo: t.lo,
+                    inv_step: 1.0 / t.step,
+                    current: current.map(|(s, reached)| (s.outward, reached)),
+                    pivot_m: wiper.arm.pivot_m,
+                    toward_center: t.toward_center,
+                    center_frac: t.center_frac,
+                    inv_sweep: 1.0 / wiper.arm.sweep_rad,
+                }),
+                _ => None,
+            })
+            .collect();
+        let step = [pitch * grid.along[0], pitch * grid.along[1]];
+        let mut out = Residues { total: vec![0.0; n * grid.rows], amplitude: vec![1.0; n * grid.rows] };
+        let rows = out.total.par_chunks_mut(n).zip(out.amplitude.par_chunks_mut(n)).enumerate();
+        rows.for_each_init(
+            || (vec![0.0; n], vec![0.0; n]),
+            |(radius, frac), (i, (total, amp))| {
+                let p0 = grid.position(i, 0);
+                for (w, ((table, tent), kernel)) in tables.iter().zip(&tents).zip(&kernels).enumerate() {
+                    let Some(tent) = tent else { continue };
+                    if let Some(k) = kernel {
+                        fast_row(k, p0, step, [radius, frac], [total, amp]);
+                        continue;
+                    }
+                    // Large patches, or around a pivot: the exact polar
+                    // coordinates and, without a table, the exact sum.
+                    let wiper = &self.wipers[w];
+                    for j in 0..n {
+                        let (r, s) = wiper.arm.polar(grid.position(i, j));
+                        let delta = tent.at(r);
+                        if delta == 0.0 || !(0.0..=1.0).contains(&s) {
+                            continue;
+                        }
+                        let a = match table {
+                            Some(t) => {
+                                let passed = current.is_some_and(|(stroke, reached)| stroke.has_passed(s, reached));
+                                let tab = if passed { t.with_current() } else { t.completed() };
+                                AccumulationTable::lookup(tab, t.lo, t.step, s)
+                            }
+                            None => self.accumulation(w, s),
+                        };
+                        let rho = delta * a;
+                        total[j] += rho;
+                        amp[j] *= 1.0 - rho;
+                    }
+                }
+            },
+        );
         out
     }
 
@@ -333,7 +380,7 @@ impl WiperSystem {
     /// Amplitude transmittance of an `n`×`n` patch of side `size_m` centred
     /// at `center` (glass metres), row-major; see the module docs.
     pub fn micro_patch_amplitude(&self, center: [f64; 2], size_m: f64, n: usize) -> Vec<f64> {
-        self.patch_residues(center, size_m, n, PatchSampling::Tent).into_iter().map(|(_, a)| a).collect()
+        self.patch_residues(center, size_m, n, PatchSampling::Tent).amplitude
     }
 
     /// The complex transmittance of a patch, validated, with an optional
@@ -366,17 +413,19 @@ impl WiperSystem {
             in_range("film_index", f.index, 1.0, 2.0, "between 1 and 2")?;
         }
         let grid = Grid::try_new(n, size_m / n as f64)?;
-        let data = self
-            .patch_residues(center, size_m, n, sampling)
-            .into_iter()
-            .map(|(total, amp)| match film {
-                Some(f) => {
+        let residues = self.patch_residues(center, size_m, n, sampling);
+        let data = match film {
+            Some(f) => residues
+                .total
+                .iter()
+                .zip(&residues.amplitude)
+                .map(|(&total, &amp)| {
                     let turns = ((f.index - 1.0) * f.thickness_m * total / wavelength_m).rem_euclid(1.0);
                     Complex::from_polar(amp, std::f64::consts::TAU * turns)
-                }
-                None => Complex::new(amp, 0.0),
-            })
-            .collect();
+                })
+                .collect(),
+            None => residues.amplitude.iter().map(|&amp| Complex::new(amp, 0.0)).collect(),
+        };
         Field::try_transmittance(grid, data)
     }
 }

@@ -379,9 +379,13 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
     )?;
     let rows: Vec<_> = glare
         .iter()
-        .map(|g| json!({"label": g.label, "seconds": g.seconds, "max_bin_error": g.max_bin_error, "energy_error": g.energy_error, "delta_e": g.delta_e, "delta_e_visible": g.delta_e_visible}))
+        .map(|g| json!({"label": g.label, "seconds": g.seconds, "source_seconds": g.source_seconds, "max_bin_error": g.max_bin_error, "energy_error": g.energy_error, "delta_e": g.delta_e, "delta_e_visible": g.delta_e_visible}))
         .collect();
     summary.insert("the glare as drawn".to_string(), json!(rows));
+    eprintln!("accuracy: the reuse tolerances…");
+    let (reuse, reuse_md) = crate::with_threads(1, || super::reuse_sweep::sweep(a.quick))?;
+    md += &reuse_md;
+    summary.insert("reuse tolerances".to_string(), reuse);
     windshield_optics::npy::write_atomic(&a.out.join("accuracy.md"), md.as_bytes())?;
     let report = json!({"quick": a.quick, "seconds": start.elapsed().as_secs_f64(), "knobs": summary});
     windshield_optics::npy::write_atomic(&a.out.join("accuracy.json"), report.to_string().as_bytes())?;

@@ -93,7 +93,7 @@ enum PresetSpec {
 /// PSF.
 #[derive(Deserialize, Clone, serde::Serialize, PartialEq, Debug)]
 #[serde(deny_unknown_fields)]
-struct Preset {
+pub(crate) struct Preset {
     name: String,
     /// Samples per side of the drawn grid (64–2048, a power of two).
     n: usize,
@@ -111,7 +111,7 @@ struct Preset {
 impl Preset {
     /// The plugin's presets (`Windshield::INTERACTIVE`, `REFERENCE`,
     /// `ADAS_CAMERA`), monochrome.
-    fn named(name: &str) -> Option<Self> {
+    pub(crate) fn named(name: &str) -> Option<Self> {
         let reach_deg = 6.4;
         let p = |n, pupil_mm, observer_distance_m, pupil_diffraction| Preset {
             name: name.into(),
@@ -126,6 +126,23 @@ impl Preset {
             "reference" => Some(p(512, 6.0, 0.7, false)),
             "adas_camera" => Some(p(256, 3.0, 0.05, true)),
             _ => None,
+        }
+    }
+}
+
+impl Preset {
+    /// The multi-scale far field this preset draws at `wavelength_m`, as
+    /// the plugin sets it up (a core of half the drawn grid, at least 32²).
+    pub(crate) fn multiscale(&self, wavelength_m: f64) -> MultiScale {
+        MultiScale {
+            pupil_m: self.pupil_mm * 1e-3,
+            core_n: (self.n / 2).max(32),
+            out_n: self.n,
+            reach_rad: self.reach_deg.to_radians(),
+            wavelength_m,
+            observer_distance_m: self.observer_distance_m,
+            pupil_diffraction: self.pupil_diffraction,
+            ..MultiScale::DEFAULT
         }
     }
 }
@@ -255,17 +272,7 @@ fn canonical_spec(spec: &Spec, presets: &[Preset]) -> String {
 
 /// The PSF of one item: its file's bytes and what it measured.
 fn bake_item(glass: &WiperSystem, it: &Item, format: &str) -> Result<(Vec<u8>, Value), UserError> {
-    let p = &it.preset;
-    let ms = MultiScale {
-        pupil_m: p.pupil_mm * 1e-3,
-        core_n: (p.n / 2).max(32),
-        out_n: p.n,
-        reach_rad: p.reach_deg.to_radians(),
-        wavelength_m: it.wavelength_nm * 1e-9,
-        observer_distance_m: p.observer_distance_m,
-        pupil_diffraction: p.pupil_diffraction,
-        ..MultiScale::DEFAULT
-    };
+    let ms = it.preset.multiscale(it.wavelength_nm * 1e-9);
     let grid = multiscale_psf(glass, it.glass_point_m, &ms).map_err(|e| UserError(format!("spec: {e}")))?;
     let view = ObliqueView { incidence_rad: it.incidence_deg.to_radians(), azimuth_rad: it.plane_deg.to_radians() };
     let (density, pitch) = foreshorten_glare(&grid.psf_sr, grid.n, grid.angular_pitch_rad, view)?;

@@ -1,21 +1,71 @@
-//! `windshield-optics bench`: times mask → intensity in memory.
+//! `windshield-optics bench`: times one stage, or a whole source, in memory.
+//!
+//! `--what psf`: mask → intensity of the built-in mask (the transform
+//! alone). `--what patch`: the micro patch of the built-in glass, the
+//! residue's transmittance evaluated from the wiper state. `--what
+//! pipeline`: what one source's glare costs the plugin on the CPU at a
+//! preset: the multi-scale far field (its patch and streak rows sampled,
+//! transformed and merged), seen along an oblique ray, and baked into its
+//! Rgba16Float texture with the mip chain.
 
+use crate::bake::Preset;
 use crate::psf::{MethodArg, Precision};
+use crate::source_cost::drawn_source;
 use crate::{UserError, with_threads};
-use clap::Args;
-use serde_json::json;
+use clap::{Args, ValueEnum};
+use serde_json::{Value, json};
 use std::time::Instant;
+use windshield_optics::glass::oblique::ObliqueView;
+use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
+
+/// The built-in glass of `mask` and `psf` (`--seed` 24301).
+const GLASS_SEED: u64 = 24301;
+/// Pupil (patch side) of the `patch` stage, metres: the eye's 6 mm.
+const PATCH_SIZE_M: f64 = 6e-3;
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum What {
+    /// Mask → intensity (chirp, FFT, |·|²) of the built-in mask.
+    Psf,
+    /// The micro patch (6 mm, n² samples) of the built-in glass.
+    Patch,
+    /// One source as the plugin pays it: multi-scale PSF, oblique view, texture.
+    Pipeline,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PipelinePreset {
+    /// `Windshield::INTERACTIVE` (monochrome).
+    Interactive,
+    /// `Windshield::REFERENCE`'s optics (512², focused observer), monochrome.
+    Reference,
+    /// `Windshield::ADAS_CAMERA`'s optics (3 mm aperture at 5 cm).
+    AdasCamera,
+}
 
 #[derive(Args)]
 pub struct BenchArgs {
-    /// Samples per side (2-16384; huygens: at most 256).
-    #[arg(long, default_value_t = 1024)]
-    n: usize,
+    /// What to time.
+    #[arg(long, value_enum, default_value_t = What::Psf)]
+    what: What,
+    /// Samples per side (psf: 2-16384, default 1024, huygens at most 256; patch: 2-8192, default 512;
+    /// pipeline: the preset's grid unless given, a power of two 64-2048).
+    #[arg(long)]
+    n: Option<usize>,
+    /// psf only.
     #[arg(long, value_enum, default_value_t = MethodArg::Fresnel)]
     method: MethodArg,
+    /// psf only.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     precision: Precision,
+    /// pipeline only: the plugin's preset.
+    #[arg(long, value_enum, default_value_t = PipelinePreset::Interactive)]
+    preset: PipelinePreset,
+    /// pipeline only: the source ray's incidence on the glass, degrees (0-85; 60 is straight ahead
+    /// through the default windshield's 60° rake).
+    #[arg(long, default_value_t = 60.0)]
+    incidence_deg: f64,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 1)]
     threads: usize,
@@ -30,51 +80,133 @@ fn distance_m(mask: &Field<f64>) -> f64 {
     0.7f64.max(fresnel_limit_m(mask, HELIUM_D_M))
 }
 
-fn time<T: Real>(mask: &Field<f64>, method: Method, repeat: usize) -> Result<Vec<f64>, UserError> {
+/// Times `f` `repeat` times after one untimed call.
+fn time(repeat: usize, mut f: impl FnMut() -> Result<(), UserError>) -> Result<Vec<f64>, UserError> {
+    f()?;
+    let mut times = Vec::with_capacity(repeat);
+    for _ in 0..repeat {
+        let t = Instant::now();
+        f()?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    Ok(times)
+}
+
+fn time_psf<T: Real>(mask: &Field<f64>, method: Method, repeat: usize) -> Result<Vec<f64>, UserError> {
     let prop = Propagation::try_new(HELIUM_D_M, distance_m(mask))?;
     let mask = mask.cast::<T>();
     let mut propagator = Propagator::<T>::new(mask.grid().n())?;
     let mut out = Psf::empty(mask.grid().n());
-    propagator.psf_into(&mask, prop, method, &mut out)?;
-    let mut times = Vec::with_capacity(repeat);
-    for _ in 0..repeat {
-        let t = Instant::now();
+    time(repeat, || {
         propagator.psf_into(&mask, prop, method, &mut out)?;
-        times.push(t.elapsed().as_secs_f64());
+        Ok(())
+    })
+}
+
+fn psf(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
+    let n = a.n.unwrap_or(1024);
+    let method: Method = a.method.into();
+    if method == Method::Huygens && n > 256 {
+        return Err(UserError(format!("--n = {n} is invalid for --method huygens: must be <= 256")));
     }
-    Ok(times)
+    let grid = Grid::try_new(n, 1.0).map_err(|e| UserError(format!("--n: {e}")))?;
+    let (amp, pitch) = masks::default_patch(grid.n());
+    let mask = Field::try_from_amplitude(Grid::try_new(n, pitch)?, &amp)?;
+    let times = with_threads(a.threads, || match a.precision {
+        Precision::F32 => time_psf::<f32>(&mask, method, a.repeat),
+        Precision::F64 => time_psf::<f64>(&mask, method, a.repeat),
+    })??;
+    let info = json!({
+        "n": n,
+        "method": method.name(),
+        "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
+        "distance_m": distance_m(&mask),
+    });
+    Ok((times, info))
+}
+
+fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
+    let n = a.n.unwrap_or(512);
+    if !(2..=8192).contains(&n) {
+        return Err(UserError(format!("--n = {n} is invalid for --what patch: must be between 2 and 8192")));
+    }
+    let glass = WiperSystem::night_after_rain(GLASS_SEED);
+    let center = glass.default_patch_center_m();
+    let times = with_threads(a.threads, || {
+        time(a.repeat, || {
+            glass.micro_patch(center, PATCH_SIZE_M, n, None, HELIUM_D_M)?;
+            Ok(())
+        })
+    })??;
+    Ok((times, json!({ "n": n, "patch_size_m": PATCH_SIZE_M, "center_m": center, "seed": GLASS_SEED })))
+}
+
+fn pipeline(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
+    let name = match a.preset {
+        PipelinePreset::Interactive => "interactive",
+        PipelinePreset::Reference => "reference",
+        PipelinePreset::AdasCamera => "adas_camera",
+    };
+    let preset = Preset::named(name).expect("built-in preset");
+    let mut ms = preset.multiscale(HELIUM_D_M);
+    if let Some(n) = a.n {
+        if !(64..=2048).contains(&n) || !n.is_power_of_two() {
+            return Err(UserError(format!(
+                "--n = {n} is invalid for --what pipeline: must be a power of two between 64 and 2048"
+            )));
+        }
+        ms.out_n = n;
+        ms.core_n = (n / 2).max(32);
+    }
+    if !(0.0..=85.0).contains(&a.incidence_deg) {
+        return Err(UserError(format!(
+            "--incidence-deg = {} is invalid: must be between 0 and 85 degrees",
+            a.incidence_deg
+        )));
+    }
+    let glass = WiperSystem::night_after_rain(GLASS_SEED);
+    let center = glass.default_patch_center_m();
+    let view = ObliqueView { incidence_rad: a.incidence_deg.to_radians(), azimuth_rad: 0.0 };
+    let (mut ffts, mut texture_bytes) = (0, 0);
+    let times = with_threads(a.threads, || {
+        time(a.repeat, || {
+            let source = std::hint::black_box(drawn_source(&glass, center, &ms, view)?);
+            (ffts, texture_bytes) = (source.ffts, source.texture.len());
+            Ok(())
+        })
+    })??;
+    let info = json!({
+        "n": ms.out_n, "preset": name, "core_n": ms.core_n, "reach_rad": ms.reach_rad,
+        "incidence_deg": a.incidence_deg, "ffts": ffts, "texture_bytes": texture_bytes, "seed": GLASS_SEED,
+    });
+    Ok((times, info))
 }
 
 pub fn run(a: BenchArgs) -> Result<String, UserError> {
     if !(1..=10000).contains(&a.repeat) {
         return Err(UserError(format!("--repeat = {} is invalid: must be between 1 and 10000", a.repeat)));
     }
-    let method: Method = a.method.into();
-    if method == Method::Huygens && a.n > 256 {
-        return Err(UserError(format!("--n = {} is invalid for --method huygens: must be <= 256", a.n)));
-    }
-    let grid = Grid::try_new(a.n, 1.0).map_err(|e| UserError(format!("--n: {e}")))?;
-    let (amp, pitch) = masks::default_patch(grid.n());
-    let mask = Field::try_from_amplitude(Grid::try_new(a.n, pitch)?, &amp)?;
-    let mut times = with_threads(a.threads, || match a.precision {
-        Precision::F32 => time::<f32>(&mask, method, a.repeat),
-        Precision::F64 => time::<f64>(&mask, method, a.repeat),
-    })??;
+    let (mut times, mut info) = match a.what {
+        What::Psf => psf(&a)?,
+        What::Patch => patch(&a)?,
+        What::Pipeline => pipeline(&a)?,
+    };
     times.sort_by(f64::total_cmp);
     let median = if times.len() % 2 == 1 {
         times[times.len() / 2]
     } else {
         0.5 * (times[times.len() / 2 - 1] + times[times.len() / 2])
     };
-    Ok(json!({
-        "n": a.n,
-        "method": method.name(),
-        "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
-        "threads": if a.threads == 0 { rayon::current_num_threads() } else { a.threads },
-        "repeat": a.repeat,
-        "distance_m": distance_m(&mask),
-        "median_seconds": median,
-        "min_seconds": times[0],
-    })
-    .to_string())
+    let what = match a.what {
+        What::Psf => "psf",
+        What::Patch => "patch",
+        What::Pipeline => "pipeline",
+    };
+    let fields = info.as_object_mut().expect("an object");
+    fields.insert("what".into(), what.into());
+    fields.insert("threads".into(), (if a.threads == 0 { rayon::current_num_threads() } else { a.threads }).into());
+    fields.insert("repeat".into(), a.repeat.into());
+    fields.insert("median_seconds".into(), median.into());
+    fields.insert("min_seconds".into(), times[0].into());
+    Ok(Value::Object(fields.clone()).to_string())
 }

@@ -8,8 +8,10 @@
 //! glare energy there, and ΔE* of the tone-mapped drawn glare
 //! ([`super::accuracy`]).
 
+use crate::source_cost::drawn_source;
 use std::time::Instant;
 use windshield_optics::fft2::Fft2;
+use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::{MultiScale, multiscale_psf};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch::PatchSampling;
@@ -19,6 +21,9 @@ use windshield_optics::{Complex, Field, Grid, HELIUM_D_M, Method, Propagation, P
 pub struct GlarePoint {
     pub label: String,
     pub seconds: f64,
+    /// The whole per-source cost on the CPU (the PSF, the oblique view and
+    /// the texture with its mips), where the plugin draws this setting.
+    pub source_seconds: Option<f64>,
     /// Largest |relative error| of a half-octave azimuthal bin, 0.2°–reach.
     pub max_bin_error: f64,
     /// Relative error of the glare energy 0.2°–reach.
@@ -31,9 +36,9 @@ const PUPIL_M: f64 = 6e-3;
 
 /// A drawn grid: samples per side and angular pitch.
 #[derive(Clone, Copy)]
-struct Drawn {
-    n: usize,
-    pitch: f64,
+pub(crate) struct Drawn {
+    pub n: usize,
+    pub pitch: f64,
 }
 
 /// Adds `energy` (a fraction of the incident light) at angle (ty, tx) to a
@@ -84,7 +89,7 @@ fn reference(glass: &WiperSystem, n: usize, pupil_diffraction: bool) -> Vec<(f64
         .collect()
 }
 
-fn drawn_from(samples: &[(f64, f64, f64)], d: Drawn) -> Vec<f64> {
+pub(crate) fn drawn_from(samples: &[(f64, f64, f64)], d: Drawn) -> Vec<f64> {
     let mut out = vec![0.0; d.n * d.n];
     for &(ty, tx, e) in samples {
         splat(&mut out, d, ty, tx, e);
@@ -93,7 +98,7 @@ fn drawn_from(samples: &[(f64, f64, f64)], d: Drawn) -> Vec<f64> {
 }
 
 /// Bin errors, energy error and ΔE* of drawn glare `a` against `b`.
-fn compare(a: &[f64], b: &[f64], d: Drawn, reach_deg: f64) -> (f64, f64, f64, f64) {
+pub(crate) fn compare(a: &[f64], b: &[f64], d: Drawn, reach_deg: f64) -> (f64, f64, f64, f64) {
     let mut edges = vec![0.2f64];
     while edges.last().unwrap() * 2f64.sqrt() < reach_deg {
         edges.push(edges.last().unwrap() * 2f64.sqrt());
@@ -115,7 +120,7 @@ fn compare(a: &[f64], b: &[f64], d: Drawn, reach_deg: f64) -> (f64, f64, f64, f6
     (max_bin, ea / eb - 1.0, de, vis)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
@@ -185,6 +190,7 @@ pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
                 HELIUM_D_M * n as f64 / (2.0 * PUPIL_M) * 57.2958
             ),
             seconds: median(times),
+            source_seconds: None,
             max_bin_error: max_bin,
             energy_error: energy,
             delta_e: de,
@@ -215,6 +221,16 @@ pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
             times.push(start.elapsed().as_secs_f64());
         }
         let got = got.expect("repeat ≥ 1");
+        // The same PSF as the plugin pays for it, seen through the default
+        // windshield's 60° rake: in the same run, so the two columns compare.
+        let view = ObliqueView { incidence_rad: 60f64.to_radians(), azimuth_rad: 0.0 };
+        let source: Vec<f64> = (0..repeat)
+            .map(|_| {
+                let start = Instant::now();
+                drawn_source(&glass, center, &ms, view).expect("a valid sweep point");
+                start.elapsed().as_secs_f64()
+            })
+            .collect();
         let d = Drawn { n: got.n, pitch: got.angular_pitch_rad };
         let truth = drawn_from(if ms.pupil_diffraction { &with_pupil } else { &residue_only }, d);
         let (max_bin, energy, de, vis) = compare(&got.psf_sr, &truth, d, reach_deg);
@@ -222,6 +238,7 @@ pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
         points.push(GlarePoint {
             label,
             seconds: median(times),
+            source_seconds: Some(median(source)),
             max_bin_error: max_bin,
             energy_error: energy,
             delta_e: de,
@@ -233,15 +250,18 @@ pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
          Each point on the grid it is drawn on, its core left out, against the reference drawn onto the same grid. \
          `bins` is the largest error of the azimuthal mean over half-octave bins from 0.2° to the reach; \
          `energy` the error of the glare there. The multi-scale default: {}² core, {} streak rows, {}² drawn; \
-         rows below vary one knob each. Times: one thread's median of {repeat}.\n\n\
-         | setting | time (ms) | bins | energy | ΔE* | ΔE* > 2.3 |\n|---|---|---|---|---|---|\n",
+         rows below vary one knob each. Times: one thread's median of {repeat}; `time` is the PSF alone, \
+         `per source` what the plugin pays for it on the CPU (the PSF, its oblique view through a 60° rake and \
+         its texture with the mip chain; monochrome), in the same run.\n\n\
+         | setting | time (ms) | per source (ms) | bins | energy | ΔE* | ΔE* > 2.3 |\n|---|---|---|---|---|---|---|\n",
         default.core_n, default.line_rows, default.out_n
     );
     for p in &points {
         md += &format!(
-            "| {} | {:.2} | {:.1} % | {:+.1} % | {:.2} | {:.1} % |\n",
+            "| {} | {:.2} | {} | {:.1} % | {:+.1} % | {:.2} | {:.1} % |\n",
             p.label,
             p.seconds * 1e3,
+            p.source_seconds.map_or("–".into(), |s| format!("{:.2}", s * 1e3)),
             100.0 * p.max_bin_error,
             100.0 * p.energy_error,
             p.delta_e,

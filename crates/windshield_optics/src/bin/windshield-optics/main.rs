@@ -12,6 +12,8 @@ mod files;
 mod glare_sweep;
 mod mask;
 mod psf;
+mod reuse_sweep;
+mod source_cost;
 mod straylight;
 mod trace;
 
@@ -32,7 +34,7 @@ struct Cli {
 enum Command {
     /// Compute the PSF (intensity) of a mask.
     Psf(psf::PsfArgs),
-    /// Time the in-memory PSF computation on a built-in mask.
+    /// Time one stage (PSF, micro patch) or one source's whole glare, in memory.
     Bench(bench::BenchArgs),
     /// Write a wiper residue mask (windshield-wide) or a micro patch.
     Mask(mask::MaskArgs),
