@@ -109,8 +109,8 @@ pub fn sweep(quick: bool) -> (Value, String) {
         md += &line;
         rows.push(json);
     }
-    md += "\nHow many PSFs a second this asks of the plugin depends on how fast the lights cross the glass, which \
-           the night drive's summary reports (`psfs_completed`) but this sweep cannot: the glass tolerance is a \
-           constant of the plugin, not a `Windshield` setting, so the drive cannot yet be rerun at each tolerance.\n\n";
+    md += "\nHow many PSFs a second this asks of the plugin depends on how fast the lights cross the glass: \
+           the glass tolerance is `Windshield::glass_tolerance_pupils`, and the night drive's summary counts \
+           the PSFs it needed at each (`night_drive --glass-tolerance-pupils T`, docs/ACCURACY.md).\n\n";
     (json!(rows), md)
 }
