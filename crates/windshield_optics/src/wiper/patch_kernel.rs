@@ -223,8 +223,9 @@ mod tests {
             };
             let (mut total, mut amp) = (vec![0.25; n], vec![0.75; n]);
             let done = lookups_simd(&w, &radius, &frac, &mut total, &mut amp);
+            #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
-                assert_eq!(done, n / 4 * 4);
+                assert_eq!(done, n / 4 * 4, "the AVX2 path ran");
             }
             for j in 0..n {
                 let rho = residue(&w, radius[j], frac[j]);
