@@ -46,13 +46,20 @@ pub fn grating(n: usize, period: usize) -> Vec<f64> {
     (0..n * n).map(|i| if (i % n) % period < period / 2 { 1.0 } else { 0.0 }).collect()
 }
 
+/// Seed of the built-in glass (24301): [`WiperSystem::night_after_rain`]
+/// with it is the glass every built-in mask, sweep and bench of this crate
+/// and its command line is cut from.
+///
+/// [`WiperSystem::night_after_rain`]: crate::wiper::WiperSystem::night_after_rain
+pub const BUILT_IN_GLASS_SEED: u64 = 0x5EED;
+
 /// The built-in default mask: a streaked patch of residue arcs around a
 /// wiper pivot, from the wiper model (see [`crate::wiper`]), inside a
 /// circular pupil of the full patch width.
 pub fn default_patch(n: usize) -> (Vec<f64>, f64) {
     let pupil_m = 6.0e-3;
     let pitch_m = pupil_m / n as f64;
-    let glass = crate::wiper::WiperSystem::night_after_rain(0x5EED);
+    let glass = crate::wiper::WiperSystem::night_after_rain(BUILT_IN_GLASS_SEED);
     let amplitude = glass.micro_patch_amplitude(glass.default_patch_center_m(), pupil_m, n);
     let pupil = disc(n, n as f64, 4);
     (amplitude.iter().zip(&pupil).map(|(a, p)| a * p).collect(), pitch_m)

@@ -22,7 +22,7 @@
 
 use super::WiperSystem;
 use super::blade::TentTable;
-use super::patch_kernel::{RowWiper, fast_row};
+use super::patch_kernel::{RowWiper, fast_row, table_at};
 use crate::error::{OpticsError, in_range, positive};
 use crate::grid::{Field, Grid};
 use rayon::prelude::*;
@@ -79,7 +79,8 @@ struct Residues {
 
 struct AccumulationTable {
     lo: f64,
-    step: f64,
+    /// 1 / the step between table points, in sweep fraction.
+    inv_step: f64,
     /// `A(s)` at `lo + k·step` over completed strokes (the first `len`),
     /// then with the current stroke's pass (the next `len`).
     values: Vec<f64>,
@@ -105,14 +106,6 @@ impl AccumulationTable {
 
     fn with_current(&self) -> &[f64] {
         &self.values[self.len..]
-    }
-
-    #[inline]
-    fn lookup(table: &[f64], lo: f64, step: f64, s: f64) -> f64 {
-        let x = ((s - lo) / step).clamp(0.0, (table.len() - 1) as f64);
-        let i = (x as usize).min(table.len() - 2);
-        let f = x - i as f64;
-        table[i] + f * (table[i + 1] - table[i])
     }
 }
 
@@ -221,7 +214,7 @@ impl WiperSystem {
         if misses {
             return Some(AccumulationTable {
                 lo,
-                step: 1.0,
+                inv_step: 1.0,
                 values: vec![],
                 len: 0,
                 r_range,
@@ -236,9 +229,10 @@ impl WiperSystem {
         let len = 257;
         let step = ((hi - lo) / (len - 1) as f64).max(f64::EPSILON);
         let mut values: Vec<f64> = (0..len).map(|k| self.completed_accumulation(w, lo + step * k as f64)).collect();
+        let current = self.current_stroke();
         for k in 0..len {
             let a = values[k];
-            values.push(match self.current_stroke() {
+            values.push(match current {
                 Some(s) => {
                     let frac = lo + step * k as f64;
                     if (0.0..=1.0).contains(&frac) {
@@ -250,7 +244,8 @@ impl WiperSystem {
                 None => a,
             });
         }
-        Some(AccumulationTable { lo, step, values, len, r_range, misses, toward_center, center_frac, fast_angle })
+        let inv_step = 1.0 / step;
+        Some(AccumulationTable { lo, inv_step, values, len, r_range, misses, toward_center, center_frac, fast_angle })
     }
 
     /// `A(s)` over completed strokes only.
@@ -319,8 +314,8 @@ impl WiperSystem {
                     table: &t.values,
                     len: t.len,
                     lo: t.lo,
-                    inv_step: 1.0 / t.step,
-                    current: current.map(|(s, reached)| (s.outward, reached)),
+                    inv_step: t.inv_step,
+                    current,
                     pivot_m: wiper.arm.pivot_m,
                     toward_center: t.toward_center,
                     center_frac: t.center_frac,
@@ -355,7 +350,7 @@ impl WiperSystem {
                             Some(t) => {
                                 let passed = current.is_some_and(|(stroke, reached)| stroke.has_passed(s, reached));
                                 let tab = if passed { t.with_current() } else { t.completed() };
-                                AccumulationTable::lookup(tab, t.lo, t.step, s)
+                                table_at(tab, t.lo, t.inv_step, s)
                             }
                             None => self.accumulation(w, s),
                         };

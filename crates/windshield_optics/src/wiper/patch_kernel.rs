@@ -12,6 +12,7 @@
 //! fused multiply-add is formed in either (Rust never contracts `a·b + c`),
 //! so both give the same bits.
 
+use super::Stroke;
 use super::blade::{PROFILE_STEP_M, TentTable};
 
 /// What one wiper's row kernel reads.
@@ -25,8 +26,8 @@ pub(super) struct RowWiper<'a> {
     pub lo: f64,
     /// 1 / the table's step in sweep fraction.
     pub inv_step: f64,
-    /// The stroke in progress: outward, and the sweep fraction it reached.
-    pub current: Option<(bool, f64)>,
+    /// The stroke in progress and the sweep fraction it has reached.
+    pub current: Option<(Stroke, f64)>,
     /// The wiper's pivot, glass metres.
     pub pivot_m: [f64; 2],
     /// Unit vector from the pivot to the patch centre.
@@ -88,18 +89,21 @@ fn fast_row_body(w: &RowWiper, p0: [f64; 2], step: [f64; 2], scratch: [&mut [f64
 #[inline(always)]
 fn residue(w: &RowWiper, r: f64, s: f64) -> f64 {
     let delta = w.tent.at(r);
-    let passed = w.current.is_some_and(|(outward, reached)| if outward { s <= reached } else { s >= reached });
-    let len = w.len;
-    let x = ((s - w.lo) * w.inv_step).clamp(0.0, (len - 1) as f64);
-    // SAFETY: x is in [0, len − 1] after the clamp (s is finite: the samples
-    // are finite glass points), and len < 2^31.
-    let i = (unsafe { x.to_int_unchecked::<i32>() } as usize).min(len - 2);
-    let f = x - i as f64;
-    let k = i + if passed { len } else { 0 };
-    // SAFETY: i ≤ len − 2, so k + 1 < 2·len = table.len() (checked by the caller).
-    let (a0, a1) = unsafe { (*w.table.get_unchecked(k), *w.table.get_unchecked(k + 1)) };
-    let a = a0 + f * (a1 - a0);
+    let passed = w.current.is_some_and(|(stroke, reached)| stroke.has_passed(s, reached));
+    let (completed, with_current) = w.table.split_at(w.len);
+    let a = table_at(if passed { with_current } else { completed }, w.lo, w.inv_step, s);
     if (0.0..=1.0).contains(&s) { delta * a } else { 0.0 }
+}
+
+/// A table of values at `lo + k/inv_step` (at least two) read at `s` by
+/// linear interpolation, clamped to its ends: the stroke accumulation's
+/// lookup, for this kernel and the patch's exact path alike.
+#[inline(always)]
+pub(super) fn table_at(table: &[f64], lo: f64, inv_step: f64, s: f64) -> f64 {
+    let x = ((s - lo) * inv_step).clamp(0.0, (table.len() - 1) as f64);
+    let i = (x as usize).min(table.len() - 2);
+    let f = x - i as f64;
+    table[i] + f * (table[i + 1] - table[i])
 }
 
 /// [`residue`] four samples at a time with AVX2, the same
@@ -135,7 +139,7 @@ unsafe fn lookups_avx2(w: &RowWiper, radius: &[f64], frac: &[f64], total: &mut [
         (_mm256_set1_pd((w.len - 1) as f64), _mm256_set1_pd(w.len as f64), _mm_set1_epi32(w.len as i32 - 2));
     let table = w.table.as_ptr();
     let (has_current, outward, reached) = match w.current {
-        Some((outward, reached)) => (true, outward, _mm256_set1_pd(reached)),
+        Some((stroke, reached)) => (true, stroke.outward, _mm256_set1_pd(reached)),
         None => (false, true, zero),
     };
     let mut j = 0;
@@ -208,7 +212,8 @@ mod tests {
         let n = 1027;
         let radius: Vec<f64> = (0..n).map(|_| 0.115 + 0.615 * rng.next_f64()).collect();
         let frac: Vec<f64> = (0..n).map(|_| -0.2 + 1.4 * rng.next_f64()).collect();
-        for current in [None, Some((true, 0.4)), Some((false, 0.6))] {
+        let stroke = |outward| Stroke { index: 0, start_s: 0.0, duration_s: 1.0, outward, deposit: 0.3, removal: 0.4 };
+        for current in [None, Some((stroke(true), 0.4)), Some((stroke(false), 0.6))] {
             let w = RowWiper {
                 tent: &tent,
                 table: &table,

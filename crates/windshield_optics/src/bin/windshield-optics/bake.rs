@@ -73,7 +73,7 @@ struct Spec {
 }
 
 fn default_seed() -> u64 {
-    0x5EED
+    windshield_optics::masks::BUILT_IN_GLASS_SEED
 }
 fn zero_list() -> Vec<f64> {
     vec![0.0]

@@ -19,8 +19,6 @@ use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
 
-/// The built-in glass of `mask` and `psf` (`--seed` 24301).
-const GLASS_SEED: u64 = 24301;
 /// Pupil (patch side) of the `patch` stage, metres: the eye's 6 mm.
 const PATCH_SIZE_M: f64 = 6e-3;
 
@@ -130,7 +128,7 @@ fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     if !(2..=8192).contains(&n) {
         return Err(UserError(format!("--n = {n} is invalid for --what patch: must be between 2 and 8192")));
     }
-    let glass = WiperSystem::night_after_rain(GLASS_SEED);
+    let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let center = glass.default_patch_center_m();
     let times = with_threads(a.threads, || {
         time(a.repeat, || {
@@ -138,7 +136,7 @@ fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
             Ok(())
         })
     })??;
-    Ok((times, json!({ "n": n, "patch_size_m": PATCH_SIZE_M, "center_m": center, "seed": GLASS_SEED })))
+    Ok((times, json!({ "n": n, "patch_size_m": PATCH_SIZE_M, "center_m": center, "seed": masks::BUILT_IN_GLASS_SEED })))
 }
 
 fn pipeline(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
@@ -164,7 +162,7 @@ fn pipeline(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
             a.incidence_deg
         )));
     }
-    let glass = WiperSystem::night_after_rain(GLASS_SEED);
+    let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let center = glass.default_patch_center_m();
     let view = ObliqueView { incidence_rad: a.incidence_deg.to_radians(), azimuth_rad: 0.0 };
     let (mut ffts, mut texture_bytes) = (0, 0);
@@ -177,7 +175,7 @@ fn pipeline(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     })??;
     let info = json!({
         "n": ms.out_n, "preset": name, "core_n": ms.core_n, "reach_rad": ms.reach_rad,
-        "incidence_deg": a.incidence_deg, "ffts": ffts, "texture_bytes": texture_bytes, "seed": GLASS_SEED,
+        "incidence_deg": a.incidence_deg, "ffts": ffts, "texture_bytes": texture_bytes, "seed": masks::BUILT_IN_GLASS_SEED,
     });
     Ok((times, info))
 }

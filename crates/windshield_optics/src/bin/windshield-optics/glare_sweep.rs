@@ -171,7 +171,7 @@ fn single_window(glass: &WiperSystem, n: usize) -> (Vec<(f64, f64, f64)>, f64) {
 
 /// The sweep: the points and a Markdown section.
 pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
-    let glass = WiperSystem::night_after_rain(0x5EED);
+    let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let (n_ref, reach_deg) = if quick { (1024, 2.5) } else { (4096, 6.4) };
     let reach = f64::to_radians(reach_deg);
     let with_pupil = reference(&glass, n_ref, true);

@@ -47,7 +47,7 @@ pub struct MaskArgs {
     /// Residue seed. The default, 24301, is the built-in glass that `psf`'s
     /// built-in patch comes from (`--patch 350,450,6` is that patch, without
     /// its pupil).
-    #[arg(long, default_value_t = 24301)]
+    #[arg(long, default_value_t = windshield_optics::masks::BUILT_IN_GLASS_SEED)]
     seed: u64,
     /// Texture size WxH (each 2-8192).
     #[arg(long, default_value = "1024x512")]

@@ -115,7 +115,7 @@ fn run_multiscale(a: &PsfArgs, reach_deg: f64, wavelength_m: f64) -> Result<Stri
         pupil_diffraction: a.pupil_diffraction,
         ..MultiScale::DEFAULT
     };
-    let glass = windshield_optics::wiper::WiperSystem::night_after_rain(0x5EED);
+    let glass = windshield_optics::wiper::WiperSystem::night_after_rain(windshield_optics::masks::BUILT_IN_GLASS_SEED);
     let start = Instant::now();
     let grid = with_threads(a.threads, || multiscale_psf(&glass, glass.default_patch_center_m(), &ms))?
         .map_err(|e| UserError(format!("--reach-deg / --n / --observer-distance-m: {e}")))?;

@@ -10,6 +10,7 @@
 use crate::glare_sweep::{Drawn, compare, drawn_from};
 use serde_json::{Value, json};
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten_glare};
+use windshield_optics::masks;
 use windshield_optics::multiscale::{GlareGrid, MultiScale, multiscale_psf};
 use windshield_optics::wiper::WiperSystem;
 
@@ -64,7 +65,7 @@ fn row(
 
 /// The sweep: a Markdown section and its JSON rows.
 pub fn sweep(quick: bool) -> (Value, String) {
-    let glass = WiperSystem::night_after_rain(0x5EED);
+    let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let reach_deg: f64 = if quick { 2.5 } else { 6.4 };
     let ms =
         MultiScale { reach_rad: reach_deg.to_radians(), out_n: if quick { 128 } else { 256 }, ..MultiScale::DEFAULT };

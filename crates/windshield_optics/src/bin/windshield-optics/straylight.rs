@@ -156,7 +156,7 @@ fn multiscale_grid(a: &StraylightArgs, reach_deg: f64) -> Result<Grid, UserError
         pupil_diffraction: true,
         ..MultiScale::DEFAULT
     };
-    let glass = windshield_optics::wiper::WiperSystem::night_after_rain(0x5EED);
+    let glass = windshield_optics::wiper::WiperSystem::night_after_rain(windshield_optics::masks::BUILT_IN_GLASS_SEED);
     let g = multiscale_psf(&glass, glass.default_patch_center_m(), &ms)
         .map_err(|e| UserError(format!("--reach-deg / --n / --wavelength-nm: {e}")))?;
     let mut intensity = g.psf_sr.clone();
