@@ -59,7 +59,6 @@ impl<T: Real> Fft2<T> {
         for s in &mut self.scratch[..tasks] {
             s.resize(len, zero);
         }
-        self.transposed.resize(self.n * self.n, zero);
         tasks
     }
 
@@ -97,6 +96,7 @@ impl<T: Real> Fft2<T> {
                     let x0 = x_first + b * COLUMN_BLOCK;
                     let width = block.len() / n;
                     for y in 0..n {
+                        prefetch_ahead(buf, (y + PREFETCH_ROWS) * n + x0, width);
                         let src = &buf[y * n + x0..y * n + x0 + width];
                         for (c, &v) in src.iter().enumerate() {
                             block[c * n + y] = v;
@@ -131,6 +131,7 @@ impl<T: Real> Fft2<T> {
                 while x0 < x_end {
                     let width = COLUMN_BLOCK.min(x_end - x0);
                     for y in 0..n {
+                        prefetch_ahead(buf, (y + PREFETCH_ROWS) * n + x0, width);
                         let src = &buf[y * n + x0..y * n + x0 + width];
                         for (c, &v) in src.iter().enumerate() {
                             block[c * stride + y] = v;
@@ -159,6 +160,7 @@ impl<T: Real> Fft2<T> {
     fn full(&mut self, buf: &mut [Complex<T>], forward: bool) {
         let n = self.n;
         let tasks = self.prepare();
+        crate::memory::resize_scratch(&mut self.transposed, n * n, Complex::new(T::zero(), T::zero()));
         let rows_per_task = n.div_ceil(tasks);
         let fft = if forward { &self.forward } else { &self.inverse };
         buf.par_chunks_mut(rows_per_task * n)
@@ -178,6 +180,34 @@ impl<T: Real> Fft2<T> {
             }
         });
     }
+}
+
+/// Rows ahead of the gather that are asked for early. A block's rows lie a
+/// whole row apart, so each starts a new page, where the hardware
+/// prefetchers stop: without the hint every row's read waits on memory
+/// (measured in docs/SPEED.md). Eight rows cover the latency of the last
+/// cache level at the gather's pace.
+const PREFETCH_ROWS: usize = 8;
+
+/// Asks for the cache lines of `buf[at..at + len]` to be loaded, where they
+/// exist; a hint that never faults and changes no value.
+#[inline(always)]
+fn prefetch_ahead<T>(buf: &[T], at: usize, len: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if at + len <= buf.len() {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let first = buf[at..].as_ptr() as *const i8;
+        let bytes = len * std::mem::size_of::<T>();
+        let mut offset = 0;
+        while offset < bytes {
+            // SAFETY: the address is inside `buf` (checked above); a prefetch
+            // reads nothing into the program and cannot fault.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(first.wrapping_add(offset)) };
+            offset += 64;
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (buf, at, len);
 }
 
 /// Distance between consecutive columns of a gathered block, in samples:

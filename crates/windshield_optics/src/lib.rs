@@ -64,6 +64,7 @@ pub mod huygens;
 #[cfg(feature = "io")]
 pub mod io;
 pub mod masks;
+pub mod memory;
 pub mod multiscale;
 pub mod npy;
 pub mod propagate;

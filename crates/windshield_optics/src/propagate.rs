@@ -197,7 +197,7 @@ impl<T: Real> Propagator<T> {
         out.wavelength_m = prop.wavelength_m;
         out.distance_m = prop.distance_m;
         out.method = method;
-        out.intensity.resize(input.len(), T::zero());
+        crate::memory::resize_scratch(&mut out.intensity, input.len(), T::zero());
         match method {
             Method::Fresnel | Method::Fraunhofer => {
                 self.single_fft(mask, prop, method == Method::Fresnel, &mut out.intensity);
@@ -218,7 +218,7 @@ impl<T: Real> Propagator<T> {
         let n = grid.n();
         let alpha = if with_chirp { grid.pitch_m().powi(2) / (prop.wavelength_m * prop.distance_m) } else { 0.0 };
         axis_chirp::<T>(n, alpha, &mut self.chirp);
-        self.work.resize(grid.len(), Complex::new(T::zero(), T::zero()));
+        crate::memory::resize_scratch(&mut self.work, grid.len(), Complex::new(T::zero(), T::zero()));
         let chirp = &self.chirp;
         let data = mask.data();
         let zero = Complex::new(T::zero(), T::zero());
@@ -299,7 +299,7 @@ impl<T: Real> AngularSpectrum<T> {
         self.update_transfer(dx, prop);
         let zero = Complex::new(T::zero(), T::zero());
         self.buf.clear();
-        self.buf.resize(m * m, zero);
+        crate::memory::resize_scratch(&mut self.buf, m * m, zero);
         // Centred sample i sits at padded index i − ⌊N/2⌋ + N, centre N = ⌊M/2⌋.
         let off = n - n / 2;
         for (y, row) in mask.data().chunks_exact(n).enumerate() {
