@@ -43,6 +43,7 @@ use bevy::prelude::*;
 use bevy::transform::TransformSystems;
 pub use main_world::convolution_glare::ConvolutionGlare;
 pub use main_world::glass::WindshieldGlass;
+pub use main_world::occlusion::{NoGlareOcclusion, OcclusionHistory};
 pub use main_world::per_source_glare::{GLARE_LAYER_BASE, GLARE_QUAD_DISTANCE_M, GlareSprites};
 pub use main_world::psf::cache::PsfCache;
 pub use main_world::psf::gpu_support::{GpuPsfContext, GpuPsfSupport};
@@ -62,9 +63,9 @@ pub use stats::WindshieldStats;
 /// `use bevy_windshield_diffraction::prelude::*;`: what an app writes.
 pub mod prelude {
     pub use crate::{
-        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, PsfCompute, PsfScheduling, Residue,
-        SourceDiscovery, SourceSpectrumKind, VisibleGlare, Windshield, WindshieldDiffractionPlugin, WindshieldMask,
-        WindshieldStats, WindshieldSystems, Wiper, WiperMode,
+        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, NoGlareOcclusion, PsfCompute, PsfScheduling,
+        Residue, SourceDiscovery, SourceSpectrumKind, VisibleGlare, Windshield, WindshieldDiffractionPlugin,
+        WindshieldMask, WindshieldStats, WindshieldSystems, Wiper, WiperMode,
     };
 }
 
@@ -92,7 +93,10 @@ pub struct WindshieldDiffractionPlugin;
 
 impl Plugin for WindshieldDiffractionPlugin {
     fn build(&self, app: &mut App) {
-        app.register_type::<Windshield>().register_type::<Wiper>().register_type::<GlareSource>();
+        app.register_type::<Windshield>()
+            .register_type::<Wiper>()
+            .register_type::<GlareSource>()
+            .register_type::<NoGlareOcclusion>();
         // The GPU is checked when a render device appears (and again if it
         // is recreated after a loss), before any PSF is started.
         app.add_systems(PreUpdate, psf::gpu_support::detect_gpu);
@@ -122,7 +126,10 @@ impl Plugin for WindshieldDiffractionPlugin {
                     .chain()
                     .in_set(WindshieldSystems::Setup),
                 wipers::animate_wipers.in_set(WindshieldSystems::AnimateWipers),
-                sources::discover_sources.in_set(WindshieldSystems::DiscoverSources),
+                // After the meshes' bounds are up to date: the occlusion test reads them.
+                sources::discover_sources
+                    .in_set(WindshieldSystems::DiscoverSources)
+                    .after(VisibilitySystems::CalculateBounds),
                 (psf::compute_psfs, sources::attach_psfs).chain().in_set(WindshieldSystems::ComputePsfs),
                 (per_source_glare::draw_glare_sprites, convolution_glare::sync_convolution_glare)
                     .in_set(WindshieldSystems::Draw),

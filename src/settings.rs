@@ -221,6 +221,14 @@ pub struct Windshield {
     /// tolerance costs in error against how often a moving source then
     /// needs a new PSF.
     pub glass_tolerance_pupils: f32,
+    /// Rays cast from the eye over each light's disc to find how much of it
+    /// the scene's opaque meshes hide; its glare is dimmed by the hidden
+    /// share. Default 8; 0 (no occlusion test) to 64.
+    pub occlusion_samples: u32,
+    /// Time constant of the glare's fade as its light is hidden or shown,
+    /// seconds: the visible share moves `1 − e^{−Δt/τ}` of the way to the
+    /// new value each frame. Default 0.05; 0 (at once) to 2.
+    pub occlusion_fade_s: f32,
 }
 
 impl Windshield {
@@ -258,6 +266,8 @@ impl Windshield {
         emissive_threshold_nits: 1000.0,
         incidence_tolerance_rad: 0.008_726_646,
         glass_tolerance_pupils: 0.25,
+        occlusion_samples: 8,
+        occlusion_fade_s: 0.05,
     };
 
     /// Clean glass: glare appears only where wipers streak it.
@@ -366,6 +376,13 @@ impl Windshield {
         range("emissive_threshold_nits", self.emissive_threshold_nits, 0.0, f32::MAX, "nits")?;
         range("incidence_tolerance_rad", self.incidence_tolerance_rad, 0.0, 0.2, "rad")?;
         range("glass_tolerance_pupils", self.glass_tolerance_pupils, 0.0, 4.0, "pupil diameters")?;
+        if self.occlusion_samples > 64 {
+            return Err(format!(
+                "Windshield.occlusion_samples = {} is invalid: must be between 0 and 64",
+                self.occlusion_samples
+            ));
+        }
+        range("occlusion_fade_s", self.occlusion_fade_s, 0.0, 2.0, "s")?;
         Ok(())
     }
 

@@ -25,6 +25,12 @@ pub const PSF_GPU_FFT_TIME: DiagnosticPath = DiagnosticPath::const_new("windshie
 pub const SOURCES_VISIBLE: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_visible");
 /// Sources culled this frame (off-screen, behind, too faint, off the glass).
 pub const SOURCES_CULLED: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_culled");
+/// Sources hidden this frame by the scene's opaque meshes.
+pub const SOURCES_OCCLUDED: DiagnosticPath = DiagnosticPath::const_new("windshield/sources_occluded");
+/// Occlusion rays cast this frame.
+pub const OCCLUSION_RAYS: DiagnosticPath = DiagnosticPath::const_new("windshield/occlusion_rays");
+/// CPU time of the occlusion test this frame, seconds.
+pub const OCCLUSION_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/occlusion_time_s");
 
 /// The work one windshield did this frame (reset at the start of each).
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
@@ -50,6 +56,15 @@ pub struct WindshieldStats {
     pub sources_visible: usize,
     /// Sources culled.
     pub sources_culled: usize,
+    /// Sources in view but hidden by opaque meshes (visible share below
+    /// 1/1000 after smoothing): no PSF is made for them.
+    pub sources_occluded: usize,
+    /// Occlusion rays cast (`Windshield::occlusion_samples` per source that
+    /// crosses the glass).
+    pub occlusion_rays: usize,
+    /// CPU time of the occlusion test, seconds (gathering the occluders and
+    /// casting the rays).
+    pub occlusion_time_s: f32,
 }
 
 /// Reads one counter of the summed stats as a diagnostic's value.
@@ -58,7 +73,7 @@ pub type StatGetter = fn(&WindshieldStats) -> f64;
 /// Every diagnostic with the counter it publishes: the one table that both
 /// registers and publishes them (a path published but not registered is
 /// dropped by Bevy).
-pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 10] = [
+pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 13] = [
     (MASK_TEXELS_WRITTEN, |s| s.mask_texels_written as f64),
     (PSFS_STARTED, |s| s.psfs_started as f64),
     (PSFS_COMPLETED, |s| s.psfs_completed as f64),
@@ -69,6 +84,9 @@ pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 10] = [
     (PSF_GPU_FFT_TIME, |s| s.psf_gpu_passes.fft_s()),
     (SOURCES_VISIBLE, |s| s.sources_visible as f64),
     (SOURCES_CULLED, |s| s.sources_culled as f64),
+    (SOURCES_OCCLUDED, |s| s.sources_occluded as f64),
+    (OCCLUSION_RAYS, |s| s.occlusion_rays as f64),
+    (OCCLUSION_TIME, |s| s.occlusion_time_s as f64),
 ];
 
 pub(crate) fn register(app: &mut App) {
@@ -96,6 +114,9 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
         sum.psf_gpu_passes += s.psf_gpu_passes;
         sum.sources_visible += s.sources_visible;
         sum.sources_culled += s.sources_culled;
+        sum.sources_occluded += s.sources_occluded;
+        sum.occlusion_rays += s.occlusion_rays;
+        sum.occlusion_time_s += s.occlusion_time_s;
     }
     for (path, value) in DIAGNOSTICS {
         diagnostics.add_measurement(&path, || value(&sum));

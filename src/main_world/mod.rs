@@ -6,7 +6,8 @@
 //! - [`glass`]: [`glass::WindshieldGlass`], the glass geometry.
 //! - [`residue`], [`wipers`]: the residue, its mask image, and the
 //!   [`wipers::Wiper`]s that write it.
-//! - [`sources`]: which lights are seen through the glass, and where.
+//! - [`sources`]: which lights are seen through the glass, and where, and
+//!   ([`occlusion`]) how much of each the scene's opaque meshes leave in view.
 //! - [`psf`]: the PSF cache and its jobs on the async compute pool (CPU or GPU).
 //! - [`per_source_glare`]: the additive quads of [`crate::GlareMode::PerSource`].
 //! - [`convolution_glare`]: the kernel handed to the render world in
@@ -14,6 +15,7 @@
 
 pub mod convolution_glare;
 pub mod glass;
+pub mod occlusion;
 pub mod per_source_glare;
 pub mod psf;
 pub mod residue;

@@ -5,6 +5,7 @@
 
 use super::convolution_glare::ConvolutionGlare;
 use super::glass::WindshieldGlass;
+use super::occlusion::OcclusionHistory;
 use super::per_source_glare::GlareSprites;
 use super::psf::cache::PsfCache;
 use super::residue::{MaskChanges, WindshieldMask, WindshieldResidue};
@@ -30,6 +31,7 @@ type PluginComponents = (
     MaskChanges,
     GlareSprites,
     ConvolutionGlare,
+    OcclusionHistory,
 );
 
 fn free_mask(residue: Option<&WindshieldResidue>, images: Option<&mut Assets<Image>>) {
@@ -84,6 +86,7 @@ pub(crate) fn setup_windshields(
                             VisibleGlare::default(),
                             WindshieldStats::default(),
                             MaskChanges::default(),
+                            OcclusionHistory::default(),
                         ))
                         .try_remove::<WindshieldDisabled>();
                     }

@@ -4,6 +4,7 @@
 //! each visible source's PSF.
 
 use super::glass::WindshieldGlass;
+use super::occlusion::{NoGlareOcclusion, OccluderItem, OcclusionCost, OcclusionHistory, OcclusionScene};
 use super::psf::cache::{PsfCache, PsfInputs};
 use super::psf::job::PsfJob;
 use super::residue::WindshieldResidue;
@@ -12,6 +13,7 @@ use crate::maths::glass::Crossing;
 use crate::settings::{GlareMode, GlareSource, PsfSettings, SourceDiscovery, SourceSpectrumKind, Windshield};
 use crate::stats::WindshieldStats;
 use bevy::camera::Projection;
+use bevy::camera::primitives::Aabb;
 use bevy::math::DVec3;
 use bevy::pbr::{MeshMaterial3d, StandardMaterial};
 use bevy::platform::collections::HashSet;
@@ -126,7 +128,23 @@ type Candidate<'a> = (
     Option<&'a SpotLight>,
     Option<&'a GlareSource>,
     Option<&'a MeshMaterial3d<StandardMaterial>>,
+    Option<&'a Aabb>,
 );
+
+/// A source's radius for the occlusion test, metres: its light's `radius`
+/// where set, else the bounding sphere of its own mesh, else 0 (a point).
+fn source_radius_m(
+    point: Option<&PointLight>,
+    spot: Option<&SpotLight>,
+    gt: &GlobalTransform,
+    aabb: Option<&Aabb>,
+) -> f32 {
+    let light = point.map(|p| p.radius).or(spot.map(|s| s.radius)).filter(|r| *r > 0.0);
+    light.or_else(|| aabb.map(|b| (gt.affine().matrix3 * b.half_extents).length())).unwrap_or(0.0)
+}
+
+/// Sources whose smoothed visible share is below this are treated as hidden.
+const HIDDEN_SHARE: f32 = 1e-3;
 
 fn luminance(c: LinearRgba) -> f32 {
     0.2126 * c.red + 0.7152 * c.green + 0.0722 * c.blue
@@ -153,11 +171,18 @@ pub(crate) fn discover_sources(
         &mut PsfCache,
         &mut WindshieldStats,
         &mut VisibleGlare,
+        &mut OcclusionHistory,
     )>,
     candidates: Query<Candidate, Without<GlareSprite>>,
     materials: Option<Res<Assets<StandardMaterial>>>,
+    occluders: Query<OccluderItem, (Without<GlareSprite>, Without<NoGlareOcclusion>)>,
+    meshes: Option<Res<Assets<Mesh>>>,
+    time: Res<Time>,
 ) {
-    for (camera, camera_gt, projection, settings, glass, mut residue, mut cache, mut stats, mut visible) in &mut shields
+    let mut scene: Option<OcclusionScene> = None;
+    let dt_s = time.delta_secs();
+    for (camera, camera_gt, projection, settings, glass, mut residue, mut cache, mut stats, mut visible, mut history) in
+        &mut shields
     {
         let cache = &mut *cache;
         visible.sources.clear();
@@ -200,7 +225,9 @@ pub(crate) fn discover_sources(
             cache.sources.retain(|e, _| seen.contains(e));
             continue;
         }
-        for (entity, gt, point, spot, marker, material) in &candidates {
+        let mut occlusion_s = 0.0f32;
+        let mut cost = OcclusionCost::default();
+        for (entity, gt, point, spot, marker, material, aabb) in &candidates {
             let light_lm = point.map(|p| p.intensity).or(spot.map(|s| s.intensity));
             let light_color = point.map(|p| p.color).or(spot.map(|s| s.color)).map(LinearRgba::from);
             let emissive =
@@ -262,9 +289,36 @@ pub(crate) fn discover_sources(
                 stats.sources_culled += 1; // inside the car: its light never crosses the glass
                 continue;
             }
+            seen.insert(entity);
+            let mut shown = 1.0;
+            if settings.occlusion_samples > 0
+                && let Some(meshes) = meshes.as_deref()
+            {
+                let start = std::time::Instant::now();
+                let scene =
+                    scene.get_or_insert_with(|| OcclusionScene::gather(&occluders, meshes, materials.as_deref()));
+                let radius_m = source_radius_m(point, spot, gt, aabb);
+                let eye = camera_gt.translation();
+                let target = scene.visible_fraction(
+                    eye,
+                    gt.translation(),
+                    radius_m,
+                    settings.occlusion_samples,
+                    entity,
+                    &mut cost,
+                );
+                shown = history.smooth(entity, target, dt_s, settings.occlusion_fade_s);
+                occlusion_s += start.elapsed().as_secs_f32();
+            }
+            if shown < HIDDEN_SHARE {
+                // Hidden: no PSF is made, but a cached one is kept for when
+                // the light comes out again.
+                stats.sources_occluded += 1;
+                continue;
+            }
+            let intensity = intensity * shown;
             let spectrum = marker.map(|g| g.spectrum).unwrap_or(SourceSpectrumKind::Halogen);
             cache.track(entity, inputs(&c, spectrum, key), swept(c.uv), settings);
-            seen.insert(entity);
             stats.sources_visible += 1;
             visible.sources.push(VisibleSource {
                 entity,
@@ -279,6 +333,9 @@ pub(crate) fn discover_sources(
         }
         // Sources out of view: drop their cache (and cancel their tasks).
         cache.sources.retain(|e, _| seen.contains(e));
+        history.retain(|e| seen.contains(e));
+        stats.occlusion_rays += cost.rays;
+        stats.occlusion_time_s += occlusion_s;
     }
 }
 
