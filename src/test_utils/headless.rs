@@ -206,6 +206,20 @@ pub fn render_headlight_frame_with(
     height: u32,
     marker: Option<crate::GlareSource>,
 ) -> Result<Vec<u8>, String> {
+    render_headlight_scene(windshield, width, height, marker, |_| {})
+}
+
+/// As [`render_headlight_frame_with`], with `extra` adding to the scene
+/// before the first frame (e.g. an occluder). A frame whose windshield
+/// finds no source to draw (all hidden) is taken after a few steps rather
+/// than waited on.
+pub fn render_headlight_scene(
+    windshield: Option<crate::Windshield>,
+    width: u32,
+    height: u32,
+    marker: Option<crate::GlareSource>,
+    extra: impl FnOnce(&mut World),
+) -> Result<Vec<u8>, String> {
     let glare = windshield.is_some();
     let mut renderer = HeadlessRenderer::new(width, height, |app, target| {
         // Every frame's PSFs waited for: the frame is a function of the
@@ -240,13 +254,17 @@ pub fn render_headlight_frame_with(
         if let Some(w) = windshield {
             camera.insert(w);
         }
+        extra(world);
     });
-    for _ in 0..4000 {
+    for step in 0..4000 {
         renderer.step()?;
         let world = renderer.world_mut();
         let sprites = world.query::<&crate::GlareSprite>().iter(world).count();
         let kernels = world.query::<&crate::ConvolutionGlare>().iter(world).count();
-        if !glare || sprites + kernels > 0 {
+        // Nothing to wait for: every source this windshield sees is hidden.
+        let nothing_to_draw = step >= 8
+            && world.query::<&crate::VisibleGlare>().iter(world).all(|g| g.sources.is_empty() && g.kernel.is_none());
+        if !glare || sprites + kernels > 0 || nothing_to_draw {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(5));

@@ -7,7 +7,7 @@ pub mod headless;
 
 pub use headless::{
     HEADLIGHT_M, HEADLIGHT_NITS, HEADLIGHT_RADIUS_M, HeadlessRenderer, render_headlight_frame,
-    render_headlight_frame_with,
+    render_headlight_frame_with, render_headlight_scene,
 };
 
 fn vulkan_adapter() -> Result<wgpu::Adapter, String> {

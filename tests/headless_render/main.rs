@@ -7,4 +7,5 @@
 mod support;
 
 mod gpu_plugin;
+mod occlusion;
 mod render;
