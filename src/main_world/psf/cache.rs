@@ -37,11 +37,16 @@ pub(crate) struct SourceRecord {
     /// still visible at the reach (a bright source's streak); never lowered
     /// while it stays in view.
     pub reach_level: u8,
+    /// Which record of this source it is: a source that leaves the view and
+    /// comes back gets a new record and a new generation, so that a batch
+    /// started for the old one cannot hand it a PSF of old inputs.
+    pub generation: u64,
 }
 
 /// Several sources' PSFs computed by one task, the GPU transforms batched.
 pub(crate) struct PsfBatch {
-    pub sources: Vec<Entity>,
+    /// Each source with the generation of the record it was started for.
+    pub sources: Vec<(Entity, u64)>,
     pub task: Task<Vec<Result<GlarePsf, OpticsError>>>,
 }
 
@@ -53,6 +58,8 @@ pub struct PsfCache {
     pub(crate) batches: Vec<PsfBatch>,
     /// Warnings already logged (each once).
     pub(crate) warned: HashSet<String>,
+    /// The generation the next new record gets.
+    next_generation: u64,
 }
 
 /// Whether a PSF warning is to be logged (see [`PsfCache::note_warning`]).
@@ -90,16 +97,35 @@ impl PsfCache {
     /// Keeps a cache entry for `source` (new ones stale), marked stale when
     /// its inputs moved past the tolerances or its patch was swept.
     pub(crate) fn track(&mut self, source: Entity, inputs: PsfInputs, swept: bool, settings: &Windshield) {
-        let record = self.sources.entry(source).or_insert_with(|| SourceRecord {
-            inputs,
-            psf: None,
-            task: None,
-            batched: false,
-            stale: true,
-            reach_level: 0,
+        let next = &mut self.next_generation;
+        let record = self.sources.entry(source).or_insert_with(|| {
+            *next += 1;
+            SourceRecord {
+                inputs,
+                psf: None,
+                task: None,
+                batched: false,
+                stale: true,
+                reach_level: 0,
+                generation: *next,
+            }
         });
         let inputs = PsfInputs { reach_level: record.reach_level, ..inputs };
         record.refresh(inputs, swept, settings);
+    }
+
+    /// The record a batch result for `(source, generation)` belongs to: None
+    /// when the source left the view since (its result is dropped), even if
+    /// it came back with a new record.
+    pub(crate) fn awaiting(&mut self, source: Entity, generation: u64) -> Option<&mut SourceRecord> {
+        self.sources.get_mut(&source).filter(|r| r.generation == generation)
+    }
+
+    /// Drops the batches no current record waits on (dropping a task
+    /// cancels it): their sources all left the view.
+    pub(crate) fn drop_orphan_batches(&mut self) {
+        let sources = &self.sources;
+        self.batches.retain(|b| b.sources.iter().any(|(e, g)| sources.get(e).is_some_and(|r| r.generation == *g)));
     }
 
     /// Asks for `source`'s PSF again with its reach doubled, up to
@@ -134,6 +160,39 @@ impl SourceRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn inputs(u: f32) -> PsfInputs {
+        PsfInputs {
+            glass_uv_m: Vec2::new(u, 0.3),
+            incidence_rad: 0.5,
+            azimuth_rad: 0.0,
+            spectrum: SourceSpectrumKind::Halogen,
+            settings: Windshield::default().psf_settings(),
+            reach_level: 0,
+        }
+    }
+
+    /// A source that leaves the view while its batch runs and comes back
+    /// gets a new record: the old batch's result is not its PSF.
+    #[test]
+    fn a_batch_result_reaches_only_the_record_it_was_started_for() {
+        let mut cache = PsfCache::default();
+        let s = Entity::from_raw_u32(3).unwrap();
+        let settings = Windshield::default();
+        cache.track(s, inputs(0.2), false, &settings);
+        let first = cache.sources[&s].generation;
+        assert!(cache.awaiting(s, first).is_some());
+        cache.sources.clear(); // out of view
+        assert!(cache.awaiting(s, first).is_none(), "no record: the result is dropped");
+        cache.track(s, inputs(0.9), false, &settings);
+        let second = cache.sources[&s].generation;
+        assert_ne!(first, second);
+        assert!(cache.awaiting(s, first).is_none(), "the old batch's result is not the new record's");
+        assert!(cache.awaiting(s, second).is_some());
+        // Kept while the source stays: tracking it again keeps its generation.
+        cache.track(s, inputs(0.9), false, &settings);
+        assert_eq!(cache.sources[&s].generation, second);
+    }
 
     /// Each warning once; past the limit none, and the set stays bounded
     /// (it grew by one per failing recompute before).

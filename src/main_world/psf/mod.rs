@@ -70,6 +70,7 @@ pub(crate) fn compute_psfs(
         let batchable = gpu.is_some() && settings.spectral_samples <= 1;
         // Two rounds when waiting: start every stale job, then wait for
         // them all (the pool runs them side by side meanwhile).
+        cache.drop_orphan_batches();
         for round in 0..if wait { 2 } else { 1 } {
             let mut finished = Vec::new();
             cache.batches.retain_mut(|batch| {
@@ -88,15 +89,16 @@ pub(crate) fn compute_psfs(
             });
             for (sources, results) in finished {
                 stats.psf_gpu_batches += 1;
-                for (source, result) in sources.into_iter().zip(results) {
-                    // A source that left the view meanwhile has no record.
-                    if let Some(record) = cache.sources.get_mut(&source) {
+                for ((source, generation), result) in sources.into_iter().zip(results) {
+                    // A source that left the view meanwhile has no record, or
+                    // a new one, which this result is not for.
+                    if let Some(record) = cache.awaiting(source, generation) {
                         record.batched = false;
                         collect(record, source, result, &mut stats, &mut failures);
                     }
                 }
             }
-            let mut pending: Vec<(Entity, PsfJob)> = Vec::new();
+            let mut pending: Vec<((Entity, u64), PsfJob)> = Vec::new();
             for (source, record) in cache.sources.iter_mut() {
                 let ready = match record.task.as_mut() {
                     Some(task) if wait && round == 1 => Some(bevy::tasks::block_on(task)),
@@ -116,7 +118,7 @@ pub(crate) fn compute_psfs(
                     stats.psfs_started += 1;
                     if batchable {
                         record.batched = true;
-                        pending.push((*source, job));
+                        pending.push(((*source, record.generation), job));
                     } else {
                         record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
                     }
@@ -125,15 +127,15 @@ pub(crate) fn compute_psfs(
             match (pending.len(), &gpu) {
                 (0, _) => {}
                 (1, _) | (_, None) => {
-                    for (source, job) in pending {
-                        if let Some(record) = cache.sources.get_mut(&source) {
+                    for ((source, generation), job) in pending {
+                        if let Some(record) = cache.awaiting(source, generation) {
                             record.batched = false;
                             record.task = Some(AsyncComputeTaskPool::get().spawn(async move { job.run() }));
                         }
                     }
                 }
                 (_, Some(gpu)) => {
-                    let (sources, jobs): (Vec<Entity>, Vec<PsfJob>) = pending.into_iter().unzip();
+                    let (sources, jobs): (Vec<(Entity, u64)>, Vec<PsfJob>) = pending.into_iter().unzip();
                     let gpu = gpu.clone();
                     let task = AsyncComputeTaskPool::get().spawn(async move { PsfJob::run_batch(jobs, gpu) });
                     cache.batches.push(PsfBatch { sources, task });
