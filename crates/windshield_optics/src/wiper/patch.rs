@@ -72,11 +72,6 @@ impl Film {
 }
 
 /// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of each sample, row-major.
-struct Residues {
-    total: Vec<f64>,
-    amplitude: Vec<f64>,
-}
-
 struct AccumulationTable {
     lo: f64,
     /// 1 / the step between table points, in sweep fraction.
@@ -158,7 +153,7 @@ impl WiperSystem {
                 valid: "between 1 and 2^26",
             });
         }
-        Ok(self.grid_residues(grid, sampling).amplitude)
+        Ok(self.grid_amplitude(grid, sampling))
     }
 
     /// The directions (unit glass (u, v), from the pivot outwards) across
@@ -265,16 +260,31 @@ impl WiperSystem {
         acc
     }
 
-    /// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of each patch sample.
-    fn patch_residues(&self, center: [f64; 2], size_m: f64, n: usize, sampling: PatchSampling) -> Residues {
+    /// The axis-aligned square grid of an `n`×`n` patch of side `size_m`.
+    fn patch_grid(center: [f64; 2], size_m: f64, n: usize) -> SampleGrid {
         let pitch = size_m / n as f64;
-        let grid =
-            SampleGrid { center, along: [1.0, 0.0], pitch_along_m: pitch, n_along: n, pitch_across_m: pitch, rows: n };
-        self.grid_residues(&grid, sampling)
+        SampleGrid { center, along: [1.0, 0.0], pitch_along_m: pitch, n_along: n, pitch_across_m: pitch, rows: n }
     }
 
-    /// Residue and amplitude at every sample of `grid` (see [`SampleGrid`]).
-    fn grid_residues(&self, grid: &SampleGrid, sampling: PatchSampling) -> Residues {
+    /// The amplitude `Π(1 − ρ_w)` at every sample of `grid`, row-major.
+    fn grid_amplitude(&self, grid: &SampleGrid, sampling: PatchSampling) -> Vec<f64> {
+        let mut out = vec![0.0; grid.n_along * grid.rows];
+        self.residue_rows(grid, sampling, &mut out, |_, amp, row| row.copy_from_slice(amp));
+        out
+    }
+
+    /// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of every sample of
+    /// `grid` (see [`SampleGrid`]), one row at a time: `write(total, amp,
+    /// out_row)` turns each row into the caller's values while it is in
+    /// cache, so that no whole-grid residue array is kept where none is
+    /// needed. `out` holds `grid.n_along` values per row.
+    fn residue_rows<T: Send>(
+        &self,
+        grid: &SampleGrid,
+        sampling: PatchSampling,
+        out: &mut [T],
+        write: impl Fn(&[f64], &[f64], &mut [T]) + Sync,
+    ) {
         let pitch = grid.pitch_along_m;
         let filter_m = match sampling {
             PatchSampling::Tent => pitch,
@@ -325,11 +335,12 @@ impl WiperSystem {
             })
             .collect();
         let step = [pitch * grid.along[0], pitch * grid.along[1]];
-        let mut out = Residues { total: vec![0.0; n * grid.rows], amplitude: vec![1.0; n * grid.rows] };
-        let rows = out.total.par_chunks_mut(n).zip(out.amplitude.par_chunks_mut(n)).enumerate();
-        rows.for_each_init(
-            || (vec![0.0; n], vec![0.0; n]),
-            |(radius, frac), (i, (total, amp))| {
+        out.par_chunks_mut(n).enumerate().for_each_init(
+            || (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]),
+            |(radius, frac, total, amp), (i, row_out)| {
+                total.fill(0.0);
+                amp.fill(1.0);
+                let (total, amp) = (&mut total[..], &mut amp[..]);
                 let p0 = grid.position(i, 0);
                 for (w, ((table, tent), kernel)) in tables.iter().zip(&tents).zip(&kernels).enumerate() {
                     let Some(tent) = tent else { continue };
@@ -359,9 +370,9 @@ impl WiperSystem {
                         amp[j] *= 1.0 - rho;
                     }
                 }
+                write(total, amp, row_out);
             },
         );
-        out
     }
 
     fn check_patch(&self, center: [f64; 2], size_m: f64, n: usize) -> Result<(), OpticsError> {
@@ -375,7 +386,7 @@ impl WiperSystem {
     /// Amplitude transmittance of an `n`×`n` patch of side `size_m` centred
     /// at `center` (glass metres), row-major; see the module docs.
     pub fn micro_patch_amplitude(&self, center: [f64; 2], size_m: f64, n: usize) -> Vec<f64> {
-        self.patch_residues(center, size_m, n, PatchSampling::Tent).amplitude
+        self.grid_amplitude(&Self::patch_grid(center, size_m, n), PatchSampling::Tent)
     }
 
     /// The complex transmittance of a patch, validated, with an optional
@@ -408,19 +419,22 @@ impl WiperSystem {
             in_range("film_index", f.index, 1.0, 2.0, "between 1 and 2")?;
         }
         let grid = Grid::try_new(n, size_m / n as f64)?;
-        let residues = self.patch_residues(center, size_m, n, sampling);
-        let data = match film {
-            Some(f) => residues
-                .total
-                .iter()
-                .zip(&residues.amplitude)
-                .map(|(&total, &amp)| {
+        // Each row's residue becomes the transmittance while in cache.
+        let mut data = vec![Complex::new(0.0, 0.0); n * n];
+        let patch = Self::patch_grid(center, size_m, n);
+        match film {
+            Some(f) => self.residue_rows(&patch, sampling, &mut data, |total, amp, row| {
+                for ((t, &total), &amp) in row.iter_mut().zip(total).zip(amp) {
                     let turns = ((f.index - 1.0) * f.thickness_m * total / wavelength_m).rem_euclid(1.0);
-                    Complex::from_polar(amp, std::f64::consts::TAU * turns)
-                })
-                .collect(),
-            None => residues.amplitude.iter().map(|&amp| Complex::new(amp, 0.0)).collect(),
-        };
+                    *t = Complex::from_polar(amp, std::f64::consts::TAU * turns);
+                }
+            }),
+            None => self.residue_rows(&patch, sampling, &mut data, |_, amp, row| {
+                for (t, &amp) in row.iter_mut().zip(amp) {
+                    *t = Complex::new(amp, 0.0);
+                }
+            }),
+        }
         Field::try_transmittance(grid, data)
     }
 }
