@@ -5,7 +5,6 @@
 //! adapter cannot, a `warn!` and the CPU path.
 
 use crate::gpu::{GpuKernels, GpuPsf, MAX_N, MAX_WORKGROUP_N};
-use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::renderer::{RenderAdapter, RenderAdapterInfo, RenderDevice, RenderQueue};
 use std::sync::{Arc, Mutex};
@@ -61,31 +60,78 @@ pub(crate) fn psf_batch(n: usize) -> usize {
     ((16 << 20) / (n * n * 8).max(1)).clamp(1, 16)
 }
 
-/// The device's kernels, its queue and one planned [`GpuPsf`] per size,
-/// shared by jobs.
+/// Planned sizes kept at once. A plan holds its batch's device buffers (48
+/// MiB); an app that switches presets keeps the sizes it used last, not one
+/// plan per size it ever used.
+pub(crate) const MAX_GPU_PLANS: usize = 2;
+
+/// The most recently used plans, by side: the least recently used goes when
+/// a new size comes (a job still running on it keeps it until it is done).
+pub(crate) struct PlanCache<P> {
+    /// Least recently used first.
+    plans: Vec<(usize, Arc<Mutex<P>>)>,
+}
+
+impl<P> Default for PlanCache<P> {
+    fn default() -> Self {
+        Self { plans: Vec::new() }
+    }
+}
+
+impl<P> PlanCache<P> {
+    /// The plan of side `n`, made by `make` if it is not kept.
+    pub(crate) fn get_or_make(
+        &mut self,
+        n: usize,
+        make: impl FnOnce() -> Result<P, String>,
+    ) -> Result<Arc<Mutex<P>>, String> {
+        if let Some(i) = self.plans.iter().position(|(k, _)| *k == n) {
+            let entry = self.plans.remove(i);
+            let plan = entry.1.clone();
+            self.plans.push(entry);
+            return Ok(plan);
+        }
+        let plan = Arc::new(Mutex::new(make()?));
+        if self.plans.len() >= MAX_GPU_PLANS {
+            self.plans.remove(0);
+        }
+        self.plans.push((n, plan.clone()));
+        Ok(plan)
+    }
+
+    /// The sides kept, least recently used first.
+    pub(crate) fn sides(&self) -> Vec<usize> {
+        self.plans.iter().map(|(n, _)| *n).collect()
+    }
+}
+
+/// The device's kernels, its queue and the planned [`GpuPsf`]s, shared by
+/// jobs.
 pub(crate) struct GpuContext {
     kernels: GpuKernels,
     queue: wgpu::Queue,
-    plans: Mutex<HashMap<usize, Arc<Mutex<GpuPsf>>>>,
+    plans: Mutex<PlanCache<GpuPsf>>,
 }
 
 impl GpuContext {
     /// The N×N plan (made on first use), or why there is none.
     pub(crate) fn plan(&self, n: usize) -> Result<(Arc<Mutex<GpuPsf>>, &wgpu::Queue), String> {
         let mut plans = self.plans.lock().map_err(|_| "GPU plan cache poisoned".to_string())?;
-        let plan = match plans.get(&n) {
-            Some(p) => p.clone(),
-            None => {
-                let mut plan = GpuPsf::new_batched(&self.kernels, n, psf_batch(n))?;
-                // Each pass timed where the device has timestamp queries
-                // (Bevy asks for every feature the adapter has).
-                plan.enable_timestamps(&self.queue);
-                let p = Arc::new(Mutex::new(plan));
-                plans.insert(n, p.clone());
-                p
-            }
-        };
+        let plan = plans.get_or_make(n, || {
+            let mut plan = GpuPsf::new_batched(&self.kernels, n, psf_batch(n))?;
+            // Each pass timed where the device has timestamp queries (Bevy
+            // asks for every feature the adapter has).
+            plan.enable_timestamps(&self.queue);
+            Ok(plan)
+        })?;
         Ok((plan, &self.queue))
+    }
+}
+
+impl GpuPsfContext {
+    /// The PSF sides with a GPU plan kept now (at most two).
+    pub fn planned_sides(&self) -> Vec<usize> {
+        self.0.plans.lock().map(|p| p.sides()).unwrap_or_default()
     }
 }
 
@@ -141,5 +187,33 @@ mod tests {
         assert!(check_limits(&small_buffers, true).unwrap_err().contains("max_buffer_size"));
         let webgl = wgpu::Limits::downlevel_webgl2_defaults();
         assert!(check_limits(&webgl, true).is_err(), "WebGL2 limits cannot run the FFT");
+    }
+
+    /// Sizes used in turn keep the two latest plans; a kept one is reused,
+    /// not remade; a failed make keeps nothing; a plan still held by a job
+    /// outlives its eviction.
+    #[test]
+    fn the_plan_cache_keeps_the_two_latest_sizes() {
+        let mut cache = PlanCache::<usize>::default();
+        let mut made = 0;
+        let get = |cache: &mut PlanCache<usize>, n: usize, made: &mut usize| {
+            cache.get_or_make(n, || {
+                *made += 1;
+                Ok(n)
+            })
+        };
+        let held = get(&mut cache, 256, &mut made).unwrap();
+        get(&mut cache, 512, &mut made).unwrap();
+        get(&mut cache, 256, &mut made).unwrap();
+        assert_eq!(made, 2, "a kept plan is reused");
+        get(&mut cache, 1024, &mut made).unwrap();
+        assert_eq!(cache.sides(), vec![256, 1024], "512, used least recently, went");
+        for n in [64, 128, 256, 512, 1024, 2048, 64, 128] {
+            get(&mut cache, n, &mut made).unwrap();
+            assert!(cache.sides().len() <= MAX_GPU_PLANS);
+        }
+        assert_eq!(*held.lock().unwrap(), 256, "a job's plan lives while it is held");
+        assert!(cache.get_or_make(4096, || Err("too large".into())).is_err());
+        assert_eq!(cache.sides(), vec![64, 128], "a failed plan keeps nothing");
     }
 }
