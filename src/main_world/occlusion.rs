@@ -54,6 +54,11 @@ impl OcclusionHistory {
         self.by_source.get(&source).copied()
     }
 
+    /// Sources with a visible share kept (those in view).
+    pub fn sources_tracked(&self) -> usize {
+        self.by_source.len()
+    }
+
     /// Moves `source`'s fraction towards `target` with time constant
     /// `fade_s` over `dt_s` (first order: `1 − e^{−dt/τ}` of the way), and
     /// returns it. A source seen for the first time starts at `target`.

@@ -89,6 +89,21 @@ impl PsfCache {
         if self.warned.len() == MAX_WARNINGS { Warning::Last } else { Warning::New }
     }
 
+    /// Sources with a cache entry (those in view, hidden ones included).
+    pub fn sources_tracked(&self) -> usize {
+        self.sources.len()
+    }
+
+    /// GPU batches running.
+    pub fn batches_running(&self) -> usize {
+        self.batches.len()
+    }
+
+    /// Distinct warnings kept (at most 32).
+    pub fn warnings_kept(&self) -> usize {
+        self.warned.len()
+    }
+
     /// The PSF cached for `source`, if one is done.
     pub fn psf(&self, source: Entity) -> Option<&Arc<GlarePsf>> {
         self.sources.get(&source).and_then(|r| r.psf.as_ref())
