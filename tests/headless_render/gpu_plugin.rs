@@ -139,3 +139,55 @@ fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
         assert!(rel <= 1e-5 && worst <= 1e-5 * peak);
     }
 }
+
+/// A fault inside the GPU work (an injected invalid buffer request, as an
+/// out-of-memory or a limit would give) is caught by the plugin's wgpu error
+/// scope: the PSF is computed on the CPU, one warning is kept, the app runs
+/// on, and the next PSF runs on the GPU again.
+#[test]
+fn a_gpu_fault_ends_in_one_warning_and_a_cpu_psf() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    use bevy_windshield_diffraction::{GpuPsfContext, PsfCache};
+    let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
+        app.insert_resource(PsfScheduling::WithinFrame);
+        app.world_mut().spawn((
+            Camera3d::default(),
+            RenderTarget::Image(target.into()),
+            Windshield { psf_compute: PsfCompute::Gpu, glare_reach_rad: 0.0, ..Windshield::default() },
+        ));
+    });
+    for _ in 0..20 {
+        r.step().unwrap();
+        if r.world().contains_resource::<GpuPsfContext>() {
+            break;
+        }
+    }
+    r.world().resource::<GpuPsfContext>().fail_next_gpu_job();
+    let first =
+        r.world_mut().spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(-1.0, -0.3, -30.0))).id();
+    let psf_of = |r: &mut HeadlessRenderer, light: Entity| {
+        for _ in 0..20 {
+            r.step().unwrap();
+            let world = r.world_mut();
+            let glare = world.query::<&VisibleGlare>().single(world).unwrap();
+            if let Some(p) = glare.sources.iter().find(|s| s.entity == light).and_then(|s| s.psf.clone()) {
+                return p;
+            }
+        }
+        panic!("no PSF after 20 frames");
+    };
+    let faulted = psf_of(&mut r, first);
+    assert!(!faulted.on_gpu, "the faulted PSF was computed on the CPU");
+    let why = faulted.gpu_error.clone().unwrap_or_default();
+    assert!(why.contains("GPU reported an error"), "the fault is named: {why:?}");
+    let world = r.world_mut();
+    let warnings = world.query::<&PsfCache>().single(world).unwrap().warnings_kept();
+    assert_eq!(warnings, 1, "one warning");
+    // The app runs on, and the GPU serves the next source.
+    let second =
+        r.world_mut().spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(1.0, -0.3, -30.0))).id();
+    let next = psf_of(&mut r, second);
+    assert!(next.on_gpu && next.gpu_error.is_none(), "the next PSF ran on the GPU: {:?}", next.gpu_error);
+}

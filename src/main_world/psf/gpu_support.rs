@@ -111,20 +111,64 @@ pub(crate) struct GpuContext {
     kernels: GpuKernels,
     queue: wgpu::Queue,
     plans: Mutex<PlanCache<GpuPsf>>,
+    /// Set by [`GpuPsfContext::fail_next_gpu_job`]: the next scoped job
+    /// makes one invalid call (tests of the fallback).
+    fail_next: std::sync::atomic::AtomicBool,
 }
 
 impl GpuContext {
     /// The N×N plan (made on first use), or why there is none.
     pub(crate) fn plan(&self, n: usize) -> Result<(Arc<Mutex<GpuPsf>>, &wgpu::Queue), String> {
         let mut plans = self.plans.lock().map_err(|_| "GPU plan cache poisoned".to_string())?;
+        // A plan whose buffers could not be made (out of memory, a limit)
+        // is not kept: wgpu reports it through the scope, not the call.
         let plan = plans.get_or_make(n, || {
-            let mut plan = GpuPsf::new_batched(&self.kernels, n, psf_batch(n))?;
-            // Each pass timed where the device has timestamp queries (Bevy
-            // asks for every feature the adapter has).
-            plan.enable_timestamps(&self.queue);
-            Ok(plan)
+            self.scoped(|| {
+                let mut plan = GpuPsf::new_batched(&self.kernels, n, psf_batch(n))?;
+                // Each pass timed where the device has timestamp queries
+                // (Bevy asks for every feature the adapter has).
+                plan.enable_timestamps(&self.queue);
+                Ok(plan)
+            })
         })?;
         Ok((plan, &self.queue))
+    }
+
+    /// Runs `work` with the device's out-of-memory and validation errors
+    /// captured (wgpu error scopes, on this thread): such an error becomes
+    /// `Err`, so that the job falls back to the CPU with a warning, instead
+    /// of reaching the device's uncaptured-error handler, which ends the app.
+    pub(crate) fn scoped<R>(&self, work: impl FnOnce() -> Result<R, String>) -> Result<R, String> {
+        let device = self.kernels.device();
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        if self.fail_next.swap(false, std::sync::atomic::Ordering::Relaxed) {
+            // An injected fault: a buffer one byte over the device's limit.
+            let _ = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("windshield:psf:injected_fault"),
+                size: device.limits().max_buffer_size.saturating_add(1),
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            });
+        }
+        let result = work();
+        // Popped in reverse order of their pushing; on native wgpu the
+        // futures are ready at once.
+        let validation = bevy::tasks::block_on(validation.pop());
+        let oom = bevy::tasks::block_on(oom.pop());
+        match validation.or(oom) {
+            Some(e) => Err(format!("the GPU reported an error: {e}")),
+            None => result,
+        }
+    }
+}
+
+impl GpuPsfContext {
+    /// Makes the next GPU PSF job fail inside its error scope (an invalid
+    /// buffer request), to test that it ends in one warning and CPU PSFs.
+    #[cfg(feature = "test-utils")]
+    pub fn fail_next_gpu_job(&self) {
+        self.0.fail_next.store(true, std::sync::atomic::Ordering::Relaxed);
     }
 }
 
@@ -162,7 +206,12 @@ pub(crate) fn detect_gpu(
         let device = device.wgpu_device().clone();
         let queue: wgpu::Queue = (****queue).clone();
         let kernels = GpuKernels::new(&device);
-        commands.insert_resource(GpuPsfContext(Arc::new(GpuContext { kernels, queue, plans: Mutex::default() })));
+        commands.insert_resource(GpuPsfContext(Arc::new(GpuContext {
+            kernels,
+            queue,
+            plans: Mutex::default(),
+            fail_next: Default::default(),
+        })));
     }
     commands.insert_resource(GpuPsfSupport { adapter: info.name.clone(), software, missing });
 }

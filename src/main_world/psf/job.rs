@@ -188,7 +188,8 @@ impl PsfJob {
         for ((n, pitch_bits, chirp), members) in groups {
             let pitch = f64::from_bits(pitch_bits);
             let distance = jobs[members[0]].distance_m;
-            let result = gpu.plan(n).and_then(|(plan, queue)| {
+            let result = gpu.scoped(|| {
+                let (plan, queue) = gpu.plan(n)?;
                 let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
                 let mut psfs = Vec::with_capacity(members.len());
                 for chunk in members.chunks(plan.batch()) {
@@ -331,13 +332,17 @@ impl PsfJob {
         source: &SourceSpectrum,
     ) -> Result<(SpectralPsf, Option<PassTimes>), String> {
         let n = mask.grid().n();
-        let (plan, queue) = gpu.plan(n)?;
-        let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
-        let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
-        let xyz = plan.spectral_far_field_blocking(queue, &data, mask.grid().pitch_m(), distance_m, band, source)?;
+        let (xyz, passes) = gpu.scoped(|| {
+            let (plan, queue) = gpu.plan(n)?;
+            let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+            let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
+            let xyz =
+                plan.spectral_far_field_blocking(queue, &data, mask.grid().pitch_m(), distance_m, band, source)?;
+            Ok((xyz, plan.last_pass_times()))
+        })?;
         let grid = common_grid(mask.grid(), band, distance_m).map_err(|e| e.to_string())?;
         let xyz = xyz.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]).collect();
-        Ok((SpectralPsf { grid, distance_m, xyz }, plan.last_pass_times()))
+        Ok((SpectralPsf { grid, distance_m, xyz }, passes))
     }
 
     /// The monochrome transform on the GPU: intensity and angular pitch,
@@ -356,11 +361,14 @@ impl PsfJob {
             return Ok(None);
         }
         let pitch = mask.grid().pitch_m();
-        let (plan, queue) = gpu.plan(n)?;
-        let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
-        let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
-        let intensity = plan.psf_blocking(queue, &data, pitch, HELIUM_D_M, self.distance_m, chirp)?;
+        let (intensity, passes) = gpu.scoped(|| {
+            let (plan, queue) = gpu.plan(n)?;
+            let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+            let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
+            let intensity = plan.psf_blocking(queue, &data, pitch, HELIUM_D_M, self.distance_m, chirp)?;
+            Ok((intensity, plan.last_pass_times()))
+        })?;
         // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
-        Ok(Some((intensity, HELIUM_D_M / (n as f64 * pitch), plan.last_pass_times())))
+        Ok(Some((intensity, HELIUM_D_M / (n as f64 * pitch), passes)))
     }
 }
