@@ -94,10 +94,14 @@ pub(crate) type OccluderItem<'a> = (
     Option<&'a MeshMaterial3d<StandardMaterial>>,
 );
 
-/// This frame's occluders, gathered once for every camera.
-pub(crate) struct OcclusionScene<'a> {
+/// This frame's occluders, gathered once for every camera, and one
+/// source's candidates among them; kept by the system from frame to frame so
+/// that neither list is allocated anew each frame.
+#[derive(Default)]
+pub(crate) struct OcclusionScene {
     occluders: Vec<Occluder>,
-    meshes: &'a Assets<Mesh>,
+    /// Indices into `occluders` near the source being tested.
+    near: Vec<usize>,
 }
 
 /// What the occlusion of one source cost.
@@ -106,15 +110,16 @@ pub(crate) struct OcclusionCost {
     pub rays: usize,
 }
 
-impl<'a> OcclusionScene<'a> {
+impl OcclusionScene {
     /// The occluders among `items` (see the module's rules; the caller
     /// leaves out glare quads and [`NoGlareOcclusion`] meshes).
     pub(crate) fn gather<'q>(
+        &mut self,
         items: impl IntoIterator<Item = OccluderItem<'q>>,
-        meshes: &'a Assets<Mesh>,
+        meshes: &Assets<Mesh>,
         materials: Option<&Assets<StandardMaterial>>,
-    ) -> Self {
-        let mut occluders = Vec::new();
+    ) {
+        self.occluders.clear();
         for (entity, mesh, gt, aabb, visibility, material) in items {
             if visibility.is_some_and(|v| !v.get()) {
                 continue;
@@ -134,7 +139,7 @@ impl<'a> OcclusionScene<'a> {
                 continue;
             }
             let (world_min, world_max) = world_bounds(&world_from_local, &local);
-            occluders.push(Occluder {
+            self.occluders.push(Occluder {
                 entity,
                 local_from_world: world_from_local.inverse(),
                 local,
@@ -143,14 +148,15 @@ impl<'a> OcclusionScene<'a> {
                 mesh: mesh.0.id(),
             });
         }
-        Self { occluders, meshes }
     }
 
     /// The fraction of `samples` rays from `eye` to points on a disc of
     /// `radius_m` about `light` (facing the eye) that reach it; `skip` (the
     /// source's own mesh) is not an occluder. All world metres.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn visible_fraction(
-        &self,
+        &mut self,
+        meshes: &Assets<Mesh>,
         eye: Vec3,
         light: Vec3,
         radius_m: f32,
@@ -170,11 +176,9 @@ impl<'a> OcclusionScene<'a> {
         // eye and the light's disc.
         let lo = eye.min(light - Vec3::splat(radius));
         let hi = eye.max(light + Vec3::splat(radius));
-        let near: Vec<&Occluder> = self
-            .occluders
-            .iter()
-            .filter(|o| o.entity != skip && o.world_min.cmple(hi).all() && o.world_max.cmpge(lo).all())
-            .collect();
+        self.near.clear();
+        let meets = |o: &Occluder| o.entity != skip && o.world_min.cmple(hi).all() && o.world_max.cmpge(lo).all();
+        self.near.extend(self.occluders.iter().enumerate().filter(|(_, o)| meets(o)).map(|(k, _)| k));
         let mut seen = 0;
         for i in 0..samples {
             // Vogel's spiral: equal areas per sample over the disc.
@@ -185,39 +189,39 @@ impl<'a> OcclusionScene<'a> {
             let to = target - eye;
             let len = to.length();
             let t_max = (len - margin).max(0.0);
-            if !near.iter().any(|o| self.hits(o, eye, to / len, t_max)) {
+            if !self.near.iter().any(|&k| hits(meshes, &self.occluders[k], eye, to / len, t_max)) {
                 seen += 1;
             }
         }
         seen as f32 / samples as f32
     }
+}
 
-    /// Whether the ray `origin + t·dir` (world, `dir` unit) meets a triangle
-    /// of `o` at 0 < t < t_max. A mesh whose data is not in the main world
-    /// (extracted to the renderer only) counts by its bounds.
-    fn hits(&self, o: &Occluder, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
-        let p = o.local_from_world.transform_point3(origin);
-        let d = o.local_from_world.transform_vector3(dir);
-        // t is kept in world units: the local direction is not renormalised.
-        if !slab(p, d, &o.local, t_max) {
-            return false;
-        }
-        let Some(mesh) = self.meshes.get(o.mesh) else { return true };
-        if mesh.primitive_topology() != PrimitiveTopology::TriangleList {
-            return false;
-        }
-        let Ok(VertexAttributeValues::Float32x3(positions)) = mesh.try_attribute(Mesh::ATTRIBUTE_POSITION) else {
-            return true;
-        };
-        let hit = |a: usize, b: usize, c: usize| match (positions.get(a), positions.get(b), positions.get(c)) {
-            (Some(a), Some(b), Some(c)) => triangle(p, d, Vec3::from(*a), Vec3::from(*b), Vec3::from(*c), t_max),
-            _ => false,
-        };
-        match mesh.try_indices() {
-            Ok(Indices::U16(ix)) => ix.chunks_exact(3).any(|t| hit(t[0] as usize, t[1] as usize, t[2] as usize)),
-            Ok(Indices::U32(ix)) => ix.chunks_exact(3).any(|t| hit(t[0] as usize, t[1] as usize, t[2] as usize)),
-            Err(_) => (0..positions.len() / 3).any(|t| hit(3 * t, 3 * t + 1, 3 * t + 2)),
-        }
+/// Whether the ray `origin + t·dir` (world, `dir` unit) meets a triangle of
+/// `o` at 0 < t < t_max. A mesh whose data is not in the main world
+/// (extracted to the renderer only) counts by its bounds.
+fn hits(meshes: &Assets<Mesh>, o: &Occluder, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+    let p = o.local_from_world.transform_point3(origin);
+    let d = o.local_from_world.transform_vector3(dir);
+    // t is kept in world units: the local direction is not renormalised.
+    if !slab(p, d, &o.local, t_max) {
+        return false;
+    }
+    let Some(mesh) = meshes.get(o.mesh) else { return true };
+    if mesh.primitive_topology() != PrimitiveTopology::TriangleList {
+        return false;
+    }
+    let Ok(VertexAttributeValues::Float32x3(positions)) = mesh.try_attribute(Mesh::ATTRIBUTE_POSITION) else {
+        return true;
+    };
+    let hit = |a: usize, b: usize, c: usize| match (positions.get(a), positions.get(b), positions.get(c)) {
+        (Some(a), Some(b), Some(c)) => triangle(p, d, Vec3::from(*a), Vec3::from(*b), Vec3::from(*c), t_max),
+        _ => false,
+    };
+    match mesh.try_indices() {
+        Ok(Indices::U16(ix)) => ix.chunks_exact(3).any(|t| hit(t[0] as usize, t[1] as usize, t[2] as usize)),
+        Ok(Indices::U32(ix)) => ix.chunks_exact(3).any(|t| hit(t[0] as usize, t[1] as usize, t[2] as usize)),
+        Err(_) => (0..positions.len() / 3).any(|t| hit(3 * t, 3 * t + 1, 3 * t + 2)),
     }
 }
 

@@ -178,8 +178,10 @@ pub(crate) fn discover_sources(
     occluders: Query<OccluderItem, (Without<GlareSprite>, Without<NoGlareOcclusion>)>,
     meshes: Option<Res<Assets<Mesh>>>,
     time: Res<Time>,
+    mut scene: Local<OcclusionScene>,
 ) {
-    let mut scene: Option<OcclusionScene> = None;
+    // The occluders are gathered on the first source that needs them.
+    let mut gathered = false;
     let dt_s = time.delta_secs();
     for (camera, camera_gt, projection, settings, glass, mut residue, mut cache, mut stats, mut visible, mut history) in
         &mut shields
@@ -295,12 +297,14 @@ pub(crate) fn discover_sources(
                 && let Some(meshes) = meshes.as_deref()
             {
                 let start = std::time::Instant::now();
-                let scene =
-                    scene.get_or_insert_with(|| OcclusionScene::gather(&occluders, meshes, materials.as_deref()));
+                if !gathered {
+                    scene.gather(&occluders, meshes, materials.as_deref());
+                    gathered = true;
+                }
                 let radius_m = source_radius_m(point, spot, gt, aabb);
-                let eye = camera_gt.translation();
                 let target = scene.visible_fraction(
-                    eye,
+                    meshes,
+                    camera_gt.translation(),
                     gt.translation(),
                     radius_m,
                     settings.occlusion_samples,

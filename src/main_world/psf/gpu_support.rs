@@ -134,6 +134,19 @@ impl GpuContext {
         Ok((plan, &self.queue))
     }
 
+    /// Runs `work` on the N×N plan, locked, inside [`GpuContext::scoped`].
+    pub(crate) fn with_plan<R>(
+        &self,
+        n: usize,
+        work: impl FnOnce(&GpuPsf, &wgpu::Queue) -> Result<R, String>,
+    ) -> Result<R, String> {
+        self.scoped(|| {
+            let (plan, queue) = self.plan(n)?;
+            let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+            work(&plan, queue)
+        })
+    }
+
     /// Runs `work` with the device's out-of-memory and validation errors
     /// captured (wgpu error scopes, on this thread): such an error becomes
     /// `Err`, so that the job falls back to the CPU with a warning, instead
@@ -164,18 +177,16 @@ impl GpuContext {
 }
 
 impl GpuPsfContext {
+    /// The PSF sides with a GPU plan kept now (at most two).
+    pub fn planned_sides(&self) -> Vec<usize> {
+        self.0.plans.lock().map(|p| p.sides()).unwrap_or_default()
+    }
+
     /// Makes the next GPU PSF job fail inside its error scope (an invalid
     /// buffer request), to test that it ends in one warning and CPU PSFs.
     #[cfg(feature = "test-utils")]
     pub fn fail_next_gpu_job(&self) {
         self.0.fail_next.store(true, std::sync::atomic::Ordering::Relaxed);
-    }
-}
-
-impl GpuPsfContext {
-    /// The PSF sides with a GPU plan kept now (at most two).
-    pub fn planned_sides(&self) -> Vec<usize> {
-        self.0.plans.lock().map(|p| p.sides()).unwrap_or_default()
     }
 }
 

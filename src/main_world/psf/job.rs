@@ -188,9 +188,7 @@ impl PsfJob {
         for ((n, pitch_bits, chirp), members) in groups {
             let pitch = f64::from_bits(pitch_bits);
             let distance = jobs[members[0]].distance_m;
-            let result = gpu.scoped(|| {
-                let (plan, queue) = gpu.plan(n)?;
-                let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+            let result = gpu.with_plan(n, |plan, queue| {
                 let mut psfs = Vec::with_capacity(members.len());
                 for chunk in members.chunks(plan.batch()) {
                     // Only prepared jobs were grouped: every member is Ok.
@@ -332,9 +330,7 @@ impl PsfJob {
         source: &SourceSpectrum,
     ) -> Result<(SpectralPsf, Option<PassTimes>), String> {
         let n = mask.grid().n();
-        let (xyz, passes) = gpu.scoped(|| {
-            let (plan, queue) = gpu.plan(n)?;
-            let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+        let (xyz, passes) = gpu.with_plan(n, |plan, queue| {
             let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
             let xyz =
                 plan.spectral_far_field_blocking(queue, &data, mask.grid().pitch_m(), distance_m, band, source)?;
@@ -361,9 +357,7 @@ impl PsfJob {
             return Ok(None);
         }
         let pitch = mask.grid().pitch_m();
-        let (intensity, passes) = gpu.scoped(|| {
-            let (plan, queue) = gpu.plan(n)?;
-            let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
+        let (intensity, passes) = gpu.with_plan(n, |plan, queue| {
             let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
             let intensity = plan.psf_blocking(queue, &data, pitch, HELIUM_D_M, self.distance_m, chirp)?;
             Ok((intensity, plan.last_pass_times()))
