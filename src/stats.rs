@@ -7,6 +7,8 @@ use bevy::prelude::*;
 
 /// Mask texels written this frame (all windshields).
 pub const MASK_TEXELS_WRITTEN: DiagnosticPath = DiagnosticPath::const_new("windshield/mask_texels_written");
+/// Bytes of the mask uploaded to the GPU this frame (all windshields).
+pub const MASK_UPLOAD_BYTES: DiagnosticPath = DiagnosticPath::const_new("windshield/mask_upload_bytes");
 /// PSF computations started this frame.
 pub const PSFS_STARTED: DiagnosticPath = DiagnosticPath::const_new("windshield/psfs_started");
 /// PSF computations finished this frame.
@@ -37,6 +39,10 @@ pub const OCCLUSION_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield
 pub struct WindshieldStats {
     /// Mask texels written.
     pub mask_texels_written: usize,
+    /// Bytes of the mask copied to its texture on the GPU: the changed
+    /// rectangles only, 4 bytes a texel (0 where nothing renders). A new or
+    /// resized mask image is uploaded whole by Bevy, once, and not counted.
+    pub mask_upload_bytes: usize,
     /// PSF computations started.
     pub psfs_started: usize,
     /// PSF computations finished (results now in use).
@@ -73,8 +79,9 @@ pub type StatGetter = fn(&WindshieldStats) -> f64;
 /// Every diagnostic with the counter it publishes: the one table that both
 /// registers and publishes them (a path published but not registered is
 /// dropped by Bevy).
-pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 13] = [
+pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 14] = [
     (MASK_TEXELS_WRITTEN, |s| s.mask_texels_written as f64),
+    (MASK_UPLOAD_BYTES, |s| s.mask_upload_bytes as f64),
     (PSFS_STARTED, |s| s.psfs_started as f64),
     (PSFS_COMPLETED, |s| s.psfs_completed as f64),
     (FFTS_RUN, |s| s.ffts_run as f64),
@@ -105,6 +112,7 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
     let mut sum = WindshieldStats::default();
     for s in &stats {
         sum.mask_texels_written += s.mask_texels_written;
+        sum.mask_upload_bytes += s.mask_upload_bytes;
         sum.psfs_started += s.psfs_started;
         sum.psfs_completed += s.psfs_completed;
         sum.ffts_run += s.ffts_run;

@@ -110,6 +110,48 @@ fn the_mask_changes_while_wipers_run_and_not_while_parked() {
     assert_ne!(mask_bytes(&app, cam), before);
 }
 
+/// Change events of the camera's mask image since the last call.
+fn mask_events(app: &mut App, cam: Entity, reader: &mut bevy::ecs::message::MessageCursor<AssetEvent<Image>>) -> usize {
+    let id = app.world().get::<WindshieldMask>(cam).unwrap().image.id();
+    let events = app.world().resource::<Messages<AssetEvent<Image>>>();
+    reader.read(events).filter(|e| e.is_modified(id)).count()
+}
+
+#[test]
+fn wiping_writes_the_mask_without_change_events_and_publishes_every_changed_texel() {
+    // A change event makes Bevy re-extract and upload the whole image: the
+    // swept rectangles, published in `MaskChanges`, are all the render
+    // world needs. Checked here texel by texel: every texel that differs
+    // from the frame before lies in one of this frame's rectangles.
+    let mut app = app();
+    let cam = camera(&mut app, Windshield { mask_size: UVec2::new(256, 128), ..default() });
+    app.world_mut().spawn(Wiper { mode: WiperMode::High, ..Wiper::driver(cam) });
+    app.update();
+    let mut reader = bevy::ecs::message::MessageCursor::<AssetEvent<Image>>::default();
+    let _ = mask_events(&mut app, cam, &mut reader);
+    let (mut before, mut wiping_frames) = (mask_bytes(&app, cam), 0);
+    for _ in 0..90 {
+        app.update();
+        let after = mask_bytes(&app, cam);
+        let rects = app.world().get::<MaskChanges>(cam).unwrap().rects.clone();
+        for (i, (a, b)) in before.chunks(4).zip(after.chunks(4)).enumerate() {
+            let texel = UVec2::new(i as u32 % 256, i as u32 / 256);
+            if a != b {
+                assert!(
+                    rects.iter().any(|r| r.contains(texel) && texel.x < r.max.x && texel.y < r.max.y),
+                    "texel {texel} changed outside {rects:?}"
+                );
+            }
+        }
+        wiping_frames += usize::from(!rects.is_empty());
+        assert_eq!(mask_events(&mut app, cam, &mut reader), 0, "no change event while wiping");
+        before = after;
+    }
+    assert!(wiping_frames > 30, "the blade swept on {wiping_frames} of 90 frames");
+    // Without a render world nothing is uploaded.
+    assert_eq!(stats(&app, cam).mask_upload_bytes, 0);
+}
+
 #[test]
 fn a_static_scene_does_no_psf_work_after_the_first_frames_and_moving_one_light_recomputes_only_it() {
     let mut app = app();

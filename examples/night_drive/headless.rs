@@ -5,6 +5,7 @@
 //! app runs the same drive with the glare off in lock step, and each frame
 //! is also written as off | on side by side.
 
+use crate::mirror::{MirrorImage, paste_mirror};
 use crate::scene::{DriverCamera, RenderTo};
 use crate::{Args, NightDrivePlugin};
 use bevy::asset::RenderAssetUsages;
@@ -22,11 +23,18 @@ use std::time::{Duration, Instant};
 /// The fixed simulation step, seconds (30 frames per second of drive).
 pub const STEP_S: f64 = 1.0 / 30.0;
 
+/// Tags of the mirror's frames: the frame's index with this bit set.
+const MIRROR_TAG: u64 = 1 << 62;
+
 /// One run of the drive (glare on, or off for the comparison).
 pub struct Run {
     pub renderer: HeadlessRenderer,
     /// Frames read back and not yet written, by index.
     pub arrived: BTreeMap<u64, Vec<u8>>,
+    /// The rear-view mirror's image and size (None with `--no-mirror`).
+    mirror: Option<(Handle<Image>, UVec2)>,
+    /// Its frames read back, by index.
+    pub mirrors: BTreeMap<u64, Vec<u8>>,
 }
 
 impl Run {
@@ -42,9 +50,54 @@ impl Run {
                 .insert_resource(RenderTo(target))
                 .add_plugins(NightDrivePlugin { args });
         });
-        let mut run = Self { renderer, arrived: BTreeMap::new() };
+        let mut run = Self { renderer, arrived: BTreeMap::new(), mirror: None, mirrors: BTreeMap::new() };
         run.renderer.warm_up()?;
+        let world = run.renderer.world();
+        run.mirror = world
+            .get_resource::<MirrorImage>()
+            .and_then(|m| world.resource::<Assets<Image>>().get(&m.0).map(|image| (m.0.clone(), image.size())));
         Ok(run)
+    }
+
+    /// Asks for frame `i` of the driver's view and of the mirror.
+    pub fn capture(&mut self, i: u64) {
+        self.renderer.capture(i);
+        if let Some((image, _)) = &self.mirror {
+            self.renderer.capture_image(image.clone(), MIRROR_TAG | i);
+        }
+    }
+
+    fn insert(&mut self, tag: u64, rgba: Vec<u8>) {
+        if tag & MIRROR_TAG != 0 {
+            self.mirrors.insert(tag & !MIRROR_TAG, rgba);
+        } else {
+            self.arrived.insert(tag, rgba);
+        }
+    }
+
+    /// Whether frame `i` and its mirror have arrived.
+    fn ready(&self, i: u64) -> bool {
+        self.arrived.contains_key(&i) && (self.mirror.is_none() || self.mirrors.contains_key(&i))
+    }
+
+    /// Frame `i` as drawn, the mirror pasted in (empty if not arrived).
+    fn take(&mut self, i: u64, frame: UVec2) -> Vec<u8> {
+        let mut rgba = self.arrived.remove(&i).unwrap_or_default();
+        if let (Some((_, size)), Some(mirror)) = (&self.mirror, self.mirrors.remove(&i))
+            && rgba.len() == (4 * frame.x * frame.y) as usize
+            && mirror.len() == (4 * size.x * size.y) as usize
+        {
+            paste_mirror(&mut rgba, frame, &mirror, *size);
+        }
+        rgba
+    }
+
+    /// Steps until every asked-for frame has arrived.
+    pub fn finish_captures(&mut self) -> Result<(), String> {
+        for (tag, rgba) in self.renderer.take_captured()? {
+            self.insert(tag, rgba);
+        }
+        Ok(())
     }
 
     /// The driver camera's work counters and visible sources this frame.
@@ -64,7 +117,7 @@ impl Run {
 
     fn collect(&mut self) {
         for (tag, rgba) in self.renderer.take_arrived() {
-            self.arrived.insert(tag, rgba);
+            self.insert(tag, rgba);
         }
     }
 }
@@ -120,9 +173,8 @@ pub fn run(args: &Args) -> Result<String, String> {
     let mut records = Vec::new();
     let mut written = 0u64;
     let write_ready = |runs: &mut [Run], written: &mut u64| -> Result<(), String> {
-        while runs.iter().all(|r| r.arrived.contains_key(written)) {
-            let mut frames: Vec<Vec<u8>> =
-                runs.iter_mut().map(|r| r.arrived.remove(written).unwrap_or_default()).collect();
+        while runs.iter().all(|r| r.ready(*written)) {
+            let mut frames: Vec<Vec<u8>> = runs.iter_mut().map(|r| r.take(*written, UVec2::new(w, h))).collect();
             if frames.len() == 2 {
                 let pair = side_by_side(&frames[1], &frames[0], w, h);
                 save_png(&args.out.join(format!("compare_{written:04}.png")), 2 * w, h, pair)?;
@@ -135,7 +187,7 @@ pub fn run(args: &Args) -> Result<String, String> {
     for i in 0..args.frames as u64 {
         let start = Instant::now();
         for run in &mut runs {
-            run.renderer.capture(i);
+            run.capture(i);
             run.renderer.step()?;
         }
         let wall_ms = start.elapsed().as_secs_f64() * 1e3;
@@ -155,6 +207,7 @@ pub fn run(args: &Args) -> Result<String, String> {
             "ffts_run": stats.ffts_run,
             "psf_cpu_ms": stats.psf_cpu_time_s as f64 * 1e3,
             "mask_texels_written": stats.mask_texels_written,
+            "mask_upload_bytes": stats.mask_upload_bytes,
         }));
         for run in &mut runs {
             run.collect();
@@ -162,9 +215,7 @@ pub fn run(args: &Args) -> Result<String, String> {
         write_ready(&mut runs, &mut written)?;
     }
     for run in &mut runs {
-        for (tag, rgba) in run.renderer.take_captured()? {
-            run.arrived.insert(tag, rgba);
-        }
+        run.finish_captures()?;
     }
     write_ready(&mut runs, &mut written)?;
     let adapter = runs[0].renderer.world().get_resource::<RenderAdapterInfo>().map(|a| a.0.name.clone());
@@ -221,7 +272,7 @@ mod smoke {
         let mut psf_finite = true;
         for i in 0..3u64 {
             for run in [&mut on, &mut off] {
-                run.renderer.capture(i);
+                run.capture(i);
                 run.renderer.step().unwrap();
             }
             sources = on.camera_stats().1;
@@ -235,8 +286,19 @@ mod smoke {
                 }
             }
         }
-        let on = on.renderer.take_captured().unwrap();
-        let off = off.renderer.take_captured().unwrap();
+        for run in [&mut on, &mut off] {
+            run.finish_captures().unwrap();
+        }
+        // The rear-view mirror's camera has no windshield: none of the
+        // driver's glare reaches it, so its frames are the same, bit for
+        // bit, with the driver's glare on and off. It shows the road behind.
+        let (mirror_on, mirror_off) = (&on.mirrors[&2], &off.mirrors[&2]);
+        let mirror_lit = mirror_off.chunks(4).filter(|p| p[0] as u32 + p[1] as u32 + p[2] as u32 > 30).count();
+        eprintln!("mirror: {mirror_lit} lit pixels of {}", mirror_off.len() / 4);
+        assert!(mirror_lit > 0, "the mirror shows the lit road behind");
+        assert!(mirror_on == mirror_off, "the driver's glare reaches the mirror camera");
+        let on: Vec<_> = std::mem::take(&mut on.arrived).into_iter().collect();
+        let off: Vec<_> = std::mem::take(&mut off.arrived).into_iter().collect();
         assert_eq!(on.len(), 3);
         assert!(psf_finite, "every PSF is finite");
         let (last_on, last_off) = (&on[2].1, &off[2].1);

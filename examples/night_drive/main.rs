@@ -12,9 +12,11 @@
 
 mod cockpit;
 mod headless;
+mod mirror;
 mod panel;
 mod run_list;
 mod scene;
+mod signals;
 mod traffic;
 
 use bevy::prelude::*;
@@ -91,6 +93,9 @@ pub struct Args {
     /// No glare (the wipers still run).
     #[arg(long)]
     pub no_glare: bool,
+    /// No rear-view mirror (its camera renders the scene a second time).
+    #[arg(long)]
+    pub no_mirror: bool,
     /// Convolve the whole frame with the view centre's PSF on the GPU
     /// (`GlareMode::Convolution`) instead of drawing each source's own.
     #[arg(long)]
@@ -192,8 +197,18 @@ impl Plugin for NightDrivePlugin {
         app.insert_resource(scene::DriveConfig::new(&self.args))
             .insert_resource(ClearColor(Color::srgb(0.004, 0.005, 0.012)))
             .insert_resource(GlobalAmbientLight { brightness: 0.02, ..default() })
-            .add_systems(Startup, (scene::spawn_world, traffic::spawn_traffic, cockpit::spawn_cockpit).chain())
-            .add_systems(Update, (scene::apply_config, scene::drive, traffic::move_traffic, scene::recycle).chain())
+            .add_systems(
+                Startup,
+                (scene::spawn_world, traffic::spawn_traffic, signals::spawn_signal, cockpit::spawn_cockpit).chain(),
+            )
+            .add_systems(
+                Update,
+                (
+                    (scene::apply_config, scene::drive, traffic::move_traffic, scene::recycle).chain(),
+                    signals::brake_lights,
+                    signals::cycle_signal,
+                ),
+            )
             .add_systems(
                 PostUpdate,
                 (
@@ -203,6 +218,9 @@ impl Plugin for NightDrivePlugin {
                         .before(bevy::camera::visibility::VisibilitySystems::CheckVisibility),
                 ),
             );
+        if !self.args.no_mirror {
+            app.add_systems(Startup, mirror::spawn_mirror.after(scene::spawn_world));
+        }
     }
 }
 

@@ -15,7 +15,7 @@ impl Plugin for PanelPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(PanelState { visible: true, intermittent_pause_s: 4.0 })
             .add_plugins(FrameTimeDiagnosticsPlugin::default())
-            .add_systems(EguiPrimaryContextPass, panel)
+            .add_systems(EguiPrimaryContextPass, (panel, crate::mirror::show_mirror))
             .add_systems(Update, shortcuts.run_if(not(egui_wants_any_keyboard_input)));
     }
 }

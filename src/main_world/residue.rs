@@ -19,13 +19,21 @@ pub struct WindshieldMask {
     pub image: Handle<Image>,
 }
 
-/// The mask texels written this frame, as rectangles (for uploading only
-/// what changed; empty on frames the wipers were parked).
+/// The mask texels written this frame, as rectangles (empty on frames the
+/// wipers were parked). Where the app renders, the render world copies
+/// exactly these rectangles to the mask's texture.
 #[derive(Component, Clone, Debug, Default, PartialEq, Eq)]
 pub struct MaskChanges {
     /// `[min, max)` texel rectangles.
     pub rects: Vec<URect>,
 }
+
+/// Present (inserted by the plugin) where a render sub-app copies the
+/// mask's changed rectangles to its texture. The mask image is written
+/// without change events, so Bevy never re-extracts and re-uploads it
+/// whole; a new or resized mask image is uploaded whole once, by Bevy.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub(crate) struct MaskRectUploads;
 
 /// The residue state of one windshield (on its camera, made by the plugin).
 #[derive(Component)]
@@ -114,8 +122,8 @@ impl WindshieldResidue {
 
     /// Re-evaluates the whole texture at `size` texels (a validated
     /// `mask_size`) into the image, recreating the image if its size
-    /// changed. Returns the texels written. PSFs do not depend on the
-    /// texture and stay cached.
+    /// changed (Bevy uploads a new image whole). Returns the texels
+    /// written. PSFs do not depend on the texture and stay cached.
     pub(crate) fn rewrite_texture(&mut self, size: UVec2, images: Option<&mut Assets<Image>>) -> usize {
         let (w, h) = (size.x as usize, size.y as usize);
         if (w, h) != (self.texture.width(), self.texture.height()) {
@@ -138,8 +146,11 @@ impl WindshieldResidue {
                 .and_then(|m| images.get(m))
                 .is_some_and(|image| image.width() as usize == w && image.height() as usize == h);
             if same_size {
-                if let Some(mut image) = self.mask.as_ref().and_then(|m| images.get_mut(m)) {
-                    write_rects(&mut image, &self.texture, &[all]);
+                // Untracked, as in `apply_segments`: the one caller with an
+                // unchanged size reports the whole glass as swept, and the
+                // render world copies it.
+                if let Some(image) = self.mask.as_ref().and_then(|m| images.get_mut_untracked(m)) {
+                    write_rects(image, &self.texture, &[all]);
                 }
             } else {
                 if let Some(old) = self.mask.take() {
@@ -156,10 +167,13 @@ impl WindshieldResidue {
     pub(crate) fn apply_segments(&mut self, segments: &[SweepSegment], images: Option<&mut Assets<Image>>) -> usize {
         let rects = self.texture.apply(&self.wipers, segments);
         let written = rects.iter().map(|r| r.area()).sum();
+        // Untracked: a change event would make Bevy re-extract and upload
+        // the whole image; the render world copies these rectangles only
+        // (they reach it through `MaskChanges`).
         if let (Some(images), Some(handle)) = (images, &self.mask)
-            && let Some(mut image) = images.get_mut(handle)
+            && let Some(image) = images.get_mut_untracked(handle)
         {
-            write_rects(&mut image, &self.texture, &rects);
+            write_rects(image, &self.texture, &rects);
         }
         self.dirty.extend(rects);
         written

@@ -1,6 +1,6 @@
 //! [`Wiper`]: one blade on a windshield, and the system that sweeps it.
 
-use super::residue::{MaskChanges, WindshieldResidue};
+use super::residue::{MaskChanges, MaskRectUploads, WindshieldResidue};
 use crate::settings::Windshield;
 use crate::stats::WindshieldStats;
 use bevy::prelude::*;
@@ -115,6 +115,7 @@ pub fn animate_wipers(
     wipers: Query<(Entity, &Wiper)>,
     mut shields: Query<(Entity, &Windshield, &mut WindshieldResidue, &mut WindshieldStats, &mut MaskChanges)>,
     mut images: Option<ResMut<Assets<Image>>>,
+    uploads: Option<Res<MaskRectUploads>>,
 ) {
     for (shield, settings, mut residue, mut stats, mut changes) in &mut shields {
         if !changes.rects.is_empty() {
@@ -150,24 +151,36 @@ pub fn animate_wipers(
             warn!("wiper mode of windshield {shield}: {e}; keeping the previous mode");
         }
         let wetness = settings.wetness as f64;
-        if residue.wipers.wetness() != wetness && residue.wipers.set_wetness(wetness).is_err() {
-            continue; // validated with the settings: unreachable
+        if residue.wipers.wetness() != wetness {
+            // Validated with the settings: an error is unreachable.
+            let _ = residue.wipers.set_wetness(wetness);
         }
-        if residue.wipers.is_parked() && residue.wipers.mode() == OpticsMode::Off {
-            continue;
-        }
-        let dt = time.delta_secs_f64();
-        let mut segments = std::mem::take(&mut residue.segments);
-        if residue.wipers.try_advance(dt, &mut segments).is_err() {
+        if !(residue.wipers.is_parked() && residue.wipers.mode() == OpticsMode::Off) {
+            let mut segments = std::mem::take(&mut residue.segments);
+            if residue.wipers.try_advance(time.delta_secs_f64(), &mut segments).is_ok() {
+                stats.mask_texels_written += residue.apply_segments(&segments, images.as_deref_mut());
+            }
             residue.segments = segments;
-            continue;
         }
-        let written = residue.apply_segments(&segments, images.as_deref_mut());
-        residue.segments = segments;
-        stats.mask_texels_written += written;
+        // Everything written this frame, a rebuild's whole glass included,
+        // is what the render world copies.
         let rects = residue.dirty[dirty_before..]
             .iter()
             .map(|r| URect::new(r.x0 as u32, r.y0 as u32, r.x1 as u32, r.y1 as u32));
         changes.rects.extend(rects);
+        if uploads.is_some() && mask_reaches_render_world(&residue, images.as_deref()) {
+            let texels: u32 = changes.rects.iter().map(|r| r.width() * r.height()).sum();
+            stats.mask_upload_bytes += texels as usize * MASK_TEXEL_BYTES;
+        }
     }
+}
+
+/// Bytes of one mask texel (`R32Float`).
+const MASK_TEXEL_BYTES: usize = 4;
+
+/// Whether the render world holds a copy of the mask (the image exists and
+/// is meant for it), i.e. whether changed rectangles are copied to the GPU.
+fn mask_reaches_render_world(residue: &WindshieldResidue, images: Option<&Assets<Image>>) -> bool {
+    let image = residue.mask.as_ref().zip(images).and_then(|(m, images)| images.get(m));
+    image.is_some_and(|i| i.asset_usage.contains(bevy::asset::RenderAssetUsages::RENDER_WORLD))
 }

@@ -3,5 +3,7 @@
 //!
 //! - [`convolution`]: the convolution glare's prepare step and its `Core3d`
 //!   pass, before bloom and tonemapping.
+//! - [`mask_upload`]: the mask's changed rectangles, copied to its texture.
 
 pub(crate) mod convolution;
+pub(crate) mod mask_upload;

@@ -139,9 +139,15 @@ impl HeadlessRenderer {
     /// Asks for the next frame [`HeadlessRenderer::step`] renders, tagged
     /// `tag`; it arrives a few steps later (see `take_captured`).
     pub fn capture(&mut self, tag: u64) {
+        self.capture_image(self.target.clone(), tag);
+    }
+
+    /// As [`HeadlessRenderer::capture`], of another render-target `image`
+    /// of the app (e.g. a second camera's; it needs `COPY_SRC` usage). Its
+    /// frames arrive with the others: give them tags of their own.
+    pub fn capture_image(&mut self, image: Handle<Image>, tag: u64) {
         let sink = self.captured.clone();
-        let target = self.target.clone();
-        self.world_mut().spawn(Screenshot::image(target)).observe(move |shot: On<ScreenshotCaptured>| {
+        self.world_mut().spawn(Screenshot::image(image)).observe(move |shot: On<ScreenshotCaptured>| {
             sink.lock().expect("not poisoned").push((tag, shot.image.clone()));
         });
         self.pending += 1;

@@ -7,5 +7,6 @@
 mod support;
 
 mod gpu_plugin;
+mod mask_upload;
 mod occlusion;
 mod render;
