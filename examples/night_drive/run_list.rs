@@ -239,11 +239,17 @@ mod tests {
     const ARGS: &str = "NIGHT_DRIVE_ARGS";
 
     /// The stand-in's body: `night_drive` with the arguments in its
-    /// environment; does nothing in an ordinary test run.
+    /// environment (a batch mode, or a plain headless drive, which is how
+    /// docs/make_pictures.sh renders without a second build of the
+    /// example); does nothing in an ordinary test run.
     #[test]
     fn main_child() {
         let Ok(text) = std::env::var(ARGS) else { return };
         let args = Args::parse_from(std::iter::once("night_drive").chain(text.lines()));
+        if args.headless && args.run_list.is_none() && args.verify.is_none() {
+            println!("{}", crate::headless::run(&args).expect("a headless drive"));
+            return;
+        }
         match crate::batch_main(&args).expect("a batch mode") {
             Ok(summary) => println!("{summary}"),
             Err((code, e)) => panic!("exit {code}: {e}"),

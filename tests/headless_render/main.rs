@@ -7,6 +7,7 @@
 mod support;
 
 mod gpu_plugin;
+mod lifecycle;
 mod mask_upload;
 mod occlusion;
 mod render;
