@@ -100,8 +100,9 @@ impl Plugin for WindshieldDiffractionPlugin {
         // The GPU is checked when a render device appears (and again if it
         // is recreated after a loss), before any PSF is started.
         app.add_systems(PreUpdate, psf::gpu_support::detect_gpu);
-        app.add_plugins((render_world::convolution::ConvolutionPlugin, render_world::mask_upload::MaskUploadPlugin));
+        // Before the render-world plugins: they share the plugin's work counter.
         stats::register(app);
+        app.add_plugins((render_world::convolution::ConvolutionPlugin, render_world::mask_upload::MaskUploadPlugin));
         app.configure_sets(
             PostUpdate,
             (

@@ -1,9 +1,12 @@
 //! Per-frame work counters: a component on each windshield camera (for
 //! tests and UIs) and Bevy diagnostics summed over all windshields.
 
-use crate::gpu::PassTimes;
+use crate::gpu::{GpuWork, PassTimes};
 use bevy::diagnostic::{Diagnostic, DiagnosticPath, Diagnostics, RegisterDiagnostic};
 use bevy::prelude::*;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use windshield_optics::cpu_clock::CpuSpan;
 
 /// Mask texels written this frame (all windshields).
 pub const MASK_TEXELS_WRITTEN: DiagnosticPath = DiagnosticPath::const_new("windshield/mask_texels_written");
@@ -33,6 +36,14 @@ pub const SOURCES_OCCLUDED: DiagnosticPath = DiagnosticPath::const_new("windshie
 pub const OCCLUSION_RAYS: DiagnosticPath = DiagnosticPath::const_new("windshield/occlusion_rays");
 /// CPU time of the occlusion test this frame, seconds.
 pub const OCCLUSION_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/occlusion_time_s");
+/// All CPU time the plugin spent, seconds (see `WindshieldStats::cpu_time_s`).
+pub const CPU_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/cpu_time_s");
+/// Buffer maps of the plugin's GPU work.
+pub const GPU_READBACKS: DiagnosticPath = DiagnosticPath::const_new("windshield/gpu_readbacks");
+/// Bytes the plugin wrote to the GPU.
+pub const GPU_UPLOAD_BYTES: DiagnosticPath = DiagnosticPath::const_new("windshield/gpu_upload_bytes");
+/// Compute dispatches of the plugin's GPU work.
+pub const GPU_DISPATCHES: DiagnosticPath = DiagnosticPath::const_new("windshield/gpu_dispatches");
 
 /// The work one windshield did this frame (reset at the start of each).
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
@@ -71,6 +82,84 @@ pub struct WindshieldStats {
     /// CPU time of the occlusion test, seconds (gathering the occluders and
     /// casting the rays).
     pub occlusion_time_s: f32,
+    /// All CPU time the plugin spent, seconds, thread CPU time (no waits):
+    /// the PSF jobs finished this frame (their `cpu_s`), and the plugin's
+    /// systems on the main thread this frame and in the render world the
+    /// frame before, shared evenly between the enabled windshields.
+    pub cpu_time_s: f32,
+    /// Buffer maps of the plugin's GPU work: the PSF jobs finished this
+    /// frame (the result and, where timed, the timestamps).
+    pub gpu_readbacks: usize,
+    /// Bytes the plugin wrote to the GPU: its PSF jobs' inputs, new glare
+    /// textures (whole mip chains), the mask's rectangles, the convolution's
+    /// kernel and parameters. Bevy's own uniforms for the quads' meshes and
+    /// materials (some hundred bytes each) are not counted.
+    pub gpu_upload_bytes: usize,
+    /// Compute dispatches the plugin recorded: its PSF jobs finished this
+    /// frame and, the frame before, the convolution's passes.
+    pub gpu_dispatches: usize,
+}
+
+impl WindshieldStats {
+    /// Adds one piece of GPU work.
+    pub(crate) fn add_gpu(&mut self, w: GpuWork) {
+        self.gpu_readbacks += w.readbacks as usize;
+        self.gpu_upload_bytes += w.upload_bytes as usize;
+        self.gpu_dispatches += w.dispatches as usize;
+    }
+}
+
+/// The plugin's work that no one windshield's loop sees: its systems' CPU
+/// time, main and render world, and the render world's GPU work. One
+/// counter shared by both worlds (a resource in each); drained into the
+/// stats once a frame.
+#[derive(Resource, Clone, Default)]
+pub(crate) struct PluginWork(Arc<SharedWork>);
+
+#[derive(Default)]
+struct SharedWork {
+    cpu_ns: AtomicU64,
+    readbacks: AtomicU64,
+    upload_bytes: AtomicU64,
+    dispatches: AtomicU64,
+}
+
+/// Adds a system's CPU time to [`PluginWork`] when dropped.
+pub(crate) struct SystemSpan<'a> {
+    work: &'a PluginWork,
+    span: CpuSpan,
+}
+
+impl Drop for SystemSpan<'_> {
+    fn drop(&mut self) {
+        let ns = (self.span.elapsed_s() * 1e9) as u64;
+        self.work.0.cpu_ns.fetch_add(ns, Ordering::Relaxed);
+    }
+}
+
+impl PluginWork {
+    /// Times the calling system until the span is dropped.
+    pub(crate) fn span(&self) -> SystemSpan<'_> {
+        SystemSpan { work: self, span: CpuSpan::start() }
+    }
+
+    /// Adds GPU work done outside the windshields' own loops.
+    pub(crate) fn add_gpu(&self, w: GpuWork) {
+        self.0.readbacks.fetch_add(w.readbacks as u64, Ordering::Relaxed);
+        self.0.upload_bytes.fetch_add(w.upload_bytes, Ordering::Relaxed);
+        self.0.dispatches.fetch_add(w.dispatches as u64, Ordering::Relaxed);
+    }
+
+    /// Takes what was counted since the last call: CPU seconds and GPU work.
+    fn drain(&self) -> (f64, GpuWork) {
+        let s = &self.0;
+        let work = GpuWork {
+            readbacks: s.readbacks.swap(0, Ordering::Relaxed) as u32,
+            upload_bytes: s.upload_bytes.swap(0, Ordering::Relaxed),
+            dispatches: s.dispatches.swap(0, Ordering::Relaxed) as u32,
+        };
+        (s.cpu_ns.swap(0, Ordering::Relaxed) as f64 * 1e-9, work)
+    }
 }
 
 /// Reads one counter of the summed stats as a diagnostic's value.
@@ -79,7 +168,7 @@ pub type StatGetter = fn(&WindshieldStats) -> f64;
 /// Every diagnostic with the counter it publishes: the one table that both
 /// registers and publishes them (a path published but not registered is
 /// dropped by Bevy).
-pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 14] = [
+pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 18] = [
     (MASK_TEXELS_WRITTEN, |s| s.mask_texels_written as f64),
     (MASK_UPLOAD_BYTES, |s| s.mask_upload_bytes as f64),
     (PSFS_STARTED, |s| s.psfs_started as f64),
@@ -94,9 +183,14 @@ pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 14] = [
     (SOURCES_OCCLUDED, |s| s.sources_occluded as f64),
     (OCCLUSION_RAYS, |s| s.occlusion_rays as f64),
     (OCCLUSION_TIME, |s| s.occlusion_time_s as f64),
+    (CPU_TIME, |s| s.cpu_time_s as f64),
+    (GPU_READBACKS, |s| s.gpu_readbacks as f64),
+    (GPU_UPLOAD_BYTES, |s| s.gpu_upload_bytes as f64),
+    (GPU_DISPATCHES, |s| s.gpu_dispatches as f64),
 ];
 
 pub(crate) fn register(app: &mut App) {
+    app.init_resource::<PluginWork>();
     for (path, _) in DIAGNOSTICS {
         app.register_diagnostic(Diagnostic::new(path));
     }
@@ -108,7 +202,26 @@ pub(crate) fn reset_stats(mut stats: Query<&mut WindshieldStats>) {
     }
 }
 
-pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Diagnostics) {
+/// Shares the frame's [`PluginWork`] between the windshields and publishes
+/// the summed stats as diagnostics.
+pub(crate) fn publish_stats(
+    mut stats: Query<&mut WindshieldStats>,
+    work: Option<Res<PluginWork>>,
+    mut diagnostics: Diagnostics,
+) {
+    if let Some(work) = work {
+        let _span = work.span(); // counted next frame
+        let (cpu_s, gpu) = work.drain();
+        let count = stats.iter().count();
+        // The work goes to the first windshield whole, its time evenly: a
+        // count split would not sum back to itself.
+        for (i, mut s) in stats.iter_mut().enumerate() {
+            s.cpu_time_s += (cpu_s / count as f64) as f32;
+            if i == 0 {
+                s.add_gpu(gpu);
+            }
+        }
+    }
     let mut sum = WindshieldStats::default();
     for s in &stats {
         sum.mask_texels_written += s.mask_texels_written;
@@ -125,6 +238,10 @@ pub(crate) fn publish_stats(stats: Query<&WindshieldStats>, mut diagnostics: Dia
         sum.sources_occluded += s.sources_occluded;
         sum.occlusion_rays += s.occlusion_rays;
         sum.occlusion_time_s += s.occlusion_time_s;
+        sum.cpu_time_s += s.cpu_time_s;
+        sum.gpu_readbacks += s.gpu_readbacks;
+        sum.gpu_upload_bytes += s.gpu_upload_bytes;
+        sum.gpu_dispatches += s.gpu_dispatches;
     }
     for (path, value) in DIAGNOSTICS {
         diagnostics.add_measurement(&path, || value(&sum));

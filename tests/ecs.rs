@@ -110,6 +110,41 @@ fn the_mask_changes_while_wipers_run_and_not_while_parked() {
     assert_ne!(mask_bytes(&app, cam), before);
 }
 
+#[test]
+fn cpu_time_counts_the_psf_jobs_and_the_systems_without_waits() {
+    let mut app = app();
+    app.insert_resource(PsfScheduling::WithinFrame);
+    let cam = camera(&mut app, Windshield { glare_reach_rad: 0.0, ..default() });
+    // The first frame builds the residue (20 s of pre-streaking, counted
+    // too); the light comes after it.
+    app.update();
+    let setup = stats(&app, cam).cpu_time_s;
+    let _ = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    let mut psf_frame = None;
+    for _ in 0..10 {
+        app.update();
+        let s = stats(&app, cam);
+        if s.psfs_completed == 1 {
+            let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+            psf_frame = Some((s, glare.sources[0].psf.clone().unwrap()));
+            break;
+        }
+    }
+    let (s, psf) = psf_frame.expect("a PSF within 10 frames");
+    // The job's thread CPU time: positive, not more than its wall time.
+    assert!(psf.cpu_s > 0.0 && psf.cpu_s <= psf.compute_s * 1.01 + 1e-3, "{} vs {}", psf.cpu_s, psf.compute_s);
+    assert!(s.cpu_time_s >= psf.cpu_s, "the frame's {} s holds the job's {} s", s.cpu_time_s, psf.cpu_s);
+    // The main thread waited for the job (`WithinFrame`): the wait is not
+    // CPU time, so the frame counts about the job's time, not twice it.
+    assert!(s.cpu_time_s < 2.0 * psf.cpu_s + 0.05, "{} s for a {} s job", s.cpu_time_s, psf.cpu_s);
+    app.update();
+    let still = stats(&app, cam);
+    assert_eq!(still.psfs_started, 0);
+    assert!(still.cpu_time_s > 0.0 && still.cpu_time_s < psf.cpu_s, "systems alone: {} s", still.cpu_time_s);
+    assert!(setup > still.cpu_time_s, "building the residue ({setup} s) is counted");
+    assert_eq!((still.gpu_readbacks, still.gpu_dispatches, still.gpu_upload_bytes), (0, 0, 0));
+}
+
 /// Change events of the camera's mask image since the last call.
 fn mask_events(app: &mut App, cam: Entity, reader: &mut bevy::ecs::message::MessageCursor<AssetEvent<Image>>) -> usize {
     let id = app.world().get::<WindshieldMask>(cam).unwrap().image.id();

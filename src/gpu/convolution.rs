@@ -17,6 +17,7 @@ use super::kernels::{GpuKernels, Kernel};
 use super::params::ConvParams;
 use super::readback::{f32s, read_back};
 use super::timestamps::{ConvolutionPass, Timestamps};
+use super::work::GpuWork;
 
 /// Smallest FFT side planned.
 pub const MIN_N: usize = 64;
@@ -216,6 +217,30 @@ impl GlareConvolver {
         }
         encoder.pop_debug_group();
         Ok(())
+    }
+
+    /// What [`GlareConvolver::set_kernel`] asks: the kernel's bytes and
+    /// its transforms' dispatches.
+    pub fn kernel_work(&self) -> GpuWork {
+        let n2 = self.grid.n * self.grid.n;
+        GpuWork {
+            readbacks: 0,
+            upload_bytes: (self.kernel.len() * n2 * 8) as u64,
+            dispatches: self.kernel.iter().map(GpuFft2::dispatches).sum(),
+        }
+    }
+
+    /// What one frame asks: the uniform of [`GlareConvolver::set_params`]
+    /// and the dispatches of [`GlareConvolver::encode`] (the bright pass,
+    /// the forward and back transforms, the products; the composite is a
+    /// draw).
+    pub fn frame_work(&self) -> GpuWork {
+        let transforms: u32 = self.image.iter().map(GpuFft2::dispatches).sum();
+        GpuWork {
+            readbacks: 0,
+            upload_bytes: std::mem::size_of::<ConvParams>() as u64,
+            dispatches: 1 + 2 * transforms + self.multiply_groups.len() as u32,
+        }
     }
 
     /// Writes the per-frame uniform.

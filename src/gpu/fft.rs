@@ -195,6 +195,15 @@ impl GpuFft2 {
         self.encode_batch(encoder, None, self.batch);
     }
 
+    /// Compute dispatches one [`GpuFft2::encode_batch`] records: one per
+    /// direction in workgroup memory, one per stage in global memory.
+    pub(crate) fn dispatches(&self) -> u32 {
+        match &self.lines {
+            Lines::Workgroup { .. } => 2,
+            Lines::Global { stages, .. } => stages.len() as u32,
+        }
+    }
+
     /// As [`GpuFft2::encode`] for the first `count` transforms of the batch
     /// only (clamped to 1 … batch), timing the rows into pair `first_pair`
     /// of `timestamps` and the columns into the next.

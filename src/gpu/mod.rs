@@ -10,6 +10,7 @@
 //! - [`convolution`]: the HDR frame convolved with a glare kernel ([`GlareConvolver`]).
 //! - [`params`]: the uniform structs, as the WGSL declares them.
 //! - [`timestamps`]: named timestamp pairs and the pass times read from them.
+//! - [`work`]: readbacks, uploaded bytes and dispatches of a piece of work.
 
 pub mod convolution;
 pub mod fft;
@@ -18,9 +19,11 @@ pub mod params;
 pub mod psf;
 mod readback;
 pub mod timestamps;
+pub mod work;
 
 pub use convolution::{ConvolutionGrid, ConvolutionParams, ConvolutionTimes, GlareConvolver, plan_grid};
 pub use fft::{GpuFft2, MAX_N, MAX_WORKGROUP_N, twiddles};
 pub use kernels::GpuKernels;
 pub use psf::GpuPsf;
 pub use timestamps::PassTimes;
+pub use work::GpuWork;

@@ -10,6 +10,7 @@ use super::kernels::{GpuKernels, Kernel};
 use super::params::{PsfParams, SpectralWeight};
 use super::readback::{f32s, read_back};
 use super::timestamps::{PassTimes, PsfPass, Timestamps};
+use super::work::GpuWork;
 
 /// Most wavelengths one spectral GPU PSF sums (the plugin's limit).
 pub const MAX_WAVELENGTHS: usize = 64;
@@ -45,6 +46,8 @@ pub struct GpuPsf {
     fft: GpuFft2,
     timer: Option<PassTimer>,
     spectral: std::sync::OnceLock<SpectralBuffers>,
+    /// What the last run asked of the CPU and the bus.
+    last_work: std::cell::Cell<GpuWork>,
     mask: wgpu::Buffer,
     chirp: wgpu::Buffer,
     intensity: wgpu::Buffer,
@@ -79,6 +82,7 @@ impl GpuPsf {
             fft,
             timer: None,
             spectral: std::sync::OnceLock::new(),
+            last_work: std::cell::Cell::new(GpuWork::default()),
         })
     }
 
@@ -94,6 +98,12 @@ impl GpuPsf {
     /// GPU time of each pass of the last PSF, when timestamps are on.
     pub fn last_pass_times(&self) -> Option<PassTimes> {
         self.timer.as_ref().and_then(|t| t.last.get())
+    }
+
+    /// The readbacks, uploaded bytes and dispatches of the last PSF (or
+    /// batch) computed.
+    pub fn last_work(&self) -> GpuWork {
+        self.last_work.get()
     }
 
     /// How many PSFs one call computes at most.
@@ -309,6 +319,17 @@ impl GpuPsf {
         if let Some(t) = &self.timer {
             t.last.set(Some(PassTimes::from_spans(&t.stamps.pair_spans_blocking(device)?)));
         }
+        let weight_bytes = match output {
+            Output::Spectral(rows) => std::mem::size_of_val(rows),
+            Output::Intensity => 0,
+        };
+        self.last_work.set(GpuWork {
+            readbacks: 1 + u32::from(self.timer.is_some()),
+            upload_bytes: (count * n * n * 8 + table.len() * 8 + std::mem::size_of::<PsfParams>() + weight_bytes)
+                as u64,
+            // Chirp, the FFT's passes, |·|², and the spectral sum.
+            dispatches: 2 + self.fft.dispatches() + u32::from(spectral_buffers.is_some()),
+        });
         Ok(raw)
     }
 }

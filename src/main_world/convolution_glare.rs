@@ -84,7 +84,9 @@ pub(crate) fn sync_convolution_glare(
     mut commands: Commands,
     cameras: Query<(Entity, &Windshield, &VisibleGlare, Option<&ConvolutionGlare>, Option<&Exposure>)>,
     renders: Option<Res<ConvolutionRenders>>,
+    work: Res<crate::stats::PluginWork>,
 ) {
+    let _span = work.span();
     if renders.is_none() {
         return;
     }

@@ -17,6 +17,7 @@ use super::psf::cache::PsfCache;
 use super::sources::{GlareSprite, VisibleGlare};
 use crate::maths::GlarePsf;
 use crate::maths::psf_texture::{MAX_GLARE_HDR_VALUE, psf_image};
+use crate::stats::WindshieldStats;
 use bevy::camera::Exposure;
 use bevy::camera::visibility::NoFrustumCulling;
 use bevy::camera::visibility::RenderLayers;
@@ -109,6 +110,7 @@ pub(crate) fn draw_glare_sprites(
             Option<&Exposure>,
             Option<&RenderLayers>,
             Option<&mut PsfCache>,
+            Option<&mut WindshieldStats>,
         ),
         Without<GlareSprite>,
     >,
@@ -118,7 +120,9 @@ pub(crate) fn draw_glare_sprites(
     meshes: Option<ResMut<Assets<Mesh>>>,
     materials: Option<ResMut<Assets<StandardMaterial>>>,
     images: Option<ResMut<Assets<Image>>>,
+    work: Res<crate::stats::PluginWork>,
 ) {
+    let _span = work.span();
     let (Some(mut meshes), Some(mut materials), Some(mut images)) = (meshes, materials, images) else { return };
     // Quads whose camera lost its windshield go with it (their assets are
     // freed with their last handle).
@@ -127,7 +131,10 @@ pub(crate) fn draw_glare_sprites(
             commands.entity(sprite).try_despawn();
         }
     }
-    for (camera, camera_gt, glare, sprites, exposure, layers, mut cache) in &mut cameras {
+    for (camera, camera_gt, glare, sprites, exposure, layers, mut cache, stats) in &mut cameras {
+        // Bytes of the glare textures made this frame (Bevy uploads each
+        // whole, its mip chain with it).
+        let mut texture_bytes = 0;
         let exposure = exposure.copied().unwrap_or_default().exposure();
         let max_nits = MAX_GLARE_HDR_VALUE / exposure;
         let Some(mut sprites) = sprites else {
@@ -181,6 +188,7 @@ pub(crate) fn draw_glare_sprites(
                 {
                     cache.widen(s.entity);
                 }
+                texture_bytes += image.data.as_ref().map_or(0, Vec::len);
                 let image = images.add(image);
                 let material = materials.add(StandardMaterial {
                     base_color: Color::BLACK,
@@ -274,5 +282,8 @@ pub(crate) fn draw_glare_sprites(
             }
             keep
         });
+        if let Some(mut stats) = stats {
+            stats.gpu_upload_bytes += texture_bytes;
+        }
     }
 }

@@ -46,7 +46,9 @@ pub(crate) fn setup_windshields(
     mut commands: Commands,
     mut shields: Query<(Entity, &Windshield, Option<&mut WindshieldResidue>), Changed<Windshield>>,
     mut images: Option<ResMut<Assets<Image>>>,
+    work: Res<crate::stats::PluginWork>,
 ) {
+    let _span = work.span();
     for (entity, settings, residue) in &mut shields {
         if let Err(reason) = settings.validate() {
             warn!("windshield {entity} disabled: {reason}");
@@ -106,7 +108,9 @@ pub(crate) fn free_removed(
     mut removed: RemovedComponents<Windshield>,
     residues: Query<&WindshieldResidue>,
     mut images: Option<ResMut<Assets<Image>>>,
+    work: Res<crate::stats::PluginWork>,
 ) {
+    let _span = work.span();
     for entity in removed.read() {
         free_mask(residues.get(entity).ok(), images.as_deref_mut());
         if let Ok(mut e) = commands.get_entity(entity) {

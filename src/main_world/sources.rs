@@ -179,7 +179,9 @@ pub(crate) fn discover_sources(
     meshes: Option<Res<Assets<Mesh>>>,
     time: Res<Time>,
     mut scene: Local<OcclusionScene>,
+    work: Res<crate::stats::PluginWork>,
 ) {
+    let _span = work.span();
     // The occluders are gathered on the first source that needs them.
     let mut gathered = false;
     let dt_s = time.delta_secs();
@@ -345,7 +347,8 @@ pub(crate) fn discover_sources(
 
 /// Gives each visible source the PSF its cache holds now, so that what
 /// finished this frame is drawn this frame, not the next.
-pub(crate) fn attach_psfs(mut shields: Query<(&PsfCache, &mut VisibleGlare)>) {
+pub(crate) fn attach_psfs(mut shields: Query<(&PsfCache, &mut VisibleGlare)>, work: Res<crate::stats::PluginWork>) {
+    let _span = work.span();
     for (cache, mut visible) in &mut shields {
         let visible = &mut *visible;
         for s in visible.sources.iter_mut().chain(visible.kernel.as_mut()) {

@@ -116,7 +116,9 @@ pub fn animate_wipers(
     mut shields: Query<(Entity, &Windshield, &mut WindshieldResidue, &mut WindshieldStats, &mut MaskChanges)>,
     mut images: Option<ResMut<Assets<Image>>>,
     uploads: Option<Res<MaskRectUploads>>,
+    work: Res<crate::stats::PluginWork>,
 ) {
+    let _span = work.span();
     for (shield, settings, mut residue, mut stats, mut changes) in &mut shields {
         if !changes.rects.is_empty() {
             changes.rects.clear();
@@ -171,6 +173,7 @@ pub fn animate_wipers(
         if uploads.is_some() && mask_reaches_render_world(&residue, images.as_deref()) {
             let texels: u32 = changes.rects.iter().map(|r| r.width() * r.height()).sum();
             stats.mask_upload_bytes += texels as usize * MASK_TEXEL_BYTES;
+            stats.gpu_upload_bytes += texels as usize * MASK_TEXEL_BYTES;
         }
     }
 }

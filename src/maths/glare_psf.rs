@@ -1,6 +1,6 @@
 //! [`GlarePsf`]: one source's PSF as the plugin keeps and draws it.
 
-use crate::gpu::PassTimes;
+use crate::gpu::{GpuWork, PassTimes};
 use std::sync::Arc;
 
 /// A source's glare PSF, ready to draw.
@@ -36,6 +36,14 @@ pub struct GlarePsf {
     /// CPU time the computation took (one thread of the pool), seconds;
     /// with the transform on the GPU, including the wait for it.
     pub compute_s: f32,
+    /// CPU time the computation took on its thread, seconds: as
+    /// `compute_s` without the waits (for the GPU, for a batch's other
+    /// members' share); wall-clock time where the system keeps no thread
+    /// clock.
+    pub cpu_s: f32,
+    /// The readbacks, uploaded bytes and dispatches of its GPU work (a
+    /// batch's all on its first PSF, so that sums over PSFs are right).
+    pub gpu_work: GpuWork,
     /// Whether the transform ran on the GPU.
     pub on_gpu: bool,
     /// The GPU time of each of its passes, where the device times them.
@@ -68,6 +76,8 @@ impl GlarePsf {
             edge_over_peak: 0.0,
             ffts: 1,
             compute_s: 0.0,
+            cpu_s: 0.0,
+            gpu_work: GpuWork::default(),
             on_gpu: false,
             gpu_passes: None,
             gpu_error: None,

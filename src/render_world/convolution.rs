@@ -9,6 +9,7 @@ use crate::gpu::{ConvolutionGrid, ConvolutionParams, GlareConvolver, GpuKernels,
 use crate::main_world::convolution_glare::{ConvolutionGlare, ConvolutionRenders};
 use crate::maths::convolution_kernel::{convolution_kernel, texels_per_rad};
 use crate::maths::psf_texture::MAX_GLARE_HDR_VALUE;
+use crate::stats::PluginWork;
 use bevy::core_pipeline::schedule::{Core3d, Core3dSystems};
 use bevy::core_pipeline::tonemapping::tonemapping;
 use bevy::platform::collections::HashSet;
@@ -57,7 +58,9 @@ impl Plugin for ConvolutionPlugin {
             return; // e.g. MinimalPlugins: the main-world systems still run
         }
         app.add_plugins(ExtractComponentPlugin::<ConvolutionGlare>::default()).insert_resource(ConvolutionRenders);
+        let work = app.world().get_resource::<PluginWork>().cloned().unwrap_or_default();
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
+        render_app.insert_resource(work);
         render_app.add_systems(Render, prepare_convolution.in_set(RenderSystems::PrepareResources)).add_systems(
             Core3d,
             convolution_glare.before(bloom).before(tonemapping).in_set(Core3dSystems::PostProcess),
@@ -75,7 +78,9 @@ fn prepare_convolution(
     mut views: Query<(Entity, &ExtractedView, &ExtractedCamera, &ConvolutionGlare, Option<&mut ConvolutionView>)>,
     kernels: Option<Res<ConvolutionKernels>>,
     mut warned: Local<HashSet<String>>,
+    work: Res<PluginWork>,
 ) {
+    let _span = work.span();
     let wgpu_device = device.wgpu_device();
     let queue: &wgpu::Queue = &queue;
     let kernels = match kernels {
@@ -121,6 +126,7 @@ fn prepare_convolution(
                 Ok(()) => {
                     queue.submit([encoder.finish()]);
                     convolution.kernel_key = Some(key);
+                    work.add_gpu(convolution.convolver.kernel_work());
                 }
                 Err(e) => {
                     if warned.insert(e.clone()) {
@@ -147,11 +153,17 @@ fn prepare_convolution(
 
 /// The per-view pass: records the convolution into the frame, in a debug
 /// group and a diagnostics time span (`windshield/convolution_glare`).
-fn convolution_glare(view: ViewQuery<(&ExtractedCamera, &ViewTarget, &ConvolutionView)>, mut ctx: RenderContext) {
+fn convolution_glare(
+    view: ViewQuery<(&ExtractedCamera, &ViewTarget, &ConvolutionView)>,
+    mut ctx: RenderContext,
+    work: Res<PluginWork>,
+) {
+    let _span = work.span();
     let (camera, target, convolution) = view.into_inner();
     if !camera.hdr || convolution.kernel_key.is_none() {
         return;
     }
+    work.add_gpu(convolution.convolver.frame_work());
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
     let span = diagnostics.time_span(ctx.command_encoder(), "windshield/convolution_glare");

@@ -10,6 +10,7 @@
 //! exceed one whole copy of it, so nothing grows without bound.
 
 use crate::main_world::residue::{MaskChanges, MaskRectUploads, WindshieldMask};
+use crate::stats::PluginWork;
 use bevy::asset::RenderAssetUsages;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
@@ -59,7 +60,9 @@ fn extract_mask_rects(
     masks: Extract<Query<(&WindshieldMask, &MaskChanges)>>,
     images: Extract<Res<Assets<Image>>>,
     mut pending: ResMut<PendingMaskRects>,
+    work: Option<Res<PluginWork>>,
 ) {
+    let _span = work.as_ref().map(|w| w.span());
     // Masks that are gone take what waited for them with them.
     pending.0.retain(|id, _| images.contains(*id));
     for (mask, changes) in &masks {
@@ -102,7 +105,10 @@ fn write_mask_rects(
     mut pending: ResMut<PendingMaskRects>,
     gpu_images: Res<RenderAssets<GpuImage>>,
     queue: Res<RenderQueue>,
+    work: Option<Res<PluginWork>>,
 ) {
+    // The bytes are counted where they are written into the image.
+    let _span = work.as_ref().map(|w| w.span());
     pending.0.retain(|id, rects| {
         let Some(gpu) = gpu_images.get(*id) else { return true };
         let texel = gpu.texture_descriptor.format.block_copy_size(None).unwrap_or(4) as usize;

@@ -11,3 +11,4 @@ mod lifecycle;
 mod mask_upload;
 mod occlusion;
 mod render;
+mod work_counters;

@@ -202,7 +202,9 @@ pub(crate) fn detect_gpu(
     queue: Option<Res<RenderQueue>>,
     adapter: Option<Res<RenderAdapter>>,
     info: Option<Res<RenderAdapterInfo>>,
+    work: Res<crate::stats::PluginWork>,
 ) {
+    let _span = work.span();
     let (Some(device), Some(queue), Some(adapter), Some(info)) = (device, queue, adapter, info) else { return };
     if !device.is_changed() {
         return;

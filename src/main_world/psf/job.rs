@@ -6,11 +6,12 @@
 use super::cache::PsfInputs;
 use super::gpu_support::GpuContext;
 use super::multiscale_job::WideGlare;
-use crate::gpu::{MAX_N, PassTimes};
+use crate::gpu::{GpuWork, MAX_N, PassTimes};
 use crate::maths::glare_psf::{GlarePsf, unit_sum};
 use crate::maths::psf_texture::psf_texture;
 use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use std::sync::Arc;
+use windshield_optics::cpu_clock::CpuSpan;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, SpectralPsf, common_grid, spectral_psf};
 use windshield_optics::straylight::Eye;
@@ -20,7 +21,7 @@ use windshield_optics::{
 };
 
 /// A GPU transform's intensity, angular pitch (radians) and pass times.
-type GpuTransform = (Vec<f32>, f64, Option<PassTimes>);
+type GpuTransform = (Vec<f32>, f64, (Option<PassTimes>, GpuWork));
 
 /// A job's mask ready to transform: patch × pupil, foreshortened, f32; its
 /// transmitted fraction; the method.
@@ -109,9 +110,11 @@ impl PsfJob {
     /// incidence, propagated (per wavelength if spectral), normalised.
     pub(crate) fn run(self) -> Result<GlarePsf, OpticsError> {
         let start = std::time::Instant::now();
+        let cpu = CpuSpan::start();
         let mut psf = self.compute()?;
         psf.texture = Some(Arc::new(psf_texture(&psf)));
         psf.compute_s = start.elapsed().as_secs_f32();
+        psf.cpu_s = cpu.elapsed_s() as f32;
         Ok(psf)
     }
 
@@ -146,10 +149,10 @@ impl PsfJob {
         intensity: &[f32],
         angular_pitch_rad: f64,
         transmitted_fraction: f32,
-        gpu_passes: Option<PassTimes>,
+        (gpu_passes, gpu_work): (Option<PassTimes>, GpuWork),
     ) -> GlarePsf {
         let psf = GlarePsf::new(n, angular_pitch_rad, unit_sum(intensity), None, transmitted_fraction);
-        GlarePsf { on_gpu: true, gpu_passes, ..psf }
+        GlarePsf { on_gpu: true, gpu_passes, gpu_work, ..psf }
     }
 
     /// Whether the GPU's single-FFT kernel computes this job's transform
@@ -169,6 +172,7 @@ impl PsfJob {
     /// `compute_s` is its share of the batch's time.
     pub(crate) fn run_batch(jobs: Vec<PsfJob>, gpu: Arc<GpuContext>) -> Vec<Result<GlarePsf, OpticsError>> {
         let start = std::time::Instant::now();
+        let cpu = CpuSpan::start();
         let mut out: Vec<Option<Result<GlarePsf, OpticsError>>> = (0..jobs.len()).map(|_| None).collect();
         let prepared: Vec<Result<Prepared, OpticsError>> = jobs.iter().map(|j| j.prepare()).collect();
         // Batched by what one transform shares: N, pitch, chirp.
@@ -200,7 +204,9 @@ impl PsfJob {
                     let refs: Vec<&[[f32; 2]]> = data.iter().map(|v| v.as_slice()).collect();
                     let got = plan.psf_batch_blocking(queue, &refs, pitch, HELIUM_D_M, distance, chirp)?;
                     let passes = plan.last_pass_times();
-                    psfs.extend(got.into_iter().map(|g| (g, passes)));
+                    // The chunk's work on its first PSF: sums stay right.
+                    let works = std::iter::once(plan.last_work()).chain(std::iter::repeat(GpuWork::default()));
+                    psfs.extend(got.into_iter().zip(works).map(|(g, w)| (g, (passes, w))));
                 }
                 Ok(psfs)
             });
@@ -218,18 +224,22 @@ impl PsfJob {
         }
         let batched = out.iter().filter(|o| o.is_some()).count().max(1);
         let share = start.elapsed().as_secs_f32() / batched as f32;
+        let cpu_share = cpu.elapsed_s() as f32 / batched as f32;
         jobs.into_iter()
             .zip(prepared)
             .zip(out)
             .zip(gpu_errors)
             .map(|(((job, prepared), done), gpu_error)| match done {
                 Some(Ok(mut psf)) => {
+                    let t = CpuSpan::start();
                     psf.texture = Some(Arc::new(psf_texture(&psf)));
                     psf.compute_s = share;
+                    psf.cpu_s = cpu_share + t.elapsed_s() as f32;
                     Ok(psf)
                 }
                 _ => {
                     let t = std::time::Instant::now();
+                    let cpu = CpuSpan::start();
                     let mut psf = if job.multiscale() {
                         super::multiscale_job::run(&job.wide())?
                     } else {
@@ -237,6 +247,7 @@ impl PsfJob {
                     };
                     psf.texture = Some(Arc::new(psf_texture(&psf)));
                     psf.compute_s = t.elapsed().as_secs_f32();
+                    psf.cpu_s = cpu.elapsed_s() as f32;
                     Ok(psf)
                 }
             })
@@ -290,7 +301,7 @@ impl PsfJob {
         // phase it errs by ~17 %, so Fresnel runs a transform per wavelength.
         let strategy =
             if method == Method::Fraunhofer { SpectralMethod::Rescale } else { SpectralMethod::PerWavelength };
-        let (mut on_gpu, mut gpu_passes) = (false, None);
+        let (mut on_gpu, mut gpu_passes, mut gpu_work) = (false, None, GpuWork::default());
         let gpu_spectral = match (&self.gpu, strategy) {
             (Some(gpu), SpectralMethod::Rescale) if n <= MAX_N => {
                 match Self::spectral_on_gpu(gpu, &mask32, self.distance_m, &band, &source) {
@@ -304,8 +315,8 @@ impl PsfJob {
             _ => None,
         };
         let s = match gpu_spectral {
-            Some((s, passes)) => {
-                (on_gpu, gpu_passes) = (true, passes);
+            Some((s, (passes, work))) => {
+                (on_gpu, gpu_passes, gpu_work) = (true, passes, work);
                 s
             }
             None => spectral_psf(&mask32, self.distance_m, &band, &source, method, strategy)?,
@@ -317,7 +328,7 @@ impl PsfJob {
             s.rgb().iter().map(|c| [(c[0] * scale) as f32, (c[1] * scale) as f32, (c[2] * scale) as f32]).collect();
         let psf = GlarePsf::new(n, s.grid.pitch_m() / self.distance_m, intensity, Some(rgb), transmitted_fraction);
         let ffts = if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize };
-        Ok(GlarePsf { ffts, on_gpu, gpu_passes, gpu_error, ..psf })
+        Ok(GlarePsf { ffts, on_gpu, gpu_passes, gpu_work, gpu_error, ..psf })
     }
 
     /// The far-field spectral PSF on the GPU (one transform, rescaled and
@@ -328,13 +339,13 @@ impl PsfJob {
         distance_m: f64,
         band: &Band,
         source: &SourceSpectrum,
-    ) -> Result<(SpectralPsf, Option<PassTimes>), String> {
+    ) -> Result<(SpectralPsf, (Option<PassTimes>, GpuWork)), String> {
         let n = mask.grid().n();
         let (xyz, passes) = gpu.with_plan(n, |plan, queue| {
             let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
             let xyz =
                 plan.spectral_far_field_blocking(queue, &data, mask.grid().pitch_m(), distance_m, band, source)?;
-            Ok((xyz, plan.last_pass_times()))
+            Ok((xyz, (plan.last_pass_times(), plan.last_work())))
         })?;
         let grid = common_grid(mask.grid(), band, distance_m).map_err(|e| e.to_string())?;
         let xyz = xyz.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]).collect();
@@ -360,7 +371,7 @@ impl PsfJob {
         let (intensity, passes) = gpu.with_plan(n, |plan, queue| {
             let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
             let intensity = plan.psf_blocking(queue, &data, pitch, HELIUM_D_M, self.distance_m, chirp)?;
-            Ok((intensity, plan.last_pass_times()))
+            Ok((intensity, (plan.last_pass_times(), plan.last_work())))
         })?;
         // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
         Ok(Some((intensity, HELIUM_D_M / (n as f64 * pitch), passes)))

@@ -33,6 +33,8 @@ fn collect(
             stats.psfs_completed += 1;
             stats.ffts_run += psf.ffts;
             stats.psf_cpu_time_s += psf.compute_s;
+            stats.cpu_time_s += psf.cpu_s;
+            stats.add_gpu(psf.gpu_work);
             stats.psfs_on_gpu += psf.on_gpu as usize;
             if let Some(p) = psf.gpu_passes {
                 stats.psf_gpu_passes += p;
@@ -54,7 +56,9 @@ pub(crate) fn compute_psfs(
     scheduling: Option<Res<PsfScheduling>>,
     gpu: Option<Res<GpuPsfContext>>,
     support: Option<Res<GpuPsfSupport>>,
+    work: Res<crate::stats::PluginWork>,
 ) {
+    let _span = work.span();
     let wait = scheduling.is_some_and(|s| *s == PsfScheduling::WithinFrame);
     let hardware = support.is_some_and(|s| !s.software);
     for (shield, settings, residue, mut cache, mut stats) in &mut shields {

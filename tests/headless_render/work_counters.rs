@@ -1,0 +1,95 @@
+//! The work counters of `WindshieldStats` on lavapipe: while four sources
+//! get their PSFs the GPU path reads back once per batch (twice where the
+//! passes are timed), dispatches its passes and uploads the masks and the
+//! glare textures; the CPU path reads back and dispatches nothing. Once
+//! the PSFs hold, a static scene with parked wipers costs no readback, no
+//! dispatch and no upload on either path, only some CPU time.
+
+use bevy::camera::RenderTarget;
+use bevy::prelude::*;
+use bevy_windshield_diffraction::prelude::*;
+use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
+
+/// Counters summed over the frames until four PSFs are drawn, then over
+/// ten frames of the same scene.
+fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool) {
+    let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
+        app.insert_resource(PsfScheduling::WithinFrame);
+        let world = app.world_mut();
+        for x in [-3.0, -1.0, 1.0, 3.0] {
+            world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(x, -0.3, -30.0)));
+        }
+        world.spawn((
+            Camera3d::default(),
+            RenderTarget::Image(target.into()),
+            Windshield { psf_compute: compute, glare_reach_rad: 0.0, ..Windshield::default() },
+        ));
+    });
+    let timed = r
+        .world()
+        .resource::<bevy::render::renderer::RenderDevice>()
+        .features()
+        .contains(wgpu::Features::TIMESTAMP_QUERY);
+    let add = |sum: &mut WindshieldStats, s: &WindshieldStats| {
+        sum.psfs_started += s.psfs_started;
+        sum.psf_gpu_batches += s.psf_gpu_batches;
+        sum.psfs_on_gpu += s.psfs_on_gpu;
+        sum.gpu_readbacks += s.gpu_readbacks;
+        sum.gpu_dispatches += s.gpu_dispatches;
+        sum.gpu_upload_bytes += s.gpu_upload_bytes;
+        sum.cpu_time_s += s.cpu_time_s;
+    };
+    let (mut warm, mut still) = (WindshieldStats::default(), WindshieldStats::default());
+    let mut drawn = false;
+    for _ in 0..20 {
+        r.step().unwrap();
+        let world = r.world_mut();
+        let (glare, s) = world.query::<(&VisibleGlare, &WindshieldStats)>().single(world).unwrap();
+        add(&mut warm, s);
+        // Drawn: the quads' textures are made the frame after the PSFs.
+        if drawn {
+            break;
+        }
+        drawn = glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some());
+    }
+    assert!(drawn, "four PSFs within 20 frames");
+    for _ in 0..10 {
+        r.step().unwrap();
+        let world = r.world_mut();
+        let s = world.query::<&WindshieldStats>().single(world).unwrap();
+        add(&mut still, s);
+    }
+    (warm, still, timed)
+}
+
+#[test]
+fn gpu_work_is_counted_and_a_static_scene_does_none() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let (gpu, gpu_still, timed) = counters(PsfCompute::Gpu);
+    let (cpu, cpu_still, _) = counters(PsfCompute::Cpu);
+    eprintln!("GPU path, until drawn: {gpu:?}");
+    eprintln!("CPU path, until drawn: {cpu:?}");
+    assert_eq!((gpu.psfs_on_gpu, gpu.psf_gpu_batches), (4, 1), "one batch of four");
+    // One readback of the batch (and one of its timestamps); chirp, the
+    // FFT's two passes (256² runs in workgroup memory), |·|².
+    assert_eq!(gpu.gpu_readbacks, 1 + usize::from(timed));
+    assert_eq!(gpu.gpu_dispatches, 4);
+    // The masks (4 × 256² × 8 bytes), the chirp table, the uniform; then
+    // the glare textures, which both paths upload alike.
+    let masks = 4 * 256 * 256 * 8;
+    assert_eq!((cpu.gpu_readbacks, cpu.gpu_dispatches), (0, 0), "the CPU path asks nothing of the GPU but textures");
+    assert!(cpu.gpu_upload_bytes > 0, "the CPU path's glare textures are uploaded");
+    assert_eq!(gpu.gpu_upload_bytes, cpu.gpu_upload_bytes + masks + 256 * 8 + 16, "GPU inputs on top of the textures");
+    for (path, still) in [("GPU", gpu_still), ("CPU", cpu_still)] {
+        assert_eq!(still.psfs_started, 0, "{path}: nothing recomputed");
+        assert_eq!(
+            (still.gpu_readbacks, still.gpu_dispatches, still.gpu_upload_bytes),
+            (0, 0, 0),
+            "{path}: a static scene costs the GPU nothing"
+        );
+        assert!(still.cpu_time_s > 0.0, "{path}: the systems' CPU time is counted");
+    }
+    assert!(gpu.cpu_time_s > gpu_still.cpu_time_s && cpu.cpu_time_s > cpu_still.cpu_time_s);
+}
