@@ -208,6 +208,10 @@ pub fn run(args: &Args) -> Result<String, String> {
             "psf_cpu_ms": stats.psf_cpu_time_s as f64 * 1e3,
             "mask_texels_written": stats.mask_texels_written,
             "mask_upload_bytes": stats.mask_upload_bytes,
+            "cpu_ms": stats.cpu_time_s as f64 * 1e3,
+            "gpu_readbacks": stats.gpu_readbacks,
+            "gpu_upload_bytes": stats.gpu_upload_bytes,
+            "gpu_dispatches": stats.gpu_dispatches,
         }));
         for run in &mut runs {
             run.collect();

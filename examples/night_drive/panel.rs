@@ -223,6 +223,16 @@ fn panel(
         let frame_ms = smoothed(&store, &FrameTimeDiagnosticsPlugin::FRAME_TIME);
         ui.label(format!("frame time: {frame_ms:.1} ms"));
         ui.label(format!(
+            "the plugin's CPU time: {:.2} ms per frame (systems and PSF jobs)",
+            1e3 * smoothed(&store, &stats::CPU_TIME)
+        ));
+        ui.label(format!(
+            "GPU: {:.1} readbacks, {:.0} KiB uploaded, {:.1} dispatches per frame",
+            smoothed(&store, &stats::GPU_READBACKS),
+            smoothed(&store, &stats::GPU_UPLOAD_BYTES) / 1024.0,
+            smoothed(&store, &stats::GPU_DISPATCHES)
+        ));
+        ui.label(format!(
             "glare PSFs, CPU: {:.2} ms of pool time per frame",
             1e3 * smoothed(&store, &stats::PSF_CPU_TIME)
         ));

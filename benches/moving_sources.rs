@@ -1,0 +1,147 @@
+//! What the per-source glare costs when every source moves (a benchmark, not
+//! a test): 16 oncoming lights that cross the glass every frame, so that
+//! each needs a new PSF each frame, rendered headless on whatever Vulkan
+//! adapter there is, with the PSF device set to the CPU and to the GPU, at
+//! the interactive and balanced presets and at the interactive preset with
+//! a single window (the PSFs the GPU path computes today: the multi-scale
+//! PSFs of the presets run on the CPU wherever `psf_compute` points).
+//!
+//! Per frame it reports the median of `WindshieldStats::cpu_time_s` (all
+//! the plugin's CPU time: systems in both worlds and PSF jobs, thread CPU
+//! time), and the means of the GPU readbacks, bytes uploaded, compute
+//! dispatches, PSFs finished (and of those on the GPU) and the GPU time of
+//! the PSF passes where the adapter has timestamp queries. PSFs are waited
+//! for within each frame (`PsfScheduling::WithinFrame`), so every frame
+//! pays for its 16 PSFs and a seed gives the same work on any machine.
+//!
+//! `cargo bench --bench moving_sources` (lavapipe runs the GPU's work on
+//! the CPU: its counts mean what they say, its times do not). Options:
+//! `FRAMES=N` (default 20).
+
+use bevy::camera::RenderTarget;
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_windshield_diffraction::prelude::*;
+use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
+use std::time::Duration;
+
+const SOURCES: usize = 16;
+/// The lights sweep across the view at this speed, metres per frame, at
+/// 25–40 m: their directions turn by 10–40 mrad a frame, their glass points
+/// move by centimetres, far beyond the quarter pupil that keeps a PSF.
+const SWEEP_M_PER_FRAME: f32 = 0.6;
+
+#[derive(Component)]
+struct Mover {
+    phase: f32,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// Moves the lights: each slides sideways and wraps around the view.
+fn sweep(mut lights: Query<(&mut Transform, &Mover)>, mut frame: Local<u32>) {
+    *frame += 1;
+    for (mut t, m) in &mut lights {
+        let x = (m.phase + *frame as f32 * SWEEP_M_PER_FRAME).rem_euclid(16.0) - 8.0;
+        t.translation.x = x;
+    }
+}
+
+struct Row {
+    name: &'static str,
+    device: PsfCompute,
+    cpu_ms: f64,
+    readbacks: f64,
+    upload_kib: f64,
+    dispatches: f64,
+    psfs: f64,
+    on_gpu: f64,
+    gpu_ms: f64,
+}
+
+fn run(name: &'static str, preset: Windshield, device: PsfCompute, frames: usize) -> Row {
+    let shield = Windshield { psf_compute: device, ..preset };
+    let mut r = HeadlessRenderer::new(320, 180, move |app, target| {
+        app.insert_resource(PsfScheduling::WithinFrame)
+            .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
+            .add_systems(Update, sweep);
+        let world = app.world_mut();
+        for i in 0..SOURCES {
+            let z = -25.0 - (i % 4) as f32 * 5.0;
+            let y = -0.6 + (i / 4) as f32 * 0.5;
+            world.spawn((
+                PointLight { intensity: 2e5, ..default() },
+                Transform::from_xyz(0.0, y, z),
+                Mover { phase: i as f32 * 16.0 / SOURCES as f32 },
+            ));
+        }
+        world.spawn((Camera3d::default(), RenderTarget::Image(target.into()), shield));
+    });
+    if let Err(e) = r.warm_up() {
+        eprintln!("{name}: warm-up failed: {e}");
+    }
+    let (mut cpu, mut readbacks, mut upload, mut dispatches, mut psfs, mut on_gpu, mut gpu_s) =
+        (Vec::new(), 0, 0, 0, 0, 0, 0.0);
+    for _ in 0..frames {
+        if let Err(e) = r.step() {
+            eprintln!("{name}: {e}");
+            break;
+        }
+        let world = r.world_mut();
+        let Ok(s) = world.query::<&WindshieldStats>().single(world) else { continue };
+        cpu.push(s.cpu_time_s as f64);
+        readbacks += s.gpu_readbacks;
+        upload += s.gpu_upload_bytes;
+        dispatches += s.gpu_dispatches;
+        psfs += s.psfs_completed;
+        on_gpu += s.psfs_on_gpu;
+        gpu_s += s.psf_gpu_passes.total_s();
+    }
+    let per = |v: usize| v as f64 / frames as f64;
+    Row {
+        name,
+        device,
+        cpu_ms: 1e3 * median(cpu),
+        readbacks: per(readbacks),
+        upload_kib: per(upload) / 1024.0,
+        dispatches: per(dispatches),
+        psfs: per(psfs),
+        on_gpu: per(on_gpu),
+        gpu_ms: 1e3 * gpu_s / frames as f64,
+    }
+}
+
+fn main() {
+    if bevy_windshield_diffraction::test_utils::vulkan_device().is_err() {
+        eprintln!("no Vulkan adapter: nothing to measure");
+        return;
+    }
+    let frames = std::env::var("FRAMES").ok().and_then(|v| v.parse().ok()).unwrap_or(20);
+    let single = Windshield { glare_reach_rad: 0.0, ..Windshield::INTERACTIVE };
+    let configs = [
+        ("interactive", Windshield::INTERACTIVE),
+        ("balanced", Windshield::BALANCED),
+        ("interactive, single window", single),
+    ];
+    let mut rows = Vec::new();
+    for (name, preset) in configs {
+        for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
+            rows.push(run(name, preset.clone(), device, frames));
+        }
+    }
+    println!("{SOURCES} sources crossing the glass every frame, {frames} frames each, per frame:");
+    println!();
+    println!(
+        "| preset | PSF device | CPU time ms (median) | PSFs | on GPU | readbacks | upload KiB | dispatches | GPU PSF passes ms |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {:?} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
+            r.name, r.device, r.cpu_ms, r.psfs, r.on_gpu, r.readbacks, r.upload_kib, r.dispatches, r.gpu_ms
+        );
+    }
+}
