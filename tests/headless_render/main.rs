@@ -6,6 +6,7 @@
 #[path = "../support/mod.rs"]
 mod support;
 
+mod colour_and_cameras;
 mod gpu_plugin;
 mod lifecycle;
 mod mask_upload;
