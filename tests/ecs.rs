@@ -737,6 +737,42 @@ fn coloured_sources_glare_in_their_own_colour() {
     }
 }
 
+/// White sources still glare in their spectrum's colour where the PSFs are
+/// spectral: a halogen lamp (CIE illuminant A, 2856 K) warmer than a white
+/// LED, both with the same white light colour.
+#[test]
+fn a_white_led_and_a_halogen_lamp_glare_in_different_whites() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::BALANCED);
+    let source = |app: &mut App, x: f32, spectrum: SourceSpectrumKind| {
+        let at = GlobalTransform::from_translation(Vec3::new(x, -0.5, -30.0));
+        app.world_mut()
+            .spawn((PointLight { intensity: 1e5, ..default() }, GlareSource { spectrum, ..default() }, at))
+            .id()
+    };
+    let halogen = source(&mut app, -2.0, SourceSpectrumKind::Halogen);
+    let led = source(&mut app, 2.0, SourceSpectrumKind::Led);
+    settle(&mut app, cam);
+    let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+    let x_of = |e: Entity| {
+        let psf = glare.sources.iter().find(|s| s.entity == e).and_then(|s| s.psf.clone()).expect("a PSF");
+        let rgb = psf.rgb.as_ref().expect("a spectral PSF has colour");
+        let sum = rgb.iter().fold([0.0f64; 3], |a, c| [a[0] + c[0] as f64, a[1] + c[1] as f64, a[2] + c[2] as f64]);
+        // Linear Rec.709 to CIE x (IEC 61966-2-1).
+        let [r, g, b] = sum;
+        let (x, y, z) = (
+            0.4124 * r + 0.3576 * g + 0.1805 * b,
+            0.2126 * r + 0.7152 * g + 0.0722 * b,
+            0.0193 * r + 0.1192 * g + 0.9505 * b,
+        );
+        x / (x + y + z)
+    };
+    let (x_halogen, x_led) = (x_of(halogen), x_of(led));
+    eprintln!("CIE x of the glare: halogen {x_halogen:.4}, LED {x_led:.4}");
+    // Illuminant A's x is 0.4476, a phosphor-white LED's about 0.33.
+    assert!(x_halogen > x_led + 0.05, "halogen {x_halogen:.4} is not warmer than the LED's {x_led:.4}");
+}
+
 /// Each camera sees its own glare only: a windshield camera's quads are on
 /// a render layer of their own, which that camera (and no other) is given
 /// on top of its own layers; a second windshield camera gets another; a
