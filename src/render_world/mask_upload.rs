@@ -15,7 +15,9 @@ use bevy::asset::RenderAssetUsages;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_asset::RenderAssets;
-use bevy::render::render_resource::{Extent3d, Origin3d, TexelCopyBufferLayout, TexelCopyTextureInfo, TextureAspect};
+use bevy::render::render_resource::{
+    Extent3d, Origin3d, TexelCopyBufferLayout, TexelCopyTextureInfo, TextureAspect, TextureUsages,
+};
 use bevy::render::renderer::RenderQueue;
 use bevy::render::texture::GpuImage;
 use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
@@ -72,6 +74,9 @@ fn extract_mask_rects(
         }
         let (Some(data), Some(texel)) = (image.data.as_deref(), texel_bytes(image)) else { continue };
         let (w, h) = (image.width(), image.height());
+        if data.len() < w as usize * h as usize * texel {
+            continue; // an app that resized the data alone: Bevy's upload is the whole story
+        }
         let waiting = pending.0.entry(mask.image.id()).or_default();
         for rect in &changes.rects {
             let rect = rect.intersect(URect::new(0, 0, w, h));
@@ -111,6 +116,9 @@ fn write_mask_rects(
     let _span = work.as_ref().map(|w| w.span());
     pending.0.retain(|id, rects| {
         let Some(gpu) = gpu_images.get(*id) else { return true };
+        if !gpu.texture_descriptor.usage.contains(TextureUsages::COPY_DST) {
+            return false; // an app that took the copy usage away: nothing to write into
+        }
         let texel = gpu.texture_descriptor.format.block_copy_size(None).unwrap_or(4) as usize;
         for MaskRect { rect, bytes } in rects.drain(..) {
             let fits = rect.max.x <= gpu.texture_descriptor.size.width
