@@ -96,7 +96,9 @@ pub struct WindshieldStats {
     /// materials (some hundred bytes each) are not counted.
     pub gpu_upload_bytes: usize,
     /// Compute dispatches the plugin recorded: its PSF jobs finished this
-    /// frame and, the frame before, the convolution's passes.
+    /// frame and, the frame before, the convolution's passes. The render
+    /// world's readbacks, bytes and dispatches, which no one windshield's
+    /// loop sees, are counted on the first windshield.
     pub gpu_dispatches: usize,
 }
 

@@ -41,11 +41,7 @@ fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32
                 values.extend_from_slice(c);
             }
             // Timed where Bevy's device has timestamp queries.
-            let timestamps = r
-                .world()
-                .resource::<bevy::render::renderer::RenderDevice>()
-                .features()
-                .contains(wgpu::Features::TIMESTAMP_QUERY);
+            let timestamps = super::support::timestamps(&r);
             assert_eq!(psf.gpu_passes.is_some_and(|p| p.total_s() > 0.0), psf.on_gpu && timestamps, "GPU passes timed");
             return (values, psf.on_gpu, support, timestamps);
         }
@@ -92,18 +88,7 @@ fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
         return;
     }
     let psfs = |compute: PsfCompute| -> (Vec<(f32, Vec<f32>, bool)>, usize) {
-        let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
-            app.insert_resource(PsfScheduling::WithinFrame);
-            let world = app.world_mut();
-            for x in [-3.0, -1.0, 1.0, 3.0] {
-                world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(x, -0.3, -30.0)));
-            }
-            world.spawn((
-                Camera3d::default(),
-                RenderTarget::Image(target.into()),
-                Windshield { psf_compute: compute, glare_reach_rad: 0.0, ..Windshield::default() },
-            ));
-        });
+        let mut r = super::support::four_lights(compute);
         let mut batches = 0;
         for _ in 0..20 {
             r.step().unwrap();

@@ -5,31 +5,13 @@
 //! the PSFs hold, a static scene with parked wipers costs no readback, no
 //! dispatch and no upload on either path, only some CPU time.
 
-use bevy::camera::RenderTarget;
-use bevy::prelude::*;
 use bevy_windshield_diffraction::prelude::*;
-use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 
 /// Counters summed over the frames until four PSFs are drawn, then over
 /// ten frames of the same scene.
 fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool) {
-    let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
-        app.insert_resource(PsfScheduling::WithinFrame);
-        let world = app.world_mut();
-        for x in [-3.0, -1.0, 1.0, 3.0] {
-            world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(x, -0.3, -30.0)));
-        }
-        world.spawn((
-            Camera3d::default(),
-            RenderTarget::Image(target.into()),
-            Windshield { psf_compute: compute, glare_reach_rad: 0.0, ..Windshield::default() },
-        ));
-    });
-    let timed = r
-        .world()
-        .resource::<bevy::render::renderer::RenderDevice>()
-        .features()
-        .contains(wgpu::Features::TIMESTAMP_QUERY);
+    let mut r = super::support::four_lights(compute);
+    let timed = super::support::timestamps(&r);
     let add = |sum: &mut WindshieldStats, s: &WindshieldStats| {
         sum.psfs_started += s.psfs_started;
         sum.psf_gpu_batches += s.psf_gpu_batches;

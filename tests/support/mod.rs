@@ -15,3 +15,29 @@ pub fn device() -> Option<(GpuKernels, wgpu::Queue)> {
 pub fn adapter_or_skip() -> bool {
     test_utils::vulkan_adapter_or_skip()
 }
+
+/// A 64×64 headless app with four point lights 30 m ahead, side by side,
+/// seen through a single-window windshield whose PSFs run on `compute`,
+/// waited for within each frame.
+pub fn four_lights(compute: bevy_windshield_diffraction::PsfCompute) -> test_utils::HeadlessRenderer {
+    use bevy::prelude::*;
+    use bevy_windshield_diffraction::{PsfScheduling, Windshield};
+    test_utils::HeadlessRenderer::new(64, 64, move |app, target| {
+        app.insert_resource(PsfScheduling::WithinFrame);
+        let world = app.world_mut();
+        for x in [-3.0, -1.0, 1.0, 3.0] {
+            world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(x, -0.3, -30.0)));
+        }
+        world.spawn((
+            Camera3d::default(),
+            bevy::camera::RenderTarget::Image(target.into()),
+            Windshield { psf_compute: compute, glare_reach_rad: 0.0, ..Windshield::default() },
+        ));
+    })
+}
+
+/// Whether the renderer's device has timestamp queries (the plugin then
+/// times its GPU passes).
+pub fn timestamps(r: &test_utils::HeadlessRenderer) -> bool {
+    r.world().resource::<bevy::render::renderer::RenderDevice>().features().contains(wgpu::Features::TIMESTAMP_QUERY)
+}
