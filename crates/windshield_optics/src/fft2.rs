@@ -7,15 +7,20 @@
 //! [`crate::grid`]); it costs nothing extra because the shift is folded into
 //! the copy that loads the input and the pass that reads the output.
 //!
-//! Layout of the work: rows are transformed in place; columns are gathered in
-//! blocks of [`COLUMN_BLOCK`] into a per-thread block (transposed, stride
-//! N + 8 so a power-of-two N does not alias one cache set), transformed
-//! there, and handed to the caller while still in cache
-//! ([`Fft2::columns_forward_each`]: the propagators write |·|² straight from
-//! it). Rows and column blocks are split into one contiguous range per rayon
-//! thread, each with its own preallocated scratch, so a call in steady state
-//! allocates nothing (tests/no_alloc.rs counts it).
+//! Layout of the work: rows are transformed in place; columns go in blocks
+//! of [`COLUMN_BLOCK`] neighbouring columns. For a power-of-two N a block is
+//! loaded row by row into 16-lane vectors and transformed there without a
+//! transpose ([`crate::column_fft`]); other lengths are gathered into a
+//! transposed block (stride N + 8, so that a column does not alias one cache
+//! set) and transformed by rustfft. Either way the transformed block is
+//! handed to the caller while still in cache ([`Fft2::columns_forward_each`]:
+//! the propagators write |·|² straight from it). The full transforms
+//! ([`Fft2::forward`], [`Fft2::inverse`]) keep the transposed path. Rows and
+//! column blocks are split into one contiguous range per rayon thread, each
+//! with its own preallocated scratch, so a call in steady state allocates
+//! nothing (tests/no_alloc.rs counts it).
 
+use crate::column_fft::{ColumnFft, LANES, Lanes, PREFETCH_ROWS, prefetch_ahead};
 use crate::real::Real;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex;
@@ -23,7 +28,7 @@ use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
 
 /// Columns gathered per block: 16 complex f32 are two cache lines per row read.
-pub const COLUMN_BLOCK: usize = 16;
+pub const COLUMN_BLOCK: usize = LANES;
 
 /// A planned N×N transform with its scratch.
 pub struct Fft2<T: Real> {
@@ -33,6 +38,10 @@ pub struct Fft2<T: Real> {
     scratch: Vec<Vec<Complex<T>>>,
     transposed: Vec<Complex<T>>,
     blocks: Vec<Complex<T>>,
+    /// The column pass's own plan where N is a power of two.
+    columns: Option<ColumnFft<T>>,
+    /// Two blocks of N rows per thread for the column pass.
+    lanes: Vec<Lanes<T>>,
 }
 
 impl<T: Real> Fft2<T> {
@@ -41,7 +50,16 @@ impl<T: Real> Fft2<T> {
         let mut planner = FftPlanner::new();
         let forward = planner.plan_fft_forward(n);
         let inverse = planner.plan_fft_inverse(n);
-        Self { n, forward, inverse, scratch: Vec::new(), transposed: Vec::new(), blocks: Vec::new() }
+        Self {
+            n,
+            forward,
+            inverse,
+            scratch: Vec::new(),
+            transposed: Vec::new(),
+            blocks: Vec::new(),
+            columns: ColumnFft::new(n),
+            lanes: Vec::new(),
+        }
     }
 
     /// Samples per axis.
@@ -108,43 +126,70 @@ impl<T: Real> Fft2<T> {
         );
     }
 
-    /// Transforms the columns of `buf` forward, block by block, handing each
-    /// transformed block to `emit(x0, width, block)` while it is still in
-    /// cache: column `x0 + c`, row `y` is `block[c * BLOCK_STRIDE(n) + y]`
-    /// (see [`block_stride`]). Blocks run in parallel, each on distinct
+    /// Transforms the columns of `buf` forward, [`LANES`] neighbouring
+    /// columns at a time, handing each transformed block to `emit(x0, width,
+    /// rows)` while it is still in cache: `rows[y].re[c]`, `rows[y].im[c]`
+    /// is column `x0 + c`, row `y` (natural order), for `c < width`. Blocks
+    /// start at multiples of [`LANES`] and run in parallel, each on distinct
     /// columns. `buf` is left untouched.
+    ///
+    /// For a power-of-two N the block is loaded row by row (two cache lines
+    /// of f32 a row, no transpose) and transformed as 16-lane vectors
+    /// ([`crate::column_fft`]); other lengths are gathered and transformed
+    /// column by column with rustfft, then handed over in the same layout.
     pub fn columns_forward_each<F>(&mut self, buf: &[Complex<T>], emit: F)
     where
-        F: Fn(usize, usize, &[Complex<T>]) + Sync,
+        F: Fn(usize, usize, &[Lanes<T>]) + Sync,
     {
         let n = self.n;
         let tasks = self.prepare();
+        crate::memory::resize_scratch(&mut self.lanes, tasks * 2 * n, Lanes::zero());
+        let blocks = n.div_ceil(LANES);
+        let blocks_per_task = blocks.div_ceil(tasks);
         let stride = block_stride(n);
-        let zero = Complex::new(T::zero(), T::zero());
-        self.blocks.resize(tasks * COLUMN_BLOCK * stride, zero);
-        let cols_per_task = n.div_ceil(tasks);
+        let task_blocks = |t: usize| t * blocks_per_task..((t + 1) * blocks_per_task).min(blocks);
+        if let Some(plan) = &self.columns {
+            self.lanes.par_chunks_mut(2 * n).enumerate().for_each(|(t, pair)| {
+                let (a, b) = pair.split_at_mut(n);
+                for index in task_blocks(t) {
+                    let x0 = index * LANES;
+                    let width = LANES.min(n - x0);
+                    emit(x0, width, plan.transform_columns(buf, x0, width, a, b));
+                }
+            });
+            return;
+        }
+        self.blocks.resize(tasks * LANES * stride, Complex::new(T::zero(), T::zero()));
         let fft = &self.forward;
-        self.blocks.par_chunks_mut(COLUMN_BLOCK * stride).zip(self.scratch.par_iter_mut()).enumerate().for_each(
-            |(t, (block, scratch))| {
-                let x_end = ((t + 1) * cols_per_task).min(n);
-                let mut x0 = t * cols_per_task;
-                while x0 < x_end {
-                    let width = COLUMN_BLOCK.min(x_end - x0);
+        self.lanes
+            .par_chunks_mut(2 * n)
+            .zip(self.blocks.par_chunks_mut(LANES * stride))
+            .zip(self.scratch.par_iter_mut())
+            .enumerate()
+            .for_each(|(t, ((pair, block), scratch))| {
+                let rows = &mut pair[..n];
+                for index in task_blocks(t) {
+                    let x0 = index * LANES;
+                    let width = LANES.min(n - x0);
                     for y in 0..n {
                         prefetch_ahead(buf, (y + PREFETCH_ROWS) * n + x0, width);
-                        let src = &buf[y * n + x0..y * n + x0 + width];
-                        for (c, &v) in src.iter().enumerate() {
+                        for (c, &v) in buf[y * n + x0..y * n + x0 + width].iter().enumerate() {
                             block[c * stride + y] = v;
                         }
                     }
                     for c in 0..width {
                         fft.process_with_scratch(&mut block[c * stride..c * stride + n], scratch);
                     }
-                    emit(x0, width, block);
-                    x0 += width;
+                    for (y, row) in rows.iter_mut().enumerate() {
+                        *row = Lanes::zero();
+                        for c in 0..width {
+                            let v = block[c * stride + y];
+                            (row.re[c], row.im[c]) = (v.re, v.im);
+                        }
+                    }
+                    emit(x0, width, rows);
                 }
-            },
-        );
+            });
     }
 
     /// Full forward 2-D transform in place (natural, unshifted order).
@@ -180,34 +225,6 @@ impl<T: Real> Fft2<T> {
             }
         });
     }
-}
-
-/// Rows ahead of the gather that are asked for early. A block's rows lie a
-/// whole row apart, so each starts a new page, where the hardware
-/// prefetchers stop: without the hint every row's read waits on memory
-/// (measured in docs/SPEED.md). Eight rows cover the latency of the last
-/// cache level at the gather's pace.
-const PREFETCH_ROWS: usize = 8;
-
-/// Asks for the cache lines of `buf[at..at + len]` to be loaded, where they
-/// exist; a hint that never faults and changes no value.
-#[inline(always)]
-fn prefetch_ahead<T>(buf: &[T], at: usize, len: usize) {
-    #[cfg(target_arch = "x86_64")]
-    if at + len <= buf.len() {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let first = buf[at..].as_ptr() as *const i8;
-        let bytes = len * std::mem::size_of::<T>();
-        let mut offset = 0;
-        while offset < bytes {
-            // SAFETY: the address is inside `buf` (checked above); a prefetch
-            // reads nothing into the program and cannot fault.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(first.wrapping_add(offset)) };
-            offset += 64;
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = (buf, at, len);
 }
 
 /// Distance between consecutive columns of a gathered block, in samples:
@@ -277,6 +294,39 @@ mod tests {
             f.inverse(&mut buf);
             let back: f64 = buf.iter().zip(&x).map(|(a, b)| (a / (n * n) as f64 - b).norm_sqr()).sum::<f64>().sqrt();
             assert!(back < 1e-13, "n={n}: round trip {back}");
+        }
+    }
+
+    /// The propagators' path: rows filled and transformed, then the column
+    /// blocks handed over, against the direct DFT. The lengths cover both
+    /// column paths (powers of two in 16-lane vectors, others through
+    /// rustfft), blocks narrower than 16 columns and a last partial block.
+    #[test]
+    fn rows_then_column_blocks_match_a_naive_dft() {
+        for n in [2, 8, 17, 24, 32, 64] {
+            let x = random(n, 100 + n as u64);
+            let mut f = Fft2::<f64>::new(n);
+            let mut work = vec![Complex::new(0.0, 0.0); n * n];
+            f.rows_forward(&mut work, |y, row| {
+                row.copy_from_slice(&x[y * n..(y + 1) * n]);
+                true
+            });
+            let got = std::sync::Mutex::new(vec![Complex::new(f64::NAN, 0.0); n * n]);
+            f.columns_forward_each(&work, |x0, width, rows| {
+                assert_eq!(x0 % COLUMN_BLOCK, 0, "blocks start on multiples of the block");
+                let mut got = got.lock().unwrap();
+                for (y, r) in rows.iter().enumerate() {
+                    for c in 0..width {
+                        got[y * n + x0 + c] = Complex::new(r.re[c], r.im[c]);
+                    }
+                }
+            });
+            let got = got.into_inner().unwrap();
+            let want = naive(&x, n, -1.0);
+            let err: f64 = got.iter().zip(&want).map(|(a, b)| (a - b).norm_sqr()).sum::<f64>().sqrt();
+            let norm: f64 = want.iter().map(|b| b.norm_sqr()).sum::<f64>().sqrt();
+            // NaN where a column was never handed over fails this too.
+            assert!(err / norm < 1e-13, "n={n}: rel L2 {}", err / norm);
         }
     }
 

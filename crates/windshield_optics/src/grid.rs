@@ -110,6 +110,20 @@ impl<T: Real> Field<T> {
         Ok(field)
     }
 
+    /// A transmittance whose samples the caller has already found finite
+    /// with modulus ≤ 1 + 1e-6 (what [`Field::try_transmittance`] checks),
+    /// while it wrote them: no second pass over the data.
+    pub(crate) fn from_checked_transmittance(grid: Grid, data: Vec<Complex<T>>) -> Self {
+        debug_assert_eq!(data.len(), grid.len());
+        Self { grid, data }
+    }
+
+    /// Moves the samples out, leaving none: only for a caller that puts a
+    /// whole field back before anyone reads this one.
+    pub(crate) fn take_data(&mut self) -> Vec<Complex<T>> {
+        std::mem::take(&mut self.data)
+    }
+
     /// An amplitude transmittance (the paper's alpha): real samples in [0, 1].
     pub fn try_from_amplitude(grid: Grid, amplitude: &[T]) -> Result<Self, OpticsError> {
         check_len("mask", grid, amplitude.len())?;
@@ -188,7 +202,7 @@ impl<T: Real> Field<T> {
 /// Whether every sample is finite, in one branch-free pass: `x − x` is 0
 /// for a finite `x` and NaN for ±∞ or NaN, summed in eight independent lanes
 /// so that the loop vectorises.
-fn all_finite<T: Real>(data: &[Complex<T>]) -> bool {
+pub(crate) fn all_finite<T: Real>(data: &[Complex<T>]) -> bool {
     let mut lanes = [T::zero(); 8];
     let mut chunks = data.chunks_exact(4);
     for ch in &mut chunks {

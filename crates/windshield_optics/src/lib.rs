@@ -56,6 +56,7 @@
 #[cfg(feature = "batch")]
 pub mod batch;
 pub mod chirp;
+pub mod column_fft;
 pub mod cpu_clock;
 pub mod error;
 pub mod fft2;

@@ -13,6 +13,7 @@
 //! Energy `Σ I·Δx2²` equals `Σ |u1|²·Δx1²` (Parseval) up to rounding.
 
 use crate::chirp::axis_chirp;
+use crate::column_fft::LANES;
 use crate::error::{OpticsError, positive};
 use crate::fft2::{Fft2, ifftshift_index};
 use crate::grid::{Field, Grid};
@@ -20,6 +21,7 @@ use crate::huygens;
 use crate::real::Real;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// Wavelength and distance of a propagation, validated.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -178,6 +180,9 @@ impl<T: Real> Propagator<T> {
         if mask.grid().n() != n {
             return Err(OpticsError::SizeMismatch { name: "mask", expected: n * n, got: mask.grid().len() });
         }
+        if matches!(method, Method::Fresnel | Method::Fraunhofer) {
+            return self.single_fft_into(mask, prop, method, out);
+        }
         mask.check_finite()?;
         let limit_m = fresnel_limit_m(mask, prop.wavelength_m);
         let method = match method {
@@ -200,7 +205,9 @@ impl<T: Real> Propagator<T> {
         crate::memory::resize_scratch(&mut out.intensity, input.len(), T::zero());
         match method {
             Method::Fresnel | Method::Fraunhofer => {
-                self.single_fft(mask, prop, method == Method::Fresnel, &mut out.intensity);
+                let rows = self.chirped_rows(mask, prop, method == Method::Fresnel);
+                debug_assert!(rows.finite);
+                self.squared_columns(mask.grid(), prop, &mut out.intensity);
             }
             Method::AngularSpectrum => {
                 let angular = self.angular.get_or_insert_with(|| AngularSpectrum::new(n));
@@ -212,8 +219,43 @@ impl<T: Real> Propagator<T> {
         Ok(method)
     }
 
-    /// Chirp (optional) × mask → centred 2-D FFT → scaled |·|².
-    fn single_fft(&mut self, mask: &Field<T>, prop: Propagation, with_chirp: bool, out: &mut [T]) {
+    /// The Fresnel and far-field PSFs, which read the mask once: its checks
+    /// (finite samples, the support behind the Fresnel limit) are made while
+    /// the row pass loads each row, and the output is written only once they
+    /// have passed. At 1024² this spares two of the three passes over the
+    /// 8 MiB mask that checking first took.
+    fn single_fft_into(
+        &mut self,
+        mask: &Field<T>,
+        prop: Propagation,
+        method: Method,
+        out: &mut Psf<T>,
+    ) -> Result<Method, OpticsError> {
+        let rows = self.chirped_rows(mask, prop, method == Method::Fresnel);
+        if !rows.finite {
+            // The full scan names the first bad sample.
+            mask.check_finite()?;
+        }
+        let input = mask.grid();
+        if method == Method::Fresnel {
+            let dx = input.pitch_m();
+            let limit_m = 2.0 * rows.support_half_width as f64 * dx * dx / prop.wavelength_m;
+            if prop.distance_m < limit_m {
+                return Err(OpticsError::BelowSamplingLimit { distance_m: prop.distance_m, limit_m });
+            }
+        }
+        out.grid = Grid::try_new(input.n(), prop.fft_pitch_m(input))?;
+        out.wavelength_m = prop.wavelength_m;
+        out.distance_m = prop.distance_m;
+        out.method = method;
+        crate::memory::resize_scratch(&mut out.intensity, input.len(), T::zero());
+        self.squared_columns(input, prop, &mut out.intensity);
+        Ok(method)
+    }
+
+    /// Chirp (optional) × mask → the row FFTs in `work`, checking each row
+    /// as it is loaded (see [`RowChecks`]).
+    fn chirped_rows(&mut self, mask: &Field<T>, prop: Propagation, with_chirp: bool) -> RowChecks {
         let grid = mask.grid();
         let n = grid.n();
         let alpha = if with_chirp { grid.pitch_m().powi(2) / (prop.wavelength_m * prop.distance_m) } else { 0.0 };
@@ -223,14 +265,24 @@ impl<T: Real> Propagator<T> {
         let data = mask.data();
         let zero = Complex::new(T::zero(), T::zero());
         let c = n / 2;
+        let non_finite = AtomicBool::new(false);
+        let support = AtomicUsize::new(0);
         self.fft.rows_forward(&mut self.work, |m, row| {
             // Natural row m of the FFT holds centred mask row ys (ifftshift).
             let ys = ifftshift_index(m, n);
             let src = &data[ys * n..(ys + 1) * n];
-            if src.iter().all(|z| *z == zero) {
+            if !crate::grid::all_finite(src) {
+                non_finite.store(true, Ordering::Relaxed);
+            }
+            // As Field::support_half_width: scanning in from both ends stops
+            // at the first non-zero sample, in a row that is in cache.
+            let Some(first) = src.iter().position(|z| *z != zero) else {
                 row.fill(zero);
                 return false;
-            }
+            };
+            let last = src.iter().rposition(|z| *z != zero).unwrap_or(first);
+            let reach = first.abs_diff(c).max(last.abs_diff(c)).max(ys.abs_diff(c));
+            support.fetch_max(reach, Ordering::Relaxed);
             let cy = chirp[ys];
             // The ifftshift of the row is a rotation by ⌊N/2⌋: two runs.
             let (head, tail) = row.split_at_mut(n - c);
@@ -242,29 +294,64 @@ impl<T: Real> Propagator<T> {
             }
             true
         });
+        RowChecks { finite: !non_finite.into_inner(), support_half_width: support.into_inner() }
+    }
+
+    /// The column FFTs of `work` → scaled |·|² into `out`, centred.
+    fn squared_columns(&mut self, grid: Grid, prop: Propagation, out: &mut [T]) {
+        let n = grid.n();
+        let c = n / 2;
         // |K|²·Δx1⁴ = (Δx1²/(λd))², in f64 then cast once.
         let scale = T::of_f64((grid.pitch_m().powi(2) / (prop.wavelength_m * prop.distance_m)).powi(2));
         let out_ptr = SharedOut(out.as_mut_ptr());
-        let stride = crate::fft2::block_stride(n);
-        self.fft.columns_forward_each(&self.work, |x0, width, block| {
-            // Natural column x lands at centred column (x + ⌊N/2⌋) mod N.
-            let mut kx = [0usize; crate::fft2::COLUMN_BLOCK];
-            for (i, k) in kx.iter_mut().enumerate().take(width) {
-                *k = (x0 + i + c) % n;
-            }
+        self.fft.columns_forward_each(&self.work, |x0, width, rows| {
+            // Natural column x lands at centred column (x + ⌊N/2⌋) mod N: one
+            // run of the block's columns unless the rotation splits it.
+            let kx0 = (x0 + c) % n;
+            let split = (kx0 + width).saturating_sub(n);
             let out = &out_ptr;
-            for y in 0..n {
+            for (y, r) in rows.iter().enumerate() {
                 let ky = if y + c >= n { y + c - n } else { y + c };
                 let row = ky * n;
-                for i in 0..width {
-                    // SAFETY: `out` has n² elements (resized by the caller);
-                    // each block owns columns x0..x0+width, and x -> kx is a
-                    // bijection, so no two blocks write the same element.
-                    unsafe { *out.0.add(row + kx[i]) = block[i * stride + y].norm_sqr() * scale };
+                let value = |i: usize| (r.re[i] * r.re[i] + r.im[i] * r.im[i]) * scale;
+                let head = width - split;
+                // SAFETY: `out` has n² elements (resized by the caller); each
+                // block owns columns x0..x0+width, and x -> kx is a bijection,
+                // so no two blocks write the same element, and the runs
+                // row + kx0 .. + head and row .. row + split lie inside row ky.
+                if head == LANES {
+                    // A whole block in one run: fixed-length, so it packs
+                    // several values to an instruction.
+                    // SAFETY: as below, with split = 0 and head = LANES.
+                    let dst = unsafe { &mut *(out.0.add(row + kx0) as *mut [T; LANES]) };
+                    for (i, d) in dst.iter_mut().enumerate() {
+                        *d = (r.re[i] * r.re[i] + r.im[i] * r.im[i]) * scale;
+                    }
+                    continue;
+                }
+                let (dst, wrapped) = unsafe {
+                    (
+                        std::slice::from_raw_parts_mut(out.0.add(row + kx0), head),
+                        std::slice::from_raw_parts_mut(out.0.add(row), split),
+                    )
+                };
+                for (i, d) in dst.iter_mut().enumerate() {
+                    *d = value(i);
+                }
+                for (i, d) in wrapped.iter_mut().enumerate() {
+                    *d = value(head + i);
                 }
             }
         });
     }
+}
+
+/// What the row pass found while it loaded the mask.
+struct RowChecks {
+    /// Every sample is finite.
+    finite: bool,
+    /// [`Field::support_half_width`] of the mask.
+    support_half_width: usize,
 }
 
 /// The output buffer shared by the column blocks, which write disjoint

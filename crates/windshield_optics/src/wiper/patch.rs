@@ -27,6 +27,7 @@ use crate::error::{OpticsError, in_range, positive};
 use crate::grid::{Field, Grid};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex;
+use std::mem::MaybeUninit;
 
 /// How each patch sample sees the residue beneath it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -268,23 +269,49 @@ impl WiperSystem {
 
     /// The amplitude `Π(1 − ρ_w)` at every sample of `grid`, row-major.
     fn grid_amplitude(&self, grid: &SampleGrid, sampling: PatchSampling) -> Vec<f64> {
-        let mut out = vec![0.0; grid.n_along * grid.rows];
-        self.residue_rows(grid, sampling, &mut out, |_, amp, row| row.copy_from_slice(amp));
-        out
+        self.residue_rows(grid, sampling, Vec::new(), |_, amp, row| {
+            for (o, &a) in row.iter_mut().zip(amp) {
+                o.write(a);
+            }
+        })
+        .0
     }
 
     /// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of every sample of
     /// `grid` (see [`SampleGrid`]), one row at a time: `write(total, amp,
     /// out_row)` turns each row into the caller's values while it is in
     /// cache, so that no whole-grid residue array is kept where none is
-    /// needed. `out` holds `grid.n_along` values per row.
+    /// needed; it must write every value of `out_row` (`grid.n_along` of
+    /// them). The values go into `values`' allocation (its contents are
+    /// dropped), so that a caller that keeps one patch's buffer for the next
+    /// pays no page faults. Returns the values, row-major, and the largest |amplitude| of
+    /// any sample (NaN where one is NaN), found while each row is in cache:
+    /// the output is written once and never read back here, which at 512²
+    /// saved a zeroing pass and two validation passes over 4 MiB.
     fn residue_rows<T: Send>(
         &self,
         grid: &SampleGrid,
         sampling: PatchSampling,
-        out: &mut [T],
-        write: impl Fn(&[f64], &[f64], &mut [T]) + Sync,
-    ) {
+        mut values: Vec<T>,
+        write: impl Fn(&[f64], &[f64], &mut [MaybeUninit<T>]) + Sync,
+    ) -> (Vec<T>, f64) {
+        values.clear();
+        values.reserve(grid.n_along * grid.rows);
+        let worst =
+            self.residue_rows_into(grid, sampling, &mut values.spare_capacity_mut()[..grid.n_along * grid.rows], write);
+        // SAFETY: residue_rows_into called `write` on every row of the
+        // first n_along·rows values, and `write` initialises all of a row.
+        unsafe { values.set_len(grid.n_along * grid.rows) };
+        (values, worst)
+    }
+
+    fn residue_rows_into<T: Send>(
+        &self,
+        grid: &SampleGrid,
+        sampling: PatchSampling,
+        out: &mut [MaybeUninit<T>],
+        write: impl Fn(&[f64], &[f64], &mut [MaybeUninit<T>]) + Sync,
+    ) -> f64 {
         let pitch = grid.pitch_along_m;
         let filter_m = match sampling {
             PatchSampling::Tent => pitch,
@@ -335,44 +362,48 @@ impl WiperSystem {
             })
             .collect();
         let step = [pitch * grid.along[0], pitch * grid.along[1]];
-        out.par_chunks_mut(n).enumerate().for_each_init(
-            || (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]),
-            |(radius, frac, total, amp), (i, row_out)| {
-                total.fill(0.0);
-                amp.fill(1.0);
-                let (total, amp) = (&mut total[..], &mut amp[..]);
-                let p0 = grid.position(i, 0);
-                for (w, ((table, tent), kernel)) in tables.iter().zip(&tents).zip(&kernels).enumerate() {
-                    let Some(tent) = tent else { continue };
-                    if let Some(k) = kernel {
-                        fast_row(k, p0, step, [radius, frac], [total, amp]);
-                        continue;
-                    }
-                    // Large patches, or around a pivot: the exact polar
-                    // coordinates and, without a table, the exact sum.
-                    let wiper = &self.wipers[w];
-                    for j in 0..n {
-                        let (r, s) = wiper.arm.polar(grid.position(i, j));
-                        let delta = tent.at(r);
-                        if delta == 0.0 || !(0.0..=1.0).contains(&s) {
+        out.par_chunks_mut(n)
+            .enumerate()
+            .map_init(
+                || (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]),
+                |(radius, frac, total, amp), (i, row_out)| {
+                    total.fill(0.0);
+                    amp.fill(1.0);
+                    let (total, amp) = (&mut total[..], &mut amp[..]);
+                    let p0 = grid.position(i, 0);
+                    for (w, ((table, tent), kernel)) in tables.iter().zip(&tents).zip(&kernels).enumerate() {
+                        let Some(tent) = tent else { continue };
+                        if let Some(k) = kernel {
+                            fast_row(k, p0, step, [radius, frac], [total, amp]);
                             continue;
                         }
-                        let a = match table {
-                            Some(t) => {
-                                let passed = current.is_some_and(|(stroke, reached)| stroke.has_passed(s, reached));
-                                let tab = if passed { t.with_current() } else { t.completed() };
-                                table_at(tab, t.lo, t.inv_step, s)
+                        // Large patches, or around a pivot: the exact polar
+                        // coordinates and, without a table, the exact sum.
+                        let wiper = &self.wipers[w];
+                        for j in 0..n {
+                            let (r, s) = wiper.arm.polar(grid.position(i, j));
+                            let delta = tent.at(r);
+                            if delta == 0.0 || !(0.0..=1.0).contains(&s) {
+                                continue;
                             }
-                            None => self.accumulation(w, s),
-                        };
-                        let rho = delta * a;
-                        total[j] += rho;
-                        amp[j] *= 1.0 - rho;
+                            let a = match table {
+                                Some(t) => {
+                                    let passed = current.is_some_and(|(stroke, reached)| stroke.has_passed(s, reached));
+                                    let tab = if passed { t.with_current() } else { t.completed() };
+                                    table_at(tab, t.lo, t.inv_step, s)
+                                }
+                                None => self.accumulation(w, s),
+                            };
+                            let rho = delta * a;
+                            total[j] += rho;
+                            amp[j] *= 1.0 - rho;
+                        }
                     }
-                }
-                write(total, amp, row_out);
-            },
-        );
+                    write(total, amp, row_out);
+                    worst_modulus(amp)
+                },
+            )
+            .reduce(|| 0.0, nan_max)
     }
 
     fn check_patch(&self, center: [f64; 2], size_m: f64, n: usize) -> Result<(), OpticsError> {
@@ -412,6 +443,47 @@ impl WiperSystem {
         wavelength_m: f64,
         sampling: PatchSampling,
     ) -> Result<Field<f64>, OpticsError> {
+        self.patch_field(center, size_m, n, film, wavelength_m, sampling, Vec::new())
+    }
+
+    /// [`WiperSystem::micro_patch_sampled`] into `out`, reusing its
+    /// allocation: a steady stream of patches of one size allocates nothing
+    /// and touches no new page. On error `out` holds zeros on its old grid.
+    #[allow(clippy::too_many_arguments)]
+    pub fn micro_patch_into(
+        &self,
+        center: [f64; 2],
+        size_m: f64,
+        n: usize,
+        film: Option<Film>,
+        wavelength_m: f64,
+        sampling: PatchSampling,
+        out: &mut Field<f64>,
+    ) -> Result<(), OpticsError> {
+        let old_grid = out.grid();
+        match self.patch_field(center, size_m, n, film, wavelength_m, sampling, out.take_data()) {
+            Ok(field) => {
+                *out = field;
+                Ok(())
+            }
+            Err(e) => {
+                *out = Field::zeros(old_grid);
+                Err(e)
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn patch_field(
+        &self,
+        center: [f64; 2],
+        size_m: f64,
+        n: usize,
+        film: Option<Film>,
+        wavelength_m: f64,
+        sampling: PatchSampling,
+        reuse: Vec<Complex<f64>>,
+    ) -> Result<Field<f64>, OpticsError> {
         self.check_patch(center, size_m, n)?;
         positive("wavelength_m", wavelength_m)?;
         if let Some(f) = film {
@@ -420,21 +492,44 @@ impl WiperSystem {
         }
         let grid = Grid::try_new(n, size_m / n as f64)?;
         // Each row's residue becomes the transmittance while in cache.
-        let mut data = vec![Complex::new(0.0, 0.0); n * n];
         let patch = Self::patch_grid(center, size_m, n);
-        match film {
-            Some(f) => self.residue_rows(&patch, sampling, &mut data, |total, amp, row| {
+        let (data, worst) = match film {
+            Some(f) => self.residue_rows(&patch, sampling, reuse, |total, amp, row| {
                 for ((t, &total), &amp) in row.iter_mut().zip(total).zip(amp) {
                     let turns = ((f.index - 1.0) * f.thickness_m * total / wavelength_m).rem_euclid(1.0);
-                    *t = Complex::from_polar(amp, std::f64::consts::TAU * turns);
+                    t.write(Complex::from_polar(amp, std::f64::consts::TAU * turns));
                 }
             }),
-            None => self.residue_rows(&patch, sampling, &mut data, |_, amp, row| {
+            None => self.residue_rows(&patch, sampling, reuse, |_, amp, row| {
                 for (t, &amp) in row.iter_mut().zip(amp) {
-                    *t = Complex::new(amp, 0.0);
+                    t.write(Complex::new(amp, 0.0));
                 }
             }),
+        };
+        // |t| = |Π(1 − ρ)| with or without the film's phase, so the rows'
+        // largest modulus is the whole check of a transmittance; the full
+        // scan (which finds the sample) runs only where it fails.
+        if !(worst <= 1.0 + 1e-6) {
+            return Field::try_transmittance(grid, data);
         }
-        Field::try_transmittance(grid, data)
+        Ok(Field::from_checked_transmittance(grid, data))
+    }
+}
+
+/// The largest |a| of a row, NaN where any is NaN (which `f64::max` would
+/// drop), branch-free so that it packs several values to an instruction.
+fn worst_modulus(amp: &[f64]) -> f64 {
+    amp.iter().fold(0.0, |m, &a| nan_max(m, a.abs()))
+}
+
+/// The larger of two values, NaN if either is.
+#[inline(always)]
+fn nan_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() {
+        a
+    } else if !(b <= a) {
+        b
+    } else {
+        a
     }
 }

@@ -65,13 +65,30 @@ fn fast_row_body(w: &RowWiper, p0: [f64; 2], step: [f64; 2], scratch: [&mut [f64
     let (radius, frac, total, amp) = (&mut radius[..n], &mut frac[..n], &mut total[..n], &mut amp[..n]);
     let d0 = [p0[0] - w.pivot_m[0], p0[1] - w.pivot_m[1]];
     let [e0, e1] = w.toward_center;
+    // 1 / along by Newton's iteration from its tangent at the row's middle:
+    // along varies by less than ±5.3 % over a fast row, so the tangent errs
+    // by t² < 2.8e-3 and three steps (each squares the error) end below
+    // f64's rounding. The division they replace was the loop's bottleneck.
+    let mid = (n / 2) as f64;
+    let along_mid = (d0[0] + mid * step[0]) * e0 + (d0[1] + mid * step[1]) * e1;
+    let inv_mid = 1.0 / along_mid;
+    let slope = (step[0] * e0 + step[1] * e1) * inv_mid;
     for (j, (r, s)) in radius.iter_mut().zip(frac.iter_mut()).enumerate() {
         let jf = j as f64;
         let (du, dv) = (d0[0] + jf * step[0], d0[1] + jf * step[1]);
-        *r = (du * du + dv * dv).sqrt();
-        // atan of the offset from the centre's direction, by its series.
-        let x = (e0 * dv - e1 * du) / (du * e0 + dv * e1);
+        // The offset along the centre's direction and across it: x = tan of
+        // the angle from that direction, |x| < 0.053 on a fast patch.
+        let (along, across) = (du * e0 + dv * e1, e0 * dv - e1 * du);
+        let mut inv = inv_mid * (1.0 - (jf - mid) * slope);
+        for _ in 0..3 {
+            inv *= 2.0 - along * inv;
+        }
+        let x = across * inv;
         let x2 = x * x;
+        // r = along·√(1 + x²) by its binomial series, which stops below
+        // 7x¹⁰/256 < 5e-15 of r: a square root less per sample.
+        *r = along * (1.0 + x2 * (0.5 - x2 * (0.125 - x2 * (0.0625 - x2 * (5.0 / 128.0)))));
+        // atan x by its series (the last term kept errs by < x⁹/9 < 2e-13).
         let angle = x * (1.0 - x2 * (1.0 / 3.0 - x2 * (0.2 - x2 * (1.0 / 7.0))));
         *s = w.center_frac + angle * w.inv_sweep;
     }

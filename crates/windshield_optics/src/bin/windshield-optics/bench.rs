@@ -17,6 +17,7 @@ use serde_json::{Value, json};
 use std::time::Instant;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
+use windshield_optics::wiper::patch::PatchSampling;
 use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
 
 /// Pupil (patch side) of the `patch` stage, metres: the eye's 6 mm.
@@ -130,9 +131,12 @@ fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     }
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let center = glass.default_patch_center_m();
+    // One buffer for every repetition, as the PSF's own output is reused
+    // (what a plugin that keeps a source's patch buffer pays).
+    let mut out = Field::zeros(Grid::try_new(n, PATCH_SIZE_M / n as f64)?);
     let times = with_threads(a.threads, || {
         time(a.repeat, || {
-            glass.micro_patch(center, PATCH_SIZE_M, n, None, HELIUM_D_M)?;
+            glass.micro_patch_into(center, PATCH_SIZE_M, n, None, HELIUM_D_M, PatchSampling::Tent, &mut out)?;
             Ok(())
         })
     })??;

@@ -1,0 +1,115 @@
+//! The CPU path's three ratios, call by call in one process (see
+//! Cargo.toml): each round runs every contender once, in turn, and each
+//! ratio is the median over rounds of that round's quotient.
+//!
+//! - Fresnel PSF (f32, mask → intensity, 1024²) / FFTW's complex 2-D FFT of
+//!   the same size in place (fftwf, FFTW_MEASURE), one thread each;
+//! - the PSF on one thread / the PSF on two;
+//! - the 512² micro patch / the 512² far-field and Fresnel PSFs, one thread.
+//!
+//! Arguments: rounds (default 60). Prints one JSON line per ratio.
+
+use serde_json::json;
+use std::time::Instant;
+use windshield_optics::wiper::WiperSystem;
+use windshield_optics::wiper::patch::PatchSampling;
+use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, fresnel_limit_m, masks};
+
+#[repr(C)]
+struct FftwPlan {
+    _private: [u8; 0],
+}
+
+const FFTW_FORWARD: i32 = -1;
+const FFTW_MEASURE: u32 = 0;
+
+unsafe extern "C" {
+    fn fftwf_malloc(bytes: usize) -> *mut f32;
+    fn fftwf_plan_dft_2d(n0: i32, n1: i32, input: *mut f32, output: *mut f32, sign: i32, flags: u32) -> *mut FftwPlan;
+    fn fftwf_execute(plan: *mut FftwPlan);
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// A contender: a name and one call of its work.
+type Run<'a> = (&'static str, Box<dyn FnMut() + 'a>);
+
+fn psf_run(n: usize, method: Method, pool: &rayon::ThreadPool) -> Box<dyn FnMut() + '_> {
+    let (amp, pitch) = masks::default_patch(n);
+    let amp: Vec<f32> = amp.iter().map(|&a| a as f32).collect();
+    let mask = Field::try_from_amplitude(Grid::try_new(n, pitch).expect("grid"), &amp).expect("mask");
+    // As `windshield-optics bench --what psf`: 0.7 m or the Fresnel limit.
+    let prop = Propagation::try_new(HELIUM_D_M, 0.7f64.max(fresnel_limit_m(&mask, HELIUM_D_M))).expect("propagation");
+    let mut propagator = Propagator::<f32>::new(n).expect("propagator");
+    let mut out = Psf::empty(n);
+    Box::new(move || {
+        pool.install(|| propagator.psf_into(&mask, prop, method, &mut out).expect("psf"));
+    })
+}
+
+fn fftw_run(n: usize) -> Box<dyn FnMut()> {
+    // SAFETY: the buffer holds n² complex f32 and lives as long as the plan
+    // (never freed: the process ends with the bench).
+    unsafe {
+        let buf = fftwf_malloc(8 * n * n);
+        let plan = fftwf_plan_dft_2d(n as i32, n as i32, buf, buf, FFTW_FORWARD, FFTW_MEASURE);
+        for i in 0..2 * n * n {
+            *buf.add(i) = if i % 2 == 0 { ((i / 2 * 7919) % 1000) as f32 / 1000.0 } else { 0.0 };
+        }
+        Box::new(move || fftwf_execute(plan))
+    }
+}
+
+fn main() {
+    let rounds: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(60);
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
+    let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
+    let center = glass.default_patch_center_m();
+    let mut patch = Field::zeros(Grid::try_new(512, 6e-3 / 512.0).expect("grid"));
+    let mut runs: Vec<Run> = vec![
+        ("fftw_1024_1t", fftw_run(1024)),
+        ("psf_1024_1t", psf_run(1024, Method::Fresnel, &one)),
+        ("psf_1024_2t", psf_run(1024, Method::Fresnel, &two)),
+        ("far_512_1t", psf_run(512, Method::Fraunhofer, &one)),
+        ("psf_512_1t", psf_run(512, Method::Fresnel, &one)),
+        (
+            "patch_512_1t",
+            Box::new(|| {
+                one.install(|| {
+                    glass
+                        .micro_patch_into(center, 6e-3, 512, None, HELIUM_D_M, PatchSampling::Tent, &mut patch)
+                        .expect("patch")
+                })
+            }),
+        ),
+    ];
+    let mut times = vec![Vec::with_capacity(rounds); runs.len()];
+    for round in 0..rounds + 2 {
+        for (k, (_, run)) in runs.iter_mut().enumerate() {
+            let t0 = Instant::now();
+            run();
+            // Two warm-up rounds are not kept.
+            if round >= 2 {
+                times[k].push(t0.elapsed().as_secs_f64());
+            }
+        }
+    }
+    let at = |name: &str| runs.iter().position(|(n, _)| *n == name).expect("contender");
+    println!("# {} rounds, call by call", rounds);
+    for (k, (name, _)) in runs.iter().enumerate() {
+        println!("{}", json!({ "what": name, "median_seconds": median(times[k].clone()) }));
+    }
+    for (a, b, goal) in [
+        ("psf_1024_1t", "fftw_1024_1t", "<= 1.0"),
+        ("psf_1024_1t", "psf_1024_2t", ">= 1.7"),
+        ("patch_512_1t", "far_512_1t", "<= 1.0"),
+        ("patch_512_1t", "psf_512_1t", ""),
+    ] {
+        let q: Vec<f64> = times[at(a)].iter().zip(&times[at(b)]).map(|(x, y)| x / y).collect();
+        println!("{}", json!({ "ratio": format!("{a} / {b}"), "goal": goal, "median": median(q) }));
+    }
+}
