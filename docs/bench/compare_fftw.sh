@@ -50,3 +50,8 @@ if 512 in sizes:
     print(json.dumps({"ratio": "patch/far-field psf", "n": 512, "threads": 1, "median": statistics.median(r), "rounds": r}))
 EOF
 rm -f "$log"
+# The same ratios call by call in one process (docs/bench/interleaved): each
+# round runs every contender once, so the machine's slow spells cancel out
+# of each round's quotient.
+cargo build --release -q --manifest-path docs/bench/interleaved/Cargo.toml
+"$CARGO_TARGET_DIR/release/interleaved" "${INTERLEAVED_ROUNDS:-200}"
