@@ -156,6 +156,12 @@ fn distances_around_the_sampling_limit() {
     let mut p = Propagator::<f64>::new(n).unwrap();
     let below = Propagation::try_new(550e-9, limit * (1.0 - 1e-9)).unwrap();
     assert!(matches!(p.psf(&m, below, Method::Fresnel), Err(OpticsError::BelowSamplingLimit { .. })));
+    // The limit is found while the row pass loads the mask: the refusal
+    // still leaves a previous PSF as it was.
+    let mut out = windshield_optics::Psf::empty(n);
+    out.intensity = vec![7.0; n * n];
+    assert!(p.psf_into(&m, below, Method::Fresnel, &mut out).is_err());
+    assert!(out.intensity.iter().all(|v| *v == 7.0) && out.wavelength_m == 0.0, "output untouched on refusal");
     for factor in [1.0, 1.0 + 1e-9] {
         assert!(p.psf(&m, Propagation::try_new(550e-9, limit * factor).unwrap(), Method::Fresnel).is_ok());
     }

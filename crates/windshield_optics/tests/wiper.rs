@@ -305,3 +305,23 @@ fn texture_filter_table_matches_the_exact_filter() {
     println!("texture filter table vs exact: max {worst:.3e}");
     assert!(worst < 5e-4, "{worst:e}");
 }
+
+/// `micro_patch_into` gives `micro_patch`'s values bit for bit, with and
+/// without a film, into a buffer of any earlier size; a refused patch leaves
+/// zeros on the buffer's old grid.
+#[test]
+fn micro_patch_into_reuses_the_buffer_and_gives_the_same_values() {
+    use windshield_optics::wiper::patch::{Film, PatchSampling};
+    let s = both_wipers(7);
+    let mut out = Field::zeros(Grid::try_new(16, 1e-4).unwrap());
+    for (n, film) in [(64, None), (128, Some(Film::WATER)), (32, None)] {
+        let want = s.micro_patch([0.45, 0.40], 2e-3, n, film, 550e-9).unwrap();
+        s.micro_patch_into([0.45, 0.40], 2e-3, n, film, 550e-9, PatchSampling::Tent, &mut out).unwrap();
+        assert_eq!(out, want, "{n}² patch, film {film:?}");
+    }
+    let old = out.grid();
+    let e = s.micro_patch_into([9.0, 0.40], 2e-3, 64, None, 550e-9, PatchSampling::Tent, &mut out).unwrap_err();
+    assert!(e.to_string().contains("patch_u_m"), "{e}");
+    assert_eq!(out.grid(), old);
+    assert!(out.data().iter().all(|z| z.norm() == 0.0), "zeros after a refusal");
+}
