@@ -112,6 +112,22 @@ impl<T: Real> Psf<T> {
         }
     }
 
+    /// Takes on the grid and parameters of a PSF of `input` by `method`
+    /// (never `Auto`) and sizes the intensity buffer, reusing it; on error
+    /// (an output pitch that is not a finite positive number) it is
+    /// left untouched.
+    fn start(&mut self, input: Grid, prop: Propagation, method: Method) -> Result<(), OpticsError> {
+        self.grid = match method {
+            Method::AngularSpectrum => input,
+            _ => Grid::try_new(input.n(), prop.fft_pitch_m(input))?,
+        };
+        self.wavelength_m = prop.wavelength_m;
+        self.distance_m = prop.distance_m;
+        self.method = method;
+        crate::memory::resize_scratch(&mut self.intensity, input.len(), T::zero());
+        Ok(())
+    }
+
     /// Energy `Σ I·Δx2²` in W, summed in f64.
     pub fn energy(&self) -> f64 {
         let p = self.grid.pitch_m();
@@ -186,35 +202,23 @@ impl<T: Real> Propagator<T> {
         mask.check_finite()?;
         let limit_m = fresnel_limit_m(mask, prop.wavelength_m);
         let method = match method {
-            Method::Auto if prop.distance_m >= limit_m => Method::Fresnel,
-            Method::Auto => Method::AngularSpectrum,
-            Method::Fresnel if prop.distance_m < limit_m => {
-                return Err(OpticsError::BelowSamplingLimit { distance_m: prop.distance_m, limit_m });
+            // Fresnel where its sampling allows; its own pass checks again,
+            // which a Fresnel transform of an unchecked mask must do anyway.
+            Method::Auto if prop.distance_m >= limit_m => {
+                return self.single_fft_into(mask, prop, Method::Fresnel, out);
             }
+            Method::Auto => Method::AngularSpectrum,
             m => m,
         };
         let input = mask.grid();
-        let out_grid = match method {
-            Method::AngularSpectrum => input,
-            _ => Grid::try_new(n, prop.fft_pitch_m(input))?,
-        };
-        out.grid = out_grid;
-        out.wavelength_m = prop.wavelength_m;
-        out.distance_m = prop.distance_m;
-        out.method = method;
-        crate::memory::resize_scratch(&mut out.intensity, input.len(), T::zero());
+        out.start(input, prop, method)?;
         match method {
-            Method::Fresnel | Method::Fraunhofer => {
-                let rows = self.chirped_rows(mask, prop, method == Method::Fresnel);
-                debug_assert!(rows.finite);
-                self.squared_columns(mask.grid(), prop, &mut out.intensity);
-            }
             Method::AngularSpectrum => {
                 let angular = self.angular.get_or_insert_with(|| AngularSpectrum::new(n));
                 angular.intensity(mask, prop, &mut out.intensity);
             }
-            Method::Huygens => huygens::intensity_into(mask, prop, out_grid, &mut out.intensity),
-            Method::Auto => unreachable!("resolved above"),
+            Method::Huygens => huygens::intensity_into(mask, prop, out.grid, &mut out.intensity),
+            Method::Fresnel | Method::Fraunhofer | Method::Auto => unreachable!("resolved above"),
         }
         Ok(method)
     }
@@ -244,11 +248,7 @@ impl<T: Real> Propagator<T> {
                 return Err(OpticsError::BelowSamplingLimit { distance_m: prop.distance_m, limit_m });
             }
         }
-        out.grid = Grid::try_new(input.n(), prop.fft_pitch_m(input))?;
-        out.wavelength_m = prop.wavelength_m;
-        out.distance_m = prop.distance_m;
-        out.method = method;
-        crate::memory::resize_scratch(&mut out.intensity, input.len(), T::zero());
+        out.start(input, prop, method)?;
         self.squared_columns(input, prop, &mut out.intensity);
         Ok(method)
     }
@@ -325,7 +325,7 @@ impl<T: Real> Propagator<T> {
                     // SAFETY: as below, with split = 0 and head = LANES.
                     let dst = unsafe { &mut *(out.0.add(row + kx0) as *mut [T; LANES]) };
                     for (i, d) in dst.iter_mut().enumerate() {
-                        *d = (r.re[i] * r.re[i] + r.im[i] * r.im[i]) * scale;
+                        *d = value(i);
                     }
                     continue;
                 }
