@@ -2,15 +2,18 @@
 //! validated by naga without a device, and each uniform struct's layout in
 //! WGSL checked field by field against its `#[repr(C)]` mirror in Rust.
 
-use bevy_windshield_diffraction::gpu::kernels::{CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, PSF_WGSL};
-use bevy_windshield_diffraction::gpu::params::{ConvParams, FftParams, PsfParams, SpectralWeight, StageParams};
+use bevy_windshield_diffraction::gpu::kernels::{CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, PSF_WGSL, RESIDUE_WGSL};
+use bevy_windshield_diffraction::gpu::params::{
+    ConvParams, FftParams, PsfParams, ResidueParams, ResidueWiper, SpectralWeight, StageParams,
+};
 use std::mem::{offset_of, size_of};
 
-const SOURCES: [(&str, &str); 4] = [
+const SOURCES: [(&str, &str); 5] = [
     ("fft.wgsl", FFT_WGSL),
     ("fft_global.wgsl", FFT_GLOBAL_WGSL),
     ("psf.wgsl", PSF_WGSL),
     ("convolution.wgsl", CONVOLUTION_WGSL),
+    ("residue.wgsl", RESIDUE_WGSL),
 ];
 
 fn module(name: &str, source: &str) -> naga::Module {
@@ -86,6 +89,63 @@ fn uniform_structs_match_their_rust_mirrors() {
             max_value,
             inv_n2,
             _pad0
+        ),
+    );
+    check(
+        "ResidueWiper",
+        size_of::<ResidueWiper>(),
+        &fields!(
+            ResidueWiper: swept,
+            blade_offset,
+            blade_cells,
+            chatter_offset,
+            chatter_count,
+            center_cell,
+            table_first,
+            table_last,
+            chatter_cell_lo,
+            has_current,
+            current_outward,
+            current_seed_lo,
+            current_seed_hi,
+            _pad0,
+            _pad1,
+            _pad2,
+            center_cell_frac,
+            along_j_hi,
+            along_j_lo,
+            along_i_hi,
+            along_i_lo,
+            across_j,
+            across_i,
+            center_radius_cells,
+            table_offset,
+            table_per_fraction,
+            inv_sweep,
+            fraction_min,
+            fraction_max,
+            reached,
+            chatter_frac_lo,
+            chatter_step,
+            current_deposit,
+            current_removal,
+            _pad3,
+            _pad4
+        ),
+    );
+    check(
+        "ResidueParams",
+        size_of::<ResidueParams>(),
+        &fields!(
+            ResidueParams: n_along,
+            rows,
+            wipers,
+            film,
+            half_width_cells,
+            inv_h2,
+            film_turns,
+            _pad0,
+            wiper
         ),
     );
 }

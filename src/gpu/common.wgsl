@@ -86,3 +86,81 @@ struct ConvParams {
     _pad0: f32,
 }
 
+
+// One wiper's part of a residue patch (residue.wgsl; the optics crate's
+// PatchWiper, reduced so that every f32 holds a small number: see
+// residue.rs). Cells are the blade profile's 1 µm cells.
+struct ResidueWiper {
+    // 0: the blade misses the patch (adds nothing).
+    swept: u32,
+    // First cell of this blade in blade_cells, and its number of cells.
+    blade_offset: u32,
+    blade_cells: u32,
+    // This wiper's chatter terms in chatter_terms.
+    chatter_offset: u32,
+    chatter_count: u32,
+    // Integer part of the patch centre's cell coordinate (r − inner)/1 µm.
+    center_cell: i32,
+    // Table points inside the sweep: first and last (first > last: none).
+    table_first: u32,
+    table_last: u32,
+    // Integer part of the first table point's chatter coordinate.
+    chatter_cell_lo: i32,
+    // The stroke in progress: whether there is one, its direction, its seed.
+    has_current: u32,
+    current_outward: u32,
+    current_seed_lo: u32,
+    current_seed_hi: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+    // Fractional part of the centre's cell coordinate.
+    center_cell_frac: f32,
+    // Cells along the centre's direction per sample index, split so that
+    // index × hi is exact in f32 (hi + lo is the whole).
+    along_j_hi: f32,
+    along_j_lo: f32,
+    along_i_hi: f32,
+    along_i_lo: f32,
+    // Cells across the centre's direction per sample index.
+    across_j: f32,
+    across_i: f32,
+    // The centre's radius in cells.
+    center_radius_cells: f32,
+    // Table coordinate of the centre, and table points per sweep fraction.
+    table_offset: f32,
+    table_per_fraction: f32,
+    // 1 / the signed sweep angle, rad⁻¹.
+    inv_sweep: f32,
+    // Sweep fraction relative to the centre's at the sweep's two ends (0, 1).
+    fraction_min: f32,
+    fraction_max: f32,
+    // Sweep fraction the stroke in progress has reached, relative to the centre's.
+    reached: f32,
+    // Fractional part of the first table point's chatter coordinate, and
+    // chatter cells per table point.
+    chatter_frac_lo: f32,
+    chatter_step: f32,
+    // The stroke in progress: deposit and removal.
+    current_deposit: f32,
+    current_removal: f32,
+    _pad3: f32,
+    _pad4: f32,
+}
+
+// A residue patch of residue.wgsl: samples, tent, film, wipers.
+struct ResidueParams {
+    // Samples per row and rows.
+    n_along: u32,
+    rows: u32,
+    wipers: u32,
+    // 1: the film's phase is applied.
+    film: u32,
+    // Half-width of the tent filter in cells (≥ 1), and 1 / its square.
+    half_width_cells: f32,
+    inv_h2: f32,
+    // Film phase in turns per unit of residue: (n − 1)·thickness / λ.
+    film_turns: f32,
+    _pad0: f32,
+    wiper: array<ResidueWiper, 4>,
+}

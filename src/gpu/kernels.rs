@@ -16,6 +16,8 @@ pub const FFT_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("ff
 pub const FFT_GLOBAL_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft_global.wgsl"));
 /// The PSF's chirp, intensity and spectral passes (`psf.wgsl`).
 pub const PSF_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("psf.wgsl"));
+/// The residue patch's table and sample passes (`residue.wgsl`).
+pub const RESIDUE_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("residue.wgsl"));
 /// The convolution glare's bright pass, multiply and composite (`convolution.wgsl`).
 pub const CONVOLUTION_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("convolution.wgsl"));
 
@@ -30,6 +32,8 @@ pub(crate) enum Kernel {
     PsfSpectral,
     ConvolutionBright,
     ConvolutionMultiply,
+    ResidueTables,
+    ResidueSamples,
 }
 
 impl Kernel {
@@ -43,12 +47,14 @@ impl Kernel {
             Kernel::PsfSpectral => (PSF_WGSL, "spectral_accumulate", "windshield:psf:spectral"),
             Kernel::ConvolutionBright => (CONVOLUTION_WGSL, "bright_pass", "windshield:convolution:bright"),
             Kernel::ConvolutionMultiply => (CONVOLUTION_WGSL, "multiply", "windshield:convolution:multiply"),
+            Kernel::ResidueTables => (RESIDUE_WGSL, "residue_tables", "windshield:residue:tables"),
+            Kernel::ResidueSamples => (RESIDUE_WGSL, "residue_samples", "windshield:residue:samples"),
         }
     }
 }
 
 /// How many [`Kernel`]s there are.
-const KERNELS: usize = Kernel::ConvolutionMultiply as usize + 1;
+const KERNELS: usize = Kernel::ResidueSamples as usize + 1;
 
 struct Shared {
     device: wgpu::Device,

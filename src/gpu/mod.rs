@@ -7,6 +7,8 @@
 //! - [`fft`]: the planned 2-D FFT ([`GpuFft2`]), batched.
 //! - [`psf`]: the single-FFT Fresnel / far-field PSF and the spectral far
 //!   field ([`GpuPsf`]).
+//! - [`residue`]: a micro patch's transmittance from the wiper state
+//!   ([`GpuResidue`]), the same residue as the optics crate's CPU patch.
 //! - [`convolution`]: the HDR frame convolved with a glare kernel ([`GlareConvolver`]).
 //! - [`params`]: the uniform structs, as the WGSL declares them.
 //! - [`timestamps`]: named timestamp pairs and the pass times read from them.
@@ -18,6 +20,7 @@ pub mod kernels;
 pub mod params;
 pub mod psf;
 mod readback;
+pub mod residue;
 pub mod timestamps;
 pub mod work;
 
@@ -25,5 +28,6 @@ pub use convolution::{ConvolutionGrid, ConvolutionParams, ConvolutionTimes, Glar
 pub use fft::{GpuFft2, MAX_N, MAX_WORKGROUP_N, twiddles};
 pub use kernels::GpuKernels;
 pub use psf::GpuPsf;
+pub use residue::GpuResidue;
 pub use timestamps::PassTimes;
 pub use work::GpuWork;

@@ -108,3 +108,107 @@ pub struct ConvParams {
     /// Padding to 16 bytes.
     pub _pad0: f32,
 }
+
+/// `ResidueWiper`: one wiper's part of a residue patch (`residue.wgsl`).
+/// Cells are the blade profile's 1 µm cells; see `residue.rs` for how each
+/// value is reduced from the optics crate's `PatchWiper`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ResidueWiper {
+    /// 0: the blade misses the patch.
+    pub swept: u32,
+    /// First cell of this blade in the cell buffer.
+    pub blade_offset: u32,
+    /// Cells of this blade.
+    pub blade_cells: u32,
+    /// First chatter term of this wiper.
+    pub chatter_offset: u32,
+    /// Chatter terms of this wiper.
+    pub chatter_count: u32,
+    /// Integer part of the centre's cell coordinate.
+    pub center_cell: i32,
+    /// First table point inside the sweep.
+    pub table_first: u32,
+    /// Last table point inside the sweep (below `table_first`: none).
+    pub table_last: u32,
+    /// Integer part of the first table point's chatter coordinate.
+    pub chatter_cell_lo: i32,
+    /// 1 while a stroke is in progress.
+    pub has_current: u32,
+    /// 1 where that stroke runs outwards.
+    pub current_outward: u32,
+    /// Low word of that stroke's chatter seed.
+    pub current_seed_lo: u32,
+    /// High word of that stroke's chatter seed.
+    pub current_seed_hi: u32,
+    /// Padding to 16 bytes.
+    pub _pad0: u32,
+    /// Padding to 16 bytes.
+    pub _pad1: u32,
+    /// Padding to 16 bytes.
+    pub _pad2: u32,
+    /// Fractional part of the centre's cell coordinate.
+    pub center_cell_frac: f32,
+    /// Cells along the centre's direction per sample along a row (exact part).
+    pub along_j_hi: f32,
+    /// The rest of it.
+    pub along_j_lo: f32,
+    /// Cells along the centre's direction per row (exact part).
+    pub along_i_hi: f32,
+    /// The rest of it.
+    pub along_i_lo: f32,
+    /// Cells across the centre's direction per sample along a row.
+    pub across_j: f32,
+    /// Cells across the centre's direction per row.
+    pub across_i: f32,
+    /// The centre's radius in cells.
+    pub center_radius_cells: f32,
+    /// Table coordinate of the centre.
+    pub table_offset: f32,
+    /// Table points per unit of sweep fraction.
+    pub table_per_fraction: f32,
+    /// 1 / the signed sweep angle, rad⁻¹.
+    pub inv_sweep: f32,
+    /// Sweep fraction 0 relative to the centre's.
+    pub fraction_min: f32,
+    /// Sweep fraction 1 relative to the centre's.
+    pub fraction_max: f32,
+    /// Sweep fraction the stroke in progress has reached, relative to the centre's.
+    pub reached: f32,
+    /// Fractional part of the first table point's chatter coordinate.
+    pub chatter_frac_lo: f32,
+    /// Chatter cells per table point.
+    pub chatter_step: f32,
+    /// The stroke in progress: its deposit.
+    pub current_deposit: f32,
+    /// The stroke in progress: its removal.
+    pub current_removal: f32,
+    /// Padding to 16 bytes.
+    pub _pad3: f32,
+    /// Padding to 16 bytes.
+    pub _pad4: f32,
+}
+
+/// `ResidueParams`: one residue patch of `residue.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ResidueParams {
+    /// Samples per row.
+    pub n_along: u32,
+    /// Rows.
+    pub rows: u32,
+    /// Wipers (1–4).
+    pub wipers: u32,
+    /// 1: the film's phase is applied.
+    pub film: u32,
+    /// Half-width of the tent filter in cells (≥ 1).
+    pub half_width_cells: f32,
+    /// 1 / its square.
+    pub inv_h2: f32,
+    /// Film phase, turns per unit of residue: (n − 1)·thickness / λ.
+    pub film_turns: f32,
+    /// Padding to 16 bytes.
+    pub _pad0: f32,
+    /// The wipers (unused entries zero).
+    pub wiper: [ResidueWiper; 4],
+}

@@ -9,3 +9,4 @@ mod support;
 mod convolution;
 mod fft;
 mod pipelines;
+mod residue;

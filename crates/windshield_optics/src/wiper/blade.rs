@@ -114,6 +114,21 @@ impl BladeProfile {
     }
 }
 
+impl BladeProfile {
+    /// The mean of the defect profile `δ` over each of its 1 µm cells, from
+    /// the inner end outwards: the differences of its running integral, so
+    /// that sums of them rebuild [`BladeProfile::mean`]'s tables exactly.
+    pub fn cell_means(&self) -> impl ExactSizeIterator<Item = f64> + '_ {
+        self.integral.windows(2).map(|w| (w[1] - w[0]) / PROFILE_STEP_M)
+    }
+
+    /// Whether `other` is this blade's profile (the same shared tables, as
+    /// in a clone of the system): an uploaded copy of one serves the other.
+    pub fn shares_tables_with(&self, other: &BladeProfile) -> bool {
+        std::sync::Arc::ptr_eq(&self.integral, &other.integral)
+    }
+}
+
 /// The blade profile pre-filtered at one footprint (a texture's texel),
 /// tabulated at 1/16 of it: a texel lookup is one linear interpolation in
 /// a table that fits in cache, instead of three far-apart reads of the

@@ -35,6 +35,7 @@ pub mod blade;
 pub mod motion;
 pub mod patch;
 mod patch_kernel;
+pub mod patch_layout;
 pub mod texture;
 
 use crate::error::{OpticsError, in_range, positive};

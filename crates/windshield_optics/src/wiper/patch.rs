@@ -105,6 +105,31 @@ impl AccumulationTable {
     }
 }
 
+/// Points of a patch's table of `A(s)` (see the module docs).
+pub(super) const TABLE_LEN: usize = 257;
+
+/// Where a patch's table of `A(s)` lies, and the patch's place about one
+/// wiper's pivot.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct TableSpan {
+    /// Sweep fraction of the table's first point.
+    pub lo: f64,
+    /// Sweep fraction between table points.
+    pub step: f64,
+    /// Radii the patch spans about the pivot, metres (with a sample's margin).
+    pub r_range: [f64; 2],
+    /// The blade never reaches the patch.
+    pub misses: bool,
+    /// Radius of the patch centre, metres.
+    pub r_center: f64,
+    /// Unit vector from the pivot to the patch centre.
+    pub toward_center: [f64; 2],
+    /// Sweep fraction of the patch centre.
+    pub center_frac: f64,
+    /// Small enough against its radius for the angle's series.
+    pub fast_angle: bool,
+}
+
 /// Rows of samples along any direction on the glass: sample `j` of row
 /// `i` at `center + (j − ⌊n/2⌋)·Δx·a + (⌊rows/2⌋ − i)·Δy·a⊥`, with `a` the
 /// unit direction `along` (glass u, v) and `a⊥` it turned +90° (towards +v
@@ -126,6 +151,14 @@ pub struct SampleGrid {
 }
 
 impl SampleGrid {
+    /// Side of the square the patch's tables span, metres: the grid itself
+    /// when it is axis-aligned and square (as before rows existed), its
+    /// diagonal otherwise.
+    pub(super) fn extent_m(&self) -> f64 {
+        let (la, lc) = (self.n_along as f64 * self.pitch_along_m, self.rows as f64 * self.pitch_across_m);
+        if self.along == [1.0, 0.0] { la.max(lc) } else { la.hypot(lc) }
+    }
+
     #[inline]
     fn position(&self, i: usize, j: usize) -> [f64; 2] {
         let x = (j as f64 - (self.n_along / 2) as f64) * self.pitch_along_m;
@@ -140,6 +173,12 @@ impl WiperSystem {
     /// row-major (`rows` × `n_along`), each sample seen through `sampling`'s
     /// filter along the arcs' normal.
     pub fn sample_grid_amplitude(&self, grid: &SampleGrid, sampling: PatchSampling) -> Result<Vec<f64>, OpticsError> {
+        self.check_grid(grid)?;
+        Ok(self.grid_amplitude(grid, sampling))
+    }
+
+    /// Checks a grid's centre, pitches, direction and size.
+    pub(super) fn check_grid(&self, grid: &SampleGrid) -> Result<(), OpticsError> {
         let [w, h] = self.glass_size_m;
         in_range("grid_center_u_m", grid.center[0], 0.0, w, "inside the glass width")?;
         in_range("grid_center_v_m", grid.center[1], 0.0, h, "inside the glass height")?;
@@ -154,7 +193,7 @@ impl WiperSystem {
                 valid: "between 1 and 2^26",
             });
         }
-        Ok(self.grid_amplitude(grid, sampling))
+        Ok(())
     }
 
     /// The directions (unit glass (u, v), from the pivot outwards) across
@@ -176,7 +215,11 @@ impl WiperSystem {
             .collect()
     }
 
-    fn accumulation_table(&self, w: usize, center: [f64; 2], size_m: f64, n: usize) -> Option<AccumulationTable> {
+    /// Where wiper `w`'s table of `A(s)` spans over a patch of side `size_m`
+    /// and `n` samples centred at `center`, from the patch's boundary; None
+    /// around the pivot, where the patch spans all angles and no smooth
+    /// table exists.
+    pub(super) fn table_span(&self, w: usize, center: [f64; 2], size_m: f64, n: usize) -> Option<TableSpan> {
         let arm = &self.wipers[w].arm;
         // Range of sweep fraction over the patch, from its boundary.
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -194,7 +237,6 @@ impl WiperSystem {
         // less than the sample's margin.
         let margin = size_m / n as f64;
         let r_range = [(r_lo - margin).max(0.0), r_hi + margin];
-        // A patch around the pivot spans all angles: no smooth table.
         let (r_center, center_frac) = arm.polar(center);
         if r_center < size_m || hi - lo > 0.5 {
             return None;
@@ -207,6 +249,15 @@ impl WiperSystem {
             || r_center - reach > blade.inner_m() + blade.length_m();
         let toward_center = [(center[0] - arm.pivot_m[0]) / r_center, (center[1] - arm.pivot_m[1]) / r_center];
         let fast_angle = std::f64::consts::SQRT_2 * h < 0.05 * r_center;
+        // The chatter varies over 1.5° cells and a patch spans a fraction of
+        // a cell: 257 points make linear interpolation exact to ~1e-9.
+        let step = ((hi - lo) / (TABLE_LEN - 1) as f64).max(f64::EPSILON);
+        Some(TableSpan { lo, step, r_range, misses, r_center, toward_center, center_frac, fast_angle })
+    }
+
+    fn accumulation_table(&self, w: usize, center: [f64; 2], size_m: f64, n: usize) -> Option<AccumulationTable> {
+        let span = self.table_span(w, center, size_m, n)?;
+        let TableSpan { lo, step, r_range, misses, toward_center, center_frac, fast_angle, .. } = span;
         if misses {
             return Some(AccumulationTable {
                 lo,
@@ -220,10 +271,7 @@ impl WiperSystem {
                 fast_angle,
             });
         }
-        // The chatter varies over 1.5° cells and a patch spans a fraction of
-        // a cell: 257 points make linear interpolation exact to ~1e-9.
-        let len = 257;
-        let step = ((hi - lo) / (len - 1) as f64).max(f64::EPSILON);
+        let len = TABLE_LEN;
         let mut values: Vec<f64> = (0..len).map(|k| self.completed_accumulation(w, lo + step * k as f64)).collect();
         let current = self.current_stroke();
         for k in 0..len {
@@ -262,7 +310,7 @@ impl WiperSystem {
     }
 
     /// The axis-aligned square grid of an `n`×`n` patch of side `size_m`.
-    fn patch_grid(center: [f64; 2], size_m: f64, n: usize) -> SampleGrid {
+    pub(super) fn patch_grid(center: [f64; 2], size_m: f64, n: usize) -> SampleGrid {
         let pitch = size_m / n as f64;
         SampleGrid { center, along: [1.0, 0.0], pitch_along_m: pitch, n_along: n, pitch_across_m: pitch, rows: n }
     }
@@ -319,10 +367,8 @@ impl WiperSystem {
         };
         // The tables span the grid's bounding square (the patch itself
         // when it is axis-aligned and square, as before rows existed).
-        let (la, lc) = (grid.n_along as f64 * grid.pitch_along_m, grid.rows as f64 * grid.pitch_across_m);
-        let extent = if grid.along == [1.0, 0.0] { la.max(lc) } else { la.hypot(lc) };
         let (center, n) = (grid.center, grid.n_along);
-        let size_m = extent;
+        let size_m = grid.extent_m();
         let tables: Vec<_> = (0..self.wipers.len())
             .map(|w| self.accumulation_table(w, center, size_m, (size_m / pitch).ceil() as usize))
             .collect();
@@ -406,7 +452,7 @@ impl WiperSystem {
             .reduce(|| 0.0, nan_max)
     }
 
-    fn check_patch(&self, center: [f64; 2], size_m: f64, n: usize) -> Result<(), OpticsError> {
+    pub(super) fn check_patch(&self, center: [f64; 2], size_m: f64, n: usize) -> Result<(), OpticsError> {
         let [w, h] = self.glass_size_m;
         in_range("patch_u_m", center[0], 0.0, w, "inside the glass width")?;
         in_range("patch_v_m", center[1], 0.0, h, "inside the glass height")?;

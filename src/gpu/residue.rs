@@ -1,0 +1,361 @@
+//! The residue patch on the GPU (`residue.wgsl`): the transmittance of a
+//! square of glass evaluated from the wiper state, as the optics crate's
+//! `WiperSystem::micro_patch` computes it on the CPU, so that a PSF's mask
+//! never has to cross the bus.
+//!
+//! What crosses it, and when:
+//! - each blade's 1 µm cell means (2.4 MB for a 0.6 m blade), once per
+//!   blade: [`GpuResidue::sync`] compares the shared tables, so a clone of
+//!   the system (a PSF job's snapshot) uploads nothing;
+//! - each wiper's chatter terms (16 bytes a completed stroke, about 70 of
+//!   them), when a stroke ends;
+//! - per patch, one [`ResidueParams`] (608 bytes).
+//!
+//! f32 holds 24 bits, and a sample's radius (about 0.5 m, the profile read
+//! at a fraction of its 1 µm cells) needs about 40. So nothing here is sent
+//! as a large number: the centre's cell coordinate goes as an integer and a
+//! fraction; a sample's offset along the centre's direction is its index
+//! times a step split into a part whose products with every index are exact
+//! in f32 and a remainder below 2⁻²² of it; the bow of the arc, the angle
+//! and the table coordinates are small numbers computed relative to the
+//! centre. The profile's tent filter sums cell means outwards from the
+//! sample's own cell, so its terms stay near H²/2, not near the 10⁵-cell
+//! running integrals the CPU's f64 tables hold.
+
+use super::kernels::{GpuKernels, Kernel};
+use super::params::{ResidueParams, ResidueWiper};
+use super::readback::read_back;
+use super::work::GpuWork;
+use windshield_optics::wiper::WiperSystem;
+use windshield_optics::wiper::blade::{BladeProfile, PROFILE_STEP_M};
+use windshield_optics::wiper::patch::Film;
+use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, PatchWiper};
+
+/// Most wipers a patch has (the optics crate's limit).
+pub const MAX_WIPERS: usize = 4;
+/// Table points per wiper (the optics crate's `PatchWiper::table_points`).
+const TABLE_POINTS: usize = 257;
+
+/// Residue patches on one device: the wiper state it holds and the buffers
+/// of the last patch's size.
+pub struct GpuResidue {
+    kernels: GpuKernels,
+    params: wgpu::Buffer,
+    /// The cell means of every blade, one after another, and the blades
+    /// they were made from (kept, so that `shares_tables_with` can never
+    /// compare against a freed table).
+    blades: Option<(wgpu::Buffer, Vec<BladeProfile>, Vec<u32>)>,
+    /// Every wiper's chatter terms, one after another, and what they were.
+    chatter: Option<(wgpu::Buffer, Vec<Vec<ChatterTerm>>)>,
+    tables: wgpu::Buffer,
+    /// The last patch's samples (vec2<f32> each) and a readback copy.
+    out: Option<(wgpu::Buffer, usize)>,
+    readback: Option<(wgpu::Buffer, usize)>,
+    last_work: GpuWork,
+}
+
+impl GpuResidue {
+    /// Residue patches on `kernels`' device; nothing is uploaded until the
+    /// first [`GpuResidue::sync`].
+    pub fn new(kernels: &GpuKernels) -> Self {
+        use wgpu::BufferUsages as U;
+        Self {
+            params: kernels.buffer(
+                std::mem::size_of::<ResidueParams>(),
+                U::UNIFORM | U::COPY_DST,
+                "windshield:residue:params",
+            ),
+            tables: kernels.buffer(MAX_WIPERS * 2 * TABLE_POINTS * 4, U::STORAGE, "windshield:residue:tables"),
+            kernels: kernels.clone(),
+            blades: None,
+            chatter: None,
+            out: None,
+            readback: None,
+            last_work: GpuWork::default(),
+        }
+    }
+
+    /// Uploads what changed in `wipers` since the last call: the blades'
+    /// cell means for a new blade, the chatter terms when a stroke has
+    /// ended. Returns the bytes written (0 for an unchanged state).
+    pub fn sync(&mut self, queue: &wgpu::Queue, wipers: &WiperSystem) -> Result<u64, String> {
+        use wgpu::BufferUsages as U;
+        let mut bytes = 0u64;
+        let same_blades = self.blades.as_ref().is_some_and(|(_, kept, _)| {
+            kept.len() == wipers.wipers().len()
+                && kept.iter().zip(wipers.wipers()).all(|(k, w)| k.shares_tables_with(&w.blade))
+        });
+        if !same_blades {
+            let mut cells: Vec<f32> = Vec::new();
+            let mut offsets = Vec::new();
+            for w in wipers.wipers() {
+                offsets.push(cells.len() as u32);
+                cells.extend(w.blade.cell_means().map(|c| c as f32));
+            }
+            let size = std::mem::size_of_val(cells.as_slice());
+            let limit = self.kernels.device().limits().max_storage_buffer_binding_size as usize;
+            if size > limit {
+                return Err(format!(
+                    "blade profiles of {size} bytes exceed the device's storage binding limit {limit}"
+                ));
+            }
+            let buffer = self.kernels.buffer(size, U::STORAGE | U::COPY_DST, "windshield:residue:blade_cells");
+            queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&cells));
+            bytes += size as u64;
+            self.blades = Some((buffer, wipers.wipers().iter().map(|w| w.blade.clone()).collect(), offsets));
+        }
+        let terms: Vec<Vec<ChatterTerm>> = (0..wipers.wipers().len()).map(|w| wipers.chatter_terms(w)).collect();
+        if self.chatter.as_ref().is_none_or(|(_, old)| *old != terms) {
+            let words: Vec<[u32; 4]> = terms
+                .iter()
+                .flatten()
+                .map(|t| [t.seed as u32, (t.seed >> 32) as u32, (t.weight as f32).to_bits(), 0])
+                .collect();
+            // A binding is never empty: a system that has not wiped yet has
+            // no terms, and one unused word stands in.
+            let size = (words.len().max(1) * 16) as u64;
+            let buffer = match self.chatter.take() {
+                Some((b, _)) if b.size() >= size => b,
+                _ => self.kernels.buffer(size as usize, U::STORAGE | U::COPY_DST, "windshield:residue:chatter"),
+            };
+            if !words.is_empty() {
+                queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&words));
+                bytes += (words.len() * 16) as u64;
+            }
+            self.chatter = Some((buffer, terms));
+        }
+        self.last_work = GpuWork { upload_bytes: bytes, ..GpuWork::default() };
+        Ok(bytes)
+    }
+
+    /// The buffer the last [`GpuResidue::encode`] writes: `n_along × rows`
+    /// complex samples (vec2<f32>, real then imaginary), row-major.
+    pub fn output(&self) -> Option<&wgpu::Buffer> {
+        self.out.as_ref().map(|(b, _)| b)
+    }
+
+    /// What the last sync and patch asked of the bus and the CPU.
+    pub fn last_work(&self) -> GpuWork {
+        self.last_work
+    }
+
+    /// Records the two passes that compute `layout`'s transmittance (with
+    /// `film`'s phase at `wavelength_m`, if any) into [`GpuResidue::output`],
+    /// from the state of the last [`GpuResidue::sync`], which must be of the
+    /// system `layout` was made from. Returns the work recorded (one small
+    /// upload, two dispatches, no readback).
+    pub fn encode(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        layout: &PatchLayout,
+        film: Option<Film>,
+        wavelength_m: f64,
+    ) -> Result<GpuWork, String> {
+        let (Some((blade_buffer, blades, offsets)), Some((chatter_buffer, terms))) = (&self.blades, &self.chatter)
+        else {
+            return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
+        };
+        if layout.wipers.len() != blades.len() || layout.wipers.len() > MAX_WIPERS {
+            return Err(format!(
+                "layout has {} wipers, the synced state {} (at most {MAX_WIPERS})",
+                layout.wipers.len(),
+                blades.len()
+            ));
+        }
+        let params = residue_params(layout, film, wavelength_m, offsets, terms)?;
+        let grid = &layout.grid;
+        let samples = grid.n_along * grid.rows;
+        let limit = self.kernels.device().limits().max_storage_buffer_binding_size as usize;
+        if samples * 8 > limit || grid.n_along.div_ceil(16) > 65_535 || grid.rows.div_ceil(16) > 65_535 {
+            return Err(format!(
+                "grid of {} × {} samples exceeds the device's limits ({limit} bytes a binding)",
+                grid.n_along, grid.rows
+            ));
+        }
+        use wgpu::BufferUsages as U;
+        if self.out.as_ref().is_none_or(|(_, cap)| *cap < samples) {
+            let b = self.kernels.buffer(samples * 8, U::STORAGE | U::COPY_SRC, "windshield:residue:patch");
+            self.out = Some((b, samples));
+        }
+        let out = &self.out.as_ref().expect("made above").0;
+        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        let k = &self.kernels;
+        let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
+        let g_tables = k.bind_buffers(
+            &tables.get_bind_group_layout(0),
+            "windshield:residue:tables",
+            &[(0, &self.params), (2, chatter_buffer), (3, &self.tables)],
+        );
+        let g_samples = k.bind_buffers(
+            &samples_pass.get_bind_group_layout(0),
+            "windshield:residue:samples",
+            &[(0, &self.params), (1, blade_buffer), (3, &self.tables), (4, out)],
+        );
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("windshield:residue:tables_pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(tables);
+            pass.set_bind_group(0, &g_tables, &[]);
+            pass.dispatch_workgroups(TABLE_POINTS.div_ceil(64) as u32, layout.wipers.len() as u32, 1);
+        }
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("windshield:residue:samples_pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(samples_pass);
+            pass.set_bind_group(0, &g_samples, &[]);
+            pass.dispatch_workgroups(grid.n_along.div_ceil(16) as u32, grid.rows.div_ceil(16) as u32, 1);
+        }
+        let work = GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<ResidueParams>() as u64, dispatches: 2 };
+        self.last_work.upload_bytes += work.upload_bytes;
+        self.last_work.dispatches += work.dispatches;
+        Ok(work)
+    }
+
+    /// [`GpuResidue::sync`], [`GpuResidue::encode`] and a blocking readback
+    /// of the samples: for tests and benchmarks, never a frame's thread.
+    pub fn patch_blocking(
+        &mut self,
+        queue: &wgpu::Queue,
+        wipers: &WiperSystem,
+        layout: &PatchLayout,
+        film: Option<Film>,
+        wavelength_m: f64,
+    ) -> Result<Vec<[f32; 2]>, String> {
+        self.sync(queue, wipers)?;
+        let device = self.kernels.device().clone();
+        let mut encoder =
+            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:residue") });
+        self.encode(queue, &mut encoder, layout, film, wavelength_m)?;
+        let samples = layout.grid.n_along * layout.grid.rows;
+        if self.readback.as_ref().is_none_or(|(_, cap)| *cap != samples) {
+            let usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+            self.readback = Some((self.kernels.buffer(samples * 8, usage, "windshield:residue:readback"), samples));
+        }
+        let readback = &self.readback.as_ref().expect("made above").0;
+        let out = self.output().expect("encoded above");
+        encoder.copy_buffer_to_buffer(out, 0, readback, 0, (samples * 8) as u64);
+        queue.submit([encoder.finish()]);
+        let raw = read_back(&device, readback)?;
+        self.last_work.readbacks += 1;
+        Ok(bytemuck::pod_collect_to_vec(&raw))
+    }
+}
+
+/// `x·2^q` rounded, over `2^q`, with `q` the largest for which `x·2^q·m`
+/// stays below 2²² for every index `|m| ≤ max_index`: then index × the
+/// result is exact in f32 (and a sum of two such products too).
+fn exact_part(x: f64, other: f64, max_index: f64) -> f64 {
+    let bound = (max_index * x.abs().max(other.abs())).max(1.0);
+    let q = 22 - bound.log2().ceil() as i32;
+    let scale = 2f64.powi(q);
+    (x * scale).round() / scale
+}
+
+/// One wiper's uniform from its layout (see the module docs).
+fn residue_wiper(layout: &PatchLayout, w: &PatchWiper, blade_offset: u32, chatter: (u32, u32)) -> ResidueWiper {
+    if w.misses {
+        return ResidueWiper::default();
+    }
+    let g = &layout.grid;
+    let (a, e) = (g.along, w.toward_center);
+    let a_perp = [-a[1], a[0]];
+    let dot = |u: [f64; 2], v: [f64; 2]| u[0] * v[0] + u[1] * v[1];
+    let cross = |u: [f64; 2], v: [f64; 2]| u[0] * v[1] - u[1] * v[0];
+    let (pa, pc) = (g.pitch_along_m / PROFILE_STEP_M, g.pitch_across_m / PROFILE_STEP_M);
+    let (along_j, along_i) = (pa * dot(a, e), pc * dot(a_perp, e));
+    let max_index = (g.n_along.max(g.rows) / 2 + 1) as f64;
+    let (along_j_hi, along_i_hi) = (exact_part(along_j, along_i, max_index), exact_part(along_i, along_j, max_index));
+    let center_cells = (w.center_radius_m - w.blade_inner_m) / PROFILE_STEP_M;
+    let center_cell = center_cells.floor();
+    let points = w.table_points();
+    let inside = |k: usize| (0.0..=1.0).contains(&(w.table_lo + w.table_step * k as f64));
+    let first = (0..points).find(|&k| inside(k));
+    let last = (0..points).rev().find(|&k| inside(k));
+    let (table_first, table_last) = match (first, last) {
+        (Some(f), Some(l)) => (f as u32, l as u32),
+        _ => (1, 0),
+    };
+    let chatter_lo = w.table_lo * w.chatter_cells_per_fraction;
+    let s_c = w.center_fraction;
+    let current = w.current;
+    let current_seed = current.map_or(0, |c| c.seed);
+    ResidueWiper {
+        swept: 1,
+        blade_offset,
+        blade_cells: w.blade_cells as u32,
+        chatter_offset: chatter.0,
+        chatter_count: chatter.1,
+        center_cell: center_cell as i32,
+        table_first,
+        table_last,
+        chatter_cell_lo: chatter_lo.floor() as i32,
+        has_current: current.is_some() as u32,
+        current_outward: current.is_some_and(|c| c.outward) as u32,
+        current_seed_lo: current_seed as u32,
+        current_seed_hi: (current_seed >> 32) as u32,
+        center_cell_frac: (center_cells - center_cell) as f32,
+        along_j_hi: along_j_hi as f32,
+        along_j_lo: (along_j - along_j_hi) as f32,
+        along_i_hi: along_i_hi as f32,
+        along_i_lo: (along_i - along_i_hi) as f32,
+        across_j: (pa * cross(e, a)) as f32,
+        across_i: (pc * cross(e, a_perp)) as f32,
+        center_radius_cells: (w.center_radius_m / PROFILE_STEP_M) as f32,
+        table_offset: ((s_c - w.table_lo) / w.table_step) as f32,
+        table_per_fraction: (1.0 / w.table_step) as f32,
+        inv_sweep: w.inv_sweep_per_rad as f32,
+        fraction_min: (-s_c) as f32,
+        fraction_max: (1.0 - s_c) as f32,
+        reached: current.map_or(0.0, |c| c.reached - s_c) as f32,
+        chatter_frac_lo: (chatter_lo - chatter_lo.floor()) as f32,
+        chatter_step: (w.table_step * w.chatter_cells_per_fraction) as f32,
+        current_deposit: current.map_or(0.0, |c| c.deposit) as f32,
+        current_removal: current.map_or(0.0, |c| c.removal) as f32,
+        ..ResidueWiper::default()
+    }
+}
+
+/// The patch's uniform, with the film checked as the CPU checks it.
+fn residue_params(
+    layout: &PatchLayout,
+    film: Option<Film>,
+    wavelength_m: f64,
+    blade_offsets: &[u32],
+    terms: &[Vec<ChatterTerm>],
+) -> Result<ResidueParams, String> {
+    if !(wavelength_m.is_finite() && wavelength_m > 0.0) {
+        return Err(format!("wavelength_m = {wavelength_m} is invalid: must be finite and greater than 0"));
+    }
+    if let Some(f) = film {
+        if !(0.0..=1e-5).contains(&f.thickness_m) {
+            return Err(format!("film_thickness_m = {} is invalid: must be between 0 and 10 µm", f.thickness_m));
+        }
+        if !(1.0..=2.0).contains(&f.index) {
+            return Err(format!("film_index = {} is invalid: must be between 1 and 2", f.index));
+        }
+    }
+    let g = &layout.grid;
+    let h = layout.filter_half_width_m / PROFILE_STEP_M;
+    let mut params = ResidueParams {
+        n_along: g.n_along as u32,
+        rows: g.rows as u32,
+        wipers: layout.wipers.len() as u32,
+        film: film.is_some() as u32,
+        half_width_cells: h as f32,
+        inv_h2: (1.0 / (h * h)) as f32,
+        film_turns: film.map_or(0.0, |f| (f.index - 1.0) * f.thickness_m / wavelength_m) as f32,
+        ..ResidueParams::default()
+    };
+    let mut chatter_offset = 0u32;
+    for (i, w) in layout.wipers.iter().enumerate() {
+        let count = terms[i].len() as u32;
+        params.wiper[i] = residue_wiper(layout, w, blade_offsets[i], (chatter_offset, count));
+        chatter_offset += count;
+    }
+    Ok(params)
+}

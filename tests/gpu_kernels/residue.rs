@@ -1,0 +1,186 @@
+//! The residue patch on the GPU against the optics crate's CPU patch, the
+//! reference: the same transmittance to 1e-5 (absolute, in each of the real
+//! and imaginary parts) at 256², 512² and 1024², off-centre where two
+//! blades' arcs cross, mid-stroke with the blade's edge across the patch,
+//! with a film's phase, and on oblique grids; what the bus carries, and the
+//! refusals.
+
+use super::support::device;
+use bevy_windshield_diffraction::gpu::GpuResidue;
+use windshield_optics::wiper::patch::{Film, PatchSampling, SampleGrid};
+use windshield_optics::wiper::{WiperMode, WiperSystem};
+
+const PUPIL_M: f64 = 6e-3;
+
+/// The largest difference between the GPU's samples and the CPU's, and
+/// where it is.
+fn worst(gpu: &[[f32; 2]], cpu: impl Iterator<Item = [f64; 2]>) -> (f64, usize) {
+    let mut worst = (0.0f64, 0);
+    let mut count = 0;
+    for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
+        let d = (g[0] as f64 - c[0]).abs().max((g[1] as f64 - c[1]).abs());
+        assert!(d.is_finite(), "sample {i}: GPU {g:?} against CPU {c:?}");
+        if d > worst.0 {
+            worst = (d, i);
+        }
+        count += 1;
+    }
+    assert_eq!(count, gpu.len(), "as many CPU samples as GPU ones");
+    worst
+}
+
+/// The GPU's micro patch against `WiperSystem::micro_patch`.
+fn micro_patch_error(
+    gpu: &mut GpuResidue,
+    queue: &wgpu::Queue,
+    wipers: &WiperSystem,
+    center: [f64; 2],
+    n: usize,
+    film: Option<Film>,
+) -> (f64, usize) {
+    let layout = wipers.micro_patch_layout(center, PUPIL_M, n).expect("a fast patch");
+    let got = gpu.patch_blocking(queue, wipers, &layout, film, 550e-9).expect("the GPU patch runs");
+    let want = wipers.micro_patch(center, PUPIL_M, n, film, 550e-9).expect("the CPU patch runs");
+    assert_eq!(got.len(), n * n);
+    worst(&got, want.data().iter().map(|t| [t.re, t.im]))
+}
+
+#[test]
+fn gpu_patch_matches_the_cpu_patch_at_every_size() {
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let mut gpu = GpuResidue::new(&kernels);
+    let center = wipers.default_patch_center_m();
+    for n in [256, 512, 1024] {
+        let (err, at) = micro_patch_error(&mut gpu, &queue, &wipers, center, n, None);
+        println!("{n}²: worst |GPU − CPU| {err:.2e} at sample {at}");
+        assert!(err <= 1e-5, "{n}²: GPU differs from the CPU by {err:e} at sample {at}");
+    }
+    // The patch is not flat: the parity above compares streaks, not ones.
+    let cpu = wipers.micro_patch(center, PUPIL_M, 512, None, 550e-9).expect("runs");
+    let (lo, hi) = cpu.data().iter().fold((1f64, 0f64), |(lo, hi), t| (lo.min(t.re), hi.max(t.re)));
+    assert!(hi - lo > 0.3, "the patch's amplitude spans {lo}..{hi}");
+}
+
+#[test]
+fn gpu_patch_matches_where_two_blades_cross_and_with_a_film() {
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(11);
+    let mut gpu = GpuResidue::new(&kernels);
+    // Swept by the driver's blade at 0.69 m and the passenger's at 0.33 m.
+    let crossing = [0.86, 0.30];
+    assert_eq!(wipers.streak_directions(crossing).len(), 2, "both blades swept the point");
+    for (center, film) in [(crossing, None), (crossing, Some(Film::WATER)), ([0.30, 0.20], Some(Film::WATER))] {
+        let (err, at) = micro_patch_error(&mut gpu, &queue, &wipers, center, 512, film);
+        println!("{center:?}, film {film:?}: worst {err:.2e} at {at}");
+        assert!(err <= 1e-5, "{center:?} film {film:?}: off by {err:e} at sample {at}");
+    }
+}
+
+#[test]
+fn gpu_patch_matches_mid_stroke_with_the_blade_edge_across_it() {
+    let Some((kernels, queue)) = device() else { return };
+    let mut wipers = WiperSystem::night_after_rain(5);
+    wipers.set_mode(WiperMode::Low).expect("valid");
+    wipers.advance(0.35);
+    let reached = wipers.blade_fraction();
+    assert!(reached > 0.05 && reached < 0.95, "the blade is mid-sweep ({reached})");
+    // On the driver's blade at 0.4 m from its pivot: the edge of the stroke
+    // in progress runs through the patch's middle.
+    let arm = wipers.wipers()[0].arm;
+    let angle = arm.angle_at(reached);
+    let center = [arm.pivot_m[0] + 0.4 * angle.cos(), arm.pivot_m[1] + 0.4 * angle.sin()];
+    let mut gpu = GpuResidue::new(&kernels);
+    let (err, at) = micro_patch_error(&mut gpu, &queue, &wipers, center, 512, None);
+    println!("mid-stroke at {reached:.3}: worst {err:.2e} at {at}");
+    assert!(err <= 1e-5, "mid-stroke: off by {err:e} at sample {at}");
+}
+
+#[test]
+fn gpu_patch_matches_on_oblique_grids() {
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let mut gpu = GpuResidue::new(&kernels);
+    let pitch = PUPIL_M / 512.0;
+    let turned = 25f64.to_radians();
+    // Rows turned 25° from +u, 384 of them spaced as a 50° incidence
+    // foreshortens them, and a point-sampled grid of 1 µm-pitch rows.
+    let grids = [
+        (
+            SampleGrid {
+                center: [0.40, 0.38],
+                along: [turned.cos(), turned.sin()],
+                pitch_along_m: pitch,
+                n_along: 512,
+                pitch_across_m: pitch / 50f64.to_radians().cos(),
+                rows: 384,
+            },
+            PatchSampling::Tent,
+        ),
+        (
+            SampleGrid {
+                center: [0.86, 0.30],
+                along: [0.0, 1.0],
+                pitch_along_m: 0.8e-6,
+                n_along: 1024,
+                pitch_across_m: 3e-6,
+                rows: 256,
+            },
+            PatchSampling::Point,
+        ),
+    ];
+    for (grid, sampling) in grids {
+        let layout = wipers.patch_layout(&grid, sampling).expect("a fast grid");
+        let got = gpu.patch_blocking(&queue, &wipers, &layout, None, 550e-9).expect("runs");
+        let want = wipers.sample_grid_amplitude(&grid, sampling).expect("runs");
+        let (err, at) = worst(&got, want.iter().map(|&a| [a, 0.0]));
+        println!("{sampling:?} grid along {:?}: worst {err:.2e} at {at}", grid.along);
+        assert!(err <= 1e-5, "{sampling:?} grid: off by {err:e} at sample {at}");
+    }
+}
+
+#[test]
+fn the_wiper_state_crosses_the_bus_only_when_it_changes() {
+    let Some((kernels, queue)) = device() else { return };
+    let mut wipers = WiperSystem::night_after_rain(7);
+    let mut gpu = GpuResidue::new(&kernels);
+    let first = gpu.sync(&queue, &wipers).expect("uploads");
+    assert!(first > 1 << 20, "the blades' cell means go up once ({first} bytes)");
+    // A clone shares the blades' tables: a PSF job's snapshot uploads nothing.
+    assert_eq!(gpu.sync(&queue, &wipers.clone()).expect("syncs"), 0);
+    let layout = wipers.micro_patch_layout(wipers.default_patch_center_m(), PUPIL_M, 256).expect("fast");
+    let mut encoder = kernels.device().create_command_encoder(&Default::default());
+    let work = gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect("records");
+    assert_eq!((work.readbacks, work.dispatches), (0, 2), "{work:?}");
+    assert!(work.upload_bytes <= 1024, "a patch uploads its parameters alone ({} bytes)", work.upload_bytes);
+    // Wiping adds strokes: their terms go up, the blades do not.
+    wipers.set_mode(WiperMode::Low).expect("valid");
+    wipers.advance(3.0);
+    let strokes = gpu.sync(&queue, &wipers).expect("syncs");
+    assert!(strokes > 0 && strokes <= 16 * 4 * 256, "new strokes upload {strokes} bytes");
+    assert_eq!(gpu.sync(&queue, &wipers).expect("syncs"), 0, "nothing changed since");
+}
+
+#[test]
+fn patches_the_gpu_cannot_evaluate_are_refused_by_name() {
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    // A 40 mm patch half a metre from the driver's pivot spans too wide an
+    // angle for the angle's series: only the CPU's exact path applies.
+    let center = wipers.default_patch_center_m();
+    let err = wipers.micro_patch_layout(center, 40e-3, 256).expect_err("too wide");
+    assert!(err.to_string().contains("grid_extent_m"), "{err}");
+    // Beside a pivot, where no blade reaches, there is nothing to refuse.
+    let pivot = wipers.wipers()[0].arm.pivot_m;
+    let layout = wipers.micro_patch_layout([pivot[0], 0.01], PUPIL_M, 64).expect("blades miss it");
+    assert!(layout.wipers.iter().all(|w| w.misses));
+    // An unsynced state, and a film out of range, are errors, not panics.
+    let mut gpu = GpuResidue::new(&kernels);
+    let layout = wipers.micro_patch_layout(wipers.default_patch_center_m(), PUPIL_M, 64).expect("fast");
+    let mut encoder = kernels.device().create_command_encoder(&Default::default());
+    let unsynced = gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect_err("not synced");
+    assert!(unsynced.contains("sync"), "{unsynced}");
+    let thick = Film { thickness_m: 1e-3, index: 1.33 };
+    let err = gpu.patch_blocking(&queue, &wipers, &layout, Some(thick), 550e-9).expect_err("too thick");
+    assert!(err.contains("film_thickness_m"), "{err}");
+}
