@@ -4,7 +4,7 @@
 
 use bevy_windshield_diffraction::gpu::kernels::{CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, PSF_WGSL, RESIDUE_WGSL};
 use bevy_windshield_diffraction::gpu::params::{
-    ConvParams, FftParams, PsfParams, ResidueParams, ResidueWiper, SpectralWeight, StageParams,
+    ConvParams, FftParams, MaskParams, PsfParams, ResidueParams, ResidueWiper, SpectralWeight, StageParams,
 };
 use std::mem::{offset_of, size_of};
 
@@ -132,6 +132,11 @@ fn uniform_structs_match_their_rust_mirrors() {
             _pad3,
             _pad4
         ),
+    );
+    check(
+        "MaskParams",
+        size_of::<MaskParams>(),
+        &fields!(MaskParams: n, offset, _pad0, _pad1, a_hi, a_lo, b_hi, b_lo, d_hi, d_lo, _pad2, _pad3),
     );
     check(
         "ResidueParams",

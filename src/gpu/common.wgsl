@@ -164,3 +164,25 @@ struct ResidueParams {
     _pad0: f32,
     wiper: array<ResidueWiper, 4>,
 }
+
+// The pupil and foreshortening pass of residue.wgsl: an n×n patch times
+// the inscribed disc (2×2 supersampled), resampled bilinearly where the
+// view's stretch takes each sample (the optics crate's masks::disc and
+// glass::oblique::foreshorten). Output sample (x, y) from the centre reads
+// the source at centre + (x·a + y·b, x·b + y·d); each coefficient is split
+// so that index × hi is exact in f32.
+struct MaskParams {
+    n: u32,
+    // First sample of the output mask in its buffer (a batch's slot).
+    offset: u32,
+    _pad0: u32,
+    _pad1: u32,
+    a_hi: f32,
+    a_lo: f32,
+    b_hi: f32,
+    b_lo: f32,
+    d_hi: f32,
+    d_lo: f32,
+    _pad2: f32,
+    _pad3: f32,
+}

@@ -34,6 +34,7 @@ pub(crate) enum Kernel {
     ConvolutionMultiply,
     ResidueTables,
     ResidueSamples,
+    PupilForeshorten,
 }
 
 impl Kernel {
@@ -49,12 +50,13 @@ impl Kernel {
             Kernel::ConvolutionMultiply => (CONVOLUTION_WGSL, "multiply", "windshield:convolution:multiply"),
             Kernel::ResidueTables => (RESIDUE_WGSL, "residue_tables", "windshield:residue:tables"),
             Kernel::ResidueSamples => (RESIDUE_WGSL, "residue_samples", "windshield:residue:samples"),
+            Kernel::PupilForeshorten => (RESIDUE_WGSL, "pupil_foreshorten", "windshield:residue:pupil"),
         }
     }
 }
 
 /// How many [`Kernel`]s there are.
-const KERNELS: usize = Kernel::ResidueSamples as usize + 1;
+const KERNELS: usize = Kernel::PupilForeshorten as usize + 1;
 
 struct Shared {
     device: wgpu::Device,

@@ -212,3 +212,33 @@ pub struct ResidueParams {
     /// The wipers (unused entries zero).
     pub wiper: [ResidueWiper; 4],
 }
+
+/// `MaskParams`: the pupil and foreshortening pass of `residue.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct MaskParams {
+    /// Samples per side.
+    pub n: u32,
+    /// First sample of the output mask in its buffer.
+    pub offset: u32,
+    /// Padding to 16 bytes.
+    pub _pad0: u32,
+    /// Padding to 16 bytes.
+    pub _pad1: u32,
+    /// Source x per output x (exact part).
+    pub a_hi: f32,
+    /// The rest of it.
+    pub a_lo: f32,
+    /// Source x per output y, and source y per output x (exact part).
+    pub b_hi: f32,
+    /// The rest of it.
+    pub b_lo: f32,
+    /// Source y per output y (exact part).
+    pub d_hi: f32,
+    /// The rest of it.
+    pub d_lo: f32,
+    /// Padding to 16 bytes.
+    pub _pad2: f32,
+    /// Padding to 16 bytes.
+    pub _pad3: f32,
+}

@@ -55,6 +55,23 @@ pub struct GpuPsf {
     readback: wgpu::Buffer,
 }
 
+/// Where a run's masks come from: uploaded from the CPU, or already in
+/// [`GpuPsf::mask_buffer`] (written there by earlier submissions).
+#[derive(Clone, Copy)]
+enum Masks<'a> {
+    Upload(&'a [&'a [[f32; 2]]]),
+    OnDevice(usize),
+}
+
+impl Masks<'_> {
+    fn count(&self) -> usize {
+        match self {
+            Masks::Upload(m) => m.len(),
+            Masks::OnDevice(count) => *count,
+        }
+    }
+}
+
 /// What one run computes: every mask's intensity, or one mask's spectral XYZ.
 enum Output<'a> {
     Intensity,
@@ -73,7 +90,7 @@ impl GpuPsf {
         let fft = GpuFft2::new_batched(kernels, n, batch, &twiddles(n))?;
         use wgpu::BufferUsages as U;
         Ok(Self {
-            mask: kernels.buffer(batch * n * n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:mask"),
+            mask: kernels.buffer(batch * n * n * 8, U::STORAGE | U::COPY_DST | U::COPY_SRC, "windshield:psf:mask"),
             chirp: kernels.buffer(n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:chirp_table"),
             intensity: kernels.buffer(batch * n * n * 4, U::STORAGE | U::COPY_SRC, "windshield:psf:intensity"),
             params: kernels.buffer(std::mem::size_of::<PsfParams>(), U::UNIFORM | U::COPY_DST, "windshield:psf:params"),
@@ -144,7 +161,35 @@ impl GpuPsf {
         distance_m: f64,
         with_chirp: bool,
     ) -> Result<Vec<Vec<f32>>, String> {
-        let raw = self.run(queue, masks, pitch_m, wavelength_m, distance_m, with_chirp, Output::Intensity)?;
+        let raw =
+            self.run(queue, Masks::Upload(masks), pitch_m, wavelength_m, distance_m, with_chirp, Output::Intensity)?;
+        let n2 = self.n() * self.n();
+        Ok(f32s(&raw).chunks_exact(n2).map(|c| c.to_vec()).collect())
+    }
+
+    /// The buffer the masks of a run are read from: [`GpuPsf::batch`]
+    /// complex N×N masks (vec2<f32>), one after another. A kernel that
+    /// writes masks here (`super::GpuResidue::encode_pupil_mask`) spares
+    /// their upload; its submission must come before the run's.
+    pub fn mask_buffer(&self) -> &wgpu::Buffer {
+        &self.mask
+    }
+
+    /// [`GpuPsf::psf_batch_blocking`] of the first `count` masks already in
+    /// [`GpuPsf::mask_buffer`]: nothing but the chirp table and the
+    /// parameters is uploaded. The producer of those masks answers for
+    /// their being transmittances (finite, |t| ≤ 1).
+    pub fn psf_batch_on_device_blocking(
+        &self,
+        queue: &wgpu::Queue,
+        count: usize,
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+    ) -> Result<Vec<Vec<f32>>, String> {
+        let raw =
+            self.run(queue, Masks::OnDevice(count), pitch_m, wavelength_m, distance_m, with_chirp, Output::Intensity)?;
         let n2 = self.n() * self.n();
         Ok(f32s(&raw).chunks_exact(n2).map(|c| c.to_vec()).collect())
     }
@@ -158,6 +203,31 @@ impl GpuPsf {
         &self,
         queue: &wgpu::Queue,
         mask: &[[f32; 2]],
+        pitch_m: f64,
+        distance_m: f64,
+        band: &windshield_optics::spectral::Band,
+        source: &windshield_optics::spectral::SourceSpectrum,
+    ) -> Result<Vec<[f32; 3]>, String> {
+        self.spectral(queue, Masks::Upload(&[mask]), pitch_m, distance_m, band, source)
+    }
+
+    /// [`GpuPsf::spectral_far_field_blocking`] of the first mask already in
+    /// [`GpuPsf::mask_buffer`] (see [`GpuPsf::psf_batch_on_device_blocking`]).
+    pub fn spectral_far_field_on_device_blocking(
+        &self,
+        queue: &wgpu::Queue,
+        pitch_m: f64,
+        distance_m: f64,
+        band: &windshield_optics::spectral::Band,
+        source: &windshield_optics::spectral::SourceSpectrum,
+    ) -> Result<Vec<[f32; 3]>, String> {
+        self.spectral(queue, Masks::OnDevice(1), pitch_m, distance_m, band, source)
+    }
+
+    fn spectral(
+        &self,
+        queue: &wgpu::Queue,
+        masks: Masks,
         pitch_m: f64,
         distance_m: f64,
         band: &windshield_optics::spectral::Band,
@@ -183,20 +253,24 @@ impl GpuPsf {
                 }
             })
             .collect();
-        let raw = self.run(queue, &[mask], pitch_m, lc, distance_m, false, Output::Spectral(&rows))?;
+        let raw = self.run(queue, masks, pitch_m, lc, distance_m, false, Output::Spectral(&rows))?;
         Ok(f32s(&raw).chunks_exact(4).map(|c| [c[0], c[1], c[2]]).collect())
     }
 
     /// Refuses masks of the wrong size, non-finite samples and
     /// transmittances above 1 before anything is uploaded: a NaN would
     /// spread through every sample of the transform, |t| > 1 makes light.
-    fn check(&self, masks: &[&[[f32; 2]]], pitch_m: f64, wavelength_m: f64, distance_m: f64) -> Result<(), String> {
+    fn check(&self, masks: Masks, pitch_m: f64, wavelength_m: f64, distance_m: f64) -> Result<(), String> {
         let n = self.n();
-        if masks.is_empty() || masks.len() > self.batch() {
-            return Err(format!("{} masks given: this plan takes 1 to {}", masks.len(), self.batch()));
+        if masks.count() == 0 || masks.count() > self.batch() {
+            return Err(format!("{} masks given: this plan takes 1 to {}", masks.count(), self.batch()));
         }
-        for (b, mask) in masks.iter().enumerate() {
-            let name = if masks.len() == 1 { "mask".to_string() } else { format!("masks[{b}]") };
+        let uploaded = match masks {
+            Masks::Upload(m) => m,
+            Masks::OnDevice(_) => &[],
+        };
+        for (b, mask) in uploaded.iter().enumerate() {
+            let name = if uploaded.len() == 1 { "mask".to_string() } else { format!("masks[{b}]") };
             if mask.len() != n * n {
                 return Err(format!("{name} has {} samples, expected {}", mask.len(), n * n));
             }
@@ -221,7 +295,7 @@ impl GpuPsf {
     fn run(
         &self,
         queue: &wgpu::Queue,
-        masks: &[&[[f32; 2]]],
+        masks: Masks,
         pitch_m: f64,
         wavelength_m: f64,
         distance_m: f64,
@@ -229,14 +303,18 @@ impl GpuPsf {
         output: Output,
     ) -> Result<Vec<u8>, String> {
         self.check(masks, pitch_m, wavelength_m, distance_m)?;
-        let (n, count) = (self.n(), masks.len());
+        let (n, count) = (self.n(), masks.count());
         let device = self.kernels.device();
         let alpha = if with_chirp { pitch_m * pitch_m / (wavelength_m * distance_m) } else { 0.0 };
         let mut table = Vec::new();
         windshield_optics::chirp::axis_chirp::<f32>(n, alpha, &mut table);
         let table: Vec<[f32; 2]> = table.iter().map(|z| [z.re, z.im]).collect();
-        for (b, mask) in masks.iter().enumerate() {
-            queue.write_buffer(&self.mask, (b * n * n * 8) as u64, bytemuck::cast_slice(mask));
+        let mut mask_bytes = 0;
+        if let Masks::Upload(masks) = masks {
+            for (b, mask) in masks.iter().enumerate() {
+                queue.write_buffer(&self.mask, (b * n * n * 8) as u64, bytemuck::cast_slice(mask));
+            }
+            mask_bytes = count * n * n * 8;
         }
         queue.write_buffer(&self.chirp, 0, bytemuck::cast_slice(&table));
         let wavelengths = match output {
@@ -325,8 +403,7 @@ impl GpuPsf {
         };
         self.last_work.set(GpuWork {
             readbacks: 1 + u32::from(self.timer.is_some()),
-            upload_bytes: (count * n * n * 8 + table.len() * 8 + std::mem::size_of::<PsfParams>() + weight_bytes)
-                as u64,
+            upload_bytes: (mask_bytes + table.len() * 8 + std::mem::size_of::<PsfParams>() + weight_bytes) as u64,
             // Chirp, the FFT's passes, |·|², and the spectral sum.
             dispatches: 2 + self.fft.dispatches() + u32::from(spectral_buffers.is_some()),
         });

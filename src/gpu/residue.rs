@@ -9,7 +9,9 @@
 //!   the system (a PSF job's snapshot) uploads nothing;
 //! - each wiper's chatter terms (16 bytes a completed stroke, about 70 of
 //!   them), when a stroke ends;
-//! - per patch, one [`ResidueParams`] (608 bytes).
+//! - per patch, one [`ResidueParams`] (608 bytes), and for a PSF's mask
+//!   (the patch times the pupil, foreshortened: [`GpuResidue::encode_pupil_mask`])
+//!   one [`MaskParams`] (48 bytes).
 //!
 //! f32 holds 24 bits, and a sample's radius (about 0.5 m, the profile read
 //! at a fraction of its 1 µm cells) needs about 40. So nothing here is sent
@@ -23,9 +25,10 @@
 //! running integrals the CPU's f64 tables hold.
 
 use super::kernels::{GpuKernels, Kernel};
-use super::params::{ResidueParams, ResidueWiper};
+use super::params::{MaskParams, ResidueParams, ResidueWiper};
 use super::readback::read_back;
 use super::work::GpuWork;
+use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::blade::{BladeProfile, PROFILE_STEP_M};
 use windshield_optics::wiper::patch::Film;
@@ -41,6 +44,7 @@ const TABLE_POINTS: usize = 257;
 pub struct GpuResidue {
     kernels: GpuKernels,
     params: wgpu::Buffer,
+    mask_params: wgpu::Buffer,
     /// The cell means of every blade, one after another, and the blades
     /// they were made from (kept, so that `shares_tables_with` can never
     /// compare against a freed table).
@@ -64,6 +68,11 @@ impl GpuResidue {
                 std::mem::size_of::<ResidueParams>(),
                 U::UNIFORM | U::COPY_DST,
                 "windshield:residue:params",
+            ),
+            mask_params: kernels.buffer(
+                std::mem::size_of::<MaskParams>(),
+                U::UNIFORM | U::COPY_DST,
+                "windshield:residue:mask_params",
             ),
             tables: kernels.buffer(MAX_WIPERS * 2 * TABLE_POINTS * 4, U::STORAGE, "windshield:residue:tables"),
             kernels: kernels.clone(),
@@ -143,7 +152,9 @@ impl GpuResidue {
     /// `film`'s phase at `wavelength_m`, if any) into [`GpuResidue::output`],
     /// from the state of the last [`GpuResidue::sync`], which must be of the
     /// system `layout` was made from. Returns the work recorded (one small
-    /// upload, two dispatches, no readback).
+    /// upload, two dispatches, no readback). The patch's parameters are
+    /// written to the queue now and read when `encoder` runs: submit it
+    /// before the next patch is encoded.
     pub fn encode(
         &mut self,
         queue: &wgpu::Queue,
@@ -216,6 +227,75 @@ impl GpuResidue {
         Ok(work)
     }
 
+    /// Records the pass that makes the last patch (an `n`×`n` micro patch)
+    /// a PSF's mask: times the inscribed disc, 2×2 supersampled, and seen
+    /// along `view` (the optics crate's `masks::disc(n, n, 2)`, then
+    /// `glass::oblique::foreshorten`), written at sample `slot·n²` of
+    /// `target` (a [`super::GpuPsf::mask_buffer`]). Like
+    /// [`GpuResidue::encode`], submit before the next call.
+    pub fn encode_pupil_mask(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        n: usize,
+        view: ObliqueView,
+        target: &wgpu::Buffer,
+        slot: usize,
+    ) -> Result<GpuWork, String> {
+        let view = view.validate().map_err(|e| e.to_string())?;
+        let Some((out, samples)) = &self.out else {
+            return Err("no patch has been encoded yet (GpuResidue::encode)".into());
+        };
+        if n * n > *samples || !(2..=2048).contains(&n) {
+            return Err(format!("n = {n} is invalid: must be 2 to 2048 and the last patch's side"));
+        }
+        let end = ((slot + 1) * n * n * 8) as u64;
+        if end > target.size() {
+            return Err(format!("slot {slot} of {n}² masks ends at byte {end}, past the target's {}", target.size()));
+        }
+        // Output offset (x, y) reads the source at (x·a + y·b, x·b + y·d)
+        // from the centre: the plane of incidence's component stretched by
+        // 1/cos θ (glass::oblique::foreshorten, multiplied out).
+        let (sa, ca) = view.azimuth_rad.sin_cos();
+        let stretch = 1.0 / view.incidence_rad.cos();
+        let (a, b, d) = (stretch * ca * ca + sa * sa, (stretch - 1.0) * sa * ca, stretch * sa * sa + ca * ca);
+        let max_index = (n / 2 + 1) as f64;
+        let largest = a.abs().max(b.abs()).max(d.abs());
+        let (a_hi, b_hi, d_hi) =
+            (exact_part(a, largest, max_index), exact_part(b, largest, max_index), exact_part(d, largest, max_index));
+        let params = MaskParams {
+            n: n as u32,
+            offset: (slot * n * n) as u32,
+            a_hi: a_hi as f32,
+            a_lo: (a - a_hi) as f32,
+            b_hi: b_hi as f32,
+            b_lo: (b - b_hi) as f32,
+            d_hi: d_hi as f32,
+            d_lo: (d - d_hi) as f32,
+            ..MaskParams::default()
+        };
+        queue.write_buffer(&self.mask_params, 0, bytemuck::bytes_of(&params));
+        let k = &self.kernels;
+        let pipeline = k.compute(Kernel::PupilForeshorten);
+        let group = k.bind_buffers(
+            &pipeline.get_bind_group_layout(0),
+            "windshield:residue:pupil",
+            &[(4, out), (5, target), (6, &self.mask_params)],
+        );
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("windshield:residue:pupil_pass"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, &group, &[]);
+        let groups = n.div_ceil(16) as u32;
+        pass.dispatch_workgroups(groups, groups, 1);
+        let work = GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<MaskParams>() as u64, dispatches: 1 };
+        self.last_work.upload_bytes += work.upload_bytes;
+        self.last_work.dispatches += work.dispatches;
+        Ok(work)
+    }
+
     /// [`GpuResidue::sync`], [`GpuResidue::encode`] and a blocking readback
     /// of the samples: for tests and benchmarks, never a frame's thread.
     pub fn patch_blocking(
@@ -249,7 +329,7 @@ impl GpuResidue {
 /// `x·2^q` rounded, over `2^q`, with `q` the largest for which `x·2^q·m`
 /// stays below 2²² for every index `|m| ≤ max_index`: then index × the
 /// result is exact in f32 (and a sum of two such products too).
-fn exact_part(x: f64, other: f64, max_index: f64) -> f64 {
+pub(crate) fn exact_part(x: f64, other: f64, max_index: f64) -> f64 {
     let bound = (max_index * x.abs().max(other.abs())).max(1.0);
     let q = 22 - bound.log2().ceil() as i32;
     let scale = 2f64.powi(q);

@@ -184,3 +184,84 @@ fn patches_the_gpu_cannot_evaluate_are_refused_by_name() {
     let err = gpu.patch_blocking(&queue, &wipers, &layout, Some(thick), 550e-9).expect_err("too thick");
     assert!(err.contains("film_thickness_m"), "{err}");
 }
+
+/// The bytes of `buffer` (which must allow COPY_SRC), read back.
+fn read_buffer(
+    kernels: &bevy_windshield_diffraction::gpu::GpuKernels,
+    queue: &wgpu::Queue,
+    buffer: &wgpu::Buffer,
+    bytes: u64,
+) -> Vec<[f32; 2]> {
+    let device = kernels.device();
+    let readback = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("test:readback"),
+        size: bytes,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_buffer_to_buffer(buffer, 0, &readback, 0, bytes);
+    queue.submit([encoder.finish()]);
+    let slice = readback.slice(..);
+    slice.map_async(wgpu::MapMode::Read, |r| r.expect("maps"));
+    device.poll(wgpu::PollType::wait_indefinitely()).expect("polls");
+    let out = bytemuck::pod_collect_to_vec(&slice.get_mapped_range());
+    readback.unmap();
+    out
+}
+
+/// The whole mask on the GPU (patch, pupil, foreshortening, into the PSF's
+/// own buffer) against the CPU's (micro_patch × masks::disc, foreshorten,
+/// cast to f32), and the PSFs of both: the plugin's PSF job without its
+/// mask crossing the bus.
+#[test]
+fn gpu_masks_and_their_psfs_match_the_cpu_pipeline() {
+    use bevy_windshield_diffraction::gpu::GpuPsf;
+    use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
+    use windshield_optics::{Field, Grid, masks};
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let center = wipers.default_patch_center_m();
+    let n = 256;
+    let mut gpu = GpuResidue::new(&kernels);
+    let plan = GpuPsf::new_batched(&kernels, n, 3).expect("plans");
+    let views = [
+        ObliqueView::NORMAL,
+        ObliqueView { incidence_rad: 30f64.to_radians(), azimuth_rad: 20f64.to_radians() },
+        ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() },
+    ];
+    gpu.sync(&queue, &wipers).expect("syncs");
+    let layout = wipers.micro_patch_layout(center, PUPIL_M, n).expect("fast");
+    let mut cpu_masks = Vec::new();
+    for (slot, view) in views.iter().enumerate() {
+        let mut encoder = kernels.device().create_command_encoder(&Default::default());
+        gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect("records");
+        gpu.encode_pupil_mask(&queue, &mut encoder, n, *view, plan.mask_buffer(), slot).expect("records");
+        queue.submit([encoder.finish()]);
+        let patch = wipers.micro_patch(center, PUPIL_M, n, None, 550e-9).expect("runs");
+        let pupil = masks::disc(n, n as f64, 2);
+        let data = patch.data().iter().zip(&pupil).map(|(t, p)| t * *p).collect();
+        let mask = Field::try_new(Grid::try_new(n, PUPIL_M / n as f64).expect("grid"), data).expect("field");
+        cpu_masks.push(foreshorten(&mask, *view).expect("foreshortens").cast::<f32>());
+    }
+    let on_device = read_buffer(&kernels, &queue, plan.mask_buffer(), (views.len() * n * n * 8) as u64);
+    for (slot, cpu) in cpu_masks.iter().enumerate() {
+        let got = &on_device[slot * n * n..(slot + 1) * n * n];
+        let (err, at) = worst(got, cpu.data().iter().map(|t| [t.re as f64, t.im as f64]));
+        println!("view {:?}: mask worst {err:.2e} at {at}", views[slot]);
+        assert!(err <= 1e-5, "view {:?}: the mask differs by {err:e} at {at}", views[slot]);
+    }
+    // The PSFs from the masks in place, against the same plan fed the CPU's.
+    let pitch = PUPIL_M / n as f64;
+    let resident = plan.psf_batch_on_device_blocking(&queue, views.len(), pitch, 589e-9, 0.7, true).expect("runs");
+    assert_eq!(plan.last_work().upload_bytes, (n * 8 + 16) as u64, "only the chirp table and the parameters");
+    let data: Vec<Vec<[f32; 2]>> = cpu_masks.iter().map(|m| m.data().iter().map(|z| [z.re, z.im]).collect()).collect();
+    let refs: Vec<&[[f32; 2]]> = data.iter().map(|v| v.as_slice()).collect();
+    let uploaded = plan.psf_batch_blocking(&queue, &refs, pitch, 589e-9, 0.7, true).expect("runs");
+    for (slot, (r, u)) in resident.iter().zip(&uploaded).enumerate() {
+        let peak = u.iter().cloned().fold(0f32, f32::max) as f64;
+        let err = r.iter().zip(u).map(|(a, b)| (*a as f64 - *b as f64).abs()).fold(0.0, f64::max);
+        println!("view {slot}: PSF worst {:.2e} of its peak", err / peak);
+        assert!(err <= 1e-5 * peak, "view {slot}: PSF differs by {:e} of its peak", err / peak);
+    }
+}
