@@ -1,15 +1,17 @@
 //! The work counters of `WindshieldStats` on lavapipe: while four sources
 //! get their PSFs the GPU path reads back once per batch (twice where the
-//! passes are timed), dispatches its passes and uploads the masks and the
-//! glare textures; the CPU path reads back and dispatches nothing. Once
+//! passes are timed), dispatches its passes and uploads the wiper state
+//! (once), each mask's parameters and the glare textures, never a mask;
+//! the CPU path reads back and dispatches nothing. Once
 //! the PSFs hold, a static scene with parked wipers costs no readback, no
 //! dispatch and no upload on either path, only some CPU time.
 
+use bevy_windshield_diffraction::WindshieldResidue;
 use bevy_windshield_diffraction::prelude::*;
 
 /// Counters summed over the frames until four PSFs are drawn, then over
 /// ten frames of the same scene.
-fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool) {
+fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usize) {
     let mut r = super::support::four_lights(compute);
     let timed = super::support::timestamps(&r);
     let add = |sum: &mut WindshieldStats, s: &WindshieldStats| {
@@ -41,7 +43,15 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool) {
         let s = world.query::<&WindshieldStats>().single(world).unwrap();
         add(&mut still, s);
     }
-    (warm, still, timed)
+    // What the wiper state on the GPU is: every blade's 1 µm cell means
+    // (f32) and every wiper's chatter terms (16 bytes each).
+    let world = r.world_mut();
+    let residue = world.query::<&WindshieldResidue>().single(world).unwrap();
+    let wipers = residue.wipers();
+    let state: usize = (0..wipers.wipers().len())
+        .map(|w| wipers.wipers()[w].blade.cell_means().len() * 4 + wipers.chatter_terms(w).len() * 16)
+        .sum();
+    (warm, still, timed, state)
 }
 
 #[test]
@@ -49,21 +59,27 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let (gpu, gpu_still, timed) = counters(PsfCompute::Gpu);
-    let (cpu, cpu_still, _) = counters(PsfCompute::Cpu);
+    let (gpu, gpu_still, timed, state) = counters(PsfCompute::Gpu);
+    let (cpu, cpu_still, _, _) = counters(PsfCompute::Cpu);
     eprintln!("GPU path, until drawn: {gpu:?}");
     eprintln!("CPU path, until drawn: {cpu:?}");
     assert_eq!((gpu.psfs_on_gpu, gpu.psf_gpu_batches), (4, 1), "one batch of four");
-    // One readback of the batch (and one of its timestamps); chirp, the
+    // One readback of the batch (and one of its timestamps); per mask the
+    // residue's table and sample passes and the pupil pass, then chirp, the
     // FFT's two passes (256² runs in workgroup memory), |·|².
     assert_eq!(gpu.gpu_readbacks, 1 + usize::from(timed));
-    assert_eq!(gpu.gpu_dispatches, 4);
-    // The masks (4 × 256² × 8 bytes), the chirp table, the uniform; then
-    // the glare textures, which both paths upload alike.
-    let masks = 4 * 256 * 256 * 8;
+    assert_eq!(gpu.gpu_dispatches, 4 * 3 + 4);
+    // The wiper state once, each mask's parameters (608 + 48 bytes), the
+    // chirp table, the uniform: no mask. Then the glare textures, which both
+    // paths upload alike.
+    let params = 4 * (608 + 48);
     assert_eq!((cpu.gpu_readbacks, cpu.gpu_dispatches), (0, 0), "the CPU path asks nothing of the GPU but textures");
     assert!(cpu.gpu_upload_bytes > 0, "the CPU path's glare textures are uploaded");
-    assert_eq!(gpu.gpu_upload_bytes, cpu.gpu_upload_bytes + masks + 256 * 8 + 16, "GPU inputs on top of the textures");
+    assert_eq!(
+        gpu.gpu_upload_bytes,
+        cpu.gpu_upload_bytes + state + params + 256 * 8 + 16,
+        "GPU inputs on top of the textures"
+    );
     for (path, still) in [("GPU", gpu_still), ("CPU", cpu_still)] {
         assert_eq!(still.psfs_started, 0, "{path}: nothing recomputed");
         assert_eq!(

@@ -4,7 +4,7 @@
 //! Bevy's own device and queue, from the async compute pool. Where the
 //! adapter cannot, a `warn!` and the CPU path.
 
-use crate::gpu::{GpuKernels, GpuPsf, MAX_N, MAX_WORKGROUP_N};
+use crate::gpu::{GpuKernels, GpuPsf, GpuResidue, MAX_N, MAX_WORKGROUP_N};
 use bevy::prelude::*;
 use bevy::render::renderer::{RenderAdapter, RenderAdapterInfo, RenderDevice, RenderQueue};
 use std::sync::{Arc, Mutex};
@@ -111,6 +111,12 @@ pub(crate) struct GpuContext {
     kernels: GpuKernels,
     queue: wgpu::Queue,
     plans: Mutex<PlanCache<GpuPsf>>,
+    /// The wiper state on the device and its patch buffers (made on the
+    /// first mask made there). Locked inside a plan's lock, never around one.
+    residue: Mutex<Option<GpuResidue>>,
+    /// Σ p² of the inscribed 2×2-supersampled disc per side, for the
+    /// transmitted fraction of masks that never reach the CPU.
+    disc_sums: Mutex<Vec<(usize, f64)>>,
     /// Set by [`GpuPsfContext::fail_next_gpu_job`]: the next scoped job
     /// makes one invalid call (tests of the fallback).
     fail_next: std::sync::atomic::AtomicBool,
@@ -145,6 +151,31 @@ impl GpuContext {
             let plan = plan.lock().map_err(|_| "GPU plan poisoned".to_string())?;
             work(&plan, queue)
         })
+    }
+
+    /// The device the kernels run on.
+    pub(crate) fn device(&self) -> &wgpu::Device {
+        self.kernels.device()
+    }
+
+    /// Runs `work` on the device's [`GpuResidue`] (made on first use).
+    pub(crate) fn with_residue<R>(&self, work: impl FnOnce(&mut GpuResidue) -> R) -> Result<R, String> {
+        let mut residue = self.residue.lock().map_err(|_| "GPU residue poisoned".to_string())?;
+        Ok(work(residue.get_or_insert_with(|| GpuResidue::new(&self.kernels))))
+    }
+
+    /// Σ p² over `masks::disc(n, n, 2)`, computed once per side.
+    pub(crate) fn disc_sum(&self, n: usize) -> f64 {
+        let mut sums = self.disc_sums.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, s)) = sums.iter().find(|(k, _)| *k == n) {
+            return *s;
+        }
+        let sum = windshield_optics::masks::disc(n, n as f64, 2).iter().map(|p| p * p).sum();
+        if sums.len() >= MAX_GPU_PLANS {
+            sums.remove(0);
+        }
+        sums.push((n, sum));
+        sum
     }
 
     /// Runs `work` with the device's out-of-memory and validation errors
@@ -223,6 +254,8 @@ pub(crate) fn detect_gpu(
             kernels,
             queue,
             plans: Mutex::default(),
+            residue: Mutex::default(),
+            disc_sums: Mutex::default(),
             fail_next: Default::default(),
         })));
     }

@@ -4,6 +4,7 @@
 //! wavelength if spectral, normalised, and baked into its texture.
 
 use super::cache::PsfInputs;
+use super::gpu_mask::{DeviceMask, device_mask_psfs, fresnel_holds_for_any_mask};
 use super::gpu_support::GpuContext;
 use super::multiscale_job::WideGlare;
 use crate::gpu::{GpuWork, MAX_N, PassTimes};
@@ -165,6 +166,49 @@ impl PsfJob {
             && (method == Method::Fraunhofer || self.distance_m >= fresnel_limit_m(mask, HELIUM_D_M))
     }
 
+    /// This job's mask as the GPU makes it, where the GPU makes it: the
+    /// monochrome single-FFT transforms of [`PsfJob::gpu_kernel_applies`],
+    /// at a distance where the single FFT holds for any mask in the pupil,
+    /// over a patch small enough against the blades' radii for the GPU's
+    /// angle series. Everywhere else the CPU makes the mask.
+    fn device_mask(&self) -> Option<DeviceMask<'_>> {
+        let pitch = self.pupil_m / self.n as f64;
+        let fresnel_ok = fresnel_holds_for_any_mask(self.n, pitch, HELIUM_D_M, self.distance_m);
+        if self.multiscale()
+            || self.spectral_samples > 1
+            || self.n > MAX_N
+            || (self.method == GlareMethod::Fresnel && !fresnel_ok)
+        {
+            return None;
+        }
+        let uv = [self.inputs.glass_uv_m.x as f64, self.inputs.glass_uv_m.y as f64];
+        let layout = self.wipers.micro_patch_layout(uv, self.pupil_m, self.n).ok()?;
+        let view = if self.refraction {
+            ObliqueView { incidence_rad: self.inputs.incidence_rad as f64, azimuth_rad: self.inputs.azimuth_rad as f64 }
+        } else {
+            ObliqueView::NORMAL
+        };
+        Some(DeviceMask { wipers: &self.wipers, layout, view: view.validate().ok()? })
+    }
+
+    /// The PSFs of jobs whose masks the GPU makes ([`PsfJob::device_mask`]),
+    /// all of one side, method and distance.
+    fn on_device(jobs: &[&PsfJob], masks: Vec<DeviceMask>, gpu: &GpuContext) -> Result<Vec<GlarePsf>, String> {
+        let job = jobs[0];
+        let (n, chirp) = (job.n, job.method != GlareMethod::Fraunhofer);
+        let pitch = job.pupil_m / n as f64;
+        let (psfs, passes, work) = device_mask_psfs(gpu, &masks, n, pitch, HELIUM_D_M, job.distance_m, chirp)?;
+        // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
+        let angular_pitch = HELIUM_D_M / (n as f64 * pitch);
+        // The batch's work on its first PSF: sums stay right.
+        let works = std::iter::once(work).chain(std::iter::repeat(GpuWork::default()));
+        Ok(psfs
+            .into_iter()
+            .zip(works)
+            .map(|(p, w)| Self::from_gpu(n, &p.intensity, angular_pitch, p.transmitted_fraction, (passes, w)))
+            .collect())
+    }
+
     /// Several jobs' PSFs with one batched GPU transform per plan-full
     /// (the frame's changed sources, [`crate::gpu::GpuPsf::psf_batch_blocking`]); jobs
     /// the kernel does not apply to, or whose batch failed, run as
@@ -174,11 +218,41 @@ impl PsfJob {
         let start = std::time::Instant::now();
         let cpu = CpuSpan::start();
         let mut out: Vec<Option<Result<GlarePsf, OpticsError>>> = (0..jobs.len()).map(|_| None).collect();
-        let prepared: Vec<Result<Prepared, OpticsError>> = jobs.iter().map(|j| j.prepare()).collect();
+        let mut gpu_errors: Vec<Option<String>> = vec![None; jobs.len()];
+        // Masks the GPU makes, batched by what one transform shares: N,
+        // pupil, chirp, distance. Their jobs never make a mask on the CPU.
+        let mut device_masks: Vec<Option<DeviceMask>> = jobs.iter().map(|j| j.device_mask()).collect();
+        let mut device_groups: Vec<((usize, u64, bool, u64), Vec<usize>)> = Vec::new();
+        for (i, job) in jobs.iter().enumerate() {
+            if device_masks[i].is_some() {
+                let key =
+                    (job.n, job.pupil_m.to_bits(), job.method != GlareMethod::Fraunhofer, job.distance_m.to_bits());
+                match device_groups.iter_mut().find(|(k, _)| *k == key) {
+                    Some((_, v)) => v.push(i),
+                    None => device_groups.push((key, vec![i])),
+                }
+            }
+        }
+        for (_, members) in device_groups {
+            let masks = members.iter().filter_map(|&i| device_masks[i].take()).collect();
+            let group: Vec<&PsfJob> = members.iter().map(|&i| &jobs[i]).collect();
+            match Self::on_device(&group, masks, &gpu) {
+                Ok(psfs) => members.iter().zip(psfs).for_each(|(&i, psf)| out[i] = Some(Ok(psf))),
+                Err(e) => members.iter().for_each(|&i| gpu_errors[i] = Some(e.clone())),
+            }
+        }
+        // The rest make their masks on the CPU (a failed device batch too,
+        // then with its error kept and no second GPU try).
+        let prepared: Vec<Option<Result<Prepared, OpticsError>>> = jobs
+            .iter()
+            .zip(&out)
+            .zip(&gpu_errors)
+            .map(|((j, done), failed)| (done.is_none() && failed.is_none()).then(|| j.prepare()))
+            .collect();
         // Batched by what one transform shares: N, pitch, chirp.
         let mut groups: Vec<((usize, u64, bool), Vec<usize>)> = Vec::new();
         for (i, (job, p)) in jobs.iter().zip(&prepared).enumerate() {
-            if let Ok((mask, _, method)) = p
+            if let Some(Ok((mask, _, method))) = p
                 && job.gpu_kernel_applies(mask, *method)
             {
                 let key = (job.n, mask.grid().pitch_m().to_bits(), *method != Method::Fraunhofer);
@@ -188,7 +262,6 @@ impl PsfJob {
                 }
             }
         }
-        let mut gpu_errors: Vec<Option<String>> = vec![None; jobs.len()];
         for ((n, pitch_bits, chirp), members) in groups {
             let pitch = f64::from_bits(pitch_bits);
             let distance = jobs[members[0]].distance_m;
@@ -198,7 +271,7 @@ impl PsfJob {
                     // Only prepared jobs were grouped: every member is Ok.
                     let data: Vec<Vec<[f32; 2]>> = chunk
                         .iter()
-                        .filter_map(|&i| prepared[i].as_ref().ok())
+                        .filter_map(|&i| prepared[i].as_ref().and_then(|p| p.as_ref().ok()))
                         .map(|(m, ..)| m.data().iter().map(|z| [z.re, z.im]).collect())
                         .collect();
                     let refs: Vec<&[[f32; 2]]> = data.iter().map(|v| v.as_slice()).collect();
@@ -213,7 +286,7 @@ impl PsfJob {
             match result {
                 Ok(psfs) => {
                     for (&i, (intensity, passes)) in members.iter().zip(psfs) {
-                        let Ok((_, fraction, _)) = &prepared[i] else { continue };
+                        let Some(Ok((_, fraction, _))) = &prepared[i] else { continue };
                         // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
                         let angular_pitch = HELIUM_D_M / (n as f64 * pitch);
                         out[i] = Some(Ok(Self::from_gpu(n, &intensity, angular_pitch, *fraction, passes)));
@@ -243,6 +316,10 @@ impl PsfJob {
                     let mut psf = if job.multiscale() {
                         super::multiscale_job::run(&job.wide())?
                     } else {
+                        let prepared = match prepared {
+                            Some(p) => p,
+                            None => job.prepare(),
+                        };
                         job.finish(prepared?, gpu_error, false)?
                     };
                     psf.texture = Some(Arc::new(psf_texture(&psf)));
@@ -258,8 +335,16 @@ impl PsfJob {
         if self.multiscale() {
             return super::multiscale_job::run(&self.wide());
         }
+        let mut gpu_error = None;
+        if let (Some(gpu), Some(mask)) = (&self.gpu, self.device_mask()) {
+            match Self::on_device(&[&self], vec![mask], gpu) {
+                Ok(mut psfs) => return Ok(psfs.remove(0)),
+                Err(e) => gpu_error = Some(e),
+            }
+        }
         let prepared = self.prepare()?;
-        self.finish(prepared, None, true)
+        let try_gpu = gpu_error.is_none();
+        self.finish(prepared, gpu_error, try_gpu)
     }
 
     /// The PSF of a prepared mask: on the GPU first where `try_gpu` and the

@@ -4,6 +4,7 @@
 //! never cancelled by newer inputs (a passing car would never get a PSF).
 
 pub mod cache;
+mod gpu_mask;
 pub mod gpu_support;
 pub(crate) mod job;
 mod multiscale_job;

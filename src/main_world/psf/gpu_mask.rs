@@ -1,0 +1,87 @@
+//! PSFs whose masks never reach the CPU: the micro patch, the pupil and the
+//! foreshortening computed on the GPU ([`crate::gpu::GpuResidue`]) straight
+//! into a plan's mask buffer, then transformed there. The CPU's share is the
+//! patch's layout (a few hundred polar coordinates of its boundary), the
+//! submissions, and what it does with the intensity read back. The result
+//! is the CPU job's PSF to f32 rounding (tests/gpu_kernels/residue.rs).
+
+use super::gpu_support::GpuContext;
+use crate::gpu::{GpuWork, PassTimes};
+use windshield_optics::glass::oblique::ObliqueView;
+use windshield_optics::wiper::WiperSystem;
+use windshield_optics::wiper::patch_layout::PatchLayout;
+
+/// One PSF's mask, as the GPU makes it.
+pub(crate) struct DeviceMask<'a> {
+    /// The wipers (a job's snapshot: its blades share the uploaded ones).
+    pub wipers: &'a WiperSystem,
+    /// The micro patch under the pupil.
+    pub layout: PatchLayout,
+    /// The direction the patch is seen from (normal without refraction).
+    pub view: ObliqueView,
+}
+
+/// One PSF of [`device_mask_psfs`]: the intensity as `GpuPsf` gives it and
+/// the mask's Σ|t|² over the clear pupil's.
+pub(crate) struct DeviceMaskPsf {
+    pub intensity: Vec<f32>,
+    pub transmitted_fraction: f32,
+}
+
+/// Whether the single-FFT Fresnel transform holds at `distance_m` for any
+/// mask inside the inscribed disc of an `n`-sample grid of pitch `pitch_m`:
+/// the optics crate's limit `2·half_width·Δx²/λ` at the disc's half-width
+/// `n/2`, which bounds every patch × pupil, foreshortened or not.
+pub(crate) fn fresnel_holds_for_any_mask(n: usize, pitch_m: f64, wavelength_m: f64, distance_m: f64) -> bool {
+    distance_m >= 2.0 * (n / 2) as f64 * pitch_m * pitch_m / wavelength_m
+}
+
+/// The PSFs of `masks`, all `n`×`n` on one grid (pitch `pitch_m`), at
+/// `wavelength_m` and `distance_m`, with the Fresnel chirp where `chirp`:
+/// one submission per mask (patch, pupil and foreshortening into its slot),
+/// then one batched transform per plan-full. Returns the PSFs, the last
+/// batch's pass times, and all of the work.
+pub(crate) fn device_mask_psfs(
+    gpu: &GpuContext,
+    masks: &[DeviceMask],
+    n: usize,
+    pitch_m: f64,
+    wavelength_m: f64,
+    distance_m: f64,
+    chirp: bool,
+) -> Result<(Vec<DeviceMaskPsf>, Option<PassTimes>, GpuWork), String> {
+    // Parseval: GpuPsf's intensity is (Δx²/(λd))²·|FFT|², and Σ|FFT|² is
+    // N²·Σ|t|² (|chirp| = 1), so Σ|t|² follows from the intensity's sum.
+    let scale = (pitch_m * pitch_m / (wavelength_m * distance_m)).powi(2) * (n * n) as f64;
+    let clear = gpu.disc_sum(n);
+    gpu.with_plan(n, |plan, queue| {
+        let device = gpu.device().clone();
+        let (mut psfs, mut work, mut passes) = (Vec::with_capacity(masks.len()), GpuWork::default(), None);
+        for chunk in masks.chunks(plan.batch()) {
+            for (slot, mask) in chunk.iter().enumerate() {
+                let recorded = gpu.with_residue(|residue| -> Result<GpuWork, String> {
+                    let synced = residue.sync(queue, mask.wipers)?;
+                    let mut encoder = device
+                        .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:mask") });
+                    let mut w = residue.encode(queue, &mut encoder, &mask.layout, None, wavelength_m)?;
+                    w += residue.encode_pupil_mask(queue, &mut encoder, n, mask.view, plan.mask_buffer(), slot)?;
+                    // Each mask's parameters are read by its own submission.
+                    queue.submit([encoder.finish()]);
+                    w.upload_bytes += synced;
+                    Ok(w)
+                })??;
+                work += recorded;
+            }
+            let got =
+                plan.psf_batch_on_device_blocking(queue, chunk.len(), pitch_m, wavelength_m, distance_m, chirp)?;
+            work += plan.last_work();
+            passes = plan.last_pass_times();
+            psfs.extend(got.into_iter().map(|intensity| {
+                let energy: f64 = intensity.iter().map(|&v| v as f64).sum::<f64>() / scale;
+                let transmitted_fraction = if clear > 0.0 { (energy / clear) as f32 } else { 0.0 };
+                DeviceMaskPsf { intensity, transmitted_fraction }
+            }));
+        }
+        Ok((psfs, passes, work))
+    })
+}
