@@ -8,10 +8,16 @@
 //! --bench psf`): measured here they would be the unoptimised instances of
 //! its generics (see the root Cargo.toml).
 //!
+//! Then the masks made on the GPU (`GpuResidue`: the micro patch from the
+//! wiper state, the pupil, the foreshortening), N = 256 … 2048: the GPU's
+//! time per pass, the wall time of a mask (its submission and the wait,
+//! nothing read back), and the CPU's patch × pupil, foreshortened, for the
+//! same mask in the same run.
+//!
 //! `cargo bench --bench gpu_psf` (any Vulkan adapter; lavapipe runs it on
 //! the CPU, where only the split across passes means something).
 
-use bevy_windshield_diffraction::gpu::{GpuKernels, GpuPsf, PassTimes};
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuPsf, GpuResidue, MaskTimes, PassTimes};
 use bevy_windshield_diffraction::windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
 use std::time::Instant;
 
@@ -98,4 +104,57 @@ fn main() {
     }
     let gpu_ms = if gpu_s.is_empty() { "-".to_string() } else { format!("{:.1}", 1e3 * median(gpu_s)) };
     println!("16 sources x 512^2, one batch (wall, median of 5): {:.1} ms; GPU passes {gpu_ms} ms", 1e3 * median(wall));
+    masks_on_the_gpu(&kernels, &queue);
+}
+
+/// The masks made on the GPU against the CPU's, per N (see the module docs).
+fn masks_on_the_gpu(kernels: &GpuKernels, queue: &wgpu::Queue) {
+    use bevy_windshield_diffraction::windshield_optics::glass::oblique::{ObliqueView, foreshorten};
+    use bevy_windshield_diffraction::windshield_optics::wiper::WiperSystem;
+    let wipers = WiperSystem::night_after_rain(7);
+    let center = wipers.default_patch_center_m();
+    let view = ObliqueView { incidence_rad: 60f64.to_radians(), azimuth_rad: 0.3 };
+    let pupil_m = 6e-3;
+    let mut residue = GpuResidue::new(kernels);
+    let timed = residue.enable_timestamps(queue);
+    residue.sync(queue, &wipers).unwrap();
+    println!();
+    println!("Masks (6 mm pupil, 60° incidence, driver's wiper), median of 10:");
+    println!("| N | GPU tables ms | GPU samples ms | GPU pupil ms | GPU mask wall ms | CPU mask ms |");
+    println!("|---|---|---|---|---|---|");
+    for n in [256usize, 512, 1024, 2048] {
+        let plan = GpuPsf::new(kernels, n).unwrap();
+        let layout = wipers.micro_patch_layout(center, pupil_m, n).unwrap();
+        let (mut wall, mut times, mut cpu) = (Vec::new(), Vec::<MaskTimes>::new(), Vec::new());
+        for _ in 0..12 {
+            let t = Instant::now();
+            let mut encoder = kernels.device().create_command_encoder(&Default::default());
+            residue.encode(queue, &mut encoder, &layout, None, 550e-9).unwrap();
+            residue.encode_pupil_mask(queue, &mut encoder, n, view, plan.mask_buffer(), 0).unwrap();
+            residue.resolve_timestamps(&mut encoder);
+            queue.submit([encoder.finish()]);
+            kernels.device().poll(wgpu::PollType::wait_indefinitely()).unwrap();
+            wall.push(t.elapsed().as_secs_f64());
+            times.extend(residue.read_times_blocking().unwrap());
+            let t = Instant::now();
+            let patch = wipers.micro_patch(center, pupil_m, n, None, 550e-9).unwrap();
+            let pupil = masks::disc(n, n as f64, 2);
+            let data = patch.data().iter().zip(&pupil).map(|(t, p)| t * *p).collect();
+            let mask = Field::try_new(Grid::try_new(n, pupil_m / n as f64).unwrap(), data).unwrap();
+            std::hint::black_box(foreshorten(&mask, view).unwrap().cast::<f32>());
+            cpu.push(t.elapsed().as_secs_f64());
+        }
+        let ms = |v: Vec<f64>| format!("{:.3}", 1e3 * median(v));
+        let pass = |f: fn(&MaskTimes) -> f64| {
+            if timed { ms(times.iter().skip(2).map(f).collect()) } else { "-".into() }
+        };
+        println!(
+            "| {n} | {} | {} | {} | {} | {} |",
+            pass(|t| t.tables_s),
+            pass(|t| t.samples_s),
+            pass(|t| t.pupil_s),
+            ms(wall[2..].to_vec()),
+            ms(cpu[2..].to_vec())
+        );
+    }
 }

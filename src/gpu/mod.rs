@@ -29,5 +29,5 @@ pub use fft::{GpuFft2, MAX_N, MAX_WORKGROUP_N, twiddles};
 pub use kernels::GpuKernels;
 pub use psf::GpuPsf;
 pub use residue::GpuResidue;
-pub use timestamps::PassTimes;
+pub use timestamps::{MaskTimes, PassTimes};
 pub use work::GpuWork;

@@ -27,6 +27,7 @@
 use super::kernels::{GpuKernels, Kernel};
 use super::params::{MaskParams, ResidueParams, ResidueWiper};
 use super::readback::read_back;
+use super::timestamps::{MaskPass, MaskTimes, Timestamps};
 use super::work::GpuWork;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
@@ -56,6 +57,8 @@ pub struct GpuResidue {
     out: Option<(wgpu::Buffer, usize)>,
     readback: Option<(wgpu::Buffer, usize)>,
     last_work: GpuWork,
+    /// Each pass's timestamps, where asked for and the device has them.
+    timer: Option<Timestamps>,
 }
 
 impl GpuResidue {
@@ -81,6 +84,34 @@ impl GpuResidue {
             out: None,
             readback: None,
             last_work: GpuWork::default(),
+            timer: None,
+        }
+    }
+
+    /// Times the passes with GPU timestamps from now on, where the device
+    /// was created with `Features::TIMESTAMP_QUERY`; returns whether it was.
+    /// Reading them is a readback of its own ([`GpuResidue::read_times_blocking`]),
+    /// so the plugin, which counts readbacks, leaves this off.
+    pub fn enable_timestamps(&mut self, queue: &wgpu::Queue) -> bool {
+        let pairs = MaskPass::ALL.len() as u32;
+        self.timer = Timestamps::new(self.kernels.device(), queue, pairs, "windshield:residue:timestamps");
+        self.timer.is_some()
+    }
+
+    /// Records the resolve of the timestamps written so far into `encoder`
+    /// (a no-op when timing is off).
+    pub fn resolve_timestamps(&self, encoder: &mut wgpu::CommandEncoder) {
+        if let Some(t) = &self.timer {
+            t.resolve(encoder);
+        }
+    }
+
+    /// Each pass's GPU time, once the submission holding
+    /// [`GpuResidue::resolve_timestamps`] is done (blocks); None when timing is off.
+    pub fn read_times_blocking(&self) -> Result<Option<MaskTimes>, String> {
+        match &self.timer {
+            Some(t) => Ok(Some(MaskTimes::from_spans(&t.pair_spans_blocking(self.kernels.device())?))),
+            None => Ok(None),
         }
     }
 
@@ -206,7 +237,7 @@ impl GpuResidue {
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("windshield:residue:tables_pass"),
-                timestamp_writes: None,
+                timestamp_writes: self.timer.as_ref().map(|t| t.compute_writes(MaskPass::Tables.pair())),
             });
             pass.set_pipeline(tables);
             pass.set_bind_group(0, &g_tables, &[]);
@@ -215,7 +246,7 @@ impl GpuResidue {
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("windshield:residue:samples_pass"),
-                timestamp_writes: None,
+                timestamp_writes: self.timer.as_ref().map(|t| t.compute_writes(MaskPass::Samples.pair())),
             });
             pass.set_pipeline(samples_pass);
             pass.set_bind_group(0, &g_samples, &[]);
@@ -284,7 +315,7 @@ impl GpuResidue {
         );
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("windshield:residue:pupil_pass"),
-            timestamp_writes: None,
+            timestamp_writes: self.timer.as_ref().map(|t| t.compute_writes(MaskPass::Pupil.pair())),
         });
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &group, &[]);

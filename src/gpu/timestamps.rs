@@ -1,5 +1,5 @@
 //! GPU timestamps: each timed pass writes a begin/end pair into one query
-//! set, at slots named by [`PsfPass`] and [`ConvolutionPass`] so that the
+//! set, at slots named by [`PsfPass`], [`MaskPass`] and [`ConvolutionPass`] so that the
 //! encoder and the reader cannot disagree about where a pass's time is.
 
 use super::readback::read_back;
@@ -24,6 +24,51 @@ impl PsfPass {
     /// Its pair's index.
     pub fn pair(self) -> u32 {
         self as u32
+    }
+}
+
+/// The timed passes of one mask made on the GPU (`residue.wgsl`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MaskPass {
+    /// Each wiper's table of the stroke accumulation.
+    Tables,
+    /// Every sample's residue.
+    Samples,
+    /// The pupil and the foreshortening.
+    Pupil,
+}
+
+impl MaskPass {
+    /// Every pass, in order.
+    pub const ALL: [MaskPass; 3] = [MaskPass::Tables, MaskPass::Samples, MaskPass::Pupil];
+
+    /// Its pair's index.
+    pub fn pair(self) -> u32 {
+        self as u32
+    }
+}
+
+/// GPU time of each pass of one mask, seconds (from timestamp queries).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MaskTimes {
+    /// Each wiper's table of the stroke accumulation.
+    pub tables_s: f64,
+    /// Every sample's residue.
+    pub samples_s: f64,
+    /// The pupil and the foreshortening.
+    pub pupil_s: f64,
+}
+
+impl MaskTimes {
+    /// All passes, seconds.
+    pub fn total_s(&self) -> f64 {
+        self.tables_s + self.samples_s + self.pupil_s
+    }
+
+    /// From the spans of [`Timestamps::pair_spans_blocking`], by [`MaskPass`].
+    pub(crate) fn from_spans(span: &[f64]) -> Self {
+        let at = |p: MaskPass| span.get(p.pair() as usize).copied().unwrap_or(0.0);
+        Self { tables_s: at(MaskPass::Tables), samples_s: at(MaskPass::Samples), pupil_s: at(MaskPass::Pupil) }
     }
 }
 
@@ -181,6 +226,8 @@ mod tests {
     fn every_timed_pass_has_its_own_pair() {
         let psf: Vec<u32> = PsfPass::ALL.iter().map(|p| p.pair()).collect();
         assert_eq!(psf, [0, 1, 2, 3]);
+        let mask: Vec<u32> = MaskPass::ALL.iter().map(|p| p.pair()).collect();
+        assert_eq!(mask, [0, 1, 2]);
         let mut conv = vec![ConvolutionPass::Bright.pair(), ConvolutionPass::Multiply.pair()];
         for f in 0..2 {
             // A transform takes two pairs: rows, then columns.

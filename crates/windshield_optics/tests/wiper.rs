@@ -325,3 +325,97 @@ fn micro_patch_into_reuses_the_buffer_and_gives_the_same_values() {
     assert_eq!(out.grid(), old);
     assert!(out.data().iter().all(|z| z.norm() == 0.0), "zeros after a refusal");
 }
+
+/// The model `wiper::patch_layout` states for evaluators outside the crate
+/// (the plugin's GPU kernel), evaluated here from its words alone in f64,
+/// straight (no tables, the profile's sums from the blade's inner end,
+/// `A(s)` summed over the chatter terms at every sample), matches
+/// `micro_patch`: a second implementation of the residue that the GPU's
+/// parity tests can lean on. Mid-stroke, so the stroke in progress is in it.
+#[test]
+fn the_patch_layout_model_reproduces_the_micro_patch() {
+    use windshield_optics::rng::hash_unit;
+    use windshield_optics::wiper::blade::value_noise;
+    let mut wipers = both_wipers(3);
+    wipers.set_mode(WiperMode::Low).unwrap();
+    wipers.advance(7.3);
+    assert!(wipers.current_stroke().is_some(), "a stroke is in progress");
+    let n = 64;
+    // A point both blades swept, off the default centre.
+    let center = [0.86, 0.30];
+    let size_m = 2e-3;
+    let layout = wipers.micro_patch_layout(center, size_m, n).unwrap();
+    let want = wipers.micro_patch(center, size_m, n, None, 550e-9).unwrap();
+    let h_cells = layout.filter_half_width_m / 1e-6;
+    let profiles: Vec<(Vec<f64>, Vec<f64>)> = wipers
+        .wipers()
+        .iter()
+        .map(|w| {
+            // I₁ and I₂ in cell units from 0 at the inner end.
+            let c: Vec<f64> = w.blade.cell_means().collect();
+            let mut i1 = vec![0.0; c.len() + 1];
+            for k in 0..c.len() {
+                i1[k + 1] = i1[k] + c[k];
+            }
+            let mut i2 = vec![0.0; c.len() + 1];
+            for k in 0..c.len() {
+                i2[k + 1] = i2[k] + 0.5 * (i1[k] + i1[k + 1]);
+            }
+            (i1, i2)
+        })
+        .collect();
+    let filtered = |(i1, i2): &(Vec<f64>, Vec<f64>), x: f64| {
+        let cells = (i2.len() - 1) as f64;
+        if !(x > -h_cells && x < cells + h_cells) {
+            return 0.0;
+        }
+        // Ĩ₂, 0 below the blade and continued linearly beyond it.
+        let at = |y: f64| {
+            if y <= 0.0 {
+                return 0.0;
+            }
+            if y >= cells {
+                return i2[i2.len() - 1] + i1[i1.len() - 1] * (y - cells);
+            }
+            let k = y.floor() as usize;
+            i2[k] + (y - k as f64) * (i2[k + 1] - i2[k])
+        };
+        ((at(x + h_cells) - 2.0 * at(x) + at(x - h_cells)) / (h_cells * h_cells)).clamp(0.0, 1.0)
+    };
+    let pitch = size_m / n as f64;
+    let mut worst = 0.0f64;
+    for i in 0..n {
+        for j in 0..n {
+            let o = [(j as f64 - (n / 2) as f64) * pitch, ((n / 2) as f64 - i as f64) * pitch];
+            let mut amp = 1.0;
+            for (w, pw) in layout.wipers.iter().enumerate() {
+                if pw.misses {
+                    continue;
+                }
+                let e = pw.toward_center;
+                let along = pw.center_radius_m + o[0] * e[0] + o[1] * e[1];
+                let across = e[0] * o[1] - e[1] * o[0];
+                let r = along.hypot(across);
+                let s = pw.center_fraction + (across / along).atan() * pw.inv_sweep_per_rad;
+                if !(0.0..=1.0).contains(&s) {
+                    continue;
+                }
+                let chatter = |seed: u64| 0.7 + 0.3 * value_noise(seed, s * pw.chatter_cells_per_fraction);
+                let mut a: f64 = wipers.chatter_terms(w).iter().map(|t| t.weight * chatter(t.seed)).sum();
+                if let Some(c) = pw.current {
+                    let passed = if c.outward { s <= c.reached } else { s >= c.reached };
+                    if passed {
+                        a = c.deposit * chatter(c.seed) + (1.0 - c.removal) * a;
+                    }
+                }
+                amp *= 1.0 - filtered(&profiles[w], (r - pw.blade_inner_m) / 1e-6) * a;
+            }
+            worst = worst.max((amp - want.data()[i * n + j].re).abs());
+        }
+    }
+    // The CPU's tables: A(s) interpolated between 257 points (~1e-9) and
+    // the tent filter's second difference, rounded at a few ε·I₂/h².
+    assert!(worst < 1e-6, "the stated model differs from micro_patch by {worst:e}");
+    // hash_unit is the chatter's hash: the stated model names it.
+    assert_eq!(value_noise(9, 2.0), hash_unit(9, 2));
+}

@@ -131,10 +131,11 @@ impl WiperSystem {
     }
 
     /// The layout of `grid`'s residue for an evaluator outside this crate,
-    /// validated as [`WiperSystem::sample_grid_amplitude`]. Refused where the
-    /// grid spans more than 1/28 of a blade's radius diagonally, or a pivot:
-    /// there the angle's series does not hold and only the CPU's exact path
-    /// applies.
+    /// validated as [`WiperSystem::sample_grid_amplitude`]. Refused where a
+    /// swept grid's bounding square is wider than about 1/14 of its distance
+    /// from that wiper's pivot (its half-diagonal above 1/20 of it), or spans
+    /// the pivot: there the angle's series does not hold and only the CPU's
+    /// exact path applies.
     pub fn patch_layout(&self, grid: &SampleGrid, sampling: PatchSampling) -> Result<PatchLayout, OpticsError> {
         self.check_grid(grid)?;
         let pitch = grid.pitch_along_m;
@@ -149,7 +150,7 @@ impl WiperSystem {
                 return Err(OpticsError::OutOfRange {
                     name: "grid_extent_m",
                     value: extent,
-                    valid: "below 1/28 of every blade's radius at the grid, away from the pivots",
+                    valid: "at most about 1/14 of the grid's distance from each wiper's pivot",
                 });
             };
             wipers.push(PatchWiper {
