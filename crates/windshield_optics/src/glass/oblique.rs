@@ -56,23 +56,48 @@ pub fn foreshorten<T: Real>(mask: &Field<T>, view: ObliqueView) -> Result<Field<
     let at = |y: isize, x: isize| {
         if y < 0 || x < 0 || y >= n as isize || x >= n as isize { zero } else { src[y as usize * n + x as usize] }
     };
-    let mut out = Vec::with_capacity(n * n);
-    for i in 0..n {
-        for j in 0..n {
-            let (x, y) = (j as f64 - c, i as f64 - c);
-            let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
-            let a = a * stretch;
-            let (gx, gy) = (a * ca - b * sa + c, a * sa + b * ca + c);
-            let (x0, y0) = (gx.floor(), gy.floor());
-            let (fx, fy) = (T::of_f64(gx - x0), T::of_f64(gy - y0));
-            let (x0, y0) = (x0 as isize, y0 as isize);
-            let one = T::one();
-            let v = (at(y0, x0) * (one - fx) + at(y0, x0 + 1) * fx) * (one - fy)
-                + (at(y0 + 1, x0) * (one - fx) + at(y0 + 1, x0 + 1) * fx) * fy;
-            out.push(v);
+    let mut out = vec![zero; n * n];
+    let one = T::one();
+    // In tiles of 32 × 32 output samples: a stretched, turned row of the
+    // output reads the source along a slanted line that crosses hundreds of
+    // rows, a new cache line every sample or two; a tile reads a compact
+    // patch of the source instead (4 MB of f64 source at 512², far more
+    // than the caches, read in order tile by tile).
+    const TILE: usize = 32;
+    for ti in (0..n).step_by(TILE) {
+        for tj in (0..n).step_by(TILE) {
+            for i in ti..(ti + TILE).min(n) {
+                for j in tj..(tj + TILE).min(n) {
+                    let (x, y) = (j as f64 - c, i as f64 - c);
+                    let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
+                    let a = a * stretch;
+                    let (gx, gy) = (a * ca - b * sa + c, a * sa + b * ca + c);
+                    let (x0, y0) = (floor(gx), floor(gy));
+                    let (fx, fy) = (T::of_f64(gx - x0), T::of_f64(gy - y0));
+                    let (x0, y0) = (x0 as isize, y0 as isize);
+                    // Inside the grid (all but a rim), the four samples directly.
+                    let (p, q, r, t) = if x0 >= 0 && y0 >= 0 && ((x0 + 1) as usize) < n && ((y0 + 1) as usize) < n {
+                        let k = y0 as usize * n + x0 as usize;
+                        (src[k], src[k + 1], src[k + n], src[k + n + 1])
+                    } else {
+                        (at(y0, x0), at(y0, x0 + 1), at(y0 + 1, x0), at(y0 + 1, x0 + 1))
+                    };
+                    out[i * n + j] = (p * (one - fx) + q * fx) * (one - fy) + (r * (one - fx) + t * fx) * fy;
+                }
+            }
         }
     }
     Field::try_new(grid, out)
+}
+
+/// `v.floor()` for the finite coordinates of [`foreshorten`] (|v| < 2⁵²),
+/// exactly, without the library call the baseline x86-64 target makes of
+/// it (no SSE4.1 rounding instruction): truncation, then one step down
+/// where it went up.
+#[inline(always)]
+fn floor(v: f64) -> f64 {
+    let t = v as i64 as f64;
+    if t > v { t - 1.0 } else { t }
 }
 
 /// The PSF of `mask` seen at `view`: the foreshortened patch propagated.
@@ -137,4 +162,61 @@ pub fn foreshorten_glare(
         }
     }
     Ok((out, pitch_rad / squash))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+
+    /// Each output sample by the definition, one after another in row order.
+    fn foreshorten_by_definition(mask: &Field<f64>, view: ObliqueView) -> Vec<Complex<f64>> {
+        let n = mask.grid().n();
+        let c = mask.grid().center() as f64;
+        let (sa, ca) = view.azimuth_rad.sin_cos();
+        let stretch = 1.0 / view.incidence_rad.cos();
+        let at = |y: f64, x: f64| {
+            if y < 0.0 || x < 0.0 || y >= n as f64 || x >= n as f64 {
+                Complex::new(0.0, 0.0)
+            } else {
+                mask.data()[y as usize * n + x as usize]
+            }
+        };
+        let mut out = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let (x, y) = (j as f64 - c, i as f64 - c);
+                let a = (x * ca + y * sa) * stretch;
+                let b = -x * sa + y * ca;
+                let (gx, gy) = (a * ca - b * sa + c, a * sa + b * ca + c);
+                let (x0, y0) = (gx.floor(), gy.floor());
+                let (fx, fy) = (gx - x0, gy - y0);
+                out.push(
+                    (at(y0, x0) * (1.0 - fx) + at(y0, x0 + 1.0) * fx) * (1.0 - fy)
+                        + (at(y0 + 1.0, x0) * (1.0 - fx) + at(y0 + 1.0, x0 + 1.0) * fx) * fy,
+                );
+            }
+        }
+        out
+    }
+
+    /// The tiled loop, its interior fast path and its floor give the
+    /// definition's values bit for bit: sides that are and are not whole
+    /// tiles, views that read past every edge, a phase-carrying field.
+    #[test]
+    fn foreshorten_is_the_bilinear_definition_bit_for_bit() {
+        for n in [5usize, 32, 33, 100] {
+            let data = (0..n * n)
+                .map(|k| Complex::from_polar(0.2 + 0.8 * ((k * 7919) % 101) as f64 / 100.0, k as f64 * 0.37))
+                .collect();
+            let mask = Field::try_new(Grid::try_new(n, 1e-5).unwrap(), data).unwrap();
+            for (incidence_deg, azimuth_rad) in [(0.0, 0.0), (30.0, 0.3), (62.0, -1.2), (85.0, 2.5)] {
+                let view = ObliqueView { incidence_rad: f64::to_radians(incidence_deg), azimuth_rad };
+                let got = foreshorten(&mask, view).unwrap();
+                let want =
+                    if incidence_deg == 0.0 { mask.data().to_vec() } else { foreshorten_by_definition(&mask, view) };
+                assert!(got.data() == want.as_slice(), "n {n}, view {view:?}");
+            }
+        }
+    }
 }
