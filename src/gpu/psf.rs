@@ -161,10 +161,7 @@ impl GpuPsf {
         distance_m: f64,
         with_chirp: bool,
     ) -> Result<Vec<Vec<f32>>, String> {
-        let raw =
-            self.run(queue, Masks::Upload(masks), pitch_m, wavelength_m, distance_m, with_chirp, Output::Intensity)?;
-        let n2 = self.n() * self.n();
-        Ok(f32s(&raw).chunks_exact(n2).map(|c| c.to_vec()).collect())
+        self.intensities(queue, Masks::Upload(masks), pitch_m, wavelength_m, distance_m, with_chirp)
     }
 
     /// The buffer the masks of a run are read from: [`GpuPsf::batch`]
@@ -188,8 +185,20 @@ impl GpuPsf {
         distance_m: f64,
         with_chirp: bool,
     ) -> Result<Vec<Vec<f32>>, String> {
-        let raw =
-            self.run(queue, Masks::OnDevice(count), pitch_m, wavelength_m, distance_m, with_chirp, Output::Intensity)?;
+        self.intensities(queue, Masks::OnDevice(count), pitch_m, wavelength_m, distance_m, with_chirp)
+    }
+
+    /// Every mask's intensity, one `Vec` per mask.
+    fn intensities(
+        &self,
+        queue: &wgpu::Queue,
+        masks: Masks,
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+    ) -> Result<Vec<Vec<f32>>, String> {
+        let raw = self.run(queue, masks, pitch_m, wavelength_m, distance_m, with_chirp, Output::Intensity)?;
         let n2 = self.n() * self.n();
         Ok(f32s(&raw).chunks_exact(n2).map(|c| c.to_vec()).collect())
     }
@@ -203,31 +212,6 @@ impl GpuPsf {
         &self,
         queue: &wgpu::Queue,
         mask: &[[f32; 2]],
-        pitch_m: f64,
-        distance_m: f64,
-        band: &windshield_optics::spectral::Band,
-        source: &windshield_optics::spectral::SourceSpectrum,
-    ) -> Result<Vec<[f32; 3]>, String> {
-        self.spectral(queue, Masks::Upload(&[mask]), pitch_m, distance_m, band, source)
-    }
-
-    /// [`GpuPsf::spectral_far_field_blocking`] of the first mask already in
-    /// [`GpuPsf::mask_buffer`] (see [`GpuPsf::psf_batch_on_device_blocking`]).
-    pub fn spectral_far_field_on_device_blocking(
-        &self,
-        queue: &wgpu::Queue,
-        pitch_m: f64,
-        distance_m: f64,
-        band: &windshield_optics::spectral::Band,
-        source: &windshield_optics::spectral::SourceSpectrum,
-    ) -> Result<Vec<[f32; 3]>, String> {
-        self.spectral(queue, Masks::OnDevice(1), pitch_m, distance_m, band, source)
-    }
-
-    fn spectral(
-        &self,
-        queue: &wgpu::Queue,
-        masks: Masks,
         pitch_m: f64,
         distance_m: f64,
         band: &windshield_optics::spectral::Band,
@@ -253,7 +237,7 @@ impl GpuPsf {
                 }
             })
             .collect();
-        let raw = self.run(queue, masks, pitch_m, lc, distance_m, false, Output::Spectral(&rows))?;
+        let raw = self.run(queue, Masks::Upload(&[mask]), pitch_m, lc, distance_m, false, Output::Spectral(&rows))?;
         Ok(f32s(&raw).chunks_exact(4).map(|c| [c[0], c[1], c[2]]).collect())
     }
 

@@ -33,12 +33,10 @@ use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::blade::{BladeProfile, PROFILE_STEP_M};
 use windshield_optics::wiper::patch::Film;
-use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, PatchWiper};
+use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, PatchWiper, TABLE_POINTS};
 
 /// Most wipers a patch has (the optics crate's limit).
 pub const MAX_WIPERS: usize = 4;
-/// Table points per wiper (the optics crate's `PatchWiper::table_points`).
-const TABLE_POINTS: usize = 257;
 
 /// Residue patches on one device: the wiper state it holds and the buffers
 /// of the last patch's size.
@@ -53,10 +51,12 @@ pub struct GpuResidue {
     /// Every wiper's chatter terms, one after another, and what they were.
     chatter: Option<(wgpu::Buffer, Vec<Vec<ChatterTerm>>)>,
     tables: wgpu::Buffer,
-    /// The last patch's samples (vec2<f32> each) and a readback copy.
+    /// The last patch's samples (vec2<f32> each) with the buffer's
+    /// capacity in samples, and a readback copy.
     out: Option<(wgpu::Buffer, usize)>,
+    /// The last patch's samples per row and rows.
+    last_grid: Option<(usize, usize)>,
     readback: Option<(wgpu::Buffer, usize)>,
-    last_work: GpuWork,
     /// Each pass's timestamps, where asked for and the device has them.
     timer: Option<Timestamps>,
 }
@@ -82,8 +82,8 @@ impl GpuResidue {
             blades: None,
             chatter: None,
             out: None,
+            last_grid: None,
             readback: None,
-            last_work: GpuWork::default(),
             timer: None,
         }
     }
@@ -164,7 +164,6 @@ impl GpuResidue {
             }
             self.chatter = Some((buffer, terms));
         }
-        self.last_work = GpuWork { upload_bytes: bytes, ..GpuWork::default() };
         Ok(bytes)
     }
 
@@ -172,11 +171,6 @@ impl GpuResidue {
     /// complex samples (vec2<f32>, real then imaginary), row-major.
     pub fn output(&self) -> Option<&wgpu::Buffer> {
         self.out.as_ref().map(|(b, _)| b)
-    }
-
-    /// What the last sync and patch asked of the bus and the CPU.
-    pub fn last_work(&self) -> GpuWork {
-        self.last_work
     }
 
     /// Records the two passes that compute `layout`'s transmittance (with
@@ -234,28 +228,36 @@ impl GpuResidue {
             "windshield:residue:samples",
             &[(0, &self.params), (1, blade_buffer), (3, &self.tables), (4, out)],
         );
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("windshield:residue:tables_pass"),
-                timestamp_writes: self.timer.as_ref().map(|t| t.compute_writes(MaskPass::Tables.pair())),
-            });
-            pass.set_pipeline(tables);
-            pass.set_bind_group(0, &g_tables, &[]);
-            pass.dispatch_workgroups(TABLE_POINTS.div_ceil(64) as u32, layout.wipers.len() as u32, 1);
-        }
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("windshield:residue:samples_pass"),
-                timestamp_writes: self.timer.as_ref().map(|t| t.compute_writes(MaskPass::Samples.pair())),
-            });
-            pass.set_pipeline(samples_pass);
-            pass.set_bind_group(0, &g_samples, &[]);
-            pass.dispatch_workgroups(grid.n_along.div_ceil(16) as u32, grid.rows.div_ceil(16) as u32, 1);
-        }
-        let work = GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<ResidueParams>() as u64, dispatches: 2 };
-        self.last_work.upload_bytes += work.upload_bytes;
-        self.last_work.dispatches += work.dispatches;
-        Ok(work)
+        let wipers = layout.wipers.len() as u32;
+        self.pass(encoder, MaskPass::Tables, tables, &g_tables, [TABLE_POINTS.div_ceil(64) as u32, wipers]);
+        let groups = [grid.n_along.div_ceil(16) as u32, grid.rows.div_ceil(16) as u32];
+        self.pass(encoder, MaskPass::Samples, samples_pass, &g_samples, groups);
+        self.last_grid = Some((grid.n_along, grid.rows));
+        Ok(GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<ResidueParams>() as u64, dispatches: 2 })
+    }
+
+    /// Records one compute pass of `pipeline` over `groups` workgroups,
+    /// timed as `timed` where timing is on.
+    fn pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        timed: MaskPass,
+        pipeline: &wgpu::ComputePipeline,
+        group: &wgpu::BindGroup,
+        groups: [u32; 2],
+    ) {
+        let label = match timed {
+            MaskPass::Tables => "windshield:residue:tables_pass",
+            MaskPass::Samples => "windshield:residue:samples_pass",
+            MaskPass::Pupil => "windshield:residue:pupil_pass",
+        };
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(label),
+            timestamp_writes: self.timer.as_ref().map(|t| t.compute_writes(timed.pair())),
+        });
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, group, &[]);
+        pass.dispatch_workgroups(groups[0], groups[1], 1);
     }
 
     /// Records the pass that makes the last patch (an `n`×`n` micro patch)
@@ -274,11 +276,14 @@ impl GpuResidue {
         slot: usize,
     ) -> Result<GpuWork, String> {
         let view = view.validate().map_err(|e| e.to_string())?;
-        let Some((out, samples)) = &self.out else {
+        let (Some((out, _)), Some(last)) = (&self.out, self.last_grid) else {
             return Err("no patch has been encoded yet (GpuResidue::encode)".into());
         };
-        if n * n > *samples || !(2..=2048).contains(&n) {
-            return Err(format!("n = {n} is invalid: must be 2 to 2048 and the last patch's side"));
+        if last != (n, n) || !(2..=2048).contains(&n) {
+            return Err(format!(
+                "n = {n} is invalid: must be 2 to 2048 and the side of the last patch ({} × {})",
+                last.0, last.1
+            ));
         }
         let end = ((slot + 1) * n * n * 8) as u64;
         if end > target.size() {
@@ -313,18 +318,9 @@ impl GpuResidue {
             "windshield:residue:pupil",
             &[(4, out), (5, target), (6, &self.mask_params)],
         );
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("windshield:residue:pupil_pass"),
-            timestamp_writes: self.timer.as_ref().map(|t| t.compute_writes(MaskPass::Pupil.pair())),
-        });
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, &group, &[]);
         let groups = n.div_ceil(16) as u32;
-        pass.dispatch_workgroups(groups, groups, 1);
-        let work = GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<MaskParams>() as u64, dispatches: 1 };
-        self.last_work.upload_bytes += work.upload_bytes;
-        self.last_work.dispatches += work.dispatches;
-        Ok(work)
+        self.pass(encoder, MaskPass::Pupil, pipeline, &group, [groups, groups]);
+        Ok(GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<MaskParams>() as u64, dispatches: 1 })
     }
 
     /// [`GpuResidue::sync`], [`GpuResidue::encode`] and a blocking readback
@@ -352,7 +348,6 @@ impl GpuResidue {
         encoder.copy_buffer_to_buffer(out, 0, readback, 0, (samples * 8) as u64);
         queue.submit([encoder.finish()]);
         let raw = read_back(&device, readback)?;
-        self.last_work.readbacks += 1;
         Ok(bytemuck::pod_collect_to_vec(&raw))
     }
 }
@@ -383,7 +378,7 @@ fn residue_wiper(layout: &PatchLayout, w: &PatchWiper, blade_offset: u32, chatte
     let (along_j_hi, along_i_hi) = (exact_part(along_j, along_i, max_index), exact_part(along_i, along_j, max_index));
     let center_cells = (w.center_radius_m - w.blade_inner_m) / PROFILE_STEP_M;
     let center_cell = center_cells.floor();
-    let points = w.table_points();
+    let points = TABLE_POINTS;
     let inside = |k: usize| (0.0..=1.0).contains(&(w.table_lo + w.table_step * k as f64));
     let first = (0..points).find(|&k| inside(k));
     let last = (0..points).rev().find(|&k| inside(k));

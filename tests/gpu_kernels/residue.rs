@@ -180,6 +180,13 @@ fn patches_the_gpu_cannot_evaluate_are_refused_by_name() {
     let mut encoder = kernels.device().create_command_encoder(&Default::default());
     let unsynced = gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect_err("not synced");
     assert!(unsynced.contains("sync"), "{unsynced}");
+    // The pupil pass takes the side of the patch just made, no other.
+    gpu.sync(&queue, &wipers).expect("syncs");
+    gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect("records");
+    let target = bevy_windshield_diffraction::gpu::GpuPsf::new(&kernels, 32).expect("plans");
+    let view = windshield_optics::glass::oblique::ObliqueView::NORMAL;
+    let side = gpu.encode_pupil_mask(&queue, &mut encoder, 32, view, target.mask_buffer(), 0).expect_err("not 64");
+    assert!(side.contains("n = 32") && side.contains("64 × 64"), "{side}");
     let thick = Film { thickness_m: 1e-3, index: 1.33 };
     let err = gpu.patch_blocking(&queue, &wipers, &layout, Some(thick), 550e-9).expect_err("too thick");
     assert!(err.contains("film_thickness_m"), "{err}");

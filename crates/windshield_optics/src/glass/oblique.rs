@@ -72,7 +72,7 @@ pub fn foreshorten<T: Real>(mask: &Field<T>, view: ObliqueView) -> Result<Field<
                     let (a, b) = (x * ca + y * sa, -x * sa + y * ca);
                     let a = a * stretch;
                     let (gx, gy) = (a * ca - b * sa + c, a * sa + b * ca + c);
-                    let (x0, y0) = (floor(gx), floor(gy));
+                    let (x0, y0) = (gx.floor(), gy.floor());
                     let (fx, fy) = (T::of_f64(gx - x0), T::of_f64(gy - y0));
                     let (x0, y0) = (x0 as isize, y0 as isize);
                     // Inside the grid (all but a rim), the four samples directly.
@@ -88,16 +88,6 @@ pub fn foreshorten<T: Real>(mask: &Field<T>, view: ObliqueView) -> Result<Field<
         }
     }
     Field::try_new(grid, out)
-}
-
-/// `v.floor()` for the finite coordinates of [`foreshorten`] (|v| < 2⁵²),
-/// exactly, without the library call the baseline x86-64 target makes of
-/// it (no SSE4.1 rounding instruction): truncation, then one step down
-/// where it went up.
-#[inline(always)]
-fn floor(v: f64) -> f64 {
-    let t = v as i64 as f64;
-    if t > v { t - 1.0 } else { t }
 }
 
 /// The PSF of `mask` seen at `view`: the foreshortened patch propagated.
@@ -200,7 +190,7 @@ mod tests {
         out
     }
 
-    /// The tiled loop, its interior fast path and its floor give the
+    /// The tiled loop and its interior fast path give the
     /// definition's values bit for bit: sides that are and are not whole
     /// tiles, views that read past every edge, a phase-carrying field.
     #[test]

@@ -21,7 +21,7 @@
 //!   s·|sweep|/1.5°)` ([`super::blade::value_noise`] over
 //!   [`crate::rng::hash_unit`]); where the stroke in progress has passed `s`,
 //!   `A ← deposit·m(current seed, s) + (1 − removal)·A`. Like the CPU, an
-//!   evaluator may tabulate `A` at [`PatchWiper::table_points`] points over
+//!   evaluator may tabulate `A` at [`TABLE_POINTS`] points over
 //!   the patch and interpolate linearly (the stroke's edge then still falls
 //!   exactly between samples, since the two tables are chosen per sample).
 //! - The sample's radius and sweep fraction come from its offset `o` from
@@ -89,12 +89,9 @@ pub struct PatchWiper {
     pub current: Option<CurrentPass>,
 }
 
-impl PatchWiper {
-    /// Points of the table of `A` a patch evaluator may build.
-    pub fn table_points(&self) -> usize {
-        TABLE_LEN
-    }
-}
+/// Points of the table of `A(s)` a patch evaluator may build over
+/// [`PatchWiper::table_lo`] … `table_lo + (TABLE_POINTS − 1)·table_step`.
+pub const TABLE_POINTS: usize = TABLE_LEN;
 
 /// Everything but the blades' and strokes' data that an evaluator needs to
 /// compute a grid's residue (see the module docs).
