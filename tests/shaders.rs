@@ -2,18 +2,22 @@
 //! validated by naga without a device, and each uniform struct's layout in
 //! WGSL checked field by field against its `#[repr(C)]` mirror in Rust.
 
-use bevy_windshield_diffraction::gpu::kernels::{CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, PSF_WGSL, RESIDUE_WGSL};
+use bevy_windshield_diffraction::gpu::kernels::{
+    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, GLARE_PASS_WGSL, PSF_WGSL, RESIDUE_WGSL,
+};
 use bevy_windshield_diffraction::gpu::params::{
-    ConvParams, FftParams, MaskParams, PsfParams, ResidueParams, ResidueWiper, SpectralWeight, StageParams,
+    ConvParams, FftParams, GlareInstance, GlareView, MaskParams, PsfParams, ResidueParams, ResidueWiper,
+    SpectralWeight, StageParams,
 };
 use std::mem::{offset_of, size_of};
 
-const SOURCES: [(&str, &str); 5] = [
+const SOURCES: [(&str, &str); 6] = [
     ("fft.wgsl", FFT_WGSL),
     ("fft_global.wgsl", FFT_GLOBAL_WGSL),
     ("psf.wgsl", PSF_WGSL),
     ("convolution.wgsl", CONVOLUTION_WGSL),
     ("residue.wgsl", RESIDUE_WGSL),
+    ("glare_pass.wgsl", GLARE_PASS_WGSL),
 ];
 
 fn module(name: &str, source: &str) -> naga::Module {
@@ -138,6 +142,12 @@ fn uniform_structs_match_their_rust_mirrors() {
         size_of::<MaskParams>(),
         &fields!(MaskParams: n, offset, _pad0, _pad1, a_hi, a_lo, b_hi, b_lo, d_hi, d_lo, _pad2, _pad3),
     );
+    check(
+        "GlareInstance",
+        size_of::<GlareInstance>(),
+        &fields!(GlareInstance: centre, half_side, color, luminance, axis, layer, _pad0),
+    );
+    check("GlareView", size_of::<GlareView>(), &fields!(GlareView: clip_from_view, max_value, _pad0, _pad1, _pad2));
     check(
         "ResidueParams",
         size_of::<ResidueParams>(),

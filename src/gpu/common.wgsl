@@ -186,3 +186,30 @@ struct MaskParams {
     _pad2: f32,
     _pad3: f32,
 }
+
+// One source's glare quad (glare_pass.wgsl), an element of a storage
+// array: a camera-facing square in view space, textured from an atlas
+// layer, its light the slot's scale × luminance × colour at a unit texel.
+struct GlareInstance {
+    // View-space centre, metres, and half the side.
+    centre: vec3<f32>,
+    half_side: f32,
+    // Linear Rec.709 colour of unit luminance, and the HDR value of a
+    // peak texel per unit of the slot's scale.
+    color: vec3<f32>,
+    luminance: f32,
+    // The texture's u axis in the view plane, (cos, sin) from view +x.
+    axis: vec2<f32>,
+    layer: u32,
+    _pad0: u32,
+}
+
+// The glare pass's per-view uniform.
+struct GlareView {
+    clip_from_view: mat4x4<f32>,
+    // The brightest HDR value a glare quad writes.
+    max_value: f32,
+    _pad0: f32,
+    _pad1: f32,
+    _pad2: f32,
+}

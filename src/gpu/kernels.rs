@@ -21,6 +21,9 @@ pub const RESIDUE_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!
 /// The convolution glare's bright pass, multiply and composite (`convolution.wgsl`).
 pub const CONVOLUTION_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("convolution.wgsl"));
 
+/// The per-source glare pass's instanced quads (`glare_pass.wgsl`).
+pub const GLARE_PASS_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("glare_pass.wgsl"));
+
 /// The compute entry points, each compiled on first use (the discriminant
 /// indexes `Shared::compute`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -62,6 +65,7 @@ struct Shared {
     device: wgpu::Device,
     compute: [OnceLock<wgpu::ComputePipeline>; KERNELS],
     composite: Mutex<HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>>,
+    glare_quads: Mutex<HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>>,
     compiled: AtomicUsize,
 }
 
@@ -77,6 +81,7 @@ impl GpuKernels {
             device: device.clone(),
             compute: std::array::from_fn(|_| OnceLock::new()),
             composite: Mutex::default(),
+            glare_quads: Mutex::default(),
             compiled: AtomicUsize::new(0),
         }))
     }
@@ -115,11 +120,39 @@ impl GpuKernels {
 
     /// The convolution's additive fullscreen composite into `format`.
     pub(crate) fn composite(&self, format: wgpu::TextureFormat) -> Result<wgpu::RenderPipeline, String> {
-        let mut pipelines = self.0.composite.lock().map_err(|_| "composite pipeline cache poisoned".to_string())?;
+        self.additive(
+            &self.0.composite,
+            format,
+            (CONVOLUTION_WGSL, "fullscreen", "composite"),
+            "windshield:convolution:composite",
+        )
+    }
+
+    /// The glare pass's additive instanced quads into `format`.
+    pub(crate) fn glare_quads(&self, format: wgpu::TextureFormat) -> Result<wgpu::RenderPipeline, String> {
+        self.additive(
+            &self.0.glare_quads,
+            format,
+            (GLARE_PASS_WGSL, "glare_quad", "glare_texels"),
+            "windshield:glare_pass",
+        )
+    }
+
+    /// A render pipeline that adds its fragments' colour into `format`
+    /// (blend One + One, the target's alpha kept), cached per format:
+    /// (source, vertex entry, fragment entry).
+    fn additive(
+        &self,
+        cache: &Mutex<HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>>,
+        format: wgpu::TextureFormat,
+        (source, vertex, fragment): (&str, &str, &str),
+        label: &str,
+    ) -> Result<wgpu::RenderPipeline, String> {
+        let mut pipelines = cache.lock().map_err(|_| format!("{label}: pipeline cache poisoned"))?;
         if let Some(p) = pipelines.get(&format) {
             return Ok(p.clone());
         }
-        let module = self.module(CONVOLUTION_WGSL, "windshield:convolution");
+        let module = self.module(source, label);
         let additive = wgpu::BlendComponent {
             src_factor: wgpu::BlendFactor::One,
             dst_factor: wgpu::BlendFactor::One,
@@ -132,17 +165,17 @@ impl GpuKernels {
         };
         self.0.compiled.fetch_add(1, Ordering::Relaxed);
         let pipeline = self.0.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("windshield:convolution:composite"),
+            label: Some(label),
             layout: None,
             vertex: wgpu::VertexState {
                 module: &module,
-                entry_point: Some("fullscreen"),
+                entry_point: Some(vertex),
                 compilation_options: Default::default(),
                 buffers: &[],
             },
             fragment: Some(wgpu::FragmentState {
                 module: &module,
-                entry_point: Some("composite"),
+                entry_point: Some(fragment),
                 compilation_options: Default::default(),
                 targets: &[Some(wgpu::ColorTargetState {
                     format,

@@ -9,6 +9,10 @@
 //!   field ([`GpuPsf`]).
 //! - [`residue`]: a micro patch's transmittance from the wiper state
 //!   ([`GpuResidue`]), the same residue as the optics crate's CPU patch.
+//! - [`glare_atlas`]: the drawn glare PSFs in texture arrays on the GPU,
+//!   one recycled slot per PSF ([`GlareAtlas`]).
+//! - [`glare_pass`]: one view's per-source glare drawn from the atlas by
+//!   one instanced draw ([`GlareViewPass`]).
 //! - [`convolution`]: the HDR frame convolved with a glare kernel ([`GlareConvolver`]).
 //! - [`params`]: the uniform structs, as the WGSL declares them.
 //! - [`timestamps`]: named timestamp pairs and the pass times read from them.
@@ -16,6 +20,8 @@
 
 pub mod convolution;
 pub mod fft;
+pub mod glare_atlas;
+pub mod glare_pass;
 pub mod kernels;
 pub mod params;
 pub mod psf;
@@ -26,6 +32,8 @@ pub mod work;
 
 pub use convolution::{ConvolutionGrid, ConvolutionParams, ConvolutionTimes, GlareConvolver, plan_grid};
 pub use fft::{GpuFft2, MAX_N, MAX_WORKGROUP_N, twiddles};
+pub use glare_atlas::{AtlasSlot, GlareAtlas};
+pub use glare_pass::GlareViewPass;
 pub use kernels::GpuKernels;
 pub use psf::GpuPsf;
 pub use residue::GpuResidue;

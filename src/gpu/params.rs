@@ -242,3 +242,44 @@ pub struct MaskParams {
     /// Padding to 16 bytes.
     pub _pad3: f32,
 }
+
+/// `GlareInstance`: one source's glare quad in `glare_pass.wgsl` (an
+/// element of a storage array: 16-byte multiple, no padding between
+/// elements).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GlareInstance {
+    /// The quad's centre in view space, metres (Bevy's view space: +x
+    /// right, +y up, the camera looking along −z).
+    pub centre: [f32; 3],
+    /// Half the quad's side, metres (it is square, facing the camera).
+    pub half_side: f32,
+    /// The source's colour (unit luminance), linear Rec.709.
+    pub color: [f32; 3],
+    /// HDR value per unit of the slot's scale at a peak texel: the light
+    /// at the pupil × the glass's transmittance / the PSF's pitch² × the
+    /// camera's exposure.
+    pub luminance: f32,
+    /// The texture's u axis in the view plane, (cos, sin) from view +x.
+    pub axis: [f32; 2],
+    /// The atlas layer of its PSF.
+    pub layer: u32,
+    /// Padding to 16 bytes.
+    pub _pad0: u32,
+}
+
+/// `GlareView`: the glare pass's per-view uniform.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GlareView {
+    /// The view's projection, column-major (`clip_from_view`).
+    pub clip_from_view: [[f32; 4]; 4],
+    /// The brightest HDR value a glare quad writes.
+    pub max_value: f32,
+    /// Padding to 16 bytes.
+    pub _pad0: f32,
+    /// Padding to 16 bytes.
+    pub _pad1: f32,
+    /// Padding to 16 bytes.
+    pub _pad2: f32,
+}

@@ -68,7 +68,13 @@ fn frame(w: usize, h: usize, seed: u64) -> Vec<[f16; 4]> {
     px
 }
 
-fn texture(device: &wgpu::Device, queue: &wgpu::Queue, w: usize, h: usize, px: &[[f16; 4]]) -> wgpu::Texture {
+pub(crate) fn texture(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    w: usize,
+    h: usize,
+    px: &[[f16; 4]],
+) -> wgpu::Texture {
     let tex = device.create_texture(&wgpu::TextureDescriptor {
         label: Some("test:hdr"),
         size: wgpu::Extent3d { width: w as u32, height: h as u32, depth_or_array_layers: 1 },
@@ -92,7 +98,7 @@ fn texture(device: &wgpu::Device, queue: &wgpu::Queue, w: usize, h: usize, px: &
     tex
 }
 
-fn read_texture(device: &wgpu::Device, queue: &wgpu::Queue, tex: &wgpu::Texture) -> Vec<[f32; 4]> {
+pub(crate) fn read_texture(device: &wgpu::Device, queue: &wgpu::Queue, tex: &wgpu::Texture) -> Vec<[f32; 4]> {
     let (w, h) = (tex.width() as usize, tex.height() as usize);
     let row = (8 * w).next_multiple_of(256);
     let buffer = device.create_buffer(&wgpu::BufferDescriptor {

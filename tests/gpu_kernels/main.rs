@@ -8,5 +8,6 @@ mod support;
 
 mod convolution;
 mod fft;
+mod glare_pass;
 mod pipelines;
 mod residue;
