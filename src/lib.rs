@@ -42,21 +42,23 @@ use bevy::camera::visibility::VisibilitySystems;
 use bevy::prelude::*;
 use bevy::transform::TransformSystems;
 pub use main_world::convolution_glare::ConvolutionGlare;
+pub use main_world::glare_instances::{GLARE_QUAD_DISTANCE_M, GlareInstances, SourceGlare, glare_luminance_nits};
+pub use main_world::glare_quads::{GLARE_LAYER_BASE, GlareSprites};
 pub use main_world::glass::WindshieldGlass;
 pub use main_world::occlusion::{NoGlareOcclusion, OcclusionHistory};
-pub use main_world::per_source_glare::{GLARE_LAYER_BASE, GLARE_QUAD_DISTANCE_M, GlareSprites};
 pub use main_world::psf::cache::PsfCache;
 pub use main_world::psf::gpu_support::{GpuPsfContext, GpuPsfSupport};
 pub use main_world::residue::{MaskChanges, WindshieldMask, WindshieldResidue};
 pub use main_world::setup::WindshieldDisabled;
 pub use main_world::sources::{GlareSprite, SourcePsf, VisibleGlare, VisibleSource, psf_towards};
 pub use main_world::wipers::{Wiper, WiperMode};
-use main_world::{convolution_glare, per_source_glare, psf, setup, sources, wipers};
+use main_world::{convolution_glare, glare_instances, glare_quads, psf, setup, sources, wipers};
 pub use maths::GlarePsf;
 pub use maths::psf_texture::MAX_GLARE_HDR_VALUE;
+pub use render_world::glare_pass::GlarePassStats;
 pub use settings::{
-    EyeGlare, GlareMethod, GlareMode, GlareSource, PsfCompute, PsfScheduling, Residue, SourceDiscovery,
-    SourceSpectrumKind, Windshield,
+    EyeGlare, GlareMethod, GlareMode, GlareSource, PerSourceDrawing, PsfCompute, PsfScheduling, Residue,
+    SourceDiscovery, SourceSpectrumKind, Windshield,
 };
 pub use stats::WindshieldStats;
 
@@ -96,13 +98,19 @@ impl Plugin for WindshieldDiffractionPlugin {
         app.register_type::<Windshield>()
             .register_type::<Wiper>()
             .register_type::<GlareSource>()
-            .register_type::<NoGlareOcclusion>();
+            .register_type::<NoGlareOcclusion>()
+            .register_type::<PerSourceDrawing>()
+            .init_resource::<PerSourceDrawing>();
         // The GPU is checked when a render device appears (and again if it
         // is recreated after a loss), before any PSF is started.
         app.add_systems(PreUpdate, psf::gpu_support::detect_gpu);
         // Before the render-world plugins: they share the plugin's work counter.
         stats::register(app);
-        app.add_plugins((render_world::convolution::ConvolutionPlugin, render_world::mask_upload::MaskUploadPlugin));
+        app.add_plugins((
+            render_world::convolution::ConvolutionPlugin,
+            render_world::glare_pass::GlarePassPlugin,
+            render_world::mask_upload::MaskUploadPlugin,
+        ));
         app.configure_sets(
             PostUpdate,
             (
@@ -132,7 +140,10 @@ impl Plugin for WindshieldDiffractionPlugin {
                     .in_set(WindshieldSystems::DiscoverSources)
                     .after(VisibilitySystems::CalculateBounds),
                 (psf::compute_psfs, sources::attach_psfs).chain().in_set(WindshieldSystems::ComputePsfs),
-                (per_source_glare::draw_glare_sprites, convolution_glare::sync_convolution_glare)
+                (
+                    (glare_instances::collect_glare_instances, glare_quads::draw_glare_quads).chain(),
+                    convolution_glare::sync_convolution_glare,
+                )
                     .in_set(WindshieldSystems::Draw),
                 stats::publish_stats.in_set(WindshieldSystems::Diagnostics),
             ),

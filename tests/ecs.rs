@@ -390,6 +390,7 @@ fn glare_quads_follow_their_sources() {
     use bevy_windshield_diffraction::GlareSprite;
     let mut app = app();
     app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    app.insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
     let cam = camera(&mut app, Windshield::default());
     let a = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
     settle(&mut app, cam);
@@ -425,6 +426,62 @@ fn glare_quads_follow_their_sources() {
     app.update();
     let s = stats(&app, cam);
     assert_eq!((s.sources_visible, s.sources_culled), (0, 1));
+}
+
+/// Per-source glare as the glare pass draws it (the default): each visible
+/// source with a PSF is one instance on its camera, pointing at the light,
+/// its light at the pupil I/(4πr²) (so 4× the intensity is 4× the light);
+/// it goes with its source, and no quad, image or material is made for it.
+/// Switched to quads at run time the source gets one; switched back, the
+/// quad and its assets go.
+#[test]
+fn glare_instances_follow_their_sources_and_make_no_assets() {
+    use bevy::pbr::StandardMaterial;
+    use bevy_windshield_diffraction::{GlareInstances, GlareSprite, PerSourceDrawing, glare_luminance_nits};
+    let mut app = app();
+    app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    let cam = camera(&mut app, Windshield::default());
+    app.update();
+    // The mask's image, and nothing else.
+    let images_before = app.world().resource::<Assets<Image>>().len();
+    let a = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    settle(&mut app, cam);
+    app.update();
+    let glare = app.world().get::<GlareInstances>(cam).expect("instances on the camera").clone();
+    assert!(glare.atlas_pass && glare.exposure > 0.0);
+    assert_eq!(glare.sources.len(), 1);
+    let s = &glare.sources[0];
+    assert_eq!(s.source, a);
+    assert!((s.direction_view - Vec3::NEG_Z).length() < 1e-5, "{}", s.direction_view);
+    let want_lux = 1e5 / (4.0 * std::f32::consts::PI * 900.0);
+    assert!((s.illuminance_lux / want_lux - 1.0).abs() < 1e-4, "{} lux vs {want_lux}", s.illuminance_lux);
+    let nits = glare_luminance_nits(s.illuminance_lux, s.transmittance, s.psf_scale(), s.psf.angular_pitch_rad as f32);
+    assert!(nits.is_finite() && nits > 0.0 && s.psf_scale() > 0.0, "{nits} nits, scale {}", s.psf_scale());
+    assert_eq!(app.world_mut().query::<&GlareSprite>().iter(app.world()).count(), 0, "no quad");
+    assert_eq!(app.world().resource::<Assets<StandardMaterial>>().len(), 0, "no material");
+    assert_eq!(app.world().resource::<Assets<Image>>().len(), images_before, "no image");
+    let b = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
+    app.world_mut().get_mut::<PointLight>(b).unwrap().intensity = 4e5;
+    settle(&mut app, cam);
+    app.update();
+    let glare = app.world().get::<GlareInstances>(cam).unwrap().clone();
+    let lux = |e: Entity| glare.sources.iter().find(|s| s.source == e).unwrap().illuminance_lux;
+    assert!((lux(b) / lux(a) - 4.0).abs() < 1e-4, "light scales with intensity");
+    // Quads at run time, then back.
+    app.insert_resource(PerSourceDrawing::Quads);
+    app.update();
+    app.update();
+    assert_eq!(app.world_mut().query::<&GlareSprite>().iter(app.world()).count(), 2, "a quad each");
+    assert!(!app.world().get::<GlareInstances>(cam).unwrap().atlas_pass);
+    app.insert_resource(PerSourceDrawing::AtlasPass);
+    app.update();
+    app.update();
+    assert_eq!(app.world_mut().query::<&GlareSprite>().iter(app.world()).count(), 0, "the quads go");
+    assert_eq!(app.world().resource::<Assets<StandardMaterial>>().len(), 0, "with their materials");
+    app.world_mut().despawn(a);
+    app.world_mut().despawn(b);
+    app.update();
+    assert!(app.world().get::<GlareInstances>(cam).unwrap().sources.is_empty(), "gone with their sources");
 }
 
 /// `GlareMode::Convolution`: no source is drawn on its own; one kernel, the
@@ -483,6 +540,7 @@ fn glare_quads_are_clamped_below_the_f16_hdr_range() {
     for exposure in [Exposure::default(), Exposure { ev100: 0.0 }] {
         let mut app = app();
         app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+        app.insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
         let cam = camera(&mut app, Windshield::default());
         app.world_mut().entity_mut(cam).insert(exposure);
         let l = light(&mut app, Vec3::new(0.0, 0.0, -30.0));
@@ -514,6 +572,7 @@ fn despawning_every_mesh_mid_drive_neither_panics_nor_loses_the_glare() {
     use bevy_windshield_diffraction::GlareSprite;
     let mut app = app();
     app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    app.insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
     let cam = camera(&mut app, Windshield::default());
     // Traffic: three lights drifting across the view, and the scene's meshes
     // (a bulb beside each light, the road).
@@ -681,6 +740,7 @@ fn coloured_sources_glare_in_their_own_colour() {
     use bevy_windshield_diffraction::GlareSprite;
     let mut app = app();
     app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    app.insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
     let cam = camera(&mut app, Windshield::default());
     let colours = [Color::srgb(1.0, 0.0, 0.0), Color::srgb(1.0, 0.5, 0.0), Color::srgb(0.0, 1.0, 0.2), Color::WHITE];
     let lights: Vec<(Entity, LinearRgba)> = colours
@@ -786,6 +846,7 @@ fn each_camera_sees_its_own_glare_only() {
     use bevy_windshield_diffraction::GlareSprite;
     let mut app = app();
     app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    app.insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
     let a = camera(&mut app, Windshield::default());
     let b = camera(&mut app, Windshield::default());
     let mirror = app.world_mut().spawn((GlobalTransform::IDENTITY, Projection::default())).id();
@@ -853,9 +914,7 @@ fn despawned_wipers_stop_and_glare_off_keeps_nothing_swept() {
 /// 1.2·10⁻³ at 6.4°), and stays there; a 500 lm lamp keeps the default.
 #[test]
 fn a_bright_source_gets_a_wider_reach_and_a_dim_one_does_not() {
-    use bevy::pbr::StandardMaterial;
     let mut app = app();
-    app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
     let cam = camera(&mut app, Windshield::default());
     let spawn = |app: &mut App, lm: f32, x: f32| {
         app.world_mut()

@@ -4,9 +4,10 @@
 //! removed `Windshield` takes its components and its mask image with it.
 
 use super::convolution_glare::ConvolutionGlare;
+use super::glare_instances::GlareInstances;
+use super::glare_quads::GlareSprites;
 use super::glass::WindshieldGlass;
 use super::occlusion::OcclusionHistory;
-use super::per_source_glare::GlareSprites;
 use super::psf::cache::PsfCache;
 use super::residue::{MaskChanges, WindshieldMask, WindshieldResidue};
 use super::sources::VisibleGlare;
@@ -30,6 +31,7 @@ type PluginComponents = (
     WindshieldStats,
     MaskChanges,
     GlareSprites,
+    GlareInstances,
     ConvolutionGlare,
     OcclusionHistory,
 );

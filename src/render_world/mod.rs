@@ -3,7 +3,10 @@
 //!
 //! - [`convolution`]: the convolution glare's prepare step and its `Core3d`
 //!   pass, before bloom and tonemapping.
+//! - [`glare_pass`]: the PSF atlas, each view's instances and the `Core3d`
+//!   pass that draws per-source glare from it, before bloom and tonemapping.
 //! - [`mask_upload`]: the mask's changed rectangles, copied to its texture.
 
 pub(crate) mod convolution;
+pub mod glare_pass;
 pub(crate) mod mask_upload;

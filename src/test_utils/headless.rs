@@ -92,6 +92,18 @@ impl HeadlessRenderer {
         self.apps.main.world_mut()
     }
 
+    /// The render world (as the last frame left it).
+    pub fn render_world(&self) -> Option<&World> {
+        use bevy::app::AppLabel;
+        self.apps.sub_apps.get(&bevy::render::RenderApp.intern()).map(|a| a.world())
+    }
+
+    /// What the glare pass did in the last frame (None before the render
+    /// world has run it).
+    pub fn glare_pass_stats(&self) -> Option<crate::GlarePassStats> {
+        self.render_world()?.get_resource::<crate::GlarePassStats>().copied()
+    }
+
     /// Runs one frame (main and render world) and waits for the GPU.
     pub fn step(&mut self) -> Result<(), String> {
         self.apps.update();
@@ -265,7 +277,12 @@ pub fn render_headlight_scene(
     for step in 0..4000 {
         renderer.step()?;
         let world = renderer.world_mut();
-        let sprites = world.query::<&crate::GlareSprite>().iter(world).count();
+        let sprites = world.query::<&crate::GlareSprite>().iter(world).count()
+            + world
+                .query::<&crate::GlareInstances>()
+                .iter(world)
+                .filter(|g| g.atlas_pass && !g.sources.is_empty())
+                .count();
         let kernels = world.query::<&crate::ConvolutionGlare>().iter(world).count();
         // Nothing to wait for: every source this windshield sees is hidden.
         let nothing_to_draw = step >= 8

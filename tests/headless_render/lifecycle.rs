@@ -34,6 +34,10 @@ impl SoakApp for Rendered {
         self.own
     }
 
+    fn glare_pass_stats(&self) -> Option<bevy_windshield_diffraction::GlarePassStats> {
+        self.renderer.glare_pass_stats()
+    }
+
     fn spawn_camera(&mut self) -> Entity {
         let target = self.renderer.target().clone();
         let world = self.renderer.world_mut();

@@ -7,7 +7,9 @@
 
 use bevy::prelude::*;
 use bevy_windshield_diffraction::prelude::*;
-use bevy_windshield_diffraction::{GlareSprite, GpuPsfContext, OcclusionHistory, PsfCache, WindshieldResidue};
+use bevy_windshield_diffraction::{
+    GlareInstances, GlareSprite, GpuPsfContext, OcclusionHistory, PsfCache, WindshieldResidue,
+};
 
 /// A small, quick PSF: the soak is about bookkeeping, not optics.
 pub fn soak_settings() -> Windshield {
@@ -24,6 +26,10 @@ pub trait SoakApp {
     /// The assets the app holds of its own before the soak (a render
     /// target, the renderer's built-in textures and meshes).
     fn own_assets(&self) -> OwnAssets;
+    /// The glare pass's last frame (rendering tier only).
+    fn glare_pass_stats(&self) -> Option<bevy_windshield_diffraction::GlarePassStats> {
+        None
+    }
 }
 
 /// Counts of assets an app holds before the soak.
@@ -81,6 +87,7 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
     // Entities the app itself holds (Bevy's own, the camera, wipers, road).
     let mut base_entities = None;
     let mut most_plans = 0;
+    let (mut most_slots, mut most_live) = (0, 0);
     for frame in 0..frames {
         let world = app.world_mut();
         // An oncoming car every 8 frames: a light and its bulb, 60 m ahead,
@@ -153,6 +160,21 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         let meshes = world.resource::<Assets<Mesh>>().len();
         let entities = world.entities().count_spawned() as usize;
         assert!(quads <= live, "frame {frame}: {quads} quads for {live} lights");
+        // The atlas holds the PSFs in view (one camera: one a light), and
+        // its memory stays within twice that (a page doubles when full).
+        most_live = most_live.max(live);
+        let atlas = app.glare_pass_stats();
+        if let Some(a) = atlas {
+            assert!(a.atlas_slots <= live, "frame {frame}: {} atlas slots for {live} lights", a.atlas_slots);
+            // Two PSF sides in the soak (the patch resolution changes): each
+            // page at most twice its peak, or its first four layers.
+            assert!(
+                a.atlas_capacity <= 2 * (2 * most_live + 4),
+                "frame {frame}: atlas {a:?}, {most_live} lights at most"
+            );
+            most_slots = most_slots.max(a.atlas_slots);
+        }
+        let world = app.world_mut();
         // Per source at most the shown and the pending image and material;
         // one mask image per windshield.
         assert!(images <= own.images + 2 * live + 1, "frame {frame}: {images} images for {live} lights ({own:?})");
@@ -195,7 +217,13 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         glare.sources.len()
     );
     let own = world.query::<&GlareSprite>().iter(world).filter(|g| g.camera == cam).count();
-    assert!(own > 0, "the new camera's glare quads are drawn");
+    let instances = world.get::<GlareInstances>(cam).map_or(0, |g| g.sources.len());
+    assert!(own + instances > 0, "the new camera's glare is drawn");
+    assert_eq!(own, 0, "the glare pass draws it, no quad");
+    if app.glare_pass_stats().is_some() {
+        assert!(most_slots > 0, "the atlas held the PSFs drawn");
+    }
+    let world = app.world_mut();
     if world.get_resource::<GpuPsfContext>().is_some() {
         assert!(most_plans >= 1, "the GPU made PSFs while it was the device");
     }

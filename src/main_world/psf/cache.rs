@@ -144,11 +144,17 @@ impl PsfCache {
     }
 
     /// Asks for `source`'s PSF again with its reach doubled, up to
-    /// [`MAX_REACH_LEVEL`] (its next `track` marks it stale).
-    pub(crate) fn widen(&mut self, source: Entity) {
+    /// [`MAX_REACH_LEVEL`] (its next `track` marks it stale), when `drawn`
+    /// is its latest PSF and nothing newer is being computed: the glare is
+    /// judged every frame, and a PSF still drawn while its wider successor
+    /// computes must not widen it again.
+    pub(crate) fn widen(&mut self, source: Entity, drawn: &Arc<GlarePsf>) {
         if let Some(r) = self.sources.get_mut(&source)
             && r.reach_level < MAX_REACH_LEVEL
             && r.inputs.reach_level == r.reach_level
+            && r.task.is_none()
+            && !r.batched
+            && r.psf.as_ref().is_some_and(|p| Arc::ptr_eq(p, drawn))
         {
             r.reach_level += 1;
         }

@@ -1,33 +1,24 @@
-//! Per-source glare ([`crate::GlareMode::PerSource`]): each visible
-//! source's PSF as an additive, camera-facing quad just beyond the near
-//! plane, textured with its drawn glare, so that it lands in the HDR target
-//! before bloom and tonemapping through Bevy's own transparent pass.
-//! Shift-variant by construction: every source has its own PSF.
-//!
-//! Radiometry (small angles): a point light of `I` lumens at distance r
-//! gives the pupil an illuminance `E = I/(4π r²)` lux; sample i of a
-//! unit-sum PSF of angular pitch Δθ then has luminance `E·T·τ·p_i/Δθ²`
-//! nits (T: the glass's Fresnel transmittance, τ: the patch's transmitted
-//! fraction).
+//! The per-source glare as meshes ([`crate::PerSourceDrawing::Quads`]):
+//! each of a camera's [`GlareInstances`] as an additive, camera-facing quad
+//! just beyond the near plane, textured with its drawn glare, so that it
+//! lands in the HDR target before bloom and tonemapping through Bevy's own
+//! transparent pass. The glare pass of the render world draws the same list
+//! from the PSF atlas in one instanced draw, and is the default; the quads
+//! stay as the reference it is checked against.
 //!
 //! The app owns its entities: a quad it despawned (a level change that
 //! clears every mesh) is forgotten and drawn anew, never written to.
 
-use super::psf::cache::PsfCache;
-use super::sources::{GlareSprite, VisibleGlare};
+use super::glare_instances::{GLARE_QUAD_DISTANCE_M, GlareInstances, glare_luminance_nits};
+use super::sources::GlareSprite;
 use crate::maths::GlarePsf;
-use crate::maths::psf_texture::{MAX_GLARE_HDR_VALUE, psf_image};
+use crate::maths::psf_texture::psf_image;
 use crate::stats::WindshieldStats;
-use bevy::camera::Exposure;
 use bevy::camera::visibility::NoFrustumCulling;
 use bevy::camera::visibility::RenderLayers;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use std::sync::Arc;
-
-/// Distance of the glare quads from the eye, metres (beyond Bevy's default
-/// 0.1 m near plane, in front of any cockpit geometry).
-pub const GLARE_QUAD_DISTANCE_M: f32 = 0.12;
 
 /// Frames a new PSF's image and material get to reach the GPU before the
 /// quad switches to them. Bevy hides an entity whose material is being
@@ -72,12 +63,6 @@ pub struct GlareSprites {
     layer: usize,
 }
 
-/// The least HDR value (after the camera's exposure) that shows: about one
-/// 8-bit sRGB step above black (sRGB 1/255 is linear 3·10⁻⁴; IEC
-/// 61966-2-1). A source whose streak is brighter than this where its PSF
-/// ends gets its reach doubled.
-const VISIBLE_HDR_VALUE: f32 = 3e-4;
-
 /// The first of the render layers the plugin gives glare quads, one per
 /// windshield camera (`GLARE_LAYERS` of them, reused in turn): apps keep
 /// the low layers for themselves.
@@ -95,26 +80,33 @@ impl Default for GlareSprites {
     }
 }
 
-/// Spawns, updates and removes the glare quads of every windshield camera.
-/// Does nothing in apps without meshes and standard materials (no PBR).
+/// Frees a record's image and material assets.
+fn free_assets(r: &SpriteRecord, images: &mut Assets<Image>, materials: &mut Assets<StandardMaterial>) {
+    for a in std::iter::once(&r.shown).chain(r.pending.as_ref().map(|(a, _)| a)) {
+        images.remove(&a.image);
+        materials.remove(&a.material);
+    }
+}
+
+/// Spawns, updates and removes the glare quads of every windshield camera
+/// whose glare the quads draw (and removes them where the glare pass took
+/// over). Does nothing in apps without meshes and standard materials (no
+/// PBR).
 #[allow(clippy::type_complexity)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn draw_glare_sprites(
+pub(crate) fn draw_glare_quads(
     mut commands: Commands,
     mut cameras: Query<
         (
             Entity,
             &GlobalTransform,
-            &VisibleGlare,
+            &GlareInstances,
             Option<&mut GlareSprites>,
-            Option<&Exposure>,
             Option<&RenderLayers>,
-            Option<&mut PsfCache>,
             Option<&mut WindshieldStats>,
         ),
         Without<GlareSprite>,
     >,
-    sources: Query<&GlobalTransform, Without<GlareSprite>>,
     mut transforms: Query<(&mut Transform, &mut GlobalTransform), With<GlareSprite>>,
     all_sprites: Query<(Entity, &GlareSprite)>,
     meshes: Option<ResMut<Assets<Mesh>>>,
@@ -131,16 +123,26 @@ pub(crate) fn draw_glare_sprites(
             commands.entity(sprite).try_despawn();
         }
     }
-    for (camera, camera_gt, glare, sprites, exposure, layers, mut cache, stats) in &mut cameras {
+    for (camera, camera_gt, glare, sprites, layers, stats) in &mut cameras {
         // Bytes of the glare textures made this frame (Bevy uploads each
         // whole, its mip chain with it).
         let mut texture_bytes = 0;
-        let exposure = exposure.copied().unwrap_or_default().exposure();
-        let max_nits = MAX_GLARE_HDR_VALUE / exposure;
         let Some(mut sprites) = sprites else {
-            commands.entity(camera).try_insert(GlareSprites::default());
+            if !glare.atlas_pass {
+                commands.entity(camera).try_insert(GlareSprites::default());
+            }
             continue;
         };
+        if glare.atlas_pass {
+            // The glare pass draws this camera's glare: no quads are left.
+            for r in sprites.by_source.values() {
+                commands.entity(r.entity).try_despawn();
+                free_assets(r, &mut images, &mut materials);
+            }
+            sprites.by_source.clear();
+            continue;
+        }
+        let max_nits = glare.max_hdr_value / glare.exposure.max(f32::MIN_POSITIVE);
         // The camera sees its own quads' layer, whatever layers the app
         // gives it (put back if the app replaces them).
         let layer = sprites.layer;
@@ -153,10 +155,7 @@ pub(crate) fn draw_glare_sprites(
         sprites.by_source.retain(|_, r| {
             let alive = all_sprites.contains(r.entity);
             if !alive {
-                for a in std::iter::once(&r.shown).chain(r.pending.as_ref().map(|(a, _)| a)) {
-                    images.remove(&a.image);
-                    materials.remove(&a.material);
-                }
+                free_assets(r, &mut images, &mut materials);
             }
             alive
         });
@@ -167,27 +166,15 @@ pub(crate) fn draw_glare_sprites(
         sprites.frame = sprites.frame.wrapping_add(1);
         let frame = sprites.frame;
         for s in &glare.sources {
-            let Some(psf) = &s.psf else { continue };
-            let Ok(source_gt) = sources.get(s.entity) else { continue };
-            let to_source = source_gt.translation() - eye;
-            let r2 = to_source.length_squared().max(1e-6);
-            let illuminance_lux = s.intensity / (4.0 * std::f32::consts::PI * r2);
+            let illuminance_lux = s.illuminance_lux;
             let mut make_assets = |psf: &Arc<GlarePsf>| {
-                let (image, peak) = psf_image(psf);
+                let (image, _) = psf_image(psf);
                 let pitch = psf.angular_pitch_rad as f32;
                 // Tinted by the source's colour (unit luminance), the
                 // brightest channel kept under the clamp.
                 let color = s.color;
-                let nits = (illuminance_lux * s.transmittance * psf.transmitted_fraction * peak / (pitch * pitch))
+                let nits = glare_luminance_nits(illuminance_lux, s.transmittance, s.psf_scale(), pitch)
                     .min(max_nits / color.max_element().max(1.0));
-                // Still visible where the drawing ends: a bright source's
-                // streak. Ask for its PSF with the reach doubled.
-                let edge_hdr = nits * exposure * color.max_element() * psf.edge_over_peak;
-                if edge_hdr > VISIBLE_HDR_VALUE
-                    && let Some(cache) = cache.as_deref_mut()
-                {
-                    cache.widen(s.entity);
-                }
                 texture_bytes += image.data.as_ref().map_or(0, Vec::len);
                 let image = images.add(image);
                 let material = materials.add(StandardMaterial {
@@ -207,12 +194,13 @@ pub(crate) fn draw_glare_sprites(
                 });
                 SpriteAssets { image, material, psf: psf.clone(), illuminance_lux, color }
             };
-            match sprites.by_source.get_mut(&s.entity) {
+            let psf = &s.psf;
+            match sprites.by_source.get_mut(&s.source) {
                 None => {
                     let shown = make_assets(psf);
                     let entity = commands
                         .spawn((
-                            GlareSprite { camera, source: s.entity },
+                            GlareSprite { camera, source: s.source },
                             Mesh3d(mesh.clone()),
                             MeshMaterial3d(shown.material.clone()),
                             Transform::default(),
@@ -226,7 +214,7 @@ pub(crate) fn draw_glare_sprites(
                         .id();
                     sprites
                         .by_source
-                        .insert(s.entity, SpriteRecord { entity, seen_frame: frame, shown, pending: None });
+                        .insert(s.source, SpriteRecord { entity, seen_frame: frame, shown, pending: None });
                 }
                 Some(r) => match &mut r.pending {
                     Some((_, age)) if *age + 1 < SWAP_AFTER_FRAMES => *age += 1,
@@ -250,12 +238,12 @@ pub(crate) fn draw_glare_sprites(
                     }
                 },
             }
-            let Some(r) = sprites.by_source.get_mut(&s.entity) else { continue };
+            let Some(r) = sprites.by_source.get_mut(&s.source) else { continue };
             r.seen_frame = frame;
             let (shown, pitch) = (&r.shown.psf, r.shown.psf.angular_pitch_rad as f32);
             let side = GLARE_QUAD_DISTANCE_M * shown.n as f32 * pitch;
             let transform = Transform {
-                translation: eye + to_source.normalize_or_zero() * GLARE_QUAD_DISTANCE_M,
+                translation: eye + camera_gt.rotation() * s.direction_view * GLARE_QUAD_DISTANCE_M,
                 rotation: camera_gt.rotation(),
                 scale: Vec3::new(side, side, 1.0),
             };
@@ -275,10 +263,7 @@ pub(crate) fn draw_glare_sprites(
             let keep = r.seen_frame == frame;
             if !keep {
                 commands.entity(r.entity).try_despawn();
-                for a in std::iter::once(&r.shown).chain(r.pending.as_ref().map(|(a, _)| a)) {
-                    images.remove(&a.image);
-                    materials.remove(&a.material);
-                }
+                free_assets(r, &mut images, &mut materials);
             }
             keep
         });

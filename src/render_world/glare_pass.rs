@@ -1,0 +1,243 @@
+//! The render world's per-source glare ([`crate::PerSourceDrawing::AtlasPass`]):
+//! each view's [`GlareInstances`] are extracted; every PSF they use gets a
+//! slot of the device's [`GlareAtlas`] (its baked texture uploaded once,
+//! when the PSF is new), kept while any view draws it and freed the first
+//! frame none does; the view's instances are written (48 bytes a source)
+//! and drawn in `Core3d` by one instanced draw per atlas page, before
+//! bloom and tonemapping, in a debug group and a diagnostics time span
+//! (`windshield/glare_pass`). A view with nothing to draw records no pass.
+
+use crate::gpu::params::{GlareInstance, GlareView};
+use crate::gpu::{AtlasSlot, GlareAtlas, GlareViewPass, GpuKernels};
+use crate::main_world::glare_instances::{GLARE_QUAD_DISTANCE_M, GlareInstances, glare_luminance_nits};
+use crate::maths::GlarePsf;
+use crate::maths::psf_texture::psf_texture;
+use crate::stats::PluginWork;
+use bevy::core_pipeline::schedule::{Core3d, Core3dSystems};
+use bevy::core_pipeline::tonemapping::tonemapping;
+use bevy::platform::collections::{HashMap, HashSet};
+use bevy::post_process::bloom::bloom;
+use bevy::prelude::*;
+use bevy::render::diagnostic::RecordDiagnostics;
+use bevy::render::extract_component::ExtractComponentPlugin;
+use bevy::render::renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery};
+use bevy::render::sync_component::SyncComponent;
+use bevy::render::view::{ExtractedView, ViewTarget};
+use bevy::render::{Render, RenderApp, RenderSystems};
+use std::sync::Arc;
+
+impl SyncComponent for GlareInstances {
+    type Target = (Self, GlarePassView);
+}
+
+/// The render world's glare pass of one view.
+#[derive(Component)]
+pub struct GlarePassView(GlareViewPass);
+
+/// What the glare pass did in the last frame the render world prepared
+/// (a render-world resource, for tests and tools).
+#[derive(Resource, Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GlarePassStats {
+    /// PSFs in the atlas (slots in use).
+    pub atlas_slots: usize,
+    /// Slots the atlas has room for (its memory).
+    pub atlas_capacity: usize,
+    /// Bytes of GPU memory the atlas holds.
+    pub atlas_bytes: u64,
+    /// PSFs uploaded into new slots this frame.
+    pub slots_filled: usize,
+    /// Slots freed this frame.
+    pub slots_freed: usize,
+    /// Instances written this frame, over all views.
+    pub instances: usize,
+    /// Draw calls prepared this frame, over all views.
+    pub draws: usize,
+    /// Views whose glare pass records a render pass this frame.
+    pub passes: usize,
+}
+
+/// A PSF's slot and whether a view drew it this frame.
+struct SlotRecord {
+    /// Held so that its address (the key) is not reused while it has a slot.
+    _psf: Arc<GlarePsf>,
+    slot: AtlasSlot,
+    used: bool,
+}
+
+/// The device's atlas and which PSF holds each slot.
+#[derive(Resource)]
+struct GlareAtlasState {
+    kernels: GpuKernels,
+    atlas: GlareAtlas,
+    slots: HashMap<usize, SlotRecord>,
+}
+
+/// Adds the glare pass: extraction, preparation and the `Core3d` pass (only
+/// in apps that render: add the windshield plugin after Bevy's).
+pub(crate) struct GlarePassPlugin;
+
+impl Plugin for GlarePassPlugin {
+    fn build(&self, app: &mut App) {
+        if app.get_sub_app(RenderApp).is_none() {
+            return;
+        }
+        app.add_plugins(ExtractComponentPlugin::<GlareInstances>::default());
+        let work = app.world().get_resource::<PluginWork>().cloned().unwrap_or_default();
+        let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
+        render_app.insert_resource(work).init_resource::<GlarePassStats>();
+        render_app
+            .add_systems(Render, prepare_glare_pass.in_set(RenderSystems::PrepareResources))
+            .add_systems(Core3d, glare_pass.before(bloom).before(tonemapping).in_set(Core3dSystems::PostProcess));
+    }
+}
+
+/// Puts every PSF the views draw into the atlas, frees the slots no view
+/// drew, and writes each view's instances. Failures are logged once and
+/// the source (or view) draws no glare; nothing panics.
+#[allow(clippy::too_many_arguments)]
+fn prepare_glare_pass(
+    mut commands: Commands,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+    mut views: Query<(Entity, &ExtractedView, &GlareInstances, Option<&mut GlarePassView>)>,
+    state: Option<ResMut<GlareAtlasState>>,
+    mut stats: ResMut<GlarePassStats>,
+    mut warned: Local<HashSet<String>>,
+    work: Res<PluginWork>,
+) {
+    let _span = work.span();
+    let queue: &wgpu::Queue = &queue;
+    let mut state = match state {
+        // A recreated device (after a loss) gets its own atlas.
+        Some(s) if !device.is_changed() => s,
+        _ => {
+            if views.is_empty() {
+                *stats = GlarePassStats::default();
+                return;
+            }
+            let kernels = GpuKernels::new(device.wgpu_device());
+            let atlas = GlareAtlas::new(device.wgpu_device());
+            commands.insert_resource(GlareAtlasState { kernels, atlas, slots: HashMap::new() });
+            // Ready next frame; this one draws nothing new.
+            *stats = GlarePassStats::default();
+            return;
+        }
+    };
+    let state = &mut *state;
+    let mut frame = GlarePassStats::default();
+    for record in state.slots.values_mut() {
+        record.used = false;
+    }
+    for (entity, view, glare, existing) in &mut views {
+        let mut list: Vec<(usize, GlareInstance)> = Vec::with_capacity(glare.sources.len());
+        for s in &glare.sources {
+            let key = Arc::as_ptr(&s.psf) as usize;
+            let slot = match state.slots.get_mut(&key) {
+                Some(r) => {
+                    r.used = true;
+                    r.slot
+                }
+                None => {
+                    let baked;
+                    let bytes = match &s.psf.texture {
+                        Some(t) => &t.0,
+                        None => {
+                            baked = psf_texture(&s.psf).0;
+                            &baked
+                        }
+                    };
+                    match state.atlas.insert(queue, s.psf.n as u32, bytes, s.psf_scale()) {
+                        Ok((slot, w)) => {
+                            work.add_gpu(w);
+                            frame.slots_filled += 1;
+                            state.slots.insert(key, SlotRecord { _psf: s.psf.clone(), slot, used: true });
+                            slot
+                        }
+                        Err(e) => {
+                            if warned.insert(e.clone()) {
+                                warn!("windshield glare of a source not drawn: {e}");
+                            }
+                            continue;
+                        }
+                    }
+                }
+            };
+            let pitch = s.psf.angular_pitch_rad as f32;
+            let centre = s.direction_view * GLARE_QUAD_DISTANCE_M;
+            list.push((
+                slot.page,
+                GlareInstance {
+                    centre: centre.to_array(),
+                    half_side: s.half_side_m(),
+                    color: s.color.to_array(),
+                    // The slot's scale (τ·peak) is the atlas's; this is the rest.
+                    luminance: glare_luminance_nits(s.illuminance_lux, s.transmittance, 1.0, pitch) * glare.exposure,
+                    axis: [1.0, 0.0],
+                    layer: slot.layer,
+                    _pad0: 0,
+                },
+            ));
+        }
+        let uniform = GlareView {
+            clip_from_view: view.clip_from_view.to_cols_array_2d(),
+            max_value: glare.max_hdr_value,
+            ..Default::default()
+        };
+        let mut created = None;
+        let pass = match existing.map(|e| e.into_inner()) {
+            Some(p) if p.0.target_format() == view.target_format => &mut p.0,
+            _ => match GlareViewPass::new(&state.kernels, view.target_format) {
+                Ok(p) => &mut created.insert(GlarePassView(p)).0,
+                Err(e) => {
+                    if warned.insert(e.clone()) {
+                        warn!("windshield glare pass off for this view: {e}");
+                    }
+                    continue;
+                }
+            },
+        };
+        work.add_gpu(pass.prepare(queue, &state.atlas, &uniform, &list));
+        frame.instances += pass.instance_count() as usize;
+        frame.draws += pass.draw_count();
+        frame.passes += usize::from(pass.draw_count() > 0);
+        if let Some(c) = created {
+            commands.entity(entity).insert(c);
+        }
+    }
+    // Slots no view drew this frame are free for the next PSF.
+    let atlas = &mut state.atlas;
+    state.slots.retain(|_, r| {
+        if !r.used {
+            atlas.remove(r.slot);
+            frame.slots_freed += 1;
+        }
+        r.used
+    });
+    frame.atlas_slots = atlas.occupied();
+    frame.atlas_capacity = atlas.capacity();
+    frame.atlas_bytes = atlas.memory_bytes();
+    *stats = frame;
+}
+
+/// The per-view pass: records the view's instanced draws into its HDR
+/// target, in a debug group and a diagnostics time span.
+fn glare_pass(
+    view: ViewQuery<(&ExtractedView, &ViewTarget, &GlarePassView)>,
+    mut ctx: RenderContext,
+    work: Res<PluginWork>,
+) {
+    let _span = work.span();
+    let (extracted, target, pass) = view.into_inner();
+    if pass.0.draw_count() == 0 {
+        return;
+    }
+    let diagnostics = ctx.diagnostic_recorder();
+    let diagnostics = diagnostics.as_deref();
+    let span = diagnostics.time_span(ctx.command_encoder(), "windshield/glare_pass");
+    let encoder = ctx.command_encoder();
+    encoder.push_debug_group("windshield:glare_pass");
+    let v = extracted.viewport.as_vec4().to_array();
+    pass.0.encode(encoder, target.main_texture_view(), Some(v), None);
+    encoder.pop_debug_group();
+    span.end(ctx.command_encoder());
+}
