@@ -55,7 +55,7 @@ pub use main_world::wipers::{Wiper, WiperMode};
 use main_world::{convolution_glare, glare_instances, glare_quads, psf, setup, sources, wipers};
 pub use maths::GlarePsf;
 pub use maths::psf_texture::MAX_GLARE_HDR_VALUE;
-pub use render_world::glare_pass::GlarePassStats;
+pub use render_world::glare_pass::{GlarePassReport, GlarePassStats};
 pub use settings::{
     EyeGlare, GlareMethod, GlareMode, GlareSource, PerSourceDrawing, PsfCompute, PsfScheduling, Residue,
     SourceDiscovery, SourceSpectrumKind, Windshield,

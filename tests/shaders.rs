@@ -3,21 +3,22 @@
 //! WGSL checked field by field against its `#[repr(C)]` mirror in Rust.
 
 use bevy_windshield_diffraction::gpu::kernels::{
-    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, GLARE_PASS_WGSL, PSF_WGSL, RESIDUE_WGSL,
+    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, GLARE_BAKE_WGSL, GLARE_PASS_WGSL, PSF_WGSL, RESIDUE_WGSL,
 };
 use bevy_windshield_diffraction::gpu::params::{
-    ConvParams, FftParams, GlareInstance, GlareView, MaskParams, PsfParams, ResidueParams, ResidueWiper,
+    ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, PsfParams, ResidueParams, ResidueWiper,
     SpectralWeight, StageParams,
 };
 use std::mem::{offset_of, size_of};
 
-const SOURCES: [(&str, &str); 6] = [
+const SOURCES: [(&str, &str); 7] = [
     ("fft.wgsl", FFT_WGSL),
     ("fft_global.wgsl", FFT_GLOBAL_WGSL),
     ("psf.wgsl", PSF_WGSL),
     ("convolution.wgsl", CONVOLUTION_WGSL),
     ("residue.wgsl", RESIDUE_WGSL),
     ("glare_pass.wgsl", GLARE_PASS_WGSL),
+    ("glare_bake.wgsl", GLARE_BAKE_WGSL),
 ];
 
 fn module(name: &str, source: &str) -> naga::Module {
@@ -148,6 +149,24 @@ fn uniform_structs_match_their_rust_mirrors() {
         &fields!(GlareInstance: centre, half_side, color, luminance, axis, layer, _pad0),
     );
     check("GlareView", size_of::<GlareView>(), &fields!(GlareView: clip_from_view, max_value, _pad0, _pad1, _pad2));
+    check(
+        "GlareBake",
+        size_of::<GlareBake>(),
+        &fields!(
+            GlareBake: n,
+            offset,
+            core_half_width,
+            taper,
+            layer,
+            peak_index,
+            src,
+            dst,
+            scale_per_peak,
+            _pad0,
+            _pad1,
+            _pad2
+        ),
+    );
     check(
         "ResidueParams",
         size_of::<ResidueParams>(),

@@ -194,6 +194,8 @@ pub fn spawn_world(
     let lamp_glow = materials.add(StandardMaterial {
         base_color: Color::BLACK,
         emissive: LinearRgba::rgb(20_000.0, 18_500.0, 15_000.0),
+        // Luminance in nits, exposed like the light it casts and its glare.
+        emissive_exposure_weight: 1.0,
         ..default()
     });
     for i in 0..LAMPS {

@@ -74,7 +74,12 @@ pub struct RearLampLook {
 
 impl RearLampLook {
     pub fn new(materials: &mut Assets<StandardMaterial>) -> Self {
-        let lamp = |nits| StandardMaterial { base_color: Color::BLACK, emissive: emissive(RED, nits), ..default() };
+        let lamp = |nits| StandardMaterial {
+            base_color: Color::BLACK,
+            emissive: emissive(RED, nits),
+            emissive_exposure_weight: 1.0,
+            ..default()
+        };
         // Tail 10 cd and stop 120 cd over the 0.3 × 0.12 m lens.
         Self { tail: materials.add(lamp(TAIL_CD / 0.036)), brake: materials.add(lamp(BRAKE_CD / 0.036)) }
     }
@@ -140,7 +145,12 @@ pub fn spawn_signal(
 ) {
     let colours = [GREEN, AMBER, RED];
     let lens = |m: &mut Assets<StandardMaterial>, nits: f32, i: usize| {
-        m.add(StandardMaterial { base_color: Color::BLACK, emissive: emissive(colours[i], nits), ..default() })
+        m.add(StandardMaterial {
+            base_color: Color::BLACK,
+            emissive: emissive(colours[i], nits),
+            emissive_exposure_weight: 1.0,
+            ..default()
+        })
     };
     // An unlit lens still shows its colour faintly in the lamps' light.
     let look = SignalLook {

@@ -132,6 +132,7 @@ pub fn spawn_traffic(
         headlight: materials.add(StandardMaterial {
             base_color: Color::BLACK,
             emissive: LinearRgba::rgb(200_000.0, 200_000.0, 190_000.0),
+            emissive_exposure_weight: 1.0,
             ..default()
         }),
         rear: RearLampLook::new(&mut materials),

@@ -213,3 +213,24 @@ struct GlareView {
     _pad1: f32,
     _pad2: f32,
 }
+
+// One pass of the glare bake (glare_bake.wgsl).
+struct GlareBake {
+    // Samples per side (the PSF's at level 0; the level's in a mip pass).
+    n: u32,
+    // The PSF's first sample in its intensity buffer.
+    offset: u32,
+    core_half_width: u32,
+    // 1: the radial cos² taper of a single window.
+    taper: u32,
+    layer: u32,
+    peak_index: u32,
+    // Mip pass: the level above's and this level's first texel in scratch.
+    src: u32,
+    dst: u32,
+    // The slot's scale per unit of peak intensity.
+    scale_per_peak: f32,
+    _pad0: f32,
+    _pad1: f32,
+    _pad2: f32,
+}

@@ -7,7 +7,8 @@
 //! peak's share of the light, the factor that turns a peak-normalised
 //! texel back into light). The glare pass reads both, so whoever fills a
 //! slot (the CPU's baked bytes today, a compute pass tomorrow) also sets
-//! its brightness, and the frame never needs the PSF on the CPU.
+//! its brightness, and the frame never needs the PSF on the CPU
+//! ([`super::glare_bake`] fills slots on the GPU).
 //!
 //! A full page grows by doubling its layers: the new texture and buffer
 //! are filled from the old ones by GPU copies, so growth uploads nothing.
@@ -184,9 +185,13 @@ impl GlareAtlas {
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
             format: wgpu::TextureFormat::Rgba16Float,
-            // Copy source and destination: a page grows by GPU copies; storage
-            // binding is left out (Rgba16Float storage is not universal).
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::COPY_SRC,
+            // Copy source and destination: a page grows by GPU copies; storage:
+            // the bake writes slots on the GPU (Rgba16Float is a storage
+            // format of core WebGPU).
+            usage: wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::STORAGE_BINDING
+                | wgpu::TextureUsages::COPY_DST
+                | wgpu::TextureUsages::COPY_SRC,
             view_formats: &[],
         });
         let view = texture.create_view(&wgpu::TextureViewDescriptor {

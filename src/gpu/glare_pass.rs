@@ -4,8 +4,9 @@
 //! HDR target.
 //!
 //! Per frame the CPU writes the view's uniform (80 bytes) and its
-//! instances (48 bytes a source) and nothing else: the PSFs' texels and
-//! brightness are already in the atlas. Nothing is read back.
+//! instances (48 bytes a source) where they changed, and nothing else: the
+//! PSFs' texels and brightness are already in the atlas. Nothing is read
+//! back.
 
 use super::glare_atlas::GlareAtlas;
 use super::kernels::GpuKernels;
@@ -28,6 +29,8 @@ pub struct GlareViewPass {
     groups: Vec<Option<(u64, usize, wgpu::BindGroup)>>,
     /// What the next encode draws: (page, instances).
     draws: Vec<(usize, Range<u32>)>,
+    /// What the buffers hold: a frame that changes nothing writes nothing.
+    written: Option<(GlareView, Vec<GlareInstance>)>,
 }
 
 impl GlareViewPass {
@@ -62,6 +65,7 @@ impl GlareViewPass {
             capacity,
             groups: Vec::new(),
             draws: Vec::new(),
+            written: None,
         })
     }
 
@@ -92,7 +96,8 @@ impl GlareViewPass {
     /// Writes this frame's view and instances: `instances` pairs each
     /// quad with its atlas page (any order: they are grouped by page
     /// here, stable within a page). Instances of a page the atlas does not
-    /// have are dropped. Returns the bytes written.
+    /// have are dropped. Returns the bytes written: none when the view and
+    /// the instances are those of the last frame (a static scene).
     pub fn prepare(
         &mut self,
         queue: &wgpu::Queue,
@@ -110,6 +115,7 @@ impl GlareViewPass {
         if sorted.len() > self.capacity {
             self.capacity = sorted.len().next_power_of_two();
             self.instances = Self::instance_buffer(&self.kernels, self.capacity);
+            self.written = None;
         }
         let mut start = 0;
         while start < sorted.len() {
@@ -140,10 +146,22 @@ impl GlareViewPass {
             }
         }
         let data: Vec<GlareInstance> = sorted.into_iter().map(|(_, g)| g).collect();
-        let bytes: &[u8] = bytemuck::cast_slice(&data);
-        queue.write_buffer(&self.instances, 0, bytes);
-        queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(view));
-        GpuWork { readbacks: 0, upload_bytes: (bytes.len() + size_of::<GlareView>()) as u64, dispatches: 0 }
+        let mut uploaded = 0;
+        let (last_view, last_data) = match &self.written {
+            Some((v, d)) => (Some(v), Some(d)),
+            None => (None, None),
+        };
+        if last_data != Some(&data) {
+            let bytes: &[u8] = bytemuck::cast_slice(&data);
+            queue.write_buffer(&self.instances, 0, bytes);
+            uploaded += bytes.len();
+        }
+        if last_view != Some(view) {
+            queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(view));
+            uploaded += size_of::<GlareView>();
+        }
+        self.written = Some((*view, data));
+        GpuWork { readbacks: 0, upload_bytes: uploaded as u64, dispatches: 0 }
     }
 
     /// Records the glare into `target` (`LoadOp::Load`: the frame is kept)

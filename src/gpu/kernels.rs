@@ -24,6 +24,9 @@ pub const CONVOLUTION_WGSL: &str = concat!(include_str!("common.wgsl"), include_
 /// The per-source glare pass's instanced quads (`glare_pass.wgsl`).
 pub const GLARE_PASS_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("glare_pass.wgsl"));
 
+/// The glare bake's peak, level-0 and mip passes (`glare_bake.wgsl`).
+pub const GLARE_BAKE_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("glare_bake.wgsl"));
+
 /// The compute entry points, each compiled on first use (the discriminant
 /// indexes `Shared::compute`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -38,6 +41,9 @@ pub(crate) enum Kernel {
     ResidueTables,
     ResidueSamples,
     PupilForeshorten,
+    GlarePeak,
+    GlareLevel0,
+    GlareMip,
 }
 
 impl Kernel {
@@ -54,12 +60,15 @@ impl Kernel {
             Kernel::ResidueTables => (RESIDUE_WGSL, "residue_tables", "windshield:residue:tables"),
             Kernel::ResidueSamples => (RESIDUE_WGSL, "residue_samples", "windshield:residue:samples"),
             Kernel::PupilForeshorten => (RESIDUE_WGSL, "pupil_foreshorten", "windshield:residue:pupil"),
+            Kernel::GlarePeak => (GLARE_BAKE_WGSL, "glare_peak", "windshield:glare_bake:peak"),
+            Kernel::GlareLevel0 => (GLARE_BAKE_WGSL, "glare_level0", "windshield:glare_bake:level0"),
+            Kernel::GlareMip => (GLARE_BAKE_WGSL, "glare_mip", "windshield:glare_bake:mip"),
         }
     }
 }
 
 /// How many [`Kernel`]s there are.
-const KERNELS: usize = Kernel::PupilForeshorten as usize + 1;
+const KERNELS: usize = Kernel::GlareMip as usize + 1;
 
 struct Shared {
     device: wgpu::Device,

@@ -11,6 +11,8 @@
 //!   ([`GpuResidue`]), the same residue as the optics crate's CPU patch.
 //! - [`glare_atlas`]: the drawn glare PSFs in texture arrays on the GPU,
 //!   one recycled slot per PSF ([`GlareAtlas`]).
+//! - [`glare_bake`]: PSFs on the GPU baked into their atlas slots there
+//!   (core, taper, peak, f16, mips, scale) ([`GlareBaker`]).
 //! - [`glare_pass`]: one view's per-source glare drawn from the atlas by
 //!   one instanced draw ([`GlareViewPass`]).
 //! - [`convolution`]: the HDR frame convolved with a glare kernel ([`GlareConvolver`]).
@@ -21,6 +23,7 @@
 pub mod convolution;
 pub mod fft;
 pub mod glare_atlas;
+pub mod glare_bake;
 pub mod glare_pass;
 pub mod kernels;
 pub mod params;
@@ -33,6 +36,7 @@ pub mod work;
 pub use convolution::{ConvolutionGrid, ConvolutionParams, ConvolutionTimes, GlareConvolver, plan_grid};
 pub use fft::{GpuFft2, MAX_N, MAX_WORKGROUP_N, twiddles};
 pub use glare_atlas::{AtlasSlot, GlareAtlas};
+pub use glare_bake::{BakeJob, GlareBaker};
 pub use glare_pass::GlareViewPass;
 pub use kernels::GpuKernels;
 pub use psf::GpuPsf;

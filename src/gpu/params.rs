@@ -283,3 +283,33 @@ pub struct GlareView {
     /// Padding to 16 bytes.
     pub _pad2: f32,
 }
+
+/// `GlareBake`: one pass of the glare bake (`glare_bake.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GlareBake {
+    /// Samples per side (the PSF's at level 0; the level's in a mip pass).
+    pub n: u32,
+    /// The PSF's first sample in its intensity buffer.
+    pub offset: u32,
+    /// Half-width of the core left out, samples.
+    pub core_half_width: u32,
+    /// 1: the radial cos² taper of a single window.
+    pub taper: u32,
+    /// The atlas layer written.
+    pub layer: u32,
+    /// Which of the bake's peaks is this PSF's.
+    pub peak_index: u32,
+    /// Mip pass: the level above's first texel in the scratch buffer.
+    pub src: u32,
+    /// Mip pass: this level's first texel in the scratch buffer.
+    pub dst: u32,
+    /// The slot's scale per unit of peak intensity.
+    pub scale_per_peak: f32,
+    /// Padding to 16 bytes.
+    pub _pad0: f32,
+    /// Padding to 16 bytes.
+    pub _pad1: f32,
+    /// Padding to 16 bytes.
+    pub _pad2: f32,
+}

@@ -181,6 +181,12 @@ pub(crate) fn draw_glare_quads(
                     base_color: Color::BLACK,
                     emissive: LinearRgba::rgb(nits * color.x, nits * color.y, nits * color.z),
                     emissive_texture: Some(image.clone()),
+                    // Light is light: the camera's exposure scales the glare
+                    // as it scales every lit surface (Bevy's default, 0,
+                    // writes an emissive's nits into the HDR target as they
+                    // are, which drew the glare 1/exposure too bright:
+                    // 1000× at the default ev100 of 9.7).
+                    emissive_exposure_weight: 1.0,
                     alpha_mode: AlphaMode::Add,
                     // Lit, because an unlit material ignores its emissive;
                     // black with no specular (F0 = 0.16·reflectance² = 0), so

@@ -24,7 +24,7 @@ use bevy::render::renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery
 use bevy::render::sync_component::SyncComponent;
 use bevy::render::view::{ExtractedView, ViewTarget};
 use bevy::render::{Render, RenderApp, RenderSystems};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 impl SyncComponent for GlareInstances {
     type Target = (Self, GlarePassView);
@@ -34,9 +34,8 @@ impl SyncComponent for GlareInstances {
 #[derive(Component)]
 pub struct GlarePassView(GlareViewPass);
 
-/// What the glare pass did in the last frame the render world prepared
-/// (a render-world resource, for tests and tools).
-#[derive(Resource, Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// What the glare pass did in the last frame the render world prepared.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct GlarePassStats {
     /// PSFs in the atlas (slots in use).
     pub atlas_slots: usize,
@@ -54,6 +53,25 @@ pub struct GlarePassStats {
     pub draws: usize,
     /// Views whose glare pass records a render pass this frame.
     pub passes: usize,
+}
+
+/// [`GlarePassStats`] as the render world last wrote them, readable from
+/// the main world (a resource in both, sharing one value: with pipelined
+/// rendering the render world runs on its own thread, a frame behind).
+#[derive(Resource, Clone, Default)]
+pub struct GlarePassReport(Arc<Mutex<GlarePassStats>>);
+
+impl GlarePassReport {
+    /// The glare pass's last prepared frame.
+    pub fn last(&self) -> GlarePassStats {
+        self.0.lock().map(|s| *s).unwrap_or_default()
+    }
+
+    fn set(&self, stats: GlarePassStats) {
+        if let Ok(mut s) = self.0.lock() {
+            *s = stats;
+        }
+    }
 }
 
 /// A PSF's slot and whether a view drew it this frame.
@@ -83,8 +101,10 @@ impl Plugin for GlarePassPlugin {
         }
         app.add_plugins(ExtractComponentPlugin::<GlareInstances>::default());
         let work = app.world().get_resource::<PluginWork>().cloned().unwrap_or_default();
+        let report = GlarePassReport::default();
+        app.insert_resource(report.clone());
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
-        render_app.insert_resource(work).init_resource::<GlarePassStats>();
+        render_app.insert_resource(work).insert_resource(report);
         render_app
             .add_systems(Render, prepare_glare_pass.in_set(RenderSystems::PrepareResources))
             .add_systems(Core3d, glare_pass.before(bloom).before(tonemapping).in_set(Core3dSystems::PostProcess));
@@ -101,7 +121,7 @@ fn prepare_glare_pass(
     queue: Res<RenderQueue>,
     mut views: Query<(Entity, &ExtractedView, &GlareInstances, Option<&mut GlarePassView>)>,
     state: Option<ResMut<GlareAtlasState>>,
-    mut stats: ResMut<GlarePassStats>,
+    report: Res<GlarePassReport>,
     mut warned: Local<HashSet<String>>,
     work: Res<PluginWork>,
 ) {
@@ -112,14 +132,14 @@ fn prepare_glare_pass(
         Some(s) if !device.is_changed() => s,
         _ => {
             if views.is_empty() {
-                *stats = GlarePassStats::default();
+                report.set(GlarePassStats::default());
                 return;
             }
             let kernels = GpuKernels::new(device.wgpu_device());
             let atlas = GlareAtlas::new(device.wgpu_device());
             commands.insert_resource(GlareAtlasState { kernels, atlas, slots: HashMap::new() });
             // Ready next frame; this one draws nothing new.
-            *stats = GlarePassStats::default();
+            report.set(GlarePassStats::default());
             return;
         }
     };
@@ -216,7 +236,7 @@ fn prepare_glare_pass(
     frame.atlas_slots = atlas.occupied();
     frame.atlas_capacity = atlas.capacity();
     frame.atlas_bytes = atlas.memory_bytes();
-    *stats = frame;
+    report.set(frame);
 }
 
 /// The per-view pass: records the view's instanced draws into its HDR

@@ -92,16 +92,10 @@ impl HeadlessRenderer {
         self.apps.main.world_mut()
     }
 
-    /// The render world (as the last frame left it).
-    pub fn render_world(&self) -> Option<&World> {
-        use bevy::app::AppLabel;
-        self.apps.sub_apps.get(&bevy::render::RenderApp.intern()).map(|a| a.world())
-    }
-
-    /// What the glare pass did in the last frame (None before the render
-    /// world has run it).
+    /// What the glare pass did in the last frame the render world prepared
+    /// (None in an app without the glare pass).
     pub fn glare_pass_stats(&self) -> Option<crate::GlarePassStats> {
-        self.render_world()?.get_resource::<crate::GlarePassStats>().copied()
+        self.world().get_resource::<crate::GlarePassReport>().map(|r| r.last())
     }
 
     /// Runs one frame (main and render world) and waits for the GPU.
@@ -255,7 +249,10 @@ pub fn render_headlight_scene(
         let [r, g, b] = HEADLIGHT_NITS;
         let hot = world
             .resource_mut::<Assets<StandardMaterial>>()
-            .add(StandardMaterial { emissive: LinearRgba::rgb(r, g, b), ..default() });
+            // Exposed like every other light in the scene (Bevy's default
+            // weight, 0, shows an emissive's nits as they are), so that the
+            // lamp, the road it lights and its glare share one scale.
+            .add(StandardMaterial { emissive: LinearRgba::rgb(r, g, b), emissive_exposure_weight: 1.0, ..default() });
         let mut light = world.spawn((
             Mesh3d(bulb),
             MeshMaterial3d(hot),

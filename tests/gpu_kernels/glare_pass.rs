@@ -151,6 +151,17 @@ fn brightness_is_clamped_and_non_finite_light_draws_nothing() {
     let got =
         draw(&kernels, &queue, &atlas, &flat_view(1000.0), &[(slot.page, instance(1.0, [1.0; 3], f32::NAN, 0))], n);
     assert!(got.iter().all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0), "NaN light adds nothing");
+    // A frame that changes nothing writes nothing; a changed instance writes
+    // the instances alone.
+    let mut pass = GlareViewPass::new(&kernels, wgpu::TextureFormat::Rgba16Float).unwrap();
+    let one = [(slot.page, instance(1.0, [1.0; 3], 2.0, 0))];
+    assert_eq!(pass.prepare(&queue, &atlas, &flat_view(1000.0), &one).upload_bytes, 48 + 80);
+    assert_eq!(pass.prepare(&queue, &atlas, &flat_view(1000.0), &one).upload_bytes, 0);
+    let brighter = [(slot.page, instance(1.0, [1.0; 3], 3.0, 0))];
+    assert_eq!(pass.prepare(&queue, &atlas, &flat_view(1000.0), &brighter).upload_bytes, 48);
+    assert_eq!((pass.instance_count(), pass.draw_count()), (1, 1));
+    assert_eq!(pass.prepare(&queue, &atlas, &flat_view(1000.0), &[]).upload_bytes, 0);
+    assert_eq!((pass.instance_count(), pass.draw_count()), (0, 0), "nothing to draw: no pass");
     // An instance of a page the atlas lacks is dropped, and nothing is drawn.
     let got = draw(&kernels, &queue, &atlas, &flat_view(1000.0), &[(5, instance(1.0, [1.0; 3], 1.0, 0))], n);
     assert!(got.iter().all(|p| p[0] == 0.0));

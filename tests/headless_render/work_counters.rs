@@ -6,6 +6,7 @@
 //! the PSFs hold, a static scene with parked wipers costs no readback, no
 //! dispatch and no upload on either path, only some CPU time.
 
+use bevy::prelude::*;
 use bevy_windshield_diffraction::WindshieldResidue;
 use bevy_windshield_diffraction::prelude::*;
 
@@ -37,21 +38,41 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
         drawn = glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some());
     }
     assert!(drawn, "four PSFs within 20 frames");
-    for _ in 0..10 {
+    for frame in 0..10 {
         r.step().unwrap();
         let world = r.world_mut();
         let s = world.query::<&WindshieldStats>().single(world).unwrap();
         add(&mut still, s);
+        // The glare pass: one draw of the four held PSFs, nothing refilled
+        // (the render world runs on its own thread, up to a frame behind).
+        let pass = r.glare_pass_stats().expect("the glare pass ran");
+        if frame < 2 {
+            continue;
+        }
+        assert_eq!((pass.instances, pass.draws, pass.passes), (4, 1, 1), "{pass:?}");
+        assert_eq!((pass.atlas_slots, pass.slots_filled, pass.slots_freed), (4, 0, 0), "{pass:?}");
     }
+    // The lights go: the glare pass records nothing and its slots are freed.
     // What the wiper state on the GPU is: every blade's 1 µm cell means
     // (f32) and every wiper's chatter terms (16 bytes each).
     let world = r.world_mut();
-    let residue = world.query::<&WindshieldResidue>().single(world).unwrap();
-    let wipers = residue.wipers();
-    let state: usize = (0..wipers.wipers().len())
-        .map(|w| wipers.wipers()[w].blade.cell_means().len() * 4 + wipers.chatter_terms(w).len() * 16)
-        .sum();
-    (warm, still, timed, state)
+    let lights: Vec<Entity> = world.query_filtered::<Entity, With<PointLight>>().iter(world).collect();
+    let wiper_state = {
+        let residue = world.query::<&WindshieldResidue>().single(world).unwrap();
+        let wipers = residue.wipers();
+        (0..wipers.wipers().len())
+            .map(|w| wipers.wipers()[w].blade.cell_means().len() * 4 + wipers.chatter_terms(w).len() * 16)
+            .sum()
+    };
+    for l in lights {
+        world.despawn(l);
+    }
+    for _ in 0..3 {
+        r.step().unwrap();
+    }
+    let pass = r.glare_pass_stats().expect("the glare pass ran");
+    assert_eq!((pass.instances, pass.draws, pass.passes, pass.atlas_slots), (0, 0, 0, 0), "no source: {pass:?}");
+    (warm, still, timed, wiper_state)
 }
 
 #[test]

@@ -1,0 +1,251 @@
+//! [`GlareBaker`]: PSFs already on the GPU (an intensity buffer, any
+//! scale) baked into their [`GlareAtlas`] slots on the GPU, as the CPU
+//! bakes a PSF's texture: the core removed, a single window tapered, the
+//! samples over their peak, f16, the whole 2×2-mean mip chain, and the
+//! slot's scale (the peak × the caller's factor). Nothing goes through the
+//! CPU but the passes' parameters (48 bytes a level).
+//!
+//! Per PSF: one peak pass, one level-0 pass and one pass per further mip
+//! level (log₂ n + 2 dispatches, 10 at 256²).
+
+use super::glare_atlas::{AtlasSlot, GlareAtlas};
+use super::kernels::{GpuKernels, Kernel};
+use super::params::GlareBake;
+use super::work::GpuWork;
+
+/// One PSF to bake.
+#[derive(Debug, Clone, Copy)]
+pub struct BakeJob<'a> {
+    /// The buffer holding its intensity (f32, row-major, index ⌊n/2⌋ the
+    /// source's direction, any positive scale).
+    pub intensity: &'a wgpu::Buffer,
+    /// Its first sample in that buffer.
+    pub offset: u32,
+    /// Samples per side (a power of two: the slot's side).
+    pub n: u32,
+    /// Half-width of the core left out, samples (2 for a single window,
+    /// 0 for a multi-scale PSF).
+    pub core_half_width: u32,
+    /// Whether the radial cos² taper is applied (single windows).
+    pub taper: bool,
+    /// The slot's scale per unit of the peak intensity: what turns the
+    /// peak (in the buffer's units) into τ × the peak's share of the light.
+    pub scale_per_peak: f32,
+    /// Where it goes.
+    pub slot: AtlasSlot,
+}
+
+/// Uniform slots are this far apart (wgpu's default
+/// `min_uniform_buffer_offset_alignment`).
+const SLOT_BYTES: u64 = 256;
+
+/// The bake's pipelines and scratch buffers on one device.
+pub struct GlareBaker {
+    kernels: GpuKernels,
+    params: wgpu::Buffer,
+    params_slots: u64,
+    peaks: wgpu::Buffer,
+    peaks_len: u64,
+    scratch: wgpu::Buffer,
+    scratch_len: u64,
+}
+
+impl GlareBaker {
+    /// A baker on `kernels`' device (pipelines compiled on first use).
+    pub fn new(kernels: &GpuKernels) -> Self {
+        let mut baker = Self {
+            kernels: kernels.clone(),
+            params: kernels.buffer(16, wgpu::BufferUsages::UNIFORM, "windshield:glare_bake:params"),
+            params_slots: 0,
+            peaks: kernels.buffer(16, wgpu::BufferUsages::STORAGE, "windshield:glare_bake:peaks"),
+            peaks_len: 0,
+            scratch: kernels.buffer(16, wgpu::BufferUsages::STORAGE, "windshield:glare_bake:scratch"),
+            scratch_len: 0,
+        };
+        baker.reserve(1, 1, 1);
+        baker
+    }
+
+    fn reserve(&mut self, params_slots: u64, peaks: u64, scratch: u64) {
+        if params_slots > self.params_slots {
+            self.params_slots = params_slots.next_power_of_two();
+            self.params = self.kernels.buffer(
+                (self.params_slots * SLOT_BYTES) as usize,
+                wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                "windshield:glare_bake:params",
+            );
+        }
+        if peaks > self.peaks_len {
+            self.peaks_len = peaks.next_power_of_two();
+            self.peaks = self.kernels.buffer(
+                (4 * self.peaks_len) as usize,
+                wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                "windshield:glare_bake:peaks",
+            );
+        }
+        if scratch > self.scratch_len {
+            self.scratch_len = scratch;
+            self.scratch = self.kernels.buffer(
+                (4 * scratch) as usize,
+                wgpu::BufferUsages::STORAGE,
+                "windshield:glare_bake:scratch",
+            );
+        }
+    }
+
+    /// Records the bake of every job into `encoder` (submit it to run
+    /// them). Refuses, before recording anything, a job whose side is not
+    /// its slot's page's, whose samples overrun its buffer, or whose scale
+    /// factor is not finite and ≥ 0.
+    pub fn encode(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        atlas: &GlareAtlas,
+        jobs: &[BakeJob<'_>],
+    ) -> Result<GpuWork, String> {
+        let mut levels_total = 0u64;
+        let mut scratch = 0u64;
+        for (i, j) in jobs.iter().enumerate() {
+            let side =
+                atlas.side(j.slot.page).ok_or_else(|| format!("glare bake: job {i}: no atlas page {}", j.slot.page))?;
+            if side != j.n {
+                return Err(format!("glare bake: job {i}: n = {} but its slot's page holds side {side}", j.n));
+            }
+            let need = 4 * (j.offset as u64 + j.n as u64 * j.n as u64);
+            if need > j.intensity.size() {
+                return Err(format!(
+                    "glare bake: job {i}: samples {}..{} overrun a buffer of {} bytes",
+                    j.offset,
+                    j.offset as u64 + (j.n as u64).pow(2),
+                    j.intensity.size()
+                ));
+            }
+            if !(j.scale_per_peak.is_finite() && j.scale_per_peak >= 0.0) {
+                return Err(format!("glare bake: job {i}: scale_per_peak {} must be finite and ≥ 0", j.scale_per_peak));
+            }
+            levels_total += (j.n.trailing_zeros() + 1) as u64;
+            scratch = scratch.max((0..=j.n.trailing_zeros()).map(|k| ((j.n >> k) as u64).pow(2)).sum());
+        }
+        if jobs.is_empty() {
+            return Ok(GpuWork::default());
+        }
+        self.reserve(levels_total, jobs.len() as u64, scratch);
+        // Every pass's parameters, one uniform slot each.
+        let mut params = vec![0u8; (levels_total * SLOT_BYTES) as usize];
+        let mut slot_of = Vec::with_capacity(jobs.len());
+        let mut next = 0u64;
+        for (i, j) in jobs.iter().enumerate() {
+            let levels = j.n.trailing_zeros() + 1;
+            slot_of.push(next);
+            let (mut src, mut dst) = (0u32, 0u32);
+            for level in 0..levels {
+                let side = j.n >> level;
+                if level > 0 {
+                    src = dst;
+                    dst += (side * 2) * (side * 2);
+                }
+                let p = GlareBake {
+                    n: if level == 0 { j.n } else { side },
+                    offset: j.offset,
+                    core_half_width: j.core_half_width,
+                    taper: u32::from(j.taper),
+                    layer: j.slot.layer,
+                    peak_index: i as u32,
+                    src,
+                    dst,
+                    scale_per_peak: j.scale_per_peak,
+                    ..Default::default()
+                };
+                let at = ((next + level as u64) * SLOT_BYTES) as usize;
+                params[at..at + size_of::<GlareBake>()].copy_from_slice(bytemuck::bytes_of(&p));
+            }
+            next += levels as u64;
+        }
+        queue.write_buffer(&self.params, 0, &params);
+        encoder.clear_buffer(&self.peaks, 0, Some(4 * jobs.len() as u64));
+        let uniform = |slot: u64| {
+            wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                buffer: &self.params,
+                offset: slot * SLOT_BYTES,
+                size: wgpu::BufferSize::new(size_of::<GlareBake>() as u64),
+            })
+        };
+        let device = self.kernels.device();
+        let group = |pipeline: &wgpu::ComputePipeline, entries: &[wgpu::BindGroupEntry<'_>]| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("windshield:glare_bake"),
+                layout: &pipeline.get_bind_group_layout(0),
+                entries,
+            })
+        };
+        let peak_pipeline = self.kernels.compute(Kernel::GlarePeak);
+        let level0_pipeline = self.kernels.compute(Kernel::GlareLevel0);
+        let mip_pipeline = self.kernels.compute(Kernel::GlareMip);
+        let mut dispatches = 0u32;
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("windshield:glare_bake"),
+            timestamp_writes: None,
+        });
+        for (i, j) in jobs.iter().enumerate() {
+            let Some((_, scales, _)) = atlas.page(j.slot.page) else { continue };
+            let Some(texture) = atlas.texture(j.slot.page) else { continue };
+            let levels = j.n.trailing_zeros() + 1;
+            let view = |level: u32| {
+                texture.create_view(&wgpu::TextureViewDescriptor {
+                    label: Some("windshield:glare_bake:level"),
+                    dimension: Some(wgpu::TextureViewDimension::D2Array),
+                    base_mip_level: level,
+                    mip_level_count: Some(1),
+                    ..Default::default()
+                })
+            };
+            let samples =
+                wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: j.intensity, offset: 0, size: None });
+            let g = group(
+                peak_pipeline,
+                &[
+                    wgpu::BindGroupEntry { binding: 0, resource: uniform(slot_of[i]) },
+                    wgpu::BindGroupEntry { binding: 1, resource: samples.clone() },
+                    wgpu::BindGroupEntry { binding: 2, resource: self.peaks.as_entire_binding() },
+                ],
+            );
+            pass.set_pipeline(peak_pipeline);
+            pass.set_bind_group(0, &g, &[]);
+            pass.dispatch_workgroups(64, 1, 1);
+            let level0 = view(0);
+            let g = group(
+                level0_pipeline,
+                &[
+                    wgpu::BindGroupEntry { binding: 3, resource: self.peaks.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 4, resource: self.scratch.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: scales.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 6, resource: wgpu::BindingResource::TextureView(&level0) },
+                    wgpu::BindGroupEntry { binding: 7, resource: samples },
+                    wgpu::BindGroupEntry { binding: 8, resource: uniform(slot_of[i]) },
+                ],
+            );
+            pass.set_pipeline(level0_pipeline);
+            pass.set_bind_group(0, &g, &[]);
+            pass.dispatch_workgroups(j.n.div_ceil(16), j.n.div_ceil(16), 1);
+            pass.set_pipeline(mip_pipeline);
+            for level in 1..levels {
+                let side = j.n >> level;
+                let out = view(level);
+                let g = group(
+                    mip_pipeline,
+                    &[
+                        wgpu::BindGroupEntry { binding: 9, resource: uniform(slot_of[i] + level as u64) },
+                        wgpu::BindGroupEntry { binding: 10, resource: self.scratch.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 11, resource: wgpu::BindingResource::TextureView(&out) },
+                    ],
+                );
+                pass.set_bind_group(0, &g, &[]);
+                pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), 1);
+            }
+            dispatches += levels + 1;
+        }
+        drop(pass);
+        Ok(GpuWork { readbacks: 0, upload_bytes: params.len() as u64, dispatches })
+    }
+}

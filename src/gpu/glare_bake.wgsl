@@ -1,0 +1,131 @@
+// The glare bake: a PSF's intensity (any scale: the |·|² of a transform,
+// in a buffer on the GPU) into its atlas slot, as the CPU's
+// maths::psf_texture and the optics crate's storage::rgba16f_mip_chain
+// make it on the CPU:
+//   1. glare_peak: the brightest sample outside the core (the direct
+//      image, the central (2k + 1)² samples), untapered: one atomicMax of
+//      each workgroup's maximum (non-negative floats order as their bits).
+//   2. glare_level0: each sample with the core removed and, for a single
+//      window, the radial cos² taper over the outer 40 % of the inscribed
+//      circle, over the peak, as level 0 (f32 in a scratch buffer and f16
+//      in the atlas layer); the slot's scale = peak × scale_per_peak.
+//   3. glare_mip (once per level): the 2×2 mean of the level above in f32,
+//      summed in the CPU's order, stored as f16.
+
+// 1 and 2: the sample's intensity and the peak.
+@group(0) @binding(0) var<uniform> bake: GlareBake;
+@group(0) @binding(1) var<storage, read> bake_intensity: array<f32>;
+@group(0) @binding(2) var<storage, read_write> bake_peak: array<atomic<u32>>;
+
+var<workgroup> wg_max: array<f32, 256>;
+var<workgroup> wg_bad: atomic<u32>;
+
+fn in_core(x: u32, y: u32) -> bool {
+    let c = bake.n / 2u;
+    let k = bake.core_half_width;
+    return max(x, c) - min(x, c) <= k && max(y, c) - min(y, c) <= k;
+}
+
+@compute @workgroup_size(256)
+fn glare_peak(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
+    let total = bake.n * bake.n;
+    var m = 0.0;
+    // Each thread strides over the grid (64 workgroups of 256 threads).
+    for (var i = gid.x; i < total; i += 256u * 64u) {
+        let x = i % bake.n;
+        let y = i / bake.n;
+        let v = bake_intensity[bake.offset + i];
+        // A non-finite sample anywhere (a transform gone wrong) marks the
+        // whole PSF: its peak becomes +Inf and the slot draws nothing. The
+        // test is on the bits: max(NaN, 0) may well be 0.
+        if (bitcast<u32>(v) & 0x7f800000u) == 0x7f800000u {
+            atomicOr(&wg_bad, 1u);
+        } else if !in_core(x, y) {
+            m = max(m, max(v, 0.0));
+        }
+    }
+    wg_max[li] = m;
+    workgroupBarrier();
+    for (var s = 128u; s > 0u; s >>= 1u) {
+        if li < s {
+            wg_max[li] = max(wg_max[li], wg_max[li + s]);
+        }
+        workgroupBarrier();
+    }
+    if li == 0u {
+        // Floats are kept finite (WGSL lets compilers assume so): the mark
+        // is +Inf's bits, written as an integer.
+        let bits = select(bitcast<u32>(wg_max[0]), 0x7f800000u, atomicLoad(&wg_bad) != 0u);
+        atomicMax(&bake_peak[bake.peak_index], bits);
+    }
+}
+
+@group(0) @binding(3) var<storage, read> level0_peak: array<u32>;
+@group(0) @binding(4) var<storage, read_write> level0_scratch: array<f32>;
+@group(0) @binding(5) var<storage, read_write> level0_scales: array<f32>;
+@group(0) @binding(6) var level0_out: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(7) var<storage, read> level0_intensity: array<f32>;
+@group(0) @binding(8) var<uniform> level0_bake: GlareBake;
+
+fn taper(x: u32, y: u32) -> f32 {
+    let p = level0_bake;
+    if p.taper == 0u {
+        return 1.0;
+    }
+    let c = f32(p.n / 2u);
+    let dx = f32(x) - c;
+    let dy = f32(y) - c;
+    let r = sqrt(dx * dx + dy * dy) / c;
+    if r <= 0.6 {
+        return 1.0;
+    }
+    if r >= 1.0 {
+        return 0.0;
+    }
+    let t = cos(1.5707963267948966 * (r - 0.6) / 0.4);
+    return t * t;
+}
+
+@compute @workgroup_size(16, 16)
+fn glare_level0(@builtin(global_invocation_id) id: vec3<u32>) {
+    let p = level0_bake;
+    if id.x >= p.n || id.y >= p.n {
+        return;
+    }
+    let bits = level0_peak[p.peak_index];
+    let finite = (bits & 0x7f800000u) != 0x7f800000u;
+    // The mark's bits never become a float: 0 stands in for them.
+    let peak = bitcast<f32>(select(0u, bits, finite));
+    let inv = select(0.0, 1.0 / max(peak, 1e-38), peak > 0.0);
+    let c = p.n / 2u;
+    let k = p.core_half_width;
+    let core = max(id.x, c) - min(id.x, c) <= k && max(id.y, c) - min(id.y, c) <= k;
+    let i = id.y * p.n + id.x;
+    let v = max(level0_intensity[p.offset + i], 0.0);
+    let w = select(v * taper(id.x, id.y), 0.0, core);
+    // inv is 0 for a PSF marked non-finite: every texel 0, none NaN.
+    let texel = select(0.0, max(w * inv, 0.0), inv > 0.0);
+    level0_scratch[i] = texel;
+    textureStore(level0_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, texel, texel, 1.0));
+    if id.x == 0u && id.y == 0u {
+        level0_scales[p.layer] = peak * p.scale_per_peak;
+    }
+}
+
+@group(0) @binding(9) var<uniform> mip_bake: GlareBake;
+@group(0) @binding(10) var<storage, read_write> mip_scratch: array<f32>;
+@group(0) @binding(11) var mip_out: texture_storage_2d_array<rgba16float, write>;
+
+@compute @workgroup_size(16, 16)
+fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
+    let p = mip_bake;
+    // p.n is this level's side; the level above starts at p.src, this one at p.dst.
+    if id.x >= p.n || id.y >= p.n {
+        return;
+    }
+    let above = 2u * p.n;
+    let at = p.src + 2u * id.y * above + 2u * id.x;
+    let texel = 0.25 * (mip_scratch[at] + mip_scratch[at + 1u] + mip_scratch[at + above] + mip_scratch[at + above + 1u]);
+    mip_scratch[p.dst + id.y * p.n + id.x] = texel;
+    textureStore(mip_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, texel, texel, 1.0));
+}

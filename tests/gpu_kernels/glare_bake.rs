@@ -1,0 +1,232 @@
+//! The glare bake on the GPU (`src/gpu/glare_bake.rs`) against the
+//! drawn glare's definition, computed here on the CPU in f64 and rounded
+//! once through the optics crate's f16 mip chain: the core left out, a
+//! single window's radial cos² taper, the samples over the brightest
+//! sample outside the core, every level the 2×2 mean of the one above; the
+//! slot's scale the peak × the caller's factor.
+
+use super::support::device;
+use bevy_windshield_diffraction::gpu::{AtlasSlot, BakeJob, GlareAtlas, GlareBaker, GpuKernels};
+use bevy_windshield_diffraction::windshield_optics::rng::SplitMix64;
+use bevy_windshield_diffraction::windshield_optics::storage::rgba16f_mip_chain;
+use half::f16;
+use wgpu::util::DeviceExt;
+
+/// A PSF-like intensity: a streak through the centre, a halo and noise,
+/// from about 1e-7 to 1e3 (any scale: the bake normalises it).
+fn intensity(n: usize, seed: u64) -> Vec<f32> {
+    let mut rng = SplitMix64::new(seed);
+    let c = (n / 2) as f64;
+    (0..n * n)
+        .map(|i| {
+            let (x, y) = ((i % n) as f64 - c, (i / n) as f64 - c);
+            let along = 0.8 * x + 0.6 * y;
+            let across = -0.6 * x + 0.8 * y;
+            let r2 = x * x + y * y;
+            let streak = 1e3 * (-across * across / 2.0).exp() / (1.0 + along.abs());
+            let halo = 10.0 / (1.0 + r2);
+            (streak + halo + 1e-7 * (1.0 + rng.next_f64())) as f32
+        })
+        .collect()
+}
+
+/// The drawn glare by its definition: texels (level 0, f32 from f64) and
+/// the peak.
+fn reference(v: &[f32], n: usize, k: usize, taper: bool) -> (Vec<[f32; 3]>, f64) {
+    let c = n / 2;
+    let core = |i: usize| (i / n).abs_diff(c) <= k && (i % n).abs_diff(c) <= k;
+    let peak = (0..n * n).filter(|i| !core(*i)).map(|i| v[i].max(0.0) as f64).fold(0.0, f64::max);
+    let t = |i: usize| {
+        if !taper {
+            return 1.0;
+        }
+        let (y, x) = ((i / n) as f64 - c as f64, (i % n) as f64 - c as f64);
+        let r = (x * x + y * y).sqrt() / c as f64;
+        if r <= 0.6 {
+            1.0
+        } else if r >= 1.0 {
+            0.0
+        } else {
+            (std::f64::consts::FRAC_PI_2 * (r - 0.6) / 0.4).cos().powi(2)
+        }
+    };
+    let level =
+        (0..n * n).map(|i| if core(i) { [0.0; 3] } else { [(v[i].max(0.0) as f64 * t(i) / peak) as f32; 3] }).collect();
+    (level, peak)
+}
+
+/// Every mip level of `slot` as f32 (the red channel) and the slot's scale.
+fn read_slot(kernels: &GpuKernels, queue: &wgpu::Queue, atlas: &GlareAtlas, slot: AtlasSlot) -> (Vec<f32>, f32) {
+    let device = kernels.device();
+    let texture = atlas.texture(slot.page).unwrap();
+    let n = atlas.side(slot.page).unwrap();
+    let mut out = Vec::new();
+    let mut encoder = device.create_command_encoder(&Default::default());
+    let mut reads = Vec::new();
+    for level in 0..=n.trailing_zeros() {
+        let s = n >> level;
+        let row = (8 * s).next_multiple_of(256);
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: (row * s) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: level,
+                origin: wgpu::Origin3d { x: 0, y: 0, z: slot.layer },
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: None },
+            },
+            wgpu::Extent3d { width: s, height: s, depth_or_array_layers: 1 },
+        );
+        reads.push((buffer, s, row));
+    }
+    let (_, scales, _) = atlas.page(slot.page).unwrap();
+    let scale_read = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: 4,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    encoder.copy_buffer_to_buffer(scales, 4 * slot.layer as u64, &scale_read, 0, 4);
+    queue.submit([encoder.finish()]);
+    for (b, _, _) in &reads {
+        b.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+    }
+    scale_read.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+    device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    for (b, s, row) in &reads {
+        let data = b.slice(..).get_mapped_range().to_vec();
+        for y in 0..*s as usize {
+            for x in 0..*s as usize {
+                let o = y * *row as usize + 8 * x;
+                out.push(f16::from_le_bytes([data[o], data[o + 1]]).to_f32());
+            }
+        }
+    }
+    let scale = f32::from_le_bytes(scale_read.slice(..).get_mapped_range()[..4].try_into().unwrap());
+    (out, scale)
+}
+
+fn bake(
+    kernels: &GpuKernels,
+    queue: &wgpu::Queue,
+    atlas: &mut GlareAtlas,
+    psfs: &[(&[f32], usize, u32, bool, f32)],
+) -> Vec<AtlasSlot> {
+    let device = kernels.device();
+    // All PSFs in one buffer, one after another (as a batch's are).
+    let all: Vec<f32> = psfs.iter().flat_map(|p| p.0.iter().copied()).collect();
+    let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("test:intensity"),
+        contents: bytemuck::cast_slice(&all),
+        usage: wgpu::BufferUsages::STORAGE,
+    });
+    let mut slots = Vec::new();
+    let mut jobs = Vec::new();
+    let mut offset = 0u32;
+    for (v, n, k, taper, factor) in psfs {
+        // Filled with zeros first, then baked over on the GPU.
+        let zeros = rgba16f_mip_chain(&vec![[0.0; 3]; n * n], *n);
+        let (slot, _) = atlas.insert(queue, *n as u32, &zeros, 0.0).unwrap();
+        slots.push(slot);
+        jobs.push(BakeJob {
+            intensity: &buffer,
+            offset,
+            n: *n as u32,
+            core_half_width: *k,
+            taper: *taper,
+            scale_per_peak: *factor,
+            slot,
+        });
+        offset += v.len() as u32;
+    }
+    let mut baker = GlareBaker::new(kernels);
+    let mut encoder = device.create_command_encoder(&Default::default());
+    let work = baker.encode(queue, &mut encoder, atlas, &jobs).unwrap();
+    queue.submit([encoder.finish()]);
+    let levels: u32 = psfs.iter().map(|p| (p.1 as u32).trailing_zeros() + 1).sum();
+    assert_eq!(work.readbacks, 0);
+    assert_eq!(work.dispatches, levels + psfs.len() as u32, "a peak pass and a pass per level, per PSF");
+    assert_eq!(work.upload_bytes, 256 * levels as u64, "the passes' parameters alone");
+    slots
+}
+
+#[test]
+fn baked_slots_match_the_drawn_glare_definition() {
+    let Some((kernels, queue)) = device() else { return };
+    let mut atlas = GlareAtlas::new(kernels.device());
+    let cases: Vec<(Vec<f32>, usize, u32, bool, f32)> = vec![
+        (intensity(64, 1), 64, 2, true, 0.5),
+        (intensity(256, 2), 256, 2, true, 1e-6),
+        (intensity(128, 3), 128, 0, false, 3.0),
+    ];
+    let psfs: Vec<(&[f32], usize, u32, bool, f32)> =
+        cases.iter().map(|(v, n, k, t, f)| (v.as_slice(), *n, *k, *t, *f)).collect();
+    let slots = bake(&kernels, &queue, &mut atlas, &psfs);
+    for ((v, n, k, taper, factor), slot) in cases.iter().zip(&slots) {
+        let (got, scale) = read_slot(&kernels, &queue, &atlas, *slot);
+        let (level0, peak) = reference(v, *n, *k as usize, *taper);
+        let chain = rgba16f_mip_chain(&level0, *n);
+        let want: Vec<f32> =
+            (0..chain.len() / 8).map(|i| f16::from_le_bytes([chain[8 * i], chain[8 * i + 1]]).to_f32()).collect();
+        assert_eq!(got.len(), want.len());
+        // Two f16 steps (the GPU's f32 division and sqrt round differently
+        // from the CPU's, and its f16 store may too), and WGSL's cos is
+        // allowed 2^-11 absolute: in the taper's ring that is 2^-11 of the
+        // untapered texel (at most 1).
+        let mut worst = 0.0f32;
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            let bound = w.abs() * 2f32.powi(-10) + if *taper { 2f32.powi(-11) } else { 0.0 } + 2f32.powi(-24);
+            assert!((g - w).abs() <= bound, "n {n}, texel {i}: {g} vs {w}");
+            worst = worst.max((g - w).abs() / w.abs().max(1e-3));
+        }
+        let want_scale = (peak * *factor as f64) as f32;
+        assert!((scale - want_scale).abs() <= want_scale * 1e-6, "n {n}: scale {scale} vs {want_scale}");
+        println!("n {n}: worst texel error {worst:.2e} (relative, above 1e-3), scale {scale:.4e}");
+    }
+}
+
+#[test]
+fn a_non_finite_psf_bakes_to_nothing_and_bad_jobs_are_refused() {
+    let Some((kernels, queue)) = device() else { return };
+    let mut atlas = GlareAtlas::new(kernels.device());
+    let mut v = intensity(32, 9);
+    v[100] = f32::NAN;
+    let slots = bake(&kernels, &queue, &mut atlas, &[(&v, 32, 2, true, 1.0)]);
+    let (got, scale) = read_slot(&kernels, &queue, &atlas, slots[0]);
+    assert_eq!(scale, 0.0, "a NaN PSF draws nothing");
+    assert!(got.iter().all(|t| t.is_finite()), "no non-finite texel reaches the atlas");
+    // Refusals, before anything is recorded.
+    let device = kernels.device();
+    let small = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: 4 * 32 * 32,
+        usage: wgpu::BufferUsages::STORAGE,
+        mapped_at_creation: false,
+    });
+    let job = BakeJob {
+        intensity: &small,
+        offset: 0,
+        n: 32,
+        core_half_width: 2,
+        taper: true,
+        scale_per_peak: 1.0,
+        slot: slots[0],
+    };
+    let mut baker = GlareBaker::new(&kernels);
+    let mut encoder = device.create_command_encoder(&Default::default());
+    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { offset: 1, ..job }]).unwrap_err();
+    assert!(e.contains("overrun"), "{e}");
+    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { n: 16, ..job }]).unwrap_err();
+    assert!(e.contains("n = 16") && e.contains("side 32"), "{e}");
+    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { scale_per_peak: f32::NAN, ..job }]).unwrap_err();
+    assert!(e.contains("scale_per_peak"), "{e}");
+    assert!(baker.encode(&queue, &mut encoder, &atlas, &[job]).is_ok());
+}
