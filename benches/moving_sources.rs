@@ -4,13 +4,17 @@
 //! adapter there is, with the PSF device set to the CPU and to the GPU, at
 //! the interactive and balanced presets and at the interactive preset with
 //! a single window (the PSFs the GPU path computes today: the multi-scale
-//! PSFs of the presets run on the CPU wherever `psf_compute` points).
+//! PSFs of the presets run on the CPU wherever `psf_compute` points), each
+//! drawn by the glare pass; the single window also with the older quads.
 //!
 //! Per frame it reports the median of `WindshieldStats::cpu_time_s` (all
 //! the plugin's CPU time: systems in both worlds and PSF jobs, thread CPU
 //! time), and the means of the GPU readbacks, bytes uploaded, compute
 //! dispatches, PSFs finished (and of those on the GPU) and the GPU time of
-//! the PSF passes where the adapter has timestamp queries. PSFs are waited
+//! the PSF passes where the adapter has timestamp queries, and the median
+//! wall time of the whole frame (Bevy's systems and the GPU's work
+//! included: what the glare pass saves in images and materials shows
+//! there, not in the plugin's own time). PSFs are waited
 //! for within each frame (`PsfScheduling::WithinFrame`), so every frame
 //! pays for its 16 PSFs and a seed gives the same work on any machine.
 //!
@@ -21,6 +25,7 @@
 use bevy::camera::RenderTarget;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
+use bevy_windshield_diffraction::PerSourceDrawing;
 use bevy_windshield_diffraction::prelude::*;
 use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 use std::time::Duration;
@@ -53,6 +58,8 @@ fn sweep(mut lights: Query<(&mut Transform, &Mover)>, mut frame: Local<u32>) {
 struct Row {
     name: &'static str,
     device: PsfCompute,
+    drawing: PerSourceDrawing,
+    wall_ms: f64,
     cpu_ms: f64,
     readbacks: f64,
     upload_kib: f64,
@@ -62,10 +69,11 @@ struct Row {
     gpu_ms: f64,
 }
 
-fn run(name: &'static str, preset: Windshield, device: PsfCompute, frames: usize) -> Row {
+fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerSourceDrawing, frames: usize) -> Row {
     let shield = Windshield { psf_compute: device, ..preset };
     let mut r = HeadlessRenderer::new(320, 180, move |app, target| {
         app.insert_resource(PsfScheduling::WithinFrame)
+            .insert_resource(drawing)
             .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
             .add_systems(Update, sweep);
         let world = app.world_mut();
@@ -85,11 +93,14 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, frames: usize
     }
     let (mut cpu, mut readbacks, mut upload, mut dispatches, mut psfs, mut on_gpu, mut gpu_s) =
         (Vec::new(), 0, 0, 0, 0, 0, 0.0);
+    let mut wall = Vec::new();
     for _ in 0..frames {
+        let start = std::time::Instant::now();
         if let Err(e) = r.step() {
             eprintln!("{name}: {e}");
             break;
         }
+        wall.push(start.elapsed().as_secs_f64());
         let world = r.world_mut();
         let Ok(s) = world.query::<&WindshieldStats>().single(world) else { continue };
         cpu.push(s.cpu_time_s as f64);
@@ -104,6 +115,8 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, frames: usize
     Row {
         name,
         device,
+        drawing,
+        wall_ms: 1e3 * median(wall),
         cpu_ms: 1e3 * median(cpu),
         readbacks: per(readbacks),
         upload_kib: per(upload) / 1024.0,
@@ -124,24 +137,37 @@ fn main() {
     let configs = [
         ("interactive", Windshield::INTERACTIVE),
         ("balanced", Windshield::BALANCED),
-        ("interactive, single window", single),
+        ("interactive, single window", single.clone()),
     ];
     let mut rows = Vec::new();
     for (name, preset) in configs {
         for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
-            rows.push(run(name, preset.clone(), device, frames));
+            rows.push(run(name, preset.clone(), device, PerSourceDrawing::AtlasPass, frames));
         }
+    }
+    for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
+        rows.push(run("interactive, single window", single.clone(), device, PerSourceDrawing::Quads, frames));
     }
     println!("{SOURCES} sources crossing the glass every frame, {frames} frames each, per frame:");
     println!();
     println!(
-        "| preset | PSF device | CPU time ms (median) | PSFs | on GPU | readbacks | upload KiB | dispatches | GPU PSF passes ms |"
+        "| preset | PSF device | drawn by | CPU time ms (median) | frame wall ms (median) | PSFs | on GPU | readbacks | upload KiB | dispatches | GPU PSF passes ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {:?} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
-            r.name, r.device, r.cpu_ms, r.psfs, r.on_gpu, r.readbacks, r.upload_kib, r.dispatches, r.gpu_ms
+            "| {} | {:?} | {:?} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
+            r.name,
+            r.device,
+            r.drawing,
+            r.cpu_ms,
+            r.wall_ms,
+            r.psfs,
+            r.on_gpu,
+            r.readbacks,
+            r.upload_kib,
+            r.dispatches,
+            r.gpu_ms
         );
     }
 }

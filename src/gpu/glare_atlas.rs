@@ -46,6 +46,7 @@ pub struct GlareAtlas {
     device: wgpu::Device,
     pages: Vec<Page>,
     max_layers: u32,
+    id: u64,
 }
 
 /// Mip levels of a side-`n` texture down to 1×1 (the optics crate's chain).
@@ -61,7 +62,24 @@ pub fn mip_chain_bytes(side: u32) -> u64 {
 impl GlareAtlas {
     /// An empty atlas on `device` (pages are made as PSFs arrive).
     pub fn new(device: &wgpu::Device) -> Self {
-        Self { device: device.clone(), pages: Vec::new(), max_layers: device.limits().max_texture_array_layers }
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        Self {
+            device: device.clone(),
+            pages: Vec::new(),
+            max_layers: device.limits().max_texture_array_layers,
+            id: NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+        }
+    }
+
+    /// This atlas's identity, unique in the process: a slot kept across a
+    /// device's loss names the atlas it belongs to.
+    pub fn id(&self) -> u64 {
+        self.id
+    }
+
+    /// The device the atlas lives on.
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
     }
 
     /// Slots in use, over all pages.
@@ -123,7 +141,7 @@ impl GlareAtlas {
         if !(scale.is_finite() && scale >= 0.0) {
             return Err(format!("glare atlas: scale {scale} must be finite and ≥ 0"));
         }
-        let slot = self.allocate(queue, side)?;
+        let slot = self.reserve(queue, side)?;
         let page = &self.pages[slot.page];
         let mut offset = 0usize;
         for level in 0..page.mips {
@@ -159,8 +177,17 @@ impl GlareAtlas {
         }
     }
 
-    /// A free layer in the page of `side`, made or grown as needed.
-    fn allocate(&mut self, queue: &wgpu::Queue, side: u32) -> Result<AtlasSlot, String> {
+    /// A free slot of `side` for a PSF written on the GPU (its texels and
+    /// scale as they were: [`super::GlareBaker`] fills them), its page made
+    /// or grown as needed. Refuses a side that is not a power of two or
+    /// larger than the device's textures.
+    pub fn reserve(&mut self, queue: &wgpu::Queue, side: u32) -> Result<AtlasSlot, String> {
+        if !side.is_power_of_two() || side > self.device.limits().max_texture_dimension_2d {
+            return Err(format!(
+                "glare atlas: side {side} must be a power of two no larger than {}",
+                self.device.limits().max_texture_dimension_2d
+            ));
+        }
         let page = match self.pages.iter().position(|p| p.side == side) {
             Some(i) => i,
             None => {

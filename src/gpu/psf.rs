@@ -76,6 +76,8 @@ impl Masks<'_> {
 enum Output<'a> {
     Intensity,
     Spectral(&'a [SpectralWeight]),
+    /// The intensities left in the plan's intensity buffer, not read back.
+    Resident,
 }
 
 impl GpuPsf {
@@ -186,6 +188,32 @@ impl GpuPsf {
         with_chirp: bool,
     ) -> Result<Vec<Vec<f32>>, String> {
         self.intensities(queue, Masks::OnDevice(count), pitch_m, wavelength_m, distance_m, with_chirp)
+    }
+
+    /// [`GpuPsf::psf_batch_on_device_blocking`] with the intensities left
+    /// on the GPU, in [`GpuPsf::intensity_buffer`] (mask b's from sample
+    /// b·N²): submitted, nothing read back, nothing waited for. Work
+    /// submitted later on the same queue sees them; the plan's next run
+    /// overwrites them. Its passes are not timed (reading the times would
+    /// be a readback).
+    pub fn psf_batch_on_device_resident(
+        &self,
+        queue: &wgpu::Queue,
+        count: usize,
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+    ) -> Result<(), String> {
+        self.run(queue, Masks::OnDevice(count), pitch_m, wavelength_m, distance_m, with_chirp, Output::Resident)
+            .map(|_| ())
+    }
+
+    /// The buffer the intensities are written to: f32, N² per mask, the
+    /// source's direction at index ⌊N/2⌋ of each, scaled as
+    /// [`GpuPsf::psf_blocking`] returns them.
+    pub fn intensity_buffer(&self) -> &wgpu::Buffer {
+        &self.intensity
     }
 
     /// Every mask's intensity, one `Vec` per mask.
@@ -303,7 +331,7 @@ impl GpuPsf {
         queue.write_buffer(&self.chirp, 0, bytemuck::cast_slice(&table));
         let wavelengths = match output {
             Output::Spectral(rows) => rows.len() as u32,
-            Output::Intensity => 0,
+            Output::Intensity | Output::Resident => 0,
         };
         let params = PsfParams {
             n: n as u32,
@@ -331,7 +359,8 @@ impl GpuPsf {
         let groups = (n as u32).div_ceil(16);
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
-        let stamps = self.timer.as_ref().map(|t| &t.stamps);
+        let resident = matches!(output, Output::Resident);
+        let stamps = self.timer.as_ref().map(|t| &t.stamps).filter(|_| !resident);
         let pass2d = |encoder: &mut wgpu::CommandEncoder,
                       label,
                       pipeline: &wgpu::ComputePipeline,
@@ -369,11 +398,20 @@ impl GpuPsf {
                 encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (count * n * n * 4) as u64);
                 None
             }
+            Output::Resident => None,
         };
         if let Some(t) = stamps {
             t.resolve(&mut encoder);
         }
         queue.submit([encoder.finish()]);
+        if resident {
+            self.last_work.set(GpuWork {
+                readbacks: 0,
+                upload_bytes: (table.len() * 8 + std::mem::size_of::<PsfParams>()) as u64,
+                dispatches: 2 + self.fft.dispatches(),
+            });
+            return Ok(Vec::new());
+        }
         let mut raw = read_back(device, spectral_buffers.map_or(&self.readback, |b| &b.readback))?;
         if spectral_buffers.is_none() {
             raw.truncate(count * n * n * 4); // the PSFs asked for, not the whole batch
@@ -383,7 +421,7 @@ impl GpuPsf {
         }
         let weight_bytes = match output {
             Output::Spectral(rows) => std::mem::size_of_val(rows),
-            Output::Intensity => 0,
+            Output::Intensity | Output::Resident => 0,
         };
         self.last_work.set(GpuWork {
             readbacks: 1 + u32::from(self.timer.is_some()),

@@ -60,7 +60,12 @@ impl SourceGlare {
     /// The PSF's transmitted fraction × its peak's share of the light:
     /// what turns a peak-normalised texel back into light (the atlas slot's
     /// scale).
+    /// 0 for a PSF baked on the GPU ([`GlarePsf::is_resident`]): its slot
+    /// holds the scale, which the CPU never sees.
     pub fn psf_scale(&self) -> f32 {
+        if self.psf.is_resident() {
+            return 0.0;
+        }
         let peak = match &self.psf.texture {
             Some(t) => t.1,
             // Every job bakes its texture; a PSF made elsewhere is baked here.

@@ -10,6 +10,7 @@
 //! clears every mesh) is forgotten and drawn anew, never written to.
 
 use super::glare_instances::{GLARE_QUAD_DISTANCE_M, GlareInstances, glare_luminance_nits};
+use super::psf::cache::PsfCache;
 use super::sources::GlareSprite;
 use crate::maths::GlarePsf;
 use crate::maths::psf_texture::psf_image;
@@ -104,6 +105,7 @@ pub(crate) fn draw_glare_quads(
             Option<&mut GlareSprites>,
             Option<&RenderLayers>,
             Option<&mut WindshieldStats>,
+            Option<&mut PsfCache>,
         ),
         Without<GlareSprite>,
     >,
@@ -123,7 +125,7 @@ pub(crate) fn draw_glare_quads(
             commands.entity(sprite).try_despawn();
         }
     }
-    for (camera, camera_gt, glare, sprites, layers, stats) in &mut cameras {
+    for (camera, camera_gt, glare, sprites, layers, stats, mut cache) in &mut cameras {
         // Bytes of the glare textures made this frame (Bevy uploads each
         // whole, its mip chain with it).
         let mut texture_bytes = 0;
@@ -166,6 +168,14 @@ pub(crate) fn draw_glare_quads(
         sprites.frame = sprites.frame.wrapping_add(1);
         let frame = sprites.frame;
         for s in &glare.sources {
+            // Baked on the GPU for the glare pass: a quad needs its texture on
+            // the CPU, so the source's PSF is made again, read back.
+            if s.psf.is_resident() {
+                if let Some(cache) = cache.as_deref_mut() {
+                    cache.recompute_resident(s.source);
+                }
+                continue;
+            }
             let illuminance_lux = s.illuminance_lux;
             let mut make_assets = |psf: &Arc<GlarePsf>| {
                 let (image, _) = psf_image(psf);

@@ -1,7 +1,57 @@
 //! [`GlarePsf`]: one source's PSF as the plugin keeps and draws it.
 
-use crate::gpu::{GpuWork, PassTimes};
-use std::sync::Arc;
+use crate::gpu::{AtlasSlot, GlareAtlas, GpuWork, PassTimes};
+use bevy::prelude::Resource;
+use std::sync::{Arc, Mutex};
+
+/// The device's glare atlas, shared by the render world's glare pass (which
+/// fills slots from CPU PSFs and draws them) and the PSF jobs (which bake
+/// GPU PSFs into slots on the GPU): a resource in both worlds, holding one
+/// atlas, made by whichever needs it first.
+#[derive(Resource, Clone, Default)]
+pub struct AtlasHandle(pub(crate) Arc<Mutex<Option<GlareAtlas>>>);
+
+impl AtlasHandle {
+    /// Runs `work` on the atlas of `device`, made if there is none or if the
+    /// one there is another device's (a device lost and made again).
+    pub(crate) fn with<R>(&self, device: &wgpu::Device, work: impl FnOnce(&mut GlareAtlas) -> R) -> Result<R, String> {
+        let mut atlas = self.0.lock().map_err(|_| "glare atlas poisoned".to_string())?;
+        if atlas.as_ref().is_none_or(|a| a.device() != device) {
+            *atlas = Some(GlareAtlas::new(device));
+        }
+        Ok(work(atlas.as_mut().ok_or("glare atlas missing")?))
+    }
+}
+
+/// A PSF's slot in the atlas, freed when the last holder drops it.
+pub struct ResidentSlot {
+    pub(crate) atlas: AtlasHandle,
+    /// The atlas it was given by (a newer atlas never frees it).
+    pub(crate) atlas_id: u64,
+    pub(crate) slot: AtlasSlot,
+}
+
+impl Drop for ResidentSlot {
+    fn drop(&mut self) {
+        if let Ok(mut atlas) = self.atlas.0.lock()
+            && let Some(a) = atlas.as_mut().filter(|a| a.id() == self.atlas_id)
+        {
+            a.remove(self.slot);
+        }
+    }
+}
+
+impl std::fmt::Debug for ResidentSlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "ResidentSlot {{ atlas {}, {:?} }}", self.atlas_id, self.slot)
+    }
+}
+
+impl PartialEq for ResidentSlot {
+    fn eq(&self, o: &Self) -> bool {
+        self.atlas_id == o.atlas_id && self.slot == o.slot
+    }
+}
 
 /// A source's glare PSF, ready to draw.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,6 +103,9 @@ pub struct GlarePsf {
     /// Its glare texture (Rgba16Float bytes) and peak, made by the job so
     /// that the frame only uploads it.
     pub(crate) texture: Option<Arc<(Vec<u8>, f32)>>,
+    /// Where a PSF that never left the GPU lives: baked into this atlas
+    /// slot there (see [`GlarePsf::is_resident`]).
+    pub(crate) resident: Option<Arc<ResidentSlot>>,
 }
 
 impl GlarePsf {
@@ -82,7 +135,17 @@ impl GlarePsf {
             gpu_passes: None,
             gpu_error: None,
             texture: None,
+            resident: None,
         }
+    }
+
+    /// Whether this PSF lives on the GPU only: computed there and baked
+    /// into its atlas slot there, never read back. Its `intensity` is then
+    /// empty and its `transmitted_fraction` 0 (the slot holds its
+    /// brightness); the glare pass draws it, the quads and the convolution
+    /// do not use it.
+    pub fn is_resident(&self) -> bool {
+        self.resident.is_some()
     }
 }
 

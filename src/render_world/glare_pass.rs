@@ -8,9 +8,10 @@
 //! (`windshield/glare_pass`). A view with nothing to draw records no pass.
 
 use crate::gpu::params::{GlareInstance, GlareView};
-use crate::gpu::{AtlasSlot, GlareAtlas, GlareViewPass, GpuKernels};
+use crate::gpu::{AtlasSlot, GlareViewPass, GpuKernels};
 use crate::main_world::glare_instances::{GLARE_QUAD_DISTANCE_M, GlareInstances, glare_luminance_nits};
 use crate::maths::GlarePsf;
+use crate::maths::glare_psf::AtlasHandle;
 use crate::maths::psf_texture::psf_texture;
 use crate::stats::PluginWork;
 use bevy::core_pipeline::schedule::{Core3d, Core3dSystems};
@@ -80,13 +81,15 @@ struct SlotRecord {
     _psf: Arc<GlarePsf>,
     slot: AtlasSlot,
     used: bool,
+    /// Filled here from the CPU's bytes (freed here); false: baked on the
+    /// GPU by its job, freed when the PSF itself goes.
+    owned: bool,
 }
 
-/// The device's atlas and which PSF holds each slot.
+/// The glare pass's pipelines and which PSF holds each slot.
 #[derive(Resource)]
 struct GlareAtlasState {
     kernels: GpuKernels,
-    atlas: GlareAtlas,
     slots: HashMap<usize, SlotRecord>,
 }
 
@@ -102,18 +105,21 @@ impl Plugin for GlarePassPlugin {
         app.add_plugins(ExtractComponentPlugin::<GlareInstances>::default());
         let work = app.world().get_resource::<PluginWork>().cloned().unwrap_or_default();
         let report = GlarePassReport::default();
-        app.insert_resource(report.clone());
+        // One atlas for the pass and the PSF jobs that bake into it.
+        let atlas = AtlasHandle::default();
+        app.insert_resource(report.clone()).insert_resource(atlas.clone());
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
-        render_app.insert_resource(work).insert_resource(report);
+        render_app.insert_resource(work).insert_resource(report).insert_resource(atlas);
         render_app
             .add_systems(Render, prepare_glare_pass.in_set(RenderSystems::PrepareResources))
             .add_systems(Core3d, glare_pass.before(bloom).before(tonemapping).in_set(Core3dSystems::PostProcess));
     }
 }
 
-/// Puts every PSF the views draw into the atlas, frees the slots no view
-/// drew, and writes each view's instances. Failures are logged once and
-/// the source (or view) draws no glare; nothing panics.
+/// Puts every PSF the views draw into the atlas (a baked PSF is there
+/// already), frees the slots no view drew, and writes each view's
+/// instances. Failures are logged once and the source (or view) draws no
+/// glare; nothing panics.
 #[allow(clippy::too_many_arguments)]
 fn prepare_glare_pass(
     mut commands: Commands,
@@ -121,6 +127,7 @@ fn prepare_glare_pass(
     queue: Res<RenderQueue>,
     mut views: Query<(Entity, &ExtractedView, &GlareInstances, Option<&mut GlarePassView>)>,
     state: Option<ResMut<GlareAtlasState>>,
+    handle: Res<AtlasHandle>,
     report: Res<GlarePassReport>,
     mut warned: Local<HashSet<String>>,
     work: Res<PluginWork>,
@@ -128,16 +135,13 @@ fn prepare_glare_pass(
     let _span = work.span();
     let queue: &wgpu::Queue = &queue;
     let mut state = match state {
-        // A recreated device (after a loss) gets its own atlas.
+        // A recreated device (after a loss) gets its own pipelines.
         Some(s) if !device.is_changed() => s,
         _ => {
-            if views.is_empty() {
-                report.set(GlarePassStats::default());
-                return;
+            if !views.is_empty() {
+                let kernels = GpuKernels::new(device.wgpu_device());
+                commands.insert_resource(GlareAtlasState { kernels, slots: HashMap::new() });
             }
-            let kernels = GpuKernels::new(device.wgpu_device());
-            let atlas = GlareAtlas::new(device.wgpu_device());
-            commands.insert_resource(GlareAtlasState { kernels, atlas, slots: HashMap::new() });
             // Ready next frame; this one draws nothing new.
             report.set(GlarePassStats::default());
             return;
@@ -145,97 +149,122 @@ fn prepare_glare_pass(
     };
     let state = &mut *state;
     let mut frame = GlarePassStats::default();
-    for record in state.slots.values_mut() {
-        record.used = false;
-    }
-    for (entity, view, glare, existing) in &mut views {
-        let mut list: Vec<(usize, GlareInstance)> = Vec::with_capacity(glare.sources.len());
-        for s in &glare.sources {
-            let key = Arc::as_ptr(&s.psf) as usize;
-            let slot = match state.slots.get_mut(&key) {
-                Some(r) => {
-                    r.used = true;
-                    r.slot
-                }
-                None => {
-                    let baked;
-                    let bytes = match &s.psf.texture {
-                        Some(t) => &t.0,
-                        None => {
-                            baked = psf_texture(&s.psf).0;
-                            &baked
-                        }
-                    };
-                    match state.atlas.insert(queue, s.psf.n as u32, bytes, s.psf_scale()) {
-                        Ok((slot, w)) => {
-                            work.add_gpu(w);
-                            frame.slots_filled += 1;
-                            state.slots.insert(key, SlotRecord { _psf: s.psf.clone(), slot, used: true });
-                            slot
-                        }
-                        Err(e) => {
-                            if warned.insert(e.clone()) {
-                                warn!("windshield glare of a source not drawn: {e}");
+    // Records let go here, dropped once the atlas is unlocked (a baked PSF's
+    // last holder frees its slot, which takes the lock).
+    let mut released = Vec::new();
+    let done = handle.with(device.wgpu_device(), |atlas| {
+        for record in state.slots.values_mut() {
+            record.used = false;
+        }
+        for (entity, view, glare, existing) in &mut views {
+            let mut list: Vec<(usize, GlareInstance)> = Vec::with_capacity(glare.sources.len());
+            for s in &glare.sources {
+                let key = Arc::as_ptr(&s.psf) as usize;
+                let baked = s.psf.resident.as_ref().filter(|r| r.atlas_id == atlas.id());
+                let slot = match (state.slots.get_mut(&key), baked) {
+                    (Some(r), _) => {
+                        r.used = true;
+                        r.slot
+                    }
+                    (None, Some(r)) => {
+                        state
+                            .slots
+                            .insert(key, SlotRecord { _psf: s.psf.clone(), slot: r.slot, used: true, owned: false });
+                        r.slot
+                    }
+                    // Baked into an atlas since replaced (a lost device):
+                    // nothing to draw until its source's next PSF.
+                    (None, None) if s.psf.is_resident() => continue,
+                    (None, None) => {
+                        let bytes;
+                        let texture = match &s.psf.texture {
+                            Some(t) => &t.0,
+                            None => {
+                                bytes = psf_texture(&s.psf).0;
+                                &bytes
                             }
-                            continue;
+                        };
+                        match atlas.insert(queue, s.psf.n as u32, texture, s.psf_scale()) {
+                            Ok((slot, w)) => {
+                                work.add_gpu(w);
+                                frame.slots_filled += 1;
+                                let record = SlotRecord { _psf: s.psf.clone(), slot, used: true, owned: true };
+                                state.slots.insert(key, record);
+                                slot
+                            }
+                            Err(e) => {
+                                if warned.insert(e.clone()) {
+                                    warn!("windshield glare of a source not drawn: {e}");
+                                }
+                                continue;
+                            }
                         }
                     }
-                }
+                };
+                let pitch = s.psf.angular_pitch_rad as f32;
+                let centre = s.direction_view * GLARE_QUAD_DISTANCE_M;
+                list.push((
+                    slot.page,
+                    GlareInstance {
+                        centre: centre.to_array(),
+                        half_side: s.half_side_m(),
+                        color: s.color.to_array(),
+                        // The slot's scale (τ·peak) is the atlas's; this is the rest.
+                        luminance: glare_luminance_nits(s.illuminance_lux, s.transmittance, 1.0, pitch)
+                            * glare.exposure,
+                        axis: [1.0, 0.0],
+                        layer: slot.layer,
+                        _pad0: 0,
+                    },
+                ));
+            }
+            let uniform = GlareView {
+                clip_from_view: view.clip_from_view.to_cols_array_2d(),
+                max_value: glare.max_hdr_value,
+                ..Default::default()
             };
-            let pitch = s.psf.angular_pitch_rad as f32;
-            let centre = s.direction_view * GLARE_QUAD_DISTANCE_M;
-            list.push((
-                slot.page,
-                GlareInstance {
-                    centre: centre.to_array(),
-                    half_side: s.half_side_m(),
-                    color: s.color.to_array(),
-                    // The slot's scale (τ·peak) is the atlas's; this is the rest.
-                    luminance: glare_luminance_nits(s.illuminance_lux, s.transmittance, 1.0, pitch) * glare.exposure,
-                    axis: [1.0, 0.0],
-                    layer: slot.layer,
-                    _pad0: 0,
-                },
-            ));
-        }
-        let uniform = GlareView {
-            clip_from_view: view.clip_from_view.to_cols_array_2d(),
-            max_value: glare.max_hdr_value,
-            ..Default::default()
-        };
-        let mut created = None;
-        let pass = match existing.map(|e| e.into_inner()) {
-            Some(p) if p.0.target_format() == view.target_format => &mut p.0,
-            _ => match GlareViewPass::new(&state.kernels, view.target_format) {
-                Ok(p) => &mut created.insert(GlarePassView(p)).0,
-                Err(e) => {
-                    if warned.insert(e.clone()) {
-                        warn!("windshield glare pass off for this view: {e}");
+            let mut created = None;
+            let pass = match existing.map(|e| e.into_inner()) {
+                Some(p) if p.0.target_format() == view.target_format => &mut p.0,
+                _ => match GlareViewPass::new(&state.kernels, view.target_format) {
+                    Ok(p) => &mut created.insert(GlarePassView(p)).0,
+                    Err(e) => {
+                        if warned.insert(e.clone()) {
+                            warn!("windshield glare pass off for this view: {e}");
+                        }
+                        continue;
                     }
-                    continue;
+                },
+            };
+            work.add_gpu(pass.prepare(queue, atlas, &uniform, &list));
+            frame.instances += pass.instance_count() as usize;
+            frame.draws += pass.draw_count();
+            frame.passes += usize::from(pass.draw_count() > 0);
+            if let Some(c) = created {
+                commands.entity(entity).insert(c);
+            }
+        }
+        // Slots no view drew this frame are free for the next PSF.
+        let unused: Vec<usize> = state.slots.iter().filter(|(_, r)| !r.used).map(|(k, _)| *k).collect();
+        for key in unused {
+            if let Some(r) = state.slots.remove(&key) {
+                if r.owned {
+                    atlas.remove(r.slot);
                 }
-            },
-        };
-        work.add_gpu(pass.prepare(queue, &state.atlas, &uniform, &list));
-        frame.instances += pass.instance_count() as usize;
-        frame.draws += pass.draw_count();
-        frame.passes += usize::from(pass.draw_count() > 0);
-        if let Some(c) = created {
-            commands.entity(entity).insert(c);
+                frame.slots_freed += 1;
+                released.push(r);
+            }
         }
-    }
-    // Slots no view drew this frame are free for the next PSF.
-    let atlas = &mut state.atlas;
-    state.slots.retain(|_, r| {
-        if !r.used {
-            atlas.remove(r.slot);
-            frame.slots_freed += 1;
-        }
-        r.used
+        frame.atlas_slots = atlas.occupied();
+        frame.atlas_capacity = atlas.capacity();
+        frame.atlas_bytes = atlas.memory_bytes();
     });
-    frame.atlas_slots = atlas.occupied();
-    frame.atlas_capacity = atlas.capacity();
-    frame.atlas_bytes = atlas.memory_bytes();
+    drop(released);
+    if let Err(e) = done
+        && warned.insert(e.clone())
+    {
+        warn!("windshield glare pass: {e}");
+    }
     report.set(frame);
 }
 

@@ -98,6 +98,66 @@ impl HeadlessRenderer {
         self.world().get_resource::<crate::GlarePassReport>().map(|r| r.last())
     }
 
+    /// The atlas slot of a PSF baked on the GPU ([`crate::GlarePsf::is_resident`]),
+    /// read back: level 0 (the red channel, f16 as f32, row-major) and the
+    /// slot's scale. For tests: the plugin itself never reads a slot.
+    pub fn read_resident_slot(&self, psf: &crate::GlarePsf) -> Result<(Vec<f32>, f32), String> {
+        let resident = psf.resident.as_ref().ok_or("the PSF is not baked on the GPU")?;
+        let world = self.world();
+        let device = world.resource::<RenderDevice>().wgpu_device().clone();
+        let queue: wgpu::Queue = (****world.resource::<bevy::render::renderer::RenderQueue>()).clone();
+        let handle = world.resource::<crate::maths::glare_psf::AtlasHandle>().clone();
+        let n = psf.n as u32;
+        let row = (8 * n).next_multiple_of(256);
+        let texels = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("test:slot"),
+            size: (row * n) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let scale = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("test:scale"),
+            size: 4,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        {
+            let atlas = handle.0.lock().map_err(|_| "atlas poisoned")?;
+            let atlas = atlas.as_ref().filter(|a| a.id() == resident.atlas_id).ok_or("the PSF's atlas is gone")?;
+            let slot = resident.slot;
+            let texture = atlas.texture(slot.page).ok_or("no such page")?;
+            let (_, scales, _) = atlas.page(slot.page).ok_or("no such page")?;
+            let mut encoder = device.create_command_encoder(&Default::default());
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: 0, y: 0, z: slot.layer },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &texels,
+                    layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: None },
+                },
+                wgpu::Extent3d { width: n, height: n, depth_or_array_layers: 1 },
+            );
+            encoder.copy_buffer_to_buffer(scales, 4 * slot.layer as u64, &scale, 0, 4);
+            queue.submit([encoder.finish()]);
+        }
+        texels.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+        scale.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+        device.poll(PollType::Wait { submission_index: None, timeout: None }).map_err(|e| e.to_string())?;
+        let data = texels.slice(..).get_mapped_range().to_vec();
+        let level0 = (0..(n * n) as usize)
+            .map(|i| {
+                let o = (i / n as usize) * row as usize + 8 * (i % n as usize);
+                half::f16::from_le_bytes([data[o], data[o + 1]]).to_f32()
+            })
+            .collect();
+        let s = f32::from_le_bytes(scale.slice(..).get_mapped_range()[..4].try_into().map_err(|_| "scale")?);
+        Ok((level0, s))
+    }
+
     /// Runs one frame (main and render world) and waits for the GPU.
     pub fn step(&mut self) -> Result<(), String> {
         self.apps.update();

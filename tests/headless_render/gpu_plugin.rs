@@ -1,8 +1,10 @@
 //! The plugin's GPU PSF path on a real adapter (lavapipe in CI): the
 //! capability check runs when the render device appears, and a source's
 //! PSF computed on the GPU matches the CPU's (rel-L2 ≤ 1e-5, max ≤ 1e-5 ×
-//! peak, the GPU parity bounds of tests/gpu_fft.rs). Without an adapter:
-//! skipped, except under CI, where it fails.
+//! peak, the GPU parity bounds of tests/gpu_fft.rs), read back where the
+//! quads draw it, and baked into its atlas slot on the GPU, never read back,
+//! where the glare pass draws it (the slot against the CPU's drawn glare).
+//! Without an adapter: skipped, except under CI, where it fails.
 
 use bevy::camera::RenderTarget;
 use bevy::prelude::*;
@@ -12,9 +14,11 @@ use bevy_windshield_diffraction::{GpuPsfSupport, WindshieldStats};
 
 /// The PSF of one headlight 30 m ahead (with `spectral` wavelengths),
 /// computed where `compute` says: Y per sample (then R, G, B when spectral).
+/// Drawn by the quads, so that a GPU PSF is read back.
 fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32>, bool, GpuPsfSupport, bool) {
     let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
-        app.insert_resource(PsfScheduling::WithinFrame);
+        app.insert_resource(PsfScheduling::WithinFrame)
+            .insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
         let world = app.world_mut();
         world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(-1.0, -0.3, -30.0)));
         world.spawn((
@@ -88,7 +92,7 @@ fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
         return;
     }
     let psfs = |compute: PsfCompute| -> (Vec<(f32, Vec<f32>, bool)>, usize) {
-        let mut r = super::support::four_lights(compute);
+        let mut r = super::support::four_lights_drawn(compute, bevy_windshield_diffraction::PerSourceDrawing::Quads);
         let mut batches = 0;
         for _ in 0..20 {
             r.step().unwrap();
@@ -122,6 +126,78 @@ fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
         let rel = (num / den).sqrt();
         eprintln!("source at ndc x {xc:+.3}: batched GPU vs CPU rel-L2 {rel:.2e}, max {:.2e} x peak", worst / peak);
         assert!(rel <= 1e-5 && worst <= 1e-5 * peak);
+    }
+}
+
+/// Where the glare pass draws them (the default), the four sources' GPU
+/// PSFs are never read back: each is baked into its atlas slot on the GPU.
+/// The slot holds the CPU PSF's drawn glare (the core out, the window
+/// tapered, over its peak) within the two f16 steps and the cos bound of
+/// the bake's own test, and its scale (τ × the peak's share of the light)
+/// the CPU's within 1e-5: the same glare, computed in two places.
+#[test]
+fn baked_gpu_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let drawn = |compute: PsfCompute| {
+        let mut r = super::support::four_lights(compute);
+        for _ in 0..20 {
+            r.step().unwrap();
+            let world = r.world_mut();
+            let glare = world.query::<&VisibleGlare>().single(world).unwrap().clone();
+            if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
+                let mut out: Vec<_> = glare.sources.iter().map(|s| (s.ndc.x, s.psf.clone().unwrap())).collect();
+                out.sort_by(|a, b| a.0.total_cmp(&b.0));
+                return (r, out);
+            }
+        }
+        panic!("no PSFs after 20 frames");
+    };
+    let (_, cpu) = drawn(PsfCompute::Cpu);
+    let (r, gpu) = drawn(PsfCompute::Gpu);
+    for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
+        assert!((xc - xg).abs() < 1e-6);
+        assert!(!c.is_resident() && g.is_resident() && g.on_gpu, "the GPU's PSF stays there");
+        assert!(g.intensity.is_empty() && g.gpu_work.readbacks == 0);
+        let (texels, scale) = r.read_resident_slot(g).unwrap();
+        // The CPU's drawn glare by its definition (core ±2, cos² taper over
+        // the outer 40 %, over the untapered peak outside the core).
+        let n = c.n;
+        let k = 2;
+        let ctr = n / 2;
+        let core = |i: usize| (i / n).abs_diff(ctr) <= k && (i % n).abs_diff(ctr) <= k;
+        let peak = (0..n * n).filter(|i| !core(*i)).map(|i| c.intensity[i] as f64).fold(0.0, f64::max);
+        let taper = |i: usize| {
+            let (y, x) = ((i / n) as f64 - ctr as f64, (i % n) as f64 - ctr as f64);
+            let rr = (x * x + y * y).sqrt() / ctr as f64;
+            if rr <= 0.6 {
+                1.0
+            } else if rr >= 1.0 {
+                0.0
+            } else {
+                (std::f64::consts::FRAC_PI_2 * (rr - 0.6) / 0.4).cos().powi(2)
+            }
+        };
+        let mut worst = 0.0f64;
+        for i in 0..n * n {
+            let want = if core(i) { 0.0 } else { c.intensity[i] as f64 * taper(i) / peak };
+            let err = (texels[i] as f64 - want).abs();
+            // Two f16 steps, WGSL's cos bound in the taper's ring, and the
+            // GPU PSF's own parity (≤ 1e-5 × peak).
+            assert!(
+                err <= want * 2f64.powi(-10) + 2f64.powi(-11) * (want > 0.0) as u8 as f64 + 1e-5,
+                "x {xc:+.3}, texel {i}: {} vs {want}",
+                texels[i]
+            );
+            worst = worst.max(err);
+        }
+        let want_scale = c.transmitted_fraction as f64 * peak;
+        let rel = (scale as f64 / want_scale - 1.0).abs();
+        eprintln!(
+            "source at ndc x {xc:+.3}: slot vs CPU glare max {worst:.2e} (of a peak of 1), scale {rel:.2e} relative"
+        );
+        assert!(rel <= 1e-5, "scale {scale} vs {want_scale}");
     }
 }
 

@@ -48,8 +48,19 @@ fn linear_luminance(rgba: &[u8]) -> f64 {
 /// The light the windshield adds to the whole frame with `block` (centre,
 /// size, metres) in the scene ([`linear_luminance`] with glare less without).
 fn added_light(shield: Windshield, block: Option<(Vec3, Vec3)>) -> f64 {
+    added_light_at(shield, block, None)
+}
+
+/// [`added_light`] with the camera's exposure set (None: Bevy's default).
+fn added_light_at(shield: Windshield, block: Option<(Vec3, Vec3)>, ev100: Option<f32>) -> f64 {
     let frame = |shield: Option<Windshield>| {
         render_headlight_scene(shield, W as u32, H as u32, None, |world| {
+            if let Some(ev100) = ev100 {
+                let cams: Vec<Entity> = world.query_filtered::<Entity, With<Camera3d>>().iter(world).collect();
+                for c in cams {
+                    world.entity_mut(c).insert(bevy::camera::Exposure { ev100 });
+                }
+            }
             if let Some((at, size)) = block {
                 let mesh = world.resource_mut::<Assets<Mesh>>().add(Cuboid::from_size(size));
                 let paint = world
@@ -96,10 +107,14 @@ fn the_convolution_mode_glares_only_what_the_frame_shows() {
     // lamp the frame does not show has no glare, with no test of its own.
     // Only the lamp's pixels (20 000 nits) pass the threshold: the road it
     // lights around the box would glare too, rightly.
+    // A night exposure (ev100 1, an eye adapted to a dark road): at Bevy's
+    // default (9.7, 416 times less) the lamp's 20 000 nits are 20 in the
+    // HDR frame and the glare it makes beyond the lamp's core falls below
+    // the 8-bit frame's steps (measured at 2.5: 0.87 of light added).
     let convolution =
         Windshield { glare_mode: GlareMode::Convolution, convolution_threshold_nits: 1000.0, ..Windshield::default() };
-    let open = added_light(convolution.clone(), None);
-    let hidden = added_light(convolution, Some((HEADLIGHT_M * 0.5, BOX)));
+    let open = added_light_at(convolution.clone(), None, Some(1.0));
+    let hidden = added_light_at(convolution, Some((HEADLIGHT_M * 0.5, BOX)), Some(1.0));
     eprintln!("convolution glare added: {open:.0} in view, {hidden:.0} behind the box");
     assert!(open > 1.0, "the unoccluded glare shows: {open}");
     assert!(hidden.abs() <= 0.02 * open, "a hidden headlight glares {hidden} against {open}");

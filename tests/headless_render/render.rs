@@ -303,19 +303,37 @@ fn convolution_glare_adds_the_same_streak_as_the_per_source_quad() {
     let per_source = Windshield { patch_resolution: 1024, ..Windshield::default() };
     let convolution =
         Windshield { glare_mode: GlareMode::Convolution, convolution_threshold_nits: 5000.0, ..per_source.clone() };
-    let conv = render_headlight_frame(Some(convolution), w as u32, h as u32).unwrap();
+    // The lamp alone, at a night exposure (the night drive's ev100 2.5): the
+    // bulb without its point light and no ambient light, so that both modes
+    // see the same light (the bulb's disc) and no lit road fills the frame
+    // around it. At Bevy's default exposure (147 times less) this glare is a
+    // few 8-bit steps, too little to compare.
+    use bevy_windshield_diffraction::test_utils::render_headlight_scene;
+    let lamp_at_night = |world: &mut bevy::prelude::World| {
+        use bevy::prelude::{Camera3d, Entity, PointLight, With};
+        let lights: Vec<Entity> = world.query_filtered::<Entity, With<PointLight>>().iter(world).collect();
+        for l in lights {
+            world.entity_mut(l).remove::<PointLight>();
+        }
+        let cams: Vec<Entity> = world.query_filtered::<Entity, With<Camera3d>>().iter(world).collect();
+        for c in cams {
+            world.entity_mut(c).insert(bevy::camera::Exposure { ev100: 2.5 });
+        }
+        world.insert_resource(bevy::light::GlobalAmbientLight { brightness: 0.0, ..Default::default() });
+    };
+    let conv = render_headlight_scene(Some(convolution), w as u32, h as u32, None, lamp_at_night).unwrap();
     // The per-source glare from the light the bulb's disc sends (the scene's
     // point light is far stronger than its emissive sphere): E = L·πR²/d²,
     // and the quads take E = I/(4πd²), so I = 4π²R²L.
     use bevy_windshield_diffraction::GlareSource;
-    use bevy_windshield_diffraction::test_utils::{HEADLIGHT_NITS, HEADLIGHT_RADIUS_M, render_headlight_frame_with};
+    use bevy_windshield_diffraction::test_utils::{HEADLIGHT_NITS, HEADLIGHT_RADIUS_M};
     let [r_nits, g_nits, b_nits] = HEADLIGHT_NITS;
     let luminance = 0.2126 * r_nits + 0.7152 * g_nits + 0.0722 * b_nits;
     let disc_lm = 4.0 * std::f32::consts::PI.powi(2) * HEADLIGHT_RADIUS_M.powi(2) * luminance;
     let marker = GlareSource { intensity_lm: Some(disc_lm), ..GlareSource::default() };
     let quad =
-        render_headlight_scene(Some(per_source.clone()), w as u32, h as u32, Some(marker), unit_exposure).unwrap();
-    let off = render_headlight_scene(None, w as u32, h as u32, None, unit_exposure).unwrap();
+        render_headlight_scene(Some(per_source.clone()), w as u32, h as u32, Some(marker), lamp_at_night).unwrap();
+    let off = render_headlight_scene(None, w as u32, h as u32, None, lamp_at_night).unwrap();
     let t = (22.5f64).to_radians().tan();
     let ndc_x = (HEADLIGHT_M.x as f64 / -HEADLIGHT_M.z as f64) / (t * w as f64 / h as f64);
     let ndc_y = (HEADLIGHT_M.y as f64 / -HEADLIGHT_M.z as f64) / t;

@@ -1,8 +1,9 @@
 //! The work counters of `WindshieldStats` on lavapipe: while four sources
-//! get their PSFs the GPU path reads back once per batch (twice where the
-//! passes are timed), dispatches its passes and uploads the wiper state
-//! (once), each mask's parameters and the glare textures, never a mask;
-//! the CPU path reads back and dispatches nothing. Once
+//! get their PSFs the GPU path reads back nothing (each PSF is baked into
+//! its atlas slot on the GPU), dispatches its passes and uploads the wiper
+//! state (once), each mask's and bake pass's parameters, never a mask or a
+//! texture; the CPU path dispatches nothing and uploads the glare
+//! textures. Once
 //! the PSFs hold, a static scene with parked wipers costs no readback, no
 //! dispatch and no upload on either path, only some CPU time.
 
@@ -25,17 +26,21 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
         sum.cpu_time_s += s.cpu_time_s;
     };
     let (mut warm, mut still) = (WindshieldStats::default(), WindshieldStats::default());
-    let mut drawn = false;
+    let (mut drawn, mut after) = (false, 0);
     for _ in 0..20 {
         r.step().unwrap();
         let world = r.world_mut();
         let (glare, s) = world.query::<(&VisibleGlare, &WindshieldStats)>().single(world).unwrap();
         add(&mut warm, s);
-        // Drawn: the quads' textures are made the frame after the PSFs.
+        // Drawn, then two frames more: the render world, a frame behind on
+        // its own thread, fills the slots and its work is counted after.
         if drawn {
-            break;
+            after += 1;
+            if after == 2 {
+                break;
+            }
         }
-        drawn = glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some());
+        drawn = drawn || glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some());
     }
     assert!(drawn, "four PSFs within 20 frames");
     for frame in 0..10 {
@@ -85,21 +90,27 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     eprintln!("GPU path, until drawn: {gpu:?}");
     eprintln!("CPU path, until drawn: {cpu:?}");
     assert_eq!((gpu.psfs_on_gpu, gpu.psf_gpu_batches), (4, 1), "one batch of four");
-    // One readback of the batch (and one of its timestamps); per mask the
-    // residue's table and sample passes and the pupil pass, then chirp, the
-    // FFT's two passes (256² runs in workgroup memory), |·|².
-    assert_eq!(gpu.gpu_readbacks, 1 + usize::from(timed));
-    assert_eq!(gpu.gpu_dispatches, 4 * 3 + 4);
+    // Nothing read back (the passes are not timed then: reading the times
+    // would be a readback). Per mask the residue's table and sample passes
+    // and the pupil pass; then chirp, the FFT's two passes (256² runs in
+    // workgroup memory), |·|²; per PSF the bake's peak pass and one pass per
+    // mip level (9 at 256²).
+    let _ = timed;
+    assert_eq!(gpu.gpu_readbacks, 0, "the GPU path reads nothing back");
+    assert_eq!(gpu.gpu_dispatches, 4 * 3 + 4 + 4 * (1 + 9));
     // The wiper state once, each mask's parameters (608 + 48 bytes), the
-    // chirp table, the uniform: no mask. Then the glare textures, which both
-    // paths upload alike.
+    // chirp table, the uniform, 256 bytes a bake pass: no mask, no texture.
+    // The CPU path uploads each PSF's texture (its mip chain and scale).
+    // Both write the same instances.
     let params = 4 * (608 + 48);
+    let bake = 4 * 9 * 256;
+    let textures = 4 * (bevy_windshield_diffraction::gpu::glare_atlas::mip_chain_bytes(256) as usize + 4);
     assert_eq!((cpu.gpu_readbacks, cpu.gpu_dispatches), (0, 0), "the CPU path asks nothing of the GPU but textures");
-    assert!(cpu.gpu_upload_bytes > 0, "the CPU path's glare textures are uploaded");
+    assert!(cpu.gpu_upload_bytes >= textures, "the CPU path's glare textures are uploaded");
     assert_eq!(
-        gpu.gpu_upload_bytes,
-        cpu.gpu_upload_bytes + state + params + 256 * 8 + 16,
-        "GPU inputs on top of the textures"
+        gpu.gpu_upload_bytes + textures,
+        cpu.gpu_upload_bytes + state + params + 256 * 8 + 16 + bake,
+        "GPU inputs instead of the textures"
     );
     for (path, still) in [("GPU", gpu_still), ("CPU", cpu_still)] {
         assert_eq!(still.psfs_started, 0, "{path}: nothing recomputed");

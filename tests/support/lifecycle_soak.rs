@@ -87,7 +87,7 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
     // Entities the app itself holds (Bevy's own, the camera, wipers, road).
     let mut base_entities = None;
     let mut most_plans = 0;
-    let (mut most_slots, mut most_live) = (0, 0);
+    let (mut most_slots, mut most_live, mut last_live) = (0, 0, 0);
     for frame in 0..frames {
         let world = app.world_mut();
         // An oncoming car every 8 frames: a light and its bulb, 60 m ahead,
@@ -160,16 +160,21 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         let meshes = world.resource::<Assets<Mesh>>().len();
         let entities = world.entities().count_spawned() as usize;
         assert!(quads <= live, "frame {frame}: {quads} quads for {live} lights");
-        // The atlas holds the PSFs in view (one camera: one a light), and
-        // its memory stays within twice that (a page doubles when full).
+        // The atlas holds the PSFs in view (one camera: per light the PSF
+        // drawn and, while the next one is baked or the last one is still
+        // extracted, one more; the render world runs up to a frame behind,
+        // so last frame's lights count too), and its memory stays within
+        // twice that (a page doubles when full).
         most_live = most_live.max(live);
+        let in_view = live.max(last_live);
+        last_live = live;
         let atlas = app.glare_pass_stats();
         if let Some(a) = atlas {
-            assert!(a.atlas_slots <= live, "frame {frame}: {} atlas slots for {live} lights", a.atlas_slots);
+            assert!(a.atlas_slots <= 2 * in_view, "frame {frame}: {} atlas slots for {in_view} lights", a.atlas_slots);
             // Two PSF sides in the soak (the patch resolution changes): each
             // page at most twice its peak, or its first four layers.
             assert!(
-                a.atlas_capacity <= 2 * (2 * most_live + 4),
+                a.atlas_capacity <= 2 * (4 * most_live + 4),
                 "frame {frame}: atlas {a:?}, {most_live} lights at most"
             );
             most_slots = most_slots.max(a.atlas_slots);

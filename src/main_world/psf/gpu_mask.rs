@@ -4,9 +4,16 @@
 //! patch's layout (a few hundred polar coordinates of its boundary), the
 //! submissions, and what it does with the intensity read back. The result
 //! is the CPU job's PSF to f32 rounding (tests/gpu_kernels/residue.rs).
+//!
+//! Where the glare pass draws them, the PSFs are not read back at all:
+//! each is baked into a slot of the device's glare atlas on the GPU (the
+//! core removed, the window tapered, over its peak, f16 with its mips, its
+//! scale τ·peak from Parseval), so the CPU's share ends at the
+//! submissions.
 
 use super::gpu_support::GpuContext;
-use crate::gpu::{GpuWork, PassTimes};
+use crate::gpu::{AtlasSlot, BakeJob, GpuWork, PassTimes};
+use crate::maths::glare_psf::{AtlasHandle, ResidentSlot};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch_layout::PatchLayout;
@@ -22,11 +29,16 @@ pub(crate) struct DeviceMask<'a> {
 }
 
 /// One PSF of [`device_mask_psfs`]: the intensity as `GpuPsf` gives it and
-/// the mask's Σ|t|² over the clear pupil's.
+/// the mask's Σ|t|² over the clear pupil's; or, baked on the GPU, its slot
+/// (no intensity, the fraction unknown to the CPU: 0).
 pub(crate) struct DeviceMaskPsf {
     pub intensity: Vec<f32>,
     pub transmitted_fraction: f32,
+    pub resident: Option<ResidentSlot>,
 }
+
+/// Half-width of a single window's core, samples (as the CPU's PSFs).
+const CORE_HALF_WIDTH: u32 = 2;
 
 /// Whether the single-FFT Fresnel transform holds at `distance_m` for any
 /// mask inside the inscribed disc of an `n`-sample grid of pitch `pitch_m`:
@@ -39,8 +51,10 @@ pub(crate) fn fresnel_holds_for_any_mask(n: usize, pitch_m: f64, wavelength_m: f
 /// The PSFs of `masks`, all `n`×`n` on one grid (pitch `pitch_m`), at
 /// `wavelength_m` and `distance_m`, with the Fresnel chirp where `chirp`:
 /// one submission per mask (patch, pupil and foreshortening into its slot),
-/// then one batched transform per plan-full. Returns the PSFs, the last
+/// then one batched transform per plan-full, read back, or with `bake`
+/// baked into slots of that atlas on the GPU. Returns the PSFs, the last
 /// batch's pass times, and all of the work.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn device_mask_psfs(
     gpu: &GpuContext,
     masks: &[DeviceMask],
@@ -49,6 +63,7 @@ pub(crate) fn device_mask_psfs(
     wavelength_m: f64,
     distance_m: f64,
     chirp: bool,
+    bake: Option<&AtlasHandle>,
 ) -> Result<(Vec<DeviceMaskPsf>, Option<PassTimes>, GpuWork), String> {
     // Parseval: GpuPsf's intensity is (Δx²/(λd))²·|FFT|², and Σ|FFT|² is
     // N²·Σ|t|² (|chirp| = 1), so Σ|t|² follows from the intensity's sum.
@@ -72,6 +87,20 @@ pub(crate) fn device_mask_psfs(
                 })??;
                 work += recorded;
             }
+            if let Some(atlas) = bake {
+                plan.psf_batch_on_device_resident(queue, chunk.len(), pitch_m, wavelength_m, distance_m, chirp)?;
+                work += plan.last_work();
+                // τ·peak_p = (ΣI/scale/clear)·(peak_I/ΣI) = peak_I/(scale·clear).
+                let per_peak = if clear > 0.0 { (1.0 / (scale * clear)) as f32 } else { 0.0 };
+                let (slots, atlas_id, w) = bake_slots(gpu, atlas, plan, queue, chunk.len(), n, per_peak)?;
+                work += w;
+                psfs.extend(slots.into_iter().map(|slot| DeviceMaskPsf {
+                    intensity: Vec::new(),
+                    transmitted_fraction: 0.0,
+                    resident: Some(ResidentSlot { atlas: atlas.clone(), atlas_id, slot }),
+                }));
+                continue;
+            }
             let got =
                 plan.psf_batch_on_device_blocking(queue, chunk.len(), pitch_m, wavelength_m, distance_m, chirp)?;
             work += plan.last_work();
@@ -79,9 +108,60 @@ pub(crate) fn device_mask_psfs(
             psfs.extend(got.into_iter().map(|intensity| {
                 let energy: f64 = intensity.iter().map(|&v| v as f64).sum::<f64>() / scale;
                 let transmitted_fraction = if clear > 0.0 { (energy / clear) as f32 } else { 0.0 };
-                DeviceMaskPsf { intensity, transmitted_fraction }
+                DeviceMaskPsf { intensity, transmitted_fraction, resident: None }
             }));
         }
         Ok((psfs, passes, work))
     })
+}
+
+/// Slots for the first `count` PSFs in `plan`'s intensity buffer, and their
+/// bake recorded and submitted after the transform's submission. A slot
+/// whose bake could not be recorded is freed again.
+fn bake_slots(
+    gpu: &GpuContext,
+    atlas: &AtlasHandle,
+    plan: &crate::gpu::GpuPsf,
+    queue: &wgpu::Queue,
+    count: usize,
+    n: usize,
+    scale_per_peak: f32,
+) -> Result<(Vec<AtlasSlot>, u64, GpuWork), String> {
+    atlas.with(gpu.device(), |atlas| {
+        let mut slots = Vec::with_capacity(count);
+        for _ in 0..count {
+            match atlas.reserve(queue, n as u32) {
+                Ok(s) => slots.push(s),
+                Err(e) => {
+                    slots.drain(..).for_each(|s| atlas.remove(s));
+                    return Err(e);
+                }
+            }
+        }
+        let jobs: Vec<BakeJob> = slots
+            .iter()
+            .enumerate()
+            .map(|(b, slot)| BakeJob {
+                intensity: plan.intensity_buffer(),
+                offset: (b * n * n) as u32,
+                n: n as u32,
+                core_half_width: CORE_HALF_WIDTH,
+                taper: true,
+                scale_per_peak,
+                slot: *slot,
+            })
+            .collect();
+        let mut encoder =
+            gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:bake") });
+        match gpu.with_baker(|baker| baker.encode(queue, &mut encoder, atlas, &jobs)).and_then(|r| r) {
+            Ok(w) => {
+                queue.submit([encoder.finish()]);
+                Ok((slots, atlas.id(), w))
+            }
+            Err(e) => {
+                slots.drain(..).for_each(|s| atlas.remove(s));
+                Err(e)
+            }
+        }
+    })?
 }

@@ -4,7 +4,7 @@
 //! Bevy's own device and queue, from the async compute pool. Where the
 //! adapter cannot, a `warn!` and the CPU path.
 
-use crate::gpu::{GpuKernels, GpuPsf, GpuResidue, MAX_N, MAX_WORKGROUP_N};
+use crate::gpu::{GlareBaker, GpuKernels, GpuPsf, GpuResidue, MAX_N, MAX_WORKGROUP_N};
 use bevy::prelude::*;
 use bevy::render::renderer::{RenderAdapter, RenderAdapterInfo, RenderDevice, RenderQueue};
 use std::sync::{Arc, Mutex};
@@ -117,6 +117,8 @@ pub(crate) struct GpuContext {
     /// Σ p² of the inscribed 2×2-supersampled disc per side, for the
     /// transmitted fraction of masks that never reach the CPU.
     disc_sums: Mutex<Vec<(usize, f64)>>,
+    /// The bake of GPU PSFs into their atlas slots (made on first use).
+    baker: Mutex<Option<GlareBaker>>,
     /// Set by [`GpuPsfContext::fail_next_gpu_job`]: the next scoped job
     /// makes one invalid call (tests of the fallback).
     fail_next: std::sync::atomic::AtomicBool,
@@ -162,6 +164,12 @@ impl GpuContext {
     pub(crate) fn with_residue<R>(&self, work: impl FnOnce(&mut GpuResidue) -> R) -> Result<R, String> {
         let mut residue = self.residue.lock().map_err(|_| "GPU residue poisoned".to_string())?;
         Ok(work(residue.get_or_insert_with(|| GpuResidue::new(&self.kernels))))
+    }
+
+    /// Runs `work` on the device's glare baker.
+    pub(crate) fn with_baker<R>(&self, work: impl FnOnce(&mut GlareBaker) -> R) -> Result<R, String> {
+        let mut baker = self.baker.lock().map_err(|_| "GPU glare baker poisoned".to_string())?;
+        Ok(work(baker.get_or_insert_with(|| GlareBaker::new(&self.kernels))))
     }
 
     /// Σ p² over `masks::disc(n, n, 2)`, computed once per side.
@@ -256,6 +264,7 @@ pub(crate) fn detect_gpu(
             plans: Mutex::default(),
             residue: Mutex::default(),
             disc_sums: Mutex::default(),
+            baker: Mutex::default(),
             fail_next: Default::default(),
         })));
     }

@@ -8,7 +8,7 @@ use super::gpu_mask::{DeviceMask, device_mask_psfs, fresnel_holds_for_any_mask};
 use super::gpu_support::GpuContext;
 use super::multiscale_job::WideGlare;
 use crate::gpu::{GpuWork, MAX_N, PassTimes};
-use crate::maths::glare_psf::{GlarePsf, unit_sum};
+use crate::maths::glare_psf::{AtlasHandle, GlarePsf, unit_sum};
 use crate::maths::psf_texture::psf_texture;
 use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use std::sync::Arc;
@@ -49,6 +49,9 @@ pub(crate) struct PsfJob {
     /// Run single-FFT transforms (monochrome, or spectral far field) here
     /// (None: the CPU).
     pub gpu: Option<Arc<GpuContext>>,
+    /// Where a PSF whose mask the GPU makes is baked on the GPU instead of
+    /// read back (the glare pass draws it; None: read back).
+    pub resident: Option<AtlasHandle>,
 }
 
 impl PsfJob {
@@ -75,6 +78,7 @@ impl PsfJob {
             // Validated with the Windshield: in range.
             eye: settings.eye_glare.and_then(|e| Eye::try_new(e.age_years as f64, e.pigmentation as f64).ok()),
             gpu,
+            resident: None,
         }
     }
 
@@ -113,7 +117,9 @@ impl PsfJob {
         let start = std::time::Instant::now();
         let cpu = CpuSpan::start();
         let mut psf = self.compute()?;
-        psf.texture = Some(Arc::new(psf_texture(&psf)));
+        if !psf.is_resident() {
+            psf.texture = Some(Arc::new(psf_texture(&psf)));
+        }
         psf.compute_s = start.elapsed().as_secs_f32();
         psf.cpu_s = cpu.elapsed_s() as f32;
         Ok(psf)
@@ -197,7 +203,8 @@ impl PsfJob {
         let job = jobs[0];
         let (n, chirp) = (job.n, job.method != GlareMethod::Fraunhofer);
         let pitch = job.pupil_m / n as f64;
-        let (psfs, passes, work) = device_mask_psfs(gpu, &masks, n, pitch, HELIUM_D_M, job.distance_m, chirp)?;
+        let bake = job.resident.as_ref();
+        let (psfs, passes, work) = device_mask_psfs(gpu, &masks, n, pitch, HELIUM_D_M, job.distance_m, chirp, bake)?;
         // Single-FFT Fresnel and far field: observation pitch λd/(NΔx).
         let angular_pitch = HELIUM_D_M / (n as f64 * pitch);
         // The batch's work on its first PSF: sums stay right.
@@ -205,7 +212,14 @@ impl PsfJob {
         Ok(psfs
             .into_iter()
             .zip(works)
-            .map(|(p, w)| Self::from_gpu(n, &p.intensity, angular_pitch, p.transmitted_fraction, (passes, w)))
+            .map(|(p, w)| match p.resident {
+                // Its samples stay on the GPU, in its atlas slot.
+                Some(slot) => {
+                    let psf = GlarePsf::new(n, angular_pitch, Vec::new(), None, 0.0);
+                    GlarePsf { on_gpu: true, gpu_passes: passes, gpu_work: w, resident: Some(Arc::new(slot)), ..psf }
+                }
+                None => Self::from_gpu(n, &p.intensity, angular_pitch, p.transmitted_fraction, (passes, w)),
+            })
             .collect())
     }
 
@@ -222,11 +236,16 @@ impl PsfJob {
         // Masks the GPU makes, batched by what one transform shares: N,
         // pupil, chirp, distance. Their jobs never make a mask on the CPU.
         let mut device_masks: Vec<Option<DeviceMask>> = jobs.iter().map(|j| j.device_mask()).collect();
-        let mut device_groups: Vec<((usize, u64, bool, u64), Vec<usize>)> = Vec::new();
+        let mut device_groups: Vec<((usize, u64, bool, u64, bool), Vec<usize>)> = Vec::new();
         for (i, job) in jobs.iter().enumerate() {
             if device_masks[i].is_some() {
-                let key =
-                    (job.n, job.pupil_m.to_bits(), job.method != GlareMethod::Fraunhofer, job.distance_m.to_bits());
+                let key = (
+                    job.n,
+                    job.pupil_m.to_bits(),
+                    job.method != GlareMethod::Fraunhofer,
+                    job.distance_m.to_bits(),
+                    job.resident.is_some(),
+                );
                 match device_groups.iter_mut().find(|(k, _)| *k == key) {
                     Some((_, v)) => v.push(i),
                     None => device_groups.push((key, vec![i])),
@@ -305,7 +324,9 @@ impl PsfJob {
             .map(|(((job, prepared), done), gpu_error)| match done {
                 Some(Ok(mut psf)) => {
                     let t = CpuSpan::start();
-                    psf.texture = Some(Arc::new(psf_texture(&psf)));
+                    if !psf.is_resident() {
+                        psf.texture = Some(Arc::new(psf_texture(&psf)));
+                    }
                     psf.compute_s = share;
                     psf.cpu_s = cpu_share + t.elapsed_s() as f32;
                     Ok(psf)

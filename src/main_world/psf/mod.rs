@@ -11,7 +11,8 @@ mod multiscale_job;
 
 use super::residue::WindshieldResidue;
 use crate::maths::GlarePsf;
-use crate::settings::{PsfCompute, PsfScheduling, Windshield};
+use crate::maths::glare_psf::AtlasHandle;
+use crate::settings::{GlareMode, PerSourceDrawing, PsfCompute, PsfScheduling, Windshield};
 use crate::stats::WindshieldStats;
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, futures::check_ready};
@@ -57,6 +58,8 @@ pub(crate) fn compute_psfs(
     scheduling: Option<Res<PsfScheduling>>,
     gpu: Option<Res<GpuPsfContext>>,
     support: Option<Res<GpuPsfSupport>>,
+    drawing: Option<Res<PerSourceDrawing>>,
+    atlas: Option<Res<AtlasHandle>>,
     work: Res<crate::stats::PluginWork>,
 ) {
     let _span = work.span();
@@ -69,6 +72,14 @@ pub(crate) fn compute_psfs(
             PsfCompute::Gpu => gpu.as_ref().map(|g| g.0.clone()),
             PsfCompute::Auto => gpu.as_ref().filter(|_| hardware).map(|g| g.0.clone()),
         };
+        // The glare pass draws this windshield's sources from the atlas: GPU
+        // PSFs are baked there on the GPU, never read back (the convolution's
+        // kernel and the quads need theirs on the CPU).
+        let resident = atlas
+            .as_ref()
+            .filter(|_| drawing.as_ref().is_none_or(|d| **d == PerSourceDrawing::AtlasPass))
+            .filter(|_| settings.glare_mode == GlareMode::PerSource)
+            .map(|a| (**a).clone());
         let mut failures = Vec::new();
         // Monochrome jobs for the GPU start together: one batched transform
         // per pass instead of one chain of dispatches per source.
@@ -119,7 +130,9 @@ pub(crate) fn compute_psfs(
                 // start as soon as it finishes, its result is shown meanwhile.
                 if round == 0 && record.stale && record.task.is_none() && !record.batched {
                     record.stale = false;
-                    let job = PsfJob::new(settings, residue.wipers(), record.inputs, gpu.clone());
+                    let mut job = PsfJob::new(settings, residue.wipers(), record.inputs, gpu.clone());
+                    // The kernel (keyed by the camera) is never drawn by the pass.
+                    job.resident = resident.clone().filter(|_| *source != shield);
                     stats.psfs_started += 1;
                     if batchable {
                         record.batched = true;
