@@ -160,21 +160,23 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         let meshes = world.resource::<Assets<Mesh>>().len();
         let entities = world.entities().count_spawned() as usize;
         assert!(quads <= live, "frame {frame}: {quads} quads for {live} lights");
-        // The atlas holds the PSFs in view (one camera: per light the PSF
-        // drawn and, while the next one is baked or the last one is still
-        // extracted, one more; the render world runs up to a frame behind,
-        // so last frame's lights count too), and its memory stays within
-        // twice that (a page doubles when full).
+        // The atlas holds the PSFs in view: one camera, so per light at most
+        // the PSF drawn, the one before it (still extracted, the render
+        // world running up to a frame behind) and the next one, baked into
+        // its slot on the GPU while it computes; last frame's lights count
+        // too. Its memory stays within twice that (a page doubles when
+        // full).
         most_live = most_live.max(live);
         let in_view = live.max(last_live);
         last_live = live;
         let atlas = app.glare_pass_stats();
         if let Some(a) = atlas {
-            assert!(a.atlas_slots <= 2 * in_view, "frame {frame}: {} atlas slots for {in_view} lights", a.atlas_slots);
-            // Two PSF sides in the soak (the patch resolution changes): each
-            // page at most twice its peak, or its first four layers.
+            assert!(a.atlas_slots <= 3 * in_view, "frame {frame}: {} atlas slots for {in_view} lights", a.atlas_slots);
+            // Three PSF sides in the soak (the patch resolution changes
+            // twice): each page at most twice its peak, or its first four
+            // layers.
             assert!(
-                a.atlas_capacity <= 2 * (4 * most_live + 4),
+                a.atlas_capacity <= 3 * (2 * 3 * most_live + 4),
                 "frame {frame}: atlas {a:?}, {most_live} lights at most"
             );
             most_slots = most_slots.max(a.atlas_slots);
