@@ -369,9 +369,9 @@ fn convolution_glare_adds_the_same_streak_as_the_per_source_quad() {
     );
     assert!(diff.to_degrees() < 15.0, "streaks differ by {:.1}°", diff.to_degrees());
     // The same light either way, to within what the two paths sample
-    // differently (measured: the convolution adds 1.57× the quads' luma;
-    // the quad's 1024² texture squeezed onto ~22 pixels is point-sampled
-    // and loses thin streaks, the kernel's splat keeps every sample).
+    // differently (measured: the convolution adds 0.87× the per-source
+    // glare's luma: the kernel's splat onto the frame's grid and the
+    // trilinear atlas texture sample the PSF differently).
     // Both perpendicular, on screen, to the residue streaks where the light
     // crosses the glass: arcs about the driver's wiper pivot (the only blade
     // reaching the view axis, 0.49 m out), projected to the screen.
