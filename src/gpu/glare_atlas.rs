@@ -8,7 +8,7 @@
 //! texel back into light). The glare pass reads both, so whoever fills a
 //! slot (the CPU's baked bytes today, a compute pass tomorrow) also sets
 //! its brightness, and the frame never needs the PSF on the CPU
-//! ([`super::glare_bake`] fills slots on the GPU).
+//! (the glare bake, `GlareBaker`, fills slots on the GPU).
 //!
 //! A full page grows by doubling its layers: the new texture and buffer
 //! are filled from the old ones by GPU copies, so growth uploads nothing.
@@ -178,7 +178,7 @@ impl GlareAtlas {
     }
 
     /// A free slot of `side` for a PSF written on the GPU (its texels and
-    /// scale as they were: [`super::GlareBaker`] fills them), its page made
+    /// scale as they were: the glare bake fills them), its page made
     /// or grown as needed. Refuses a side that is not a power of two or
     /// larger than the device's textures.
     pub fn reserve(&mut self, queue: &wgpu::Queue, side: u32) -> Result<AtlasSlot, String> {
