@@ -101,16 +101,21 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     // The wiper state once, each mask's parameters (608 + 48 bytes), the
     // chirp table, the uniform, 256 bytes a bake pass: no mask, no texture.
     // The CPU path uploads each PSF's texture (its mip chain and scale).
-    // Both write the same instances.
+    // Both write the instances when they change, each time 4 × 48 bytes and
+    // the view's 80: how many such writes fall in the frames counted
+    // depends on when the render world (its own thread) runs, so the
+    // difference may hold whole writes more or fewer, and nothing else.
     let params = 4 * (608 + 48);
     let bake = 4 * 9 * 256;
     let textures = 4 * (bevy_windshield_diffraction::gpu::glare_atlas::mip_chain_bytes(256) as usize + 4);
     assert_eq!((cpu.gpu_readbacks, cpu.gpu_dispatches), (0, 0), "the CPU path asks nothing of the GPU but textures");
     assert!(cpu.gpu_upload_bytes >= textures, "the CPU path's glare textures are uploaded");
-    assert_eq!(
-        gpu.gpu_upload_bytes + textures,
-        cpu.gpu_upload_bytes + state + params + 256 * 8 + 16 + bake,
-        "GPU inputs instead of the textures"
+    let residual =
+        (gpu.gpu_upload_bytes + textures) as i64 - (cpu.gpu_upload_bytes + state + params + 256 * 8 + 16 + bake) as i64;
+    let write = 4 * 48 + 80;
+    assert!(
+        residual % write == 0 && residual.abs() <= 2 * write,
+        "GPU inputs instead of the textures, up to whole instance writes: {residual} bytes over"
     );
     for (path, still) in [("GPU", gpu_still), ("CPU", cpu_still)] {
         assert_eq!(still.psfs_started, 0, "{path}: nothing recomputed");
