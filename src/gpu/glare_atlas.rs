@@ -125,12 +125,7 @@ impl GlareAtlas {
         mip_chain: &[u8],
         scale: f32,
     ) -> Result<(AtlasSlot, GpuWork), String> {
-        if !side.is_power_of_two() || side > self.device.limits().max_texture_dimension_2d {
-            return Err(format!(
-                "glare atlas: side {side} must be a power of two no larger than {}",
-                self.device.limits().max_texture_dimension_2d
-            ));
-        }
+        self.check_side(side)?;
         if mip_chain.len() as u64 != mip_chain_bytes(side) {
             return Err(format!(
                 "glare atlas: {} bytes for a {side}² mip chain, expected {}",
@@ -164,6 +159,16 @@ impl GlareAtlas {
         Ok((slot, GpuWork { readbacks: 0, upload_bytes: offset as u64 + 4, dispatches: 0 }))
     }
 
+    /// Refuses a side that is not a power of two or larger than the
+    /// device's textures.
+    fn check_side(&self, side: u32) -> Result<(), String> {
+        let max = self.device.limits().max_texture_dimension_2d;
+        if !side.is_power_of_two() || side > max {
+            return Err(format!("glare atlas: side {side} must be a power of two no larger than {max}"));
+        }
+        Ok(())
+    }
+
     /// Frees `slot` for the next PSF (its texels are left as they are and
     /// drawn by nobody). A slot freed twice or never given is ignored.
     pub fn remove(&mut self, slot: AtlasSlot) {
@@ -182,12 +187,7 @@ impl GlareAtlas {
     /// or grown as needed. Refuses a side that is not a power of two or
     /// larger than the device's textures.
     pub fn reserve(&mut self, queue: &wgpu::Queue, side: u32) -> Result<AtlasSlot, String> {
-        if !side.is_power_of_two() || side > self.device.limits().max_texture_dimension_2d {
-            return Err(format!(
-                "glare atlas: side {side} must be a power of two no larger than {}",
-                self.device.limits().max_texture_dimension_2d
-            ));
-        }
+        self.check_side(side)?;
         let page = match self.pages.iter().position(|p| p.side == side) {
             Some(i) => i,
             None => {

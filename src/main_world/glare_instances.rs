@@ -132,11 +132,13 @@ pub(crate) fn collect_glare_instances(
 ) {
     let _span = work.span();
     let atlas_pass = drawing.is_none_or(|d| *d == PerSourceDrawing::AtlasPass);
-    for (camera, camera_gt, glare, instances, exposure, mut cache) in &mut cameras {
+    for (camera, camera_gt, glare, mut instances, exposure, mut cache) in &mut cameras {
         let exposure = exposure.copied().unwrap_or_default().exposure();
         let eye = camera_gt.translation();
         let to_view = camera_gt.rotation().inverse();
-        let mut list = Vec::with_capacity(glare.sources.len());
+        // Last frame's list, its allocation reused.
+        let mut list = instances.as_deref_mut().map(|i| std::mem::take(&mut i.sources)).unwrap_or_default();
+        list.clear();
         for s in &glare.sources {
             let Some(psf) = &s.psf else { continue };
             let Ok(source_gt) = sources.get(s.entity) else { continue };
@@ -167,8 +169,8 @@ pub(crate) fn collect_glare_instances(
             list.push(g);
         }
         let next = GlareInstances { exposure, max_hdr_value: MAX_GLARE_HDR_VALUE, atlas_pass, sources: list };
-        match instances {
-            Some(mut i) => *i = next,
+        match instances.as_deref_mut() {
+            Some(i) => *i = next,
             None => {
                 commands.entity(camera).try_insert(next);
             }
