@@ -24,7 +24,7 @@ fn fnv1a(words: impl Iterator<Item = u64>) -> u64 {
 /// replace GOLDEN with the value this test prints and say why in the commit.
 #[test]
 fn golden_hash_of_texture_and_patch() {
-    const GOLDEN: u64 = 0x7961_ab2c_bd88_ec42;
+    const GOLDEN: u64 = 0xa214_0a6a_870a_86f5;
     let mut s = both_wipers(7);
     s.set_mode(WiperMode::High).unwrap();
     let mut tex = ResidueTexture::try_new(&s, 256, 128).unwrap();

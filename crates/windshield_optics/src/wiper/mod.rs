@@ -32,6 +32,7 @@
 //! whatever the frame split.
 
 pub mod blade;
+mod chatter_cells;
 pub mod motion;
 pub mod patch;
 mod patch_kernel;

@@ -22,7 +22,8 @@
 
 use super::WiperSystem;
 use super::blade::TentTable;
-use super::patch_kernel::{RowWiper, fast_row, table_at};
+use super::chatter_cells::ChatterCells;
+use super::patch_kernel::{RowWiper, fast_row};
 use crate::error::{OpticsError, in_range, positive};
 use crate::grid::{Field, Grid};
 use rayon::prelude::*;
@@ -72,15 +73,10 @@ impl Film {
     pub const WATER: Film = Film { thickness_m: 1.0e-6, index: 1.333 };
 }
 
-/// Residue `Σ_w ρ_w` and amplitude `Π(1 − ρ_w)` of each sample, row-major.
+/// One wiper's view of a patch: where it lies about the pivot, and `A(s)`
+/// over the chatter cells it spans.
 struct AccumulationTable {
-    lo: f64,
-    /// 1 / the step between table points, in sweep fraction.
-    inv_step: f64,
-    /// `A(s)` at `lo + k·step` over completed strokes (the first `len`),
-    /// then with the current stroke's pass (the next `len`).
-    values: Vec<f64>,
-    len: usize,
+    cells: ChatterCells,
     /// Radii the patch spans about the pivot, metres (its boundary's, with
     /// a sample's margin).
     r_range: [f64; 2],
@@ -93,16 +89,6 @@ struct AccumulationTable {
     /// Whether the patch is small enough against its radius for the fast
     /// angle (offset |δ| ≤ 0.05: the series below errs by < δ⁷/7 ≈ 1e-10).
     fast_angle: bool,
-}
-
-impl AccumulationTable {
-    fn completed(&self) -> &[f64] {
-        &self.values[..self.len]
-    }
-
-    fn with_current(&self) -> &[f64] {
-        &self.values[self.len..]
-    }
 }
 
 /// Points of a patch's table of `A(s)` (see the module docs).
@@ -258,55 +244,11 @@ impl WiperSystem {
     fn accumulation_table(&self, w: usize, center: [f64; 2], size_m: f64, n: usize) -> Option<AccumulationTable> {
         let span = self.table_span(w, center, size_m, n)?;
         let TableSpan { lo, step, r_range, misses, toward_center, center_frac, fast_angle, .. } = span;
-        if misses {
-            return Some(AccumulationTable {
-                lo,
-                inv_step: 1.0,
-                values: vec![],
-                len: 0,
-                r_range,
-                misses,
-                toward_center,
-                center_frac,
-                fast_angle,
-            });
-        }
-        let len = TABLE_LEN;
-        let mut values: Vec<f64> = (0..len).map(|k| self.completed_accumulation(w, lo + step * k as f64)).collect();
-        let current = self.current_stroke();
-        for k in 0..len {
-            let a = values[k];
-            values.push(match current {
-                Some(s) => {
-                    let frac = lo + step * k as f64;
-                    if (0.0..=1.0).contains(&frac) {
-                        s.deposit * self.chatter(&self.wipers[w], &s, frac) + (1.0 - s.removal) * a
-                    } else {
-                        0.0
-                    }
-                }
-                None => a,
-            });
-        }
-        let inv_step = 1.0 / step;
-        Some(AccumulationTable { lo, inv_step, values, len, r_range, misses, toward_center, center_frac, fast_angle })
-    }
-
-    /// `A(s)` over completed strokes only.
-    fn completed_accumulation(&self, w: usize, frac: f64) -> f64 {
-        if !(0.0..=1.0).contains(&frac) {
-            return 0.0;
-        }
-        let wiper = &self.wipers[w];
-        let (mut weight, mut acc) = (1.0, 0.0);
-        for s in self.history.iter().rev() {
-            if weight < super::NEGLIGIBLE_WEIGHT {
-                break;
-            }
-            acc += weight * s.deposit * self.chatter(wiper, s, frac);
-            weight *= 1.0 - s.removal;
-        }
-        acc
+        // A blade that misses the patch needs no cells; one cell keeps the
+        // table well formed.
+        let hi = if misses { lo } else { lo + step * (TABLE_LEN - 1) as f64 };
+        let cells = self.chatter_cells(w, lo, hi);
+        Some(AccumulationTable { cells, r_range, misses, toward_center, center_frac, fast_angle })
     }
 
     /// The axis-aligned square grid of an `n`×`n` patch of side `size_m`.
@@ -394,10 +336,7 @@ impl WiperSystem {
             .map(|((table, tent), wiper)| match (table, tent) {
                 (Some(t), Some(tent)) if t.fast_angle => Some(RowWiper {
                     tent,
-                    table: &t.values,
-                    len: t.len,
-                    lo: t.lo,
-                    inv_step: t.inv_step,
+                    cells: &t.cells,
                     current,
                     pivot_m: wiper.arm.pivot_m,
                     toward_center: t.toward_center,
@@ -435,8 +374,7 @@ impl WiperSystem {
                             let a = match table {
                                 Some(t) => {
                                     let passed = current.is_some_and(|(stroke, reached)| stroke.has_passed(s, reached));
-                                    let tab = if passed { t.with_current() } else { t.completed() };
-                                    table_at(tab, t.lo, t.inv_step, s)
+                                    t.cells.at(s, passed)
                                 }
                                 None => self.accumulation(w, s),
                             };
@@ -563,9 +501,21 @@ impl WiperSystem {
 }
 
 /// The largest |a| of a row, NaN where any is NaN (which `f64::max` would
-/// drop), branch-free so that it packs several values to an instruction.
+/// drop). Four running maxima and a NaN flag, each a plain comparison, so
+/// that the loop packs several values to an instruction (the one running
+/// NaN-aware maximum it replaced was a compare and a branch per value).
 fn worst_modulus(amp: &[f64]) -> f64 {
-    amp.iter().fold(0.0, |m, &a| nan_max(m, a.abs()))
+    let (mut worst, mut nan) = ([0.0f64; 4], false);
+    let mut chunks = amp.chunks_exact(4);
+    for c in &mut chunks {
+        for k in 0..4 {
+            let a = c[k].abs();
+            worst[k] = if a > worst[k] { a } else { worst[k] };
+            nan |= a.is_nan();
+        }
+    }
+    let tail = chunks.remainder().iter().fold(0.0, |m: f64, a| nan_max(m, a.abs()));
+    if nan { f64::NAN } else { worst.iter().fold(tail, |m, &a| nan_max(m, a)) }
 }
 
 /// The larger of two values, NaN if either is.

@@ -1,0 +1,157 @@
+//! A wiper's stroke accumulation `A(s)` over the chatter cells a patch
+//! spans, exactly: two numbers a cell.
+//!
+//! Every stroke's chatter is value noise over the same cells of the arc
+//! (1.5° each, [`super::blade::value_noise`]): in cell `c`, at the fraction
+//! `f` of the cell, `m = 0.7 + 0.3·(h_c + σ(f)·(h_{c+1} − h_c))` with `h` the
+//! stroke's hashed lattice values and `σ(f) = f²(3 − 2f)` the smoothstep.
+//! The strokes share the cells and the smoothstep, so their weighted sum is
+//! one such blend too: `A = c₀ + c₁·σ(f)`, with `c₀ = Σ w·(0.7 + 0.3·h_c)`
+//! and `c₁ = 0.3·Σ w·(h_{c+1} − h_c)` over the chatter terms. Where the
+//! stroke in progress has passed a sample, `A ← g·m + (1 − e)·A` is a blend
+//! of the same kind with its own two numbers. A patch of millimetres spans
+//! one or two cells, so its whole `A(s)` is a handful of numbers, built from
+//! two hashes a stroke and a cell, and read with one smoothstep a sample
+//! (the 257-point table this replaced needed a chatter evaluation per point
+//! and stroke, and was exact only to its interpolation, about 1e-9).
+
+use super::{CHATTER_CELL_RAD, NEGLIGIBLE_WEIGHT, WiperSystem};
+use crate::rng::hash_unit;
+
+/// `A(s)` of one wiper over a range of chatter cells: in cell `first + k`,
+/// `A = coef[k][0] + coef[k][1]·σ(f)` over completed strokes, and
+/// `coef[cells + k]` with the stroke in progress's pass; `coef[2·cells]` is
+/// zero (what the row kernel reads for a sample outside the sweep).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ChatterCells {
+    /// Chatter cells per unit of sweep fraction: `|sweep| / 1.5°`.
+    pub x_per_frac: f64,
+    /// Index of the first cell (≥ 0).
+    pub first: f64,
+    /// Cells held (≥ 1).
+    pub cells: usize,
+    /// `[c₀, c₁]` per cell, completed strokes first, then with the pass,
+    /// then one zero entry.
+    pub coef: Vec<[f64; 2]>,
+}
+
+impl ChatterCells {
+    /// Cell coordinate `x` clamped to the cells held, so that its integer
+    /// part picks a held cell (samples past the ends, only ever outside the
+    /// sweep or within rounding of it, read the end cells' blends).
+    #[inline(always)]
+    pub fn clamp_x(&self, s: f64) -> f64 {
+        (s * self.x_per_frac).clamp(self.first, (self.first + self.cells as f64) * (1.0 - f64::EPSILON))
+    }
+
+    /// `A(s)` (with the pass where `passed`); callers zero it outside the
+    /// sweep (`s ∉ [0, 1]`).
+    #[inline(always)]
+    pub fn at(&self, s: f64, passed: bool) -> f64 {
+        let x = self.clamp_x(s);
+        // x ≥ first ≥ 0, so truncation is the floor.
+        let cell = x as i64 as f64;
+        let f = x - cell;
+        let k = ((cell - self.first) as usize).min(self.cells - 1) + if passed { self.cells } else { 0 };
+        let [c0, c1] = self.coef[k];
+        c0 + c1 * (f * f * (3.0 - 2.0 * f))
+    }
+}
+
+impl WiperSystem {
+    /// Wiper `w`'s [`ChatterCells`] over sweep fractions `lo … hi` (clamped
+    /// to the sweep), with the stroke in progress's pass.
+    pub(crate) fn chatter_cells(&self, w: usize, lo: f64, hi: f64) -> ChatterCells {
+        let wiper = &self.wipers[w];
+        let x_per_frac = wiper.arm.sweep_rad.abs() / CHATTER_CELL_RAD;
+        let (lo, hi) = (lo.clamp(0.0, 1.0), hi.clamp(0.0, 1.0).max(lo.clamp(0.0, 1.0)));
+        let first = (lo * x_per_frac).floor();
+        let cells = ((hi * x_per_frac).floor() - first) as usize + 1;
+        // The completed strokes' terms, newest first, cut where their
+        // weight is negligible (as WiperSystem::accumulation sums them).
+        let mut terms = Vec::new();
+        let mut weight = 1.0;
+        for s in self.history.iter().rev() {
+            if weight < NEGLIGIBLE_WEIGHT {
+                break;
+            }
+            terms.push((self.chatter_seed(w, s), weight * s.deposit));
+            weight *= 1.0 - s.removal;
+        }
+        let blend = |seed: u64, cell: u64, weight: f64| {
+            let (a, b) = (hash_unit(seed, cell), hash_unit(seed, cell + 1));
+            [weight * (0.7 + 0.3 * a), weight * 0.3 * (b - a)]
+        };
+        let mut coef: Vec<[f64; 2]> = (0..cells)
+            .map(|k| {
+                let cell = first as u64 + k as u64;
+                terms.iter().fold([0.0, 0.0], |[c0, c1], &(seed, weight)| {
+                    let [d0, d1] = blend(seed, cell, weight);
+                    [c0 + d0, c1 + d1]
+                })
+            })
+            .collect();
+        for k in 0..cells {
+            let [c0, c1] = coef[k];
+            coef.push(match self.current_stroke() {
+                Some(s) => {
+                    let [d0, d1] = blend(self.chatter_seed(w, &s), first as u64 + k as u64, s.deposit);
+                    [d0 + (1.0 - s.removal) * c0, d1 + (1.0 - s.removal) * c1]
+                }
+                None => [c0, c1],
+            });
+        }
+        coef.push([0.0, 0.0]);
+        ChatterCells { x_per_frac, first, cells, coef }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::WiperMode;
+    use super::*;
+
+    /// `A(s)` summed stroke by stroke from the chatter itself: the completed
+    /// strokes newest first, cut as the cells cut them, then the pass.
+    fn by_strokes(glass: &WiperSystem, w: usize, s: f64, passed: bool) -> f64 {
+        let wiper = &glass.wipers[w];
+        let (mut weight, mut acc) = (1.0, 0.0);
+        for stroke in glass.history.iter().rev() {
+            if weight < NEGLIGIBLE_WEIGHT {
+                break;
+            }
+            acc += weight * stroke.deposit * glass.chatter(wiper, stroke, s);
+            weight *= 1.0 - stroke.removal;
+        }
+        match glass.current_stroke() {
+            Some(pass) if passed => pass.deposit * glass.chatter(wiper, &pass, s) + (1.0 - pass.removal) * acc,
+            _ => acc,
+        }
+    }
+
+    /// The cells against the stroke sum, at fractions across several cells,
+    /// mid-stroke (both sides of the blade) and with the blades parked.
+    #[test]
+    fn cells_give_the_stroke_sum() {
+        for moving in [true, false] {
+            let mut glass = WiperSystem::night_after_rain(7);
+            glass.set_mode(if moving { WiperMode::Low } else { WiperMode::Off }).unwrap();
+            glass.advance(0.3);
+            let current = glass.current_stroke().map(|s| (s, s.fraction_at(glass.time_s)));
+            assert_eq!(current.is_some(), moving, "a stroke in progress: {moving}");
+            for w in 0..glass.wipers.len() {
+                let cells = glass.chatter_cells(w, 0.01, 0.47);
+                assert!(cells.cells >= 3, "the range spans several cells");
+                let (mut worst, mut sides) = (0.0f64, [false; 2]);
+                for k in 0..=4000 {
+                    let s = 0.01 + 0.46 * k as f64 / 4000.0;
+                    let passed = current.is_some_and(|(stroke, reached)| stroke.has_passed(s, reached));
+                    sides[passed as usize] = true;
+                    worst = worst.max((cells.at(s, passed) - by_strokes(&glass, w, s, passed)).abs());
+                }
+                assert!(worst < 1e-14, "wiper {w}: cells differ from the stroke sum by {worst:e}");
+                assert!(!moving || sides == [true; 2], "both sides of the blade read: {sides:?}");
+            }
+        }
+    }
+}
