@@ -133,11 +133,10 @@ fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     let center = glass.default_patch_center_m();
     // One buffer for every repetition, as the PSF's own output is reused
     // (what a plugin that keeps a source's patch buffer pays).
-    let size: f64 = std::env::var("TMP_PATCH_SIZE").ok().and_then(|v| v.parse().ok()).unwrap_or(PATCH_SIZE_M);
-    let mut out = Field::zeros(Grid::try_new(n, size / n as f64)?);
+    let mut out = Field::zeros(Grid::try_new(n, PATCH_SIZE_M / n as f64)?);
     let times = with_threads(a.threads, || {
         time(a.repeat, || {
-            glass.micro_patch_into(center, size, n, None, HELIUM_D_M, PatchSampling::Tent, &mut out)?;
+            glass.micro_patch_into(center, PATCH_SIZE_M, n, None, HELIUM_D_M, PatchSampling::Tent, &mut out)?;
             Ok(())
         })
     })??;
