@@ -263,6 +263,7 @@ impl WiperSystem {
             for (o, &a) in row.iter_mut().zip(amp) {
                 o.write(a);
             }
+            bounded_moduli(amp)
         })
         .0
     }
@@ -272,27 +273,29 @@ impl WiperSystem {
     /// out_row)` turns each row into the caller's values while it is in
     /// cache, so that no whole-grid residue array is kept where none is
     /// needed; it must write every value of `out_row` (`grid.n_along` of
-    /// them). The values go into `values`' allocation (its contents are
+    /// them), and say whether every |amp| is within [`MODULUS_LIMIT`]
+    /// (checked as it writes, while the row is in registers). The values go into `values`' allocation (its contents are
     /// dropped), so that a caller that keeps one patch's buffer for the next
-    /// pays no page faults. Returns the values, row-major, and the largest |amplitude| of
-    /// any sample (NaN where one is NaN), found while each row is in cache:
-    /// the output is written once and never read back here, which at 512²
-    /// saved a zeroing pass and two validation passes over 4 MiB.
+    /// pays no page faults. Returns the values, row-major, and whether every
+    /// amplitude is within [`MODULUS_LIMIT`] (false where one is NaN), found
+    /// while each row is in cache: the output is written once and never read
+    /// back here, which at 512² saved a zeroing pass and two validation
+    /// passes over 4 MiB.
     fn residue_rows<T: Send>(
         &self,
         grid: &SampleGrid,
         sampling: PatchSampling,
         mut values: Vec<T>,
-        write: impl Fn(&[f64], &[f64], &mut [MaybeUninit<T>]) + Sync,
-    ) -> (Vec<T>, f64) {
+        write: impl Fn(&[f64], &[f64], &mut [MaybeUninit<T>]) -> bool + Sync,
+    ) -> (Vec<T>, bool) {
         values.clear();
         values.reserve(grid.n_along * grid.rows);
-        let worst =
+        let bounded =
             self.residue_rows_into(grid, sampling, &mut values.spare_capacity_mut()[..grid.n_along * grid.rows], write);
         // SAFETY: residue_rows_into called `write` on every row of the
         // first n_along·rows values, and `write` initialises all of a row.
         unsafe { values.set_len(grid.n_along * grid.rows) };
-        (values, worst)
+        (values, bounded)
     }
 
     fn residue_rows_into<T: Send>(
@@ -300,8 +303,8 @@ impl WiperSystem {
         grid: &SampleGrid,
         sampling: PatchSampling,
         out: &mut [MaybeUninit<T>],
-        write: impl Fn(&[f64], &[f64], &mut [MaybeUninit<T>]) + Sync,
-    ) -> f64 {
+        write: impl Fn(&[f64], &[f64], &mut [MaybeUninit<T>]) -> bool + Sync,
+    ) -> bool {
         let pitch = grid.pitch_along_m;
         let filter_m = match sampling {
             PatchSampling::Tent => pitch,
@@ -383,11 +386,10 @@ impl WiperSystem {
                             amp[j] *= 1.0 - rho;
                         }
                     }
-                    write(total, amp, row_out);
-                    worst_modulus(amp)
+                    write(total, amp, row_out)
                 },
             )
-            .reduce(|| 0.0, nan_max)
+            .reduce(|| true, |a, b| a & b)
     }
 
     pub(super) fn check_patch(&self, center: [f64; 2], size_m: f64, n: usize) -> Result<(), OpticsError> {
@@ -477,55 +479,42 @@ impl WiperSystem {
         let grid = Grid::try_new(n, size_m / n as f64)?;
         // Each row's residue becomes the transmittance while in cache.
         let patch = Self::patch_grid(center, size_m, n);
-        let (data, worst) = match film {
+        let (data, bounded) = match film {
             Some(f) => self.residue_rows(&patch, sampling, reuse, |total, amp, row| {
                 for ((t, &total), &amp) in row.iter_mut().zip(total).zip(amp) {
                     let turns = ((f.index - 1.0) * f.thickness_m * total / wavelength_m).rem_euclid(1.0);
                     t.write(Complex::from_polar(amp, std::f64::consts::TAU * turns));
                 }
+                bounded_moduli(amp)
             }),
             None => self.residue_rows(&patch, sampling, reuse, |_, amp, row| {
+                let mut bounded = true;
                 for (t, &amp) in row.iter_mut().zip(amp) {
                     t.write(Complex::new(amp, 0.0));
+                    bounded &= amp.abs() <= MODULUS_LIMIT;
                 }
+                bounded
             }),
         };
         // |t| = |Π(1 − ρ)| with or without the film's phase, so the rows'
         // largest modulus is the whole check of a transmittance; the full
         // scan (which finds the sample) runs only where it fails.
-        if !(worst <= 1.0 + 1e-6) {
+        if !bounded {
             return Field::try_transmittance(grid, data);
         }
         Ok(Field::from_checked_transmittance(grid, data))
     }
 }
 
-/// The largest |a| of a row, NaN where any is NaN (which `f64::max` would
-/// drop). Four running maxima and a NaN flag, each a plain comparison, so
-/// that the loop packs several values to an instruction (the one running
-/// NaN-aware maximum it replaced was a compare and a branch per value).
-fn worst_modulus(amp: &[f64]) -> f64 {
-    let (mut worst, mut nan) = ([0.0f64; 4], false);
-    let mut chunks = amp.chunks_exact(4);
-    for c in &mut chunks {
-        for k in 0..4 {
-            let a = c[k].abs();
-            worst[k] = if a > worst[k] { a } else { worst[k] };
-            nan |= a.is_nan();
-        }
-    }
-    let tail = chunks.remainder().iter().fold(0.0, |m: f64, a| nan_max(m, a.abs()));
-    if nan { f64::NAN } else { worst.iter().fold(tail, |m, &a| nan_max(m, a)) }
-}
+/// The largest |amplitude| a transmittance may have: 1, with room for
+/// rounding.
+const MODULUS_LIMIT: f64 = 1.0 + 1e-6;
 
-/// The larger of two values, NaN if either is.
-#[inline(always)]
-fn nan_max(a: f64, b: f64) -> f64 {
-    if a.is_nan() {
-        a
-    } else if !(b <= a) {
-        b
-    } else {
-        a
-    }
+/// Whether every |a| of a row is within [`MODULUS_LIMIT`] (false where one
+/// is NaN, whose comparisons fail). One comparison and an `and` a value,
+/// with no branch, so that the loop packs several values to an instruction
+/// (the NaN-aware running maximum it replaced was a compare and a branch
+/// per value, 8 % of a 512² patch).
+fn bounded_moduli(amp: &[f64]) -> bool {
+    amp.iter().fold(true, |ok, &a| ok & (a.abs() <= MODULUS_LIMIT))
 }

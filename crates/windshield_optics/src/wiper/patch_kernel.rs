@@ -370,52 +370,59 @@ mod tests {
         let blade = BladeProfile::new(11, 0.12, 0.6);
         let tent = blade.tent_table(11.71875e-6, 0.115, 0.73);
         let mut rng = SplitMix64::new(5);
-        let cells = 5;
-        let mut coef: Vec<[f64; 2]> =
-            (0..2 * cells).map(|_| [0.5 * rng.next_f64(), 0.3 * rng.next_f64() - 0.15]).collect();
-        coef.push([0.0; 2]);
-        let cells = ChatterCells { x_per_frac: 40.0, first: 12.0, cells, coef };
-        let n = 1027;
-        let radius: Vec<f64> = (0..n).map(|_| 0.115 + 0.615 * rng.next_f64()).collect();
-        // Fractions across and beyond the sweep and the cells held (12/40 …
-        // 17/40 of the sweep).
-        let frac: Vec<f64> = (0..n - 3).map(|_| -0.2 + 1.4 * rng.next_f64()).chain([0.3, 0.425, 0.35]).collect();
-        let stroke = |outward| Stroke { index: 0, start_s: 0.0, duration_s: 1.0, outward, deposit: 0.3, removal: 0.4 };
-        for current in [None, Some((stroke(true), 0.4)), Some((stroke(false), 0.6))] {
-            let w = RowWiper {
-                tent: &tent,
-                cells: &cells,
-                current,
-                pivot_m: [0.0; 2],
-                toward_center: [1.0, 0.0],
-                center_frac: 0.5,
-                inv_sweep: 1.0,
-            };
-            // Each vector path this CPU has, and the one the kernel picks.
-            type Lookups = unsafe fn(&RowWiper, &mut [f64], &mut [f64], &mut [f64], &mut [f64]) -> usize;
-            let mut paths: Vec<(&str, Lookups, usize)> = Vec::new();
-            #[cfg(target_arch = "x86_64")]
-            {
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    paths.push(("avx2", lookups_avx2, n / 4 * 4));
+        // Two cells (their entries in registers) and five (read from memory).
+        for cells in [2, 5] {
+            let mut coef: Vec<[f64; 2]> =
+                (0..2 * cells).map(|_| [0.5 * rng.next_f64(), 0.3 * rng.next_f64() - 0.15]).collect();
+            coef.push([0.0; 2]);
+            let cells = ChatterCells { x_per_frac: 40.0, first: 12.0, cells, coef };
+            let n = 1027;
+            let radius: Vec<f64> = (0..n).map(|_| 0.115 + 0.615 * rng.next_f64()).collect();
+            // Fractions across and beyond the sweep and the cells held (from
+            // 12/40 of the sweep).
+            let frac: Vec<f64> = (0..n - 3).map(|_| -0.2 + 1.4 * rng.next_f64()).chain([0.3, 0.425, 0.35]).collect();
+            let stroke =
+                |outward| Stroke { index: 0, start_s: 0.0, duration_s: 1.0, outward, deposit: 0.3, removal: 0.4 };
+            for current in [None, Some((stroke(true), 0.4)), Some((stroke(false), 0.6))] {
+                let w = RowWiper {
+                    tent: &tent,
+                    cells: &cells,
+                    current,
+                    pivot_m: [0.0; 2],
+                    toward_center: [1.0, 0.0],
+                    center_frac: 0.5,
+                    inv_sweep: 1.0,
+                };
+                // Each vector path this CPU has, and the one the kernel picks.
+                type Lookups = unsafe fn(&RowWiper, &mut [f64], &mut [f64], &mut [f64], &mut [f64]) -> usize;
+                // (The chosen AVX-512 path reads the entries by a permute
+                // for two cells, from memory for five.)
+                let mut paths: Vec<(&str, Lookups, usize)> = Vec::new();
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if std::arch::is_x86_feature_detected!("avx2") {
+                        paths.push(("avx2", lookups_avx2, n / 4 * 4));
+                    }
+                    if has_avx512() {
+                        paths.push(("avx512", lookups_avx512, n / 8 * 8));
+                        paths.push(("avx512, cells from memory", lookups_avx512_with::<false>, n / 8 * 8));
+                    }
                 }
-                if has_avx512() {
-                    paths.push(("avx512", lookups_avx512, n / 8 * 8));
+                for (name, lookups, expected) in paths {
+                    let (mut total, mut amp) = (vec![0.25; n], vec![0.75; n]);
+                    // SAFETY: the CPU has what the path needs (checked above).
+                    let done = unsafe { lookups(&w, &mut radius.clone(), &mut frac.clone(), &mut total, &mut amp) };
+                    assert_eq!(done, expected, "the {name} path's samples");
+                    for j in 0..n {
+                        let rho = residue(&w, radius[j], frac[j]);
+                        let (want_total, want_amp) =
+                            if j < done { (0.25 + rho, 0.75 * (1.0 - rho)) } else { (0.25, 0.75) };
+                        let got = (total[j].to_bits(), amp[j].to_bits());
+                        assert_eq!(got, (want_total.to_bits(), want_amp.to_bits()), "{name}, sample {j}");
+                    }
                 }
+                assert!(radius.iter().zip(&frac).any(|(r, s)| residue(&w, *r, *s) > 0.0), "the test reads residue");
             }
-            for (name, lookups, expected) in paths {
-                let (mut total, mut amp) = (vec![0.25; n], vec![0.75; n]);
-                // SAFETY: the CPU has what the path needs (checked above).
-                let done = unsafe { lookups(&w, &mut radius.clone(), &mut frac.clone(), &mut total, &mut amp) };
-                assert_eq!(done, expected, "the {name} path's samples");
-                for j in 0..n {
-                    let rho = residue(&w, radius[j], frac[j]);
-                    let (want_total, want_amp) = if j < done { (0.25 + rho, 0.75 * (1.0 - rho)) } else { (0.25, 0.75) };
-                    let got = (total[j].to_bits(), amp[j].to_bits());
-                    assert_eq!(got, (want_total.to_bits(), want_amp.to_bits()), "{name}, sample {j}");
-                }
-            }
-            assert!(radius.iter().zip(&frac).any(|(r, s)| residue(&w, *r, *s) > 0.0), "the test reads residue");
         }
     }
 
@@ -488,6 +495,29 @@ unsafe fn lookups_avx512(
     total: &mut [f64],
     amp: &mut [f64],
 ) -> usize {
+    // A patch of millimetres spans one or two chatter cells: with at most
+    // three, the cells' entries (2·3 + the zero one) fit one register per
+    // coefficient and one permute reads them for eight samples.
+    if w.cells.coef.len() <= 8 {
+        // SAFETY: the caller's promise, and the entries fit (just checked).
+        unsafe { lookups_avx512_with::<true>(w, radius, frac, total, amp) }
+    } else {
+        // SAFETY: the caller's promise.
+        unsafe { lookups_avx512_with::<false>(w, radius, frac, total, amp) }
+    }
+}
+
+/// [`lookups_avx512`] with the chatter cells' entries read by a permute
+/// (`PERMUTE`, at most eight entries) or from memory.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq")]
+unsafe fn lookups_avx512_with<const PERMUTE: bool>(
+    w: &RowWiper,
+    radius: &mut [f64],
+    frac: &mut [f64],
+    total: &mut [f64],
+    amp: &mut [f64],
+) -> usize {
     use std::arch::x86_64::*;
     let n = radius.len().min(frac.len()).min(total.len()).min(amp.len()) / 8 * 8;
     let t = w.tent;
@@ -504,6 +534,13 @@ unsafe fn lookups_avx512(
         (_mm256_set1_epi32(c.cells as i32 - 1), _mm512_set1_pd(c.cells as f64), _mm512_set1_pd(2.0));
     let nothing = _mm256_set1_epi32(4 * c.cells as i32);
     let coef = c.coef.as_ptr() as *const f64;
+    // The entries as two registers (the c₀ and the c₁), where they fit.
+    let (mut c0_of, mut c1_of) = ([0.0; 8], [0.0; 8]);
+    for (k, [c0, c1]) in c.coef.iter().take(8).enumerate() {
+        (c0_of[k], c1_of[k]) = (*c0, *c1);
+    }
+    // SAFETY: both arrays hold eight f64.
+    let (c0_of, c1_of) = unsafe { (_mm512_loadu_pd(c0_of.as_ptr()), _mm512_loadu_pd(c1_of.as_ptr())) };
     let (has_current, outward, reached) = match w.current {
         Some((stroke, reached)) => (true, stroke.outward, _mm512_set1_pd(reached)),
         None => (false, true, zero),
@@ -543,12 +580,21 @@ unsafe fn lookups_avx512(
             let in_sweep = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(s, zero) & _mm512_cmp_pd_mask::<_CMP_LE_OQ>(s, one);
             let held = _mm256_mask_blend_epi32(inside & in_sweep, nothing, _mm256_add_epi32(held, held));
             let smooth = _mm512_mul_pd(_mm512_mul_pd(fc, fc), _mm512_sub_pd(three, _mm512_mul_pd(two, fc)));
+            // With PERMUTE, `frac` takes A itself; otherwise the smoothstep.
+            let a_or_smooth = if PERMUTE {
+                // The pair offsets back to entries (held is 2·entry).
+                let entry = _mm512_cvtepi32_epi64(_mm256_srli_epi32::<1>(held));
+                let (c0, c1) = (_mm512_permutexvar_pd(entry, c0_of), _mm512_permutexvar_pd(entry, c1_of));
+                _mm512_add_pd(c0, _mm512_mul_pd(c1, smooth))
+            } else {
+                smooth
+            };
             unsafe {
                 let seg2 = _mm512_cvttpd_epi32(_mm512_add_pd(seg, seg));
                 _mm256_storeu_si256(seg_at.as_mut_ptr().add(j - start) as *mut __m256i, seg2);
                 _mm256_storeu_si256(held_at.as_mut_ptr().add(j - start) as *mut __m256i, held);
                 _mm512_storeu_pd(radius.as_mut_ptr().add(j), _mm512_sub_pd(f, knot));
-                _mm512_storeu_pd(frac.as_mut_ptr().add(j), smooth);
+                _mm512_storeu_pd(frac.as_mut_ptr().add(j), a_or_smooth);
             }
             j += 8;
         }
@@ -558,11 +604,14 @@ unsafe fn lookups_avx512(
             // SAFETY: as in lookups_avx2.
             unsafe {
                 let [v, slope] = pairs8(segments, &seg_at[k..k + 8]);
-                let [c0, c1] = pairs8(coef, &held_at[k..k + 8]);
                 let offset = _mm512_loadu_pd(radius.as_ptr().add(j));
-                let smooth = _mm512_loadu_pd(frac.as_ptr().add(j));
                 let value = _mm512_min_pd(_mm512_max_pd(_mm512_add_pd(v, _mm512_mul_pd(offset, slope)), zero), one);
-                let a = _mm512_add_pd(c0, _mm512_mul_pd(c1, smooth));
+                let a = if PERMUTE {
+                    _mm512_loadu_pd(frac.as_ptr().add(j))
+                } else {
+                    let [c0, c1] = pairs8(coef, &held_at[k..k + 8]);
+                    _mm512_add_pd(c0, _mm512_mul_pd(c1, _mm512_loadu_pd(frac.as_ptr().add(j))))
+                };
                 let rho = _mm512_mul_pd(value, a);
                 let tp = total.as_mut_ptr().add(j);
                 _mm512_storeu_pd(tp, _mm512_add_pd(_mm512_loadu_pd(tp), rho));
