@@ -24,6 +24,65 @@ pub fn axis_chirp<T: Real>(n: usize, alpha: f64, out: &mut Vec<Complex<T>>) {
     }));
 }
 
+/// Row `src` of a mask times the chirp, rotated by `c = ⌊N/2⌋` (the row's
+/// ifftshift): `dst[k] = src[(k + c) mod N]·(chirp[(k + c) mod N]·cy)`, with
+/// `cy` the row's own axis phasor. Returns whether every sample of `src` is
+/// finite ([`crate::grid::all_finite`], made while the row is in cache).
+///
+/// The loop is compiled three times, for the baseline target, AVX2 and
+/// AVX-512, and the widest the CPU has is chosen at run time: the row pass
+/// calls it from a closure that the compiler otherwise builds for the
+/// baseline's two-lane vectors only. No fused multiply-add is formed (Rust
+/// never contracts `a·b + c`), so all three give the same bits.
+pub fn chirped_row<T: Real>(src: &[Complex<T>], chirp: &[Complex<T>], cy: Complex<T>, dst: &mut [Complex<T>]) -> bool {
+    assert!(src.len() == dst.len() && chirp.len() == dst.len(), "row of {}, chirp of {}", src.len(), chirp.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512 F, checked just above.
+            return unsafe { chirped_row_avx512(src, chirp, cy, dst) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { chirped_row_avx2(src, chirp, cy, dst) };
+        }
+    }
+    chirped_row_body(src, chirp, cy, dst)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn chirped_row_avx512<T: Real>(
+    src: &[Complex<T>],
+    chirp: &[Complex<T>],
+    cy: Complex<T>,
+    dst: &mut [Complex<T>],
+) -> bool {
+    chirped_row_body(src, chirp, cy, dst)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn chirped_row_avx2<T: Real>(src: &[Complex<T>], chirp: &[Complex<T>], cy: Complex<T>, dst: &mut [Complex<T>]) -> bool {
+    chirped_row_body(src, chirp, cy, dst)
+}
+
+#[inline(always)]
+fn chirped_row_body<T: Real>(src: &[Complex<T>], chirp: &[Complex<T>], cy: Complex<T>, dst: &mut [Complex<T>]) -> bool {
+    let n = dst.len();
+    let c = n / 2;
+    let finite = crate::grid::all_finite(src);
+    // The rotation by ⌊N/2⌋: two runs.
+    let (head, tail) = dst.split_at_mut(n - c);
+    for (v, (s, ch)) in head.iter_mut().zip(src[c..].iter().zip(&chirp[c..])) {
+        *v = *s * (*ch * cy);
+    }
+    for (v, (s, ch)) in tail.iter_mut().zip(src[..c].iter().zip(&chirp[..c])) {
+        *v = *s * (*ch * cy);
+    }
+    finite
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

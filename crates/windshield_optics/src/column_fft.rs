@@ -108,10 +108,24 @@ impl<T: Real> ColumnFft<T> {
             self.n
         );
         #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512 F, checked just above.
+            return unsafe { self.forward_avx512(a, b) };
+        }
+        #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
             return unsafe { self.forward_avx2(a, b) };
         }
+        self.forward_body(a, b)
+    }
+
+    /// With AVX-512 a row of a block of f32 is one register of real parts
+    /// and one of imaginary parts: every butterfly half the instructions of
+    /// AVX2's.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn forward_avx512<'a>(&self, a: &'a mut [Lanes<T>], b: &'a mut [Lanes<T>]) -> &'a [Lanes<T>] {
         self.forward_body(a, b)
     }
 

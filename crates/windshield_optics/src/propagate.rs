@@ -12,7 +12,7 @@
 //! far field, Huygens) or `Δx1` (angular spectrum), centred at index ⌊N/2⌋.
 //! Energy `Σ I·Δx2²` equals `Σ |u1|²·Δx1²` (Parseval) up to rounding.
 
-use crate::chirp::axis_chirp;
+use crate::chirp::{axis_chirp, chirped_row};
 use crate::column_fft::LANES;
 use crate::error::{OpticsError, positive};
 use crate::fft2::{Fft2, ifftshift_index};
@@ -271,26 +271,21 @@ impl<T: Real> Propagator<T> {
             // Natural row m of the FFT holds centred mask row ys (ifftshift).
             let ys = ifftshift_index(m, n);
             let src = &data[ys * n..(ys + 1) * n];
-            if !crate::grid::all_finite(src) {
-                non_finite.store(true, Ordering::Relaxed);
-            }
             // As Field::support_half_width: scanning in from both ends stops
             // at the first non-zero sample, in a row that is in cache.
             let Some(first) = src.iter().position(|z| *z != zero) else {
+                if !crate::grid::all_finite(src) {
+                    non_finite.store(true, Ordering::Relaxed);
+                }
                 row.fill(zero);
                 return false;
             };
             let last = src.iter().rposition(|z| *z != zero).unwrap_or(first);
             let reach = first.abs_diff(c).max(last.abs_diff(c)).max(ys.abs_diff(c));
             support.fetch_max(reach, Ordering::Relaxed);
-            let cy = chirp[ys];
-            // The ifftshift of the row is a rotation by ⌊N/2⌋: two runs.
-            let (head, tail) = row.split_at_mut(n - c);
-            for (v, (s, ch)) in head.iter_mut().zip(src[c..].iter().zip(&chirp[c..])) {
-                *v = *s * (*ch * cy);
-            }
-            for (v, (s, ch)) in tail.iter_mut().zip(src[..c].iter().zip(&chirp[..c])) {
-                *v = *s * (*ch * cy);
+            // The ifftshift of the row is a rotation by ⌊N/2⌋.
+            if !chirped_row(src, chirp, chirp[ys], row) {
+                non_finite.store(true, Ordering::Relaxed);
             }
             true
         });
