@@ -8,17 +8,18 @@
 //! radially (see [`super::blade`]), so fine streaks are filtered, not
 //! aliased.
 //!
-//! Speed: across a patch of millimetres the stroke accumulation `A(s)`
-//! varies smoothly with the sweep fraction `s` (chatter cells are 1.5°
-//! wide), so it is tabulated over the patch's range of `s` at 257 points
-//! and interpolated linearly, with a second table that holds the current
-//! stroke's pass, so its edge, where `A` jumps, is resolved exactly per
-//! sample. The blade profile filtered at the sample's footprint is tabulated
-//! over the patch's radii as the piecewise-linear function it is
-//! ([`super::blade::TentTable`]). A wiper whose blade misses the patch is
-//! skipped, and where the patch is small against its radius the angle is a
-//! short series instead of an atan2 and a row runs through
-//! the branch-free loop of `patch_kernel.rs`.
+//! Speed: every stroke's chatter is value noise over the same 1.5° cells
+//! of the arc, so over a patch (which spans one or two of them) the stroke
+//! accumulation `A(s)` is exactly two numbers a cell and a smoothstep
+//! ([`super::chatter_cells`]); where the stroke in progress has passed a
+//! sample, two more, chosen per sample, so the blade's edge, where `A`
+//! jumps, is resolved exactly. The blade profile filtered at the sample's
+//! footprint is tabulated over the patch's radii as the piecewise-linear
+//! function it is ([`super::blade::TentTable`]). A wiper whose blade misses
+//! the patch is skipped, and where the patch is small against its radius a
+//! row's polar coordinates are two short power series in the sample's place
+//! along it and the row runs through the branch-free loops of
+//! `patch_kernel.rs`.
 
 use super::WiperSystem;
 use super::blade::TentTable;

@@ -20,10 +20,13 @@
 //!   chatter terms, with the chatter `m = 0.7 + 0.3·value_noise(seed,
 //!   s·|sweep|/1.5°)` ([`super::blade::value_noise`] over
 //!   [`crate::rng::hash_unit`]); where the stroke in progress has passed `s`,
-//!   `A ← deposit·m(current seed, s) + (1 − removal)·A`. Like the CPU, an
-//!   evaluator may tabulate `A` at [`TABLE_POINTS`] points over
-//!   the patch and interpolate linearly (the stroke's edge then still falls
-//!   exactly between samples, since the two tables are chosen per sample).
+//!   `A ← deposit·m(current seed, s) + (1 − removal)·A`. An evaluator may
+//!   tabulate `A` at [`TABLE_POINTS`] points over the patch and interpolate
+//!   linearly (the stroke's edge then still falls exactly between samples,
+//!   since the two tables are chosen per sample); the interpolation errs by
+//!   up to about 3e-7 where a chatter cell's edge crosses the patch (the
+//!   smoothstep's curvature jumps there). The CPU evaluates `A` exactly,
+//!   cell by cell.
 //! - The sample's radius and sweep fraction come from its offset `o` from
 //!   the patch centre: `along = r_c + o·e`, `across = e × o` (with `e` the
 //!   unit vector from the pivot to the centre), `r = √(along² + across²)`,
