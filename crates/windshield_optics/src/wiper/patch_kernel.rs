@@ -234,6 +234,11 @@ fn has_avx512() -> bool {
         && std::arch::is_x86_feature_detected!("avx512dq")
 }
 
+/// The rounding of `_mm256_round_pd` and `_mm512_roundscale_pd` that
+/// truncates, without raising exceptions.
+#[cfg(target_arch = "x86_64")]
+const TRUNCATE: i32 = std::arch::x86_64::_MM_FROUND_TO_ZERO | std::arch::x86_64::_MM_FROUND_NO_EXC;
+
 /// Samples a block of [`lookups_avx2`] handles: its table indices fit in
 /// two small arrays on the stack.
 const BLOCK: usize = 64;
@@ -266,11 +271,10 @@ unsafe fn lookups_avx2(
     let (x_per_frac, first) = (_mm256_set1_pd(c.x_per_frac), _mm256_set1_pd(c.first));
     let x_max = _mm256_set1_pd((c.first + c.cells as f64) * (1.0 - f64::EPSILON));
     let (last_cell, cells_f, two) =
-        (_mm_set1_epi32(c.cells as i32 - 1), _mm256_set1_pd(c.cells as f64), _mm256_set1_pd(2.0));
-    // Samples off the blade or outside the sweep read the last entry (at
-    // 2·(2·cells) in the flattened pairs), whose A is 0: ρ = value·0 = +0,
-    // as masking ρ gives.
-    let nothing = _mm_set1_epi32(4 * c.cells as i32);
+        (_mm256_set1_pd((c.cells - 1) as f64), _mm256_set1_pd(c.cells as f64), _mm256_set1_pd(2.0));
+    // Samples off the blade or outside the sweep read the last entry, whose
+    // A is 0: ρ = value·0 = +0, as masking ρ gives.
+    let nothing = _mm256_set1_pd((2 * c.cells) as f64);
     let coef = c.coef.as_ptr() as *const f64;
     let (has_current, outward, reached) = match w.current {
         Some((stroke, reached)) => (true, stroke.outward, _mm256_set1_pd(reached)),
@@ -291,7 +295,9 @@ unsafe fn lookups_avx2(
             let inside =
                 _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(r, zero_below), _mm256_cmp_pd::<_CMP_LT_OQ>(r, zero_above));
             let x = _mm256_min_pd(_mm256_max_pd(_mm256_mul_pd(_mm256_sub_pd(r, r0), inv_step), zero), last_x);
-            let kf = _mm256_cvtepi32_pd(_mm256_cvttpd_epi32(x));
+            // x ≥ 0, so truncation is the floor (and the cell index stays
+            // a double: the integer round trip cost two conversions).
+            let kf = _mm256_round_pd::<TRUNCATE>(x);
             let f = _mm256_sub_pd(x, kf);
             let (above_a, above_b) = (_mm256_cmp_pd::<_CMP_GE_OQ>(f, knot_a), _mm256_cmp_pd::<_CMP_GE_OQ>(f, knot_b));
             let seg = _mm256_add_pd(
@@ -306,16 +312,14 @@ unsafe fn lookups_avx2(
                 (true, false) => _mm256_cmp_pd::<_CMP_GE_OQ>(s, reached),
             };
             let xc = _mm256_min_pd(_mm256_max_pd(_mm256_mul_pd(s, x_per_frac), first), x_max);
-            let cell = _mm256_cvtepi32_pd(_mm256_cvttpd_epi32(xc));
+            let cell = _mm256_round_pd::<TRUNCATE>(xc);
             let fc = _mm256_sub_pd(xc, cell);
-            let held = _mm_min_epi32(_mm256_cvttpd_epi32(_mm256_sub_pd(cell, first)), last_cell);
-            let held = _mm256_cvttpd_epi32(_mm256_add_pd(_mm256_cvtepi32_pd(held), _mm256_and_pd(passed, cells_f)));
+            // The entry, in exact small integers held as doubles.
+            let entry =
+                _mm256_add_pd(_mm256_min_pd(_mm256_sub_pd(cell, first), last_cell), _mm256_and_pd(passed, cells_f));
             let in_sweep = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(s, zero), _mm256_cmp_pd::<_CMP_LE_OQ>(s, one));
-            let counts = _mm256_castpd_si256(_mm256_and_pd(inside, in_sweep));
-            // The 64-bit masks' low halves, as four 32-bit lanes.
-            let counts =
-                _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(counts, _mm256_setr_epi32(0, 2, 4, 6, 0, 0, 0, 0)));
-            let held = _mm_blendv_epi8(nothing, _mm_add_epi32(held, held), counts);
+            let entry = _mm256_blendv_pd(nothing, entry, _mm256_and_pd(inside, in_sweep));
+            let held = _mm256_cvttpd_epi32(_mm256_add_pd(entry, entry));
             let smooth = _mm256_mul_pd(_mm256_mul_pd(fc, fc), _mm256_sub_pd(three, _mm256_mul_pd(two, fc)));
             unsafe {
                 _mm_storeu_si128(
@@ -531,8 +535,8 @@ unsafe fn lookups_avx512_with<const PERMUTE: bool>(
     let (x_per_frac, first) = (_mm512_set1_pd(c.x_per_frac), _mm512_set1_pd(c.first));
     let x_max = _mm512_set1_pd((c.first + c.cells as f64) * (1.0 - f64::EPSILON));
     let (last_cell, cells_f, two) =
-        (_mm256_set1_epi32(c.cells as i32 - 1), _mm512_set1_pd(c.cells as f64), _mm512_set1_pd(2.0));
-    let nothing = _mm256_set1_epi32(4 * c.cells as i32);
+        (_mm512_set1_pd((c.cells - 1) as f64), _mm512_set1_pd(c.cells as f64), _mm512_set1_pd(2.0));
+    let nothing = _mm512_set1_pd((2 * c.cells) as f64);
     let coef = c.coef.as_ptr() as *const f64;
     // The entries as two registers (the c₀ and the c₁), where they fit.
     let (mut c0_of, mut c1_of) = ([0.0; 8], [0.0; 8]);
@@ -558,7 +562,7 @@ unsafe fn lookups_avx512_with<const PERMUTE: bool>(
             let inside =
                 _mm512_cmp_pd_mask::<_CMP_GT_OQ>(r, zero_below) & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(r, zero_above);
             let x = _mm512_min_pd(_mm512_max_pd(_mm512_mul_pd(_mm512_sub_pd(r, r0), inv_step), zero), last_x);
-            let kf = _mm512_cvtepi32_pd(_mm512_cvttpd_epi32(x));
+            let kf = _mm512_roundscale_pd::<TRUNCATE>(x);
             let f = _mm512_sub_pd(x, kf);
             let (above_a, above_b) =
                 (_mm512_cmp_pd_mask::<_CMP_GE_OQ>(f, knot_a), _mm512_cmp_pd_mask::<_CMP_GE_OQ>(f, knot_b));
@@ -572,18 +576,19 @@ unsafe fn lookups_avx512_with<const PERMUTE: bool>(
                 (true, false) => _mm512_cmp_pd_mask::<_CMP_GE_OQ>(s, reached),
             };
             let xc = _mm512_min_pd(_mm512_max_pd(_mm512_mul_pd(s, x_per_frac), first), x_max);
-            let cell = _mm512_cvtepi32_pd(_mm512_cvttpd_epi32(xc));
+            let cell = _mm512_roundscale_pd::<TRUNCATE>(xc);
             let fc = _mm512_sub_pd(xc, cell);
-            let held = _mm256_min_epi32(_mm512_cvttpd_epi32(_mm512_sub_pd(cell, first)), last_cell);
-            let held =
-                _mm512_cvttpd_epi32(_mm512_add_pd(_mm512_cvtepi32_pd(held), _mm512_maskz_mov_pd(passed, cells_f)));
+            let entry = _mm512_add_pd(
+                _mm512_min_pd(_mm512_sub_pd(cell, first), last_cell),
+                _mm512_maskz_mov_pd(passed, cells_f),
+            );
             let in_sweep = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(s, zero) & _mm512_cmp_pd_mask::<_CMP_LE_OQ>(s, one);
-            let held = _mm256_mask_blend_epi32(inside & in_sweep, nothing, _mm256_add_epi32(held, held));
+            let entry = _mm512_mask_mov_pd(nothing, inside & in_sweep, entry);
+            let held = _mm512_cvttpd_epi32(_mm512_add_pd(entry, entry));
             let smooth = _mm512_mul_pd(_mm512_mul_pd(fc, fc), _mm512_sub_pd(three, _mm512_mul_pd(two, fc)));
             // With PERMUTE, `frac` takes A itself; otherwise the smoothstep.
             let a_or_smooth = if PERMUTE {
-                // The pair offsets back to entries (held is 2·entry).
-                let entry = _mm512_cvtepi32_epi64(_mm256_srli_epi32::<1>(held));
+                let entry = _mm512_cvttpd_epi64(entry);
                 let (c0, c1) = (_mm512_permutexvar_pd(entry, c0_of), _mm512_permutexvar_pd(entry, c1_of));
                 _mm512_add_pd(c0, _mm512_mul_pd(c1, smooth))
             } else {
