@@ -439,16 +439,19 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
                 }
             }
         }
-        out.par_chunks_mut(out_n).enumerate().for_each(|(i, row)| {
-            for (j, o) in row.iter_mut().enumerate() {
-                let (ty, tx) = ((i as f64 - oc) * out_pitch, (j as f64 - oc) * out_pitch);
-                let theta = (ty * ty + tx * tx).sqrt();
-                let w = level_weight(&band, 1, theta);
-                if w > 0.0 {
-                    *o += w * airy_tail(theta);
+        // The clean pupil's Airy tail, where it is drawn.
+        if coherent > 0.0 {
+            out.par_chunks_mut(out_n).enumerate().for_each(|(i, row)| {
+                for (j, o) in row.iter_mut().enumerate() {
+                    let (ty, tx) = ((i as f64 - oc) * out_pitch, (j as f64 - oc) * out_pitch);
+                    let theta = (ty * ty + tx * tx).sqrt();
+                    let w = level_weight(&band, 1, theta);
+                    if w > 0.0 {
+                        *o += w * airy_tail(theta);
+                    }
                 }
-            }
-        });
+            });
+        }
     }
 
     // Levels 1…L elsewhere: averaged sub-patches, each band from where its
@@ -652,15 +655,15 @@ fn line_level<S: PatchSampler + ?Sized>(
     // The pupil's chord on each row, its ends weighted by the part of the
     // sample inside.
     let radius = 0.5 * ms.pupil_m;
-    let weights: Vec<f64> = (0..t.len())
-        .map(|idx| {
-            let (i, j) = (idx / m, idx % m);
-            let y = ((k / 2) as f64 - i as f64) * dy;
+    let mut weights = Vec::with_capacity(t.len());
+    for i in 0..k {
+        let y = ((k / 2) as f64 - i as f64) * dy;
+        let half = (radius * radius - y * y).max(0.0).sqrt();
+        weights.extend((0..m).map(|j| {
             let x = (j as f64 - (m / 2) as f64) * dx;
-            let half = (radius * radius - y * y).max(0.0).sqrt();
             ((half - (x.abs() - 0.5 * dx)) / dx).clamp(0.0, 1.0)
-        })
-        .collect();
+        }));
+    }
     let area_samples: f64 = weights.iter().sum();
     let area = area_samples * dx * dy;
     let mean = mean_field.unwrap_or_else(|| {
@@ -686,17 +689,30 @@ fn line_level<S: PatchSampler + ?Sized>(
     let scale = pitch_r * pitch_t / (g.out_pitch * g.out_pitch);
     let oc = (g.out_n / 2) as f64;
     let [a, b] = g.along;
-    for (idx, z) in buf.iter().enumerate() {
-        let (theta_r, theta_t) = (signed(idx % m, m) * pitch_r, signed(idx / m, k) * pitch_t);
-        // Rows run towards −a⊥: a frequency along them points that way.
-        let (u, v) = (theta_r * a + theta_t * b, theta_r * b - theta_t * a);
-        let theta = (u * u + v * v).sqrt();
-        let w = level_weight(&g.edges, g.level, theta);
-        if w == 0.0 || g.side.is_some_and(|s| s * theta_r <= 0.0) {
-            continue;
+    // The level's weight is 0 from its outer edge on, and |θ| ≥ |θ_r|: the
+    // columns beyond the edge (half of them, by LINE_BAND_FRACTION) are
+    // skipped before any arithmetic (with a margin far above the rounding of
+    // |θ|, so that no column the weight keeps is skipped), and the tent's
+    // transfer, a function of the column alone, is tabulated once.
+    let edge = g.edges[g.level] * (1.0 + 1e-12);
+    let tent: Vec<f64> = (0..m).map(|j| tent_transfer(signed(j, m) * pitch_r / lambda, dx)).collect();
+    for (i, row) in buf.chunks_exact(m).enumerate() {
+        let theta_t = signed(i, k) * pitch_t;
+        for (j, z) in row.iter().enumerate() {
+            let theta_r = signed(j, m) * pitch_r;
+            if theta_r.abs() > edge || g.side.is_some_and(|s| s * theta_r <= 0.0) {
+                continue;
+            }
+            // Rows run towards −a⊥: a frequency along them points that way.
+            let (u, v) = (theta_r * a + theta_t * b, theta_r * b - theta_t * a);
+            let theta = (u * u + v * v).sqrt();
+            let w = level_weight(&g.edges, g.level, theta);
+            if w == 0.0 {
+                continue;
+            }
+            let density = z.norm_sqr() * norm / tent[j];
+            splat(out, g.out_n, (-v / g.out_pitch + oc, u / g.out_pitch + oc), w * density * scale);
         }
-        let density = z.norm_sqr() * norm / tent_transfer(theta_r / lambda, dx);
-        splat(out, g.out_n, (-v / g.out_pitch + oc, u / g.out_pitch + oc), w * density * scale);
     }
     Ok(m * k)
 }

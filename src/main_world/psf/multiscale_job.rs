@@ -10,6 +10,7 @@ use crate::settings::SourceSpectrumKind;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten_glare};
 use windshield_optics::multiscale::{GlareGrid, MultiScale, multiscale_psf};
 use windshield_optics::spectral::cie::xyz_to_linear_rec709;
+use windshield_optics::spectral::rescale::rescaled_xyz as rescaled_xyz_of;
 use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
 use windshield_optics::straylight::Eye;
 use windshield_optics::wiper::WiperSystem;
@@ -136,48 +137,16 @@ fn edge_over_peak(grid: &GlareGrid) -> f32 {
     if peak > 0.0 { (edge / peak) as f32 } else { 0.0 }
 }
 
-/// The XYZ densities of a far-field grid computed at `base_m`: at each
-/// band wavelength λ the pattern is the base one shrunk by base/λ, its
-/// density scaled by (base/λ)² (energy kept; Goodman, *Introduction to
-/// Fourier Optics*, §4.2: the far field of a fixed amplitude mask depends
-/// on θ/λ alone), weighted by the source × colour-matching functions
-/// (Y = 1 over the band). Also the source's own XYZ (Y = 1).
+/// The XYZ densities of a far-field grid computed at `base_m`, and the
+/// source's own XYZ (Y = 1): one rescaled copy of the grid per wavelength,
+/// weighted by the source × colour-matching functions
+/// (`windshield_optics::spectral::rescale`).
 fn rescaled_xyz(grid: &GlareGrid, band: &Band, base_m: f64, spectrum: SourceSpectrumKind) -> (Vec<Vec<f64>>, [f64; 3]) {
     let source = match spectrum {
         SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
         SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
         SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
     };
-    let weights = xyz_weights(band, &source);
-    let n = grid.n;
-    let c = (n / 2) as f64;
-    let mut out = vec![vec![0.0; n * n]; 3];
-    let mut total = [0.0; 3];
-    for (lambda, w) in &weights {
-        let s = base_m / lambda;
-        for (t, wc) in total.iter_mut().zip(w) {
-            *t += wc;
-        }
-        for k in 0..n * n {
-            let (y, x) = (((k / n) as f64 - c) * s + c, ((k % n) as f64 - c) * s + c);
-            let v = bilinear(&grid.psf_sr, n, y, x) * s * s;
-            if v != 0.0 {
-                for ch in 0..3 {
-                    out[ch][k] += w[ch] * v;
-                }
-            }
-        }
-    }
-    (out, total)
-}
-
-/// `v` (n², row-major) at fractional index (y, x), 0 outside.
-fn bilinear(v: &[f64], n: usize, y: f64, x: f64) -> f64 {
-    let (y0, x0) = (y.floor(), x.floor());
-    let (fy, fx) = (y - y0, x - x0);
-    let at = |yy: f64, xx: f64| {
-        if yy < 0.0 || xx < 0.0 || yy >= n as f64 || xx >= n as f64 { 0.0 } else { v[yy as usize * n + xx as usize] }
-    };
-    (at(y0, x0) * (1.0 - fx) + at(y0, x0 + 1.0) * fx) * (1.0 - fy)
-        + (at(y0 + 1.0, x0) * (1.0 - fx) + at(y0 + 1.0, x0 + 1.0) * fx) * fy
+    let (xyz, total) = rescaled_xyz_of(&grid.psf_sr, grid.n, base_m, &xyz_weights(band, &source));
+    (xyz.into(), total)
 }

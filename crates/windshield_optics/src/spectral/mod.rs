@@ -18,6 +18,7 @@
 //! with the Fresnel phase (and for phase masks, whose phase is ∝ 1/λ).
 
 pub mod cie;
+pub mod rescale;
 pub mod source;
 
 use crate::error::{OpticsError, in_range};

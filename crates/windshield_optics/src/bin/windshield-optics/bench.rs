@@ -5,8 +5,8 @@
 //! residue's transmittance evaluated from the wiper state. `--what
 //! pipeline`: what one source's glare costs the plugin on the CPU at a
 //! preset: the multi-scale far field (its patch and streak rows sampled,
-//! transformed and merged), seen along an oblique ray, and baked into its
-//! Rgba16Float texture with the mip chain.
+//! transformed and merged), in colour rescaled per wavelength, seen along
+//! an oblique ray, and baked into its Rgba16Float texture with the mip chain.
 
 use crate::bake::Preset;
 use crate::psf::{MethodArg, Precision};
@@ -16,6 +16,7 @@ use clap::{Args, ValueEnum};
 use serde_json::{Value, json};
 use std::time::Instant;
 use windshield_optics::glass::oblique::ObliqueView;
+use windshield_optics::spectral::{Band, SourceSpectrum};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch::PatchSampling;
 use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
@@ -65,6 +66,10 @@ pub struct BenchArgs {
     /// through the default windshield's 60° rake).
     #[arg(long, default_value_t = 60.0)]
     incidence_deg: f64,
+    /// pipeline only: wavelengths over 380-780 nm (1-64; 1: monochrome at the helium d-line, 8: the
+    /// balanced preset's colour), a halogen headlight's spectrum.
+    #[arg(long, default_value_t = 1)]
+    spectral_samples: usize,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 1)]
     threads: usize,
@@ -166,20 +171,29 @@ fn pipeline(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
             a.incidence_deg
         )));
     }
+    if !(1..=64).contains(&a.spectral_samples) {
+        return Err(UserError(format!(
+            "--spectral-samples = {} is invalid: must be between 1 and 64",
+            a.spectral_samples
+        )));
+    }
+    let band = (a.spectral_samples > 1).then(|| Band::try_new(380e-9, 780e-9, a.spectral_samples)).transpose()?;
+    let source = SourceSpectrum::IlluminantA;
+    let colour = band.as_ref().map(|b| (b, &source));
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let center = glass.default_patch_center_m();
     let view = ObliqueView { incidence_rad: a.incidence_deg.to_radians(), azimuth_rad: 0.0 };
     let (mut ffts, mut texture_bytes) = (0, 0);
     let times = with_threads(a.threads, || {
         time(a.repeat, || {
-            let source = std::hint::black_box(drawn_source(&glass, center, &ms, view)?);
+            let source = std::hint::black_box(drawn_source(&glass, center, &ms, view, colour)?);
             (ffts, texture_bytes) = (source.ffts, source.texture.len());
             Ok(())
         })
     })??;
     let info = json!({
         "n": ms.out_n, "preset": name, "core_n": ms.core_n, "reach_rad": ms.reach_rad,
-        "incidence_deg": a.incidence_deg, "ffts": ffts, "texture_bytes": texture_bytes, "seed": masks::BUILT_IN_GLASS_SEED,
+        "incidence_deg": a.incidence_deg, "spectral_samples": a.spectral_samples, "ffts": ffts, "texture_bytes": texture_bytes, "seed": masks::BUILT_IN_GLASS_SEED,
     });
     Ok((times, info))
 }

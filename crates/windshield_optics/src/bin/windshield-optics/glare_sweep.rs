@@ -227,7 +227,7 @@ pub fn sweep(quick: bool, repeat: usize) -> (Vec<GlarePoint>, String) {
         let source: Vec<f64> = (0..repeat)
             .map(|_| {
                 let start = Instant::now();
-                drawn_source(&glass, center, &ms, view).expect("a valid sweep point");
+                drawn_source(&glass, center, &ms, view, None).expect("a valid sweep point");
                 start.elapsed().as_secs_f64()
             })
             .collect();

@@ -3,12 +3,16 @@
 //! multi-scale far field at the source's glass point (its patch and streak
 //! rows sampled, transformed and merged), seen along the source's oblique
 //! ray, peak-normalised and baked into an Rgba16Float texture with its mip
-//! chain. Monochrome: a spectral preset adds one bilinear rescale of the grid
-//! per wavelength on top (the plugin's `multiscale_job`), not counted here.
+//! chain. In colour (the balanced preset's 8 wavelengths), as the plugin's
+//! colour PSF: the far field at the band's shortest wavelength, rescaled per
+//! wavelength into X, Y and Z, each seen along the ray, and Rec.709 texels.
 
 use windshield_optics::OpticsError;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten_glare};
 use windshield_optics::multiscale::{MultiScale, multiscale_psf};
+use windshield_optics::spectral::cie::xyz_to_linear_rec709;
+use windshield_optics::spectral::rescale::rescaled_xyz;
+use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
 use windshield_optics::storage::rgba16f_mip_chain;
 use windshield_optics::wiper::WiperSystem;
 
@@ -19,18 +23,37 @@ pub struct DrawnSource {
     pub ffts: usize,
 }
 
-/// The whole per-source pipeline (see the module docs).
+/// The whole per-source pipeline (see the module docs); `colour` the band
+/// and the source's spectrum of a colour PSF, None for monochrome.
 pub fn drawn_source(
     glass: &WiperSystem,
     center_m: [f64; 2],
     ms: &MultiScale,
     view: ObliqueView,
+    colour: Option<(&Band, &SourceSpectrum)>,
 ) -> Result<DrawnSource, OpticsError> {
-    let grid = multiscale_psf(glass, center_m, ms)?;
-    let (density, _) = foreshorten_glare(&grid.psf_sr, grid.n, grid.angular_pitch_rad, view)?;
+    let ms = match colour {
+        Some((band, _)) => MultiScale { wavelength_m: band.start_m(), ..*ms },
+        None => *ms,
+    };
+    let grid = multiscale_psf(glass, center_m, &ms)?;
+    let rgb: Vec<[f64; 3]> = match colour {
+        None => {
+            let (density, _) = foreshorten_glare(&grid.psf_sr, grid.n, grid.angular_pitch_rad, view)?;
+            density.into_iter().map(|v| [v; 3]).collect()
+        }
+        Some((band, source)) => {
+            let (xyz, _) = rescaled_xyz(&grid.psf_sr, grid.n, ms.wavelength_m, &xyz_weights(band, source));
+            let mut seen = Vec::with_capacity(3);
+            for channel in &xyz {
+                seen.push(foreshorten_glare(channel, grid.n, grid.angular_pitch_rad, view)?.0);
+            }
+            (0..grid.n * grid.n).map(|k| xyz_to_linear_rec709([seen[0][k], seen[1][k], seen[2][k]])).collect()
+        }
+    };
     // Peak-normalised as the plugin's texture is (the core sample is 0 here).
-    let peak = density.iter().fold(0.0f64, |m, v| m.max(*v));
+    let peak = rgb.iter().flatten().fold(0.0f64, |m, v| m.max(*v));
     let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
-    let rgb: Vec<[f32; 3]> = density.iter().map(|v| [(v * inv) as f32; 3]).collect();
+    let rgb: Vec<[f32; 3]> = rgb.iter().map(|c| c.map(|v| (v * inv) as f32)).collect();
     Ok(DrawnSource { texture: rgba16f_mip_chain(&rgb, grid.n), ffts: grid.ffts })
 }
