@@ -3,10 +3,12 @@
 //! bakes a PSF's texture: the core removed, a single window tapered, the
 //! samples over their peak, f16, the whole 2×2-mean mip chain, and the
 //! slot's scale (the peak × the caller's factor). Nothing goes through the
-//! CPU but the passes' parameters (48 bytes a level).
+//! CPU but the passes' parameters (48 bytes a pass, in a 256-byte uniform
+//! slot).
 //!
-//! Per PSF: one peak pass, one level-0 pass and one pass per further mip
-//! level (log₂ n + 2 dispatches, 10 at 256²).
+//! Per PSF: one peak pass, one level-0 pass, one pass per further mip level
+//! down to 16², and one pass for the last four levels (8² to 1²) together:
+//! log₂ n − 1 dispatches (7 at 256²) for n ≥ 16, a pass a level below 16².
 
 use super::glare_atlas::{AtlasSlot, GlareAtlas};
 use super::kernels::{GpuKernels, Kernel};
@@ -33,6 +35,25 @@ pub struct BakeJob<'a> {
     pub scale_per_peak: f32,
     /// Where it goes.
     pub slot: AtlasSlot,
+}
+
+/// The last mip levels one dispatch makes together (8², 4², 2², 1²), from
+/// the 16² level; as many storage textures as every adapter binds at once.
+const TAIL_LEVELS: u32 = 4;
+
+/// How a side-`n` PSF's mip levels after level 0 are dispatched: the
+/// levels made one pass each (1 up to the returned count), and whether the
+/// tail pass makes the last [`TAIL_LEVELS`].
+fn mip_passes(n: u32) -> (u32, bool) {
+    let levels = n.trailing_zeros() + 1;
+    if n >= 1 << TAIL_LEVELS { (levels - 1 - TAIL_LEVELS, true) } else { (levels - 1, false) }
+}
+
+/// The uniform slots a side-`n` PSF's bake uses: level 0's (the peak pass
+/// shares it), one a mip pass, one for the tail.
+fn param_slots(n: u32) -> u64 {
+    let (mips, tail) = mip_passes(n);
+    1 + mips as u64 + u64::from(tail)
 }
 
 /// Uniform slots are this far apart (wgpu's default
@@ -104,7 +125,7 @@ impl GlareBaker {
         atlas: &GlareAtlas,
         jobs: &[BakeJob<'_>],
     ) -> Result<GpuWork, String> {
-        let mut levels_total = 0u64;
+        let mut slots_total = 0u64;
         let mut scratch = 0u64;
         for (i, j) in jobs.iter().enumerate() {
             let side =
@@ -124,43 +145,50 @@ impl GlareBaker {
             if !(j.scale_per_peak.is_finite() && j.scale_per_peak >= 0.0) {
                 return Err(format!("glare bake: job {i}: scale_per_peak {} must be finite and ≥ 0", j.scale_per_peak));
             }
-            levels_total += (j.n.trailing_zeros() + 1) as u64;
+            slots_total += param_slots(j.n);
             scratch = scratch.max((0..=j.n.trailing_zeros()).map(|k| ((j.n >> k) as u64).pow(2)).sum());
         }
         if jobs.is_empty() {
             return Ok(GpuWork::default());
         }
-        self.reserve(levels_total, jobs.len() as u64, scratch);
+        self.reserve(slots_total, jobs.len() as u64, scratch);
         // Every pass's parameters, one uniform slot each.
-        let mut params = vec![0u8; (levels_total * SLOT_BYTES) as usize];
+        let mut params = vec![0u8; (slots_total * SLOT_BYTES) as usize];
         let mut slot_of = Vec::with_capacity(jobs.len());
         let mut next = 0u64;
         for (i, j) in jobs.iter().enumerate() {
-            let levels = j.n.trailing_zeros() + 1;
+            let (mips, tail) = mip_passes(j.n);
             slot_of.push(next);
-            let (mut src, mut dst) = (0u32, 0u32);
-            for level in 0..levels {
-                let side = j.n >> level;
-                if level > 0 {
-                    src = dst;
-                    dst += (side * 2) * (side * 2);
-                }
-                let p = GlareBake {
-                    n: if level == 0 { j.n } else { side },
-                    offset: j.offset,
-                    core_half_width: j.core_half_width,
-                    taper: u32::from(j.taper),
-                    layer: j.slot.layer,
-                    peak_index: i as u32,
-                    src,
-                    dst,
-                    scale_per_peak: j.scale_per_peak,
-                    ..Default::default()
-                };
-                let at = ((next + level as u64) * SLOT_BYTES) as usize;
+            let base = GlareBake {
+                n: j.n,
+                offset: j.offset,
+                core_half_width: j.core_half_width,
+                taper: u32::from(j.taper),
+                layer: j.slot.layer,
+                peak_index: i as u32,
+                scale_per_peak: j.scale_per_peak,
+                ..Default::default()
+            };
+            let mut write = |slot: u64, p: GlareBake| {
+                let at = ((next + slot) * SLOT_BYTES) as usize;
                 params[at..at + size_of::<GlareBake>()].copy_from_slice(bytemuck::bytes_of(&p));
+            };
+            write(0, base);
+            // Each level's first texel in scratch: level 0's at 0, then
+            // every level after the one above it.
+            let mut dst = 0u32;
+            for level in 1..=mips {
+                let side = j.n >> level;
+                let src = dst;
+                dst += (side * 2) * (side * 2);
+                write(level as u64, GlareBake { n: side, src, dst, ..base });
             }
-            next += levels as u64;
+            if tail {
+                // The 16² level: the last one made by a pass of its own, or
+                // level 0 itself at 16².
+                write(1 + mips as u64, GlareBake { n: 1 << (TAIL_LEVELS - 1), src: dst, dst: 0, ..base });
+            }
+            next += param_slots(j.n);
         }
         queue.write_buffer(&self.params, 0, &params);
         encoder.clear_buffer(&self.peaks, 0, Some(4 * jobs.len() as u64));
@@ -182,6 +210,7 @@ impl GlareBaker {
         let peak_pipeline = self.kernels.compute(Kernel::GlarePeak);
         let level0_pipeline = self.kernels.compute(Kernel::GlareLevel0);
         let mip_pipeline = self.kernels.compute(Kernel::GlareMip);
+        let tail_pipeline = self.kernels.compute(Kernel::GlareMipTail);
         let mut dispatches = 0u32;
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("windshield:glare_bake"),
@@ -190,7 +219,7 @@ impl GlareBaker {
         for (i, j) in jobs.iter().enumerate() {
             let Some((_, scales, _)) = atlas.page(j.slot.page) else { continue };
             let Some(texture) = atlas.texture(j.slot.page) else { continue };
-            let levels = j.n.trailing_zeros() + 1;
+            let (mips, tail) = mip_passes(j.n);
             let view = |level: u32| {
                 texture.create_view(&wgpu::TextureViewDescriptor {
                     label: Some("windshield:glare_bake:level"),
@@ -229,7 +258,7 @@ impl GlareBaker {
             pass.set_bind_group(0, &g, &[]);
             pass.dispatch_workgroups(j.n.div_ceil(16), j.n.div_ceil(16), 1);
             pass.set_pipeline(mip_pipeline);
-            for level in 1..levels {
+            for level in 1..=mips {
                 let side = j.n >> level;
                 let out = view(level);
                 let g = group(
@@ -243,7 +272,23 @@ impl GlareBaker {
                 pass.set_bind_group(0, &g, &[]);
                 pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), 1);
             }
-            dispatches += levels + 1;
+            dispatches += 2 + mips;
+            if tail {
+                let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
+                let mut entries = vec![
+                    wgpu::BindGroupEntry { binding: 12, resource: uniform(slot_of[i] + 1 + mips as u64) },
+                    wgpu::BindGroupEntry { binding: 13, resource: self.scratch.as_entire_binding() },
+                ];
+                entries.extend(outs.iter().zip(14..).map(|(out, binding)| wgpu::BindGroupEntry {
+                    binding,
+                    resource: wgpu::BindingResource::TextureView(out),
+                }));
+                let g = group(tail_pipeline, &entries);
+                pass.set_pipeline(tail_pipeline);
+                pass.set_bind_group(0, &g, &[]);
+                pass.dispatch_workgroups(1, 1, 1);
+                dispatches += 1;
+            }
         }
         drop(pass);
         Ok(GpuWork { readbacks: 0, upload_bytes: params.len() as u64, dispatches })

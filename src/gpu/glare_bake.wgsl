@@ -9,8 +9,11 @@
 //      window, the radial cos² taper over the outer 40 % of the inscribed
 //      circle, over the peak, as level 0 (f32 in a scratch buffer and f16
 //      in the atlas layer); the slot's scale = peak × scale_per_peak.
-//   3. glare_mip (once per level): the 2×2 mean of the level above in f32,
-//      summed in the CPU's order, stored as f16.
+//   3. glare_mip (once per level down to 16²): the 2×2 mean of the level
+//      above in f32, summed in the CPU's order, stored as f16.
+//   4. glare_mip_tail: the last four levels (8², 4², 2², 1²) from the 16²
+//      one, by one workgroup in its own memory: one dispatch where four
+//      would each start a pass for at most 64 texels.
 
 // 1 and 2: the sample's intensity and the peak.
 @group(0) @binding(0) var<uniform> bake: GlareBake;
@@ -128,4 +131,48 @@ fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
     let texel = 0.25 * (mip_scratch[at] + mip_scratch[at + 1u] + mip_scratch[at + above] + mip_scratch[at + above + 1u]);
     mip_scratch[p.dst + id.y * p.n + id.x] = texel;
     textureStore(mip_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, texel, texel, 1.0));
+}
+
+@group(0) @binding(12) var<uniform> tail_bake: GlareBake;
+@group(0) @binding(13) var<storage, read> tail_scratch: array<f32>;
+@group(0) @binding(14) var tail_out8: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(15) var tail_out4: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(16) var tail_out2: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(17) var tail_out1: texture_storage_2d_array<rgba16float, write>;
+
+// The 8², 4² and 2² levels one after another.
+var<workgroup> tail_levels: array<f32, 84>;
+
+fn tail_texel(texel: f32) -> vec4<f32> {
+    return vec4<f32>(texel, texel, texel, 1.0);
+}
+
+@compute @workgroup_size(8, 8)
+fn glare_mip_tail(@builtin(local_invocation_id) id: vec3<u32>) {
+    let p = tail_bake;
+    // p.src is the 16² level's first texel in scratch; each level's mean
+    // is the same sum, in the same order, as glare_mip's.
+    let at = p.src + 2u * id.y * 16u + 2u * id.x;
+    let t8 = 0.25 * (tail_scratch[at] + tail_scratch[at + 1u] + tail_scratch[at + 16u] + tail_scratch[at + 17u]);
+    tail_levels[id.y * 8u + id.x] = t8;
+    textureStore(tail_out8, id.xy, p.layer, tail_texel(t8));
+    workgroupBarrier();
+    if id.x < 4u && id.y < 4u {
+        let a = 2u * id.y * 8u + 2u * id.x;
+        let t4 = 0.25 * (tail_levels[a] + tail_levels[a + 1u] + tail_levels[a + 8u] + tail_levels[a + 9u]);
+        tail_levels[64u + id.y * 4u + id.x] = t4;
+        textureStore(tail_out4, id.xy, p.layer, tail_texel(t4));
+    }
+    workgroupBarrier();
+    if id.x < 2u && id.y < 2u {
+        let a = 64u + 2u * id.y * 4u + 2u * id.x;
+        let t2 = 0.25 * (tail_levels[a] + tail_levels[a + 1u] + tail_levels[a + 4u] + tail_levels[a + 5u]);
+        tail_levels[80u + id.y * 2u + id.x] = t2;
+        textureStore(tail_out2, id.xy, p.layer, tail_texel(t2));
+    }
+    workgroupBarrier();
+    if id.x == 0u && id.y == 0u {
+        let t1 = 0.25 * (tail_levels[80u] + tail_levels[81u] + tail_levels[82u] + tail_levels[83u]);
+        textureStore(tail_out1, id.xy, p.layer, tail_texel(t1));
+    }
 }

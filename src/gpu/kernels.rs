@@ -44,6 +44,7 @@ pub(crate) enum Kernel {
     GlarePeak,
     GlareLevel0,
     GlareMip,
+    GlareMipTail,
 }
 
 impl Kernel {
@@ -63,12 +64,13 @@ impl Kernel {
             Kernel::GlarePeak => (GLARE_BAKE_WGSL, "glare_peak", "windshield:glare_bake:peak"),
             Kernel::GlareLevel0 => (GLARE_BAKE_WGSL, "glare_level0", "windshield:glare_bake:level0"),
             Kernel::GlareMip => (GLARE_BAKE_WGSL, "glare_mip", "windshield:glare_bake:mip"),
+            Kernel::GlareMipTail => (GLARE_BAKE_WGSL, "glare_mip_tail", "windshield:glare_bake:mip_tail"),
         }
     }
 }
 
 /// How many [`Kernel`]s there are.
-const KERNELS: usize = Kernel::GlareMip as usize + 1;
+const KERNELS: usize = Kernel::GlareMipTail as usize + 1;
 
 struct Shared {
     device: wgpu::Device,

@@ -151,10 +151,13 @@ fn bake(
     let mut encoder = device.create_command_encoder(&Default::default());
     let work = baker.encode(queue, &mut encoder, atlas, &jobs).unwrap();
     queue.submit([encoder.finish()]);
-    let levels: u32 = psfs.iter().map(|p| (p.1 as u32).trailing_zeros() + 1).sum();
+    // Per PSF (every side here ≥ 16): the peak pass and level 0 (one set of
+    // parameters), a pass per mip level down to 16², one for the last four.
+    let per_level: u32 = psfs.iter().map(|p| (p.1 as u32).trailing_zeros() - 4).sum();
+    let count = psfs.len() as u32;
     assert_eq!(work.readbacks, 0);
-    assert_eq!(work.dispatches, levels + psfs.len() as u32, "a peak pass and a pass per level, per PSF");
-    assert_eq!(work.upload_bytes, 256 * levels as u64, "the passes' parameters alone");
+    assert_eq!(work.dispatches, 2 * count + per_level + count, "peak, level 0, levels to 16², the tail");
+    assert_eq!(work.upload_bytes, 256 * (count + per_level + count) as u64, "the passes' parameters alone");
     slots
 }
 
@@ -166,6 +169,8 @@ fn baked_slots_match_the_drawn_glare_definition() {
         (intensity(64, 1), 64, 2, true, 0.5),
         (intensity(256, 2), 256, 2, true, 1e-6),
         (intensity(128, 3), 128, 0, false, 3.0),
+        // The tail's four levels straight from level 0.
+        (intensity(16, 4), 16, 2, true, 1.0),
     ];
     let psfs: Vec<(&[f32], usize, u32, bool, f32)> =
         cases.iter().map(|(v, n, k, t, f)| (v.as_slice(), *n, *k, *t, *f)).collect();
