@@ -11,8 +11,8 @@ use bevy::prelude::*;
 use bevy_windshield_diffraction::WindshieldResidue;
 use bevy_windshield_diffraction::prelude::*;
 
-/// Counters summed over the frames until four PSFs are drawn, then over
-/// ten frames of the same scene.
+/// Counters summed over the frames until four PSFs are drawn and the
+/// render world has caught up, then over ten frames of the same scene.
 fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usize) {
     let mut r = super::support::four_lights(compute);
     let timed = super::support::timestamps(&r);
@@ -26,23 +26,29 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
         sum.cpu_time_s += s.cpu_time_s;
     };
     let (mut warm, mut still) = (WindshieldStats::default(), WindshieldStats::default());
-    let (mut drawn, mut after) = (false, 0);
-    for _ in 0..20 {
+    let (mut drawn, mut after, mut quiet) = (false, 0, 0);
+    for _ in 0..40 {
         r.step().unwrap();
         let world = r.world_mut();
         let (glare, s) = world.query::<(&VisibleGlare, &WindshieldStats)>().single(world).unwrap();
         add(&mut warm, s);
-        // Drawn, then two frames more: the render world, a frame behind on
-        // its own thread, fills the slots and its work is counted after.
+        // Drawn, then at least two frames more, until two frames in a row
+        // ask nothing of the GPU: the render world runs on its own thread,
+        // one frame behind or, on a slow software adapter, more, so the
+        // slots' fill and the instances' first write can land late. Work
+        // that recurs never lets two frames in a row pass quietly, and the
+        // ten frames below still count every byte.
         if drawn {
             after += 1;
-            if after == 2 {
+            let nothing = s.gpu_readbacks == 0 && s.gpu_dispatches == 0 && s.gpu_upload_bytes == 0;
+            quiet = if nothing { quiet + 1 } else { 0 };
+            if after >= 2 && quiet >= 2 {
                 break;
             }
         }
         drawn = drawn || glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some());
     }
-    assert!(drawn, "four PSFs within 20 frames");
+    assert!(drawn, "four PSFs within 40 frames");
     for frame in 0..10 {
         r.step().unwrap();
         let world = r.world_mut();
