@@ -3,17 +3,19 @@
 //! WGSL checked field by field against its `#[repr(C)]` mirror in Rust.
 
 use bevy_windshield_diffraction::gpu::kernels::{
-    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_WGSL, GLARE_BAKE_WGSL, GLARE_PASS_WGSL, PSF_WGSL, RESIDUE_WGSL,
+    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_MIXED_WGSL, FFT_WGSL, GLARE_BAKE_WGSL, GLARE_PASS_WGSL, PSF_WGSL,
+    RESIDUE_WGSL,
 };
 use bevy_windshield_diffraction::gpu::params::{
-    ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, PsfParams, ResidueParams, ResidueWiper,
-    SpectralWeight, StageParams,
+    ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, MixedStage, PsfParams, ResidueParams,
+    ResidueWiper, SpectralWeight, StageParams,
 };
 use std::mem::{offset_of, size_of};
 
-const SOURCES: [(&str, &str); 7] = [
+const SOURCES: [(&str, &str); 8] = [
     ("fft.wgsl", FFT_WGSL),
     ("fft_global.wgsl", FFT_GLOBAL_WGSL),
+    ("fft_mixed.wgsl", FFT_MIXED_WGSL),
     ("psf.wgsl", PSF_WGSL),
     ("convolution.wgsl", CONVOLUTION_WGSL),
     ("residue.wgsl", RESIDUE_WGSL),
@@ -75,6 +77,11 @@ fn uniform_structs_match_their_rust_mirrors() {
         "StageParams",
         size_of::<StageParams>(),
         &fields!(StageParams: n, p, line_stride, elem_stride, batch_stride, _pad0, _pad1, _pad2),
+    );
+    check(
+        "MixedStage",
+        size_of::<MixedStage>(),
+        &fields!(MixedStage: n, radix, span, lines, line_stride, elem_stride, _pad0, _pad1),
     );
     check("PsfParams", size_of::<PsfParams>(), &fields!(PsfParams: n, scale, wavelengths, _pad0));
     check("SpectralWeight", size_of::<SpectralWeight>(), &fields!(SpectralWeight: ratio, gain, _pad0, _pad1, xyz));

@@ -234,3 +234,17 @@ struct GlareBake {
     _pad1: f32,
     _pad2: f32,
 }
+
+// One mixed-radix Stockham stage of fft_mixed.wgsl: lines of n samples,
+// this stage's radix (2, 3, 4 or 5), and the product of the radices of the
+// stages before it.
+struct MixedStage {
+    n: u32,
+    radix: u32,
+    span: u32,
+    lines: u32,
+    line_stride: u32,
+    elem_stride: u32,
+    _pad0: u32,
+    _pad1: u32,
+}

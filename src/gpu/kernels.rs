@@ -14,6 +14,8 @@ use std::sync::{Arc, Mutex, OnceLock};
 pub const FFT_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft.wgsl"));
 /// One global-memory radix-2 stage (`fft_global.wgsl`), for N = 2048.
 pub const FFT_GLOBAL_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft_global.wgsl"));
+/// One mixed-radix line-FFT stage (`fft_mixed.wgsl`), for lengths 2^a·3^b·5^c.
+pub const FFT_MIXED_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft_mixed.wgsl"));
 /// The PSF's chirp, intensity and spectral passes (`psf.wgsl`).
 pub const PSF_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("psf.wgsl"));
 /// The residue patch's table and sample passes (`residue.wgsl`).
@@ -33,6 +35,7 @@ pub const GLARE_BAKE_WGSL: &str = concat!(include_str!("common.wgsl"), include_s
 pub(crate) enum Kernel {
     FftLines,
     FftStage,
+    MixedStage,
     PsfChirp,
     PsfIntensity,
     PsfSpectral,
@@ -53,6 +56,7 @@ impl Kernel {
         match self {
             Kernel::FftLines => (FFT_WGSL, "fft_lines", "windshield:fft:lines"),
             Kernel::FftStage => (FFT_GLOBAL_WGSL, "stockham_stage", "windshield:fft:stage"),
+            Kernel::MixedStage => (FFT_MIXED_WGSL, "mixed_stage", "windshield:fft_mixed:stage"),
             Kernel::PsfChirp => (PSF_WGSL, "chirp_and_shift", "windshield:psf:chirp"),
             Kernel::PsfIntensity => (PSF_WGSL, "shifted_intensity", "windshield:psf:intensity"),
             Kernel::PsfSpectral => (PSF_WGSL, "spectral_accumulate", "windshield:psf:spectral"),

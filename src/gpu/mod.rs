@@ -5,6 +5,7 @@
 //! - [`kernels`]: the shader sources (`common.wgsl` + one file per pass)
 //!   and their pipelines, compiled once per device ([`GpuKernels`]).
 //! - [`fft`]: the planned 2-D FFT ([`GpuFft2`]), batched.
+//! - [`fft_mixed`]: line FFTs of lengths 2^a·3^b·5^c ([`GpuLineFft`]).
 //! - [`psf`]: the single-FFT Fresnel / far-field PSF and the spectral far
 //!   field ([`GpuPsf`]).
 //! - [`residue`]: a micro patch's transmittance from the wiper state
@@ -22,6 +23,7 @@
 
 pub mod convolution;
 pub mod fft;
+pub mod fft_mixed;
 pub mod glare_atlas;
 pub mod glare_bake;
 pub mod glare_pass;
@@ -35,6 +37,7 @@ pub mod work;
 
 pub use convolution::{ConvolutionGrid, ConvolutionParams, ConvolutionTimes, GlareConvolver, plan_grid};
 pub use fft::{GpuFft2, MAX_N, MAX_WORKGROUP_N, twiddles};
+pub use fft_mixed::{GpuLineFft, LineLayout};
 pub use glare_atlas::{AtlasSlot, GlareAtlas};
 pub use glare_bake::{BakeJob, GlareBaker};
 pub use glare_pass::GlareViewPass;

@@ -49,6 +49,28 @@ pub struct StageParams {
     pub _pad2: u32,
 }
 
+/// `MixedStage`: one mixed-radix stage of `fft_mixed.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct MixedStage {
+    /// Samples per line.
+    pub n: u32,
+    /// This stage's radix (2, 3, 4 or 5).
+    pub radix: u32,
+    /// The product of the radices of the stages before it.
+    pub span: u32,
+    /// Lines transformed.
+    pub lines: u32,
+    /// Samples between the first samples of neighbouring lines.
+    pub line_stride: u32,
+    /// Samples between neighbouring samples of one line.
+    pub elem_stride: u32,
+    /// Padding to 16 bytes.
+    pub _pad0: u32,
+    /// Padding to 16 bytes.
+    pub _pad1: u32,
+}
+
 /// `PsfParams`: the chirp, intensity and spectral passes of `psf.wgsl`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]

@@ -8,6 +8,7 @@ mod support;
 
 mod convolution;
 mod fft;
+mod fft_mixed;
 mod glare_bake;
 mod glare_pass;
 mod pipelines;
