@@ -81,7 +81,7 @@ fn uniform_structs_match_their_rust_mirrors() {
     check(
         "MixedStage",
         size_of::<MixedStage>(),
-        &fields!(MixedStage: n, radix, span, lines, line_stride, elem_stride, _pad0, _pad1),
+        &fields!(MixedStage: n, radix, span, lines, line_stride, elem_stride, batches, batch_stride),
     );
     check("PsfParams", size_of::<PsfParams>(), &fields!(PsfParams: n, scale, wavelengths, _pad0));
     check("SpectralWeight", size_of::<SpectralWeight>(), &fields!(SpectralWeight: ratio, gain, _pad0, _pad1, xyz));

@@ -16,6 +16,24 @@ fn mul_i(z: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(-z.y, z.x);
 }
 
+// The coverage of sample (x, y) of an n×n grid by its inscribed disc, in
+// quarters: four sub-samples at offsets ±¼ from its centre, inside where
+// (4dx)² + (4dy)² ≤ 4n² (all integers, exact for n ≤ 2048): the optics
+// crate's masks::disc(n, n, 2).
+fn disc_quarters(x: i32, y: i32, n: u32) -> f32 {
+    let c = i32(n / 2u);
+    let r2 = 4 * i32(n) * i32(n);
+    var inside = 0;
+    for (var sy = 0; sy < 2; sy++) {
+        for (var sx = 0; sx < 2; sx++) {
+            let dy = 4 * (y - c) + 2 * sy - 1;
+            let dx = 4 * (x - c) + 2 * sx - 1;
+            inside += select(0, 1, dx * dx + dy * dy <= r2);
+        }
+    }
+    return f32(inside) * 0.25;
+}
+
 // One line transform of fft.wgsl. Rows: line_stride = N, elem_stride = 1;
 // columns: line_stride = 1, elem_stride = N.
 struct FftParams {
@@ -237,7 +255,7 @@ struct GlareBake {
 
 // One mixed-radix Stockham stage of fft_mixed.wgsl: lines of n samples,
 // this stage's radix (2, 3, 4 or 5), and the product of the radices of the
-// stages before it.
+// stages before it; batches of lines, batch_stride samples apart.
 struct MixedStage {
     n: u32,
     radix: u32,
@@ -245,6 +263,51 @@ struct MixedStage {
     lines: u32,
     line_stride: u32,
     elem_stride: u32,
-    _pad0: u32,
-    _pad1: u32,
+    batches: u32,
+    batch_stride: u32,
+}
+
+// The multi-scale PSF's passes (multiscale.wgsl). Angles are in samples of
+// the drawn grid (its pitch), so that every weight and position is a
+// small number.
+struct MsParams {
+    // Level 0's side, the drawn grid's side, a streak row's samples, rows.
+    n0: u32,
+    out_n: u32,
+    m: u32,
+    k: u32,
+    // Streak directions (0 … 4); 1: the mean field is removed; 1: the clean
+    // pupil's Airy tail is added beyond level 0.
+    dirs: u32,
+    remove_mean: u32,
+    airy_tail: u32,
+    core_half_width: u32,
+    // Level 0's pitch; 1/(n0²·Ω) with Ω the drawn sample's solid angle;
+    // level 0's outer angle; the blend's start over an edge.
+    g0: f32,
+    c0: f32,
+    e0: f32,
+    blend_start: f32,
+    // A row's pitch along and across; (Δx·Δy)²/(λ²·A)·(pitch_r·pitch_t/Ω)
+    // with A the rows' area; the largest |column index| the rows keep.
+    rho: f32,
+    tau: f32,
+    c_rows: f32,
+    edge_column: f32,
+    // π/n0 and π/m: the tent's argument per index at level 0 and along a row.
+    pi_over_n0: f32,
+    pi_over_m: f32,
+    // The Airy tail's density at one drawn sample from the source, per unit
+    // of |mean field|² (it falls as θ⁻³).
+    airy_at_one: f32,
+    // Drawn grid solid angle, sr.
+    omega: f32,
+    // The view: cos and sin of the plane of incidence's azimuth, cos of the
+    // incidence (1: no foreshortening).
+    cos_az: f32,
+    sin_az: f32,
+    squash: f32,
+    _pad0: f32,
+    // Each streak direction, glass (u, v), in x and y.
+    dir: array<vec4<f32>, 4>,
 }

@@ -52,6 +52,22 @@ pub struct LineLayout {
     pub line_stride: usize,
     /// Samples between neighbouring samples of one line.
     pub elem_stride: usize,
+    /// Batches of `lines` lines (1 for one set).
+    pub batches: usize,
+    /// Samples between the first samples of neighbouring batches.
+    pub batch_stride: usize,
+}
+
+impl LineLayout {
+    /// `lines` contiguous lines of `n` samples, one batch.
+    pub fn rows(n: usize, lines: usize) -> Self {
+        Self { n, lines, line_stride: n, elem_stride: 1, batches: 1, batch_stride: 0 }
+    }
+
+    /// The last sample the layout touches.
+    fn last_sample(&self) -> usize {
+        (self.batches - 1) * self.batch_stride + (self.lines - 1) * self.line_stride + (self.n - 1) * self.elem_stride
+    }
 }
 
 /// A planned set of line transforms from `first` into whichever of
@@ -73,14 +89,16 @@ impl GpuLineFft {
         first: &wgpu::Buffer,
         second: &wgpu::Buffer,
     ) -> Result<Self, String> {
-        let LineLayout { n, lines, line_stride, elem_stride } = layout;
+        let LineLayout { n, lines, line_stride, elem_stride, batches, batch_stride } = layout;
         let radices = radices(n)
             .filter(|_| n <= MAX_MIXED_N)
             .ok_or_else(|| format!("n = {n} is invalid for the mixed-radix FFT: must be 2 … {MAX_MIXED_N} with no prime factor but 2, 3 and 5"))?;
-        if lines == 0 || lines > 65_535 * 65_535 {
-            return Err(format!("lines = {lines} is invalid: must be between 1 and 65535²"));
+        for (name, v) in [("lines", lines), ("batches", batches)] {
+            if !(1..=65_535).contains(&v) {
+                return Err(format!("{name} = {v} is invalid: must be between 1 and 65535"));
+            }
         }
-        let last = (lines - 1) * line_stride + (n - 1) * elem_stride;
+        let last = layout.last_sample();
         for (name, b) in [("first", first), ("second", second)] {
             if (last as u64 + 1) * 8 > b.size() {
                 return Err(format!(
@@ -108,7 +126,8 @@ impl GpuLineFft {
                     lines: lines as u32,
                     line_stride: line_stride as u32,
                     elem_stride: elem_stride as u32,
-                    ..Default::default()
+                    batches: batches as u32,
+                    batch_stride: batch_stride as u32,
                 };
                 span *= radix;
                 let uniform = kernels.device().create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -126,7 +145,7 @@ impl GpuLineFft {
             .collect();
         // No stage has more than N/2 butterflies a line (radix 2's).
         let most = n / 2;
-        let groups = [most.div_ceil(64) as u32, lines.min(65_535) as u32, lines.div_ceil(65_535) as u32];
+        let groups = [most.div_ceil(64) as u32, lines as u32, batches as u32];
         Ok(Self { pipeline, stages, groups })
     }
 

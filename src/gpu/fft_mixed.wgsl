@@ -25,18 +25,17 @@ const S5A: f32 = 0.9510565162951535;
 const C5B: f32 = -0.8090169943749475;
 const S5B: f32 = 0.5877852522924731;
 
-// x: butterfly j of the line (N/R per line), y: the line.
+// x: butterfly j of the line (N/R per line), y: the line, z: the batch.
 @compute @workgroup_size(64)
 fn mixed_stage(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = stage.n;
     let r = stage.radix;
     let q = n / r;
     let j = id.x;
-    let line = id.y + id.z * 65535u;
-    if j >= q || line >= stage.lines {
+    if j >= q || id.y >= stage.lines || id.z >= stage.batches {
         return;
     }
-    let base = line * stage.line_stride;
+    let base = id.z * stage.batch_stride + id.y * stage.line_stride;
     let es = stage.elem_stride;
     let s = stage.span;
     let k = j % s;

@@ -16,6 +16,8 @@ pub const FFT_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("ff
 pub const FFT_GLOBAL_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft_global.wgsl"));
 /// One mixed-radix line-FFT stage (`fft_mixed.wgsl`), for lengths 2^a·3^b·5^c.
 pub const FFT_MIXED_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft_mixed.wgsl"));
+/// The multi-scale PSF's statistics, energies, gather and foreshortening (`multiscale.wgsl`).
+pub const MULTISCALE_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("multiscale.wgsl"));
 /// The PSF's chirp, intensity and spectral passes (`psf.wgsl`).
 pub const PSF_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("psf.wgsl"));
 /// The residue patch's table and sample passes (`residue.wgsl`).
@@ -48,6 +50,14 @@ pub(crate) enum Kernel {
     GlareLevel0,
     GlareMip,
     GlareMipTail,
+    MsPupilStats,
+    MsPupilSubtract,
+    MsLevel0Energy,
+    MsRowsLoad,
+    MsRowsEnergy,
+    MsGather,
+    MsSums,
+    MsForeshorten,
 }
 
 impl Kernel {
@@ -69,12 +79,20 @@ impl Kernel {
             Kernel::GlareLevel0 => (GLARE_BAKE_WGSL, "glare_level0", "windshield:glare_bake:level0"),
             Kernel::GlareMip => (GLARE_BAKE_WGSL, "glare_mip", "windshield:glare_bake:mip"),
             Kernel::GlareMipTail => (GLARE_BAKE_WGSL, "glare_mip_tail", "windshield:glare_bake:mip_tail"),
+            Kernel::MsPupilStats => (MULTISCALE_WGSL, "ms_pupil_stats", "windshield:multiscale:pupil_stats"),
+            Kernel::MsPupilSubtract => (MULTISCALE_WGSL, "ms_pupil_subtract", "windshield:multiscale:pupil_subtract"),
+            Kernel::MsLevel0Energy => (MULTISCALE_WGSL, "ms_level0_energy", "windshield:multiscale:level0_energy"),
+            Kernel::MsRowsLoad => (MULTISCALE_WGSL, "ms_rows_load", "windshield:multiscale:rows_load"),
+            Kernel::MsRowsEnergy => (MULTISCALE_WGSL, "ms_rows_energy", "windshield:multiscale:rows_energy"),
+            Kernel::MsGather => (MULTISCALE_WGSL, "ms_gather", "windshield:multiscale:gather"),
+            Kernel::MsSums => (MULTISCALE_WGSL, "ms_sums", "windshield:multiscale:sums"),
+            Kernel::MsForeshorten => (MULTISCALE_WGSL, "ms_foreshorten", "windshield:multiscale:foreshorten"),
         }
     }
 }
 
 /// How many [`Kernel`]s there are.
-const KERNELS: usize = Kernel::GlareMipTail as usize + 1;
+const KERNELS: usize = Kernel::MsForeshorten as usize + 1;
 
 struct Shared {
     device: wgpu::Device,

@@ -8,6 +8,8 @@
 //! - [`fft_mixed`]: line FFTs of lengths 2^a·3^b·5^c ([`GpuLineFft`]).
 //! - [`psf`]: the single-FFT Fresnel / far-field PSF and the spectral far
 //!   field ([`GpuPsf`]).
+//! - [`multiscale`]: the multi-scale far-field PSF from the wiper state
+//!   to the glare along the ray ([`GpuMultiScale`]).
 //! - [`residue`]: a micro patch's transmittance from the wiper state
 //!   ([`GpuResidue`]), the same residue as the optics crate's CPU patch.
 //! - [`glare_atlas`]: the drawn glare PSFs in texture arrays on the GPU,
@@ -28,6 +30,7 @@ pub mod glare_atlas;
 pub mod glare_bake;
 pub mod glare_pass;
 pub mod kernels;
+pub mod multiscale;
 pub mod params;
 pub mod psf;
 mod readback;
@@ -42,6 +45,7 @@ pub use glare_atlas::{AtlasSlot, GlareAtlas};
 pub use glare_bake::{BakeJob, GlareBaker};
 pub use glare_pass::GlareViewPass;
 pub use kernels::GpuKernels;
+pub use multiscale::{GpuGlare, GpuMultiScale};
 pub use psf::GpuPsf;
 pub use residue::GpuResidue;
 pub use timestamps::{MaskTimes, PassTimes};

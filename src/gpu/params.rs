@@ -65,10 +65,10 @@ pub struct MixedStage {
     pub line_stride: u32,
     /// Samples between neighbouring samples of one line.
     pub elem_stride: u32,
-    /// Padding to 16 bytes.
-    pub _pad0: u32,
-    /// Padding to 16 bytes.
-    pub _pad1: u32,
+    /// Batches of `lines` lines.
+    pub batches: u32,
+    /// Samples between the first samples of neighbouring batches.
+    pub batch_stride: u32,
 }
 
 /// `PsfParams`: the chirp, intensity and spectral passes of `psf.wgsl`.
@@ -334,4 +334,62 @@ pub struct GlareBake {
     pub _pad1: f32,
     /// Padding to 16 bytes.
     pub _pad2: f32,
+}
+
+/// `MsParams`: the multi-scale PSF's passes (`multiscale.wgsl`). Angles
+/// are in samples of the drawn grid.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct MsParams {
+    /// Level 0's samples per side.
+    pub n0: u32,
+    /// The drawn grid's samples per side.
+    pub out_n: u32,
+    /// Samples per streak row.
+    pub m: u32,
+    /// Streak rows.
+    pub k: u32,
+    /// Streak directions (0 … 4; 0: level 0 alone holds the reach).
+    pub dirs: u32,
+    /// 1: the mean field is removed.
+    pub remove_mean: u32,
+    /// 1: the clean pupil's Airy tail is added beyond level 0.
+    pub airy_tail: u32,
+    /// Half-width of level 0's core, samples.
+    pub core_half_width: u32,
+    /// Level 0's pitch, drawn samples.
+    pub g0: f32,
+    /// 1/(n0²·Ω), Ω the drawn sample's solid angle, sr.
+    pub c0: f32,
+    /// Level 0's outer angle, drawn samples.
+    pub e0: f32,
+    /// Where a blend starts, as a fraction of its edge.
+    pub blend_start: f32,
+    /// A row spectrum's pitch along the rows, drawn samples.
+    pub rho: f32,
+    /// A row spectrum's pitch across the rows, drawn samples.
+    pub tau: f32,
+    /// (Δx·Δy)²/(λ²·A)·(pitch_r·pitch_t/Ω), A the rows' area.
+    pub c_rows: f32,
+    /// The largest |column index| the rows keep.
+    pub edge_column: f32,
+    /// π/n0: the tent's argument per level-0 index.
+    pub pi_over_n0: f32,
+    /// π/m: the tent's argument per column index of a row.
+    pub pi_over_m: f32,
+    /// The Airy tail's density one drawn sample from the source per unit
+    /// of |mean field|², sr⁻¹.
+    pub airy_at_one: f32,
+    /// The drawn sample's solid angle, sr.
+    pub omega: f32,
+    /// cos of the plane of incidence's azimuth.
+    pub cos_az: f32,
+    /// sin of the plane of incidence's azimuth.
+    pub sin_az: f32,
+    /// cos of the incidence (1: no foreshortening).
+    pub squash: f32,
+    /// Padding to 16 bytes.
+    pub _pad0: f32,
+    /// Each streak direction, glass (u, v), then two unused.
+    pub dir: [[f32; 4]; 4],
 }

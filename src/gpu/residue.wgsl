@@ -204,30 +204,13 @@ fn residue_samples(@builtin(global_invocation_id) id: vec3<u32>) {
 @group(0) @binding(5) var<storage, read_write> masks: array<vec2<f32>>;
 @group(0) @binding(6) var<uniform> mp: MaskParams;
 
-// The disc's coverage of sample (x, y) in quarters: four sub-samples at
-// offsets ±¼ from its centre, inside where (4dx)² + (4dy)² ≤ 4n² (all
-// integers, exact for n ≤ 2048).
-fn disc_coverage(x: i32, y: i32) -> f32 {
-    let c = i32(mp.n / 2u);
-    let r2 = 4 * i32(mp.n) * i32(mp.n);
-    var inside = 0;
-    for (var sy = 0; sy < 2; sy++) {
-        for (var sx = 0; sx < 2; sx++) {
-            let dy = 4 * (y - c) + 2 * sy - 1;
-            let dx = 4 * (x - c) + 2 * sx - 1;
-            inside += select(0, 1, dx * dx + dy * dy <= r2);
-        }
-    }
-    return f32(inside) * 0.25;
-}
-
 // Patch × pupil at sample (x, y), zero off the grid.
 fn pupil_patch(x: i32, y: i32) -> vec2<f32> {
     let n = i32(mp.n);
     if x < 0 || y < 0 || x >= n || y >= n {
         return vec2<f32>(0.0);
     }
-    return patch_out[u32(y) * mp.n + u32(x)] * disc_coverage(x, y);
+    return patch_out[u32(y) * mp.n + u32(x)] * disc_quarters(x, y, mp.n);
 }
 
 // One coordinate of the source: hi·index sums exactly, so its whole part

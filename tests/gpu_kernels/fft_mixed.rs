@@ -53,13 +53,16 @@ fn reference(layout: LineLayout, x: &[Complex<f64>]) -> Vec<Complex<f64>> {
     let fft = FftPlanner::<f64>::new().plan_fft_forward(layout.n);
     let mut out = x.to_vec();
     let mut line = vec![Complex::new(0.0, 0.0); layout.n];
-    for l in 0..layout.lines {
-        for (i, v) in line.iter_mut().enumerate() {
-            *v = x[l * layout.line_stride + i * layout.elem_stride];
-        }
-        fft.process(&mut line);
-        for (i, v) in line.iter().enumerate() {
-            out[l * layout.line_stride + i * layout.elem_stride] = *v;
+    for batch in 0..layout.batches {
+        for l in 0..layout.lines {
+            let base = batch * layout.batch_stride + l * layout.line_stride;
+            for (i, v) in line.iter_mut().enumerate() {
+                *v = x[base + i * layout.elem_stride];
+            }
+            fft.process(&mut line);
+            for (i, v) in line.iter().enumerate() {
+                out[base + i * layout.elem_stride] = *v;
+            }
         }
     }
     out
@@ -76,20 +79,25 @@ fn mixed_radix_lines_match_rustfft() {
     let Some((kernels, queue)) = device() else { return };
     let layouts = [
         // The default streak rows at 589 nm and 380 nm (16 rows each).
-        LineLayout { n: 4608, lines: 16, line_stride: 4608, elem_stride: 1 },
-        LineLayout { n: 7200, lines: 16, line_stride: 7200, elem_stride: 1 },
+        LineLayout::rows(4608, 16),
+        LineLayout::rows(7200, 16),
         // Their 16-point transforms across the rows: strided columns.
-        LineLayout { n: 16, lines: 4608, line_stride: 1, elem_stride: 4608 },
+        LineLayout { n: 16, lines: 4608, line_stride: 1, elem_stride: 4608, batches: 1, batch_stride: 0 },
+        // Two directions' blocks of 16 rows × 600, columns of each.
+        LineLayout { n: 16, lines: 600, line_stride: 1, elem_stride: 600, batches: 2, batch_stride: 9600 },
         // Each radix alone, and a length with every radix.
-        LineLayout { n: 2, lines: 3, line_stride: 2, elem_stride: 1 },
-        LineLayout { n: 3, lines: 3, line_stride: 3, elem_stride: 1 },
-        LineLayout { n: 4, lines: 3, line_stride: 4, elem_stride: 1 },
-        LineLayout { n: 5, lines: 3, line_stride: 5, elem_stride: 1 },
-        LineLayout { n: 600, lines: 5, line_stride: 600, elem_stride: 1 },
-        LineLayout { n: 3125, lines: 2, line_stride: 3125, elem_stride: 1 },
+        LineLayout::rows(2, 3),
+        LineLayout::rows(3, 3),
+        LineLayout::rows(4, 3),
+        LineLayout::rows(5, 3),
+        LineLayout::rows(600, 5),
+        LineLayout::rows(3125, 2),
     ];
     for (i, layout) in layouts.into_iter().enumerate() {
-        let len = (layout.lines - 1) * layout.line_stride + (layout.n - 1) * layout.elem_stride + 1;
+        let len = (layout.batches - 1) * layout.batch_stride
+            + (layout.lines - 1) * layout.line_stride
+            + (layout.n - 1) * layout.elem_stride
+            + 1;
         let x = random(len, 40 + i as u64);
         let got = run(&kernels, &queue, layout, &x);
         let want = reference(layout, &x);
@@ -116,8 +124,7 @@ fn lengths_the_plan_cannot_hold_are_refused_by_name() {
         usage: wgpu::BufferUsages::STORAGE,
         mapped_at_creation: false,
     });
-    let plan =
-        |n, lines| GpuLineFft::new(&kernels, LineLayout { n, lines, line_stride: n, elem_stride: 1 }, &buffer, &buffer);
+    let plan = |n, lines| GpuLineFft::new(&kernels, LineLayout::rows(n, lines), &buffer, &buffer);
     let err = plan(3566, 1).err().expect("a prime factor 1783");
     assert!(err.contains("n = 3566") && err.contains("2, 3 and 5"), "{err}");
     let err = plan(1000, 8).err().expect("8000 samples in a 4096-sample buffer");

@@ -11,5 +11,6 @@ mod fft;
 mod fft_mixed;
 mod glare_bake;
 mod glare_pass;
+mod multiscale;
 mod pipelines;
 mod residue;

@@ -171,7 +171,7 @@ const LINE_BAND_FRACTION: f64 = 0.5;
 const CORE_BAND_FRACTION: f64 = 0.25;
 
 /// Width of the blend between two levels, as the inner angle over the outer.
-const BLEND_START: f64 = 0.7;
+pub const BLEND_START: f64 = 0.7;
 
 /// Half-width of the core at level 0, samples (±2.5 λ/D: the Airy disc and
 /// its first ring, the direct image the scene draws itself).
@@ -243,6 +243,16 @@ impl MultiScale {
         let levels = ((self.reach_rad / u0).ln() / self.level_ratio.ln()).ceil().max(1.0) as usize;
         let ratio = (self.reach_rad / u0).powf(1.0 / levels as f64);
         (0..=levels).map(|l| u0 * ratio.powi(l as i32)).collect()
+    }
+
+    /// How the streak rows of a level whose outer angle is `outer_rad` are
+    /// sampled: (pitch along a row, metres; samples per row, even and with
+    /// no prime factor but 2, 3 and 5; distance between rows, metres). A
+    /// row spans the pupil with a sample to spare at each end.
+    pub fn streak_row_sampling(&self, outer_rad: f64) -> (f64, usize, f64) {
+        let dx = LINE_BAND_FRACTION * self.wavelength_m / (2.0 * outer_rad);
+        let m = smooth_length((self.pupil_m / dx).ceil() as usize + 2);
+        (dx, m, self.pupil_m / self.line_rows.max(1) as f64)
     }
 
     /// Samples the PSF takes from the glass (its cost, with the FFTs).
@@ -645,10 +655,8 @@ fn line_level<S: PatchSampler + ?Sized>(
     out: &mut [f64],
 ) -> Result<usize, OpticsError> {
     let lambda = ms.wavelength_m;
-    let dx = LINE_BAND_FRACTION * lambda / (2.0 * g.edges[g.level]);
-    let m = smooth_length((ms.pupil_m / dx).ceil() as usize + 2);
+    let (dx, m, dy) = ms.streak_row_sampling(g.edges[g.level]);
     let k = ms.line_rows;
-    let dy = ms.pupil_m / k as f64;
     let grid =
         SampleGrid { center: g.center_m, along: g.along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
     let t = glass.sample_rows(&grid)?;

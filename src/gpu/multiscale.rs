@@ -1,0 +1,463 @@
+//! [`GpuMultiScale`]: the multi-scale far-field PSF
+//! (`windshield_optics::multiscale`) on the GPU, from the wiper state to
+//! the glare seen through the raked glass, with nothing read back: the
+//! residue patches come from [`GpuResidue`], level 0's transform from
+//! [`GpuFft2`], the streak rows' from [`GpuLineFft`], and `multiscale.wgsl`
+//! does the rest (its header lists the passes).
+//!
+//! What it computes is the CPU's definition for the glare from the pupil's
+//! footprint (`observer_distance_m` = 0) on streaked glass, monochrome:
+//! level 0 and the streak rows, the mean field removed or the clean pupil's
+//! Airy tail kept, the tent undone, the levels' weights, nothing beyond the
+//! reach, then the foreshortening. What it refuses, by name, so that the
+//! caller keeps the CPU's PSF: the focused observer, glass whose residue
+//! names no streak direction where the reach needs more than level 0 (the
+//! CPU's averaged sub-patches), and a row count with a prime factor above 5.
+//!
+//! The CPU does the bookkeeping: the streak directions, the grids and their
+//! layouts (a few hundred trigonometric calls), the rows' chords, and the
+//! uniforms (about 1 KiB a PSF).
+
+use super::fft::GpuFft2;
+use super::fft_mixed::{GpuLineFft, LineLayout, radices};
+use super::kernels::{GpuKernels, Kernel};
+use super::params::MsParams;
+use super::readback::{f32s, read_back};
+use super::residue::{GpuResidue, MAX_WIPERS};
+use super::work::GpuWork;
+use windshield_optics::glass::oblique::ObliqueView;
+use windshield_optics::multiscale::{BLEND_START, CORE_HALF_WIDTH, MultiScale};
+use windshield_optics::wiper::WiperSystem;
+use windshield_optics::wiper::patch::{PatchSampling, SampleGrid};
+
+/// Slots of the statistics buffer (`multiscale.wgsl` names them).
+const STATS: usize = 16;
+
+/// One PSF's scalars, read back by [`GpuMultiScale::read_blocking`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct GpuGlare {
+    /// Samples per side.
+    pub n: usize,
+    /// The glare on the glass's angular grid, sr⁻¹, core excluded (the
+    /// optics crate's `GlareGrid::psf_sr`).
+    pub glass_sr: Vec<f32>,
+    /// The glare seen along the ray (foreshortened), sr⁻¹ per sample of
+    /// the view's pitch.
+    pub view_sr: Vec<f32>,
+    /// The light the pupil's patch passes, the core's share, the glare's.
+    pub transmitted_fraction: f32,
+    pub core_fraction: f32,
+    pub glare_fraction: f32,
+    /// The brightest glare in the outer tenth of the reach over the brightest.
+    pub edge_over_peak: f32,
+}
+
+/// The sizes the buffers and plans were made for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Shape {
+    n0: usize,
+    out_n: usize,
+    m: usize,
+    k: usize,
+    dirs: usize,
+}
+
+/// Buffers and plans of one [`Shape`].
+struct Plan {
+    shape: Shape,
+    fft0: GpuFft2,
+    rows_a: wgpu::Buffer,
+    rows_b: wgpu::Buffer,
+    row_fft: Option<GpuLineFft>,
+    column_fft: Option<GpuLineFft>,
+    row_half: wgpu::Buffer,
+    energy0: wgpu::Buffer,
+    energy_rows: wgpu::Buffer,
+    glass: wgpu::Buffer,
+    view: wgpu::Buffer,
+}
+
+/// The multi-scale PSF's pipelines, residue patches and buffers on one device.
+pub struct GpuMultiScale {
+    kernels: GpuKernels,
+    residue: GpuResidue,
+    params: wgpu::Buffer,
+    stats: wgpu::Buffer,
+    /// One uniform per direction naming it, for `ms_rows_load`.
+    load_dirs: Vec<wgpu::Buffer>,
+    plan: Option<Plan>,
+}
+
+/// Whether the GPU computes `ms`'s PSF at `center_m` of `wipers` (see the
+/// module docs), with the streak directions it would use.
+pub fn gpu_directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<Vec<[f64; 2]>, String> {
+    let ms = ms.validate().map_err(|e| e.to_string())?;
+    let edges = ms.level_edges_rad();
+    if edges.len() == 1 {
+        return Ok(Vec::new());
+    }
+    if ms.observer_distance_m != 0.0 {
+        return Err(format!(
+            "observer_distance_m = {}: the focused observer's rows are not on the GPU",
+            ms.observer_distance_m
+        ));
+    }
+    if ms.line_rows == 0 || radices(ms.line_rows).is_none() {
+        return Err(format!(
+            "line_rows = {}: the GPU takes streak rows whose count has no prime factor but 2, 3 and 5",
+            ms.line_rows
+        ));
+    }
+    let [w, h] = wipers.glass_size_m();
+    let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
+    let dirs = wipers.streak_directions(center);
+    if dirs.is_empty() {
+        return Err("no blade streaked the glass here: its averaged sub-patches are not on the GPU".into());
+    }
+    if dirs.len() > MAX_WIPERS {
+        return Err(format!("{} streak directions, the GPU takes {MAX_WIPERS}", dirs.len()));
+    }
+    Ok(dirs)
+}
+
+impl GpuMultiScale {
+    /// The PSF's kernels on `kernels`' device; buffers are made for the
+    /// first PSF's sizes and kept while they hold.
+    pub fn new(kernels: &GpuKernels) -> Self {
+        use wgpu::BufferUsages as U;
+        let load_dirs = (0..MAX_WIPERS as u32)
+            .map(|d| {
+                use wgpu::util::DeviceExt;
+                kernels.device().create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("windshield:multiscale:load_dir"),
+                    contents: bytemuck::cast_slice(&[d, 0, 0, 0]),
+                    usage: U::UNIFORM,
+                })
+            })
+            .collect();
+        Self {
+            kernels: kernels.clone(),
+            residue: GpuResidue::new(kernels),
+            params: kernels.buffer(
+                std::mem::size_of::<MsParams>(),
+                U::UNIFORM | U::COPY_DST,
+                "windshield:multiscale:params",
+            ),
+            stats: kernels.buffer(STATS * 4, U::STORAGE | U::COPY_SRC, "windshield:multiscale:stats"),
+            load_dirs,
+            plan: None,
+        }
+    }
+
+    /// The buffer holding the last PSF's glare seen along the ray
+    /// ([`GpuGlare::view_sr`]), `out_n`² f32, row-major.
+    pub fn view_buffer(&self) -> Option<&wgpu::Buffer> {
+        self.plan.as_ref().map(|p| &p.view)
+    }
+
+    /// The buffer of the last PSF's scalars (f32: 4 the glare's share, 5
+    /// the core's, 6 the edge over the peak, 7 the light passed).
+    pub fn stats_buffer(&self) -> &wgpu::Buffer {
+        &self.stats
+    }
+
+    fn plan_for(&mut self, shape: Shape) -> Result<&Plan, String> {
+        if self.plan.as_ref().is_some_and(|p| p.shape == shape) {
+            return Ok(self.plan.as_ref().expect("checked"));
+        }
+        use wgpu::BufferUsages as U;
+        let k = &self.kernels;
+        let Shape { n0, out_n, m, k: rows, dirs } = shape;
+        let row_samples = (m * rows * dirs).max(1);
+        let limit = k.device().limits().max_storage_buffer_binding_size;
+        if (row_samples * 8) as u64 > limit {
+            return Err(format!(
+                "{dirs} × {rows} rows of {m} samples exceed the device's storage binding limit {limit}"
+            ));
+        }
+        let fft0 = GpuFft2::new_resident(k, n0)?;
+        let rows_a = k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:rows_a");
+        let rows_b = k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:rows_b");
+        let (row_fft, column_fft) = if dirs == 0 {
+            (None, None)
+        } else {
+            let along = GpuLineFft::new(k, LineLayout::rows(m, rows * dirs), &rows_a, &rows_b)?;
+            let (first, second) = if along.ends_in_second() { (&rows_b, &rows_a) } else { (&rows_a, &rows_b) };
+            // The columns of every direction's block of rows, a batch each.
+            let layout =
+                LineLayout { n: rows, lines: m, line_stride: 1, elem_stride: m, batches: dirs, batch_stride: m * rows };
+            (Some(along), Some(GpuLineFft::new(k, layout, first, second)?))
+        };
+        let f32_buffer = |len: usize, label| k.buffer(len.max(1) * 4, U::STORAGE | U::COPY_SRC | U::COPY_DST, label);
+        self.plan = Some(Plan {
+            shape,
+            fft0,
+            rows_a,
+            rows_b,
+            row_fft,
+            column_fft,
+            row_half: k.buffer(rows.max(1) * 8, U::STORAGE | U::COPY_DST, "windshield:multiscale:row_half"),
+            energy0: f32_buffer(n0 * n0, "windshield:multiscale:energy0"),
+            energy_rows: f32_buffer(row_samples, "windshield:multiscale:energy_rows"),
+            glass: f32_buffer(out_n * out_n, "windshield:multiscale:glass"),
+            view: f32_buffer(out_n * out_n, "windshield:multiscale:view"),
+        });
+        Ok(self.plan.as_ref().expect("made above"))
+    }
+}
+
+impl GpuMultiScale {
+    /// Records and submits `ms`'s PSF at `center_m` of `wipers` seen along
+    /// `view` (the residue patches need their own submissions: a patch's
+    /// parameters are written to the queue when it is encoded). Nothing is
+    /// read back and nothing waits for the GPU; the result is in
+    /// [`GpuMultiScale::view_buffer`] and [`GpuMultiScale::stats_buffer`]
+    /// once the queue has run it. Refuses, before recording anything, what
+    /// [`gpu_directions`] refuses.
+    pub fn run(
+        &mut self,
+        queue: &wgpu::Queue,
+        wipers: &WiperSystem,
+        center_m: [f64; 2],
+        ms: &MultiScale,
+        view: ObliqueView,
+    ) -> Result<GpuWork, String> {
+        let ms = ms.validate().map_err(|e| e.to_string())?;
+        let view = view.validate().map_err(|e| e.to_string())?;
+        let dirs = gpu_directions(wipers, center_m, &ms)?;
+        let [w, h] = wipers.glass_size_m();
+        let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
+        let edges = ms.level_edges_rad();
+        let (dx, m, dy) = if dirs.is_empty() { (1.0, 0, 1.0) } else { ms.streak_row_sampling(ms.reach_rad) };
+        let k = if dirs.is_empty() { 0 } else { ms.line_rows };
+        let level0 = wipers.micro_patch_layout(center, ms.pupil_m, ms.core_n).map_err(|e| e.to_string())?;
+        let row_layouts = dirs
+            .iter()
+            .map(|&along| {
+                let grid = SampleGrid { center, along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
+                wipers.patch_layout(&grid, PatchSampling::Tent).map_err(|e| e.to_string())
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let shape = Shape { n0: ms.core_n, out_n: ms.out_n, m, k, dirs: dirs.len() };
+        let (params, row_half) = ms_params(&ms, &edges, &dirs, (dx, m, dy), view);
+        let mut work = GpuWork { upload_bytes: self.residue.sync(queue, wipers)?, ..GpuWork::default() };
+        self.plan_for(shape)?;
+        let plan = self.plan.as_ref().expect("planned above");
+        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        work.upload_bytes += std::mem::size_of::<MsParams>() as u64;
+        if !row_half.is_empty() {
+            queue.write_buffer(&plan.row_half, 0, bytemuck::cast_slice(&row_half));
+            work.upload_bytes += (row_half.len() * 8) as u64;
+        }
+        let kernels = &self.kernels;
+        let device = kernels.device();
+        let n0 = ms.core_n as u32;
+        let groups = |count: usize| [(count as u32).div_ceil(256), 1, 1];
+        let bind = |kernel: Kernel, buffers: &[(u32, &wgpu::Buffer)]| {
+            let pipeline = kernels.compute(kernel);
+            let group = kernels.bind_buffers(&pipeline.get_bind_group_layout(0), "windshield:multiscale", buffers);
+            (pipeline, group)
+        };
+
+        // Level 0: the pupil's patch × disc, its statistics, the mean
+        // field removed, its transform and each sample's share.
+        let mut encoder = device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale:level0") });
+        work += self.residue.encode(queue, &mut encoder, &level0, None, ms.wavelength_m)?;
+        work +=
+            self.residue.encode_pupil_mask(queue, &mut encoder, ms.core_n, ObliqueView::NORMAL, plan.fft0.data(), 0)?;
+        let data0 = plan.fft0.data();
+        let mut passes =
+            vec![(bind(Kernel::MsPupilStats, &[(0, &self.params), (1, data0), (2, &self.stats)]), [1, 1, 1])];
+        if params.remove_mean != 0 {
+            passes.push((
+                bind(Kernel::MsPupilSubtract, &[(0, &self.params), (1, data0), (2, &self.stats)]),
+                groups((n0 * n0) as usize),
+            ));
+        }
+        record(&mut encoder, "windshield:multiscale:pupil", &passes);
+        plan.fft0.encode(&mut encoder);
+        let energy0 =
+            bind(Kernel::MsLevel0Energy, &[(0, &self.params), (1, data0), (2, &self.stats), (6, &plan.energy0)]);
+        record(&mut encoder, "windshield:multiscale:level0_energy", &[(energy0, groups((n0 * n0) as usize))]);
+        work.dispatches += passes.len() as u32 + plan.fft0.dispatches() + 1;
+        queue.submit([encoder.finish()]);
+
+        // Each direction's rows, loaded with their chords as they are made.
+        for (d, layout) in row_layouts.iter().enumerate() {
+            let mut encoder = device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale:rows") });
+            work += self.residue.encode(queue, &mut encoder, layout, None, ms.wavelength_m)?;
+            let patch = self.residue.output().ok_or("the residue rows were not made")?;
+            let load = bind(
+                Kernel::MsRowsLoad,
+                &[
+                    (0, &self.params),
+                    (2, &self.stats),
+                    (3, patch),
+                    (4, &plan.rows_a),
+                    (5, &plan.row_half),
+                    (10, &self.load_dirs[d]),
+                ],
+            );
+            record(&mut encoder, "windshield:multiscale:rows_load", &[(load, [(m as u32).div_ceil(256), k as u32, 1])]);
+            work.dispatches += 1;
+            queue.submit([encoder.finish()]);
+        }
+
+        // The rows' transforms and shares, the gather, the sums, the view.
+        let mut encoder = device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale:gather") });
+        let mut passes = Vec::new();
+        if let (Some(along), Some(columns)) = (&plan.row_fft, &plan.column_fft) {
+            along.encode(&mut encoder);
+            columns.encode(&mut encoder);
+            work.dispatches += along.dispatches() + columns.dispatches();
+            let after_rows = if along.ends_in_second() { &plan.rows_b } else { &plan.rows_a };
+            let other = if along.ends_in_second() { &plan.rows_a } else { &plan.rows_b };
+            let spectrum = if columns.ends_in_second() { other } else { after_rows };
+            passes.push((
+                bind(Kernel::MsRowsEnergy, &[(0, &self.params), (7, &plan.energy_rows), (11, spectrum)]),
+                [(m as u32).div_ceil(256), k as u32, dirs.len() as u32],
+            ));
+        }
+        let side = (ms.out_n as u32).div_ceil(16);
+        passes.push((
+            bind(
+                Kernel::MsGather,
+                &[(0, &self.params), (2, &self.stats), (6, &plan.energy0), (7, &plan.energy_rows), (8, &plan.glass)],
+            ),
+            [side, side, 1],
+        ));
+        passes.push((bind(Kernel::MsSums, &[(0, &self.params), (2, &self.stats), (8, &plan.glass)]), [1, 1, 1]));
+        let foreshortened = view.incidence_rad != 0.0;
+        if foreshortened {
+            passes.push((
+                bind(Kernel::MsForeshorten, &[(0, &self.params), (8, &plan.glass), (9, &plan.view)]),
+                [side, side, 1],
+            ));
+        }
+        record(&mut encoder, "windshield:multiscale:draw", &passes);
+        work.dispatches += passes.len() as u32;
+        if !foreshortened {
+            // Straight through the glass the view is the glass's grid.
+            encoder.copy_buffer_to_buffer(&plan.glass, 0, &plan.view, 0, (ms.out_n * ms.out_n * 4) as u64);
+        }
+        queue.submit([encoder.finish()]);
+        Ok(work)
+    }
+
+    /// The last [`GpuMultiScale::run`]'s PSF, blocking on its readback (for
+    /// tests and benchmarks: the plugin bakes it on the GPU instead).
+    pub fn read_blocking(&self, queue: &wgpu::Queue) -> Result<GpuGlare, String> {
+        let plan = self.plan.as_ref().ok_or("no PSF has been run")?;
+        let n = plan.shape.out_n;
+        let grid = (n * n * 4) as u64;
+        let device = self.kernels.device();
+        let readback = self.kernels.buffer(
+            (2 * grid) as usize + STATS * 4,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            "windshield:multiscale:readback",
+        );
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(&plan.glass, 0, &readback, 0, grid);
+        encoder.copy_buffer_to_buffer(&plan.view, 0, &readback, grid, grid);
+        encoder.copy_buffer_to_buffer(&self.stats, 0, &readback, 2 * grid, (STATS * 4) as u64);
+        queue.submit([encoder.finish()]);
+        let all = f32s(&read_back(device, &readback)?);
+        let stats = &all[2 * n * n..];
+        Ok(GpuGlare {
+            n,
+            glass_sr: all[..n * n].to_vec(),
+            view_sr: all[n * n..2 * n * n].to_vec(),
+            transmitted_fraction: stats[7],
+            core_fraction: stats[5],
+            glare_fraction: stats[4],
+            edge_over_peak: stats[6],
+        })
+    }
+}
+
+/// Records `passes` (pipeline, bind group, workgroups) in one compute pass.
+fn record(
+    encoder: &mut wgpu::CommandEncoder,
+    label: &str,
+    passes: &[((&wgpu::ComputePipeline, wgpu::BindGroup), [u32; 3])],
+) {
+    let mut pass =
+        encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+    for ((pipeline, group), g) in passes {
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, group, &[]);
+        pass.dispatch_workgroups(g[0], g[1], g[2]);
+    }
+}
+
+/// The passes' uniform and each row's half chord (whole samples and the
+/// fraction), computed in f64 as the CPU's `line_level` does and rounded once.
+fn ms_params(
+    ms: &MultiScale,
+    edges: &[f64],
+    dirs: &[[f64; 2]],
+    (dx, m, dy): (f64, usize, f64),
+    view: ObliqueView,
+) -> (MsParams, Vec<[f32; 2]>) {
+    use std::f64::consts::PI;
+    let lambda = ms.wavelength_m;
+    let out_pitch = 2.0 * ms.reach_rad / ms.out_n as f64;
+    let omega = out_pitch * out_pitch;
+    let n0 = ms.core_n as f64;
+    let k = if dirs.is_empty() { 0 } else { ms.line_rows };
+    // A row's chord of the pupil: weights h − |J| + ½ clamped to [0, 1],
+    // h the half chord in samples, which sum to 2h for h ≥ ½ (and h + ½
+    // below: the centre sample alone).
+    let radius = 0.5 * ms.pupil_m;
+    let mut row_half = Vec::with_capacity(k);
+    let mut area_samples = 0.0;
+    for i in 0..k {
+        let y = ((k / 2) as f64 - i as f64) * dy;
+        let h = (radius * radius - y * y).max(0.0).sqrt() / dx;
+        area_samples += if h >= 0.5 { 2.0 * h } else { h + 0.5 };
+        let whole = h.floor();
+        row_half.push([whole as f32, (h - whole) as f32]);
+    }
+    let (pitch_r, pitch_t) = if k == 0 { (1.0, 1.0) } else { (lambda / (m as f64 * dx), lambda / (k as f64 * dy)) };
+    let area = area_samples * dx * dy;
+    let c_rows = if k == 0 { 0.0 } else { (dx * dy).powi(2) / (lambda * lambda * area) * pitch_r * pitch_t / omega };
+    let airy_peak_sr = PI * ms.pupil_m * ms.pupil_m / (4.0 * lambda * lambda);
+    let x_at_one = PI * ms.pupil_m * out_pitch / lambda;
+    let mut dir = [[0.0f32; 4]; 4];
+    for (d, a) in dir.iter_mut().zip(dirs) {
+        *d = [a[0] as f32, a[1] as f32, 0.0, 0.0];
+    }
+    let (sa, ca) = view.azimuth_rad.sin_cos();
+    let params = MsParams {
+        n0: ms.core_n as u32,
+        out_n: ms.out_n as u32,
+        m: m as u32,
+        k: k as u32,
+        dirs: dirs.len() as u32,
+        remove_mean: u32::from(!ms.pupil_diffraction),
+        airy_tail: u32::from(ms.pupil_diffraction),
+        core_half_width: CORE_HALF_WIDTH as u32,
+        g0: (lambda / ms.pupil_m / out_pitch) as f32,
+        c0: (1.0 / (n0 * n0 * omega)) as f32,
+        e0: (edges[0] / out_pitch) as f32,
+        blend_start: BLEND_START as f32,
+        rho: (pitch_r / out_pitch) as f32,
+        tau: (pitch_t / out_pitch) as f32,
+        c_rows: c_rows as f32,
+        // The CPU's margin: no column its weight keeps is skipped.
+        edge_column: (ms.reach_rad * (1.0 + 1e-12) / pitch_r) as f32,
+        pi_over_n0: (PI / n0) as f32,
+        pi_over_m: if m == 0 { 0.0 } else { (PI / m as f64) as f32 },
+        airy_at_one: (airy_peak_sr * 4.0 / (PI * x_at_one.powi(3))) as f32,
+        omega: omega as f32,
+        cos_az: ca as f32,
+        sin_az: sa as f32,
+        squash: view.incidence_rad.cos() as f32,
+        _pad0: 0.0,
+        dir,
+    };
+    (params, row_half)
+}

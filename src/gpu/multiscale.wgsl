@@ -1,0 +1,360 @@
+// The multi-scale far-field PSF on the GPU, as the optics crate's
+// multiscale::multiscale_psf computes it on the CPU (its module docs state
+// the model; this file follows the monochrome far field from the pupil's
+// footprint): level 0, the whole pupil, for the core and the light near it,
+// and the streak rows along each direction the residue is streaked across
+// for every angle beyond. The CPU splats each spectral sample into the
+// drawn grid bilinearly; here each drawn sample gathers the spectral
+// samples whose splat reaches it, with the same weights, so that no two
+// threads add into one sample and the sums need no atomics. Angles are in
+// drawn samples (MsParams, common.wgsl).
+//
+// Passes, in order: ms_pupil_stats (the pupil's area, the light it passes
+// and the mean field), ms_pupil_subtract (the mean field removed), the
+// level-0 FFT (fft.wgsl), ms_level0_energy; per direction ms_rows_load
+// after its residue rows (residue.wgsl), the row and column FFTs
+// (fft_mixed.wgsl), ms_rows_energy; then ms_gather, ms_sums and
+// ms_foreshorten.
+
+@group(0) @binding(0) var<uniform> msp: MsParams;
+// Level 0: the pupil's patch × disc, transformed in place.
+@group(0) @binding(1) var<storage, read_write> level0: array<vec2<f32>>;
+// 0, 1: the mean field; 2: Σ|t·p|²; 3: Σp²; 4: the glare's share of the
+// light; 5: the core's; 6: the edge's brightest over the brightest; 7: the
+// share the pupil passes; 8: the brightest glare, sr⁻¹.
+@group(0) @binding(2) var<storage, read_write> stats: array<f32>;
+@group(0) @binding(3) var<storage, read> patch_rows: array<vec2<f32>>;
+@group(0) @binding(4) var<storage, read_write> rows: array<vec2<f32>>;
+// Per row: the pupil's half chord in samples along it, whole and fraction.
+@group(0) @binding(5) var<storage, read> row_half: array<vec2<f32>>;
+@group(0) @binding(6) var<storage, read_write> energy0: array<f32>;
+@group(0) @binding(7) var<storage, read_write> energy_rows: array<f32>;
+@group(0) @binding(8) var<storage, read_write> glass: array<f32>;
+@group(0) @binding(9) var<storage, read_write> view: array<f32>;
+// x: the direction whose rows ms_rows_load loads.
+@group(0) @binding(10) var<uniform> load_dir: vec4<u32>;
+@group(0) @binding(11) var<storage, read> rows_spectrum: array<vec2<f32>>;
+
+var<workgroup> red: array<vec4<f32>, 256>;
+
+// Signed DFT index of natural-order index k of n.
+fn signed_index(k: u32, n: u32) -> i32 {
+    return select(i32(k) - i32(n), i32(k), k < n / 2u);
+}
+
+// Smoothstep from 0 at a to 1 at b.
+fn ramp(t: f32, a: f32, b: f32) -> f32 {
+    if t <= a {
+        return 0.0;
+    }
+    if t >= b {
+        return 1.0;
+    }
+    let x = (t - a) / (b - a);
+    return x * x * (3.0 - 2.0 * x);
+}
+
+// sinc⁴ of x radians (sin x / x), its Taylor series to x¹²: within 1e-9
+// for |x| ≤ π/2, the most any pass asks (the tent's transfer, which the
+// wiper patch's docs state, is divided out inside half its band only).
+fn sinc4(x: f32) -> f32 {
+    let u = x * x;
+    let s = 1.0 + u * (-1.0 / 6.0 + u * (1.0 / 120.0 + u * (-1.0 / 5040.0 + u * (1.0 / 362880.0
+        + u * (-1.0 / 39916800.0 + u * (1.0 / 6227020800.0))))));
+    let s2 = s * s;
+    return s2 * s2;
+}
+
+@compute @workgroup_size(256)
+fn ms_pupil_stats(@builtin(local_invocation_index) li: u32) {
+    let n = msp.n0;
+    var acc = vec4<f32>(0.0);
+    for (var i = li; i < n * n; i += 256u) {
+        let z = level0[i];
+        let p = disc_quarters(i32(i % n), i32(i / n), n);
+        acc += vec4<f32>(z * p, dot(z, z), p * p);
+    }
+    red[li] = acc;
+    workgroupBarrier();
+    for (var s = 128u; s > 0u; s >>= 1u) {
+        if li < s {
+            red[li] += red[li + s];
+        }
+        workgroupBarrier();
+    }
+    if li == 0u {
+        let a = red[0];
+        stats[0] = a.x / a.w;
+        stats[1] = a.y / a.w;
+        stats[2] = a.z;
+        stats[3] = a.w;
+    }
+}
+
+@compute @workgroup_size(256)
+fn ms_pupil_subtract(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = msp.n0;
+    let i = id.x;
+    if i >= n * n {
+        return;
+    }
+    let p = disc_quarters(i32(i % n), i32(i / n), n);
+    level0[i] -= vec2<f32>(stats[0], stats[1]) * p;
+}
+
+@compute @workgroup_size(256)
+fn ms_level0_energy(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = msp.n0;
+    let i = id.x;
+    if i >= n * n {
+        return;
+    }
+    let my = signed_index(i / n, n);
+    let mx = signed_index(i % n, n);
+    let core = i32(msp.core_half_width);
+    var e = 0.0;
+    if abs(my) > core || abs(mx) > core {
+        let r = sqrt(f32(my * my + mx * mx));
+        let theta = msp.g0 * r;
+        // Level 0 alone (no rows): everything to its edge, the reach.
+        var w = select(1.0 - ramp(theta, msp.blend_start * msp.e0, msp.e0), select(0.0, 1.0, theta <= msp.e0), msp.dirs == 0u);
+        if w > 0.0 {
+            let z = level0[i];
+            e = w * dot(z, z) * msp.c0 / (stats[3] * sinc4(msp.pi_over_n0 * r));
+        }
+    }
+    energy0[i] = e;
+}
+
+@compute @workgroup_size(256)
+fn ms_rows_load(@builtin(global_invocation_id) id: vec3<u32>) {
+    let j = id.x;
+    let i = id.y;
+    if j >= msp.m || i >= msp.k {
+        return;
+    }
+    // The chord's ends weighted by the part of the sample inside: h − |J| + ½
+    // with h's whole part and |J| subtracted exactly.
+    let h = row_half[i];
+    let jj = abs(i32(j) - i32(msp.m / 2u));
+    let w = clamp(h.y + (h.x - f32(jj)) + 0.5, 0.0, 1.0);
+    let mean = vec2<f32>(stats[0], stats[1]);
+    let d = load_dir.x;
+    rows[(d * msp.k + i) * msp.m + j] = (patch_rows[i * msp.m + j] - mean) * w;
+}
+
+// z: the direction.
+@compute @workgroup_size(256)
+fn ms_rows_energy(@builtin(global_invocation_id) id: vec3<u32>) {
+    let j = id.x;
+    let i = id.y;
+    let d = id.z;
+    if j >= msp.m || i >= msp.k || d >= msp.dirs {
+        return;
+    }
+    let idx = (d * msp.k + i) * msp.m + j;
+    let sj = f32(signed_index(j, msp.m));
+    var e = 0.0;
+    if abs(sj) <= msp.edge_column {
+        let a = msp.dir[d].x;
+        let b = msp.dir[d].y;
+        let tr = sj * msp.rho;
+        let tt = f32(signed_index(i, msp.k)) * msp.tau;
+        // Rows run towards −a⊥: a frequency along them points that way.
+        let u = tr * a + tt * b;
+        let v = tr * b - tt * a;
+        let theta = sqrt(u * u + v * v);
+        let w = ramp(theta, msp.blend_start * msp.e0, msp.e0) * select(0.0, 1.0, theta <= f32(msp.out_n / 2u));
+        if w > 0.0 {
+            let z = rows_spectrum[idx];
+            e = w * dot(z, z) * msp.c_rows / sinc4(msp.pi_over_m * sj);
+        }
+    }
+    energy_rows[idx] = e;
+}
+
+// What level 0 adds at drawn offset (x, y).
+fn gather_level0(x: f32, y: f32) -> f32 {
+    let n0 = i32(msp.n0);
+    let h0 = f32(n0 / 2);
+    let g = msp.g0;
+    let y_lo = i32(ceil(max((y - 1.0) / g, -h0)));
+    let y_hi = i32(floor(min((y + 1.0) / g, h0 - 1.0)));
+    let x_lo = i32(ceil(max((x - 1.0) / g, -h0)));
+    let x_hi = i32(floor(min((x + 1.0) / g, h0 - 1.0)));
+    var sum = 0.0;
+    for (var my = y_lo; my <= y_hi; my++) {
+        let wy = 1.0 - abs(f32(my) * g - y);
+        if wy <= 0.0 {
+            continue;
+        }
+        let row = u32((my + n0) % n0) * msp.n0;
+        for (var mx = x_lo; mx <= x_hi; mx++) {
+            let wx = 1.0 - abs(f32(mx) * g - x);
+            if wx > 0.0 {
+                sum += energy0[row + u32((mx + n0) % n0)] * wy * wx;
+            }
+        }
+    }
+    return sum;
+}
+
+// What direction d's rows add at drawn offset (x, y): for each row
+// frequency, the column frequencies whose splat lands within one sample
+// in x and in y.
+fn gather_rows(d: u32, x: f32, y: f32) -> f32 {
+    let a = msp.dir[d].x;
+    let b = msp.dir[d].y;
+    let k = i32(msp.k);
+    let m = i32(msp.m);
+    let half_k = k / 2;
+    if abs(x * b + y * a) > f32(k - half_k) * msp.tau + 2.0 {
+        return 0.0;
+    }
+    let edge = min(msp.edge_column, f32(m / 2 - 1));
+    var sum = 0.0;
+    for (var si = half_k - k; si < half_k; si++) {
+        let tt = f32(si) * msp.tau;
+        var lo = -edge;
+        var hi = edge;
+        if abs(a) > 1e-6 {
+            let p = (x - tt * b - 1.0) / (msp.rho * a);
+            let q = (x - tt * b + 1.0) / (msp.rho * a);
+            lo = max(lo, min(p, q));
+            hi = min(hi, max(p, q));
+        }
+        if abs(b) > 1e-6 {
+            let p = (tt * a - y - 1.0) / (msp.rho * b);
+            let q = (tt * a - y + 1.0) / (msp.rho * b);
+            lo = max(lo, min(p, q));
+            hi = min(hi, max(p, q));
+        }
+        if lo > hi {
+            continue;
+        }
+        let base = (d * msp.k + u32((si + k) % k)) * msp.m;
+        for (var sj = i32(ceil(lo)); sj <= i32(floor(hi)); sj++) {
+            let tr = f32(sj) * msp.rho;
+            let px = tr * a + tt * b;
+            let py = tt * a - tr * b;
+            let w = max(0.0, 1.0 - abs(px - x)) * max(0.0, 1.0 - abs(py - y));
+            if w > 0.0 {
+                sum += energy_rows[base + u32((sj + m) % m)] * w;
+            }
+        }
+    }
+    return sum;
+}
+
+@compute @workgroup_size(16, 16)
+fn ms_gather(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = msp.out_n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    let c = i32(n / 2u);
+    let ix = i32(id.x) - c;
+    let iy = i32(id.y) - c;
+    let r2 = ix * ix + iy * iy;
+    var sum = 0.0;
+    // Nothing beyond the reach, and the centre sample is the core's.
+    if r2 > 0 && r2 <= c * c {
+        let x = f32(ix);
+        let y = f32(iy);
+        if max(abs(x), abs(y)) <= msp.e0 + 1.0 {
+            sum += gather_level0(x, y);
+        }
+        for (var d = 0u; d < msp.dirs; d++) {
+            sum += gather_rows(d, x, y);
+        }
+        if msp.airy_tail != 0u && msp.dirs > 0u {
+            let theta = sqrt(f32(r2));
+            let mean = vec2<f32>(stats[0], stats[1]);
+            let w = ramp(theta, msp.blend_start * msp.e0, msp.e0);
+            sum += w * dot(mean, mean) * msp.airy_at_one / (theta * theta * theta);
+        }
+    }
+    glass[id.y * n + id.x] = sum;
+}
+
+@compute @workgroup_size(256)
+fn ms_sums(@builtin(local_invocation_index) li: u32) {
+    let n = msp.out_n;
+    let c = f32(n / 2u);
+    var acc = vec4<f32>(0.0);
+    for (var i = li; i < n * n; i += 256u) {
+        let v = glass[i];
+        acc.x += v;
+        acc.y = max(acc.y, v);
+        let r = length(vec2<f32>(f32(i % n) - c, f32(i / n) - c)) / c;
+        if r >= 0.9 && r <= 1.0 {
+            acc.z = max(acc.z, v);
+        }
+    }
+    red[li] = acc;
+    workgroupBarrier();
+    for (var s = 128u; s > 0u; s >>= 1u) {
+        if li < s {
+            let o = red[li + s];
+            red[li] = vec4<f32>(red[li].x + o.x, max(red[li].yz, o.yz), 0.0);
+        }
+        workgroupBarrier();
+    }
+    if li == 0u {
+        let a = red[0];
+        let glare = a.x * msp.omega;
+        let transmitted = stats[2] / stats[3];
+        stats[4] = glare;
+        stats[5] = max(transmitted - glare, 0.0);
+        stats[6] = select(0.0, a.z / a.y, a.y > 0.0);
+        stats[7] = transmitted;
+        stats[8] = a.y;
+    }
+}
+
+// The glare seen through the raked glass (the optics crate's
+// glass::oblique::foreshorten_glare): each glass sample's light splatted
+// where the stretch along the plane of incidence takes it, gathered here
+// from the glass samples within the inverse map of a ±1-sample box.
+@compute @workgroup_size(16, 16)
+fn ms_foreshorten(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = i32(msp.out_n);
+    if i32(id.x) >= n || i32(id.y) >= n {
+        return;
+    }
+    let c = f32(n / 2);
+    let ca = msp.cos_az;
+    let sa = msp.sin_az;
+    let s = msp.squash;
+    let ox = f32(id.x) - c;
+    let oy = f32(id.y) - c;
+    let a1 = ox * ca + oy * sa;
+    let b1 = (-ox * sa + oy * ca) / s;
+    let gx = a1 * ca - b1 * sa + c;
+    let gy = a1 * sa + b1 * ca + c;
+    // The inverse map R·diag(1, 1/s)·Rᵀ's row sums bound the box.
+    let off = abs(ca * sa * (1.0 - 1.0 / s));
+    let hx = ca * ca + sa * sa / s + off;
+    let hy = sa * sa + ca * ca / s + off;
+    let x_lo = max(i32(floor(gx - hx)), 0);
+    let x_hi = min(i32(ceil(gx + hx)), n - 1);
+    let y_lo = max(i32(floor(gy - hy)), 0);
+    let y_hi = min(i32(ceil(gy + hy)), n - 1);
+    var sum = 0.0;
+    for (var y = y_lo; y <= y_hi; y++) {
+        for (var x = x_lo; x <= x_hi; x++) {
+            let d = glass[y * n + x];
+            if d == 0.0 {
+                continue;
+            }
+            let px = f32(x) - c;
+            let py = f32(y) - c;
+            let a = px * ca + py * sa;
+            let b = (-px * sa + py * ca) * s;
+            let vx = a * ca - b * sa;
+            let vy = a * sa + b * ca;
+            sum += d * max(0.0, 1.0 - abs(vx - ox)) * max(0.0, 1.0 - abs(vy - oy));
+        }
+    }
+    view[u32(id.y) * u32(n) + u32(id.x)] = sum * s * s;
+}

@@ -1,0 +1,116 @@
+//! The multi-scale PSF on the GPU (`GpuMultiScale`) against the optics
+//! crate's `multiscale_psf` on the CPU (f64), the reference: the glare as
+//! drawn (core excluded) within 1e-5 of its peak at every sample, and its
+//! scalars, for the plugin's default, two blades' streaks at once, the
+//! pupil's own diffraction kept, the colour base wavelength (7200-sample
+//! rows), and seen through raked glass; and the refusals by name.
+
+use super::support::device;
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale};
+use windshield_optics::glass::oblique::{ObliqueView, foreshorten_glare};
+use windshield_optics::multiscale::{MultiScale, multiscale_psf};
+use windshield_optics::wiper::WiperSystem;
+
+/// The worst |GPU − CPU| over the CPU's peak, and where.
+fn worst_over_peak(gpu: &[f32], cpu: &[f64]) -> (f64, usize, f64) {
+    assert_eq!(gpu.len(), cpu.len());
+    let peak = cpu.iter().cloned().fold(0.0, f64::max);
+    let (mut worst, mut at) = (0.0f64, 0);
+    for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
+        assert!(g.is_finite(), "sample {i}: GPU {g}");
+        let d = (*g as f64 - c).abs();
+        if d > worst {
+            (worst, at) = (d, i);
+        }
+    }
+    (worst / peak, at, peak)
+}
+
+fn check(
+    kernels: &GpuKernels,
+    queue: &wgpu::Queue,
+    gpu: &mut GpuMultiScale,
+    wipers: &WiperSystem,
+    center: [f64; 2],
+    ms: &MultiScale,
+    view: ObliqueView,
+    label: &str,
+) {
+    let _ = kernels;
+    let work = gpu.run(queue, wipers, center, ms, view).expect("runs on the GPU");
+    assert_eq!(work.readbacks, 0, "{label}: nothing read back");
+    let got = gpu.read_blocking(queue).expect("reads back");
+    let want = multiscale_psf(wipers, center, ms).expect("the CPU PSF");
+    let (err, at, peak) = worst_over_peak(&got.glass_sr, &want.psf_sr);
+    let n = want.n;
+    println!(
+        "{label}: worst |GPU − CPU| {err:.2e} × peak ({peak:.3e} sr⁻¹) at ({}, {}); {} dispatches, {} bytes up",
+        at / n,
+        at % n,
+        work.dispatches,
+        work.upload_bytes
+    );
+    assert!(err <= 1e-5, "{label}: the glass's glare differs by {err:e} × peak at ({}, {})", at / n, at % n);
+    // The glare is a streak, not empty: many samples hold a part of it.
+    let lit = want.psf_sr.iter().filter(|v| **v > 1e-3 * peak).count();
+    assert!(lit > 100, "{label}: only {lit} samples above 1e-3 of the peak");
+    let rel = |g: f32, c: f64| (g as f64 - c).abs() / c.abs().max(1e-30);
+    assert!(rel(got.transmitted_fraction, want.transmitted_fraction) < 1e-5, "{label}: transmitted");
+    assert!(
+        rel(got.glare_fraction, want.glare_fraction()) < 1e-4,
+        "{label}: glare {} vs {}",
+        got.glare_fraction,
+        want.glare_fraction()
+    );
+    assert!((got.core_fraction as f64 - want.core_fraction).abs() < 1e-5, "{label}: core");
+    let (fore, _) = foreshorten_glare(&want.psf_sr, n, want.angular_pitch_rad, view).expect("foreshortens");
+    let (err, at, _) = worst_over_peak(&got.view_sr, &fore);
+    println!("{label}: seen along the ray, worst {err:.2e} × peak at ({}, {})", at / n, at % n);
+    assert!(err <= 1e-5, "{label}: the view's glare differs by {err:e} × peak at ({}, {})", at / n, at % n);
+}
+
+#[test]
+fn gpu_multiscale_psf_matches_the_cpu() {
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let center = wipers.default_patch_center_m();
+    let normal = ObliqueView::NORMAL;
+    let raked = ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() };
+    check(&kernels, &queue, &mut gpu, &wipers, center, &MultiScale::DEFAULT, normal, "default");
+    check(&kernels, &queue, &mut gpu, &wipers, center, &MultiScale::DEFAULT, raked, "default, raked");
+    let airy = MultiScale { pupil_diffraction: true, ..MultiScale::DEFAULT };
+    check(&kernels, &queue, &mut gpu, &wipers, center, &airy, normal, "pupil diffraction");
+    let blue = MultiScale { wavelength_m: 380e-9, ..MultiScale::DEFAULT };
+    check(&kernels, &queue, &mut gpu, &wipers, center, &blue, raked, "380 nm");
+    // Swept by both blades: two streaks.
+    let wipers = WiperSystem::night_after_rain(11);
+    let crossing = [0.86, 0.30];
+    assert_eq!(wipers.streak_directions(crossing).len(), 2);
+    check(&kernels, &queue, &mut gpu, &wipers, crossing, &MultiScale::DEFAULT, normal, "two blades");
+}
+
+#[test]
+fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let center = wipers.default_patch_center_m();
+    let normal = ObliqueView::NORMAL;
+    let focused = MultiScale { observer_distance_m: 0.7, ..MultiScale::DEFAULT };
+    let err = gpu.run(&queue, &wipers, center, &focused, normal).expect_err("focused observer");
+    assert!(err.contains("observer_distance_m"), "{err}");
+    let odd = MultiScale { line_rows: 7, ..MultiScale::DEFAULT };
+    let err = gpu.run(&queue, &wipers, center, &odd, normal).expect_err("7 rows");
+    assert!(err.contains("line_rows = 7"), "{err}");
+    let bad = MultiScale { out_n: 100, ..MultiScale::DEFAULT };
+    let err = gpu.run(&queue, &wipers, center, &bad, normal).expect_err("not a power of two");
+    assert!(err.contains("out_n"), "{err}");
+    // Beside the driver's pivot no blade has swept the glass.
+    let pivot = wipers.wipers()[0].arm.pivot_m;
+    let err = gpu.run(&queue, &wipers, [pivot[0], 0.01], &MultiScale::DEFAULT, normal).expect_err("unstreaked");
+    assert!(err.contains("streak"), "{err}");
+    // A refusal leaves the device able to run the next PSF.
+    gpu.run(&queue, &wipers, center, &MultiScale::DEFAULT, normal).expect("runs after refusals");
+    assert!(gpu.read_blocking(&queue).expect("reads").glare_fraction > 0.0);
+}
