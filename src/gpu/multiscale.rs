@@ -80,7 +80,6 @@ struct Plan {
 /// The multi-scale PSF's pipelines, residue patches and buffers on one device.
 pub struct GpuMultiScale {
     kernels: GpuKernels,
-    residue: GpuResidue,
     params: wgpu::Buffer,
     stats: wgpu::Buffer,
     /// One uniform per direction naming it, for `ms_rows_load`.
@@ -137,7 +136,6 @@ impl GpuMultiScale {
             .collect();
         Self {
             kernels: kernels.clone(),
-            residue: GpuResidue::new(kernels),
             params: kernels.buffer(
                 std::mem::size_of::<MsParams>(),
                 U::UNIFORM | U::COPY_DST,
@@ -156,7 +154,8 @@ impl GpuMultiScale {
     }
 
     /// The buffer of the last PSF's scalars (f32: 4 the glare's share, 5
-    /// the core's, 6 the edge over the peak, 7 the light passed).
+    /// the core's, 6 the edge over the peak, 7 the light passed, 9 the
+    /// brightest sample seen along the ray, sr⁻¹).
     pub fn stats_buffer(&self) -> &wgpu::Buffer {
         &self.stats
     }
@@ -208,7 +207,9 @@ impl GpuMultiScale {
 
 impl GpuMultiScale {
     /// Records and submits `ms`'s PSF at `center_m` of `wipers` seen along
-    /// `view` (the residue patches need their own submissions: a patch's
+    /// `view`, its patches made by `residue` (shared with the device's other
+    /// PSFs, so that the wiper state is uploaded once; the patches need
+    /// their own submissions: a patch's
     /// parameters are written to the queue when it is encoded). Nothing is
     /// read back and nothing waits for the GPU; the result is in
     /// [`GpuMultiScale::view_buffer`] and [`GpuMultiScale::stats_buffer`]
@@ -217,6 +218,7 @@ impl GpuMultiScale {
     pub fn run(
         &mut self,
         queue: &wgpu::Queue,
+        residue: &mut GpuResidue,
         wipers: &WiperSystem,
         center_m: [f64; 2],
         ms: &MultiScale,
@@ -240,7 +242,7 @@ impl GpuMultiScale {
             .collect::<Result<Vec<_>, _>>()?;
         let shape = Shape { n0: ms.core_n, out_n: ms.out_n, m, k, dirs: dirs.len() };
         let (params, row_half) = ms_params(&ms, &edges, &dirs, (dx, m, dy), view);
-        let mut work = GpuWork { upload_bytes: self.residue.sync(queue, wipers)?, ..GpuWork::default() };
+        let mut work = GpuWork { upload_bytes: residue.sync(queue, wipers)?, ..GpuWork::default() };
         self.plan_for(shape)?;
         let plan = self.plan.as_ref().expect("planned above");
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
@@ -263,9 +265,8 @@ impl GpuMultiScale {
         // field removed, its transform and each sample's share.
         let mut encoder = device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale:level0") });
-        work += self.residue.encode(queue, &mut encoder, &level0, None, ms.wavelength_m)?;
-        work +=
-            self.residue.encode_pupil_mask(queue, &mut encoder, ms.core_n, ObliqueView::NORMAL, plan.fft0.data(), 0)?;
+        work += residue.encode(queue, &mut encoder, &level0, None, ms.wavelength_m)?;
+        work += residue.encode_pupil_mask(queue, &mut encoder, ms.core_n, ObliqueView::NORMAL, plan.fft0.data(), 0)?;
         let data0 = plan.fft0.data();
         let mut passes =
             vec![(bind(Kernel::MsPupilStats, &[(0, &self.params), (1, data0), (2, &self.stats)]), [1, 1, 1])];
@@ -287,8 +288,8 @@ impl GpuMultiScale {
         for (d, layout) in row_layouts.iter().enumerate() {
             let mut encoder = device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale:rows") });
-            work += self.residue.encode(queue, &mut encoder, layout, None, ms.wavelength_m)?;
-            let patch = self.residue.output().ok_or("the residue rows were not made")?;
+            work += residue.encode(queue, &mut encoder, layout, None, ms.wavelength_m)?;
+            let patch = residue.output().ok_or("the residue rows were not made")?;
             let load = bind(
                 Kernel::MsRowsLoad,
                 &[
@@ -329,7 +330,6 @@ impl GpuMultiScale {
             ),
             [side, side, 1],
         ));
-        passes.push((bind(Kernel::MsSums, &[(0, &self.params), (2, &self.stats), (8, &plan.glass)]), [1, 1, 1]));
         let foreshortened = view.incidence_rad != 0.0;
         if foreshortened {
             passes.push((
@@ -343,6 +343,9 @@ impl GpuMultiScale {
             // Straight through the glass the view is the glass's grid.
             encoder.copy_buffer_to_buffer(&plan.glass, 0, &plan.view, 0, (ms.out_n * ms.out_n * 4) as u64);
         }
+        let sums = bind(Kernel::MsSums, &[(0, &self.params), (2, &self.stats), (8, &plan.glass), (9, &plan.view)]);
+        record(&mut encoder, "windshield:multiscale:sums", &[(sums, [1, 1, 1])]);
+        work.dispatches += 1;
         queue.submit([encoder.finish()]);
         Ok(work)
     }
@@ -460,4 +463,65 @@ fn ms_params(
         dir,
     };
     (params, row_half)
+}
+
+/// A PSF's edge over its peak and its brightest sample along the ray
+/// (sr⁻¹), on their way back to the CPU without a wait: a 16-byte copy,
+/// mapped when the GPU has run it. The one readback a multi-scale PSF that
+/// stays on the GPU makes: the CPU widens the reach of a source whose
+/// streak is still visible at the edge of its drawing.
+pub struct PendingEdge {
+    device: wgpu::Device,
+    value: std::sync::Arc<std::sync::Mutex<Option<[f32; 2]>>>,
+}
+
+impl PendingEdge {
+    /// The values once they have arrived (the device is polled, never
+    /// waited for).
+    pub fn get(&self) -> Option<[f32; 2]> {
+        let ready = |v: &Self| *v.value.lock().unwrap_or_else(|e| e.into_inner());
+        ready(self).or_else(|| {
+            let _ = self.device.poll(wgpu::PollType::Poll);
+            ready(self)
+        })
+    }
+}
+
+impl std::fmt::Debug for PendingEdge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "PendingEdge({:?})", *self.value.lock().unwrap_or_else(|e| e.into_inner()))
+    }
+}
+
+impl PartialEq for PendingEdge {
+    fn eq(&self, o: &Self) -> bool {
+        std::sync::Arc::ptr_eq(&self.value, &o.value)
+    }
+}
+
+impl GpuMultiScale {
+    /// Starts the readback of the last [`GpuMultiScale::run`]'s
+    /// [`PendingEdge`] values (one buffer map, never waited for).
+    pub fn read_edge_async(&self, queue: &wgpu::Queue) -> PendingEdge {
+        let device = self.kernels.device();
+        let buffer = self.kernels.buffer(
+            16,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            "windshield:multiscale:edge_readback",
+        );
+        let mut encoder = device.create_command_encoder(&Default::default());
+        // Slots 6 … 9: the edge over the peak, then the view's brightest.
+        encoder.copy_buffer_to_buffer(&self.stats, 24, &buffer, 0, 16);
+        queue.submit([encoder.finish()]);
+        let value = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let (into, mapped) = (value.clone(), buffer.clone());
+        buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            if r.is_ok() {
+                let v: [f32; 4] = bytemuck::pod_read_unaligned(&mapped.slice(..).get_mapped_range());
+                *into.lock().unwrap_or_else(|e| e.into_inner()) = Some([v[0], v[3]]);
+                mapped.unmap();
+            }
+        });
+        PendingEdge { device: device.clone(), value }
+    }
 }

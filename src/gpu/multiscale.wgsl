@@ -13,15 +13,16 @@
 // and the mean field), ms_pupil_subtract (the mean field removed), the
 // level-0 FFT (fft.wgsl), ms_level0_energy; per direction ms_rows_load
 // after its residue rows (residue.wgsl), the row and column FFTs
-// (fft_mixed.wgsl), ms_rows_energy; then ms_gather, ms_sums and
-// ms_foreshorten.
+// (fft_mixed.wgsl), ms_rows_energy; then ms_gather, ms_foreshorten (or a
+// copy, straight through the glass) and ms_sums.
 
 @group(0) @binding(0) var<uniform> msp: MsParams;
 // Level 0: the pupil's patch × disc, transformed in place.
 @group(0) @binding(1) var<storage, read_write> level0: array<vec2<f32>>;
 // 0, 1: the mean field; 2: Σ|t·p|²; 3: Σp²; 4: the glare's share of the
 // light; 5: the core's; 6: the edge's brightest over the brightest; 7: the
-// share the pupil passes; 8: the brightest glare, sr⁻¹.
+// share the pupil passes; 8: the brightest glare, sr⁻¹; 9: the brightest
+// glare seen along the ray (the centre sample, the core's, left out).
 @group(0) @binding(2) var<storage, read_write> stats: array<f32>;
 @group(0) @binding(3) var<storage, read> patch_rows: array<vec2<f32>>;
 @group(0) @binding(4) var<storage, read_write> rows: array<vec2<f32>>;
@@ -281,6 +282,7 @@ fn ms_gather(@builtin(global_invocation_id) id: vec3<u32>) {
 fn ms_sums(@builtin(local_invocation_index) li: u32) {
     let n = msp.out_n;
     let c = f32(n / 2u);
+    let centre = (n / 2u) * n + n / 2u;
     var acc = vec4<f32>(0.0);
     for (var i = li; i < n * n; i += 256u) {
         let v = glass[i];
@@ -290,13 +292,16 @@ fn ms_sums(@builtin(local_invocation_index) li: u32) {
         if r >= 0.9 && r <= 1.0 {
             acc.z = max(acc.z, v);
         }
+        if i != centre {
+            acc.w = max(acc.w, view[i]);
+        }
     }
     red[li] = acc;
     workgroupBarrier();
     for (var s = 128u; s > 0u; s >>= 1u) {
         if li < s {
             let o = red[li + s];
-            red[li] = vec4<f32>(red[li].x + o.x, max(red[li].yz, o.yz), 0.0);
+            red[li] = vec4<f32>(red[li].x + o.x, max(red[li].yzw, o.yzw));
         }
         workgroupBarrier();
     }
@@ -309,6 +314,7 @@ fn ms_sums(@builtin(local_invocation_index) li: u32) {
         stats[6] = select(0.0, a.z / a.y, a.y > 0.0);
         stats[7] = transmitted;
         stats[8] = a.y;
+        stats[9] = a.w;
     }
 }
 

@@ -153,16 +153,20 @@ pub(crate) fn collect_glare_instances(
                 color: s.color,
             };
             // Still visible where the drawing ends: a bright source's
-            // streak. Ask for its PSF with the reach doubled.
-            if psf.edge_over_peak > 0.0
+            // streak. Ask for its PSF with the reach doubled. A PSF baked on
+            // the GPU brings its edge and peak back a frame or so later.
+            let pitch = psf.angular_pitch_rad as f32;
+            let (edge_over_peak, scale) = match psf.edge_and_peak_sr() {
+                Some([edge, peak_sr]) => (edge, peak_sr * pitch * pitch),
+                None => (psf.edge_over_peak, g.psf_scale()),
+            };
+            if edge_over_peak > 0.0
                 && let Some(cache) = cache.as_deref_mut()
             {
-                let pitch = psf.angular_pitch_rad as f32;
                 let limit = MAX_GLARE_HDR_VALUE / g.color.max_element().max(1.0);
-                let peak_hdr = (glare_luminance_nits(g.illuminance_lux, g.transmittance, g.psf_scale(), pitch)
-                    * exposure)
-                    .min(limit);
-                if peak_hdr * g.color.max_element() * psf.edge_over_peak > VISIBLE_HDR_VALUE {
+                let peak_hdr =
+                    (glare_luminance_nits(g.illuminance_lux, g.transmittance, scale, pitch) * exposure).min(limit);
+                if peak_hdr * g.color.max_element() * edge_over_peak > VISIBLE_HDR_VALUE {
                     cache.widen(s.entity, psf);
                 }
             }

@@ -1,6 +1,6 @@
 //! [`GlarePsf`]: one source's PSF as the plugin keeps and draws it.
 
-use crate::gpu::{AtlasSlot, GlareAtlas, GpuWork, PassTimes};
+use crate::gpu::{AtlasSlot, GlareAtlas, GpuWork, PassTimes, PendingEdge};
 use bevy::prelude::Resource;
 use std::sync::{Arc, Mutex};
 
@@ -106,6 +106,9 @@ pub struct GlarePsf {
     /// Where a PSF that never left the GPU lives: baked into this atlas
     /// slot there (see [`GlarePsf::is_resident`]).
     pub(crate) resident: Option<Arc<ResidentSlot>>,
+    /// A resident multi-scale PSF's edge over peak and brightest sample
+    /// (sr⁻¹), read back without a wait (see [`GlarePsf::edge_and_peak_sr`]).
+    pub(crate) pending_edge: Option<Arc<PendingEdge>>,
 }
 
 impl GlarePsf {
@@ -136,7 +139,15 @@ impl GlarePsf {
             gpu_error: None,
             texture: None,
             resident: None,
+            pending_edge: None,
         }
+    }
+
+    /// A resident multi-scale PSF's edge over its peak and its brightest
+    /// drawn sample, sr⁻¹, once they are back from the GPU (a frame or so
+    /// after it is drawn); None before, and for every other PSF.
+    pub fn edge_and_peak_sr(&self) -> Option<[f32; 2]> {
+        self.pending_edge.as_ref().and_then(|p| p.get())
     }
 
     /// Whether this PSF lives on the GPU only: computed there and baked

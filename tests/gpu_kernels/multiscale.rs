@@ -6,7 +6,7 @@
 //! rows), and seen through raked glass; and the refusals by name.
 
 use super::support::device;
-use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale};
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue};
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten_glare};
 use windshield_optics::multiscale::{MultiScale, multiscale_psf};
 use windshield_optics::wiper::WiperSystem;
@@ -36,8 +36,8 @@ fn check(
     view: ObliqueView,
     label: &str,
 ) {
-    let _ = kernels;
-    let work = gpu.run(queue, wipers, center, ms, view).expect("runs on the GPU");
+    let mut residue = GpuResidue::new(kernels);
+    let work = gpu.run(queue, &mut residue, wipers, center, ms, view).expect("runs on the GPU");
     assert_eq!(work.readbacks, 0, "{label}: nothing read back");
     let got = gpu.read_blocking(queue).expect("reads back");
     let want = multiscale_psf(wipers, center, ms).expect("the CPU PSF");
@@ -95,22 +95,24 @@ fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     let Some((kernels, queue)) = device() else { return };
     let wipers = WiperSystem::night_after_rain(7);
     let mut gpu = GpuMultiScale::new(&kernels);
+    let mut residue = GpuResidue::new(&kernels);
     let center = wipers.default_patch_center_m();
     let normal = ObliqueView::NORMAL;
     let focused = MultiScale { observer_distance_m: 0.7, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &wipers, center, &focused, normal).expect_err("focused observer");
+    let err = gpu.run(&queue, &mut residue, &wipers, center, &focused, normal).expect_err("focused observer");
     assert!(err.contains("observer_distance_m"), "{err}");
     let odd = MultiScale { line_rows: 7, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &wipers, center, &odd, normal).expect_err("7 rows");
+    let err = gpu.run(&queue, &mut residue, &wipers, center, &odd, normal).expect_err("7 rows");
     assert!(err.contains("line_rows = 7"), "{err}");
     let bad = MultiScale { out_n: 100, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &wipers, center, &bad, normal).expect_err("not a power of two");
+    let err = gpu.run(&queue, &mut residue, &wipers, center, &bad, normal).expect_err("not a power of two");
     assert!(err.contains("out_n"), "{err}");
     // Beside the driver's pivot no blade has swept the glass.
     let pivot = wipers.wipers()[0].arm.pivot_m;
-    let err = gpu.run(&queue, &wipers, [pivot[0], 0.01], &MultiScale::DEFAULT, normal).expect_err("unstreaked");
+    let err =
+        gpu.run(&queue, &mut residue, &wipers, [pivot[0], 0.01], &MultiScale::DEFAULT, normal).expect_err("unstreaked");
     assert!(err.contains("streak"), "{err}");
     // A refusal leaves the device able to run the next PSF.
-    gpu.run(&queue, &wipers, center, &MultiScale::DEFAULT, normal).expect("runs after refusals");
+    gpu.run(&queue, &mut residue, &wipers, center, &MultiScale::DEFAULT, normal).expect("runs after refusals");
     assert!(gpu.read_blocking(&queue).expect("reads").glare_fraction > 0.0);
 }

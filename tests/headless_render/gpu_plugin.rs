@@ -201,6 +201,80 @@ fn baked_gpu_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
     }
 }
 
+/// The default multi-scale PSFs (6.4° of reach) where the GPU computes
+/// them: never read back but for 16 bytes of edge and peak, baked into
+/// their atlas slots, holding the CPU's drawn glare (the core sample out,
+/// untapered, over its peak) within two f16 steps and the GPU PSF's parity,
+/// with the CPU's scale and edge once those are back.
+#[test]
+fn gpu_multiscale_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
+    use bevy_windshield_diffraction::PerSourceDrawing;
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let reach = Windshield::default().glare_reach_rad;
+    let drawn = |compute: PsfCompute| {
+        let mut r = super::support::four_lights_reaching(compute, PerSourceDrawing::AtlasPass, reach);
+        for _ in 0..20 {
+            r.step().unwrap();
+            let world = r.world_mut();
+            let glare = world.query::<&VisibleGlare>().single(world).unwrap().clone();
+            if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
+                let mut out: Vec<_> = glare.sources.iter().map(|s| (s.ndc.x, s.psf.clone().unwrap())).collect();
+                out.sort_by(|a, b| a.0.total_cmp(&b.0));
+                return (r, out);
+            }
+        }
+        panic!("no PSFs after 20 frames");
+    };
+    let (_, cpu) = drawn(PsfCompute::Cpu);
+    let (mut r, gpu) = drawn(PsfCompute::Gpu);
+    // The edge and peak come back without a wait, within a few frames.
+    for _ in 0..5 {
+        if gpu.iter().all(|(_, g)| !g.is_resident() || g.edge_and_peak_sr().is_some()) {
+            break;
+        }
+        r.step().unwrap();
+    }
+    let mut resident = 0;
+    for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
+        assert!((xc - xg).abs() < 1e-6);
+        if !g.is_resident() {
+            // Glass the GPU does not compute (no streak here): the CPU's PSF.
+            assert!(g.gpu_error.is_none() && !g.on_gpu, "x {xg:+.3}: {:?}", g.gpu_error);
+            continue;
+        }
+        resident += 1;
+        assert!(g.on_gpu && g.intensity.is_empty() && g.gpu_work.readbacks == 1, "{:?}", g.gpu_work);
+        assert_eq!((g.n, g.core_half_width, g.edge_taper), (c.n, 0, false));
+        assert!((g.angular_pitch_rad / c.angular_pitch_rad - 1.0).abs() < 1e-12);
+        let (texels, scale) = r.read_resident_slot(g).unwrap();
+        let n = c.n;
+        let centre = (n / 2) * n + n / 2;
+        let peak = (0..n * n).filter(|i| *i != centre).map(|i| c.intensity[i] as f64).fold(0.0, f64::max);
+        let mut worst = 0.0f64;
+        for i in 0..n * n {
+            let want = if i == centre { 0.0 } else { c.intensity[i] as f64 / peak };
+            let err = (texels[i] as f64 - want).abs();
+            assert!(err <= want * 2f64.powi(-10) + 1e-5, "x {xc:+.3}, texel {i}: {} vs {want}", texels[i]);
+            worst = worst.max(err);
+        }
+        let want_scale = c.transmitted_fraction as f64 * peak;
+        let rel = (scale as f64 / want_scale - 1.0).abs();
+        let [edge, peak_sr] = g.edge_and_peak_sr().expect("the edge came back");
+        let pitch = g.angular_pitch_rad;
+        let rel_peak = (peak_sr as f64 * pitch * pitch / want_scale - 1.0).abs();
+        eprintln!(
+            "source at ndc x {xc:+.3}: slot vs CPU glare max {worst:.2e} (of a peak of 1), scale {rel:.2e}, \
+             peak {rel_peak:.2e} relative, edge {edge:.3e} vs {:.3e}",
+            c.edge_over_peak
+        );
+        assert!(rel <= 1e-5 && rel_peak <= 1e-5, "scale {scale} / peak {peak_sr} vs {want_scale}");
+        assert!((edge - c.edge_over_peak).abs() <= 1e-5 * c.edge_over_peak.max(1e-3), "edge {edge}");
+    }
+    assert!(resident >= 2, "{resident} of the four PSFs on the GPU");
+}
+
 /// A fault inside the GPU work (an injected invalid buffer request, as an
 /// out-of-memory or a limit would give) is caught by the plugin's wgpu error
 /// scope: the PSF is computed on the CPU, one warning is kept, the app runs

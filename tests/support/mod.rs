@@ -29,6 +29,16 @@ pub fn four_lights_drawn(
     compute: bevy_windshield_diffraction::PsfCompute,
     drawing: bevy_windshield_diffraction::PerSourceDrawing,
 ) -> test_utils::HeadlessRenderer {
+    four_lights_reaching(compute, drawing, 0.0)
+}
+
+/// [`four_lights_drawn`] with the glare's reach (0: the single window; the
+/// default's 0.1117 rad: the multi-scale PSF).
+pub fn four_lights_reaching(
+    compute: bevy_windshield_diffraction::PsfCompute,
+    drawing: bevy_windshield_diffraction::PerSourceDrawing,
+    glare_reach_rad: f32,
+) -> test_utils::HeadlessRenderer {
     use bevy::prelude::*;
     use bevy_windshield_diffraction::{PsfScheduling, Windshield};
     test_utils::HeadlessRenderer::new(64, 64, move |app, target| {
@@ -40,7 +50,7 @@ pub fn four_lights_drawn(
         world.spawn((
             Camera3d::default(),
             bevy::camera::RenderTarget::Image(target.into()),
-            Windshield { psf_compute: compute, glare_reach_rad: 0.0, ..Windshield::default() },
+            Windshield { psf_compute: compute, glare_reach_rad, ..Windshield::default() },
         ));
     })
 }

@@ -4,7 +4,7 @@
 //! Bevy's own device and queue, from the async compute pool. Where the
 //! adapter cannot, a `warn!` and the CPU path.
 
-use crate::gpu::{GlareBaker, GpuKernels, GpuPsf, GpuResidue, MAX_N, MAX_WORKGROUP_N};
+use crate::gpu::{GlareBaker, GpuKernels, GpuMultiScale, GpuPsf, GpuResidue, MAX_N, MAX_WORKGROUP_N};
 use bevy::prelude::*;
 use bevy::render::renderer::{RenderAdapter, RenderAdapterInfo, RenderDevice, RenderQueue};
 use std::sync::{Arc, Mutex};
@@ -119,6 +119,9 @@ pub(crate) struct GpuContext {
     disc_sums: Mutex<Vec<(usize, f64)>>,
     /// The bake of GPU PSFs into their atlas slots (made on first use).
     baker: Mutex<Option<GlareBaker>>,
+    /// The multi-scale PSF's buffers (made on first use). Locked around
+    /// the residue's lock, never inside it.
+    multiscale: Mutex<Option<GpuMultiScale>>,
     /// Set by [`GpuPsfContext::fail_next_gpu_job`]: the next scoped job
     /// makes one invalid call (tests of the fallback).
     fail_next: std::sync::atomic::AtomicBool,
@@ -170,6 +173,17 @@ impl GpuContext {
     pub(crate) fn with_baker<R>(&self, work: impl FnOnce(&mut GlareBaker) -> R) -> Result<R, String> {
         let mut baker = self.baker.lock().map_err(|_| "GPU glare baker poisoned".to_string())?;
         Ok(work(baker.get_or_insert_with(|| GlareBaker::new(&self.kernels))))
+    }
+
+    /// Runs `work` on the device's [`GpuMultiScale`] and [`GpuResidue`]
+    /// (made on first use).
+    pub(crate) fn with_multiscale<R>(
+        &self,
+        work: impl FnOnce(&mut GpuMultiScale, &mut GpuResidue, &wgpu::Queue) -> R,
+    ) -> Result<R, String> {
+        let mut multiscale = self.multiscale.lock().map_err(|_| "GPU multi-scale PSF poisoned".to_string())?;
+        let multiscale = multiscale.get_or_insert_with(|| GpuMultiScale::new(&self.kernels));
+        self.with_residue(|residue| work(multiscale, residue, &self.queue))
     }
 
     /// Σ p² over `masks::disc(n, n, 2)`, computed once per side.
@@ -265,6 +279,7 @@ pub(crate) fn detect_gpu(
             residue: Mutex::default(),
             disc_sums: Mutex::default(),
             baker: Mutex::default(),
+            multiscale: Mutex::default(),
             fail_next: Default::default(),
         })));
     }

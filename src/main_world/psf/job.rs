@@ -266,7 +266,7 @@ impl PsfJob {
             .iter()
             .zip(&out)
             .zip(&gpu_errors)
-            .map(|((j, done), failed)| (done.is_none() && failed.is_none()).then(|| j.prepare()))
+            .map(|((j, done), failed)| (done.is_none() && failed.is_none() && !j.multiscale()).then(|| j.prepare()))
             .collect();
         // Batched by what one transform shares: N, pitch, chirp.
         let mut groups: Vec<((usize, u64, bool), Vec<usize>)> = Vec::new();
@@ -335,7 +335,15 @@ impl PsfJob {
                     let t = std::time::Instant::now();
                     let cpu = CpuSpan::start();
                     let mut psf = if job.multiscale() {
-                        super::multiscale_job::run(&job.wide())?
+                        let psf = job.multiscale_psf()?;
+                        if psf.is_resident() {
+                            return Ok(GlarePsf {
+                                compute_s: t.elapsed().as_secs_f32(),
+                                cpu_s: cpu.elapsed_s() as f32,
+                                ..psf
+                            });
+                        }
+                        psf
                     } else {
                         let prepared = match prepared {
                             Some(p) => p,
@@ -354,7 +362,7 @@ impl PsfJob {
 
     fn compute(self) -> Result<GlarePsf, OpticsError> {
         if self.multiscale() {
-            return super::multiscale_job::run(&self.wide());
+            return self.multiscale_psf();
         }
         let mut gpu_error = None;
         if let (Some(gpu), Some(mask)) = (&self.gpu, self.device_mask()) {
@@ -366,6 +374,25 @@ impl PsfJob {
         let prepared = self.prepare()?;
         let try_gpu = gpu_error.is_none();
         self.finish(prepared, gpu_error, try_gpu)
+    }
+
+    /// The multi-scale PSF: on the GPU and baked there where the job has a
+    /// GPU and an atlas and the GPU computes it
+    /// ([`super::gpu_multiscale::applies`]), else on the CPU (then with the
+    /// GPU's failure kept in `gpu_error`).
+    fn multiscale_psf(&self) -> Result<GlarePsf, OpticsError> {
+        let wide = self.wide();
+        let mut gpu_error = None;
+        if let (Some(gpu), Some(atlas)) = (&self.gpu, &self.resident)
+            && super::gpu_multiscale::applies(&wide)
+        {
+            match super::gpu_multiscale::resident_psf(&wide, gpu, atlas) {
+                Ok(psf) => return Ok(psf),
+                Err(e) => gpu_error = Some(e),
+            }
+        }
+        let psf = super::multiscale_job::run(&wide)?;
+        Ok(GlarePsf { gpu_error, ..psf })
     }
 
     /// The PSF of a prepared mask: on the GPU first where `try_gpu` and the

@@ -5,6 +5,7 @@
 
 pub mod cache;
 mod gpu_mask;
+mod gpu_multiscale;
 pub mod gpu_support;
 pub(crate) mod job;
 mod multiscale_job;

@@ -39,9 +39,8 @@ pub(crate) struct WideGlare<'a> {
     pub spectrum: SourceSpectrumKind,
 }
 
-/// The PSF (see the module docs).
-pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
-    let n = w.n;
+/// The optics crate's settings of `w`'s PSF, and its band in colour.
+pub(crate) fn settings(w: &WideGlare) -> Result<(MultiScale, Option<Band>), OpticsError> {
     let band =
         (w.spectral_samples > 1).then(|| Band::try_new(380e-9, 780e-9, w.spectral_samples as usize)).transpose()?;
     let ms = MultiScale {
@@ -51,7 +50,7 @@ pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
         // 1.2–1.8× the single window, and 256² changes nothing measured).
         core_n: w.core_n,
         reach_rad: w.reach_rad,
-        out_n: n,
+        out_n: w.n,
         pupil_diffraction: w.pupil_diffraction,
         observer_distance_m: w.observer_distance_m,
         // In colour, the far field at the shortest wavelength: every longer
@@ -59,6 +58,13 @@ pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
         wavelength_m: band.as_ref().map_or(HELIUM_D_M, |b| b.start_m()),
         ..MultiScale::DEFAULT
     };
+    Ok((ms, band))
+}
+
+/// The PSF (see the module docs).
+pub(crate) fn run(w: &WideGlare) -> Result<GlarePsf, OpticsError> {
+    let n = w.n;
+    let (ms, band) = settings(w)?;
     let grid = multiscale_psf(w.wipers, w.glass_uv_m, &ms)?;
     // Tristimulus density per channel: Y alone when monochrome.
     let (channels, source_xyz) = match &band {
