@@ -3,16 +3,17 @@
 //! WGSL checked field by field against its `#[repr(C)]` mirror in Rust.
 
 use bevy_windshield_diffraction::gpu::kernels::{
-    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_MIXED_WGSL, FFT_WGSL, GLARE_BAKE_WGSL, GLARE_PASS_WGSL, PSF_WGSL,
-    RESIDUE_WGSL,
+    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_MIXED_WGSL, FFT_WGSL, GLARE_BAKE_WGSL, GLARE_PASS_WGSL, MULTISCALE_WGSL,
+    PSF_WGSL, RESIDUE_WGSL,
 };
 use bevy_windshield_diffraction::gpu::params::{
-    ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, MixedStage, PsfParams, ResidueParams,
-    ResidueWiper, SpectralWeight, StageParams,
+    ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, MixedStage, MsParams, PsfParams,
+    ResidueParams, ResidueWiper, SpectralWeight, StageParams,
 };
 use std::mem::{offset_of, size_of};
 
-const SOURCES: [(&str, &str); 8] = [
+const SOURCES: [(&str, &str); 9] = [
+    ("multiscale.wgsl", MULTISCALE_WGSL),
     ("fft.wgsl", FFT_WGSL),
     ("fft_global.wgsl", FFT_GLOBAL_WGSL),
     ("fft_mixed.wgsl", FFT_MIXED_WGSL),
@@ -82,6 +83,37 @@ fn uniform_structs_match_their_rust_mirrors() {
         "MixedStage",
         size_of::<MixedStage>(),
         &fields!(MixedStage: n, radix, span, lines, line_stride, elem_stride, batches, batch_stride),
+    );
+    check(
+        "MsParams",
+        size_of::<MsParams>(),
+        &fields!(
+            MsParams: n0,
+            out_n,
+            m,
+            k,
+            dirs,
+            remove_mean,
+            airy_tail,
+            core_half_width,
+            g0,
+            c0,
+            e0,
+            blend_start,
+            rho,
+            tau,
+            c_rows,
+            edge_column,
+            pi_over_n0,
+            pi_over_m,
+            airy_at_one,
+            omega,
+            cos_az,
+            sin_az,
+            squash,
+            wavelengths,
+            dir
+        ),
     );
     check("PsfParams", size_of::<PsfParams>(), &fields!(PsfParams: n, scale, wavelengths, _pad0));
     check("SpectralWeight", size_of::<SpectralWeight>(), &fields!(SpectralWeight: ratio, gain, _pad0, _pad1, xyz));
@@ -169,7 +201,7 @@ fn uniform_structs_match_their_rust_mirrors() {
             src,
             dst,
             scale_per_peak,
-            _pad0,
+            channels,
             _pad1,
             _pad2
         ),

@@ -248,7 +248,8 @@ struct GlareBake {
     dst: u32,
     // The slot's scale per unit of peak intensity.
     scale_per_peak: f32,
-    _pad0: f32,
+    // Values a sample: 1 (intensity) or 3 (linear RGB).
+    channels: u32,
     _pad1: f32,
     _pad2: f32,
 }
@@ -307,7 +308,8 @@ struct MsParams {
     cos_az: f32,
     sin_az: f32,
     squash: f32,
-    _pad0: f32,
+    // Wavelengths rescaled into colour (0: monochrome).
+    wavelengths: u32,
     // Each streak direction, glass (u, v), in x and y.
     dir: array<vec4<f32>, 4>,
 }

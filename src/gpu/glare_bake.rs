@@ -25,6 +25,9 @@ pub struct BakeJob<'a> {
     pub offset: u32,
     /// Samples per side (a power of two: the slot's side).
     pub n: u32,
+    /// Values a sample: 1 (an intensity, drawn grey) or 3 (linear RGB,
+    /// one after another; the peak is the largest of any channel).
+    pub channels: u32,
     /// Half-width of the core left out, samples (2 for a single window,
     /// 0 for a multi-scale PSF).
     pub core_half_width: u32,
@@ -133,12 +136,16 @@ impl GlareBaker {
             if side != j.n {
                 return Err(format!("glare bake: job {i}: n = {} but its slot's page holds side {side}", j.n));
             }
-            let need = 4 * (j.offset as u64 + j.n as u64 * j.n as u64);
+            if j.channels != 1 && j.channels != 3 {
+                return Err(format!("glare bake: job {i}: channels = {} is invalid: must be 1 or 3", j.channels));
+            }
+            let values = j.channels as u64 * (j.n as u64).pow(2);
+            let need = 4 * (j.offset as u64 + values);
             if need > j.intensity.size() {
                 return Err(format!(
-                    "glare bake: job {i}: samples {}..{} overrun a buffer of {} bytes",
+                    "glare bake: job {i}: values {}..{} overrun a buffer of {} bytes",
                     j.offset,
-                    j.offset as u64 + (j.n as u64).pow(2),
+                    j.offset as u64 + values,
                     j.intensity.size()
                 ));
             }
@@ -146,7 +153,8 @@ impl GlareBaker {
                 return Err(format!("glare bake: job {i}: scale_per_peak {} must be finite and ≥ 0", j.scale_per_peak));
             }
             slots_total += param_slots(j.n);
-            scratch = scratch.max((0..=j.n.trailing_zeros()).map(|k| ((j.n >> k) as u64).pow(2)).sum());
+            let texels: u64 = (0..=j.n.trailing_zeros()).map(|k| ((j.n >> k) as u64).pow(2)).sum();
+            scratch = scratch.max(j.channels as u64 * texels);
         }
         if jobs.is_empty() {
             return Ok(GpuWork::default());
@@ -167,6 +175,7 @@ impl GlareBaker {
                 layer: j.slot.layer,
                 peak_index: i as u32,
                 scale_per_peak: j.scale_per_peak,
+                channels: j.channels,
                 ..Default::default()
             };
             let mut write = |slot: u64, p: GlareBake| {

@@ -11,6 +11,8 @@
 //      in the atlas layer); the slot's scale = peak × scale_per_peak.
 //   3. glare_mip (once per level down to 16²): the 2×2 mean of the level
 //      above in f32, summed in the CPU's order, stored as f16.
+//   A colour PSF (channels = 3) holds linear RGB per sample, one value
+//   after another; its peak is the largest of any channel (the CPU's too).
 //   4. glare_mip_tail: the last four levels (8², 4², 2², 1²) from the 16²
 //      one, by one workgroup in its own memory: one dispatch where four
 //      would each start a pass for at most 64 texels.
@@ -37,14 +39,16 @@ fn glare_peak(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invo
     for (var i = gid.x; i < total; i += 256u * 64u) {
         let x = i % bake.n;
         let y = i / bake.n;
-        let v = bake_intensity[bake.offset + i];
-        // A non-finite sample anywhere (a transform gone wrong) marks the
-        // whole PSF: its peak becomes +Inf and the slot draws nothing. The
-        // test is on the bits: max(NaN, 0) may well be 0.
-        if (bitcast<u32>(v) & 0x7f800000u) == 0x7f800000u {
-            atomicOr(&wg_bad, 1u);
-        } else if !in_core(x, y) {
-            m = max(m, max(v, 0.0));
+        for (var ch = 0u; ch < bake.channels; ch++) {
+            let v = bake_intensity[bake.offset + i * bake.channels + ch];
+            // A non-finite sample anywhere (a transform gone wrong) marks the
+            // whole PSF: its peak becomes +Inf and the slot draws nothing. The
+            // test is on the bits: max(NaN, 0) may well be 0.
+            if (bitcast<u32>(v) & 0x7f800000u) == 0x7f800000u {
+                atomicOr(&wg_bad, 1u);
+            } else if !in_core(x, y) {
+                m = max(m, max(v, 0.0));
+            }
         }
     }
     wg_max[li] = m;
@@ -104,12 +108,24 @@ fn glare_level0(@builtin(global_invocation_id) id: vec3<u32>) {
     let k = p.core_half_width;
     let core = max(id.x, c) - min(id.x, c) <= k && max(id.y, c) - min(id.y, c) <= k;
     let i = id.y * p.n + id.x;
-    let v = max(level0_intensity[p.offset + i], 0.0);
-    let w = select(v * taper(id.x, id.y), 0.0, core);
+    var v: vec3<f32>;
+    if p.channels == 3u {
+        let b = p.offset + 3u * i;
+        v = vec3<f32>(level0_intensity[b], level0_intensity[b + 1u], level0_intensity[b + 2u]);
+    } else {
+        v = vec3<f32>(level0_intensity[p.offset + i]);
+    }
+    let w = select(max(v, vec3<f32>(0.0)) * taper(id.x, id.y), vec3<f32>(0.0), core);
     // inv is 0 for a PSF marked non-finite: every texel 0, none NaN.
-    let texel = select(0.0, max(w * inv, 0.0), inv > 0.0);
-    level0_scratch[i] = texel;
-    textureStore(level0_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, texel, texel, 1.0));
+    let texel = select(vec3<f32>(0.0), max(w * inv, vec3<f32>(0.0)), inv > 0.0);
+    if p.channels == 3u {
+        level0_scratch[3u * i] = texel.x;
+        level0_scratch[3u * i + 1u] = texel.y;
+        level0_scratch[3u * i + 2u] = texel.z;
+    } else {
+        level0_scratch[i] = texel.x;
+    }
+    textureStore(level0_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, 1.0));
     if id.x == 0u && id.y == 0u {
         level0_scales[p.layer] = peak * p.scale_per_peak;
     }
@@ -118,6 +134,14 @@ fn glare_level0(@builtin(global_invocation_id) id: vec3<u32>) {
 @group(0) @binding(9) var<uniform> mip_bake: GlareBake;
 @group(0) @binding(10) var<storage, read_write> mip_scratch: array<f32>;
 @group(0) @binding(11) var mip_out: texture_storage_2d_array<rgba16float, write>;
+
+// Texel i of the scratch levels (one value a texel, or three for colour).
+fn mip_read(i: u32) -> vec3<f32> {
+    if mip_bake.channels == 3u {
+        return vec3<f32>(mip_scratch[3u * i], mip_scratch[3u * i + 1u], mip_scratch[3u * i + 2u]);
+    }
+    return vec3<f32>(mip_scratch[i]);
+}
 
 @compute @workgroup_size(16, 16)
 fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
@@ -128,9 +152,16 @@ fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let above = 2u * p.n;
     let at = p.src + 2u * id.y * above + 2u * id.x;
-    let texel = 0.25 * (mip_scratch[at] + mip_scratch[at + 1u] + mip_scratch[at + above] + mip_scratch[at + above + 1u]);
-    mip_scratch[p.dst + id.y * p.n + id.x] = texel;
-    textureStore(mip_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, texel, texel, 1.0));
+    let texel = 0.25 * (mip_read(at) + mip_read(at + 1u) + mip_read(at + above) + mip_read(at + above + 1u));
+    let o = p.dst + id.y * p.n + id.x;
+    if p.channels == 3u {
+        mip_scratch[3u * o] = texel.x;
+        mip_scratch[3u * o + 1u] = texel.y;
+        mip_scratch[3u * o + 2u] = texel.z;
+    } else {
+        mip_scratch[o] = texel.x;
+    }
+    textureStore(mip_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, 1.0));
 }
 
 @group(0) @binding(12) var<uniform> tail_bake: GlareBake;
@@ -141,10 +172,17 @@ fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
 @group(0) @binding(17) var tail_out1: texture_storage_2d_array<rgba16float, write>;
 
 // The 8², 4² and 2² levels one after another.
-var<workgroup> tail_levels: array<f32, 84>;
+var<workgroup> tail_levels: array<vec3<f32>, 84>;
 
-fn tail_texel(texel: f32) -> vec4<f32> {
-    return vec4<f32>(texel, texel, texel, 1.0);
+fn tail_texel(texel: vec3<f32>) -> vec4<f32> {
+    return vec4<f32>(texel, 1.0);
+}
+
+fn tail_read(i: u32) -> vec3<f32> {
+    if tail_bake.channels == 3u {
+        return vec3<f32>(tail_scratch[3u * i], tail_scratch[3u * i + 1u], tail_scratch[3u * i + 2u]);
+    }
+    return vec3<f32>(tail_scratch[i]);
 }
 
 @compute @workgroup_size(8, 8)
@@ -153,7 +191,7 @@ fn glare_mip_tail(@builtin(local_invocation_id) id: vec3<u32>) {
     // p.src is the 16² level's first texel in scratch; each level's mean
     // is the same sum, in the same order, as glare_mip's.
     let at = p.src + 2u * id.y * 16u + 2u * id.x;
-    let t8 = 0.25 * (tail_scratch[at] + tail_scratch[at + 1u] + tail_scratch[at + 16u] + tail_scratch[at + 17u]);
+    let t8 = 0.25 * (tail_read(at) + tail_read(at + 1u) + tail_read(at + 16u) + tail_read(at + 17u));
     tail_levels[id.y * 8u + id.x] = t8;
     textureStore(tail_out8, id.xy, p.layer, tail_texel(t8));
     workgroupBarrier();

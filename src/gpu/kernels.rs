@@ -57,6 +57,7 @@ pub(crate) enum Kernel {
     MsRowsEnergy,
     MsGather,
     MsSums,
+    MsRescale,
     MsForeshorten,
 }
 
@@ -86,6 +87,7 @@ impl Kernel {
             Kernel::MsRowsEnergy => (MULTISCALE_WGSL, "ms_rows_energy", "windshield:multiscale:rows_energy"),
             Kernel::MsGather => (MULTISCALE_WGSL, "ms_gather", "windshield:multiscale:gather"),
             Kernel::MsSums => (MULTISCALE_WGSL, "ms_sums", "windshield:multiscale:sums"),
+            Kernel::MsRescale => (MULTISCALE_WGSL, "ms_rescale", "windshield:multiscale:rescale"),
             Kernel::MsForeshorten => (MULTISCALE_WGSL, "ms_foreshorten", "windshield:multiscale:foreshorten"),
         }
     }

@@ -6,10 +6,12 @@
 //! does the rest (its header lists the passes).
 //!
 //! What it computes is the CPU's definition for the glare from the pupil's
-//! footprint (`observer_distance_m` = 0) on streaked glass, monochrome:
-//! level 0 and the streak rows, the mean field removed or the clean pupil's
-//! Airy tail kept, the tent undone, the levels' weights, nothing beyond the
-//! reach, then the foreshortening. What it refuses, by name, so that the
+//! footprint (`observer_distance_m` = 0) on streaked glass: level 0 and the
+//! streak rows, the mean field removed or the clean pupil's Airy tail kept,
+//! the tent undone, the levels' weights, nothing beyond the reach; in
+//! colour the base wavelength's grid rescaled per wavelength into X, Y, Z
+//! (the optics crate's `spectral::rescale`); then the foreshortening, and
+//! in colour linear Rec.709. What it refuses, by name, so that the
 //! caller keeps the CPU's PSF: the focused observer, glass whose residue
 //! names no streak direction where the reach needs more than level 0 (the
 //! CPU's averaged sub-patches), and a row count with a prime factor above 5.
@@ -23,7 +25,7 @@ use super::fft_mixed::{GpuLineFft, LineLayout, radices};
 use super::kernels::{GpuKernels, Kernel};
 use super::params::MsParams;
 use super::readback::{f32s, read_back};
-use super::residue::{GpuResidue, MAX_WIPERS};
+use super::residue::{GpuResidue, MAX_WIPERS, exact_part};
 use super::work::GpuWork;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::{BLEND_START, CORE_HALF_WIDTH, MultiScale};
@@ -42,8 +44,11 @@ pub struct GpuGlare {
     /// optics crate's `GlareGrid::psf_sr`).
     pub glass_sr: Vec<f32>,
     /// The glare seen along the ray (foreshortened), sr⁻¹ per sample of
-    /// the view's pitch.
+    /// the view's pitch (in colour its Y).
     pub view_sr: Vec<f32>,
+    /// In colour, the glare seen along the ray in linear Rec.709, three
+    /// values a sample (empty when monochrome).
+    pub rgb_view_sr: Vec<f32>,
     /// The light the pupil's patch passes, the core's share, the glare's.
     pub transmitted_fraction: f32,
     pub core_fraction: f32,
@@ -75,7 +80,12 @@ struct Plan {
     energy_rows: wgpu::Buffer,
     glass: wgpu::Buffer,
     view: wgpu::Buffer,
+    xyz_glass: wgpu::Buffer,
+    rgb_view: wgpu::Buffer,
 }
+
+/// Most wavelengths a colour PSF rescales (`Windshield::spectral_samples`' limit).
+pub const MAX_WAVELENGTHS: usize = 64;
 
 /// The multi-scale PSF's pipelines, residue patches and buffers on one device.
 pub struct GpuMultiScale {
@@ -84,6 +94,10 @@ pub struct GpuMultiScale {
     stats: wgpu::Buffer,
     /// One uniform per direction naming it, for `ms_rows_load`.
     load_dirs: Vec<wgpu::Buffer>,
+    /// In colour, each wavelength's shrink and X, Y, Z weights.
+    lambdas: wgpu::Buffer,
+    /// Whether the last PSF was in colour.
+    colour: bool,
     plan: Option<Plan>,
 }
 
@@ -143,6 +157,8 @@ impl GpuMultiScale {
             ),
             stats: kernels.buffer(STATS * 4, U::STORAGE | U::COPY_SRC, "windshield:multiscale:stats"),
             load_dirs,
+            lambdas: kernels.buffer(MAX_WAVELENGTHS * 32, U::STORAGE | U::COPY_DST, "windshield:multiscale:lambdas"),
+            colour: false,
             plan: None,
         }
     }
@@ -151,6 +167,12 @@ impl GpuMultiScale {
     /// ([`GpuGlare::view_sr`]), `out_n`² f32, row-major.
     pub fn view_buffer(&self) -> Option<&wgpu::Buffer> {
         self.plan.as_ref().map(|p| &p.view)
+    }
+
+    /// In colour, the buffer holding the last PSF's glare seen along the ray
+    /// in linear Rec.709 ([`GpuGlare::rgb_view_sr`]), 3·`out_n`² f32.
+    pub fn rgb_view_buffer(&self) -> Option<&wgpu::Buffer> {
+        self.plan.as_ref().filter(|_| self.colour).map(|p| &p.rgb_view)
     }
 
     /// The buffer of the last PSF's scalars (f32: 4 the glare's share, 5
@@ -200,6 +222,8 @@ impl GpuMultiScale {
             energy_rows: f32_buffer(row_samples, "windshield:multiscale:energy_rows"),
             glass: f32_buffer(out_n * out_n, "windshield:multiscale:glass"),
             view: f32_buffer(out_n * out_n, "windshield:multiscale:view"),
+            xyz_glass: f32_buffer(4 * out_n * out_n, "windshield:multiscale:xyz_glass"),
+            rgb_view: f32_buffer(3 * out_n * out_n, "windshield:multiscale:rgb_view"),
         });
         Ok(self.plan.as_ref().expect("made above"))
     }
@@ -207,7 +231,9 @@ impl GpuMultiScale {
 
 impl GpuMultiScale {
     /// Records and submits `ms`'s PSF at `center_m` of `wipers` seen along
-    /// `view`, its patches made by `residue` (shared with the device's other
+    /// `view`, in colour with `colour`'s wavelengths (each its wavelength,
+    /// metres, and its X, Y, Z weights, `ms.wavelength_m` the shortest: the
+    /// optics crate's `spectral::rescale`), its patches made by `residue` (shared with the device's other
     /// PSFs, so that the wiper state is uploaded once; the patches need
     /// their own submissions: a patch's
     /// parameters are written to the queue when it is encoded). Nothing is
@@ -223,9 +249,23 @@ impl GpuMultiScale {
         center_m: [f64; 2],
         ms: &MultiScale,
         view: ObliqueView,
+        colour: Option<&[(f64, [f64; 3])]>,
     ) -> Result<GpuWork, String> {
         let ms = ms.validate().map_err(|e| e.to_string())?;
         let view = view.validate().map_err(|e| e.to_string())?;
+        let max_index = (ms.out_n / 2 + 1) as f64;
+        let lambdas: Vec<[f32; 4]> = colour
+            .unwrap_or(&[])
+            .iter()
+            .flat_map(|(l, w)| {
+                let s = ms.wavelength_m / l;
+                let hi = exact_part(s, s, max_index);
+                [[hi as f32, (s - hi) as f32, s as f32, 0.0], [w[0] as f32, w[1] as f32, w[2] as f32, 0.0]]
+            })
+            .collect();
+        if colour.is_some_and(|c| c.is_empty() || c.len() > MAX_WAVELENGTHS) {
+            return Err(format!("{} wavelengths: a colour PSF takes 1 to {MAX_WAVELENGTHS}", lambdas.len() / 2));
+        }
         let dirs = gpu_directions(wipers, center_m, &ms)?;
         let [w, h] = wipers.glass_size_m();
         let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
@@ -241,7 +281,8 @@ impl GpuMultiScale {
             })
             .collect::<Result<Vec<_>, _>>()?;
         let shape = Shape { n0: ms.core_n, out_n: ms.out_n, m, k, dirs: dirs.len() };
-        let (params, row_half) = ms_params(&ms, &edges, &dirs, (dx, m, dy), view);
+        let (mut params, row_half) = ms_params(&ms, &edges, &dirs, (dx, m, dy), view);
+        params.wavelengths = (lambdas.len() / 2) as u32;
         let mut work = GpuWork { upload_bytes: residue.sync(queue, wipers)?, ..GpuWork::default() };
         self.plan_for(shape)?;
         let plan = self.plan.as_ref().expect("planned above");
@@ -251,6 +292,11 @@ impl GpuMultiScale {
             queue.write_buffer(&plan.row_half, 0, bytemuck::cast_slice(&row_half));
             work.upload_bytes += (row_half.len() * 8) as u64;
         }
+        if !lambdas.is_empty() {
+            queue.write_buffer(&self.lambdas, 0, bytemuck::cast_slice(&lambdas));
+            work.upload_bytes += (lambdas.len() * 16) as u64;
+        }
+        self.colour = !lambdas.is_empty();
         let kernels = &self.kernels;
         let device = kernels.device();
         let n0 = ms.core_n as u32;
@@ -330,20 +376,28 @@ impl GpuMultiScale {
             ),
             [side, side, 1],
         ));
-        let foreshortened = view.incidence_rad != 0.0;
-        if foreshortened {
+        if !lambdas.is_empty() {
             passes.push((
-                bind(Kernel::MsForeshorten, &[(0, &self.params), (8, &plan.glass), (9, &plan.view)]),
+                bind(
+                    Kernel::MsRescale,
+                    &[(0, &self.params), (8, &plan.glass), (12, &self.lambdas), (13, &plan.xyz_glass)],
+                ),
                 [side, side, 1],
             ));
         }
+        passes.push((
+            bind(
+                Kernel::MsForeshorten,
+                &[(0, &self.params), (8, &plan.glass), (9, &plan.view), (13, &plan.xyz_glass), (14, &plan.rgb_view)],
+            ),
+            [side, side, 1],
+        ));
         record(&mut encoder, "windshield:multiscale:draw", &passes);
         work.dispatches += passes.len() as u32;
-        if !foreshortened {
-            // Straight through the glass the view is the glass's grid.
-            encoder.copy_buffer_to_buffer(&plan.glass, 0, &plan.view, 0, (ms.out_n * ms.out_n * 4) as u64);
-        }
-        let sums = bind(Kernel::MsSums, &[(0, &self.params), (2, &self.stats), (8, &plan.glass), (9, &plan.view)]);
+        let sums = bind(
+            Kernel::MsSums,
+            &[(0, &self.params), (2, &self.stats), (8, &plan.glass), (9, &plan.view), (14, &plan.rgb_view)],
+        );
         record(&mut encoder, "windshield:multiscale:sums", &[(sums, [1, 1, 1])]);
         work.dispatches += 1;
         queue.submit([encoder.finish()]);
@@ -356,23 +410,29 @@ impl GpuMultiScale {
         let plan = self.plan.as_ref().ok_or("no PSF has been run")?;
         let n = plan.shape.out_n;
         let grid = (n * n * 4) as u64;
+        let rgb = if self.colour { 3 * grid } else { 0 };
         let device = self.kernels.device();
         let readback = self.kernels.buffer(
-            (2 * grid) as usize + STATS * 4,
+            (2 * grid + rgb) as usize + STATS * 4,
             wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             "windshield:multiscale:readback",
         );
         let mut encoder = device.create_command_encoder(&Default::default());
         encoder.copy_buffer_to_buffer(&plan.glass, 0, &readback, 0, grid);
         encoder.copy_buffer_to_buffer(&plan.view, 0, &readback, grid, grid);
-        encoder.copy_buffer_to_buffer(&self.stats, 0, &readback, 2 * grid, (STATS * 4) as u64);
+        if rgb > 0 {
+            encoder.copy_buffer_to_buffer(&plan.rgb_view, 0, &readback, 2 * grid, rgb);
+        }
+        encoder.copy_buffer_to_buffer(&self.stats, 0, &readback, 2 * grid + rgb, (STATS * 4) as u64);
         queue.submit([encoder.finish()]);
         let all = f32s(&read_back(device, &readback)?);
-        let stats = &all[2 * n * n..];
+        let rgb_len = if self.colour { 3 * n * n } else { 0 };
+        let stats = &all[2 * n * n + rgb_len..];
         Ok(GpuGlare {
             n,
             glass_sr: all[..n * n].to_vec(),
             view_sr: all[n * n..2 * n * n].to_vec(),
+            rgb_view_sr: all[2 * n * n..2 * n * n + rgb_len].to_vec(),
             transmitted_fraction: stats[7],
             core_fraction: stats[5],
             glare_fraction: stats[4],
@@ -433,7 +493,9 @@ fn ms_params(
     for (d, a) in dir.iter_mut().zip(dirs) {
         *d = [a[0] as f32, a[1] as f32, 0.0, 0.0];
     }
-    let (sa, ca) = view.azimuth_rad.sin_cos();
+    // Straight through the glass the foreshortening's map is the identity,
+    // exactly, with the azimuth taken as 0.
+    let (sa, ca) = if view.incidence_rad == 0.0 { (0.0, 1.0) } else { view.azimuth_rad.sin_cos() };
     let params = MsParams {
         n0: ms.core_n as u32,
         out_n: ms.out_n as u32,
@@ -459,7 +521,7 @@ fn ms_params(
         cos_az: ca as f32,
         sin_az: sa as f32,
         squash: view.incidence_rad.cos() as f32,
-        _pad0: 0.0,
+        wavelengths: 0,
         dir,
     };
     (params, row_half)

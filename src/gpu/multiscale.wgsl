@@ -13,8 +13,8 @@
 // and the mean field), ms_pupil_subtract (the mean field removed), the
 // level-0 FFT (fft.wgsl), ms_level0_energy; per direction ms_rows_load
 // after its residue rows (residue.wgsl), the row and column FFTs
-// (fft_mixed.wgsl), ms_rows_energy; then ms_gather, ms_foreshorten (or a
-// copy, straight through the glass) and ms_sums.
+// (fft_mixed.wgsl), ms_rows_energy; then ms_gather, in colour ms_rescale,
+// then ms_foreshorten and ms_sums.
 
 @group(0) @binding(0) var<uniform> msp: MsParams;
 // Level 0: the pupil's patch × disc, transformed in place.
@@ -22,7 +22,8 @@
 // 0, 1: the mean field; 2: Σ|t·p|²; 3: Σp²; 4: the glare's share of the
 // light; 5: the core's; 6: the edge's brightest over the brightest; 7: the
 // share the pupil passes; 8: the brightest glare, sr⁻¹; 9: the brightest
-// glare seen along the ray (the centre sample, the core's, left out).
+// glare seen along the ray (the centre sample, the core's, left out; in
+// colour the brightest of R, G and B).
 @group(0) @binding(2) var<storage, read_write> stats: array<f32>;
 @group(0) @binding(3) var<storage, read> patch_rows: array<vec2<f32>>;
 @group(0) @binding(4) var<storage, read_write> rows: array<vec2<f32>>;
@@ -35,6 +36,13 @@
 // x: the direction whose rows ms_rows_load loads.
 @group(0) @binding(10) var<uniform> load_dir: vec4<u32>;
 @group(0) @binding(11) var<storage, read> rows_spectrum: array<vec2<f32>>;
+// In colour, per wavelength: the shrink base/λ (split, see
+// rescaled_position), then its X, Y, Z weights.
+@group(0) @binding(12) var<storage, read> lambdas: array<vec4<f32>>;
+// In colour: X, Y, Z on the glass's grid, and linear Rec.709 R, G, B seen
+// along the ray (three values a sample, the bake's colour input).
+@group(0) @binding(13) var<storage, read_write> xyz_glass: array<vec4<f32>>;
+@group(0) @binding(14) var<storage, read_write> rgb_view: array<f32>;
 
 var<workgroup> red: array<vec4<f32>, 256>;
 
@@ -293,7 +301,11 @@ fn ms_sums(@builtin(local_invocation_index) li: u32) {
             acc.z = max(acc.z, v);
         }
         if i != centre {
-            acc.w = max(acc.w, view[i]);
+            if msp.wavelengths == 0u {
+                acc.w = max(acc.w, view[i]);
+            } else {
+                acc.w = max(acc.w, max(rgb_view[3u * i], max(rgb_view[3u * i + 1u], rgb_view[3u * i + 2u])));
+            }
         }
     }
     red[li] = acc;
@@ -318,10 +330,73 @@ fn ms_sums(@builtin(local_invocation_index) li: u32) {
     }
 }
 
+// In colour: the far field at each wavelength is the base one shrunk by
+// s = base/λ about the centre, its density × s² (the optics crate's
+// spectral::rescale: output sample k reads the base grid bilinearly at
+// c + (k − c)·s on each axis, 0 outside), weighted into X, Y, Z.
+fn glass_at(x: f32, y: f32) -> f32 {
+    let n = f32(msp.out_n);
+    if x < 0.0 || y < 0.0 || x >= n || y >= n {
+        return 0.0;
+    }
+    return glass[u32(y) * msp.out_n + u32(x)];
+}
+
+// One axis's read position c + (k − c)·s as a whole sample and a fraction:
+// s goes as a part whose products with every index are exact in f32 and a
+// small remainder, so that the fraction keeps f32's precision at the grid's
+// edge (a plain f32 s would move the read by up to 1e-5 of a sample there,
+// 1e-5 of the peak where the glare is steep).
+fn rescaled_position(k: u32, s_hi: f32, s_lo: f32) -> vec2<f32> {
+    let d = f32(k) - f32(msp.out_n / 2u);
+    let exact = d * s_hi;
+    let whole = floor(exact);
+    var f = (exact - whole) + d * s_lo;
+    let carry = floor(f);
+    f -= carry;
+    return vec2<f32>(f32(msp.out_n / 2u) + whole + carry, f);
+}
+
+@compute @workgroup_size(16, 16)
+fn ms_rescale(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = msp.out_n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    var acc = vec3<f32>(0.0);
+    for (var w = 0u; w < msp.wavelengths; w++) {
+        // Per wavelength: (s_hi, s_lo, s, 0), then its X, Y, Z weights.
+        let l = lambdas[2u * w];
+        let weights = lambdas[2u * w + 1u].xyz;
+        let py = rescaled_position(id.y, l.x, l.y);
+        let px = rescaled_position(id.x, l.x, l.y);
+        let y0 = py.x;
+        let fy = py.y;
+        let x0 = px.x;
+        let fx = px.y;
+        let s = l.z;
+        let v = ((glass_at(x0, y0) * (1.0 - fx) + glass_at(x0 + 1.0, y0) * fx) * (1.0 - fy)
+            + (glass_at(x0, y0 + 1.0) * (1.0 - fx) + glass_at(x0 + 1.0, y0 + 1.0) * fx) * fy) * s * s;
+        acc += weights * v;
+    }
+    xyz_glass[id.y * n + id.x] = vec4<f32>(acc, 0.0);
+}
+
+// The glass sample's glare: its density, or its X, Y, Z in colour.
+fn glass_value(i: u32) -> vec3<f32> {
+    if msp.wavelengths == 0u {
+        return vec3<f32>(glass[i]);
+    }
+    return xyz_glass[i].xyz;
+}
+
 // The glare seen through the raked glass (the optics crate's
 // glass::oblique::foreshorten_glare): each glass sample's light splatted
 // where the stretch along the plane of incidence takes it, gathered here
 // from the glass samples within the inverse map of a ±1-sample box.
+// Straight through the glass (cos θᵢ = 1, azimuth 0) each sample maps onto
+// itself with weight exactly 1. In colour the result is turned into linear
+// Rec.709 (the optics crate's spectral::cie::xyz_to_linear_rec709).
 @compute @workgroup_size(16, 16)
 fn ms_foreshorten(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = i32(msp.out_n);
@@ -346,11 +421,11 @@ fn ms_foreshorten(@builtin(global_invocation_id) id: vec3<u32>) {
     let x_hi = min(i32(ceil(gx + hx)), n - 1);
     let y_lo = max(i32(floor(gy - hy)), 0);
     let y_hi = min(i32(ceil(gy + hy)), n - 1);
-    var sum = 0.0;
+    var sum = vec3<f32>(0.0);
     for (var y = y_lo; y <= y_hi; y++) {
         for (var x = x_lo; x <= x_hi; x++) {
-            let d = glass[y * n + x];
-            if d == 0.0 {
+            let d = glass_value(u32(y * n + x));
+            if all(d == vec3<f32>(0.0)) {
                 continue;
             }
             let px = f32(x) - c;
@@ -359,8 +434,17 @@ fn ms_foreshorten(@builtin(global_invocation_id) id: vec3<u32>) {
             let b = (-px * sa + py * ca) * s;
             let vx = a * ca - b * sa;
             let vy = a * sa + b * ca;
-            sum += d * max(0.0, 1.0 - abs(vx - ox)) * max(0.0, 1.0 - abs(vy - oy));
+            sum += d * (max(0.0, 1.0 - abs(vx - ox)) * max(0.0, 1.0 - abs(vy - oy)));
         }
     }
-    view[u32(id.y) * u32(n) + u32(id.x)] = sum * s * s;
+    let i = u32(id.y) * u32(n) + u32(id.x);
+    let v = sum * (s * s);
+    if msp.wavelengths == 0u {
+        view[i] = v.x;
+        return;
+    }
+    view[i] = v.y;
+    rgb_view[3u * i] = 3.2404542 * v.x - 1.5371385 * v.y - 0.4985314 * v.z;
+    rgb_view[3u * i + 1u] = -0.969266 * v.x + 1.8760108 * v.y + 0.041556 * v.z;
+    rgb_view[3u * i + 2u] = 0.0556434 * v.x - 0.2040259 * v.y + 1.0572252 * v.z;
 }

@@ -328,8 +328,8 @@ pub struct GlareBake {
     pub dst: u32,
     /// The slot's scale per unit of peak intensity.
     pub scale_per_peak: f32,
-    /// Padding to 16 bytes.
-    pub _pad0: f32,
+    /// Values a sample: 1 (intensity) or 3 (linear RGB).
+    pub channels: u32,
     /// Padding to 16 bytes.
     pub _pad1: f32,
     /// Padding to 16 bytes.
@@ -388,8 +388,8 @@ pub struct MsParams {
     pub sin_az: f32,
     /// cos of the incidence (1: no foreshortening).
     pub squash: f32,
-    /// Padding to 16 bytes.
-    pub _pad0: f32,
+    /// Wavelengths rescaled into colour (0: monochrome).
+    pub wavelengths: u32,
     /// Each streak direction, glass (u, v), then two unused.
     pub dir: [[f32; 4]; 4],
 }

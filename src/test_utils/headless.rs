@@ -102,6 +102,12 @@ impl HeadlessRenderer {
     /// read back: level 0 (the red channel, f16 as f32, row-major) and the
     /// slot's scale. For tests: the plugin itself never reads a slot.
     pub fn read_resident_slot(&self, psf: &crate::GlarePsf) -> Result<(Vec<f32>, f32), String> {
+        let (rgb, scale) = self.read_resident_slot_rgb(psf)?;
+        Ok((rgb.iter().map(|t| t[0]).collect(), scale))
+    }
+
+    /// [`HeadlessRenderer::read_resident_slot`] with all three channels.
+    pub fn read_resident_slot_rgb(&self, psf: &crate::GlarePsf) -> Result<(Vec<[f32; 3]>, f32), String> {
         let resident = psf.resident.as_ref().ok_or("the PSF is not baked on the GPU")?;
         let world = self.world();
         let device = world.resource::<RenderDevice>().wgpu_device().clone();
@@ -151,7 +157,7 @@ impl HeadlessRenderer {
         let level0 = (0..(n * n) as usize)
             .map(|i| {
                 let o = (i / n as usize) * row as usize + 8 * (i % n as usize);
-                half::f16::from_le_bytes([data[o], data[o + 1]]).to_f32()
+                std::array::from_fn(|c| half::f16::from_le_bytes([data[o + 2 * c], data[o + 2 * c + 1]]).to_f32())
             })
             .collect();
         let s = f32::from_le_bytes(scale.slice(..).get_mapped_range()[..4].try_into().map_err(|_| "scale")?);

@@ -31,11 +31,16 @@ fn intensity(n: usize, seed: u64) -> Vec<f32> {
 }
 
 /// The drawn glare by its definition: texels (level 0, f32 from f64) and
-/// the peak.
-fn reference(v: &[f32], n: usize, k: usize, taper: bool) -> (Vec<[f32; 3]>, f64) {
+/// the peak; `v` holds `channels` values a sample (1: grey, 3: RGB).
+fn reference(v: &[f32], n: usize, k: usize, taper: bool, channels: usize) -> (Vec<[f32; 3]>, f64) {
     let c = n / 2;
     let core = |i: usize| (i / n).abs_diff(c) <= k && (i % n).abs_diff(c) <= k;
-    let peak = (0..n * n).filter(|i| !core(*i)).map(|i| v[i].max(0.0) as f64).fold(0.0, f64::max);
+    let value = |i: usize, ch: usize| v[i * channels + if channels == 3 { ch } else { 0 }].max(0.0) as f64;
+    let peak = (0..n * n)
+        .filter(|i| !core(*i))
+        .flat_map(|i| (0..3).map(move |ch| (i, ch)))
+        .map(|(i, ch)| value(i, ch))
+        .fold(0.0, f64::max);
     let t = |i: usize| {
         if !taper {
             return 1.0;
@@ -50,13 +55,14 @@ fn reference(v: &[f32], n: usize, k: usize, taper: bool) -> (Vec<[f32; 3]>, f64)
             (std::f64::consts::FRAC_PI_2 * (r - 0.6) / 0.4).cos().powi(2)
         }
     };
-    let level =
-        (0..n * n).map(|i| if core(i) { [0.0; 3] } else { [(v[i].max(0.0) as f64 * t(i) / peak) as f32; 3] }).collect();
+    let level = (0..n * n)
+        .map(|i| if core(i) { [0.0; 3] } else { std::array::from_fn(|ch| (value(i, ch) * t(i) / peak) as f32) })
+        .collect();
     (level, peak)
 }
 
-/// Every mip level of `slot` as f32 (the red channel) and the slot's scale.
-fn read_slot(kernels: &GpuKernels, queue: &wgpu::Queue, atlas: &GlareAtlas, slot: AtlasSlot) -> (Vec<f32>, f32) {
+/// Every mip level of `slot` as f32 (red, green, blue) and the slot's scale.
+fn read_slot(kernels: &GpuKernels, queue: &wgpu::Queue, atlas: &GlareAtlas, slot: AtlasSlot) -> (Vec<[f32; 3]>, f32) {
     let device = kernels.device();
     let texture = atlas.texture(slot.page).unwrap();
     let n = atlas.side(slot.page).unwrap();
@@ -106,7 +112,7 @@ fn read_slot(kernels: &GpuKernels, queue: &wgpu::Queue, atlas: &GlareAtlas, slot
         for y in 0..*s as usize {
             for x in 0..*s as usize {
                 let o = y * *row as usize + 8 * x;
-                out.push(f16::from_le_bytes([data[o], data[o + 1]]).to_f32());
+                out.push(std::array::from_fn(|c| f16::from_le_bytes([data[o + 2 * c], data[o + 2 * c + 1]]).to_f32()));
             }
         }
     }
@@ -118,7 +124,7 @@ fn bake(
     kernels: &GpuKernels,
     queue: &wgpu::Queue,
     atlas: &mut GlareAtlas,
-    psfs: &[(&[f32], usize, u32, bool, f32)],
+    psfs: &[(&[f32], usize, u32, bool, f32, u32)],
 ) -> Vec<AtlasSlot> {
     let device = kernels.device();
     // All PSFs in one buffer, one after another (as a batch's are).
@@ -131,7 +137,7 @@ fn bake(
     let mut slots = Vec::new();
     let mut jobs = Vec::new();
     let mut offset = 0u32;
-    for (v, n, k, taper, factor) in psfs {
+    for (v, n, k, taper, factor, channels) in psfs {
         // Filled with zeros first, then baked over on the GPU.
         let zeros = rgba16f_mip_chain(&vec![[0.0; 3]; n * n], *n);
         let (slot, _) = atlas.insert(queue, *n as u32, &zeros, 0.0).unwrap();
@@ -140,6 +146,7 @@ fn bake(
             intensity: &buffer,
             offset,
             n: *n as u32,
+            channels: *channels,
             core_half_width: *k,
             taper: *taper,
             scale_per_peak: *factor,
@@ -165,23 +172,36 @@ fn bake(
 fn baked_slots_match_the_drawn_glare_definition() {
     let Some((kernels, queue)) = device() else { return };
     let mut atlas = GlareAtlas::new(kernels.device());
-    let cases: Vec<(Vec<f32>, usize, u32, bool, f32)> = vec![
-        (intensity(64, 1), 64, 2, true, 0.5),
-        (intensity(256, 2), 256, 2, true, 1e-6),
-        (intensity(128, 3), 128, 0, false, 3.0),
+    // A colour PSF: three differently shaped channels, one of them
+    // negative in places (out of the Rec.709 gamut), as linear RGB is.
+    let rgb = |n: usize| -> Vec<f32> {
+        let (a, b, c) = (intensity(n, 5), intensity(n, 6), intensity(n, 7));
+        (0..n * n).flat_map(|i| [a[i], 0.5 * b[(i * 7) % (n * n)], c[i] - 0.2 * a[i]]).collect()
+    };
+    let cases: Vec<(Vec<f32>, usize, u32, bool, f32, u32)> = vec![
+        (intensity(64, 1), 64, 2, true, 0.5, 1),
+        (intensity(256, 2), 256, 2, true, 1e-6, 1),
+        (intensity(128, 3), 128, 0, false, 3.0, 1),
         // The tail's four levels straight from level 0.
-        (intensity(16, 4), 16, 2, true, 1.0),
+        (intensity(16, 4), 16, 2, true, 1.0, 1),
+        (rgb(256), 256, 0, false, 2.0, 3),
+        (rgb(16), 16, 2, true, 1.0, 3),
     ];
-    let psfs: Vec<(&[f32], usize, u32, bool, f32)> =
-        cases.iter().map(|(v, n, k, t, f)| (v.as_slice(), *n, *k, *t, *f)).collect();
+    let psfs: Vec<(&[f32], usize, u32, bool, f32, u32)> =
+        cases.iter().map(|(v, n, k, t, f, ch)| (v.as_slice(), *n, *k, *t, *f, *ch)).collect();
     let slots = bake(&kernels, &queue, &mut atlas, &psfs);
-    for ((v, n, k, taper, factor), slot) in cases.iter().zip(&slots) {
+    for ((v, n, k, taper, factor, channels), slot) in cases.iter().zip(&slots) {
         let (got, scale) = read_slot(&kernels, &queue, &atlas, *slot);
-        let (level0, peak) = reference(v, *n, *k as usize, *taper);
+        let (level0, peak) = reference(v, *n, *k as usize, *taper, *channels as usize);
         let chain = rgba16f_mip_chain(&level0, *n);
-        let want: Vec<f32> =
-            (0..chain.len() / 8).map(|i| f16::from_le_bytes([chain[8 * i], chain[8 * i + 1]]).to_f32()).collect();
+        let want: Vec<[f32; 3]> = (0..chain.len() / 8)
+            .map(|i| {
+                std::array::from_fn(|c| f16::from_le_bytes([chain[8 * i + 2 * c], chain[8 * i + 2 * c + 1]]).to_f32())
+            })
+            .collect();
         assert_eq!(got.len(), want.len());
+        let (got, want): (Vec<f32>, Vec<f32>) =
+            got.iter().flatten().zip(want.iter().flatten()).map(|(g, w)| (*g, *w)).unzip();
         // Two f16 steps (the GPU's f32 division and sqrt round differently
         // from the CPU's, and its f16 store may too), and WGSL's cos is
         // allowed 2^-11 absolute: in the taper's ring that is 2^-11 of the
@@ -189,12 +209,17 @@ fn baked_slots_match_the_drawn_glare_definition() {
         let mut worst = 0.0f32;
         for (i, (g, w)) in got.iter().zip(&want).enumerate() {
             let bound = w.abs() * 2f32.powi(-10) + if *taper { 2f32.powi(-11) } else { 0.0 } + 2f32.powi(-24);
-            assert!((g - w).abs() <= bound, "n {n}, texel {i}: {g} vs {w}");
+            assert!(
+                (g - w).abs() <= bound,
+                "n {n}, {channels} channels, texel {} channel {}: {g} vs {w}",
+                i / 3,
+                i % 3
+            );
             worst = worst.max((g - w).abs() / w.abs().max(1e-3));
         }
         let want_scale = (peak * *factor as f64) as f32;
         assert!((scale - want_scale).abs() <= want_scale * 1e-6, "n {n}: scale {scale} vs {want_scale}");
-        println!("n {n}: worst texel error {worst:.2e} (relative, above 1e-3), scale {scale:.4e}");
+        println!("n {n}, {channels} channels: worst texel error {worst:.2e} (relative, above 1e-3), scale {scale:.4e}");
     }
 }
 
@@ -204,10 +229,10 @@ fn a_non_finite_psf_bakes_to_nothing_and_bad_jobs_are_refused() {
     let mut atlas = GlareAtlas::new(kernels.device());
     let mut v = intensity(32, 9);
     v[100] = f32::NAN;
-    let slots = bake(&kernels, &queue, &mut atlas, &[(&v, 32, 2, true, 1.0)]);
+    let slots = bake(&kernels, &queue, &mut atlas, &[(&v, 32, 2, true, 1.0, 1)]);
     let (got, scale) = read_slot(&kernels, &queue, &atlas, slots[0]);
     assert_eq!(scale, 0.0, "a NaN PSF draws nothing");
-    assert!(got.iter().all(|t| t.is_finite()), "no non-finite texel reaches the atlas");
+    assert!(got.iter().flatten().all(|t| t.is_finite()), "no non-finite texel reaches the atlas");
     // Refusals, before anything is recorded.
     let device = kernels.device();
     let small = device.create_buffer(&wgpu::BufferDescriptor {
@@ -220,6 +245,7 @@ fn a_non_finite_psf_bakes_to_nothing_and_bad_jobs_are_refused() {
         intensity: &small,
         offset: 0,
         n: 32,
+        channels: 1,
         core_half_width: 2,
         taper: true,
         scale_per_peak: 1.0,
@@ -233,5 +259,9 @@ fn a_non_finite_psf_bakes_to_nothing_and_bad_jobs_are_refused() {
     assert!(e.contains("n = 16") && e.contains("side 32"), "{e}");
     let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { scale_per_peak: f32::NAN, ..job }]).unwrap_err();
     assert!(e.contains("scale_per_peak"), "{e}");
+    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { channels: 2, ..job }]).unwrap_err();
+    assert!(e.contains("channels = 2"), "{e}");
+    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { channels: 3, ..job }]).unwrap_err();
+    assert!(e.contains("overrun"), "three values a sample need three times the buffer: {e}");
     assert!(baker.encode(&queue, &mut encoder, &atlas, &[job]).is_ok());
 }

@@ -37,7 +37,7 @@ fn check(
     label: &str,
 ) {
     let mut residue = GpuResidue::new(kernels);
-    let work = gpu.run(queue, &mut residue, wipers, center, ms, view).expect("runs on the GPU");
+    let work = gpu.run(queue, &mut residue, wipers, center, ms, view, None).expect("runs on the GPU");
     assert_eq!(work.readbacks, 0, "{label}: nothing read back");
     let got = gpu.read_blocking(queue).expect("reads back");
     let want = multiscale_psf(wipers, center, ms).expect("the CPU PSF");
@@ -90,6 +90,55 @@ fn gpu_multiscale_psf_matches_the_cpu() {
     check(&kernels, &queue, &mut gpu, &wipers, crossing, &MultiScale::DEFAULT, normal, "two blades");
 }
 
+/// In colour (the balanced preset's 8 wavelengths of a halogen lamp from
+/// the 380 nm far field): linear Rec.709 seen along the ray against the
+/// optics crate's rescale, foreshortening and matrix, within 1e-5 of the
+/// brightest channel's peak.
+#[test]
+fn gpu_multiscale_colour_matches_the_cpu() {
+    use windshield_optics::spectral::cie::xyz_to_linear_rec709;
+    use windshield_optics::spectral::rescale::rescaled_xyz;
+    use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let center = wipers.default_patch_center_m();
+    let band = Band::try_new(380e-9, 780e-9, 8).expect("a band");
+    let weights = xyz_weights(&band, &SourceSpectrum::IlluminantA);
+    let ms = MultiScale { wavelength_m: 380e-9, ..MultiScale::DEFAULT };
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let mut residue = GpuResidue::new(&kernels);
+    for view in
+        [ObliqueView::NORMAL, ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() }]
+    {
+        let work = gpu.run(&queue, &mut residue, &wipers, center, &ms, view, Some(&weights)).expect("runs");
+        let got = gpu.read_blocking(&queue).expect("reads back");
+        let base = multiscale_psf(&wipers, center, &ms).expect("the CPU PSF");
+        let n = base.n;
+        let (xyz, _) = rescaled_xyz(&base.psf_sr, n, ms.wavelength_m, &weights);
+        let views: Vec<Vec<f64>> = xyz
+            .iter()
+            .map(|c| foreshorten_glare(c, n, base.angular_pitch_rad, view).expect("foreshortens").0)
+            .collect();
+        let want: Vec<f64> =
+            (0..n * n).flat_map(|k| xyz_to_linear_rec709([views[0][k], views[1][k], views[2][k]])).collect();
+        assert_eq!(got.rgb_view_sr.len(), 3 * n * n);
+        let (err, at, peak) = worst_over_peak(&got.rgb_view_sr, &want);
+        println!(
+            "colour, incidence {:.0}°: worst {err:.2e} × peak ({peak:.3e}) at sample {}, channel {}; {} dispatches, {} bytes up",
+            view.incidence_rad.to_degrees(),
+            at / 3,
+            at % 3,
+            work.dispatches,
+            work.upload_bytes
+        );
+        assert!(err <= 1e-5, "colour: off by {err:e} × peak at sample {} channel {}", at / 3, at % 3);
+        // A colour, not three copies of one channel: the red streak reaches
+        // farther than the blue one.
+        let (r, b): (f64, f64) = (0..n * n).fold((0.0, 0.0), |(r, b), k| (r + want[3 * k], b + want[3 * k + 2]));
+        assert!(r > 1.2 * b, "a halogen lamp's glare is redder than it is blue ({r} against {b})");
+    }
+}
+
 #[test]
 fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     let Some((kernels, queue)) = device() else { return };
@@ -99,20 +148,26 @@ fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     let center = wipers.default_patch_center_m();
     let normal = ObliqueView::NORMAL;
     let focused = MultiScale { observer_distance_m: 0.7, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &mut residue, &wipers, center, &focused, normal).expect_err("focused observer");
+    let err = gpu.run(&queue, &mut residue, &wipers, center, &focused, normal, None).expect_err("focused observer");
     assert!(err.contains("observer_distance_m"), "{err}");
     let odd = MultiScale { line_rows: 7, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &mut residue, &wipers, center, &odd, normal).expect_err("7 rows");
+    let err = gpu.run(&queue, &mut residue, &wipers, center, &odd, normal, None).expect_err("7 rows");
     assert!(err.contains("line_rows = 7"), "{err}");
     let bad = MultiScale { out_n: 100, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &mut residue, &wipers, center, &bad, normal).expect_err("not a power of two");
+    let err = gpu.run(&queue, &mut residue, &wipers, center, &bad, normal, None).expect_err("not a power of two");
     assert!(err.contains("out_n"), "{err}");
     // Beside the driver's pivot no blade has swept the glass.
     let pivot = wipers.wipers()[0].arm.pivot_m;
-    let err =
-        gpu.run(&queue, &mut residue, &wipers, [pivot[0], 0.01], &MultiScale::DEFAULT, normal).expect_err("unstreaked");
+    let err = gpu
+        .run(&queue, &mut residue, &wipers, [pivot[0], 0.01], &MultiScale::DEFAULT, normal, None)
+        .expect_err("unstreaked");
     assert!(err.contains("streak"), "{err}");
+    let none: &[(f64, [f64; 3])] = &[];
+    let err = gpu
+        .run(&queue, &mut residue, &wipers, center, &MultiScale::DEFAULT, normal, Some(none))
+        .expect_err("no colour");
+    assert!(err.contains("0 wavelengths"), "{err}");
     // A refusal leaves the device able to run the next PSF.
-    gpu.run(&queue, &mut residue, &wipers, center, &MultiScale::DEFAULT, normal).expect("runs after refusals");
+    gpu.run(&queue, &mut residue, &wipers, center, &MultiScale::DEFAULT, normal, None).expect("runs after refusals");
     assert!(gpu.read_blocking(&queue).expect("reads").glare_fraction > 0.0);
 }

@@ -201,20 +201,30 @@ fn baked_gpu_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
     }
 }
 
-/// The default multi-scale PSFs (6.4° of reach) where the GPU computes
-/// them: never read back but for 16 bytes of edge and peak, baked into
+/// The interactive preset's multi-scale PSFs (6.4° of reach) where the GPU
+/// computes them: never read back but for 16 bytes of edge and peak, baked into
 /// their atlas slots, holding the CPU's drawn glare (the core sample out,
 /// untapered, over its peak) within two f16 steps and the GPU PSF's parity,
 /// with the CPU's scale and edge once those are back.
 #[test]
 fn gpu_multiscale_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
+    multiscale_slots_hold_the_cpus_glare(Windshield::INTERACTIVE);
+}
+
+/// The same in colour: the balanced preset's 8 wavelengths, each slot's
+/// linear Rec.709 texels against the CPU PSF's over its brightest channel.
+#[test]
+fn gpu_colour_multiscale_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
+    multiscale_slots_hold_the_cpus_glare(Windshield::BALANCED);
+}
+
+fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
     use bevy_windshield_diffraction::PerSourceDrawing;
     if !super::support::adapter_or_skip() {
         return;
     }
-    let reach = Windshield::default().glare_reach_rad;
     let drawn = |compute: PsfCompute| {
-        let mut r = super::support::four_lights_reaching(compute, PerSourceDrawing::AtlasPass, reach);
+        let mut r = super::support::four_lights_through(compute, PerSourceDrawing::AtlasPass, preset.clone());
         for _ in 0..20 {
             r.step().unwrap();
             let world = r.world_mut();
@@ -236,6 +246,7 @@ fn gpu_multiscale_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
         }
         r.step().unwrap();
     }
+    let colour = preset.spectral_samples > 1;
     let mut resident = 0;
     for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
         assert!((xc - xg).abs() < 1e-6);
@@ -248,16 +259,25 @@ fn gpu_multiscale_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
         assert!(g.on_gpu && g.intensity.is_empty() && g.gpu_work.readbacks == 1, "{:?}", g.gpu_work);
         assert_eq!((g.n, g.core_half_width, g.edge_taper), (c.n, 0, false));
         assert!((g.angular_pitch_rad / c.angular_pitch_rad - 1.0).abs() < 1e-12);
-        let (texels, scale) = r.read_resident_slot(g).unwrap();
+        assert_eq!(c.rgb.is_some(), colour);
+        let (texels, scale) = r.read_resident_slot_rgb(g).unwrap();
         let n = c.n;
         let centre = (n / 2) * n + n / 2;
-        let peak = (0..n * n).filter(|i| *i != centre).map(|i| c.intensity[i] as f64).fold(0.0, f64::max);
+        let value = |i: usize, ch: usize| match &c.rgb {
+            Some(rgb) => rgb[i][ch] as f64,
+            None => c.intensity[i] as f64,
+        };
+        let peak =
+            (0..n * n).filter(|i| *i != centre).flat_map(|i| (0..3).map(move |ch| value(i, ch))).fold(0.0, f64::max);
         let mut worst = 0.0f64;
         for i in 0..n * n {
-            let want = if i == centre { 0.0 } else { c.intensity[i] as f64 / peak };
-            let err = (texels[i] as f64 - want).abs();
-            assert!(err <= want * 2f64.powi(-10) + 1e-5, "x {xc:+.3}, texel {i}: {} vs {want}", texels[i]);
-            worst = worst.max(err);
+            for ch in 0..3 {
+                let want = if i == centre { 0.0 } else { value(i, ch).max(0.0) / peak };
+                let got = texels[i][ch] as f64;
+                let err = (got - want).abs();
+                assert!(err <= want * 2f64.powi(-10) + 1e-5, "x {xc:+.3}, texel {i} channel {ch}: {got} vs {want}");
+                worst = worst.max(err);
+            }
         }
         let want_scale = c.transmitted_fraction as f64 * peak;
         let rel = (scale as f64 / want_scale - 1.0).abs();

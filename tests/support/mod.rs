@@ -39,6 +39,16 @@ pub fn four_lights_reaching(
     drawing: bevy_windshield_diffraction::PerSourceDrawing,
     glare_reach_rad: f32,
 ) -> test_utils::HeadlessRenderer {
+    let shield = bevy_windshield_diffraction::Windshield { glare_reach_rad, ..Default::default() };
+    four_lights_through(compute, drawing, shield)
+}
+
+/// [`four_lights_drawn`] through `shield` (its `psf_compute` replaced).
+pub fn four_lights_through(
+    compute: bevy_windshield_diffraction::PsfCompute,
+    drawing: bevy_windshield_diffraction::PerSourceDrawing,
+    shield: bevy_windshield_diffraction::Windshield,
+) -> test_utils::HeadlessRenderer {
     use bevy::prelude::*;
     use bevy_windshield_diffraction::{PsfScheduling, Windshield};
     test_utils::HeadlessRenderer::new(64, 64, move |app, target| {
@@ -50,7 +60,7 @@ pub fn four_lights_reaching(
         world.spawn((
             Camera3d::default(),
             bevy::camera::RenderTarget::Image(target.into()),
-            Windshield { psf_compute: compute, glare_reach_rad, ..Windshield::default() },
+            Windshield { psf_compute: compute, ..shield.clone() },
         ));
     })
 }

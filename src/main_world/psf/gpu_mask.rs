@@ -145,6 +145,7 @@ fn bake_slots(
                 intensity: plan.intensity_buffer(),
                 offset: (b * n * n) as u32,
                 n: n as u32,
+                channels: 1,
                 core_half_width: CORE_HALF_WIDTH,
                 taper: true,
                 scale_per_peak,

@@ -6,12 +6,12 @@
 //! edge's brightness and the peak (16 bytes, never waited for), with which
 //! the CPU decides whether the source's reach must widen.
 //!
-//! Monochrome glare without the eye's own term, from the pupil's footprint,
-//! on streaked glass; everything else stays on the CPU
-//! ([`super::multiscale_job`]).
+//! Monochrome or in colour (one far field rescaled per wavelength), without
+//! the eye's own term, from the pupil's footprint, on streaked glass;
+//! everything else stays on the CPU ([`super::multiscale_job`]).
 
 use super::gpu_support::GpuContext;
-use super::multiscale_job::{WideGlare, settings};
+use super::multiscale_job::{WideGlare, colour_weights, settings};
 use crate::gpu::multiscale::gpu_directions;
 use crate::gpu::{BakeJob, GpuWork};
 use crate::maths::glare_psf::{AtlasHandle, GlarePsf, ResidentSlot};
@@ -19,14 +19,13 @@ use std::sync::Arc;
 
 /// Whether the GPU computes `w`'s PSF (see the module docs).
 pub(crate) fn applies(w: &WideGlare) -> bool {
-    w.spectral_samples <= 1
-        && w.eye.is_none()
-        && settings(w).is_ok_and(|(ms, _)| gpu_directions(w.wipers, w.glass_uv_m, &ms).is_ok())
+    w.eye.is_none() && settings(w).is_ok_and(|(ms, _)| gpu_directions(w.wipers, w.glass_uv_m, &ms).is_ok())
 }
 
 /// `w`'s PSF computed on the GPU and baked into a slot of `atlas` there.
 pub(crate) fn resident_psf(w: &WideGlare, gpu: &GpuContext, atlas: &AtlasHandle) -> Result<GlarePsf, String> {
-    let (ms, _) = settings(w).map_err(|e| e.to_string())?;
+    let (ms, band) = settings(w).map_err(|e| e.to_string())?;
+    let weights = band.as_ref().map(|b| colour_weights(b, w.spectrum));
     let view = w.view.validate().map_err(|e| e.to_string())?;
     let n = w.n;
     // Seen along the ray the grid's pitch stretches by 1/cos θᵢ
@@ -35,16 +34,23 @@ pub(crate) fn resident_psf(w: &WideGlare, gpu: &GpuContext, atlas: &AtlasHandle)
     let pitch = if view.incidence_rad == 0.0 { glass_pitch } else { glass_pitch / view.incidence_rad.cos() };
     let (slot, atlas_id, work, edge) = gpu.scoped(|| {
         gpu.with_multiscale(|multiscale, residue, queue| {
-            let mut work = multiscale.run(queue, residue, w.wipers, w.glass_uv_m, &ms, view)?;
-            let intensity = multiscale.view_buffer().ok_or("the multi-scale PSF has no output")?;
+            let mut work = multiscale.run(queue, residue, w.wipers, w.glass_uv_m, &ms, view, weights.as_deref())?;
+            // In colour the bake takes linear RGB, three values a sample.
+            let (intensity, channels) = match weights {
+                Some(_) => (multiscale.rgb_view_buffer(), 3),
+                None => (multiscale.view_buffer(), 1),
+            };
+            let intensity = intensity.ok_or("the multi-scale PSF has no output")?;
             // The bake's scale is the peak × pitch²: the brightest sample's
-            // share of the light, as the CPU's unit-sum PSF × its total.
+            // (in colour, channel's) share of the light, as the CPU's
+            // unit-sum PSF × its total.
             let (slot, atlas_id, baked) = atlas.with(gpu.device(), |atlas| {
                 let slot = atlas.reserve(queue, n as u32)?;
                 let job = BakeJob {
                     intensity,
                     offset: 0,
                     n: n as u32,
+                    channels,
                     core_half_width: 0,
                     taper: false,
                     scale_per_peak: (pitch * pitch) as f32,

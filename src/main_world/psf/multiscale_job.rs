@@ -148,11 +148,16 @@ fn edge_over_peak(grid: &GlareGrid) -> f32 {
 /// weighted by the source × colour-matching functions
 /// (`windshield_optics::spectral::rescale`).
 fn rescaled_xyz(grid: &GlareGrid, band: &Band, base_m: f64, spectrum: SourceSpectrumKind) -> (Vec<Vec<f64>>, [f64; 3]) {
+    let (xyz, total) = rescaled_xyz_of(&grid.psf_sr, grid.n, base_m, &colour_weights(band, spectrum));
+    (xyz.into(), total)
+}
+
+/// Each wavelength of `band` with its X, Y, Z weights for `spectrum`'s source.
+pub(crate) fn colour_weights(band: &Band, spectrum: SourceSpectrumKind) -> Vec<(f64, [f64; 3])> {
     let source = match spectrum {
         SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
         SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
         SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
     };
-    let (xyz, total) = rescaled_xyz_of(&grid.psf_sr, grid.n, base_m, &xyz_weights(band, &source));
-    (xyz.into(), total)
+    xyz_weights(band, &source)
 }
