@@ -98,8 +98,14 @@ pub struct GpuMultiScale {
     lambdas: wgpu::Buffer,
     /// Whether the last PSF was in colour.
     colour: bool,
-    plan: Option<Plan>,
+    /// The buffers and plans of the [`PLANS`] shapes used last, the last
+    /// PSF's at the end (sources widened to twice the reach alternate with
+    /// the others, and a plan is several MB of buffers and three FFT plans).
+    plans: Vec<Plan>,
 }
+
+/// Shapes whose buffers are kept.
+const PLANS: usize = 2;
 
 /// Whether the GPU computes `ms`'s PSF at `center_m` of `wipers` (see the
 /// module docs), with the streak directions it would use.
@@ -159,20 +165,20 @@ impl GpuMultiScale {
             load_dirs,
             lambdas: kernels.buffer(MAX_WAVELENGTHS * 32, U::STORAGE | U::COPY_DST, "windshield:multiscale:lambdas"),
             colour: false,
-            plan: None,
+            plans: Vec::new(),
         }
     }
 
     /// The buffer holding the last PSF's glare seen along the ray
     /// ([`GpuGlare::view_sr`]), `out_n`² f32, row-major.
     pub fn view_buffer(&self) -> Option<&wgpu::Buffer> {
-        self.plan.as_ref().map(|p| &p.view)
+        self.plans.last().map(|p| &p.view)
     }
 
     /// In colour, the buffer holding the last PSF's glare seen along the ray
     /// in linear Rec.709 ([`GpuGlare::rgb_view_sr`]), 3·`out_n`² f32.
     pub fn rgb_view_buffer(&self) -> Option<&wgpu::Buffer> {
-        self.plan.as_ref().filter(|_| self.colour).map(|p| &p.rgb_view)
+        self.plans.last().filter(|_| self.colour).map(|p| &p.rgb_view)
     }
 
     /// The buffer of the last PSF's scalars (f32: 4 the glare's share, 5
@@ -183,8 +189,10 @@ impl GpuMultiScale {
     }
 
     fn plan_for(&mut self, shape: Shape) -> Result<&Plan, String> {
-        if self.plan.as_ref().is_some_and(|p| p.shape == shape) {
-            return Ok(self.plan.as_ref().expect("checked"));
+        if let Some(i) = self.plans.iter().position(|p| p.shape == shape) {
+            let plan = self.plans.remove(i);
+            self.plans.push(plan);
+            return Ok(self.plans.last().expect("pushed"));
         }
         use wgpu::BufferUsages as U;
         let k = &self.kernels;
@@ -210,7 +218,7 @@ impl GpuMultiScale {
             (Some(along), Some(GpuLineFft::new(k, layout, first, second)?))
         };
         let f32_buffer = |len: usize, label| k.buffer(len.max(1) * 4, U::STORAGE | U::COPY_SRC | U::COPY_DST, label);
-        self.plan = Some(Plan {
+        let plan = Plan {
             shape,
             fft0,
             rows_a,
@@ -224,8 +232,12 @@ impl GpuMultiScale {
             view: f32_buffer(out_n * out_n, "windshield:multiscale:view"),
             xyz_glass: f32_buffer(4 * out_n * out_n, "windshield:multiscale:xyz_glass"),
             rgb_view: f32_buffer(3 * out_n * out_n, "windshield:multiscale:rgb_view"),
-        });
-        Ok(self.plan.as_ref().expect("made above"))
+        };
+        if self.plans.len() >= PLANS {
+            self.plans.remove(0);
+        }
+        self.plans.push(plan);
+        Ok(self.plans.last().expect("pushed"))
     }
 }
 
@@ -285,7 +297,7 @@ impl GpuMultiScale {
         params.wavelengths = (lambdas.len() / 2) as u32;
         let mut work = GpuWork { upload_bytes: residue.sync(queue, wipers)?, ..GpuWork::default() };
         self.plan_for(shape)?;
-        let plan = self.plan.as_ref().expect("planned above");
+        let plan = self.plans.last().expect("planned above");
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         work.upload_bytes += std::mem::size_of::<MsParams>() as u64;
         if !row_half.is_empty() {
@@ -407,7 +419,7 @@ impl GpuMultiScale {
     /// The last [`GpuMultiScale::run`]'s PSF, blocking on its readback (for
     /// tests and benchmarks: the plugin bakes it on the GPU instead).
     pub fn read_blocking(&self, queue: &wgpu::Queue) -> Result<GpuGlare, String> {
-        let plan = self.plan.as_ref().ok_or("no PSF has been run")?;
+        let plan = self.plans.last().ok_or("no PSF has been run")?;
         let n = plan.shape.out_n;
         let grid = (n * n * 4) as u64;
         let rgb = if self.colour { 3 * grid } else { 0 };
