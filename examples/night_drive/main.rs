@@ -53,6 +53,16 @@ pub enum MethodArg {
     Fresnel,
 }
 
+/// Where the PSFs are computed.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ComputeArg {
+    /// The GPU on a hardware adapter, the CPU on a software one.
+    Auto,
+    Cpu,
+    /// The GPU wherever its capability check passes (lavapipe included).
+    Gpu,
+}
+
 #[derive(Parser, Debug, Clone)]
 #[command(about = "A night drive through a wiper-streaked windshield")]
 pub struct Args {
@@ -86,6 +96,9 @@ pub struct Args {
     /// Patch samples per side (power of two, 64-2048; default: the preset's).
     #[arg(long)]
     pub patch: Option<u32>,
+    /// Where the PSFs are computed (default: the preset's, auto).
+    #[arg(long, value_enum)]
+    pub psf_compute: Option<ComputeArg>,
     /// How far a source's point on the glass may move before its PSF is
     /// recomputed, pupil diameters (0-4; default: the preset's, 0.25).
     #[arg(long)]
@@ -174,6 +187,12 @@ impl Args {
         }
         if let Some(n) = self.patch {
             w.patch_resolution = n;
+        }
+        match self.psf_compute {
+            Some(ComputeArg::Auto) => w.psf_compute = PsfCompute::Auto,
+            Some(ComputeArg::Cpu) => w.psf_compute = PsfCompute::Cpu,
+            Some(ComputeArg::Gpu) => w.psf_compute = PsfCompute::Gpu,
+            None => {}
         }
         if let Some(t) = self.glass_tolerance_pupils {
             // Validated with the rest of the Windshield when it is spawned.
