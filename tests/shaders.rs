@@ -112,6 +112,12 @@ fn uniform_structs_match_their_rust_mirrors() {
             sin_az,
             squash,
             wavelengths,
+            eye_age,
+            eye_pigment,
+            view_pitch_deg,
+            eye_min_r2,
+            source_xyz,
+            eye,
             dir
         ),
     );

@@ -310,6 +310,17 @@ struct MsParams {
     squash: f32,
     // Wavelengths rescaled into colour (0: monochrome).
     wavelengths: u32,
+    // The eye's own glare (CIE 146): 1 + (age/62.5)⁴, the pigmentation, the
+    // view's pitch in degrees, and the least squared radius (samples²) at
+    // 0.1° or more, the equation's range.
+    eye_age: f32,
+    eye_pigment: f32,
+    view_pitch_deg: f32,
+    eye_min_r2: u32,
+    // The source's own X, Y, Z (1, 1, 1 when monochrome): the eye scatters
+    // the source's colour. 1: the eye's glare is added.
+    source_xyz: vec3<f32>,
+    eye: u32,
     // Each streak direction, glass (u, v), in x and y.
     dir: array<vec4<f32>, 4>,
 }

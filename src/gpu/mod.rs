@@ -45,7 +45,7 @@ pub use glare_atlas::{AtlasSlot, GlareAtlas};
 pub use glare_bake::{BakeJob, GlareBaker};
 pub use glare_pass::GlareViewPass;
 pub use kernels::GpuKernels;
-pub use multiscale::{GpuGlare, GpuMultiScale, PendingEdge};
+pub use multiscale::{GpuGlare, GpuMultiScale, PendingEdge, Seen};
 pub use psf::GpuPsf;
 pub use residue::GpuResidue;
 pub use timestamps::{MaskTimes, PassTimes};

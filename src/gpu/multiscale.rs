@@ -10,8 +10,8 @@
 //! streak rows, the mean field removed or the clean pupil's Airy tail kept,
 //! the tent undone, the levels' weights, nothing beyond the reach; in
 //! colour the base wavelength's grid rescaled per wavelength into X, Y, Z
-//! (the optics crate's `spectral::rescale`); then the foreshortening, and
-//! in colour linear Rec.709. What it refuses, by name, so that the
+//! (the optics crate's `spectral::rescale`); then the foreshortening, the
+//! eye's own glare where asked for, and in colour linear Rec.709. What it refuses, by name, so that the
 //! caller keeps the CPU's PSF: the focused observer, glass whose residue
 //! names no streak direction where the reach needs more than level 0 (the
 //! CPU's averaged sub-patches), and a row count with a prime factor above 5.
@@ -29,8 +29,29 @@ use super::residue::{GpuResidue, MAX_WIPERS, exact_part};
 use super::work::GpuWork;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::{BLEND_START, CORE_HALF_WIDTH, MultiScale};
+use windshield_optics::straylight::Eye;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch::{PatchSampling, SampleGrid};
+
+/// How a PSF is seen: along which ray, in which colour, by which eye.
+#[derive(Debug, Clone, Copy)]
+pub struct Seen<'a> {
+    /// The ray through the raked glass (its foreshortening).
+    pub view: ObliqueView,
+    /// In colour, each wavelength (metres, the PSF's `wavelength_m` the
+    /// shortest) with its X, Y, Z weights (the optics crate's
+    /// `spectral::xyz_weights`); None: monochrome.
+    pub colour: Option<&'a [(f64, [f64; 3])]>,
+    /// The eye's own glare (CIE 146) added, as the plugin's `Windshield::eye_glare`.
+    pub eye: Option<Eye>,
+}
+
+impl Seen<'_> {
+    /// Along `view`, monochrome, no eye term.
+    pub fn along(view: ObliqueView) -> Self {
+        Seen { view, colour: None, eye: None }
+    }
+}
 
 /// Slots of the statistics buffer (`multiscale.wgsl` names them).
 const STATS: usize = 16;
@@ -242,10 +263,9 @@ impl GpuMultiScale {
 }
 
 impl GpuMultiScale {
-    /// Records and submits `ms`'s PSF at `center_m` of `wipers` seen along
-    /// `view`, in colour with `colour`'s wavelengths (each its wavelength,
-    /// metres, and its X, Y, Z weights, `ms.wavelength_m` the shortest: the
-    /// optics crate's `spectral::rescale`), its patches made by `residue` (shared with the device's other
+    /// Records and submits `ms`'s PSF at `center_m` of `wipers` as `seen`
+    /// (in colour by the optics crate's `spectral::rescale`), its patches
+    /// made by `residue` (shared with the device's other
     /// PSFs, so that the wiper state is uploaded once; the patches need
     /// their own submissions: a patch's
     /// parameters are written to the queue when it is encoded). Nothing is
@@ -260,11 +280,11 @@ impl GpuMultiScale {
         wipers: &WiperSystem,
         center_m: [f64; 2],
         ms: &MultiScale,
-        view: ObliqueView,
-        colour: Option<&[(f64, [f64; 3])]>,
+        seen: &Seen,
     ) -> Result<GpuWork, String> {
         let ms = ms.validate().map_err(|e| e.to_string())?;
-        let view = view.validate().map_err(|e| e.to_string())?;
+        let view = seen.view.validate().map_err(|e| e.to_string())?;
+        let colour = seen.colour;
         let max_index = (ms.out_n / 2 + 1) as f64;
         let lambdas: Vec<[f32; 4]> = colour
             .unwrap_or(&[])
@@ -295,6 +315,9 @@ impl GpuMultiScale {
         let shape = Shape { n0: ms.core_n, out_n: ms.out_n, m, k, dirs: dirs.len() };
         let (mut params, row_half) = ms_params(&ms, &edges, &dirs, (dx, m, dy), view);
         params.wavelengths = (lambdas.len() / 2) as u32;
+        if let Some(eye) = seen.eye {
+            add_eye(&mut params, &ms, view, eye, colour);
+        }
         let mut work = GpuWork { upload_bytes: residue.sync(queue, wipers)?, ..GpuWork::default() };
         self.plan_for(shape)?;
         let plan = self.plans.last().expect("planned above");
@@ -400,7 +423,14 @@ impl GpuMultiScale {
         passes.push((
             bind(
                 Kernel::MsForeshorten,
-                &[(0, &self.params), (8, &plan.glass), (9, &plan.view), (13, &plan.xyz_glass), (14, &plan.rgb_view)],
+                &[
+                    (0, &self.params),
+                    (2, &self.stats),
+                    (8, &plan.glass),
+                    (9, &plan.view),
+                    (13, &plan.xyz_glass),
+                    (14, &plan.rgb_view),
+                ],
             ),
             [side, side, 1],
         ));
@@ -451,6 +481,23 @@ impl GpuMultiScale {
             edge_over_peak: stats[6],
         })
     }
+}
+
+/// The eye's glare in `params` (see `MsParams`): the view's pitch, the
+/// squared radius where 0.1° starts as the CPU's test of each sample finds
+/// it, and the source's colour.
+fn add_eye(params: &mut MsParams, ms: &MultiScale, view: ObliqueView, eye: Eye, colour: Option<&[(f64, [f64; 3])]>) {
+    let glass_pitch = 2.0 * ms.reach_rad / ms.out_n as f64;
+    let pitch = if view.incidence_rad == 0.0 { glass_pitch } else { glass_pitch / view.incidence_rad.cos() };
+    let c2 = (ms.out_n / 2).pow(2);
+    let min_r2 = (0..=c2 + 1).find(|&r2| ((r2 as f64).sqrt() * pitch).to_degrees() >= 0.1).unwrap_or(c2 + 1);
+    let xyz = colour.map_or([1.0; 3], |c| c.iter().fold([0.0; 3], |s, (_, w)| [s[0] + w[0], s[1] + w[1], s[2] + w[2]]));
+    params.eye = 1;
+    params.eye_age = (1.0 + (eye.age_years / 62.5).powi(4)) as f32;
+    params.eye_pigment = eye.pigmentation as f32;
+    params.view_pitch_deg = pitch.to_degrees() as f32;
+    params.eye_min_r2 = min_r2 as u32;
+    params.source_xyz = xyz.map(|v| v as f32);
 }
 
 /// Records `passes` (pipeline, bind group, workgroups) in one compute pass.
@@ -534,7 +581,9 @@ fn ms_params(
         sin_az: sa as f32,
         squash: view.incidence_rad.cos() as f32,
         wavelengths: 0,
+        source_xyz: [1.0; 3],
         dir,
+        ..MsParams::default()
     };
     (params, row_half)
 }

@@ -438,7 +438,17 @@ fn ms_foreshorten(@builtin(global_invocation_id) id: vec3<u32>) {
         }
     }
     let i = u32(id.y) * u32(n) + u32(id.x);
-    let v = sum * (s * s);
+    var v = sum * (s * s);
+    // The eye's own glare (CIE 146) from 0.1° to the reach, of the light
+    // the pupil passes, in the source's colour (the plugin's multi-scale
+    // job on the CPU adds the same term here, on the view's grid).
+    let r2 = u32((i32(id.x) - n / 2) * (i32(id.x) - n / 2) + (i32(id.y) - n / 2) * (i32(id.y) - n / 2));
+    if msp.eye != 0u && r2 >= msp.eye_min_r2 && r2 <= u32((n / 2) * (n / 2)) {
+        let t = sqrt(f32(r2)) * msp.view_pitch_deg;
+        let p = msp.eye_pigment;
+        let psf = 10.0 / (t * t * t) + (5.0 / (t * t) + 0.1 * p / t) * msp.eye_age + 0.0025 * p;
+        v += psf * (stats[2] / stats[3]) * msp.source_xyz;
+    }
     if msp.wavelengths == 0u {
         view[i] = v.x;
         return;

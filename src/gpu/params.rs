@@ -390,6 +390,18 @@ pub struct MsParams {
     pub squash: f32,
     /// Wavelengths rescaled into colour (0: monochrome).
     pub wavelengths: u32,
+    /// The eye's glare: 1 + (age/62.5)⁴.
+    pub eye_age: f32,
+    /// The eye's glare: the pigmentation.
+    pub eye_pigment: f32,
+    /// The view's pitch, degrees.
+    pub view_pitch_deg: f32,
+    /// The least squared radius, samples², at 0.1° or more.
+    pub eye_min_r2: u32,
+    /// The source's own X, Y, Z (1, 1, 1 when monochrome).
+    pub source_xyz: [f32; 3],
+    /// 1: the eye's glare is added.
+    pub eye: u32,
     /// Each streak direction, glass (u, v), then two unused.
     pub dir: [[f32; 4]; 4],
 }

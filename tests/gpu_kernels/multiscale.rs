@@ -6,7 +6,7 @@
 //! rows), and seen through raked glass; and the refusals by name.
 
 use super::support::device;
-use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue};
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue, Seen};
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten_glare};
 use windshield_optics::multiscale::{MultiScale, multiscale_psf};
 use windshield_optics::wiper::WiperSystem;
@@ -37,7 +37,7 @@ fn check(
     label: &str,
 ) {
     let mut residue = GpuResidue::new(kernels);
-    let work = gpu.run(queue, &mut residue, wipers, center, ms, view, None).expect("runs on the GPU");
+    let work = gpu.run(queue, &mut residue, wipers, center, ms, &Seen::along(view)).expect("runs on the GPU");
     assert_eq!(work.readbacks, 0, "{label}: nothing read back");
     let got = gpu.read_blocking(queue).expect("reads back");
     let want = multiscale_psf(wipers, center, ms).expect("the CPU PSF");
@@ -110,7 +110,8 @@ fn gpu_multiscale_colour_matches_the_cpu() {
     for view in
         [ObliqueView::NORMAL, ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() }]
     {
-        let work = gpu.run(&queue, &mut residue, &wipers, center, &ms, view, Some(&weights)).expect("runs");
+        let seen = Seen { view, colour: Some(&weights), eye: None };
+        let work = gpu.run(&queue, &mut residue, &wipers, center, &ms, &seen).expect("runs");
         let got = gpu.read_blocking(&queue).expect("reads back");
         let base = multiscale_psf(&wipers, center, &ms).expect("the CPU PSF");
         let n = base.n;
@@ -139,6 +140,47 @@ fn gpu_multiscale_colour_matches_the_cpu() {
     }
 }
 
+/// With the eye's own glare (CIE 146, a 60-year-old's eye), monochrome and
+/// raked: the glass's glare seen along the ray plus the eye's term from
+/// 0.1° to the reach, of the light the pupil passes, within 1e-5 of the peak.
+#[test]
+fn gpu_multiscale_adds_the_eyes_glare_as_the_cpu_does() {
+    use windshield_optics::straylight::Eye;
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let center = wipers.default_patch_center_m();
+    let eye = Eye::try_new(60.0, 1.0).expect("an eye");
+    let view = ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() };
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let mut residue = GpuResidue::new(&kernels);
+    let ms = MultiScale::DEFAULT;
+    gpu.run(&queue, &mut residue, &wipers, center, &ms, &Seen { view, colour: None, eye: Some(eye) }).expect("runs");
+    let got = gpu.read_blocking(&queue).expect("reads back");
+    let base = multiscale_psf(&wipers, center, &ms).expect("the CPU PSF");
+    let n = base.n;
+    let (mut want, pitch) = foreshorten_glare(&base.psf_sr, n, base.angular_pitch_rad, view).expect("foreshortens");
+    let c = (n / 2) as f64;
+    let mut added = 0.0;
+    for (k, w) in want.iter_mut().enumerate() {
+        let theta = ((k / n) as f64 - c).hypot((k % n) as f64 - c) * pitch;
+        if theta.to_degrees() >= 0.1 && theta <= pitch * c {
+            let v = eye.psf_sr(theta.to_degrees()).expect("in range") * base.transmitted_fraction;
+            *w += v;
+            added += v;
+        }
+    }
+    let (err, at, peak) = worst_over_peak(&got.view_sr, &want);
+    println!(
+        "eye's glare: worst {err:.2e} × peak ({peak:.3e}) at ({}, {}); the eye adds {added:.3e} sr⁻¹ in all",
+        at / n,
+        at % n
+    );
+    assert!(err <= 1e-5, "eye's glare: off by {err:e} × peak at ({}, {})", at / n, at % n);
+    // The eye's term is there: the glare beside the streak, where the glass
+    // adds nothing, is the eye's.
+    assert!(added > 1e-3 * peak && got.view_sr.iter().filter(|v| **v > 0.0).count() > n * n / 2);
+}
+
 #[test]
 fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     let Some((kernels, queue)) = device() else { return };
@@ -148,26 +190,36 @@ fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     let center = wipers.default_patch_center_m();
     let normal = ObliqueView::NORMAL;
     let focused = MultiScale { observer_distance_m: 0.7, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &mut residue, &wipers, center, &focused, normal, None).expect_err("focused observer");
+    let err =
+        gpu.run(&queue, &mut residue, &wipers, center, &focused, &Seen::along(normal)).expect_err("focused observer");
     assert!(err.contains("observer_distance_m"), "{err}");
     let odd = MultiScale { line_rows: 7, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &mut residue, &wipers, center, &odd, normal, None).expect_err("7 rows");
+    let err = gpu.run(&queue, &mut residue, &wipers, center, &odd, &Seen::along(normal)).expect_err("7 rows");
     assert!(err.contains("line_rows = 7"), "{err}");
     let bad = MultiScale { out_n: 100, ..MultiScale::DEFAULT };
-    let err = gpu.run(&queue, &mut residue, &wipers, center, &bad, normal, None).expect_err("not a power of two");
+    let err =
+        gpu.run(&queue, &mut residue, &wipers, center, &bad, &Seen::along(normal)).expect_err("not a power of two");
     assert!(err.contains("out_n"), "{err}");
     // Beside the driver's pivot no blade has swept the glass.
     let pivot = wipers.wipers()[0].arm.pivot_m;
     let err = gpu
-        .run(&queue, &mut residue, &wipers, [pivot[0], 0.01], &MultiScale::DEFAULT, normal, None)
+        .run(&queue, &mut residue, &wipers, [pivot[0], 0.01], &MultiScale::DEFAULT, &Seen::along(normal))
         .expect_err("unstreaked");
     assert!(err.contains("streak"), "{err}");
     let none: &[(f64, [f64; 3])] = &[];
     let err = gpu
-        .run(&queue, &mut residue, &wipers, center, &MultiScale::DEFAULT, normal, Some(none))
+        .run(
+            &queue,
+            &mut residue,
+            &wipers,
+            center,
+            &MultiScale::DEFAULT,
+            &Seen { colour: Some(none), ..Seen::along(normal) },
+        )
         .expect_err("no colour");
     assert!(err.contains("0 wavelengths"), "{err}");
     // A refusal leaves the device able to run the next PSF.
-    gpu.run(&queue, &mut residue, &wipers, center, &MultiScale::DEFAULT, normal, None).expect("runs after refusals");
+    gpu.run(&queue, &mut residue, &wipers, center, &MultiScale::DEFAULT, &Seen::along(normal))
+        .expect("runs after refusals");
     assert!(gpu.read_blocking(&queue).expect("reads").glare_fraction > 0.0);
 }

@@ -218,6 +218,16 @@ fn gpu_colour_multiscale_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
     multiscale_slots_hold_the_cpus_glare(Windshield::BALANCED);
 }
 
+/// With the eye's own glare (a 60-year-old's, CIE 146) in colour.
+#[test]
+fn gpu_multiscale_psfs_with_the_eyes_glare_hold_the_cpus_glare() {
+    use bevy_windshield_diffraction::EyeGlare;
+    multiscale_slots_hold_the_cpus_glare(Windshield {
+        eye_glare: Some(EyeGlare { age_years: 60.0, pigmentation: 1.0 }),
+        ..Windshield::BALANCED
+    });
+}
+
 fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
     use bevy_windshield_diffraction::PerSourceDrawing;
     if !super::support::adapter_or_skip() {

@@ -6,20 +6,21 @@
 //! edge's brightness and the peak (16 bytes, never waited for), with which
 //! the CPU decides whether the source's reach must widen.
 //!
-//! Monochrome or in colour (one far field rescaled per wavelength), without
-//! the eye's own term, from the pupil's footprint, on streaked glass;
-//! everything else stays on the CPU ([`super::multiscale_job`]).
+//! Monochrome or in colour (one far field rescaled per wavelength), with or
+//! without the eye's own glare, from the pupil's footprint, on streaked
+//! glass; the focused observer and unstreaked glass stay on the CPU
+//! ([`super::multiscale_job`]).
 
 use super::gpu_support::GpuContext;
 use super::multiscale_job::{WideGlare, colour_weights, settings};
 use crate::gpu::multiscale::gpu_directions;
-use crate::gpu::{BakeJob, GpuWork};
+use crate::gpu::{BakeJob, GpuWork, Seen};
 use crate::maths::glare_psf::{AtlasHandle, GlarePsf, ResidentSlot};
 use std::sync::Arc;
 
 /// Whether the GPU computes `w`'s PSF (see the module docs).
 pub(crate) fn applies(w: &WideGlare) -> bool {
-    w.eye.is_none() && settings(w).is_ok_and(|(ms, _)| gpu_directions(w.wipers, w.glass_uv_m, &ms).is_ok())
+    settings(w).is_ok_and(|(ms, _)| gpu_directions(w.wipers, w.glass_uv_m, &ms).is_ok())
 }
 
 /// `w`'s PSF computed on the GPU and baked into a slot of `atlas` there.
@@ -34,7 +35,8 @@ pub(crate) fn resident_psf(w: &WideGlare, gpu: &GpuContext, atlas: &AtlasHandle)
     let pitch = if view.incidence_rad == 0.0 { glass_pitch } else { glass_pitch / view.incidence_rad.cos() };
     let (slot, atlas_id, work, edge) = gpu.scoped(|| {
         gpu.with_multiscale(|multiscale, residue, queue| {
-            let mut work = multiscale.run(queue, residue, w.wipers, w.glass_uv_m, &ms, view, weights.as_deref())?;
+            let seen = Seen { view, colour: weights.as_deref(), eye: w.eye };
+            let mut work = multiscale.run(queue, residue, w.wipers, w.glass_uv_m, &ms, &seen)?;
             // In colour the bake takes linear RGB, three values a sample.
             let (intensity, channels) = match weights {
                 Some(_) => (multiscale.rgb_view_buffer(), 3),
