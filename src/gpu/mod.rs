@@ -10,6 +10,7 @@
 //!   field ([`GpuPsf`]).
 //! - [`multiscale`]: the multi-scale far-field PSF from the wiper state
 //!   to the glare along the ray ([`GpuMultiScale`]).
+//! - [`pending_edge`]: a PSF's edge and peak read back without a wait ([`PendingEdge`]).
 //! - [`residue`]: a micro patch's transmittance from the wiper state
 //!   ([`GpuResidue`]), the same residue as the optics crate's CPU patch.
 //! - [`glare_atlas`]: the drawn glare PSFs in texture arrays on the GPU,
@@ -31,7 +32,9 @@ pub mod glare_bake;
 pub mod glare_pass;
 pub mod kernels;
 pub mod multiscale;
+mod multiscale_params;
 pub mod params;
+pub mod pending_edge;
 pub mod psf;
 mod readback;
 pub mod residue;
@@ -45,7 +48,8 @@ pub use glare_atlas::{AtlasSlot, GlareAtlas};
 pub use glare_bake::{BakeJob, GlareBaker};
 pub use glare_pass::GlareViewPass;
 pub use kernels::GpuKernels;
-pub use multiscale::{GpuGlare, GpuMultiScale, PendingEdge, Seen};
+pub use multiscale::{GpuGlare, GpuMultiScale, Seen};
+pub use pending_edge::PendingEdge;
 pub use psf::GpuPsf;
 pub use residue::GpuResidue;
 pub use timestamps::{MaskTimes, PassTimes};

@@ -2,7 +2,7 @@
 //! of the streak rows' lengths, a strided set of columns, and every radix
 //! alone; rel-L2 ≤ 2e-6, the bound of the power-of-two GPU FFT.
 
-use super::support::device;
+use super::support::{device, read_buffer};
 use bevy_windshield_diffraction::gpu::{GpuKernels, GpuLineFft, LineLayout};
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
@@ -30,22 +30,10 @@ fn run(kernels: &GpuKernels, queue: &wgpu::Queue, layout: LineLayout, input: &[C
     let data: Vec<[f32; 2]> = input.iter().map(|z| [z.re as f32, z.im as f32]).collect();
     queue.write_buffer(&a, 0, bytemuck::cast_slice(&data));
     let plan = GpuLineFft::new(kernels, layout, &a, &b).expect("plans");
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("test:readback"),
-        size: bytes,
-        usage: U::MAP_READ | U::COPY_DST,
-        mapped_at_creation: false,
-    });
     let mut encoder = device.create_command_encoder(&Default::default());
     plan.encode(&mut encoder);
-    encoder.copy_buffer_to_buffer(if plan.ends_in_second() { &b } else { &a }, 0, &readback, 0, bytes);
     queue.submit([encoder.finish()]);
-    let slice = readback.slice(..);
-    slice.map_async(wgpu::MapMode::Read, |r| r.expect("maps"));
-    device.poll(wgpu::PollType::wait_indefinitely()).expect("polls");
-    let out = bytemuck::pod_collect_to_vec(&slice.get_mapped_range());
-    readback.unmap();
-    out
+    read_buffer(kernels, queue, if plan.ends_in_second() { &b } else { &a }, bytes)
 }
 
 /// rustfft's forward transform of every line of `layout` in `x`.

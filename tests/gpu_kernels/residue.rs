@@ -5,7 +5,7 @@
 //! with a film's phase, and on oblique grids; what the bus carries, and the
 //! refusals.
 
-use super::support::device;
+use super::support::{device, read_buffer};
 use bevy_windshield_diffraction::gpu::GpuResidue;
 use windshield_optics::wiper::patch::{Film, PatchSampling, SampleGrid};
 use windshield_optics::wiper::{WiperMode, WiperSystem};
@@ -190,31 +190,6 @@ fn patches_the_gpu_cannot_evaluate_are_refused_by_name() {
     let thick = Film { thickness_m: 1e-3, index: 1.33 };
     let err = gpu.patch_blocking(&queue, &wipers, &layout, Some(thick), 550e-9).expect_err("too thick");
     assert!(err.contains("film_thickness_m"), "{err}");
-}
-
-/// The bytes of `buffer` (which must allow COPY_SRC), read back.
-fn read_buffer(
-    kernels: &bevy_windshield_diffraction::gpu::GpuKernels,
-    queue: &wgpu::Queue,
-    buffer: &wgpu::Buffer,
-    bytes: u64,
-) -> Vec<[f32; 2]> {
-    let device = kernels.device();
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("test:readback"),
-        size: bytes,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut encoder = device.create_command_encoder(&Default::default());
-    encoder.copy_buffer_to_buffer(buffer, 0, &readback, 0, bytes);
-    queue.submit([encoder.finish()]);
-    let slice = readback.slice(..);
-    slice.map_async(wgpu::MapMode::Read, |r| r.expect("maps"));
-    device.poll(wgpu::PollType::wait_indefinitely()).expect("polls");
-    let out = bytemuck::pod_collect_to_vec(&slice.get_mapped_range());
-    readback.unmap();
-    out
 }
 
 /// The whole mask on the GPU (patch, pupil, foreshortening, into the PSF's

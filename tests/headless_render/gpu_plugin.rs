@@ -135,25 +135,30 @@ fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
 /// tapered, over its peak) within the two f16 steps and the cos bound of
 /// the bake's own test, and its scale (τ × the peak's share of the light)
 /// the CPU's within 1e-5: the same glare, computed in two places.
+/// Steps `r` until its four sources have PSFs: the renderer, and each
+/// source's NDC x with its PSF, left to right.
+fn four_psfs(
+    mut r: HeadlessRenderer,
+) -> (HeadlessRenderer, Vec<(f32, std::sync::Arc<bevy_windshield_diffraction::GlarePsf>)>) {
+    for _ in 0..20 {
+        r.step().unwrap();
+        let world = r.world_mut();
+        let glare = world.query::<&VisibleGlare>().single(world).unwrap().clone();
+        if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
+            let mut out: Vec<_> = glare.sources.iter().map(|s| (s.ndc.x, s.psf.clone().unwrap())).collect();
+            out.sort_by(|a, b| a.0.total_cmp(&b.0));
+            return (r, out);
+        }
+    }
+    panic!("no PSFs after 20 frames");
+}
+
 #[test]
 fn baked_gpu_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let drawn = |compute: PsfCompute| {
-        let mut r = super::support::four_lights(compute);
-        for _ in 0..20 {
-            r.step().unwrap();
-            let world = r.world_mut();
-            let glare = world.query::<&VisibleGlare>().single(world).unwrap().clone();
-            if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
-                let mut out: Vec<_> = glare.sources.iter().map(|s| (s.ndc.x, s.psf.clone().unwrap())).collect();
-                out.sort_by(|a, b| a.0.total_cmp(&b.0));
-                return (r, out);
-            }
-        }
-        panic!("no PSFs after 20 frames");
-    };
+    let drawn = |compute: PsfCompute| four_psfs(super::support::four_lights(compute));
     let (_, cpu) = drawn(PsfCompute::Cpu);
     let (r, gpu) = drawn(PsfCompute::Gpu);
     for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
@@ -234,18 +239,7 @@ fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
         return;
     }
     let drawn = |compute: PsfCompute| {
-        let mut r = super::support::four_lights_through(compute, PerSourceDrawing::AtlasPass, preset.clone());
-        for _ in 0..20 {
-            r.step().unwrap();
-            let world = r.world_mut();
-            let glare = world.query::<&VisibleGlare>().single(world).unwrap().clone();
-            if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
-                let mut out: Vec<_> = glare.sources.iter().map(|s| (s.ndc.x, s.psf.clone().unwrap())).collect();
-                out.sort_by(|a, b| a.0.total_cmp(&b.0));
-                return (r, out);
-            }
-        }
-        panic!("no PSFs after 20 frames");
+        four_psfs(super::support::four_lights_through(compute, PerSourceDrawing::AtlasPass, preset.clone()))
     };
     let (_, cpu) = drawn(PsfCompute::Cpu);
     let (mut r, gpu) = drawn(PsfCompute::Gpu);

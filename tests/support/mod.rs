@@ -29,17 +29,7 @@ pub fn four_lights_drawn(
     compute: bevy_windshield_diffraction::PsfCompute,
     drawing: bevy_windshield_diffraction::PerSourceDrawing,
 ) -> test_utils::HeadlessRenderer {
-    four_lights_reaching(compute, drawing, 0.0)
-}
-
-/// [`four_lights_drawn`] with the glare's reach (0: the single window; the
-/// default's 0.1117 rad: the multi-scale PSF).
-pub fn four_lights_reaching(
-    compute: bevy_windshield_diffraction::PsfCompute,
-    drawing: bevy_windshield_diffraction::PerSourceDrawing,
-    glare_reach_rad: f32,
-) -> test_utils::HeadlessRenderer {
-    let shield = bevy_windshield_diffraction::Windshield { glare_reach_rad, ..Default::default() };
+    let shield = bevy_windshield_diffraction::Windshield { glare_reach_rad: 0.0, ..Default::default() };
     four_lights_through(compute, drawing, shield)
 }
 
@@ -69,4 +59,29 @@ pub fn four_lights_through(
 /// times its GPU passes).
 pub fn timestamps(r: &test_utils::HeadlessRenderer) -> bool {
     r.world().resource::<bevy::render::renderer::RenderDevice>().features().contains(wgpu::Features::TIMESTAMP_QUERY)
+}
+
+/// The complex samples of `buffer`'s first `bytes` (which must allow COPY_SRC), read back.
+pub fn read_buffer(
+    kernels: &bevy_windshield_diffraction::gpu::GpuKernels,
+    queue: &wgpu::Queue,
+    buffer: &wgpu::Buffer,
+    bytes: u64,
+) -> Vec<[f32; 2]> {
+    let device = kernels.device();
+    let readback = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("test:readback"),
+        size: bytes,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_buffer_to_buffer(buffer, 0, &readback, 0, bytes);
+    queue.submit([encoder.finish()]);
+    let slice = readback.slice(..);
+    slice.map_async(wgpu::MapMode::Read, |r| r.expect("maps"));
+    device.poll(wgpu::PollType::wait_indefinitely()).expect("polls");
+    let out = bytemuck::pod_collect_to_vec(&slice.get_mapped_range());
+    readback.unmap();
+    out
 }

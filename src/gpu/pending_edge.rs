@@ -1,0 +1,64 @@
+//! [`PendingEdge`]: a few of a PSF's scalars read back without a wait.
+
+use std::sync::{Arc, Mutex};
+
+/// A PSF's edge over its peak and its brightest sample along the ray
+/// (sr⁻¹), on their way back to the CPU without a wait: a 16-byte copy,
+/// mapped when the GPU has run it. The one readback a multi-scale PSF that
+/// stays on the GPU makes: the CPU widens the reach of a source whose
+/// streak is still visible at the edge of its drawing.
+pub struct PendingEdge {
+    device: wgpu::Device,
+    value: Arc<Mutex<Option<[f32; 2]>>>,
+}
+
+impl PendingEdge {
+    /// The values once they have arrived (the device is polled, never
+    /// waited for).
+    pub fn get(&self) -> Option<[f32; 2]> {
+        let ready = |v: &Self| *v.value.lock().unwrap_or_else(|e| e.into_inner());
+        ready(self).or_else(|| {
+            let _ = self.device.poll(wgpu::PollType::Poll);
+            ready(self)
+        })
+    }
+}
+
+impl std::fmt::Debug for PendingEdge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "PendingEdge({:?})", *self.value.lock().unwrap_or_else(|e| e.into_inner()))
+    }
+}
+
+impl PartialEq for PendingEdge {
+    fn eq(&self, o: &Self) -> bool {
+        Arc::ptr_eq(&self.value, &o.value)
+    }
+}
+
+impl PendingEdge {
+    /// Starts the readback of the two f32s at byte `offset` and `offset` + 12
+    /// of `source` (which must allow COPY_SRC): one 16-byte copy, mapped
+    /// when the GPU has run it, never waited for.
+    pub(crate) fn start(device: &wgpu::Device, queue: &wgpu::Queue, source: &wgpu::Buffer, offset: u64) -> Self {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("windshield:pending_edge"),
+            size: 16,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(source, offset, &buffer, 0, 16);
+        queue.submit([encoder.finish()]);
+        let value = Arc::new(Mutex::new(None));
+        let (into, mapped) = (value.clone(), buffer.clone());
+        buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            if r.is_ok() {
+                let v: [f32; 4] = bytemuck::pod_read_unaligned(&mapped.slice(..).get_mapped_range());
+                *into.lock().unwrap_or_else(|e| e.into_inner()) = Some([v[0], v[3]]);
+                mapped.unmap();
+            }
+        });
+        PendingEdge { device: device.clone(), value }
+    }
+}
