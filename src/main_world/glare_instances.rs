@@ -154,9 +154,14 @@ pub(crate) fn collect_glare_instances(
             };
             // Still visible where the drawing ends: a bright source's
             // streak. Ask for its PSF with the reach doubled. A PSF baked on
-            // the GPU brings its edge and peak back a frame or so later.
+            // the GPU brings its edge and peak back a frame or so later, or
+            // uses those of the source's latest measured one at its reach.
             let pitch = psf.angular_pitch_rad as f32;
-            let (edge_over_peak, scale) = match psf.edge_and_peak_sr() {
+            let measured = match psf.is_resident() {
+                true => psf.edge_and_peak_sr().or_else(|| cache.as_deref().and_then(|c| c.edge_and_peak_sr(s.entity))),
+                false => None,
+            };
+            let (edge_over_peak, scale) = match measured {
                 Some([edge, peak_sr]) => (edge, peak_sr * pitch * pitch),
                 None => (psf.edge_over_peak, g.psf_scale()),
             };

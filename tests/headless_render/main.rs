@@ -8,6 +8,7 @@ mod support;
 
 mod colour_and_cameras;
 mod gpu_plugin;
+mod gpu_readbacks;
 mod lifecycle;
 mod mask_upload;
 mod occlusion;

@@ -1,6 +1,7 @@
 //! The PSF cache of one windshield: per source, what its PSF was computed
 //! for, the PSF, and the task computing the next one.
 
+use crate::gpu::PendingEdge;
 use crate::maths::GlarePsf;
 use crate::settings::{PsfSettings, SourceSpectrumKind, Windshield};
 use bevy::platform::collections::{HashMap, HashSet};
@@ -41,6 +42,22 @@ pub(crate) struct SourceRecord {
     /// comes back gets a new record and a new generation, so that a batch
     /// started for the old one cannot hand it a PSF of old inputs.
     pub generation: u64,
+    /// How many times a wiper swept its glass point while it was in view.
+    pub sweeps: u32,
+    /// The reach and sweeps of the PSF being computed, and of the one held.
+    pub started: EdgeKey,
+    pub held: EdgeKey,
+    /// The latest measured edge and peak of a PSF baked on the GPU (see
+    /// [`PsfCache::edge_and_peak_sr`]).
+    pub edge: Option<(Arc<PendingEdge>, EdgeKey)>,
+}
+
+/// What a PSF's edge and peak were measured for: its reach's doublings and
+/// the sweeps of its glass point before it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(crate) struct EdgeKey {
+    pub reach_level: u8,
+    pub sweeps: u32,
 }
 
 /// Several sources' PSFs computed by one task, the GPU transforms batched.
@@ -123,6 +140,10 @@ impl PsfCache {
                 stale: true,
                 reach_level: 0,
                 generation: *next,
+                sweeps: 0,
+                started: EdgeKey::default(),
+                held: EdgeKey::default(),
+                edge: None,
             }
         });
         let inputs = PsfInputs { reach_level: record.reach_level, ..inputs };
@@ -155,6 +176,24 @@ impl PsfCache {
         }
     }
 
+    /// The edge over peak and the brightest sample (sr⁻¹) last measured for
+    /// `source`'s held PSF's reach, where its PSFs are baked on the GPU.
+    ///
+    /// A PSF that stays on the GPU brings these back only when it is the
+    /// first at its reach or since a wiper swept its glass point
+    /// ([`SourceRecord::measures_edge`]); the PSFs in between, as the
+    /// source moves along the glass, use the latest. Both are maxima over
+    /// speckle: between glass points a quarter pupil apart they vary by
+    /// tens of per cent, and their product (the edge's brightness) stayed
+    /// within a factor 3.2 over 30 cm of the built-in glass (multi-scale
+    /// default, every 5 mm), so the latest measurement judges the reach as
+    /// well as a new one would.
+    pub fn edge_and_peak_sr(&self, source: Entity) -> Option<[f32; 2]> {
+        let r = self.sources.get(&source)?;
+        let (edge, key) = r.edge.as_ref()?;
+        (key.reach_level == r.held.reach_level).then(|| edge.get()).flatten()
+    }
+
     /// Asks for `source`'s PSF again with its reach doubled, up to
     /// [`MAX_REACH_LEVEL`] (its next `track` marks it stale), when `drawn`
     /// is its latest PSF and nothing newer is being computed: the glare is
@@ -174,6 +213,17 @@ impl PsfCache {
 }
 
 impl SourceRecord {
+    /// The key of a PSF started now.
+    pub(crate) fn key(&self) -> EdgeKey {
+        EdgeKey { reach_level: self.inputs.reach_level, sweeps: self.sweeps }
+    }
+
+    /// Whether a PSF started now is to bring its edge and peak back: none
+    /// was measured at its reach since its glass point was last swept.
+    pub(crate) fn measures_edge(&self) -> bool {
+        self.edge.as_ref().is_none_or(|(_, k)| *k != self.key())
+    }
+
     /// Marks it stale when its inputs moved past the tolerances or its
     /// patch was swept.
     fn refresh(&mut self, inputs: PsfInputs, swept: bool, settings: &Windshield) {
@@ -183,6 +233,7 @@ impl SourceRecord {
             || self.inputs.spectrum != inputs.spectrum
             || self.inputs.settings != inputs.settings
             || self.inputs.reach_level != inputs.reach_level;
+        self.sweeps += swept as u32;
         if moved || swept {
             self.inputs = inputs;
             self.stale = true;

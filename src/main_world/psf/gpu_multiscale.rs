@@ -2,9 +2,11 @@
 //! computed from the wiper state there ([`crate::gpu::GpuMultiScale`], the
 //! optics crate's definition to f32 rounding) and baked into an atlas slot
 //! there, so that the glare pass draws it. The CPU's share is the patches'
-//! layouts, the uniforms and the submissions; what comes back is the
-//! edge's brightness and the peak (16 bytes, never waited for), with which
-//! the CPU decides whether the source's reach must widen.
+//! layouts, the uniforms and the submissions; what comes back, for the
+//! first PSF of a source at each reach and after each sweep of its glass
+//! point only, is the edge's brightness and the peak (16 bytes, never
+//! waited for), with which the CPU decides whether the source's reach must
+//! widen (`PsfCache::edge_and_peak_sr`).
 //!
 //! Monochrome or in colour (one far field rescaled per wavelength), with or
 //! without the eye's own glare, from the pupil's footprint, on streaked
@@ -24,7 +26,14 @@ pub(crate) fn applies(w: &WideGlare) -> bool {
 }
 
 /// `w`'s PSF computed on the GPU and baked into a slot of `atlas` there.
-pub(crate) fn resident_psf(w: &WideGlare, gpu: &GpuContext, atlas: &AtlasHandle) -> Result<GlarePsf, String> {
+/// With `measure_edge` its edge and peak are read back (16 bytes, without
+/// a wait); without, nothing is.
+pub(crate) fn resident_psf(
+    w: &WideGlare,
+    gpu: &GpuContext,
+    atlas: &AtlasHandle,
+    measure_edge: bool,
+) -> Result<GlarePsf, String> {
     let (ms, band) = settings(w).map_err(|e| e.to_string())?;
     let weights = band.as_ref().map(|b| colour_weights(b, w.spectrum));
     let view = w.view.validate().map_err(|e| e.to_string())?;
@@ -73,8 +82,8 @@ pub(crate) fn resident_psf(w: &WideGlare, gpu: &GpuContext, atlas: &AtlasHandle)
                 }
             })??;
             work += baked;
-            let edge = multiscale.read_edge_async(queue);
-            work += GpuWork { readbacks: 1, ..GpuWork::default() };
+            let edge = measure_edge.then(|| multiscale.read_edge_async(queue));
+            work += GpuWork { readbacks: measure_edge as u32, ..GpuWork::default() };
             Ok::<_, String>((slot, atlas_id, work, edge))
         })?
     })?;
@@ -86,7 +95,7 @@ pub(crate) fn resident_psf(w: &WideGlare, gpu: &GpuContext, atlas: &AtlasHandle)
         gpu_work: work,
         ffts: 2,
         resident: Some(Arc::new(ResidentSlot { atlas: atlas.clone(), atlas_id, slot })),
-        pending_edge: Some(Arc::new(edge)),
+        pending_edge: edge.map(Arc::new),
         ..psf
     })
 }

@@ -52,6 +52,9 @@ pub(crate) struct PsfJob {
     /// Where a PSF whose mask the GPU makes is baked on the GPU instead of
     /// read back (the glare pass draws it; None: read back).
     pub resident: Option<AtlasHandle>,
+    /// Whether a multi-scale PSF baked on the GPU reads its edge and peak
+    /// back (see `PsfCache::edge_and_peak_sr`).
+    pub measure_edge: bool,
 }
 
 impl PsfJob {
@@ -79,6 +82,7 @@ impl PsfJob {
             eye: settings.eye_glare.and_then(|e| Eye::try_new(e.age_years as f64, e.pigmentation as f64).ok()),
             gpu,
             resident: None,
+            measure_edge: true,
         }
     }
 
@@ -386,7 +390,7 @@ impl PsfJob {
         if let (Some(gpu), Some(atlas)) = (&self.gpu, &self.resident)
             && super::gpu_multiscale::applies(&wide)
         {
-            match super::gpu_multiscale::resident_psf(&wide, gpu, atlas) {
+            match super::gpu_multiscale::resident_psf(&wide, gpu, atlas, self.measure_edge) {
                 Ok(psf) => return Ok(psf),
                 Err(e) => gpu_error = Some(e),
             }

@@ -45,6 +45,10 @@ fn collect(
             if let Some(e) = &psf.gpu_error {
                 failures.push(format!("GPU PSF failed, computed on the CPU: {e}"));
             }
+            record.held = record.started;
+            if let Some(edge) = &psf.pending_edge {
+                record.edge = Some((edge.clone(), record.started));
+            }
             record.psf = Some(Arc::new(psf));
         }
         Err(e) => failures.push(format!("PSF of source {source}: {e}")),
@@ -131,7 +135,9 @@ pub(crate) fn compute_psfs(
                 // start as soon as it finishes, its result is shown meanwhile.
                 if round == 0 && record.stale && record.task.is_none() && !record.batched {
                     record.stale = false;
+                    record.started = record.key();
                     let mut job = PsfJob::new(settings, residue.wipers(), record.inputs, gpu.clone());
+                    job.measure_edge = record.measures_edge();
                     // The kernel (keyed by the camera) is never drawn by the pass.
                     job.resident = resident.clone().filter(|_| *source != shield);
                     stats.psfs_started += 1;
