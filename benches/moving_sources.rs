@@ -2,14 +2,15 @@
 //! a test): 16 oncoming lights that cross the glass every frame, so that
 //! each needs a new PSF each frame, rendered headless on whatever Vulkan
 //! adapter there is, with the PSF device set to the CPU and to the GPU, at
-//! the interactive and balanced presets and at the interactive preset with
-//! a single window (the PSFs the GPU path computes today: the multi-scale
-//! PSFs of the presets run on the CPU wherever `psf_compute` points), each
-//! drawn by the glare pass; the single window also with the older quads.
+//! the interactive and balanced presets (multi-scale PSFs) and at the
+//! interactive preset with a single window, each drawn by the glare pass;
+//! the single window also with the older quads.
 //!
 //! Per frame it reports the median of `WindshieldStats::cpu_time_s` (all
 //! the plugin's CPU time: systems in both worlds and PSF jobs, thread CPU
-//! time), and the means of the GPU readbacks, bytes uploaded, compute
+//! time), and the means of the GPU readbacks (over all frames, and over
+//! the second half alone: a GPU multi-scale PSF reads its edge back only as
+//! its source's first at a reach), bytes uploaded, compute
 //! dispatches, PSFs finished (and of those on the GPU) and the GPU time of
 //! the PSF passes where the adapter has timestamp queries, and the median
 //! wall time of the whole frame (Bevy's systems and the GPU's work
@@ -62,6 +63,7 @@ struct Row {
     wall_ms: f64,
     cpu_ms: f64,
     readbacks: f64,
+    late_readbacks: f64,
     upload_kib: f64,
     dispatches: f64,
     psfs: f64,
@@ -93,8 +95,9 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerS
     }
     let (mut cpu, mut readbacks, mut upload, mut dispatches, mut psfs, mut on_gpu, mut gpu_s) =
         (Vec::new(), 0, 0, 0, 0, 0, 0.0);
+    let mut late_readbacks = 0;
     let mut wall = Vec::new();
-    for _ in 0..frames {
+    for frame in 0..frames {
         let start = std::time::Instant::now();
         if let Err(e) = r.step() {
             eprintln!("{name}: {e}");
@@ -105,6 +108,9 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerS
         let Ok(s) = world.query::<&WindshieldStats>().single(world) else { continue };
         cpu.push(s.cpu_time_s as f64);
         readbacks += s.gpu_readbacks;
+        if frame >= frames / 2 {
+            late_readbacks += s.gpu_readbacks;
+        }
         upload += s.gpu_upload_bytes;
         dispatches += s.gpu_dispatches;
         psfs += s.psfs_completed;
@@ -119,6 +125,7 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerS
         wall_ms: 1e3 * median(wall),
         cpu_ms: 1e3 * median(cpu),
         readbacks: per(readbacks),
+        late_readbacks: late_readbacks as f64 / (frames - frames / 2).max(1) as f64,
         upload_kib: per(upload) / 1024.0,
         dispatches: per(dispatches),
         psfs: per(psfs),
@@ -151,12 +158,12 @@ fn main() {
     println!("{SOURCES} sources crossing the glass every frame, {frames} frames each, per frame:");
     println!();
     println!(
-        "| preset | PSF device | drawn by | CPU time ms (median) | frame wall ms (median) | PSFs | on GPU | readbacks | upload KiB | dispatches | GPU PSF passes ms |"
+        "| preset | PSF device | drawn by | CPU time ms (median) | frame wall ms (median) | PSFs | on GPU | readbacks | readbacks, 2nd half | upload KiB | dispatches | GPU PSF passes ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {:?} | {:?} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
+            "| {} | {:?} | {:?} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
             r.name,
             r.device,
             r.drawing,
@@ -165,6 +172,7 @@ fn main() {
             r.psfs,
             r.on_gpu,
             r.readbacks,
+            r.late_readbacks,
             r.upload_kib,
             r.dispatches,
             r.gpu_ms

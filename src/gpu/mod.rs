@@ -24,6 +24,7 @@
 //! - [`timestamps`]: named timestamp pairs and the pass times read from them.
 //! - [`work`]: readbacks, uploaded bytes and dispatches of a piece of work.
 
+mod bind_cache;
 pub mod convolution;
 pub mod fft;
 pub mod fft_mixed;

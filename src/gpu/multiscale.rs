@@ -20,6 +20,7 @@
 //! layouts (a few hundred trigonometric calls), the rows' chords, and the
 //! uniforms (about 1 KiB a PSF).
 
+use super::bind_cache::BindCache;
 use super::fft::GpuFft2;
 use super::fft_mixed::{GpuLineFft, LineLayout, radices};
 use super::kernels::{GpuKernels, Kernel};
@@ -125,6 +126,9 @@ pub struct GpuMultiScale {
     /// PSF's at the end (sources widened to twice the reach alternate with
     /// the others, and a plan is several MB of buffers and three FFT plans).
     plans: Vec<Plan>,
+    /// The passes' bind groups, made once for the plans kept (see
+    /// [`BindCache`]); forgotten when a plan is dropped.
+    binds: BindCache,
 }
 
 /// Shapes whose buffers are kept.
@@ -189,6 +193,7 @@ impl GpuMultiScale {
             lambdas: kernels.buffer(MAX_WAVELENGTHS * 32, U::STORAGE | U::COPY_DST, "windshield:multiscale:lambdas"),
             colour: false,
             plans: Vec::new(),
+            binds: BindCache::default(),
         }
     }
 
@@ -258,6 +263,7 @@ impl GpuMultiScale {
         };
         if self.plans.len() >= PLANS {
             self.plans.remove(0);
+            self.binds.clear();
         }
         self.plans.push(plan);
         Ok(self.plans.last().expect("pushed"))
@@ -338,10 +344,9 @@ impl GpuMultiScale {
         let device = kernels.device();
         let n0 = ms.core_n as u32;
         let groups = |count: usize| [(count as u32).div_ceil(256), 1, 1];
-        let bind = |kernel: Kernel, buffers: &[(u32, &wgpu::Buffer)]| {
-            let pipeline = kernels.compute(kernel);
-            let group = kernels.bind_buffers(&pipeline.get_bind_group_layout(0), "windshield:multiscale", buffers);
-            (pipeline, group)
+        let binds = &mut self.binds;
+        let mut bind = |kernel: Kernel, buffers: &[(u32, &wgpu::Buffer)]| {
+            (kernels.compute(kernel), binds.get(kernels, kernel, "windshield:multiscale", buffers))
         };
 
         // Level 0: the pupil's patch × disc, its statistics, the mean

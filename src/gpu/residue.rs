@@ -24,6 +24,7 @@
 //! sample's own cell, so its terms stay near H²/2, not near the 10⁵-cell
 //! running integrals the CPU's f64 tables hold.
 
+use super::bind_cache::BindCache;
 use super::kernels::{GpuKernels, Kernel};
 use super::params::{MaskParams, ResidueParams, ResidueWiper};
 use super::readback::read_back;
@@ -59,6 +60,9 @@ pub struct GpuResidue {
     readback: Option<(wgpu::Buffer, usize)>,
     /// Each pass's timestamps, where asked for and the device has them.
     timer: Option<Timestamps>,
+    /// The passes' bind groups (see [`BindCache`]), forgotten when a buffer
+    /// they bind is replaced.
+    binds: BindCache,
 }
 
 impl GpuResidue {
@@ -85,6 +89,7 @@ impl GpuResidue {
             last_grid: None,
             readback: None,
             timer: None,
+            binds: BindCache::default(),
         }
     }
 
@@ -140,6 +145,7 @@ impl GpuResidue {
                 ));
             }
             let buffer = self.kernels.buffer(size, U::STORAGE | U::COPY_DST, "windshield:residue:blade_cells");
+            self.binds.clear();
             queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&cells));
             bytes += size as u64;
             self.blades = Some((buffer, wipers.wipers().iter().map(|w| w.blade.clone()).collect(), offsets));
@@ -156,7 +162,10 @@ impl GpuResidue {
             let size = (words.len().max(1) * 16) as u64;
             let buffer = match self.chatter.take() {
                 Some((b, _)) if b.size() >= size => b,
-                _ => self.kernels.buffer(size as usize, U::STORAGE | U::COPY_DST, "windshield:residue:chatter"),
+                _ => {
+                    self.binds.clear();
+                    self.kernels.buffer(size as usize, U::STORAGE | U::COPY_DST, "windshield:residue:chatter")
+                }
             };
             if !words.is_empty() {
                 queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&words));
@@ -213,18 +222,21 @@ impl GpuResidue {
         if self.out.as_ref().is_none_or(|(_, cap)| *cap < samples) {
             let b = self.kernels.buffer(samples * 8, U::STORAGE | U::COPY_SRC, "windshield:residue:patch");
             self.out = Some((b, samples));
+            self.binds.clear();
         }
         let out = &self.out.as_ref().expect("made above").0;
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let k = &self.kernels;
         let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
-        let g_tables = k.bind_buffers(
-            &tables.get_bind_group_layout(0),
+        let g_tables = self.binds.get(
+            k,
+            Kernel::ResidueTables,
             "windshield:residue:tables",
             &[(0, &self.params), (2, chatter_buffer), (3, &self.tables)],
         );
-        let g_samples = k.bind_buffers(
-            &samples_pass.get_bind_group_layout(0),
+        let g_samples = self.binds.get(
+            k,
+            Kernel::ResidueSamples,
             "windshield:residue:samples",
             &[(0, &self.params), (1, blade_buffer), (3, &self.tables), (4, out)],
         );
@@ -313,8 +325,9 @@ impl GpuResidue {
         queue.write_buffer(&self.mask_params, 0, bytemuck::bytes_of(&params));
         let k = &self.kernels;
         let pipeline = k.compute(Kernel::PupilForeshorten);
-        let group = k.bind_buffers(
-            &pipeline.get_bind_group_layout(0),
+        let group = self.binds.get(
+            k,
+            Kernel::PupilForeshorten,
             "windshield:residue:pupil",
             &[(4, out), (5, target), (6, &self.mask_params)],
         );
