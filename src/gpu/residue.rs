@@ -49,8 +49,9 @@ pub struct GpuResidue {
     /// they were made from (kept, so that `shares_tables_with` can never
     /// compare against a freed table).
     blades: Option<(wgpu::Buffer, Vec<BladeProfile>, Vec<u32>)>,
-    /// Every wiper's chatter terms, one after another, and what they were.
-    chatter: Option<(wgpu::Buffer, Vec<Vec<ChatterTerm>>)>,
+    /// Every wiper's chatter terms, one after another, what they were, and
+    /// the history revision they were made from.
+    chatter: Option<(wgpu::Buffer, Vec<Vec<ChatterTerm>>, u64)>,
     tables: wgpu::Buffer,
     /// The last patch's samples (vec2<f32> each) with the buffer's
     /// capacity in samples, and a readback copy.
@@ -150,8 +151,20 @@ impl GpuResidue {
             bytes += size as u64;
             self.blades = Some((buffer, wipers.wipers().iter().map(|w| w.blade.clone()).collect(), offsets));
         }
+        // The same history as last time (a clone of the same system, no
+        // stroke since): the same terms, not rebuilt.
+        let revision = wipers.history_revision();
+        if let Some((_, _, kept)) = &self.chatter
+            && *kept == revision
+        {
+            return Ok(bytes);
+        }
         let terms: Vec<Vec<ChatterTerm>> = (0..wipers.wipers().len()).map(|w| wipers.chatter_terms(w)).collect();
-        if self.chatter.as_ref().is_none_or(|(_, old)| *old != terms) {
+        if let Some((_, old, kept)) = &mut self.chatter
+            && *old == terms
+        {
+            *kept = revision;
+        } else {
             let words: Vec<[u32; 4]> = terms
                 .iter()
                 .flatten()
@@ -161,7 +174,7 @@ impl GpuResidue {
             // no terms, and one unused word stands in.
             let size = (words.len().max(1) * 16) as u64;
             let buffer = match self.chatter.take() {
-                Some((b, _)) if b.size() >= size => b,
+                Some((b, _, _)) if b.size() >= size => b,
                 _ => {
                     self.binds.clear();
                     self.kernels.buffer(size as usize, U::STORAGE | U::COPY_DST, "windshield:residue:chatter")
@@ -171,7 +184,7 @@ impl GpuResidue {
                 queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&words));
                 bytes += (words.len() * 16) as u64;
             }
-            self.chatter = Some((buffer, terms));
+            self.chatter = Some((buffer, terms, revision));
         }
         Ok(bytes)
     }
@@ -197,7 +210,7 @@ impl GpuResidue {
         film: Option<Film>,
         wavelength_m: f64,
     ) -> Result<GpuWork, String> {
-        let (Some((blade_buffer, blades, offsets)), Some((chatter_buffer, terms))) = (&self.blades, &self.chatter)
+        let (Some((blade_buffer, blades, offsets)), Some((chatter_buffer, terms, _))) = (&self.blades, &self.chatter)
         else {
             return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
         };

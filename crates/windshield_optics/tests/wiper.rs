@@ -419,3 +419,35 @@ fn the_patch_layout_model_reproduces_the_micro_patch() {
     // hash_unit is the chatter's hash: the stated model names it.
     assert_eq!(value_noise(9, 2.0), hash_unit(9, 2));
 }
+
+/// Equal history revisions mean equal histories: a clone keeps its
+/// system's revision until either completes a stroke; every completed
+/// stroke and every new system takes a new one, while motion within a
+/// stroke keeps it.
+#[test]
+fn the_history_revision_changes_with_each_completed_stroke_only() {
+    let mut glass = WiperSystem::night_after_rain(3);
+    let other = WiperSystem::night_after_rain(3);
+    assert_ne!(glass.history_revision(), other.history_revision(), "two systems, two revisions");
+    let copy = glass.clone();
+    assert_eq!(copy.history_revision(), glass.history_revision());
+    glass.set_mode(WiperMode::High).unwrap();
+    let (mut changes, mut strokes) = (0, 0);
+    let mut last =
+        (glass.history_revision(), (0..glass.wipers().len()).map(|w| glass.chatter_terms(w)).collect::<Vec<_>>());
+    for _ in 0..600 {
+        glass.advance(1.0 / 60.0);
+        let now =
+            (glass.history_revision(), (0..glass.wipers().len()).map(|w| glass.chatter_terms(w)).collect::<Vec<_>>());
+        if now.0 == last.0 {
+            assert_eq!(now.1, last.1, "the same revision, the same chatter terms");
+        } else {
+            changes += 1;
+        }
+        strokes += (now.1 != last.1) as usize;
+        last = now;
+    }
+    assert!(strokes > 0, "ten seconds of wiping complete strokes");
+    assert_eq!(changes, strokes, "a new revision for each change of the history, and only then");
+    assert_ne!(copy.history_revision(), glass.history_revision(), "the clone kept the old one");
+}

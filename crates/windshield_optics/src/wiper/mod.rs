@@ -160,6 +160,14 @@ pub struct WiperSystem {
     next_index: u64,
     pub(crate) history: VecDeque<Stroke>,
     seed: u64,
+    /// See [`WiperSystem::history_revision`].
+    history_revision: u64,
+}
+
+/// The next [`WiperSystem::history_revision`]: unique in the process.
+fn next_history_revision() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 impl WiperSystem {
@@ -186,7 +194,18 @@ impl WiperSystem {
             next_index: 0,
             history: VecDeque::new(),
             seed,
+            history_revision: next_history_revision(),
         })
+    }
+
+    /// A number that two systems share only where one is a clone of the
+    /// other and neither has completed a stroke since: a new one, unique in
+    /// the process, is taken at construction and at every completed stroke.
+    /// Equal revisions mean equal stroke histories (and so equal
+    /// [`WiperSystem::chatter_terms`]), so that a cache of what the history
+    /// determines can skip rebuilding it; unequal ones say nothing.
+    pub fn history_revision(&self) -> u64 {
+        self.history_revision
     }
 
     /// The driver's wiper of a left-hand-drive car on a 1.4 m × 0.75 m glass.
@@ -306,6 +325,7 @@ impl WiperSystem {
     }
 
     fn push_history(&mut self, s: Stroke) {
+        self.history_revision = next_history_revision();
         self.history.push_back(s);
         if self.history.len() > MAX_HISTORY {
             self.history.pop_front();
