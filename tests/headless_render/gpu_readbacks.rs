@@ -71,11 +71,11 @@ fn step(r: &mut HeadlessRenderer) -> (WindshieldStats, Vec<usize>) {
 }
 
 #[test]
-fn moving_sources_read_nothing_back_once_each_is_measured_at_its_reach() {
+fn moving_sources_read_nothing_back_until_a_wiper_sweeps_their_glass_points() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let (mut r, _) = moving_lights();
+    let (mut r, camera) = moving_lights();
     // Warm-up: every source measured at its reach, the bright one's
     // doubled once (a widened PSF is measured again).
     let mut warm = 0;
@@ -104,21 +104,10 @@ fn moving_sources_read_nothing_back_once_each_is_measured_at_its_reach() {
     // A replaced PSF's slot is freed: the atlas holds the drawn PSFs and
     // those of the frames the render world is behind, not a hundred frames'.
     assert!(most_slots <= 12, "atlas slots in use: {most_slots}");
-}
 
-#[test]
-fn a_wiper_sweeping_the_sources_glass_points_measures_their_edges_again() {
-    if !super::support::adapter_or_skip() {
-        return;
-    }
-    let (mut r, camera) = moving_lights();
-    for _ in 0..40 {
-        if step(&mut r).0.gpu_readbacks == 0 && step(&mut r).0.gpu_readbacks == 0 {
-            break;
-        }
-    }
-    let parked: usize = (0..10).map(|_| step(&mut r).0.gpu_readbacks).sum();
-    assert_eq!(parked, 0, "no sweep, no readback");
+    // The wipers start (one test, not two side by side: each runs the GPU
+    // path on lavapipe for minutes, and the other headless tests share the
+    // machine's two cores).
     let world = r.world_mut();
     world.spawn(Wiper { mode: WiperMode::High, ..Wiper::driver(camera) });
     world.spawn(Wiper { mode: WiperMode::High, ..Wiper::passenger(camera) });

@@ -32,17 +32,19 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
         let world = r.world_mut();
         let (glare, s) = world.query::<(&VisibleGlare, &WindshieldStats)>().single(world).unwrap();
         add(&mut warm, s);
-        // Drawn, then at least two frames more, until two frames in a row
+        // Drawn, then at least two frames more, until four frames in a row
         // ask nothing of the GPU: the render world runs on its own thread,
-        // one frame behind or, on a slow software adapter, more, so the
-        // slots' fill and the instances' first write can land late. Work
-        // that recurs never lets two frames in a row pass quietly, and the
+        // one frame behind or, on a slow software adapter shared with the
+        // other tests, more, so the slots' fill and the instances' last
+        // write can land late (two quiet frames were once not enough: an
+        // instance write, 272 bytes, fell in the ten frames below). Work
+        // that recurs never lets four frames in a row pass quietly, and the
         // ten frames below still count every byte.
         if drawn {
             after += 1;
             let nothing = s.gpu_readbacks == 0 && s.gpu_dispatches == 0 && s.gpu_upload_bytes == 0;
             quiet = if nothing { quiet + 1 } else { 0 };
-            if after >= 2 && quiet >= 2 {
+            if after >= 2 && quiet >= 4 {
                 break;
             }
         }
