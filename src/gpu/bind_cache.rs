@@ -2,10 +2,12 @@
 //!
 //! A PSF's passes bind the same buffers every time its plan runs (the
 //! plan's own, its owner's uniforms, the residue's patch), and making a
-//! bind group is most of what encoding a pass costs the CPU: wgpu validates
-//! it and the driver allocates and writes a descriptor set. Measured on
-//! lavapipe, the bind groups were about 45 % of the CPU time of recording a
-//! multi-scale PSF (`benches/gpu_multiscale.rs`, a profile of its calls).
+//! bind group costs the CPU a validation in wgpu and a descriptor set in the
+//! driver. Kept, they cut the CPU time of recording a multi-scale PSF on
+//! lavapipe from 0.97 to 0.77 ms (`benches/gpu_multiscale.rs`). A hit
+//! allocates its key (a few buffer handles); searching the entries in order
+//! instead, which allocates nothing, measured slower (0.78–0.87 against
+//! 0.69–0.79 ms, two runs each, back to back).
 
 use super::kernels::{GpuKernels, Kernel};
 use std::collections::HashMap;

@@ -157,10 +157,10 @@ pub(crate) fn collect_glare_instances(
             // the GPU brings its edge and peak back a frame or so later, or
             // uses those of the source's latest measured one at its reach.
             let pitch = psf.angular_pitch_rad as f32;
-            let measured = match psf.is_resident() {
-                true => psf.edge_and_peak_sr().or_else(|| cache.as_deref().and_then(|c| c.edge_and_peak_sr(s.entity))),
-                false => None,
-            };
+            let measured = psf
+                .is_resident()
+                .then(|| psf.edge_and_peak_sr().or_else(|| cache.as_deref()?.edge_and_peak_sr(s.entity)))
+                .flatten();
             let (edge_over_peak, scale) = match measured {
                 Some([edge, peak_sr]) => (edge, peak_sr * pitch * pitch),
                 None => (psf.edge_over_peak, g.psf_scale()),

@@ -233,7 +233,7 @@ impl SourceRecord {
             || self.inputs.spectrum != inputs.spectrum
             || self.inputs.settings != inputs.settings
             || self.inputs.reach_level != inputs.reach_level;
-        self.sweeps += swept as u32;
+        self.sweeps = self.sweeps.wrapping_add(swept as u32);
         if moved || swept {
             self.inputs = inputs;
             self.stale = true;
