@@ -17,7 +17,7 @@
 //! `cargo bench --bench gpu_psf` (any Vulkan adapter; lavapipe runs it on
 //! the CPU, where only the split across passes means something).
 
-use bevy_windshield_diffraction::gpu::{GpuKernels, GpuPsf, GpuResidue, MaskTimes, PassTimes};
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuPsf, GpuResidue, MaskTimes, ParamStage, PassTimes};
 use bevy_windshield_diffraction::windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
 use std::time::Instant;
 
@@ -129,10 +129,11 @@ fn masks_on_the_gpu(kernels: &GpuKernels, queue: &wgpu::Queue) {
         for _ in 0..12 {
             let t = Instant::now();
             let mut encoder = kernels.device().create_command_encoder(&Default::default());
-            residue.encode(queue, &mut encoder, &layout, None, 550e-9).unwrap();
-            residue.encode_pupil_mask(queue, &mut encoder, n, view, plan.mask_buffer(), 0).unwrap();
+            let mut stage = ParamStage::new(kernels);
+            residue.encode(&mut stage, &mut encoder, &layout, None, 550e-9).unwrap();
+            residue.encode_pupil_mask(&mut stage, &mut encoder, n, view, plan.mask_buffer(), 0).unwrap();
             residue.resolve_timestamps(&mut encoder);
-            queue.submit([encoder.finish()]);
+            stage.submit(queue, [encoder.finish()]);
             kernels.device().poll(wgpu::PollType::wait_indefinitely()).unwrap();
             wall.push(t.elapsed().as_secs_f64());
             times.extend(residue.read_times_blocking().unwrap());

@@ -21,7 +21,9 @@
 //!
 //! `cargo bench --bench moving_sources` (lavapipe runs the GPU's work on
 //! the CPU: its counts mean what they say, its times do not). Options:
-//! `FRAMES=N` (default 20).
+//! `FRAMES=N` (default 20); `ONLY=text` runs only the rows whose
+//! `preset/device/drawing` (as in `balanced/Gpu/AtlasPass`) contains it,
+//! for a profiler.
 
 use bevy::camera::RenderTarget;
 use bevy::prelude::*;
@@ -62,6 +64,8 @@ struct Row {
     drawing: PerSourceDrawing,
     wall_ms: f64,
     cpu_ms: f64,
+    psf_cpu_ms: f64,
+    occlusion_ms: f64,
     readbacks: f64,
     late_readbacks: f64,
     upload_kib: f64,
@@ -97,6 +101,7 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerS
         (Vec::new(), 0, 0, 0, 0, 0, 0.0);
     let mut late_readbacks = 0;
     let mut wall = Vec::new();
+    let (mut psf_cpu, mut occlusion) = (Vec::new(), Vec::new());
     for frame in 0..frames {
         let start = std::time::Instant::now();
         if let Err(e) = r.step() {
@@ -107,6 +112,8 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerS
         let world = r.world_mut();
         let Ok(s) = world.query::<&WindshieldStats>().single(world) else { continue };
         cpu.push(s.cpu_time_s as f64);
+        psf_cpu.push(s.psf_cpu_time_s as f64);
+        occlusion.push(s.occlusion_time_s as f64);
         readbacks += s.gpu_readbacks;
         if frame >= frames / 2 {
             late_readbacks += s.gpu_readbacks;
@@ -124,6 +131,8 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerS
         drawing,
         wall_ms: 1e3 * median(wall),
         cpu_ms: 1e3 * median(cpu),
+        psf_cpu_ms: 1e3 * median(psf_cpu),
+        occlusion_ms: 1e3 * median(occlusion),
         readbacks: per(readbacks),
         late_readbacks: late_readbacks as f64 / (frames - frames / 2).max(1) as f64,
         upload_kib: per(upload) / 1024.0,
@@ -146,28 +155,37 @@ fn main() {
         ("balanced", Windshield::BALANCED),
         ("interactive, single window", single.clone()),
     ];
+    let only = std::env::var("ONLY").unwrap_or_default();
     let mut rows = Vec::new();
+    let mut plan = Vec::new();
     for (name, preset) in configs {
         for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
-            rows.push(run(name, preset.clone(), device, PerSourceDrawing::AtlasPass, frames));
+            plan.push((name, preset.clone(), device, PerSourceDrawing::AtlasPass));
         }
     }
     for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
-        rows.push(run("interactive, single window", single.clone(), device, PerSourceDrawing::Quads, frames));
+        plan.push(("interactive, single window", single.clone(), device, PerSourceDrawing::Quads));
+    }
+    for (name, preset, device, drawing) in plan {
+        if format!("{name}/{device:?}/{drawing:?}").contains(only.as_str()) {
+            rows.push(run(name, preset, device, drawing, frames));
+        }
     }
     println!("{SOURCES} sources crossing the glass every frame, {frames} frames each, per frame:");
     println!();
     println!(
-        "| preset | PSF device | drawn by | CPU time ms (median) | frame wall ms (median) | PSFs | on GPU | readbacks | readbacks, 2nd half | upload KiB | dispatches | GPU PSF passes ms |"
+        "| preset | PSF device | drawn by | CPU time ms (median) | of which PSF jobs ms | occlusion ms | frame wall ms (median) | PSFs | on GPU | readbacks | readbacks, 2nd half | upload KiB | dispatches | GPU PSF passes ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {:?} | {:?} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
+            "| {} | {:?} | {:?} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
             r.name,
             r.device,
             r.drawing,
             r.cpu_ms,
+            r.psf_cpu_ms,
+            r.occlusion_ms,
             r.wall_ms,
             r.psfs,
             r.on_gpu,

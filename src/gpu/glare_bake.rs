@@ -12,6 +12,7 @@
 
 use super::glare_atlas::{AtlasSlot, GlareAtlas};
 use super::kernels::{GpuKernels, Kernel};
+use super::param_stage::ParamStage;
 use super::params::GlareBake;
 use super::work::GpuWork;
 
@@ -117,13 +118,14 @@ impl GlareBaker {
         }
     }
 
-    /// Records the bake of every job into `encoder` (submit it to run
-    /// them). Refuses, before recording anything, a job whose side is not
+    /// Records the bake of every job into `encoder`, the passes'
+    /// parameters through `stage` (submit with [`ParamStage::submit`] to
+    /// run them). Refuses, before recording anything, a job whose side is not
     /// its slot's page's, whose samples overrun its buffer, or whose scale
     /// factor is not finite and ≥ 0.
     pub fn encode(
         &mut self,
-        queue: &wgpu::Queue,
+        stage: &mut ParamStage,
         encoder: &mut wgpu::CommandEncoder,
         atlas: &GlareAtlas,
         jobs: &[BakeJob<'_>],
@@ -199,7 +201,7 @@ impl GlareBaker {
             }
             next += param_slots(j.n);
         }
-        queue.write_buffer(&self.params, 0, &params);
+        stage.write(encoder, &self.params, 0, &params)?;
         encoder.clear_buffer(&self.peaks, 0, Some(4 * jobs.len() as u64));
         let uniform = |slot: u64| {
             wgpu::BindingResource::Buffer(wgpu::BufferBinding {

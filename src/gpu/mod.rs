@@ -21,6 +21,8 @@
 //!   one instanced draw ([`GlareViewPass`]).
 //! - [`convolution`]: the HDR frame convolved with a glare kernel ([`GlareConvolver`]).
 //! - [`params`]: the uniform structs, as the WGSL declares them.
+//! - [`param_stage`]: many passes' uniforms in one encoder and one upload
+//!   ([`ParamStage`]).
 //! - [`timestamps`]: named timestamp pairs and the pass times read from them.
 //! - [`work`]: readbacks, uploaded bytes and dispatches of a piece of work.
 
@@ -34,6 +36,7 @@ pub mod glare_pass;
 pub mod kernels;
 pub mod multiscale;
 mod multiscale_params;
+pub mod param_stage;
 pub mod params;
 pub mod pending_edge;
 pub mod psf;
@@ -50,6 +53,7 @@ pub use glare_bake::{BakeJob, GlareBaker};
 pub use glare_pass::GlareViewPass;
 pub use kernels::GpuKernels;
 pub use multiscale::{GpuGlare, GpuMultiScale, Seen};
+pub use param_stage::ParamStage;
 pub use pending_edge::PendingEdge;
 pub use psf::GpuPsf;
 pub use residue::GpuResidue;

@@ -25,8 +25,9 @@ use super::fft::GpuFft2;
 use super::fft_mixed::{GpuLineFft, LineLayout, radices};
 use super::kernels::{GpuKernels, Kernel};
 use super::multiscale_params::{add_eye, ms_params};
+use super::param_stage::ParamStage;
 use super::params::MsParams;
-use super::pending_edge::PendingEdge;
+use super::pending_edge::{EdgeCopy, PendingEdge};
 use super::readback::{f32s, read_back};
 use super::residue::{GpuResidue, MAX_WIPERS, exact_part};
 use super::work::GpuWork;
@@ -272,18 +273,46 @@ impl GpuMultiScale {
 
 impl GpuMultiScale {
     /// Records and submits `ms`'s PSF at `center_m` of `wipers` as `seen`
-    /// (in colour by the optics crate's `spectral::rescale`), its patches
-    /// made by `residue` (shared with the device's other
-    /// PSFs, so that the wiper state is uploaded once; the patches need
-    /// their own submissions: a patch's
-    /// parameters are written to the queue when it is encoded). Nothing is
+    /// ([`GpuMultiScale::encode`] in an encoder of its own). Nothing is
     /// read back and nothing waits for the GPU; the result is in
     /// [`GpuMultiScale::view_buffer`] and [`GpuMultiScale::stats_buffer`]
-    /// once the queue has run it. Refuses, before recording anything, what
-    /// [`gpu_directions`] refuses.
+    /// once the queue has run it.
     pub fn run(
         &mut self,
         queue: &wgpu::Queue,
+        residue: &mut GpuResidue,
+        wipers: &WiperSystem,
+        center_m: [f64; 2],
+        ms: &MultiScale,
+        seen: &Seen,
+    ) -> Result<GpuWork, String> {
+        let mut stage = ParamStage::new(&self.kernels);
+        let mut encoder = self
+            .kernels
+            .device()
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale") });
+        let work = self.encode(queue, &mut stage, &mut encoder, residue, wipers, center_m, ms, seen)?;
+        stage.submit(queue, [encoder.finish()]);
+        Ok(work)
+    }
+
+    /// Records `ms`'s PSF at `center_m` of `wipers` as `seen` (in colour by
+    /// the optics crate's `spectral::rescale`) into `encoder`, its
+    /// parameters through `stage`, its patches made by `residue` (shared
+    /// with the device's other PSFs, so that the wiper state is uploaded
+    /// once, through `queue`, when it changes). Several PSFs go into one
+    /// encoder and one [`ParamStage::submit`]: each reads its own
+    /// parameters, and its output buffers ([`GpuMultiScale::view_buffer`],
+    /// [`GpuMultiScale::stats_buffer`]) hold it until the next PSF's passes,
+    /// so whatever reads them (the bake, [`GpuMultiScale::encode_edge_copy`])
+    /// is recorded before the next PSF. Refuses, before recording
+    /// anything, what [`gpu_directions`] refuses.
+    #[allow(clippy::too_many_arguments)]
+    pub fn encode(
+        &mut self,
+        queue: &wgpu::Queue,
+        stage: &mut ParamStage,
+        encoder: &mut wgpu::CommandEncoder,
         residue: &mut GpuResidue,
         wipers: &WiperSystem,
         center_m: [f64; 2],
@@ -329,19 +358,11 @@ impl GpuMultiScale {
         let mut work = GpuWork { upload_bytes: residue.sync(queue, wipers)?, ..GpuWork::default() };
         self.plan_for(shape)?;
         let plan = self.plans.last().expect("planned above");
-        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        work.upload_bytes += std::mem::size_of::<MsParams>() as u64;
-        if !row_half.is_empty() {
-            queue.write_buffer(&plan.row_half, 0, bytemuck::cast_slice(&row_half));
-            work.upload_bytes += (row_half.len() * 8) as u64;
-        }
-        if !lambdas.is_empty() {
-            queue.write_buffer(&self.lambdas, 0, bytemuck::cast_slice(&lambdas));
-            work.upload_bytes += (lambdas.len() * 16) as u64;
-        }
+        work.upload_bytes += stage.write(encoder, &self.params, 0, bytemuck::bytes_of(&params))?;
+        work.upload_bytes += stage.write(encoder, &plan.row_half, 0, bytemuck::cast_slice(&row_half))?;
+        work.upload_bytes += stage.write(encoder, &self.lambdas, 0, bytemuck::cast_slice(&lambdas))?;
         self.colour = !lambdas.is_empty();
         let kernels = &self.kernels;
-        let device = kernels.device();
         let n0 = ms.core_n as u32;
         let groups = |count: usize| [(count as u32).div_ceil(256), 1, 1];
         let binds = &mut self.binds;
@@ -351,10 +372,8 @@ impl GpuMultiScale {
 
         // Level 0: the pupil's patch × disc, its statistics, the mean
         // field removed, its transform and each sample's share.
-        let mut encoder = device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale:level0") });
-        work += residue.encode(queue, &mut encoder, &level0, None, ms.wavelength_m)?;
-        work += residue.encode_pupil_mask(queue, &mut encoder, ms.core_n, ObliqueView::NORMAL, plan.fft0.data(), 0)?;
+        work += residue.encode(stage, encoder, &level0, None, ms.wavelength_m)?;
+        work += residue.encode_pupil_mask(stage, encoder, ms.core_n, ObliqueView::NORMAL, plan.fft0.data(), 0)?;
         let data0 = plan.fft0.data();
         let mut passes =
             vec![(bind(Kernel::MsPupilStats, &[(0, &self.params), (1, data0), (2, &self.stats)]), [1, 1, 1])];
@@ -364,19 +383,16 @@ impl GpuMultiScale {
                 groups((n0 * n0) as usize),
             ));
         }
-        record(&mut encoder, "windshield:multiscale:pupil", &passes);
-        plan.fft0.encode(&mut encoder);
+        record(encoder, "windshield:multiscale:pupil", &passes);
+        plan.fft0.encode(encoder);
         let energy0 =
             bind(Kernel::MsLevel0Energy, &[(0, &self.params), (1, data0), (2, &self.stats), (6, &plan.energy0)]);
-        record(&mut encoder, "windshield:multiscale:level0_energy", &[(energy0, groups((n0 * n0) as usize))]);
+        record(encoder, "windshield:multiscale:level0_energy", &[(energy0, groups((n0 * n0) as usize))]);
         work.dispatches += passes.len() as u32 + plan.fft0.dispatches() + 1;
-        queue.submit([encoder.finish()]);
 
         // Each direction's rows, loaded with their chords as they are made.
         for (d, layout) in row_layouts.iter().enumerate() {
-            let mut encoder = device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale:rows") });
-            work += residue.encode(queue, &mut encoder, layout, None, ms.wavelength_m)?;
+            work += residue.encode(stage, encoder, layout, None, ms.wavelength_m)?;
             let patch = residue.output().ok_or("the residue rows were not made")?;
             let load = bind(
                 Kernel::MsRowsLoad,
@@ -389,18 +405,15 @@ impl GpuMultiScale {
                     (10, &self.load_dirs[d]),
                 ],
             );
-            record(&mut encoder, "windshield:multiscale:rows_load", &[(load, [(m as u32).div_ceil(256), k as u32, 1])]);
+            record(encoder, "windshield:multiscale:rows_load", &[(load, [(m as u32).div_ceil(256), k as u32, 1])]);
             work.dispatches += 1;
-            queue.submit([encoder.finish()]);
         }
 
         // The rows' transforms and shares, the gather, the sums, the view.
-        let mut encoder = device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:multiscale:gather") });
         let mut passes = Vec::new();
         if let (Some(along), Some(columns)) = (&plan.row_fft, &plan.column_fft) {
-            along.encode(&mut encoder);
-            columns.encode(&mut encoder);
+            along.encode(encoder);
+            columns.encode(encoder);
             work.dispatches += along.dispatches() + columns.dispatches();
             let after_rows = if along.ends_in_second() { &plan.rows_b } else { &plan.rows_a };
             let other = if along.ends_in_second() { &plan.rows_a } else { &plan.rows_b };
@@ -441,15 +454,14 @@ impl GpuMultiScale {
             ),
             [side, side, 1],
         ));
-        record(&mut encoder, "windshield:multiscale:draw", &passes);
+        record(encoder, "windshield:multiscale:draw", &passes);
         work.dispatches += passes.len() as u32;
         let sums = bind(
             Kernel::MsSums,
             &[(0, &self.params), (2, &self.stats), (8, &plan.glass), (9, &plan.view), (14, &plan.rgb_view)],
         );
-        record(&mut encoder, "windshield:multiscale:sums", &[(sums, [1, 1, 1])]);
+        record(encoder, "windshield:multiscale:sums", &[(sums, [1, 1, 1])]);
         work.dispatches += 1;
-        queue.submit([encoder.finish()]);
         Ok(work)
     }
 
@@ -509,7 +521,17 @@ impl GpuMultiScale {
     /// Starts the readback of the last [`GpuMultiScale::run`]'s
     /// [`PendingEdge`] values (one buffer map, never waited for).
     pub fn read_edge_async(&self, queue: &wgpu::Queue) -> PendingEdge {
+        let mut encoder = self.kernels.device().create_command_encoder(&Default::default());
+        let copy = self.encode_edge_copy(&mut encoder);
+        queue.submit([encoder.finish()]);
+        copy.start()
+    }
+
+    /// Records into `encoder` the copy of the last encoded PSF's
+    /// [`PendingEdge`] values; start its readback once `encoder` is
+    /// submitted ([`EdgeCopy::start`]).
+    pub fn encode_edge_copy(&self, encoder: &mut wgpu::CommandEncoder) -> EdgeCopy {
         // Slots 6 … 9: the edge over the peak, then the view's brightest.
-        PendingEdge::start(self.kernels.device(), queue, &self.stats, 24)
+        EdgeCopy::record(self.kernels.device(), encoder, &self.stats, 24)
     }
 }

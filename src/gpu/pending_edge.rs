@@ -36,29 +36,45 @@ impl PartialEq for PendingEdge {
     }
 }
 
-impl PendingEdge {
-    /// Starts the readback of the two f32s at byte `offset` and `offset` + 12
-    /// of `source` (which must allow COPY_SRC): one 16-byte copy, mapped
-    /// when the GPU has run it, never waited for.
-    pub(crate) fn start(device: &wgpu::Device, queue: &wgpu::Queue, source: &wgpu::Buffer, offset: u64) -> Self {
+/// The copy of a [`PendingEdge`]'s values recorded into an encoder not
+/// yet submitted: [`EdgeCopy::start`] begins the readback once it is (a
+/// buffer cannot be mapped while unsubmitted commands use it).
+pub struct EdgeCopy {
+    device: wgpu::Device,
+    buffer: wgpu::Buffer,
+}
+
+impl EdgeCopy {
+    /// Records the copy of the two f32s at byte `offset` and `offset` + 12
+    /// of `source` (which must allow COPY_SRC) into `encoder`: 16 bytes.
+    pub(crate) fn record(
+        device: &wgpu::Device,
+        encoder: &mut wgpu::CommandEncoder,
+        source: &wgpu::Buffer,
+        offset: u64,
+    ) -> Self {
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("windshield:pending_edge"),
             size: 16,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut encoder = device.create_command_encoder(&Default::default());
         encoder.copy_buffer_to_buffer(source, offset, &buffer, 0, 16);
-        queue.submit([encoder.finish()]);
+        EdgeCopy { device: device.clone(), buffer }
+    }
+
+    /// Maps the copy when the GPU has run it, never waiting: call once the
+    /// encoder it was recorded into has been submitted.
+    pub fn start(self) -> PendingEdge {
         let value = Arc::new(Mutex::new(None));
-        let (into, mapped) = (value.clone(), buffer.clone());
-        buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let (into, mapped) = (value.clone(), self.buffer.clone());
+        self.buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
             if r.is_ok() {
                 let v: [f32; 4] = bytemuck::pod_read_unaligned(&mapped.slice(..).get_mapped_range());
                 *into.lock().unwrap_or_else(|e| e.into_inner()) = Some([v[0], v[3]]);
                 mapped.unmap();
             }
         });
-        PendingEdge { device: device.clone(), value }
+        PendingEdge { device: self.device, value }
     }
 }

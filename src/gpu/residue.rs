@@ -26,6 +26,7 @@
 
 use super::bind_cache::BindCache;
 use super::kernels::{GpuKernels, Kernel};
+use super::param_stage::ParamStage;
 use super::params::{MaskParams, ResidueParams, ResidueWiper};
 use super::readback::read_back;
 use super::timestamps::{MaskPass, MaskTimes, Timestamps};
@@ -172,14 +173,12 @@ impl GpuResidue {
                 .collect();
             // A binding is never empty: a system that has not wiped yet has
             // no terms, and one unused word stands in.
+            // A new buffer, never the old one rewritten: patches already
+            // recorded into an encoder not yet submitted read the old terms
+            // (a write to the queue lands before the whole submission).
             let size = (words.len().max(1) * 16) as u64;
-            let buffer = match self.chatter.take() {
-                Some((b, _, _)) if b.size() >= size => b,
-                _ => {
-                    self.binds.clear();
-                    self.kernels.buffer(size as usize, U::STORAGE | U::COPY_DST, "windshield:residue:chatter")
-                }
-            };
+            self.binds.clear();
+            let buffer = self.kernels.buffer(size as usize, U::STORAGE | U::COPY_DST, "windshield:residue:chatter");
             if !words.is_empty() {
                 queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&words));
                 bytes += (words.len() * 16) as u64;
@@ -199,12 +198,13 @@ impl GpuResidue {
     /// `film`'s phase at `wavelength_m`, if any) into [`GpuResidue::output`],
     /// from the state of the last [`GpuResidue::sync`], which must be of the
     /// system `layout` was made from. Returns the work recorded (one small
-    /// upload, two dispatches, no readback). The patch's parameters are
-    /// written to the queue now and read when `encoder` runs: submit it
-    /// before the next patch is encoded.
+    /// upload, two dispatches, no readback). The patch's parameters go
+    /// through `stage`, so that several patches share one submission
+    /// ([`ParamStage::submit`]); the output buffer is the last patch's, so
+    /// a patch's readers must be recorded before the next patch.
     pub fn encode(
         &mut self,
-        queue: &wgpu::Queue,
+        stage: &mut ParamStage,
         encoder: &mut wgpu::CommandEncoder,
         layout: &PatchLayout,
         film: Option<Film>,
@@ -238,7 +238,7 @@ impl GpuResidue {
             self.binds.clear();
         }
         let out = &self.out.as_ref().expect("made above").0;
-        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        stage.write(encoder, &self.params, 0, bytemuck::bytes_of(&params))?;
         let k = &self.kernels;
         let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
         let g_tables = self.binds.get(
@@ -289,11 +289,11 @@ impl GpuResidue {
     /// a PSF's mask: times the inscribed disc, 2×2 supersampled, and seen
     /// along `view` (the optics crate's `masks::disc(n, n, 2)`, then
     /// `glass::oblique::foreshorten`), written at sample `slot·n²` of
-    /// `target` (a [`super::GpuPsf::mask_buffer`]). Like
-    /// [`GpuResidue::encode`], submit before the next call.
+    /// `target` (a [`super::GpuPsf::mask_buffer`]), its parameters through
+    /// `stage` as [`GpuResidue::encode`]'s.
     pub fn encode_pupil_mask(
         &mut self,
-        queue: &wgpu::Queue,
+        stage: &mut ParamStage,
         encoder: &mut wgpu::CommandEncoder,
         n: usize,
         view: ObliqueView,
@@ -335,7 +335,7 @@ impl GpuResidue {
             d_lo: (d - d_hi) as f32,
             ..MaskParams::default()
         };
-        queue.write_buffer(&self.mask_params, 0, bytemuck::bytes_of(&params));
+        stage.write(encoder, &self.mask_params, 0, bytemuck::bytes_of(&params))?;
         let k = &self.kernels;
         let pipeline = k.compute(Kernel::PupilForeshorten);
         let group = self.binds.get(
@@ -363,7 +363,8 @@ impl GpuResidue {
         let device = self.kernels.device().clone();
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:residue") });
-        self.encode(queue, &mut encoder, layout, film, wavelength_m)?;
+        let mut stage = ParamStage::new(&self.kernels);
+        self.encode(&mut stage, &mut encoder, layout, film, wavelength_m)?;
         let samples = layout.grid.n_along * layout.grid.rows;
         if self.readback.as_ref().is_none_or(|(_, cap)| *cap != samples) {
             let usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
@@ -372,7 +373,7 @@ impl GpuResidue {
         let readback = &self.readback.as_ref().expect("made above").0;
         let out = self.output().expect("encoded above");
         encoder.copy_buffer_to_buffer(out, 0, readback, 0, (samples * 8) as u64);
-        queue.submit([encoder.finish()]);
+        stage.submit(queue, [encoder.finish()]);
         let raw = read_back(&device, readback)?;
         Ok(bytemuck::pod_collect_to_vec(&raw))
     }

@@ -6,7 +6,7 @@
 //! slot's scale the peak × the caller's factor.
 
 use super::support::device;
-use bevy_windshield_diffraction::gpu::{AtlasSlot, BakeJob, GlareAtlas, GlareBaker, GpuKernels};
+use bevy_windshield_diffraction::gpu::{AtlasSlot, BakeJob, GlareAtlas, GlareBaker, GpuKernels, ParamStage};
 use bevy_windshield_diffraction::windshield_optics::rng::SplitMix64;
 use bevy_windshield_diffraction::windshield_optics::storage::rgba16f_mip_chain;
 use half::f16;
@@ -156,8 +156,9 @@ fn bake(
     }
     let mut baker = GlareBaker::new(kernels);
     let mut encoder = device.create_command_encoder(&Default::default());
-    let work = baker.encode(queue, &mut encoder, atlas, &jobs).unwrap();
-    queue.submit([encoder.finish()]);
+    let mut stage = ParamStage::new(kernels);
+    let work = baker.encode(&mut stage, &mut encoder, atlas, &jobs).unwrap();
+    stage.submit(queue, [encoder.finish()]);
     // Per PSF (every side here ≥ 16): the peak pass and level 0 (one set of
     // parameters), a pass per mip level down to 16², one for the last four.
     let per_level: u32 = psfs.iter().map(|p| (p.1 as u32).trailing_zeros() - 4).sum();
@@ -253,15 +254,16 @@ fn a_non_finite_psf_bakes_to_nothing_and_bad_jobs_are_refused() {
     };
     let mut baker = GlareBaker::new(&kernels);
     let mut encoder = device.create_command_encoder(&Default::default());
-    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { offset: 1, ..job }]).unwrap_err();
+    let mut stage = ParamStage::new(&kernels);
+    let e = baker.encode(&mut stage, &mut encoder, &atlas, &[BakeJob { offset: 1, ..job }]).unwrap_err();
     assert!(e.contains("overrun"), "{e}");
-    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { n: 16, ..job }]).unwrap_err();
+    let e = baker.encode(&mut stage, &mut encoder, &atlas, &[BakeJob { n: 16, ..job }]).unwrap_err();
     assert!(e.contains("n = 16") && e.contains("side 32"), "{e}");
-    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { scale_per_peak: f32::NAN, ..job }]).unwrap_err();
+    let e = baker.encode(&mut stage, &mut encoder, &atlas, &[BakeJob { scale_per_peak: f32::NAN, ..job }]).unwrap_err();
     assert!(e.contains("scale_per_peak"), "{e}");
-    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { channels: 2, ..job }]).unwrap_err();
+    let e = baker.encode(&mut stage, &mut encoder, &atlas, &[BakeJob { channels: 2, ..job }]).unwrap_err();
     assert!(e.contains("channels = 2"), "{e}");
-    let e = baker.encode(&queue, &mut encoder, &atlas, &[BakeJob { channels: 3, ..job }]).unwrap_err();
+    let e = baker.encode(&mut stage, &mut encoder, &atlas, &[BakeJob { channels: 3, ..job }]).unwrap_err();
     assert!(e.contains("overrun"), "three values a sample need three times the buffer: {e}");
-    assert!(baker.encode(&queue, &mut encoder, &atlas, &[job]).is_ok());
+    assert!(baker.encode(&mut stage, &mut encoder, &atlas, &[job]).is_ok());
 }

@@ -3,10 +3,12 @@
 //! drawn (core excluded) within 1e-5 of its peak at every sample, and its
 //! scalars, for the plugin's default, two blades' streaks at once, the
 //! pupil's own diffraction kept, the colour base wavelength (7200-sample
-//! rows), and seen through raked glass; and the refusals by name.
+//! rows), and seen through raked glass; several PSFs recorded into one
+//! encoder and one submission, each with its own parameters; and the
+//! refusals by name.
 
-use super::support::device;
-use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue, Seen};
+use super::support::{device, read_buffer};
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue, ParamStage, Seen};
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten_glare};
 use windshield_optics::multiscale::{MultiScale, multiscale_psf};
 use windshield_optics::wiper::WiperSystem;
@@ -222,4 +224,74 @@ fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     gpu.run(&queue, &mut residue, &wipers, center, &MultiScale::DEFAULT, &Seen::along(normal))
         .expect("runs after refusals");
     assert!(gpu.read_blocking(&queue).expect("reads").glare_fraction > 0.0);
+}
+
+/// Three PSFs of different glass points, views and colours recorded into
+/// one encoder, their parameters through one stage, one submission (what
+/// the plugin does with a frame's sources): each one's glare, copied out
+/// before the next is recorded, is the CPU's for its own inputs.
+#[test]
+fn psfs_recorded_into_one_submission_each_read_their_own_parameters() {
+    use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let c = wipers.default_patch_center_m();
+    let band = Band::try_new(380e-9, 780e-9, 8).expect("a band");
+    let weights = xyz_weights(&band, &SourceSpectrum::IlluminantA);
+    let raked = ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() };
+    let tilted = ObliqueView { incidence_rad: 35f64.to_radians(), azimuth_rad: 25f64.to_radians() };
+    let cases = [
+        ([c[0], c[1]], ObliqueView::NORMAL, None),
+        ([c[0] + 0.08, c[1] - 0.05], raked, Some(&weights[..])),
+        ([c[0] - 0.12, c[1] + 0.04], tilted, None),
+    ];
+    let ms = MultiScale::DEFAULT;
+    let n = ms.out_n;
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let mut residue = GpuResidue::new(&kernels);
+    let mut stage = ParamStage::new(&kernels);
+    let mut encoder = kernels.device().create_command_encoder(&Default::default());
+    let mut copies = Vec::new();
+    for (center, view, colour) in cases {
+        let ms = MultiScale { wavelength_m: if colour.is_some() { 380e-9 } else { ms.wavelength_m }, ..ms };
+        let seen = Seen { view, colour, eye: None };
+        gpu.encode(&queue, &mut stage, &mut encoder, &mut residue, &wipers, center, &ms, &seen).expect("records");
+        // The glare seen along the ray: linear Rec.709 in colour, the one
+        // channel otherwise.
+        let (buffer, len) = match colour {
+            Some(_) => (gpu.rgb_view_buffer().expect("encoded in colour"), 3 * n * n),
+            None => (gpu.view_buffer().expect("encoded"), n * n),
+        };
+        let copy = kernels.device().create_buffer(&wgpu::BufferDescriptor {
+            label: Some("test:view_copy"),
+            size: (len * 4) as u64,
+            usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        encoder.copy_buffer_to_buffer(buffer, 0, &copy, 0, (len * 4) as u64);
+        copies.push((copy, len, center, view, ms, colour));
+    }
+    assert!(stage.staged_bytes() > 0, "the parameters wait in the stage until the submission");
+    let odd = stage.write(&mut encoder, gpu.stats_buffer(), 0, &[1, 2, 3]).expect_err("not a multiple of 4");
+    assert!(odd.contains("multiples of 4"), "{odd}");
+    stage.submit(&queue, [encoder.finish()]);
+    assert_eq!(stage.staged_bytes(), 0);
+    for (i, (copy, len, center, view, ms, colour)) in copies.iter().enumerate() {
+        // Read as pairs of f32: the buffer's samples in order.
+        let got: Vec<f32> = read_buffer(&kernels, &queue, copy, (len * 4) as u64).into_iter().flatten().collect();
+        let base = multiscale_psf(&wipers, *center, ms).expect("the CPU PSF");
+        let seen = |c: &[f64]| foreshorten_glare(c, n, base.angular_pitch_rad, *view).expect("foreshortens").0;
+        let want: Vec<f64> = match colour {
+            Some(w) => {
+                use windshield_optics::spectral::cie::xyz_to_linear_rec709;
+                let (xyz, _) = windshield_optics::spectral::rescale::rescaled_xyz(&base.psf_sr, n, ms.wavelength_m, w);
+                let v: Vec<Vec<f64>> = xyz.iter().map(|c| seen(c)).collect();
+                (0..n * n).flat_map(|k| xyz_to_linear_rec709([v[0][k], v[1][k], v[2][k]])).collect()
+            }
+            None => seen(&base.psf_sr),
+        };
+        let (err, at, peak) = worst_over_peak(&got, &want);
+        println!("batched PSF {i}: worst {err:.2e} × peak ({peak:.3e} sr⁻¹) at value {at}");
+        assert!(err <= 1e-5, "PSF {i} of the batch differs from its own CPU PSF by {err:e} × peak at value {at}");
+    }
 }

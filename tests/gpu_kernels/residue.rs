@@ -6,7 +6,7 @@
 //! refusals.
 
 use super::support::{device, read_buffer};
-use bevy_windshield_diffraction::gpu::GpuResidue;
+use bevy_windshield_diffraction::gpu::{GpuResidue, ParamStage};
 use windshield_optics::wiper::patch::{Film, PatchSampling, SampleGrid};
 use windshield_optics::wiper::{WiperMode, WiperSystem};
 
@@ -150,7 +150,8 @@ fn the_wiper_state_crosses_the_bus_only_when_it_changes() {
     assert_eq!(gpu.sync(&queue, &wipers.clone()).expect("syncs"), 0);
     let layout = wipers.micro_patch_layout(wipers.default_patch_center_m(), PUPIL_M, 256).expect("fast");
     let mut encoder = kernels.device().create_command_encoder(&Default::default());
-    let work = gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect("records");
+    let mut stage = ParamStage::new(&kernels);
+    let work = gpu.encode(&mut stage, &mut encoder, &layout, None, 550e-9).expect("records");
     assert_eq!((work.readbacks, work.dispatches), (0, 2), "{work:?}");
     assert!(work.upload_bytes <= 1024, "a patch uploads its parameters alone ({} bytes)", work.upload_bytes);
     // Wiping adds strokes: their terms go up, the blades do not.
@@ -178,14 +179,15 @@ fn patches_the_gpu_cannot_evaluate_are_refused_by_name() {
     let mut gpu = GpuResidue::new(&kernels);
     let layout = wipers.micro_patch_layout(wipers.default_patch_center_m(), PUPIL_M, 64).expect("fast");
     let mut encoder = kernels.device().create_command_encoder(&Default::default());
-    let unsynced = gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect_err("not synced");
+    let mut stage = ParamStage::new(&kernels);
+    let unsynced = gpu.encode(&mut stage, &mut encoder, &layout, None, 550e-9).expect_err("not synced");
     assert!(unsynced.contains("sync"), "{unsynced}");
     // The pupil pass takes the side of the patch just made, no other.
     gpu.sync(&queue, &wipers).expect("syncs");
-    gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect("records");
+    gpu.encode(&mut stage, &mut encoder, &layout, None, 550e-9).expect("records");
     let target = bevy_windshield_diffraction::gpu::GpuPsf::new(&kernels, 32).expect("plans");
     let view = windshield_optics::glass::oblique::ObliqueView::NORMAL;
-    let side = gpu.encode_pupil_mask(&queue, &mut encoder, 32, view, target.mask_buffer(), 0).expect_err("not 64");
+    let side = gpu.encode_pupil_mask(&mut stage, &mut encoder, 32, view, target.mask_buffer(), 0).expect_err("not 64");
     assert!(side.contains("n = 32") && side.contains("64 × 64"), "{side}");
     let thick = Film { thickness_m: 1e-3, index: 1.33 };
     let err = gpu.patch_blocking(&queue, &wipers, &layout, Some(thick), 550e-9).expect_err("too thick");
@@ -215,17 +217,20 @@ fn gpu_masks_and_their_psfs_match_the_cpu_pipeline() {
     gpu.sync(&queue, &wipers).expect("syncs");
     let layout = wipers.micro_patch_layout(center, PUPIL_M, n).expect("fast");
     let mut cpu_masks = Vec::new();
+    // All three masks in one encoder and one submission: each pupil pass
+    // reads its own view's parameters through the stage.
+    let mut encoder = kernels.device().create_command_encoder(&Default::default());
+    let mut stage = ParamStage::new(&kernels);
     for (slot, view) in views.iter().enumerate() {
-        let mut encoder = kernels.device().create_command_encoder(&Default::default());
-        gpu.encode(&queue, &mut encoder, &layout, None, 550e-9).expect("records");
-        gpu.encode_pupil_mask(&queue, &mut encoder, n, *view, plan.mask_buffer(), slot).expect("records");
-        queue.submit([encoder.finish()]);
+        gpu.encode(&mut stage, &mut encoder, &layout, None, 550e-9).expect("records");
+        gpu.encode_pupil_mask(&mut stage, &mut encoder, n, *view, plan.mask_buffer(), slot).expect("records");
         let patch = wipers.micro_patch(center, PUPIL_M, n, None, 550e-9).expect("runs");
         let pupil = masks::disc(n, n as f64, 2);
         let data = patch.data().iter().zip(&pupil).map(|(t, p)| t * *p).collect();
         let mask = Field::try_new(Grid::try_new(n, PUPIL_M / n as f64).expect("grid"), data).expect("field");
         cpu_masks.push(foreshorten(&mask, *view).expect("foreshortens").cast::<f32>());
     }
+    stage.submit(&queue, [encoder.finish()]);
     let on_device = read_buffer(&kernels, &queue, plan.mask_buffer(), (views.len() * n * n * 8) as u64);
     for (slot, cpu) in cpu_masks.iter().enumerate() {
         let got = &on_device[slot * n * n..(slot + 1) * n * n];

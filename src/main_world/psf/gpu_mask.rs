@@ -12,7 +12,7 @@
 //! submissions.
 
 use super::gpu_support::GpuContext;
-use crate::gpu::{AtlasSlot, BakeJob, GpuWork, PassTimes};
+use crate::gpu::{AtlasSlot, BakeJob, GpuWork, ParamStage, PassTimes};
 use crate::maths::glare_psf::{AtlasHandle, ResidentSlot};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
@@ -73,20 +73,22 @@ pub(crate) fn device_mask_psfs(
         let device = gpu.device().clone();
         let (mut psfs, mut work, mut passes) = (Vec::with_capacity(masks.len()), GpuWork::default(), None);
         for chunk in masks.chunks(plan.batch()) {
-            for (slot, mask) in chunk.iter().enumerate() {
-                let recorded = gpu.with_residue(|residue| -> Result<GpuWork, String> {
-                    let synced = residue.sync(queue, mask.wipers)?;
-                    let mut encoder = device
-                        .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:mask") });
-                    let mut w = residue.encode(queue, &mut encoder, &mask.layout, None, wavelength_m)?;
-                    w += residue.encode_pupil_mask(queue, &mut encoder, n, mask.view, plan.mask_buffer(), slot)?;
-                    // Each mask's parameters are read by its own submission.
-                    queue.submit([encoder.finish()]);
-                    w.upload_bytes += synced;
-                    Ok(w)
-                })??;
-                work += recorded;
-            }
+            // The chunk's masks in one encoder and one submission, each
+            // patch's parameters staged for its own passes.
+            let mut stage = ParamStage::new(gpu.kernels());
+            let mut encoder =
+                device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:mask") });
+            let recorded = gpu.with_residue(|residue| -> Result<GpuWork, String> {
+                let mut w = GpuWork::default();
+                for (slot, mask) in chunk.iter().enumerate() {
+                    w.upload_bytes += residue.sync(queue, mask.wipers)?;
+                    w += residue.encode(&mut stage, &mut encoder, &mask.layout, None, wavelength_m)?;
+                    w += residue.encode_pupil_mask(&mut stage, &mut encoder, n, mask.view, plan.mask_buffer(), slot)?;
+                }
+                Ok(w)
+            })??;
+            stage.submit(queue, [encoder.finish()]);
+            work += recorded;
             if let Some(atlas) = bake {
                 plan.psf_batch_on_device_resident(queue, chunk.len(), pitch_m, wavelength_m, distance_m, chirp)?;
                 work += plan.last_work();
@@ -154,9 +156,10 @@ fn bake_slots(
             .collect();
         let mut encoder =
             gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:bake") });
-        match gpu.with_baker(|baker| baker.encode(queue, &mut encoder, atlas, &jobs)).and_then(|r| r) {
+        let mut stage = ParamStage::new(gpu.kernels());
+        match gpu.with_baker(|baker| baker.encode(&mut stage, &mut encoder, atlas, &jobs)).and_then(|r| r) {
             Ok(w) => {
-                queue.submit([encoder.finish()]);
+                stage.submit(queue, [encoder.finish()]);
                 Ok((slots, atlas.id(), w))
             }
             Err(e) => {

@@ -158,6 +158,11 @@ impl GpuContext {
         })
     }
 
+    /// The device's kernels.
+    pub(crate) fn kernels(&self) -> &GpuKernels {
+        &self.kernels
+    }
+
     /// The device the kernels run on.
     pub(crate) fn device(&self) -> &wgpu::Device {
         self.kernels.device()

@@ -115,6 +115,15 @@ impl PsfJob {
         self.reach_rad > 0.0 && self.method == GlareMethod::Fraunhofer
     }
 
+    /// Whether this is a multi-scale PSF the GPU computes and bakes into
+    /// its atlas slot (a frame's such PSFs share one submission).
+    pub(crate) fn gpu_multiscale(&self) -> bool {
+        self.multiscale()
+            && self.gpu.is_some()
+            && self.resident.is_some()
+            && super::gpu_multiscale::applies(&self.wide())
+    }
+
     /// The PSF: micro patch × circular pupil, foreshortened by the
     /// incidence, propagated (per wavelength if spectral), normalised.
     pub(crate) fn run(self) -> Result<GlarePsf, OpticsError> {
@@ -264,6 +273,25 @@ impl PsfJob {
                 Err(e) => members.iter().for_each(|&i| gpu_errors[i] = Some(e.clone())),
             }
         }
+        // Multi-scale PSFs the GPU computes: one encoder and one submission
+        // for all of them.
+        let wide: Vec<(usize, WideGlare)> =
+            jobs.iter().enumerate().filter(|(_, j)| j.gpu_multiscale()).map(|(i, j)| (i, j.wide())).collect();
+        if let Some(atlas) = wide.first().and_then(|(i, _)| jobs[*i].resident.as_ref()) {
+            let batch: Vec<(&WideGlare, bool)> = wide.iter().map(|(i, w)| (w, jobs[*i].measure_edge)).collect();
+            match super::gpu_multiscale::resident_psfs(&batch, &gpu, atlas) {
+                Ok(psfs) => {
+                    for ((i, _), psf) in wide.iter().zip(psfs) {
+                        match psf {
+                            Ok(psf) => out[*i] = Some(Ok(psf)),
+                            Err(e) => gpu_errors[*i] = Some(e),
+                        }
+                    }
+                }
+                Err(e) => wide.iter().for_each(|(i, _)| gpu_errors[*i] = Some(e.clone())),
+            }
+        }
+        drop(wide);
         // The rest make their masks on the CPU (a failed device batch too,
         // then with its error kept and no second GPU try).
         let prepared: Vec<Option<Result<Prepared, OpticsError>>> = jobs
@@ -339,7 +367,11 @@ impl PsfJob {
                     let t = std::time::Instant::now();
                     let cpu = CpuSpan::start();
                     let mut psf = if job.multiscale() {
-                        let psf = job.multiscale_psf()?;
+                        // A PSF the GPU batch refused is not tried there again.
+                        let psf = match gpu_error {
+                            Some(e) => GlarePsf { gpu_error: Some(e), ..super::multiscale_job::run(&job.wide())? },
+                            None => job.multiscale_psf()?,
+                        };
                         if psf.is_resident() {
                             return Ok(GlarePsf {
                                 compute_s: t.elapsed().as_secs_f32(),

@@ -86,9 +86,10 @@ pub(crate) fn compute_psfs(
             .filter(|_| settings.glare_mode == GlareMode::PerSource)
             .map(|a| (**a).clone());
         let mut failures = Vec::new();
-        // Monochrome jobs for the GPU start together: one batched transform
-        // per pass instead of one chain of dispatches per source.
-        let batchable = gpu.is_some() && settings.spectral_samples <= 1;
+        // Monochrome jobs for the GPU, and multi-scale PSFs that stay on it,
+        // start together: one batched transform per pass, or one submission,
+        // instead of a chain of dispatches and submissions per source.
+        let monochrome = gpu.is_some() && settings.spectral_samples <= 1;
         // Two rounds when waiting: start every stale job, then wait for
         // them all (the pool runs them side by side meanwhile).
         cache.drop_orphan_batches();
@@ -141,7 +142,7 @@ pub(crate) fn compute_psfs(
                     // The kernel (keyed by the camera) is never drawn by the pass.
                     job.resident = resident.clone().filter(|_| *source != shield);
                     stats.psfs_started += 1;
-                    if batchable {
+                    if monochrome || job.gpu_multiscale() {
                         record.batched = true;
                         pending.push(((*source, record.generation), job));
                     } else {
