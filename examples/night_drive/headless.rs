@@ -204,6 +204,7 @@ pub fn run(args: &Args) -> Result<String, String> {
             "occlusion_ms": stats.occlusion_time_s as f64 * 1e3,
             "psfs_started": stats.psfs_started,
             "psfs_completed": stats.psfs_completed,
+            "psfs_on_gpu": stats.psfs_on_gpu,
             "ffts_run": stats.ffts_run,
             "psf_cpu_ms": stats.psf_cpu_time_s as f64 * 1e3,
             "mask_texels_written": stats.mask_texels_written,

@@ -15,6 +15,7 @@ use super::kernels::{GpuKernels, Kernel};
 use super::param_stage::ParamStage;
 use super::params::GlareBake;
 use super::work::GpuWork;
+use std::collections::HashMap;
 
 /// One PSF to bake.
 #[derive(Debug, Clone, Copy)]
@@ -64,6 +65,25 @@ fn param_slots(n: u32) -> u64 {
 /// `min_uniform_buffer_offset_alignment`).
 const SLOT_BYTES: u64 = 256;
 
+/// What one of the bake's bind groups binds besides the baker's own
+/// buffers (the uniforms, the peaks, the scratch): the pass, the PSF's
+/// first uniform slot, its samples, and its atlas page (texture and
+/// scales) with the mip level written. Buffers and textures compare by
+/// identity, so a grown page (a new texture) makes new groups.
+#[derive(PartialEq, Eq, Hash)]
+struct GroupKey {
+    kernel: Kernel,
+    slot: u64,
+    level: u32,
+    intensity: wgpu::Buffer,
+    page: Option<(wgpu::Texture, wgpu::Buffer)>,
+}
+
+/// The most bind groups kept (a 256² PSF's bake takes seven, a 1024²'s
+/// nine); past it the cache starts over, so that groups of replaced pages
+/// do not keep them alive for long.
+const MAX_GROUPS: usize = 64;
+
 /// The bake's pipelines and scratch buffers on one device.
 pub struct GlareBaker {
     kernels: GpuKernels,
@@ -73,6 +93,10 @@ pub struct GlareBaker {
     peaks_len: u64,
     scratch: wgpu::Buffer,
     scratch_len: u64,
+    /// Bind groups made before, for a bake of the same slots, samples and
+    /// page (a frame's multi-scale PSFs all bind the same ones): a group
+    /// and its texture views cost the CPU more than the dispatch.
+    groups: HashMap<GroupKey, wgpu::BindGroup>,
 }
 
 impl GlareBaker {
@@ -86,12 +110,17 @@ impl GlareBaker {
             peaks_len: 0,
             scratch: kernels.buffer(16, wgpu::BufferUsages::STORAGE, "windshield:glare_bake:scratch"),
             scratch_len: 0,
+            groups: HashMap::new(),
         };
         baker.reserve(1, 1, 1);
         baker
     }
 
     fn reserve(&mut self, params_slots: u64, peaks: u64, scratch: u64) {
+        if params_slots > self.params_slots || peaks > self.peaks_len || scratch > self.scratch_len {
+            // The groups bind the buffers about to be replaced.
+            self.groups.clear();
+        }
         if params_slots > self.params_slots {
             self.params_slots = params_slots.next_power_of_two();
             self.params = self.kernels.buffer(
@@ -211,17 +240,34 @@ impl GlareBaker {
             })
         };
         let device = self.kernels.device();
-        let group = |pipeline: &wgpu::ComputePipeline, entries: &[wgpu::BindGroupEntry<'_>]| {
-            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("windshield:glare_bake"),
-                layout: &pipeline.get_bind_group_layout(0),
-                entries,
-            })
-        };
+        let groups = &mut self.groups;
+        if groups.len() >= MAX_GROUPS {
+            groups.clear();
+        }
+        // The group for `key`: the one made before, else `entries` bound now.
+        let mut group =
+            |key: GroupKey,
+             pipeline: &wgpu::ComputePipeline,
+             entries: &dyn Fn(&dyn Fn(&[wgpu::BindGroupEntry<'_>]) -> wgpu::BindGroup) -> wgpu::BindGroup|
+             -> wgpu::BindGroup {
+                groups
+                    .entry(key)
+                    .or_insert_with(|| {
+                        entries(&|e| {
+                            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                                label: Some("windshield:glare_bake"),
+                                layout: &pipeline.get_bind_group_layout(0),
+                                entries: e,
+                            })
+                        })
+                    })
+                    .clone()
+            };
         let peak_pipeline = self.kernels.compute(Kernel::GlarePeak);
         let level0_pipeline = self.kernels.compute(Kernel::GlareLevel0);
         let mip_pipeline = self.kernels.compute(Kernel::GlareMip);
         let tail_pipeline = self.kernels.compute(Kernel::GlareMipTail);
+        let (peaks, scratch) = (&self.peaks, &self.scratch);
         let mut dispatches = 0u32;
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("windshield:glare_bake"),
@@ -240,61 +286,68 @@ impl GlareBaker {
                     ..Default::default()
                 })
             };
+            let key = |kernel: Kernel, slot: u64, level: u32, page: bool| GroupKey {
+                kernel,
+                slot,
+                level,
+                intensity: j.intensity.clone(),
+                page: page.then(|| (texture.clone(), scales.clone())),
+            };
             let samples =
-                wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: j.intensity, offset: 0, size: None });
-            let g = group(
-                peak_pipeline,
-                &[
-                    wgpu::BindGroupEntry { binding: 0, resource: uniform(slot_of[i]) },
-                    wgpu::BindGroupEntry { binding: 1, resource: samples.clone() },
-                    wgpu::BindGroupEntry { binding: 2, resource: self.peaks.as_entire_binding() },
-                ],
-            );
+                || wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: j.intensity, offset: 0, size: None });
+            let slot = slot_of[i];
+            let g = group(key(Kernel::GlarePeak, slot, 0, false), peak_pipeline, &|make| {
+                make(&[
+                    wgpu::BindGroupEntry { binding: 0, resource: uniform(slot) },
+                    wgpu::BindGroupEntry { binding: 1, resource: samples() },
+                    wgpu::BindGroupEntry { binding: 2, resource: peaks.as_entire_binding() },
+                ])
+            });
             pass.set_pipeline(peak_pipeline);
             pass.set_bind_group(0, &g, &[]);
             pass.dispatch_workgroups(64, 1, 1);
-            let level0 = view(0);
-            let g = group(
-                level0_pipeline,
-                &[
-                    wgpu::BindGroupEntry { binding: 3, resource: self.peaks.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 4, resource: self.scratch.as_entire_binding() },
+            let g = group(key(Kernel::GlareLevel0, slot, 0, true), level0_pipeline, &|make| {
+                let level0 = view(0);
+                make(&[
+                    wgpu::BindGroupEntry { binding: 3, resource: peaks.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 4, resource: scratch.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 5, resource: scales.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 6, resource: wgpu::BindingResource::TextureView(&level0) },
-                    wgpu::BindGroupEntry { binding: 7, resource: samples },
-                    wgpu::BindGroupEntry { binding: 8, resource: uniform(slot_of[i]) },
-                ],
-            );
+                    wgpu::BindGroupEntry { binding: 7, resource: samples() },
+                    wgpu::BindGroupEntry { binding: 8, resource: uniform(slot) },
+                ])
+            });
             pass.set_pipeline(level0_pipeline);
             pass.set_bind_group(0, &g, &[]);
             pass.dispatch_workgroups(j.n.div_ceil(16), j.n.div_ceil(16), 1);
             pass.set_pipeline(mip_pipeline);
             for level in 1..=mips {
                 let side = j.n >> level;
-                let out = view(level);
-                let g = group(
-                    mip_pipeline,
-                    &[
-                        wgpu::BindGroupEntry { binding: 9, resource: uniform(slot_of[i] + level as u64) },
-                        wgpu::BindGroupEntry { binding: 10, resource: self.scratch.as_entire_binding() },
+                let g = group(key(Kernel::GlareMip, slot, level, true), mip_pipeline, &|make| {
+                    let out = view(level);
+                    make(&[
+                        wgpu::BindGroupEntry { binding: 9, resource: uniform(slot + level as u64) },
+                        wgpu::BindGroupEntry { binding: 10, resource: scratch.as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 11, resource: wgpu::BindingResource::TextureView(&out) },
-                    ],
-                );
+                    ])
+                });
                 pass.set_bind_group(0, &g, &[]);
                 pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), 1);
             }
             dispatches += 2 + mips;
             if tail {
-                let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
-                let mut entries = vec![
-                    wgpu::BindGroupEntry { binding: 12, resource: uniform(slot_of[i] + 1 + mips as u64) },
-                    wgpu::BindGroupEntry { binding: 13, resource: self.scratch.as_entire_binding() },
-                ];
-                entries.extend(outs.iter().zip(14..).map(|(out, binding)| wgpu::BindGroupEntry {
-                    binding,
-                    resource: wgpu::BindingResource::TextureView(out),
-                }));
-                let g = group(tail_pipeline, &entries);
+                let g = group(key(Kernel::GlareMipTail, slot, 1 + mips, true), tail_pipeline, &|make| {
+                    let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
+                    let mut entries = vec![
+                        wgpu::BindGroupEntry { binding: 12, resource: uniform(slot + 1 + mips as u64) },
+                        wgpu::BindGroupEntry { binding: 13, resource: scratch.as_entire_binding() },
+                    ];
+                    entries.extend(outs.iter().zip(14..).map(|(out, binding)| wgpu::BindGroupEntry {
+                        binding,
+                        resource: wgpu::BindingResource::TextureView(out),
+                    }));
+                    make(&entries)
+                });
                 pass.set_pipeline(tail_pipeline);
                 pass.set_bind_group(0, &g, &[]);
                 pass.dispatch_workgroups(1, 1, 1);

@@ -192,36 +192,42 @@ fn baked_slots_match_the_drawn_glare_definition() {
         cases.iter().map(|(v, n, k, t, f, ch)| (v.as_slice(), *n, *k, *t, *f, *ch)).collect();
     let slots = bake(&kernels, &queue, &mut atlas, &psfs);
     for ((v, n, k, taper, factor, channels), slot) in cases.iter().zip(&slots) {
-        let (got, scale) = read_slot(&kernels, &queue, &atlas, *slot);
-        let (level0, peak) = reference(v, *n, *k as usize, *taper, *channels as usize);
-        let chain = rgba16f_mip_chain(&level0, *n);
-        let want: Vec<[f32; 3]> = (0..chain.len() / 8)
-            .map(|i| {
-                std::array::from_fn(|c| f16::from_le_bytes([chain[8 * i + 2 * c], chain[8 * i + 2 * c + 1]]).to_f32())
-            })
-            .collect();
-        assert_eq!(got.len(), want.len());
-        let (got, want): (Vec<f32>, Vec<f32>) =
-            got.iter().flatten().zip(want.iter().flatten()).map(|(g, w)| (*g, *w)).unzip();
-        // Two f16 steps (the GPU's f32 division and sqrt round differently
-        // from the CPU's, and its f16 store may too), and WGSL's cos is
-        // allowed 2^-11 absolute: in the taper's ring that is 2^-11 of the
-        // untapered texel (at most 1).
-        let mut worst = 0.0f32;
-        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-            let bound = w.abs() * 2f32.powi(-10) + if *taper { 2f32.powi(-11) } else { 0.0 } + 2f32.powi(-24);
-            assert!(
-                (g - w).abs() <= bound,
-                "n {n}, {channels} channels, texel {} channel {}: {g} vs {w}",
-                i / 3,
-                i % 3
-            );
-            worst = worst.max((g - w).abs() / w.abs().max(1e-3));
-        }
-        let want_scale = (peak * *factor as f64) as f32;
-        assert!((scale - want_scale).abs() <= want_scale * 1e-6, "n {n}: scale {scale} vs {want_scale}");
-        println!("n {n}, {channels} channels: worst texel error {worst:.2e} (relative, above 1e-3), scale {scale:.4e}");
+        check_slot(&kernels, &queue, &atlas, *slot, (v, *n, *k, *taper, *factor, *channels));
     }
+}
+
+/// Asserts that `slot` holds `psf` (samples, side, core half-width, taper,
+/// scale factor, channels) as the drawn glare's definition bakes it: its
+/// f16 mip chain within two f16 steps, its scale within 1e-6.
+fn check_slot(
+    kernels: &GpuKernels,
+    queue: &wgpu::Queue,
+    atlas: &GlareAtlas,
+    slot: AtlasSlot,
+    (v, n, k, taper, factor, channels): (&[f32], usize, u32, bool, f32, u32),
+) {
+    let (got, scale) = read_slot(kernels, queue, atlas, slot);
+    let (level0, peak) = reference(v, n, k as usize, taper, channels as usize);
+    let chain = rgba16f_mip_chain(&level0, n);
+    let want: Vec<[f32; 3]> = (0..chain.len() / 8)
+        .map(|i| std::array::from_fn(|c| f16::from_le_bytes([chain[8 * i + 2 * c], chain[8 * i + 2 * c + 1]]).to_f32()))
+        .collect();
+    assert_eq!(got.len(), want.len());
+    let (got, want): (Vec<f32>, Vec<f32>) =
+        got.iter().flatten().zip(want.iter().flatten()).map(|(g, w)| (*g, *w)).unzip();
+    // Two f16 steps (the GPU's f32 division and sqrt round differently
+    // from the CPU's, and its f16 store may too), and WGSL's cos is
+    // allowed 2^-11 absolute: in the taper's ring that is 2^-11 of the
+    // untapered texel (at most 1).
+    let mut worst = 0.0f32;
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        let bound = w.abs() * 2f32.powi(-10) + if taper { 2f32.powi(-11) } else { 0.0 } + 2f32.powi(-24);
+        assert!((g - w).abs() <= bound, "n {n}, {channels} channels, texel {} channel {}: {g} vs {w}", i / 3, i % 3);
+        worst = worst.max((g - w).abs() / w.abs().max(1e-3));
+    }
+    let want_scale = (peak * factor as f64) as f32;
+    assert!((scale - want_scale).abs() <= want_scale * 1e-6, "n {n}: scale {scale} vs {want_scale}");
+    println!("n {n}, {channels} channels: worst texel error {worst:.2e} (relative, above 1e-3), scale {scale:.4e}");
 }
 
 #[test]
@@ -266,4 +272,75 @@ fn a_non_finite_psf_bakes_to_nothing_and_bad_jobs_are_refused() {
     let e = baker.encode(&mut stage, &mut encoder, &atlas, &[BakeJob { channels: 3, ..job }]).unwrap_err();
     assert!(e.contains("overrun"), "three values a sample need three times the buffer: {e}");
     assert!(baker.encode(&mut stage, &mut encoder, &atlas, &[job]).is_ok());
+}
+
+/// The plugin's multi-scale path: one baker, one job an encode, every PSF
+/// read from the same buffer (rewritten before each bake by a copy in the
+/// same encoder), all in one encoder and one submission, the bind groups
+/// made for the first bake and reused for the rest; then the page grows (a
+/// new texture, new groups) and a fourth PSF is baked into it. Each slot
+/// holds its own PSF, the first three also after the page's copy.
+#[test]
+fn one_baker_reused_bake_by_bake_puts_each_psf_in_its_own_slot() {
+    let Some((kernels, queue)) = device() else { return };
+    let device = kernels.device();
+    let mut atlas = GlareAtlas::new(device);
+    let n = 64usize;
+    let psfs: Vec<Vec<f32>> = (0..4).map(|i| intensity(n, 20 + i)).collect();
+    let sources: Vec<wgpu::Buffer> = psfs
+        .iter()
+        .map(|v| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("test:source"),
+                contents: bytemuck::cast_slice(v),
+                usage: wgpu::BufferUsages::COPY_SRC,
+            })
+        })
+        .collect();
+    let shared = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("test:shared_intensity"),
+        size: (n * n * 4) as u64,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut baker = GlareBaker::new(&kernels);
+    let mut bake_into =
+        |atlas: &GlareAtlas, stage: &mut ParamStage, encoder: &mut wgpu::CommandEncoder, i: usize, slot| {
+            encoder.copy_buffer_to_buffer(&sources[i], 0, &shared, 0, (n * n * 4) as u64);
+            let job = BakeJob {
+                intensity: &shared,
+                offset: 0,
+                n: n as u32,
+                channels: 1,
+                core_half_width: 2,
+                taper: true,
+                scale_per_peak: 1.0 + i as f32,
+                slot,
+            };
+            baker.encode(stage, encoder, atlas, &[job]).expect("records");
+        };
+    let mut stage = ParamStage::new(&kernels);
+    let mut encoder = device.create_command_encoder(&Default::default());
+    let mut slots = Vec::new();
+    for i in 0..3 {
+        let slot = atlas.reserve(&queue, n as u32).expect("a slot");
+        bake_into(&atlas, &mut stage, &mut encoder, i, slot);
+        slots.push(slot);
+    }
+    stage.submit(&queue, [encoder.finish()]);
+    // Fill the page until it grows (a copy into a new texture), then bake
+    // the fourth PSF into the grown page.
+    let capacity = atlas.capacity();
+    let mut filler = Vec::new();
+    while atlas.capacity() == capacity {
+        filler.push(atlas.reserve(&queue, n as u32).expect("a slot"));
+    }
+    let slot = filler.pop().expect("reserved");
+    let mut encoder = device.create_command_encoder(&Default::default());
+    bake_into(&atlas, &mut stage, &mut encoder, 3, slot);
+    stage.submit(&queue, [encoder.finish()]);
+    slots.push(slot);
+    for (i, slot) in slots.iter().enumerate() {
+        check_slot(&kernels, &queue, &atlas, *slot, (&psfs[i], n, 2, true, 1.0 + i as f32, 1));
+    }
 }
