@@ -244,25 +244,13 @@ impl GlareBaker {
         if groups.len() >= MAX_GROUPS {
             groups.clear();
         }
-        // The group for `key`: the one made before, else `entries` bound now.
-        let mut group =
-            |key: GroupKey,
-             pipeline: &wgpu::ComputePipeline,
-             entries: &dyn Fn(&dyn Fn(&[wgpu::BindGroupEntry<'_>]) -> wgpu::BindGroup) -> wgpu::BindGroup|
-             -> wgpu::BindGroup {
-                groups
-                    .entry(key)
-                    .or_insert_with(|| {
-                        entries(&|e| {
-                            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                                label: Some("windshield:glare_bake"),
-                                layout: &pipeline.get_bind_group_layout(0),
-                                entries: e,
-                            })
-                        })
-                    })
-                    .clone()
-            };
+        let make = |pipeline: &wgpu::ComputePipeline, entries: &[wgpu::BindGroupEntry<'_>]| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("windshield:glare_bake"),
+                layout: &pipeline.get_bind_group_layout(0),
+                entries,
+            })
+        };
         let peak_pipeline = self.kernels.compute(Kernel::GlarePeak);
         let level0_pipeline = self.kernels.compute(Kernel::GlareLevel0);
         let mip_pipeline = self.kernels.compute(Kernel::GlareMip);
@@ -296,58 +284,82 @@ impl GlareBaker {
             let samples =
                 || wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: j.intensity, offset: 0, size: None });
             let slot = slot_of[i];
-            let g = group(key(Kernel::GlarePeak, slot, 0, false), peak_pipeline, &|make| {
-                make(&[
-                    wgpu::BindGroupEntry { binding: 0, resource: uniform(slot) },
-                    wgpu::BindGroupEntry { binding: 1, resource: samples() },
-                    wgpu::BindGroupEntry { binding: 2, resource: peaks.as_entire_binding() },
-                ])
-            });
+            let g = groups
+                .entry(key(Kernel::GlarePeak, slot, 0, false))
+                .or_insert_with(|| {
+                    make(
+                        peak_pipeline,
+                        &[
+                            wgpu::BindGroupEntry { binding: 0, resource: uniform(slot) },
+                            wgpu::BindGroupEntry { binding: 1, resource: samples() },
+                            wgpu::BindGroupEntry { binding: 2, resource: peaks.as_entire_binding() },
+                        ],
+                    )
+                })
+                .clone();
             pass.set_pipeline(peak_pipeline);
             pass.set_bind_group(0, &g, &[]);
             pass.dispatch_workgroups(64, 1, 1);
-            let g = group(key(Kernel::GlareLevel0, slot, 0, true), level0_pipeline, &|make| {
-                let level0 = view(0);
-                make(&[
-                    wgpu::BindGroupEntry { binding: 3, resource: peaks.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 4, resource: scratch.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 5, resource: scales.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 6, resource: wgpu::BindingResource::TextureView(&level0) },
-                    wgpu::BindGroupEntry { binding: 7, resource: samples() },
-                    wgpu::BindGroupEntry { binding: 8, resource: uniform(slot) },
-                ])
-            });
+            let g = groups
+                .entry(key(Kernel::GlareLevel0, slot, 0, true))
+                .or_insert_with(|| {
+                    let level0 = view(0);
+                    make(
+                        level0_pipeline,
+                        &[
+                            wgpu::BindGroupEntry { binding: 3, resource: peaks.as_entire_binding() },
+                            wgpu::BindGroupEntry { binding: 4, resource: scratch.as_entire_binding() },
+                            wgpu::BindGroupEntry { binding: 5, resource: scales.as_entire_binding() },
+                            wgpu::BindGroupEntry { binding: 6, resource: wgpu::BindingResource::TextureView(&level0) },
+                            wgpu::BindGroupEntry { binding: 7, resource: samples() },
+                            wgpu::BindGroupEntry { binding: 8, resource: uniform(slot) },
+                        ],
+                    )
+                })
+                .clone();
             pass.set_pipeline(level0_pipeline);
             pass.set_bind_group(0, &g, &[]);
             pass.dispatch_workgroups(j.n.div_ceil(16), j.n.div_ceil(16), 1);
             pass.set_pipeline(mip_pipeline);
             for level in 1..=mips {
                 let side = j.n >> level;
-                let g = group(key(Kernel::GlareMip, slot, level, true), mip_pipeline, &|make| {
-                    let out = view(level);
-                    make(&[
-                        wgpu::BindGroupEntry { binding: 9, resource: uniform(slot + level as u64) },
-                        wgpu::BindGroupEntry { binding: 10, resource: scratch.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 11, resource: wgpu::BindingResource::TextureView(&out) },
-                    ])
-                });
+                let g = groups
+                    .entry(key(Kernel::GlareMip, slot, level, true))
+                    .or_insert_with(|| {
+                        let out = view(level);
+                        make(
+                            mip_pipeline,
+                            &[
+                                wgpu::BindGroupEntry { binding: 9, resource: uniform(slot + level as u64) },
+                                wgpu::BindGroupEntry { binding: 10, resource: scratch.as_entire_binding() },
+                                wgpu::BindGroupEntry {
+                                    binding: 11,
+                                    resource: wgpu::BindingResource::TextureView(&out),
+                                },
+                            ],
+                        )
+                    })
+                    .clone();
                 pass.set_bind_group(0, &g, &[]);
                 pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), 1);
             }
             dispatches += 2 + mips;
             if tail {
-                let g = group(key(Kernel::GlareMipTail, slot, 1 + mips, true), tail_pipeline, &|make| {
-                    let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
-                    let mut entries = vec![
-                        wgpu::BindGroupEntry { binding: 12, resource: uniform(slot + 1 + mips as u64) },
-                        wgpu::BindGroupEntry { binding: 13, resource: scratch.as_entire_binding() },
-                    ];
-                    entries.extend(outs.iter().zip(14..).map(|(out, binding)| wgpu::BindGroupEntry {
-                        binding,
-                        resource: wgpu::BindingResource::TextureView(out),
-                    }));
-                    make(&entries)
-                });
+                let g = groups
+                    .entry(key(Kernel::GlareMipTail, slot, 1 + mips, true))
+                    .or_insert_with(|| {
+                        let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
+                        let mut entries = vec![
+                            wgpu::BindGroupEntry { binding: 12, resource: uniform(slot + 1 + mips as u64) },
+                            wgpu::BindGroupEntry { binding: 13, resource: scratch.as_entire_binding() },
+                        ];
+                        entries.extend(outs.iter().zip(14..).map(|(out, binding)| wgpu::BindGroupEntry {
+                            binding,
+                            resource: wgpu::BindingResource::TextureView(out),
+                        }));
+                        make(tail_pipeline, &entries)
+                    })
+                    .clone();
                 pass.set_pipeline(tail_pipeline);
                 pass.set_bind_group(0, &g, &[]);
                 pass.dispatch_workgroups(1, 1, 1);

@@ -27,7 +27,7 @@ use super::kernels::{GpuKernels, Kernel};
 use super::multiscale_params::{add_eye, ms_params};
 use super::param_stage::ParamStage;
 use super::params::MsParams;
-use super::pending_edge::{EdgeCopy, PendingEdge};
+use super::pending_edge::EdgeCopy;
 use super::readback::{f32s, read_back};
 use super::residue::{GpuResidue, MAX_WIPERS, exact_part};
 use super::work::GpuWork;
@@ -518,17 +518,8 @@ fn record(
 }
 
 impl GpuMultiScale {
-    /// Starts the readback of the last [`GpuMultiScale::run`]'s
-    /// [`PendingEdge`] values (one buffer map, never waited for).
-    pub fn read_edge_async(&self, queue: &wgpu::Queue) -> PendingEdge {
-        let mut encoder = self.kernels.device().create_command_encoder(&Default::default());
-        let copy = self.encode_edge_copy(&mut encoder);
-        queue.submit([encoder.finish()]);
-        copy.start()
-    }
-
     /// Records into `encoder` the copy of the last encoded PSF's
-    /// [`PendingEdge`] values; start its readback once `encoder` is
+    /// [`PendingEdge`](super::PendingEdge) values; start its readback once `encoder` is
     /// submitted ([`EdgeCopy::start`]).
     pub fn encode_edge_copy(&self, encoder: &mut wgpu::CommandEncoder) -> EdgeCopy {
         // Slots 6 … 9: the edge over the peak, then the view's brightest.

@@ -105,6 +105,15 @@ impl ParamStage {
         queue.submit(commands);
     }
 
+    /// Forgets what was staged since the last submission (its encoder was
+    /// dropped unsubmitted, after an error).
+    pub fn clear(&mut self) {
+        for chunk in &mut self.chunks[..self.used] {
+            chunk.bytes.clear();
+        }
+        self.used = 0;
+    }
+
     /// Bytes staged since the last submission.
     pub fn staged_bytes(&self) -> u64 {
         self.chunks[..self.used].iter().map(|c| c.bytes.len() as u64).sum()

@@ -171,11 +171,11 @@ impl GpuResidue {
                 .flatten()
                 .map(|t| [t.seed as u32, (t.seed >> 32) as u32, (t.weight as f32).to_bits(), 0])
                 .collect();
-            // A binding is never empty: a system that has not wiped yet has
-            // no terms, and one unused word stands in.
             // A new buffer, never the old one rewritten: patches already
             // recorded into an encoder not yet submitted read the old terms
-            // (a write to the queue lands before the whole submission).
+            // (a write to the queue lands before the whole submission). A
+            // binding is never empty: a system that has not wiped yet has no
+            // terms, and one unused word stands in.
             let size = (words.len().max(1) * 16) as u64;
             self.binds.clear();
             let buffer = self.kernels.buffer(size as usize, U::STORAGE | U::COPY_DST, "windshield:residue:chatter");

@@ -28,6 +28,32 @@ fn worst_over_peak(gpu: &[f32], cpu: &[f64]) -> (f64, usize, f64) {
     (worst / peak, at, peak)
 }
 
+/// The X, Y, Z weights of a halogen lamp (CIE illuminant A) over 8
+/// wavelengths from 380 to 780 nm, as the balanced preset takes them.
+fn halogen_weights() -> Vec<(f64, [f64; 3])> {
+    use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
+    let band = Band::try_new(380e-9, 780e-9, 8).expect("a band");
+    xyz_weights(&band, &SourceSpectrum::IlluminantA)
+}
+
+/// The CPU's colour glare seen along `view`, linear Rec.709 interleaved:
+/// `base` (the far field at the shortest wavelength) rescaled per
+/// wavelength into X, Y, Z, each foreshortened, then the matrix.
+fn colour_reference(
+    base: &windshield_optics::multiscale::GlareGrid,
+    wavelength_m: f64,
+    weights: &[(f64, [f64; 3])],
+    view: ObliqueView,
+) -> Vec<f64> {
+    use windshield_optics::spectral::cie::xyz_to_linear_rec709;
+    use windshield_optics::spectral::rescale::rescaled_xyz;
+    let n = base.n;
+    let (xyz, _) = rescaled_xyz(&base.psf_sr, n, wavelength_m, weights);
+    let v: Vec<Vec<f64>> =
+        xyz.iter().map(|c| foreshorten_glare(c, n, base.angular_pitch_rad, view).expect("foreshortens").0).collect();
+    (0..n * n).flat_map(|k| xyz_to_linear_rec709([v[0][k], v[1][k], v[2][k]])).collect()
+}
+
 fn check(
     kernels: &GpuKernels,
     queue: &wgpu::Queue,
@@ -98,14 +124,10 @@ fn gpu_multiscale_psf_matches_the_cpu() {
 /// brightest channel's peak.
 #[test]
 fn gpu_multiscale_colour_matches_the_cpu() {
-    use windshield_optics::spectral::cie::xyz_to_linear_rec709;
-    use windshield_optics::spectral::rescale::rescaled_xyz;
-    use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
     let Some((kernels, queue)) = device() else { return };
     let wipers = WiperSystem::night_after_rain(7);
     let center = wipers.default_patch_center_m();
-    let band = Band::try_new(380e-9, 780e-9, 8).expect("a band");
-    let weights = xyz_weights(&band, &SourceSpectrum::IlluminantA);
+    let weights = halogen_weights();
     let ms = MultiScale { wavelength_m: 380e-9, ..MultiScale::DEFAULT };
     let mut gpu = GpuMultiScale::new(&kernels);
     let mut residue = GpuResidue::new(&kernels);
@@ -117,13 +139,7 @@ fn gpu_multiscale_colour_matches_the_cpu() {
         let got = gpu.read_blocking(&queue).expect("reads back");
         let base = multiscale_psf(&wipers, center, &ms).expect("the CPU PSF");
         let n = base.n;
-        let (xyz, _) = rescaled_xyz(&base.psf_sr, n, ms.wavelength_m, &weights);
-        let views: Vec<Vec<f64>> = xyz
-            .iter()
-            .map(|c| foreshorten_glare(c, n, base.angular_pitch_rad, view).expect("foreshortens").0)
-            .collect();
-        let want: Vec<f64> =
-            (0..n * n).flat_map(|k| xyz_to_linear_rec709([views[0][k], views[1][k], views[2][k]])).collect();
+        let want = colour_reference(&base, ms.wavelength_m, &weights, view);
         assert_eq!(got.rgb_view_sr.len(), 3 * n * n);
         let (err, at, peak) = worst_over_peak(&got.rgb_view_sr, &want);
         println!(
@@ -232,12 +248,10 @@ fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
 /// before the next is recorded, is the CPU's for its own inputs.
 #[test]
 fn psfs_recorded_into_one_submission_each_read_their_own_parameters() {
-    use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
     let Some((kernels, queue)) = device() else { return };
     let wipers = WiperSystem::night_after_rain(7);
     let c = wipers.default_patch_center_m();
-    let band = Band::try_new(380e-9, 780e-9, 8).expect("a band");
-    let weights = xyz_weights(&band, &SourceSpectrum::IlluminantA);
+    let weights = halogen_weights();
     let raked = ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() };
     let tilted = ObliqueView { incidence_rad: 35f64.to_radians(), azimuth_rad: 25f64.to_radians() };
     let cases = [
@@ -280,15 +294,9 @@ fn psfs_recorded_into_one_submission_each_read_their_own_parameters() {
         // Read as pairs of f32: the buffer's samples in order.
         let got: Vec<f32> = read_buffer(&kernels, &queue, copy, (len * 4) as u64).into_iter().flatten().collect();
         let base = multiscale_psf(&wipers, *center, ms).expect("the CPU PSF");
-        let seen = |c: &[f64]| foreshorten_glare(c, n, base.angular_pitch_rad, *view).expect("foreshortens").0;
         let want: Vec<f64> = match colour {
-            Some(w) => {
-                use windshield_optics::spectral::cie::xyz_to_linear_rec709;
-                let (xyz, _) = windshield_optics::spectral::rescale::rescaled_xyz(&base.psf_sr, n, ms.wavelength_m, w);
-                let v: Vec<Vec<f64>> = xyz.iter().map(|c| seen(c)).collect();
-                (0..n * n).flat_map(|k| xyz_to_linear_rec709([v[0][k], v[1][k], v[2][k]])).collect()
-            }
-            None => seen(&base.psf_sr),
+            Some(w) => colour_reference(&base, ms.wavelength_m, w, *view),
+            None => foreshorten_glare(&base.psf_sr, n, base.angular_pitch_rad, *view).expect("foreshortens").0,
         };
         let (err, at, peak) = worst_over_peak(&got, &want);
         println!("batched PSF {i}: worst {err:.2e} × peak ({peak:.3e} sr⁻¹) at value {at}");

@@ -12,7 +12,7 @@
 //! submissions.
 
 use super::gpu_support::GpuContext;
-use crate::gpu::{AtlasSlot, BakeJob, GpuWork, ParamStage, PassTimes};
+use crate::gpu::{AtlasSlot, BakeJob, GpuWork, PassTimes};
 use crate::maths::glare_psf::{AtlasHandle, ResidentSlot};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
@@ -75,19 +75,20 @@ pub(crate) fn device_mask_psfs(
         for chunk in masks.chunks(plan.batch()) {
             // The chunk's masks in one encoder and one submission, each
             // patch's parameters staged for its own passes.
-            let mut stage = ParamStage::new(gpu.kernels());
             let mut encoder =
                 device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:mask") });
-            let recorded = gpu.with_residue(|residue| -> Result<GpuWork, String> {
-                let mut w = GpuWork::default();
-                for (slot, mask) in chunk.iter().enumerate() {
-                    w.upload_bytes += residue.sync(queue, mask.wipers)?;
-                    w += residue.encode(&mut stage, &mut encoder, &mask.layout, None, wavelength_m)?;
-                    w += residue.encode_pupil_mask(&mut stage, &mut encoder, n, mask.view, plan.mask_buffer(), slot)?;
-                }
-                Ok(w)
-            })??;
-            stage.submit(queue, [encoder.finish()]);
+            let recorded = gpu.with_residue(|residue| {
+                gpu.with_stage(|stage| -> Result<GpuWork, String> {
+                    let mut w = GpuWork::default();
+                    for (slot, mask) in chunk.iter().enumerate() {
+                        w.upload_bytes += residue.sync(queue, mask.wipers)?;
+                        w += residue.encode(stage, &mut encoder, &mask.layout, None, wavelength_m)?;
+                        w += residue.encode_pupil_mask(stage, &mut encoder, n, mask.view, plan.mask_buffer(), slot)?;
+                    }
+                    stage.submit(queue, [encoder.finish()]);
+                    Ok(w)
+                })
+            })???;
             work += recorded;
             if let Some(atlas) = bake {
                 plan.psf_batch_on_device_resident(queue, chunk.len(), pitch_m, wavelength_m, distance_m, chirp)?;
@@ -156,12 +157,13 @@ fn bake_slots(
             .collect();
         let mut encoder =
             gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:bake") });
-        let mut stage = ParamStage::new(gpu.kernels());
-        match gpu.with_baker(|baker| baker.encode(&mut stage, &mut encoder, atlas, &jobs)).and_then(|r| r) {
-            Ok(w) => {
-                stage.submit(queue, [encoder.finish()]);
-                Ok((slots, atlas.id(), w))
-            }
+        let baked = gpu.with_stage(|stage| {
+            let w = gpu.with_baker(|baker| baker.encode(stage, &mut encoder, atlas, &jobs))??;
+            stage.submit(queue, [encoder.finish()]);
+            Ok::<_, String>(w)
+        });
+        match baked.and_then(|r| r) {
+            Ok(w) => Ok((slots, atlas.id(), w)),
             Err(e) => {
                 slots.drain(..).for_each(|s| atlas.remove(s));
                 Err(e)

@@ -56,7 +56,7 @@ struct Recorder<'a> {
     multiscale: &'a mut GpuMultiScale,
     residue: &'a mut GpuResidue,
     queue: &'a wgpu::Queue,
-    stage: ParamStage,
+    stage: &'a mut ParamStage,
     encoder: wgpu::CommandEncoder,
 }
 
@@ -72,7 +72,7 @@ impl Recorder<'_> {
         measure_edge: bool,
     ) -> Result<(GpuWork, Option<EdgeCopy>), String> {
         let seen = Seen { view: p.view, colour: p.weights.as_deref(), eye: w.eye };
-        let (stage, encoder) = (&mut self.stage, &mut self.encoder);
+        let (stage, encoder) = (&mut *self.stage, &mut self.encoder);
         let mut work =
             self.multiscale.encode(self.queue, stage, encoder, self.residue, w.wipers, w.glass_uv_m, &p.ms, &seen)?;
         // In colour the bake takes linear RGB, three values a sample.
@@ -99,6 +99,38 @@ impl Recorder<'_> {
         work += GpuWork { readbacks: measure_edge as u32, ..GpuWork::default() };
         Ok((work, edge))
     }
+
+    /// Records every PSF of `batch` with its plan into a slot of `atlas`;
+    /// a PSF refused keeps no slot.
+    fn record_all(
+        &mut self,
+        batch: &[(&WideGlare, bool)],
+        planned: &[Result<Planned, String>],
+        atlas: &mut GlareAtlas,
+    ) -> Vec<Result<(AtlasSlot, GpuWork, Option<EdgeCopy>), String>> {
+        // Every slot before any bake: a page that grows is copied at once,
+        // so a bake recorded earlier would miss the copy.
+        let slots: Vec<Result<AtlasSlot, String>> = batch
+            .iter()
+            .zip(planned)
+            .map(|((w, _), p)| p.as_ref().map_err(Clone::clone).and_then(|_| atlas.reserve(self.queue, w.n as u32)))
+            .collect();
+        let mut results = Vec::with_capacity(batch.len());
+        for (((w, measure), p), slot) in batch.iter().zip(planned).zip(slots) {
+            results.push(match (p, slot) {
+                (Ok(p), Ok(slot)) => match self.record(w, p, atlas, slot, *measure) {
+                    Ok((work, edge)) => Ok((slot, work, edge)),
+                    Err(e) => {
+                        atlas.remove(slot);
+                        Err(e)
+                    }
+                },
+                (Err(e), _) => Err(e.clone()),
+                (_, Err(e)) => Err(e),
+            });
+        }
+        results
+    }
 }
 
 /// Each of `batch`'s PSFs (with whether to read its edge and peak back)
@@ -119,37 +151,17 @@ pub(crate) fn resident_psfs(
             // another thread meanwhile would be a copy of the page this
             // batch's bakes were recorded into, made before they ran.
             let (results, atlas_id) = atlas.with(device, |atlas| {
-                let encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some("windshield:psf:multiscale"),
-                });
-                let stage = ParamStage::new(gpu.kernels());
-                let mut r = Recorder { gpu, multiscale, residue, queue, stage, encoder };
-                // Every slot before any bake: a page that grows is copied
-                // at once, so a bake recorded earlier would miss the copy.
-                let slots: Vec<Result<AtlasSlot, String>> = batch
-                    .iter()
-                    .zip(&planned)
-                    .map(|((w, _), p)| p.as_ref().map_err(Clone::clone).and_then(|_| atlas.reserve(queue, w.n as u32)))
-                    .collect();
-                let mut results = Vec::with_capacity(batch.len());
-                for (((w, measure), p), slot) in batch.iter().zip(&planned).zip(slots) {
-                    let result = match (p, slot) {
-                        (Ok(p), Ok(slot)) => match r.record(w, p, atlas, slot, *measure) {
-                            Ok((work, edge)) => Ok((slot, work, edge)),
-                            Err(e) => {
-                                atlas.remove(slot);
-                                Err(e)
-                            }
-                        },
-                        (Err(e), _) => Err(e.clone()),
-                        (_, Err(e)) => Err(e),
-                    };
-                    results.push(result);
-                }
-                let Recorder { mut stage, encoder, .. } = r;
-                stage.submit(queue, [encoder.finish()]);
-                (results, atlas.id())
-            })?;
+                gpu.with_stage(|stage| {
+                    let encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                        label: Some("windshield:psf:multiscale"),
+                    });
+                    let mut r = Recorder { gpu, multiscale, residue, queue, stage, encoder };
+                    let results = r.record_all(batch, &planned, atlas);
+                    let Recorder { stage, encoder, .. } = r;
+                    stage.submit(queue, [encoder.finish()]);
+                    (results, atlas.id())
+                })
+            })??;
             // Slots held from here, so that a device error below frees them.
             Ok::<_, String>(
                 results

@@ -4,7 +4,7 @@
 //! Bevy's own device and queue, from the async compute pool. Where the
 //! adapter cannot, a `warn!` and the CPU path.
 
-use crate::gpu::{GlareBaker, GpuKernels, GpuMultiScale, GpuPsf, GpuResidue, MAX_N, MAX_WORKGROUP_N};
+use crate::gpu::{GlareBaker, GpuKernels, GpuMultiScale, GpuPsf, GpuResidue, MAX_N, MAX_WORKGROUP_N, ParamStage};
 use bevy::prelude::*;
 use bevy::render::renderer::{RenderAdapter, RenderAdapterInfo, RenderDevice, RenderQueue};
 use std::sync::{Arc, Mutex};
@@ -122,6 +122,10 @@ pub(crate) struct GpuContext {
     /// The multi-scale PSF's buffers (made on first use). Locked around
     /// the residue's lock, never inside it.
     multiscale: Mutex<Option<GpuMultiScale>>,
+    /// The staging buffers of a submission's uniforms, kept from one
+    /// submission to the next. Locked inside every other lock but the
+    /// baker's.
+    stage: Mutex<Option<ParamStage>>,
     /// Set by [`GpuPsfContext::fail_next_gpu_job`]: the next scoped job
     /// makes one invalid call (tests of the fallback).
     fail_next: std::sync::atomic::AtomicBool,
@@ -158,11 +162,6 @@ impl GpuContext {
         })
     }
 
-    /// The device's kernels.
-    pub(crate) fn kernels(&self) -> &GpuKernels {
-        &self.kernels
-    }
-
     /// The device the kernels run on.
     pub(crate) fn device(&self) -> &wgpu::Device {
         self.kernels.device()
@@ -178,6 +177,15 @@ impl GpuContext {
     pub(crate) fn with_baker<R>(&self, work: impl FnOnce(&mut GlareBaker) -> R) -> Result<R, String> {
         let mut baker = self.baker.lock().map_err(|_| "GPU glare baker poisoned".to_string())?;
         Ok(work(baker.get_or_insert_with(|| GlareBaker::new(&self.kernels))))
+    }
+
+    /// Runs `work` with the device's [`ParamStage`] (made on first use),
+    /// empty: what an earlier `work` staged and did not submit is dropped.
+    pub(crate) fn with_stage<R>(&self, work: impl FnOnce(&mut ParamStage) -> R) -> Result<R, String> {
+        let mut stage = self.stage.lock().map_err(|_| "GPU parameter stage poisoned".to_string())?;
+        let stage = stage.get_or_insert_with(|| ParamStage::new(&self.kernels));
+        stage.clear();
+        Ok(work(stage))
     }
 
     /// Runs `work` on the device's [`GpuMultiScale`] and [`GpuResidue`]
@@ -285,6 +293,7 @@ pub(crate) fn detect_gpu(
             disc_sums: Mutex::default(),
             baker: Mutex::default(),
             multiscale: Mutex::default(),
+            stage: Mutex::default(),
             fail_next: Default::default(),
         })));
     }

@@ -291,7 +291,6 @@ impl PsfJob {
                 Err(e) => wide.iter().for_each(|(i, _)| gpu_errors[*i] = Some(e.clone())),
             }
         }
-        drop(wide);
         // The rest make their masks on the CPU (a failed device batch too,
         // then with its error kept and no second GPU try).
         let prepared: Vec<Option<Result<Prepared, OpticsError>>> = jobs
