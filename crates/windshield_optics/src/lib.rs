@@ -76,6 +76,7 @@ pub mod sampling;
 pub mod spectral;
 pub mod storage;
 pub mod straylight;
+pub mod threads;
 pub mod wiper;
 
 pub use error::OpticsError;

@@ -11,6 +11,7 @@
 
 use serde_json::json;
 use std::time::Instant;
+use windshield_optics::threads::pinned_pool;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch::PatchSampling;
 use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, fresnel_limit_m, masks};
@@ -65,8 +66,9 @@ fn fftw_run(n: usize) -> Box<dyn FnMut()> {
 
 fn main() {
     let rounds: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(60);
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
-    let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
+    // The command line's pools (each worker on a CPU of its own).
+    let one = pinned_pool(1).expect("pool");
+    let two = pinned_pool(2).expect("pool");
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let center = glass.default_patch_center_m();
     let mut patch = Field::zeros(Grid::try_new(512, 6e-3 / 512.0).expect("grid"));

@@ -57,12 +57,15 @@ impl<E: std::fmt::Display> From<E> for UserError {
     }
 }
 
-/// Runs `f` on a rayon pool of exactly `threads` threads (0 = all cores).
+/// Runs `f` on a pool of exactly `threads` workers (0 = one per CPU),
+/// each on a CPU of its own where there are enough
+/// (`windshield_optics::threads::pinned_pool`: an idle pool's second worker
+/// otherwise starts milliseconds late on the first one's CPU).
 pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R, UserError> {
-    if threads > 1024 {
-        return Err(UserError(format!("--threads = {threads} is invalid: must be between 0 (all cores) and 1024")));
-    }
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let pool = windshield_optics::threads::pinned_pool(threads).map_err(|e| match e {
+        windshield_optics::threads::PoolError::TooManyThreads { .. } => UserError(format!("--{e}")),
+        other => UserError(other.to_string()),
+    })?;
     Ok(pool.install(f))
 }
 

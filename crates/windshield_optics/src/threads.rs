@@ -1,0 +1,121 @@
+//! Worker pools for the transforms: a rayon pool whose workers each keep a
+//! CPU of their own.
+//!
+//! Why pin. A propagator splits each pass into one range per worker, so a
+//! pass is only as fast as the slower worker's start. When a pool has been
+//! idle (its workers asleep, as between one frame's PSF and the next, or
+//! between a benchmark's contenders), the worker that picks up the call
+//! wakes the second with its share, and Linux places a thread woken by a
+//! busy thread on the waker's own CPU when it judges the caches shared
+//! (wake-affine placement). The second worker then queues behind the first
+//! until the scheduler moves it, and on a two-core KVM guest (AMD EPYC,
+//! 2026-12-17) that took 2.2–2.4 ms (median of 50, after 5–20 ms idle):
+//! longer than half of a 1024² PSF's pass, so the first worker often did
+//! both halves and two threads ran a PSF 1.07× faster than one. With each
+//! worker pinned to its own CPU the second share started after 0.03–0.07
+//! ms in the same test. Back-to-back calls never showed it: the workers
+//! were still spinning when the next call came.
+//!
+//! Pinning is only done where it cannot crowd workers: with at most as many
+//! workers as CPUs the process may run on, worker `i` gets the `i`-th of
+//! them. More workers than CPUs, or a platform without thread affinity,
+//! gives an ordinary pool.
+
+/// Why a pool could not be made.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PoolError {
+    /// `threads` above [`MAX_THREADS`].
+    TooManyThreads { threads: usize },
+    /// rayon refused the pool (the operating system's message).
+    Build(String),
+}
+
+impl std::fmt::Display for PoolError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PoolError::TooManyThreads { threads } => {
+                write!(f, "threads = {threads} is invalid: must be between 0 (all CPUs) and {MAX_THREADS}")
+            }
+            PoolError::Build(e) => write!(f, "the worker pool could not be made: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for PoolError {}
+
+/// The most workers a pool takes.
+pub const MAX_THREADS: usize = 1024;
+
+/// The CPUs this process may run on, in ascending order (its affinity
+/// mask); empty where the platform does not say.
+pub fn allowed_cpus() -> Vec<usize> {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: `set` is a plain bit set that sched_getaffinity fills for
+        // the calling thread (pid 0) within the size it is given.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+                return Vec::new();
+            }
+            (0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    Vec::new()
+}
+
+/// A pool of `threads` workers (0: one per allowed CPU), worker `i` pinned
+/// to the `i`-th allowed CPU where there are at least as many CPUs as
+/// workers (see the module docs); otherwise an ordinary rayon pool. A
+/// worker whose pinning the system refuses runs unpinned.
+pub fn pinned_pool(threads: usize) -> Result<rayon::ThreadPool, PoolError> {
+    if threads > MAX_THREADS {
+        return Err(PoolError::TooManyThreads { threads });
+    }
+    let cpus = allowed_cpus();
+    let workers = if threads == 0 { cpus.len().max(rayon::current_num_threads()) } else { threads };
+    let builder = rayon::ThreadPoolBuilder::new().num_threads(workers);
+    let builder = if workers >= 2 && workers <= cpus.len() {
+        builder.start_handler(move |i| {
+            pin_current_thread(cpus[i]);
+        })
+    } else {
+        builder
+    };
+    builder.build().map_err(|e| PoolError::Build(e.to_string()))
+}
+
+/// Pins the calling thread to `cpu`; false where the system refused.
+pub fn pin_current_thread(cpu: usize) -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        if cpu >= libc::CPU_SETSIZE as usize {
+            return false;
+        }
+        // SAFETY: as in `allowed_cpus`; the set names one CPU below
+        // CPU_SETSIZE (checked above).
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = cpu;
+        false
+    }
+}
+
+/// The CPU the calling thread runs on now, where the platform says.
+pub fn current_cpu() -> Option<usize> {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: sched_getcpu takes no arguments and returns −1 on failure.
+        let cpu = unsafe { libc::sched_getcpu() };
+        usize::try_from(cpu).ok()
+    }
+    #[cfg(not(target_os = "linux"))]
+    None
+}
