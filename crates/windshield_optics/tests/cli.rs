@@ -295,6 +295,17 @@ fn accuracy_quick_sweep_shows_error_falling_with_each_knob() {
         let e = errors(knob);
         assert!(e.windows(2).all(|w| w[1] < w[0]), "{knob}: errors {e:?} must fall");
     }
+    // Every single-window knob's row says what a source costs the plugin
+    // at that setting, measured (the patch, the transform, the texture).
+    for (knob, rows) in report["knobs"].as_object().unwrap() {
+        if knob == "the glare as drawn" || knob == "reuse tolerances" {
+            continue;
+        }
+        for row in rows.as_array().unwrap() {
+            let source = row["source_seconds"].as_f64().unwrap_or(0.0);
+            assert!(source > 0.0 && source.is_finite(), "{knob} / {}: per-source cost {source}", row["label"]);
+        }
+    }
     assert!(errors("precision (Fresnel)")[0] < 1e-5, "f32 against f64");
     assert!(errors("spectral strategy (16 wavelengths)")[1] < 1e-6, "far-field rescale is exact");
     assert!(errors("method (against Huygens)")[2] < 1e-3, "Fresnel approaches Huygens");

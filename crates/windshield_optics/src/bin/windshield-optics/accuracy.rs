@@ -22,6 +22,7 @@
 //!   reproduction", SIGGRAPH 2002, eq. 3), then L* = 116 f(Y) − 16 (CIE
 //!   15:2004, §8.2.1). The PSFs here are luminance only, so ΔE*ab = |ΔL*|.
 
+use super::source_cost::grey_texture;
 use crate::UserError;
 use clap::Args;
 use serde_json::json;
@@ -29,6 +30,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, spectral_psf};
+use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Real, masks};
 
 #[derive(Args)]
@@ -47,6 +49,9 @@ const DISTANCE_M: f64 = 0.7;
 struct Point {
     label: String,
     seconds: f64,
+    /// What one source costs the plugin at this setting on the CPU, timed
+    /// end to end in the same run ([`per_source`]); 0 where not measured.
+    source_seconds: f64,
     rel_l2: f64,
     max_over_peak: f64,
     energy: f64,
@@ -146,7 +151,56 @@ fn timed_mono<T: Real>(mask: &Field<f64>, method: Method, repeat: usize) -> (Vec
 fn point(label: impl Into<String>, seconds: f64, a: &[f64], b: &[f64]) -> Point {
     let (rel_l2, max_over_peak, energy, log_delta) = metrics(a, b);
     let (delta_e, delta_e_visible) = delta_e(a, b);
-    Point { label: label.into(), seconds, rel_l2, max_over_peak, energy, log_delta, delta_e, delta_e_visible }
+    Point {
+        label: label.into(),
+        seconds,
+        source_seconds: 0.0,
+        rel_l2,
+        max_over_peak,
+        energy,
+        log_delta,
+        delta_e,
+        delta_e_visible,
+    }
+}
+
+impl Point {
+    fn costing(self, source_seconds: f64) -> Self {
+        Point { source_seconds, ..self }
+    }
+}
+
+/// What one single-window source costs the plugin on the CPU with `psf`
+/// as its transform: the `n`² micro patch of the built-in glass made from
+/// its wiper state (the system built once, as the plugin keeps it) times
+/// the pupil (the mask of `masks::default_patch`), `psf` of it, and its
+/// Rgba16Float texture with the mip chain ([`grey_texture`]), timed end to
+/// end (median of `repeat`). `psf` keeps its own plan, as the plugin's
+/// propagators do.
+fn per_source(n: usize, repeat: usize, mut psf: impl FnMut(&Field<f64>) -> Vec<f64>) -> f64 {
+    static GLASS: std::sync::OnceLock<WiperSystem> = std::sync::OnceLock::new();
+    let glass = GLASS.get_or_init(|| WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED));
+    let (pupil_m, center) = (6.0e-3, glass.default_patch_center_m());
+    let disc = masks::disc(n, n as f64, 4);
+    let grid = Grid::try_new(n, pupil_m / n as f64).expect("n valid");
+    let mut source = || {
+        let amp = glass.micro_patch_amplitude(center, pupil_m, n);
+        let amp: Vec<f64> = amp.iter().zip(&disc).map(|(a, p)| a * p).collect();
+        let mask = Field::try_from_amplitude(grid, &amp).expect("patch in [0, 1]");
+        grey_texture(&psf(&mask), n)
+    };
+    timed(repeat.max(1), || std::hint::black_box(source())).1
+}
+
+/// A PSF function of one method and precision with its plan made once.
+fn planned<T: Real>(n: usize, method: Method) -> impl FnMut(&Field<f64>) -> Vec<f64> {
+    let mut p = Propagator::<T>::new(n).expect("valid n");
+    let mut out = windshield_optics::Psf::empty(n);
+    move |mask: &Field<f64>| {
+        let prop = Propagation::try_new(HELIUM_D_M, distance_for(mask)).expect("valid");
+        p.psf_into(&mask.cast::<T>(), prop, method, &mut out).expect("valid psf");
+        out.intensity.iter().map(|v| v.as_f64()).collect()
+    }
 }
 
 /// Patch resolution: far field, f32, against the finest N in f64. The
@@ -160,7 +214,11 @@ fn resolution(quick: bool, repeat: usize) -> Vec<Point> {
         .iter()
         .map(|&n| {
             let (i, s) = timed_mono::<f32>(&patch(n), Method::Fraunhofer, repeat);
-            point(format!("N={n}"), s, &normalised(&i), &window(&reference, n_ref, n))
+            point(format!("N={n}"), s, &normalised(&i), &window(&reference, n_ref, n)).costing(per_source(
+                n,
+                repeat,
+                planned::<f32>(n, Method::Fraunhofer),
+            ))
         })
         .collect()
 }
@@ -172,10 +230,11 @@ fn method(quick: bool) -> Vec<Point> {
     let mask = patch(n);
     let (h, th) = timed_mono::<f64>(&mask, Method::Huygens, 1);
     let h = normalised(&h);
-    let mut out = vec![point("huygens (reference)", th, &h, &h)];
+    let mut out =
+        vec![point("huygens (reference)", th, &h, &h).costing(per_source(n, 1, planned::<f64>(n, Method::Huygens)))];
     for (name, m) in [("fraunhofer", Method::Fraunhofer), ("fresnel", Method::Fresnel)] {
         let (i, s) = timed_mono::<f64>(&mask, m, 5);
-        out.push(point(name, s, &normalised(&i), &h));
+        out.push(point(name, s, &normalised(&i), &h).costing(per_source(n, 5, planned::<f64>(n, m))));
     }
     out
 }
@@ -187,7 +246,10 @@ fn precision(quick: bool, repeat: usize) -> Vec<Point> {
     let (b, t64) = timed_mono::<f64>(&mask, Method::Fresnel, repeat);
     let (a, t32) = timed_mono::<f32>(&mask, Method::Fresnel, repeat);
     let (a, b) = (normalised(&a), normalised(&b));
-    vec![point("f32", t32, &a, &b), point("f64 (reference)", t64, &b, &b)]
+    vec![
+        point("f32", t32, &a, &b).costing(per_source(n, repeat, planned::<f32>(n, Method::Fresnel))),
+        point("f64 (reference)", t64, &b, &b).costing(per_source(n, repeat, planned::<f64>(n, Method::Fresnel))),
+    ]
 }
 
 /// Wavelength count and spectral strategy: luminance (Y) of the spectral
@@ -195,25 +257,27 @@ fn precision(quick: bool, repeat: usize) -> Vec<Point> {
 fn spectral(quick: bool) -> (Vec<Point>, Vec<Point>) {
     let n = if quick { 64 } else { 256 };
     let d = distance_for(&patch(n));
-    let mask = patch(n).cast::<f32>();
-    let y = |count: usize, m: Method, s: SpectralMethod| -> Vec<f64> {
+    let mask = patch(n);
+    let y_of = |mask: &Field<f64>, count: usize, m: Method, s: SpectralMethod| -> Vec<f64> {
         let band = Band::try_new(380e-9, 780e-9, count).expect("valid band");
-        let p = spectral_psf(&mask, d, &band, &SourceSpectrum::WhiteLed, m, s).expect("valid");
+        let p = spectral_psf(&mask.cast::<f32>(), d, &band, &SourceSpectrum::WhiteLed, m, s).expect("valid");
         normalised(&p.xyz.iter().map(|v| v[1]).collect::<Vec<_>>())
     };
+    let y = |count: usize, m: Method, s: SpectralMethod| y_of(&mask, count, m, s);
     let reference = y(81, Method::Fraunhofer, SpectralMethod::PerWavelength);
     let counts: &[usize] = if quick { &[1, 4, 16] } else { &[1, 2, 4, 8, 16, 32, 64] };
     let by_count = counts
         .iter()
         .map(|&c| {
             // One wavelength is the He-d line; more sample the band.
-            let (i, s) = if c == 1 {
+            let (i, s, source) = if c == 1 {
                 let (i, s) = timed_mono::<f32>(&patch(n), Method::Fraunhofer, 3);
-                (normalised(&i), s)
+                (normalised(&i), s, per_source(n, 3, planned::<f32>(n, Method::Fraunhofer)))
             } else {
-                timed(3, || y(c, Method::Fraunhofer, SpectralMethod::PerWavelength))
+                let (i, s) = timed(3, || y(c, Method::Fraunhofer, SpectralMethod::PerWavelength));
+                (i, s, per_source(n, 3, |m| y_of(m, c, Method::Fraunhofer, SpectralMethod::PerWavelength)))
             };
-            point(format!("W={c}"), s, &i, &reference)
+            point(format!("W={c}"), s, &i, &reference).costing(source)
         })
         .collect();
     let mut strategies = vec![];
@@ -221,7 +285,8 @@ fn spectral(quick: bool) -> (Vec<Point>, Vec<Point>) {
         let reference = y(16, m, SpectralMethod::PerWavelength);
         for (sname, s) in [("per-wavelength", SpectralMethod::PerWavelength), ("rescale", SpectralMethod::Rescale)] {
             let (i, t) = timed(3, || y(16, m, s));
-            strategies.push(point(format!("{mname} {sname}"), t, &i, &reference));
+            let source = per_source(n, 3, |mask| y_of(mask, 16, m, s));
+            strategies.push(point(format!("{mname} {sname}"), t, &i, &reference).costing(source));
         }
     }
     (by_count, strategies)
@@ -237,9 +302,12 @@ fn geometry(quick: bool) -> Vec<Point> {
     let (with, t_with) = timed(5, || mono::<f32>(&foreshorten(&mask, view).expect("valid view"), Method::Fraunhofer));
     let (without, t_without) = timed(5, || mono::<f32>(&mask, Method::Fraunhofer));
     let with = normalised(&with);
+    let mut far = planned::<f32>(n, Method::Fraunhofer);
+    let source_with = per_source(n, 5, |m| far(&foreshorten(m, view).expect("valid view")));
+    let source_without = per_source(n, 5, planned::<f32>(n, Method::Fraunhofer));
     vec![
-        point("flat model (geometry off)", t_without, &normalised(&without), &with),
-        point("raked 60° (geometry on)", t_with, &with, &with),
+        point("flat model (geometry off)", t_without, &normalised(&without), &with).costing(source_without),
+        point("raked 60° (geometry on)", t_with, &with, &with).costing(source_with),
     ]
 }
 
@@ -323,7 +391,7 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
     eprintln!("accuracy: glass geometry…");
     knobs.push(("glass geometry (60° rake)", geometry(a.quick)));
     let mut md = format!(
-        "# Accuracy against time ({})\n\nScene: the built-in streaked 6 mm patch, 587.6 nm, d = 0.7 m (or just above the single-FFT sampling limit where a coarse patch needs more). Times are medians of {repeat} runs on this machine ({} cores). Errors on unit-sum PSFs against each knob's reference; `log Δ` is the mean difference of the 6-decade log display; `ΔE*` the mean CIE 1976 colour difference of the tone-mapped glare (1e-4 × peak exposed to 0.18, Reinhard, L*), `ΔE* > 2.3` the share of samples above the just-noticeable difference. CPU vs GPU and per-source vs convolution glare are measured by the plugin's tests and benchmarks (docs/ACCURACY.md). Note on the method knob: Huygens and Fresnel give the field on a plane at d without a lens; the far field is the exact model for an eye (or camera) focused at infinity, so its large error there measures how far from the far field the plane at d is, not an error of the glare model.\n\n",
+        "# Accuracy against time ({})\n\nScene: the built-in streaked 6 mm patch, 587.6 nm, d = 0.7 m (or just above the single-FFT sampling limit where a coarse patch needs more). Times are medians of {repeat} runs on this machine ({} cores): `time` is the transform alone (its plan made once), `per source` what one source at that setting costs the plugin on the CPU, timed end to end in the same run (the micro patch made from the wiper state within the pupil, that transform, and its Rgba16Float texture with the mip chain). Errors on unit-sum PSFs against each knob's reference; `log Δ` is the mean difference of the 6-decade log display; `ΔE*` the mean CIE 1976 colour difference of the tone-mapped glare (1e-4 × peak exposed to 0.18, Reinhard, L*), `ΔE* > 2.3` the share of samples above the just-noticeable difference. CPU vs GPU and per-source vs convolution glare are measured by the plugin's tests and benchmarks (docs/ACCURACY.md). Note on the method knob: Huygens and Fresnel give the field on a plane at d without a lens; the far field is the exact model for an eye (or camera) focused at infinity, so its large error there measures how far from the far field the plane at d is, not an error of the glare model.\n\n",
         if a.quick { "quick" } else { "full" },
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
     );
@@ -331,13 +399,14 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
     for (i, (name, points)) in knobs.iter().enumerate() {
         let front = pareto(points);
         md += &format!(
-            "## {name}\n\n![{name}](knob{i}.svg)\n\n| setting | time (ms) | rel-L2 | max/peak | energy | log Δ | ΔE* | ΔE* > 2.3 | Pareto |\n|---|---|---|---|---|---|---|---|---|\n"
+            "## {name}\n\n![{name}](knob{i}.svg)\n\n| setting | time (ms) | per source (ms) | rel-L2 | max/peak | energy | log Δ | ΔE* | ΔE* > 2.3 | Pareto |\n|---|---|---|---|---|---|---|---|---|---|\n"
         );
         for (k, p) in points.iter().enumerate() {
             md += &format!(
-                "| {} | {:.3} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2} | {:.1} % | {} |\n",
+                "| {} | {:.3} | {:.3} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2} | {:.1} % | {} |\n",
                 p.label,
                 p.seconds * 1e3,
+                p.source_seconds * 1e3,
                 p.rel_l2,
                 p.max_over_peak,
                 p.energy,
@@ -352,7 +421,7 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
         windshield_optics::npy::write_atomic(&svg_path, svg(name, points, "rel-L2").as_bytes())?;
         let rows: Vec<_> = points
             .iter()
-            .map(|p| json!({"label": p.label, "seconds": p.seconds, "rel_l2": p.rel_l2, "max_over_peak": p.max_over_peak, "energy": p.energy, "log_delta": p.log_delta, "delta_e": p.delta_e, "delta_e_visible": p.delta_e_visible}))
+            .map(|p| json!({"label": p.label, "seconds": p.seconds, "source_seconds": p.source_seconds, "rel_l2": p.rel_l2, "max_over_peak": p.max_over_peak, "energy": p.energy, "log_delta": p.log_delta, "delta_e": p.delta_e, "delta_e_visible": p.delta_e_visible}))
             .collect();
         summary.insert(name.to_string(), json!(rows));
     }
@@ -364,6 +433,7 @@ pub fn run(a: AccuracyArgs) -> Result<String, UserError> {
         .map(|g| Point {
             label: g.label.split(" (").next().unwrap_or(&g.label).to_string(),
             seconds: g.seconds,
+            source_seconds: g.source_seconds.unwrap_or(0.0),
             rel_l2: g.max_bin_error,
             max_over_peak: 0.0,
             energy: g.energy_error.abs(),

@@ -57,3 +57,13 @@ pub fn drawn_source(
     let rgb: Vec<[f32; 3]> = rgb.iter().map(|c| c.map(|v| (v * inv) as f32)).collect();
     Ok(DrawnSource { texture: rgba16f_mip_chain(&rgb, grid.n), ffts: grid.ffts })
 }
+
+/// One single-window source's Rgba16Float texture with its mip chain, as
+/// the plugin bakes a luminance PSF: `intensity` (`n`² samples) divided by
+/// its peak, grey.
+pub fn grey_texture(intensity: &[f64], n: usize) -> Vec<u8> {
+    let peak = intensity.iter().fold(0.0f64, |m, &v| m.max(v));
+    let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
+    let rgb: Vec<[f32; 3]> = intensity.iter().map(|&v| [(v * inv) as f32; 3]).collect();
+    rgba16f_mip_chain(&rgb, n)
+}
