@@ -18,8 +18,11 @@ pub const PSFS_STARTED: DiagnosticPath = DiagnosticPath::const_new("windshield/p
 pub const PSFS_COMPLETED: DiagnosticPath = DiagnosticPath::const_new("windshield/psfs_completed");
 /// 2-D FFTs run by the PSFs finished this frame.
 pub const FFTS_RUN: DiagnosticPath = DiagnosticPath::const_new("windshield/ffts_run");
-/// CPU seconds the PSFs finished this frame took (summed over threads).
+/// Thread CPU seconds of the jobs of the PSFs finished this frame (their
+/// waits for the GPU left out; part of `cpu_time_s`).
 pub const PSF_CPU_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/psf_cpu_time_s");
+/// Wall-clock seconds of those jobs, their waits included, summed over jobs.
+pub const PSF_WALL_TIME: DiagnosticPath = DiagnosticPath::const_new("windshield/psf_wall_time_s");
 /// PSFs finished this frame whose transform ran on the GPU.
 pub const PSFS_ON_GPU: DiagnosticPath = DiagnosticPath::const_new("windshield/psfs_on_gpu");
 /// GPU seconds of the PSF passes finished this frame (all passes).
@@ -60,8 +63,14 @@ pub struct WindshieldStats {
     pub psfs_completed: usize,
     /// 2-D FFTs those PSFs ran (one per wavelength).
     pub ffts_run: usize,
-    /// CPU time those PSFs took, seconds (summed over the pool's threads).
+    /// Thread CPU time of those PSFs' jobs, seconds, summed over the jobs:
+    /// what they cost the CPU, the waits for the GPU left out (a share of
+    /// `cpu_time_s`).
     pub psf_cpu_time_s: f32,
+    /// Wall-clock time of those PSFs' jobs, seconds, summed over the jobs,
+    /// waits for the GPU and for a batch's other members included (how
+    /// long a result took, not what it cost).
+    pub psf_wall_time_s: f32,
     /// Those of them whose transform ran on the GPU.
     pub psfs_on_gpu: usize,
     /// GPU batches finished (a frame's monochrome GPU PSFs run as one).
@@ -170,13 +179,14 @@ pub type StatGetter = fn(&WindshieldStats) -> f64;
 /// Every diagnostic with the counter it publishes: the one table that both
 /// registers and publishes them (a path published but not registered is
 /// dropped by Bevy).
-pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 18] = [
+pub const DIAGNOSTICS: [(DiagnosticPath, StatGetter); 19] = [
     (MASK_TEXELS_WRITTEN, |s| s.mask_texels_written as f64),
     (MASK_UPLOAD_BYTES, |s| s.mask_upload_bytes as f64),
     (PSFS_STARTED, |s| s.psfs_started as f64),
     (PSFS_COMPLETED, |s| s.psfs_completed as f64),
     (FFTS_RUN, |s| s.ffts_run as f64),
     (PSF_CPU_TIME, |s| s.psf_cpu_time_s as f64),
+    (PSF_WALL_TIME, |s| s.psf_wall_time_s as f64),
     (PSFS_ON_GPU, |s| s.psfs_on_gpu as f64),
     (PSF_GPU_TIME, |s| s.psf_gpu_passes.total_s()),
     (PSF_GPU_FFT_TIME, |s| s.psf_gpu_passes.fft_s()),
@@ -232,6 +242,7 @@ pub(crate) fn publish_stats(
         sum.psfs_completed += s.psfs_completed;
         sum.ffts_run += s.ffts_run;
         sum.psf_cpu_time_s += s.psf_cpu_time_s;
+        sum.psf_wall_time_s += s.psf_wall_time_s;
         sum.psfs_on_gpu += s.psfs_on_gpu;
         sum.psf_gpu_batches += s.psf_gpu_batches;
         sum.psf_gpu_passes += s.psf_gpu_passes;

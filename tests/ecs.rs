@@ -134,6 +134,10 @@ fn cpu_time_counts_the_psf_jobs_and_the_systems_without_waits() {
     // The job's thread CPU time: positive, not more than its wall time.
     assert!(psf.cpu_s > 0.0 && psf.cpu_s <= psf.compute_s * 1.01 + 1e-3, "{} vs {}", psf.cpu_s, psf.compute_s);
     assert!(s.cpu_time_s >= psf.cpu_s, "the frame's {} s holds the job's {} s", s.cpu_time_s, psf.cpu_s);
+    // The PSF counters: its thread CPU time (a share of the frame's) and
+    // its wall time apart.
+    assert_eq!((s.psf_cpu_time_s, s.psf_wall_time_s), (psf.cpu_s, psf.compute_s));
+    assert!(s.psf_cpu_time_s <= s.cpu_time_s, "{} of {} s", s.psf_cpu_time_s, s.cpu_time_s);
     // The main thread waited for the job (`WithinFrame`): the wait is not
     // CPU time, so the frame counts about the job's time, not twice it.
     assert!(s.cpu_time_s < 2.0 * psf.cpu_s + 0.05, "{} s for a {} s job", s.cpu_time_s, psf.cpu_s);

@@ -207,6 +207,7 @@ pub fn run(args: &Args) -> Result<String, String> {
             "psfs_on_gpu": stats.psfs_on_gpu,
             "ffts_run": stats.ffts_run,
             "psf_cpu_ms": stats.psf_cpu_time_s as f64 * 1e3,
+            "psf_wall_ms": stats.psf_wall_time_s as f64 * 1e3,
             "mask_texels_written": stats.mask_texels_written,
             "mask_upload_bytes": stats.mask_upload_bytes,
             "cpu_ms": stats.cpu_time_s as f64 * 1e3,

@@ -233,8 +233,9 @@ fn panel(
             smoothed(&store, &stats::GPU_DISPATCHES)
         ));
         ui.label(format!(
-            "glare PSFs, CPU: {:.2} ms of pool time per frame",
-            1e3 * smoothed(&store, &stats::PSF_CPU_TIME)
+            "glare PSFs: {:.2} ms of CPU time per frame ({:.2} ms from start to result)",
+            1e3 * smoothed(&store, &stats::PSF_CPU_TIME),
+            1e3 * smoothed(&store, &stats::PSF_WALL_TIME)
         ));
         ui.label(format!(
             "PSF transforms on the GPU: {:.1} per frame{}",

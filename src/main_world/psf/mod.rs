@@ -35,7 +35,8 @@ fn collect(
         Ok(psf) => {
             stats.psfs_completed += 1;
             stats.ffts_run += psf.ffts;
-            stats.psf_cpu_time_s += psf.compute_s;
+            stats.psf_cpu_time_s += psf.cpu_s;
+            stats.psf_wall_time_s += psf.compute_s;
             stats.cpu_time_s += psf.cpu_s;
             stats.add_gpu(psf.gpu_work);
             stats.psfs_on_gpu += psf.on_gpu as usize;
