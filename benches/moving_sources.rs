@@ -21,7 +21,9 @@
 //!
 //! `cargo bench --bench moving_sources` (lavapipe runs the GPU's work on
 //! the CPU: its counts mean what they say, its times do not). Options:
-//! `FRAMES=N` (default 20); `ONLY=text` runs only the rows whose
+//! `FRAMES=N` (default 20); `PINNED=1` makes rayon's global pool with each
+//! worker on a CPU of its own (`windshield_optics::threads::pin_global_pool`);
+//! `ONLY=text` runs only the rows whose
 //! `preset/device/drawing` (as in `balanced/Gpu/AtlasPass`) contains it,
 //! for a profiler.
 
@@ -149,6 +151,12 @@ fn main() {
         return;
     }
     let frames = std::env::var("FRAMES").ok().and_then(|v| v.parse().ok()).unwrap_or(20);
+    if std::env::var("PINNED").is_ok_and(|v| v == "1") {
+        // rayon's global pool, which the CPU PSFs use, with a CPU per worker.
+        if let Err(e) = bevy_windshield_diffraction::windshield_optics::threads::pin_global_pool(0) {
+            eprintln!("PINNED=1: {e}");
+        }
+    }
     let single = Windshield { glare_reach_rad: 0.0, ..Windshield::INTERACTIVE };
     let configs = [
         ("interactive", Windshield::INTERACTIVE),

@@ -70,20 +70,33 @@ pub fn allowed_cpus() -> Vec<usize> {
 /// workers (see the module docs); otherwise an ordinary rayon pool. A
 /// worker whose pinning the system refuses runs unpinned.
 pub fn pinned_pool(threads: usize) -> Result<rayon::ThreadPool, PoolError> {
+    builder(threads)?.build().map_err(|e| PoolError::Build(e.to_string()))
+}
+
+/// Makes rayon's global pool as [`pinned_pool`] makes its own: for an
+/// application whose CPU work (the plugin's CPU PSFs among it) runs on the
+/// global pool. Call it before anything uses that pool; an error if
+/// something already has (rayon builds the global pool once).
+pub fn pin_global_pool(threads: usize) -> Result<(), PoolError> {
+    builder(threads)?.build_global().map_err(|e| PoolError::Build(e.to_string()))
+}
+
+fn builder(threads: usize) -> Result<rayon::ThreadPoolBuilder, PoolError> {
     if threads > MAX_THREADS {
         return Err(PoolError::TooManyThreads { threads });
     }
     let cpus = allowed_cpus();
-    let workers = if threads == 0 { cpus.len().max(rayon::current_num_threads()) } else { threads };
+    // Not rayon::current_num_threads(): it would build the global pool.
+    let available = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let workers = if threads == 0 { cpus.len().max(available.min(MAX_THREADS)) } else { threads };
     let builder = rayon::ThreadPoolBuilder::new().num_threads(workers);
-    let builder = if workers >= 2 && workers <= cpus.len() {
+    Ok(if workers >= 2 && workers <= cpus.len() {
         builder.start_handler(move |i| {
             pin_current_thread(cpus[i]);
         })
     } else {
         builder
-    };
-    builder.build().map_err(|e| PoolError::Build(e.to_string()))
+    })
 }
 
 /// Pins the calling thread to `cpu`; false where the system refused.
