@@ -79,10 +79,13 @@ struct GroupKey {
     page: Option<(wgpu::Texture, wgpu::Buffer)>,
 }
 
-/// The most bind groups kept (a 256² PSF's bake takes seven, a 1024²'s
-/// nine); past it the cache starts over, so that groups of replaced pages
-/// do not keep them alive for long.
-const MAX_GROUPS: usize = 64;
+/// The most bind groups kept. A 256² PSF's bake takes seven and a 1024²'s
+/// nine, each at its own uniform slots, so a frame's batch of 16 sources
+/// bakes with 112: the cache holds a few such frames, and starts over
+/// before a bake that would pass it, so that groups of replaced pages do
+/// not keep them alive for long. (At 64 a batch of 16 cleared it every
+/// frame and made all its groups anew: 44 % of the bake's recording.)
+const MAX_GROUPS: usize = 1024;
 
 /// The bake's pipelines and scratch buffers on one device.
 pub struct GlareBaker {
@@ -97,6 +100,8 @@ pub struct GlareBaker {
     /// page (a frame's multi-scale PSFs all bind the same ones): a group
     /// and its texture views cost the CPU more than the dispatch.
     groups: HashMap<GroupKey, wgpu::BindGroup>,
+    /// Bind groups made so far (kept ones reused are not counted).
+    groups_made: u64,
 }
 
 impl GlareBaker {
@@ -111,9 +116,16 @@ impl GlareBaker {
             scratch: kernels.buffer(16, wgpu::BufferUsages::STORAGE, "windshield:glare_bake:scratch"),
             scratch_len: 0,
             groups: HashMap::new(),
+            groups_made: 0,
         };
         baker.reserve(1, 1, 1);
         baker
+    }
+
+    /// Bind groups this baker has made (for tests: a batch baked again
+    /// into the same slots makes none).
+    pub fn bind_groups_made(&self) -> u64 {
+        self.groups_made
     }
 
     fn reserve(&mut self, params_slots: u64, peaks: u64, scratch: u64) {
@@ -241,10 +253,14 @@ impl GlareBaker {
         };
         let device = self.kernels.device();
         let groups = &mut self.groups;
-        if groups.len() >= MAX_GROUPS {
+        // Every group this bake may add (a job's peak pass and one a
+        // uniform slot), counted before it adds them.
+        if groups.len() + slots_total as usize + jobs.len() > MAX_GROUPS {
             groups.clear();
         }
+        let made = std::cell::Cell::new(0u64);
         let make = |pipeline: &wgpu::ComputePipeline, entries: &[wgpu::BindGroupEntry<'_>]| {
+            made.set(made.get() + 1);
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("windshield:glare_bake"),
                 layout: &pipeline.get_bind_group_layout(0),
@@ -367,6 +383,7 @@ impl GlareBaker {
             }
         }
         drop(pass);
+        self.groups_made += made.get();
         Ok(GpuWork { readbacks: 0, upload_bytes: params.len() as u64, dispatches })
     }
 }

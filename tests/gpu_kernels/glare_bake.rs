@@ -344,3 +344,54 @@ fn one_baker_reused_bake_by_bake_puts_each_psf_in_its_own_slot() {
         check_slot(&kernels, &queue, &atlas, *slot, (&psfs[i], n, 2, true, 1.0 + i as f32, 1));
     }
 }
+
+/// A frame's batch of 16 sources baked in one call, then again into the
+/// same slots (the next frame's new PSFs of the same sources): the second
+/// bake makes no bind group, and each slot holds its second PSF. (A cache
+/// smaller than the batch's 80 groups, 64, made all of them anew each time.)
+#[test]
+fn a_batch_of_sixteen_baked_again_makes_no_new_bind_groups() {
+    let Some((kernels, queue)) = device() else { return };
+    let device = kernels.device();
+    let mut atlas = GlareAtlas::new(device);
+    let (n, count) = (64usize, 16usize);
+    let slots: Vec<AtlasSlot> = (0..count).map(|_| atlas.reserve(&queue, n as u32).expect("a slot")).collect();
+    let mut baker = GlareBaker::new(&kernels);
+    let mut stage = ParamStage::new(&kernels);
+    // One buffer for both rounds, as a batch's output buffer is kept.
+    let samples = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("test:batch_intensity"),
+        size: (count * n * n * 4) as u64,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut made = Vec::new();
+    for round in 0..2u64 {
+        let psfs: Vec<f32> = (0..count as u64).flat_map(|i| intensity(n, 100 * round + i)).collect();
+        queue.write_buffer(&samples, 0, bytemuck::cast_slice(&psfs));
+        let jobs: Vec<BakeJob> = slots
+            .iter()
+            .enumerate()
+            .map(|(i, &slot)| BakeJob {
+                intensity: &samples,
+                offset: (i * n * n) as u32,
+                n: n as u32,
+                channels: 1,
+                core_half_width: 2,
+                taper: true,
+                scale_per_peak: 1.0,
+                slot,
+            })
+            .collect();
+        let mut encoder = device.create_command_encoder(&Default::default());
+        baker.encode(&mut stage, &mut encoder, &atlas, &jobs).expect("records");
+        stage.submit(&queue, [encoder.finish()]);
+        made.push(baker.bind_groups_made());
+        for (i, slot) in slots.iter().enumerate() {
+            let psf = &psfs[i * n * n..(i + 1) * n * n];
+            check_slot(&kernels, &queue, &atlas, *slot, (psf, n, 2, true, 1.0, 1));
+        }
+    }
+    assert!(made[0] >= count as u64 * 2, "the first bake makes its groups: {made:?}");
+    assert_eq!(made[1], made[0], "the second bake reuses every group: {made:?}");
+}
