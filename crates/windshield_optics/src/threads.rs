@@ -11,7 +11,7 @@
 //! until the scheduler moves it, and on a two-core KVM guest (AMD EPYC,
 //! 2026-12-17) that took 2.2–2.4 ms (median of 50, after 5–20 ms idle):
 //! longer than half of a 1024² PSF's pass, so the first worker often did
-//! both halves and two threads ran a PSF 1.07× faster than one. With each
+//! both halves and two threads ran a PSF 1.03–1.07× faster than one. With each
 //! worker pinned to its own CPU the second share started after 0.03–0.07
 //! ms in the same test. Back-to-back calls never showed it: the workers
 //! were still spinning when the next call came.
@@ -19,7 +19,9 @@
 //! Pinning is only done where it cannot crowd workers: with at most as many
 //! workers as CPUs the process may run on, worker `i` gets the `i`-th of
 //! them. More workers than CPUs, or a platform without thread affinity,
-//! gives an ordinary pool.
+//! gives an ordinary pool. The price: a pinned worker cannot leave a CPU
+//! that other work keeps busy, so on a loaded machine an ordinary pool
+//! (`rayon::ThreadPoolBuilder`) may do better.
 
 /// Why a pool could not be made.
 #[derive(Debug, Clone, PartialEq, Eq)]
