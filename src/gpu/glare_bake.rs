@@ -258,9 +258,9 @@ impl GlareBaker {
         if groups.len() + slots_total as usize + jobs.len() > MAX_GROUPS {
             groups.clear();
         }
-        let made = std::cell::Cell::new(0u64);
+        // Nothing clears the map from here on, so its growth is what was made.
+        let kept = groups.len();
         let make = |pipeline: &wgpu::ComputePipeline, entries: &[wgpu::BindGroupEntry<'_>]| {
-            made.set(made.get() + 1);
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("windshield:glare_bake"),
                 layout: &pipeline.get_bind_group_layout(0),
@@ -383,7 +383,7 @@ impl GlareBaker {
             }
         }
         drop(pass);
-        self.groups_made += made.get();
+        self.groups_made += (self.groups.len() - kept) as u64;
         Ok(GpuWork { readbacks: 0, upload_bytes: params.len() as u64, dispatches })
     }
 }

@@ -67,7 +67,8 @@ pub fn allowed_cpus() -> Vec<usize> {
     Vec::new()
 }
 
-/// A pool of `threads` workers (0: one per allowed CPU), worker `i` pinned
+/// A pool of `threads` workers (0: rayon's default, one per CPU available
+/// to the process), worker `i` pinned
 /// to the `i`-th allowed CPU where there are at least as many CPUs as
 /// workers (see the module docs); otherwise an ordinary rayon pool. A
 /// worker whose pinning the system refuses runs unpinned.
@@ -88,9 +89,13 @@ fn builder(threads: usize) -> Result<rayon::ThreadPoolBuilder, PoolError> {
         return Err(PoolError::TooManyThreads { threads });
     }
     let cpus = allowed_cpus();
-    // Not rayon::current_num_threads(): it would build the global pool.
-    let available = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let workers = if threads == 0 { cpus.len().max(available.min(MAX_THREADS)) } else { threads };
+    // 0 is rayon's own default, std's available parallelism (which heeds
+    // the affinity mask and a container's CPU quota); not
+    // rayon::current_num_threads(), which would build the global pool.
+    let workers = match threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()).min(MAX_THREADS),
+        t => t,
+    };
     let builder = rayon::ThreadPoolBuilder::new().num_threads(workers);
     Ok(if workers >= 2 && workers <= cpus.len() {
         builder.start_handler(move |i| {

@@ -27,12 +27,15 @@ fn workers_each_get_their_own_cpu_where_there_are_enough() {
         assert_eq!(mask, &vec![cpus[i]], "worker {i} is pinned to the {i}-th allowed CPU");
         assert_eq!(*now, Some(cpus[i]), "worker {i} runs there");
     }
-    // 0 asks for one worker per allowed CPU, each pinned.
-    let all = worker_masks(&pinned_pool(0).expect("one per CPU"));
-    assert_eq!(
-        all.iter().map(|(_, m, _)| m.clone()).collect::<Vec<_>>(),
-        cpus.iter().map(|&c| vec![c]).collect::<Vec<_>>()
-    );
+    // 0 asks for rayon's default count, each worker pinned where the
+    // allowed CPUs are enough.
+    let all = worker_masks(&pinned_pool(0).expect("the default count"));
+    let default = std::thread::available_parallelism().map_or(1, |n| n.get());
+    assert_eq!(all.len(), default);
+    if default <= cpus.len() {
+        let expected: Vec<Vec<usize>> = cpus[..default].iter().map(|&c| vec![c]).collect();
+        assert_eq!(all.into_iter().map(|(_, m, _)| m).collect::<Vec<_>>(), expected);
+    }
 }
 
 #[test]

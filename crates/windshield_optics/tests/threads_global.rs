@@ -7,11 +7,12 @@ use windshield_optics::threads::{PoolError, allowed_cpus, pin_global_pool};
 fn the_global_pool_gets_a_cpu_per_worker_once() {
     let cpus = allowed_cpus();
     pin_global_pool(0).expect("the first build of the global pool");
-    assert_eq!(rayon::current_num_threads(), cpus.len().max(1));
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    assert_eq!(rayon::current_num_threads(), workers);
     let mut masks = rayon::broadcast(|ctx| (ctx.index(), allowed_cpus()));
     masks.sort();
     for (i, mask) in masks {
-        let expected = if cpus.len() >= 2 { vec![cpus[i]] } else { cpus.clone() };
+        let expected = if workers >= 2 && workers <= cpus.len() { vec![cpus[i]] } else { cpus.clone() };
         assert_eq!(mask, expected, "global worker {i}");
     }
     // rayon builds its global pool once: a second call says so.

@@ -51,19 +51,23 @@ pub fn drawn_source(
             (0..grid.n * grid.n).map(|k| xyz_to_linear_rec709([seen[0][k], seen[1][k], seen[2][k]])).collect()
         }
     };
-    // Peak-normalised as the plugin's texture is (the core sample is 0 here).
+    Ok(DrawnSource { texture: peak_normalised_texture(&rgb, grid.n), ffts: grid.ffts })
+}
+
+/// The Rgba16Float texture with its mip chain of `rgb` (`n`² samples)
+/// divided by its brightest channel, as the plugin bakes a PSF (the core
+/// sample is 0 here).
+fn peak_normalised_texture(rgb: &[[f64; 3]], n: usize) -> Vec<u8> {
     let peak = rgb.iter().flatten().fold(0.0f64, |m, v| m.max(*v));
     let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
     let rgb: Vec<[f32; 3]> = rgb.iter().map(|c| c.map(|v| (v * inv) as f32)).collect();
-    Ok(DrawnSource { texture: rgba16f_mip_chain(&rgb, grid.n), ffts: grid.ffts })
+    rgba16f_mip_chain(&rgb, n)
 }
 
 /// One single-window source's Rgba16Float texture with its mip chain, as
 /// the plugin bakes a luminance PSF: `intensity` (`n`² samples) divided by
 /// its peak, grey.
 pub fn grey_texture(intensity: &[f64], n: usize) -> Vec<u8> {
-    let peak = intensity.iter().fold(0.0f64, |m, &v| m.max(v));
-    let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
-    let rgb: Vec<[f32; 3]> = intensity.iter().map(|&v| [(v * inv) as f32; 3]).collect();
-    rgba16f_mip_chain(&rgb, n)
+    let grey: Vec<[f64; 3]> = intensity.iter().map(|&v| [v; 3]).collect();
+    peak_normalised_texture(&grey, n)
 }
