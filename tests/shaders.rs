@@ -223,7 +223,7 @@ fn uniform_structs_match_their_rust_mirrors() {
             half_width_cells,
             inv_h2,
             film_turns,
-            _pad0,
+            out_offset,
             wiper
         ),
     );

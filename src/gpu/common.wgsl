@@ -179,7 +179,8 @@ struct ResidueParams {
     inv_h2: f32,
     // Film phase in turns per unit of residue: (n − 1)·thickness / λ.
     film_turns: f32,
-    _pad0: f32,
+    // The patch's first sample in the output buffer.
+    out_offset: u32,
     wiper: array<ResidueWiper, 4>,
 }
 

@@ -75,17 +75,16 @@ impl GpuFft2 {
         batch: usize,
         twiddle_table: &[[f32; 2]],
     ) -> Result<Self, String> {
-        if !(1..=MAX_BATCH).contains(&batch) {
-            return Err(format!("batch = {batch} is invalid: must be between 1 and {MAX_BATCH}"));
-        }
-        let bytes = (batch * n * n * 8) as u64;
-        let limit = kernels.device().limits().max_storage_buffer_binding_size;
-        if bytes > limit {
-            return Err(format!(
-                "batch = {batch} of {n}² needs a {bytes}-byte buffer, above the device's max_storage_buffer_binding_size {limit}"
-            ));
-        }
+        check_batch(kernels, n, batch)?;
         Self::plan(kernels, n, batch, twiddle_table, true)
+    }
+
+    /// As [`GpuFft2::new_batched`] with [`twiddles`]`(n)` and no readback
+    /// buffer (as [`GpuFft2::new_resident`]): a batch of PSFs' transforms
+    /// that stay on the GPU.
+    pub fn new_batched_resident(kernels: &GpuKernels, n: usize, batch: usize) -> Result<Self, String> {
+        check_batch(kernels, n, batch)?;
+        Self::plan(kernels, n, batch, &twiddles(n), false)
     }
 
     /// How many transforms it holds.
@@ -255,4 +254,20 @@ impl GpuFft2 {
         queue.submit([encoder.finish()]);
         Ok(bytemuck::pod_collect_to_vec(&read_back(device, readback)?))
     }
+}
+
+/// Refuses a batch outside 1 … [`MAX_BATCH`] or larger than the device's
+/// largest storage binding, by name.
+fn check_batch(kernels: &GpuKernels, n: usize, batch: usize) -> Result<(), String> {
+    if !(1..=MAX_BATCH).contains(&batch) {
+        return Err(format!("batch = {batch} is invalid: must be between 1 and {MAX_BATCH}"));
+    }
+    let bytes = (batch * n * n * 8) as u64;
+    let limit = kernels.device().limits().max_storage_buffer_binding_size;
+    if bytes > limit {
+        return Err(format!(
+            "batch = {batch} of {n}² needs a {bytes}-byte buffer, above the device's max_storage_buffer_binding_size {limit}"
+        ));
+    }
+    Ok(())
 }

@@ -162,6 +162,14 @@ impl GpuLineFft {
     /// Records the stages, in one compute pass (dispatches in a pass run in
     /// order, each seeing the previous one's writes).
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+        self.encode_batches(encoder, self.groups[2] as usize);
+    }
+
+    /// As [`GpuLineFft::encode`] for the layout's first `batches` batches
+    /// only (clamped to 1 … its batches): a plan made for a full batch of
+    /// PSFs runs a frame's fewer.
+    pub fn encode_batches(&self, encoder: &mut wgpu::CommandEncoder, batches: usize) {
+        let batches = (batches as u32).clamp(1, self.groups[2]);
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("windshield:fft_mixed"),
             timestamp_writes: None,
@@ -169,7 +177,7 @@ impl GpuLineFft {
         pass.set_pipeline(&self.pipeline);
         for group in &self.stages {
             pass.set_bind_group(0, group, &[]);
-            pass.dispatch_workgroups(self.groups[0], self.groups[1], self.groups[2]);
+            pass.dispatch_workgroups(self.groups[0], self.groups[1], batches);
         }
     }
 }

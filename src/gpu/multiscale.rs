@@ -16,49 +16,42 @@
 //! names no streak direction where the reach needs more than level 0 (the
 //! CPU's averaged sub-patches), and a row count with a prime factor above 5.
 //!
-//! The CPU does the bookkeeping: the streak directions, the grids and their
-//! layouts (a few hundred trigonometric calls), the rows' chords, and the
-//! uniforms (about 1 KiB a PSF).
+//! The CPU does the bookkeeping ([`super::multiscale_item`]): the streak
+//! directions, the grids and their layouts, the rows' chords, and the
+//! uniforms. A frame's PSFs of one shape run in one batch's passes, each
+//! reading its own uniform: what a PSF records alone is its residue
+//! patches (two dispatches each) and its pupil pass.
 
 use super::bind_cache::BindCache;
 use super::fft::GpuFft2;
-use super::fft_mixed::{GpuLineFft, LineLayout, radices};
+use super::fft_mixed::{GpuLineFft, LineLayout};
 use super::kernels::{GpuKernels, Kernel};
-use super::multiscale_params::{add_eye, ms_params};
+pub use super::multiscale_item::{MAX_WAVELENGTHS, MsItem, Seen, gpu_directions};
+use super::multiscale_item::{Prepared, Shape, prepare};
 use super::param_stage::ParamStage;
 use super::params::MsParams;
 use super::pending_edge::EdgeCopy;
 use super::readback::{f32s, read_back};
-use super::residue::{GpuResidue, MAX_WIPERS, exact_part};
+use super::residue::GpuResidue;
 use super::work::GpuWork;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::MultiScale;
-use windshield_optics::straylight::Eye;
 use windshield_optics::wiper::WiperSystem;
-use windshield_optics::wiper::patch::{PatchSampling, SampleGrid};
 
-/// How a PSF is seen: along which ray, in which colour, by which eye.
-#[derive(Debug, Clone, Copy)]
-pub struct Seen<'a> {
-    /// The ray through the raked glass (its foreshortening).
-    pub view: ObliqueView,
-    /// In colour, each wavelength (metres, the PSF's `wavelength_m` the
-    /// shortest) with its X, Y, Z weights (the optics crate's
-    /// `spectral::xyz_weights`); None: monochrome.
-    pub colour: Option<&'a [(f64, [f64; 3])]>,
-    /// The eye's own glare (CIE 146) added, as the plugin's `Windshield::eye_glare`.
-    pub eye: Option<Eye>,
-}
-
-impl Seen<'_> {
-    /// Along `view`, monochrome, no eye term.
-    pub fn along(view: ObliqueView) -> Self {
-        Seen { view, colour: None, eye: None }
-    }
-}
-
-/// Slots of the statistics buffer (`multiscale.wgsl` names them).
+/// Slots of a PSF's statistics (`multiscale.wgsl` names them).
 const STATS: usize = 16;
+
+/// Most PSFs one batch's passes run.
+pub const MAX_MS_BATCH: usize = 16;
+
+/// Bytes a plan's per-PSF buffers may take over its whole batch: where PSFs
+/// are large a batch holds fewer (a 1024² level 0 with 2 × 64 rows of 4608
+/// samples is about 19 MB a PSF).
+const PLAN_BYTES: usize = 96 << 20;
+
+/// Shapes whose buffers are kept (sources widened to twice the reach
+/// alternate with the others).
+const PLANS: usize = 2;
 
 /// One PSF's scalars, read back by [`GpuMultiScale::read_blocking`].
 #[derive(Debug, Clone, PartialEq)]
@@ -82,20 +75,17 @@ pub struct GpuGlare {
     pub edge_over_peak: f32,
 }
 
-/// The sizes the buffers and plans were made for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Shape {
-    n0: usize,
-    out_n: usize,
-    m: usize,
-    k: usize,
-    dirs: usize,
-}
-
-/// Buffers and plans of one [`Shape`].
+/// Buffers and plans of one [`Shape`] for `capacity` PSFs, each PSF's part
+/// after the one before (`multiscale.wgsl`'s header gives the strides).
 struct Plan {
     shape: Shape,
+    capacity: usize,
     fft0: GpuFft2,
+    params: wgpu::Buffer,
+    stats: wgpu::Buffer,
+    lambdas: wgpu::Buffer,
+    /// The residue rows, every PSF's directions one block after another.
+    patches: wgpu::Buffer,
     rows_a: wgpu::Buffer,
     rows_b: wgpu::Buffer,
     row_fft: Option<GpuLineFft>,
@@ -109,166 +99,186 @@ struct Plan {
     rgb_view: wgpu::Buffer,
 }
 
-/// Most wavelengths a colour PSF rescales (`Windshield::spectral_samples`' limit).
-pub const MAX_WAVELENGTHS: usize = 64;
+/// One PSF of a recorded chunk.
+#[derive(Debug, Clone, Copy)]
+pub struct MsRecorded {
+    /// Its index among the batch's items.
+    pub item: usize,
+    /// Its place in the chunk: its glare along the ray starts at sample
+    /// `slot·out_n²` of [`MsChunk::view`] (in colour, value
+    /// `3·slot·out_n²` of [`MsChunk::rgb_view`]).
+    pub slot: usize,
+    /// Whether it is in colour (its bake takes the linear RGB).
+    pub colour: bool,
+}
 
-/// The multi-scale PSF's pipelines, residue patches and buffers on one device.
+/// PSFs of one shape recorded by the same passes, handed to
+/// [`GpuMultiScale::encode_batch`]'s caller before the next chunk's passes
+/// reuse the buffers: whatever reads them (the bake, an edge copy) is
+/// recorded then.
+pub struct MsChunk<'a> {
+    /// Samples per side of the drawn grid.
+    pub out_n: usize,
+    /// Every PSF's glare seen along the ray ([`GpuGlare::view_sr`]), f32.
+    pub view: &'a wgpu::Buffer,
+    /// In colour, every PSF's linear Rec.709 ([`GpuGlare::rgb_view_sr`]).
+    pub rgb_view: &'a wgpu::Buffer,
+    stats: &'a wgpu::Buffer,
+    device: &'a wgpu::Device,
+    /// The chunk's PSFs, in their items' order.
+    pub psfs: Vec<MsRecorded>,
+}
+
+impl MsChunk<'_> {
+    /// First sample of `psf`'s glare along the ray in [`MsChunk::view`].
+    pub fn view_offset(&self, psf: &MsRecorded) -> u32 {
+        (psf.slot * self.out_n * self.out_n) as u32
+    }
+
+    /// Records into `encoder` the copy of `psf`'s
+    /// [`PendingEdge`](super::PendingEdge) values; start its readback once
+    /// `encoder` is submitted ([`EdgeCopy::start`]).
+    pub fn edge_copy(&self, encoder: &mut wgpu::CommandEncoder, psf: &MsRecorded) -> EdgeCopy {
+        // Slots 6 … 9: the edge over the peak, then the view's brightest.
+        EdgeCopy::record(self.device, encoder, self.stats, ((psf.slot * STATS + 6) * 4) as u64)
+    }
+}
+
+/// The multi-scale PSF's pipelines and buffers on one device.
 pub struct GpuMultiScale {
     kernels: GpuKernels,
-    params: wgpu::Buffer,
-    stats: wgpu::Buffer,
-    /// One uniform per direction naming it, for `ms_rows_load`.
-    load_dirs: Vec<wgpu::Buffer>,
-    /// In colour, each wavelength's shrink and X, Y, Z weights.
-    lambdas: wgpu::Buffer,
-    /// Whether the last PSF was in colour.
-    colour: bool,
-    /// The buffers and plans of the [`PLANS`] shapes used last, the last
-    /// PSF's at the end (sources widened to twice the reach alternate with
-    /// the others, and a plan is several MB of buffers and three FFT plans).
+    /// The plans of the [`PLANS`] shapes used last, the last used at the end.
     plans: Vec<Plan>,
+    /// The last PSF recorded: its shape, slot and whether in colour.
+    last: Option<(Shape, usize, bool)>,
     /// The passes' bind groups, made once for the plans kept (see
     /// [`BindCache`]); forgotten when a plan is dropped.
     binds: BindCache,
 }
 
-/// Shapes whose buffers are kept.
-const PLANS: usize = 2;
-
-/// Whether the GPU computes `ms`'s PSF at `center_m` of `wipers` (see the
-/// module docs), with the streak directions it would use.
-pub fn gpu_directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<Vec<[f64; 2]>, String> {
-    let ms = ms.validate().map_err(|e| e.to_string())?;
-    let edges = ms.level_edges_rad();
-    if edges.len() == 1 {
-        return Ok(Vec::new());
-    }
-    if ms.observer_distance_m != 0.0 {
-        return Err(format!(
-            "observer_distance_m = {}: the focused observer's rows are not on the GPU",
-            ms.observer_distance_m
-        ));
-    }
-    if ms.line_rows == 0 || radices(ms.line_rows).is_none() {
-        return Err(format!(
-            "line_rows = {}: the GPU takes streak rows whose count has no prime factor but 2, 3 and 5",
-            ms.line_rows
-        ));
-    }
-    let [w, h] = wipers.glass_size_m();
-    let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
-    let dirs = wipers.streak_directions(center);
-    if dirs.is_empty() {
-        return Err("no blade streaked the glass here: its averaged sub-patches are not on the GPU".into());
-    }
-    if dirs.len() > MAX_WIPERS {
-        return Err(format!("{} streak directions, the GPU takes {MAX_WIPERS}", dirs.len()));
-    }
-    Ok(dirs)
-}
-
 impl GpuMultiScale {
     /// The PSF's kernels on `kernels`' device; buffers are made for the
-    /// first PSF's sizes and kept while they hold.
+    /// first batch's sizes and kept while they hold.
     pub fn new(kernels: &GpuKernels) -> Self {
-        use wgpu::BufferUsages as U;
-        let load_dirs = (0..MAX_WIPERS as u32)
-            .map(|d| {
-                use wgpu::util::DeviceExt;
-                kernels.device().create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("windshield:multiscale:load_dir"),
-                    contents: bytemuck::cast_slice(&[d, 0, 0, 0]),
-                    usage: U::UNIFORM,
-                })
-            })
-            .collect();
-        Self {
-            kernels: kernels.clone(),
-            params: kernels.buffer(
-                std::mem::size_of::<MsParams>(),
-                U::UNIFORM | U::COPY_DST,
-                "windshield:multiscale:params",
-            ),
-            stats: kernels.buffer(STATS * 4, U::STORAGE | U::COPY_SRC, "windshield:multiscale:stats"),
-            load_dirs,
-            lambdas: kernels.buffer(MAX_WAVELENGTHS * 32, U::STORAGE | U::COPY_DST, "windshield:multiscale:lambdas"),
-            colour: false,
-            plans: Vec::new(),
-            binds: BindCache::default(),
-        }
+        Self { kernels: kernels.clone(), plans: Vec::new(), last: None, binds: BindCache::default() }
+    }
+
+    fn last_plan(&self) -> Option<(&Plan, usize, bool)> {
+        let (shape, slot, colour) = self.last?;
+        self.plans.iter().find(|p| p.shape == shape).map(|p| (p, slot, colour))
     }
 
     /// The buffer holding the last PSF's glare seen along the ray
-    /// ([`GpuGlare::view_sr`]), `out_n`² f32, row-major.
+    /// ([`GpuGlare::view_sr`]), `out_n`² f32 row-major from sample
+    /// 0 (a PSF recorded alone; in a batch see [`MsChunk`]).
     pub fn view_buffer(&self) -> Option<&wgpu::Buffer> {
-        self.plans.last().map(|p| &p.view)
+        self.last_plan().map(|(p, _, _)| &p.view)
     }
 
-    /// In colour, the buffer holding the last PSF's glare seen along the ray
-    /// in linear Rec.709 ([`GpuGlare::rgb_view_sr`]), 3·`out_n`² f32.
+    /// In colour, the buffer holding the last PSF's glare seen along the
+    /// ray in linear Rec.709 ([`GpuGlare::rgb_view_sr`]), 3·`out_n`² f32.
     pub fn rgb_view_buffer(&self) -> Option<&wgpu::Buffer> {
-        self.plans.last().filter(|_| self.colour).map(|p| &p.rgb_view)
+        self.last_plan().filter(|(_, _, colour)| *colour).map(|(p, _, _)| &p.rgb_view)
     }
 
-    /// The buffer of the last PSF's scalars (f32: 4 the glare's share, 5
-    /// the core's, 6 the edge over the peak, 7 the light passed, 9 the
+    /// The buffer of the PSFs' scalars, 16 f32 a PSF (4 the glare's share,
+    /// 5 the core's, 6 the edge over the peak, 7 the light passed, 9 the
     /// brightest sample seen along the ray, sr⁻¹).
-    pub fn stats_buffer(&self) -> &wgpu::Buffer {
-        &self.stats
+    pub fn stats_buffer(&self) -> Option<&wgpu::Buffer> {
+        self.last_plan().map(|(p, _, _)| &p.stats)
     }
 
-    fn plan_for(&mut self, shape: Shape) -> Result<&Plan, String> {
+    /// The most PSFs of `shape` one chunk holds on this device.
+    fn most_per_chunk(&self, shape: &Shape) -> usize {
+        let limit = self.kernels.device().limits().max_storage_buffer_binding_size as usize;
+        let by_bytes = PLAN_BYTES / shape.bytes_per_psf().max(1);
+        let by_binding = limit / shape.largest_binding_per_psf().max(1);
+        by_bytes.min(by_binding).clamp(1, MAX_MS_BATCH)
+    }
+
+    /// The index of a plan for `shape` holding at least `capacity` PSFs,
+    /// made (and the oldest dropped) where none is kept.
+    fn plan_for(&mut self, shape: Shape, capacity: usize) -> Result<usize, String> {
         if let Some(i) = self.plans.iter().position(|p| p.shape == shape) {
             let plan = self.plans.remove(i);
-            self.plans.push(plan);
-            return Ok(self.plans.last().expect("pushed"));
+            if plan.capacity >= capacity {
+                self.plans.push(plan);
+                return Ok(self.plans.len() - 1);
+            }
+            // Replaced by a larger one below.
+            self.binds.clear();
         }
-        use wgpu::BufferUsages as U;
-        let k = &self.kernels;
-        let Shape { n0, out_n, m, k: rows, dirs } = shape;
-        let row_samples = (m * rows * dirs).max(1);
-        let limit = k.device().limits().max_storage_buffer_binding_size;
-        if (row_samples * 8) as u64 > limit {
-            return Err(format!(
-                "{dirs} × {rows} rows of {m} samples exceed the device's storage binding limit {limit}"
-            ));
-        }
-        let fft0 = GpuFft2::new_resident(k, n0)?;
-        let rows_a = k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:rows_a");
-        let rows_b = k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:rows_b");
-        let (row_fft, column_fft) = if dirs == 0 {
-            (None, None)
-        } else {
-            let along = GpuLineFft::new(k, LineLayout::rows(m, rows * dirs), &rows_a, &rows_b)?;
-            let (first, second) = if along.ends_in_second() { (&rows_b, &rows_a) } else { (&rows_a, &rows_b) };
-            // The columns of every direction's block of rows, a batch each.
-            let layout =
-                LineLayout { n: rows, lines: m, line_stride: 1, elem_stride: m, batches: dirs, batch_stride: m * rows };
-            (Some(along), Some(GpuLineFft::new(k, layout, first, second)?))
-        };
-        let f32_buffer = |len: usize, label| k.buffer(len.max(1) * 4, U::STORAGE | U::COPY_SRC | U::COPY_DST, label);
-        let plan = Plan {
-            shape,
-            fft0,
-            rows_a,
-            rows_b,
-            row_fft,
-            column_fft,
-            row_half: k.buffer(rows.max(1) * 8, U::STORAGE | U::COPY_DST, "windshield:multiscale:row_half"),
-            energy0: f32_buffer(n0 * n0, "windshield:multiscale:energy0"),
-            energy_rows: f32_buffer(row_samples, "windshield:multiscale:energy_rows"),
-            glass: f32_buffer(out_n * out_n, "windshield:multiscale:glass"),
-            view: f32_buffer(out_n * out_n, "windshield:multiscale:view"),
-            xyz_glass: f32_buffer(4 * out_n * out_n, "windshield:multiscale:xyz_glass"),
-            rgb_view: f32_buffer(3 * out_n * out_n, "windshield:multiscale:rgb_view"),
-        };
+        let plan = make_plan(&self.kernels, shape, capacity)?;
         if self.plans.len() >= PLANS {
             self.plans.remove(0);
             self.binds.clear();
         }
         self.plans.push(plan);
-        Ok(self.plans.last().expect("pushed"))
+        Ok(self.plans.len() - 1)
     }
+}
+
+/// Buffers and FFT plans for `capacity` PSFs of `shape`.
+fn make_plan(k: &GpuKernels, shape: Shape, capacity: usize) -> Result<Plan, String> {
+    use wgpu::BufferUsages as U;
+    let Shape { n0, out_n, m, k: rows, dirs } = shape;
+    let row_samples = (m * rows * dirs).max(1) * capacity;
+    let limit = k.device().limits().max_storage_buffer_binding_size;
+    if (row_samples * 8) as u64 > limit {
+        return Err(format!(
+            "{capacity} × {dirs} × {rows} rows of {m} samples exceed the device's storage binding limit {limit}"
+        ));
+    }
+    let fft0 = GpuFft2::new_batched_resident(k, n0, capacity)?;
+    let rows_a = k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:rows_a");
+    let rows_b = k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:rows_b");
+    let (row_fft, column_fft) = if dirs == 0 {
+        (None, None)
+    } else {
+        let block = m * rows * dirs;
+        let along_layout = LineLayout {
+            n: m,
+            lines: rows * dirs,
+            line_stride: m,
+            elem_stride: 1,
+            batches: capacity,
+            batch_stride: block,
+        };
+        let along = GpuLineFft::new(k, along_layout, &rows_a, &rows_b)?;
+        let (first, second) = if along.ends_in_second() { (&rows_b, &rows_a) } else { (&rows_a, &rows_b) };
+        // The columns of every PSF's every direction's block of rows, a batch each.
+        let layout = LineLayout {
+            n: rows,
+            lines: m,
+            line_stride: 1,
+            elem_stride: m,
+            batches: dirs * capacity,
+            batch_stride: m * rows,
+        };
+        (Some(along), Some(GpuLineFft::new(k, layout, first, second)?))
+    };
+    let f32_buffer = |len: usize, label| k.buffer(len.max(1) * 4, U::STORAGE | U::COPY_SRC | U::COPY_DST, label);
+    let grid = out_n * out_n * capacity;
+    Ok(Plan {
+        shape,
+        capacity,
+        fft0,
+        params: k.buffer(capacity * size_of::<MsParams>(), U::STORAGE | U::COPY_DST, "windshield:multiscale:params"),
+        stats: f32_buffer(capacity * STATS, "windshield:multiscale:stats"),
+        lambdas: k.buffer(capacity * MAX_WAVELENGTHS * 32, U::STORAGE | U::COPY_DST, "windshield:multiscale:lambdas"),
+        patches: k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:patches"),
+        rows_a,
+        rows_b,
+        row_fft,
+        column_fft,
+        row_half: k.buffer(rows.max(1) * capacity * 8, U::STORAGE | U::COPY_DST, "windshield:multiscale:row_half"),
+        energy0: f32_buffer(n0 * n0 * capacity, "windshield:multiscale:energy0"),
+        energy_rows: f32_buffer(row_samples, "windshield:multiscale:energy_rows"),
+        glass: f32_buffer(grid, "windshield:multiscale:glass"),
+        view: f32_buffer(grid, "windshield:multiscale:view"),
+        xyz_glass: f32_buffer(4 * grid, "windshield:multiscale:xyz_glass"),
+        rgb_view: f32_buffer(3 * grid, "windshield:multiscale:rgb_view"),
+    })
 }
 
 impl GpuMultiScale {
@@ -296,17 +306,11 @@ impl GpuMultiScale {
         Ok(work)
     }
 
-    /// Records `ms`'s PSF at `center_m` of `wipers` as `seen` (in colour by
-    /// the optics crate's `spectral::rescale`) into `encoder`, its
-    /// parameters through `stage`, its patches made by `residue` (shared
-    /// with the device's other PSFs, so that the wiper state is uploaded
-    /// once, through `queue`, when it changes). Several PSFs go into one
-    /// encoder and one [`ParamStage::submit`]: each reads its own
-    /// parameters, and its output buffers ([`GpuMultiScale::view_buffer`],
-    /// [`GpuMultiScale::stats_buffer`]) hold it until the next PSF's passes,
-    /// so whatever reads them (the bake, [`GpuMultiScale::encode_edge_copy`])
-    /// is recorded before the next PSF. Refuses, before recording
-    /// anything, what [`gpu_directions`] refuses.
+    /// Records `ms`'s PSF at `center_m` of `wipers` as `seen`: a batch of
+    /// one ([`GpuMultiScale::encode_batch`]), its output from sample 0 of
+    /// [`GpuMultiScale::view_buffer`] and its scalars from slot 0 of
+    /// [`GpuMultiScale::stats_buffer`] until the next PSF of its shape is
+    /// recorded, so that whatever reads them is recorded before that.
     #[allow(clippy::too_many_arguments)]
     pub fn encode(
         &mut self,
@@ -319,159 +323,231 @@ impl GpuMultiScale {
         ms: &MultiScale,
         seen: &Seen,
     ) -> Result<GpuWork, String> {
-        let ms = ms.validate().map_err(|e| e.to_string())?;
-        let view = seen.view.validate().map_err(|e| e.to_string())?;
-        let colour = seen.colour;
-        let max_index = (ms.out_n / 2 + 1) as f64;
-        let lambdas: Vec<[f32; 4]> = colour
-            .unwrap_or(&[])
-            .iter()
-            .flat_map(|(l, w)| {
-                let s = ms.wavelength_m / l;
-                let hi = exact_part(s, s, max_index);
-                [[hi as f32, (s - hi) as f32, s as f32, 0.0], [w[0] as f32, w[1] as f32, w[2] as f32, 0.0]]
-            })
-            .collect();
-        if colour.is_some_and(|c| c.is_empty() || c.len() > MAX_WAVELENGTHS) {
-            return Err(format!("{} wavelengths: a colour PSF takes 1 to {MAX_WAVELENGTHS}", lambdas.len() / 2));
+        let item = MsItem { wipers, center_m, ms, seen: *seen };
+        self.encode_batch(queue, stage, encoder, residue, &[item], |_, _, _| Ok(()))
+            .pop()
+            .unwrap_or_else(|| Err("no PSF was recorded".into()))
+    }
+
+    /// Records every item's PSF into `encoder` (in colour by the optics
+    /// crate's `spectral::rescale`), its parameters through `stage`, its
+    /// patches made by `residue` (shared with the device's other PSFs, so
+    /// that the wiper state is uploaded once, through `queue`, when it
+    /// changes). PSFs of one shape run in the same passes, up to
+    /// [`MAX_MS_BATCH`] (fewer where they are large) a chunk; after each
+    /// chunk `after` is called to record what reads its outputs (the
+    /// bake), since the next chunk of that shape reuses them.
+    ///
+    /// Returns each item's work, or why it was refused (before anything of
+    /// it was recorded: what [`gpu_directions`] refuses) or failed (the
+    /// whole chunk, with `after`'s error). A chunk's shared passes are
+    /// counted in its first PSF's work, so that the sums are the batch's.
+    pub fn encode_batch(
+        &mut self,
+        queue: &wgpu::Queue,
+        stage: &mut ParamStage,
+        encoder: &mut wgpu::CommandEncoder,
+        residue: &mut GpuResidue,
+        items: &[MsItem],
+        mut after: impl FnMut(&mut ParamStage, &mut wgpu::CommandEncoder, &MsChunk) -> Result<(), String>,
+    ) -> Vec<Result<GpuWork, String>> {
+        let mut results: Vec<Result<GpuWork, String>> = Vec::with_capacity(items.len());
+        let mut prepared = Vec::new();
+        for (i, item) in items.iter().enumerate() {
+            match prepare(item) {
+                Ok(p) => {
+                    results.push(Ok(GpuWork::default()));
+                    prepared.push((i, p));
+                }
+                Err(e) => results.push(Err(e)),
+            }
         }
-        let dirs = gpu_directions(wipers, center_m, &ms)?;
-        let [w, h] = wipers.glass_size_m();
-        let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
-        let edges = ms.level_edges_rad();
-        let (dx, m, dy) = if dirs.is_empty() { (1.0, 0, 1.0) } else { ms.streak_row_sampling(ms.reach_rad) };
-        let k = if dirs.is_empty() { 0 } else { ms.line_rows };
-        let level0 = wipers.micro_patch_layout(center, ms.pupil_m, ms.core_n).map_err(|e| e.to_string())?;
-        let row_layouts = dirs
-            .iter()
-            .map(|&along| {
-                let grid = SampleGrid { center, along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
-                wipers.patch_layout(&grid, PatchSampling::Tent).map_err(|e| e.to_string())
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        let shape = Shape { n0: ms.core_n, out_n: ms.out_n, m, k, dirs: dirs.len() };
-        let (mut params, row_half) = ms_params(&ms, &edges, &dirs, (dx, m, dy), view);
-        params.wavelengths = (lambdas.len() / 2) as u32;
-        if let Some(eye) = seen.eye {
-            add_eye(&mut params, &ms, view, eye, colour);
+        // The shapes in the order they first appear, each's PSFs in order.
+        let mut shapes: Vec<Shape> = Vec::new();
+        for (_, p) in &prepared {
+            if !shapes.contains(&p.shape) {
+                shapes.push(p.shape);
+            }
         }
-        let mut work = GpuWork { upload_bytes: residue.sync(queue, wipers)?, ..GpuWork::default() };
-        self.plan_for(shape)?;
-        let plan = self.plans.last().expect("planned above");
-        work.upload_bytes += stage.write(encoder, &self.params, 0, bytemuck::bytes_of(&params))?;
-        work.upload_bytes += stage.write(encoder, &plan.row_half, 0, bytemuck::cast_slice(&row_half))?;
-        work.upload_bytes += stage.write(encoder, &self.lambdas, 0, bytemuck::cast_slice(&lambdas))?;
-        self.colour = !lambdas.is_empty();
+        for shape in shapes {
+            let of_shape: Vec<&(usize, Prepared)> = prepared.iter().filter(|(_, p)| p.shape == shape).collect();
+            let most = self.most_per_chunk(&shape);
+            let capacity = of_shape.len().next_power_of_two().min(most);
+            for chunk in of_shape.chunks(most) {
+                let outcome = self
+                    .plan_for(shape, capacity)
+                    .and_then(|plan| self.record_chunk(queue, stage, encoder, residue, plan, chunk, &mut after));
+                match outcome {
+                    Ok(works) => {
+                        for ((i, _), w) in chunk.iter().zip(works) {
+                            results[*i] = Ok(w);
+                        }
+                    }
+                    Err(e) => {
+                        for (i, _) in chunk {
+                            results[*i] = Err(e.clone());
+                        }
+                    }
+                }
+            }
+        }
+        results
+    }
+
+    /// Records one chunk of PSFs of one shape into `self.plans[plan]`.
+    #[allow(clippy::too_many_arguments)]
+    fn record_chunk(
+        &mut self,
+        queue: &wgpu::Queue,
+        stage: &mut ParamStage,
+        encoder: &mut wgpu::CommandEncoder,
+        residue: &mut GpuResidue,
+        plan: usize,
+        chunk: &[&(usize, Prepared)],
+        after: &mut impl FnMut(&mut ParamStage, &mut wgpu::CommandEncoder, &MsChunk) -> Result<(), String>,
+    ) -> Result<Vec<GpuWork>, String> {
+        let plan = &self.plans[plan];
+        let shape = plan.shape;
+        let Shape { n0, out_n, m, k, dirs } = shape;
+        let count = chunk.len();
+        let mut works = vec![GpuWork::default(); count];
+        let params: Vec<MsParams> = chunk.iter().map(|(_, p)| p.params).collect();
+        let mut shared = GpuWork {
+            upload_bytes: stage.write(encoder, &plan.params, 0, bytemuck::cast_slice(&params))?,
+            ..GpuWork::default()
+        };
+        if k > 0 {
+            let row_half: Vec<[f32; 2]> = chunk.iter().flat_map(|(_, p)| p.row_half.iter().copied()).collect();
+            shared.upload_bytes += stage.write(encoder, &plan.row_half, 0, bytemuck::cast_slice(&row_half))?;
+        }
+        // Each PSF's patches: level 0 into its slot of the transform's
+        // buffer (through the pupil pass), its rows into its blocks.
+        for (slot, ((_, p), work)) in chunk.iter().zip(&mut works).enumerate() {
+            let bytes = (slot * MAX_WAVELENGTHS * 32) as u64;
+            work.upload_bytes += stage.write(encoder, &plan.lambdas, bytes, bytemuck::cast_slice(&p.lambdas))?;
+            work.upload_bytes += residue.sync(queue, p.wipers)?;
+            *work += residue.encode(stage, encoder, &p.level0, None, p.wavelength_m)?;
+            *work += residue.encode_pupil_mask(stage, encoder, n0, ObliqueView::NORMAL, plan.fft0.data(), slot)?;
+            for (d, layout) in p.rows.iter().enumerate() {
+                let at = ((slot * dirs + d) * k) * m;
+                *work +=
+                    residue.encode_into(stage, encoder, layout, None, p.wavelength_m, Some((&plan.patches, at)))?;
+            }
+        }
         let kernels = &self.kernels;
-        let n0 = ms.core_n as u32;
-        let groups = |count: usize| [(count as u32).div_ceil(256), 1, 1];
         let binds = &mut self.binds;
         let mut bind = |kernel: Kernel, buffers: &[(u32, &wgpu::Buffer)]| {
             (kernels.compute(kernel), binds.get(kernels, kernel, "windshield:multiscale", buffers))
         };
-
-        // Level 0: the pupil's patch × disc, its statistics, the mean
-        // field removed, its transform and each sample's share.
-        work += residue.encode(stage, encoder, &level0, None, ms.wavelength_m)?;
-        work += residue.encode_pupil_mask(stage, encoder, ms.core_n, ObliqueView::NORMAL, plan.fft0.data(), 0)?;
+        let b = count as u32;
+        let groups = |samples: usize| (samples as u32).div_ceil(256);
         let data0 = plan.fft0.data();
         let mut passes =
-            vec![(bind(Kernel::MsPupilStats, &[(0, &self.params), (1, data0), (2, &self.stats)]), [1, 1, 1])];
-        if params.remove_mean != 0 {
+            vec![(bind(Kernel::MsPupilStats, &[(0, &plan.params), (1, data0), (2, &plan.stats)]), [1, 1, b])];
+        if chunk.iter().any(|(_, p)| p.params.remove_mean != 0) {
             passes.push((
-                bind(Kernel::MsPupilSubtract, &[(0, &self.params), (1, data0), (2, &self.stats)]),
-                groups((n0 * n0) as usize),
+                bind(Kernel::MsPupilSubtract, &[(0, &plan.params), (1, data0), (2, &plan.stats)]),
+                [groups(n0 * n0), 1, b],
             ));
         }
         record(encoder, "windshield:multiscale:pupil", &passes);
-        plan.fft0.encode(encoder);
+        plan.fft0.encode_batch(encoder, None, count);
         let energy0 =
-            bind(Kernel::MsLevel0Energy, &[(0, &self.params), (1, data0), (2, &self.stats), (6, &plan.energy0)]);
-        record(encoder, "windshield:multiscale:level0_energy", &[(energy0, groups((n0 * n0) as usize))]);
-        work.dispatches += passes.len() as u32 + plan.fft0.dispatches() + 1;
+            bind(Kernel::MsLevel0Energy, &[(0, &plan.params), (1, data0), (2, &plan.stats), (6, &plan.energy0)]);
+        record(encoder, "windshield:multiscale:level0_energy", &[(energy0, [groups(n0 * n0), 1, b])]);
+        shared.dispatches += passes.len() as u32 + plan.fft0.dispatches() + 1;
 
-        // Each direction's rows, loaded with their chords as they are made.
-        for (d, layout) in row_layouts.iter().enumerate() {
-            work += residue.encode(stage, encoder, layout, None, ms.wavelength_m)?;
-            let patch = residue.output().ok_or("the residue rows were not made")?;
-            let load = bind(
-                Kernel::MsRowsLoad,
-                &[
-                    (0, &self.params),
-                    (2, &self.stats),
-                    (3, patch),
-                    (4, &plan.rows_a),
-                    (5, &plan.row_half),
-                    (10, &self.load_dirs[d]),
-                ],
-            );
-            record(encoder, "windshield:multiscale:rows_load", &[(load, [(m as u32).div_ceil(256), k as u32, 1])]);
-            work.dispatches += 1;
-        }
-
-        // The rows' transforms and shares, the gather, the sums, the view.
+        // The rows: loaded with their chords, transformed, their shares.
         let mut passes = Vec::new();
         if let (Some(along), Some(columns)) = (&plan.row_fft, &plan.column_fft) {
-            along.encode(encoder);
-            columns.encode(encoder);
-            work.dispatches += along.dispatches() + columns.dispatches();
+            let load = bind(
+                Kernel::MsRowsLoad,
+                &[(0, &plan.params), (2, &plan.stats), (3, &plan.patches), (4, &plan.rows_a), (5, &plan.row_half)],
+            );
+            let rows_groups = [groups(m), k as u32, b * dirs as u32];
+            record(encoder, "windshield:multiscale:rows_load", &[(load, rows_groups)]);
+            along.encode_batches(encoder, count);
+            columns.encode_batches(encoder, count * dirs);
+            shared.dispatches += 1 + along.dispatches() + columns.dispatches();
             let after_rows = if along.ends_in_second() { &plan.rows_b } else { &plan.rows_a };
             let other = if along.ends_in_second() { &plan.rows_a } else { &plan.rows_b };
             let spectrum = if columns.ends_in_second() { other } else { after_rows };
             passes.push((
-                bind(Kernel::MsRowsEnergy, &[(0, &self.params), (7, &plan.energy_rows), (11, spectrum)]),
-                [(m as u32).div_ceil(256), k as u32, dirs.len() as u32],
+                bind(Kernel::MsRowsEnergy, &[(0, &plan.params), (7, &plan.energy_rows), (11, spectrum)]),
+                rows_groups,
             ));
         }
-        let side = (ms.out_n as u32).div_ceil(16);
+
+        // The gather, the sums, the view.
+        let side = (out_n as u32).div_ceil(16);
         passes.push((
             bind(
                 Kernel::MsGather,
-                &[(0, &self.params), (2, &self.stats), (6, &plan.energy0), (7, &plan.energy_rows), (8, &plan.glass)],
+                &[(0, &plan.params), (2, &plan.stats), (6, &plan.energy0), (7, &plan.energy_rows), (8, &plan.glass)],
             ),
-            [side, side, 1],
+            [side, side, b],
         ));
-        if !lambdas.is_empty() {
+        if chunk.iter().any(|(_, p)| !p.lambdas.is_empty()) {
             passes.push((
                 bind(
                     Kernel::MsRescale,
-                    &[(0, &self.params), (8, &plan.glass), (12, &self.lambdas), (13, &plan.xyz_glass)],
+                    &[(0, &plan.params), (8, &plan.glass), (12, &plan.lambdas), (13, &plan.xyz_glass)],
                 ),
-                [side, side, 1],
+                [side, side, b],
             ));
         }
         passes.push((
             bind(
                 Kernel::MsForeshorten,
                 &[
-                    (0, &self.params),
-                    (2, &self.stats),
+                    (0, &plan.params),
+                    (2, &plan.stats),
                     (8, &plan.glass),
                     (9, &plan.view),
                     (13, &plan.xyz_glass),
                     (14, &plan.rgb_view),
                 ],
             ),
-            [side, side, 1],
+            [side, side, b],
         ));
         record(encoder, "windshield:multiscale:draw", &passes);
-        work.dispatches += passes.len() as u32;
+        shared.dispatches += passes.len() as u32;
         let sums = bind(
             Kernel::MsSums,
-            &[(0, &self.params), (2, &self.stats), (8, &plan.glass), (9, &plan.view), (14, &plan.rgb_view)],
+            &[(0, &plan.params), (2, &plan.stats), (8, &plan.glass), (9, &plan.view), (14, &plan.rgb_view)],
         );
-        record(encoder, "windshield:multiscale:sums", &[(sums, [1, 1, 1])]);
-        work.dispatches += 1;
-        Ok(work)
+        record(encoder, "windshield:multiscale:sums", &[(sums, [1, 1, b])]);
+        shared.dispatches += 1;
+        works[0] += shared;
+
+        let psfs: Vec<MsRecorded> = chunk
+            .iter()
+            .enumerate()
+            .map(|(slot, (item, p))| MsRecorded { item: *item, slot, colour: !p.lambdas.is_empty() })
+            .collect();
+        let last = psfs.last().map(|r| (shape, r.slot, r.colour));
+        let out = MsChunk {
+            out_n,
+            view: &plan.view,
+            rgb_view: &plan.rgb_view,
+            stats: &plan.stats,
+            device: self.kernels.device(),
+            psfs,
+        };
+        after(stage, encoder, &out)?;
+        self.last = last;
+        Ok(works)
     }
 
-    /// The last [`GpuMultiScale::run`]'s PSF, blocking on its readback (for
-    /// tests and benchmarks: the plugin bakes it on the GPU instead).
+    /// The last PSF recorded, blocking on its readback once the queue has
+    /// run it (for tests and benchmarks: the plugin bakes it on the GPU
+    /// instead).
     pub fn read_blocking(&self, queue: &wgpu::Queue) -> Result<GpuGlare, String> {
-        let plan = self.plans.last().ok_or("no PSF has been run")?;
+        let (plan, slot, colour) = self.last_plan().ok_or("no PSF has been run")?;
         let n = plan.shape.out_n;
         let grid = (n * n * 4) as u64;
-        let rgb = if self.colour { 3 * grid } else { 0 };
+        let at = slot as u64 * grid;
+        let rgb = if colour { 3 * grid } else { 0 };
         let device = self.kernels.device();
         let readback = self.kernels.buffer(
             (2 * grid + rgb) as usize + STATS * 4,
@@ -479,15 +555,16 @@ impl GpuMultiScale {
             "windshield:multiscale:readback",
         );
         let mut encoder = device.create_command_encoder(&Default::default());
-        encoder.copy_buffer_to_buffer(&plan.glass, 0, &readback, 0, grid);
-        encoder.copy_buffer_to_buffer(&plan.view, 0, &readback, grid, grid);
+        encoder.copy_buffer_to_buffer(&plan.glass, at, &readback, 0, grid);
+        encoder.copy_buffer_to_buffer(&plan.view, at, &readback, grid, grid);
         if rgb > 0 {
-            encoder.copy_buffer_to_buffer(&plan.rgb_view, 0, &readback, 2 * grid, rgb);
+            encoder.copy_buffer_to_buffer(&plan.rgb_view, 3 * at, &readback, 2 * grid, rgb);
         }
-        encoder.copy_buffer_to_buffer(&self.stats, 0, &readback, 2 * grid + rgb, (STATS * 4) as u64);
+        let stats_at = (slot * STATS * 4) as u64;
+        encoder.copy_buffer_to_buffer(&plan.stats, stats_at, &readback, 2 * grid + rgb, (STATS * 4) as u64);
         queue.submit([encoder.finish()]);
         let all = f32s(&read_back(device, &readback)?);
-        let rgb_len = if self.colour { 3 * n * n } else { 0 };
+        let rgb_len = if colour { 3 * n * n } else { 0 };
         let stats = &all[2 * n * n + rgb_len..];
         Ok(GpuGlare {
             n,
@@ -514,15 +591,5 @@ fn record(
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[]);
         pass.dispatch_workgroups(g[0], g[1], g[2]);
-    }
-}
-
-impl GpuMultiScale {
-    /// Records into `encoder` the copy of the last encoded PSF's
-    /// [`PendingEdge`](super::PendingEdge) values; start its readback once `encoder` is
-    /// submitted ([`EdgeCopy::start`]).
-    pub fn encode_edge_copy(&self, encoder: &mut wgpu::CommandEncoder) -> EdgeCopy {
-        // Slots 6 … 9: the edge over the peak, then the view's brightest.
-        EdgeCopy::record(self.kernels.device(), encoder, &self.stats, 24)
     }
 }

@@ -11,12 +11,22 @@
 //
 // Passes, in order: ms_pupil_stats (the pupil's area, the light it passes
 // and the mean field), ms_pupil_subtract (the mean field removed), the
-// level-0 FFT (fft.wgsl), ms_level0_energy; per direction ms_rows_load
-// after its residue rows (residue.wgsl), the row and column FFTs
+// level-0 FFT (fft.wgsl), ms_level0_energy; ms_rows_load after every
+// direction's residue rows (residue.wgsl), the row and column FFTs
 // (fft_mixed.wgsl), ms_rows_energy; then ms_gather, in colour ms_rescale,
 // then ms_foreshorten and ms_sums.
+//
+// Every pass runs a batch of PSFs of one shape (the same n0, out_n, m, k
+// and directions) at once: workgroup z names the PSF (times the directions
+// where a pass also spans them), each PSF reads its own MsParams, and each
+// buffer holds the batch's PSFs one after another (PSF b's level 0 at
+// sample b·n0², its statistics at b·16, its drawn grids at b·out_n², its
+// rows at b·dirs·k·m, its row chords at b·k, its wavelengths at b·2·64).
+// A batch of one is the single PSF.
 
-@group(0) @binding(0) var<uniform> msp: MsParams;
+@group(0) @binding(0) var<storage, read> msps: array<MsParams>;
+// The PSF of the batch this invocation works on (set first by each entry point).
+var<private> pb: u32;
 // Level 0: the pupil's patch × disc, transformed in place.
 @group(0) @binding(1) var<storage, read_write> level0: array<vec2<f32>>;
 // 0, 1: the mean field; 2: Σ|t·p|²; 3: Σp²; 4: the glare's share of the
@@ -33,8 +43,6 @@
 @group(0) @binding(7) var<storage, read_write> energy_rows: array<f32>;
 @group(0) @binding(8) var<storage, read_write> glass: array<f32>;
 @group(0) @binding(9) var<storage, read_write> view: array<f32>;
-// x: the direction whose rows ms_rows_load loads.
-@group(0) @binding(10) var<uniform> load_dir: vec4<u32>;
 @group(0) @binding(11) var<storage, read> rows_spectrum: array<vec2<f32>>;
 // In colour, per wavelength: the shrink base/λ (split, see
 // rescaled_position), then its X, Y, Z weights.
@@ -45,6 +53,16 @@
 @group(0) @binding(14) var<storage, read_write> rgb_view: array<f32>;
 
 var<workgroup> red: array<vec4<f32>, 256>;
+
+// Slots of a PSF's statistics (STATS in multiscale.rs).
+const STATS: u32 = 16u;
+// Most wavelengths a colour PSF rescales (MAX_WAVELENGTHS in multiscale.rs).
+const MAX_WAVELENGTHS: u32 = 64u;
+
+// First statistics slot of this invocation's PSF.
+fn st() -> u32 {
+    return pb * STATS;
+}
 
 // Signed DFT index of natural-order index k of n.
 fn signed_index(k: u32, n: u32) -> i32 {
@@ -75,11 +93,13 @@ fn sinc4(x: f32) -> f32 {
 }
 
 @compute @workgroup_size(256)
-fn ms_pupil_stats(@builtin(local_invocation_index) li: u32) {
-    let n = msp.n0;
+fn ms_pupil_stats(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wid: vec3<u32>) {
+    pb = wid.z;
+    let n = msps[pb].n0;
+    let base = pb * n * n;
     var acc = vec4<f32>(0.0);
     for (var i = li; i < n * n; i += 256u) {
-        let z = level0[i];
+        let z = level0[base + i];
         let p = disc_quarters(i32(i % n), i32(i / n), n);
         acc += vec4<f32>(z * p, dot(z, z), p * p);
     }
@@ -93,90 +113,100 @@ fn ms_pupil_stats(@builtin(local_invocation_index) li: u32) {
     }
     if li == 0u {
         let a = red[0];
-        stats[0] = a.x / a.w;
-        stats[1] = a.y / a.w;
-        stats[2] = a.z;
-        stats[3] = a.w;
+        let s = st();
+        stats[s] = a.x / a.w;
+        stats[s + 1u] = a.y / a.w;
+        stats[s + 2u] = a.z;
+        stats[s + 3u] = a.w;
     }
 }
 
 @compute @workgroup_size(256)
 fn ms_pupil_subtract(@builtin(global_invocation_id) id: vec3<u32>) {
-    let n = msp.n0;
+    pb = id.z;
+    let n = msps[pb].n0;
     let i = id.x;
-    if i >= n * n {
+    // A batch subtracts where any of its PSFs does.
+    if i >= n * n || msps[pb].remove_mean == 0u {
         return;
     }
     let p = disc_quarters(i32(i % n), i32(i / n), n);
-    level0[i] -= vec2<f32>(stats[0], stats[1]) * p;
+    level0[pb * n * n + i] -= vec2<f32>(stats[st()], stats[st() + 1u]) * p;
 }
 
 @compute @workgroup_size(256)
 fn ms_level0_energy(@builtin(global_invocation_id) id: vec3<u32>) {
-    let n = msp.n0;
+    pb = id.z;
+    let n = msps[pb].n0;
     let i = id.x;
     if i >= n * n {
         return;
     }
     let my = signed_index(i / n, n);
     let mx = signed_index(i % n, n);
-    let core = i32(msp.core_half_width);
+    let core = i32(msps[pb].core_half_width);
     var e = 0.0;
     if abs(my) > core || abs(mx) > core {
         let r = sqrt(f32(my * my + mx * mx));
-        let theta = msp.g0 * r;
+        let theta = msps[pb].g0 * r;
         // Level 0 alone (no rows): everything to its edge, the reach.
-        var w = select(1.0 - ramp(theta, msp.blend_start * msp.e0, msp.e0), select(0.0, 1.0, theta <= msp.e0), msp.dirs == 0u);
+        var w = select(1.0 - ramp(theta, msps[pb].blend_start * msps[pb].e0, msps[pb].e0), select(0.0, 1.0, theta <= msps[pb].e0), msps[pb].dirs == 0u);
         if w > 0.0 {
-            let z = level0[i];
-            e = w * dot(z, z) * msp.c0 / (stats[3] * sinc4(msp.pi_over_n0 * r));
+            let z = level0[pb * n * n + i];
+            e = w * dot(z, z) * msps[pb].c0 / (stats[st() + 3u] * sinc4(msps[pb].pi_over_n0 * r));
         }
     }
-    energy0[i] = e;
+    energy0[pb * n * n + i] = e;
 }
 
+// z: the PSF × its directions (every PSF of a batch has as many); the
+// residue rows of PSF b's direction d are block b·dirs + d of patch_rows.
 @compute @workgroup_size(256)
 fn ms_rows_load(@builtin(global_invocation_id) id: vec3<u32>) {
+    let dirs = max(msps[0].dirs, 1u);
+    pb = id.z / dirs;
     let j = id.x;
     let i = id.y;
-    if j >= msp.m || i >= msp.k {
+    if j >= msps[pb].m || i >= msps[pb].k {
         return;
     }
     // The chord's ends weighted by the part of the sample inside: h − |J| + ½
     // with h's whole part and |J| subtracted exactly.
-    let h = row_half[i];
-    let jj = abs(i32(j) - i32(msp.m / 2u));
+    let h = row_half[pb * msps[pb].k + i];
+    let jj = abs(i32(j) - i32(msps[pb].m / 2u));
     let w = clamp(h.y + (h.x - f32(jj)) + 0.5, 0.0, 1.0);
-    let mean = vec2<f32>(stats[0], stats[1]);
-    let d = load_dir.x;
-    rows[(d * msp.k + i) * msp.m + j] = (patch_rows[i * msp.m + j] - mean) * w;
+    let mean = vec2<f32>(stats[st()], stats[st() + 1u]);
+    let idx = (id.z * msps[pb].k + i) * msps[pb].m + j;
+    rows[idx] = (patch_rows[idx] - mean) * w;
 }
 
-// z: the direction.
+// z: the PSF × its directions, as ms_rows_load's.
 @compute @workgroup_size(256)
 fn ms_rows_energy(@builtin(global_invocation_id) id: vec3<u32>) {
+    let dirs = max(msps[0].dirs, 1u);
+    pb = id.z / dirs;
     let j = id.x;
     let i = id.y;
-    let d = id.z;
-    if j >= msp.m || i >= msp.k || d >= msp.dirs {
+    let d = id.z % dirs;
+    if j >= msps[pb].m || i >= msps[pb].k || d >= msps[pb].dirs {
         return;
     }
-    let idx = (d * msp.k + i) * msp.m + j;
-    let sj = f32(signed_index(j, msp.m));
+    let idx = (id.z * msps[pb].k + i) * msps[pb].m + j;
+    let sj = f32(signed_index(j, msps[pb].m));
     var e = 0.0;
-    if abs(sj) <= msp.edge_column {
-        let a = msp.dir[d].x;
-        let b = msp.dir[d].y;
-        let tr = sj * msp.rho;
-        let tt = f32(signed_index(i, msp.k)) * msp.tau;
+    if abs(sj) <= msps[pb].edge_column {
+        let a = msps[pb].dir[d].x;
+        let b = msps[pb].dir[d].y;
+        let tr = sj * msps[pb].rho;
+        let tt = f32(signed_index(i, msps[pb].k)) * msps[pb].tau;
         // Rows run towards −a⊥: a frequency along them points that way.
         let u = tr * a + tt * b;
         let v = tr * b - tt * a;
         let theta = sqrt(u * u + v * v);
-        let w = ramp(theta, msp.blend_start * msp.e0, msp.e0) * select(0.0, 1.0, theta <= f32(msp.out_n / 2u));
+        let w = ramp(theta, msps[pb].blend_start * msps[pb].e0, msps[pb].e0) * select(0.0, 1.0, theta <= f32(msps[pb].out_n / 2u));
         if w > 0.0 {
             let z = rows_spectrum[idx];
-            e = w * dot(z, z) * msp.c_rows / sinc4(msp.pi_over_m * sj);
+            e = w * dot(z, z) * msps[pb].c_rows / sinc4(msps[pb].pi_over_m * sj);
         }
     }
     energy_rows[idx] = e;
@@ -184,9 +214,9 @@ fn ms_rows_energy(@builtin(global_invocation_id) id: vec3<u32>) {
 
 // What level 0 adds at drawn offset (x, y).
 fn gather_level0(x: f32, y: f32) -> f32 {
-    let n0 = i32(msp.n0);
+    let n0 = i32(msps[pb].n0);
     let h0 = f32(n0 / 2);
-    let g = msp.g0;
+    let g = msps[pb].g0;
     let y_lo = i32(ceil(max((y - 1.0) / g, -h0)));
     let y_hi = i32(floor(min((y + 1.0) / g, h0 - 1.0)));
     let x_lo = i32(ceil(max((x - 1.0) / g, -h0)));
@@ -197,11 +227,11 @@ fn gather_level0(x: f32, y: f32) -> f32 {
         if wy <= 0.0 {
             continue;
         }
-        let row = u32((my + n0) % n0) * msp.n0;
+        let row = u32((my + n0) % n0) * msps[pb].n0;
         for (var mx = x_lo; mx <= x_hi; mx++) {
             let wx = 1.0 - abs(f32(mx) * g - x);
             if wx > 0.0 {
-                sum += energy0[row + u32((mx + n0) % n0)] * wy * wx;
+                sum += energy0[pb * msps[pb].n0 * msps[pb].n0 + row + u32((mx + n0) % n0)] * wy * wx;
             }
         }
     }
@@ -212,38 +242,38 @@ fn gather_level0(x: f32, y: f32) -> f32 {
 // frequency, the column frequencies whose splat lands within one sample
 // in x and in y.
 fn gather_rows(d: u32, x: f32, y: f32) -> f32 {
-    let a = msp.dir[d].x;
-    let b = msp.dir[d].y;
-    let k = i32(msp.k);
-    let m = i32(msp.m);
+    let a = msps[pb].dir[d].x;
+    let b = msps[pb].dir[d].y;
+    let k = i32(msps[pb].k);
+    let m = i32(msps[pb].m);
     let half_k = k / 2;
-    if abs(x * b + y * a) > f32(k - half_k) * msp.tau + 2.0 {
+    if abs(x * b + y * a) > f32(k - half_k) * msps[pb].tau + 2.0 {
         return 0.0;
     }
-    let edge = min(msp.edge_column, f32(m / 2 - 1));
+    let edge = min(msps[pb].edge_column, f32(m / 2 - 1));
     var sum = 0.0;
     for (var si = half_k - k; si < half_k; si++) {
-        let tt = f32(si) * msp.tau;
+        let tt = f32(si) * msps[pb].tau;
         var lo = -edge;
         var hi = edge;
         if abs(a) > 1e-6 {
-            let p = (x - tt * b - 1.0) / (msp.rho * a);
-            let q = (x - tt * b + 1.0) / (msp.rho * a);
+            let p = (x - tt * b - 1.0) / (msps[pb].rho * a);
+            let q = (x - tt * b + 1.0) / (msps[pb].rho * a);
             lo = max(lo, min(p, q));
             hi = min(hi, max(p, q));
         }
         if abs(b) > 1e-6 {
-            let p = (tt * a - y - 1.0) / (msp.rho * b);
-            let q = (tt * a - y + 1.0) / (msp.rho * b);
+            let p = (tt * a - y - 1.0) / (msps[pb].rho * b);
+            let q = (tt * a - y + 1.0) / (msps[pb].rho * b);
             lo = max(lo, min(p, q));
             hi = min(hi, max(p, q));
         }
         if lo > hi {
             continue;
         }
-        let base = (d * msp.k + u32((si + k) % k)) * msp.m;
+        let base = ((pb * msps[pb].dirs + d) * msps[pb].k + u32((si + k) % k)) * msps[pb].m;
         for (var sj = i32(ceil(lo)); sj <= i32(floor(hi)); sj++) {
-            let tr = f32(sj) * msp.rho;
+            let tr = f32(sj) * msps[pb].rho;
             let px = tr * a + tt * b;
             let py = tt * a - tr * b;
             let w = max(0.0, 1.0 - abs(px - x)) * max(0.0, 1.0 - abs(py - y));
@@ -257,7 +287,8 @@ fn gather_rows(d: u32, x: f32, y: f32) -> f32 {
 
 @compute @workgroup_size(16, 16)
 fn ms_gather(@builtin(global_invocation_id) id: vec3<u32>) {
-    let n = msp.out_n;
+    pb = id.z;
+    let n = msps[pb].out_n;
     if id.x >= n || id.y >= n {
         return;
     }
@@ -270,30 +301,32 @@ fn ms_gather(@builtin(global_invocation_id) id: vec3<u32>) {
     if r2 > 0 && r2 <= c * c {
         let x = f32(ix);
         let y = f32(iy);
-        if max(abs(x), abs(y)) <= msp.e0 + 1.0 {
+        if max(abs(x), abs(y)) <= msps[pb].e0 + 1.0 {
             sum += gather_level0(x, y);
         }
-        for (var d = 0u; d < msp.dirs; d++) {
+        for (var d = 0u; d < msps[pb].dirs; d++) {
             sum += gather_rows(d, x, y);
         }
-        if msp.airy_tail != 0u && msp.dirs > 0u {
+        if msps[pb].airy_tail != 0u && msps[pb].dirs > 0u {
             let theta = sqrt(f32(r2));
-            let mean = vec2<f32>(stats[0], stats[1]);
-            let w = ramp(theta, msp.blend_start * msp.e0, msp.e0);
-            sum += w * dot(mean, mean) * msp.airy_at_one / (theta * theta * theta);
+            let mean = vec2<f32>(stats[st()], stats[st() + 1u]);
+            let w = ramp(theta, msps[pb].blend_start * msps[pb].e0, msps[pb].e0);
+            sum += w * dot(mean, mean) * msps[pb].airy_at_one / (theta * theta * theta);
         }
     }
-    glass[id.y * n + id.x] = sum;
+    glass[pb * n * n + id.y * n + id.x] = sum;
 }
 
 @compute @workgroup_size(256)
-fn ms_sums(@builtin(local_invocation_index) li: u32) {
-    let n = msp.out_n;
+fn ms_sums(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wid: vec3<u32>) {
+    pb = wid.z;
+    let n = msps[pb].out_n;
     let c = f32(n / 2u);
     let centre = (n / 2u) * n + n / 2u;
+    let base = pb * n * n;
     var acc = vec4<f32>(0.0);
     for (var i = li; i < n * n; i += 256u) {
-        let v = glass[i];
+        let v = glass[base + i];
         acc.x += v;
         acc.y = max(acc.y, v);
         let r = length(vec2<f32>(f32(i % n) - c, f32(i / n) - c)) / c;
@@ -301,10 +334,11 @@ fn ms_sums(@builtin(local_invocation_index) li: u32) {
             acc.z = max(acc.z, v);
         }
         if i != centre {
-            if msp.wavelengths == 0u {
-                acc.w = max(acc.w, view[i]);
+            if msps[pb].wavelengths == 0u {
+                acc.w = max(acc.w, view[base + i]);
             } else {
-                acc.w = max(acc.w, max(rgb_view[3u * i], max(rgb_view[3u * i + 1u], rgb_view[3u * i + 2u])));
+                let r = 3u * (base + i);
+                acc.w = max(acc.w, max(rgb_view[r], max(rgb_view[r + 1u], rgb_view[r + 2u])));
             }
         }
     }
@@ -319,14 +353,15 @@ fn ms_sums(@builtin(local_invocation_index) li: u32) {
     }
     if li == 0u {
         let a = red[0];
-        let glare = a.x * msp.omega;
-        let transmitted = stats[2] / stats[3];
-        stats[4] = glare;
-        stats[5] = max(transmitted - glare, 0.0);
-        stats[6] = select(0.0, a.z / a.y, a.y > 0.0);
-        stats[7] = transmitted;
-        stats[8] = a.y;
-        stats[9] = a.w;
+        let glare = a.x * msps[pb].omega;
+        let s = st();
+        let transmitted = stats[s + 2u] / stats[s + 3u];
+        stats[s + 4u] = glare;
+        stats[s + 5u] = max(transmitted - glare, 0.0);
+        stats[s + 6u] = select(0.0, a.z / a.y, a.y > 0.0);
+        stats[s + 7u] = transmitted;
+        stats[s + 8u] = a.y;
+        stats[s + 9u] = a.w;
     }
 }
 
@@ -335,11 +370,11 @@ fn ms_sums(@builtin(local_invocation_index) li: u32) {
 // spectral::rescale: output sample k reads the base grid bilinearly at
 // c + (k − c)·s on each axis, 0 outside), weighted into X, Y, Z.
 fn glass_at(x: f32, y: f32) -> f32 {
-    let n = f32(msp.out_n);
+    let n = f32(msps[pb].out_n);
     if x < 0.0 || y < 0.0 || x >= n || y >= n {
         return 0.0;
     }
-    return glass[u32(y) * msp.out_n + u32(x)];
+    return glass[(pb * msps[pb].out_n + u32(y)) * msps[pb].out_n + u32(x)];
 }
 
 // One axis's read position c + (k − c)·s as a whole sample and a fraction:
@@ -348,26 +383,28 @@ fn glass_at(x: f32, y: f32) -> f32 {
 // edge (a plain f32 s would move the read by up to 1e-5 of a sample there,
 // 1e-5 of the peak where the glare is steep).
 fn rescaled_position(k: u32, s_hi: f32, s_lo: f32) -> vec2<f32> {
-    let d = f32(k) - f32(msp.out_n / 2u);
+    let d = f32(k) - f32(msps[pb].out_n / 2u);
     let exact = d * s_hi;
     let whole = floor(exact);
     var f = (exact - whole) + d * s_lo;
     let carry = floor(f);
     f -= carry;
-    return vec2<f32>(f32(msp.out_n / 2u) + whole + carry, f);
+    return vec2<f32>(f32(msps[pb].out_n / 2u) + whole + carry, f);
 }
 
 @compute @workgroup_size(16, 16)
 fn ms_rescale(@builtin(global_invocation_id) id: vec3<u32>) {
-    let n = msp.out_n;
+    pb = id.z;
+    let n = msps[pb].out_n;
     if id.x >= n || id.y >= n {
         return;
     }
     var acc = vec3<f32>(0.0);
-    for (var w = 0u; w < msp.wavelengths; w++) {
+    for (var w = 0u; w < msps[pb].wavelengths; w++) {
         // Per wavelength: (s_hi, s_lo, s, 0), then its X, Y, Z weights.
-        let l = lambdas[2u * w];
-        let weights = lambdas[2u * w + 1u].xyz;
+        let at = 2u * (pb * MAX_WAVELENGTHS + w);
+        let l = lambdas[at];
+        let weights = lambdas[at + 1u].xyz;
         let py = rescaled_position(id.y, l.x, l.y);
         let px = rescaled_position(id.x, l.x, l.y);
         let y0 = py.x;
@@ -379,15 +416,17 @@ fn ms_rescale(@builtin(global_invocation_id) id: vec3<u32>) {
             + (glass_at(x0, y0 + 1.0) * (1.0 - fx) + glass_at(x0 + 1.0, y0 + 1.0) * fx) * fy) * s * s;
         acc += weights * v;
     }
-    xyz_glass[id.y * n + id.x] = vec4<f32>(acc, 0.0);
+    xyz_glass[pb * n * n + id.y * n + id.x] = vec4<f32>(acc, 0.0);
 }
 
-// The glass sample's glare: its density, or its X, Y, Z in colour.
+// The glass sample's glare: its density, or its X, Y, Z in colour (i
+// counts from this PSF's first sample).
 fn glass_value(i: u32) -> vec3<f32> {
-    if msp.wavelengths == 0u {
-        return vec3<f32>(glass[i]);
+    let at = pb * msps[pb].out_n * msps[pb].out_n + i;
+    if msps[pb].wavelengths == 0u {
+        return vec3<f32>(glass[at]);
     }
-    return xyz_glass[i].xyz;
+    return xyz_glass[at].xyz;
 }
 
 // The glare seen through the raked glass (the optics crate's
@@ -399,14 +438,15 @@ fn glass_value(i: u32) -> vec3<f32> {
 // Rec.709 (the optics crate's spectral::cie::xyz_to_linear_rec709).
 @compute @workgroup_size(16, 16)
 fn ms_foreshorten(@builtin(global_invocation_id) id: vec3<u32>) {
-    let n = i32(msp.out_n);
+    pb = id.z;
+    let n = i32(msps[pb].out_n);
     if i32(id.x) >= n || i32(id.y) >= n {
         return;
     }
     let c = f32(n / 2);
-    let ca = msp.cos_az;
-    let sa = msp.sin_az;
-    let s = msp.squash;
+    let ca = msps[pb].cos_az;
+    let sa = msps[pb].sin_az;
+    let s = msps[pb].squash;
     let ox = f32(id.x) - c;
     let oy = f32(id.y) - c;
     let a1 = ox * ca + oy * sa;
@@ -437,19 +477,19 @@ fn ms_foreshorten(@builtin(global_invocation_id) id: vec3<u32>) {
             sum += d * (max(0.0, 1.0 - abs(vx - ox)) * max(0.0, 1.0 - abs(vy - oy)));
         }
     }
-    let i = u32(id.y) * u32(n) + u32(id.x);
+    let i = pb * u32(n * n) + u32(id.y) * u32(n) + u32(id.x);
     var v = sum * (s * s);
     // The eye's own glare (CIE 146) from 0.1° to the reach, of the light
     // the pupil passes, in the source's colour (the plugin's multi-scale
     // job on the CPU adds the same term here, on the view's grid).
     let r2 = u32((i32(id.x) - n / 2) * (i32(id.x) - n / 2) + (i32(id.y) - n / 2) * (i32(id.y) - n / 2));
-    if msp.eye != 0u && r2 >= msp.eye_min_r2 && r2 <= u32((n / 2) * (n / 2)) {
-        let t = sqrt(f32(r2)) * msp.view_pitch_deg;
-        let p = msp.eye_pigment;
-        let psf = 10.0 / (t * t * t) + (5.0 / (t * t) + 0.1 * p / t) * msp.eye_age + 0.0025 * p;
-        v += psf * (stats[2] / stats[3]) * msp.source_xyz;
+    if msps[pb].eye != 0u && r2 >= msps[pb].eye_min_r2 && r2 <= u32((n / 2) * (n / 2)) {
+        let t = sqrt(f32(r2)) * msps[pb].view_pitch_deg;
+        let p = msps[pb].eye_pigment;
+        let psf = 10.0 / (t * t * t) + (5.0 / (t * t) + 0.1 * p / t) * msps[pb].eye_age + 0.0025 * p;
+        v += psf * (stats[st() + 2u] / stats[st() + 3u]) * msps[pb].source_xyz;
     }
-    if msp.wavelengths == 0u {
+    if msps[pb].wavelengths == 0u {
         view[i] = v.x;
         return;
     }

@@ -229,8 +229,8 @@ pub struct ResidueParams {
     pub inv_h2: f32,
     /// Film phase, turns per unit of residue: (n − 1)·thickness / λ.
     pub film_turns: f32,
-    /// Padding to 16 bytes.
-    pub _pad0: f32,
+    /// The patch's first sample in its output buffer.
+    pub out_offset: u32,
     /// The wipers (unused entries zero).
     pub wiper: [ResidueWiper; 4],
 }

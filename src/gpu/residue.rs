@@ -210,6 +210,22 @@ impl GpuResidue {
         film: Option<Film>,
         wavelength_m: f64,
     ) -> Result<GpuWork, String> {
+        self.encode_into(stage, encoder, layout, film, wavelength_m, None)
+    }
+
+    /// As [`GpuResidue::encode`], the samples written from sample `offset`
+    /// of `target` (a batch's buffer of patches, STORAGE) where one is
+    /// given; [`GpuResidue::output`] and the pupil pass then still hold
+    /// the last patch written there.
+    pub fn encode_into(
+        &mut self,
+        stage: &mut ParamStage,
+        encoder: &mut wgpu::CommandEncoder,
+        layout: &PatchLayout,
+        film: Option<Film>,
+        wavelength_m: f64,
+        target: Option<(&wgpu::Buffer, usize)>,
+    ) -> Result<GpuWork, String> {
         let (Some((blade_buffer, blades, offsets)), Some((chatter_buffer, terms, _))) = (&self.blades, &self.chatter)
         else {
             return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
@@ -221,9 +237,20 @@ impl GpuResidue {
                 blades.len()
             ));
         }
-        let params = residue_params(layout, film, wavelength_m, offsets, terms)?;
+        let mut params = residue_params(layout, film, wavelength_m, offsets, terms)?;
         let grid = &layout.grid;
         let samples = grid.n_along * grid.rows;
+        if let Some((buffer, offset)) = target {
+            let end = ((offset + samples) * 8) as u64;
+            if end > buffer.size() || offset > u32::MAX as usize {
+                return Err(format!(
+                    "patch samples {offset}..{} overrun a target of {} bytes",
+                    offset + samples,
+                    buffer.size()
+                ));
+            }
+            params.out_offset = offset as u32;
+        }
         let limit = self.kernels.device().limits().max_storage_buffer_binding_size as usize;
         if samples * 8 > limit || grid.n_along.div_ceil(16) > 65_535 || grid.rows.div_ceil(16) > 65_535 {
             return Err(format!(
@@ -232,12 +259,15 @@ impl GpuResidue {
             ));
         }
         use wgpu::BufferUsages as U;
-        if self.out.as_ref().is_none_or(|(_, cap)| *cap < samples) {
+        if target.is_none() && self.out.as_ref().is_none_or(|(_, cap)| *cap < samples) {
             let b = self.kernels.buffer(samples * 8, U::STORAGE | U::COPY_SRC, "windshield:residue:patch");
             self.out = Some((b, samples));
             self.binds.clear();
         }
-        let out = &self.out.as_ref().expect("made above").0;
+        let out = match target {
+            Some((buffer, _)) => buffer,
+            None => &self.out.as_ref().expect("made above").0,
+        };
         stage.write(encoder, &self.params, 0, bytemuck::bytes_of(&params))?;
         let k = &self.kernels;
         let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
@@ -257,7 +287,9 @@ impl GpuResidue {
         self.pass(encoder, MaskPass::Tables, tables, &g_tables, [TABLE_POINTS.div_ceil(64) as u32, wipers]);
         let groups = [grid.n_along.div_ceil(16) as u32, grid.rows.div_ceil(16) as u32];
         self.pass(encoder, MaskPass::Samples, samples_pass, &g_samples, groups);
-        self.last_grid = Some((grid.n_along, grid.rows));
+        if target.is_none() {
+            self.last_grid = Some((grid.n_along, grid.rows));
+        }
         Ok(GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<ResidueParams>() as u64, dispatches: 2 })
     }
 

@@ -198,7 +198,7 @@ fn residue_samples(@builtin(global_invocation_id) id: vec3<u32>) {
         let phase = 6.283185307179586 * fract(rp.film_turns * total);
         out = amp * vec2<f32>(cos(phase), sin(phase));
     }
-    patch_out[id.y * rp.n_along + id.x] = out;
+    patch_out[rp.out_offset + id.y * rp.n_along + id.x] = out;
 }
 
 @group(0) @binding(5) var<storage, read_write> masks: array<vec2<f32>>;

@@ -286,7 +286,9 @@ fn psfs_recorded_into_one_submission_each_read_their_own_parameters() {
         copies.push((copy, len, center, view, ms, colour));
     }
     assert!(stage.staged_bytes() > 0, "the parameters wait in the stage until the submission");
-    let odd = stage.write(&mut encoder, gpu.stats_buffer(), 0, &[1, 2, 3]).expect_err("not a multiple of 4");
+    let odd = stage
+        .write(&mut encoder, gpu.stats_buffer().expect("encoded"), 0, &[1, 2, 3])
+        .expect_err("not a multiple of 4");
     assert!(odd.contains("multiples of 4"), "{odd}");
     stage.submit(&queue, [encoder.finish()]);
     assert_eq!(stage.staged_bytes(), 0);
@@ -302,4 +304,114 @@ fn psfs_recorded_into_one_submission_each_read_their_own_parameters() {
         println!("batched PSF {i}: worst {err:.2e} × peak ({peak:.3e} sr⁻¹) at value {at}");
         assert!(err <= 1e-5, "PSF {i} of the batch differs from its own CPU PSF by {err:e} × peak at value {at}");
     }
+}
+
+/// A frame's worth of PSFs through `encode_batch`: three shapes (the
+/// default, its colour base wavelength's longer rows, and twice its reach,
+/// as a widened source has: one more than the plans kept), colour and
+/// monochrome mixed, raked and straight, more of one shape than a chunk
+/// holds. Each
+/// one's glare, copied out when its chunk hands it over, has the bits it
+/// has when recorded alone, and the batch records far fewer dispatches.
+#[test]
+fn a_batch_of_psfs_has_the_bits_of_each_recorded_alone() {
+    use bevy_windshield_diffraction::gpu::MsItem;
+    use bevy_windshield_diffraction::gpu::multiscale::MAX_MS_BATCH;
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let c = wipers.default_patch_center_m();
+    let weights = halogen_weights();
+    let raked = ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() };
+    let near = MultiScale::DEFAULT;
+    let wide = MultiScale { reach_rad: 2.0 * near.reach_rad, ..near };
+    let blue_near = MultiScale { wavelength_m: 380e-9, ..near };
+    let count = 2 * MAX_MS_BATCH + 4;
+    let cases: Vec<(MultiScale, [f64; 2], ObliqueView, Option<&[(f64, [f64; 3])]>)> = (0..count)
+        .map(|i| {
+            let center = [c[0] + 0.01 * i as f64 - 0.08, c[1] + 0.004 * (i % 5) as f64];
+            let view = if i % 2 == 0 { raked } else { ObliqueView::NORMAL };
+            match i % 4 {
+                // A colour PSF's base far field is the shortest wavelength's.
+                1 => (blue_near, center, view, Some(&weights[..])),
+                3 => (wide, center, view, None),
+                _ => (near, center, view, None),
+            }
+        })
+        .collect();
+    let copy_of = |encoder: &mut wgpu::CommandEncoder, buffer: &wgpu::Buffer, offset: u64, len: usize| {
+        let copy = kernels.device().create_buffer(&wgpu::BufferDescriptor {
+            label: Some("test:view_copy"),
+            size: (len * 4) as u64,
+            usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        encoder.copy_buffer_to_buffer(buffer, offset * 4, &copy, 0, (len * 4) as u64);
+        copy
+    };
+    let read = |copy: &wgpu::Buffer, len: usize| -> Vec<u32> {
+        read_buffer(&kernels, &queue, copy, (len * 4) as u64).into_iter().flatten().map(f32::to_bits).collect()
+    };
+
+    // Alone: one PSF an encoder and a submission.
+    let mut residue = GpuResidue::new(&kernels);
+    let mut alone = Vec::new();
+    let mut alone_dispatches = 0;
+    for (ms, center, view, colour) in &cases {
+        let mut gpu = GpuMultiScale::new(&kernels);
+        let seen = Seen { view: *view, colour: *colour, eye: None };
+        alone_dispatches += gpu.run(&queue, &mut residue, &wipers, *center, ms, &seen).expect("runs").dispatches;
+        let got = gpu.read_blocking(&queue).expect("reads");
+        alone.push(if colour.is_some() { got.rgb_view_sr } else { got.view_sr });
+    }
+
+    // Batched: every PSF in one encoder, copied out chunk by chunk.
+    let items: Vec<MsItem> = cases
+        .iter()
+        .map(|(ms, center, view, colour)| MsItem {
+            wipers: &wipers,
+            center_m: *center,
+            ms,
+            seen: Seen { view: *view, colour: *colour, eye: None },
+        })
+        .collect();
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let mut stage = ParamStage::new(&kernels);
+    let mut encoder = kernels.device().create_command_encoder(&Default::default());
+    let mut copies: Vec<Option<(wgpu::Buffer, usize)>> = (0..count).map(|_| None).collect();
+    let mut chunks = Vec::new();
+    let works = gpu.encode_batch(&queue, &mut stage, &mut encoder, &mut residue, &items, |_, encoder, chunk| {
+        chunks.push(chunk.psfs.len());
+        for psf in &chunk.psfs {
+            let n2 = chunk.out_n * chunk.out_n;
+            let at = chunk.view_offset(psf) as u64;
+            copies[psf.item] = Some(if psf.colour {
+                (copy_of(encoder, chunk.rgb_view, 3 * at, 3 * n2), 3 * n2)
+            } else {
+                (copy_of(encoder, chunk.view, at, n2), n2)
+            });
+        }
+        Ok(())
+    });
+    stage.submit(&queue, [encoder.finish()]);
+    let batch_dispatches: u32 = works.iter().map(|w| w.as_ref().expect("recorded").dispatches).sum();
+    println!("chunks {chunks:?}; dispatches alone {alone_dispatches}, batched {batch_dispatches}");
+    assert_eq!(chunks.iter().sum::<usize>(), count);
+    assert!(chunks.len() >= 4 && chunks[0] == MAX_MS_BATCH, "three shapes, the first over a chunk: {chunks:?}");
+    for (i, (copy, want)) in copies.iter().zip(&alone).enumerate() {
+        let (copy, len) = copy.as_ref().expect("every PSF was handed over");
+        let got = read(copy, *len);
+        let want: Vec<u32> = want.iter().map(|v| v.to_bits()).collect();
+        let differ = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+        assert_eq!(
+            differ,
+            0,
+            "PSF {i} ({:?}): {differ} of {len} values differ from its PSF alone",
+            cases[i].3.is_some()
+        );
+        assert!(got.iter().any(|&b| f32::from_bits(b) > 0.0), "PSF {i} has glare");
+    }
+    assert!(
+        batch_dispatches * 2 < alone_dispatches,
+        "batched {batch_dispatches} dispatches against {alone_dispatches} alone"
+    );
 }

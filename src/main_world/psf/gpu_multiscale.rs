@@ -19,7 +19,7 @@ use super::gpu_support::GpuContext;
 use super::multiscale_job::{WideGlare, colour_weights, settings};
 use crate::gpu::multiscale::gpu_directions;
 use crate::gpu::pending_edge::EdgeCopy;
-use crate::gpu::{AtlasSlot, BakeJob, GlareAtlas, GpuMultiScale, GpuResidue, GpuWork, ParamStage, Seen};
+use crate::gpu::{AtlasSlot, BakeJob, GlareAtlas, GpuMultiScale, GpuResidue, GpuWork, MsItem, ParamStage, Seen};
 use crate::maths::glare_psf::{AtlasHandle, GlarePsf, ResidentSlot};
 use std::sync::Arc;
 use windshield_optics::glass::oblique::ObliqueView;
@@ -50,7 +50,7 @@ fn plan(w: &WideGlare) -> Result<Planned, String> {
     Ok(Planned { ms, weights, view, pitch_rad })
 }
 
-/// The devices' objects one PSF is recorded with.
+/// The devices' objects a frame's PSFs are recorded with.
 struct Recorder<'a> {
     gpu: &'a GpuContext,
     multiscale: &'a mut GpuMultiScale,
@@ -60,54 +60,20 @@ struct Recorder<'a> {
     encoder: wgpu::CommandEncoder,
 }
 
-impl Recorder<'_> {
-    /// Records `w`'s PSF and its bake into `slot`, and with `measure_edge`
-    /// the copy of its edge and peak.
-    fn record(
-        &mut self,
-        w: &WideGlare,
-        p: &Planned,
-        atlas: &GlareAtlas,
-        slot: AtlasSlot,
-        measure_edge: bool,
-    ) -> Result<(GpuWork, Option<EdgeCopy>), String> {
-        let seen = Seen { view: p.view, colour: p.weights.as_deref(), eye: w.eye };
-        let (stage, encoder) = (&mut *self.stage, &mut self.encoder);
-        let mut work =
-            self.multiscale.encode(self.queue, stage, encoder, self.residue, w.wipers, w.glass_uv_m, &p.ms, &seen)?;
-        // In colour the bake takes linear RGB, three values a sample.
-        let (intensity, channels) = match p.weights {
-            Some(_) => (self.multiscale.rgb_view_buffer(), 3),
-            None => (self.multiscale.view_buffer(), 1),
-        };
-        let intensity = intensity.ok_or("the multi-scale PSF has no output")?;
-        // The bake's scale is the peak × pitch²: the brightest sample's
-        // (in colour, channel's) share of the light, as the CPU's unit-sum
-        // PSF × its total.
-        let job = BakeJob {
-            intensity,
-            offset: 0,
-            n: w.n as u32,
-            channels,
-            core_half_width: 0,
-            taper: false,
-            scale_per_peak: (p.pitch_rad * p.pitch_rad) as f32,
-            slot,
-        };
-        work += self.gpu.with_baker(|baker| baker.encode(stage, encoder, atlas, &[job]))??;
-        let edge = measure_edge.then(|| self.multiscale.encode_edge_copy(encoder));
-        work += GpuWork { readbacks: measure_edge as u32, ..GpuWork::default() };
-        Ok((work, edge))
-    }
+/// What one PSF's recording came to: its slot, its work, its edge copy.
+type Recorded = Result<(AtlasSlot, GpuWork, Option<EdgeCopy>), String>;
 
-    /// Records every PSF of `batch` with its plan into a slot of `atlas`;
-    /// a PSF refused keeps no slot.
+impl Recorder<'_> {
+    /// Records every PSF of `batch` with its plan into a slot of `atlas`
+    /// (those of one shape by the same passes, [`GpuMultiScale::encode_batch`]),
+    /// each chunk's bakes after its passes, and with `measure` the copy of
+    /// a PSF's edge and peak; a PSF refused keeps no slot.
     fn record_all(
         &mut self,
         batch: &[(&WideGlare, bool)],
         planned: &[Result<Planned, String>],
         atlas: &mut GlareAtlas,
-    ) -> Vec<Result<(AtlasSlot, GpuWork, Option<EdgeCopy>), String>> {
+    ) -> Vec<Recorded> {
         // Every slot before any bake: a page that grows is copied at once,
         // so a bake recorded earlier would miss the copy.
         let slots: Vec<Result<AtlasSlot, String>> = batch
@@ -115,21 +81,89 @@ impl Recorder<'_> {
             .zip(planned)
             .map(|((w, _), p)| p.as_ref().map_err(Clone::clone).and_then(|_| atlas.reserve(self.queue, w.n as u32)))
             .collect();
-        let mut results = Vec::with_capacity(batch.len());
-        for (((w, measure), p), slot) in batch.iter().zip(planned).zip(slots) {
-            results.push(match (p, slot) {
-                (Ok(p), Ok(slot)) => match self.record(w, p, atlas, slot, *measure) {
-                    Ok((work, edge)) => Ok((slot, work, edge)),
-                    Err(e) => {
-                        atlas.remove(slot);
-                        Err(e)
-                    }
-                },
-                (Err(e), _) => Err(e.clone()),
-                (_, Err(e)) => Err(e),
-            });
+        // The PSFs planned and given a slot, with their place in the batch.
+        let mut ready = Vec::new();
+        let mut items = Vec::new();
+        for (i, (((w, _), p), slot)) in batch.iter().zip(planned).zip(&slots).enumerate() {
+            if let (Ok(p), Ok(_)) = (p, slot) {
+                let seen = Seen { view: p.view, colour: p.weights.as_deref(), eye: w.eye };
+                items.push(MsItem { wipers: w.wipers, center_m: w.glass_uv_m, ms: &p.ms, seen });
+                ready.push(i);
+            }
         }
-        results
+        let mut extra: Vec<(GpuWork, Option<EdgeCopy>)> = (0..items.len()).map(|_| Default::default()).collect();
+        let gpu = self.gpu;
+        let atlas_ref = &*atlas;
+        let works = self.multiscale.encode_batch(
+            self.queue,
+            self.stage,
+            &mut self.encoder,
+            self.residue,
+            &items,
+            |stage, encoder, chunk| {
+                // The bake's scale is the peak × pitch²: the brightest sample's
+                // (in colour, channel's) share of the light, as the CPU's
+                // unit-sum PSF × its total. In colour it takes linear RGB.
+                let jobs: Vec<BakeJob> = chunk
+                    .psfs
+                    .iter()
+                    .map(|r| {
+                        let i = ready[r.item];
+                        let pitch = planned[i].as_ref().map_or(0.0, |p| p.pitch_rad);
+                        let (intensity, channels, offset) = if r.colour {
+                            (chunk.rgb_view, 3, 3 * chunk.view_offset(r))
+                        } else {
+                            (chunk.view, 1, chunk.view_offset(r))
+                        };
+                        BakeJob {
+                            intensity,
+                            offset,
+                            n: chunk.out_n as u32,
+                            channels,
+                            core_half_width: 0,
+                            taper: false,
+                            scale_per_peak: (pitch * pitch) as f32,
+                            slot: *slots[i].as_ref().expect("ready PSFs have slots"),
+                        }
+                    })
+                    .collect();
+                let bake = gpu.with_baker(|baker| baker.encode(stage, encoder, atlas_ref, &jobs))??;
+                for (n, r) in chunk.psfs.iter().enumerate() {
+                    let e = &mut extra[r.item];
+                    if n == 0 {
+                        e.0 += bake;
+                    }
+                    if batch[ready[r.item]].1 {
+                        e.1 = Some(chunk.edge_copy(encoder, r));
+                        e.0 += GpuWork { readbacks: 1, ..GpuWork::default() };
+                    }
+                }
+                Ok(())
+            },
+        );
+        let mut done: Vec<Option<Recorded>> = (0..batch.len()).map(|_| None).collect();
+        for ((i, work), (more, edge)) in ready.iter().zip(works).zip(extra) {
+            done[*i] = Some(work.map(|mut w| {
+                w += more;
+                (*slots[*i].as_ref().expect("ready"), w, edge)
+            }));
+        }
+        done.into_iter()
+            .zip(planned.iter().zip(slots))
+            .map(|(r, (p, slot))| match (r, p, slot) {
+                (Some(Ok(r)), _, _) => Ok(r),
+                (Some(Err(e)), _, Ok(slot)) => {
+                    atlas.remove(slot);
+                    Err(e)
+                }
+                (_, Err(e), _) => Err(e.clone()),
+                (_, _, Err(e)) => Err(e),
+                (None, Ok(_), Ok(slot)) => {
+                    atlas.remove(slot);
+                    Err("the PSF was not recorded".into())
+                }
+            })
+            .collect()
     }
 }
 

@@ -1,0 +1,172 @@
+//! What the CPU works out for one multi-scale PSF before the GPU records
+//! it ([`prepare`]): whether the GPU computes it at all
+//! ([`gpu_directions`]), its buffers' shape (PSFs of one [`Shape`] share a
+//! batch's passes), its uniform, its rows' chords, its wavelengths and the
+//! layouts of its residue patches. A few hundred trigonometric calls and
+//! about 1 KiB of uniforms a PSF.
+
+use super::fft_mixed::radices;
+use super::multiscale_params::{add_eye, ms_params};
+use super::params::MsParams;
+use super::residue::{MAX_WIPERS, exact_part};
+use windshield_optics::glass::oblique::ObliqueView;
+use windshield_optics::multiscale::MultiScale;
+use windshield_optics::straylight::Eye;
+use windshield_optics::wiper::WiperSystem;
+use windshield_optics::wiper::patch::{PatchSampling, SampleGrid};
+use windshield_optics::wiper::patch_layout::PatchLayout;
+
+/// Most wavelengths a colour PSF rescales (`Windshield::spectral_samples`' limit).
+pub const MAX_WAVELENGTHS: usize = 64;
+
+/// How a PSF is seen: along which ray, in which colour, by which eye.
+#[derive(Debug, Clone, Copy)]
+pub struct Seen<'a> {
+    /// The ray through the raked glass (its foreshortening).
+    pub view: ObliqueView,
+    /// In colour, each wavelength (metres, the PSF's `wavelength_m` the
+    /// shortest) with its X, Y, Z weights (the optics crate's
+    /// `spectral::xyz_weights`); None: monochrome.
+    pub colour: Option<&'a [(f64, [f64; 3])]>,
+    /// The eye's own glare (CIE 146) added, as the plugin's `Windshield::eye_glare`.
+    pub eye: Option<Eye>,
+}
+
+impl Seen<'_> {
+    /// Along `view`, monochrome, no eye term.
+    pub fn along(view: ObliqueView) -> Self {
+        Seen { view, colour: None, eye: None }
+    }
+}
+
+/// One PSF of a batch: the wiper state, where on the glass (metres), the
+/// settings and how it is seen.
+#[derive(Debug, Clone, Copy)]
+pub struct MsItem<'a> {
+    pub wipers: &'a WiperSystem,
+    pub center_m: [f64; 2],
+    pub ms: &'a MultiScale,
+    pub seen: Seen<'a>,
+}
+
+/// The sizes a PSF's buffers and plans take; PSFs of one shape run in one
+/// batch's passes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(super) struct Shape {
+    pub n0: usize,
+    pub out_n: usize,
+    pub m: usize,
+    pub k: usize,
+    pub dirs: usize,
+}
+
+impl Shape {
+    /// Bytes of each per-PSF part of a plan's buffers: level 0, the rows
+    /// (three buffers of them: patches, two for the transforms), the row
+    /// energies, and the drawn grids (glass, view, X Y Z, R G B).
+    pub fn bytes_per_psf(&self) -> usize {
+        let rows = (self.m * self.k * self.dirs).max(1);
+        self.n0 * self.n0 * 12 + rows * 28 + self.out_n * self.out_n * 36
+    }
+
+    /// The largest single buffer one PSF takes a part of (the device's
+    /// storage binding limit holds for it times the batch).
+    pub fn largest_binding_per_psf(&self) -> usize {
+        let rows = (self.m * self.k * self.dirs).max(1);
+        (self.n0 * self.n0 * 8).max(rows * 8).max(self.out_n * self.out_n * 16)
+    }
+}
+
+/// One PSF, planned: everything its passes read.
+pub(super) struct Prepared<'a> {
+    pub wipers: &'a WiperSystem,
+    pub shape: Shape,
+    pub params: MsParams,
+    pub row_half: Vec<[f32; 2]>,
+    /// Per wavelength (s_hi, s_lo, s, 0) then its X, Y, Z weights; empty
+    /// when monochrome.
+    pub lambdas: Vec<[f32; 4]>,
+    pub wavelength_m: f64,
+    pub level0: PatchLayout,
+    pub rows: Vec<PatchLayout>,
+}
+
+/// Whether the GPU computes `ms`'s PSF at `center_m` of `wipers` (see the
+/// multiscale module's docs), with the streak directions it would use.
+pub fn gpu_directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<Vec<[f64; 2]>, String> {
+    let ms = ms.validate().map_err(|e| e.to_string())?;
+    directions(wipers, center_m, &ms)
+}
+
+/// [`gpu_directions`] for settings already validated.
+fn directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<Vec<[f64; 2]>, String> {
+    let edges = ms.level_edges_rad();
+    if edges.len() == 1 {
+        return Ok(Vec::new());
+    }
+    if ms.observer_distance_m != 0.0 {
+        return Err(format!(
+            "observer_distance_m = {}: the focused observer's rows are not on the GPU",
+            ms.observer_distance_m
+        ));
+    }
+    if ms.line_rows == 0 || radices(ms.line_rows).is_none() {
+        return Err(format!(
+            "line_rows = {}: the GPU takes streak rows whose count has no prime factor but 2, 3 and 5",
+            ms.line_rows
+        ));
+    }
+    let [w, h] = wipers.glass_size_m();
+    let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
+    let dirs = wipers.streak_directions(center);
+    if dirs.is_empty() {
+        return Err("no blade streaked the glass here: its averaged sub-patches are not on the GPU".into());
+    }
+    if dirs.len() > MAX_WIPERS {
+        return Err(format!("{} streak directions, the GPU takes {MAX_WIPERS}", dirs.len()));
+    }
+    Ok(dirs)
+}
+
+/// Plans `item`, refusing by name what [`gpu_directions`] refuses and
+/// settings or views out of range.
+pub(super) fn prepare<'a>(item: &MsItem<'a>) -> Result<Prepared<'a>, String> {
+    let ms = item.ms.validate().map_err(|e| e.to_string())?;
+    let view = item.seen.view.validate().map_err(|e| e.to_string())?;
+    let colour = item.seen.colour;
+    if colour.is_some_and(|c| c.is_empty() || c.len() > MAX_WAVELENGTHS) {
+        return Err(format!("{} wavelengths: a colour PSF takes 1 to {MAX_WAVELENGTHS}", colour.map_or(0, <[_]>::len)));
+    }
+    let max_index = (ms.out_n / 2 + 1) as f64;
+    let lambdas: Vec<[f32; 4]> = colour
+        .unwrap_or(&[])
+        .iter()
+        .flat_map(|(l, w)| {
+            let s = ms.wavelength_m / l;
+            let hi = exact_part(s, s, max_index);
+            [[hi as f32, (s - hi) as f32, s as f32, 0.0], [w[0] as f32, w[1] as f32, w[2] as f32, 0.0]]
+        })
+        .collect();
+    let wipers = item.wipers;
+    let dirs = directions(wipers, item.center_m, &ms)?;
+    let [w, h] = wipers.glass_size_m();
+    let center = [item.center_m[0].clamp(0.0, w), item.center_m[1].clamp(0.0, h)];
+    let edges = ms.level_edges_rad();
+    let (dx, m, dy) = if dirs.is_empty() { (1.0, 0, 1.0) } else { ms.streak_row_sampling(ms.reach_rad) };
+    let k = if dirs.is_empty() { 0 } else { ms.line_rows };
+    let level0 = wipers.micro_patch_layout(center, ms.pupil_m, ms.core_n).map_err(|e| e.to_string())?;
+    let rows = dirs
+        .iter()
+        .map(|&along| {
+            let grid = SampleGrid { center, along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
+            wipers.patch_layout(&grid, PatchSampling::Tent).map_err(|e| e.to_string())
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let shape = Shape { n0: ms.core_n, out_n: ms.out_n, m, k, dirs: dirs.len() };
+    let (mut params, row_half) = ms_params(&ms, &edges, &dirs, (dx, m, dy), view);
+    params.wavelengths = (lambdas.len() / 2) as u32;
+    if let Some(eye) = item.seen.eye {
+        add_eye(&mut params, &ms, view, eye, colour);
+    }
+    Ok(Prepared { wipers, shape, params, row_half, lambdas, wavelength_m: ms.wavelength_m, level0, rows })
+}
