@@ -8,10 +8,14 @@
 //! a source costs the frame; on lavapipe, which may run a submission's
 //! shaders on the submitting thread, it is an upper bound on it.
 //!
+//! The batch rows record 16 such PSFs at 16 glass points as one
+//! `GpuMultiScale::encode_batch` (what the plugin does with a frame's
+//! sources), one encoder and one submission, and give the CPU time per PSF.
+//!
 //! `cargo bench --bench gpu_multiscale` (any Vulkan
 //! adapter). Options: `RUNS=N` (default 40).
 
-use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue, Seen};
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue, GpuWork, MsItem, ParamStage, Seen};
 use bevy_windshield_diffraction::windshield_optics::cpu_clock::CpuSpan;
 use bevy_windshield_diffraction::windshield_optics::glass::oblique::ObliqueView;
 use bevy_windshield_diffraction::windshield_optics::multiscale::MultiScale;
@@ -71,6 +75,47 @@ fn main() {
             1e3 * median(wait),
             work.dispatches,
             work.upload_bytes
+        );
+    }
+    const BATCH: usize = 16;
+    let centers: Vec<[f64; 2]> =
+        (0..BATCH).map(|i| [center[0] + 0.012 * i as f64 - 0.09, center[1] + 0.005 * (i % 4) as f64]).collect();
+    for (name, ms, colour) in [("monochrome", ms, None), ("colour, 8 wavelengths", colour_ms, Some(&weights[..]))] {
+        let mut gpu = GpuMultiScale::new(&kernels);
+        let mut residue = GpuResidue::new(&kernels);
+        let mut stage = ParamStage::new(&kernels);
+        let seen = Seen { view, colour, eye: None };
+        let items: Vec<MsItem> =
+            centers.iter().map(|&c| MsItem { wipers: &wipers, center_m: c, ms: &ms, seen }).collect();
+        let (mut cpu, mut wall, mut wait) = (Vec::new(), Vec::new(), Vec::new());
+        let mut work = GpuWork::default();
+        for i in 0..runs + 2 {
+            let (span, start) = (CpuSpan::start(), Instant::now());
+            let mut encoder = device.create_command_encoder(&Default::default());
+            let works = gpu.encode_batch(&queue, &mut stage, &mut encoder, &mut residue, &items, |_, _, _| Ok(()));
+            stage.submit(&queue, [encoder.finish()]);
+            let (c, w) = (span.elapsed_s(), start.elapsed().as_secs_f64());
+            work = GpuWork::default();
+            for w in works {
+                work += w.expect("runs on the GPU");
+            }
+            let start = Instant::now();
+            let _ = device.poll(wgpu::PollType::wait_indefinitely());
+            if i >= 2 {
+                (
+                    cpu.push(c / BATCH as f64),
+                    wall.push(w / BATCH as f64),
+                    wait.push(start.elapsed().as_secs_f64() / BATCH as f64),
+                );
+            }
+        }
+        println!(
+            "| {name}, a batch of {BATCH}, per PSF | {:.3} | {:.3} | {:.3} | {:.1} | {} |",
+            1e3 * median(cpu),
+            1e3 * median(wall),
+            1e3 * median(wait),
+            work.dispatches as f64 / BATCH as f64,
+            work.upload_bytes / BATCH as u64
         );
     }
 }

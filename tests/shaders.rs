@@ -7,7 +7,7 @@ use bevy_windshield_diffraction::gpu::kernels::{
     PSF_WGSL, RESIDUE_WGSL,
 };
 use bevy_windshield_diffraction::gpu::params::{
-    ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, MixedStage, MsParams, PsfParams,
+    BakePass, ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, MixedStage, MsParams, PsfParams,
     ResidueParams, ResidueWiper, SpectralWeight, StageParams,
 };
 use std::mem::{offset_of, size_of};
@@ -204,13 +204,14 @@ fn uniform_structs_match_their_rust_mirrors() {
             taper,
             layer,
             peak_index,
-            src,
-            dst,
             scale_per_peak,
-            channels,
-            _pad1,
-            _pad2
+            channels
         ),
+    );
+    check(
+        "BakePass",
+        size_of::<BakePass>(),
+        &fields!(BakePass: n, src, dst, first_job, scratch_stride, _pad0, _pad1, _pad2),
     );
     check(
         "ResidueParams",

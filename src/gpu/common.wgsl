@@ -233,26 +233,38 @@ struct GlareView {
     _pad2: f32,
 }
 
-// One pass of the glare bake (glare_bake.wgsl).
+// One PSF of the glare bake (glare_bake.wgsl), an element of a storage array.
 struct GlareBake {
-    // Samples per side (the PSF's at level 0; the level's in a mip pass).
+    // Samples per side at level 0.
     n: u32,
-    // The PSF's first sample in its intensity buffer.
+    // The PSF's first value in its intensity buffer.
     offset: u32,
     core_half_width: u32,
     // 1: the radial cos² taper of a single window.
     taper: u32,
     layer: u32,
     peak_index: u32,
-    // Mip pass: the level above's and this level's first texel in scratch.
-    src: u32,
-    dst: u32,
     // The slot's scale per unit of peak intensity.
     scale_per_peak: f32,
     // Values a sample: 1 (intensity) or 3 (linear RGB).
     channels: u32,
-    _pad1: f32,
-    _pad2: f32,
+}
+
+// One pass of the glare bake over a group of PSFs of one side, channel
+// count, intensity buffer and atlas page; workgroup z is the PSF within it.
+struct BakePass {
+    // This level's side (the PSFs' at level 0).
+    n: u32,
+    // Mip passes: the level above's and this level's first texel in a
+    // PSF's scratch.
+    src: u32,
+    dst: u32,
+    // The group's first PSF in the array; values between two PSFs' scratch.
+    first_job: u32,
+    scratch_stride: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // One mixed-radix Stockham stage of fft_mixed.wgsl: lines of n samples,

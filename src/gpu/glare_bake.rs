@@ -13,7 +13,7 @@
 use super::glare_atlas::{AtlasSlot, GlareAtlas};
 use super::kernels::{GpuKernels, Kernel};
 use super::param_stage::ParamStage;
-use super::params::GlareBake;
+use super::params::{BakePass, GlareBake};
 use super::work::GpuWork;
 use std::collections::HashMap;
 
@@ -54,22 +54,31 @@ fn mip_passes(n: u32) -> (u32, bool) {
     if n >= 1 << TAIL_LEVELS { (levels - 1 - TAIL_LEVELS, true) } else { (levels - 1, false) }
 }
 
-/// The uniform slots a side-`n` PSF's bake uses: level 0's (the peak pass
-/// shares it), one a mip pass, one for the tail.
+/// The uniform slots a group of side-`n` PSFs uses: level 0's (the peak
+/// pass shares it), one a mip pass, one for the tail.
 fn param_slots(n: u32) -> u64 {
     let (mips, tail) = mip_passes(n);
     1 + mips as u64 + u64::from(tail)
+}
+
+/// Values one PSF's scratch holds: its whole mip chain in f32.
+fn scratch_values(n: u32, channels: u32) -> u64 {
+    channels as u64 * (0..=n.trailing_zeros()).map(|k| ((n >> k) as u64).pow(2)).sum::<u64>()
 }
 
 /// Uniform slots are this far apart (wgpu's default
 /// `min_uniform_buffer_offset_alignment`).
 const SLOT_BYTES: u64 = 256;
 
+/// The most scratch one group of PSFs takes (each PSF its own mip chain);
+/// a larger group is baked in parts, one after another.
+const SCRATCH_BYTES: u64 = 64 << 20;
+
 /// What one of the bake's bind groups binds besides the baker's own
-/// buffers (the uniforms, the peaks, the scratch): the pass, the PSF's
-/// first uniform slot, its samples, and its atlas page (texture and
-/// scales) with the mip level written. Buffers and textures compare by
-/// identity, so a grown page (a new texture) makes new groups.
+/// buffers (the pass uniforms, the PSFs, the peaks, the scratch): the pass,
+/// its uniform slot, its samples, and its atlas page (texture and scales)
+/// with the mip level written. Buffers and textures compare by identity,
+/// so a grown page (a new texture) makes new groups.
 #[derive(PartialEq, Eq, Hash)]
 struct GroupKey {
     kernel: Kernel,
@@ -79,12 +88,10 @@ struct GroupKey {
     page: Option<(wgpu::Texture, wgpu::Buffer)>,
 }
 
-/// The most bind groups kept. A 256² PSF's bake takes seven and a 1024²'s
-/// nine, each at its own uniform slots, so a frame's batch of 16 sources
-/// bakes with 112: the cache holds a few such frames, and starts over
-/// before a bake that would pass it, so that groups of replaced pages do
-/// not keep them alive for long. (At 64 a batch of 16 cleared it every
-/// frame and made all its groups anew: 44 % of the bake's recording.)
+/// The most bind groups kept. A group of 256² PSFs bakes with seven and
+/// of 1024² with nine, each at its own uniform slots; a frame has a few
+/// groups. The cache starts over before a bake that would pass the limit,
+/// so that groups of replaced pages do not keep them alive for long.
 const MAX_GROUPS: usize = 1024;
 
 /// The bake's pipelines and scratch buffers on one device.
@@ -92,28 +99,42 @@ pub struct GlareBaker {
     kernels: GpuKernels,
     params: wgpu::Buffer,
     params_slots: u64,
+    jobs: wgpu::Buffer,
+    jobs_len: u64,
     peaks: wgpu::Buffer,
     peaks_len: u64,
     scratch: wgpu::Buffer,
     scratch_len: u64,
     /// Bind groups made before, for a bake of the same slots, samples and
-    /// page (a frame's multi-scale PSFs all bind the same ones): a group
-    /// and its texture views cost the CPU more than the dispatch.
+    /// page (a frame's PSFs bind the same ones as the last frame's): a
+    /// group and its texture views cost the CPU more than the dispatch.
     groups: HashMap<GroupKey, wgpu::BindGroup>,
     /// Bind groups made so far (kept ones reused are not counted).
     groups_made: u64,
 }
 
+/// PSFs baked by the same passes: jobs `first..first + count` of a bake,
+/// which share their side, channels, samples and page.
+struct Group {
+    first: usize,
+    count: usize,
+    /// Its first uniform slot.
+    slot: u64,
+}
+
 impl GlareBaker {
     /// A baker on `kernels`' device (pipelines compiled on first use).
     pub fn new(kernels: &GpuKernels) -> Self {
+        let storage = wgpu::BufferUsages::STORAGE;
         let mut baker = Self {
             kernels: kernels.clone(),
             params: kernels.buffer(16, wgpu::BufferUsages::UNIFORM, "windshield:glare_bake:params"),
             params_slots: 0,
-            peaks: kernels.buffer(16, wgpu::BufferUsages::STORAGE, "windshield:glare_bake:peaks"),
+            jobs: kernels.buffer(16, storage, "windshield:glare_bake:jobs"),
+            jobs_len: 0,
+            peaks: kernels.buffer(16, storage, "windshield:glare_bake:peaks"),
             peaks_len: 0,
-            scratch: kernels.buffer(16, wgpu::BufferUsages::STORAGE, "windshield:glare_bake:scratch"),
+            scratch: kernels.buffer(16, storage, "windshield:glare_bake:scratch"),
             scratch_len: 0,
             groups: HashMap::new(),
             groups_made: 0,
@@ -128,42 +149,38 @@ impl GlareBaker {
         self.groups_made
     }
 
-    fn reserve(&mut self, params_slots: u64, peaks: u64, scratch: u64) {
-        if params_slots > self.params_slots || peaks > self.peaks_len || scratch > self.scratch_len {
+    fn reserve(&mut self, params_slots: u64, jobs: u64, scratch: u64) {
+        if params_slots > self.params_slots || jobs > self.jobs_len || scratch > self.scratch_len {
             // The groups bind the buffers about to be replaced.
             self.groups.clear();
         }
+        use wgpu::BufferUsages as U;
         if params_slots > self.params_slots {
             self.params_slots = params_slots.next_power_of_two();
-            self.params = self.kernels.buffer(
-                (self.params_slots * SLOT_BYTES) as usize,
-                wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                "windshield:glare_bake:params",
-            );
+            let bytes = (self.params_slots * SLOT_BYTES) as usize;
+            self.params = self.kernels.buffer(bytes, U::UNIFORM | U::COPY_DST, "windshield:glare_bake:params");
         }
-        if peaks > self.peaks_len {
-            self.peaks_len = peaks.next_power_of_two();
-            self.peaks = self.kernels.buffer(
-                (4 * self.peaks_len) as usize,
-                wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-                "windshield:glare_bake:peaks",
-            );
+        if jobs > self.jobs_len {
+            self.jobs_len = jobs.next_power_of_two();
+            self.peaks_len = self.jobs_len;
+            let (job_bytes, peak_bytes) = ((self.jobs_len * 32) as usize, (self.jobs_len * 4) as usize);
+            self.jobs = self.kernels.buffer(job_bytes, U::STORAGE | U::COPY_DST, "windshield:glare_bake:jobs");
+            self.peaks = self.kernels.buffer(peak_bytes, U::STORAGE | U::COPY_DST, "windshield:glare_bake:peaks");
         }
         if scratch > self.scratch_len {
             self.scratch_len = scratch;
-            self.scratch = self.kernels.buffer(
-                (4 * scratch) as usize,
-                wgpu::BufferUsages::STORAGE,
-                "windshield:glare_bake:scratch",
-            );
+            self.scratch = self.kernels.buffer((4 * scratch) as usize, U::STORAGE, "windshield:glare_bake:scratch");
         }
     }
 
     /// Records the bake of every job into `encoder`, the passes'
     /// parameters through `stage` (submit with [`ParamStage::submit`] to
-    /// run them). Refuses, before recording anything, a job whose side is not
-    /// its slot's page's, whose samples overrun its buffer, or whose scale
-    /// factor is not finite and ≥ 0.
+    /// run them). Jobs of one side, channel count, intensity buffer and
+    /// atlas page that follow one another are baked by the same passes (a
+    /// frame's PSFs: `log₂ n − 1` dispatches for all of them). Refuses,
+    /// before recording anything, a job whose side is not its slot's
+    /// page's, whose samples overrun its buffer, or whose scale factor is
+    /// not finite and ≥ 0.
     pub fn encode(
         &mut self,
         stage: &mut ParamStage,
@@ -171,219 +188,254 @@ impl GlareBaker {
         atlas: &GlareAtlas,
         jobs: &[BakeJob<'_>],
     ) -> Result<GpuWork, String> {
-        let mut slots_total = 0u64;
-        let mut scratch = 0u64;
         for (i, j) in jobs.iter().enumerate() {
-            let side =
-                atlas.side(j.slot.page).ok_or_else(|| format!("glare bake: job {i}: no atlas page {}", j.slot.page))?;
-            if side != j.n {
-                return Err(format!("glare bake: job {i}: n = {} but its slot's page holds side {side}", j.n));
-            }
-            if j.channels != 1 && j.channels != 3 {
-                return Err(format!("glare bake: job {i}: channels = {} is invalid: must be 1 or 3", j.channels));
-            }
-            let values = j.channels as u64 * (j.n as u64).pow(2);
-            let need = 4 * (j.offset as u64 + values);
-            if need > j.intensity.size() {
-                return Err(format!(
-                    "glare bake: job {i}: values {}..{} overrun a buffer of {} bytes",
-                    j.offset,
-                    j.offset as u64 + values,
-                    j.intensity.size()
-                ));
-            }
-            if !(j.scale_per_peak.is_finite() && j.scale_per_peak >= 0.0) {
-                return Err(format!("glare bake: job {i}: scale_per_peak {} must be finite and ≥ 0", j.scale_per_peak));
-            }
-            slots_total += param_slots(j.n);
-            let texels: u64 = (0..=j.n.trailing_zeros()).map(|k| ((j.n >> k) as u64).pow(2)).sum();
-            scratch = scratch.max(j.channels as u64 * texels);
+            check_job(i, j, atlas)?;
         }
         if jobs.is_empty() {
             return Ok(GpuWork::default());
         }
-        self.reserve(slots_total, jobs.len() as u64, scratch);
-        // Every pass's parameters, one uniform slot each.
-        let mut params = vec![0u8; (slots_total * SLOT_BYTES) as usize];
-        let mut slot_of = Vec::with_capacity(jobs.len());
-        let mut next = 0u64;
-        for (i, j) in jobs.iter().enumerate() {
-            let (mips, tail) = mip_passes(j.n);
-            slot_of.push(next);
-            let base = GlareBake {
-                n: j.n,
-                offset: j.offset,
-                core_half_width: j.core_half_width,
-                taper: u32::from(j.taper),
-                layer: j.slot.layer,
-                peak_index: i as u32,
-                scale_per_peak: j.scale_per_peak,
-                channels: j.channels,
-                ..Default::default()
-            };
-            let mut write = |slot: u64, p: GlareBake| {
-                let at = ((next + slot) * SLOT_BYTES) as usize;
-                params[at..at + size_of::<GlareBake>()].copy_from_slice(bytemuck::bytes_of(&p));
-            };
-            write(0, base);
-            // Each level's first texel in scratch: level 0's at 0, then
-            // every level after the one above it.
-            let mut dst = 0u32;
-            for level in 1..=mips {
-                let side = j.n >> level;
-                let src = dst;
-                dst += (side * 2) * (side * 2);
-                write(level as u64, GlareBake { n: side, src, dst, ..base });
-            }
-            if tail {
-                // The 16² level: the last one made by a pass of its own, or
-                // level 0 itself at 16².
-                write(1 + mips as u64, GlareBake { n: 1 << (TAIL_LEVELS - 1), src: dst, dst: 0, ..base });
-            }
-            next += param_slots(j.n);
-        }
-        stage.write(encoder, &self.params, 0, &params)?;
+        let limit = self.kernels.device().limits().max_storage_buffer_binding_size.min(SCRATCH_BYTES) / 4;
+        let groups = group_jobs(jobs, limit);
+        let slots_total: u64 = groups.iter().map(|g| param_slots(jobs[g.first].n)).sum();
+        let scratch =
+            groups.iter().map(|g| g.count as u64 * scratch_values(jobs[g.first].n, jobs[g.first].channels)).max();
+        self.reserve(slots_total, jobs.len() as u64, scratch.unwrap_or(1));
+        let (params, records) = pass_params(jobs, &groups);
+        let mut upload = stage.write(encoder, &self.params, 0, &params)?;
+        upload += stage.write(encoder, &self.jobs, 0, bytemuck::cast_slice(&records))?;
         encoder.clear_buffer(&self.peaks, 0, Some(4 * jobs.len() as u64));
-        let uniform = |slot: u64| {
-            wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                buffer: &self.params,
-                offset: slot * SLOT_BYTES,
-                size: wgpu::BufferSize::new(size_of::<GlareBake>() as u64),
-            })
-        };
-        let device = self.kernels.device();
-        let groups = &mut self.groups;
-        // Every group this bake may add (a job's peak pass and one a
+        // Every group this bake may add (a group's peak pass and one a
         // uniform slot), counted before it adds them.
-        if groups.len() + slots_total as usize + jobs.len() > MAX_GROUPS {
-            groups.clear();
+        if self.groups.len() + slots_total as usize + groups.len() > MAX_GROUPS {
+            self.groups.clear();
         }
         // Nothing clears the map from here on, so its growth is what was made.
-        let kept = groups.len();
-        let make = |pipeline: &wgpu::ComputePipeline, entries: &[wgpu::BindGroupEntry<'_>]| {
-            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("windshield:glare_bake"),
-                layout: &pipeline.get_bind_group_layout(0),
-                entries,
-            })
-        };
-        let peak_pipeline = self.kernels.compute(Kernel::GlarePeak);
-        let level0_pipeline = self.kernels.compute(Kernel::GlareLevel0);
-        let mip_pipeline = self.kernels.compute(Kernel::GlareMip);
-        let tail_pipeline = self.kernels.compute(Kernel::GlareMipTail);
-        let (peaks, scratch) = (&self.peaks, &self.scratch);
+        let kept = self.groups.len();
         let mut dispatches = 0u32;
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("windshield:glare_bake"),
             timestamp_writes: None,
         });
-        for (i, j) in jobs.iter().enumerate() {
-            let Some((_, scales, _)) = atlas.page(j.slot.page) else { continue };
-            let Some(texture) = atlas.texture(j.slot.page) else { continue };
-            let (mips, tail) = mip_passes(j.n);
-            let view = |level: u32| {
-                texture.create_view(&wgpu::TextureViewDescriptor {
-                    label: Some("windshield:glare_bake:level"),
-                    dimension: Some(wgpu::TextureViewDimension::D2Array),
-                    base_mip_level: level,
-                    mip_level_count: Some(1),
-                    ..Default::default()
-                })
-            };
-            let key = |kernel: Kernel, slot: u64, level: u32, page: bool| GroupKey {
-                kernel,
-                slot,
-                level,
-                intensity: j.intensity.clone(),
-                page: page.then(|| (texture.clone(), scales.clone())),
-            };
-            let samples =
-                || wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: j.intensity, offset: 0, size: None });
-            let slot = slot_of[i];
-            let g = groups
-                .entry(key(Kernel::GlarePeak, slot, 0, false))
-                .or_insert_with(|| {
-                    make(
-                        peak_pipeline,
-                        &[
-                            wgpu::BindGroupEntry { binding: 0, resource: uniform(slot) },
-                            wgpu::BindGroupEntry { binding: 1, resource: samples() },
-                            wgpu::BindGroupEntry { binding: 2, resource: peaks.as_entire_binding() },
-                        ],
-                    )
-                })
-                .clone();
-            pass.set_pipeline(peak_pipeline);
-            pass.set_bind_group(0, &g, &[]);
-            pass.dispatch_workgroups(64, 1, 1);
-            let g = groups
-                .entry(key(Kernel::GlareLevel0, slot, 0, true))
-                .or_insert_with(|| {
-                    let level0 = view(0);
-                    make(
-                        level0_pipeline,
-                        &[
-                            wgpu::BindGroupEntry { binding: 3, resource: peaks.as_entire_binding() },
-                            wgpu::BindGroupEntry { binding: 4, resource: scratch.as_entire_binding() },
-                            wgpu::BindGroupEntry { binding: 5, resource: scales.as_entire_binding() },
-                            wgpu::BindGroupEntry { binding: 6, resource: wgpu::BindingResource::TextureView(&level0) },
-                            wgpu::BindGroupEntry { binding: 7, resource: samples() },
-                            wgpu::BindGroupEntry { binding: 8, resource: uniform(slot) },
-                        ],
-                    )
-                })
-                .clone();
-            pass.set_pipeline(level0_pipeline);
-            pass.set_bind_group(0, &g, &[]);
-            pass.dispatch_workgroups(j.n.div_ceil(16), j.n.div_ceil(16), 1);
-            pass.set_pipeline(mip_pipeline);
-            for level in 1..=mips {
-                let side = j.n >> level;
-                let g = groups
-                    .entry(key(Kernel::GlareMip, slot, level, true))
-                    .or_insert_with(|| {
-                        let out = view(level);
-                        make(
-                            mip_pipeline,
-                            &[
-                                wgpu::BindGroupEntry { binding: 9, resource: uniform(slot + level as u64) },
-                                wgpu::BindGroupEntry { binding: 10, resource: scratch.as_entire_binding() },
-                                wgpu::BindGroupEntry {
-                                    binding: 11,
-                                    resource: wgpu::BindingResource::TextureView(&out),
-                                },
-                            ],
-                        )
-                    })
-                    .clone();
-                pass.set_bind_group(0, &g, &[]);
-                pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), 1);
-            }
-            dispatches += 2 + mips;
-            if tail {
-                let g = groups
-                    .entry(key(Kernel::GlareMipTail, slot, 1 + mips, true))
-                    .or_insert_with(|| {
-                        let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
-                        let mut entries = vec![
-                            wgpu::BindGroupEntry { binding: 12, resource: uniform(slot + 1 + mips as u64) },
-                            wgpu::BindGroupEntry { binding: 13, resource: scratch.as_entire_binding() },
-                        ];
-                        entries.extend(outs.iter().zip(14..).map(|(out, binding)| wgpu::BindGroupEntry {
-                            binding,
-                            resource: wgpu::BindingResource::TextureView(out),
-                        }));
-                        make(tail_pipeline, &entries)
-                    })
-                    .clone();
-                pass.set_pipeline(tail_pipeline);
-                pass.set_bind_group(0, &g, &[]);
-                pass.dispatch_workgroups(1, 1, 1);
-                dispatches += 1;
-            }
+        for g in &groups {
+            dispatches += self.record_group(&mut pass, atlas, &jobs[g.first], g);
         }
         drop(pass);
         self.groups_made += (self.groups.len() - kept) as u64;
-        Ok(GpuWork { readbacks: 0, upload_bytes: params.len() as u64, dispatches })
+        Ok(GpuWork { readbacks: 0, upload_bytes: upload, dispatches })
     }
+
+    /// Records one group's passes (`job` its first) into `pass`; returns
+    /// the dispatches.
+    fn record_group(&mut self, pass: &mut wgpu::ComputePass<'_>, atlas: &GlareAtlas, job: &BakeJob, g: &Group) -> u32 {
+        let (Some((_, scales, _)), Some(texture)) = (atlas.page(job.slot.page), atlas.texture(job.slot.page)) else {
+            return 0;
+        };
+        let (mips, tail) = mip_passes(job.n);
+        let z = g.count as u32;
+        let device = self.kernels.device();
+        let (params, jobs, peaks, scratch) = (&self.params, &self.jobs, &self.peaks, &self.scratch);
+        let uniform = |slot: u64| {
+            wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                buffer: params,
+                offset: slot * SLOT_BYTES,
+                size: wgpu::BufferSize::new(size_of::<BakePass>() as u64),
+            })
+        };
+        let view = |level: u32| {
+            texture.create_view(&wgpu::TextureViewDescriptor {
+                label: Some("windshield:glare_bake:level"),
+                dimension: Some(wgpu::TextureViewDimension::D2Array),
+                base_mip_level: level,
+                mip_level_count: Some(1),
+                ..Default::default()
+            })
+        };
+        let samples =
+            || wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: job.intensity, offset: 0, size: None });
+        let kernels = &self.kernels;
+        // A group binds the pass's uniform (0) and the PSFs (18) besides
+        // the kernel's own bindings.
+        let bind = |kernel: Kernel, slot: u64, own: &[wgpu::BindGroupEntry<'_>]| {
+            let mut entries = vec![
+                wgpu::BindGroupEntry { binding: 0, resource: uniform(slot) },
+                wgpu::BindGroupEntry { binding: 18, resource: jobs.as_entire_binding() },
+            ];
+            entries.extend_from_slice(own);
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("windshield:glare_bake"),
+                layout: &kernels.compute(kernel).get_bind_group_layout(0),
+                entries: &entries,
+            })
+        };
+        let groups = &mut self.groups;
+        let mut cached = |kernel: Kernel, slot: u64, level: u32, page: bool, make: &dyn Fn() -> wgpu::BindGroup| {
+            let key = GroupKey {
+                kernel,
+                slot,
+                level,
+                intensity: job.intensity.clone(),
+                page: page.then(|| (texture.clone(), scales.clone())),
+            };
+            groups.entry(key).or_insert_with(make).clone()
+        };
+        let peak = cached(Kernel::GlarePeak, g.slot, 0, false, &|| {
+            bind(Kernel::GlarePeak, g.slot, &[entry(1, samples()), entry(2, peaks.as_entire_binding())])
+        });
+        pass.set_pipeline(kernels.compute(Kernel::GlarePeak));
+        pass.set_bind_group(0, &peak, &[]);
+        pass.dispatch_workgroups(64, 1, z);
+        let level0 = cached(Kernel::GlareLevel0, g.slot, 0, true, &|| {
+            let out = view(0);
+            bind(
+                Kernel::GlareLevel0,
+                g.slot,
+                &[
+                    entry(3, peaks.as_entire_binding()),
+                    entry(4, scratch.as_entire_binding()),
+                    entry(5, scales.as_entire_binding()),
+                    entry(6, wgpu::BindingResource::TextureView(&out)),
+                    entry(7, samples()),
+                ],
+            )
+        });
+        pass.set_pipeline(kernels.compute(Kernel::GlareLevel0));
+        pass.set_bind_group(0, &level0, &[]);
+        pass.dispatch_workgroups(job.n.div_ceil(16), job.n.div_ceil(16), z);
+        pass.set_pipeline(kernels.compute(Kernel::GlareMip));
+        for level in 1..=mips {
+            let side = job.n >> level;
+            let slot = g.slot + level as u64;
+            let mip = cached(Kernel::GlareMip, slot, level, true, &|| {
+                let out = view(level);
+                bind(
+                    Kernel::GlareMip,
+                    slot,
+                    &[entry(10, scratch.as_entire_binding()), entry(11, wgpu::BindingResource::TextureView(&out))],
+                )
+            });
+            pass.set_bind_group(0, &mip, &[]);
+            pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), z);
+        }
+        if tail {
+            let slot = g.slot + 1 + mips as u64;
+            let tail_group = cached(Kernel::GlareMipTail, slot, 1 + mips, true, &|| {
+                let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
+                let mut own = vec![entry(13, scratch.as_entire_binding())];
+                own.extend(
+                    outs.iter().zip(14..).map(|(out, binding)| entry(binding, wgpu::BindingResource::TextureView(out))),
+                );
+                bind(Kernel::GlareMipTail, slot, &own)
+            });
+            pass.set_pipeline(kernels.compute(Kernel::GlareMipTail));
+            pass.set_bind_group(0, &tail_group, &[]);
+            pass.dispatch_workgroups(1, 1, z);
+        }
+        2 + mips + u32::from(tail)
+    }
+}
+
+fn entry(binding: u32, resource: wgpu::BindingResource<'_>) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry { binding, resource }
+}
+
+/// Refuses job `i` by name where its side is not its slot's page's, its
+/// channels are not 1 or 3, its samples overrun its buffer or its scale
+/// factor is not finite and ≥ 0.
+fn check_job(i: usize, j: &BakeJob, atlas: &GlareAtlas) -> Result<(), String> {
+    let side = atlas.side(j.slot.page).ok_or_else(|| format!("glare bake: job {i}: no atlas page {}", j.slot.page))?;
+    if side != j.n {
+        return Err(format!("glare bake: job {i}: n = {} but its slot's page holds side {side}", j.n));
+    }
+    if j.channels != 1 && j.channels != 3 {
+        return Err(format!("glare bake: job {i}: channels = {} is invalid: must be 1 or 3", j.channels));
+    }
+    let values = j.channels as u64 * (j.n as u64).pow(2);
+    let need = 4 * (j.offset as u64 + values);
+    if need > j.intensity.size() {
+        return Err(format!(
+            "glare bake: job {i}: values {}..{} overrun a buffer of {} bytes",
+            j.offset,
+            j.offset as u64 + values,
+            j.intensity.size()
+        ));
+    }
+    if !(j.scale_per_peak.is_finite() && j.scale_per_peak >= 0.0) {
+        return Err(format!("glare bake: job {i}: scale_per_peak {} must be finite and ≥ 0", j.scale_per_peak));
+    }
+    Ok(())
+}
+
+/// The jobs in groups of neighbours that share their side, channels,
+/// samples and page, each at most `max_scratch` values of scratch (and
+/// 65535 PSFs, a dispatch's z), with their uniform slots.
+fn group_jobs(jobs: &[BakeJob], max_scratch: u64) -> Vec<Group> {
+    let mut groups: Vec<Group> = Vec::new();
+    let mut slot = 0;
+    for (i, j) in jobs.iter().enumerate() {
+        let per = scratch_values(j.n, j.channels);
+        if let Some(g) = groups.last_mut() {
+            let first = &jobs[g.first];
+            let same = first.n == j.n
+                && first.channels == j.channels
+                && first.intensity == j.intensity
+                && first.slot.page == j.slot.page;
+            if same && (g.count as u64 + 1) * per <= max_scratch.max(per) && g.count < 65_535 {
+                g.count += 1;
+                continue;
+            }
+        }
+        groups.push(Group { first: i, count: 1, slot });
+        slot += param_slots(j.n);
+    }
+    groups
+}
+
+/// Every group's pass uniforms (one slot each) and every job's record.
+fn pass_params(jobs: &[BakeJob], groups: &[Group]) -> (Vec<u8>, Vec<GlareBake>) {
+    let slots: u64 = groups.iter().map(|g| param_slots(jobs[g.first].n)).sum();
+    let mut params = vec![0u8; (slots * SLOT_BYTES) as usize];
+    for g in groups {
+        let j = &jobs[g.first];
+        let (mips, tail) = mip_passes(j.n);
+        let base = BakePass {
+            n: j.n,
+            first_job: g.first as u32,
+            scratch_stride: scratch_values(j.n, j.channels) as u32,
+            ..Default::default()
+        };
+        let mut write = |at: u64, p: BakePass| {
+            let at = ((g.slot + at) * SLOT_BYTES) as usize;
+            params[at..at + size_of::<BakePass>()].copy_from_slice(bytemuck::bytes_of(&p));
+        };
+        write(0, base);
+        // Each level's first texel in a PSF's scratch: level 0's at 0, then
+        // every level after the one above it.
+        let mut dst = 0u32;
+        for level in 1..=mips {
+            let side = j.n >> level;
+            let src = dst;
+            dst += (side * 2) * (side * 2);
+            write(level as u64, BakePass { n: side, src, dst, ..base });
+        }
+        if tail {
+            // The 16² level: the last one made by a pass of its own, or
+            // level 0 itself at 16².
+            write(1 + mips as u64, BakePass { n: 1 << (TAIL_LEVELS - 1), src: dst, dst: 0, ..base });
+        }
+    }
+    let records = jobs
+        .iter()
+        .enumerate()
+        .map(|(i, j)| GlareBake {
+            n: j.n,
+            offset: j.offset,
+            core_half_width: j.core_half_width,
+            taper: u32::from(j.taper),
+            layer: j.slot.layer,
+            peak_index: i as u32,
+            scale_per_peak: j.scale_per_peak,
+            channels: j.channels,
+        })
+        .collect();
+    (params, records)
 }

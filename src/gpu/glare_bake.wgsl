@@ -16,9 +16,25 @@
 //   4. glare_mip_tail: the last four levels (8², 4², 2², 1²) from the 16²
 //      one, by one workgroup in its own memory: one dispatch where four
 //      would each start a pass for at most 64 texels.
+// Each pass runs a group of PSFs of one side, channel count, intensity
+// buffer and atlas page at once: workgroup z is the PSF within the group
+// (bake_pass.first_job + z in bake_jobs), each with its own scratch.
+
+// Every pass: its level and group, and the bake's PSFs.
+@group(0) @binding(0) var<uniform> bake_pass: BakePass;
+@group(0) @binding(18) var<storage, read> bake_jobs: array<GlareBake>;
+
+// The PSF this invocation works on, and its scratch's first value (set
+// first by each entry point).
+var<private> job: u32;
+var<private> scratch_base: u32;
+
+fn begin(z: u32) {
+    job = bake_pass.first_job + z;
+    scratch_base = z * bake_pass.scratch_stride;
+}
 
 // 1 and 2: the sample's intensity and the peak.
-@group(0) @binding(0) var<uniform> bake: GlareBake;
 @group(0) @binding(1) var<storage, read> bake_intensity: array<f32>;
 @group(0) @binding(2) var<storage, read_write> bake_peak: array<atomic<u32>>;
 
@@ -26,13 +42,19 @@ var<workgroup> wg_max: array<f32, 256>;
 var<workgroup> wg_bad: atomic<u32>;
 
 fn in_core(x: u32, y: u32) -> bool {
-    let c = bake.n / 2u;
-    let k = bake.core_half_width;
+    let c = bake_jobs[job].n / 2u;
+    let k = bake_jobs[job].core_half_width;
     return max(x, c) - min(x, c) <= k && max(y, c) - min(y, c) <= k;
 }
 
 @compute @workgroup_size(256)
-fn glare_peak(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
+fn glare_peak(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    begin(wid.z);
+    let bake = bake_jobs[job];
     let total = bake.n * bake.n;
     var m = 0.0;
     // Each thread strides over the grid (64 workgroups of 256 threads).
@@ -72,10 +94,9 @@ fn glare_peak(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invo
 @group(0) @binding(5) var<storage, read_write> level0_scales: array<f32>;
 @group(0) @binding(6) var level0_out: texture_storage_2d_array<rgba16float, write>;
 @group(0) @binding(7) var<storage, read> level0_intensity: array<f32>;
-@group(0) @binding(8) var<uniform> level0_bake: GlareBake;
 
 fn taper(x: u32, y: u32) -> f32 {
-    let p = level0_bake;
+    let p = bake_jobs[job];
     if p.taper == 0u {
         return 1.0;
     }
@@ -95,7 +116,8 @@ fn taper(x: u32, y: u32) -> f32 {
 
 @compute @workgroup_size(16, 16)
 fn glare_level0(@builtin(global_invocation_id) id: vec3<u32>) {
-    let p = level0_bake;
+    begin(id.z);
+    let p = bake_jobs[job];
     if id.x >= p.n || id.y >= p.n {
         return;
     }
@@ -119,11 +141,11 @@ fn glare_level0(@builtin(global_invocation_id) id: vec3<u32>) {
     // inv is 0 for a PSF marked non-finite: every texel 0, none NaN.
     let texel = select(vec3<f32>(0.0), max(w * inv, vec3<f32>(0.0)), inv > 0.0);
     if p.channels == 3u {
-        level0_scratch[3u * i] = texel.x;
-        level0_scratch[3u * i + 1u] = texel.y;
-        level0_scratch[3u * i + 2u] = texel.z;
+        level0_scratch[scratch_base + 3u * i] = texel.x;
+        level0_scratch[scratch_base + 3u * i + 1u] = texel.y;
+        level0_scratch[scratch_base + 3u * i + 2u] = texel.z;
     } else {
-        level0_scratch[i] = texel.x;
+        level0_scratch[scratch_base + i] = texel.x;
     }
     textureStore(level0_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, 1.0));
     if id.x == 0u && id.y == 0u {
@@ -131,21 +153,22 @@ fn glare_level0(@builtin(global_invocation_id) id: vec3<u32>) {
     }
 }
 
-@group(0) @binding(9) var<uniform> mip_bake: GlareBake;
 @group(0) @binding(10) var<storage, read_write> mip_scratch: array<f32>;
 @group(0) @binding(11) var mip_out: texture_storage_2d_array<rgba16float, write>;
 
-// Texel i of the scratch levels (one value a texel, or three for colour).
+// Texel i of the PSF's scratch levels (one value a texel, or three for colour).
 fn mip_read(i: u32) -> vec3<f32> {
-    if mip_bake.channels == 3u {
-        return vec3<f32>(mip_scratch[3u * i], mip_scratch[3u * i + 1u], mip_scratch[3u * i + 2u]);
+    let b = scratch_base;
+    if bake_jobs[job].channels == 3u {
+        return vec3<f32>(mip_scratch[b + 3u * i], mip_scratch[b + 3u * i + 1u], mip_scratch[b + 3u * i + 2u]);
     }
-    return vec3<f32>(mip_scratch[i]);
+    return vec3<f32>(mip_scratch[b + i]);
 }
 
 @compute @workgroup_size(16, 16)
 fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
-    let p = mip_bake;
+    begin(id.z);
+    let p = bake_pass;
     // p.n is this level's side; the level above starts at p.src, this one at p.dst.
     if id.x >= p.n || id.y >= p.n {
         return;
@@ -154,17 +177,17 @@ fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
     let at = p.src + 2u * id.y * above + 2u * id.x;
     let texel = 0.25 * (mip_read(at) + mip_read(at + 1u) + mip_read(at + above) + mip_read(at + above + 1u));
     let o = p.dst + id.y * p.n + id.x;
-    if p.channels == 3u {
-        mip_scratch[3u * o] = texel.x;
-        mip_scratch[3u * o + 1u] = texel.y;
-        mip_scratch[3u * o + 2u] = texel.z;
+    let b = scratch_base;
+    if bake_jobs[job].channels == 3u {
+        mip_scratch[b + 3u * o] = texel.x;
+        mip_scratch[b + 3u * o + 1u] = texel.y;
+        mip_scratch[b + 3u * o + 2u] = texel.z;
     } else {
-        mip_scratch[o] = texel.x;
+        mip_scratch[b + o] = texel.x;
     }
-    textureStore(mip_out, vec2<u32>(id.x, id.y), p.layer, vec4<f32>(texel, 1.0));
+    textureStore(mip_out, vec2<u32>(id.x, id.y), bake_jobs[job].layer, vec4<f32>(texel, 1.0));
 }
 
-@group(0) @binding(12) var<uniform> tail_bake: GlareBake;
 @group(0) @binding(13) var<storage, read> tail_scratch: array<f32>;
 @group(0) @binding(14) var tail_out8: texture_storage_2d_array<rgba16float, write>;
 @group(0) @binding(15) var tail_out4: texture_storage_2d_array<rgba16float, write>;
@@ -179,38 +202,41 @@ fn tail_texel(texel: vec3<f32>) -> vec4<f32> {
 }
 
 fn tail_read(i: u32) -> vec3<f32> {
-    if tail_bake.channels == 3u {
-        return vec3<f32>(tail_scratch[3u * i], tail_scratch[3u * i + 1u], tail_scratch[3u * i + 2u]);
+    let b = scratch_base;
+    if bake_jobs[job].channels == 3u {
+        return vec3<f32>(tail_scratch[b + 3u * i], tail_scratch[b + 3u * i + 1u], tail_scratch[b + 3u * i + 2u]);
     }
-    return vec3<f32>(tail_scratch[i]);
+    return vec3<f32>(tail_scratch[b + i]);
 }
 
 @compute @workgroup_size(8, 8)
-fn glare_mip_tail(@builtin(local_invocation_id) id: vec3<u32>) {
-    let p = tail_bake;
+fn glare_mip_tail(@builtin(local_invocation_id) id: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    begin(wid.z);
+    let p = bake_pass;
+    let layer = bake_jobs[job].layer;
     // p.src is the 16² level's first texel in scratch; each level's mean
     // is the same sum, in the same order, as glare_mip's.
     let at = p.src + 2u * id.y * 16u + 2u * id.x;
     let t8 = 0.25 * (tail_read(at) + tail_read(at + 1u) + tail_read(at + 16u) + tail_read(at + 17u));
     tail_levels[id.y * 8u + id.x] = t8;
-    textureStore(tail_out8, id.xy, p.layer, tail_texel(t8));
+    textureStore(tail_out8, id.xy, layer, tail_texel(t8));
     workgroupBarrier();
     if id.x < 4u && id.y < 4u {
         let a = 2u * id.y * 8u + 2u * id.x;
         let t4 = 0.25 * (tail_levels[a] + tail_levels[a + 1u] + tail_levels[a + 8u] + tail_levels[a + 9u]);
         tail_levels[64u + id.y * 4u + id.x] = t4;
-        textureStore(tail_out4, id.xy, p.layer, tail_texel(t4));
+        textureStore(tail_out4, id.xy, layer, tail_texel(t4));
     }
     workgroupBarrier();
     if id.x < 2u && id.y < 2u {
         let a = 64u + 2u * id.y * 4u + 2u * id.x;
         let t2 = 0.25 * (tail_levels[a] + tail_levels[a + 1u] + tail_levels[a + 4u] + tail_levels[a + 5u]);
         tail_levels[80u + id.y * 2u + id.x] = t2;
-        textureStore(tail_out2, id.xy, p.layer, tail_texel(t2));
+        textureStore(tail_out2, id.xy, layer, tail_texel(t2));
     }
     workgroupBarrier();
     if id.x == 0u && id.y == 0u {
         let t1 = 0.25 * (tail_levels[80u] + tail_levels[81u] + tail_levels[82u] + tail_levels[83u]);
-        textureStore(tail_out1, id.xy, p.layer, tail_texel(t1));
+        textureStore(tail_out1, id.xy, layer, tail_texel(t1));
     }
 }

@@ -306,13 +306,14 @@ pub struct GlareView {
     pub _pad2: f32,
 }
 
-/// `GlareBake`: one pass of the glare bake (`glare_bake.wgsl`).
+/// `GlareBake`: one PSF of the glare bake (`glare_bake.wgsl`), an element
+/// of a storage array.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GlareBake {
-    /// Samples per side (the PSF's at level 0; the level's in a mip pass).
+    /// Samples per side at level 0.
     pub n: u32,
-    /// The PSF's first sample in its intensity buffer.
+    /// The PSF's first value in its intensity buffer.
     pub offset: u32,
     /// Half-width of the core left out, samples.
     pub core_half_width: u32,
@@ -322,18 +323,34 @@ pub struct GlareBake {
     pub layer: u32,
     /// Which of the bake's peaks is this PSF's.
     pub peak_index: u32,
-    /// Mip pass: the level above's first texel in the scratch buffer.
-    pub src: u32,
-    /// Mip pass: this level's first texel in the scratch buffer.
-    pub dst: u32,
     /// The slot's scale per unit of peak intensity.
     pub scale_per_peak: f32,
     /// Values a sample: 1 (intensity) or 3 (linear RGB).
     pub channels: u32,
+}
+
+/// `BakePass`: one pass of the glare bake over a group of PSFs of one
+/// side, channel count, intensity buffer and atlas page (workgroup z the
+/// PSF within the group).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct BakePass {
+    /// This level's side (the PSFs' at level 0).
+    pub n: u32,
+    /// Mip passes: the level above's first texel in a PSF's scratch.
+    pub src: u32,
+    /// Mip passes: this level's first texel in a PSF's scratch.
+    pub dst: u32,
+    /// The group's first PSF in the bake's array of them.
+    pub first_job: u32,
+    /// Values between two PSFs' scratch (their whole mip chain).
+    pub scratch_stride: u32,
     /// Padding to 16 bytes.
-    pub _pad1: f32,
+    pub _pad0: u32,
     /// Padding to 16 bytes.
-    pub _pad2: f32,
+    pub _pad1: u32,
+    /// Padding to 16 bytes.
+    pub _pad2: u32,
 }
 
 /// `MsParams`: the multi-scale PSF's passes (`multiscale.wgsl`). Angles

@@ -159,13 +159,25 @@ fn bake(
     let mut stage = ParamStage::new(kernels);
     let work = baker.encode(&mut stage, &mut encoder, atlas, &jobs).unwrap();
     stage.submit(queue, [encoder.finish()]);
-    // Per PSF (every side here ≥ 16): the peak pass and level 0 (one set of
-    // parameters), a pass per mip level down to 16², one for the last four.
-    let per_level: u32 = psfs.iter().map(|p| (p.1 as u32).trailing_zeros() - 4).sum();
-    let count = psfs.len() as u32;
+    // Neighbours of one side and channel count (in one buffer and page)
+    // are baked by the same passes. Per group (every side here ≥ 16): the
+    // peak pass and level 0 (one set of parameters), a pass per mip level
+    // down to 16², one for the last four; and 32 bytes a PSF.
+    let mut sides: Vec<u32> = Vec::new();
+    for (i, p) in psfs.iter().enumerate() {
+        if i == 0 || (p.1, p.5) != (psfs[i - 1].1, psfs[i - 1].5) {
+            sides.push(p.1 as u32);
+        }
+    }
+    let per_level: u32 = sides.iter().map(|n| n.trailing_zeros() - 4).sum();
+    let groups = sides.len() as u32;
     assert_eq!(work.readbacks, 0);
-    assert_eq!(work.dispatches, 2 * count + per_level + count, "peak, level 0, levels to 16², the tail");
-    assert_eq!(work.upload_bytes, 256 * (count + per_level + count) as u64, "the passes' parameters alone");
+    assert_eq!(work.dispatches, 2 * groups + per_level + groups, "peak, level 0, levels to 16², the tail");
+    assert_eq!(
+        work.upload_bytes,
+        256 * (groups + per_level + groups) as u64 + 32 * psfs.len() as u64,
+        "the passes' parameters and the PSFs' alone"
+    );
     slots
 }
 
@@ -181,6 +193,10 @@ fn baked_slots_match_the_drawn_glare_definition() {
     };
     let cases: Vec<(Vec<f32>, usize, u32, bool, f32, u32)> = vec![
         (intensity(64, 1), 64, 2, true, 0.5, 1),
+        // Two more of that side: one group's passes, each with its own core,
+        // taper and scale.
+        (intensity(64, 11), 64, 0, false, 2.0, 1),
+        (intensity(64, 12), 64, 1, true, 0.25, 1),
         (intensity(256, 2), 256, 2, true, 1e-6, 1),
         (intensity(128, 3), 128, 0, false, 3.0, 1),
         // The tail's four levels straight from level 0.
@@ -346,9 +362,10 @@ fn one_baker_reused_bake_by_bake_puts_each_psf_in_its_own_slot() {
 }
 
 /// A frame's batch of 16 sources baked in one call, then again into the
-/// same slots (the next frame's new PSFs of the same sources): the second
-/// bake makes no bind group, and each slot holds its second PSF. (A cache
-/// smaller than the batch's 80 groups, 64, made all of them anew each time.)
+/// same slots (the next frame's new PSFs of the same sources): one group's
+/// passes bake all 16 (5 dispatches and bind groups at 64²: the peak,
+/// level 0, two mip levels, the tail), the second bake makes no bind
+/// group, and each slot holds its second PSF.
 #[test]
 fn a_batch_of_sixteen_baked_again_makes_no_new_bind_groups() {
     let Some((kernels, queue)) = device() else { return };
@@ -384,7 +401,8 @@ fn a_batch_of_sixteen_baked_again_makes_no_new_bind_groups() {
             })
             .collect();
         let mut encoder = device.create_command_encoder(&Default::default());
-        baker.encode(&mut stage, &mut encoder, &atlas, &jobs).expect("records");
+        let work = baker.encode(&mut stage, &mut encoder, &atlas, &jobs).expect("records");
+        assert_eq!(work.dispatches, 5, "one group's passes for the 16");
         stage.submit(&queue, [encoder.finish()]);
         made.push(baker.bind_groups_made());
         for (i, slot) in slots.iter().enumerate() {
@@ -392,6 +410,6 @@ fn a_batch_of_sixteen_baked_again_makes_no_new_bind_groups() {
             check_slot(&kernels, &queue, &atlas, *slot, (psf, n, 2, true, 1.0, 1));
         }
     }
-    assert!(made[0] >= count as u64 * 2, "the first bake makes its groups: {made:?}");
+    assert_eq!(made[0], 5, "the first bake makes one group's bind groups: {made:?}");
     assert_eq!(made[1], made[0], "the second bake reuses every group: {made:?}");
 }
