@@ -208,15 +208,23 @@ impl WiperSystem {
     /// table exists.
     pub(super) fn table_span(&self, w: usize, center: [f64; 2], size_m: f64, n: usize) -> Option<TableSpan> {
         let arm = &self.wipers[w].arm;
-        // Range of sweep fraction over the patch, from its boundary.
+        // Range of sweep fraction over the patch, from its boundary. Along
+        // a straight edge that misses the pivot the polar angle is
+        // monotonic, so the fraction's extremes are at the corners (where
+        // the edge crosses the window's cut the span exceeds half a sweep
+        // either way, and the patch has no table); the radius is sampled
+        // along the edges, since its least value may lie between corners.
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         let (mut r_lo, mut r_hi) = (f64::INFINITY, f64::NEG_INFINITY);
         let h = 0.5 * size_m * (1.0 + 1e-3);
+        for p in [[-h, -h], [h, -h], [-h, h], [h, h]] {
+            let s = arm.polar([center[0] + p[0], center[1] + p[1]]).1;
+            (lo, hi) = (lo.min(s), hi.max(s));
+        }
         for k in 0..=64 {
             let t = -h + 2.0 * h * k as f64 / 64.0;
             for p in [[t, -h], [t, h], [-h, t], [h, t]] {
-                let (r, s) = arm.polar([center[0] + p[0], center[1] + p[1]]);
-                (lo, hi) = (lo.min(s), hi.max(s));
+                let r = (center[0] + p[0] - arm.pivot_m[0]).hypot(center[1] + p[1] - arm.pivot_m[1]);
                 (r_lo, r_hi) = (r_lo.min(r), r_hi.max(r));
             }
         }
@@ -518,4 +526,42 @@ const MODULUS_LIMIT: f64 = 1.0 + 1e-6;
 /// per value, 8 % of a 512² patch).
 fn bounded_moduli(amp: &[f64]) -> bool {
     amp.iter().fold(true, |ok, &a| ok & (a.abs() <= MODULUS_LIMIT))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The span's sweep fractions, found at the patch's corners, against
+    /// the fractions at 1025 points along each edge (a finer sampling):
+    /// over a grid of patch centres and sizes on the glass, both wipers,
+    /// the corners' range holds every sampled fraction and is no wider.
+    #[test]
+    fn the_sweep_range_at_the_corners_bounds_the_whole_edge() {
+        let system = WiperSystem::night_after_rain(3);
+        let [gw, gh] = system.glass_size_m();
+        let mut checked = 0;
+        for (iu, iv, size_m) in (0..12).flat_map(|i| (0..6).flat_map(move |j| [(i, j, 6e-3), (i, j, 0.05)])) {
+            let center = [gw * (iu as f64 + 0.5) / 12.0, gh * (iv as f64 + 0.5) / 6.0];
+            for w in 0..system.wipers.len() {
+                let Some(span) = system.table_span(w, center, size_m, 256) else { continue };
+                let hi = span.lo + span.step * (TABLE_LEN - 1) as f64;
+                let arm = &system.wipers[w].arm;
+                let h = 0.5 * size_m * (1.0 + 1e-3);
+                let (mut lo_f, mut hi_f) = (f64::INFINITY, f64::NEG_INFINITY);
+                for k in 0..=1024 {
+                    let t = -h + 2.0 * h * k as f64 / 1024.0;
+                    for p in [[t, -h], [t, h], [-h, t], [h, t]] {
+                        let s = arm.polar([center[0] + p[0], center[1] + p[1]]).1;
+                        (lo_f, hi_f) = (lo_f.min(s), hi_f.max(s));
+                    }
+                }
+                let tol = 1e-12 * (hi - span.lo).max(1e-9);
+                assert!(span.lo <= lo_f + tol && hi >= hi_f - tol, "wiper {w} at {center:?}: {} … {hi} vs {lo_f} … {hi_f}", span.lo);
+                assert!((span.lo - lo_f).abs() <= tol && (hi - hi_f).abs() <= tol.max(1e-12 * hi.abs()), "no wider");
+                checked += 1;
+            }
+        }
+        assert!(checked > 50, "{checked} spans checked");
+    }
 }
