@@ -4,7 +4,9 @@
 //! there, so that the glare pass draws it. The CPU's share is the patches'
 //! layouts, the uniforms and the recording; a frame's PSFs go into one
 //! command encoder, one upload of their parameters and one submission
-//! ([`crate::gpu::ParamStage`]). What comes back, for the first PSF of a
+//! ([`crate::gpu::ParamStage`]), those of one shape computed by the same
+//! passes ([`GpuMultiScale::encode_batch`]) and baked by the same passes
+//! after them. What comes back, for the first PSF of a
 //! source at each reach and after each sweep of its glass point only, is
 //! the edge's brightness and the peak (16 bytes, never waited for), with
 //! which the CPU decides whether the source's reach must widen

@@ -557,7 +557,11 @@ mod tests {
                     }
                 }
                 let tol = 1e-12 * (hi - span.lo).max(1e-9);
-                assert!(span.lo <= lo_f + tol && hi >= hi_f - tol, "wiper {w} at {center:?}: {} … {hi} vs {lo_f} … {hi_f}", span.lo);
+                assert!(
+                    span.lo <= lo_f + tol && hi >= hi_f - tol,
+                    "wiper {w} at {center:?}: {} … {hi} vs {lo_f} … {hi_f}",
+                    span.lo
+                );
                 assert!((span.lo - lo_f).abs() <= tol && (hi - hi_f).abs() <= tol.max(1e-12 * hi.abs()), "no wider");
                 checked += 1;
             }
