@@ -101,21 +101,23 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     // Nothing read back (the passes are not timed then: reading the times
     // would be a readback). Per mask the residue's table and sample passes
     // and the pupil pass; then chirp, the FFT's two passes (256² runs in
-    // workgroup memory), |·|²; per PSF the bake's peak pass, level 0, one
-    // pass per mip level down to 16² (4 at 256²) and one for the last four.
+    // workgroup memory), |·|²; then the bake's passes once for the four
+    // (one side, one buffer, one page): the peak pass, level 0, one pass
+    // per mip level down to 16² (4 at 256²) and one for the last four.
     let _ = timed;
     assert_eq!(gpu.gpu_readbacks, 0, "the GPU path reads nothing back");
-    assert_eq!(gpu.gpu_dispatches, 4 * 3 + 4 + 4 * (2 + 4 + 1));
+    assert_eq!(gpu.gpu_dispatches, 4 * 3 + 4 + (2 + 4 + 1));
     // The wiper state once, each mask's parameters (608 + 48 bytes), the
     // chirp table, the uniform, 256 bytes a bake pass's parameters (the
-    // peak pass shares level 0's): no mask, no texture.
+    // peak pass shares level 0's) and 32 bytes a baked PSF's record: no
+    // mask, no texture.
     // The CPU path uploads each PSF's texture (its mip chain and scale).
     // Both write the instances when they change, each time 4 × 48 bytes and
     // the view's 80: how many such writes fall in the frames counted
     // depends on when the render world (its own thread) runs, so the
     // difference may hold whole writes more or fewer, and nothing else.
     let params = 4 * (608 + 48);
-    let bake = 4 * (1 + 4 + 1) * 256;
+    let bake = (1 + 4 + 1) * 256 + 4 * 32;
     let textures = 4 * (bevy_windshield_diffraction::gpu::glare_atlas::mip_chain_bytes(256) as usize + 4);
     assert_eq!((cpu.gpu_readbacks, cpu.gpu_dispatches), (0, 0), "the CPU path asks nothing of the GPU but textures");
     assert!(cpu.gpu_upload_bytes >= textures, "the CPU path's glare textures are uploaded");

@@ -29,7 +29,9 @@ const LARGEST_BINDING_BYTES: u64 = (MAX_N * MAX_N * 16) as u64;
 /// 256 invocations per workgroup, and the largest buffer they bind whole:
 /// the spectral far field's XYZ sum, one `vec4<f32>` per sample at
 /// N = [`MAX_N`] (64 MiB at 2048²; a batch's complex field stays at or
-/// below 32 MiB there: one field a batch at 2048²).
+/// below 32 MiB there: one field a batch at 2048²); and the most storage
+/// buffers one pass binds, the multi-scale foreshortening's six (its
+/// batch's uniforms, statistics, the glass grid, the view, X Y Z, R G B).
 pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), String> {
     if !compute_shaders {
         return Err("the adapter has no compute shaders".into());
@@ -43,7 +45,7 @@ pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), 
         ("max_compute_invocations_per_workgroup", limits.max_compute_invocations_per_workgroup as u64, 256),
         ("max_storage_buffer_binding_size", limits.max_storage_buffer_binding_size, LARGEST_BINDING_BYTES),
         ("max_buffer_size", limits.max_buffer_size, LARGEST_BINDING_BYTES),
-        ("max_storage_buffers_per_shader_stage", limits.max_storage_buffers_per_shader_stage as u64, 3),
+        ("max_storage_buffers_per_shader_stage", limits.max_storage_buffers_per_shader_stage as u64, 6),
     ];
     for (name, have, want) in need {
         if have < want {
@@ -318,6 +320,9 @@ mod tests {
         assert!(e.contains("max_storage_buffer_binding_size is 33554432") && e.contains("67108864"), "{e}");
         let small_buffers = wgpu::Limits { max_buffer_size: 48 << 20, ..good.clone() };
         assert!(check_limits(&small_buffers, true).unwrap_err().contains("max_buffer_size"));
+        let five = wgpu::Limits { max_storage_buffers_per_shader_stage: 5, ..good.clone() };
+        let e = check_limits(&five, true).unwrap_err();
+        assert!(e.contains("max_storage_buffers_per_shader_stage is 5, the GPU PSFs need 6"), "{e}");
         let webgl = wgpu::Limits::downlevel_webgl2_defaults();
         assert!(check_limits(&webgl, true).is_err(), "WebGL2 limits cannot run the FFT");
     }
