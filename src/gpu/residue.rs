@@ -215,8 +215,8 @@ impl GpuResidue {
 
     /// As [`GpuResidue::encode`], the samples written from sample `offset`
     /// of `target` (a batch's buffer of patches, STORAGE) where one is
-    /// given; [`GpuResidue::output`] and the pupil pass then still hold
-    /// the last patch written there.
+    /// given; [`GpuResidue::output`] and the pupil pass then keep the last
+    /// patch encoded without a target.
     pub fn encode_into(
         &mut self,
         stage: &mut ParamStage,
