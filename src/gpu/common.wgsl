@@ -194,7 +194,8 @@ struct MaskParams {
     n: u32,
     // First sample of the output mask in its buffer (a batch's slot).
     offset: u32,
-    _pad0: u32,
+    // First sample of the patch in its buffer.
+    source_offset: u32,
     _pad1: u32,
     a_hi: f32,
     a_lo: f32,

@@ -43,6 +43,7 @@ pub mod pending_edge;
 pub mod psf;
 mod readback;
 pub mod residue;
+mod residue_params;
 pub mod timestamps;
 pub mod work;
 
@@ -57,6 +58,6 @@ pub use multiscale::{GpuGlare, GpuMultiScale, MsChunk, MsItem, MsRecorded, Seen}
 pub use param_stage::ParamStage;
 pub use pending_edge::PendingEdge;
 pub use psf::GpuPsf;
-pub use residue::GpuResidue;
+pub use residue::{GpuResidue, PatchJob, PupilJob};
 pub use timestamps::{MaskTimes, PassTimes};
 pub use work::GpuWork;

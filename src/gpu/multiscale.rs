@@ -19,8 +19,9 @@
 //! The CPU does the bookkeeping ([`super::multiscale_item`]): the streak
 //! directions, the grids and their layouts, the rows' chords, and the
 //! uniforms. A frame's PSFs of one shape run in one batch's passes, each
-//! reading its own uniform: what a PSF records alone is its residue
-//! patches (two dispatches each) and its pupil pass.
+//! reading its own uniform, its residue patches and pupil pass included
+//! ([`GpuResidue::encode_patches`], [`GpuResidue::encode_pupils`]): what a
+//! PSF records alone is its uniforms' copies.
 
 use super::bind_cache::BindCache;
 use super::fft::GpuFft2;
@@ -32,7 +33,7 @@ use super::param_stage::ParamStage;
 use super::params::MsParams;
 use super::pending_edge::EdgeCopy;
 use super::readback::{f32s, read_back};
-use super::residue::GpuResidue;
+use super::residue::{GpuResidue, PatchJob, PupilJob};
 use super::work::GpuWork;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::MultiScale;
@@ -84,7 +85,8 @@ struct Plan {
     params: wgpu::Buffer,
     stats: wgpu::Buffer,
     lambdas: wgpu::Buffer,
-    /// The residue rows, every PSF's directions one block after another.
+    /// The residue rows, every PSF's directions one block after another,
+    /// then every PSF's level-0 patch.
     patches: wgpu::Buffer,
     rows_a: wgpu::Buffer,
     rows_b: wgpu::Buffer,
@@ -223,10 +225,13 @@ fn make_plan(k: &GpuKernels, shape: Shape, capacity: usize) -> Result<Plan, Stri
     use wgpu::BufferUsages as U;
     let Shape { n0, out_n, m, k: rows, dirs } = shape;
     let row_samples = (m * rows * dirs).max(1) * capacity;
+    // The patches: every PSF's rows, then every PSF's level 0.
+    let patch_samples = row_samples + n0 * n0 * capacity;
     let limit = k.device().limits().max_storage_buffer_binding_size;
-    if (row_samples * 8) as u64 > limit {
+    if (patch_samples * 8) as u64 > limit {
         return Err(format!(
-            "{capacity} × {dirs} × {rows} rows of {m} samples exceed the device's storage binding limit {limit}"
+            "{capacity} × ({dirs} × {rows} rows of {m} samples and {n0}² more) exceed the device's storage binding \
+             limit {limit}"
         ));
     }
     let fft0 = GpuFft2::new_batched_resident(k, n0, capacity)?;
@@ -266,7 +271,7 @@ fn make_plan(k: &GpuKernels, shape: Shape, capacity: usize) -> Result<Plan, Stri
         params: k.buffer(capacity * size_of::<MsParams>(), U::STORAGE | U::COPY_DST, "windshield:multiscale:params"),
         stats: f32_buffer(capacity * STATS, "windshield:multiscale:stats"),
         lambdas: k.buffer(capacity * MAX_WAVELENGTHS * 32, U::STORAGE | U::COPY_DST, "windshield:multiscale:lambdas"),
-        patches: k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:patches"),
+        patches: k.buffer(patch_samples * 8, U::STORAGE, "windshield:multiscale:patches"),
         rows_a,
         rows_b,
         row_fft,
@@ -420,20 +425,31 @@ impl GpuMultiScale {
             let row_half: Vec<[f32; 2]> = chunk.iter().flat_map(|(_, p)| p.row_half.iter().copied()).collect();
             shared.upload_bytes += stage.write(encoder, &plan.row_half, 0, bytemuck::cast_slice(&row_half))?;
         }
-        // Each PSF's patches: level 0 into its slot of the transform's
-        // buffer (through the pupil pass), its rows into its blocks.
+        // Every PSF's patches by the same two passes: level 0 after all
+        // the rows, each's rows in its blocks; then level 0 times the pupil
+        // into each's slot of the transform's buffer.
+        let level0_at = plan.capacity * (dirs * k * m).max(1);
+        let mut jobs = Vec::with_capacity(count * (1 + dirs));
         for (slot, ((_, p), work)) in chunk.iter().zip(&mut works).enumerate() {
             let bytes = (slot * MAX_WAVELENGTHS * 32) as u64;
             work.upload_bytes += stage.write(encoder, &plan.lambdas, bytes, bytemuck::cast_slice(&p.lambdas))?;
-            work.upload_bytes += residue.sync(queue, p.wipers)?;
-            *work += residue.encode(stage, encoder, &p.level0, None, p.wavelength_m)?;
-            *work += residue.encode_pupil_mask(stage, encoder, n0, ObliqueView::NORMAL, plan.fft0.data(), slot)?;
+            let job = |layout, out_offset| PatchJob {
+                wipers: p.wipers,
+                layout,
+                film: None,
+                wavelength_m: p.wavelength_m,
+                out_offset,
+            };
+            jobs.push(job(&p.level0, level0_at + slot * n0 * n0));
             for (d, layout) in p.rows.iter().enumerate() {
-                let at = ((slot * dirs + d) * k) * m;
-                *work +=
-                    residue.encode_into(stage, encoder, layout, None, p.wavelength_m, Some((&plan.patches, at)))?;
+                jobs.push(job(layout, ((slot * dirs + d) * k) * m));
             }
         }
+        shared += residue.encode_patches(queue, stage, encoder, &jobs, Some(&plan.patches))?;
+        let pupils: Vec<PupilJob> = (0..count)
+            .map(|slot| PupilJob { view: ObliqueView::NORMAL, source_offset: level0_at + slot * n0 * n0, slot })
+            .collect();
+        shared += residue.encode_pupils(stage, encoder, n0, Some(&plan.patches), &pupils, plan.fft0.data())?;
         let kernels = &self.kernels;
         let binds = &mut self.binds;
         let mut bind = |kernel: Kernel, buffers: &[(u32, &wgpu::Buffer)]| {

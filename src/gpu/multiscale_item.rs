@@ -8,7 +8,7 @@
 use super::fft_mixed::radices;
 use super::multiscale_params::{add_eye, ms_params};
 use super::params::MsParams;
-use super::residue::{MAX_WIPERS, exact_part};
+use super::residue_params::{MAX_WIPERS, exact_part};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::MultiScale;
 use windshield_optics::straylight::Eye;
@@ -61,19 +61,21 @@ pub(super) struct Shape {
 }
 
 impl Shape {
-    /// Bytes of each per-PSF part of a plan's buffers: level 0, the rows
-    /// (three buffers of them: patches, two for the transforms), the row
-    /// energies, and the drawn grids (glass, view, X Y Z, R G B).
+    /// Bytes of each per-PSF part of a plan's buffers: level 0 (its patch,
+    /// its transform, its energies), the rows (three buffers of them:
+    /// patches, two for the transforms), the row energies, and the drawn
+    /// grids (glass, view, X Y Z, R G B).
     pub fn bytes_per_psf(&self) -> usize {
         let rows = (self.m * self.k * self.dirs).max(1);
-        self.n0 * self.n0 * 12 + rows * 28 + self.out_n * self.out_n * 36
+        self.n0 * self.n0 * 20 + rows * 28 + self.out_n * self.out_n * 36
     }
 
     /// The largest single buffer one PSF takes a part of (the device's
-    /// storage binding limit holds for it times the batch).
+    /// storage binding limit holds for it times the batch): the patches'
+    /// holds its rows and its level 0.
     pub fn largest_binding_per_psf(&self) -> usize {
         let rows = (self.m * self.k * self.dirs).max(1);
-        (self.n0 * self.n0 * 8).max(rows * 8).max(self.out_n * self.out_n * 16)
+        ((self.n0 * self.n0 + rows) * 8).max(self.out_n * self.out_n * 16)
     }
 }
 

@@ -243,8 +243,8 @@ pub struct MaskParams {
     pub n: u32,
     /// First sample of the output mask in its buffer.
     pub offset: u32,
-    /// Padding to 16 bytes.
-    pub _pad0: u32,
+    /// First sample of the patch in its buffer.
+    pub source_offset: u32,
     /// Padding to 16 bytes.
     pub _pad1: u32,
     /// Source x per output x (exact part).

@@ -27,25 +27,58 @@
 use super::bind_cache::BindCache;
 use super::kernels::{GpuKernels, Kernel};
 use super::param_stage::ParamStage;
-use super::params::{MaskParams, ResidueParams, ResidueWiper};
+use super::params::{MaskParams, ResidueParams};
 use super::readback::read_back;
+pub use super::residue_params::MAX_WIPERS;
+use super::residue_params::{mask_params, residue_params};
 use super::timestamps::{MaskPass, MaskTimes, Timestamps};
 use super::work::GpuWork;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
-use windshield_optics::wiper::blade::{BladeProfile, PROFILE_STEP_M};
+use windshield_optics::wiper::blade::BladeProfile;
 use windshield_optics::wiper::patch::Film;
-use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, PatchWiper, TABLE_POINTS};
+use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, TABLE_POINTS};
 
-/// Most wipers a patch has (the optics crate's limit).
-pub const MAX_WIPERS: usize = 4;
+/// Samples one workgroup of the samples pass evaluates (`residue.wgsl`).
+const SAMPLES_PER_GROUP: usize = 256;
+
+/// The most workgroups along one dimension of a dispatch (wgpu's default
+/// limit), so also the most patches or masks of one batch.
+const MAX_GROUPS: usize = 65_535;
+
+/// Bytes of one patch's accumulation tables: per wiper, 257 values over
+/// the completed strokes and 257 with the stroke in progress.
+const TABLE_BYTES: usize = MAX_WIPERS * 2 * TABLE_POINTS * 4;
+
+/// One patch of [`GpuResidue::encode_patches`]: the system its layout was
+/// made from, the layout, the film and wavelength of its phase, and its
+/// first sample in the target.
+#[derive(Debug, Clone, Copy)]
+pub struct PatchJob<'a> {
+    pub wipers: &'a WiperSystem,
+    pub layout: &'a PatchLayout,
+    pub film: Option<Film>,
+    pub wavelength_m: f64,
+    pub out_offset: usize,
+}
+
+/// One mask of [`GpuResidue::encode_pupils`]: the direction it is seen
+/// from, its patch's first sample in the source, and its slot in the target.
+#[derive(Debug, Clone, Copy)]
+pub struct PupilJob {
+    pub view: ObliqueView,
+    pub source_offset: usize,
+    pub slot: usize,
+}
 
 /// Residue patches on one device: the wiper state it holds and the buffers
-/// of the last patch's size.
+/// of the largest batch so far.
 pub struct GpuResidue {
     kernels: GpuKernels,
-    params: wgpu::Buffer,
-    mask_params: wgpu::Buffer,
+    /// Every patch's uniform of a batch (a storage array) and how many it holds.
+    params: (wgpu::Buffer, usize),
+    /// Every mask's uniform of a batch and how many it holds.
+    mask_params: (wgpu::Buffer, usize),
     /// The cell means of every blade, one after another, and the blades
     /// they were made from (kept, so that `shares_tables_with` can never
     /// compare against a freed table).
@@ -53,9 +86,11 @@ pub struct GpuResidue {
     /// Every wiper's chatter terms, one after another, what they were, and
     /// the history revision they were made from.
     chatter: Option<(wgpu::Buffer, Vec<Vec<ChatterTerm>>, u64)>,
-    tables: wgpu::Buffer,
-    /// The last patch's samples (vec2<f32> each) with the buffer's
-    /// capacity in samples, and a readback copy.
+    /// Every patch's accumulation tables ([`TABLE_BYTES`] a patch) and
+    /// how many patches they hold.
+    tables: (wgpu::Buffer, usize),
+    /// The own patch buffer (vec2<f32> a sample) with its capacity in
+    /// samples.
     out: Option<(wgpu::Buffer, usize)>,
     /// The last patch's samples per row and rows.
     last_grid: Option<(usize, usize)>,
@@ -72,18 +107,11 @@ impl GpuResidue {
     /// first [`GpuResidue::sync`].
     pub fn new(kernels: &GpuKernels) -> Self {
         use wgpu::BufferUsages as U;
+        let storage = |bytes: usize, label| (kernels.buffer(bytes, U::STORAGE | U::COPY_DST, label), 1);
         Self {
-            params: kernels.buffer(
-                std::mem::size_of::<ResidueParams>(),
-                U::UNIFORM | U::COPY_DST,
-                "windshield:residue:params",
-            ),
-            mask_params: kernels.buffer(
-                std::mem::size_of::<MaskParams>(),
-                U::UNIFORM | U::COPY_DST,
-                "windshield:residue:mask_params",
-            ),
-            tables: kernels.buffer(MAX_WIPERS * 2 * TABLE_POINTS * 4, U::STORAGE, "windshield:residue:tables"),
+            params: storage(std::mem::size_of::<ResidueParams>(), "windshield:residue:params"),
+            mask_params: storage(std::mem::size_of::<MaskParams>(), "windshield:residue:mask_params"),
+            tables: (kernels.buffer(TABLE_BYTES, U::STORAGE, "windshield:residue:tables"), 1),
             kernels: kernels.clone(),
             blades: None,
             chatter: None,
@@ -194,14 +222,25 @@ impl GpuResidue {
         self.out.as_ref().map(|(b, _)| b)
     }
 
-    /// Records the two passes that compute `layout`'s transmittance (with
-    /// `film`'s phase at `wavelength_m`, if any) into [`GpuResidue::output`],
-    /// from the state of the last [`GpuResidue::sync`], which must be of the
-    /// system `layout` was made from. Returns the work recorded (one small
-    /// upload, two dispatches, no readback). The patch's parameters go
-    /// through `stage`, so that several patches share one submission
-    /// ([`ParamStage::submit`]); the output buffer is the last patch's, so
-    /// a patch's readers must be recorded before the next patch.
+    /// Whether [`GpuResidue::sync`] with `wipers` would find the state it
+    /// holds (the same blades, the same stroke history): patches of such
+    /// systems run in the same passes.
+    fn holds_state_of(&self, wipers: &WiperSystem) -> bool {
+        let same_blades = self.blades.as_ref().is_some_and(|(_, kept, _)| {
+            kept.len() == wipers.wipers().len()
+                && kept.iter().zip(wipers.wipers()).all(|(k, w)| k.shares_tables_with(&w.blade))
+        });
+        same_blades && self.chatter.as_ref().is_some_and(|(_, _, kept)| *kept == wipers.history_revision())
+    }
+
+    /// Records `layout`'s transmittance (with `film`'s phase at
+    /// `wavelength_m`, if any) into [`GpuResidue::output`], from the state
+    /// of the last [`GpuResidue::sync`], which must be of the system
+    /// `layout` was made from: a batch of one. Returns the work recorded
+    /// (one small upload, two dispatches, no readback). The patch's
+    /// parameters go through `stage`, so that several patches share one
+    /// submission ([`ParamStage::submit`]); the output buffer is the last
+    /// patch's, so a patch's readers must be recorded before the next patch.
     pub fn encode(
         &mut self,
         stage: &mut ParamStage,
@@ -210,24 +249,71 @@ impl GpuResidue {
         film: Option<Film>,
         wavelength_m: f64,
     ) -> Result<GpuWork, String> {
-        self.encode_into(stage, encoder, layout, film, wavelength_m, None)
+        let params = self.params_of(layout, film, wavelength_m, 0)?;
+        let work = self.record_patches(stage, encoder, &[params], None)?;
+        self.last_grid = Some((layout.grid.n_along, layout.grid.rows));
+        Ok(work)
     }
 
-    /// As [`GpuResidue::encode`], the samples written from sample `offset`
-    /// of `target` (a batch's buffer of patches, STORAGE) where one is
-    /// given; [`GpuResidue::output`] and the pupil pass then keep the last
-    /// patch encoded without a target.
-    pub fn encode_into(
+    /// Records every job's patch into `target` (a buffer of STORAGE usage;
+    /// None: this residue's own, grown to fit, which
+    /// [`GpuResidue::encode_pupils`] reads with None as its source), each
+    /// from sample `out_offset`. Each job's wiper state is synced through
+    /// `queue` first; consecutive jobs of one state (one system, or clones
+    /// of it with the same strokes: a frame's PSF jobs) run in the same two
+    /// passes, workgroup z the patch, so that a frame's patches cost two
+    /// dispatches, not two each. Returns the work recorded: the state's
+    /// uploads, 608 bytes a patch, two dispatches a state.
+    pub fn encode_patches(
         &mut self,
+        queue: &wgpu::Queue,
         stage: &mut ParamStage,
         encoder: &mut wgpu::CommandEncoder,
+        jobs: &[PatchJob],
+        target: Option<&wgpu::Buffer>,
+    ) -> Result<GpuWork, String> {
+        // Refused before anything is recorded, not after a run of them.
+        if let Some(buffer) = target {
+            for job in jobs {
+                let end = job.out_offset + job.layout.grid.n_along * job.layout.grid.rows;
+                if (end * 8) as u64 > buffer.size() {
+                    return Err(format!(
+                        "patch samples {}..{end} overrun a target of {} bytes",
+                        job.out_offset,
+                        buffer.size()
+                    ));
+                }
+            }
+        }
+        let mut work = GpuWork::default();
+        let mut pending: Vec<ResidueParams> = Vec::with_capacity(jobs.len());
+        for job in jobs {
+            if !self.holds_state_of(job.wipers) {
+                // The patches so far read the state they were made from.
+                if !pending.is_empty() {
+                    work += self.record_patches(stage, encoder, &pending, target)?;
+                    pending.clear();
+                }
+                work.upload_bytes += self.sync(queue, job.wipers)?;
+            }
+            pending.push(self.params_of(job.layout, job.film, job.wavelength_m, job.out_offset)?);
+        }
+        if !pending.is_empty() {
+            work += self.record_patches(stage, encoder, &pending, target)?;
+        }
+        Ok(work)
+    }
+
+    /// `layout`'s uniform against the synced state, its samples from
+    /// `out_offset`.
+    fn params_of(
+        &self,
         layout: &PatchLayout,
         film: Option<Film>,
         wavelength_m: f64,
-        target: Option<(&wgpu::Buffer, usize)>,
-    ) -> Result<GpuWork, String> {
-        let (Some((blade_buffer, blades, offsets)), Some((chatter_buffer, terms, _))) = (&self.blades, &self.chatter)
-        else {
+        out_offset: usize,
+    ) -> Result<ResidueParams, String> {
+        let (Some((_, blades, offsets)), Some((_, terms, _))) = (&self.blades, &self.chatter) else {
             return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
         };
         if layout.wipers.len() != blades.len() || layout.wipers.len() > MAX_WIPERS {
@@ -237,60 +323,96 @@ impl GpuResidue {
                 blades.len()
             ));
         }
-        let mut params = residue_params(layout, film, wavelength_m, offsets, terms)?;
         let grid = &layout.grid;
         let samples = grid.n_along * grid.rows;
-        if let Some((buffer, offset)) = target {
-            let end = ((offset + samples) * 8) as u64;
-            if end > buffer.size() || offset > u32::MAX as usize {
-                return Err(format!(
-                    "patch samples {offset}..{} overrun a target of {} bytes",
-                    offset + samples,
-                    buffer.size()
-                ));
-            }
-            params.out_offset = offset as u32;
-        }
         let limit = self.kernels.device().limits().max_storage_buffer_binding_size as usize;
-        if samples * 8 > limit || grid.n_along.div_ceil(16) > 65_535 || grid.rows.div_ceil(16) > 65_535 {
+        if samples * 8 > limit || samples.div_ceil(SAMPLES_PER_GROUP) > MAX_GROUPS {
             return Err(format!(
                 "grid of {} × {} samples exceeds the device's limits ({limit} bytes a binding)",
                 grid.n_along, grid.rows
             ));
         }
+        if out_offset > u32::MAX as usize - samples {
+            return Err(format!("patch samples from {out_offset} overrun a 32-bit index"));
+        }
+        let mut params = residue_params(layout, film, wavelength_m, offsets, terms)?;
+        params.out_offset = out_offset as u32;
+        Ok(params)
+    }
+
+    /// Records the tables and samples passes of `patches` (uniforms made
+    /// against the synced state) into `target`, or this residue's own
+    /// buffer grown to fit.
+    fn record_patches(
+        &mut self,
+        stage: &mut ParamStage,
+        encoder: &mut wgpu::CommandEncoder,
+        patches: &[ResidueParams],
+        target: Option<&wgpu::Buffer>,
+    ) -> Result<GpuWork, String> {
         use wgpu::BufferUsages as U;
-        if target.is_none() && self.out.as_ref().is_none_or(|(_, cap)| *cap < samples) {
-            let b = self.kernels.buffer(samples * 8, U::STORAGE | U::COPY_SRC, "windshield:residue:patch");
-            self.out = Some((b, samples));
+        let end = patches.iter().map(|p| p.out_offset as usize + (p.n_along * p.rows) as usize).max().unwrap_or(0);
+        let limit = self.kernels.device().limits().max_storage_buffer_binding_size as u64;
+        if let Some(buffer) = target
+            && (end * 8) as u64 > buffer.size().min(limit)
+        {
+            return Err(format!("patch samples 0..{end} overrun a target of {} bytes", buffer.size()));
+        }
+        if (end * 8) as u64 > limit {
+            return Err(format!("patch samples 0..{end} exceed the device's storage binding limit {limit}"));
+        }
+        if target.is_none() && self.out.as_ref().is_none_or(|(_, cap)| *cap < end) {
+            let b = self.kernels.buffer(end * 8, U::STORAGE | U::COPY_SRC, "windshield:residue:patch");
+            self.out = Some((b, end));
             self.binds.clear();
         }
+        let count = patches.len();
+        if count > MAX_GROUPS {
+            return Err(format!("{count} patches in one batch: at most {MAX_GROUPS}"));
+        }
+        self.reserve_batch(count);
+        let (Some((blade_buffer, _, _)), Some((chatter_buffer, _, _))) = (&self.blades, &self.chatter) else {
+            return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
+        };
         let out = match target {
-            Some((buffer, _)) => buffer,
+            Some(buffer) => buffer,
             None => &self.out.as_ref().expect("made above").0,
         };
-        stage.write(encoder, &self.params, 0, bytemuck::bytes_of(&params))?;
+        stage.write(encoder, &self.params.0, 0, bytemuck::cast_slice(patches))?;
         let k = &self.kernels;
         let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
         let g_tables = self.binds.get(
             k,
             Kernel::ResidueTables,
             "windshield:residue:tables",
-            &[(0, &self.params), (2, chatter_buffer), (3, &self.tables)],
+            &[(0, &self.params.0), (2, chatter_buffer), (3, &self.tables.0)],
         );
         let g_samples = self.binds.get(
             k,
             Kernel::ResidueSamples,
             "windshield:residue:samples",
-            &[(0, &self.params), (1, blade_buffer), (3, &self.tables), (4, out)],
+            &[(0, &self.params.0), (1, blade_buffer), (3, &self.tables.0), (4, out)],
         );
-        let wipers = layout.wipers.len() as u32;
-        self.pass(encoder, MaskPass::Tables, tables, &g_tables, [TABLE_POINTS.div_ceil(64) as u32, wipers]);
-        let groups = [grid.n_along.div_ceil(16) as u32, grid.rows.div_ceil(16) as u32];
-        self.pass(encoder, MaskPass::Samples, samples_pass, &g_samples, groups);
-        if target.is_none() {
-            self.last_grid = Some((grid.n_along, grid.rows));
+        let wipers = patches.iter().map(|p| p.wipers).max().unwrap_or(0);
+        let count = count as u32;
+        self.pass(encoder, MaskPass::Tables, tables, &g_tables, [TABLE_POINTS.div_ceil(64) as u32, wipers, count]);
+        let most = patches.iter().map(|p| (p.n_along * p.rows) as usize).max().unwrap_or(0);
+        let groups = most.div_ceil(SAMPLES_PER_GROUP) as u32;
+        self.pass(encoder, MaskPass::Samples, samples_pass, &g_samples, [groups, 1, count]);
+        let upload_bytes = std::mem::size_of_val(patches) as u64;
+        Ok(GpuWork { readbacks: 0, upload_bytes, dispatches: 2 })
+    }
+
+    /// Grows the uniform and table buffers to hold `count` patches.
+    fn reserve_batch(&mut self, count: usize) {
+        use wgpu::BufferUsages as U;
+        if self.params.1 < count {
+            let cap = count.next_power_of_two();
+            let size = cap * std::mem::size_of::<ResidueParams>();
+            self.params = (self.kernels.buffer(size, U::STORAGE | U::COPY_DST, "windshield:residue:params"), cap);
+            self.tables = (self.kernels.buffer(cap * TABLE_BYTES, U::STORAGE, "windshield:residue:tables"), cap);
+            self.binds.clear();
         }
-        Ok(GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<ResidueParams>() as u64, dispatches: 2 })
     }
 
     /// Records one compute pass of `pipeline` over `groups` workgroups,
@@ -301,7 +423,7 @@ impl GpuResidue {
         timed: MaskPass,
         pipeline: &wgpu::ComputePipeline,
         group: &wgpu::BindGroup,
-        groups: [u32; 2],
+        groups: [u32; 3],
     ) {
         let label = match timed {
             MaskPass::Tables => "windshield:residue:tables_pass",
@@ -314,7 +436,7 @@ impl GpuResidue {
         });
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[]);
-        pass.dispatch_workgroups(groups[0], groups[1], 1);
+        pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
     }
 
     /// Records the pass that makes the last patch (an `n`×`n` micro patch)
@@ -322,7 +444,8 @@ impl GpuResidue {
     /// along `view` (the optics crate's `masks::disc(n, n, 2)`, then
     /// `glass::oblique::foreshorten`), written at sample `slot·n²` of
     /// `target` (a [`super::GpuPsf::mask_buffer`]), its parameters through
-    /// `stage` as [`GpuResidue::encode`]'s.
+    /// `stage` as [`GpuResidue::encode`]'s: [`GpuResidue::encode_pupils`]
+    /// of one job, reading the last patch [`GpuResidue::encode`] wrote.
     pub fn encode_pupil_mask(
         &mut self,
         stage: &mut ParamStage,
@@ -332,53 +455,92 @@ impl GpuResidue {
         target: &wgpu::Buffer,
         slot: usize,
     ) -> Result<GpuWork, String> {
-        let view = view.validate().map_err(|e| e.to_string())?;
-        let (Some((out, _)), Some(last)) = (&self.out, self.last_grid) else {
+        let Some(last) = self.last_grid else {
             return Err("no patch has been encoded yet (GpuResidue::encode)".into());
         };
-        if last != (n, n) || !(2..=2048).contains(&n) {
+        if last != (n, n) {
             return Err(format!(
                 "n = {n} is invalid: must be 2 to 2048 and the side of the last patch ({} × {})",
                 last.0, last.1
             ));
         }
-        let end = ((slot + 1) * n * n * 8) as u64;
-        if end > target.size() {
-            return Err(format!("slot {slot} of {n}² masks ends at byte {end}, past the target's {}", target.size()));
+        self.encode_pupils(stage, encoder, n, None, &[PupilJob { view, source_offset: 0, slot }], target)
+    }
+
+    /// Records the pass that makes each job's `n`×`n` patch, read from
+    /// sample `source_offset` of `source` (None: this residue's own buffer,
+    /// as [`GpuResidue::encode_patches`] with no target wrote it), a PSF's
+    /// mask: times the inscribed disc, 2×2 supersampled, and seen along the
+    /// job's view (the optics crate's `masks::disc(n, n, 2)`, then
+    /// `glass::oblique::foreshorten`), written at sample `slot·n²` of
+    /// `target` (a [`super::GpuPsf::mask_buffer`]). One dispatch for all
+    /// of them (workgroup z the job), 48 bytes of parameters a job.
+    pub fn encode_pupils(
+        &mut self,
+        stage: &mut ParamStage,
+        encoder: &mut wgpu::CommandEncoder,
+        n: usize,
+        source: Option<&wgpu::Buffer>,
+        jobs: &[PupilJob],
+        target: &wgpu::Buffer,
+    ) -> Result<GpuWork, String> {
+        use wgpu::BufferUsages as U;
+        if !(2..=2048).contains(&n) {
+            return Err(format!("n = {n} is invalid: must be 2 to 2048"));
         }
-        // Output offset (x, y) reads the source at (x·a + y·b, x·b + y·d)
-        // from the centre: the plane of incidence's component stretched by
-        // 1/cos θ (glass::oblique::foreshorten, multiplied out).
-        let (sa, ca) = view.azimuth_rad.sin_cos();
-        let stretch = 1.0 / view.incidence_rad.cos();
-        let (a, b, d) = (stretch * ca * ca + sa * sa, (stretch - 1.0) * sa * ca, stretch * sa * sa + ca * ca);
-        let max_index = (n / 2 + 1) as f64;
-        let largest = a.abs().max(b.abs()).max(d.abs());
-        let (a_hi, b_hi, d_hi) =
-            (exact_part(a, largest, max_index), exact_part(b, largest, max_index), exact_part(d, largest, max_index));
-        let params = MaskParams {
-            n: n as u32,
-            offset: (slot * n * n) as u32,
-            a_hi: a_hi as f32,
-            a_lo: (a - a_hi) as f32,
-            b_hi: b_hi as f32,
-            b_lo: (b - b_hi) as f32,
-            d_hi: d_hi as f32,
-            d_lo: (d - d_hi) as f32,
-            ..MaskParams::default()
+        if jobs.len() > MAX_GROUPS {
+            return Err(format!("{} masks in one batch: at most {MAX_GROUPS}", jobs.len()));
+        }
+        let source = match source {
+            Some(b) => b,
+            None => match &self.out {
+                Some((b, _)) => b,
+                None => return Err("no patch has been encoded yet (GpuResidue::encode_patches)".into()),
+            },
         };
-        stage.write(encoder, &self.mask_params, 0, bytemuck::bytes_of(&params))?;
+        let mut params = Vec::with_capacity(jobs.len());
+        for job in jobs {
+            let end = ((job.slot + 1) * n * n * 8) as u64;
+            if end > target.size() {
+                return Err(format!(
+                    "slot {} of {n}² masks ends at byte {end}, past the target's {}",
+                    job.slot,
+                    target.size()
+                ));
+            }
+            let read_end = ((job.source_offset + n * n) * 8) as u64;
+            if read_end > source.size() {
+                return Err(format!(
+                    "the patch at sample {} of {n}² samples ends at byte {read_end}, past the source's {}",
+                    job.source_offset,
+                    source.size()
+                ));
+            }
+            params.push(mask_params(n, job.view, job.source_offset, job.slot)?);
+        }
+        if params.is_empty() {
+            return Ok(GpuWork::default());
+        }
+        if self.mask_params.1 < params.len() {
+            let cap = params.len().next_power_of_two();
+            let size = cap * std::mem::size_of::<MaskParams>();
+            self.mask_params =
+                (self.kernels.buffer(size, U::STORAGE | U::COPY_DST, "windshield:residue:mask_params"), cap);
+            self.binds.clear();
+        }
+        stage.write(encoder, &self.mask_params.0, 0, bytemuck::cast_slice(&params))?;
         let k = &self.kernels;
         let pipeline = k.compute(Kernel::PupilForeshorten);
         let group = self.binds.get(
             k,
             Kernel::PupilForeshorten,
             "windshield:residue:pupil",
-            &[(4, out), (5, target), (6, &self.mask_params)],
+            &[(4, source), (5, target), (6, &self.mask_params.0)],
         );
         let groups = n.div_ceil(16) as u32;
-        self.pass(encoder, MaskPass::Pupil, pipeline, &group, [groups, groups]);
-        Ok(GpuWork { readbacks: 0, upload_bytes: std::mem::size_of::<MaskParams>() as u64, dispatches: 1 })
+        self.pass(encoder, MaskPass::Pupil, pipeline, &group, [groups, groups, params.len() as u32]);
+        let upload_bytes = std::mem::size_of_val(params.as_slice()) as u64;
+        Ok(GpuWork { readbacks: 0, upload_bytes, dispatches: 1 })
     }
 
     /// [`GpuResidue::sync`], [`GpuResidue::encode`] and a blocking readback
@@ -409,118 +571,4 @@ impl GpuResidue {
         let raw = read_back(&device, readback)?;
         Ok(bytemuck::pod_collect_to_vec(&raw))
     }
-}
-
-/// `x·2^q` rounded, over `2^q`, with `q` the largest for which `x·2^q·m`
-/// stays below 2²² for every index `|m| ≤ max_index`: then index × the
-/// result is exact in f32 (and a sum of two such products too).
-pub(crate) fn exact_part(x: f64, other: f64, max_index: f64) -> f64 {
-    let bound = (max_index * x.abs().max(other.abs())).max(1.0);
-    let q = 22 - bound.log2().ceil() as i32;
-    let scale = 2f64.powi(q);
-    (x * scale).round() / scale
-}
-
-/// One wiper's uniform from its layout (see the module docs).
-fn residue_wiper(layout: &PatchLayout, w: &PatchWiper, blade_offset: u32, chatter: (u32, u32)) -> ResidueWiper {
-    if w.misses {
-        return ResidueWiper::default();
-    }
-    let g = &layout.grid;
-    let (a, e) = (g.along, w.toward_center);
-    let a_perp = [-a[1], a[0]];
-    let dot = |u: [f64; 2], v: [f64; 2]| u[0] * v[0] + u[1] * v[1];
-    let cross = |u: [f64; 2], v: [f64; 2]| u[0] * v[1] - u[1] * v[0];
-    let (pa, pc) = (g.pitch_along_m / PROFILE_STEP_M, g.pitch_across_m / PROFILE_STEP_M);
-    let (along_j, along_i) = (pa * dot(a, e), pc * dot(a_perp, e));
-    let max_index = (g.n_along.max(g.rows) / 2 + 1) as f64;
-    let (along_j_hi, along_i_hi) = (exact_part(along_j, along_i, max_index), exact_part(along_i, along_j, max_index));
-    let center_cells = (w.center_radius_m - w.blade_inner_m) / PROFILE_STEP_M;
-    let center_cell = center_cells.floor();
-    let points = TABLE_POINTS;
-    let inside = |k: usize| (0.0..=1.0).contains(&(w.table_lo + w.table_step * k as f64));
-    let first = (0..points).find(|&k| inside(k));
-    let last = (0..points).rev().find(|&k| inside(k));
-    let (table_first, table_last) = match (first, last) {
-        (Some(f), Some(l)) => (f as u32, l as u32),
-        _ => (1, 0),
-    };
-    let chatter_lo = w.table_lo * w.chatter_cells_per_fraction;
-    let s_c = w.center_fraction;
-    let current = w.current;
-    let current_seed = current.map_or(0, |c| c.seed);
-    ResidueWiper {
-        swept: 1,
-        blade_offset,
-        blade_cells: w.blade_cells as u32,
-        chatter_offset: chatter.0,
-        chatter_count: chatter.1,
-        center_cell: center_cell as i32,
-        table_first,
-        table_last,
-        chatter_cell_lo: chatter_lo.floor() as i32,
-        has_current: current.is_some() as u32,
-        current_outward: current.is_some_and(|c| c.outward) as u32,
-        current_seed_lo: current_seed as u32,
-        current_seed_hi: (current_seed >> 32) as u32,
-        center_cell_frac: (center_cells - center_cell) as f32,
-        along_j_hi: along_j_hi as f32,
-        along_j_lo: (along_j - along_j_hi) as f32,
-        along_i_hi: along_i_hi as f32,
-        along_i_lo: (along_i - along_i_hi) as f32,
-        across_j: (pa * cross(e, a)) as f32,
-        across_i: (pc * cross(e, a_perp)) as f32,
-        center_radius_cells: (w.center_radius_m / PROFILE_STEP_M) as f32,
-        table_offset: ((s_c - w.table_lo) / w.table_step) as f32,
-        table_per_fraction: (1.0 / w.table_step) as f32,
-        inv_sweep: w.inv_sweep_per_rad as f32,
-        fraction_min: (-s_c) as f32,
-        fraction_max: (1.0 - s_c) as f32,
-        reached: current.map_or(0.0, |c| c.reached - s_c) as f32,
-        chatter_frac_lo: (chatter_lo - chatter_lo.floor()) as f32,
-        chatter_step: (w.table_step * w.chatter_cells_per_fraction) as f32,
-        current_deposit: current.map_or(0.0, |c| c.deposit) as f32,
-        current_removal: current.map_or(0.0, |c| c.removal) as f32,
-        ..ResidueWiper::default()
-    }
-}
-
-/// The patch's uniform, with the film checked as the CPU checks it.
-fn residue_params(
-    layout: &PatchLayout,
-    film: Option<Film>,
-    wavelength_m: f64,
-    blade_offsets: &[u32],
-    terms: &[Vec<ChatterTerm>],
-) -> Result<ResidueParams, String> {
-    if !(wavelength_m.is_finite() && wavelength_m > 0.0) {
-        return Err(format!("wavelength_m = {wavelength_m} is invalid: must be finite and greater than 0"));
-    }
-    if let Some(f) = film {
-        if !(0.0..=1e-5).contains(&f.thickness_m) {
-            return Err(format!("film_thickness_m = {} is invalid: must be between 0 and 10 µm", f.thickness_m));
-        }
-        if !(1.0..=2.0).contains(&f.index) {
-            return Err(format!("film_index = {} is invalid: must be between 1 and 2", f.index));
-        }
-    }
-    let g = &layout.grid;
-    let h = layout.filter_half_width_m / PROFILE_STEP_M;
-    let mut params = ResidueParams {
-        n_along: g.n_along as u32,
-        rows: g.rows as u32,
-        wipers: layout.wipers.len() as u32,
-        film: film.is_some() as u32,
-        half_width_cells: h as f32,
-        inv_h2: (1.0 / (h * h)) as f32,
-        film_turns: film.map_or(0.0, |f| (f.index - 1.0) * f.thickness_m / wavelength_m) as f32,
-        ..ResidueParams::default()
-    };
-    let mut chatter_offset = 0u32;
-    for (i, w) in layout.wipers.iter().enumerate() {
-        let count = terms[i].len() as u32;
-        params.wiper[i] = residue_wiper(layout, w, blade_offsets[i], (chatter_offset, count));
-        chatter_offset += count;
-    }
-    Ok(params)
 }

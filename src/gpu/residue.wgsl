@@ -1,21 +1,31 @@
 // The residue patch: the transmittance of a square of glass from the wiper
 // state, as the optics crate's WiperSystem::micro_patch computes it (its
-// wiper/patch_layout.rs states the model this file follows). Two passes:
-// residue_tables tabulates each wiper's stroke accumulation A(s) at 257
-// points over the patch (completed strokes, then with the stroke in
-// progress), and residue_samples evaluates every sample: the blade profile
-// tent-filtered from its 1 µm cell means, times A from the table, over the
-// wipers. Every f32 holds a number near 1 (residue.rs explains the split).
+// wiper/patch_layout.rs states the model this file follows). Two passes,
+// each over a batch of patches (workgroup z the patch, each with its own
+// uniform in a storage array): residue_tables tabulates each wiper's
+// stroke accumulation A(s) at 257 points over the patch (completed
+// strokes, then with the stroke in progress), and residue_samples
+// evaluates every sample: the blade profile tent-filtered from its 1 µm
+// cell means, times A from the table, over the wipers. Every f32 holds a
+// number near 1 (residue.rs explains the split).
 
-@group(0) @binding(0) var<uniform> rp: ResidueParams;
+@group(0) @binding(0) var<storage, read> rps: array<ResidueParams>;
 @group(0) @binding(1) var<storage, read> blade_cells: array<f32>;
 // Per term: seed low and high words, the weight's bits, unused.
 @group(0) @binding(2) var<storage, read> chatter_terms: array<vec4<u32>>;
-// Per wiper: 257 values over completed strokes, then 257 with the current one.
+// Per patch, per wiper: 257 values over completed strokes, then 257 with
+// the current one.
 @group(0) @binding(3) var<storage, read_write> accumulation: array<f32>;
 @group(0) @binding(4) var<storage, read_write> patch_out: array<vec2<f32>>;
 
+// The patch of the batch this invocation works on (its workgroup's z).
+var<private> pi: u32;
+
 const TABLE_POINTS: u32 = 257u;
+// The wipers a patch's uniform and tables have room for (residue.rs's MAX_WIPERS).
+const MAX_WIPERS: u32 = 4u;
+// Samples a workgroup of residue_samples evaluates.
+const SAMPLES_PER_GROUP: u32 = 256u;
 
 // 64-bit words as vec2<u32>(low, high): WGSL has no u64.
 fn mul_hi32(a: u32, b: u32) -> u32 {
@@ -63,14 +73,19 @@ fn chatter(seed: vec2<u32>, cell: i32, f: f32) -> f32 {
     return 0.7 + 0.3 * (a + s * (b - a));
 }
 
+fn table_base(w: u32) -> u32 {
+    return (pi * MAX_WIPERS + w) * 2u * TABLE_POINTS;
+}
+
 @compute @workgroup_size(64, 1)
 fn residue_tables(@builtin(global_invocation_id) id: vec3<u32>) {
+    pi = id.z;
     let k = id.x;
     let w = id.y;
-    if k >= TABLE_POINTS || w >= rp.wipers {
+    if k >= TABLE_POINTS || w >= rps[pi].wipers {
         return;
     }
-    let wp = rp.wiper[w];
+    let wp = rps[pi].wiper[w];
     var completed = 0.0;
     var with_current = 0.0;
     if k >= wp.table_first && k <= wp.table_last {
@@ -88,7 +103,7 @@ fn residue_tables(@builtin(global_invocation_id) id: vec3<u32>) {
             with_current = wp.current_deposit * chatter(seed, cell, f) + (1.0 - wp.current_removal) * completed;
         }
     }
-    let base = w * 2u * TABLE_POINTS;
+    let base = table_base(w);
     accumulation[base + k] = completed;
     accumulation[base + TABLE_POINTS + k] = with_current;
 }
@@ -105,7 +120,7 @@ fn cell_mean(wp: ResidueWiper, q: i32) -> f32 {
 // from this cell (J1 = J2 = 0 here) forwards and backwards, so that both
 // differences hold about H²/2 and no large number is cancelled.
 fn filtered_profile(wp: ResidueWiper, cell: i32, f: f32) -> f32 {
-    let h = rp.half_width_cells;
+    let h = rps[pi].half_width_cells;
     let x = f32(cell) + f;
     if !(x > -h && x < f32(wp.blade_cells) + h) {
         return 0.0;
@@ -145,21 +160,30 @@ fn filtered_profile(wp: ResidueWiper, cell: i32, f: f32) -> f32 {
         j1 = j1_prev;
     }
     let at_minus = j2 + phi_dn * (j2_dn_next - j2);
-    return clamp(((at_plus - at_x) - (at_x - at_minus)) * rp.inv_h2, 0.0, 1.0);
+    return clamp(((at_plus - at_x) - (at_x - at_minus)) * rps[pi].inv_h2, 0.0, 1.0);
 }
 
-@compute @workgroup_size(16, 16)
-fn residue_samples(@builtin(global_invocation_id) id: vec3<u32>) {
-    if id.x >= rp.n_along || id.y >= rp.rows {
+// A workgroup evaluates 256 consecutive samples of its patch, row-major,
+// so that patches of different grids share one dispatch with no idle
+// workgroup beyond the largest patch's last.
+@compute @workgroup_size(256)
+fn residue_samples(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_index) local: u32) {
+    pi = group.z;
+    let n_along = rps[pi].n_along;
+    let rows = rps[pi].rows;
+    let index = group.x * SAMPLES_PER_GROUP + local;
+    if index >= n_along * rows {
         return;
     }
+    let col = index % n_along;
+    let row = index / n_along;
     // Sample indices from the centre: along the row, and up the rows.
-    let jp = f32(i32(id.x) - i32(rp.n_along / 2u));
-    let ip = f32(i32(rp.rows / 2u) - i32(id.y));
+    let jp = f32(i32(col) - i32(n_along / 2u));
+    let ip = f32(i32(rows / 2u) - i32(row));
     var total = 0.0;
     var amp = 1.0;
-    for (var w = 0u; w < rp.wipers; w++) {
-        let wp = rp.wiper[w];
+    for (var w = 0u; w < rps[pi].wipers; w++) {
+        let wp = rps[pi].wiper[w];
         if wp.swept == 0u {
             continue;
         }
@@ -187,30 +211,34 @@ fn residue_samples(@builtin(global_invocation_id) id: vec3<u32>) {
         let ta = clamp(wp.table_offset + s * wp.table_per_fraction, 0.0, f32(TABLE_POINTS - 1u));
         let k = min(u32(ta), TABLE_POINTS - 2u);
         let fr = ta - f32(k);
-        let row = w * 2u * TABLE_POINTS + select(0u, TABLE_POINTS, passed) + k;
-        let a = accumulation[row] + fr * (accumulation[row + 1u] - accumulation[row]);
+        let at = table_base(w) + select(0u, TABLE_POINTS, passed) + k;
+        let a = accumulation[at] + fr * (accumulation[at + 1u] - accumulation[at]);
         let rho = select(0.0, delta * a, in_sweep);
         total += rho;
         amp *= 1.0 - rho;
     }
     var out = vec2<f32>(amp, 0.0);
-    if rp.film != 0u {
-        let phase = 6.283185307179586 * fract(rp.film_turns * total);
+    if rps[pi].film != 0u {
+        let phase = 6.283185307179586 * fract(rps[pi].film_turns * total);
         out = amp * vec2<f32>(cos(phase), sin(phase));
     }
-    patch_out[rp.out_offset + id.y * rp.n_along + id.x] = out;
+    patch_out[rps[pi].out_offset + index] = out;
 }
 
 @group(0) @binding(5) var<storage, read_write> masks: array<vec2<f32>>;
-@group(0) @binding(6) var<uniform> mp: MaskParams;
+// Every mask's uniform of a batch (workgroup z the mask).
+@group(0) @binding(6) var<storage, read> mps: array<MaskParams>;
+
+// The mask of the batch this invocation works on.
+var<private> mi: u32;
 
 // Patch × pupil at sample (x, y), zero off the grid.
 fn pupil_patch(x: i32, y: i32) -> vec2<f32> {
-    let n = i32(mp.n);
-    if x < 0 || y < 0 || x >= n || y >= n {
+    let n = mps[mi].n;
+    if x < 0 || y < 0 || x >= i32(n) || y >= i32(n) {
         return vec2<f32>(0.0);
     }
-    return patch_out[u32(y) * mp.n + u32(x)] * disc_quarters(x, y, mp.n);
+    return patch_out[mps[mi].source_offset + u32(y) * n + u32(x)] * disc_quarters(x, y, n);
 }
 
 // One coordinate of the source: hi·index sums exactly, so its whole part
@@ -224,6 +252,8 @@ fn source_coordinate(exact: f32, rest: f32) -> vec2<f32> {
 
 @compute @workgroup_size(16, 16)
 fn pupil_foreshorten(@builtin(global_invocation_id) id: vec3<u32>) {
+    mi = id.z;
+    let mp = mps[mi];
     if id.x >= mp.n || id.y >= mp.n {
         return;
     }

@@ -14,3 +14,4 @@ mod glare_pass;
 mod multiscale;
 mod pipelines;
 mod residue;
+mod residue_batch;

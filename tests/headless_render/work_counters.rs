@@ -99,14 +99,14 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     eprintln!("CPU path, until drawn: {cpu:?}");
     assert_eq!((gpu.psfs_on_gpu, gpu.psf_gpu_batches), (4, 1), "one batch of four");
     // Nothing read back (the passes are not timed then: reading the times
-    // would be a readback). Per mask the residue's table and sample passes
-    // and the pupil pass; then chirp, the FFT's two passes (256² runs in
+    // would be a readback). The four masks' residue table and sample
+    // passes and their pupil pass, each once for all four; then chirp, the FFT's two passes (256² runs in
     // workgroup memory), |·|²; then the bake's passes once for the four
     // (one side, one buffer, one page): the peak pass, level 0, one pass
     // per mip level down to 16² (4 at 256²) and one for the last four.
     let _ = timed;
     assert_eq!(gpu.gpu_readbacks, 0, "the GPU path reads nothing back");
-    assert_eq!(gpu.gpu_dispatches, 4 * 3 + 4 + (2 + 4 + 1));
+    assert_eq!(gpu.gpu_dispatches, 3 + 4 + (2 + 4 + 1));
     // The wiper state once, each mask's parameters (608 + 48 bytes), the
     // chirp table, the uniform, 256 bytes a bake pass's parameters (the
     // peak pass shares level 0's) and 32 bytes a baked PSF's record: no

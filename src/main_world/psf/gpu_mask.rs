@@ -12,7 +12,7 @@
 //! submissions.
 
 use super::gpu_support::GpuContext;
-use crate::gpu::{AtlasSlot, BakeJob, GpuWork, PassTimes};
+use crate::gpu::{AtlasSlot, BakeJob, GpuWork, PassTimes, PatchJob, PupilJob};
 use crate::maths::glare_psf::{AtlasHandle, ResidentSlot};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
@@ -50,7 +50,8 @@ pub(crate) fn fresnel_holds_for_any_mask(n: usize, pitch_m: f64, wavelength_m: f
 
 /// The PSFs of `masks`, all `n`×`n` on one grid (pitch `pitch_m`), at
 /// `wavelength_m` and `distance_m`, with the Fresnel chirp where `chirp`:
-/// one submission per mask (patch, pupil and foreshortening into its slot),
+/// one submission per plan-full of masks (their patches by two passes, their
+/// pupils and foreshortening into their slots by one),
 /// then one batched transform per plan-full, read back, or with `bake`
 /// baked into slots of that atlas on the GPU. Returns the PSFs, the last
 /// batch's pass times, and all of the work.
@@ -79,12 +80,25 @@ pub(crate) fn device_mask_psfs(
                 device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:mask") });
             let recorded = gpu.with_residue(|residue| {
                 gpu.with_stage(|stage| -> Result<GpuWork, String> {
-                    let mut w = GpuWork::default();
-                    for (slot, mask) in chunk.iter().enumerate() {
-                        w.upload_bytes += residue.sync(queue, mask.wipers)?;
-                        w += residue.encode(stage, &mut encoder, &mask.layout, None, wavelength_m)?;
-                        w += residue.encode_pupil_mask(stage, &mut encoder, n, mask.view, plan.mask_buffer(), slot)?;
-                    }
+                    // Every patch by the same two passes into the residue's
+                    // own buffer, then every mask by one pupil pass.
+                    let (jobs, pupils): (Vec<PatchJob>, Vec<PupilJob>) = chunk
+                        .iter()
+                        .enumerate()
+                        .map(|(slot, mask)| {
+                            let at = slot * n * n;
+                            let patch = PatchJob {
+                                wipers: mask.wipers,
+                                layout: &mask.layout,
+                                film: None,
+                                wavelength_m,
+                                out_offset: at,
+                            };
+                            (patch, PupilJob { view: mask.view, source_offset: at, slot })
+                        })
+                        .unzip();
+                    let mut w = residue.encode_patches(queue, stage, &mut encoder, &jobs, None)?;
+                    w += residue.encode_pupils(stage, &mut encoder, n, None, &pupils, plan.mask_buffer())?;
                     stage.submit(queue, [encoder.finish()]);
                     Ok(w)
                 })
