@@ -43,8 +43,16 @@ use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, TABLE_POI
 const SAMPLES_PER_GROUP: usize = 256;
 
 /// The most workgroups along one dimension of a dispatch (wgpu's default
-/// limit), so also the most patches or masks of one batch.
+/// limit).
 const MAX_GROUPS: usize = 65_535;
+
+/// Patches (or masks) one dispatch runs: its uniforms are one uniform
+/// array of this many (`residue.wgsl`; 38 912 bytes of patches, within the
+/// 64 KiB every device binds). A storage array of any length measured
+/// slower on lavapipe, which loaded every parameter per invocation: the
+/// 256² patch's samples pass took 27.7 ms against 14.8 ms, the pupil pass
+/// 3.9 against 1.4 (`benches/gpu_psf.rs`, the same hour).
+pub const UNIFORM_BATCH: usize = 64;
 
 /// Bytes of one patch's accumulation tables: per wiper, 257 values over
 /// the completed strokes and 257 with the stroke in progress.
@@ -75,10 +83,11 @@ pub struct PupilJob {
 /// of the largest batch so far.
 pub struct GpuResidue {
     kernels: GpuKernels,
-    /// Every patch's uniform of a batch (a storage array) and how many it holds.
-    params: (wgpu::Buffer, usize),
-    /// Every mask's uniform of a batch and how many it holds.
-    mask_params: (wgpu::Buffer, usize),
+    /// The patches' uniforms, [`UNIFORM_BATCH`] a buffer, as many buffers
+    /// as the largest batch so far needed.
+    params: Vec<wgpu::Buffer>,
+    /// The masks' uniforms, likewise.
+    mask_params: Vec<wgpu::Buffer>,
     /// The cell means of every blade, one after another, and the blades
     /// they were made from (kept, so that `shares_tables_with` can never
     /// compare against a freed table).
@@ -86,9 +95,9 @@ pub struct GpuResidue {
     /// Every wiper's chatter terms, one after another, what they were, and
     /// the history revision they were made from.
     chatter: Option<(wgpu::Buffer, Vec<Vec<ChatterTerm>>, u64)>,
-    /// Every patch's accumulation tables ([`TABLE_BYTES`] a patch) and
-    /// how many patches they hold.
-    tables: (wgpu::Buffer, usize),
+    /// The accumulation tables of one dispatch's patches ([`TABLE_BYTES`] a
+    /// patch).
+    tables: wgpu::Buffer,
     /// The own patch buffer (vec2<f32> a sample) with its capacity in
     /// samples.
     out: Option<(wgpu::Buffer, usize)>,
@@ -107,11 +116,10 @@ impl GpuResidue {
     /// first [`GpuResidue::sync`].
     pub fn new(kernels: &GpuKernels) -> Self {
         use wgpu::BufferUsages as U;
-        let storage = |bytes: usize, label| (kernels.buffer(bytes, U::STORAGE | U::COPY_DST, label), 1);
         Self {
-            params: storage(std::mem::size_of::<ResidueParams>(), "windshield:residue:params"),
-            mask_params: storage(std::mem::size_of::<MaskParams>(), "windshield:residue:mask_params"),
-            tables: (kernels.buffer(TABLE_BYTES, U::STORAGE, "windshield:residue:tables"), 1),
+            params: Vec::new(),
+            mask_params: Vec::new(),
+            tables: kernels.buffer(UNIFORM_BATCH * TABLE_BYTES, U::STORAGE, "windshield:residue:tables"),
             kernels: kernels.clone(),
             blades: None,
             chatter: None,
@@ -366,53 +374,45 @@ impl GpuResidue {
             self.out = Some((b, end));
             self.binds.clear();
         }
-        let count = patches.len();
-        if count > MAX_GROUPS {
-            return Err(format!("{count} patches in one batch: at most {MAX_GROUPS}"));
+        let mut work = GpuWork::default();
+        for (c, chunk) in patches.chunks(UNIFORM_BATCH).enumerate() {
+            if self.params.len() <= c {
+                let size = UNIFORM_BATCH * std::mem::size_of::<ResidueParams>();
+                self.params.push(self.kernels.buffer(size, U::UNIFORM | U::COPY_DST, "windshield:residue:params"));
+            }
+            let (Some((blade_buffer, _, _)), Some((chatter_buffer, _, _))) = (&self.blades, &self.chatter) else {
+                return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
+            };
+            let out = match target {
+                Some(buffer) => buffer,
+                None => &self.out.as_ref().expect("made above").0,
+            };
+            let params = &self.params[c];
+            stage.write(encoder, params, 0, bytemuck::cast_slice(chunk))?;
+            let k = &self.kernels;
+            let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
+            let g_tables = self.binds.get(
+                k,
+                Kernel::ResidueTables,
+                "windshield:residue:tables",
+                &[(0, params), (2, chatter_buffer), (3, &self.tables)],
+            );
+            let g_samples = self.binds.get(
+                k,
+                Kernel::ResidueSamples,
+                "windshield:residue:samples",
+                &[(0, params), (1, blade_buffer), (3, &self.tables), (4, out)],
+            );
+            let wipers = chunk.iter().map(|p| p.wipers).max().unwrap_or(0);
+            let count = chunk.len() as u32;
+            self.pass(encoder, MaskPass::Tables, tables, &g_tables, [TABLE_POINTS.div_ceil(64) as u32, wipers, count]);
+            let most = chunk.iter().map(|p| (p.n_along * p.rows) as usize).max().unwrap_or(0);
+            let groups = most.div_ceil(SAMPLES_PER_GROUP) as u32;
+            self.pass(encoder, MaskPass::Samples, samples_pass, &g_samples, [groups, 1, count]);
+            work.upload_bytes += std::mem::size_of_val(chunk) as u64;
+            work.dispatches += 2;
         }
-        self.reserve_batch(count);
-        let (Some((blade_buffer, _, _)), Some((chatter_buffer, _, _))) = (&self.blades, &self.chatter) else {
-            return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
-        };
-        let out = match target {
-            Some(buffer) => buffer,
-            None => &self.out.as_ref().expect("made above").0,
-        };
-        stage.write(encoder, &self.params.0, 0, bytemuck::cast_slice(patches))?;
-        let k = &self.kernels;
-        let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
-        let g_tables = self.binds.get(
-            k,
-            Kernel::ResidueTables,
-            "windshield:residue:tables",
-            &[(0, &self.params.0), (2, chatter_buffer), (3, &self.tables.0)],
-        );
-        let g_samples = self.binds.get(
-            k,
-            Kernel::ResidueSamples,
-            "windshield:residue:samples",
-            &[(0, &self.params.0), (1, blade_buffer), (3, &self.tables.0), (4, out)],
-        );
-        let wipers = patches.iter().map(|p| p.wipers).max().unwrap_or(0);
-        let count = count as u32;
-        self.pass(encoder, MaskPass::Tables, tables, &g_tables, [TABLE_POINTS.div_ceil(64) as u32, wipers, count]);
-        let most = patches.iter().map(|p| (p.n_along * p.rows) as usize).max().unwrap_or(0);
-        let groups = most.div_ceil(SAMPLES_PER_GROUP) as u32;
-        self.pass(encoder, MaskPass::Samples, samples_pass, &g_samples, [groups, 1, count]);
-        let upload_bytes = std::mem::size_of_val(patches) as u64;
-        Ok(GpuWork { readbacks: 0, upload_bytes, dispatches: 2 })
-    }
-
-    /// Grows the uniform and table buffers to hold `count` patches.
-    fn reserve_batch(&mut self, count: usize) {
-        use wgpu::BufferUsages as U;
-        if self.params.1 < count {
-            let cap = count.next_power_of_two();
-            let size = cap * std::mem::size_of::<ResidueParams>();
-            self.params = (self.kernels.buffer(size, U::STORAGE | U::COPY_DST, "windshield:residue:params"), cap);
-            self.tables = (self.kernels.buffer(cap * TABLE_BYTES, U::STORAGE, "windshield:residue:tables"), cap);
-            self.binds.clear();
-        }
+        Ok(work)
     }
 
     /// Records one compute pass of `pipeline` over `groups` workgroups,
@@ -488,9 +488,6 @@ impl GpuResidue {
         if !(2..=2048).contains(&n) {
             return Err(format!("n = {n} is invalid: must be 2 to 2048"));
         }
-        if jobs.len() > MAX_GROUPS {
-            return Err(format!("{} masks in one batch: at most {MAX_GROUPS}", jobs.len()));
-        }
         let source = match source {
             Some(b) => b,
             None => match &self.out {
@@ -518,29 +515,29 @@ impl GpuResidue {
             }
             params.push(mask_params(n, job.view, job.source_offset, job.slot)?);
         }
-        if params.is_empty() {
-            return Ok(GpuWork::default());
+        let mut work = GpuWork::default();
+        for (c, chunk) in params.chunks(UNIFORM_BATCH).enumerate() {
+            if self.mask_params.len() <= c {
+                let size = UNIFORM_BATCH * std::mem::size_of::<MaskParams>();
+                let usage = U::UNIFORM | U::COPY_DST;
+                self.mask_params.push(self.kernels.buffer(size, usage, "windshield:residue:mask_params"));
+            }
+            let uniforms = &self.mask_params[c];
+            stage.write(encoder, uniforms, 0, bytemuck::cast_slice(chunk))?;
+            let k = &self.kernels;
+            let pipeline = k.compute(Kernel::PupilForeshorten);
+            let group = self.binds.get(
+                k,
+                Kernel::PupilForeshorten,
+                "windshield:residue:pupil",
+                &[(4, source), (5, target), (6, uniforms)],
+            );
+            let groups = n.div_ceil(16) as u32;
+            self.pass(encoder, MaskPass::Pupil, pipeline, &group, [groups, groups, chunk.len() as u32]);
+            work.upload_bytes += std::mem::size_of_val(chunk) as u64;
+            work.dispatches += 1;
         }
-        if self.mask_params.1 < params.len() {
-            let cap = params.len().next_power_of_two();
-            let size = cap * std::mem::size_of::<MaskParams>();
-            self.mask_params =
-                (self.kernels.buffer(size, U::STORAGE | U::COPY_DST, "windshield:residue:mask_params"), cap);
-            self.binds.clear();
-        }
-        stage.write(encoder, &self.mask_params.0, 0, bytemuck::cast_slice(&params))?;
-        let k = &self.kernels;
-        let pipeline = k.compute(Kernel::PupilForeshorten);
-        let group = self.binds.get(
-            k,
-            Kernel::PupilForeshorten,
-            "windshield:residue:pupil",
-            &[(4, source), (5, target), (6, &self.mask_params.0)],
-        );
-        let groups = n.div_ceil(16) as u32;
-        self.pass(encoder, MaskPass::Pupil, pipeline, &group, [groups, groups, params.len() as u32]);
-        let upload_bytes = std::mem::size_of_val(params.as_slice()) as u64;
-        Ok(GpuWork { readbacks: 0, upload_bytes, dispatches: 1 })
+        Ok(work)
     }
 
     /// [`GpuResidue::sync`], [`GpuResidue::encode`] and a blocking readback

@@ -2,14 +2,15 @@
 // state, as the optics crate's WiperSystem::micro_patch computes it (its
 // wiper/patch_layout.rs states the model this file follows). Two passes,
 // each over a batch of patches (workgroup z the patch, each with its own
-// uniform in a storage array): residue_tables tabulates each wiper's
+// uniform in a uniform array): residue_tables tabulates each wiper's
 // stroke accumulation A(s) at 257 points over the patch (completed
 // strokes, then with the stroke in progress), and residue_samples
 // evaluates every sample: the blade profile tent-filtered from its 1 µm
 // cell means, times A from the table, over the wipers. Every f32 holds a
 // number near 1 (residue.rs explains the split).
 
-@group(0) @binding(0) var<storage, read> rps: array<ResidueParams>;
+// A dispatch's patches' uniforms (residue.rs's UNIFORM_BATCH of them).
+@group(0) @binding(0) var<uniform> rps: array<ResidueParams, 64>;
 @group(0) @binding(1) var<storage, read> blade_cells: array<f32>;
 // Per term: seed low and high words, the weight's bits, unused.
 @group(0) @binding(2) var<storage, read> chatter_terms: array<vec4<u32>>;
@@ -226,8 +227,8 @@ fn residue_samples(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invoc
 }
 
 @group(0) @binding(5) var<storage, read_write> masks: array<vec2<f32>>;
-// Every mask's uniform of a batch (workgroup z the mask).
-@group(0) @binding(6) var<storage, read> mps: array<MaskParams>;
+// A dispatch's masks' uniforms (workgroup z the mask; UNIFORM_BATCH of them).
+@group(0) @binding(6) var<uniform> mps: array<MaskParams, 64>;
 
 // The mask of the batch this invocation works on.
 var<private> mi: u32;

@@ -24,6 +24,10 @@ pub struct GpuPsfSupport {
 /// The spectral XYZ sum at N = [`MAX_N`]: 16 bytes a sample.
 const LARGEST_BINDING_BYTES: u64 = (MAX_N * MAX_N * 16) as u64;
 
+/// Bytes of the residue pass's uniform array (its patches' parameters).
+const RESIDUE_UNIFORM_BYTES: u64 =
+    (crate::gpu::residue::UNIFORM_BATCH * std::mem::size_of::<crate::gpu::params::ResidueParams>()) as u64;
+
 /// The limits the GPU PSFs need (src/gpu/fft.wgsl, src/gpu/psf.rs): two
 /// N-point complex f32 rows in workgroup memory at N = [`MAX_WORKGROUP_N`],
 /// 256 invocations per workgroup, and the largest buffer they bind whole:
@@ -31,7 +35,9 @@ const LARGEST_BINDING_BYTES: u64 = (MAX_N * MAX_N * 16) as u64;
 /// N = [`MAX_N`] (64 MiB at 2048²; a batch's complex field stays at or
 /// below 32 MiB there: one field a batch at 2048²); and the most storage
 /// buffers one pass binds, the multi-scale foreshortening's six (its
-/// batch's uniforms, statistics, the glass grid, the view, X Y Z, R G B).
+/// batch's uniforms, statistics, the glass grid, the view, X Y Z, R G B);
+/// and the residue pass's uniform array of a dispatch's patches (38 912
+/// bytes).
 pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), String> {
     if !compute_shaders {
         return Err("the adapter has no compute shaders".into());
@@ -46,6 +52,8 @@ pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), 
         ("max_storage_buffer_binding_size", limits.max_storage_buffer_binding_size, LARGEST_BINDING_BYTES),
         ("max_buffer_size", limits.max_buffer_size, LARGEST_BINDING_BYTES),
         ("max_storage_buffers_per_shader_stage", limits.max_storage_buffers_per_shader_stage as u64, 6),
+        // The residue's uniform array of a dispatch's patches.
+        ("max_uniform_buffer_binding_size", limits.max_uniform_buffer_binding_size as u64, RESIDUE_UNIFORM_BYTES),
     ];
     for (name, have, want) in need {
         if have < want {
@@ -323,6 +331,9 @@ mod tests {
         let five = wgpu::Limits { max_storage_buffers_per_shader_stage: 5, ..good.clone() };
         let e = check_limits(&five, true).unwrap_err();
         assert!(e.contains("max_storage_buffers_per_shader_stage is 5, the GPU PSFs need 6"), "{e}");
+        let uniform16k = wgpu::Limits { max_uniform_buffer_binding_size: 16 << 10, ..good.clone() };
+        let e = check_limits(&uniform16k, true).unwrap_err();
+        assert!(e.contains("max_uniform_buffer_binding_size is 16384, the GPU PSFs need 38912"), "{e}");
         let webgl = wgpu::Limits::downlevel_webgl2_defaults();
         assert!(check_limits(&webgl, true).is_err(), "WebGL2 limits cannot run the FFT");
     }
