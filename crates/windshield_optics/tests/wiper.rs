@@ -451,3 +451,31 @@ fn the_history_revision_changes_with_each_completed_stroke_only() {
     assert_eq!(changes, strokes, "a new revision for each change of the history, and only then");
     assert_ne!(copy.history_revision(), glass.history_revision(), "the clone kept the old one");
 }
+
+#[test]
+fn residue_is_present_exactly_where_the_accumulation_is_positive() {
+    // A clean system, mid-stroke (the stroke in progress across the sweep),
+    // parked after hours, and each wiper: the early-out test against the sum.
+    let mut wipers = both_wipers(11);
+    let mut checked = [0usize; 2];
+    let mut check = |w: &WiperSystem, label: &str| {
+        for k in 0..=400 {
+            let frac = -0.05 + 1.1 * k as f64 / 400.0;
+            for i in 0..w.wipers().len() {
+                let want = w.accumulation(i, frac) > 0.0;
+                assert_eq!(w.has_residue_at(i, frac), want, "{label}, wiper {i}, fraction {frac}");
+                checked[want as usize] += 1;
+            }
+        }
+    };
+    check(&wipers, "before any stroke");
+    wipers.set_mode(WiperMode::Low).expect("valid");
+    for step in 0..12 {
+        wipers.advance(0.37);
+        check(&wipers, &format!("step {step}"));
+    }
+    wipers.set_mode(WiperMode::Off).expect("valid");
+    wipers.advance(3600.0);
+    check(&wipers, "parked an hour");
+    assert!(checked[0] > 100 && checked[1] > 1000, "both answers were checked: {checked:?}");
+}

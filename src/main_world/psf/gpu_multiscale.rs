@@ -23,6 +23,7 @@ use crate::gpu::multiscale::gpu_directions;
 use crate::gpu::pending_edge::EdgeCopy;
 use crate::gpu::{AtlasSlot, BakeJob, GlareAtlas, GpuMultiScale, GpuResidue, GpuWork, MsItem, ParamStage, Seen};
 use crate::maths::glare_psf::{AtlasHandle, GlarePsf, ResidentSlot};
+use crate::settings::SourceSpectrumKind;
 use std::sync::Arc;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::MultiScale;
@@ -41,9 +42,24 @@ struct Planned {
     pitch_rad: f64,
 }
 
-fn plan(w: &WideGlare) -> Result<Planned, String> {
+/// Colour weights already worked out in a batch, by sample count and
+/// spectrum: a frame's sources share a few, and each takes the CIE tables'
+/// interpolation at every wavelength.
+type WeightsMemo = Vec<((u32, SourceSpectrumKind), Vec<(f64, [f64; 3])>)>;
+
+fn plan(w: &WideGlare, memo: &mut WeightsMemo) -> Result<Planned, String> {
     let (ms, band) = settings(w).map_err(|e| e.to_string())?;
-    let weights = band.as_ref().map(|b| colour_weights(b, w.spectrum));
+    let weights = band.as_ref().map(|b| {
+        let key = (w.spectral_samples, w.spectrum);
+        match memo.iter().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.clone(),
+            None => {
+                let v = colour_weights(b, w.spectrum);
+                memo.push((key, v.clone()));
+                v
+            }
+        }
+    });
     let view = w.view.validate().map_err(|e| e.to_string())?;
     // Seen along the ray the grid's pitch stretches by 1/cos θᵢ
     // (glass::oblique::foreshorten_glare).
@@ -179,7 +195,8 @@ pub(crate) fn resident_psfs(
     gpu: &GpuContext,
     atlas: &AtlasHandle,
 ) -> Result<Vec<Result<GlarePsf, String>>, String> {
-    let planned: Vec<Result<Planned, String>> = batch.iter().map(|(w, _)| plan(w)).collect();
+    let mut memo = WeightsMemo::new();
+    let planned: Vec<Result<Planned, String>> = batch.iter().map(|(w, _)| plan(w, &mut memo)).collect();
     let device = gpu.device();
     let recorded = gpu.scoped(|| {
         gpu.with_multiscale(|multiscale, residue, queue| {

@@ -429,6 +429,38 @@ impl WiperSystem {
         acc
     }
 
+    /// Whether `accumulation(w, frac) > 0`, found from the newest pass
+    /// that deposited: every term of the sum is `weight·g·m` with the chatter
+    /// `m ≥ 0.4`, so the sum is positive as soon as one term is (NaN counts
+    /// as residue, as the sum's `> 0` test did), and one chatter evaluation
+    /// usually settles it where the sum takes one a pass (about 70).
+    pub fn has_residue_at(&self, w: usize, frac: f64) -> bool {
+        let wiper = &self.wipers[w];
+        if !(0.0..=1.0).contains(&frac) {
+            return false;
+        }
+        let mut weight = 1.0;
+        if let Phase::Stroking(s) = self.phase
+            && s.has_passed(frac, s.fraction_at(self.time_s))
+        {
+            if s.deposit != 0.0 && !(s.deposit * self.chatter(wiper, &s, frac) <= 0.0) {
+                return true;
+            }
+            weight *= 1.0 - s.removal;
+        }
+        for s in self.history.iter().rev() {
+            if weight < NEGLIGIBLE_WEIGHT {
+                break;
+            }
+            let w_g = weight * s.deposit;
+            if w_g != 0.0 && !(w_g * self.chatter(wiper, s, frac) <= 0.0) {
+                return true;
+            }
+            weight *= 1.0 - s.removal;
+        }
+        false
+    }
+
     /// The residue `ρ_w` of wiper `w` at glass point `p` (metres), filtered
     /// radially over a sample pitch of `width_m`.
     pub fn residue(&self, w: usize, p: [f64; 2], width_m: f64) -> f64 {

@@ -193,7 +193,7 @@ impl WiperSystem {
             .filter_map(|(w, wiper)| {
                 let (r, frac) = wiper.arm.polar(center);
                 let on_blade = r >= wiper.blade.inner_m() && r <= wiper.blade.inner_m() + wiper.blade.length_m();
-                if !on_blade || !(0.0..=1.0).contains(&frac) || self.accumulation(w, frac) <= 0.0 {
+                if !on_blade || !self.has_residue_at(w, frac) {
                     return None;
                 }
                 let d = [center[0] - wiper.arm.pivot_m[0], center[1] - wiper.arm.pivot_m[1]];
@@ -212,24 +212,18 @@ impl WiperSystem {
         // a straight edge that misses the pivot the polar angle is
         // monotonic, so the fraction's extremes are at the corners (where
         // the edge crosses the window's cut the span exceeds half a sweep
-        // either way, and the patch has no table); the radius is sampled
-        // along the edges, since its least value may lie between corners.
+        // either way, and the patch has no table).
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        let (mut r_lo, mut r_hi) = (f64::INFINITY, f64::NEG_INFINITY);
         let h = 0.5 * size_m * (1.0 + 1e-3);
         for p in [[-h, -h], [h, -h], [-h, h], [h, h]] {
             let s = arm.polar([center[0] + p[0], center[1] + p[1]]).1;
             (lo, hi) = (lo.min(s), hi.max(s));
         }
-        for k in 0..=64 {
-            let t = -h + 2.0 * h * k as f64 / 64.0;
-            for p in [[t, -h], [t, h], [-h, t], [h, t]] {
-                let r = (center[0] + p[0] - arm.pivot_m[0]).hypot(center[1] + p[1] - arm.pivot_m[1]);
-                (r_lo, r_hi) = (r_lo.min(r), r_hi.max(r));
-            }
-        }
-        // Between boundary points r bows by (side/64)²/(8r) at most, far
-        // less than the sample's margin.
+        // The radius's range over the square, exactly: its point nearest
+        // the pivot (the pivot clamped into it) and its farthest corner.
+        let (cx, cy) = (center[0] - arm.pivot_m[0], center[1] - arm.pivot_m[1]);
+        let r_lo = (0f64.clamp(cx - h, cx + h)).hypot(0f64.clamp(cy - h, cy + h));
+        let r_hi = (cx.abs() + h).hypot(cy.abs() + h);
         let margin = size_m / n as f64;
         let r_range = [(r_lo - margin).max(0.0), r_hi + margin];
         let (r_center, center_frac) = arm.polar(center);
@@ -537,7 +531,7 @@ mod tests {
     /// over a grid of patch centres and sizes on the glass, both wipers,
     /// the corners' range holds every sampled fraction and is no wider.
     #[test]
-    fn the_sweep_range_at_the_corners_bounds_the_whole_edge() {
+    fn the_sweep_and_radius_ranges_bound_the_whole_patch() {
         let system = WiperSystem::night_after_rain(3);
         let [gw, gh] = system.glass_size_m();
         let mut checked = 0;
@@ -549,13 +543,31 @@ mod tests {
                 let arm = &system.wipers[w].arm;
                 let h = 0.5 * size_m * (1.0 + 1e-3);
                 let (mut lo_f, mut hi_f) = (f64::INFINITY, f64::NEG_INFINITY);
+                let (mut r_lo_f, mut r_hi_f) = (f64::INFINITY, f64::NEG_INFINITY);
                 for k in 0..=1024 {
                     let t = -h + 2.0 * h * k as f64 / 1024.0;
                     for p in [[t, -h], [t, h], [-h, t], [h, t]] {
-                        let s = arm.polar([center[0] + p[0], center[1] + p[1]]).1;
+                        let (r, s) = arm.polar([center[0] + p[0], center[1] + p[1]]);
                         (lo_f, hi_f) = (lo_f.min(s), hi_f.max(s));
+                        (r_lo_f, r_hi_f) = (r_lo_f.min(r), r_hi_f.max(r));
                     }
                 }
+                // The radius's range holds the edges' (the pivot lies outside
+                // a patch with a table, so the nearest point is on an edge),
+                // one sample's margin wider and no more: the sampled least
+                // radius lies above the exact one by the arc's bow between
+                // samples, (2h/1024)²/(8r).
+                let margin = size_m / 256.0;
+                let bow = (2.0 * h / 1024.0).powi(2) / (8.0 * r_lo_f) + 1e-12;
+                let [r0, r1] = span.r_range;
+                assert!(
+                    r0 <= (r_lo_f - margin).max(0.0) + 1e-12 && r0 >= r_lo_f - margin - bow,
+                    "wiper {w} at {center:?}: radii from {r0} against {r_lo_f} − {margin}"
+                );
+                assert!(
+                    (r1 - (r_hi_f + margin)).abs() <= 1e-12,
+                    "wiper {w} at {center:?}: radii to {r1} against {r_hi_f}"
+                );
                 let tol = 1e-12 * (hi - span.lo).max(1e-9);
                 assert!(
                     span.lo <= lo_f + tol && hi >= hi_f - tol,
