@@ -186,7 +186,7 @@ fn uniform_structs_match_their_rust_mirrors() {
     check(
         "MaskParams",
         size_of::<MaskParams>(),
-        &fields!(MaskParams: n, offset, _pad0, _pad1, a_hi, a_lo, b_hi, b_lo, d_hi, d_lo, _pad2, _pad3),
+        &fields!(MaskParams: n, offset, source_offset, _pad1, a_hi, a_lo, b_hi, b_lo, d_hi, d_lo, _pad2, _pad3),
     );
     check(
         "GlareInstance",

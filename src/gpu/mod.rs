@@ -12,7 +12,9 @@
 //!   to the glare along the ray ([`GpuMultiScale`]).
 //! - [`pending_edge`]: a PSF's edge and peak read back without a wait ([`PendingEdge`]).
 //! - [`residue`]: a micro patch's transmittance from the wiper state
-//!   ([`GpuResidue`]), the same residue as the optics crate's CPU patch.
+//!   ([`GpuResidue`]), the same residue as the optics crate's CPU patch; a
+//!   frame's patches ([`PatchJob`]) and masks ([`PupilJob`]) by the same
+//!   passes, their uniforms made by `residue_params`.
 //! - [`glare_atlas`]: the drawn glare PSFs in texture arrays on the GPU,
 //!   one recycled slot per PSF ([`GlareAtlas`]).
 //! - [`glare_bake`]: PSFs on the GPU baked into their atlas slots there
