@@ -39,6 +39,7 @@ pub mod kernels;
 pub mod multiscale;
 mod multiscale_item;
 mod multiscale_params;
+mod multiscale_plan;
 pub mod param_stage;
 pub mod params;
 pub mod pending_edge;

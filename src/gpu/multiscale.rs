@@ -2,7 +2,7 @@
 //! (`windshield_optics::multiscale`) on the GPU, from the wiper state to
 //! the glare seen through the raked glass, with nothing read back: the
 //! residue patches come from [`GpuResidue`], level 0's transform from
-//! [`GpuFft2`], the streak rows' from [`GpuLineFft`], and `multiscale.wgsl`
+//! [`GpuFft2`](super::GpuFft2), the streak rows' from [`GpuLineFft`](super::GpuLineFft), and `multiscale.wgsl`
 //! does the rest (its header lists the passes).
 //!
 //! What it computes is the CPU's definition for the glare from the pupil's
@@ -24,11 +24,10 @@
 //! PSF records alone is its uniforms' copies.
 
 use super::bind_cache::BindCache;
-use super::fft::GpuFft2;
-use super::fft_mixed::{GpuLineFft, LineLayout};
 use super::kernels::{GpuKernels, Kernel};
 pub use super::multiscale_item::{MAX_WAVELENGTHS, MsItem, Seen, gpu_directions};
 use super::multiscale_item::{Prepared, Shape, prepare};
+use super::multiscale_plan::{Plan, STATS, make_plan};
 use super::param_stage::ParamStage;
 use super::params::MsParams;
 use super::pending_edge::EdgeCopy;
@@ -38,9 +37,6 @@ use super::work::GpuWork;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::MultiScale;
 use windshield_optics::wiper::WiperSystem;
-
-/// Slots of a PSF's statistics (`multiscale.wgsl` names them).
-const STATS: usize = 16;
 
 /// Most PSFs one batch's passes run.
 pub const MAX_MS_BATCH: usize = 16;
@@ -74,31 +70,6 @@ pub struct GpuGlare {
     pub glare_fraction: f32,
     /// The brightest glare in the outer tenth of the reach over the brightest.
     pub edge_over_peak: f32,
-}
-
-/// Buffers and plans of one [`Shape`] for `capacity` PSFs, each PSF's part
-/// after the one before (`multiscale.wgsl`'s header gives the strides).
-struct Plan {
-    shape: Shape,
-    capacity: usize,
-    fft0: GpuFft2,
-    params: wgpu::Buffer,
-    stats: wgpu::Buffer,
-    lambdas: wgpu::Buffer,
-    /// The residue rows, every PSF's directions one block after another,
-    /// then every PSF's level-0 patch.
-    patches: wgpu::Buffer,
-    rows_a: wgpu::Buffer,
-    rows_b: wgpu::Buffer,
-    row_fft: Option<GpuLineFft>,
-    column_fft: Option<GpuLineFft>,
-    row_half: wgpu::Buffer,
-    energy0: wgpu::Buffer,
-    energy_rows: wgpu::Buffer,
-    glass: wgpu::Buffer,
-    view: wgpu::Buffer,
-    xyz_glass: wgpu::Buffer,
-    rgb_view: wgpu::Buffer,
 }
 
 /// One PSF of a recorded chunk.
@@ -218,72 +189,6 @@ impl GpuMultiScale {
         self.plans.push(plan);
         Ok(self.plans.len() - 1)
     }
-}
-
-/// Buffers and FFT plans for `capacity` PSFs of `shape`.
-fn make_plan(k: &GpuKernels, shape: Shape, capacity: usize) -> Result<Plan, String> {
-    use wgpu::BufferUsages as U;
-    let Shape { n0, out_n, m, k: rows, dirs } = shape;
-    let row_samples = (m * rows * dirs).max(1) * capacity;
-    // The patches: every PSF's rows, then every PSF's level 0.
-    let patch_samples = row_samples + n0 * n0 * capacity;
-    let limit = k.device().limits().max_storage_buffer_binding_size;
-    if (patch_samples * 8) as u64 > limit {
-        return Err(format!(
-            "{capacity} × ({dirs} × {rows} rows of {m} samples and {n0}² more) exceed the device's storage binding \
-             limit {limit}"
-        ));
-    }
-    let fft0 = GpuFft2::new_batched_resident(k, n0, capacity)?;
-    let rows_a = k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:rows_a");
-    let rows_b = k.buffer(row_samples * 8, U::STORAGE, "windshield:multiscale:rows_b");
-    let (row_fft, column_fft) = if dirs == 0 {
-        (None, None)
-    } else {
-        let block = m * rows * dirs;
-        let along_layout = LineLayout {
-            n: m,
-            lines: rows * dirs,
-            line_stride: m,
-            elem_stride: 1,
-            batches: capacity,
-            batch_stride: block,
-        };
-        let along = GpuLineFft::new(k, along_layout, &rows_a, &rows_b)?;
-        let (first, second) = if along.ends_in_second() { (&rows_b, &rows_a) } else { (&rows_a, &rows_b) };
-        // The columns of every PSF's every direction's block of rows, a batch each.
-        let layout = LineLayout {
-            n: rows,
-            lines: m,
-            line_stride: 1,
-            elem_stride: m,
-            batches: dirs * capacity,
-            batch_stride: m * rows,
-        };
-        (Some(along), Some(GpuLineFft::new(k, layout, first, second)?))
-    };
-    let f32_buffer = |len: usize, label| k.buffer(len.max(1) * 4, U::STORAGE | U::COPY_SRC | U::COPY_DST, label);
-    let grid = out_n * out_n * capacity;
-    Ok(Plan {
-        shape,
-        capacity,
-        fft0,
-        params: k.buffer(capacity * size_of::<MsParams>(), U::STORAGE | U::COPY_DST, "windshield:multiscale:params"),
-        stats: f32_buffer(capacity * STATS, "windshield:multiscale:stats"),
-        lambdas: k.buffer(capacity * MAX_WAVELENGTHS * 32, U::STORAGE | U::COPY_DST, "windshield:multiscale:lambdas"),
-        patches: k.buffer(patch_samples * 8, U::STORAGE, "windshield:multiscale:patches"),
-        rows_a,
-        rows_b,
-        row_fft,
-        column_fft,
-        row_half: k.buffer(rows.max(1) * capacity * 8, U::STORAGE | U::COPY_DST, "windshield:multiscale:row_half"),
-        energy0: f32_buffer(n0 * n0 * capacity, "windshield:multiscale:energy0"),
-        energy_rows: f32_buffer(row_samples, "windshield:multiscale:energy_rows"),
-        glass: f32_buffer(grid, "windshield:multiscale:glass"),
-        view: f32_buffer(grid, "windshield:multiscale:view"),
-        xyz_glass: f32_buffer(4 * grid, "windshield:multiscale:xyz_glass"),
-        rgb_view: f32_buffer(3 * grid, "windshield:multiscale:rgb_view"),
-    })
 }
 
 impl GpuMultiScale {

@@ -13,6 +13,11 @@
 //!   (the patch times the pupil, foreshortened: [`GpuResidue::encode_pupil_mask`])
 //!   one [`MaskParams`] (48 bytes).
 //!
+//! A frame's patches of every PSF run in the same two passes
+//! ([`GpuResidue::encode_patches`]) and its masks in one
+//! ([`GpuResidue::encode_pupils`]): workgroup z names the patch, whose
+//! uniform is one element of a uniform array ([`UNIFORM_BATCH`] a dispatch).
+//!
 //! f32 holds 24 bits, and a sample's radius (about 0.5 m, the profile read
 //! at a fraction of its 1 µm cells) needs about 40. So nothing here is sent
 //! as a large number: the centre's cell coordinate goes as an integer and a
