@@ -333,7 +333,6 @@ impl GpuMultiScale {
         // Every PSF's patches by the same two passes: level 0 after all
         // the rows, each's rows in its blocks; then level 0 times the pupil
         // into each's slot of the transform's buffer.
-        let level0_at = plan.capacity * (dirs * k * m).max(1);
         let mut jobs = Vec::with_capacity(count * (1 + dirs));
         for (slot, ((_, p), work)) in chunk.iter().zip(&mut works).enumerate() {
             let bytes = (slot * MAX_WAVELENGTHS * 32) as u64;
@@ -345,14 +344,14 @@ impl GpuMultiScale {
                 wavelength_m: p.wavelength_m,
                 out_offset,
             };
-            jobs.push(job(&p.level0, level0_at + slot * n0 * n0));
+            jobs.push(job(&p.level0, plan.level0_patch_at(slot)));
             for (d, layout) in p.rows.iter().enumerate() {
                 jobs.push(job(layout, ((slot * dirs + d) * k) * m));
             }
         }
         shared += residue.encode_patches(queue, stage, encoder, &jobs, Some(&plan.patches))?;
         let pupils: Vec<PupilJob> = (0..count)
-            .map(|slot| PupilJob { view: ObliqueView::NORMAL, source_offset: level0_at + slot * n0 * n0, slot })
+            .map(|slot| PupilJob { view: ObliqueView::NORMAL, source_offset: plan.level0_patch_at(slot), slot })
             .collect();
         shared += residue.encode_pupils(stage, encoder, n0, Some(&plan.patches), &pupils, plan.fft0.data())?;
         let kernels = &self.kernels;

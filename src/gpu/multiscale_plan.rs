@@ -36,6 +36,15 @@ pub(super) struct Plan {
     pub(super) rgb_view: wgpu::Buffer,
 }
 
+impl Plan {
+    /// The first sample of PSF `slot`'s level-0 patch in [`Plan::patches`],
+    /// after every PSF's rows.
+    pub(super) fn level0_patch_at(&self, slot: usize) -> usize {
+        let Shape { n0, m, k, dirs, .. } = self.shape;
+        self.capacity * (m * k * dirs).max(1) + slot * n0 * n0
+    }
+}
+
 /// Buffers and FFT plans for `capacity` PSFs of `shape`.
 pub(super) fn make_plan(k: &GpuKernels, shape: Shape, capacity: usize) -> Result<Plan, String> {
     use wgpu::BufferUsages as U;

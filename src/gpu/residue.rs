@@ -169,11 +169,7 @@ impl GpuResidue {
     pub fn sync(&mut self, queue: &wgpu::Queue, wipers: &WiperSystem) -> Result<u64, String> {
         use wgpu::BufferUsages as U;
         let mut bytes = 0u64;
-        let same_blades = self.blades.as_ref().is_some_and(|(_, kept, _)| {
-            kept.len() == wipers.wipers().len()
-                && kept.iter().zip(wipers.wipers()).all(|(k, w)| k.shares_tables_with(&w.blade))
-        });
-        if !same_blades {
+        if !self.holds_blades_of(wipers) {
             let mut cells: Vec<f32> = Vec::new();
             let mut offsets = Vec::new();
             for w in wipers.wipers() {
@@ -239,11 +235,17 @@ impl GpuResidue {
     /// holds (the same blades, the same stroke history): patches of such
     /// systems run in the same passes.
     fn holds_state_of(&self, wipers: &WiperSystem) -> bool {
-        let same_blades = self.blades.as_ref().is_some_and(|(_, kept, _)| {
+        self.holds_blades_of(wipers)
+            && self.chatter.as_ref().is_some_and(|(_, _, kept)| *kept == wipers.history_revision())
+    }
+
+    /// Whether the uploaded cell means are `wipers`' blades' (their tables
+    /// shared: the same blades, or a clone's).
+    fn holds_blades_of(&self, wipers: &WiperSystem) -> bool {
+        self.blades.as_ref().is_some_and(|(_, kept, _)| {
             kept.len() == wipers.wipers().len()
                 && kept.iter().zip(wipers.wipers()).all(|(k, w)| k.shares_tables_with(&w.blade))
-        });
-        same_blades && self.chatter.as_ref().is_some_and(|(_, _, kept)| *kept == wipers.history_revision())
+        })
     }
 
     /// Records `layout`'s transmittance (with `film`'s phase at
@@ -365,12 +367,9 @@ impl GpuResidue {
     ) -> Result<GpuWork, String> {
         use wgpu::BufferUsages as U;
         let end = patches.iter().map(|p| p.out_offset as usize + (p.n_along * p.rows) as usize).max().unwrap_or(0);
+        // A target's own size was checked by encode_patches, before anything
+        // was recorded.
         let limit = self.kernels.device().limits().max_storage_buffer_binding_size as u64;
-        if let Some(buffer) = target
-            && (end * 8) as u64 > buffer.size().min(limit)
-        {
-            return Err(format!("patch samples 0..{end} overrun a target of {} bytes", buffer.size()));
-        }
         if (end * 8) as u64 > limit {
             return Err(format!("patch samples 0..{end} exceed the device's storage binding limit {limit}"));
         }
@@ -379,20 +378,17 @@ impl GpuResidue {
             self.out = Some((b, end));
             self.binds.clear();
         }
+        let chunks = patches.len().div_ceil(UNIFORM_BATCH);
+        grow_uniforms::<ResidueParams>(&self.kernels, &mut self.params, chunks, "windshield:residue:params");
+        let (Some((blade_buffer, _, _)), Some((chatter_buffer, _, _))) = (&self.blades, &self.chatter) else {
+            return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
+        };
+        let out = match target {
+            Some(buffer) => buffer,
+            None => &self.out.as_ref().expect("made above").0,
+        };
         let mut work = GpuWork::default();
-        for (c, chunk) in patches.chunks(UNIFORM_BATCH).enumerate() {
-            if self.params.len() <= c {
-                let size = UNIFORM_BATCH * std::mem::size_of::<ResidueParams>();
-                self.params.push(self.kernels.buffer(size, U::UNIFORM | U::COPY_DST, "windshield:residue:params"));
-            }
-            let (Some((blade_buffer, _, _)), Some((chatter_buffer, _, _))) = (&self.blades, &self.chatter) else {
-                return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
-            };
-            let out = match target {
-                Some(buffer) => buffer,
-                None => &self.out.as_ref().expect("made above").0,
-            };
-            let params = &self.params[c];
+        for (chunk, params) in patches.chunks(UNIFORM_BATCH).zip(&self.params) {
             stage.write(encoder, params, 0, bytemuck::cast_slice(chunk))?;
             let k = &self.kernels;
             let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
@@ -489,7 +485,6 @@ impl GpuResidue {
         jobs: &[PupilJob],
         target: &wgpu::Buffer,
     ) -> Result<GpuWork, String> {
-        use wgpu::BufferUsages as U;
         if !(2..=2048).contains(&n) {
             return Err(format!("n = {n} is invalid: must be 2 to 2048"));
         }
@@ -520,14 +515,10 @@ impl GpuResidue {
             }
             params.push(mask_params(n, job.view, job.source_offset, job.slot)?);
         }
+        let chunks = params.len().div_ceil(UNIFORM_BATCH);
+        grow_uniforms::<MaskParams>(&self.kernels, &mut self.mask_params, chunks, "windshield:residue:mask_params");
         let mut work = GpuWork::default();
-        for (c, chunk) in params.chunks(UNIFORM_BATCH).enumerate() {
-            if self.mask_params.len() <= c {
-                let size = UNIFORM_BATCH * std::mem::size_of::<MaskParams>();
-                let usage = U::UNIFORM | U::COPY_DST;
-                self.mask_params.push(self.kernels.buffer(size, usage, "windshield:residue:mask_params"));
-            }
-            let uniforms = &self.mask_params[c];
+        for (chunk, uniforms) in params.chunks(UNIFORM_BATCH).zip(&self.mask_params) {
             stage.write(encoder, uniforms, 0, bytemuck::cast_slice(chunk))?;
             let k = &self.kernels;
             let pipeline = k.compute(Kernel::PupilForeshorten);
@@ -572,5 +563,14 @@ impl GpuResidue {
         stage.submit(queue, [encoder.finish()]);
         let raw = read_back(&device, readback)?;
         Ok(bytemuck::pod_collect_to_vec(&raw))
+    }
+}
+
+/// Grows `buffers` to `count` uniform buffers of [`UNIFORM_BATCH`] `T`s each
+/// (one a dispatch of a batch), kept for the next batch.
+fn grow_uniforms<T>(kernels: &GpuKernels, buffers: &mut Vec<wgpu::Buffer>, count: usize, label: &str) {
+    use wgpu::BufferUsages as U;
+    while buffers.len() < count {
+        buffers.push(kernels.buffer(UNIFORM_BATCH * std::mem::size_of::<T>(), U::UNIFORM | U::COPY_DST, label));
     }
 }
