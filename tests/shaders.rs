@@ -118,6 +118,10 @@ fn uniform_structs_match_their_rust_mirrors() {
             eye_min_r2,
             source_xyz,
             eye,
+            lambda_base,
+            _pad0,
+            _pad1,
+            _pad2,
             dir
         ),
     );

@@ -335,6 +335,12 @@ struct MsParams {
     // the source's colour. 1: the eye's glare is added.
     source_xyz: vec3<f32>,
     eye: u32,
+    // Where this PSF's wavelengths start in the batch's table (vec4s: two
+    // a wavelength), the batch's written back to back in one copy.
+    lambda_base: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
     // Each streak direction, glass (u, v), in x and y.
     dir: array<vec4<f32>, 4>,
 }

@@ -321,7 +321,17 @@ impl GpuMultiScale {
         let Shape { n0, out_n, m, k, dirs } = shape;
         let count = chunk.len();
         let mut works = vec![GpuWork::default(); count];
-        let params: Vec<MsParams> = chunk.iter().map(|(_, p)| p.params).collect();
+        // The chunk's wavelengths back to back in one write, each PSF told
+        // where its own start.
+        let mut lambdas: Vec<[f32; 4]> = Vec::new();
+        let params: Vec<MsParams> = chunk
+            .iter()
+            .map(|(_, p)| {
+                let params = MsParams { lambda_base: lambdas.len() as u32, ..p.params };
+                lambdas.extend_from_slice(&p.lambdas);
+                params
+            })
+            .collect();
         let mut shared = GpuWork {
             upload_bytes: stage.write(encoder, &plan.params, 0, bytemuck::cast_slice(&params))?,
             ..GpuWork::default()
@@ -334,9 +344,8 @@ impl GpuMultiScale {
         // the rows, each's rows in its blocks; then level 0 times the pupil
         // into each's slot of the transform's buffer.
         let mut jobs = Vec::with_capacity(count * (1 + dirs));
-        for (slot, ((_, p), work)) in chunk.iter().zip(&mut works).enumerate() {
-            let bytes = (slot * MAX_WAVELENGTHS * 32) as u64;
-            work.upload_bytes += stage.write(encoder, &plan.lambdas, bytes, bytemuck::cast_slice(&p.lambdas))?;
+        shared.upload_bytes += stage.write(encoder, &plan.lambdas, 0, bytemuck::cast_slice(&lambdas))?;
+        for (slot, (_, p)) in chunk.iter().enumerate() {
             let job = |layout, out_offset| PatchJob {
                 wipers: p.wipers,
                 layout,

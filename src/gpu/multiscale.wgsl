@@ -21,7 +21,7 @@
 // where a pass also spans them), each PSF reads its own MsParams, and each
 // buffer holds the batch's PSFs one after another (PSF b's level 0 at
 // sample b·n0², its statistics at b·16, its drawn grids at b·out_n², its
-// rows at b·dirs·k·m, its row chords at b·k, its wavelengths at b·2·64).
+// rows at b·dirs·k·m, its row chords at b·k; its wavelengths from its lambda_base).
 // A batch of one is the single PSF.
 
 @group(0) @binding(0) var<storage, read> msps: array<MsParams>;
@@ -56,8 +56,6 @@ var<workgroup> red: array<vec4<f32>, 256>;
 
 // Slots of a PSF's statistics (STATS in multiscale.rs).
 const STATS: u32 = 16u;
-// Most wavelengths a colour PSF rescales (MAX_WAVELENGTHS in multiscale.rs).
-const MAX_WAVELENGTHS: u32 = 64u;
 
 // First statistics slot of this invocation's PSF.
 fn st() -> u32 {
@@ -402,7 +400,7 @@ fn ms_rescale(@builtin(global_invocation_id) id: vec3<u32>) {
     var acc = vec3<f32>(0.0);
     for (var w = 0u; w < msps[pb].wavelengths; w++) {
         // Per wavelength: (s_hi, s_lo, s, 0), then its X, Y, Z weights.
-        let at = 2u * (pb * MAX_WAVELENGTHS + w);
+        let at = msps[pb].lambda_base + 2u * w;
         let l = lambdas[at];
         let weights = lambdas[at + 1u].xyz;
         let py = rescaled_position(id.y, l.x, l.y);

@@ -419,6 +419,12 @@ pub struct MsParams {
     pub source_xyz: [f32; 3],
     /// 1: the eye's glare is added.
     pub eye: u32,
+    /// Where this PSF's wavelengths start in its batch's table, in
+    /// `vec4<f32>`s (two a wavelength): a batch's are one write.
+    pub lambda_base: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
     /// Each streak direction, glass (u, v), then two unused.
     pub dir: [[f32; 4]; 4],
 }

@@ -354,12 +354,16 @@ impl PsfJob {
             .zip(gpu_errors)
             .map(|(((job, prepared), done), gpu_error)| match done {
                 Some(Ok(mut psf)) => {
-                    let t = CpuSpan::start();
-                    if !psf.is_resident() {
-                        psf.texture = Some(Arc::new(psf_texture(&psf)));
-                    }
                     psf.compute_s = share;
-                    psf.cpu_s = cpu_share + t.elapsed_s() as f32;
+                    psf.cpu_s = cpu_share;
+                    // A resident PSF has no texture to make: no clock is read
+                    // for it (a thread clock is a system call, about 1.5 µs
+                    // here, two a PSF were 5 % of a frame's batch).
+                    if !psf.is_resident() {
+                        let t = CpuSpan::start();
+                        psf.texture = Some(Arc::new(psf_texture(&psf)));
+                        psf.cpu_s += t.elapsed_s() as f32;
+                    }
                     Ok(psf)
                 }
                 _ => {
