@@ -14,8 +14,10 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/bevy_windshield_diffractio
 bench=${BENCH:-}
 [[ -n "$bench" ]] || bench=$(cargo bench --features test-utils --bench moving_sources --no-run 2>&1 |
   sed -n 's/.*Executable .*(\(.*moving_sources-[0-9a-f]*\))/\1/p' | tail -1)
-data="$(mktemp -d)"
-trap 'rm -rf "$data"; kill "$pid" 2>/dev/null || true' EXIT
+# KEEP=dir keeps the recording and its stacks there.
+data="${KEEP:-$(mktemp -d)}"
+mkdir -p "$data"
+trap '[[ -n "${KEEP:-}" ]] || rm -rf "$data"; kill "$pid" 2>/dev/null || true' EXIT
 ONLY="${ONLY:-balanced/Gpu/AtlasPass}" FRAMES="${FRAMES:-60}" "$bench" --bench >"$data/bench.txt" 2>&1 &
 pid=$!
 sleep "${WARM_S:-45}"

@@ -7,6 +7,7 @@
 
 use super::fft::{GpuFft2, twiddles};
 use super::kernels::{GpuKernels, Kernel};
+use super::param_stage::ParamStage;
 use super::params::{PsfParams, SpectralWeight};
 use super::readback::{f32s, read_back};
 use super::timestamps::{PassTimes, PsfPass, Timestamps};
@@ -73,6 +74,7 @@ impl Masks<'_> {
 }
 
 /// What one run computes: every mask's intensity, or one mask's spectral XYZ.
+#[derive(Clone, Copy)]
 enum Output<'a> {
     Intensity,
     Spectral(&'a [SpectralWeight]),
@@ -190,25 +192,6 @@ impl GpuPsf {
         self.intensities(queue, Masks::OnDevice(count), pitch_m, wavelength_m, distance_m, with_chirp)
     }
 
-    /// [`GpuPsf::psf_batch_on_device_blocking`] with the intensities left
-    /// on the GPU, in [`GpuPsf::intensity_buffer`] (mask b's from sample
-    /// b·N²): submitted, nothing read back, nothing waited for. Work
-    /// submitted later on the same queue sees them; the plan's next run
-    /// overwrites them. Its passes are not timed (reading the times would
-    /// be a readback).
-    pub fn psf_batch_on_device_resident(
-        &self,
-        queue: &wgpu::Queue,
-        count: usize,
-        pitch_m: f64,
-        wavelength_m: f64,
-        distance_m: f64,
-        with_chirp: bool,
-    ) -> Result<(), String> {
-        self.run(queue, Masks::OnDevice(count), pitch_m, wavelength_m, distance_m, with_chirp, Output::Resident)
-            .map(|_| ())
-    }
-
     /// The buffer the intensities are written to: f32, N² per mask, the
     /// source's direction at index ⌊N/2⌋ of each, scaled as
     /// [`GpuPsf::psf_blocking`] returns them.
@@ -303,32 +286,68 @@ impl GpuPsf {
         Ok(())
     }
 
+    /// [`GpuPsf::psf_batch_on_device_blocking`] with the intensities left
+    /// on the GPU, in [`GpuPsf::intensity_buffer`] (mask b's from sample
+    /// b·N²), recorded into `encoder` with its chirp table and parameters
+    /// staged in `stage`, for a submission the caller makes
+    /// ([`ParamStage::submit`]): masks made on the GPU, their transform and
+    /// their bake then share one submission, and nothing is read back or
+    /// waited for. Work recorded after it sees the intensities; the plan's
+    /// next run overwrites them. Its passes are not timed (reading the
+    /// times would be a readback). Returns what it asks of the bus.
     #[allow(clippy::too_many_arguments)]
-    fn run(
+    pub fn encode_on_device_resident(
         &self,
-        queue: &wgpu::Queue,
+        stage: &mut ParamStage,
+        encoder: &mut wgpu::CommandEncoder,
+        count: usize,
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+    ) -> Result<GpuWork, String> {
+        let masks = Masks::OnDevice(count);
+        self.check(masks, pitch_m, wavelength_m, distance_m)?;
+        let mut write = |encoder: &mut wgpu::CommandEncoder, dst: &wgpu::Buffer, at: u64, bytes: &[u8]| {
+            stage.write(encoder, dst, at, bytes).map(|_| ())
+        };
+        let (_, bytes) =
+            self.record(encoder, &mut write, masks, pitch_m, wavelength_m, distance_m, with_chirp, Output::Resident)?;
+        let work = GpuWork { readbacks: 0, upload_bytes: bytes, dispatches: 2 + self.fft.dispatches() };
+        self.last_work.set(work);
+        Ok(work)
+    }
+
+    /// Records a run's passes into `encoder`, every table and parameter
+    /// written through `write` before them (a queue write, which lands
+    /// when the submission starts, or a staged copy ordered with them).
+    /// Returns the spectral buffers where the output is spectral, and the
+    /// bytes written.
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        write: &mut dyn FnMut(&mut wgpu::CommandEncoder, &wgpu::Buffer, u64, &[u8]) -> Result<(), String>,
         masks: Masks,
         pitch_m: f64,
         wavelength_m: f64,
         distance_m: f64,
         with_chirp: bool,
         output: Output,
-    ) -> Result<Vec<u8>, String> {
-        self.check(masks, pitch_m, wavelength_m, distance_m)?;
+    ) -> Result<(Option<&SpectralBuffers>, u64), String> {
         let (n, count) = (self.n(), masks.count());
-        let device = self.kernels.device();
         let alpha = if with_chirp { pitch_m * pitch_m / (wavelength_m * distance_m) } else { 0.0 };
         let mut table = Vec::new();
         windshield_optics::chirp::axis_chirp::<f32>(n, alpha, &mut table);
         let table: Vec<[f32; 2]> = table.iter().map(|z| [z.re, z.im]).collect();
-        let mut mask_bytes = 0;
+        let mut bytes = 0;
         if let Masks::Upload(masks) = masks {
             for (b, mask) in masks.iter().enumerate() {
-                queue.write_buffer(&self.mask, (b * n * n * 8) as u64, bytemuck::cast_slice(mask));
+                write(encoder, &self.mask, (b * n * n * 8) as u64, bytemuck::cast_slice(mask))?;
             }
-            mask_bytes = count * n * n * 8;
+            bytes += count * n * n * 8;
         }
-        queue.write_buffer(&self.chirp, 0, bytemuck::cast_slice(&table));
+        write(encoder, &self.chirp, 0, bytemuck::cast_slice(&table))?;
         let wavelengths = match output {
             Output::Spectral(rows) => rows.len() as u32,
             Output::Intensity | Output::Resident => 0,
@@ -340,7 +359,8 @@ impl GpuPsf {
             wavelengths,
             _pad0: 0,
         };
-        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        write(encoder, &self.params, 0, bytemuck::bytes_of(&params))?;
+        bytes += table.len() * 8 + std::mem::size_of::<PsfParams>();
         let k = &self.kernels;
         let (chirp, intensity) = (k.compute(Kernel::PsfChirp), k.compute(Kernel::PsfIntensity));
         let data = self.fft.data();
@@ -357,10 +377,7 @@ impl GpuPsf {
         );
         let int1 = k.bind_buffers(&intensity.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
         let groups = (n as u32).div_ceil(16);
-        let mut encoder =
-            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
-        let resident = matches!(output, Output::Resident);
-        let stamps = self.timer.as_ref().map(|t| &t.stamps).filter(|_| !resident);
+        let stamps = self.stamps(output);
         let pass2d = |encoder: &mut wgpu::CommandEncoder,
                       label,
                       pipeline: &wgpu::ComputePipeline,
@@ -376,13 +393,14 @@ impl GpuPsf {
             pass.dispatch_workgroups(groups, groups, layers);
         };
         let c = count as u32;
-        pass2d(&mut encoder, "windshield:psf:chirp_pass", chirp, [&chirp0, &chirp1], Some(PsfPass::Chirp), c);
-        self.fft.encode_batch(&mut encoder, stamps.map(|t| (t, PsfPass::Rows.pair())), count);
-        pass2d(&mut encoder, "windshield:psf:intensity_pass", intensity, [&int0, &int1], Some(PsfPass::Intensity), c);
+        pass2d(encoder, "windshield:psf:chirp_pass", chirp, [&chirp0, &chirp1], Some(PsfPass::Chirp), c);
+        self.fft.encode_batch(encoder, stamps.map(|t| (t, PsfPass::Rows.pair())), count);
+        pass2d(encoder, "windshield:psf:intensity_pass", intensity, [&int0, &int1], Some(PsfPass::Intensity), c);
         let spectral_buffers = match output {
             Output::Spectral(rows) => {
                 let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n));
-                queue.write_buffer(&b.weights, 0, bytemuck::cast_slice(rows));
+                write(encoder, &b.weights, 0, bytemuck::cast_slice(rows))?;
+                bytes += std::mem::size_of_val(rows);
                 let p = k.compute(Kernel::PsfSpectral);
                 let g0 = k.bind_buffers(
                     &p.get_bind_group_layout(0),
@@ -390,7 +408,7 @@ impl GpuPsf {
                     &[(5, &self.intensity), (6, &b.weights), (7, &b.xyz)],
                 );
                 let g1 = k.bind_buffers(&p.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
-                pass2d(&mut encoder, "windshield:psf:spectral_pass", p, [&g0, &g1], None, 1);
+                pass2d(encoder, "windshield:psf:spectral_pass", p, [&g0, &g1], None, 1);
                 encoder.copy_buffer_to_buffer(&b.xyz, 0, &b.readback, 0, (n * n * 16) as u64);
                 Some(b)
             }
@@ -400,18 +418,43 @@ impl GpuPsf {
             }
             Output::Resident => None,
         };
-        if let Some(t) = stamps {
+        Ok((spectral_buffers, bytes as u64))
+    }
+
+    /// The timestamp queries a run writes: none where its output stays on
+    /// the GPU (reading the times would be a readback).
+    fn stamps(&self, output: Output) -> Option<&Timestamps> {
+        self.timer.as_ref().map(|t| &t.stamps).filter(|_| !matches!(output, Output::Resident))
+    }
+
+    /// Records, submits and reads back a run whose output comes to the CPU
+    /// (intensities or spectral XYZ).
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        queue: &wgpu::Queue,
+        masks: Masks,
+        pitch_m: f64,
+        wavelength_m: f64,
+        distance_m: f64,
+        with_chirp: bool,
+        output: Output,
+    ) -> Result<Vec<u8>, String> {
+        self.check(masks, pitch_m, wavelength_m, distance_m)?;
+        let (n, count) = (self.n(), masks.count());
+        let device = self.kernels.device();
+        let mut encoder =
+            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf") });
+        let mut write = |_: &mut wgpu::CommandEncoder, dst: &wgpu::Buffer, at: u64, bytes: &[u8]| {
+            queue.write_buffer(dst, at, bytes);
+            Ok(())
+        };
+        let (spectral_buffers, bytes) =
+            self.record(&mut encoder, &mut write, masks, pitch_m, wavelength_m, distance_m, with_chirp, output)?;
+        if let Some(t) = self.stamps(output) {
             t.resolve(&mut encoder);
         }
         queue.submit([encoder.finish()]);
-        if resident {
-            self.last_work.set(GpuWork {
-                readbacks: 0,
-                upload_bytes: (table.len() * 8 + std::mem::size_of::<PsfParams>()) as u64,
-                dispatches: 2 + self.fft.dispatches(),
-            });
-            return Ok(Vec::new());
-        }
         let mut raw = read_back(device, spectral_buffers.map_or(&self.readback, |b| &b.readback))?;
         if spectral_buffers.is_none() {
             raw.truncate(count * n * n * 4); // the PSFs asked for, not the whole batch
@@ -419,13 +462,9 @@ impl GpuPsf {
         if let Some(t) = &self.timer {
             t.last.set(Some(PassTimes::from_spans(&t.stamps.pair_spans_blocking(device)?)));
         }
-        let weight_bytes = match output {
-            Output::Spectral(rows) => std::mem::size_of_val(rows),
-            Output::Intensity | Output::Resident => 0,
-        };
         self.last_work.set(GpuWork {
             readbacks: 1 + u32::from(self.timer.is_some()),
-            upload_bytes: (mask_bytes + table.len() * 8 + std::mem::size_of::<PsfParams>() + weight_bytes) as u64,
+            upload_bytes: bytes,
             // Chirp, the FFT's passes, |·|², and the spectral sum.
             dispatches: 2 + self.fft.dispatches() + u32::from(spectral_buffers.is_some()),
         });

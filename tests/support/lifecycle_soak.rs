@@ -42,6 +42,9 @@ pub struct OwnAssets {
 
 impl OwnAssets {
     /// The counts in `world` now.
+    // Used by the rendering tier only; the ECS tier's binary compiles this
+    // shared module too.
+    #[allow(dead_code)]
     pub fn of(world: &World) -> Self {
         Self {
             images: world.resource::<Assets<Image>>().len(),

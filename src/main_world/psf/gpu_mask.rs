@@ -8,8 +8,9 @@
 //! Where the glare pass draws them, the PSFs are not read back at all:
 //! each is baked into a slot of the device's glare atlas on the GPU (the
 //! core removed, the window tapered, over its peak, f16 with its mips, its
-//! scale τ·peak from Parseval), so the CPU's share ends at the
-//! submissions.
+//! scale τ·peak from Parseval), the masks, transform and bake of a
+//! plan-full recorded into one encoder, so the CPU's share ends at one
+//! submission.
 
 use super::gpu_support::GpuContext;
 use crate::gpu::{AtlasSlot, BakeJob, GpuWork, PassTimes, PatchJob, PupilJob};
@@ -49,12 +50,13 @@ pub(crate) fn fresnel_holds_for_any_mask(n: usize, pitch_m: f64, wavelength_m: f
 }
 
 /// The PSFs of `masks`, all `n`×`n` on one grid (pitch `pitch_m`), at
-/// `wavelength_m` and `distance_m`, with the Fresnel chirp where `chirp`:
-/// one submission per plan-full of masks (their patches by two passes, their
-/// pupils and foreshortening into their slots by one),
-/// then one batched transform per plan-full, read back, or with `bake`
-/// baked into slots of that atlas on the GPU. Returns the PSFs, the last
-/// batch's pass times, and all of the work.
+/// `wavelength_m` and `distance_m`, with the Fresnel chirp where `chirp`,
+/// a plan-full of masks at a time (their patches by two passes, their
+/// pupils and foreshortening into their slots by one, then one batched
+/// transform). With `bake` each plan-full's masks, transform and bake into
+/// slots of that atlas are one submission; without, the masks are one and
+/// the transform, read back, another. Returns the PSFs, the last batch's
+/// pass times, and all of the work.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn device_mask_psfs(
     gpu: &GpuContext,
@@ -74,42 +76,28 @@ pub(crate) fn device_mask_psfs(
         let device = gpu.device().clone();
         let (mut psfs, mut work, mut passes) = (Vec::with_capacity(masks.len()), GpuWork::default(), None);
         for chunk in masks.chunks(plan.batch()) {
-            // The chunk's masks in one encoder and one submission, each
-            // patch's parameters staged for its own passes.
-            let mut encoder =
-                device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:mask") });
-            let recorded = gpu.with_residue(|residue| {
-                gpu.with_stage(|stage| -> Result<GpuWork, String> {
-                    // Every patch by the same two passes into the residue's
-                    // own buffer, then every mask by one pupil pass.
-                    let (jobs, pupils): (Vec<PatchJob>, Vec<PupilJob>) = chunk
-                        .iter()
-                        .enumerate()
-                        .map(|(slot, mask)| {
-                            let at = slot * n * n;
-                            let patch = PatchJob {
-                                wipers: mask.wipers,
-                                layout: &mask.layout,
-                                film: None,
-                                wavelength_m,
-                                out_offset: at,
-                            };
-                            (patch, PupilJob { view: mask.view, source_offset: at, slot })
-                        })
-                        .unzip();
-                    let mut w = residue.encode_patches(queue, stage, &mut encoder, &jobs, None)?;
-                    w += residue.encode_pupils(stage, &mut encoder, n, None, &pupils, plan.mask_buffer())?;
-                    stage.submit(queue, [encoder.finish()]);
-                    Ok(w)
+            // Every patch by the same two passes, then every mask by one
+            // pupil pass into its slot of the plan's masks.
+            let (jobs, pupils): (Vec<PatchJob>, Vec<PupilJob>) = chunk
+                .iter()
+                .enumerate()
+                .map(|(slot, mask)| {
+                    let at = slot * n * n;
+                    let patch = PatchJob {
+                        wipers: mask.wipers,
+                        layout: &mask.layout,
+                        film: None,
+                        wavelength_m,
+                        out_offset: at,
+                    };
+                    (patch, PupilJob { view: mask.view, source_offset: at, slot })
                 })
-            })???;
-            work += recorded;
+                .unzip();
             if let Some(atlas) = bake {
-                plan.psf_batch_on_device_resident(queue, chunk.len(), pitch_m, wavelength_m, distance_m, chirp)?;
-                work += plan.last_work();
                 // τ·peak_p = (ΣI/scale/clear)·(peak_I/ΣI) = peak_I/(scale·clear).
                 let per_peak = if clear > 0.0 { (1.0 / (scale * clear)) as f32 } else { 0.0 };
-                let (slots, atlas_id, w) = bake_slots(gpu, atlas, plan, queue, chunk.len(), n, per_peak)?;
+                let transform = Transform { pitch_m, wavelength_m, distance_m, chirp, scale_per_peak: per_peak };
+                let (slots, atlas_id, w) = resident_chunk(gpu, atlas, plan, queue, (&jobs, &pupils), n, transform)?;
                 work += w;
                 psfs.extend(slots.into_iter().map(|slot| DeviceMaskPsf {
                     intensity: Vec::new(),
@@ -118,6 +106,19 @@ pub(crate) fn device_mask_psfs(
                 }));
                 continue;
             }
+            // The chunk's masks in one encoder and one submission, then the
+            // transform read back.
+            let mut encoder =
+                device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:mask") });
+            let recorded = gpu.with_residue(|residue| {
+                gpu.with_stage(|stage| -> Result<GpuWork, String> {
+                    let mut w = residue.encode_patches(queue, stage, &mut encoder, &jobs, None)?;
+                    w += residue.encode_pupils(stage, &mut encoder, n, None, &pupils, plan.mask_buffer())?;
+                    stage.submit(queue, [encoder.finish()]);
+                    Ok(w)
+                })
+            })???;
+            work += recorded;
             let got =
                 plan.psf_batch_on_device_blocking(queue, chunk.len(), pitch_m, wavelength_m, distance_m, chirp)?;
             work += plan.last_work();
@@ -132,56 +133,77 @@ pub(crate) fn device_mask_psfs(
     })
 }
 
-/// Slots for the first `count` PSFs in `plan`'s intensity buffer, and their
-/// bake recorded and submitted after the transform's submission. A slot
-/// whose bake could not be recorded is freed again.
-fn bake_slots(
+/// How a chunk's masks are transformed and baked.
+#[derive(Clone, Copy)]
+struct Transform {
+    pitch_m: f64,
+    wavelength_m: f64,
+    distance_m: f64,
+    chirp: bool,
+    /// The atlas scale per unit of a PSF's peak intensity.
+    scale_per_peak: f32,
+}
+
+/// A chunk's masks (`patches` and their `pupils`), their transform and
+/// their bake into new slots of `atlas`, recorded into one encoder and
+/// submitted once. A slot whose PSF could not be recorded is freed again.
+/// Locks in the multi-scale batch's order: residue, atlas, stage, baker.
+fn resident_chunk(
     gpu: &GpuContext,
     atlas: &AtlasHandle,
     plan: &crate::gpu::GpuPsf,
     queue: &wgpu::Queue,
-    count: usize,
+    (patches, pupils): (&[PatchJob], &[PupilJob]),
     n: usize,
-    scale_per_peak: f32,
+    t: Transform,
 ) -> Result<(Vec<AtlasSlot>, u64, GpuWork), String> {
-    atlas.with(gpu.device(), |atlas| {
-        let mut slots = Vec::with_capacity(count);
-        for _ in 0..count {
-            match atlas.reserve(queue, n as u32) {
-                Ok(s) => slots.push(s),
-                Err(e) => {
-                    slots.drain(..).for_each(|s| atlas.remove(s));
-                    return Err(e);
+    let device = gpu.device();
+    gpu.with_residue(|residue| {
+        atlas.with(device, |atlas| {
+            let mut slots = Vec::with_capacity(patches.len());
+            for _ in 0..patches.len() {
+                match atlas.reserve(queue, n as u32) {
+                    Ok(s) => slots.push(s),
+                    Err(e) => {
+                        slots.drain(..).for_each(|s| atlas.remove(s));
+                        return Err(e);
+                    }
                 }
             }
-        }
-        let jobs: Vec<BakeJob> = slots
-            .iter()
-            .enumerate()
-            .map(|(b, slot)| BakeJob {
-                intensity: plan.intensity_buffer(),
-                offset: (b * n * n) as u32,
-                n: n as u32,
-                channels: 1,
-                core_half_width: CORE_HALF_WIDTH,
-                taper: true,
-                scale_per_peak,
-                slot: *slot,
-            })
-            .collect();
-        let mut encoder =
-            gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:bake") });
-        let baked = gpu.with_stage(|stage| {
-            let w = gpu.with_baker(|baker| baker.encode(stage, &mut encoder, atlas, &jobs))??;
-            stage.submit(queue, [encoder.finish()]);
-            Ok::<_, String>(w)
-        });
-        match baked.and_then(|r| r) {
-            Ok(w) => Ok((slots, atlas.id(), w)),
-            Err(e) => {
-                slots.drain(..).for_each(|s| atlas.remove(s));
-                Err(e)
+            let jobs: Vec<BakeJob> = slots
+                .iter()
+                .enumerate()
+                .map(|(b, slot)| BakeJob {
+                    intensity: plan.intensity_buffer(),
+                    offset: (b * n * n) as u32,
+                    n: n as u32,
+                    channels: 1,
+                    core_half_width: CORE_HALF_WIDTH,
+                    taper: true,
+                    scale_per_peak: t.scale_per_peak,
+                    slot: *slot,
+                })
+                .collect();
+            let mut encoder = device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:resident") });
+            let recorded = gpu.with_stage(|stage| -> Result<GpuWork, String> {
+                let e = &mut encoder;
+                let mut w = residue.encode_patches(queue, stage, e, patches, None)?;
+                w += residue.encode_pupils(stage, e, n, None, pupils, plan.mask_buffer())?;
+                let count = patches.len();
+                w +=
+                    plan.encode_on_device_resident(stage, e, count, t.pitch_m, t.wavelength_m, t.distance_m, t.chirp)?;
+                w += gpu.with_baker(|baker| baker.encode(stage, e, atlas, &jobs))??;
+                stage.submit(queue, [encoder.finish()]);
+                Ok(w)
+            });
+            match recorded.and_then(|r| r) {
+                Ok(w) => Ok((slots, atlas.id(), w)),
+                Err(e) => {
+                    slots.drain(..).for_each(|s| atlas.remove(s));
+                    Err(e)
+                }
             }
-        }
+        })?
     })?
 }
