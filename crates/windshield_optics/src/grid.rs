@@ -202,6 +202,8 @@ impl<T: Real> Field<T> {
 /// Whether every sample is finite, in one branch-free pass: `x − x` is 0
 /// for a finite `x` and NaN for ±∞ or NaN, summed in eight independent lanes
 /// so that the loop vectorises.
+// `x − x` is the test itself, not a slip: clippy's `eq_op` cannot tell.
+#[allow(clippy::eq_op)]
 pub(crate) fn all_finite<T: Real>(data: &[Complex<T>]) -> bool {
     let mut lanes = [T::zero(); 8];
     let mut chunks = data.chunks_exact(4);

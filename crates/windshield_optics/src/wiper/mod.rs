@@ -399,7 +399,7 @@ impl WiperSystem {
     /// sweep fraction `frac`: smooth along the arc, new every stroke.
     #[inline]
     pub(crate) fn chatter(&self, w: &Wiper, s: &Stroke, frac: f64) -> f64 {
-        let seed = self.seed ^ (s.index.wrapping_mul(0x9E37_79B9) ^ w.index.wrapping_mul(0x51ED_27));
+        let seed = self.seed ^ (s.index.wrapping_mul(0x9E37_79B9) ^ w.index.wrapping_mul(0x0051_ED27));
         let x = frac * w.arm.sweep_rad.abs() / CHATTER_CELL_RAD;
         0.7 + 0.3 * value_noise(seed, x)
     }

@@ -112,7 +112,7 @@ pub struct PatchLayout {
 impl WiperSystem {
     /// The seed of `stroke`'s chatter along wiper `w`'s arc.
     pub fn chatter_seed(&self, w: usize, stroke: &Stroke) -> u64 {
-        self.seed ^ (stroke.index.wrapping_mul(0x9E37_79B9) ^ self.wipers[w].index.wrapping_mul(0x51ED_27))
+        self.seed ^ (stroke.index.wrapping_mul(0x9E37_79B9) ^ self.wipers[w].index.wrapping_mul(0x0051_ED27))
     }
 
     /// Wiper `w`'s completed strokes as terms of `A(s)`, newest first, cut
