@@ -13,7 +13,7 @@
 //! submission.
 
 use super::gpu_support::GpuContext;
-use crate::gpu::{AtlasSlot, BakeJob, GpuWork, PassTimes, PatchJob, PupilJob};
+use crate::gpu::{AtlasSlot, BakeJob, GpuResidue, GpuWork, ParamStage, PassTimes, PatchJob, PupilJob};
 use crate::maths::glare_psf::{AtlasHandle, ResidentSlot};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::WiperSystem;
@@ -112,8 +112,7 @@ pub(crate) fn device_mask_psfs(
                 device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:mask") });
             let recorded = gpu.with_residue(|residue| {
                 gpu.with_stage(|stage| -> Result<GpuWork, String> {
-                    let mut w = residue.encode_patches(queue, stage, &mut encoder, &jobs, None)?;
-                    w += residue.encode_pupils(stage, &mut encoder, n, None, &pupils, plan.mask_buffer())?;
+                    let w = record_masks(residue, stage, &mut encoder, queue, (&jobs, &pupils), n, plan)?;
                     stage.submit(queue, [encoder.finish()]);
                     Ok(w)
                 })
@@ -131,6 +130,23 @@ pub(crate) fn device_mask_psfs(
         }
         Ok((psfs, passes, work))
     })
+}
+
+/// Records a chunk's masks into `plan`'s mask buffer: every patch by the
+/// same two passes into the residue's own buffer, then every mask's pupil
+/// and foreshortening by one pass.
+fn record_masks(
+    residue: &mut GpuResidue,
+    stage: &mut ParamStage,
+    encoder: &mut wgpu::CommandEncoder,
+    queue: &wgpu::Queue,
+    (patches, pupils): (&[PatchJob], &[PupilJob]),
+    n: usize,
+    plan: &crate::gpu::GpuPsf,
+) -> Result<GpuWork, String> {
+    let mut w = residue.encode_patches(queue, stage, encoder, patches, None)?;
+    w += residue.encode_pupils(stage, encoder, n, None, pupils, plan.mask_buffer())?;
+    Ok(w)
 }
 
 /// How a chunk's masks are transformed and baked.
@@ -188,8 +204,7 @@ fn resident_chunk(
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:psf:resident") });
             let recorded = gpu.with_stage(|stage| -> Result<GpuWork, String> {
                 let e = &mut encoder;
-                let mut w = residue.encode_patches(queue, stage, e, patches, None)?;
-                w += residue.encode_pupils(stage, e, n, None, pupils, plan.mask_buffer())?;
+                let mut w = record_masks(residue, stage, e, queue, (patches, pupils), n, plan)?;
                 let count = patches.len();
                 w +=
                     plan.encode_on_device_resident(stage, e, count, t.pitch_m, t.wavelength_m, t.distance_m, t.chirp)?;

@@ -358,7 +358,7 @@ impl PsfJob {
                     psf.cpu_s = cpu_share;
                     // A resident PSF has no texture to make: no clock is read
                     // for it (a thread clock is a system call, about 1.5 µs
-                    // here, two a PSF were 5 % of a frame's batch).
+                    // here, two a PSF were 4 % of a frame's batch).
                     if !psf.is_resident() {
                         let t = CpuSpan::start();
                         psf.texture = Some(Arc::new(psf_texture(&psf)));
