@@ -5,8 +5,8 @@
 #     complex 2-D FFT of the same size (fftwf, FFTW_MEASURE), one and two
 #     threads;
 #   - the PSF on two threads against one;
-#   - the 512² micro patch against the 512² Fresnel and far-field PSFs, one
-#     thread.
+#   - the 512² micro patch (stored in f32, as the f32 PSF reads it, and in
+#     f64) against the 512² Fresnel and far-field PSFs, one thread.
 # Needs: apt-get install -y libfftw3-dev. Output: JSON lines on stdout, then
 # one summary line per ratio (medians of the rounds' medians).
 set -euo pipefail
@@ -27,14 +27,15 @@ for round in $(seq "${ROUNDS:-3}"); do
     done
   done
   "$bin" bench --what patch --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,/" | tee -a "$log"
+  "$bin" bench --what patch --precision f64 --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,\"f64\":1,/" | tee -a "$log"
   "$bin" bench --what psf --method fraunhofer --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,\"far\":1,/" | tee -a "$log"
 done
 python3 - "$log" <<'EOF'
 import json, statistics, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
-def med(what, n, t, r, far=False):
+def med(what, n, t, r, far=False, f64=False):
     return next(x["median_seconds"] for x in rows if x["what"] == what and x["n"] == n and x["threads"] == t
-                and x["round"] == r and bool(x.get("far")) == far)
+                and x["round"] == r and bool(x.get("far")) == far and bool(x.get("f64")) == f64)
 rounds = sorted({x["round"] for x in rows})
 sizes = sorted({x["n"] for x in rows if x["what"] == "fftw"})
 for n in sizes:
@@ -48,6 +49,8 @@ if 512 in sizes:
     print(json.dumps({"ratio": "patch/psf", "n": 512, "threads": 1, "median": statistics.median(r), "rounds": r}))
     r = [med("patch", 512, 1, k) / med("psf", 512, 1, k, far=True) for k in rounds]
     print(json.dumps({"ratio": "patch/far-field psf", "n": 512, "threads": 1, "median": statistics.median(r), "rounds": r}))
+    r = [med("patch", 512, 1, k, f64=True) / med("psf", 512, 1, k, far=True) for k in rounds]
+    print(json.dumps({"ratio": "f64 patch/far-field psf", "n": 512, "threads": 1, "median": statistics.median(r), "rounds": r}))
 EOF
 rm -f "$log"
 # The same ratios call by call in one process (docs/bench/interleaved): each

@@ -97,8 +97,9 @@ impl PatchSampler for WiperSystem {
     ) -> Result<Vec<Complex<f64>>, OpticsError> {
         let [w, h] = self.glass_size_m();
         let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
-        let field = self.micro_patch_sampled(center, size_m, n, None, crate::HELIUM_D_M, sampling)?;
-        Ok(field.data().to_vec())
+        let mut field = self.micro_patch_sampled(center, size_m, n, None, crate::HELIUM_D_M, sampling)?;
+        // The samples moved out, not copied: the field is dropped here.
+        Ok(field.take_data())
     }
 
     fn streak_directions(&self, center_m: [f64; 2]) -> Vec<[f64; 2]> {

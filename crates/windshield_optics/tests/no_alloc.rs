@@ -4,8 +4,8 @@
 //! Only the threads doing the work count (the calling thread and the
 //! pool's: the test harness's own threads allocate when they please), and
 //! every pool thread has run a job before the count starts: a thread still
-//! starting up allocates its own bookkeeping. The count once saw 2 such
-//! allocations in CI with two threads.
+//! starting up allocates its own bookkeeping, and a pool's workers stop
+//! counting before it is dropped: a thread that exits allocates too.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -62,5 +62,12 @@ fn psf_into_does_not_allocate_in_steady_state() {
                 assert_eq!(made, 0, "{threads} thread(s), {method:?}: {made} allocations in 5 PSFs");
             }
         });
+        // A dropped pool's workers exit later, on their own time, and a
+        // thread's exit frees and allocates (crossbeam-epoch's thread
+        // handle hands its garbage bag to the global queue): under load that
+        // fell inside the next pool's count, as one allocation that was not
+        // the transform's. The workers stop counting before the pool goes.
+        pool.broadcast(|_| COUNTED.with(|c| c.set(false)));
+        COUNTED.with(|c| c.set(false));
     }
 }

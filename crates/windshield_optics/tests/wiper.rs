@@ -3,7 +3,7 @@
 
 use windshield_optics::wiper::texture::ResidueTexture;
 use windshield_optics::wiper::{WiperMode, WiperSystem};
-use windshield_optics::{Field, Grid, Method, Propagation, Propagator, masks};
+use windshield_optics::{Complex, Field, Grid, Method, Propagation, Propagator, masks};
 
 fn both_wipers(seed: u64) -> WiperSystem {
     WiperSystem::try_new(&[WiperSystem::driver_arm(), WiperSystem::passenger_tandem_arm()], [1.4, 0.75], seed).unwrap()
@@ -322,6 +322,44 @@ fn micro_patch_into_reuses_the_buffer_and_gives_the_same_values() {
     let old = out.grid();
     let e = s.micro_patch_into([9.0, 0.40], 2e-3, 64, None, 550e-9, PatchSampling::Tent, &mut out).unwrap_err();
     assert!(e.to_string().contains("patch_u_m"), "{e}");
+    assert_eq!(out.grid(), old);
+    assert!(out.data().iter().all(|z| z.norm() == 0.0), "zeros after a refusal");
+}
+
+/// An `f32` patch is the `f64` patch rounded once per component, with and
+/// without a film, mid-stroke and parked; a refused `f32` patch leaves zeros
+/// on the buffer's old grid.
+#[test]
+fn an_f32_micro_patch_is_the_f64_patch_rounded() {
+    use windshield_optics::wiper::patch::{Film, PatchSampling};
+    // The built-in glass: residue left by the last strokes, parked.
+    let mut s = WiperSystem::night_after_rain(5);
+    let center = s.default_patch_center_m();
+    let mut out = Field::<f32>::zeros(Grid::try_new(8, 1e-4).unwrap());
+    for advance_s in [0.0, 7.3] {
+        if advance_s > 0.0 {
+            s.set_mode(WiperMode::Low).unwrap();
+            s.advance(advance_s);
+            assert!(s.current_stroke().is_some(), "a stroke is in progress");
+        }
+        for (n, film, sampling) in [
+            (64, None, PatchSampling::Tent),
+            (96, Some(Film::WATER), PatchSampling::Tent),
+            (64, None, PatchSampling::Point),
+        ] {
+            let want = s.micro_patch_sampled(center, 3e-3, n, film, 550e-9, sampling).unwrap();
+            s.micro_patch_into(center, 3e-3, n, film, 550e-9, sampling, &mut out).unwrap();
+            assert_eq!(out.grid(), want.grid());
+            let rounded = |z: &Complex<f64>| (z.re as f32, z.im as f32);
+            let differ = out.data().iter().zip(want.data()).filter(|(a, b)| (a.re, a.im) != rounded(b)).count();
+            assert_eq!(differ, 0, "{n}² patch, film {film:?}, {sampling:?}, after {advance_s} s");
+            // Not a patch of zeros: the residue is in it.
+            assert!(want.data().iter().any(|z| z.norm() < 0.99), "residue in the patch");
+        }
+    }
+    let old = out.grid();
+    let e = s.micro_patch_into([center[0], -1.0], 3e-3, 64, None, 550e-9, PatchSampling::Tent, &mut out).unwrap_err();
+    assert!(e.to_string().contains("patch_v_m"), "{e}");
     assert_eq!(out.grid(), old);
     assert!(out.data().iter().all(|z| z.norm() == 0.0), "zeros after a refusal");
 }

@@ -27,6 +27,7 @@ use super::chatter_cells::ChatterCells;
 use super::patch_kernel::{RowWiper, fast_row};
 use crate::error::{OpticsError, in_range, positive};
 use crate::grid::{Field, Grid};
+use crate::real::Real;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex;
 use std::mem::MaybeUninit;
@@ -438,8 +439,13 @@ impl WiperSystem {
     /// [`WiperSystem::micro_patch_sampled`] into `out`, reusing its
     /// allocation: a steady stream of patches of one size allocates nothing
     /// and touches no new page. On error `out` holds zeros on its old grid.
+    ///
+    /// `out` may be `f32` or `f64`: the residue, its film phase and the
+    /// modulus check are computed in `f64` either way and rounded once as
+    /// each sample is stored, so an `f32` patch is the `f64` patch rounded
+    /// (what an `f32` transform would cast it to) at half the bytes written.
     #[allow(clippy::too_many_arguments)]
-    pub fn micro_patch_into(
+    pub fn micro_patch_into<T: Real>(
         &self,
         center: [f64; 2],
         size_m: f64,
@@ -447,7 +453,7 @@ impl WiperSystem {
         film: Option<Film>,
         wavelength_m: f64,
         sampling: PatchSampling,
-        out: &mut Field<f64>,
+        out: &mut Field<T>,
     ) -> Result<(), OpticsError> {
         let old_grid = out.grid();
         match self.patch_field(center, size_m, n, film, wavelength_m, sampling, out.take_data()) {
@@ -463,7 +469,7 @@ impl WiperSystem {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn patch_field(
+    fn patch_field<T: Real>(
         &self,
         center: [f64; 2],
         size_m: f64,
@@ -471,8 +477,8 @@ impl WiperSystem {
         film: Option<Film>,
         wavelength_m: f64,
         sampling: PatchSampling,
-        reuse: Vec<Complex<f64>>,
-    ) -> Result<Field<f64>, OpticsError> {
+        reuse: Vec<Complex<T>>,
+    ) -> Result<Field<T>, OpticsError> {
         self.check_patch(center, size_m, n)?;
         positive("wavelength_m", wavelength_m)?;
         if let Some(f) = film {
@@ -486,14 +492,15 @@ impl WiperSystem {
             Some(f) => self.residue_rows(&patch, sampling, reuse, |total, amp, row| {
                 for ((t, &total), &amp) in row.iter_mut().zip(total).zip(amp) {
                     let turns = ((f.index - 1.0) * f.thickness_m * total / wavelength_m).rem_euclid(1.0);
-                    t.write(Complex::from_polar(amp, std::f64::consts::TAU * turns));
+                    let z = Complex::from_polar(amp, std::f64::consts::TAU * turns);
+                    t.write(Complex::new(T::of_f64(z.re), T::of_f64(z.im)));
                 }
                 bounded_moduli(amp)
             }),
             None => self.residue_rows(&patch, sampling, reuse, |_, amp, row| {
                 let mut bounded = true;
                 for (t, &amp) in row.iter_mut().zip(amp) {
-                    t.write(Complex::new(amp, 0.0));
+                    t.write(Complex::new(T::of_f64(amp), T::zero()));
                     bounded &= amp.abs() <= MODULUS_LIMIT;
                 }
                 bounded

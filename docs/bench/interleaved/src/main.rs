@@ -5,7 +5,8 @@
 //! - Fresnel PSF (f32, mask → intensity, 1024²) / FFTW's complex 2-D FFT of
 //!   the same size in place (fftwf, FFTW_MEASURE), one thread each;
 //! - the PSF on one thread / the PSF on two;
-//! - the 512² micro patch / the 512² far-field and Fresnel PSFs, one thread.
+//! - the 512² micro patch (stored in f32, as the f32 PSF reads it; and in
+//!   f64) / the 512² far-field and Fresnel PSFs, one thread.
 //!
 //! Arguments: rounds (default 60). Prints one JSON line per ratio.
 
@@ -71,7 +72,9 @@ fn main() {
     let two = pinned_pool(2).expect("pool");
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let center = glass.default_patch_center_m();
-    let mut patch = Field::zeros(Grid::try_new(512, 6e-3 / 512.0).expect("grid"));
+    // The patch stored in f32, as the f32 transforms read it, and in f64.
+    let mut patch = Field::<f32>::zeros(Grid::try_new(512, 6e-3 / 512.0).expect("grid"));
+    let mut patch_f64 = Field::<f64>::zeros(Grid::try_new(512, 6e-3 / 512.0).expect("grid"));
     let mut runs: Vec<Run> = vec![
         ("fftw_1024_1t", fftw_run(1024)),
         ("psf_1024_1t", psf_run(1024, Method::Fresnel, &one)),
@@ -84,6 +87,16 @@ fn main() {
                 one.install(|| {
                     glass
                         .micro_patch_into(center, 6e-3, 512, None, HELIUM_D_M, PatchSampling::Tent, &mut patch)
+                        .expect("patch")
+                })
+            }),
+        ),
+        (
+            "patch_f64_512_1t",
+            Box::new(|| {
+                one.install(|| {
+                    glass
+                        .micro_patch_into(center, 6e-3, 512, None, HELIUM_D_M, PatchSampling::Tent, &mut patch_f64)
                         .expect("patch")
                 })
             }),
@@ -110,6 +123,7 @@ fn main() {
         ("psf_1024_1t", "psf_1024_2t", ">= 1.7"),
         ("patch_512_1t", "far_512_1t", "<= 1.0"),
         ("patch_512_1t", "psf_512_1t", ""),
+        ("patch_f64_512_1t", "far_512_1t", ""),
     ] {
         let q: Vec<f64> = times[at(a)].iter().zip(&times[at(b)]).map(|(x, y)| x / y).collect();
         println!("{}", json!({ "ratio": format!("{a} / {b}"), "goal": goal, "median": median(q) }));

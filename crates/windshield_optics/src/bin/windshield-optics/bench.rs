@@ -56,7 +56,8 @@ pub struct BenchArgs {
     /// psf only.
     #[arg(long, value_enum, default_value_t = MethodArg::Fresnel)]
     method: MethodArg,
-    /// psf only.
+    /// psf: the transform's precision; patch: the samples' storage (computed in f64 either way;
+    /// f32 is what an f32 transform reads).
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     precision: Precision,
     /// pipeline only: the plugin's preset.
@@ -134,18 +135,32 @@ fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     if !(2..=8192).contains(&n) {
         return Err(UserError(format!("--n = {n} is invalid for --what patch: must be between 2 and 8192")));
     }
+    let times = with_threads(a.threads, || match a.precision {
+        Precision::F32 => time_patch::<f32>(n, a.repeat),
+        Precision::F64 => time_patch::<f64>(n, a.repeat),
+    })??;
+    let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
+    let info = json!({
+        "n": n,
+        "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
+        "patch_size_m": PATCH_SIZE_M,
+        "center_m": glass.default_patch_center_m(),
+        "seed": masks::BUILT_IN_GLASS_SEED,
+    });
+    Ok((times, info))
+}
+
+/// The built-in glass's micro patch stored as `T`.
+fn time_patch<T: Real>(n: usize, repeat: usize) -> Result<Vec<f64>, UserError> {
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
     let center = glass.default_patch_center_m();
     // One buffer for every repetition, as the PSF's own output is reused
     // (what a plugin that keeps a source's patch buffer pays).
-    let mut out = Field::zeros(Grid::try_new(n, PATCH_SIZE_M / n as f64)?);
-    let times = with_threads(a.threads, || {
-        time(a.repeat, || {
-            glass.micro_patch_into(center, PATCH_SIZE_M, n, None, HELIUM_D_M, PatchSampling::Tent, &mut out)?;
-            Ok(())
-        })
-    })??;
-    Ok((times, json!({ "n": n, "patch_size_m": PATCH_SIZE_M, "center_m": center, "seed": masks::BUILT_IN_GLASS_SEED })))
+    let mut out = Field::<T>::zeros(Grid::try_new(n, PATCH_SIZE_M / n as f64)?);
+    time(repeat, || {
+        glass.micro_patch_into(center, PATCH_SIZE_M, n, None, HELIUM_D_M, PatchSampling::Tent, &mut out)?;
+        Ok(())
+    })
 }
 
 fn pipeline(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
