@@ -258,38 +258,32 @@ impl BladeProfile {
                 }
             })
             .collect();
-        // The unclamped filter at offset `o` (cell fractions) of cell `k`:
-        // three interpolations of I₂ whose lattice offsets and fractions are
-        // the same for every cell, found once per offset, so that the one
-        // loop below writes the segments without a vector per offset.
-        let inv_h2 = 1.0 / (h * h);
-        let reads = |o: f64| {
-            [hs, 0.0, -hs].map(|shift| {
+        // The unclamped filter at offset `o` (cell fractions) of every cell
+        // (and one cell more): three interpolations of I₂ whose fractions are
+        // the same for every cell, so each pass is a plain loop.
+        let at_offset = |o: f64, count: usize| -> Vec<f64> {
+            let lerp = |shift: f64| {
                 let c = o + shift;
                 let i = c.floor();
-                ((i as i64 - q_lo) as usize, c - i)
-            })
+                let phi = c - i;
+                let start = (i as i64 - q_lo) as usize;
+                let (p, q) = (&lattice[start..start + count], &lattice[start + 1..start + 1 + count]);
+                p.iter().zip(q).map(|(a, b)| a + phi * (b - a)).collect::<Vec<f64>>()
+            };
+            let (plus, mid, minus) = (lerp(hs), lerp(0.0), lerp(-hs));
+            let inv_h2 = 1.0 / (h * h);
+            plus.iter().zip(&mid).zip(&minus).map(|((p, c), q)| (p - 2.0 * c + q) * inv_h2).collect()
         };
-        let filter_at = |at: &[(usize, f64); 3], k: usize| {
-            let [p, c, q] = at.map(|(start, phi)| {
-                let (a, b) = (lattice[start + k], lattice[start + k + 1]);
-                a + phi * (b - a)
-            });
-            (p - 2.0 * c + q) * inv_h2
-        };
-        let (at_0, at_a, at_b) = (reads(0.0), reads(knots[0]), reads(knots[1]));
+        let (at_0, at_a, at_b) = (at_offset(0.0, cells + 1), at_offset(knots[0], cells), at_offset(knots[1], cells));
         let offsets = [0.0, knots[0], knots[1], 1.0];
         let mut segments = Vec::with_capacity(3 * cells);
-        let mut left = filter_at(&at_0, 0);
         for k in 0..cells {
-            let right = filter_at(&at_0, k + 1);
-            let values = [left, filter_at(&at_a, k), filter_at(&at_b, k), right];
+            let values = [at_0[k], at_a[k], at_b[k], at_0[k + 1]];
             for s in 0..3 {
                 let width = offsets[s + 1] - offsets[s];
                 let slope = if width > 0.0 { (values[s + 1] - values[s]) / width } else { 0.0 };
                 segments.push([values[s], slope]);
             }
-            left = right;
         }
         let last_x = cells as f64 * (1.0 - f64::EPSILON);
         TentTable { r0_m, knots, segments, zero_below_m: self.inner_m - h, zero_above_m: end + h, last_x }

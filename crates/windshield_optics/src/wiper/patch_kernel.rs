@@ -114,11 +114,34 @@ fn horner<const T: usize>(c: &[f64; MAX_TERMS], t: f64) -> f64 {
     v
 }
 
+/// Samples [`polar_row`] evaluates side by side: each Horner step is a
+/// chain of dependent multiplies and adds, so one vector of samples at a
+/// time waits on its own latency. Thirty-two (eight AVX2 vectors a series)
+/// ran the 512² patch in 0.92–0.96 of its time with one vector, sixteen in
+/// 0.95–0.97, eight no faster (2-core AMD EPYC). Every sample's operations
+/// are the same, so are its bits.
+const POLAR_LANES: usize = 32;
+
 /// Radius and sweep fraction of every sample of the row, `T` terms each.
 #[inline(always)]
 fn polar_row<const T: usize>(series: &RowSeries, mid: f64, radius: &mut [f64], frac: &mut [f64]) {
-    for (j, (r, s)) in radius.iter_mut().zip(frac.iter_mut()).enumerate() {
-        let t = j as f64 - mid;
+    let whole = radius.len().min(frac.len()) / POLAR_LANES * POLAR_LANES;
+    let (r_head, r_tail) = radius.split_at_mut(whole);
+    let (s_head, s_tail) = frac.split_at_mut(whole);
+    for (b, (rb, sb)) in r_head.chunks_exact_mut(POLAR_LANES).zip(s_head.chunks_exact_mut(POLAR_LANES)).enumerate() {
+        let t: [f64; POLAR_LANES] = std::array::from_fn(|l| (b * POLAR_LANES + l) as f64 - mid);
+        let (mut vr, mut vs) = ([series.radius[T - 1]; POLAR_LANES], [series.frac[T - 1]; POLAR_LANES]);
+        for k in (0..T - 1).rev() {
+            for l in 0..POLAR_LANES {
+                vr[l] = vr[l] * t[l] + series.radius[k];
+                vs[l] = vs[l] * t[l] + series.frac[k];
+            }
+        }
+        rb.copy_from_slice(&vr);
+        sb.copy_from_slice(&vs);
+    }
+    for (j, (r, s)) in r_tail.iter_mut().zip(s_tail.iter_mut()).enumerate() {
+        let t = (whole + j) as f64 - mid;
         *r = horner::<T>(&series.radius, t);
         *s = horner::<T>(&series.frac, t);
     }
@@ -466,6 +489,13 @@ mod tests {
                 let (mut radius, mut frac) = (vec![0.0; n], vec![0.0; n]);
                 let series = RowSeries::new(&w, p0, step, n);
                 polar_row::<MAX_TERMS>(&series, (n / 2) as f64, &mut radius, &mut frac);
+                // The row's lanes evaluated side by side give each sample's
+                // own Horner bits (n = 7 runs the tail alone).
+                for j in 0..n {
+                    let t = j as f64 - (n / 2) as f64;
+                    assert_eq!(radius[j].to_bits(), horner::<MAX_TERMS>(&series.radius, t).to_bits(), "radius {j}");
+                    assert_eq!(frac[j].to_bits(), horner::<MAX_TERMS>(&series.frac, t).to_bits(), "fraction {j}");
+                }
                 let mut worst = [0.0f64; 2];
                 for j in 0..n {
                     let d = [p0[0] + j as f64 * step[0] - pivot[0], p0[1] + j as f64 * step[1] - pivot[1]];

@@ -135,11 +135,11 @@ fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     if !(2..=8192).contains(&n) {
         return Err(UserError(format!("--n = {n} is invalid for --what patch: must be between 2 and 8192")));
     }
-    let times = with_threads(a.threads, || match a.precision {
-        Precision::F32 => time_patch::<f32>(n, a.repeat),
-        Precision::F64 => time_patch::<f64>(n, a.repeat),
-    })??;
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
+    let times = with_threads(a.threads, || match a.precision {
+        Precision::F32 => time_patch::<f32>(&glass, n, a.repeat),
+        Precision::F64 => time_patch::<f64>(&glass, n, a.repeat),
+    })??;
     let info = json!({
         "n": n,
         "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
@@ -151,8 +151,7 @@ fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
 }
 
 /// The built-in glass's micro patch stored as `T`.
-fn time_patch<T: Real>(n: usize, repeat: usize) -> Result<Vec<f64>, UserError> {
-    let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
+fn time_patch<T: Real>(glass: &WiperSystem, n: usize, repeat: usize) -> Result<Vec<f64>, UserError> {
     let center = glass.default_patch_center_m();
     // One buffer for every repetition, as the PSF's own output is reused
     // (what a plugin that keeps a source's patch buffer pays).
