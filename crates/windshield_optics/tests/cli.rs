@@ -133,6 +133,19 @@ fn bench_reports_timings() {
     assert!(v["min_seconds"].as_f64().unwrap() <= v["median_seconds"].as_f64().unwrap());
 }
 
+/// The patch stage names the precision it stored in: `f32` unless asked,
+/// as the PSF stage's transform.
+#[test]
+fn bench_times_the_patch_in_either_precision() {
+    for (args, want) in [(vec![], "f32"), (vec!["--precision", "f64"], "f64")] {
+        let mut cmd = bin();
+        cmd.args(["bench", "--what", "patch", "--n", "32", "--repeat", "2"]).args(&args);
+        let v = json(&cmd.output().unwrap());
+        assert_eq!((v["what"].as_str(), v["precision"].as_str(), v["n"].as_u64()), (Some("patch"), Some(want), Some(32)));
+        assert!(v["min_seconds"].as_f64().unwrap() <= v["median_seconds"].as_f64().unwrap(), "{v}");
+    }
+}
+
 #[test]
 fn mask_texture_and_patch_feed_the_psf() {
     let tex = tmp("mask.png");
