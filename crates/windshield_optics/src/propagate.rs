@@ -13,7 +13,7 @@
 //! Energy `Σ I·Δx2²` equals `Σ |u1|²·Δx1²` (Parseval) up to rounding.
 
 use crate::chirp::{axis_chirp, chirped_row};
-use crate::column_fft::LANES;
+use crate::column_fft::{LANES, Lanes};
 use crate::error::{OpticsError, positive};
 use crate::fft2::{Fft2, ifftshift_index};
 use crate::grid::{Field, Grid};
@@ -300,44 +300,61 @@ impl<T: Real> Propagator<T> {
         let scale = T::of_f64((grid.pitch_m().powi(2) / (prop.wavelength_m * prop.distance_m)).powi(2));
         let out_ptr = SharedOut(out.as_mut_ptr());
         self.fft.columns_forward_each(&self.work, |x0, width, rows| {
-            // Natural column x lands at centred column (x + ⌊N/2⌋) mod N: one
-            // run of the block's columns unless the rotation splits it.
+            // Natural column x lands at centred column (x + ⌊N/2⌋) mod N.
             let kx0 = (x0 + c) % n;
-            let split = (kx0 + width).saturating_sub(n);
+            // The whole wrapper borrowed (its field alone is not Sync).
             let out = &out_ptr;
-            for (y, r) in rows.iter().enumerate() {
-                let ky = if y + c >= n { y + c - n } else { y + c };
-                let row = ky * n;
-                let value = |i: usize| (r.re[i] * r.re[i] + r.im[i] * r.im[i]) * scale;
-                let head = width - split;
-                // SAFETY: `out` has n² elements (resized by the caller); each
-                // block owns columns x0..x0+width, and x -> kx is a bijection,
-                // so no two blocks write the same element, and the runs
-                // row + kx0 .. + head and row .. row + split lie inside row ky.
-                if head == LANES {
-                    // A whole block in one run: fixed-length, so it packs
-                    // several values to an instruction.
-                    // SAFETY: as below, with split = 0 and head = LANES.
-                    let dst = unsafe { &mut *(out.0.add(row + kx0) as *mut [T; LANES]) };
-                    for (i, d) in dst.iter_mut().enumerate() {
-                        *d = value(i);
-                    }
-                    continue;
-                }
-                let (dst, wrapped) = unsafe {
-                    (
-                        std::slice::from_raw_parts_mut(out.0.add(row + kx0), head),
-                        std::slice::from_raw_parts_mut(out.0.add(row), split),
-                    )
-                };
-                for (i, d) in dst.iter_mut().enumerate() {
-                    *d = value(i);
-                }
-                for (i, d) in wrapped.iter_mut().enumerate() {
-                    *d = value(head + i);
-                }
-            }
+            // SAFETY: `out` has n² elements (resized by the caller); each
+            // block owns columns x0..x0+width, and x -> kx is a bijection, so
+            // no two blocks write the same element.
+            // SAFETY: as above.
+            unsafe { squared_block(rows, out.0, n, kx0, width, scale) };
         });
+    }
+}
+
+/// One column block's |·|²·`scale` into the centred output: block row `y`
+/// (the natural row) to row (y + ⌊N/2⌋) mod N, its columns from `kx0`, in
+/// one run unless the rotation splits it. (A copy compiled for AVX2 ran
+/// the 1024² PSF 5 % slower than this baseline one.)
+///
+/// # Safety
+/// `out` holds n² elements, `kx0 < n`, `width ≤ LANES`, and no other
+/// thread writes columns kx0..kx0+width (mod n) of it meanwhile.
+#[inline(always)]
+unsafe fn squared_block<T: Real>(rows: &[Lanes<T>], out: *mut T, n: usize, kx0: usize, width: usize, scale: T) {
+    let c = n / 2;
+    let split = (kx0 + width).saturating_sub(n);
+    let head = width - split;
+    for (y, r) in rows.iter().enumerate() {
+        let ky = if y + c >= n { y + c - n } else { y + c };
+        let row = ky * n;
+        let value = |i: usize| (r.re[i] * r.re[i] + r.im[i] * r.im[i]) * scale;
+        // The runs row + kx0 .. + head and row .. row + split lie inside row
+        // ky (the caller's promise).
+        if head == LANES {
+            // A whole block in one run: the values computed into a local
+            // array, then stored. Written straight through the pointer, the
+            // compiler could not know the stores miss the block's rows, and
+            // wrote one value at a time.
+            let values: [T; LANES] = std::array::from_fn(value);
+            // SAFETY: as above, with split = 0 and head = LANES.
+            unsafe { (out.add(row + kx0) as *mut [T; LANES]).write_unaligned(values) };
+            continue;
+        }
+        // SAFETY: as above.
+        let (dst, wrapped) = unsafe {
+            (
+                std::slice::from_raw_parts_mut(out.add(row + kx0), head),
+                std::slice::from_raw_parts_mut(out.add(row), split),
+            )
+        };
+        for (i, d) in dst.iter_mut().enumerate() {
+            *d = value(i);
+        }
+        for (i, d) in wrapped.iter_mut().enumerate() {
+            *d = value(head + i);
+        }
     }
 }
 

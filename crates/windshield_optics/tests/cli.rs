@@ -141,7 +141,10 @@ fn bench_times_the_patch_in_either_precision() {
         let mut cmd = bin();
         cmd.args(["bench", "--what", "patch", "--n", "32", "--repeat", "2"]).args(&args);
         let v = json(&cmd.output().unwrap());
-        assert_eq!((v["what"].as_str(), v["precision"].as_str(), v["n"].as_u64()), (Some("patch"), Some(want), Some(32)));
+        assert_eq!(
+            (v["what"].as_str(), v["precision"].as_str(), v["n"].as_u64()),
+            (Some("patch"), Some(want), Some(32))
+        );
         assert!(v["min_seconds"].as_f64().unwrap() <= v["median_seconds"].as_f64().unwrap(), "{v}");
     }
 }
