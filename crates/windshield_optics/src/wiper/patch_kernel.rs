@@ -117,7 +117,7 @@ fn horner<const T: usize>(c: &[f64; MAX_TERMS], t: f64) -> f64 {
 /// Samples [`polar_row`] evaluates side by side: each Horner step is a
 /// chain of dependent multiplies and adds, so one vector of samples at a
 /// time waits on its own latency. Thirty-two (eight AVX2 vectors a series)
-/// ran the 512² patch in 0.92–0.96 of its time with one vector, sixteen in
+/// ran the 512² patch in 0.90–0.98 of its time with one vector, sixteen in
 /// 0.95–0.97, eight no faster (2-core AMD EPYC). Every sample's operations
 /// are the same, so are its bits.
 const POLAR_LANES: usize = 32;
