@@ -307,7 +307,6 @@ impl<T: Real> Propagator<T> {
             // SAFETY: `out` has n² elements (resized by the caller); each
             // block owns columns x0..x0+width, and x -> kx is a bijection, so
             // no two blocks write the same element.
-            // SAFETY: as above.
             unsafe { squared_block(rows, out.0, n, kx0, width, scale) };
         });
     }
