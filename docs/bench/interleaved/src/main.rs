@@ -15,7 +15,7 @@ use std::time::Instant;
 use windshield_optics::threads::pinned_pool;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch::PatchSampling;
-use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, fresnel_limit_m, masks};
+use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
 
 #[repr(C)]
 struct FftwPlan {
@@ -52,6 +52,18 @@ fn psf_run(n: usize, method: Method, pool: &rayon::ThreadPool) -> Box<dyn FnMut(
     })
 }
 
+/// The 512² micro patch of `glass`'s built-in centre, stored as `T`, into one
+/// reused buffer (as `windshield-optics bench --what patch`).
+fn patch_run<'a, T: Real>(glass: &'a WiperSystem, pool: &'a rayon::ThreadPool) -> Box<dyn FnMut() + 'a> {
+    let center = glass.default_patch_center_m();
+    let mut patch = Field::<T>::zeros(Grid::try_new(512, 6e-3 / 512.0).expect("grid"));
+    Box::new(move || {
+        pool.install(|| {
+            glass.micro_patch_into(center, 6e-3, 512, None, HELIUM_D_M, PatchSampling::Tent, &mut patch).expect("patch")
+        })
+    })
+}
+
 fn fftw_run(n: usize) -> Box<dyn FnMut()> {
     // SAFETY: the buffer holds n² complex f32 and lives as long as the plan
     // (never freed: the process ends with the bench).
@@ -71,36 +83,15 @@ fn main() {
     let one = pinned_pool(1).expect("pool");
     let two = pinned_pool(2).expect("pool");
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
-    let center = glass.default_patch_center_m();
-    // The patch stored in f32, as the f32 transforms read it, and in f64.
-    let mut patch = Field::<f32>::zeros(Grid::try_new(512, 6e-3 / 512.0).expect("grid"));
-    let mut patch_f64 = Field::<f64>::zeros(Grid::try_new(512, 6e-3 / 512.0).expect("grid"));
     let mut runs: Vec<Run> = vec![
         ("fftw_1024_1t", fftw_run(1024)),
         ("psf_1024_1t", psf_run(1024, Method::Fresnel, &one)),
         ("psf_1024_2t", psf_run(1024, Method::Fresnel, &two)),
         ("far_512_1t", psf_run(512, Method::Fraunhofer, &one)),
         ("psf_512_1t", psf_run(512, Method::Fresnel, &one)),
-        (
-            "patch_512_1t",
-            Box::new(|| {
-                one.install(|| {
-                    glass
-                        .micro_patch_into(center, 6e-3, 512, None, HELIUM_D_M, PatchSampling::Tent, &mut patch)
-                        .expect("patch")
-                })
-            }),
-        ),
-        (
-            "patch_f64_512_1t",
-            Box::new(|| {
-                one.install(|| {
-                    glass
-                        .micro_patch_into(center, 6e-3, 512, None, HELIUM_D_M, PatchSampling::Tent, &mut patch_f64)
-                        .expect("patch")
-                })
-            }),
-        ),
+        // The patch stored in f32, as the f32 transforms read it, and in f64.
+        ("patch_512_1t", patch_run::<f32>(&glass, &one)),
+        ("patch_f64_512_1t", patch_run::<f64>(&glass, &one)),
     ];
     let mut times = vec![Vec::with_capacity(rounds); runs.len()];
     for round in 0..rounds + 2 {

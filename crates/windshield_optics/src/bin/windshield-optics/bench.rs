@@ -124,7 +124,7 @@ fn psf(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     let info = json!({
         "n": n,
         "method": method.name(),
-        "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
+        "precision": a.precision.name(),
         "distance_m": distance_m(&mask),
     });
     Ok((times, info))
@@ -142,7 +142,7 @@ fn patch(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     })??;
     let info = json!({
         "n": n,
-        "precision": match a.precision { Precision::F32 => "f32", Precision::F64 => "f64" },
+        "precision": a.precision.name(),
         "patch_size_m": PATCH_SIZE_M,
         "center_m": glass.default_patch_center_m(),
         "seed": masks::BUILT_IN_GLASS_SEED,

@@ -36,6 +36,16 @@ pub enum Precision {
     F64,
 }
 
+impl Precision {
+    /// Name used in reports: `"f32"` or `"f64"` (as `Real::NAME`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::F64 => "f64",
+        }
+    }
+}
+
 #[derive(Args)]
 pub struct PsfArgs {
     /// Mask: .npy (2-D float32/float64 amplitude in [0, 1], or complex64/complex128) or .png (8/16-bit grey). Default: a built-in streaked 6 mm patch.
@@ -248,10 +258,7 @@ pub fn run(a: PsfArgs) -> Result<String, UserError> {
             "--method huygens is O(N^4): N = {n} is too large, use N <= 256 (or --method fresnel)"
         )));
     }
-    let precision = match a.precision {
-        Precision::F32 => "f32",
-        Precision::F64 => "f64",
-    };
+    let precision = a.precision.name();
     if let Some(spec) = &a.spectrum {
         let band = parse_band(spec)?;
         let illuminant = parse_illuminant(&a.illuminant)?;
