@@ -510,13 +510,19 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
             }
         });
     }
-    // Nothing beyond the reach, and the centre sample is the core's.
+    // Nothing beyond the reach, and the centre sample is the core's. Along
+    // a row the test grows with the distance from the centre column, so
+    // the samples it clears are the row's two ends, found by bisection with
+    // the very test each sample would get.
     let c = out_n / 2;
-    for (i, o) in out.iter_mut().enumerate() {
-        let (ty, tx) = ((i / out_n) as f64 - oc, (i % out_n) as f64 - oc);
-        if (ty * ty + tx * tx).sqrt() * out_pitch > ms.reach_rad {
-            *o = 0.0;
-        }
+    for (i, row) in out.chunks_exact_mut(out_n).enumerate() {
+        let ty = i as f64 - oc;
+        let beyond = |j: usize| {
+            let tx = j as f64 - oc;
+            (ty * ty + tx * tx).sqrt() * out_pitch > ms.reach_rad
+        };
+        row[first_where(c, out_n, beyond)..].fill(0.0);
+        row[..c + 1 - first_where(1, c + 1, |d| beyond(c - d))].fill(0.0);
     }
     out[c * out_n + c] = 0.0;
     // The core is all the light not drawn: the direct image, with the
@@ -533,6 +539,20 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
         ffts,
         samples,
     })
+}
+
+/// The first index of `lo..hi` where `pred` holds, `hi` if none, for a
+/// `pred` that holds from some index on.
+fn first_where(mut lo: usize, mut hi: usize, pred: impl Fn(usize) -> bool) -> usize {
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if pred(mid) {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    lo
 }
 
 /// Adds `value` at fractional index (row, col), split bilinearly.
@@ -679,39 +699,90 @@ fn line_level<S: PatchSampler + ?Sized>(
         t.iter().zip(&weights).map(|(z, w)| z * *w).sum::<Complex<f64>>() / area_samples.max(f64::MIN_POSITIVE)
     });
     let mut buf: Vec<Complex<f64>> = t.iter().zip(&weights).map(|(z, w)| (z - mean) * *w).collect();
-    let mut planner = rustfft::FftPlanner::<f64>::new();
-    let along = planner.plan_fft_forward(m);
-    buf.chunks_mut(m).for_each(|row| along.process(row));
-    let across = planner.plan_fft_forward(k);
-    let mut column = vec![Complex::new(0.0, 0.0); k];
-    for j in 0..m {
-        for i in 0..k {
-            column[i] = buf[i * m + j];
-        }
-        across.process(&mut column);
-        for i in 0..k {
-            buf[i * m + j] = column[i];
-        }
-    }
+    let (along, across) = with_planner(|p| (p.plan_fft_forward(m), p.plan_fft_forward(k)));
+    let zero = Complex::new(0.0, 0.0);
+    let mut scratch = vec![zero; along.get_inplace_scratch_len().max(across.get_inplace_scratch_len())];
+    along.process_with_scratch(&mut buf, &mut scratch);
     let (pitch_r, pitch_t) = (lambda / (m as f64 * dx), lambda / (k as f64 * dy));
-    let norm = (dx * dy).powi(2) / (lambda * lambda * area);
-    let scale = pitch_r * pitch_t / (g.out_pitch * g.out_pitch);
-    let oc = (g.out_n / 2) as f64;
-    let [a, b] = g.along;
     // The level's weight is 0 from its outer edge on, and |θ| ≥ |θ_r|: the
     // columns beyond the edge (half of them, by LINE_BAND_FRACTION) are
-    // skipped before any arithmetic (with a margin far above the rounding of
-    // |θ|, so that no column the weight keeps is skipped), and the tent's
-    // transfer, a function of the column alone, is tabulated once.
+    // dropped before they are transformed across (with a margin far above
+    // the rounding of |θ|, so that no column the weight keeps is dropped).
     let edge = g.edges[g.level] * (1.0 + 1e-12);
-    let tent: Vec<f64> = (0..m).map(|j| tent_transfer(signed(j, m) * pitch_r / lambda, dx)).collect();
-    for (i, row) in buf.chunks_exact(m).enumerate() {
-        let theta_t = signed(i, k) * pitch_t;
-        for (j, z) in row.iter().enumerate() {
+    let kept: Vec<usize> = (0..m)
+        .filter(|&j| {
             let theta_r = signed(j, m) * pitch_r;
-            if theta_r.abs() > edge || g.side.is_some_and(|s| s * theta_r <= 0.0) {
-                continue;
-            }
+            theta_r.abs() <= edge && !g.side.is_some_and(|s| s * theta_r <= 0.0)
+        })
+        .collect();
+    // The kept columns side by side, each transformed across the rows in
+    // one call.
+    let mut columns = Vec::with_capacity(kept.len() * k);
+    for &j in &kept {
+        columns.extend((0..k).map(|i| buf[i * m + j]));
+    }
+    across.process_with_scratch(&mut columns, &mut scratch);
+    let rows = StreakRows {
+        columns: &columns,
+        kept: &kept,
+        // The tent's transfer, a function of the column alone, tabulated.
+        tent: kept.iter().map(|&j| tent_transfer(signed(j, m) * pitch_r / lambda, dx)).collect(),
+        m,
+        k,
+        pitch_r,
+        pitch_t,
+    };
+    splat_streak_rows(&rows, g, (dx * dy).powi(2) / (lambda * lambda * area), out);
+    Ok(m * k)
+}
+
+/// A streak level's transform: the kept columns, each its `k` rows in
+/// natural order.
+struct StreakRows<'a> {
+    columns: &'a [Complex<f64>],
+    /// Column index (natural order, of `m`) of each kept column.
+    kept: &'a [usize],
+    /// The tent's transfer at each kept column.
+    tent: Vec<f64>,
+    m: usize,
+    k: usize,
+    /// Angular pitch along and across the rows, radians.
+    pitch_r: f64,
+    pitch_t: f64,
+}
+
+/// Splats a streak level's density into `out` (`norm` its periodogram's
+/// scale), row by row as the rows lie, so that every sample is added in
+/// the same order whichever way the loop is compiled. The loop is compiled
+/// for AVX2 too, and that copy chosen where the CPU has it: built for the
+/// baseline target, each `floor` of a splat was a call into the C library.
+/// No multiply-add is fused in either (Rust never contracts), so both give
+/// the same bits.
+fn splat_streak_rows(rows: &StreakRows, g: &LineGeometry, norm: f64, out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        unsafe { splat_streak_rows_avx2(rows, g, norm, out) };
+        return;
+    }
+    splat_streak_rows_body(rows, g, norm, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn splat_streak_rows_avx2(rows: &StreakRows, g: &LineGeometry, norm: f64, out: &mut [f64]) {
+    splat_streak_rows_body(rows, g, norm, out);
+}
+
+#[inline(always)]
+fn splat_streak_rows_body(rows: &StreakRows, g: &LineGeometry, norm: f64, out: &mut [f64]) {
+    let scale = rows.pitch_r * rows.pitch_t / (g.out_pitch * g.out_pitch);
+    let oc = (g.out_n / 2) as f64;
+    let [a, b] = g.along;
+    for i in 0..rows.k {
+        let theta_t = signed(i, rows.k) * rows.pitch_t;
+        for (c, &j) in rows.kept.iter().enumerate() {
+            let theta_r = signed(j, rows.m) * rows.pitch_r;
             // Rows run towards −a⊥: a frequency along them points that way.
             let (u, v) = (theta_r * a + theta_t * b, theta_r * b - theta_t * a);
             let theta = (u * u + v * v).sqrt();
@@ -719,11 +790,21 @@ fn line_level<S: PatchSampler + ?Sized>(
             if w == 0.0 {
                 continue;
             }
-            let density = z.norm_sqr() * norm / tent[j];
+            let density = rows.columns[c * rows.k + i].norm_sqr() * norm / rows.tent[c];
             splat(out, g.out_n, (-v / g.out_pitch + oc, u / g.out_pitch + oc), w * density * scale);
         }
     }
-    Ok(m * k)
+}
+
+/// Runs `f` with this thread's FFT planner: rustfft's planner keeps each
+/// length's plan, so a thread plans a streak level's lengths once, not once
+/// a PSF (planning the rows' 4608 took more than transforming them).
+fn with_planner<R>(f: impl FnOnce(&mut rustfft::FftPlanner<f64>) -> R) -> R {
+    use std::cell::RefCell;
+    thread_local! {
+        static PLANNER: RefCell<rustfft::FftPlanner<f64>> = RefCell::new(rustfft::FftPlanner::new());
+    }
+    PLANNER.with(|p| f(&mut p.borrow_mut()))
 }
 
 /// The least even length ≥ `n` whose only prime factors are 2, 3 and 5:
