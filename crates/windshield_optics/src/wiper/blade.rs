@@ -229,6 +229,24 @@ impl BladeProfile {
     /// [`BladeProfile::mean`] at footprint `width_m` tabulated exactly over
     /// radii `r_lo_m … r_hi_m` (see [`TentTable`]).
     pub fn tent_table(&self, width_m: f64, r_lo_m: f64, r_hi_m: f64) -> TentTable {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.tent_table_avx2(width_m, r_lo_m, r_hi_m) };
+        }
+        self.tent_table_body(width_m, r_lo_m, r_hi_m)
+    }
+
+    /// [`Self::tent_table`] compiled for AVX2: its passes are plain loops
+    /// over the cells, four at a time there (two in the baseline build).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn tent_table_avx2(&self, width_m: f64, r_lo_m: f64, r_hi_m: f64) -> TentTable {
+        self.tent_table_body(width_m, r_lo_m, r_hi_m)
+    }
+
+    #[inline(always)]
+    fn tent_table_body(&self, width_m: f64, r_lo_m: f64, r_hi_m: f64) -> TentTable {
         let h = width_m.max(PROFILE_STEP_M);
         let end = self.inner_m + self.length_m();
         let (lo, hi) = (r_lo_m.max(self.inner_m - h), r_hi_m.min(end + h).max(r_lo_m.max(self.inner_m - h)));
@@ -258,36 +276,60 @@ impl BladeProfile {
                 }
             })
             .collect();
-        // The unclamped filter at offset `o` (cell fractions) of every cell
-        // (and one cell more): three interpolations of I₂ whose fractions are
-        // the same for every cell, so each pass is a plain loop.
-        let at_offset = |o: f64, count: usize| -> Vec<f64> {
-            let lerp = |shift: f64| {
-                let c = o + shift;
-                let i = c.floor();
-                let phi = c - i;
-                let start = (i as i64 - q_lo) as usize;
-                let (p, q) = (&lattice[start..start + count], &lattice[start + 1..start + 1 + count]);
-                p.iter().zip(q).map(|(a, b)| a + phi * (b - a)).collect::<Vec<f64>>()
-            };
-            let (plus, mid, minus) = (lerp(hs), lerp(0.0), lerp(-hs));
-            let inv_h2 = 1.0 / (h * h);
-            plus.iter().zip(&mid).zip(&minus).map(|((p, c), q)| (p - 2.0 * c + q) * inv_h2).collect()
-        };
-        let (at_0, at_a, at_b) = (at_offset(0.0, cells + 1), at_offset(knots[0], cells), at_offset(knots[1], cells));
+        let at = |o: f64, count: usize| filter_at_offset(&lattice, q_lo, hs, h, o, count);
+        let (at_0, at_a, at_b) = (at(0.0, cells + 1), at(knots[0], cells), at(knots[1], cells));
+        // Each segment starts at the value of its first end; its slope per
+        // cell fraction is computed one kind of segment at a time, so that
+        // the divisions run side by side.
+        let ends = [&at_0[..cells], &at_a[..], &at_b[..], &at_0[1..]];
         let offsets = [0.0, knots[0], knots[1], 1.0];
-        let mut segments = Vec::with_capacity(3 * cells);
-        for k in 0..cells {
-            let values = [at_0[k], at_a[k], at_b[k], at_0[k + 1]];
-            for s in 0..3 {
-                let width = offsets[s + 1] - offsets[s];
-                let slope = if width > 0.0 { (values[s + 1] - values[s]) / width } else { 0.0 };
-                segments.push([values[s], slope]);
+        let mut slopes = [vec![0.0; cells], vec![0.0; cells], vec![0.0; cells]];
+        for (s, slope) in slopes.iter_mut().enumerate() {
+            let width = offsets[s + 1] - offsets[s];
+            if width > 0.0 {
+                for ((o, a), b) in slope.iter_mut().zip(ends[s]).zip(ends[s + 1]) {
+                    *o = (b - a) / width;
+                }
+            }
+        }
+        let mut segments = vec![[0.0; 2]; 3 * cells];
+        for (k, cell) in segments.chunks_exact_mut(3).enumerate() {
+            for (s, segment) in cell.iter_mut().enumerate() {
+                *segment = [ends[s][k], slopes[s][k]];
             }
         }
         let last_x = cells as f64 * (1.0 - f64::EPSILON);
         TentTable { r0_m, knots, segments, zero_below_m: self.inner_m - h, zero_above_m: end + h, last_x }
     }
+}
+
+/// The unclamped filter at offset `o` (cell fractions) of `count` cells:
+/// the second difference of I₂ (`lattice`, from cell `q_lo`) at ±`hs`
+/// cells over `h`², three interpolations whose fractions are the same for
+/// every cell, so each pass is a plain loop. A function of its own (not a
+/// closure) so that it is compiled into [`BladeProfile::tent_table`]'s AVX2
+/// copy.
+#[inline(always)]
+fn filter_at_offset(lattice: &[f64], q_lo: i64, hs: f64, h: f64, o: f64, count: usize) -> Vec<f64> {
+    let lerp = |shift: f64| {
+        let c = o + shift;
+        let i = c.floor();
+        let phi = c - i;
+        let start = (i as i64 - q_lo) as usize;
+        let (p, q) = (&lattice[start..start + count], &lattice[start + 1..start + 1 + count]);
+        let mut out = vec![0.0; count];
+        for ((o, a), b) in out.iter_mut().zip(p).zip(q) {
+            *o = a + phi * (b - a);
+        }
+        out
+    };
+    let (plus, mid, minus) = (lerp(hs), lerp(0.0), lerp(-hs));
+    let inv_h2 = 1.0 / (h * h);
+    let mut out = plus;
+    for ((p, c), q) in out.iter_mut().zip(&mid).zip(&minus) {
+        *p = (*p - 2.0 * c + q) * inv_h2;
+    }
+    out
 }
 
 /// Trapezoid running integral of samples `PROFILE_STEP_M` apart, from 0.
