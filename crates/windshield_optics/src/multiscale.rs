@@ -510,20 +510,9 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
             }
         });
     }
-    // Nothing beyond the reach, and the centre sample is the core's. Along
-    // a row the test grows with the distance from the centre column, so
-    // the samples it clears are the row's two ends, found by bisection with
-    // the very test each sample would get.
+    // Nothing beyond the reach, and the centre sample is the core's.
+    clear_beyond_reach(&mut out, out_n, out_pitch, ms.reach_rad);
     let c = out_n / 2;
-    for (i, row) in out.chunks_exact_mut(out_n).enumerate() {
-        let ty = i as f64 - oc;
-        let beyond = |j: usize| {
-            let tx = j as f64 - oc;
-            (ty * ty + tx * tx).sqrt() * out_pitch > ms.reach_rad
-        };
-        row[first_where(c, out_n, beyond)..].fill(0.0);
-        row[..c + 1 - first_where(1, c + 1, |d| beyond(c - d))].fill(0.0);
-    }
     out[c * out_n + c] = 0.0;
     // The core is all the light not drawn: the direct image, with the
     // clean pupil's diffraction unless that is drawn, and what lies beyond
@@ -539,6 +528,24 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
         ffts,
         samples,
     })
+}
+
+/// Zeroes every sample of the `n`² grid (pitch `pitch_rad`, centred at
+/// ⌊n/2⌋) whose angle exceeds `reach_rad`. Along a row the test grows with
+/// the distance from the centre column, so the samples it clears are the
+/// row's two ends, found by bisection with the very test each sample would
+/// get (a test per sample took a tenth of the interactive PSF).
+fn clear_beyond_reach(out: &mut [f64], n: usize, pitch_rad: f64, reach_rad: f64) {
+    let (c, oc) = (n / 2, (n / 2) as f64);
+    for (i, row) in out.chunks_exact_mut(n).enumerate() {
+        let ty = i as f64 - oc;
+        let beyond = |j: usize| {
+            let tx = j as f64 - oc;
+            (ty * ty + tx * tx).sqrt() * pitch_rad > reach_rad
+        };
+        row[first_where(c, n, beyond)..].fill(0.0);
+        row[..c + 1 - first_where(1, c + 1, |d| beyond(c - d))].fill(0.0);
+    }
 }
 
 /// The first index of `lo..hi` where `pred` holds, `hi` if none, for a
@@ -837,4 +844,30 @@ fn pupil_disc(n: usize) -> std::sync::Arc<Vec<f64>> {
         Err(poisoned) => poisoned.into_inner(),
     };
     map.entry(n).or_insert_with(|| Arc::new(disc(n, n as f64, 2))).clone()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bisection clears exactly the samples the per-sample test would:
+    /// odd and even sides, reaches on a sample's own angle (the boundary),
+    /// inside one sample and beyond the corners.
+    #[test]
+    fn clearing_beyond_the_reach_matches_the_test_of_every_sample() {
+        for n in [2usize, 3, 8, 33, 64, 256] {
+            let pitch = 1.3e-3;
+            let oc = (n / 2) as f64;
+            let on_sample = (3.0f64 * 3.0 + 4.0 * 4.0).sqrt() * pitch;
+            for reach in [0.0, 0.4 * pitch, on_sample, 0.37 * n as f64 * pitch, 10.0 * n as f64 * pitch] {
+                let mut got = vec![1.0; n * n];
+                clear_beyond_reach(&mut got, n, pitch, reach);
+                for (k, v) in got.iter().enumerate() {
+                    let (ty, tx) = ((k / n) as f64 - oc, (k % n) as f64 - oc);
+                    let want = if (ty * ty + tx * tx).sqrt() * pitch > reach { 0.0 } else { 1.0 };
+                    assert_eq!(*v, want, "n = {n}, reach = {reach:e}, sample {k}");
+                }
+            }
+        }
+    }
 }
