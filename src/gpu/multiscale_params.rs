@@ -1,6 +1,7 @@
 //! The multi-scale PSF's uniform (`MsParams`) from the optics crate's
-//! settings, computed in f64 as the CPU's `multiscale::line_level` and the
-//! plugin's eye term do, and rounded once.
+//! settings, computed in f64 as the CPU's streak rows
+//! (`multiscale::streak_rows::line_level`) and the plugin's eye term do, and
+//! rounded once.
 
 use super::params::MsParams;
 use windshield_optics::glass::oblique::ObliqueView;

@@ -55,63 +55,21 @@
 //! out; with [`GlareGrid::core_fraction`] it integrates to the fraction of
 //! the light the pupil passes (less what scatters beyond the reach).
 
+mod angular_grid;
+mod sampler;
+mod streak_rows;
+
+pub use angular_grid::BLEND_START;
+pub use sampler::PatchSampler;
+
 use crate::error::{OpticsError, in_range};
 use crate::fft2::Fft2;
 use crate::masks::disc;
-use crate::wiper::WiperSystem;
-use crate::wiper::patch::{PatchSampling, SampleGrid, tent_transfer};
+use crate::wiper::patch::{PatchSampling, tent_transfer};
+use angular_grid::{clear_beyond_reach, level_weight, signed, splat};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex;
-
-/// Anything that can sample its complex transmittance on a square patch.
-pub trait PatchSampler: Sync {
-    /// `n`×`n` samples of side `size_m` centred at `center_m` (glass metres,
-    /// rows down the glass), row-major. A centre off the sampler's glass is
-    /// moved onto it.
-    fn sample(
-        &self,
-        center_m: [f64; 2],
-        size_m: f64,
-        n: usize,
-        sampling: PatchSampling,
-    ) -> Result<Vec<Complex<f64>>, OpticsError>;
-
-    /// The directions (unit glass (u, v)) across which the transmittance
-    /// at `center_m` is streaked; none if it is not (the default).
-    fn streak_directions(&self, _center_m: [f64; 2]) -> Vec<[f64; 2]> {
-        Vec::new()
-    }
-
-    /// Rows of samples along any direction (see [`SampleGrid`]), tent
-    /// filtered along the rows; only asked of a sampler with streak directions.
-    fn sample_rows(&self, grid: &SampleGrid) -> Result<Vec<Complex<f64>>, OpticsError>;
-}
-
-impl PatchSampler for WiperSystem {
-    fn sample(
-        &self,
-        center_m: [f64; 2],
-        size_m: f64,
-        n: usize,
-        sampling: PatchSampling,
-    ) -> Result<Vec<Complex<f64>>, OpticsError> {
-        let [w, h] = self.glass_size_m();
-        let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
-        let mut field = self.micro_patch_sampled(center, size_m, n, None, crate::HELIUM_D_M, sampling)?;
-        // The samples moved out, not copied: the field is dropped here.
-        Ok(field.take_data())
-    }
-
-    fn streak_directions(&self, center_m: [f64; 2]) -> Vec<[f64; 2]> {
-        WiperSystem::streak_directions(self, center_m)
-    }
-
-    fn sample_rows(&self, grid: &SampleGrid) -> Result<Vec<Complex<f64>>, OpticsError> {
-        let [w, h] = self.glass_size_m();
-        let grid = SampleGrid { center: [grid.center[0].clamp(0.0, w), grid.center[1].clamp(0.0, h)], ..*grid };
-        Ok(self.sample_grid_amplitude(&grid, PatchSampling::Tent)?.into_iter().map(|a| Complex::new(a, 0.0)).collect())
-    }
-}
+use streak_rows::{LineGeometry, RowSampling, line_level, smooth_length};
 
 /// The knobs of a multi-scale PSF. Every one is measured in the accuracy
 /// sweep (`windshield-optics accuracy`): error on the glare as drawn
@@ -170,9 +128,6 @@ const LINE_BAND_FRACTION: f64 = 0.5;
 /// and one division cannot undo both (measured on the built-in patch: used
 /// to 0.5 its glare was 9 % high at 0.2–0.28°, to 0.25 4 %).
 const CORE_BAND_FRACTION: f64 = 0.25;
-
-/// Width of the blend between two levels, as the inner angle over the outer.
-pub const BLEND_START: f64 = 0.7;
 
 /// Half-width of the core at level 0, samples (±2.5 λ/D: the Airy disc and
 /// its first ring, the direct image the scene draws itself).
@@ -256,6 +211,13 @@ impl MultiScale {
         (dx, m, self.pupil_m / self.line_rows.max(1) as f64)
     }
 
+    /// How the streak level `g` samples its rows: at the pitch of its
+    /// outer edge, as [`Self::streak_row_sampling`].
+    fn rows_for(&self, g: &LineGeometry) -> RowSampling {
+        let (dx_m, m, dy_m) = self.streak_row_sampling(g.edges[g.level]);
+        RowSampling { wavelength_m: self.wavelength_m, pupil_m: self.pupil_m, dx_m, m, dy_m, rows: self.line_rows }
+    }
+
     /// Samples the PSF takes from the glass (its cost, with the FFTs).
     pub fn samples(&self) -> usize {
         self.core_n * self.core_n + (self.level_edges_rad().len() - 1) * self.sub_patches * self.sub_n * self.sub_n
@@ -318,35 +280,6 @@ impl Level {
         (get(y0, x0) * (1.0 - wx) + get(y0, x0 + 1) * wx) * (1.0 - wy)
             + (get(y0 + 1, x0) * (1.0 - wx) + get(y0 + 1, x0 + 1) * wx) * wy
     }
-}
-
-/// Smoothstep from 0 at `a` to 1 at `b`.
-fn ramp(theta: f64, a: f64, b: f64) -> f64 {
-    if theta <= a {
-        0.0
-    } else if theta >= b {
-        1.0
-    } else {
-        let t = (theta - a) / (b - a);
-        t * t * (3.0 - 2.0 * t)
-    }
-}
-
-/// The weight of level `l` at |θ| = `theta` (the weights of all levels sum
-/// to one inside the reach).
-fn level_weight(edges: &[f64], l: usize, theta: f64) -> f64 {
-    let rise = if l == 0 { 1.0 } else { ramp(theta, BLEND_START * edges[l - 1], edges[l - 1]) };
-    let fall = if l + 1 == edges.len() {
-        f64::from(theta <= edges[l])
-    } else {
-        1.0 - ramp(theta, BLEND_START * edges[l], edges[l])
-    };
-    rise * fall
-}
-
-/// Signed DFT frequency index of natural-order index `k`.
-fn signed(k: usize, n: usize) -> f64 {
-    if k < n / 2 { k as f64 } else { k as f64 - n as f64 }
 }
 
 /// The multi-scale PSF of the glass around `center_m` (see the module docs).
@@ -424,7 +357,7 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
                     level: 1,
                     side: None,
                 };
-                samples += line_level(glass, &ms, Some(mean_field), &geometry, &mut out)?;
+                samples += line_level(glass, &ms.rows_for(&geometry), Some(mean_field), &geometry, &mut out)?;
                 ffts += 1;
                 continue;
             }
@@ -445,7 +378,7 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
                         level: l,
                         side: Some(side),
                     };
-                    samples += line_level(glass, &ms, None, &geometry, &mut out)?;
+                    samples += line_level(glass, &ms.rows_for(&geometry), None, &geometry, &mut out)?;
                     ffts += 1;
                 }
             }
@@ -530,52 +463,6 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
     })
 }
 
-/// Zeroes every sample of the `n`² grid (pitch `pitch_rad`, centred at
-/// ⌊n/2⌋) whose angle exceeds `reach_rad`. Along a row the test grows with
-/// the distance from the centre column, so the samples it clears are the
-/// row's two ends, found by bisection with the very test each sample would
-/// get (a test per sample took a tenth of the interactive PSF).
-fn clear_beyond_reach(out: &mut [f64], n: usize, pitch_rad: f64, reach_rad: f64) {
-    let (c, oc) = (n / 2, (n / 2) as f64);
-    for (i, row) in out.chunks_exact_mut(n).enumerate() {
-        let ty = i as f64 - oc;
-        let beyond = |j: usize| {
-            let tx = j as f64 - oc;
-            (ty * ty + tx * tx).sqrt() * pitch_rad > reach_rad
-        };
-        row[first_where(c, n, beyond)..].fill(0.0);
-        row[..c + 1 - first_where(1, c + 1, |d| beyond(c - d))].fill(0.0);
-    }
-}
-
-/// The first index of `lo..hi` where `pred` holds, `hi` if none, for a
-/// `pred` that holds from some index on.
-fn first_where(mut lo: usize, mut hi: usize, pred: impl Fn(usize) -> bool) -> usize {
-    while lo < hi {
-        let mid = lo + (hi - lo) / 2;
-        if pred(mid) {
-            hi = mid;
-        } else {
-            lo = mid + 1;
-        }
-    }
-    lo
-}
-
-/// Adds `value` at fractional index (row, col), split bilinearly.
-fn splat(out: &mut [f64], n: usize, (fy, fx): (f64, f64), value: f64) {
-    let (y0, x0) = (fy.floor(), fx.floor());
-    let (wy, wx) = (fy - y0, fx - x0);
-    for (dy, wy) in [(0, 1.0 - wy), (1, wy)] {
-        for (dx, wx) in [(0, 1.0 - wx), (1, wx)] {
-            let (y, x) = (y0 as isize + dy, x0 as isize + dx);
-            if y >= 0 && x >= 0 && (y as usize) < n && (x as usize) < n {
-                out[y as usize * n + x as usize] += value * wy * wx;
-            }
-        }
-    }
-}
-
 /// The von Mises concentration that spreads `count` sub-patches' azimuths
 /// so that about three share each direction.
 fn azimuth_concentration(count: usize) -> f64 {
@@ -654,184 +541,6 @@ fn sub_patch_level<S: PatchSampler + ?Sized>(
     Ok((Level { n: m, pitch_rad: pitch, density }, mean.norm_sqr()))
 }
 
-/// Where a streak level sits and what it fills.
-struct LineGeometry {
-    center_m: [f64; 2],
-    along: [f64; 2],
-    out_n: usize,
-    out_pitch: f64,
-    /// The level edges it is weighted by, and its level among them.
-    edges: Vec<f64>,
-    level: usize,
-    /// Only the half-plane of angles on this side along the streak (+1:
-    /// towards `along`), for rows taken off the footprint.
-    side: Option<f64>,
-}
-
-/// A streak level along `g.along`: `line_rows` chords of a pupil-sized
-/// disc sampled at half the Nyquist pitch of the level's outer angle, the
-/// mean field removed (the pupil's `mean_field`, whose Airy tail is added
-/// analytically, or the disc's own where it lies off the footprint),
-/// transformed in 2-D (rows D/rows apart hold the light within
-/// ±rows·λ/(2D) of the streak's line), the tent undone, splatted into
-/// `out` with the level's weight. Returns the samples taken.
-fn line_level<S: PatchSampler + ?Sized>(
-    glass: &S,
-    ms: &MultiScale,
-    mean_field: Option<Complex<f64>>,
-    g: &LineGeometry,
-    out: &mut [f64],
-) -> Result<usize, OpticsError> {
-    let lambda = ms.wavelength_m;
-    let (dx, m, dy) = ms.streak_row_sampling(g.edges[g.level]);
-    let k = ms.line_rows;
-    let grid =
-        SampleGrid { center: g.center_m, along: g.along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
-    let t = glass.sample_rows(&grid)?;
-    // The pupil's chord on each row, its ends weighted by the part of the
-    // sample inside.
-    let radius = 0.5 * ms.pupil_m;
-    let mut weights = Vec::with_capacity(t.len());
-    for i in 0..k {
-        let y = ((k / 2) as f64 - i as f64) * dy;
-        let half = (radius * radius - y * y).max(0.0).sqrt();
-        weights.extend((0..m).map(|j| {
-            let x = (j as f64 - (m / 2) as f64) * dx;
-            ((half - (x.abs() - 0.5 * dx)) / dx).clamp(0.0, 1.0)
-        }));
-    }
-    let area_samples: f64 = weights.iter().sum();
-    let area = area_samples * dx * dy;
-    let mean = mean_field.unwrap_or_else(|| {
-        t.iter().zip(&weights).map(|(z, w)| z * *w).sum::<Complex<f64>>() / area_samples.max(f64::MIN_POSITIVE)
-    });
-    let mut buf: Vec<Complex<f64>> = t.iter().zip(&weights).map(|(z, w)| (z - mean) * *w).collect();
-    let (along, across) = with_planner(|p| (p.plan_fft_forward(m), p.plan_fft_forward(k)));
-    let zero = Complex::new(0.0, 0.0);
-    let mut scratch = vec![zero; along.get_inplace_scratch_len().max(across.get_inplace_scratch_len())];
-    along.process_with_scratch(&mut buf, &mut scratch);
-    let (pitch_r, pitch_t) = (lambda / (m as f64 * dx), lambda / (k as f64 * dy));
-    // The level's weight is 0 from its outer edge on, and |θ| ≥ |θ_r|: the
-    // columns beyond the edge (half of them, by LINE_BAND_FRACTION) are
-    // dropped before they are transformed across (with a margin far above
-    // the rounding of |θ|, so that no column the weight keeps is dropped).
-    let edge = g.edges[g.level] * (1.0 + 1e-12);
-    let kept: Vec<usize> = (0..m)
-        .filter(|&j| {
-            let theta_r = signed(j, m) * pitch_r;
-            theta_r.abs() <= edge && !g.side.is_some_and(|s| s * theta_r <= 0.0)
-        })
-        .collect();
-    // The kept columns side by side, each transformed across the rows in
-    // one call.
-    let mut columns = Vec::with_capacity(kept.len() * k);
-    for &j in &kept {
-        columns.extend((0..k).map(|i| buf[i * m + j]));
-    }
-    across.process_with_scratch(&mut columns, &mut scratch);
-    let rows = StreakRows {
-        columns: &columns,
-        kept: &kept,
-        // The tent's transfer, a function of the column alone, tabulated.
-        tent: kept.iter().map(|&j| tent_transfer(signed(j, m) * pitch_r / lambda, dx)).collect(),
-        m,
-        k,
-        pitch_r,
-        pitch_t,
-    };
-    splat_streak_rows(&rows, g, (dx * dy).powi(2) / (lambda * lambda * area), out);
-    Ok(m * k)
-}
-
-/// A streak level's transform: the kept columns, each its `k` rows in
-/// natural order.
-struct StreakRows<'a> {
-    columns: &'a [Complex<f64>],
-    /// Column index (natural order, of `m`) of each kept column.
-    kept: &'a [usize],
-    /// The tent's transfer at each kept column.
-    tent: Vec<f64>,
-    m: usize,
-    k: usize,
-    /// Angular pitch along and across the rows, radians.
-    pitch_r: f64,
-    pitch_t: f64,
-}
-
-/// Splats a streak level's density into `out` (`norm` its periodogram's
-/// scale), row by row as the rows lie, so that every sample is added in
-/// the same order whichever way the loop is compiled. The loop is compiled
-/// for AVX2 too, and that copy chosen where the CPU has it: built for the
-/// baseline target, each `floor` of a splat was a call into the C library.
-/// No multiply-add is fused in either (Rust never contracts), so both give
-/// the same bits.
-fn splat_streak_rows(rows: &StreakRows, g: &LineGeometry, norm: f64, out: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        unsafe { splat_streak_rows_avx2(rows, g, norm, out) };
-        return;
-    }
-    splat_streak_rows_body(rows, g, norm, out);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn splat_streak_rows_avx2(rows: &StreakRows, g: &LineGeometry, norm: f64, out: &mut [f64]) {
-    splat_streak_rows_body(rows, g, norm, out);
-}
-
-#[inline(always)]
-fn splat_streak_rows_body(rows: &StreakRows, g: &LineGeometry, norm: f64, out: &mut [f64]) {
-    let scale = rows.pitch_r * rows.pitch_t / (g.out_pitch * g.out_pitch);
-    let oc = (g.out_n / 2) as f64;
-    let [a, b] = g.along;
-    for i in 0..rows.k {
-        let theta_t = signed(i, rows.k) * rows.pitch_t;
-        for (c, &j) in rows.kept.iter().enumerate() {
-            let theta_r = signed(j, rows.m) * rows.pitch_r;
-            // Rows run towards −a⊥: a frequency along them points that way.
-            let (u, v) = (theta_r * a + theta_t * b, theta_r * b - theta_t * a);
-            let theta = (u * u + v * v).sqrt();
-            let w = level_weight(&g.edges, g.level, theta);
-            if w == 0.0 {
-                continue;
-            }
-            let density = rows.columns[c * rows.k + i].norm_sqr() * norm / rows.tent[c];
-            splat(out, g.out_n, (-v / g.out_pitch + oc, u / g.out_pitch + oc), w * density * scale);
-        }
-    }
-}
-
-/// Runs `f` with this thread's FFT planner: rustfft's planner keeps each
-/// length's plan, so a thread plans a streak level's lengths once, not once
-/// a PSF (planning the rows' 4608 took more than transforming them).
-fn with_planner<R>(f: impl FnOnce(&mut rustfft::FftPlanner<f64>) -> R) -> R {
-    use std::cell::RefCell;
-    thread_local! {
-        static PLANNER: RefCell<rustfft::FftPlanner<f64>> = RefCell::new(rustfft::FftPlanner::new());
-    }
-    PLANNER.with(|p| f(&mut p.borrow_mut()))
-}
-
-/// The least even length ≥ `n` whose only prime factors are 2, 3 and 5:
-/// rustfft transforms those with its fast radices, where a length with a
-/// large prime factor (3566 = 2·1783) falls back to Rader's algorithm and
-/// its planning cost.
-fn smooth_length(n: usize) -> usize {
-    (n.max(2)..)
-        .find(|&m| {
-            let mut r = m;
-            for p in [2, 3, 5] {
-                while r % p == 0 {
-                    r /= p;
-                }
-            }
-            r == 1 && m % 2 == 0
-        })
-        .unwrap_or(n)
-}
-
 /// The area-weighted pupil disc of level 0, computed once per size (it is
 /// the same for every PSF of that size).
 fn pupil_disc(n: usize) -> std::sync::Arc<Vec<f64>> {
@@ -844,30 +553,4 @@ fn pupil_disc(n: usize) -> std::sync::Arc<Vec<f64>> {
         Err(poisoned) => poisoned.into_inner(),
     };
     map.entry(n).or_insert_with(|| Arc::new(disc(n, n as f64, 2))).clone()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The bisection clears exactly the samples the per-sample test would:
-    /// odd and even sides, reaches on a sample's own angle (the boundary),
-    /// inside one sample and beyond the corners.
-    #[test]
-    fn clearing_beyond_the_reach_matches_the_test_of_every_sample() {
-        for n in [2usize, 3, 8, 33, 64, 256] {
-            let pitch = 1.3e-3;
-            let oc = (n / 2) as f64;
-            let on_sample = (3.0f64 * 3.0 + 4.0 * 4.0).sqrt() * pitch;
-            for reach in [0.0, 0.4 * pitch, on_sample, 0.37 * n as f64 * pitch, 10.0 * n as f64 * pitch] {
-                let mut got = vec![1.0; n * n];
-                clear_beyond_reach(&mut got, n, pitch, reach);
-                for (k, v) in got.iter().enumerate() {
-                    let (ty, tx) = ((k / n) as f64 - oc, (k % n) as f64 - oc);
-                    let want = if (ty * ty + tx * tx).sqrt() * pitch > reach { 0.0 } else { 1.0 };
-                    assert_eq!(*v, want, "n = {n}, reach = {reach:e}, sample {k}");
-                }
-            }
-        }
-    }
 }
