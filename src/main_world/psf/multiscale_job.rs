@@ -47,7 +47,7 @@ pub(crate) fn settings(w: &WideGlare) -> Result<(MultiScale, Option<Band>), Opti
         pupil_m: w.pupil_m,
         // The core needs a quarter of its Nyquist angle only; the rows hold
         // the rest (docs/ACCURACY.md: a 128² core for a 256² grid costs
-        // 1.2–1.8× the single window, and 256² changes nothing measured).
+        // 1.9× the 256² single window, and 256² changes nothing measured).
         core_n: w.core_n,
         reach_rad: w.reach_rad,
         out_n: w.n,

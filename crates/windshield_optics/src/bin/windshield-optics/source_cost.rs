@@ -51,16 +51,18 @@ pub fn drawn_source(
             (0..grid.n * grid.n).map(|k| xyz_to_linear_rec709([seen[0][k], seen[1][k], seen[2][k]])).collect()
         }
     };
-    Ok(DrawnSource { texture: peak_normalised_texture(&rgb, grid.n), ffts: grid.ffts })
+    Ok(DrawnSource { texture: peak_normalised_texture(grid.n, |k| rgb[k]), ffts: grid.ffts })
 }
 
-/// The Rgba16Float texture with its mip chain of `rgb` (`n`² samples)
-/// divided by its brightest channel, as the plugin bakes a PSF (the core
-/// sample is 0 here).
-fn peak_normalised_texture(rgb: &[[f64; 3]], n: usize) -> Vec<u8> {
-    let peak = rgb.iter().flatten().fold(0.0f64, |m, v| m.max(*v));
+/// The Rgba16Float texture with its mip chain of the `n`² colours `rgb(k)`
+/// divided by their brightest channel, as the plugin bakes a PSF (the core
+/// sample is 0 here). The colours are read where they lie, not copied: a
+/// grey 1024² copy in f64 is 24 MiB, and its page faults were a tenth of a
+/// single-window source's cost.
+fn peak_normalised_texture(n: usize, rgb: impl Fn(usize) -> [f64; 3]) -> Vec<u8> {
+    let peak = (0..n * n).flat_map(&rgb).fold(0.0f64, f64::max);
     let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
-    let rgb: Vec<[f32; 3]> = rgb.iter().map(|c| c.map(|v| (v * inv) as f32)).collect();
+    let rgb: Vec<[f32; 3]> = (0..n * n).map(|k| rgb(k).map(|v| (v * inv) as f32)).collect();
     rgba16f_mip_chain(&rgb, n)
 }
 
@@ -68,6 +70,5 @@ fn peak_normalised_texture(rgb: &[[f64; 3]], n: usize) -> Vec<u8> {
 /// the plugin bakes a luminance PSF: `intensity` (`n`² samples) divided by
 /// its peak, grey.
 pub fn grey_texture(intensity: &[f64], n: usize) -> Vec<u8> {
-    let grey: Vec<[f64; 3]> = intensity.iter().map(|&v| [v; 3]).collect();
-    peak_normalised_texture(&grey, n)
+    peak_normalised_texture(n, |k| [intensity[k]; 3])
 }
