@@ -306,28 +306,35 @@ impl BladeProfile {
 /// The unclamped filter at offset `o` (cell fractions) of `count` cells:
 /// the second difference of I₂ (`lattice`, from cell `q_lo`) at ±`hs`
 /// cells over `h`², three interpolations whose fractions are the same for
-/// every cell, so each pass is a plain loop. A function of its own (not a
-/// closure) so that it is compiled into [`BladeProfile::tent_table`]'s AVX2
-/// copy.
+/// every cell, so each pass is a plain loop. Functions of their own (not
+/// closures) so that they are compiled into [`BladeProfile::tent_table`]'s
+/// AVX2 copy: a closure was compiled for the baseline target.
 #[inline(always)]
 fn filter_at_offset(lattice: &[f64], q_lo: i64, hs: f64, h: f64, o: f64, count: usize) -> Vec<f64> {
-    let lerp = |shift: f64| {
-        let c = o + shift;
-        let i = c.floor();
-        let phi = c - i;
-        let start = (i as i64 - q_lo) as usize;
-        let (p, q) = (&lattice[start..start + count], &lattice[start + 1..start + 1 + count]);
-        let mut out = vec![0.0; count];
-        for ((o, a), b) in out.iter_mut().zip(p).zip(q) {
-            *o = a + phi * (b - a);
-        }
-        out
-    };
-    let (plus, mid, minus) = (lerp(hs), lerp(0.0), lerp(-hs));
+    let (plus, mid, minus) = (
+        lerp_at(lattice, q_lo, o + hs, count),
+        lerp_at(lattice, q_lo, o, count),
+        lerp_at(lattice, q_lo, o - hs, count),
+    );
     let inv_h2 = 1.0 / (h * h);
     let mut out = plus;
     for ((p, c), q) in out.iter_mut().zip(&mid).zip(&minus) {
         *p = (*p - 2.0 * c + q) * inv_h2;
+    }
+    out
+}
+
+/// I₂ (`lattice`, from cell `q_lo`) interpolated at `c` cells past each of
+/// `count` cells; the fraction is the same for all of them.
+#[inline(always)]
+fn lerp_at(lattice: &[f64], q_lo: i64, c: f64, count: usize) -> Vec<f64> {
+    let i = c.floor();
+    let phi = c - i;
+    let start = (i as i64 - q_lo) as usize;
+    let (p, q) = (&lattice[start..start + count], &lattice[start + 1..start + 1 + count]);
+    let mut out = vec![0.0; count];
+    for ((o, a), b) in out.iter_mut().zip(p).zip(q) {
+        *o = a + phi * (b - a);
     }
     out
 }
