@@ -24,8 +24,11 @@ pub(super) struct RowSampling {
 
 /// Where a streak level sits and what it fills.
 pub(super) struct LineGeometry {
+    /// The rows' centre on the glass, metres.
     pub(super) center_m: [f64; 2],
+    /// The unit direction (glass u, v) the rows run along.
     pub(super) along: [f64; 2],
+    /// Samples per side of the output grid, and their pitch in radians.
     pub(super) out_n: usize,
     pub(super) out_pitch: f64,
     /// The level edges it is weighted by, and its level among them.
@@ -36,7 +39,7 @@ pub(super) struct LineGeometry {
     pub(super) side: Option<f64>,
 }
 
-/// A streak level along `g.along`: `line_rows` chords of a pupil-sized
+/// A streak level along `g.along`: `sampling.rows` chords of a pupil-sized
 /// disc sampled at half the Nyquist pitch of the level's outer angle, the
 /// mean field removed (the pupil's `mean_field`, whose Airy tail is added
 /// analytically, or the disc's own where it lies off the footprint),
