@@ -129,8 +129,8 @@ struct StreakRows<'a> {
 }
 
 /// Splats a streak level's density into `out` (`norm` its periodogram's
-/// scale), row by row as the rows lie, so that every sample is added in
-/// the same order whichever way the loop is compiled. The loop is compiled
+/// scale), row by row: the order in which the samples are added fixes the
+/// result's bits, and it is the order of the rows. The loop is compiled
 /// for AVX2 too, and that copy chosen where the CPU has it: built for the
 /// baseline target, each `floor` of a splat was a call into the C library.
 /// No multiply-add is fused in either (Rust never contracts), so both give
@@ -175,7 +175,7 @@ fn splat_streak_rows_body(rows: &StreakRows, g: &LineGeometry, norm: f64, out: &
 
 /// Runs `f` with this thread's FFT planner: rustfft's planner keeps each
 /// length's plan, so a thread plans a streak level's lengths once, not once
-/// a PSF (planning the rows' 4608 took more than transforming them).
+/// a PSF (a fresh planner took 0.11 ms to plan the default's 4608 and 16).
 fn with_planner<R>(f: impl FnOnce(&mut rustfft::FftPlanner<f64>) -> R) -> R {
     use std::cell::RefCell;
     thread_local! {

@@ -57,8 +57,7 @@ pub fn drawn_source(
 /// The Rgba16Float texture with its mip chain of the `n`² colours `rgb(k)`
 /// divided by their brightest channel, as the plugin bakes a PSF (the core
 /// sample is 0 here). The colours are read where they lie, not copied: a
-/// grey 1024² copy in f64 is 24 MiB, and its page faults were a tenth of a
-/// single-window source's cost.
+/// grey 1024² copy in f64 would be 24 MiB allocated and written per source.
 fn peak_normalised_texture(n: usize, rgb: impl Fn(usize) -> [f64; 3]) -> Vec<u8> {
     let peak = (0..n * n).flat_map(&rgb).fold(0.0f64, f64::max);
     let inv = if peak > 0.0 { 1.0 / peak } else { 0.0 };
