@@ -119,9 +119,13 @@ fn uniform_structs_match_their_rust_mirrors() {
             source_xyz,
             eye,
             lambda_base,
+            patch_base,
+            half_base,
+            set_mean,
+            row_e_lo,
+            row_e_hi,
+            row_last,
             _pad0,
-            _pad1,
-            _pad2,
             dir
         ),
     );

@@ -291,7 +291,7 @@ struct MsParams {
     out_n: u32,
     m: u32,
     k: u32,
-    // Streak directions (0 … 4); 1: the mean field is removed; 1: the clean
+    // Sets of streak rows (0 … 8); 1: the mean field is removed; 1: the clean
     // pupil's Airy tail is added beyond level 0.
     dirs: u32,
     remove_mean: u32,
@@ -338,9 +338,20 @@ struct MsParams {
     // Where this PSF's wavelengths start in the batch's table (vec4s: two
     // a wavelength), the batch's written back to back in one copy.
     lambda_base: u32,
+    // This PSF's row group: its first residue row sample and half chord in
+    // the batch's tables; 1: each set of rows has its own mean removed (the
+    // focused observer's, off the pupil's footprint), 0: level 0's.
+    patch_base: u32,
+    half_base: u32,
+    set_mean: u32,
+    // The group's band of angles, drawn samples: the inner edge (the
+    // weight rises over the blend below it), the outer, and 1 where the
+    // band is the last (the weight ends at the outer edge, the reach).
+    row_e_lo: f32,
+    row_e_hi: f32,
+    row_last: u32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-    // Each streak direction, glass (u, v), in x and y.
-    dir: array<vec4<f32>, 4>,
+    // Each set of rows: its direction, glass (u, v), in x and y; in z the
+    // side of the source whose angles it holds along it (+1, −1; 0: both).
+    dir: array<vec4<f32>, 8>,
 }

@@ -57,7 +57,7 @@ pub use glare_atlas::{AtlasSlot, GlareAtlas};
 pub use glare_bake::{BakeJob, GlareBaker};
 pub use glare_pass::GlareViewPass;
 pub use kernels::GpuKernels;
-pub use multiscale::{GpuGlare, GpuMultiScale, MsChunk, MsItem, MsRecorded, Seen};
+pub use multiscale::{GpuGlare, GpuMultiScale, MAX_ROW_GROUPS, MsChunk, MsItem, MsRecorded, Seen};
 pub use param_stage::ParamStage;
 pub use pending_edge::PendingEdge;
 pub use psf::GpuPsf;

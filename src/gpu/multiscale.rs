@@ -25,7 +25,7 @@
 
 use super::bind_cache::BindCache;
 use super::kernels::{GpuKernels, Kernel};
-pub use super::multiscale_item::{MAX_WAVELENGTHS, MsItem, Seen, gpu_directions};
+pub use super::multiscale_item::{MAX_ROW_GROUPS, MAX_WAVELENGTHS, MsItem, Seen, gpu_directions};
 use super::multiscale_item::{Prepared, Shape, prepare};
 use super::multiscale_plan::{Plan, STATS, make_plan};
 use super::param_stage::ParamStage;
@@ -318,16 +318,24 @@ impl GpuMultiScale {
     ) -> Result<Vec<GpuWork>, String> {
         let plan = &self.plans[plan];
         let shape = plan.shape;
-        let Shape { n0, out_n, m, k, dirs } = shape;
+        let Shape { n0, out_n, k, .. } = shape;
         let count = chunk.len();
+        let capacity = plan.capacity;
         let mut works = vec![GpuWork::default(); count];
+        // Each row group's uniforms, told where the group's rows and half
+        // chords start in the batch's tables.
+        let group_params = |g: usize, own: &MsParams| MsParams {
+            patch_base: plan.groups.get(g).map_or(0, |gp| gp.patch_base) as u32,
+            half_base: (g * capacity * k) as u32,
+            ..*own
+        };
         // The chunk's wavelengths back to back in one write, each PSF told
         // where its own start.
         let mut lambdas: Vec<[f32; 4]> = Vec::new();
         let params: Vec<MsParams> = chunk
             .iter()
             .map(|(_, p)| {
-                let params = MsParams { lambda_base: lambdas.len() as u32, ..p.params };
+                let params = MsParams { lambda_base: lambdas.len() as u32, ..group_params(0, &p.params) };
                 lambdas.extend_from_slice(&p.lambdas);
                 params
             })
@@ -336,14 +344,34 @@ impl GpuMultiScale {
             upload_bytes: stage.write(encoder, &plan.params, 0, bytemuck::cast_slice(&params))?,
             ..GpuWork::default()
         };
+        for (g, gp) in plan.groups.iter().enumerate().skip(1) {
+            let Some(buffer) = &gp.params else { continue };
+            let own: Vec<MsParams> = chunk
+                .iter()
+                .zip(&params)
+                .map(|((_, p), first)| MsParams {
+                    lambda_base: first.lambda_base,
+                    ..group_params(g, &p.groups[g].params)
+                })
+                .collect();
+            shared.upload_bytes += stage.write(encoder, buffer, 0, bytemuck::cast_slice(&own))?;
+        }
         if k > 0 {
-            let row_half: Vec<[f32; 2]> = chunk.iter().flat_map(|(_, p)| p.row_half.iter().copied()).collect();
+            // Group after group, each a `capacity·k` block.
+            let mut row_half = vec![[0.0f32; 2]; plan.groups.len() * capacity * k];
+            for (slot, (_, p)) in chunk.iter().enumerate() {
+                for (g, group) in p.groups.iter().enumerate() {
+                    let at = (g * capacity + slot) * k;
+                    row_half[at..at + k].copy_from_slice(&group.row_half);
+                }
+            }
             shared.upload_bytes += stage.write(encoder, &plan.row_half, 0, bytemuck::cast_slice(&row_half))?;
         }
         // Every PSF's patches by the same two passes: level 0 after all
-        // the rows, each's rows in its blocks; then level 0 times the pupil
-        // into each's slot of the transform's buffer.
-        let mut jobs = Vec::with_capacity(count * (1 + dirs));
+        // the rows, each group's sets in their blocks; then level 0 times
+        // the pupil into each's slot of the transform's buffer.
+        let sets_in_all: usize = shape.row_groups().map(|(_, sets)| sets).sum();
+        let mut jobs = Vec::with_capacity(count * (1 + sets_in_all));
         shared.upload_bytes += stage.write(encoder, &plan.lambdas, 0, bytemuck::cast_slice(&lambdas))?;
         for (slot, (_, p)) in chunk.iter().enumerate() {
             let job = |layout, out_offset| PatchJob {
@@ -354,8 +382,10 @@ impl GpuMultiScale {
                 out_offset,
             };
             jobs.push(job(&p.level0, plan.level0_patch_at(slot)));
-            for (d, layout) in p.rows.iter().enumerate() {
-                jobs.push(job(layout, ((slot * dirs + d) * k) * m));
+            for ((group, gp), (m, sets)) in p.groups.iter().zip(&plan.groups).zip(shape.row_groups()) {
+                for (d, layout) in group.layouts.iter().enumerate() {
+                    jobs.push(job(layout, gp.patch_base + ((slot * sets + d) * k) * m));
+                }
             }
         }
         shared += residue.encode_patches(queue, stage, encoder, &jobs, Some(&plan.patches))?;
@@ -386,36 +416,81 @@ impl GpuMultiScale {
         record(encoder, "windshield:multiscale:level0_energy", &[(energy0, [groups(n0 * n0), 1, b])]);
         shared.dispatches += passes.len() as u32 + plan.fft0.dispatches() + 1;
 
-        // The rows: loaded with their chords, transformed, their shares.
-        let mut passes = Vec::new();
-        if let (Some(along), Some(columns)) = (&plan.row_fft, &plan.column_fft) {
-            let load = bind(
-                Kernel::MsRowsLoad,
-                &[(0, &plan.params), (2, &plan.stats), (3, &plan.patches), (4, &plan.rows_a), (5, &plan.row_half)],
-            );
-            let rows_groups = [groups(m), k as u32, b * dirs as u32];
-            record(encoder, "windshield:multiscale:rows_load", &[(load, rows_groups)]);
-            along.encode_batches(encoder, count);
-            columns.encode_batches(encoder, count * dirs);
-            shared.dispatches += 1 + along.dispatches() + columns.dispatches();
-            let after_rows = if along.ends_in_second() { &plan.rows_b } else { &plan.rows_a };
-            let other = if along.ends_in_second() { &plan.rows_a } else { &plan.rows_b };
-            let spectrum = if columns.ends_in_second() { other } else { after_rows };
-            passes.push((
-                bind(Kernel::MsRowsEnergy, &[(0, &plan.params), (7, &plan.energy_rows), (11, spectrum)]),
+        // Each row group: loaded with their chords (after each set's own
+        // mean, off the footprint), transformed, their shares; the first
+        // group's gathered with level 0, each further one added after it.
+        let side = (out_n as u32).div_ceil(16);
+        for (g, (gp, (m, sets))) in plan.groups.iter().zip(shape.row_groups()).enumerate() {
+            let params = gp.params.as_ref().unwrap_or(&plan.params);
+            let rows_groups = [groups(m), k as u32, b * sets as u32];
+            let mut loads = Vec::new();
+            if chunk.iter().any(|(_, p)| p.groups[g].params.set_mean != 0) {
+                loads.push((
+                    bind(
+                        Kernel::MsRowsMean,
+                        &[(0, params), (3, &plan.patches), (5, &plan.row_half), (15, &plan.set_means)],
+                    ),
+                    [1, 1, b * sets as u32],
+                ));
+            }
+            loads.push((
+                bind(
+                    Kernel::MsRowsLoad,
+                    &[
+                        (0, params),
+                        (2, &plan.stats),
+                        (3, &plan.patches),
+                        (4, &plan.rows_a),
+                        (5, &plan.row_half),
+                        (15, &plan.set_means),
+                    ],
+                ),
                 rows_groups,
             ));
+            record(encoder, "windshield:multiscale:rows_load", &loads);
+            gp.along.encode_batches(encoder, count);
+            gp.across.encode_batches(encoder, count * sets);
+            shared.dispatches += loads.len() as u32 + gp.along.dispatches() + gp.across.dispatches();
+            let mut passes = vec![(
+                bind(Kernel::MsRowsEnergy, &[(0, params), (7, &plan.energy_rows), (11, gp.spectrum(plan))]),
+                rows_groups,
+            )];
+            if g == 0 {
+                passes.push((
+                    bind(
+                        Kernel::MsGather,
+                        &[(0, params), (2, &plan.stats), (6, &plan.energy0), (7, &plan.energy_rows), (8, &plan.glass)],
+                    ),
+                    [side, side, b],
+                ));
+            } else {
+                passes.push((
+                    bind(Kernel::MsGatherRows, &[(0, params), (7, &plan.energy_rows), (8, &plan.glass)]),
+                    [side, side, b],
+                ));
+            }
+            shared.dispatches += passes.len() as u32;
+            record(encoder, "windshield:multiscale:rows", &passes);
         }
 
-        // The gather, the sums, the view.
-        let side = (out_n as u32).div_ceil(16);
-        passes.push((
-            bind(
-                Kernel::MsGather,
-                &[(0, &plan.params), (2, &plan.stats), (6, &plan.energy0), (7, &plan.energy_rows), (8, &plan.glass)],
-            ),
-            [side, side, b],
-        ));
+        // Level 0 alone where no row group holds the angles beyond; then
+        // the colour, the sums, the view.
+        let mut passes = Vec::new();
+        if plan.groups.is_empty() {
+            passes.push((
+                bind(
+                    Kernel::MsGather,
+                    &[
+                        (0, &plan.params),
+                        (2, &plan.stats),
+                        (6, &plan.energy0),
+                        (7, &plan.energy_rows),
+                        (8, &plan.glass),
+                    ],
+                ),
+                [side, side, b],
+            ));
+        }
         if chunk.iter().any(|(_, p)| !p.lambdas.is_empty()) {
             passes.push((
                 bind(

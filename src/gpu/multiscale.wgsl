@@ -11,17 +11,21 @@
 //
 // Passes, in order: ms_pupil_stats (the pupil's area, the light it passes
 // and the mean field), ms_pupil_subtract (the mean field removed), the
-// level-0 FFT (fft.wgsl), ms_level0_energy; ms_rows_load after every
-// direction's residue rows (residue.wgsl), the row and column FFTs
-// (fft_mixed.wgsl), ms_rows_energy; then ms_gather, in colour ms_rescale,
-// then ms_foreshorten and ms_sums.
+// level-0 FFT (fft.wgsl), ms_level0_energy; ms_rows_load (after
+// ms_rows_mean where each set removes its own mean) after every set's
+// residue rows (residue.wgsl), the row and column FFTs (fft_mixed.wgsl),
+// ms_rows_energy; then ms_gather; for each further row group (the focused
+// observer's bands) its mean, load, FFTs and energies, then
+// ms_gather_rows; in colour ms_rescale, then ms_foreshorten and ms_sums.
 //
-// Every pass runs a batch of PSFs of one shape (the same n0, out_n, m, k
-// and directions) at once: workgroup z names the PSF (times the directions
-// where a pass also spans them), each PSF reads its own MsParams, and each
-// buffer holds the batch's PSFs one after another (PSF b's level 0 at
-// sample b·n0², its statistics at b·16, its drawn grids at b·out_n², its
-// rows at b·dirs·k·m, its row chords at b·k; its wavelengths from its lambda_base).
+// Every pass runs a batch of PSFs of one shape (the same n0, out_n, k and
+// row groups, each group's m and sets) at once: workgroup z names the PSF
+// (times the sets where a pass also spans them), each PSF reads its own
+// MsParams (a row group's passes its group's), and each buffer holds the
+// batch's PSFs one after another (PSF b's level 0 at sample b·n0², its
+// statistics at b·16, its drawn grids at b·out_n², a group's rows at
+// b·sets·k·m from the group's patch_base, its row chords at b·k from the
+// group's half_base; its wavelengths from its lambda_base).
 // A batch of one is the single PSF.
 
 @group(0) @binding(0) var<storage, read> msps: array<MsParams>;
@@ -51,6 +55,9 @@ var<private> pb: u32;
 // along the ray (three values a sample, the bake's colour input).
 @group(0) @binding(13) var<storage, read_write> xyz_glass: array<vec4<f32>>;
 @group(0) @binding(14) var<storage, read_write> rgb_view: array<f32>;
+// Per PSF and set of rows, the set's own mean field (the focused observer's
+// rows, off the pupil's footprint, each remove their own).
+@group(0) @binding(15) var<storage, read_write> set_means: array<vec2<f32>>;
 
 var<workgroup> red: array<vec4<f32>, 256>;
 
@@ -157,8 +164,44 @@ fn ms_level0_energy(@builtin(global_invocation_id) id: vec3<u32>) {
     energy0[pb * n * n + i] = e;
 }
 
-// z: the PSF × its directions (every PSF of a batch has as many); the
-// residue rows of PSF b's direction d are block b·dirs + d of patch_rows.
+// The weight of sample j of a row whose half chord is h: the part of the
+// sample inside the pupil, h − |J| + ½ with h's whole part and |J|
+// subtracted exactly.
+fn chord_weight(i: u32, j: u32) -> f32 {
+    let h = row_half[msps[pb].half_base + pb * msps[pb].k + i];
+    let jj = abs(i32(j) - i32(msps[pb].m / 2u));
+    return clamp(h.y + (h.x - f32(jj)) + 0.5, 0.0, 1.0);
+}
+
+// Each set's own mean field over its chords (the CPU's line_level without
+// the pupil's mean): workgroup z the PSF × its sets.
+@compute @workgroup_size(256)
+fn ms_rows_mean(@builtin(local_invocation_index) li: u32, @builtin(workgroup_id) wid: vec3<u32>) {
+    let sets = max(msps[0].dirs, 1u);
+    pb = wid.z / sets;
+    let m = msps[pb].m;
+    let k = msps[pb].k;
+    let base = msps[pb].patch_base + wid.z * k * m;
+    var acc = vec4<f32>(0.0);
+    for (var s = li; s < k * m; s += 256u) {
+        let w = chord_weight(s / m, s % m);
+        acc += vec4<f32>(patch_rows[base + s] * w, w, 0.0);
+    }
+    red[li] = acc;
+    workgroupBarrier();
+    for (var s = 128u; s > 0u; s >>= 1u) {
+        if li < s {
+            red[li] += red[li + s];
+        }
+        workgroupBarrier();
+    }
+    if li == 0u {
+        set_means[wid.z] = red[0].xy / max(red[0].z, 1e-30);
+    }
+}
+
+// z: the PSF × its sets (every PSF of a batch has as many); the residue
+// rows of PSF b's set d are block b·sets + d of its group's patch rows.
 @compute @workgroup_size(256)
 fn ms_rows_load(@builtin(global_invocation_id) id: vec3<u32>) {
     let dirs = max(msps[0].dirs, 1u);
@@ -168,14 +211,13 @@ fn ms_rows_load(@builtin(global_invocation_id) id: vec3<u32>) {
     if j >= msps[pb].m || i >= msps[pb].k {
         return;
     }
-    // The chord's ends weighted by the part of the sample inside: h − |J| + ½
-    // with h's whole part and |J| subtracted exactly.
-    let h = row_half[pb * msps[pb].k + i];
-    let jj = abs(i32(j) - i32(msps[pb].m / 2u));
-    let w = clamp(h.y + (h.x - f32(jj)) + 0.5, 0.0, 1.0);
-    let mean = vec2<f32>(stats[st()], stats[st() + 1u]);
+    let w = chord_weight(i, j);
+    var mean = vec2<f32>(stats[st()], stats[st() + 1u]);
+    if msps[pb].set_mean != 0u {
+        mean = set_means[id.z];
+    }
     let idx = (id.z * msps[pb].k + i) * msps[pb].m + j;
-    rows[idx] = (patch_rows[idx] - mean) * w;
+    rows[idx] = (patch_rows[msps[pb].patch_base + idx] - mean) * w;
 }
 
 // z: the PSF × its directions, as ms_rows_load's.
@@ -201,7 +243,15 @@ fn ms_rows_energy(@builtin(global_invocation_id) id: vec3<u32>) {
         let u = tr * a + tt * b;
         let v = tr * b - tt * a;
         let theta = sqrt(u * u + v * v);
-        let w = ramp(theta, msps[pb].blend_start * msps[pb].e0, msps[pb].e0) * select(0.0, 1.0, theta <= f32(msps[pb].out_n / 2u));
+        // The level's weight (the CPU's level_weight): rising over the
+        // blend below the band's inner edge, ending at the reach or falling
+        // over the blend below the outer edge; a set off the footprint
+        // holds the angles on its own side only.
+        let lo = msps[pb].row_e_lo;
+        let hi = msps[pb].row_e_hi;
+        let fall = select(1.0 - ramp(theta, msps[pb].blend_start * hi, hi), select(0.0, 1.0, theta <= hi), msps[pb].row_last != 0u);
+        let side = msps[pb].dir[d].z;
+        let w = select(ramp(theta, msps[pb].blend_start * lo, lo) * fall, 0.0, side != 0.0 && side * sj <= 0.0);
         if w > 0.0 {
             let z = rows_spectrum[idx];
             e = w * dot(z, z) * msps[pb].c_rows / sinc4(msps[pb].pi_over_m * sj);
@@ -313,6 +363,28 @@ fn ms_gather(@builtin(global_invocation_id) id: vec3<u32>) {
         }
     }
     glass[pb * n * n + id.y * n + id.x] = sum;
+}
+
+// A further row group's share added to the drawn grid (the first group's
+// is gathered with level 0 by ms_gather).
+@compute @workgroup_size(16, 16)
+fn ms_gather_rows(@builtin(global_invocation_id) id: vec3<u32>) {
+    pb = id.z;
+    let n = msps[pb].out_n;
+    if id.x >= n || id.y >= n {
+        return;
+    }
+    let c = i32(n / 2u);
+    let ix = i32(id.x) - c;
+    let iy = i32(id.y) - c;
+    let r2 = ix * ix + iy * iy;
+    if r2 > 0 && r2 <= c * c {
+        var sum = 0.0;
+        for (var d = 0u; d < msps[pb].dirs; d++) {
+            sum += gather_rows(d, f32(ix), f32(iy));
+        }
+        glass[pb * n * n + id.y * n + id.x] += sum;
+    }
 }
 
 @compute @workgroup_size(256)

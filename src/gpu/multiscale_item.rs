@@ -6,11 +6,11 @@
 //! about 1 KiB of uniforms a PSF.
 
 use super::fft_mixed::radices;
-use super::multiscale_params::{add_eye, ms_params};
+use super::multiscale_params::{RowBand, add_eye, ms_params, row_params};
 use super::params::MsParams;
 use super::residue_params::{MAX_WIPERS, exact_part};
 use windshield_optics::glass::oblique::ObliqueView;
-use windshield_optics::multiscale::MultiScale;
+use windshield_optics::multiscale::{BLEND_START, MultiScale};
 use windshield_optics::straylight::Eye;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch::{PatchSampling, SampleGrid};
@@ -49,48 +49,81 @@ pub struct MsItem<'a> {
     pub seen: Seen<'a>,
 }
 
+/// Most row groups a PSF takes (the focused observer takes one a band of
+/// angles beyond level 0; the plugin's presets take 6 or 7).
+pub const MAX_ROW_GROUPS: usize = 12;
+
 /// The sizes a PSF's buffers and plans take; PSFs of one shape run in one
 /// batch's passes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub(super) struct Shape {
     pub n0: usize,
     pub out_n: usize,
-    pub m: usize,
+    /// Rows of every set of streak rows.
     pub k: usize,
-    pub dirs: usize,
+    /// Each row group's samples per row and sets of rows, `(m, sets)`;
+    /// `(0, 0)` past the last group.
+    pub groups: [(usize, usize); MAX_ROW_GROUPS],
 }
 
 impl Shape {
+    /// The row groups, `(m, sets)` each.
+    pub fn row_groups(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.groups.iter().copied().take_while(|&(_, sets)| sets > 0)
+    }
+
+    /// Samples of one PSF's residue rows in every group.
+    pub fn row_samples(&self) -> usize {
+        self.row_groups().map(|(m, sets)| m * self.k * sets).sum()
+    }
+
+    /// Samples of one PSF's rows in its largest group (the transforms'
+    /// buffers hold one group at a time).
+    pub fn most_group_samples(&self) -> usize {
+        self.row_groups().map(|(m, sets)| m * self.k * sets).max().unwrap_or(0)
+    }
+
     /// Bytes of each per-PSF part of a plan's buffers: level 0 (its patch,
-    /// its transform, its energies), the rows (three buffers of them:
-    /// patches, two for the transforms), the row energies, and the drawn
-    /// grids (glass, view, X Y Z, R G B).
+    /// its transform, its energies), the residue rows of every group, the
+    /// transforms and energies of the largest group, and the drawn grids
+    /// (glass, view, X Y Z, R G B).
     pub fn bytes_per_psf(&self) -> usize {
-        let rows = (self.m * self.k * self.dirs).max(1);
-        self.n0 * self.n0 * 20 + rows * 28 + self.out_n * self.out_n * 36
+        self.n0 * self.n0 * 20
+            + self.row_samples().max(1) * 8
+            + self.most_group_samples().max(1) * 20
+            + self.out_n * self.out_n * 36
     }
 
     /// The largest single buffer one PSF takes a part of (the device's
     /// storage binding limit holds for it times the batch): the patches'
     /// holds its rows and its level 0.
     pub fn largest_binding_per_psf(&self) -> usize {
-        let rows = (self.m * self.k * self.dirs).max(1);
-        ((self.n0 * self.n0 + rows) * 8).max(self.out_n * self.out_n * 16)
+        ((self.n0 * self.n0 + self.row_samples().max(1)) * 8).max(self.out_n * self.out_n * 16)
     }
+}
+
+/// One row group of a PSF, planned: its uniform (the PSF's, with the
+/// group's rows), its rows' half chords and each set's residue layout.
+pub(super) struct PreparedGroup {
+    pub params: MsParams,
+    pub row_half: Vec<[f32; 2]>,
+    pub layouts: Vec<PatchLayout>,
 }
 
 /// One PSF, planned: everything its passes read.
 pub(super) struct Prepared<'a> {
     pub wipers: &'a WiperSystem,
     pub shape: Shape,
+    /// Level 0's, the view's and the first row group's uniform (the whole
+    /// PSF's where it has no rows).
     pub params: MsParams,
-    pub row_half: Vec<[f32; 2]>,
+    /// Its row groups, the first one's uniform [`Prepared::params`].
+    pub groups: Vec<PreparedGroup>,
     /// Per wavelength (s_hi, s_lo, s, 0) then its X, Y, Z weights; empty
     /// when monochrome.
     pub lambdas: Vec<[f32; 4]>,
     pub wavelength_m: f64,
     pub level0: PatchLayout,
-    pub rows: Vec<PatchLayout>,
 }
 
 /// Whether the GPU computes `ms`'s PSF at `center_m` of `wipers` (see the
@@ -106,10 +139,11 @@ fn directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Resu
     if edges.len() == 1 {
         return Ok(Vec::new());
     }
-    if ms.observer_distance_m != 0.0 {
+    if ms.observer_distance_m != 0.0 && edges.len() - 1 > MAX_ROW_GROUPS {
         return Err(format!(
-            "observer_distance_m = {}: the focused observer's rows are not on the GPU",
-            ms.observer_distance_m
+            "{} bands of angles beyond level 0: the GPU takes the focused observer's rows in at most \
+             {MAX_ROW_GROUPS}",
+            edges.len() - 1
         ));
     }
     if ms.line_rows == 0 || radices(ms.line_rows).is_none() {
@@ -152,23 +186,69 @@ pub(super) fn prepare<'a>(item: &MsItem<'a>) -> Result<Prepared<'a>, String> {
     let wipers = item.wipers;
     let dirs = directions(wipers, item.center_m, &ms)?;
     let [w, h] = wipers.glass_size_m();
-    let center = [item.center_m[0].clamp(0.0, w), item.center_m[1].clamp(0.0, h)];
+    let clamp = |c: [f64; 2]| [c[0].clamp(0.0, w), c[1].clamp(0.0, h)];
+    let center = clamp(item.center_m);
     let edges = ms.level_edges_rad();
-    let (dx, m, dy) = if dirs.is_empty() { (1.0, 0, 1.0) } else { ms.streak_row_sampling(ms.reach_rad) };
-    let k = if dirs.is_empty() { 0 } else { ms.line_rows };
     let level0 = wipers.micro_patch_layout(center, ms.pupil_m, ms.core_n).map_err(|e| e.to_string())?;
-    let rows = dirs
-        .iter()
-        .map(|&along| {
-            let grid = SampleGrid { center, along, pitch_along_m: dx, n_along: m, pitch_across_m: dy, rows: k };
-            wipers.patch_layout(&grid, PatchSampling::Tent).map_err(|e| e.to_string())
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let shape = Shape { n0: ms.core_n, out_n: ms.out_n, m, k, dirs: dirs.len() };
-    let (mut params, row_half) = ms_params(&ms, &edges, &dirs, (dx, m, dy), view);
+    let mut params = ms_params(&ms, &edges, view);
     params.wavelengths = (lambdas.len() / 2) as u32;
     if let Some(eye) = item.seen.eye {
         add_eye(&mut params, &ms, view, eye, colour);
     }
-    Ok(Prepared { wipers, shape, params, row_half, lambdas, wavelength_m: ms.wavelength_m, level0, rows })
+    // The row groups as the CPU's `multiscale_psf` takes its streak levels:
+    // from the pupil's footprint one group over every angle beyond level 0;
+    // for the focused observer one a band, each of its sets from the glass
+    // d·θ_mid away along its direction on its side (each set's centre
+    // clamped to the glass, as the CPU's sampler clamps it).
+    let mut groups = Vec::new();
+    if !dirs.is_empty() {
+        let footprint = ms.observer_distance_m == 0.0;
+        let bands: Vec<usize> = if footprint { vec![edges.len() - 1] } else { (1..edges.len()).collect() };
+        for l in bands {
+            let inner = if footprint { 0 } else { l - 1 };
+            let outer = if footprint { ms.reach_rad } else { edges[l] };
+            let sampling = ms.streak_row_sampling(outer);
+            let (dx, m, dy) = sampling;
+            let theta_mid = (BLEND_START * edges[inner] * outer).sqrt();
+            let mut sets = Vec::new();
+            let mut layouts = Vec::new();
+            for &along in &dirs {
+                let sides: &[f64] = if footprint { &[0.0] } else { &[1.0, -1.0] };
+                for &side in sides {
+                    let offset = side * ms.observer_distance_m * theta_mid;
+                    let c = if footprint {
+                        center
+                    } else {
+                        clamp([item.center_m[0] + offset * along[0], item.center_m[1] + offset * along[1]])
+                    };
+                    let grid = SampleGrid {
+                        center: c,
+                        along,
+                        pitch_along_m: dx,
+                        n_along: m,
+                        pitch_across_m: dy,
+                        rows: ms.line_rows,
+                    };
+                    layouts.push(wipers.patch_layout(&grid, PatchSampling::Tent).map_err(|e| e.to_string())?);
+                    sets.push((along, side));
+                }
+            }
+            let band = RowBand {
+                sets: &sets,
+                sampling,
+                band_rad: [edges[inner], outer],
+                last: l + 1 == edges.len() || footprint,
+            };
+            let (group_params, row_half) = row_params(&params, &ms, &band);
+            groups.push(PreparedGroup { params: group_params, row_half, layouts });
+        }
+    }
+    let mut shape_groups = [(0, 0); MAX_ROW_GROUPS];
+    for (g, group) in shape_groups.iter_mut().zip(&groups) {
+        *g = (group.params.m as usize, group.layouts.len());
+    }
+    let k = if groups.is_empty() { 0 } else { ms.line_rows };
+    let shape = Shape { n0: ms.core_n, out_n: ms.out_n, k, groups: shape_groups };
+    let params = groups.first().map_or(params, |g| g.params);
+    Ok(Prepared { wipers, shape, params, groups, lambdas, wavelength_m: ms.wavelength_m, level0 })
 }

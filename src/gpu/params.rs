@@ -366,7 +366,8 @@ pub struct MsParams {
     pub m: u32,
     /// Streak rows.
     pub k: u32,
-    /// Streak directions (0 … 4; 0: level 0 alone holds the reach).
+    /// Sets of streak rows in this row group (0 … [`MAX_ROW_SETS`]; 0:
+    /// level 0 alone holds the reach).
     pub dirs: u32,
     /// 1: the mean field is removed.
     pub remove_mean: u32,
@@ -422,9 +423,29 @@ pub struct MsParams {
     /// Where this PSF's wavelengths start in its batch's table, in
     /// `vec4<f32>`s (two a wavelength): a batch's are one write.
     pub lambda_base: u32,
+    /// The first sample of this PSF's row group in the batch's residue
+    /// rows (the groups' blocks lie one after another).
+    pub patch_base: u32,
+    /// The first of this PSF's row group's half chords in the batch's table.
+    pub half_base: u32,
+    /// 1: each set of rows has its own mean removed (rows off the pupil's
+    /// footprint, the focused observer's); 0: level 0's mean field.
+    pub set_mean: u32,
+    /// The rows' band: its inner edge, drawn samples (their weight rises
+    /// over the blend below it).
+    pub row_e_lo: f32,
+    /// The rows' band: its outer edge, drawn samples.
+    pub row_e_hi: f32,
+    /// 1: the band is the last (its weight ends at the outer edge, the
+    /// reach); 0: it falls over the blend below the outer edge.
+    pub row_last: u32,
     pub _pad0: u32,
-    pub _pad1: u32,
-    pub _pad2: u32,
-    /// Each streak direction, glass (u, v), then two unused.
-    pub dir: [[f32; 4]; 4],
+    /// Each set of rows: its direction, glass (u, v), the side of the
+    /// source whose angles it holds along the direction (+1, −1; 0: both),
+    /// then one unused.
+    pub dir: [[f32; 4]; MAX_ROW_SETS],
 }
+
+/// Most sets of streak rows one row group of a PSF holds: two sides of
+/// each of four blades' directions.
+pub const MAX_ROW_SETS: usize = 8;

@@ -12,6 +12,7 @@ mod fft_mixed;
 mod glare_bake;
 mod glare_pass;
 mod multiscale;
+mod multiscale_focused;
 mod pipelines;
 mod residue;
 mod residue_batch;

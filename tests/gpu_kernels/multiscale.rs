@@ -5,7 +5,7 @@
 //! pupil's own diffraction kept, the colour base wavelength (7200-sample
 //! rows), and seen through raked glass; several PSFs recorded into one
 //! encoder and one submission, each with its own parameters; and the
-//! refusals by name.
+//! refusals by name. The focused observer's are in `multiscale_focused`.
 
 use super::support::{device, read_buffer};
 use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue, ParamStage, Seen};
@@ -14,7 +14,7 @@ use windshield_optics::multiscale::{MultiScale, multiscale_psf};
 use windshield_optics::wiper::WiperSystem;
 
 /// The worst |GPU − CPU| over the CPU's peak, and where.
-fn worst_over_peak(gpu: &[f32], cpu: &[f64]) -> (f64, usize, f64) {
+pub(super) fn worst_over_peak(gpu: &[f32], cpu: &[f64]) -> (f64, usize, f64) {
     assert_eq!(gpu.len(), cpu.len());
     let peak = cpu.iter().cloned().fold(0.0, f64::max);
     let (mut worst, mut at) = (0.0f64, 0);
@@ -30,7 +30,7 @@ fn worst_over_peak(gpu: &[f32], cpu: &[f64]) -> (f64, usize, f64) {
 
 /// The X, Y, Z weights of a halogen lamp (CIE illuminant A) over 8
 /// wavelengths from 380 to 780 nm, as the balanced preset takes them.
-fn halogen_weights() -> Vec<(f64, [f64; 3])> {
+pub(super) fn halogen_weights() -> Vec<(f64, [f64; 3])> {
     use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
     let band = Band::try_new(380e-9, 780e-9, 8).expect("a band");
     xyz_weights(&band, &SourceSpectrum::IlluminantA)
@@ -39,7 +39,7 @@ fn halogen_weights() -> Vec<(f64, [f64; 3])> {
 /// The CPU's colour glare seen along `view`, linear Rec.709 interleaved:
 /// `base` (the far field at the shortest wavelength) rescaled per
 /// wavelength into X, Y, Z, each foreshortened, then the matrix.
-fn colour_reference(
+pub(super) fn colour_reference(
     base: &windshield_optics::multiscale::GlareGrid,
     wavelength_m: f64,
     weights: &[(f64, [f64; 3])],
@@ -54,7 +54,8 @@ fn colour_reference(
     (0..n * n).flat_map(|k| xyz_to_linear_rec709([v[0][k], v[1][k], v[2][k]])).collect()
 }
 
-fn check(
+#[allow(clippy::too_many_arguments)]
+pub(super) fn check(
     kernels: &GpuKernels,
     queue: &wgpu::Queue,
     gpu: &mut GpuMultiScale,
@@ -207,10 +208,12 @@ fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     let mut residue = GpuResidue::new(&kernels);
     let center = wipers.default_patch_center_m();
     let normal = ObliqueView::NORMAL;
-    let focused = MultiScale { observer_distance_m: 0.7, ..MultiScale::DEFAULT };
+    // The focused observer in more bands than the GPU takes row groups.
+    let focused = MultiScale { observer_distance_m: 0.7, core_n: 32, level_ratio: 1.5, ..MultiScale::DEFAULT };
+    assert!(focused.level_edges_rad().len() - 1 > bevy_windshield_diffraction::gpu::MAX_ROW_GROUPS);
     let err =
-        gpu.run(&queue, &mut residue, &wipers, center, &focused, &Seen::along(normal)).expect_err("focused observer");
-    assert!(err.contains("observer_distance_m"), "{err}");
+        gpu.run(&queue, &mut residue, &wipers, center, &focused, &Seen::along(normal)).expect_err("too many bands");
+    assert!(err.contains("bands of angles"), "{err}");
     let odd = MultiScale { line_rows: 7, ..MultiScale::DEFAULT };
     let err = gpu.run(&queue, &mut residue, &wipers, center, &odd, &Seen::along(normal)).expect_err("7 rows");
     assert!(err.contains("line_rows = 7"), "{err}");
