@@ -2,9 +2,10 @@
 //! a test): 16 oncoming lights that cross the glass every frame, so that
 //! each needs a new PSF each frame, rendered headless on whatever Vulkan
 //! adapter there is, with the PSF device set to the CPU and to the GPU, at
-//! the interactive and balanced presets (multi-scale PSFs) and at the
-//! interactive preset with a single window, each drawn by the glare pass;
-//! the single window also with the older quads.
+//! the interactive and balanced presets (multi-scale PSFs), the reference
+//! and driver-assistance camera presets (the focused observer's), and at
+//! the interactive preset with a single window, each drawn by the glare
+//! pass; the single window also with the older quads.
 //!
 //! Per frame it reports the median of `WindshieldStats::cpu_time_s` (all
 //! the plugin's CPU time: systems in both worlds and PSF jobs, thread CPU
@@ -162,6 +163,8 @@ fn main() {
         ("interactive", Windshield::INTERACTIVE),
         ("balanced", Windshield::BALANCED),
         ("interactive, single window", single.clone()),
+        ("reference (focused observer)", Windshield::REFERENCE),
+        ("driver-assistance camera (focused)", Windshield::ADAS_CAMERA),
     ];
     let only = std::env::var("ONLY").unwrap_or_default();
     let mut rows = Vec::new();

@@ -233,6 +233,21 @@ fn gpu_multiscale_psfs_with_the_eyes_glare_hold_the_cpus_glare() {
     });
 }
 
+/// The focused observer (each band of angles from the glass its light
+/// leaves): the driver-assistance camera's preset (monochrome, a 3 mm pupil
+/// 5 cm behind the glass, its aperture's diffraction kept).
+#[test]
+fn gpu_focused_observer_psfs_for_a_camera_hold_the_cpus_glare() {
+    multiscale_slots_hold_the_cpus_glare(Windshield::ADAS_CAMERA);
+}
+
+/// The focused observer in the reference preset's colour (16 wavelengths,
+/// 512² drawn, a 256² core).
+#[test]
+fn gpu_focused_observer_psfs_in_colour_hold_the_cpus_glare() {
+    multiscale_slots_hold_the_cpus_glare(Windshield::REFERENCE);
+}
+
 fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
     use bevy_windshield_diffraction::PerSourceDrawing;
     if !super::support::adapter_or_skip() {

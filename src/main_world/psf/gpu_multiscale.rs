@@ -13,8 +13,9 @@
 //! (`PsfCache::edge_and_peak_sr`).
 //!
 //! Monochrome or in colour (one far field rescaled per wavelength), with or
-//! without the eye's own glare, from the pupil's footprint, on streaked
-//! glass; the focused observer and unstreaked glass stay on the CPU
+//! without the eye's own glare, from the pupil's footprint or for the
+//! focused observer (the reference and driver-assistance camera presets),
+//! on streaked glass; unstreaked glass stays on the CPU
 //! ([`super::multiscale_job`]).
 
 use super::gpu_support::GpuContext;
