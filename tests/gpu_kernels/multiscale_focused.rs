@@ -4,9 +4,10 @@
 //! against the optics crate's `multiscale_psf` on the CPU (f64): the glare
 //! as drawn (core excluded) within 1e-5 of its peak at every sample, its
 //! scalars, and its view along the ray; for the reference preset's eye at
-//! 0.7 m, the driver-assistance camera (a 3 mm pupil 5 cm behind the glass,
-//! its aperture's diffraction kept), two blades' streaks at once, raked
-//! glass, and in colour. Its glare differs from the footprint's where it
+//! 0.7 m (and its 20° reach, as a bright source's is widened, 512² drawn),
+//! the driver-assistance camera (a 3 mm pupil 5 cm behind the glass, its
+//! aperture's diffraction kept), two blades' streaks at once, raked glass,
+//! and in colour. Its glare differs from the footprint's where it
 //! should: the check is not of one PSF against itself.
 
 use super::multiscale::{check, colour_reference, halogen_weights, worst_over_peak};
@@ -35,6 +36,10 @@ fn gpu_focused_observer_matches_the_cpu() {
     assert!(differ > 1e-3, "the focused observer's glare is the footprint's ({differ:e} × peak apart)");
     check(&kernels, &queue, &mut gpu, &wipers, center, &eye, ObliqueView::NORMAL, "focused, 0.7 m");
     check(&kernels, &queue, &mut gpu, &wipers, center, &eye, raked(), "focused, 0.7 m, raked");
+    // A bright source's widened reach: more bands, the outer ones' rows
+    // far from the footprint, rows of over 20 000 samples.
+    let wide = MultiScale { reach_rad: 20f64.to_radians(), out_n: 512, core_n: 256, ..eye };
+    check(&kernels, &queue, &mut gpu, &wipers, center, &wide, ObliqueView::NORMAL, "focused, 0.7 m, 20° reach");
     let camera =
         MultiScale { pupil_m: 3e-3, observer_distance_m: 0.05, pupil_diffraction: true, ..MultiScale::DEFAULT };
     check(&kernels, &queue, &mut gpu, &wipers, center, &camera, ObliqueView::NORMAL, "driver-assistance camera");
