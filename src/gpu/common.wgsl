@@ -119,9 +119,9 @@ struct ResidueWiper {
     chatter_count: u32,
     // Integer part of the patch centre's cell coordinate (r − inner)/1 µm.
     center_cell: i32,
-    // Table points inside the sweep: first and last (first > last: none).
-    table_first: u32,
-    table_last: u32,
+    // Unused (the table holds every point: residue_tables).
+    _pad_t0: u32,
+    _pad_t1: u32,
     // Integer part of the first table point's chatter coordinate.
     chatter_cell_lo: i32,
     // The stroke in progress: whether there is one, its direction, its seed.

@@ -149,10 +149,10 @@ pub struct ResidueWiper {
     pub chatter_count: u32,
     /// Integer part of the centre's cell coordinate.
     pub center_cell: i32,
-    /// First table point inside the sweep.
-    pub table_first: u32,
-    /// Last table point inside the sweep (below `table_first`: none).
-    pub table_last: u32,
+    /// Unused: the table of `A` holds every point, those beyond the
+    /// sweep's ends too (`residue.wgsl`'s `residue_tables`).
+    pub _pad_t0: u32,
+    pub _pad_t1: u32,
     /// Integer part of the first table point's chatter coordinate.
     pub chatter_cell_lo: i32,
     /// 1 while a stroke is in progress.

@@ -87,22 +87,24 @@ fn residue_tables(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let wp = rps[pi].wiper[w];
+    // Every point, those beyond the sweep's ends too: A's formula holds
+    // there, so that a sample inside the sweep next to its end interpolates
+    // between two values of A (a zero beyond the end put it off by up to
+    // 0.07 in the transmittance); samples beyond the ends take no residue
+    // (residue_samples' in_sweep).
     var completed = 0.0;
-    var with_current = 0.0;
-    if k >= wp.table_first && k <= wp.table_last {
-        let local = wp.chatter_frac_lo + f32(k) * wp.chatter_step;
-        let whole = floor(local);
-        let cell = wp.chatter_cell_lo + i32(whole);
-        let f = local - whole;
-        for (var t = 0u; t < wp.chatter_count; t++) {
-            let term = chatter_terms[wp.chatter_offset + t];
-            completed += bitcast<f32>(term.z) * chatter(term.xy, cell, f);
-        }
-        with_current = completed;
-        if wp.has_current != 0u {
-            let seed = vec2<u32>(wp.current_seed_lo, wp.current_seed_hi);
-            with_current = wp.current_deposit * chatter(seed, cell, f) + (1.0 - wp.current_removal) * completed;
-        }
+    let local = wp.chatter_frac_lo + f32(k) * wp.chatter_step;
+    let whole = floor(local);
+    let cell = wp.chatter_cell_lo + i32(whole);
+    let f = local - whole;
+    for (var t = 0u; t < wp.chatter_count; t++) {
+        let term = chatter_terms[wp.chatter_offset + t];
+        completed += bitcast<f32>(term.z) * chatter(term.xy, cell, f);
+    }
+    var with_current = completed;
+    if wp.has_current != 0u {
+        let seed = vec2<u32>(wp.current_seed_lo, wp.current_seed_hi);
+        with_current = wp.current_deposit * chatter(seed, cell, f) + (1.0 - wp.current_removal) * completed;
     }
     let base = table_base(w);
     accumulation[base + k] = completed;

@@ -7,7 +7,7 @@ use super::params::{MaskParams, ResidueParams, ResidueWiper};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::blade::PROFILE_STEP_M;
 use windshield_optics::wiper::patch::Film;
-use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, PatchWiper, TABLE_POINTS};
+use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, PatchWiper};
 
 /// Most wipers a patch has (the optics crate's limit, and the uniform's
 /// array of wipers).
@@ -39,14 +39,6 @@ fn residue_wiper(layout: &PatchLayout, w: &PatchWiper, blade_offset: u32, chatte
     let (along_j_hi, along_i_hi) = (exact_part(along_j, along_i, max_index), exact_part(along_i, along_j, max_index));
     let center_cells = (w.center_radius_m - w.blade_inner_m) / PROFILE_STEP_M;
     let center_cell = center_cells.floor();
-    let points = TABLE_POINTS;
-    let inside = |k: usize| (0.0..=1.0).contains(&(w.table_lo + w.table_step * k as f64));
-    let first = (0..points).find(|&k| inside(k));
-    let last = (0..points).rev().find(|&k| inside(k));
-    let (table_first, table_last) = match (first, last) {
-        (Some(f), Some(l)) => (f as u32, l as u32),
-        _ => (1, 0),
-    };
     let chatter_lo = w.table_lo * w.chatter_cells_per_fraction;
     let s_c = w.center_fraction;
     let current = w.current;
@@ -58,8 +50,6 @@ fn residue_wiper(layout: &PatchLayout, w: &PatchWiper, blade_offset: u32, chatte
         chatter_offset: chatter.0,
         chatter_count: chatter.1,
         center_cell: center_cell as i32,
-        table_first,
-        table_last,
         chatter_cell_lo: chatter_lo.floor() as i32,
         has_current: current.is_some() as u32,
         current_outward: current.is_some_and(|c| c.outward) as u32,

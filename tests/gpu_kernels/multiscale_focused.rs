@@ -77,3 +77,20 @@ fn gpu_focused_observer_in_colour_matches_the_cpu() {
     );
     assert!(err <= 1e-5, "focused, colour: off by {err:e} × peak at sample {} channel {}", at / 3, at % 3);
 }
+
+/// Glass points whose patches or rows cross the end of a blade's sweep
+/// (found by a scan of 67 streaked points, where they were the only two
+/// beyond 1e-5 of the peak: 3.2e-4 and 1.6e-4 before the residue's table
+/// of A(s) held its points beyond the sweep's ends), from the footprint and
+/// for the focused observer.
+#[test]
+fn gpu_multiscale_matches_the_cpu_across_the_end_of_a_sweep() {
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let eye = MultiScale { observer_distance_m: 0.7, ..MultiScale::DEFAULT };
+    let normal = ObliqueView::NORMAL;
+    check(&kernels, &queue, &mut gpu, &wipers, [0.15, 0.32], &MultiScale::DEFAULT, normal, "footprint, sweep's end");
+    check(&kernels, &queue, &mut gpu, &wipers, [0.15, 0.32], &eye, normal, "focused, sweep's end");
+    check(&kernels, &queue, &mut gpu, &wipers, [0.85, 0.22], &eye, normal, "focused, a band's rows across the end");
+}

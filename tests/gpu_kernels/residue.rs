@@ -62,6 +62,29 @@ fn gpu_patch_matches_the_cpu_patch_at_every_size() {
     assert!(hi - lo > 0.3, "the patch's amplitude spans {lo}..{hi}");
 }
 
+/// A patch across the end of a blade's sweep (the line s = 1 from its
+/// pivot crosses it): samples inside the sweep next to its end read the
+/// table of A(s) between a point inside and one beyond the end, which held
+/// a zero there until the table was made at every point (the GPU's
+/// transmittance was then up to 0.07 high along that line, at one sample
+/// in seven rows for a 128² patch here).
+#[test]
+fn gpu_patch_matches_across_the_end_of_a_sweep() {
+    let Some((kernels, queue)) = device() else { return };
+    let wipers = WiperSystem::night_after_rain(7);
+    let mut gpu = GpuResidue::new(&kernels);
+    let center = [0.15, 0.32];
+    let layout = wipers.micro_patch_layout(center, PUPIL_M, 128).expect("a fast patch");
+    let w = &layout.wipers[0];
+    let last = w.table_lo + w.table_step * (windshield_optics::wiper::patch_layout::TABLE_POINTS - 1) as f64;
+    assert!(!w.misses && w.table_lo < 1.0 && last > 1.0, "the patch spans the sweep's end: {w:?}");
+    for n in [128, 256, 512] {
+        let (err, at) = micro_patch_error(&mut gpu, &queue, &wipers, center, n, None);
+        println!("across the sweep's end, {n}²: worst |GPU − CPU| {err:.2e} at sample {at}");
+        assert!(err <= 1e-5, "{n}²: GPU differs from the CPU by {err:e} at sample {at}");
+    }
+}
+
 #[test]
 fn gpu_patch_matches_where_two_blades_cross_and_with_a_film() {
     let Some((kernels, queue)) = device() else { return };
