@@ -422,80 +422,51 @@ impl GpuMultiScale {
         shared.dispatches += passes.len() as u32 + plan.fft0.dispatches() + 1;
 
         // Each row group: loaded with their chords (after each set's own
-        // mean, off the footprint), transformed, their shares; the first
-        // group's gathered with level 0, each further one added after it.
+        // mean, off the footprint), transformed, their shares; level 0 and
+        // the first group's gathered together (level 0 alone where no group
+        // holds the angles beyond), each further group added after them.
         let side = (out_n as u32).div_ceil(16);
-        for (g, (gp, (m, sets))) in plan.groups.iter().zip(shape.row_groups()).enumerate() {
-            let params = gp.params.as_ref().unwrap_or(&plan.params);
-            let rows_groups = [groups(m), k as u32, b * sets as u32];
-            let mut loads = Vec::new();
-            if chunk.iter().any(|(_, p)| p.groups[g].params.set_mean != 0) {
-                loads.push((
-                    bind(
-                        Kernel::MsRowsMean,
-                        &[(0, params), (3, &plan.patches), (5, &plan.row_half), (15, &plan.set_means)],
-                    ),
-                    [1, 1, b * sets as u32],
-                ));
+        for g in 0..plan.groups.len().max(1) {
+            let group = plan.groups.get(g).zip(shape.row_groups().nth(g));
+            let params = group.and_then(|(gp, _)| gp.params.as_ref()).unwrap_or(&plan.params);
+            let mut passes = Vec::new();
+            if let Some((gp, (m, sets))) = group {
+                let rows_groups = [groups(m), k as u32, b * sets as u32];
+                let mut loads = Vec::new();
+                if chunk.iter().any(|(_, p)| p.groups[g].params.set_mean != 0) {
+                    let buffers = [(0, params), (3, &plan.patches), (5, &plan.row_half), (15, &plan.set_means)];
+                    loads.push((bind(Kernel::MsRowsMean, &buffers), [1, 1, b * sets as u32]));
+                }
+                let buffers = [
+                    (0, params),
+                    (2, &plan.stats),
+                    (3, &plan.patches),
+                    (4, &plan.rows_a),
+                    (5, &plan.row_half),
+                    (15, &plan.set_means),
+                ];
+                loads.push((bind(Kernel::MsRowsLoad, &buffers), rows_groups));
+                record(encoder, "windshield:multiscale:rows_load", &loads);
+                gp.along.encode_batches(encoder, count);
+                gp.across.encode_batches(encoder, count * sets);
+                shared.dispatches += loads.len() as u32 + gp.along.dispatches() + gp.across.dispatches();
+                let buffers = [(0, params), (7, &plan.energy_rows), (11, gp.spectrum(plan))];
+                passes.push((bind(Kernel::MsRowsEnergy, &buffers), rows_groups));
             }
-            loads.push((
-                bind(
-                    Kernel::MsRowsLoad,
-                    &[
-                        (0, params),
-                        (2, &plan.stats),
-                        (3, &plan.patches),
-                        (4, &plan.rows_a),
-                        (5, &plan.row_half),
-                        (15, &plan.set_means),
-                    ],
-                ),
-                rows_groups,
-            ));
-            record(encoder, "windshield:multiscale:rows_load", &loads);
-            gp.along.encode_batches(encoder, count);
-            gp.across.encode_batches(encoder, count * sets);
-            shared.dispatches += loads.len() as u32 + gp.along.dispatches() + gp.across.dispatches();
-            let mut passes = vec![(
-                bind(Kernel::MsRowsEnergy, &[(0, params), (7, &plan.energy_rows), (11, gp.spectrum(plan))]),
-                rows_groups,
-            )];
-            if g == 0 {
-                passes.push((
-                    bind(
-                        Kernel::MsGather,
-                        &[(0, params), (2, &plan.stats), (6, &plan.energy0), (7, &plan.energy_rows), (8, &plan.glass)],
-                    ),
-                    [side, side, b],
-                ));
+            let gather = if g == 0 {
+                let buffers =
+                    [(0, params), (2, &plan.stats), (6, &plan.energy0), (7, &plan.energy_rows), (8, &plan.glass)];
+                bind(Kernel::MsGather, &buffers)
             } else {
-                passes.push((
-                    bind(Kernel::MsGatherRows, &[(0, params), (7, &plan.energy_rows), (8, &plan.glass)]),
-                    [side, side, b],
-                ));
-            }
+                bind(Kernel::MsGatherRows, &[(0, params), (7, &plan.energy_rows), (8, &plan.glass)])
+            };
+            passes.push((gather, [side, side, b]));
             shared.dispatches += passes.len() as u32;
             record(encoder, "windshield:multiscale:rows", &passes);
         }
 
-        // Level 0 alone where no row group holds the angles beyond; then
-        // the colour, the sums, the view.
+        // The colour, the sums, the view.
         let mut passes = Vec::new();
-        if plan.groups.is_empty() {
-            passes.push((
-                bind(
-                    Kernel::MsGather,
-                    &[
-                        (0, &plan.params),
-                        (2, &plan.stats),
-                        (6, &plan.energy0),
-                        (7, &plan.energy_rows),
-                        (8, &plan.glass),
-                    ],
-                ),
-                [side, side, b],
-            ));
-        }
         if chunk.iter().any(|(_, p)| !p.lambdas.is_empty()) {
             passes.push((
                 bind(

@@ -333,6 +333,26 @@ fn gather_rows(d: u32, x: f32, y: f32) -> f32 {
     return sum;
 }
 
+// `start` plus what every set of rows of this invocation's group adds at
+// drawn offset (x, y), added in the sets' order.
+fn gather_all_rows(start: f32, x: f32, y: f32) -> f32 {
+    var sum = start;
+    for (var d = 0u; d < msps[pb].dirs; d++) {
+        sum += gather_rows(d, x, y);
+    }
+    return sum;
+}
+
+// The drawn sample's offset from the centre and whether it takes glare:
+// nothing beyond the reach, and the centre sample is the core's.
+fn drawn_offset(id: vec3<u32>) -> vec3<i32> {
+    let c = i32(msps[pb].out_n / 2u);
+    let ix = i32(id.x) - c;
+    let iy = i32(id.y) - c;
+    let r2 = ix * ix + iy * iy;
+    return vec3<i32>(ix, iy, select(0, 1, r2 > 0 && r2 <= c * c));
+}
+
 @compute @workgroup_size(16, 16)
 fn ms_gather(@builtin(global_invocation_id) id: vec3<u32>) {
     pb = id.z;
@@ -340,23 +360,17 @@ fn ms_gather(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= n || id.y >= n {
         return;
     }
-    let c = i32(n / 2u);
-    let ix = i32(id.x) - c;
-    let iy = i32(id.y) - c;
-    let r2 = ix * ix + iy * iy;
+    let o = drawn_offset(id);
     var sum = 0.0;
-    // Nothing beyond the reach, and the centre sample is the core's.
-    if r2 > 0 && r2 <= c * c {
-        let x = f32(ix);
-        let y = f32(iy);
+    if o.z != 0 {
+        let x = f32(o.x);
+        let y = f32(o.y);
         if max(abs(x), abs(y)) <= msps[pb].e0 + 1.0 {
             sum += gather_level0(x, y);
         }
-        for (var d = 0u; d < msps[pb].dirs; d++) {
-            sum += gather_rows(d, x, y);
-        }
+        sum = gather_all_rows(sum, x, y);
         if msps[pb].airy_tail != 0u && msps[pb].dirs > 0u {
-            let theta = sqrt(f32(r2));
+            let theta = sqrt(f32(o.x * o.x + o.y * o.y));
             let mean = vec2<f32>(stats[st()], stats[st() + 1u]);
             let w = ramp(theta, msps[pb].blend_start * msps[pb].e0, msps[pb].e0);
             sum += w * dot(mean, mean) * msps[pb].airy_at_one / (theta * theta * theta);
@@ -374,16 +388,9 @@ fn ms_gather_rows(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= n || id.y >= n {
         return;
     }
-    let c = i32(n / 2u);
-    let ix = i32(id.x) - c;
-    let iy = i32(id.y) - c;
-    let r2 = ix * ix + iy * iy;
-    if r2 > 0 && r2 <= c * c {
-        var sum = 0.0;
-        for (var d = 0u; d < msps[pb].dirs; d++) {
-            sum += gather_rows(d, f32(ix), f32(iy));
-        }
-        glass[pb * n * n + id.y * n + id.x] += sum;
+    let o = drawn_offset(id);
+    if o.z != 0 {
+        glass[pb * n * n + id.y * n + id.x] += gather_all_rows(0.0, f32(o.x), f32(o.y));
     }
 }
 

@@ -50,7 +50,7 @@ pub struct MsItem<'a> {
 }
 
 /// Most row groups a PSF takes (the focused observer takes one a band of
-/// angles beyond level 0; the plugin's presets take 6 or 7).
+/// angles beyond level 0, `MultiScale::level_edges_rad`).
 pub const MAX_ROW_GROUPS: usize = 12;
 
 /// The sizes a PSF's buffers and plans take; PSFs of one shape run in one
