@@ -22,6 +22,17 @@ impl PendingEdge {
             ready(self)
         })
     }
+
+    /// The values, waiting for the GPU to run the copy if they have not
+    /// arrived: for [`crate::PsfScheduling::WithinFrame`], whose frames
+    /// must not depend on how fast the GPU is. None only if the mapping
+    /// failed (a lost device).
+    pub fn wait(&self) -> Option<[f32; 2]> {
+        self.get().or_else(|| {
+            let _ = self.device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None });
+            *self.value.lock().unwrap_or_else(|e| e.into_inner())
+        })
+    }
 }
 
 impl std::fmt::Debug for PendingEdge {

@@ -128,9 +128,13 @@ pub(crate) fn collect_glare_instances(
     )>,
     sources: Query<&GlobalTransform>,
     drawing: Option<Res<PerSourceDrawing>>,
+    scheduling: Option<Res<crate::PsfScheduling>>,
     work: Res<crate::stats::PluginWork>,
 ) {
     let _span = work.span();
+    // Frames that are a function of the inputs widen a reach in the frame
+    // a CPU PSF would, whatever the GPU's speed.
+    let wait = scheduling.is_some_and(|s| *s == crate::PsfScheduling::WithinFrame);
     let atlas_pass = drawing.is_none_or(|d| *d == PerSourceDrawing::AtlasPass);
     for (camera, camera_gt, glare, mut instances, exposure, mut cache) in &mut cameras {
         let exposure = exposure.copied().unwrap_or_default().exposure();
@@ -155,12 +159,12 @@ pub(crate) fn collect_glare_instances(
             // Still visible where the drawing ends: a bright source's
             // streak. Ask for its PSF with the reach doubled. A PSF baked on
             // the GPU brings its edge and peak back a frame or so later, or
-            // uses those of the source's latest measured one at its reach.
+            // uses those of the source's latest measured one at its reach;
+            // under `WithinFrame` it waits for them.
             let pitch = psf.angular_pitch_rad as f32;
-            let measured = psf
-                .is_resident()
-                .then(|| psf.edge_and_peak_sr().or_else(|| cache.as_deref()?.edge_and_peak_sr(s.entity)))
-                .flatten();
+            let own = || if wait { psf.wait_edge_and_peak_sr() } else { psf.edge_and_peak_sr() };
+            let measured =
+                psf.is_resident().then(|| own().or_else(|| cache.as_deref()?.edge_and_peak_sr(s.entity))).flatten();
             let (edge_over_peak, scale) = match measured {
                 Some([edge, peak_sr]) => (edge, peak_sr * pitch * pitch),
                 None => (psf.edge_over_peak, g.psf_scale()),

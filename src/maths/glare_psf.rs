@@ -150,6 +150,12 @@ impl GlarePsf {
         self.pending_edge.as_ref().and_then(|p| p.get())
     }
 
+    /// [`GlarePsf::edge_and_peak_sr`], waiting for the GPU where they are
+    /// on their way (frames that depend on the inputs alone).
+    pub(crate) fn wait_edge_and_peak_sr(&self) -> Option<[f32; 2]> {
+        self.pending_edge.as_ref().and_then(|p| p.wait())
+    }
+
     /// Whether this PSF lives on the GPU only: computed there and baked
     /// into its atlas slot there, never read back. Its `intensity` is then
     /// empty and its `transmitted_fraction` 0 (the slot holds its

@@ -124,3 +124,33 @@ fn moving_sources_read_nothing_back_until_a_wiper_sweeps_their_glass_points() {
     assert!(readbacks > 0, "the swept sources measured again");
     assert!(readbacks < psfs, "{readbacks} readbacks for {psfs} PSFs");
 }
+
+/// The sides of the PSFs drawn in each of a bright still light's first
+/// `frames` frames, its PSFs computed by `compute`, waited for within the
+/// frame.
+fn widening(compute: PsfCompute, frames: usize) -> Vec<Vec<usize>> {
+    let mut r = HeadlessRenderer::new(64, 64, |app, target| {
+        app.insert_resource(PsfScheduling::WithinFrame).insert_resource(PerSourceDrawing::AtlasPass);
+        let world = app.world_mut();
+        world.spawn((PointLight { intensity: 2e6, ..default() }, Transform::from_xyz(-1.0, -0.3, -30.0)));
+        let shield = Windshield { psf_compute: compute, ..Windshield::default() };
+        world.spawn((Camera3d::default(), bevy::camera::RenderTarget::Image(target.into()), shield));
+    });
+    (0..frames).map(|_| step(&mut r).1).collect()
+}
+
+/// Under `WithinFrame` a frame is a function of the inputs: a PSF baked on
+/// the GPU widens its source's reach in the frame a CPU PSF does, however
+/// long the GPU takes to bring its edge back (it is waited for), so the two
+/// paths draw the same reaches frame by frame.
+#[test]
+fn within_frame_the_gpu_widens_a_reach_in_the_frame_the_cpu_does() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let cpu = widening(PsfCompute::Cpu, 4);
+    let gpu = widening(PsfCompute::Gpu, 4);
+    eprintln!("drawn sides per frame: CPU {cpu:?}, GPU {gpu:?}");
+    assert!(cpu.windows(2).any(|w| w[0] != w[1]), "the bright light's reach widened: {cpu:?}");
+    assert_eq!(gpu, cpu, "the GPU path draws the CPU's reaches frame by frame");
+}
