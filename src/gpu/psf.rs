@@ -80,6 +80,9 @@ enum Output<'a> {
     Spectral(&'a [SpectralWeight]),
     /// The intensities left in the plan's intensity buffer, not read back.
     Resident,
+    /// One mask's spectral sum in linear Rec.709 (weights M·XYZ), three
+    /// values a sample, left in [`GpuPsf::spectral_rgb_buffer`].
+    SpectralRgb(&'a [SpectralWeight]),
 }
 
 impl GpuPsf {
@@ -228,28 +231,45 @@ impl GpuPsf {
         band: &windshield_optics::spectral::Band,
         source: &windshield_optics::spectral::SourceSpectrum,
     ) -> Result<Vec<[f32; 3]>, String> {
-        let weights = windshield_optics::spectral::xyz_weights(band, source);
-        if weights.len() > MAX_WAVELENGTHS {
-            return Err(format!("band has {} wavelengths, at most {MAX_WAVELENGTHS}", weights.len()));
-        }
-        let l_min = weights.iter().map(|w| w.0).fold(f64::INFINITY, f64::min);
-        let lc = 0.5 * (band.start_m() + band.end_m());
-        // Per wavelength, in f64: target index step over source index step
-        // (λ_min/λc)·(λc/λ) = λ_min/λ, and the gain (λc/λ)².
-        let rows: Vec<SpectralWeight> = weights
-            .iter()
-            .map(|&(l, w)| {
-                let s = lc / l;
-                SpectralWeight {
-                    ratio: (l_min / l) as f32,
-                    gain: (s * s) as f32,
-                    xyz: [w[0] as f32, w[1] as f32, w[2] as f32, 0.0],
-                    ..Default::default()
-                }
-            })
-            .collect();
+        let (rows, lc) = spectral_rows(band, source, false)?;
         let raw = self.run(queue, Masks::Upload(&[mask]), pitch_m, lc, distance_m, false, Output::Spectral(&rows))?;
         Ok(f32s(&raw).chunks_exact(4).map(|c| [c[0], c[1], c[2]]).collect())
+    }
+
+    /// The far-field spectral PSF of the mask in [`GpuPsf::mask_buffer`]
+    /// (slot 0, written by earlier work in `encoder` or before) over
+    /// `band` for `source`, in linear Rec.709 on the common grid, left in
+    /// [`GpuPsf::spectral_rgb_buffer`] (three f32 a sample) for a bake
+    /// recorded after it: [`GpuPsf::spectral_far_field_blocking`]'s sum
+    /// with the matrix applied per wavelength, nothing read back or waited
+    /// for, its parameters staged in `stage`. Returns the bus's share and
+    /// the transform's wavelength (the band's centre, m).
+    pub fn encode_spectral_resident(
+        &self,
+        stage: &mut ParamStage,
+        encoder: &mut wgpu::CommandEncoder,
+        pitch_m: f64,
+        distance_m: f64,
+        band: &windshield_optics::spectral::Band,
+        source: &windshield_optics::spectral::SourceSpectrum,
+    ) -> Result<(GpuWork, f64), String> {
+        let (rows, lc) = spectral_rows(band, source, true)?;
+        let masks = Masks::OnDevice(1);
+        self.check(masks, pitch_m, lc, distance_m)?;
+        let mut write = |encoder: &mut wgpu::CommandEncoder, dst: &wgpu::Buffer, at: u64, bytes: &[u8]| {
+            stage.write(encoder, dst, at, bytes).map(|_| ())
+        };
+        let output = Output::SpectralRgb(&rows);
+        let (_, bytes) = self.record(encoder, &mut write, masks, pitch_m, lc, distance_m, false, output)?;
+        let work = GpuWork { readbacks: 0, upload_bytes: bytes, dispatches: 3 + self.fft.dispatches() };
+        self.last_work.set(work);
+        Ok((work, lc))
+    }
+
+    /// Where [`GpuPsf::encode_spectral_resident`] leaves its linear
+    /// Rec.709 samples (3·N² f32 from offset 0).
+    pub fn spectral_rgb_buffer(&self) -> &wgpu::Buffer {
+        &self.spectral.get_or_init(|| SpectralBuffers::new(&self.kernels, self.n())).xyz
     }
 
     /// Refuses masks of the wrong size, non-finite samples and
@@ -349,7 +369,7 @@ impl GpuPsf {
         }
         write(encoder, &self.chirp, 0, bytemuck::cast_slice(&table))?;
         let wavelengths = match output {
-            Output::Spectral(rows) => rows.len() as u32,
+            Output::Spectral(rows) | Output::SpectralRgb(rows) => rows.len() as u32,
             Output::Intensity | Output::Resident => 0,
         };
         let params = PsfParams {
@@ -416,6 +436,20 @@ impl GpuPsf {
                 encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (count * n * n * 4) as u64);
                 None
             }
+            Output::SpectralRgb(rows) => {
+                let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n));
+                write(encoder, &b.weights, 0, bytemuck::cast_slice(rows))?;
+                bytes += std::mem::size_of_val(rows);
+                let p = k.compute(Kernel::PsfSpectralRgb);
+                let g0 = k.bind_buffers(
+                    &p.get_bind_group_layout(0),
+                    "windshield:psf:spectral_rgb",
+                    &[(5, &self.intensity), (6, &b.weights), (8, &b.xyz)],
+                );
+                let g1 = k.bind_buffers(&p.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
+                pass2d(encoder, "windshield:psf:spectral_rgb_pass", p, [&g0, &g1], None, 1);
+                None
+            }
             Output::Resident => None,
         };
         Ok((spectral_buffers, bytes as u64))
@@ -424,7 +458,7 @@ impl GpuPsf {
     /// The timestamp queries a run writes: none where its output stays on
     /// the GPU (reading the times would be a readback).
     fn stamps(&self, output: Output) -> Option<&Timestamps> {
-        self.timer.as_ref().map(|t| &t.stamps).filter(|_| !matches!(output, Output::Resident))
+        self.timer.as_ref().map(|t| &t.stamps).filter(|_| !matches!(output, Output::Resident | Output::SpectralRgb(_)))
     }
 
     /// Records, submits and reads back a run whose output comes to the CPU
@@ -470,4 +504,37 @@ impl GpuPsf {
         });
         Ok(raw)
     }
+}
+
+/// The spectral pass's weight per wavelength of `band` for `source` (CIE
+/// XYZ, or with `rgb` linear Rec.709: the matrix applied to each
+/// wavelength's weight in f64, so that the sum is the XYZ sum's image),
+/// and the transform's wavelength, the band's centre λc (m).
+fn spectral_rows(
+    band: &windshield_optics::spectral::Band,
+    source: &windshield_optics::spectral::SourceSpectrum,
+    rgb: bool,
+) -> Result<(Vec<SpectralWeight>, f64), String> {
+    let weights = windshield_optics::spectral::xyz_weights(band, source);
+    if weights.len() > MAX_WAVELENGTHS {
+        return Err(format!("band has {} wavelengths, at most {MAX_WAVELENGTHS}", weights.len()));
+    }
+    let l_min = weights.iter().map(|w| w.0).fold(f64::INFINITY, f64::min);
+    let lc = 0.5 * (band.start_m() + band.end_m());
+    // Per wavelength, in f64: target index step over source index step
+    // (λ_min/λc)·(λc/λ) = λ_min/λ, and the gain (λc/λ)².
+    let rows = weights
+        .iter()
+        .map(|&(l, w)| {
+            let s = lc / l;
+            let w = if rgb { windshield_optics::spectral::cie::xyz_to_linear_rec709(w) } else { w };
+            SpectralWeight {
+                ratio: (l_min / l) as f32,
+                gain: (s * s) as f32,
+                xyz: [w[0] as f32, w[1] as f32, w[2] as f32, 0.0],
+                ..Default::default()
+            }
+        })
+        .collect();
+    Ok((rows, lc))
 }

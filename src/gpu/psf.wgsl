@@ -49,19 +49,18 @@ fn shifted_intensity(@builtin(global_invocation_id) id: vec3<u32>) {
 @group(0) @binding(6) var<storage, read> spectral: array<SpectralWeight>;
 @group(0) @binding(7) var<storage, read_write> xyz_out: array<vec4<f32>>;
 
-@compute @workgroup_size(16, 16)
-fn spectral_accumulate(@builtin(global_invocation_id) id: vec3<u32>) {
+// Sample (x, y) of the common grid: Σ over wavelengths of the rescaled
+// intensity × the wavelength's weight (XYZ, or linear Rec.709 where the
+// CPU supplied M·XYZ: the same sum, the matrix applied per wavelength).
+fn spectral_sum(x: u32, y: u32) -> vec3<f32> {
     let n = psf.n;
-    if id.x >= n || id.y >= n {
-        return;
-    }
     let c = f32(n / 2u);
     let last = f32(n - 1u);
     var acc = vec3<f32>(0.0);
     for (var w = 0u; w < psf.wavelengths; w += 1u) {
         let sw = spectral[w];
-        let sy = c + (f32(id.y) - c) * sw.ratio;
-        let sx = c + (f32(id.x) - c) * sw.ratio;
+        let sy = c + (f32(y) - c) * sw.ratio;
+        let sx = c + (f32(x) - c) * sw.ratio;
         if sy < 0.0 || sy > last || sx < 0.0 || sx > last {
             continue;
         }
@@ -74,5 +73,30 @@ fn spectral_accumulate(@builtin(global_invocation_id) id: vec3<u32>) {
         let bottom = (1.0 - fx) * intensity[i0 + n] + fx * intensity[i0 + n + 1u];
         acc += sw.gain * ((1.0 - fy) * top + fy * bottom) * sw.xyz.xyz;
     }
-    xyz_out[id.y * n + id.x] = vec4<f32>(acc, 0.0);
+    return acc;
+}
+
+@compute @workgroup_size(16, 16)
+fn spectral_accumulate(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= psf.n || id.y >= psf.n {
+        return;
+    }
+    xyz_out[id.y * psf.n + id.x] = vec4<f32>(spectral_sum(id.x, id.y), 0.0);
+}
+
+// The same sum in linear Rec.709, three values a sample one after another,
+// as the glare bake reads a colour PSF: the spectral PSF that stays on the
+// GPU and is baked into its atlas slot there.
+@group(0) @binding(8) var<storage, read_write> rgb_out: array<f32>;
+
+@compute @workgroup_size(16, 16)
+fn spectral_accumulate_rgb(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= psf.n || id.y >= psf.n {
+        return;
+    }
+    let v = spectral_sum(id.x, id.y);
+    let i = 3u * (id.y * psf.n + id.x);
+    rgb_out[i] = v.x;
+    rgb_out[i + 1u] = v.y;
+    rgb_out[i + 2u] = v.z;
 }

@@ -314,6 +314,69 @@ fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
     assert!(resident >= 2, "{resident} of the four PSFs on the GPU");
 }
 
+/// A single window in colour (far field, 8 wavelengths) where the glare
+/// pass draws it: its mask made, transformed, summed per wavelength in
+/// linear Rec.709 and baked on the GPU, nothing read back, the slot holding
+/// the CPU's drawn glare (core ±2 out, cos² taper, over the peak of any
+/// channel) within two f16 steps and the spectral transform's parity, and
+/// its scale (τ × the peak's share of the transmitted light) the CPU's.
+#[test]
+fn gpu_colour_single_windows_hold_the_cpus_glare_in_their_atlas_slots() {
+    use bevy_windshield_diffraction::PerSourceDrawing;
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let shield = Windshield { glare_reach_rad: 0.0, spectral_samples: 8, ..Windshield::default() };
+    let drawn = |compute: PsfCompute| {
+        four_psfs(super::support::four_lights_through(compute, PerSourceDrawing::AtlasPass, shield.clone()))
+    };
+    let (_, cpu) = drawn(PsfCompute::Cpu);
+    let (r, gpu) = drawn(PsfCompute::Gpu);
+    for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
+        assert!((xc - xg).abs() < 1e-6);
+        assert!(g.is_resident() && g.on_gpu && g.gpu_error.is_none(), "x {xg:+.3}: {:?}", g.gpu_error);
+        assert!(g.intensity.is_empty() && g.gpu_work.readbacks == 0, "{:?}", g.gpu_work);
+        assert_eq!((g.n, g.core_half_width, g.edge_taper), (c.n, 2, true));
+        assert!((g.angular_pitch_rad / c.angular_pitch_rad - 1.0).abs() < 1e-12);
+        let rgb = c.rgb.as_ref().expect("a colour PSF");
+        let (texels, scale) = r.read_resident_slot_rgb(g).unwrap();
+        let n = c.n;
+        let ctr = n / 2;
+        let core = |i: usize| (i / n).abs_diff(ctr) <= 2 && (i % n).abs_diff(ctr) <= 2;
+        let peak = (0..n * n).filter(|i| !core(*i)).flat_map(|i| rgb[i]).map(f64::from).fold(0.0, f64::max);
+        let taper = |i: usize| {
+            let (y, x) = ((i / n) as f64 - ctr as f64, (i % n) as f64 - ctr as f64);
+            let rr = (x * x + y * y).sqrt() / ctr as f64;
+            if rr <= 0.6 {
+                1.0
+            } else if rr >= 1.0 {
+                0.0
+            } else {
+                (std::f64::consts::FRAC_PI_2 * (rr - 0.6) / 0.4).cos().powi(2)
+            }
+        };
+        let mut worst = 0.0f64;
+        for i in 0..n * n {
+            for ch in 0..3 {
+                let want = if core(i) { 0.0 } else { (rgb[i][ch] as f64).max(0.0) * taper(i) / peak };
+                let got = texels[i][ch] as f64;
+                let err = (got - want).abs();
+                // Two f16 steps, WGSL's cos in the taper's ring, and the
+                // spectral transform's parity (≤ 1e-5 × peak).
+                assert!(
+                    err <= want * 2f64.powi(-10) + 2f64.powi(-11) * (want > 0.0) as u8 as f64 + 1e-5,
+                    "x {xc:+.3}, texel {i} channel {ch}: {got} vs {want}"
+                );
+                worst = worst.max(err);
+            }
+        }
+        let want_scale = c.transmitted_fraction as f64 * peak;
+        let rel = (scale as f64 / want_scale - 1.0).abs();
+        eprintln!("colour source at ndc x {xc:+.3}: slot vs CPU glare max {worst:.2e}, scale {rel:.2e} relative");
+        assert!(rel <= 1e-5, "scale {scale} vs {want_scale}");
+    }
+}
+
 /// A fault inside the GPU work (an injected invalid buffer request, as an
 /// out-of-memory or a limit would give) is caught by the plugin's wgpu error
 /// scope: the PSF is computed on the CPU, one warning is kept, the app runs

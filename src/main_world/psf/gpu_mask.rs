@@ -16,8 +16,10 @@ use super::gpu_support::GpuContext;
 use crate::gpu::{AtlasSlot, BakeJob, GpuResidue, GpuWork, ParamStage, PassTimes, PatchJob, PupilJob};
 use crate::maths::glare_psf::{AtlasHandle, ResidentSlot};
 use windshield_optics::glass::oblique::ObliqueView;
+use windshield_optics::spectral::{Band, SourceSpectrum, common_grid};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch_layout::PatchLayout;
+use windshield_optics::{Grid, HELIUM_D_M};
 
 /// One PSF's mask, as the GPU makes it.
 pub(crate) struct DeviceMask<'a> {
@@ -221,4 +223,72 @@ fn resident_chunk(
             }
         })?
     })?
+}
+
+/// A single window's far-field colour PSF of `mask` (`n`², pitch
+/// `pitch_m`, seen at `distance_m`) over `band` for `source`, made,
+/// transformed, summed per wavelength and baked into a new slot of
+/// the atlas `handle` names on the GPU in one submission: nothing read back. The slot's
+/// scale needs no sum over the samples: each sample's share of the light
+/// through the mask is its value·Δx_c²/energy (the common grid's pitch
+/// Δx_c on the plane at `distance_m`; see `spectral_job`), and the
+/// transmitted fraction τ is energy/(clear·Δx²), so τ × the share is the
+/// value·Δx_c²/(clear·Δx²) where clear is the clear pupil's Σp². Returns
+/// the slot, the common grid's angular pitch (radians) and the work.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn spectral_resident(
+    gpu: &GpuContext,
+    mask: &DeviceMask,
+    n: usize,
+    pitch_m: f64,
+    distance_m: f64,
+    band: &Band,
+    source: &SourceSpectrum,
+    handle: &AtlasHandle,
+) -> Result<(ResidentSlot, f64, GpuWork), String> {
+    let grid = Grid::try_new(n, pitch_m).map_err(|e| e.to_string())?;
+    let common = common_grid(grid, band, distance_m).map_err(|e| e.to_string())?.pitch_m();
+    let clear = gpu.disc_sum(n);
+    let per_peak = if clear > 0.0 { (common * common / (clear * pitch_m * pitch_m)) as f32 } else { 0.0 };
+    let device = gpu.device();
+    gpu.with_plan(n, |plan, queue| {
+        let patch =
+            PatchJob { wipers: mask.wipers, layout: &mask.layout, film: None, wavelength_m: HELIUM_D_M, out_offset: 0 };
+        let pupil = PupilJob { view: mask.view, source_offset: 0, slot: 0 };
+        gpu.with_residue(|residue| {
+            handle.with(device, |atlas| {
+                let slot = atlas.reserve(queue, n as u32)?;
+                let job = BakeJob {
+                    intensity: plan.spectral_rgb_buffer(),
+                    offset: 0,
+                    n: n as u32,
+                    channels: 3,
+                    core_half_width: CORE_HALF_WIDTH,
+                    taper: true,
+                    scale_per_peak: per_peak,
+                    slot,
+                };
+                let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("windshield:psf:resident_spectral"),
+                });
+                let recorded = gpu.with_stage(|stage| -> Result<GpuWork, String> {
+                    let e = &mut encoder;
+                    let mut w = record_masks(residue, stage, e, queue, (&[patch], &[pupil]), n, plan)?;
+                    let (transform, _) = plan.encode_spectral_resident(stage, e, pitch_m, distance_m, band, source)?;
+                    w += transform;
+                    w += gpu.with_baker(|baker| baker.encode(stage, e, atlas, &[job]))??;
+                    stage.submit(queue, [encoder.finish()]);
+                    Ok(w)
+                });
+                match recorded.and_then(|r| r) {
+                    Ok(w) => Ok((ResidentSlot { atlas: handle.clone(), atlas_id: atlas.id(), slot }, w)),
+                    Err(e) => {
+                        atlas.remove(slot);
+                        Err(e)
+                    }
+                }
+            })?
+        })?
+    })
+    .map(|(slot, w)| (slot, common / distance_m, w))
 }

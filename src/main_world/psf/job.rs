@@ -7,6 +7,7 @@ use super::cache::PsfInputs;
 use super::gpu_mask::{DeviceMask, device_mask_psfs, fresnel_holds_for_any_mask};
 use super::gpu_support::GpuContext;
 use super::multiscale_job::WideGlare;
+use super::spectral_job::{spectral_glare, spectral_on_gpu};
 use crate::gpu::{GpuWork, MAX_N, PassTimes};
 use crate::maths::glare_psf::{AtlasHandle, GlarePsf, unit_sum};
 use crate::maths::psf_texture::psf_texture;
@@ -14,7 +15,7 @@ use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
 use std::sync::Arc;
 use windshield_optics::cpu_clock::CpuSpan;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
-use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, SpectralPsf, common_grid, spectral_psf};
+use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, spectral_psf};
 use windshield_optics::straylight::Eye;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{
@@ -186,15 +187,19 @@ impl PsfJob {
     }
 
     /// This job's mask as the GPU makes it, where the GPU makes it: the
-    /// monochrome single-FFT transforms of [`PsfJob::gpu_kernel_applies`],
+    /// monochrome single-FFT transforms of [`PsfJob::gpu_kernel_applies`]
+    /// and the colour far field baked on the GPU,
     /// at a distance where the single FFT holds for any mask in the pupil,
     /// over a patch small enough against the blades' radii for the GPU's
     /// angle series. Everywhere else the CPU makes the mask.
     fn device_mask(&self) -> Option<DeviceMask<'_>> {
         let pitch = self.pupil_m / self.n as f64;
         let fresnel_ok = fresnel_holds_for_any_mask(self.n, pitch, HELIUM_D_M, self.distance_m);
+        // A colour single window is made on the GPU where it stays there
+        // (its far field, one transform rescaled per wavelength).
+        let colour_resident = self.method == GlareMethod::Fraunhofer && self.resident.is_some();
         if self.multiscale()
-            || self.spectral_samples > 1
+            || (self.spectral_samples > 1 && !colour_resident)
             || self.n > MAX_N
             || (self.method == GlareMethod::Fresnel && !fresnel_ok)
         {
@@ -214,6 +219,9 @@ impl PsfJob {
     /// all of one side, method and distance.
     fn on_device(jobs: &[&PsfJob], masks: Vec<DeviceMask>, gpu: &GpuContext) -> Result<Vec<GlarePsf>, String> {
         let job = jobs[0];
+        if job.spectral_samples > 1 {
+            return jobs.iter().zip(&masks).map(|(j, m)| j.colour_on_device(m, gpu)).collect();
+        }
         let (n, chirp) = (job.n, job.method != GlareMethod::Fraunhofer);
         let pitch = job.pupil_m / n as f64;
         let bake = job.resident.as_ref();
@@ -234,6 +242,31 @@ impl PsfJob {
                 None => Self::from_gpu(n, &p.intensity, angular_pitch, p.transmitted_fraction, (passes, w)),
             })
             .collect())
+    }
+
+    /// This job's colour far field from `mask`, made, summed per
+    /// wavelength and baked into its atlas slot on the GPU
+    /// ([`super::gpu_mask::spectral_resident`]).
+    fn colour_on_device(&self, mask: &DeviceMask, gpu: &GpuContext) -> Result<GlarePsf, String> {
+        let atlas = self.resident.as_ref().ok_or("a colour PSF made on the GPU stays there: no atlas")?;
+        let (band, source) = self.band_and_source().map_err(|e| e.to_string())?;
+        let pitch = self.pupil_m / self.n as f64;
+        let (slot, angular_pitch, work) =
+            super::gpu_mask::spectral_resident(gpu, mask, self.n, pitch, self.distance_m, &band, &source, atlas)?;
+        let psf = GlarePsf::new(self.n, angular_pitch, Vec::new(), None, 0.0);
+        Ok(GlarePsf { on_gpu: true, gpu_work: work, resident: Some(Arc::new(slot)), ..psf })
+    }
+
+    /// The band this job's colour PSF spans (380–780 nm in its
+    /// wavelengths) and its source's spectrum.
+    fn band_and_source(&self) -> Result<(Band, SourceSpectrum), OpticsError> {
+        let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
+        let source = match self.inputs.spectrum {
+            SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
+            SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
+            SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
+        };
+        Ok((band, source))
     }
 
     /// Several jobs' PSFs with one batched GPU transform per plan-full
@@ -462,12 +495,7 @@ impl PsfJob {
             let out = GlarePsf::new(n, psf.angular_pitch_rad(), unit_sum(&psf.intensity), None, transmitted_fraction);
             return Ok(GlarePsf { gpu_error, ..out });
         }
-        let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
-        let source = match self.inputs.spectrum {
-            SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
-            SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
-            SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
-        };
+        let (band, source) = self.band_and_source()?;
         // In the far field one FFT rescaled per wavelength is exact (and
         // 1.6× faster at 16 wavelengths, docs/ACCURACY.md); with the Fresnel
         // phase it errs by ~17 %, so Fresnel runs a transform per wavelength.
@@ -475,8 +503,9 @@ impl PsfJob {
             if method == Method::Fraunhofer { SpectralMethod::Rescale } else { SpectralMethod::PerWavelength };
         let (mut on_gpu, mut gpu_passes, mut gpu_work) = (false, None, GpuWork::default());
         let gpu_spectral = match (&self.gpu, strategy) {
-            (Some(gpu), SpectralMethod::Rescale) if n <= MAX_N => {
-                match Self::spectral_on_gpu(gpu, &mask32, self.distance_m, &band, &source) {
+            // Not again where the GPU failed this PSF already.
+            (Some(gpu), SpectralMethod::Rescale) if n <= MAX_N && gpu_error.is_none() => {
+                match spectral_on_gpu(gpu, &mask32, self.distance_m, &band, &source) {
                     Ok(s) => Some(s),
                     Err(e) => {
                         gpu_error = Some(e);
@@ -493,35 +522,12 @@ impl PsfJob {
             }
             None => spectral_psf(&mask32, self.distance_m, &band, &source, method, strategy)?,
         };
-        let total: f64 = s.xyz.iter().map(|v| v[1]).sum();
-        let scale = if total > 0.0 { 1.0 / total } else { 0.0 };
-        let intensity = s.xyz.iter().map(|v| (v[1] * scale) as f32).collect();
-        let rgb =
-            s.rgb().iter().map(|c| [(c[0] * scale) as f32, (c[1] * scale) as f32, (c[2] * scale) as f32]).collect();
+        // Each sample's share of the light through the mask (not of what the
+        // window keeps): the GPU bakes the same glare in closed form.
+        let (intensity, rgb) = spectral_glare(&s, mask32.energy(), &band, &source);
         let psf = GlarePsf::new(n, s.grid.pitch_m() / self.distance_m, intensity, Some(rgb), transmitted_fraction);
         let ffts = if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize };
         Ok(GlarePsf { ffts, on_gpu, gpu_passes, gpu_work, gpu_error, ..psf })
-    }
-
-    /// The far-field spectral PSF on the GPU (one transform, rescaled and
-    /// summed per wavelength there), as the optics crate's `SpectralPsf`.
-    fn spectral_on_gpu(
-        gpu: &GpuContext,
-        mask: &Field<f32>,
-        distance_m: f64,
-        band: &Band,
-        source: &SourceSpectrum,
-    ) -> Result<(SpectralPsf, (Option<PassTimes>, GpuWork)), String> {
-        let n = mask.grid().n();
-        let (xyz, passes) = gpu.with_plan(n, |plan, queue| {
-            let data: Vec<[f32; 2]> = mask.data().iter().map(|z| [z.re, z.im]).collect();
-            let xyz =
-                plan.spectral_far_field_blocking(queue, &data, mask.grid().pitch_m(), distance_m, band, source)?;
-            Ok((xyz, (plan.last_pass_times(), plan.last_work())))
-        })?;
-        let grid = common_grid(mask.grid(), band, distance_m).map_err(|e| e.to_string())?;
-        let xyz = xyz.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]).collect();
-        Ok((SpectralPsf { grid, distance_m, xyz }, passes))
     }
 
     /// The monochrome transform on the GPU: intensity and angular pitch,

@@ -9,6 +9,7 @@ mod gpu_multiscale;
 pub mod gpu_support;
 pub(crate) mod job;
 mod multiscale_job;
+mod spectral_job;
 
 use super::residue::WindshieldResidue;
 use crate::maths::GlarePsf;
