@@ -129,8 +129,8 @@ fn uniform_structs_match_their_rust_mirrors() {
             dir
         ),
     );
-    check("PsfParams", size_of::<PsfParams>(), &fields!(PsfParams: n, scale, wavelengths, _pad0));
-    check("SpectralWeight", size_of::<SpectralWeight>(), &fields!(SpectralWeight: ratio, gain, _pad0, _pad1, xyz));
+    check("PsfParams", size_of::<PsfParams>(), &fields!(PsfParams: n, scale, wavelengths, flags));
+    check("SpectralWeight", size_of::<SpectralWeight>(), &fields!(SpectralWeight: ratio, gain, slot, _pad1, xyz));
     check(
         "ConvParams",
         size_of::<ConvParams>(),

@@ -68,15 +68,19 @@ struct PsfParams {
     scale: f32,
     // Wavelengths of the spectral accumulation (0 outside it).
     wavelengths: u32,
-    _pad0: u32,
+    // Bit 0: every PSF of the batch transforms the mask in slot 0; bit 1:
+    // PSF b's chirp is table b (its own wavelength); bit 2: the spectral
+    // pass adds to its output.
+    flags: u32,
 }
 
 // One wavelength of the spectral accumulation: the index ratio λ_min/λ,
-// the gain (λc/λ)² and the XYZ weight.
+// the gain ((λc/λ)² rescaled, or the wavelength's own (Δx²/(λd))²), the
+// batch slot of its intensity and the XYZ (or linear Rec.709) weight.
 struct SpectralWeight {
     ratio: f32,
     gain: f32,
-    _pad0: f32,
+    slot: u32,
     _pad1: f32,
     xyz: vec4<f32>,
 }

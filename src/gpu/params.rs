@@ -81,8 +81,21 @@ pub struct PsfParams {
     pub scale: f32,
     /// Wavelengths of the spectral accumulation (0 outside it).
     pub wavelengths: u32,
-    /// Padding to 16 bytes.
-    pub _pad0: u32,
+    /// Bits: [`PsfParams::SHARED_MASK`], [`PsfParams::CHIRP_PER_SLOT`],
+    /// [`PsfParams::ACCUMULATE`].
+    pub flags: u32,
+}
+
+impl PsfParams {
+    /// Every PSF of the batch transforms the mask in slot 0 (one mask at
+    /// several wavelengths); without it PSF b transforms slot b.
+    pub const SHARED_MASK: u32 = 1;
+    /// PSF b's chirp is table b (its own wavelength); without it all share
+    /// table 0.
+    pub const CHIRP_PER_SLOT: u32 = 2;
+    /// The spectral pass adds to its output (a band transformed in several
+    /// batches); without it, it writes it.
+    pub const ACCUMULATE: u32 = 4;
 }
 
 /// `SpectralWeight`: one wavelength of the spectral accumulation.
@@ -91,10 +104,13 @@ pub struct PsfParams {
 pub struct SpectralWeight {
     /// Index ratio λ_min/λ of the common grid.
     pub ratio: f32,
-    /// Gain (λc/λ)² of the rescaled far field.
+    /// Gain: (λc/λ)² of the rescaled far field, or the scale (Δx²/(λd))²
+    /// of a wavelength transformed on its own (the intensity pass then
+    /// scales by 1).
     pub gain: f32,
-    /// Padding to the vec4's alignment.
-    pub _pad0: f32,
+    /// The batch slot whose intensity this wavelength reads (0 for the
+    /// rescaled far field's one transform).
+    pub slot: u32,
     /// Padding to the vec4's alignment.
     pub _pad1: f32,
     /// CIE XYZ weight of the wavelength (w unused).

@@ -13,8 +13,8 @@ use super::readback::{f32s, read_back};
 use super::timestamps::{PassTimes, PsfPass, Timestamps};
 use super::work::GpuWork;
 
-/// Most wavelengths one spectral GPU PSF sums (the plugin's limit).
-pub const MAX_WAVELENGTHS: usize = 64;
+mod spectral;
+pub use spectral::MAX_WAVELENGTHS;
 
 /// The spectral pass's buffers (made on the first spectral PSF: N² XYZ
 /// buffers are large).
@@ -81,8 +81,23 @@ enum Output<'a> {
     /// The intensities left in the plan's intensity buffer, not read back.
     Resident,
     /// One mask's spectral sum in linear Rec.709 (weights M·XYZ), three
-    /// values a sample, left in [`GpuPsf::spectral_rgb_buffer`].
-    SpectralRgb(&'a [SpectralWeight]),
+    /// values a sample, left in [`GpuPsf::spectral_rgb_buffer`]; added to
+    /// what is there where `accumulate` (a band in several batches).
+    SpectralRgb {
+        rows: &'a [SpectralWeight],
+        accumulate: bool,
+    },
+}
+
+/// The wavelengths of a run's PSFs.
+#[derive(Clone, Copy)]
+enum Lambdas<'a> {
+    /// Every PSF at this wavelength (m): one chirp table, |·|² scaled by
+    /// (Δx²/(λd))².
+    One(f64),
+    /// PSF b of the mask in slot 0 at wavelength b (m): a chirp table
+    /// each, |·|² unscaled (the spectral weights carry each scale).
+    PerSlot(&'a [f64]),
 }
 
 impl GpuPsf {
@@ -98,7 +113,8 @@ impl GpuPsf {
         use wgpu::BufferUsages as U;
         Ok(Self {
             mask: kernels.buffer(batch * n * n * 8, U::STORAGE | U::COPY_DST | U::COPY_SRC, "windshield:psf:mask"),
-            chirp: kernels.buffer(n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:chirp_table"),
+            // A table per PSF of the batch: one mask at several wavelengths.
+            chirp: kernels.buffer(batch * n * 8, U::STORAGE | U::COPY_DST, "windshield:psf:chirp_table"),
             intensity: kernels.buffer(batch * n * n * 4, U::STORAGE | U::COPY_SRC, "windshield:psf:intensity"),
             params: kernels.buffer(std::mem::size_of::<PsfParams>(), U::UNIFORM | U::COPY_DST, "windshield:psf:params"),
             readback: kernels.buffer(batch * n * n * 4, U::MAP_READ | U::COPY_DST, "windshield:psf:readback"),
@@ -217,61 +233,6 @@ impl GpuPsf {
         Ok(f32s(&raw).chunks_exact(n2).map(|c| c.to_vec()).collect())
     }
 
-    /// The far-field spectral PSF of `mask` over `band` for `source`, CIE
-    /// XYZ per sample on the common grid (the shortest wavelength's pitch),
-    /// for a source of Y = 1: one transform at the band's centre, rescaled
-    /// and summed per wavelength on the GPU — the optics crate's
-    /// `spectral_psf(…, Method::Fraunhofer, SpectralMethod::Rescale)`.
-    pub fn spectral_far_field_blocking(
-        &self,
-        queue: &wgpu::Queue,
-        mask: &[[f32; 2]],
-        pitch_m: f64,
-        distance_m: f64,
-        band: &windshield_optics::spectral::Band,
-        source: &windshield_optics::spectral::SourceSpectrum,
-    ) -> Result<Vec<[f32; 3]>, String> {
-        let (rows, lc) = spectral_rows(band, source, false)?;
-        let raw = self.run(queue, Masks::Upload(&[mask]), pitch_m, lc, distance_m, false, Output::Spectral(&rows))?;
-        Ok(f32s(&raw).chunks_exact(4).map(|c| [c[0], c[1], c[2]]).collect())
-    }
-
-    /// The far-field spectral PSF of the mask in [`GpuPsf::mask_buffer`]
-    /// (slot 0, written by earlier work in `encoder` or before) over
-    /// `band` for `source`, in linear Rec.709 on the common grid, left in
-    /// [`GpuPsf::spectral_rgb_buffer`] (three f32 a sample) for a bake
-    /// recorded after it: [`GpuPsf::spectral_far_field_blocking`]'s sum
-    /// with the matrix applied per wavelength, nothing read back or waited
-    /// for, its parameters staged in `stage`. Returns the bus's share and
-    /// the transform's wavelength (the band's centre, m).
-    pub fn encode_spectral_resident(
-        &self,
-        stage: &mut ParamStage,
-        encoder: &mut wgpu::CommandEncoder,
-        pitch_m: f64,
-        distance_m: f64,
-        band: &windshield_optics::spectral::Band,
-        source: &windshield_optics::spectral::SourceSpectrum,
-    ) -> Result<(GpuWork, f64), String> {
-        let (rows, lc) = spectral_rows(band, source, true)?;
-        let masks = Masks::OnDevice(1);
-        self.check(masks, pitch_m, lc, distance_m)?;
-        let mut write = |encoder: &mut wgpu::CommandEncoder, dst: &wgpu::Buffer, at: u64, bytes: &[u8]| {
-            stage.write(encoder, dst, at, bytes).map(|_| ())
-        };
-        let output = Output::SpectralRgb(&rows);
-        let (_, bytes) = self.record(encoder, &mut write, masks, pitch_m, lc, distance_m, false, output)?;
-        let work = GpuWork { readbacks: 0, upload_bytes: bytes, dispatches: 3 + self.fft.dispatches() };
-        self.last_work.set(work);
-        Ok((work, lc))
-    }
-
-    /// Where [`GpuPsf::encode_spectral_resident`] leaves its linear
-    /// Rec.709 samples (3·N² f32 from offset 0).
-    pub fn spectral_rgb_buffer(&self) -> &wgpu::Buffer {
-        &self.spectral.get_or_init(|| SpectralBuffers::new(&self.kernels, self.n())).xyz
-    }
-
     /// Refuses masks of the wrong size, non-finite samples and
     /// transmittances above 1 before anything is uploaded: a NaN would
     /// spread through every sample of the transform, |t| > 1 makes light.
@@ -331,8 +292,16 @@ impl GpuPsf {
         let mut write = |encoder: &mut wgpu::CommandEncoder, dst: &wgpu::Buffer, at: u64, bytes: &[u8]| {
             stage.write(encoder, dst, at, bytes).map(|_| ())
         };
-        let (_, bytes) =
-            self.record(encoder, &mut write, masks, pitch_m, wavelength_m, distance_m, with_chirp, Output::Resident)?;
+        let (_, bytes) = self.record(
+            encoder,
+            &mut write,
+            masks,
+            pitch_m,
+            Lambdas::One(wavelength_m),
+            distance_m,
+            with_chirp,
+            Output::Resident,
+        )?;
         let work = GpuWork { readbacks: 0, upload_bytes: bytes, dispatches: 2 + self.fft.dispatches() };
         self.last_work.set(work);
         Ok(work)
@@ -350,37 +319,46 @@ impl GpuPsf {
         write: &mut dyn FnMut(&mut wgpu::CommandEncoder, &wgpu::Buffer, u64, &[u8]) -> Result<(), String>,
         masks: Masks,
         pitch_m: f64,
-        wavelength_m: f64,
+        lambdas: Lambdas,
         distance_m: f64,
         with_chirp: bool,
         output: Output,
     ) -> Result<(Option<&SpectralBuffers>, u64), String> {
         let (n, count) = (self.n(), masks.count());
-        let alpha = if with_chirp { pitch_m * pitch_m / (wavelength_m * distance_m) } else { 0.0 };
-        let mut table = Vec::new();
-        windshield_optics::chirp::axis_chirp::<f32>(n, alpha, &mut table);
-        let table: Vec<[f32; 2]> = table.iter().map(|z| [z.re, z.im]).collect();
+        let (tables, per_slot) = match lambdas {
+            Lambdas::One(l) => (std::slice::from_ref(&l).to_vec(), false),
+            Lambdas::PerSlot(ls) => (ls.to_vec(), true),
+        };
         let mut bytes = 0;
+        let mut table = Vec::new();
+        for (b, l) in tables.iter().enumerate() {
+            let alpha = if with_chirp { pitch_m * pitch_m / (l * distance_m) } else { 0.0 };
+            windshield_optics::chirp::axis_chirp::<f32>(n, alpha, &mut table);
+            let t: Vec<[f32; 2]> = table.iter().map(|z| [z.re, z.im]).collect();
+            write(encoder, &self.chirp, (b * n * 8) as u64, bytemuck::cast_slice(&t))?;
+            bytes += t.len() * 8;
+        }
         if let Masks::Upload(masks) = masks {
             for (b, mask) in masks.iter().enumerate() {
                 write(encoder, &self.mask, (b * n * n * 8) as u64, bytemuck::cast_slice(mask))?;
             }
             bytes += count * n * n * 8;
         }
-        write(encoder, &self.chirp, 0, bytemuck::cast_slice(&table))?;
-        let wavelengths = match output {
-            Output::Spectral(rows) | Output::SpectralRgb(rows) => rows.len() as u32,
-            Output::Intensity | Output::Resident => 0,
+        let (wavelengths, accumulate) = match output {
+            Output::Spectral(rows) => (rows.len() as u32, false),
+            Output::SpectralRgb { rows, accumulate } => (rows.len() as u32, accumulate),
+            Output::Intensity | Output::Resident => (0, false),
         };
         let params = PsfParams {
             n: n as u32,
-            // (Δx²/(λd))² in f64, cast once.
-            scale: ((pitch_m * pitch_m / (wavelength_m * distance_m)).powi(2)) as f32,
+            // (Δx²/(λd))² in f64, cast once; per wavelength in its weight.
+            scale: if per_slot { 1.0 } else { ((pitch_m * pitch_m / (tables[0] * distance_m)).powi(2)) as f32 },
             wavelengths,
-            _pad0: 0,
+            flags: if per_slot { PsfParams::SHARED_MASK | PsfParams::CHIRP_PER_SLOT } else { 0 }
+                | if accumulate { PsfParams::ACCUMULATE } else { 0 },
         };
         write(encoder, &self.params, 0, bytemuck::bytes_of(&params))?;
-        bytes += table.len() * 8 + std::mem::size_of::<PsfParams>();
+        bytes += std::mem::size_of::<PsfParams>();
         let k = &self.kernels;
         let (chirp, intensity) = (k.compute(Kernel::PsfChirp), k.compute(Kernel::PsfIntensity));
         let data = self.fft.data();
@@ -436,7 +414,7 @@ impl GpuPsf {
                 encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (count * n * n * 4) as u64);
                 None
             }
-            Output::SpectralRgb(rows) => {
+            Output::SpectralRgb { rows, .. } => {
                 let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n));
                 write(encoder, &b.weights, 0, bytemuck::cast_slice(rows))?;
                 bytes += std::mem::size_of_val(rows);
@@ -458,7 +436,10 @@ impl GpuPsf {
     /// The timestamp queries a run writes: none where its output stays on
     /// the GPU (reading the times would be a readback).
     fn stamps(&self, output: Output) -> Option<&Timestamps> {
-        self.timer.as_ref().map(|t| &t.stamps).filter(|_| !matches!(output, Output::Resident | Output::SpectralRgb(_)))
+        self.timer
+            .as_ref()
+            .map(|t| &t.stamps)
+            .filter(|_| !matches!(output, Output::Resident | Output::SpectralRgb { .. }))
     }
 
     /// Records, submits and reads back a run whose output comes to the CPU
@@ -483,8 +464,9 @@ impl GpuPsf {
             queue.write_buffer(dst, at, bytes);
             Ok(())
         };
+        let lambdas = Lambdas::One(wavelength_m);
         let (spectral_buffers, bytes) =
-            self.record(&mut encoder, &mut write, masks, pitch_m, wavelength_m, distance_m, with_chirp, output)?;
+            self.record(&mut encoder, &mut write, masks, pitch_m, lambdas, distance_m, with_chirp, output)?;
         if let Some(t) = self.stamps(output) {
             t.resolve(&mut encoder);
         }
@@ -504,37 +486,4 @@ impl GpuPsf {
         });
         Ok(raw)
     }
-}
-
-/// The spectral pass's weight per wavelength of `band` for `source` (CIE
-/// XYZ, or with `rgb` linear Rec.709: the matrix applied to each
-/// wavelength's weight in f64, so that the sum is the XYZ sum's image),
-/// and the transform's wavelength, the band's centre λc (m).
-fn spectral_rows(
-    band: &windshield_optics::spectral::Band,
-    source: &windshield_optics::spectral::SourceSpectrum,
-    rgb: bool,
-) -> Result<(Vec<SpectralWeight>, f64), String> {
-    let weights = windshield_optics::spectral::xyz_weights(band, source);
-    if weights.len() > MAX_WAVELENGTHS {
-        return Err(format!("band has {} wavelengths, at most {MAX_WAVELENGTHS}", weights.len()));
-    }
-    let l_min = weights.iter().map(|w| w.0).fold(f64::INFINITY, f64::min);
-    let lc = 0.5 * (band.start_m() + band.end_m());
-    // Per wavelength, in f64: target index step over source index step
-    // (λ_min/λc)·(λc/λ) = λ_min/λ, and the gain (λc/λ)².
-    let rows = weights
-        .iter()
-        .map(|&(l, w)| {
-            let s = lc / l;
-            let w = if rgb { windshield_optics::spectral::cie::xyz_to_linear_rec709(w) } else { w };
-            SpectralWeight {
-                ratio: (l_min / l) as f32,
-                gain: (s * s) as f32,
-                xyz: [w[0] as f32, w[1] as f32, w[2] as f32, 0.0],
-                ..Default::default()
-            }
-        })
-        .collect();
-    Ok((rows, lc))
 }

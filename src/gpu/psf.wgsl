@@ -18,11 +18,15 @@ fn chirp_and_shift(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     // Natural FFT index m holds centred sample (m + ⌊N/2⌋) mod N; z is the
-    // mask of a batch (one chirp: same grid, wavelength and distance).
+    // PSF of a batch: its own mask, or slot 0's for one mask at several
+    // wavelengths; one chirp table (same grid, wavelength and distance), or
+    // its own wavelength's.
     let b = id.z * n * n;
+    let m = select(b, 0u, (psf.flags & 1u) != 0u);
+    let t = select(0u, id.z * n, (psf.flags & 2u) != 0u);
     let ys = (id.y + n / 2u) % n;
     let xs = (id.x + n / 2u) % n;
-    data[b + id.y * n + id.x] = cmul(mask[b + ys * n + xs], cmul(chirp[ys], chirp[xs]));
+    data[b + id.y * n + id.x] = cmul(mask[m + ys * n + xs], cmul(chirp[t + ys], chirp[t + xs]));
 }
 
 @compute @workgroup_size(16, 16)
@@ -39,12 +43,15 @@ fn shifted_intensity(@builtin(global_invocation_id) id: vec3<u32>) {
     intensity[b + id.y * n + id.x] = dot(v, v) * psf.scale;
 }
 
-// Spectral far field: the PSF above, computed once at the band's
-// centre λc, rescaled to each wavelength and summed in XYZ on the common
-// grid (the optics crate's spectral::resample with SpectralMethod::Rescale:
-// I_λ(x) = (λc/λ)²·I_c(x·λc/λ), exact in the far field). Per wavelength the
-// CPU supplies, in f64 then rounded once: the index ratio λ_min/λ, the gain
-// (λc/λ)² and the XYZ weight.
+// Spectral PSFs, summed in XYZ (or linear Rec.709) on the common grid, the
+// shortest wavelength's (the optics crate's spectral::resample). In the far
+// field the PSF above is computed once at the band's centre λc and rescaled
+// to each wavelength (SpectralMethod::Rescale: I_λ(x) = (λc/λ)²·I_c(x·λc/λ),
+// exact there); with the Fresnel phase each wavelength is a PSF of the
+// batch of its own (SpectralMethod::PerWavelength, its |·|² unscaled), read
+// from its slot. Per wavelength the CPU supplies, in f64 then rounded once:
+// the index ratio λ_min/λ, the gain ((λc/λ)², or the wavelength's own
+// (Δx²/(λd))²), the slot and the weight.
 
 @group(0) @binding(6) var<storage, read> spectral: array<SpectralWeight>;
 @group(0) @binding(7) var<storage, read_write> xyz_out: array<vec4<f32>>;
@@ -68,7 +75,7 @@ fn spectral_sum(x: u32, y: u32) -> vec3<f32> {
         let ix = min(u32(floor(sx)), n - 2u);
         let fy = sy - f32(iy);
         let fx = sx - f32(ix);
-        let i0 = iy * n + ix;
+        let i0 = sw.slot * n * n + iy * n + ix;
         let top = (1.0 - fx) * intensity[i0] + fx * intensity[i0 + 1u];
         let bottom = (1.0 - fx) * intensity[i0 + n] + fx * intensity[i0 + n + 1u];
         acc += sw.gain * ((1.0 - fy) * top + fy * bottom) * sw.xyz.xyz;
@@ -81,7 +88,9 @@ fn spectral_accumulate(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= psf.n || id.y >= psf.n {
         return;
     }
-    xyz_out[id.y * psf.n + id.x] = vec4<f32>(spectral_sum(id.x, id.y), 0.0);
+    let i = id.y * psf.n + id.x;
+    let before = select(vec4<f32>(0.0), xyz_out[i], (psf.flags & 4u) != 0u);
+    xyz_out[i] = before + vec4<f32>(spectral_sum(id.x, id.y), 0.0);
 }
 
 // The same sum in linear Rec.709, three values a sample one after another,
@@ -96,7 +105,9 @@ fn spectral_accumulate_rgb(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let v = spectral_sum(id.x, id.y);
     let i = 3u * (id.y * psf.n + id.x);
-    rgb_out[i] = v.x;
-    rgb_out[i + 1u] = v.y;
-    rgb_out[i + 2u] = v.z;
+    // A band in several batches adds each batch's wavelengths.
+    let add = (psf.flags & 4u) != 0u;
+    rgb_out[i] = v.x + select(0.0, rgb_out[i], add);
+    rgb_out[i + 1u] = v.y + select(0.0, rgb_out[i + 1u], add);
+    rgb_out[i + 2u] = v.z + select(0.0, rgb_out[i + 2u], add);
 }

@@ -322,11 +322,27 @@ fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
 /// its scale (τ × the peak's share of the transmitted light) the CPU's.
 #[test]
 fn gpu_colour_single_windows_hold_the_cpus_glare_in_their_atlas_slots() {
+    colour_slots_hold_the_cpus_glare(Windshield { glare_reach_rad: 0.0, spectral_samples: 8, ..Windshield::default() });
+}
+
+/// The same with the Fresnel phase (the field on a plane 0.7 m behind the
+/// glass): a transform per wavelength, 24 of them, more than the 256²
+/// plan's batch of 16, so that the second batch adds to the first.
+#[test]
+fn gpu_fresnel_colour_single_windows_hold_the_cpus_glare_in_their_atlas_slots() {
+    colour_slots_hold_the_cpus_glare(Windshield {
+        method: GlareMethod::Fresnel,
+        glare_reach_rad: 0.0,
+        spectral_samples: 24,
+        ..Windshield::default()
+    });
+}
+
+fn colour_slots_hold_the_cpus_glare(shield: Windshield) {
     use bevy_windshield_diffraction::PerSourceDrawing;
     if !super::support::adapter_or_skip() {
         return;
     }
-    let shield = Windshield { glare_reach_rad: 0.0, spectral_samples: 8, ..Windshield::default() };
     let drawn = |compute: PsfCompute| {
         four_psfs(super::support::four_lights_through(compute, PerSourceDrawing::AtlasPass, shield.clone()))
     };

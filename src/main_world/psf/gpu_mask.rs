@@ -225,9 +225,10 @@ fn resident_chunk(
     })?
 }
 
-/// A single window's far-field colour PSF of `mask` (`n`², pitch
-/// `pitch_m`, seen at `distance_m`) over `band` for `source`, made,
-/// transformed, summed per wavelength and baked into a new slot of
+/// A single window's colour PSF of `mask` (`n`², pitch `pitch_m`, seen at
+/// `distance_m`) over `band` for `source`, far field or with the Fresnel
+/// phase where `fresnel` (a transform per wavelength), made, transformed,
+/// summed per wavelength and baked into a new slot of
 /// the atlas `handle` names on the GPU in one submission: nothing read back. The slot's
 /// scale needs no sum over the samples: each sample's share of the light
 /// through the mask is its value·Δx_c²/energy (the common grid's pitch
@@ -244,6 +245,7 @@ pub(crate) fn spectral_resident(
     distance_m: f64,
     band: &Band,
     source: &SourceSpectrum,
+    fresnel: bool,
     handle: &AtlasHandle,
 ) -> Result<(ResidentSlot, f64, GpuWork), String> {
     let grid = Grid::try_new(n, pitch_m).map_err(|e| e.to_string())?;
@@ -274,8 +276,7 @@ pub(crate) fn spectral_resident(
                 let recorded = gpu.with_stage(|stage| -> Result<GpuWork, String> {
                     let e = &mut encoder;
                     let mut w = record_masks(residue, stage, e, queue, (&[patch], &[pupil]), n, plan)?;
-                    let (transform, _) = plan.encode_spectral_resident(stage, e, pitch_m, distance_m, band, source)?;
-                    w += transform;
+                    w += plan.encode_spectral_resident(stage, e, pitch_m, distance_m, band, source, fresnel)?;
                     w += gpu.with_baker(|baker| baker.encode(stage, e, atlas, &[job]))??;
                     stage.submit(queue, [encoder.finish()]);
                     Ok(w)

@@ -29,6 +29,11 @@ type GpuTransform = (Vec<f32>, f64, (Option<PassTimes>, GpuWork));
 /// transmitted fraction; the method.
 type Prepared = (Field<f32>, f32, Method);
 
+/// The band a colour PSF spans, metres (the visible, CIE 015:2004's
+/// colour-matching functions' 380–780 nm).
+const SPECTRAL_START_M: f64 = 380e-9;
+const SPECTRAL_END_M: f64 = 780e-9;
+
 /// Everything a PSF computation needs, owned, for a background task.
 pub(crate) struct PsfJob {
     pub wipers: WiperSystem,
@@ -194,12 +199,14 @@ impl PsfJob {
     /// angle series. Everywhere else the CPU makes the mask.
     fn device_mask(&self) -> Option<DeviceMask<'_>> {
         let pitch = self.pupil_m / self.n as f64;
-        let fresnel_ok = fresnel_holds_for_any_mask(self.n, pitch, HELIUM_D_M, self.distance_m);
-        // A colour single window is made on the GPU where it stays there
-        // (its far field, one transform rescaled per wavelength).
-        let colour_resident = self.method == GlareMethod::Fraunhofer && self.resident.is_some();
+        // A colour single window is made on the GPU where it stays there;
+        // with the Fresnel phase its shortest wavelength, whose single-FFT
+        // limit is the largest, bounds the distance.
+        let colour = self.spectral_samples > 1;
+        let shortest = if colour { SPECTRAL_START_M } else { HELIUM_D_M };
+        let fresnel_ok = fresnel_holds_for_any_mask(self.n, pitch, shortest, self.distance_m);
         if self.multiscale()
-            || (self.spectral_samples > 1 && !colour_resident)
+            || (colour && self.resident.is_none())
             || self.n > MAX_N
             || (self.method == GlareMethod::Fresnel && !fresnel_ok)
         {
@@ -244,15 +251,25 @@ impl PsfJob {
             .collect())
     }
 
-    /// This job's colour far field from `mask`, made, summed per
-    /// wavelength and baked into its atlas slot on the GPU
+    /// This job's colour PSF from `mask` (far field or Fresnel), made,
+    /// summed per wavelength and baked into its atlas slot on the GPU
     /// ([`super::gpu_mask::spectral_resident`]).
     fn colour_on_device(&self, mask: &DeviceMask, gpu: &GpuContext) -> Result<GlarePsf, String> {
         let atlas = self.resident.as_ref().ok_or("a colour PSF made on the GPU stays there: no atlas")?;
         let (band, source) = self.band_and_source().map_err(|e| e.to_string())?;
         let pitch = self.pupil_m / self.n as f64;
-        let (slot, angular_pitch, work) =
-            super::gpu_mask::spectral_resident(gpu, mask, self.n, pitch, self.distance_m, &band, &source, atlas)?;
+        let fresnel = self.method == GlareMethod::Fresnel;
+        let (slot, angular_pitch, work) = super::gpu_mask::spectral_resident(
+            gpu,
+            mask,
+            self.n,
+            pitch,
+            self.distance_m,
+            &band,
+            &source,
+            fresnel,
+            atlas,
+        )?;
         let psf = GlarePsf::new(self.n, angular_pitch, Vec::new(), None, 0.0);
         Ok(GlarePsf { on_gpu: true, gpu_work: work, resident: Some(Arc::new(slot)), ..psf })
     }
@@ -260,7 +277,7 @@ impl PsfJob {
     /// The band this job's colour PSF spans (380–780 nm in its
     /// wavelengths) and its source's spectrum.
     fn band_and_source(&self) -> Result<(Band, SourceSpectrum), OpticsError> {
-        let band = Band::try_new(380e-9, 780e-9, self.spectral_samples as usize)?;
+        let band = Band::try_new(SPECTRAL_START_M, SPECTRAL_END_M, self.spectral_samples as usize)?;
         let source = match self.inputs.spectrum {
             SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
             SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
@@ -524,7 +541,8 @@ impl PsfJob {
         };
         // Each sample's share of the light through the mask (not of what the
         // window keeps): the GPU bakes the same glare in closed form.
-        let (intensity, rgb) = spectral_glare(&s, mask32.energy(), &band, &source);
+        // The core as a single window's (`GlarePsf::new`).
+        let (intensity, rgb) = spectral_glare(&s, mask32.energy(), &band, &source, 2);
         let psf = GlarePsf::new(n, s.grid.pitch_m() / self.distance_m, intensity, Some(rgb), transmitted_fraction);
         let ffts = if strategy == SpectralMethod::Rescale { 1 } else { self.spectral_samples as usize };
         Ok(GlarePsf { ffts, on_gpu, gpu_passes, gpu_work, gpu_error, ..psf })

@@ -13,9 +13,9 @@
 //! and streaks, at random phases to both grids, keep theirs on average;
 //! the longer wavelengths' outer light falls outside the window and is
 //! lost to it. A unit sum would dim all of the glare by the core's gain.
-//! The central sample, the direct image the scene draws itself, holds the
-//! rest of the source's light: the source's XYZ less every other sample's,
-//! as the multi-scale PSFs keep what they do not draw. The grid then sums
+//! The core, the direct image the scene draws itself, holds the rest of the
+//! source's light: the source's XYZ less the glare's, in the core's own
+//! shape, as the multi-scale PSFs keep what they do not draw. The grid then sums
 //! to 1 as every `GlarePsf` does, and the GPU bakes the same glare from the
 //! same closed form without summing its samples
 //! (`gpu_mask::spectral_resident`).
@@ -28,27 +28,43 @@ use windshield_optics::spectral::{Band, SourceSpectrum, SpectralPsf, common_grid
 
 /// `s`'s Y and linear Rec.709 per sample as shares of the light through
 /// a mask of energy `energy_m2` (Σ|t|²·Δx², m²), the rest of the light of
-/// `source` over `band` in the central sample.
+/// `source` over `band` in the core (the central (2·`core_half_width` + 1)²
+/// samples, the direct image), each channel of it scaled by one factor.
 pub(crate) fn spectral_glare(
     s: &SpectralPsf,
     energy_m2: f64,
     band: &Band,
     source: &SourceSpectrum,
+    core_half_width: usize,
 ) -> (Vec<f32>, Vec<[f32; 3]>) {
     let n = s.grid.n();
     let scale = if energy_m2 > 0.0 { s.grid.pitch_m().powi(2) / energy_m2 } else { 0.0 };
-    let centre = (n / 2) * n + n / 2;
-    let mut shares: Vec<[f64; 3]> = s.xyz.iter().map(|v| v.map(|c| c * scale)).collect();
-    // The centre: the source's own XYZ (Y = 1) less what the others hold.
+    let c = n / 2;
+    let in_core = |k: usize| (k / n).abs_diff(c) <= core_half_width && (k % n).abs_diff(c) <= core_half_width;
+    let mut shares: Vec<[f64; 3]> = s.xyz.iter().map(|v| v.map(|x| x * scale)).collect();
+    // The core keeps its shape and holds the source's XYZ (Y = 1) less what
+    // the glare holds, one factor a channel: its samples are then as well
+    // conditioned as the glare's (a difference in one sample would carry
+    // the rounding of the whole sum).
     let mut rest = if scale > 0.0 { source_xyz(band, source) } else { [0.0; 3] };
+    let mut core = [0.0f64; 3];
     for (k, v) in shares.iter().enumerate() {
-        if k != centre {
-            (0..3).for_each(|c| rest[c] -= v[c]);
+        for ch in 0..3 {
+            if in_core(k) {
+                core[ch] += v[ch];
+            } else {
+                rest[ch] -= v[ch];
+            }
         }
     }
-    shares[centre] = rest.map(|c| c.max(0.0));
+    let factor: [f64; 3] = std::array::from_fn(|ch| if core[ch] > 0.0 { rest[ch].max(0.0) / core[ch] } else { 0.0 });
+    for (k, v) in shares.iter_mut().enumerate() {
+        if in_core(k) {
+            (0..3).for_each(|ch| v[ch] *= factor[ch]);
+        }
+    }
     let intensity = shares.iter().map(|v| v[1] as f32).collect();
-    let rgb = shares.iter().map(|v| xyz_to_linear_rec709(*v).map(|c| c as f32)).collect();
+    let rgb = shares.iter().map(|v| xyz_to_linear_rec709(*v).map(|x| x as f32)).collect();
     (intensity, rgb)
 }
 
@@ -85,11 +101,11 @@ mod tests {
     use windshield_optics::{Grid, Method, masks};
 
     /// A clear 6 mm pupil at 256², far field over 380–780 nm: outside the
-    /// centre each sample is Y·Δx²/energy (Parseval, not the grid's sum,
+    /// core each sample is Y·Δx²/energy (Parseval, not the grid's sum,
     /// which the resampled core inflates); the grid sums to 1 in Y and to
-    /// the source's XYZ in X and Z, the centre holding the rest.
+    /// the source's XYZ in X and Z, the core holding the rest in its shape.
     #[test]
-    fn shares_of_the_transmitted_light_sum_to_the_source_with_the_rest_in_the_centre() {
+    fn shares_of_the_transmitted_light_sum_to_the_source_with_the_rest_in_the_core() {
         let n = 256;
         let pitch = 6e-3 / n as f64;
         let disc = masks::disc(n, n as f64, 2);
@@ -102,7 +118,7 @@ mod tests {
         let source = SourceSpectrum::IlluminantA;
         let s = spectral_psf(&mask.cast::<f32>(), 0.7, &band, &source, Method::Fraunhofer, SpectralMethod::Rescale)
             .unwrap();
-        let (intensity, rgb) = spectral_glare(&s, energy, &band, &source);
+        let (intensity, rgb) = spectral_glare(&s, energy, &band, &source, 2);
         let omega = s.grid.pitch_m().powi(2);
         let grid_sum: f64 = s.xyz.iter().map(|v| v[1]).sum::<f64>() * omega / energy;
         eprintln!("the grid sums to {grid_sum} of the transmitted light");
@@ -115,7 +131,7 @@ mod tests {
             assert!((got - want_rgb[ch]).abs() < 1e-5, "channel {ch}: {got} vs {}", want_rgb[ch]);
         }
         let centre = (n / 2) * n + n / 2;
-        for k in [0, 1, centre - 1, centre + n, n * n - 1] {
+        for k in [0, 1, centre - 3, centre + 3 * n, n * n - 1] {
             let want = s.xyz[k][1] * omega / energy;
             assert!((intensity[k] as f64 - want).abs() <= 1e-6 * want.max(1e-12), "sample {k}");
             let want_rgb = xyz_to_linear_rec709(s.xyz[k]).map(|c| c * omega / energy);
@@ -124,13 +140,18 @@ mod tests {
             }
         }
         // The direct image (the 5×5 core, not drawn) holds most of a clear
-        // pupil's light, the core's resampling gain included.
+        // pupil's light, scaled down from the resampled sum by one factor.
         let c = n / 2;
-        let core: f64 =
-            (c - 2..=c + 2).flat_map(|y| (c - 2..=c + 2).map(move |x| y * n + x)).map(|k| intensity[k] as f64).sum();
-        assert!(intensity[centre] > 0.0 && core > 0.9, "centre {}, core {core}", intensity[centre]);
+        let core_samples: Vec<usize> = (c - 2..=c + 2).flat_map(|y| (c - 2..=c + 2).map(move |x| y * n + x)).collect();
+        let core: f64 = core_samples.iter().map(|&k| intensity[k] as f64).sum();
+        let factor = intensity[centre] as f64 / (s.xyz[centre][1] * omega / energy);
+        assert!(core > 0.9 && factor > 0.5 && factor < 1.0, "the core holds {core}, its factor {factor}");
+        for &k in &core_samples {
+            let want = s.xyz[k][1] * omega / energy * factor;
+            assert!((intensity[k] as f64 - want).abs() <= 1e-6 * want.max(1e-12), "core sample {k}");
+        }
         // Opaque glass: zeros, no NaN.
-        let (zeros, _) = spectral_glare(&s, 0.0, &band, &source);
+        let (zeros, _) = spectral_glare(&s, 0.0, &band, &source, 2);
         assert!(zeros.iter().all(|v| *v == 0.0));
     }
 }
