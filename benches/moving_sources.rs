@@ -3,9 +3,11 @@
 //! each needs a new PSF each frame, rendered headless on whatever Vulkan
 //! adapter there is, with the PSF device set to the CPU and to the GPU, at
 //! the interactive and balanced presets (multi-scale PSFs), the reference
-//! and driver-assistance camera presets (the focused observer's), and at
-//! the interactive preset with a single window, each drawn by the glare
-//! pass; the single window also with the older quads.
+//! and driver-assistance camera presets (the focused observer's), at the
+//! interactive and balanced presets with a single window, and at the field
+//! on a plane (a Fresnel single window, 1024², 64 wavelengths), each drawn
+//! by the glare pass; the interactive single window also with the older
+//! quads.
 //!
 //! Per frame it reports the median of `WindshieldStats::cpu_time_s` (all
 //! the plugin's CPU time: systems in both worlds and PSF jobs, thread CPU
@@ -163,8 +165,10 @@ fn main() {
         ("interactive", Windshield::INTERACTIVE),
         ("balanced", Windshield::BALANCED),
         ("interactive, single window", single.clone()),
+        ("balanced, single window", Windshield { glare_reach_rad: 0.0, ..Windshield::BALANCED }),
         ("reference (focused observer)", Windshield::REFERENCE),
         ("driver-assistance camera (focused)", Windshield::ADAS_CAMERA),
+        ("field on a plane", Windshield::FIELD_ON_A_PLANE),
     ];
     let only = std::env::var("ONLY").unwrap_or_default();
     let mut rows = Vec::new();

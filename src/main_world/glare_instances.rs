@@ -157,14 +157,14 @@ pub(crate) fn collect_glare_instances(
                 color: s.color,
             };
             // Still visible where the drawing ends: a bright source's
-            // streak. Ask for its PSF with the reach doubled. A PSF baked on
-            // the GPU brings its edge and peak back a frame or so later, or
-            // uses those of the source's latest measured one at its reach;
-            // under `WithinFrame` it waits for them.
+            // streak. Ask for its PSF with the reach doubled. It is judged
+            // by the source's latest measured PSF at its reach (its first
+            // there since a sweep), whichever device computed it: a PSF
+            // baked on the GPU brings its edge and peak back a frame or so
+            // later (under `WithinFrame` it waits for them).
             let pitch = psf.angular_pitch_rad as f32;
             let own = || if wait { psf.wait_edge_and_peak_sr() } else { psf.edge_and_peak_sr() };
-            let measured =
-                psf.is_resident().then(|| own().or_else(|| cache.as_deref()?.edge_and_peak_sr(s.entity))).flatten();
+            let measured = own().or_else(|| cache.as_deref()?.edge_and_peak_sr(s.entity));
             let (edge_over_peak, scale) = match measured {
                 Some([edge, peak_sr]) => (edge, peak_sr * pitch * pitch),
                 None => (psf.edge_over_peak, g.psf_scale()),

@@ -47,9 +47,26 @@ pub(crate) struct SourceRecord {
     /// The reach and sweeps of the PSF being computed, and of the one held.
     pub started: EdgeKey,
     pub held: EdgeKey,
-    /// The latest measured edge and peak of a PSF baked on the GPU (see
-    /// [`PsfCache::edge_and_peak_sr`]).
-    pub edge: Option<(Arc<PendingEdge>, EdgeKey)>,
+    /// The latest measured edge and peak (see [`PsfCache::edge_and_peak_sr`]).
+    pub edge: Option<(MeasuredEdge, EdgeKey)>,
+}
+
+/// A PSF's edge over its peak and its brightest drawn sample (sr⁻¹), as
+/// measured with it: on the CPU, or on their way back from the GPU.
+#[derive(Debug, Clone)]
+pub(crate) enum MeasuredEdge {
+    Known([f32; 2]),
+    Pending(Arc<PendingEdge>),
+}
+
+impl MeasuredEdge {
+    /// The values, once they are on the CPU.
+    pub fn get(&self) -> Option<[f32; 2]> {
+        match self {
+            MeasuredEdge::Known(v) => Some(*v),
+            MeasuredEdge::Pending(p) => p.get(),
+        }
+    }
 }
 
 /// What a PSF's edge and peak were measured for: its reach's doublings and
@@ -177,12 +194,15 @@ impl PsfCache {
     }
 
     /// The edge over peak and the brightest sample (sr⁻¹) last measured for
-    /// `source`'s held PSF's reach, where its PSFs are baked on the GPU.
+    /// `source`'s held PSF's reach: what judges whether its reach widens,
+    /// on the CPU path and the GPU path alike.
     ///
-    /// A PSF that stays on the GPU brings these back only when it is the
-    /// first at its reach or since a wiper swept its glass point
-    /// ([`SourceRecord::measures_edge`]); the PSFs in between, as the
-    /// source moves along the glass, use the latest. Both are maxima over
+    /// A PSF is measured when it is the first at its reach or since a
+    /// wiper swept its glass point ([`SourceRecord::measures_edge`]): one
+    /// that stays on the GPU brings these back then only; the PSFs in
+    /// between, as the source moves along the glass, use the latest, on
+    /// the CPU too, so that both paths widen the same reaches in the same
+    /// frames. Both are maxima over
     /// speckle: between glass points a quarter pupil apart they vary by
     /// tens of per cent, and their product (the edge's brightness) stayed
     /// within a factor 3.2 over 30 cm of the built-in glass (multi-scale

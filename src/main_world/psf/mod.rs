@@ -14,11 +14,12 @@ mod spectral_job;
 use super::residue::WindshieldResidue;
 use crate::maths::GlarePsf;
 use crate::maths::glare_psf::AtlasHandle;
+use crate::maths::psf_texture::psf_texture;
 use crate::settings::{GlareMode, PerSourceDrawing, PsfCompute, PsfScheduling, Windshield};
 use crate::stats::WindshieldStats;
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, futures::check_ready};
-use cache::{PsfBatch, PsfCache, SourceRecord, Warning};
+use cache::{MeasuredEdge, PsfBatch, PsfCache, SourceRecord, Warning};
 use gpu_support::{GpuPsfContext, GpuPsfSupport};
 use job::PsfJob;
 use std::sync::Arc;
@@ -47,10 +48,18 @@ fn collect(
             if let Some(e) = &psf.gpu_error {
                 failures.push(format!("GPU PSF failed, computed on the CPU: {e}"));
             }
-            record.held = record.started;
+            // The first PSF at its key measures its edge and peak: on its
+            // way back from the GPU, or here from the CPU's PSF.
+            let first = record.edge.as_ref().is_none_or(|(_, k)| *k != record.started);
             if let Some(edge) = &psf.pending_edge {
-                record.edge = Some((edge.clone(), record.started));
+                record.edge = Some((MeasuredEdge::Pending(edge.clone()), record.started));
+            } else if first && !psf.is_resident() {
+                let pitch = psf.angular_pitch_rad as f32;
+                let peak = psf.texture.as_ref().map_or_else(|| psf_texture(&psf).1, |t| t.1);
+                let peak_sr = psf.transmitted_fraction * peak / (pitch * pitch).max(f32::MIN_POSITIVE);
+                record.edge = Some((MeasuredEdge::Known([psf.edge_over_peak, peak_sr]), record.started));
             }
+            record.held = record.started;
             record.psf = Some(Arc::new(psf));
         }
         Err(e) => failures.push(format!("PSF of source {source}: {e}")),
