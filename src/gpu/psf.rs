@@ -22,16 +22,19 @@ struct SpectralBuffers {
     weights: wgpu::Buffer,
     xyz: wgpu::Buffer,
     readback: wgpu::Buffer,
+    /// Linear Rec.709 of a batch's PSFs for the bake (3·N² f32 each).
+    rgb: wgpu::Buffer,
 }
 
 impl SpectralBuffers {
-    fn new(kernels: &GpuKernels, n: usize) -> Self {
+    fn new(kernels: &GpuKernels, n: usize, batch: usize) -> Self {
         use wgpu::BufferUsages as U;
         let weight_bytes = MAX_WAVELENGTHS * std::mem::size_of::<SpectralWeight>();
         Self {
             weights: kernels.buffer(weight_bytes, U::STORAGE | U::COPY_DST, "windshield:psf:spectral_weights"),
             xyz: kernels.buffer(n * n * 16, U::STORAGE | U::COPY_SRC, "windshield:psf:xyz"),
             readback: kernels.buffer(n * n * 16, U::MAP_READ | U::COPY_DST, "windshield:psf:xyz_readback"),
+            rgb: kernels.buffer(batch * n * n * 12, U::STORAGE, "windshield:psf:rgb"),
         }
     }
 }
@@ -80,12 +83,14 @@ enum Output<'a> {
     Spectral(&'a [SpectralWeight]),
     /// The intensities left in the plan's intensity buffer, not read back.
     Resident,
-    /// One mask's spectral sum in linear Rec.709 (weights M·XYZ), three
-    /// values a sample, left in [`GpuPsf::spectral_rgb_buffer`]; added to
-    /// what is there where `accumulate` (a band in several batches).
+    /// `count` PSFs' spectral sums in linear Rec.709 (weights M·XYZ),
+    /// three values a sample, left in [`GpuPsf::spectral_rgb_buffer`];
+    /// added to what is there where `accumulate` (a band in several
+    /// batches).
     SpectralRgb {
         rows: &'a [SpectralWeight],
         accumulate: bool,
+        count: usize,
     },
 }
 
@@ -346,7 +351,7 @@ impl GpuPsf {
         }
         let (wavelengths, accumulate) = match output {
             Output::Spectral(rows) => (rows.len() as u32, false),
-            Output::SpectralRgb { rows, accumulate } => (rows.len() as u32, accumulate),
+            Output::SpectralRgb { rows, accumulate, .. } => (rows.len() as u32, accumulate),
             Output::Intensity | Output::Resident => (0, false),
         };
         let params = PsfParams {
@@ -396,7 +401,7 @@ impl GpuPsf {
         pass2d(encoder, "windshield:psf:intensity_pass", intensity, [&int0, &int1], Some(PsfPass::Intensity), c);
         let spectral_buffers = match output {
             Output::Spectral(rows) => {
-                let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n));
+                let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n, self.batch()));
                 write(encoder, &b.weights, 0, bytemuck::cast_slice(rows))?;
                 bytes += std::mem::size_of_val(rows);
                 let p = k.compute(Kernel::PsfSpectral);
@@ -414,18 +419,18 @@ impl GpuPsf {
                 encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (count * n * n * 4) as u64);
                 None
             }
-            Output::SpectralRgb { rows, .. } => {
-                let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n));
+            Output::SpectralRgb { rows, count, .. } => {
+                let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n, self.batch()));
                 write(encoder, &b.weights, 0, bytemuck::cast_slice(rows))?;
                 bytes += std::mem::size_of_val(rows);
                 let p = k.compute(Kernel::PsfSpectralRgb);
                 let g0 = k.bind_buffers(
                     &p.get_bind_group_layout(0),
                     "windshield:psf:spectral_rgb",
-                    &[(5, &self.intensity), (6, &b.weights), (8, &b.xyz)],
+                    &[(5, &self.intensity), (6, &b.weights), (8, &b.rgb)],
                 );
                 let g1 = k.bind_buffers(&p.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
-                pass2d(encoder, "windshield:psf:spectral_rgb_pass", p, [&g0, &g1], None, 1);
+                pass2d(encoder, "windshield:psf:spectral_rgb_pass", p, [&g0, &g1], None, count as u32);
                 None
             }
             Output::Resident => None,

@@ -59,7 +59,9 @@ fn shifted_intensity(@builtin(global_invocation_id) id: vec3<u32>) {
 // Sample (x, y) of the common grid: Σ over wavelengths of the rescaled
 // intensity × the wavelength's weight (XYZ, or linear Rec.709 where the
 // CPU supplied M·XYZ: the same sum, the matrix applied per wavelength).
-fn spectral_sum(x: u32, y: u32) -> vec3<f32> {
+// PSF z of the batch reads its intensity from slot z onwards (the rescaled
+// far field of each mask; a band transformed per wavelength is one PSF).
+fn spectral_sum(x: u32, y: u32, z: u32) -> vec3<f32> {
     let n = psf.n;
     let c = f32(n / 2u);
     let last = f32(n - 1u);
@@ -75,7 +77,7 @@ fn spectral_sum(x: u32, y: u32) -> vec3<f32> {
         let ix = min(u32(floor(sx)), n - 2u);
         let fy = sy - f32(iy);
         let fx = sx - f32(ix);
-        let i0 = sw.slot * n * n + iy * n + ix;
+        let i0 = (sw.slot + z) * n * n + iy * n + ix;
         let top = (1.0 - fx) * intensity[i0] + fx * intensity[i0 + 1u];
         let bottom = (1.0 - fx) * intensity[i0 + n] + fx * intensity[i0 + n + 1u];
         acc += sw.gain * ((1.0 - fy) * top + fy * bottom) * sw.xyz.xyz;
@@ -90,12 +92,12 @@ fn spectral_accumulate(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let i = id.y * psf.n + id.x;
     let before = select(vec4<f32>(0.0), xyz_out[i], (psf.flags & 4u) != 0u);
-    xyz_out[i] = before + vec4<f32>(spectral_sum(id.x, id.y), 0.0);
+    xyz_out[i] = before + vec4<f32>(spectral_sum(id.x, id.y, 0u), 0.0);
 }
 
 // The same sum in linear Rec.709, three values a sample one after another,
-// as the glare bake reads a colour PSF: the spectral PSF that stays on the
-// GPU and is baked into its atlas slot there.
+// as the glare bake reads a colour PSF, PSF z from value 3·z·N²: the
+// spectral PSFs that stay on the GPU and are baked into their atlas slots.
 @group(0) @binding(8) var<storage, read_write> rgb_out: array<f32>;
 
 @compute @workgroup_size(16, 16)
@@ -103,8 +105,8 @@ fn spectral_accumulate_rgb(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= psf.n || id.y >= psf.n {
         return;
     }
-    let v = spectral_sum(id.x, id.y);
-    let i = 3u * (id.y * psf.n + id.x);
+    let v = spectral_sum(id.x, id.y, id.z);
+    let i = 3u * (id.z * psf.n * psf.n + id.y * psf.n + id.x);
     // A band in several batches adds each batch's wavelengths.
     let add = (psf.flags & 4u) != 0u;
     rgb_out[i] = v.x + select(0.0, rgb_out[i], add);

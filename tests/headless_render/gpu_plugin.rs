@@ -348,6 +348,11 @@ fn colour_slots_hold_the_cpus_glare(shield: Windshield) {
     };
     let (_, cpu) = drawn(PsfCompute::Cpu);
     let (r, gpu) = drawn(PsfCompute::Gpu);
+    // The four, started in one frame, are one batch: its work is counted
+    // on one of them.
+    let working: Vec<_> = gpu.iter().map(|(_, g)| g.gpu_work).filter(|w| w.dispatches > 0).collect();
+    eprintln!("the batch's work: {working:?}");
+    assert_eq!(working.len(), 1, "one batch for the frame's four colour PSFs");
     for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
         assert!((xc - xg).abs() < 1e-6);
         assert!(g.is_resident() && g.on_gpu && g.gpu_error.is_none(), "x {xg:+.3}: {:?}", g.gpu_error);

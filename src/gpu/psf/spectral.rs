@@ -37,17 +37,19 @@ impl GpuPsf {
         Ok(f32s(&raw).chunks_exact(4).map(|c| [c[0], c[1], c[2]]).collect())
     }
 
-    /// The spectral PSF of the mask in [`GpuPsf::mask_buffer`] (slot 0,
-    /// written by earlier work in `encoder` or before) over `band` for
-    /// `source`, in linear Rec.709 on the common grid, left in
-    /// [`GpuPsf::spectral_rgb_buffer`] (three f32 a sample) for a bake
-    /// recorded after it, nothing read back or waited for, every table and
-    /// parameter staged in `stage` (ordered copies: the Fresnel batches
-    /// rewrite them between their passes). The far field is
-    /// [`GpuPsf::spectral_far_field_blocking`]'s sum with the matrix applied
-    /// per wavelength; with `fresnel` each wavelength of non-zero weight is
-    /// transformed on its own with its chirp, the optics crate's
-    /// `SpectralMethod::PerWavelength`. Returns the bus's share.
+    /// The spectral PSFs of the first `count` masks in
+    /// [`GpuPsf::mask_buffer`] (written by earlier work in `encoder` or
+    /// before) over `band` for `source`, in linear Rec.709 on the common
+    /// grid, left in [`GpuPsf::spectral_rgb_buffer`] (three f32 a sample,
+    /// PSF b from value 3·b·N²) for a bake recorded after it, nothing read
+    /// back or waited for, every table and parameter staged in `stage`
+    /// (ordered copies: the Fresnel batches rewrite them between their
+    /// passes). The far field is [`GpuPsf::spectral_far_field_blocking`]'s
+    /// sum with the matrix applied per wavelength, the masks transformed
+    /// together; with `fresnel` each wavelength of non-zero weight is
+    /// transformed on its own with its chirp (the optics crate's
+    /// `SpectralMethod::PerWavelength`), the batch's slots holding the
+    /// wavelengths of one mask: `count` must be 1. Returns the bus's share.
     #[allow(clippy::too_many_arguments)]
     pub fn encode_spectral_resident(
         &self,
@@ -58,7 +60,13 @@ impl GpuPsf {
         band: &Band,
         source: &SourceSpectrum,
         fresnel: bool,
+        count: usize,
     ) -> Result<GpuWork, String> {
+        if fresnel && count != 1 {
+            return Err(format!(
+                "{count} masks given: a colour Fresnel PSF takes the batch for its wavelengths, one mask"
+            ));
+        }
         let mut write = |encoder: &mut wgpu::CommandEncoder, dst: &wgpu::Buffer, at: u64, bytes: &[u8]| {
             stage.write(encoder, dst, at, bytes).map(|_| ())
         };
@@ -66,9 +74,9 @@ impl GpuPsf {
         let mut work = GpuWork::default();
         if !fresnel {
             let (rows, lc) = rescaled_rows(band, source, true)?;
-            let masks = Masks::OnDevice(1);
+            let masks = Masks::OnDevice(count);
             self.check(masks, pitch_m, lc, distance_m)?;
-            let output = Output::SpectralRgb { rows: &rows, accumulate: false };
+            let output = Output::SpectralRgb { rows: &rows, accumulate: false, count };
             let (_, bytes) =
                 self.record(encoder, &mut write, masks, pitch_m, Lambdas::One(lc), distance_m, false, output)?;
             work += GpuWork { readbacks: 0, upload_bytes: bytes, dispatches: per_run };
@@ -85,7 +93,7 @@ impl GpuPsf {
                 for l in &lambdas {
                     self.check(masks, pitch_m, *l, distance_m)?;
                 }
-                let output = Output::SpectralRgb { rows: &rows, accumulate: k > 0 };
+                let output = Output::SpectralRgb { rows: &rows, accumulate: k > 0, count: 1 };
                 let lambdas = Lambdas::PerSlot(&lambdas);
                 let (_, bytes) = self.record(encoder, &mut write, masks, pitch_m, lambdas, distance_m, true, output)?;
                 work += GpuWork { readbacks: 0, upload_bytes: bytes, dispatches: per_run };
@@ -96,9 +104,9 @@ impl GpuPsf {
     }
 
     /// Where [`GpuPsf::encode_spectral_resident`] leaves its linear
-    /// Rec.709 samples (3·N² f32 from offset 0).
+    /// Rec.709 samples (3·N² f32 a PSF of the batch).
     pub fn spectral_rgb_buffer(&self) -> &wgpu::Buffer {
-        &self.spectral.get_or_init(|| SpectralBuffers::new(&self.kernels, self.n())).xyz
+        &self.spectral.get_or_init(|| SpectralBuffers::new(&self.kernels, self.n(), self.batch())).rgb
     }
 }
 

@@ -225,71 +225,106 @@ fn resident_chunk(
     })?
 }
 
-/// A single window's colour PSF of `mask` (`n`², pitch `pitch_m`, seen at
-/// `distance_m`) over `band` for `source`, far field or with the Fresnel
-/// phase where `fresnel` (a transform per wavelength), made, transformed,
-/// summed per wavelength and baked into a new slot of
-/// the atlas `handle` names on the GPU in one submission: nothing read back. The slot's
-/// scale needs no sum over the samples: each sample's share of the light
-/// through the mask is its value·Δx_c²/energy (the common grid's pitch
-/// Δx_c on the plane at `distance_m`; see `spectral_job`), and the
-/// transmitted fraction τ is energy/(clear·Δx²), so τ × the share is the
-/// value·Δx_c²/(clear·Δx²) where clear is the clear pupil's Σp². Returns
-/// the slot, the common grid's angular pitch (radians) and the work.
+/// Single windows' colour PSFs of `masks` (each `n`², pitch `pitch_m`,
+/// seen at `distance_m`) over `band` for `source`, far field or with the
+/// Fresnel phase where `fresnel` (a transform per wavelength), made,
+/// transformed, summed per wavelength and baked into new slots of the
+/// atlas `handle` names on the GPU, all in one encoder and one submission:
+/// nothing read back. The far field's masks go a plan-full at a time, their
+/// transforms and sums together; a Fresnel PSF's wavelengths take the
+/// batch, one mask at a time. A slot's scale needs no sum over the
+/// samples: each sample's share of the light through the mask is its
+/// value·Δx_c²/energy (the common grid's pitch Δx_c on the plane at
+/// `distance_m`; see `spectral_job`), and the transmitted fraction τ is
+/// energy/(clear·Δx²), so τ × the share is the value·Δx_c²/(clear·Δx²)
+/// where clear is the clear pupil's Σp². Returns the slots, the common
+/// grid's angular pitch (radians) and the work; on an error every slot
+/// reserved is freed.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn spectral_resident(
     gpu: &GpuContext,
-    mask: &DeviceMask,
+    masks: &[DeviceMask],
     n: usize,
     pitch_m: f64,
     distance_m: f64,
-    band: &Band,
-    source: &SourceSpectrum,
+    (band, source): (&Band, &SourceSpectrum),
     fresnel: bool,
     handle: &AtlasHandle,
-) -> Result<(ResidentSlot, f64, GpuWork), String> {
+) -> Result<(Vec<ResidentSlot>, f64, GpuWork), String> {
     let grid = Grid::try_new(n, pitch_m).map_err(|e| e.to_string())?;
     let common = common_grid(grid, band, distance_m).map_err(|e| e.to_string())?.pitch_m();
     let clear = gpu.disc_sum(n);
     let per_peak = if clear > 0.0 { (common * common / (clear * pitch_m * pitch_m)) as f32 } else { 0.0 };
     let device = gpu.device();
-    gpu.with_plan(n, |plan, queue| {
-        let patch =
-            PatchJob { wipers: mask.wipers, layout: &mask.layout, film: None, wavelength_m: HELIUM_D_M, out_offset: 0 };
-        let pupil = PupilJob { view: mask.view, source_offset: 0, slot: 0 };
+    let (slots, atlas_id, work) = gpu.with_plan(n, |plan, queue| {
         gpu.with_residue(|residue| {
             handle.with(device, |atlas| {
-                let slot = atlas.reserve(queue, n as u32)?;
-                let job = BakeJob {
-                    intensity: plan.spectral_rgb_buffer(),
-                    offset: 0,
-                    n: n as u32,
-                    channels: 3,
-                    core_half_width: CORE_HALF_WIDTH,
-                    taper: true,
-                    scale_per_peak: per_peak,
-                    slot,
-                };
+                let mut slots = Vec::with_capacity(masks.len());
+                for _ in masks {
+                    match atlas.reserve(queue, n as u32) {
+                        Ok(s) => slots.push(s),
+                        Err(e) => {
+                            slots.drain(..).for_each(|s| atlas.remove(s));
+                            return Err(e);
+                        }
+                    }
+                }
                 let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("windshield:psf:resident_spectral"),
                 });
+                let per_chunk = if fresnel { 1 } else { plan.batch() };
                 let recorded = gpu.with_stage(|stage| -> Result<GpuWork, String> {
                     let e = &mut encoder;
-                    let mut w = record_masks(residue, stage, e, queue, (&[patch], &[pupil]), n, plan)?;
-                    w += plan.encode_spectral_resident(stage, e, pitch_m, distance_m, band, source, fresnel)?;
-                    w += gpu.with_baker(|baker| baker.encode(stage, e, atlas, &[job]))??;
+                    let mut w = GpuWork::default();
+                    for (chunk, chunk_slots) in masks.chunks(per_chunk).zip(slots.chunks(per_chunk)) {
+                        let (patches, pupils): (Vec<PatchJob>, Vec<PupilJob>) = chunk
+                            .iter()
+                            .enumerate()
+                            .map(|(slot, mask)| {
+                                let at = slot * n * n;
+                                let patch = PatchJob {
+                                    wipers: mask.wipers,
+                                    layout: &mask.layout,
+                                    film: None,
+                                    wavelength_m: HELIUM_D_M,
+                                    out_offset: at,
+                                };
+                                (patch, PupilJob { view: mask.view, source_offset: at, slot })
+                            })
+                            .unzip();
+                        w += record_masks(residue, stage, e, queue, (&patches, &pupils), n, plan)?;
+                        let count = chunk.len();
+                        w +=
+                            plan.encode_spectral_resident(stage, e, pitch_m, distance_m, band, source, fresnel, count)?;
+                        let jobs: Vec<BakeJob> = chunk_slots
+                            .iter()
+                            .enumerate()
+                            .map(|(b, slot)| BakeJob {
+                                intensity: plan.spectral_rgb_buffer(),
+                                offset: (3 * b * n * n) as u32,
+                                n: n as u32,
+                                channels: 3,
+                                core_half_width: CORE_HALF_WIDTH,
+                                taper: true,
+                                scale_per_peak: per_peak,
+                                slot: *slot,
+                            })
+                            .collect();
+                        w += gpu.with_baker(|baker| baker.encode(stage, e, atlas, &jobs))??;
+                    }
                     stage.submit(queue, [encoder.finish()]);
                     Ok(w)
                 });
                 match recorded.and_then(|r| r) {
-                    Ok(w) => Ok((ResidentSlot { atlas: handle.clone(), atlas_id: atlas.id(), slot }, w)),
+                    Ok(w) => Ok((slots, atlas.id(), w)),
                     Err(e) => {
-                        atlas.remove(slot);
+                        slots.drain(..).for_each(|s| atlas.remove(s));
                         Err(e)
                     }
                 }
             })?
         })?
-    })
-    .map(|(slot, w)| (slot, common / distance_m, w))
+    })?;
+    let resident = slots.into_iter().map(|slot| ResidentSlot { atlas: handle.clone(), atlas_id, slot }).collect();
+    Ok((resident, common / distance_m, work))
 }

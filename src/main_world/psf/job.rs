@@ -130,6 +130,12 @@ impl PsfJob {
             && super::gpu_multiscale::applies(&self.wide())
     }
 
+    /// Whether this is a colour single window the GPU may make and bake
+    /// (a frame's such PSFs share one submission).
+    pub(crate) fn gpu_colour(&self) -> bool {
+        self.spectral_samples > 1 && !self.multiscale() && self.gpu.is_some() && self.resident.is_some()
+    }
+
     /// The PSF: micro patch × circular pupil, foreshortened by the
     /// incidence, propagated (per wavelength if spectral), normalised.
     pub(crate) fn run(self) -> Result<GlarePsf, OpticsError> {
@@ -227,7 +233,7 @@ impl PsfJob {
     fn on_device(jobs: &[&PsfJob], masks: Vec<DeviceMask>, gpu: &GpuContext) -> Result<Vec<GlarePsf>, String> {
         let job = jobs[0];
         if job.spectral_samples > 1 {
-            return jobs.iter().zip(&masks).map(|(j, m)| j.colour_on_device(m, gpu)).collect();
+            return Self::colour_on_device(jobs, masks, gpu);
         }
         let (n, chirp) = (job.n, job.method != GlareMethod::Fraunhofer);
         let pitch = job.pupil_m / n as f64;
@@ -251,27 +257,48 @@ impl PsfJob {
             .collect())
     }
 
-    /// This job's colour PSF from `mask` (far field or Fresnel), made,
-    /// summed per wavelength and baked into its atlas slot on the GPU
+    /// The colour PSFs of `jobs` (one windshield's: the same side, pupil,
+    /// method, distance and band) from their `masks`, made, summed per
+    /// wavelength and baked into their atlas slots on the GPU, one
+    /// submission for the sources of each spectrum
     /// ([`super::gpu_mask::spectral_resident`]).
-    fn colour_on_device(&self, mask: &DeviceMask, gpu: &GpuContext) -> Result<GlarePsf, String> {
-        let atlas = self.resident.as_ref().ok_or("a colour PSF made on the GPU stays there: no atlas")?;
-        let (band, source) = self.band_and_source().map_err(|e| e.to_string())?;
-        let pitch = self.pupil_m / self.n as f64;
-        let fresnel = self.method == GlareMethod::Fresnel;
-        let (slot, angular_pitch, work) = super::gpu_mask::spectral_resident(
-            gpu,
-            mask,
-            self.n,
-            pitch,
-            self.distance_m,
-            &band,
-            &source,
-            fresnel,
-            atlas,
-        )?;
-        let psf = GlarePsf::new(self.n, angular_pitch, Vec::new(), None, 0.0);
-        Ok(GlarePsf { on_gpu: true, gpu_work: work, resident: Some(Arc::new(slot)), ..psf })
+    fn colour_on_device(jobs: &[&PsfJob], masks: Vec<DeviceMask>, gpu: &GpuContext) -> Result<Vec<GlarePsf>, String> {
+        let job = jobs[0];
+        let atlas = job.resident.as_ref().ok_or("a colour PSF made on the GPU stays there: no atlas")?;
+        let pitch = job.pupil_m / job.n as f64;
+        let fresnel = job.method == GlareMethod::Fresnel;
+        // As the CPU counts them: one rescaled transform, or one a wavelength.
+        let ffts = if fresnel { job.spectral_samples as usize } else { 1 };
+        let mut out: Vec<Option<GlarePsf>> = (0..jobs.len()).map(|_| None).collect();
+        let mut masks: Vec<Option<DeviceMask>> = masks.into_iter().map(Some).collect();
+        let mut spectra: Vec<SourceSpectrumKind> = jobs.iter().map(|j| j.inputs.spectrum).collect();
+        spectra.dedup();
+        for spectrum in spectra {
+            let members: Vec<usize> =
+                (0..jobs.len()).filter(|&i| jobs[i].inputs.spectrum == spectrum && out[i].is_none()).collect();
+            if members.is_empty() {
+                continue;
+            }
+            let group: Vec<DeviceMask> = members.iter().filter_map(|&i| masks[i].take()).collect();
+            let (band, source) = jobs[members[0]].band_and_source().map_err(|e| e.to_string())?;
+            let (slots, angular_pitch, work) = super::gpu_mask::spectral_resident(
+                gpu,
+                &group,
+                job.n,
+                pitch,
+                job.distance_m,
+                (&band, &source),
+                fresnel,
+                atlas,
+            )?;
+            // The group's work on its first PSF: sums stay right.
+            let works = std::iter::once(work).chain(std::iter::repeat(GpuWork::default()));
+            for ((&i, slot), w) in members.iter().zip(slots).zip(works) {
+                let psf = GlarePsf::new(job.n, angular_pitch, Vec::new(), None, 0.0);
+                out[i] = Some(GlarePsf { ffts, on_gpu: true, gpu_work: w, resident: Some(Arc::new(slot)), ..psf });
+            }
+        }
+        out.into_iter().map(|p| p.ok_or_else(|| "a colour PSF was not computed".to_string())).collect()
     }
 
     /// The band this job's colour PSF spans (380–780 nm in its

@@ -68,7 +68,8 @@ fn collect(
 
 /// Starts the PSFs that are stale and collects the finished ones (in the
 /// same frame under [`PsfScheduling::WithinFrame`]). With a GPU, a frame's
-/// monochrome jobs run as one batch.
+/// monochrome jobs, and its multi-scale and colour PSFs that stay on the
+/// GPU, run as one batch.
 pub(crate) fn compute_psfs(
     mut shields: Query<(Entity, &Windshield, &WindshieldResidue, &mut PsfCache, &mut WindshieldStats)>,
     scheduling: Option<Res<PsfScheduling>>,
@@ -97,8 +98,8 @@ pub(crate) fn compute_psfs(
             .filter(|_| settings.glare_mode == GlareMode::PerSource)
             .map(|a| (**a).clone());
         let mut failures = Vec::new();
-        // Monochrome jobs for the GPU, and multi-scale PSFs that stay on it,
-        // start together: one batched transform per pass, or one submission,
+        // Monochrome jobs for the GPU, and multi-scale and colour PSFs that
+        // stay on it, start together: one batched transform per pass, or one submission,
         // instead of a chain of dispatches and submissions per source.
         let monochrome = gpu.is_some() && settings.spectral_samples <= 1;
         // Two rounds when waiting: start every stale job, then wait for
@@ -153,7 +154,7 @@ pub(crate) fn compute_psfs(
                     // The kernel (keyed by the camera) is never drawn by the pass.
                     job.resident = resident.clone().filter(|_| *source != shield);
                     stats.psfs_started += 1;
-                    if monochrome || job.gpu_multiscale() {
+                    if monochrome || job.gpu_multiscale() || job.gpu_colour() {
                         record.batched = true;
                         pending.push(((*source, record.generation), job));
                     } else {
