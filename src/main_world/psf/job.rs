@@ -7,15 +7,15 @@ use super::cache::PsfInputs;
 use super::gpu_mask::{DeviceMask, device_mask_psfs, fresnel_holds_for_any_mask};
 use super::gpu_support::GpuContext;
 use super::multiscale_job::WideGlare;
-use super::spectral_job::{spectral_glare, spectral_on_gpu};
+use super::spectral_job::{SPECTRAL_START_M, band_and_source, colour_on_device, spectral_glare, spectral_on_gpu};
 use crate::gpu::{GpuWork, MAX_N, PassTimes};
 use crate::maths::glare_psf::{AtlasHandle, GlarePsf, unit_sum};
 use crate::maths::psf_texture::psf_texture;
-use crate::settings::{GlareMethod, SourceSpectrumKind, Windshield};
+use crate::settings::{GlareMethod, Windshield};
 use std::sync::Arc;
 use windshield_optics::cpu_clock::CpuSpan;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
-use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, spectral_psf};
+use windshield_optics::spectral::{SpectralMethod, spectral_psf};
 use windshield_optics::straylight::Eye;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{
@@ -28,11 +28,6 @@ type GpuTransform = (Vec<f32>, f64, (Option<PassTimes>, GpuWork));
 /// A job's mask ready to transform: patch × pupil, foreshortened, f32; its
 /// transmitted fraction; the method.
 type Prepared = (Field<f32>, f32, Method);
-
-/// The band a colour PSF spans, metres (the visible, CIE 015:2004's
-/// colour-matching functions' 380–780 nm).
-const SPECTRAL_START_M: f64 = 380e-9;
-const SPECTRAL_END_M: f64 = 780e-9;
 
 /// Everything a PSF computation needs, owned, for a background task.
 pub(crate) struct PsfJob {
@@ -233,7 +228,11 @@ impl PsfJob {
     fn on_device(jobs: &[&PsfJob], masks: Vec<DeviceMask>, gpu: &GpuContext) -> Result<Vec<GlarePsf>, String> {
         let job = jobs[0];
         if job.spectral_samples > 1 {
-            return Self::colour_on_device(jobs, masks, gpu);
+            let atlas = job.resident.as_ref().ok_or("a colour PSF made on the GPU stays there: no atlas")?;
+            let masks = masks.into_iter().zip(jobs).map(|(m, j)| (m, j.inputs.spectrum)).collect();
+            let fresnel = job.method == GlareMethod::Fresnel;
+            let grid = (job.n, job.pupil_m / job.n as f64, job.distance_m);
+            return colour_on_device(gpu, masks, grid, job.spectral_samples, fresnel, atlas);
         }
         let (n, chirp) = (job.n, job.method != GlareMethod::Fraunhofer);
         let pitch = job.pupil_m / n as f64;
@@ -255,62 +254,6 @@ impl PsfJob {
                 None => Self::from_gpu(n, &p.intensity, angular_pitch, p.transmitted_fraction, (passes, w)),
             })
             .collect())
-    }
-
-    /// The colour PSFs of `jobs` (one windshield's: the same side, pupil,
-    /// method, distance and band) from their `masks`, made, summed per
-    /// wavelength and baked into their atlas slots on the GPU, one
-    /// submission for the sources of each spectrum
-    /// ([`super::gpu_mask::spectral_resident`]).
-    fn colour_on_device(jobs: &[&PsfJob], masks: Vec<DeviceMask>, gpu: &GpuContext) -> Result<Vec<GlarePsf>, String> {
-        let job = jobs[0];
-        let atlas = job.resident.as_ref().ok_or("a colour PSF made on the GPU stays there: no atlas")?;
-        let pitch = job.pupil_m / job.n as f64;
-        let fresnel = job.method == GlareMethod::Fresnel;
-        // As the CPU counts them: one rescaled transform, or one a wavelength.
-        let ffts = if fresnel { job.spectral_samples as usize } else { 1 };
-        let mut out: Vec<Option<GlarePsf>> = (0..jobs.len()).map(|_| None).collect();
-        let mut masks: Vec<Option<DeviceMask>> = masks.into_iter().map(Some).collect();
-        let mut spectra: Vec<SourceSpectrumKind> = jobs.iter().map(|j| j.inputs.spectrum).collect();
-        spectra.dedup();
-        for spectrum in spectra {
-            let members: Vec<usize> =
-                (0..jobs.len()).filter(|&i| jobs[i].inputs.spectrum == spectrum && out[i].is_none()).collect();
-            if members.is_empty() {
-                continue;
-            }
-            let group: Vec<DeviceMask> = members.iter().filter_map(|&i| masks[i].take()).collect();
-            let (band, source) = jobs[members[0]].band_and_source().map_err(|e| e.to_string())?;
-            let (slots, angular_pitch, work) = super::gpu_mask::spectral_resident(
-                gpu,
-                &group,
-                job.n,
-                pitch,
-                job.distance_m,
-                (&band, &source),
-                fresnel,
-                atlas,
-            )?;
-            // The group's work on its first PSF: sums stay right.
-            let works = std::iter::once(work).chain(std::iter::repeat(GpuWork::default()));
-            for ((&i, slot), w) in members.iter().zip(slots).zip(works) {
-                let psf = GlarePsf::new(job.n, angular_pitch, Vec::new(), None, 0.0);
-                out[i] = Some(GlarePsf { ffts, on_gpu: true, gpu_work: w, resident: Some(Arc::new(slot)), ..psf });
-            }
-        }
-        out.into_iter().map(|p| p.ok_or_else(|| "a colour PSF was not computed".to_string())).collect()
-    }
-
-    /// The band this job's colour PSF spans (380–780 nm in its
-    /// wavelengths) and its source's spectrum.
-    fn band_and_source(&self) -> Result<(Band, SourceSpectrum), OpticsError> {
-        let band = Band::try_new(SPECTRAL_START_M, SPECTRAL_END_M, self.spectral_samples as usize)?;
-        let source = match self.inputs.spectrum {
-            SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
-            SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
-            SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
-        };
-        Ok((band, source))
     }
 
     /// Several jobs' PSFs with one batched GPU transform per plan-full
@@ -539,7 +482,7 @@ impl PsfJob {
             let out = GlarePsf::new(n, psf.angular_pitch_rad(), unit_sum(&psf.intensity), None, transmitted_fraction);
             return Ok(GlarePsf { gpu_error, ..out });
         }
-        let (band, source) = self.band_and_source()?;
+        let (band, source) = band_and_source(self.spectral_samples, self.inputs.spectrum)?;
         // In the far field one FFT rescaled per wavelength is exact (and
         // 1.6× faster at 16 wavelengths, docs/ACCURACY.md); with the Fresnel
         // phase it errs by ~17 %, so Fresnel runs a transform per wavelength.

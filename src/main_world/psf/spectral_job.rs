@@ -20,11 +20,74 @@
 //! same closed form without summing its samples
 //! (`gpu_mask::spectral_resident`).
 
+use super::gpu_mask::{DeviceMask, spectral_resident};
 use super::gpu_support::GpuContext;
 use crate::gpu::{GpuWork, PassTimes};
+use crate::maths::glare_psf::{AtlasHandle, GlarePsf};
+use crate::settings::SourceSpectrumKind;
+use std::sync::Arc;
 use windshield_optics::Field;
+use windshield_optics::OpticsError;
 use windshield_optics::spectral::cie::xyz_to_linear_rec709;
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralPsf, common_grid, xyz_weights};
+
+/// The band a colour PSF spans, metres (the visible, CIE 015:2004's
+/// colour-matching functions' 380–780 nm).
+pub(crate) const SPECTRAL_START_M: f64 = 380e-9;
+const SPECTRAL_END_M: f64 = 780e-9;
+
+/// The band of a colour PSF in `samples` wavelengths, and the spectrum of
+/// a source of kind `spectrum`.
+pub(crate) fn band_and_source(
+    samples: u32,
+    spectrum: SourceSpectrumKind,
+) -> Result<(Band, SourceSpectrum), OpticsError> {
+    let band = Band::try_new(SPECTRAL_START_M, SPECTRAL_END_M, samples as usize)?;
+    let source = match spectrum {
+        SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
+        SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
+        SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
+    };
+    Ok((band, source))
+}
+
+/// The colour single windows of `masks` (one windshield's: each `grid` =
+/// (side, pitch m, distance m), over `samples` wavelengths, far field or
+/// with the Fresnel phase), each with its source's spectrum, made, summed
+/// per wavelength and baked into slots of `atlas` on the GPU, one
+/// submission for the sources of each spectrum
+/// ([`spectral_resident`]). In the order given.
+pub(crate) fn colour_on_device(
+    gpu: &GpuContext,
+    masks: Vec<(DeviceMask, SourceSpectrumKind)>,
+    (n, pitch_m, distance_m): (usize, f64, f64),
+    samples: u32,
+    fresnel: bool,
+    atlas: &AtlasHandle,
+) -> Result<Vec<GlarePsf>, String> {
+    // As the CPU counts them: one rescaled transform, or one a wavelength.
+    let ffts = if fresnel { samples as usize } else { 1 };
+    let mut out: Vec<Option<GlarePsf>> = (0..masks.len()).map(|_| None).collect();
+    let kinds: Vec<SourceSpectrumKind> = masks.iter().map(|(_, k)| *k).collect();
+    let mut masks: Vec<Option<DeviceMask>> = masks.into_iter().map(|(m, _)| Some(m)).collect();
+    for (first, kind) in kinds.iter().enumerate() {
+        if out[first].is_some() {
+            continue;
+        }
+        let members: Vec<usize> = (first..kinds.len()).filter(|&i| kinds[i] == *kind).collect();
+        let group: Vec<DeviceMask> = members.iter().filter_map(|&i| masks[i].take()).collect();
+        let (band, source) = band_and_source(samples, *kind).map_err(|e| e.to_string())?;
+        let (slots, angular_pitch, work) =
+            spectral_resident(gpu, &group, n, pitch_m, distance_m, (&band, &source), fresnel, atlas)?;
+        // The group's work on its first PSF: sums stay right.
+        let works = std::iter::once(work).chain(std::iter::repeat(GpuWork::default()));
+        for ((&i, slot), w) in members.iter().zip(slots).zip(works) {
+            let psf = GlarePsf::new(n, angular_pitch, Vec::new(), None, 0.0);
+            out[i] = Some(GlarePsf { ffts, on_gpu: true, gpu_work: w, resident: Some(Arc::new(slot)), ..psf });
+        }
+    }
+    out.into_iter().map(|p| p.ok_or_else(|| "a colour PSF was not computed".to_string())).collect()
+}
 
 /// `s`'s Y and linear Rec.709 per sample as shares of the light through
 /// a mask of energy `energy_m2` (Σ|t|²·Δx², m²), the rest of the light of
