@@ -951,6 +951,36 @@ fn a_bright_source_gets_a_wider_reach_and_a_dim_one_does_not() {
     assert_eq!(n_of(bright), Some(512), "the bright lamp's reach doubled once, and no more");
 }
 
+/// A source's reach is judged by its first PSF at that reach (since its
+/// glass point was last swept), on the CPU path as on the GPU's, where a
+/// moving source's later PSFs read nothing back: moved along the glass, its
+/// next PSF at the same reach keeps the first's edge and peak for the
+/// judgement, though its own edge differs.
+#[test]
+fn a_moved_source_is_judged_by_its_first_psf_at_its_reach() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    let lamp = light(&mut app, Vec3::new(-1.0, -0.3, -30.0));
+    settle(&mut app, cam);
+    let read = |app: &App| {
+        let measured = app.world().get::<PsfCache>(cam).unwrap().edge_and_peak_sr(lamp);
+        let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+        (measured, glare.sources.iter().find(|s| s.entity == lamp).and_then(|s| s.psf.clone()).expect("a PSF"))
+    };
+    let (first, before) = read(&app);
+    let [edge, peak_sr] = first.expect("the first PSF at its reach is measured");
+    assert_eq!(edge, before.edge_over_peak);
+    assert!(peak_sr > 0.0 && edge > 0.0);
+    // 0.3 m sideways at 30 m: its glass point moves by millimetres, past the
+    // quarter pupil that keeps a PSF.
+    app.world_mut().entity_mut(lamp).insert(GlobalTransform::from_translation(Vec3::new(-0.7, -0.3, -30.0)));
+    settle(&mut app, cam);
+    let (second, after) = read(&app);
+    assert!(!std::sync::Arc::ptr_eq(&before, &after) && after.n == before.n, "a new PSF at the same reach");
+    assert_eq!(second, first, "judged by the first PSF at its reach");
+    assert_ne!(after.edge_over_peak, edge, "whose edge is not the new PSF's");
+}
+
 /// The camera preset works as a preset: a 3 mm pupil 5 cm behind the
 /// glass, its aperture's diffraction drawn, each angle from the glass its
 /// light leaves; a source ahead gets a multi-scale PSF with more light in
