@@ -503,3 +503,15 @@ pub enum SourceSpectrumKind {
     /// Equal energy.
     Equal,
 }
+
+impl SourceSpectrumKind {
+    /// The optics crate's spectrum of this kind.
+    pub fn spectrum(self) -> windshield_optics::spectral::SourceSpectrum {
+        use windshield_optics::spectral::SourceSpectrum;
+        match self {
+            Self::Halogen => SourceSpectrum::IlluminantA,
+            Self::Led => SourceSpectrum::WhiteLed,
+            Self::Equal => SourceSpectrum::EqualEnergy,
+        }
+    }
+}

@@ -330,9 +330,9 @@ impl GpuPsf {
         output: Output,
     ) -> Result<(Option<&SpectralBuffers>, u64), String> {
         let (n, count) = (self.n(), masks.count());
-        let (tables, per_slot) = match lambdas {
-            Lambdas::One(l) => (std::slice::from_ref(&l).to_vec(), false),
-            Lambdas::PerSlot(ls) => (ls.to_vec(), true),
+        let (tables, per_slot) = match &lambdas {
+            Lambdas::One(l) => (std::slice::from_ref(l), false),
+            Lambdas::PerSlot(ls) => (*ls, true),
         };
         let mut bytes = 0;
         let mut table = Vec::new();
@@ -399,42 +399,38 @@ impl GpuPsf {
         pass2d(encoder, "windshield:psf:chirp_pass", chirp, [&chirp0, &chirp1], Some(PsfPass::Chirp), c);
         self.fft.encode_batch(encoder, stamps.map(|t| (t, PsfPass::Rows.pair())), count);
         pass2d(encoder, "windshield:psf:intensity_pass", intensity, [&int0, &int1], Some(PsfPass::Intensity), c);
-        let spectral_buffers = match output {
-            Output::Spectral(rows) => {
-                let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n, self.batch()));
-                write(encoder, &b.weights, 0, bytemuck::cast_slice(rows))?;
-                bytes += std::mem::size_of_val(rows);
-                let p = k.compute(Kernel::PsfSpectral);
-                let g0 = k.bind_buffers(
-                    &p.get_bind_group_layout(0),
-                    "windshield:psf:spectral",
-                    &[(5, &self.intensity), (6, &b.weights), (7, &b.xyz)],
-                );
-                let g1 = k.bind_buffers(&p.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
-                pass2d(encoder, "windshield:psf:spectral_pass", p, [&g0, &g1], None, 1);
-                encoder.copy_buffer_to_buffer(&b.xyz, 0, &b.readback, 0, (n * n * 16) as u64);
-                Some(b)
-            }
-            Output::Intensity => {
-                encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (count * n * n * 4) as u64);
-                None
-            }
+        // The spectral sum: XYZ a sample for the readback, or linear Rec.709
+        // of `layers` PSFs left for the bake.
+        let spectral = match output {
+            Output::Spectral(rows) => Some((rows, Kernel::PsfSpectral, 1, "windshield:psf:spectral")),
             Output::SpectralRgb { rows, count, .. } => {
-                let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n, self.batch()));
-                write(encoder, &b.weights, 0, bytemuck::cast_slice(rows))?;
-                bytes += std::mem::size_of_val(rows);
-                let p = k.compute(Kernel::PsfSpectralRgb);
-                let g0 = k.bind_buffers(
-                    &p.get_bind_group_layout(0),
-                    "windshield:psf:spectral_rgb",
-                    &[(5, &self.intensity), (6, &b.weights), (8, &b.rgb)],
-                );
-                let g1 = k.bind_buffers(&p.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
-                pass2d(encoder, "windshield:psf:spectral_rgb_pass", p, [&g0, &g1], None, count as u32);
-                None
+                Some((rows, Kernel::PsfSpectralRgb, count as u32, "windshield:psf:spectral_rgb"))
             }
-            Output::Resident => None,
+            Output::Intensity | Output::Resident => None,
         };
+        let mut spectral_buffers = None;
+        if let Some((rows, kernel, layers, label)) = spectral {
+            let b = self.spectral.get_or_init(|| SpectralBuffers::new(k, n, self.batch()));
+            write(encoder, &b.weights, 0, bytemuck::cast_slice(rows))?;
+            bytes += std::mem::size_of_val(rows);
+            let p = k.compute(kernel);
+            let read_back = kernel == Kernel::PsfSpectral;
+            let (binding, out) = if read_back { (7, &b.xyz) } else { (8, &b.rgb) };
+            let g0 = k.bind_buffers(
+                &p.get_bind_group_layout(0),
+                label,
+                &[(5, &self.intensity), (6, &b.weights), (binding, out)],
+            );
+            let g1 = k.bind_buffers(&p.get_bind_group_layout(1), "windshield:psf:params", &[(0, &self.params)]);
+            pass2d(encoder, label, p, [&g0, &g1], None, layers);
+            if read_back {
+                encoder.copy_buffer_to_buffer(&b.xyz, 0, &b.readback, 0, (n * n * 16) as u64);
+                spectral_buffers = Some(b);
+            }
+        }
+        if matches!(output, Output::Intensity) {
+            encoder.copy_buffer_to_buffer(&self.intensity, 0, &self.readback, 0, (count * n * n * 4) as u64);
+        }
         Ok((spectral_buffers, bytes as u64))
     }
 

@@ -41,20 +41,7 @@ fn reference(v: &[f32], n: usize, k: usize, taper: bool, channels: usize) -> (Ve
         .flat_map(|i| (0..3).map(move |ch| (i, ch)))
         .map(|(i, ch)| value(i, ch))
         .fold(0.0, f64::max);
-    let t = |i: usize| {
-        if !taper {
-            return 1.0;
-        }
-        let (y, x) = ((i / n) as f64 - c as f64, (i % n) as f64 - c as f64);
-        let r = (x * x + y * y).sqrt() / c as f64;
-        if r <= 0.6 {
-            1.0
-        } else if r >= 1.0 {
-            0.0
-        } else {
-            (std::f64::consts::FRAC_PI_2 * (r - 0.6) / 0.4).cos().powi(2)
-        }
-    };
+    let t = |i: usize| if taper { super::support::window_taper(i, n) } else { 1.0 };
     let level = (0..n * n)
         .map(|i| if core(i) { [0.0; 3] } else { std::array::from_fn(|ch| (value(i, ch) * t(i) / peak) as f32) })
         .collect();

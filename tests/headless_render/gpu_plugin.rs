@@ -153,6 +153,13 @@ fn four_psfs(
     panic!("no PSFs after 20 frames");
 }
 
+/// Whether sample `i` of an `n`² single window is in its core (±2
+/// samples: the direct image, not drawn).
+fn in_core(i: usize, n: usize) -> bool {
+    let c = n / 2;
+    (i / n).abs_diff(c) <= 2 && (i % n).abs_diff(c) <= 2
+}
+
 #[test]
 fn baked_gpu_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
     if !super::support::adapter_or_skip() {
@@ -169,21 +176,8 @@ fn baked_gpu_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
         // The CPU's drawn glare by its definition (core ±2, cos² taper over
         // the outer 40 %, over the untapered peak outside the core).
         let n = c.n;
-        let k = 2;
-        let ctr = n / 2;
-        let core = |i: usize| (i / n).abs_diff(ctr) <= k && (i % n).abs_diff(ctr) <= k;
+        let (core, taper) = (|i| in_core(i, n), |i| super::support::window_taper(i, n));
         let peak = (0..n * n).filter(|i| !core(*i)).map(|i| c.intensity[i] as f64).fold(0.0, f64::max);
-        let taper = |i: usize| {
-            let (y, x) = ((i / n) as f64 - ctr as f64, (i % n) as f64 - ctr as f64);
-            let rr = (x * x + y * y).sqrt() / ctr as f64;
-            if rr <= 0.6 {
-                1.0
-            } else if rr >= 1.0 {
-                0.0
-            } else {
-                (std::f64::consts::FRAC_PI_2 * (rr - 0.6) / 0.4).cos().powi(2)
-            }
-        };
         let mut worst = 0.0f64;
         for i in 0..n * n {
             let want = if core(i) { 0.0 } else { c.intensity[i] as f64 * taper(i) / peak };
@@ -362,20 +356,8 @@ fn colour_slots_hold_the_cpus_glare(shield: Windshield) {
         let rgb = c.rgb.as_ref().expect("a colour PSF");
         let (texels, scale) = r.read_resident_slot_rgb(g).unwrap();
         let n = c.n;
-        let ctr = n / 2;
-        let core = |i: usize| (i / n).abs_diff(ctr) <= 2 && (i % n).abs_diff(ctr) <= 2;
+        let (core, taper) = (|i| in_core(i, n), |i| super::support::window_taper(i, n));
         let peak = (0..n * n).filter(|i| !core(*i)).flat_map(|i| rgb[i]).map(f64::from).fold(0.0, f64::max);
-        let taper = |i: usize| {
-            let (y, x) = ((i / n) as f64 - ctr as f64, (i % n) as f64 - ctr as f64);
-            let rr = (x * x + y * y).sqrt() / ctr as f64;
-            if rr <= 0.6 {
-                1.0
-            } else if rr >= 1.0 {
-                0.0
-            } else {
-                (std::f64::consts::FRAC_PI_2 * (rr - 0.6) / 0.4).cos().powi(2)
-            }
-        };
         let mut worst = 0.0f64;
         for i in 0..n * n {
             for ch in 0..3 {

@@ -85,3 +85,19 @@ pub fn read_buffer(
     readback.unmap();
     out
 }
+
+/// A single window's radial cos² taper at sample `i` of `n`², over the
+/// outer 40 % of the inscribed circle, zero beyond it: the CPU's drawn
+/// glare by its definition, written out here as the tests' reference.
+pub fn window_taper(i: usize, n: usize) -> f64 {
+    let c = (n / 2) as f64;
+    let (y, x) = ((i / n) as f64 - c, (i % n) as f64 - c);
+    let r = (x * x + y * y).sqrt() / c;
+    if r <= 0.6 {
+        1.0
+    } else if r >= 1.0 {
+        0.0
+    } else {
+        (std::f64::consts::FRAC_PI_2 * (r - 0.6) / 0.4).cos().powi(2)
+    }
+}

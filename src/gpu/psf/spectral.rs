@@ -116,11 +116,7 @@ impl GpuPsf {
 /// all read from slot 0, and the transform's wavelength, the band's centre
 /// λc (m).
 fn rescaled_rows(band: &Band, source: &SourceSpectrum, rgb: bool) -> Result<(Vec<SpectralWeight>, f64), String> {
-    let weights = xyz_weights(band, source);
-    if weights.len() > MAX_WAVELENGTHS {
-        return Err(format!("band has {} wavelengths, at most {MAX_WAVELENGTHS}", weights.len()));
-    }
-    let l_min = weights.iter().map(|w| w.0).fold(f64::INFINITY, f64::min);
+    let (weights, l_min) = band_weights(band, source)?;
     let lc = 0.5 * (band.start_m() + band.end_m());
     // Per wavelength, in f64: target index step over source index step
     // (λ_min/λc)·(λc/λ) = λ_min/λ, and the gain (λc/λ)².
@@ -152,11 +148,7 @@ fn own_rows(
     pitch_m: f64,
     distance_m: f64,
 ) -> Result<Vec<(f64, SpectralWeight)>, String> {
-    let weights = xyz_weights(band, source);
-    if weights.len() > MAX_WAVELENGTHS {
-        return Err(format!("band has {} wavelengths, at most {MAX_WAVELENGTHS}", weights.len()));
-    }
-    let l_min = weights.iter().map(|w| w.0).fold(f64::INFINITY, f64::min);
+    let (weights, l_min) = band_weights(band, source)?;
     Ok(weights
         .iter()
         .filter(|(_, w)| *w != [0.0; 3])
@@ -171,4 +163,16 @@ fn own_rows(
             (l, row)
         })
         .collect())
+}
+
+/// Each wavelength of `band` (m) with its XYZ weight for `source`, at most
+/// [`MAX_WAVELENGTHS`] of them, and the shortest, whose pitch is the
+/// common grid's.
+fn band_weights(band: &Band, source: &SourceSpectrum) -> Result<(Vec<(f64, [f64; 3])>, f64), String> {
+    let weights = xyz_weights(band, source);
+    if weights.len() > MAX_WAVELENGTHS {
+        return Err(format!("band has {} wavelengths, at most {MAX_WAVELENGTHS}", weights.len()));
+    }
+    let l_min = weights.iter().map(|w| w.0).fold(f64::INFINITY, f64::min);
+    Ok((weights, l_min))
 }

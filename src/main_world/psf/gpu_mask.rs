@@ -13,7 +13,7 @@
 //! submission.
 
 use super::gpu_support::GpuContext;
-use crate::gpu::{AtlasSlot, BakeJob, GpuResidue, GpuWork, ParamStage, PassTimes, PatchJob, PupilJob};
+use crate::gpu::{AtlasSlot, BakeJob, GlareAtlas, GpuResidue, GpuWork, ParamStage, PassTimes, PatchJob, PupilJob};
 use crate::maths::glare_psf::{AtlasHandle, ResidentSlot};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::spectral::{Band, SourceSpectrum, common_grid};
@@ -80,21 +80,7 @@ pub(crate) fn device_mask_psfs(
         for chunk in masks.chunks(plan.batch()) {
             // Every patch by the same two passes, then every mask by one
             // pupil pass into its slot of the plan's masks.
-            let (jobs, pupils): (Vec<PatchJob>, Vec<PupilJob>) = chunk
-                .iter()
-                .enumerate()
-                .map(|(slot, mask)| {
-                    let at = slot * n * n;
-                    let patch = PatchJob {
-                        wipers: mask.wipers,
-                        layout: &mask.layout,
-                        film: None,
-                        wavelength_m,
-                        out_offset: at,
-                    };
-                    (patch, PupilJob { view: mask.view, source_offset: at, slot })
-                })
-                .unzip();
+            let (jobs, pupils) = mask_jobs(chunk, n, wavelength_m);
             if let Some(atlas) = bake {
                 // τ·peak_p = (ΣI/scale/clear)·(peak_I/ΣI) = peak_I/(scale·clear).
                 let per_peak = if clear > 0.0 { (1.0 / (scale * clear)) as f32 } else { 0.0 };
@@ -151,6 +137,42 @@ fn record_masks(
     Ok(w)
 }
 
+/// The patch and pupil jobs of `masks`, mask b into slot b of a plan's
+/// masks (`n`² samples a slot), the film's phase at `wavelength_m`.
+fn mask_jobs<'a>(masks: &'a [DeviceMask], n: usize, wavelength_m: f64) -> (Vec<PatchJob<'a>>, Vec<PupilJob>) {
+    masks
+        .iter()
+        .enumerate()
+        .map(|(slot, mask)| {
+            let at = slot * n * n;
+            let patch =
+                PatchJob { wipers: mask.wipers, layout: &mask.layout, film: None, wavelength_m, out_offset: at };
+            (patch, PupilJob { view: mask.view, source_offset: at, slot })
+        })
+        .unzip()
+}
+
+/// `count` new slots of side `n` in `atlas`, or none: a reservation that
+/// fails frees those made before it.
+fn reserve_slots(
+    atlas: &mut GlareAtlas,
+    queue: &wgpu::Queue,
+    n: usize,
+    count: usize,
+) -> Result<Vec<AtlasSlot>, String> {
+    let mut slots = Vec::with_capacity(count);
+    for _ in 0..count {
+        match atlas.reserve(queue, n as u32) {
+            Ok(s) => slots.push(s),
+            Err(e) => {
+                slots.drain(..).for_each(|s| atlas.remove(s));
+                return Err(e);
+            }
+        }
+    }
+    Ok(slots)
+}
+
 /// How a chunk's masks are transformed and baked.
 #[derive(Clone, Copy)]
 struct Transform {
@@ -178,16 +200,7 @@ fn resident_chunk(
     let device = gpu.device();
     gpu.with_residue(|residue| {
         atlas.with(device, |atlas| {
-            let mut slots = Vec::with_capacity(patches.len());
-            for _ in 0..patches.len() {
-                match atlas.reserve(queue, n as u32) {
-                    Ok(s) => slots.push(s),
-                    Err(e) => {
-                        slots.drain(..).for_each(|s| atlas.remove(s));
-                        return Err(e);
-                    }
-                }
-            }
+            let mut slots = reserve_slots(atlas, queue, n, patches.len())?;
             let jobs: Vec<BakeJob> = slots
                 .iter()
                 .enumerate()
@@ -259,16 +272,7 @@ pub(crate) fn spectral_resident(
     let (slots, atlas_id, work) = gpu.with_plan(n, |plan, queue| {
         gpu.with_residue(|residue| {
             handle.with(device, |atlas| {
-                let mut slots = Vec::with_capacity(masks.len());
-                for _ in masks {
-                    match atlas.reserve(queue, n as u32) {
-                        Ok(s) => slots.push(s),
-                        Err(e) => {
-                            slots.drain(..).for_each(|s| atlas.remove(s));
-                            return Err(e);
-                        }
-                    }
-                }
+                let mut slots = reserve_slots(atlas, queue, n, masks.len())?;
                 let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("windshield:psf:resident_spectral"),
                 });
@@ -277,21 +281,7 @@ pub(crate) fn spectral_resident(
                     let e = &mut encoder;
                     let mut w = GpuWork::default();
                     for (chunk, chunk_slots) in masks.chunks(per_chunk).zip(slots.chunks(per_chunk)) {
-                        let (patches, pupils): (Vec<PatchJob>, Vec<PupilJob>) = chunk
-                            .iter()
-                            .enumerate()
-                            .map(|(slot, mask)| {
-                                let at = slot * n * n;
-                                let patch = PatchJob {
-                                    wipers: mask.wipers,
-                                    layout: &mask.layout,
-                                    film: None,
-                                    wavelength_m: HELIUM_D_M,
-                                    out_offset: at,
-                                };
-                                (patch, PupilJob { view: mask.view, source_offset: at, slot })
-                            })
-                            .unzip();
+                        let (patches, pupils) = mask_jobs(chunk, n, HELIUM_D_M);
                         w += record_masks(residue, stage, e, queue, (&patches, &pupils), n, plan)?;
                         let count = chunk.len();
                         w +=

@@ -11,7 +11,7 @@ use windshield_optics::glass::oblique::{ObliqueView, foreshorten_glare};
 use windshield_optics::multiscale::{GlareGrid, MultiScale, multiscale_psf};
 use windshield_optics::spectral::cie::xyz_to_linear_rec709;
 use windshield_optics::spectral::rescale::rescaled_xyz as rescaled_xyz_of;
-use windshield_optics::spectral::{Band, SourceSpectrum, xyz_weights};
+use windshield_optics::spectral::{Band, xyz_weights};
 use windshield_optics::straylight::Eye;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::{HELIUM_D_M, OpticsError};
@@ -160,10 +160,5 @@ fn rescaled_xyz(grid: &GlareGrid, band: &Band, base_m: f64, spectrum: SourceSpec
 
 /// Each wavelength of `band` with its X, Y, Z weights for `spectrum`'s source.
 pub(crate) fn colour_weights(band: &Band, spectrum: SourceSpectrumKind) -> Vec<(f64, [f64; 3])> {
-    let source = match spectrum {
-        SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
-        SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
-        SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
-    };
-    xyz_weights(band, &source)
+    xyz_weights(band, &spectrum.spectrum())
 }

@@ -1,15 +1,15 @@
 //! A single window's colour PSF: its spectral pattern as shares of the
 //! light the mask transmits, on the CPU or the GPU.
 //!
-//! Each sample outside the centre holds its share of the power through the
+//! Each sample outside the core holds its share of the power through the
 //! mask: the optics crate's `SpectralPsf` is in power per m² for a source
 //! of Y = 1, the far field of the mask's Σ|t|²·Δx² (its `Field::energy`), so
 //! Y·Δx_c²/energy is the share, Δx_c the common grid's pitch. The grid's
 //! sum is not used: each wavelength is resampled bilinearly onto the
 //! common grid (the shortest wavelength's) from its own, and a peak on a
-//! sample of both, the Airy core of an undersampled pupil, gains up to a
-//! quarter of its light in the sum (a clear 6 mm pupil over 380–780 nm at
-//! 256²: the grid sums to 1.18 of the transmitted light), while speckle
+//! sample of both, the Airy core of an undersampled pupil, gains light in
+//! the sum (a clear 6 mm pupil over 380–780 nm at 256²: the grid sums to
+//! 1.18 of the transmitted light), while speckle
 //! and streaks, at random phases to both grids, keep theirs on average;
 //! the longer wavelengths' outer light falls outside the window and is
 //! lost to it. A unit sum would dim all of the glare by the core's gain.
@@ -42,13 +42,7 @@ pub(crate) fn band_and_source(
     samples: u32,
     spectrum: SourceSpectrumKind,
 ) -> Result<(Band, SourceSpectrum), OpticsError> {
-    let band = Band::try_new(SPECTRAL_START_M, SPECTRAL_END_M, samples as usize)?;
-    let source = match spectrum {
-        SourceSpectrumKind::Halogen => SourceSpectrum::IlluminantA,
-        SourceSpectrumKind::Led => SourceSpectrum::WhiteLed,
-        SourceSpectrumKind::Equal => SourceSpectrum::EqualEnergy,
-    };
-    Ok((band, source))
+    Ok((Band::try_new(SPECTRAL_START_M, SPECTRAL_END_M, samples as usize)?, spectrum.spectrum()))
 }
 
 /// The colour single windows of `masks` (one windshield's: each `grid` =
