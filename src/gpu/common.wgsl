@@ -350,11 +350,12 @@ struct MsParams {
     set_mean: u32,
     // The group's band of angles, drawn samples: the inner edge (the
     // weight rises over the blend below it), the outer, and 1 where the
-    // band is the last (the weight ends at the outer edge, the reach).
+    // band is the last (the weight ends at the outer edge, the reach). 1:
+    // level 0 alone holds the reach (its weight ends at its edge).
     row_e_lo: f32,
     row_e_hi: f32,
     row_last: u32,
-    _pad0: u32,
+    level0_alone: u32,
     // Each set of rows: its direction, glass (u, v), in x and y; in z the
     // side of the source whose angles it holds along it (+1, −1; 0: both).
     dir: array<vec4<f32>, 8>,

@@ -5,9 +5,10 @@
 //! [`GpuFft2`](super::GpuFft2), the streak rows' from [`GpuLineFft`](super::GpuLineFft), and `multiscale.wgsl`
 //! does the rest (its header lists the passes).
 //!
-//! What it computes is the CPU's definition on streaked glass: level 0 and
-//! the streak rows, the mean field removed or the clean pupil's Airy tail
-//! kept, the tent undone, the levels' weights, nothing beyond the reach;
+//! What it computes is the CPU's definition: level 0 and, on streaked
+//! glass, the streak rows, the mean field removed or the clean pupil's Airy
+//! tail kept (on clear unstreaked glass, where the CPU's averaged
+//! sub-patches hold no light, level 0 and that tail alone), the tent undone, the levels' weights, nothing beyond the reach;
 //! from the pupil's footprint (`observer_distance_m` = 0) one row group
 //! over every angle beyond level 0, for the focused observer one group a
 //! band of angles, each with its own row length, its sets taken from the
@@ -16,8 +17,10 @@
 //! wavelength into X, Y, Z (the optics crate's `spectral::rescale`); then
 //! the foreshortening, the eye's own glare where asked for, and in colour
 //! linear Rec.709. What it refuses, by name, so that the caller keeps the
-//! CPU's PSF: glass whose residue names no streak direction where the reach
-//! needs more than level 0 (the CPU's averaged sub-patches), a row count
+//! CPU's PSF: unstreaked glass where the reach needs more than level 0 and
+//! residue lies under one of the CPU's averaged sub-patches (a thin band
+//! along a sweep's edges), or their blends overlap with the Airy tail
+//! drawn; a row count
 //! with a prime factor above 5, and a focused observer in more bands than
 //! [`MAX_ROW_GROUPS`].
 //!

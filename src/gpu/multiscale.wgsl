@@ -154,8 +154,8 @@ fn ms_level0_energy(@builtin(global_invocation_id) id: vec3<u32>) {
     if abs(my) > core || abs(mx) > core {
         let r = sqrt(f32(my * my + mx * mx));
         let theta = msps[pb].g0 * r;
-        // Level 0 alone (no rows): everything to its edge, the reach.
-        var w = select(1.0 - ramp(theta, msps[pb].blend_start * msps[pb].e0, msps[pb].e0), select(0.0, 1.0, theta <= msps[pb].e0), msps[pb].dirs == 0u);
+        // Level 0 alone: everything to its edge, the reach.
+        var w = select(1.0 - ramp(theta, msps[pb].blend_start * msps[pb].e0, msps[pb].e0), select(0.0, 1.0, theta <= msps[pb].e0), msps[pb].level0_alone != 0u);
         if w > 0.0 {
             let z = level0[pb * n * n + i];
             e = w * dot(z, z) * msps[pb].c0 / (stats[st() + 3u] * sinc4(msps[pb].pi_over_n0 * r));
@@ -369,7 +369,7 @@ fn ms_gather(@builtin(global_invocation_id) id: vec3<u32>) {
             sum += gather_level0(x, y);
         }
         sum = gather_all_rows(sum, x, y);
-        if msps[pb].airy_tail != 0u && msps[pb].dirs > 0u {
+        if msps[pb].airy_tail != 0u {
             let theta = sqrt(f32(o.x * o.x + o.y * o.y));
             let mean = vec2<f32>(stats[st()], stats[st() + 1u]);
             let w = ramp(theta, msps[pb].blend_start * msps[pb].e0, msps[pb].e0);

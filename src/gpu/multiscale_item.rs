@@ -156,12 +156,44 @@ fn directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Resu
     let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
     let dirs = wipers.streak_directions(center);
     if dirs.is_empty() {
-        return Err("no blade streaked the glass here: its averaged sub-patches are not on the GPU".into());
+        // Unstreaked glass: the CPU averages sub-patches beyond level 0.
+        // Where every one of them is clear its mean-removed light is
+        // exactly zero, and the PSF is level 0 with the clean pupil's Airy
+        // tail, which the passes draw with no rows.
+        return unstreaked_and_clear(wipers, center_m, ms).map(|()| Vec::new());
     }
     if dirs.len() > MAX_WIPERS {
         return Err(format!("{} streak directions, the GPU takes {MAX_WIPERS}", dirs.len()));
     }
     Ok(dirs)
+}
+
+/// Whether the glass at `center_m` is, beyond level 0, what the passes
+/// draw with no rows (see [`directions`]): every sub-patch the CPU would
+/// average is clear glass (`WiperSystem::is_clear`, exact), and, with the
+/// clean pupil's Airy tail drawn, the levels' blends do not overlap, so
+/// that their weights beyond level 0 sum to the one rise the passes weight
+/// the tail by.
+fn unstreaked_and_clear(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<(), String> {
+    let [w, h] = wipers.glass_size_m();
+    let clear = ms.sub_patch_squares(center_m).iter().all(|&(c, size)| {
+        let c = [c[0].clamp(0.0, w), c[1].clamp(0.0, h)];
+        wipers.is_clear(c, size, ms.sub_n)
+    });
+    if !clear {
+        return Err("no blade streaked the glass here, but residue lies under the sub-patches the CPU averages \
+                    beyond level 0: they are not on the GPU"
+            .into());
+    }
+    let edges = ms.level_edges_rad();
+    if ms.pupil_diffraction && edges.windows(2).any(|e| BLEND_START * e[1] < e[0]) {
+        return Err(format!(
+            "unstreaked glass with the pupil's diffraction, and levels {:.3} of each other apart: their blends \
+             overlap, which the GPU's one Airy tail does not weight",
+            edges.windows(2).map(|e| e[1] / e[0]).fold(f64::INFINITY, f64::min)
+        ));
+    }
+    Ok(())
 }
 
 /// Plans `item`, refusing by name what [`gpu_directions`] refuses and

@@ -65,7 +65,10 @@ pub(super) fn ms_params(ms: &MultiScale, edges: &[f64], view: ObliqueView) -> Ms
         n0: ms.core_n as u32,
         out_n: ms.out_n as u32,
         remove_mean: u32::from(!ms.pupil_diffraction),
-        airy_tail: u32::from(ms.pupil_diffraction),
+        // Beyond level 0 only: where it holds the reach, its own transform
+        // holds the pupil's diffraction.
+        airy_tail: u32::from(ms.pupil_diffraction && edges.len() > 1),
+        level0_alone: u32::from(edges.len() == 1),
         core_half_width: CORE_HALF_WIDTH as u32,
         g0: (lambda / ms.pupil_m / out_pitch) as f32,
         c0: (1.0 / (n0 * n0 * omega)) as f32,

@@ -455,7 +455,9 @@ pub struct MsParams {
     /// 1: the band is the last (its weight ends at the outer edge, the
     /// reach); 0: it falls over the blend below the outer edge.
     pub row_last: u32,
-    pub _pad0: u32,
+    /// 1: level 0 alone holds the reach (its weight ends at its edge);
+    /// 0: it falls over the blend below its edge, as levels beyond take over.
+    pub level0_alone: u32,
     /// Each set of rows: its direction, glass (u, v), the side of the
     /// source whose angles it holds along the direction (+1, −1; 0: both),
     /// then one unused.

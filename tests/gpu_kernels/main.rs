@@ -13,6 +13,7 @@ mod glare_bake;
 mod glare_pass;
 mod multiscale;
 mod multiscale_focused;
+mod multiscale_unstreaked;
 mod pipelines;
 mod residue;
 mod residue_batch;

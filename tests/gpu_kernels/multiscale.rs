@@ -5,7 +5,8 @@
 //! pupil's own diffraction kept, the colour base wavelength (7200-sample
 //! rows), and seen through raked glass; several PSFs recorded into one
 //! encoder and one submission, each with its own parameters; and the
-//! refusals by name. The focused observer's are in `multiscale_focused`.
+//! refusals by name. The focused observer's are in `multiscale_focused`,
+//! unstreaked glass in `multiscale_unstreaked`.
 
 use super::support::{device, read_buffer};
 use bevy_windshield_diffraction::gpu::{GpuKernels, GpuMultiScale, GpuResidue, ParamStage, Seen};
@@ -221,12 +222,7 @@ fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     let err =
         gpu.run(&queue, &mut residue, &wipers, center, &bad, &Seen::along(normal)).expect_err("not a power of two");
     assert!(err.contains("out_n"), "{err}");
-    // Beside the driver's pivot no blade has swept the glass.
-    let pivot = wipers.wipers()[0].arm.pivot_m;
-    let err = gpu
-        .run(&queue, &mut residue, &wipers, [pivot[0], 0.01], &MultiScale::DEFAULT, &Seen::along(normal))
-        .expect_err("unstreaked");
-    assert!(err.contains("streak"), "{err}");
+    // Unstreaked glass with residue under its sub-patches: `multiscale_unstreaked`.
     let none: &[(f64, [f64; 3])] = &[];
     let err = gpu
         .run(

@@ -242,7 +242,33 @@ fn gpu_focused_observer_psfs_in_colour_hold_the_cpus_glare() {
     multiscale_slots_hold_the_cpus_glare(Windshield::REFERENCE);
 }
 
+/// On clean glass (`Residue::Clean`: no blade has streaked it, and the CPU
+/// averages clear sub-patches beyond level 0) with the camera's aperture
+/// diffraction, its Airy tail out to the reach: every source's PSF on the
+/// GPU, each slot the CPU's glare.
+#[test]
+fn gpu_psfs_on_clean_glass_hold_the_cpus_glare() {
+    use bevy_windshield_diffraction::Residue;
+    slots_hold_the_cpus_glare(Windshield { residue: Residue::Clean, ..Windshield::ADAS_CAMERA }, 4);
+}
+
+/// The same from the pupil's footprint, in the balanced preset's colour.
+#[test]
+fn gpu_colour_psfs_on_clean_glass_hold_the_cpus_glare() {
+    use bevy_windshield_diffraction::Residue;
+    slots_hold_the_cpus_glare(
+        Windshield { residue: Residue::Clean, pupil_diffraction: true, ..Windshield::BALANCED },
+        4,
+    );
+}
+
 fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
+    slots_hold_the_cpus_glare(preset, 2);
+}
+
+/// [`multiscale_slots_hold_the_cpus_glare`], with at least `least_resident`
+/// of the four PSFs on the GPU.
+fn slots_hold_the_cpus_glare(preset: Windshield, least_resident: usize) {
     use bevy_windshield_diffraction::PerSourceDrawing;
     if !super::support::adapter_or_skip() {
         return;
@@ -264,7 +290,8 @@ fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
     for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
         assert!((xc - xg).abs() < 1e-6);
         if !g.is_resident() {
-            // Glass the GPU does not compute (no streak here): the CPU's PSF.
+            // Glass the GPU does not compute (residue under the sub-patches the
+            // CPU averages where no blade streaked it): the CPU's PSF.
             assert!(g.gpu_error.is_none() && !g.on_gpu, "x {xg:+.3}: {:?}", g.gpu_error);
             continue;
         }
@@ -305,7 +332,7 @@ fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
         assert!(rel <= 1e-5 && rel_peak <= 1e-5, "scale {scale} / peak {peak_sr} vs {want_scale}");
         assert!((edge - c.edge_over_peak).abs() <= 1e-5 * c.edge_over_peak.max(1e-3), "edge {edge}");
     }
-    assert!(resident >= 2, "{resident} of the four PSFs on the GPU");
+    assert!(resident >= least_resident, "{resident} of the four PSFs on the GPU");
 }
 
 /// A single window in colour (far field, 8 wavelengths) where the glare

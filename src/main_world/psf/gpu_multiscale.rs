@@ -15,8 +15,9 @@
 //! Monochrome or in colour (one far field rescaled per wavelength), with or
 //! without the eye's own glare, from the pupil's footprint or for the
 //! focused observer (the reference and driver-assistance camera presets),
-//! on streaked glass; unstreaked glass stays on the CPU
-//! ([`super::multiscale_job`]).
+//! on streaked glass and on clear glass no blade has streaked; glass the
+//! GPU refuses (residue under the CPU's averaged sub-patches, a band along
+//! a sweep's edges) stays on the CPU ([`super::multiscale_job`]).
 
 use super::gpu_support::GpuContext;
 use super::multiscale_job::{WideGlare, colour_weights, settings};

@@ -218,6 +218,20 @@ impl MultiScale {
         RowSampling { wavelength_m: self.wavelength_m, pupil_m: self.pupil_m, dx_m, m, dy_m, rows: self.line_rows }
     }
 
+    /// The squares of glass [`multiscale_psf`] averages where no blade
+    /// streaked it (levels 1…L of the module docs; none when level 0 holds
+    /// the reach): each one's centre, glass metres (a sampler moves one off
+    /// its glass onto it), and side, metres, of `sub_n`² samples each.
+    pub fn sub_patch_squares(&self, center_m: [f64; 2]) -> Vec<([f64; 2], f64)> {
+        let edges = self.level_edges_rad();
+        (1..edges.len())
+            .flat_map(|l| {
+                let (_, size, centres) = level_sub_patches(self, &edges, center_m, l);
+                centres.into_iter().map(move |(c, _)| (c, size))
+            })
+            .collect()
+    }
+
     /// Samples the PSF takes from the glass (its cost, with the FFTs).
     pub fn samples(&self) -> usize {
         self.core_n * self.core_n + (self.level_edges_rad().len() - 1) * self.sub_patches * self.sub_n * self.sub_n
@@ -403,10 +417,7 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
     let sub_levels = if directions.is_empty() { edges.len() } else { 1 };
     for l in 1..sub_levels {
         let m = ms.sub_n;
-        let dx = BAND_FRACTION * lambda / (2.0 * edges[l]);
-        let size = m as f64 * dx;
-        let theta_mid = (edges[l - 1] * BLEND_START * edges[l]).sqrt();
-        let centres = sub_patch_centres(&ms, center_m, size, theta_mid, l);
+        let (dx, size, centres) = level_sub_patches(&ms, &edges, center_m, l);
         let levels: Vec<Result<(Level, f64), OpticsError>> =
             centres.par_iter().map(|&(c, _)| sub_patch_level(glass, c, size, m, dx, lambda)).collect();
         let mut parts = Vec::with_capacity(levels.len());
@@ -461,6 +472,16 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
         ffts,
         samples,
     })
+}
+
+/// Level `l`'s sub-patches (see the module docs): their pitch and side,
+/// metres, and each one's centre (glass metres, before the sampler moves it
+/// onto its glass) with the azimuth it looks towards.
+fn level_sub_patches(ms: &MultiScale, edges: &[f64], center_m: [f64; 2], l: usize) -> (f64, f64, Vec<([f64; 2], f64)>) {
+    let dx = BAND_FRACTION * ms.wavelength_m / (2.0 * edges[l]);
+    let size = ms.sub_n as f64 * dx;
+    let theta_mid = (edges[l - 1] * BLEND_START * edges[l]).sqrt();
+    (dx, size, sub_patch_centres(ms, center_m, size, theta_mid, l))
 }
 
 /// The von Mises concentration that spreads `count` sub-patches' azimuths

@@ -58,7 +58,49 @@ impl ChatterCells {
     }
 }
 
+/// One wiper's view of a patch: where it lies about the pivot, and `A(s)`
+/// over the chatter cells it spans.
+pub(super) struct AccumulationTable {
+    pub cells: ChatterCells,
+    /// Radii the patch spans about the pivot, metres (its boundary's, with
+    /// a sample's margin).
+    pub r_range: [f64; 2],
+    /// The blade never reaches the patch: the wiper adds nothing.
+    pub misses: bool,
+    /// Unit vector from the pivot to the patch centre, for the fast angle.
+    pub toward_center: [f64; 2],
+    /// Sweep fraction of the patch centre.
+    pub center_frac: f64,
+    /// Whether the patch is small enough against its radius for the fast
+    /// angle (offset |δ| ≤ 0.05: the angle's series of `patch_kernel` errs by < δ⁷/7 ≈ 1e-10).
+    pub fast_angle: bool,
+}
+
+impl AccumulationTable {
+    /// Whether the wiper leaves every sample of the patch as it is (ρ = 0
+    /// exactly): its blade misses the patch, or `A(s)` is zero over every
+    /// cell the patch spans, with and without the stroke in progress.
+    pub(super) fn adds_nothing(&self) -> bool {
+        self.misses || self.cells.coef.iter().all(|c| *c == [0.0; 2])
+    }
+}
+
 impl WiperSystem {
+    /// Whether every sample of the `n`² patch of side `size_m` centred at
+    /// `center` (glass metres) has a transmittance of exactly 1, as
+    /// [`WiperSystem::micro_patch`] would give it: every blade misses the
+    /// patch or has left nothing where it passed (no stroke has deposited
+    /// residue yet). It takes no sample, only each blade's cells over the
+    /// patch; around a pivot, where a patch has none, and for a patch
+    /// `micro_patch` refuses, it says no.
+    pub fn is_clear(&self, center: [f64; 2], size_m: f64, n: usize) -> bool {
+        self.check_patch(center, size_m, n).is_ok()
+            && self
+                .accumulation_tables(&Self::patch_grid(center, size_m, n))
+                .iter()
+                .all(|t| t.as_ref().is_some_and(AccumulationTable::adds_nothing))
+    }
+
     /// Wiper `w`'s [`ChatterCells`] over sweep fractions `lo … hi` (clamped
     /// to the sweep), with the stroke in progress's pass.
     pub(crate) fn chatter_cells(&self, w: usize, lo: f64, hi: f64) -> ChatterCells {
@@ -152,6 +194,47 @@ mod tests {
                 assert!(worst < 1e-14, "wiper {w}: cells differ from the stroke sum by {worst:e}");
                 assert!(!moving || sides == [true; 2], "both sides of the blade read: {sides:?}");
             }
+        }
+    }
+
+    /// `is_clear` says yes only where every sample of the micro patch is
+    /// exactly 1: on new glass, off the blades' reach after a night's rain,
+    /// and at random patches across the glass, parked and mid-stroke; and
+    /// it says no where a blade has left residue.
+    #[test]
+    fn clear_patches_are_exactly_clear() {
+        use crate::rng::SplitMix64;
+        let all_one = |glass: &WiperSystem, c: [f64; 2], size: f64, n: usize| {
+            let t = glass.micro_patch(c, size, n, None, crate::HELIUM_D_M).expect("a patch");
+            t.data().iter().all(|z| z.re == 1.0 && z.im == 0.0)
+        };
+        let arms = [WiperSystem::driver_arm(), WiperSystem::passenger_tandem_arm()];
+        let new = WiperSystem::try_new(&arms, [1.4, 0.75], 7).expect("a system");
+        let center = new.default_patch_center_m();
+        assert!(new.is_clear(center, 6e-3, 64) && all_one(&new, center, 6e-3, 64), "new glass");
+        let mut glass = WiperSystem::night_after_rain(7);
+        assert!(!glass.is_clear(center, 6e-3, 64) && !all_one(&glass, center, 6e-3, 64), "the driver's sweep");
+        // The top corner above the passenger's blade, beyond both blades' reach.
+        assert!(glass.is_clear([1.38, 0.72], 6e-3, 64) && all_one(&glass, [1.38, 0.72], 6e-3, 64), "off the blades");
+        let mut rng = SplitMix64::new(3);
+        for moving in [false, true] {
+            if moving {
+                glass.set_mode(WiperMode::Low).expect("a mode");
+                glass.advance(0.4);
+                assert!(glass.current_stroke().is_some(), "mid-stroke");
+            }
+            let (mut clear, mut not) = (0, 0);
+            for _ in 0..300 {
+                let c = [1.4 * rng.next_f64(), 0.75 * rng.next_f64()];
+                let size = 1e-3 + 5e-3 * rng.next_f64();
+                if glass.is_clear(c, size, 32) {
+                    assert!(all_one(&glass, c, size, 32), "clear at {c:?} ({size} m) but not all 1");
+                    clear += 1;
+                } else {
+                    not += 1;
+                }
+            }
+            assert!(clear > 20 && not > 20, "both kinds tried: {clear} clear, {not} not");
         }
     }
 }

@@ -23,7 +23,7 @@
 
 use super::WiperSystem;
 use super::blade::TentTable;
-use super::chatter_cells::ChatterCells;
+use super::chatter_cells::AccumulationTable;
 use super::patch_kernel::{RowWiper, fast_row};
 use crate::error::{OpticsError, in_range, positive};
 use crate::grid::{Field, Grid};
@@ -73,24 +73,6 @@ impl Film {
     /// A water film up to 1 µm thick (water n = 1.333 at 589 nm: Hale &
     /// Querry, Appl. Opt. 12(3):555, 1973).
     pub const WATER: Film = Film { thickness_m: 1.0e-6, index: 1.333 };
-}
-
-/// One wiper's view of a patch: where it lies about the pivot, and `A(s)`
-/// over the chatter cells it spans.
-struct AccumulationTable {
-    cells: ChatterCells,
-    /// Radii the patch spans about the pivot, metres (its boundary's, with
-    /// a sample's margin).
-    r_range: [f64; 2],
-    /// The blade never reaches the patch: the wiper adds nothing.
-    misses: bool,
-    /// Unit vector from the pivot to the patch centre, for the fast angle.
-    toward_center: [f64; 2],
-    /// Sweep fraction of the patch centre.
-    center_frac: f64,
-    /// Whether the patch is small enough against its radius for the fast
-    /// angle (offset |δ| ≤ 0.05: the series below errs by < δ⁷/7 ≈ 1e-10).
-    fast_angle: bool,
 }
 
 /// Points of a patch's table of `A(s)` (see the module docs).
@@ -245,6 +227,13 @@ impl WiperSystem {
         Some(TableSpan { lo, step, r_range, misses, r_center, toward_center, center_frac, fast_angle })
     }
 
+    /// Each wiper's [`AccumulationTable`] over `grid`'s bounding square.
+    pub(super) fn accumulation_tables(&self, grid: &SampleGrid) -> Vec<Option<AccumulationTable>> {
+        let size_m = grid.extent_m();
+        let cells_n = (size_m / grid.pitch_along_m).ceil() as usize;
+        (0..self.wipers.len()).map(|w| self.accumulation_table(w, grid.center, size_m, cells_n)).collect()
+    }
+
     fn accumulation_table(&self, w: usize, center: [f64; 2], size_m: f64, n: usize) -> Option<AccumulationTable> {
         let span = self.table_span(w, center, size_m, n)?;
         let TableSpan { lo, step, r_range, misses, toward_center, center_frac, fast_angle, .. } = span;
@@ -318,9 +307,7 @@ impl WiperSystem {
         // when it is axis-aligned and square, as before rows existed).
         let (center, n) = (grid.center, grid.n_along);
         let size_m = grid.extent_m();
-        let tables: Vec<_> = (0..self.wipers.len())
-            .map(|w| self.accumulation_table(w, center, size_m, (size_m / pitch).ceil() as usize))
-            .collect();
+        let tables = self.accumulation_tables(grid);
         let current = self.current_stroke().map(|s| (s, s.fraction_at(self.time_s)));
         // Each blade's filtered profile tabulated over the radii the grid
         // spans (around a pivot: every radius out to the far corner).

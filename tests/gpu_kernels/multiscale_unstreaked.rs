@@ -1,0 +1,125 @@
+//! The multi-scale PSF on the GPU where no blade has streaked the glass:
+//! the CPU's `multiscale_psf` averages sub-patches beyond level 0 there, and
+//! where every one of them is clear glass their mean-removed light is zero,
+//! so the GPU draws level 0 and the clean pupil's Airy tail with no rows.
+//! Against the CPU in f64 (the glare as drawn within 1e-5 of its peak, its
+//! scalars, its view along the ray): on new glass from the pupil's
+//! footprint, straight and raked, for the focused observer and in colour,
+//! and beyond both blades' reach after a night's rain; with the mean field
+//! removed, nothing. Where residue lies under a sub-patch, it is refused by
+//! name, and the next PSF runs.
+
+use super::multiscale::{check, colour_reference, halogen_weights, worst_over_peak};
+use super::support::device;
+use bevy_windshield_diffraction::gpu::{GpuMultiScale, GpuResidue, Seen};
+use windshield_optics::glass::oblique::ObliqueView;
+use windshield_optics::multiscale::{MultiScale, multiscale_psf};
+use windshield_optics::wiper::WiperSystem;
+
+/// Tandem wipers that have never run: clear glass everywhere.
+fn new_glass() -> WiperSystem {
+    WiperSystem::try_new(&[WiperSystem::driver_arm(), WiperSystem::passenger_tandem_arm()], [1.4, 0.75], 7)
+        .expect("a wiper system")
+}
+
+fn raked() -> ObliqueView {
+    ObliqueView { incidence_rad: 62f64.to_radians(), azimuth_rad: -70f64.to_radians() }
+}
+
+/// The pupil's own diffraction kept (what a camera's aperture gives): the
+/// Airy pattern in level 0 and its ring-averaged tail beyond.
+fn airy(ms: MultiScale) -> MultiScale {
+    MultiScale { pupil_diffraction: true, ..ms }
+}
+
+#[test]
+fn gpu_multiscale_on_clear_unstreaked_glass_matches_the_cpu() {
+    let Some((kernels, queue)) = device() else { return };
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let glass = new_glass();
+    let center = glass.default_patch_center_m();
+    assert!(glass.streak_directions(center).is_empty(), "no blade has streaked new glass");
+    let ms = airy(MultiScale::DEFAULT);
+    // The CPU takes the sub-patches' path here, not the rows'.
+    let levels = ms.level_edges_rad().len() - 1;
+    assert!(levels >= 1, "the default reaches beyond level 0");
+    let cpu = multiscale_psf(&glass, center, &ms).expect("the CPU PSF");
+    assert_eq!(cpu.ffts, 1 + levels * ms.sub_patches, "the CPU averaged sub-patches");
+    check(&kernels, &queue, &mut gpu, &glass, center, &ms, ObliqueView::NORMAL, "new glass");
+    check(&kernels, &queue, &mut gpu, &glass, center, &ms, raked(), "new glass, raked");
+    let focused = airy(MultiScale { observer_distance_m: 0.7, ..MultiScale::DEFAULT });
+    check(&kernels, &queue, &mut gpu, &glass, center, &focused, ObliqueView::NORMAL, "new glass, focused 0.7 m");
+    // After a night's rain, in the top corner beyond both blades' reach.
+    let rained = WiperSystem::night_after_rain(7);
+    let corner = [1.38, 0.72];
+    assert!(rained.streak_directions(corner).is_empty(), "the corner is unstreaked");
+    check(&kernels, &queue, &mut gpu, &rained, corner, &ms, raked(), "beyond the blades");
+}
+
+/// With the mean field removed (the eye's presets: the light the residue
+/// scatters), clear glass glares not at all, on both devices.
+#[test]
+fn gpu_multiscale_on_clear_glass_without_the_pupils_diffraction_draws_nothing() {
+    let Some((kernels, queue)) = device() else { return };
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let mut residue = GpuResidue::new(&kernels);
+    let glass = new_glass();
+    let center = glass.default_patch_center_m();
+    let scale = multiscale_psf(&glass, center, &airy(MultiScale::DEFAULT)).expect("the CPU PSF");
+    let peak = scale.psf_sr.iter().cloned().fold(0.0, f64::max);
+    let ms = MultiScale::DEFAULT;
+    let cpu = multiscale_psf(&glass, center, &ms).expect("the CPU PSF");
+    assert!(cpu.psf_sr.iter().all(|v| *v == 0.0), "the CPU draws no glare on clear glass");
+    let work = gpu.run(&queue, &mut residue, &glass, center, &ms, &Seen::along(raked())).expect("runs on the GPU");
+    assert_eq!(work.readbacks, 0);
+    let got = gpu.read_blocking(&queue).expect("reads back");
+    let worst = got.glass_sr.iter().chain(&got.view_sr).map(|v| v.abs() as f64).fold(0.0, f64::max);
+    println!("clear glass, mean removed: the GPU's largest sample {:.2e} × the Airy glare's peak", worst / peak);
+    assert!(worst <= 1e-5 * peak, "the GPU draws {worst:e} sr⁻¹ on clear glass ({:e} × peak)", worst / peak);
+    assert!((got.core_fraction as f64 - cpu.core_fraction).abs() < 1e-5, "all the light in the core");
+}
+
+/// In colour (8 wavelengths of a halogen lamp from the 380 nm far field),
+/// seen along a raked ray, against the optics crate's rescale,
+/// foreshortening and matrix.
+#[test]
+fn gpu_multiscale_on_clear_glass_in_colour_matches_the_cpu() {
+    let Some((kernels, queue)) = device() else { return };
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let mut residue = GpuResidue::new(&kernels);
+    let glass = new_glass();
+    let center = glass.default_patch_center_m();
+    let weights = halogen_weights();
+    let ms = airy(MultiScale { wavelength_m: 380e-9, ..MultiScale::DEFAULT });
+    let seen = Seen { view: raked(), colour: Some(&weights), eye: None };
+    gpu.run(&queue, &mut residue, &glass, center, &ms, &seen).expect("runs on the GPU");
+    let got = gpu.read_blocking(&queue).expect("reads back");
+    let base = multiscale_psf(&glass, center, &ms).expect("the CPU PSF");
+    let want = colour_reference(&base, ms.wavelength_m, &weights, raked());
+    let (err, at, peak) = worst_over_peak(&got.rgb_view_sr, &want);
+    println!("clear glass in colour: worst {err:.2e} × peak ({peak:.3e}) at sample {}, channel {}", at / 3, at % 3);
+    assert!(err <= 1e-5, "clear glass in colour: off by {err:e} × peak at sample {} channel {}", at / 3, at % 3);
+}
+
+/// Just outside the driver's sweep (1 mm past its parked edge, where no
+/// blade streaked the centre) some sub-patches hold residue: refused by
+/// name, and the next PSF runs.
+#[test]
+fn gpu_multiscale_refuses_unstreaked_glass_with_residue_under_its_sub_patches() {
+    let Some((kernels, queue)) = device() else { return };
+    let mut gpu = GpuMultiScale::new(&kernels);
+    let mut residue = GpuResidue::new(&kernels);
+    let rained = WiperSystem::night_after_rain(7);
+    let arm = rained.wipers()[0].arm;
+    let (r, angle) = (0.4, arm.park_angle_rad - 1e-3 / 0.4);
+    let edge = [arm.pivot_m[0] + r * angle.cos(), arm.pivot_m[1] + r * angle.sin()];
+    assert!(rained.streak_directions(edge).is_empty(), "the centre is unstreaked");
+    let ms = MultiScale::DEFAULT;
+    let cpu = multiscale_psf(&rained, edge, &ms).expect("the CPU PSF");
+    assert!(cpu.psf_sr.iter().any(|v| *v > 0.0), "the CPU's sub-patches find residue");
+    let err = gpu.run(&queue, &mut residue, &rained, edge, &ms, &Seen::along(raked())).expect_err("residue beneath");
+    assert!(err.contains("sub-patches"), "{err}");
+    let center = rained.default_patch_center_m();
+    gpu.run(&queue, &mut residue, &rained, center, &ms, &Seen::along(raked())).expect("runs after the refusal");
+    assert!(gpu.read_blocking(&queue).expect("reads").glare_fraction > 0.0);
+}
