@@ -3,7 +3,8 @@
 //! each needs a new PSF each frame, rendered headless on whatever Vulkan
 //! adapter there is, with the PSF device set to the CPU and to the GPU, at
 //! the interactive and balanced presets (multi-scale PSFs), the reference
-//! and driver-assistance camera presets (the focused observer's), at the
+//! and driver-assistance camera presets (the focused observer's), the
+//! camera's on clean glass no blade has streaked, at the
 //! interactive and balanced presets with a single window, and at the field
 //! on a plane (a Fresnel single window, 1024², 64 wavelengths), each drawn
 //! by the glare pass; the interactive single window also with the older
@@ -168,6 +169,7 @@ fn main() {
         ("balanced, single window", Windshield { glare_reach_rad: 0.0, ..Windshield::BALANCED }),
         ("reference (focused observer)", Windshield::REFERENCE),
         ("driver-assistance camera (focused)", Windshield::ADAS_CAMERA),
+        ("clean glass, driver-assistance camera", Windshield { residue: Residue::Clean, ..Windshield::ADAS_CAMERA }),
         ("field on a plane", Windshield::FIELD_ON_A_PLANE),
     ];
     let only = std::env::var("ONLY").unwrap_or_default();
