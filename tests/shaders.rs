@@ -125,7 +125,7 @@ fn uniform_structs_match_their_rust_mirrors() {
             row_e_lo,
             row_e_hi,
             row_last,
-            _pad0,
+            level0_alone,
             dir
         ),
     );
