@@ -176,10 +176,25 @@ fn directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Resu
 /// the tail by.
 fn unstreaked_and_clear(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<(), String> {
     let [w, h] = wipers.glass_size_m();
-    let clear = ms.sub_patch_squares(center_m).iter().all(|&(c, size)| {
-        let c = [c[0].clamp(0.0, w), c[1].clamp(0.0, h)];
-        wipers.is_clear(c, size, ms.sub_n)
-    });
+    let squares: Vec<([f64; 2], f64)> = ms
+        .sub_patch_squares(center_m)
+        .into_iter()
+        .map(|(c, size)| ([c[0].clamp(0.0, w), c[1].clamp(0.0, h)], size))
+        .collect();
+    // One square around them all first (a blade that misses it, or left
+    // nothing in it, misses or left nothing in any part of it), then each:
+    // a PSF has 16 a band of angles, each a few arctangents to check.
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for (c, size) in &squares {
+        for k in 0..2 {
+            lo[k] = lo[k].min(c[k] - 0.5 * size);
+            hi[k] = hi[k].max(c[k] + 0.5 * size);
+        }
+    }
+    let around = ([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])], (hi[0] - lo[0]).max(hi[1] - lo[1]));
+    let clear = squares.is_empty()
+        || wipers.is_clear(around.0, around.1, ms.sub_n)
+        || squares.iter().all(|&(c, size)| wipers.is_clear(c, size, ms.sub_n));
     if !clear {
         return Err("no blade streaked the glass here, but residue lies under the sub-patches the CPU averages \
                     beyond level 0: they are not on the GPU"

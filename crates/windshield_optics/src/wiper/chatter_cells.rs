@@ -95,10 +95,18 @@ impl WiperSystem {
     /// `micro_patch` refuses, it says no.
     pub fn is_clear(&self, center: [f64; 2], size_m: f64, n: usize) -> bool {
         self.check_patch(center, size_m, n).is_ok()
-            && self
-                .accumulation_tables(&Self::patch_grid(center, size_m, n))
-                .iter()
-                .all(|t| t.as_ref().is_some_and(AccumulationTable::adds_nothing))
+            && (self.deposited_nothing()
+                || self
+                    .accumulation_tables(&Self::patch_grid(center, size_m, n))
+                    .iter()
+                    .all(|t| t.as_ref().is_some_and(AccumulationTable::adds_nothing)))
+    }
+
+    /// No stroke, done or in progress, has deposited residue: every term
+    /// of every `A(s)` is zero, so the whole glass is clear (new glass, or
+    /// blades that only ever ran dry).
+    fn deposited_nothing(&self) -> bool {
+        self.history.iter().all(|s| s.deposit == 0.0) && self.current_stroke().is_none_or(|s| s.deposit == 0.0)
     }
 
     /// Wiper `w`'s [`ChatterCells`] over sweep fractions `lo … hi` (clamped
