@@ -10,26 +10,41 @@ use bevy::image::{Image, ImageSampler};
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use bevy_windshield_diffraction::Windshield;
 use bevy_windshield_diffraction::test_utils::render_headlight_frame;
+use clap::Parser;
+
+/// One headless frame of an oncoming headlight through a streaked
+/// windshield, written as a PNG.
+#[derive(Parser)]
+struct Args {
+    /// Draw the frame without the glare.
+    #[arg(long)]
+    off: bool,
+    /// The PNG written.
+    #[arg(long, default_value = "glare.png")]
+    out: String,
+    /// The frame's size, WxH pixels, each between 16 and 8192.
+    #[arg(long, default_value = "640x360", value_parser = parse_size)]
+    size: (u32, u32),
+    /// Wavelengths the glare is summed over (`Windshield::spectral_samples`,
+    /// 1 to 64; 1: monochrome).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    spectral: u32,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{s:?} is invalid: must be WxH with each between 16 and 8192 pixels, e.g. 640x360");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let glare = !args.iter().any(|a| a == "--off");
-    let out =
-        args.iter().position(|a| a == "--out").and_then(|i| args.get(i + 1)).cloned().unwrap_or("glare.png".into());
-    let (w, h) = args
-        .iter()
-        .position(|a| a == "--size")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|s| s.split_once('x'))
-        .and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
-        .unwrap_or((640u32, 360u32));
+    let Args { off, out, size: (w, h), spectral } = Args::parse();
+    let glare = !off;
     // The defaults: a multi-scale far-field PSF, 6.4° of reach around the source.
-    let spectral = args
-        .iter()
-        .position(|a| a == "--spectral")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1u32);
     let shield = glare.then(|| Windshield { spectral_samples: spectral, ..Windshield::default() });
     let rgba = match render_headlight_frame(shield, w, h) {
         Ok(p) => p,
