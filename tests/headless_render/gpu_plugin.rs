@@ -262,6 +262,26 @@ fn gpu_colour_psfs_on_clean_glass_hold_the_cpus_glare() {
     );
 }
 
+/// On clean glass with the mean field removed (the eye's presets: the
+/// light residue scatters) there is no glare: the four sources' PSFs are
+/// still made on the GPU, and their slots hold zeros, not the NaN a zero
+/// peak would divide into, at a scale of zero.
+#[test]
+fn gpu_psfs_on_clean_glass_without_the_pupils_diffraction_hold_nothing() {
+    use bevy_windshield_diffraction::{PerSourceDrawing, Residue};
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let shield = Windshield { residue: Residue::Clean, ..Windshield::INTERACTIVE };
+    let (r, gpu) = four_psfs(super::support::four_lights_through(PsfCompute::Gpu, PerSourceDrawing::AtlasPass, shield));
+    for (x, g) in &gpu {
+        assert!(g.is_resident() && g.on_gpu, "x {x:+.3}: {:?}", g.gpu_error);
+        let (texels, scale) = r.read_resident_slot_rgb(g).unwrap();
+        assert_eq!(scale, 0.0, "x {x:+.3}: the slot's scale");
+        assert!(texels.iter().flatten().all(|v| *v == 0.0), "x {x:+.3}: a texel is not zero");
+    }
+}
+
 fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
     slots_hold_the_cpus_glare(preset, 2);
 }
