@@ -6,9 +6,10 @@
 //! CPU but the passes' parameters (48 bytes a pass, in a 256-byte uniform
 //! slot).
 //!
-//! Per PSF: one peak pass, one level-0 pass, one pass per further mip level
-//! down to 16², and one pass for the last four levels (8² to 1²) together:
-//! log₂ n − 1 dispatches (7 at 256²) for n ≥ 16, a pass a level below 16².
+//! Per PSF: one peak pass, one level-0 pass, one pass for each four mip
+//! levels above the 16² one and one for each level left over, and one pass
+//! for the last four levels (8² to 1²) together: 4 dispatches at 256², 5 at
+//! 512², 6 at 64², a pass a level below 16².
 
 use super::glare_atlas::{AtlasSlot, GlareAtlas};
 use super::kernels::{GpuKernels, Kernel};
@@ -46,19 +47,51 @@ pub struct BakeJob<'a> {
 /// the 16² level; as many storage textures as every adapter binds at once.
 const TAIL_LEVELS: u32 = 4;
 
-/// How a side-`n` PSF's mip levels after level 0 are dispatched: the
-/// levels made one pass each (1 up to the returned count), and whether the
-/// tail pass makes the last [`TAIL_LEVELS`].
-fn mip_passes(n: u32) -> (u32, bool) {
-    let levels = n.trailing_zeros() + 1;
-    if n >= 1 << TAIL_LEVELS { (levels - 1 - TAIL_LEVELS, true) } else { (levels - 1, false) }
+/// Levels one `glare_mip4` pass makes: as many storage textures as every
+/// adapter binds at once.
+const FOUR_LEVELS: u32 = 4;
+
+/// How a side-`n` PSF's mip levels after level 0 are dispatched, in this
+/// order: `fours` passes of four levels (levels 1 to 4·fours), `singles`
+/// passes of one, and with `tail` the last [`TAIL_LEVELS`] in one pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct MipPlan {
+    fours: u32,
+    singles: u32,
+    tail: bool,
+}
+
+impl MipPlan {
+    fn of(n: u32) -> Self {
+        let levels = n.trailing_zeros();
+        if n < 1 << TAIL_LEVELS {
+            return MipPlan { fours: 0, singles: levels, tail: false };
+        }
+        let above_tail = levels - TAIL_LEVELS;
+        MipPlan { fours: above_tail / FOUR_LEVELS, singles: above_tail % FOUR_LEVELS, tail: true }
+    }
+
+    /// The mip passes (all but the peak and level 0).
+    fn passes(&self) -> u32 {
+        self.fours + self.singles + u32::from(self.tail)
+    }
+
+    /// The last level the four-level passes make (0: none).
+    fn after_fours(&self) -> u32 {
+        FOUR_LEVELS * self.fours
+    }
 }
 
 /// The uniform slots a group of side-`n` PSFs uses: level 0's (the peak
-/// pass shares it), one a mip pass, one for the tail.
+/// pass shares it), then one a mip pass.
 fn param_slots(n: u32) -> u64 {
-    let (mips, tail) = mip_passes(n);
-    1 + mips as u64 + u64::from(tail)
+    1 + MipPlan::of(n).passes() as u64
+}
+
+/// Level `level`'s first texel in a side-`n` PSF's scratch (one value a
+/// texel): level 0's at 0, then every level after the one above it.
+fn level_offset(n: u32, level: u32) -> u32 {
+    (0..level).map(|k| (n >> k) * (n >> k)).sum()
 }
 
 /// Values one PSF's scratch holds: its whole mip chain in f32.
@@ -88,8 +121,8 @@ struct GroupKey {
     page: Option<(wgpu::Texture, wgpu::Buffer)>,
 }
 
-/// The most bind groups kept. A group of 256² PSFs bakes with seven and
-/// of 1024² with nine, each at its own uniform slots; a frame has a few
+/// The most bind groups kept. A group of 256² PSFs bakes with four and
+/// of 1024² with six, each at its own uniform slots; a frame has a few
 /// groups. The cache starts over before a bake that would pass the limit,
 /// so that groups of replaced pages do not keep them alive for long.
 const MAX_GROUPS: usize = 1024;
@@ -177,7 +210,8 @@ impl GlareBaker {
     /// parameters through `stage` (submit with [`ParamStage::submit`] to
     /// run them). Jobs of one side, channel count, intensity buffer and
     /// atlas page that follow one another are baked by the same passes (a
-    /// frame's PSFs: `log₂ n − 1` dispatches for all of them). Refuses,
+    /// frame's PSFs: 4 dispatches for all of them at 256², see the module
+    /// docs). Refuses,
     /// before recording anything, a job whose side is not its slot's
     /// page's, whose samples overrun its buffer, or whose scale factor is
     /// not finite and ≥ 0.
@@ -230,7 +264,7 @@ impl GlareBaker {
         let (Some((_, scales, _)), Some(texture)) = (atlas.page(job.slot.page), atlas.texture(job.slot.page)) else {
             return 0;
         };
-        let (mips, tail) = mip_passes(job.n);
+        let plan = MipPlan::of(job.n);
         let z = g.count as u32;
         let device = self.kernels.device();
         let (params, jobs, peaks, scratch) = (&self.params, &self.jobs, &self.peaks, &self.scratch);
@@ -301,10 +335,26 @@ impl GlareBaker {
         pass.set_pipeline(kernels.compute(Kernel::GlareLevel0));
         pass.set_bind_group(0, &level0, &[]);
         pass.dispatch_workgroups(job.n.div_ceil(16), job.n.div_ceil(16), z);
+        for f in 0..plan.fours {
+            let first = FOUR_LEVELS * f + 1;
+            let slot = g.slot + 1 + f as u64;
+            let four = cached(Kernel::GlareMip4, slot, first, true, &|| {
+                let outs: Vec<wgpu::TextureView> = (first..first + FOUR_LEVELS).map(view).collect();
+                let mut own = vec![entry(19, scratch.as_entire_binding())];
+                own.extend(
+                    outs.iter().zip(20..).map(|(out, binding)| entry(binding, wgpu::BindingResource::TextureView(out))),
+                );
+                bind(Kernel::GlareMip4, slot, &own)
+            });
+            let read = job.n >> (first - 1);
+            pass.set_pipeline(kernels.compute(Kernel::GlareMip4));
+            pass.set_bind_group(0, &four, &[]);
+            pass.dispatch_workgroups(read / 16, read / 16, z);
+        }
         pass.set_pipeline(kernels.compute(Kernel::GlareMip));
-        for level in 1..=mips {
+        for level in plan.after_fours() + 1..=plan.after_fours() + plan.singles {
             let side = job.n >> level;
-            let slot = g.slot + level as u64;
+            let slot = g.slot + (level - plan.after_fours() + plan.fours) as u64;
             let mip = cached(Kernel::GlareMip, slot, level, true, &|| {
                 let out = view(level);
                 bind(
@@ -316,8 +366,9 @@ impl GlareBaker {
             pass.set_bind_group(0, &mip, &[]);
             pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), z);
         }
-        if tail {
-            let slot = g.slot + 1 + mips as u64;
+        if plan.tail {
+            let mips = plan.after_fours() + plan.singles;
+            let slot = g.slot + (1 + plan.fours + plan.singles) as u64;
             let tail_group = cached(Kernel::GlareMipTail, slot, 1 + mips, true, &|| {
                 let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
                 let mut own = vec![entry(13, scratch.as_entire_binding())];
@@ -330,7 +381,7 @@ impl GlareBaker {
             pass.set_bind_group(0, &tail_group, &[]);
             pass.dispatch_workgroups(1, 1, z);
         }
-        2 + mips + u32::from(tail)
+        2 + plan.passes()
     }
 }
 
@@ -396,7 +447,7 @@ fn pass_params(jobs: &[BakeJob], groups: &[Group]) -> (Vec<u8>, Vec<GlareBake>) 
     let mut params = vec![0u8; (slots * SLOT_BYTES) as usize];
     for g in groups {
         let j = &jobs[g.first];
-        let (mips, tail) = mip_passes(j.n);
+        let plan = MipPlan::of(j.n);
         let base = BakePass {
             n: j.n,
             first_job: g.first as u32,
@@ -408,19 +459,25 @@ fn pass_params(jobs: &[BakeJob], groups: &[Group]) -> (Vec<u8>, Vec<GlareBake>) 
             params[at..at + size_of::<BakePass>()].copy_from_slice(bytemuck::bytes_of(&p));
         };
         write(0, base);
-        // Each level's first texel in a PSF's scratch: level 0's at 0, then
-        // every level after the one above it.
-        let mut dst = 0u32;
-        for level in 1..=mips {
-            let side = j.n >> level;
-            let src = dst;
-            dst += (side * 2) * (side * 2);
-            write(level as u64, BakePass { n: side, src, dst, ..base });
+        // A four-level pass reads the level above its first (its side n)
+        // and keeps its fourth; a one-level pass reads the level above and
+        // writes its own (its side n).
+        let at = |level| level_offset(j.n, level);
+        for f in 0..plan.fours {
+            let above = FOUR_LEVELS * f;
+            let (src, dst) = (at(above), at(above + FOUR_LEVELS));
+            write(1 + f as u64, BakePass { n: j.n >> above, src, dst, ..base });
         }
-        if tail {
-            // The 16² level: the last one made by a pass of its own, or
-            // level 0 itself at 16².
-            write(1 + mips as u64, BakePass { n: 1 << (TAIL_LEVELS - 1), src: dst, dst: 0, ..base });
+        let mut slot = 1 + plan.fours as u64;
+        for level in plan.after_fours() + 1..=plan.after_fours() + plan.singles {
+            write(slot, BakePass { n: j.n >> level, src: at(level - 1), dst: at(level), ..base });
+            slot += 1;
+        }
+        if plan.tail {
+            // The 16² level: the last one made by a pass before, or level 0
+            // itself at 16².
+            let sixteen = plan.after_fours() + plan.singles;
+            write(slot, BakePass { n: 1 << (TAIL_LEVELS - 1), src: at(sixteen), dst: 0, ..base });
         }
     }
     let records = jobs

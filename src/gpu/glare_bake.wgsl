@@ -9,8 +9,12 @@
 //      window, the radial cos² taper over the outer 40 % of the inscribed
 //      circle, over the peak, as level 0 (f32 in a scratch buffer and f16
 //      in the atlas layer); the slot's scale = peak × scale_per_peak.
-//   3. glare_mip (once per level down to 16²): the 2×2 mean of the level
-//      above in f32, summed in the CPU's order, stored as f16.
+//   3. glare_mip4 (while four or more levels lie above the 16² one): four
+//      levels at once, each workgroup a 16² tile of the level above in its
+//      own memory, the fourth level kept in f32 for the passes after; then
+//      glare_mip (once per level left down to 16²): the 2×2 mean of the
+//      level above in f32, summed in the CPU's order, stored as f16. Every
+//      mean is the same sum in the same order in either pass.
 //   A colour PSF (channels = 3) holds linear RGB per sample, one value
 //   after another; its peak is the largest of any channel (the CPU's too).
 //   4. glare_mip_tail: the last four levels (8², 4², 2², 1²) from the 16²
@@ -238,5 +242,67 @@ fn glare_mip_tail(@builtin(local_invocation_id) id: vec3<u32>, @builtin(workgrou
     if id.x == 0u && id.y == 0u {
         let t1 = 0.25 * (tail_levels[80u] + tail_levels[81u] + tail_levels[82u] + tail_levels[83u]);
         textureStore(tail_out1, id.xy, layer, tail_texel(t1));
+    }
+}
+
+@group(0) @binding(19) var<storage, read_write> four_scratch: array<f32>;
+@group(0) @binding(20) var four_out1: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(21) var four_out2: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(22) var four_out3: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(23) var four_out4: texture_storage_2d_array<rgba16float, write>;
+
+// A workgroup's 8², 4² and 2² blocks one after another.
+var<workgroup> four_levels: array<vec3<f32>, 84>;
+
+fn four_read(i: u32) -> vec3<f32> {
+    let b = scratch_base;
+    if bake_jobs[job].channels == 3u {
+        return vec3<f32>(four_scratch[b + 3u * i], four_scratch[b + 3u * i + 1u], four_scratch[b + 3u * i + 2u]);
+    }
+    return vec3<f32>(four_scratch[b + i]);
+}
+
+// Four levels below the one of side p.n (a multiple of 16) at p.src in
+// scratch: each workgroup makes its tile's 8², 4², 2² and 1² texels, and
+// the last level goes to scratch at p.dst.
+@compute @workgroup_size(8, 8)
+fn glare_mip4(@builtin(local_invocation_id) id: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    begin(wid.z);
+    let p = bake_pass;
+    let layer = bake_jobs[job].layer;
+    let above = p.n;
+    let x = wid.x * 8u + id.x;
+    let y = wid.y * 8u + id.y;
+    let at = p.src + 2u * y * above + 2u * x;
+    let t1 = 0.25 * (four_read(at) + four_read(at + 1u) + four_read(at + above) + four_read(at + above + 1u));
+    four_levels[id.y * 8u + id.x] = t1;
+    textureStore(four_out1, vec2<u32>(x, y), layer, vec4<f32>(t1, 1.0));
+    workgroupBarrier();
+    if id.x < 4u && id.y < 4u {
+        let a = 2u * id.y * 8u + 2u * id.x;
+        let t2 = 0.25 * (four_levels[a] + four_levels[a + 1u] + four_levels[a + 8u] + four_levels[a + 9u]);
+        four_levels[64u + id.y * 4u + id.x] = t2;
+        textureStore(four_out2, wid.xy * 4u + id.xy, layer, vec4<f32>(t2, 1.0));
+    }
+    workgroupBarrier();
+    if id.x < 2u && id.y < 2u {
+        let a = 64u + 2u * id.y * 4u + 2u * id.x;
+        let t3 = 0.25 * (four_levels[a] + four_levels[a + 1u] + four_levels[a + 4u] + four_levels[a + 5u]);
+        four_levels[80u + id.y * 2u + id.x] = t3;
+        textureStore(four_out3, wid.xy * 2u + id.xy, layer, vec4<f32>(t3, 1.0));
+    }
+    workgroupBarrier();
+    if id.x == 0u && id.y == 0u {
+        let t4 = 0.25 * (four_levels[80u] + four_levels[81u] + four_levels[82u] + four_levels[83u]);
+        textureStore(four_out4, wid.xy, layer, vec4<f32>(t4, 1.0));
+        let o = p.dst + wid.y * (above / 16u) + wid.x;
+        let b = scratch_base;
+        if bake_jobs[job].channels == 3u {
+            four_scratch[b + 3u * o] = t4.x;
+            four_scratch[b + 3u * o + 1u] = t4.y;
+            four_scratch[b + 3u * o + 2u] = t4.z;
+        } else {
+            four_scratch[b + o] = t4.x;
+        }
     }
 }

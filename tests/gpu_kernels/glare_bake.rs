@@ -148,18 +148,19 @@ fn bake(
     stage.submit(queue, [encoder.finish()]);
     // Neighbours of one side and channel count (in one buffer and page)
     // are baked by the same passes. Per group (every side here ≥ 16): the
-    // peak pass and level 0 (one set of parameters), a pass per mip level
-    // down to 16², one for the last four; and 32 bytes a PSF.
+    // peak pass and level 0 (one set of parameters), of the m levels above
+    // the 16² one a pass each four and a pass each level left over, one for
+    // the last four; and 32 bytes a PSF.
     let mut sides: Vec<u32> = Vec::new();
     for (i, p) in psfs.iter().enumerate() {
         if i == 0 || (p.1, p.5) != (psfs[i - 1].1, psfs[i - 1].5) {
             sides.push(p.1 as u32);
         }
     }
-    let per_level: u32 = sides.iter().map(|n| n.trailing_zeros() - 4).sum();
+    let per_level: u32 = sides.iter().map(|n| n.trailing_zeros() - 4).map(|m| m / 4 + m % 4).sum();
     let groups = sides.len() as u32;
     assert_eq!(work.readbacks, 0);
-    assert_eq!(work.dispatches, 2 * groups + per_level + groups, "peak, level 0, levels to 16², the tail");
+    assert_eq!(work.dispatches, 2 * groups + per_level + groups, "peak, level 0, the levels to 16², the tail");
     assert_eq!(
         work.upload_bytes,
         256 * (groups + per_level + groups) as u64 + 32 * psfs.len() as u64,
@@ -186,6 +187,8 @@ fn baked_slots_match_the_drawn_glare_definition() {
         (intensity(64, 12), 64, 1, true, 0.25, 1),
         (intensity(256, 2), 256, 2, true, 1e-6, 1),
         (intensity(128, 3), 128, 0, false, 3.0, 1),
+        // Four levels in one pass, then one alone, then the tail's four.
+        (intensity(512, 8), 512, 0, false, 1.5, 1),
         // The tail's four levels straight from level 0.
         (intensity(16, 4), 16, 2, true, 1.0, 1),
         (rgb(256), 256, 0, false, 2.0, 3),

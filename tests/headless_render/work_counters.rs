@@ -103,10 +103,10 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     // passes and their pupil pass, each once for all four; then chirp, the FFT's two passes (256² runs in
     // workgroup memory), |·|²; then the bake's passes once for the four
     // (one side, one buffer, one page): the peak pass, level 0, one pass
-    // per mip level down to 16² (4 at 256²) and one for the last four.
+    // for the four mip levels down to 16² and one for the last four.
     let _ = timed;
     assert_eq!(gpu.gpu_readbacks, 0, "the GPU path reads nothing back");
-    assert_eq!(gpu.gpu_dispatches, 3 + 4 + (2 + 4 + 1));
+    assert_eq!(gpu.gpu_dispatches, 3 + 4 + (2 + 1 + 1));
     // The wiper state once, each mask's parameters (608 + 48 bytes), the
     // chirp table, the uniform, 256 bytes a bake pass's parameters (the
     // peak pass shares level 0's) and 32 bytes a baked PSF's record: no
@@ -117,7 +117,7 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     // depends on when the render world (its own thread) runs, so the
     // difference may hold whole writes more or fewer, and nothing else.
     let params = 4 * (608 + 48);
-    let bake = (1 + 4 + 1) * 256 + 4 * 32;
+    let bake = (1 + 1 + 1) * 256 + 4 * 32;
     let textures = 4 * (bevy_windshield_diffraction::gpu::glare_atlas::mip_chain_bytes(256) as usize + 4);
     assert_eq!((cpu.gpu_readbacks, cpu.gpu_dispatches), (0, 0), "the CPU path asks nothing of the GPU but textures");
     assert!(cpu.gpu_upload_bytes >= textures, "the CPU path's glare textures are uploaded");
