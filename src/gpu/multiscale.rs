@@ -19,8 +19,7 @@
 //! linear Rec.709. What it refuses, by name, so that the caller keeps the
 //! CPU's PSF: unstreaked glass where the reach needs more than level 0 and
 //! residue lies under one of the CPU's averaged sub-patches (a thin band
-//! along a sweep's edges), or their blends overlap with the Airy tail
-//! drawn; a row count
+//! along a sweep's edges); a row count
 //! with a prime factor above 5, and a focused observer in more bands than
 //! [`MAX_ROW_GROUPS`].
 //!

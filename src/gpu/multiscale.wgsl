@@ -243,15 +243,16 @@ fn ms_rows_energy(@builtin(global_invocation_id) id: vec3<u32>) {
         let u = tr * a + tt * b;
         let v = tr * b - tt * a;
         let theta = sqrt(u * u + v * v);
-        // The level's weight (the CPU's level_weight): rising over the
-        // blend below the band's inner edge, ending at the reach or falling
-        // over the blend below the outer edge; a set off the footprint
-        // holds the angles on its own side only.
+        // The level's weight (the CPU's level_weight): the blend below the
+        // band's inner edge, up to the reach or less the blend below the
+        // outer edge (the next band's rise); a set off the footprint holds
+        // the angles on its own side only.
         let lo = msps[pb].row_e_lo;
         let hi = msps[pb].row_e_hi;
-        let fall = select(1.0 - ramp(theta, msps[pb].blend_start * hi, hi), select(0.0, 1.0, theta <= hi), msps[pb].row_last != 0u);
+        let rise = ramp(theta, msps[pb].blend_start * lo, lo);
+        let band = select(rise - ramp(theta, msps[pb].blend_start * hi, hi), rise * select(0.0, 1.0, theta <= hi), msps[pb].row_last != 0u);
         let side = msps[pb].dir[d].z;
-        let w = select(ramp(theta, msps[pb].blend_start * lo, lo) * fall, 0.0, side != 0.0 && side * sj <= 0.0);
+        let w = select(band, 0.0, side != 0.0 && side * sj <= 0.0);
         if w > 0.0 {
             let z = rows_spectrum[idx];
             e = w * dot(z, z) * msps[pb].c_rows / sinc4(msps[pb].pi_over_m * sj);

@@ -170,10 +170,9 @@ fn directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Resu
 
 /// Whether the glass at `center_m` is, beyond level 0, what the passes
 /// draw with no rows (see [`directions`]): every sub-patch the CPU would
-/// average is clear glass (`WiperSystem::is_clear`, exact), and, with the
-/// clean pupil's Airy tail drawn, the levels' blends do not overlap, so
-/// that their weights beyond level 0 sum to the one rise the passes weight
-/// the tail by.
+/// average is clear glass (`WiperSystem::is_clear`, exact). The levels'
+/// weights beyond level 0 sum to the one rise the passes weight the Airy
+/// tail by.
 fn unstreaked_and_clear(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<(), String> {
     let [w, h] = wipers.glass_size_m();
     let squares: Vec<([f64; 2], f64)> = ms
@@ -199,14 +198,6 @@ fn unstreaked_and_clear(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScal
         return Err("no blade streaked the glass here, but residue lies under the sub-patches the CPU averages \
                     beyond level 0: they are not on the GPU"
             .into());
-    }
-    let edges = ms.level_edges_rad();
-    if ms.pupil_diffraction && edges.windows(2).any(|e| BLEND_START * e[1] < e[0]) {
-        return Err(format!(
-            "unstreaked glass with the pupil's diffraction, and levels {:.3} of each other apart: their blends \
-             overlap, which the GPU's one Airy tail does not weight",
-            edges.windows(2).map(|e| e[1] / e[0]).fold(f64::INFINITY, f64::min)
-        ));
     }
     Ok(())
 }

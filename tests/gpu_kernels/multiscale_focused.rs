@@ -36,6 +36,12 @@ fn gpu_focused_observer_matches_the_cpu() {
     assert!(differ > 1e-3, "the focused observer's glare is the footprint's ({differ:e} × peak apart)");
     check(&kernels, &queue, &mut gpu, &wipers, center, &eye, ObliqueView::NORMAL, "focused, 0.7 m");
     check(&kernels, &queue, &mut gpu, &wipers, center, &eye, raked(), "focused, 0.7 m, raked");
+    // Bands narrower than their blends (levels 1.4 apart, less than 1/0.7):
+    // each band's weight is its rise less the next one's, as on the CPU.
+    let narrow = MultiScale { level_ratio: 1.5, reach_rad: 5.38 * eye.level_edges_rad()[0], ..eye };
+    let edges = narrow.level_edges_rad();
+    assert!(edges.len() > 3 && edges.windows(2).all(|e| e[1] / e[0] < 1.0 / 0.7), "{edges:?}");
+    check(&kernels, &queue, &mut gpu, &wipers, center, &narrow, ObliqueView::NORMAL, "focused, bands overlapping");
     // A bright source's widened reach: more bands, the outer ones' rows
     // far from the footprint, rows of over 20 000 samples.
     let wide = MultiScale { reach_rad: 20f64.to_radians(), out_n: 512, core_n: 256, ..eye };

@@ -49,6 +49,13 @@ fn gpu_multiscale_on_clear_unstreaked_glass_matches_the_cpu() {
     check(&kernels, &queue, &mut gpu, &glass, center, &ms, raked(), "new glass, raked");
     let focused = airy(MultiScale { observer_distance_m: 0.7, ..MultiScale::DEFAULT });
     check(&kernels, &queue, &mut gpu, &glass, center, &focused, ObliqueView::NORMAL, "new glass, focused 0.7 m");
+    // Levels narrower than their blends (1.4 apart, less than 1/0.7): the
+    // CPU's weights beyond level 0 still sum to the one rise the tail takes.
+    let narrow =
+        airy(MultiScale { level_ratio: 1.5, reach_rad: 5.38 * ms.level_edges_rad()[0], ..MultiScale::DEFAULT });
+    let edges = narrow.level_edges_rad();
+    assert!(edges.len() > 3 && edges.windows(2).all(|e| e[1] / e[0] < 1.0 / 0.7), "{edges:?}");
+    check(&kernels, &queue, &mut gpu, &glass, center, &narrow, raked(), "new glass, levels overlapping");
     // After a night's rain, in the top corner beyond both blades' reach.
     let rained = WiperSystem::night_after_rain(7);
     let corner = [1.38, 0.72];

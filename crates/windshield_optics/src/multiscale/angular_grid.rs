@@ -17,16 +17,21 @@ fn ramp(theta: f64, a: f64, b: f64) -> f64 {
     }
 }
 
-/// The weight of level `l` at |θ| = `theta` (the weights of all levels sum
-/// to one inside the reach).
+/// The weight of level `l` at |θ| = `theta`: the blend below its inner
+/// edge less the blend below its outer one (the next level's rise), and
+/// the last level's up to the reach. The weights of all levels telescope to
+/// one at every angle inside the reach, also where a level's band is
+/// narrower than its blends (edges less than 1/[`BLEND_START`] apart, which
+/// `MultiScale::level_edges_rad` gives for some reaches): the product
+/// rise × (1 − fall) it equals where the blends do not overlap summed to
+/// more than one there.
 pub(super) fn level_weight(edges: &[f64], l: usize, theta: f64) -> f64 {
     let rise = if l == 0 { 1.0 } else { ramp(theta, BLEND_START * edges[l - 1], edges[l - 1]) };
-    let fall = if l + 1 == edges.len() {
-        f64::from(theta <= edges[l])
+    if l + 1 == edges.len() {
+        rise * f64::from(theta <= edges[l])
     } else {
-        1.0 - ramp(theta, BLEND_START * edges[l], edges[l])
-    };
-    rise * fall
+        rise - ramp(theta, BLEND_START * edges[l], edges[l])
+    }
 }
 
 /// Signed DFT frequency index of natural-order index `k`.
@@ -83,6 +88,24 @@ pub(super) fn splat(out: &mut [f64], n: usize, (fy, fx): (f64, f64), value: f64)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The levels' weights are each in [0, 1] and sum to one at every angle
+    /// inside the reach, for edges far apart, a level narrower than its
+    /// blends (ratios 1.2 and 1.3 < 1/0.7), and level 0 alone.
+    #[test]
+    fn level_weights_sum_to_one_inside_the_reach() {
+        for edges in [vec![1.0, 2.0, 4.0, 8.0], vec![1.0, 1.2, 1.44, 1.728], vec![1.0, 1.3, 5.0], vec![3.0]] {
+            let reach = *edges.last().unwrap();
+            for k in 1..=20_000 {
+                let theta = reach * k as f64 / 20_000.0;
+                let w: Vec<f64> = (0..edges.len()).map(|l| level_weight(&edges, l, theta)).collect();
+                assert!(w.iter().all(|w| (0.0..=1.0).contains(w)), "edges {edges:?}, θ {theta}: {w:?}");
+                let sum: f64 = w.iter().sum();
+                assert!((sum - 1.0).abs() < 1e-12, "edges {edges:?}, θ {theta}: the weights sum to {sum}");
+            }
+            assert_eq!((0..edges.len()).map(|l| level_weight(&edges, l, 1.01 * reach)).sum::<f64>(), 0.0);
+        }
+    }
 
     /// The bisection clears exactly the samples the per-sample test would:
     /// odd and even sides, reaches on a sample's own angle (the boundary),

@@ -198,7 +198,9 @@ impl MultiScale {
         }
         let levels = ((self.reach_rad / u0).ln() / self.level_ratio.ln()).ceil().max(1.0) as usize;
         let ratio = (self.reach_rad / u0).powf(1.0 / levels as f64);
-        (0..=levels).map(|l| u0 * ratio.powi(l as i32)).collect()
+        // The last edge is the reach itself, not u0·ratio^L rounded: the
+        // last level's weight ends there, as the grid's clearing does.
+        (0..=levels).map(|l| if l == levels { self.reach_rad } else { u0 * ratio.powi(l as i32) }).collect()
     }
 
     /// How the streak rows of a level whose outer angle is `outer_rad` are
