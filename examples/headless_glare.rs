@@ -9,7 +9,7 @@ use bevy::asset::RenderAssetUsages;
 use bevy::image::{Image, ImageSampler};
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use bevy_windshield_diffraction::Windshield;
-use bevy_windshield_diffraction::test_utils::render_headlight_frame;
+use bevy_windshield_diffraction::test_utils::{parse_frame_size, render_headlight_frame};
 use clap::Parser;
 
 /// One headless frame of an oncoming headlight through a streaked
@@ -23,22 +23,12 @@ struct Args {
     #[arg(long, default_value = "glare.png")]
     out: String,
     /// The frame's size, WxH pixels, each between 16 and 8192.
-    #[arg(long, default_value = "640x360", value_parser = parse_size)]
+    #[arg(long, default_value = "640x360", value_parser = parse_frame_size)]
     size: (u32, u32),
     /// Wavelengths the glare is summed over (`Windshield::spectral_samples`,
     /// 1 to 64; 1: monochrome).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
     spectral: u32,
-}
-
-fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("{s:?} is invalid: must be WxH with each between 16 and 8192 pixels, e.g. 640x360");
-    let (w, h) = s.split_once('x').ok_or_else(bad)?;
-    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
-    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
-        return Err(bad());
-    }
-    Ok((w, h))
 }
 
 fn main() {

@@ -164,12 +164,7 @@ impl WiperArg {
 }
 
 pub fn parse_size(s: &str) -> Result<UVec2, String> {
-    let bad = || format!("--size {s:?} is invalid: must be WxH with each between 16 and 8192 pixels, e.g. 1280x720");
-    let (w, h) = s.split_once('x').ok_or_else(bad)?;
-    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
-    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
-        return Err(bad());
-    }
+    let (w, h) = bevy_windshield_diffraction::test_utils::parse_frame_size(s).map_err(|e| format!("--size {e}"))?;
     Ok(UVec2::new(w, h))
 }
 

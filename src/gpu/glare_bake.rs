@@ -9,7 +9,7 @@
 //! Per PSF: one peak pass, one level-0 pass, one pass for each four mip
 //! levels above the 16² one and one for each level left over, and one pass
 //! for the last four levels (8² to 1²) together: 4 dispatches at 256², 5 at
-//! 512², 6 at 64², a pass a level below 16².
+//! 512² and at 64², a pass a level below a side of 16.
 
 use super::glare_atlas::{AtlasSlot, GlareAtlas};
 use super::kernels::{GpuKernels, Kernel};
@@ -43,49 +43,38 @@ pub struct BakeJob<'a> {
     pub slot: AtlasSlot,
 }
 
-/// The last mip levels one dispatch makes together (8², 4², 2², 1²), from
-/// the 16² level; as many storage textures as every adapter binds at once.
-const TAIL_LEVELS: u32 = 4;
-
-/// Levels one `glare_mip4` pass makes: as many storage textures as every
-/// adapter binds at once.
+/// Levels one `glare_mip4` pass makes, from a level of side 16 or more:
+/// as many storage textures as every adapter binds at once.
 const FOUR_LEVELS: u32 = 4;
 
-/// How a side-`n` PSF's mip levels after level 0 are dispatched, in this
-/// order: `fours` passes of four levels (levels 1 to 4·fours), `singles`
-/// passes of one, and with `tail` the last [`TAIL_LEVELS`] in one pass.
+/// One mip pass: the first level it makes and how many (1 or
+/// [`FOUR_LEVELS`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct MipPlan {
-    fours: u32,
-    singles: u32,
-    tail: bool,
+struct MipPass {
+    first: u32,
+    levels: u32,
 }
 
-impl MipPlan {
-    fn of(n: u32) -> Self {
-        let levels = n.trailing_zeros();
-        if n < 1 << TAIL_LEVELS {
-            return MipPlan { fours: 0, singles: levels, tail: false };
-        }
-        let above_tail = levels - TAIL_LEVELS;
-        MipPlan { fours: above_tail / FOUR_LEVELS, singles: above_tail % FOUR_LEVELS, tail: true }
-    }
-
-    /// The mip passes (all but the peak and level 0).
-    fn passes(&self) -> u32 {
-        self.fours + self.singles + u32::from(self.tail)
-    }
-
-    /// The last level the four-level passes make (0: none).
-    fn after_fours(&self) -> u32 {
-        FOUR_LEVELS * self.fours
-    }
+/// A side-`n` PSF's mip passes after level 0, in order: four levels a pass
+/// while four or more lie above the 16² level, one a pass for those left
+/// above it, then the last four (8² to 1²) from the 16² level in one; one a
+/// level below a side of 16.
+fn mip_passes(n: u32) -> impl Iterator<Item = MipPass> {
+    let levels = n.trailing_zeros();
+    let tail = n >= 1 << FOUR_LEVELS;
+    let above = if tail { levels - FOUR_LEVELS } else { levels };
+    let fours = if tail { above / FOUR_LEVELS } else { 0 };
+    let four = |first| MipPass { first, levels: FOUR_LEVELS };
+    (0..fours)
+        .map(move |f| four(FOUR_LEVELS * f + 1))
+        .chain((FOUR_LEVELS * fours + 1..=above).map(|first| MipPass { first, levels: 1 }))
+        .chain(tail.then(|| four(above + 1)))
 }
 
 /// The uniform slots a group of side-`n` PSFs uses: level 0's (the peak
 /// pass shares it), then one a mip pass.
 fn param_slots(n: u32) -> u64 {
-    1 + MipPlan::of(n).passes() as u64
+    1 + mip_passes(n).count() as u64
 }
 
 /// Level `level`'s first texel in a side-`n` PSF's scratch (one value a
@@ -264,7 +253,6 @@ impl GlareBaker {
         let (Some((_, scales, _)), Some(texture)) = (atlas.page(job.slot.page), atlas.texture(job.slot.page)) else {
             return 0;
         };
-        let plan = MipPlan::of(job.n);
         let z = g.count as u32;
         let device = self.kernels.device();
         let (params, jobs, peaks, scratch) = (&self.params, &self.jobs, &self.peaks, &self.scratch);
@@ -335,53 +323,41 @@ impl GlareBaker {
         pass.set_pipeline(kernels.compute(Kernel::GlareLevel0));
         pass.set_bind_group(0, &level0, &[]);
         pass.dispatch_workgroups(job.n.div_ceil(16), job.n.div_ceil(16), z);
-        for f in 0..plan.fours {
-            let first = FOUR_LEVELS * f + 1;
-            let slot = g.slot + 1 + f as u64;
-            let four = cached(Kernel::GlareMip4, slot, first, true, &|| {
-                let outs: Vec<wgpu::TextureView> = (first..first + FOUR_LEVELS).map(view).collect();
-                let mut own = vec![entry(19, scratch.as_entire_binding())];
-                own.extend(
-                    outs.iter().zip(20..).map(|(out, binding)| entry(binding, wgpu::BindingResource::TextureView(out))),
-                );
-                bind(Kernel::GlareMip4, slot, &own)
-            });
-            let read = job.n >> (first - 1);
-            pass.set_pipeline(kernels.compute(Kernel::GlareMip4));
-            pass.set_bind_group(0, &four, &[]);
-            pass.dispatch_workgroups(read / 16, read / 16, z);
+        let mut mips = 0;
+        for (k, m) in mip_passes(job.n).enumerate() {
+            let slot = g.slot + 1 + k as u64;
+            let side = job.n >> m.first;
+            if m.levels == 1 {
+                let mip = cached(Kernel::GlareMip, slot, m.first, true, &|| {
+                    let out = view(m.first);
+                    bind(
+                        Kernel::GlareMip,
+                        slot,
+                        &[entry(10, scratch.as_entire_binding()), entry(11, wgpu::BindingResource::TextureView(&out))],
+                    )
+                });
+                pass.set_pipeline(kernels.compute(Kernel::GlareMip));
+                pass.set_bind_group(0, &mip, &[]);
+                pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), z);
+            } else {
+                let four = cached(Kernel::GlareMip4, slot, m.first, true, &|| {
+                    let outs: Vec<wgpu::TextureView> = (m.first..m.first + FOUR_LEVELS).map(view).collect();
+                    let mut own = vec![entry(10, scratch.as_entire_binding())];
+                    own.extend(
+                        outs.iter()
+                            .zip(13..)
+                            .map(|(out, binding)| entry(binding, wgpu::BindingResource::TextureView(out))),
+                    );
+                    bind(Kernel::GlareMip4, slot, &own)
+                });
+                // A workgroup makes 8² texels of the first level.
+                pass.set_pipeline(kernels.compute(Kernel::GlareMip4));
+                pass.set_bind_group(0, &four, &[]);
+                pass.dispatch_workgroups(side / 8, side / 8, z);
+            }
+            mips += 1;
         }
-        pass.set_pipeline(kernels.compute(Kernel::GlareMip));
-        for level in plan.after_fours() + 1..=plan.after_fours() + plan.singles {
-            let side = job.n >> level;
-            let slot = g.slot + (level - plan.after_fours() + plan.fours) as u64;
-            let mip = cached(Kernel::GlareMip, slot, level, true, &|| {
-                let out = view(level);
-                bind(
-                    Kernel::GlareMip,
-                    slot,
-                    &[entry(10, scratch.as_entire_binding()), entry(11, wgpu::BindingResource::TextureView(&out))],
-                )
-            });
-            pass.set_bind_group(0, &mip, &[]);
-            pass.dispatch_workgroups(side.div_ceil(16), side.div_ceil(16), z);
-        }
-        if plan.tail {
-            let mips = plan.after_fours() + plan.singles;
-            let slot = g.slot + (1 + plan.fours + plan.singles) as u64;
-            let tail_group = cached(Kernel::GlareMipTail, slot, 1 + mips, true, &|| {
-                let outs: Vec<wgpu::TextureView> = (1 + mips..=mips + TAIL_LEVELS).map(view).collect();
-                let mut own = vec![entry(13, scratch.as_entire_binding())];
-                own.extend(
-                    outs.iter().zip(14..).map(|(out, binding)| entry(binding, wgpu::BindingResource::TextureView(out))),
-                );
-                bind(Kernel::GlareMipTail, slot, &own)
-            });
-            pass.set_pipeline(kernels.compute(Kernel::GlareMipTail));
-            pass.set_bind_group(0, &tail_group, &[]);
-            pass.dispatch_workgroups(1, 1, z);
-        }
-        2 + plan.passes()
+        2 + mips
     }
 }
 
@@ -447,7 +423,6 @@ fn pass_params(jobs: &[BakeJob], groups: &[Group]) -> (Vec<u8>, Vec<GlareBake>) 
     let mut params = vec![0u8; (slots * SLOT_BYTES) as usize];
     for g in groups {
         let j = &jobs[g.first];
-        let plan = MipPlan::of(j.n);
         let base = BakePass {
             n: j.n,
             first_job: g.first as u32,
@@ -459,25 +434,11 @@ fn pass_params(jobs: &[BakeJob], groups: &[Group]) -> (Vec<u8>, Vec<GlareBake>) 
             params[at..at + size_of::<BakePass>()].copy_from_slice(bytemuck::bytes_of(&p));
         };
         write(0, base);
-        // A four-level pass reads the level above its first (its side n)
-        // and keeps its fourth; a one-level pass reads the level above and
-        // writes its own (its side n).
-        let at = |level| level_offset(j.n, level);
-        for f in 0..plan.fours {
-            let above = FOUR_LEVELS * f;
-            let (src, dst) = (at(above), at(above + FOUR_LEVELS));
-            write(1 + f as u64, BakePass { n: j.n >> above, src, dst, ..base });
-        }
-        let mut slot = 1 + plan.fours as u64;
-        for level in plan.after_fours() + 1..=plan.after_fours() + plan.singles {
-            write(slot, BakePass { n: j.n >> level, src: at(level - 1), dst: at(level), ..base });
-            slot += 1;
-        }
-        if plan.tail {
-            // The 16² level: the last one made by a pass before, or level 0
-            // itself at 16².
-            let sixteen = plan.after_fours() + plan.singles;
-            write(slot, BakePass { n: 1 << (TAIL_LEVELS - 1), src: at(sixteen), dst: 0, ..base });
+        // Each pass reads the level above its first and writes its last to
+        // scratch (the first's side its n).
+        for (k, m) in mip_passes(j.n).enumerate() {
+            let (src, dst) = (level_offset(j.n, m.first - 1), level_offset(j.n, m.first + m.levels - 1));
+            write(1 + k as u64, BakePass { n: j.n >> m.first, src, dst, ..base });
         }
     }
     let records = jobs

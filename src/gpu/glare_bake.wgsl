@@ -9,17 +9,16 @@
 //      window, the radial cos² taper over the outer 40 % of the inscribed
 //      circle, over the peak, as level 0 (f32 in a scratch buffer and f16
 //      in the atlas layer); the slot's scale = peak × scale_per_peak.
-//   3. glare_mip4 (while four or more levels lie above the 16² one): four
-//      levels at once, each workgroup a 16² tile of the level above in its
-//      own memory, the fourth level kept in f32 for the passes after; then
-//      glare_mip (once per level left down to 16²): the 2×2 mean of the
-//      level above in f32, summed in the CPU's order, stored as f16. Every
-//      mean is the same sum in the same order in either pass.
+//   3. The mip chain, each level the 2×2 mean of the level above in f32,
+//      summed in the CPU's order, stored as f16: glare_mip4 makes four
+//      levels at once, each workgroup from a 16² tile of the level above in
+//      its own memory, while four or more lie above the 16² level, and the
+//      last four (8² to 1²) from the 16² level (one workgroup: one dispatch
+//      where four would each start a pass for at most 64 texels); glare_mip
+//      makes one level, for those left above 16² and below a side of 16.
+//      Every mean is the same sum in the same order in either pass.
 //   A colour PSF (channels = 3) holds linear RGB per sample, one value
 //   after another; its peak is the largest of any channel (the CPU's too).
-//   4. glare_mip_tail: the last four levels (8², 4², 2², 1²) from the 16²
-//      one, by one workgroup in its own memory: one dispatch where four
-//      would each start a pass for at most 64 texels.
 // Each pass runs a group of PSFs of one side, channel count, intensity
 // buffer and atlas page at once: workgroup z is the PSF within the group
 // (bake_pass.first_job + z in bake_jobs), each with its own scratch.
@@ -169,6 +168,18 @@ fn mip_read(i: u32) -> vec3<f32> {
     return vec3<f32>(mip_scratch[b + i]);
 }
 
+// Texel i of the PSF's scratch levels set to `texel`.
+fn mip_write(i: u32, texel: vec3<f32>) {
+    let b = scratch_base;
+    if bake_jobs[job].channels == 3u {
+        mip_scratch[b + 3u * i] = texel.x;
+        mip_scratch[b + 3u * i + 1u] = texel.y;
+        mip_scratch[b + 3u * i + 2u] = texel.z;
+    } else {
+        mip_scratch[b + i] = texel.x;
+    }
+}
+
 @compute @workgroup_size(16, 16)
 fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
     begin(id.z);
@@ -180,101 +191,32 @@ fn glare_mip(@builtin(global_invocation_id) id: vec3<u32>) {
     let above = 2u * p.n;
     let at = p.src + 2u * id.y * above + 2u * id.x;
     let texel = 0.25 * (mip_read(at) + mip_read(at + 1u) + mip_read(at + above) + mip_read(at + above + 1u));
-    let o = p.dst + id.y * p.n + id.x;
-    let b = scratch_base;
-    if bake_jobs[job].channels == 3u {
-        mip_scratch[b + 3u * o] = texel.x;
-        mip_scratch[b + 3u * o + 1u] = texel.y;
-        mip_scratch[b + 3u * o + 2u] = texel.z;
-    } else {
-        mip_scratch[b + o] = texel.x;
-    }
+    mip_write(p.dst + id.y * p.n + id.x, texel);
     textureStore(mip_out, vec2<u32>(id.x, id.y), bake_jobs[job].layer, vec4<f32>(texel, 1.0));
 }
 
-@group(0) @binding(13) var<storage, read> tail_scratch: array<f32>;
-@group(0) @binding(14) var tail_out8: texture_storage_2d_array<rgba16float, write>;
-@group(0) @binding(15) var tail_out4: texture_storage_2d_array<rgba16float, write>;
-@group(0) @binding(16) var tail_out2: texture_storage_2d_array<rgba16float, write>;
-@group(0) @binding(17) var tail_out1: texture_storage_2d_array<rgba16float, write>;
-
-// The 8², 4² and 2² levels one after another.
-var<workgroup> tail_levels: array<vec3<f32>, 84>;
-
-fn tail_texel(texel: vec3<f32>) -> vec4<f32> {
-    return vec4<f32>(texel, 1.0);
-}
-
-fn tail_read(i: u32) -> vec3<f32> {
-    let b = scratch_base;
-    if bake_jobs[job].channels == 3u {
-        return vec3<f32>(tail_scratch[b + 3u * i], tail_scratch[b + 3u * i + 1u], tail_scratch[b + 3u * i + 2u]);
-    }
-    return vec3<f32>(tail_scratch[b + i]);
-}
-
-@compute @workgroup_size(8, 8)
-fn glare_mip_tail(@builtin(local_invocation_id) id: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    begin(wid.z);
-    let p = bake_pass;
-    let layer = bake_jobs[job].layer;
-    // p.src is the 16² level's first texel in scratch; each level's mean
-    // is the same sum, in the same order, as glare_mip's.
-    let at = p.src + 2u * id.y * 16u + 2u * id.x;
-    let t8 = 0.25 * (tail_read(at) + tail_read(at + 1u) + tail_read(at + 16u) + tail_read(at + 17u));
-    tail_levels[id.y * 8u + id.x] = t8;
-    textureStore(tail_out8, id.xy, layer, tail_texel(t8));
-    workgroupBarrier();
-    if id.x < 4u && id.y < 4u {
-        let a = 2u * id.y * 8u + 2u * id.x;
-        let t4 = 0.25 * (tail_levels[a] + tail_levels[a + 1u] + tail_levels[a + 8u] + tail_levels[a + 9u]);
-        tail_levels[64u + id.y * 4u + id.x] = t4;
-        textureStore(tail_out4, id.xy, layer, tail_texel(t4));
-    }
-    workgroupBarrier();
-    if id.x < 2u && id.y < 2u {
-        let a = 64u + 2u * id.y * 4u + 2u * id.x;
-        let t2 = 0.25 * (tail_levels[a] + tail_levels[a + 1u] + tail_levels[a + 4u] + tail_levels[a + 5u]);
-        tail_levels[80u + id.y * 2u + id.x] = t2;
-        textureStore(tail_out2, id.xy, layer, tail_texel(t2));
-    }
-    workgroupBarrier();
-    if id.x == 0u && id.y == 0u {
-        let t1 = 0.25 * (tail_levels[80u] + tail_levels[81u] + tail_levels[82u] + tail_levels[83u]);
-        textureStore(tail_out1, id.xy, layer, tail_texel(t1));
-    }
-}
-
-@group(0) @binding(19) var<storage, read_write> four_scratch: array<f32>;
-@group(0) @binding(20) var four_out1: texture_storage_2d_array<rgba16float, write>;
-@group(0) @binding(21) var four_out2: texture_storage_2d_array<rgba16float, write>;
-@group(0) @binding(22) var four_out3: texture_storage_2d_array<rgba16float, write>;
-@group(0) @binding(23) var four_out4: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(13) var four_out1: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(14) var four_out2: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(15) var four_out3: texture_storage_2d_array<rgba16float, write>;
+@group(0) @binding(16) var four_out4: texture_storage_2d_array<rgba16float, write>;
 
 // A workgroup's 8², 4² and 2² blocks one after another.
 var<workgroup> four_levels: array<vec3<f32>, 84>;
 
-fn four_read(i: u32) -> vec3<f32> {
-    let b = scratch_base;
-    if bake_jobs[job].channels == 3u {
-        return vec3<f32>(four_scratch[b + 3u * i], four_scratch[b + 3u * i + 1u], four_scratch[b + 3u * i + 2u]);
-    }
-    return vec3<f32>(four_scratch[b + i]);
-}
-
-// Four levels below the one of side p.n (a multiple of 16) at p.src in
-// scratch: each workgroup makes its tile's 8², 4², 2² and 1² texels, and
-// the last level goes to scratch at p.dst.
+// Four levels from the one above at p.src in scratch, the first of side
+// p.n (a multiple of 8): each workgroup makes its tile's 8², 4², 2² and 1²
+// texels, and the fourth level goes to scratch at p.dst for the passes
+// after. Each mean is glare_mip's sum.
 @compute @workgroup_size(8, 8)
 fn glare_mip4(@builtin(local_invocation_id) id: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     begin(wid.z);
     let p = bake_pass;
     let layer = bake_jobs[job].layer;
-    let above = p.n;
+    let above = 2u * p.n;
     let x = wid.x * 8u + id.x;
     let y = wid.y * 8u + id.y;
     let at = p.src + 2u * y * above + 2u * x;
-    let t1 = 0.25 * (four_read(at) + four_read(at + 1u) + four_read(at + above) + four_read(at + above + 1u));
+    let t1 = 0.25 * (mip_read(at) + mip_read(at + 1u) + mip_read(at + above) + mip_read(at + above + 1u));
     four_levels[id.y * 8u + id.x] = t1;
     textureStore(four_out1, vec2<u32>(x, y), layer, vec4<f32>(t1, 1.0));
     workgroupBarrier();
@@ -295,14 +237,6 @@ fn glare_mip4(@builtin(local_invocation_id) id: vec3<u32>, @builtin(workgroup_id
     if id.x == 0u && id.y == 0u {
         let t4 = 0.25 * (four_levels[80u] + four_levels[81u] + four_levels[82u] + four_levels[83u]);
         textureStore(four_out4, wid.xy, layer, vec4<f32>(t4, 1.0));
-        let o = p.dst + wid.y * (above / 16u) + wid.x;
-        let b = scratch_base;
-        if bake_jobs[job].channels == 3u {
-            four_scratch[b + 3u * o] = t4.x;
-            four_scratch[b + 3u * o + 1u] = t4.y;
-            four_scratch[b + 3u * o + 2u] = t4.z;
-        } else {
-            four_scratch[b + o] = t4.x;
-        }
+        mip_write(p.dst + wid.y * (p.n / 8u) + wid.x, t4);
     }
 }

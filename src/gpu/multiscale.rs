@@ -8,7 +8,8 @@
 //! What it computes is the CPU's definition: level 0 and, on streaked
 //! glass, the streak rows, the mean field removed or the clean pupil's Airy
 //! tail kept (on clear unstreaked glass, where the CPU's averaged
-//! sub-patches hold no light, level 0 and that tail alone), the tent undone, the levels' weights, nothing beyond the reach;
+//! sub-patches hold no light, level 0 and that tail alone), the tent
+//! undone, the levels' weights, nothing beyond the reach;
 //! from the pupil's footprint (`observer_distance_m` = 0) one row group
 //! over every angle beyond level 0, for the focused observer one group a
 //! band of angles, each with its own row length, its sets taken from the
@@ -19,9 +20,8 @@
 //! linear Rec.709. What it refuses, by name, so that the caller keeps the
 //! CPU's PSF: unstreaked glass where the reach needs more than level 0 and
 //! residue lies under one of the CPU's averaged sub-patches (a thin band
-//! along a sweep's edges); a row count
-//! with a prime factor above 5, and a focused observer in more bands than
-//! [`MAX_ROW_GROUPS`].
+//! along a sweep's edges), a row count with a prime factor above 5, and a
+//! focused observer in more bands than [`MAX_ROW_GROUPS`].
 //!
 //! The CPU does the bookkeeping ([`super::multiscale_item`]): the streak
 //! directions, the grids and their layouts, the rows' chords, and the

@@ -191,8 +191,7 @@ fn unstreaked_and_clear(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScal
         }
     }
     let around = ([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])], (hi[0] - lo[0]).max(hi[1] - lo[1]));
-    let clear = squares.is_empty()
-        || wipers.is_clear(around.0, around.1, ms.sub_n)
+    let clear = wipers.is_clear(around.0, around.1, ms.sub_n)
         || squares.iter().all(|&(c, size)| wipers.is_clear(c, size, ms.sub_n));
     if !clear {
         return Err("no blade streaked the glass here, but residue lies under the sub-patches the CPU averages \

@@ -10,6 +10,18 @@ pub use headless::{
     render_headlight_frame_with, render_headlight_scene,
 };
 
+/// A frame size written `WxH` in pixels, each between 16 and 8192, as the
+/// examples' `--size` takes it; the error names the value and the range.
+pub fn parse_frame_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{s:?} is invalid: must be WxH with each between 16 and 8192 pixels, e.g. 1280x720");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
 fn vulkan_adapter() -> Result<wgpu::Adapter, String> {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
         backends: wgpu::Backends::VULKAN,

@@ -33,11 +33,11 @@
 //! §8.5.2) is added analytically: the windowed sub-patches and rows do not
 //! see the pupil's edge.
 //!
-//! The levels are joined by weights that sum to one at every angle
-//! (a smoothstep over the outer 30 % of each level's band; a level's
-//! weight is the rise of its inner blend less that of its outer one, so
-//! that they telescope to one even where a band is narrower than its
-//! blends), so the energy is kept and no seam shows. Each patch is sampled with the tent
+//! The levels are joined by weights that sum to one at every angle (a
+//! smoothstep over the outer 30 % of each level's band; a level's weight
+//! is the rise of its inner blend less that of its outer one, so that they
+//! telescope to one even where a band is narrower than its blends), so the
+//! energy is kept and no seam shows. Each patch is sampled with the tent
 //! filter of [`crate::wiper::patch`], whose known damping sinc⁴(θΔx/λ) is
 //! divided out inside the band used.
 //!

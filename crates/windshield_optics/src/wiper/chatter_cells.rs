@@ -72,7 +72,8 @@ pub(super) struct AccumulationTable {
     /// Sweep fraction of the patch centre.
     pub center_frac: f64,
     /// Whether the patch is small enough against its radius for the fast
-    /// angle (offset |δ| ≤ 0.05: the angle's series of `patch_kernel` errs by < δ⁷/7 ≈ 1e-10).
+    /// angle (offset |δ| ≤ 0.05: the angle's series of `patch_kernel` errs
+    /// by < δ⁷/7 ≈ 1e-10).
     pub fast_angle: bool,
 }
 
