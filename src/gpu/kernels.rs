@@ -25,6 +25,9 @@ pub const RESIDUE_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!
 /// The convolution glare's bright pass, multiply and composite (`convolution.wgsl`).
 pub const CONVOLUTION_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("convolution.wgsl"));
 
+/// The windshield-wide mask from the wiper state (`residue_mask.wgsl`).
+pub const RESIDUE_MASK_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("residue_mask.wgsl"));
+
 /// The per-source glare pass's instanced quads (`glare_pass.wgsl`).
 pub const GLARE_PASS_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("glare_pass.wgsl"));
 
@@ -46,6 +49,7 @@ pub(crate) enum Kernel {
     ConvolutionMultiply,
     ResidueTables,
     ResidueSamples,
+    ResidueMask,
     PupilForeshorten,
     GlarePeak,
     GlareLevel0,
@@ -79,6 +83,7 @@ impl Kernel {
             Kernel::ConvolutionMultiply => (CONVOLUTION_WGSL, "multiply", "windshield:convolution:multiply"),
             Kernel::ResidueTables => (RESIDUE_WGSL, "residue_tables", "windshield:residue:tables"),
             Kernel::ResidueSamples => (RESIDUE_WGSL, "residue_samples", "windshield:residue:samples"),
+            Kernel::ResidueMask => (RESIDUE_MASK_WGSL, "residue_mask", "windshield:residue_mask"),
             Kernel::PupilForeshorten => (RESIDUE_WGSL, "pupil_foreshorten", "windshield:residue:pupil"),
             Kernel::GlarePeak => (GLARE_BAKE_WGSL, "glare_peak", "windshield:glare_bake:peak"),
             Kernel::GlareLevel0 => (GLARE_BAKE_WGSL, "glare_level0", "windshield:glare_bake:level0"),

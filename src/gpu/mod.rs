@@ -15,6 +15,9 @@
 //!   ([`GpuResidue`]), the same residue as the optics crate's CPU patch; a
 //!   frame's patches ([`PatchJob`]) and masks ([`PupilJob`]) by the same
 //!   passes, their uniforms made by `residue_params`.
+//! - [`residue_mask`]: the windshield-wide mask texture from the wiper
+//!   state, the changed rectangles only ([`GpuResidueMask`]), so that a
+//!   wiping frame sends the GPU no texel.
 //! - [`glare_atlas`]: the drawn glare PSFs in texture arrays on the GPU,
 //!   one recycled slot per PSF ([`GlareAtlas`]).
 //! - [`glare_bake`]: PSFs on the GPU baked into their atlas slots there
@@ -46,6 +49,7 @@ pub mod pending_edge;
 pub mod psf;
 mod readback;
 pub mod residue;
+pub mod residue_mask;
 mod residue_params;
 pub mod timestamps;
 pub mod work;
@@ -62,5 +66,6 @@ pub use param_stage::ParamStage;
 pub use pending_edge::PendingEdge;
 pub use psf::GpuPsf;
 pub use residue::{GpuResidue, PatchJob, PupilJob};
+pub use residue_mask::{GpuResidueMask, MAX_MASK_RECTS};
 pub use timestamps::{MaskTimes, PassTimes};
 pub use work::GpuWork;

@@ -17,3 +17,4 @@ mod multiscale_unstreaked;
 mod pipelines;
 mod residue;
 mod residue_batch;
+mod residue_mask;

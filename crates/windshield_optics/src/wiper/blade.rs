@@ -135,10 +135,10 @@ impl BladeProfile {
 /// 1 µm integrals (38 % of a texture frame before, by perf).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilteredProfile {
-    start_m: f64,
-    end_m: f64,
-    inv_step: f64,
-    values: Vec<f32>,
+    pub(crate) start_m: f64,
+    pub(crate) end_m: f64,
+    pub(crate) inv_step: f64,
+    pub(crate) values: Vec<f32>,
 }
 
 impl FilteredProfile {

@@ -38,6 +38,7 @@ pub mod patch;
 mod patch_kernel;
 pub mod patch_layout;
 pub mod texture;
+pub mod texture_layout;
 
 use crate::error::{OpticsError, in_range, positive};
 use blade::{BladeProfile, value_noise};

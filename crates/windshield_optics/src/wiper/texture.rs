@@ -89,6 +89,11 @@ impl ResidueTexture {
         &self.amplitude
     }
 
+    /// Each wiper's blade profile filtered at the texel footprint.
+    pub(crate) fn profiles(&self) -> &[FilteredProfile] {
+        &self.profiles
+    }
+
     /// Residue layer of wiper `w`, row-major.
     pub fn layer(&self, w: usize) -> &[f32] {
         &self.layers[w]
@@ -217,6 +222,22 @@ impl ResidueTexture {
             self.update_amplitude(*r);
         }
         dirty
+    }
+
+    /// The texel rectangles [`ResidueTexture::apply`] would change for
+    /// `segments`, without evaluating a texel: for an evaluator that keeps
+    /// the texture elsewhere (the plugin's GPU mask), which then owns the
+    /// texels and leaves this texture's values behind.
+    pub fn swept_rects(&self, system: &WiperSystem, segments: &[SweepSegment]) -> Vec<TexelRect> {
+        let h = self.footprint_m();
+        let mut rects = Vec::new();
+        for seg in segments {
+            for wiper in system.wipers() {
+                let (r_in, r_out) = (wiper.blade.inner_m() - h, wiper.blade.inner_m() + wiper.blade.length_m() + h);
+                rects.extend(self.sector_rect(seg, &wiper.arm, r_in, r_out));
+            }
+        }
+        rects
     }
 
     /// Bounding texel rectangle of the annular sector a segment swept.

@@ -1,0 +1,244 @@
+//! The windshield-wide mask on the GPU (`residue_mask.wgsl`): the texels of
+//! a frame's changed rectangles evaluated from the wiper state in one
+//! dispatch, straight into the mask's `R32Float` storage texture, as the
+//! optics crate's `TextureLayout` describes them (its `amplitude_at` is the
+//! reference; `tests/gpu_kernels/residue_mask.rs` holds the two together).
+//!
+//! What crosses the bus, and when:
+//! - each blade's profile filtered at the texel footprint (about 26 KB a
+//!   blade for a 1024-texel-wide mask), when the blades or the mask's size
+//!   change;
+//! - each wiper's chatter cells (two numbers a 1.5° cell, about 1.1 KB a
+//!   wiper), when a stroke starts or ends;
+//! - [`ResidueMaskParams`] (544 bytes) on every frame that changes texels:
+//!   where the stroke in progress has reached, and the rectangles.
+//!
+//! Against the CPU's texels this is the whole of it: a wiping frame of the
+//! default 1024 × 512 mask changed about 80 000 texels, 330 KB.
+
+use super::kernels::{GpuKernels, Kernel};
+use super::work::GpuWork;
+use bytemuck::{Pod, Zeroable};
+use std::sync::Arc;
+use windshield_optics::wiper::texture_layout::{TextureLayout, TexturePass, TextureWiper};
+
+/// Rectangles one dispatch evaluates; more are merged into their bounding
+/// rectangle (the evaluation is a function of the state alone, so texels
+/// evaluated again keep their value).
+pub const MAX_MASK_RECTS: usize = 16;
+
+/// Wipers the uniform has room for (the optics crate allows four).
+const MAX_MASK_WIPERS: usize = 4;
+
+/// One wiper's numbers, as `residue_mask.wgsl`'s `MaskWiper`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct MaskWiper {
+    pub pivot_m: [f32; 2],
+    pub park_angle_rad: f32,
+    pub sweep_rad: f32,
+    pub profile_start_m: f32,
+    pub profile_end_m: f32,
+    pub profile_per_m: f32,
+    pub profile_offset: u32,
+    pub profile_len: u32,
+    pub cells_per_fraction: f32,
+    pub cells: u32,
+    pub coef_offset: u32,
+    pub has_pass: u32,
+    pub outward: u32,
+    pub reached: f32,
+    pub _pad0: u32,
+}
+
+/// A rectangle of texels: its first texel and its size.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct MaskRect {
+    pub origin: [u32; 2],
+    pub size: [u32; 2],
+}
+
+/// A dispatch's uniform, as `residue_mask.wgsl`'s `ResidueMaskParams`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ResidueMaskParams {
+    pub pitch_m: [f32; 2],
+    pub glass_height_m: f32,
+    pub wipers: u32,
+    pub rects: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+    pub wiper: [MaskWiper; MAX_MASK_WIPERS],
+    pub rect: [MaskRect; MAX_MASK_RECTS],
+}
+
+/// The tables on the GPU and the layout they were written from.
+struct Tables {
+    profiles: wgpu::Buffer,
+    coefs: wgpu::Buffer,
+    from: Arc<TextureLayout>,
+}
+
+/// The mask pass on one device: its uniform and the tables last written.
+pub struct GpuResidueMask {
+    kernels: GpuKernels,
+    params: wgpu::Buffer,
+    tables: Option<Tables>,
+}
+
+impl GpuResidueMask {
+    /// The pass on `kernels`' device (its pipeline compiled on first use).
+    pub fn new(kernels: &GpuKernels) -> Self {
+        let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
+        let params = kernels.buffer(size_of::<ResidueMaskParams>(), usage, "windshield:residue_mask:params");
+        Self { kernels: kernels.clone(), params, tables: None }
+    }
+
+    /// Records the evaluation of `rects` (`[x0, y0, x1, y1)` texels) of
+    /// `layout`'s texture into `target`, a view of an `R32Float` texture of
+    /// the layout's size made with `STORAGE_BINDING`. The tables are written
+    /// where they differ from the last layout's. Refused, with nothing
+    /// recorded, for more wipers than the pass holds or rectangles outside
+    /// the texture.
+    pub fn encode(
+        &mut self,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        layout: &Arc<TextureLayout>,
+        rects: &[[u32; 4]],
+        target: &wgpu::TextureView,
+    ) -> Result<GpuWork, String> {
+        if layout.wipers.len() > MAX_MASK_WIPERS {
+            return Err(format!("{} wipers: the GPU mask holds at most {MAX_MASK_WIPERS}", layout.wipers.len()));
+        }
+        let (w, h) = (layout.width as u32, layout.height as u32);
+        if let Some(r) = rects.iter().find(|r| !(r[0] < r[2] && r[1] < r[3] && r[2] <= w && r[3] <= h)) {
+            return Err(format!("mask rectangle {r:?} is empty or outside the {w}×{h} texture"));
+        }
+        if rects.is_empty() {
+            return Ok(GpuWork::default());
+        }
+        let mut work = self.write_tables(queue, layout);
+        let merged;
+        let rects = if rects.len() > MAX_MASK_RECTS {
+            let fold = |f: fn(u32, u32) -> u32, i: usize| rects.iter().map(|r| r[i]).reduce(f).unwrap_or(0);
+            merged = [[fold(u32::min, 0), fold(u32::min, 1), fold(u32::max, 2), fold(u32::max, 3)]];
+            &merged[..]
+        } else {
+            rects
+        };
+        let params = self.params_for(layout, layout.pass, rects);
+        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        work.upload_bytes += size_of::<ResidueMaskParams>() as u64;
+        let Some(tables) = &self.tables else { return Err("mask tables missing".into()) };
+        let pipeline = self.kernels.compute(Kernel::ResidueMask);
+        let group = self.kernels.device().create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("windshield:residue_mask"),
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: self.params.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: tables.profiles.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: tables.coefs.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(target) },
+            ],
+        });
+        let widest = rects.iter().map(|r| r[2] - r[0]).max().unwrap_or(0);
+        let tallest = rects.iter().map(|r| r[3] - r[1]).max().unwrap_or(0);
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("windshield:residue_mask"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, &group, &[]);
+        pass.dispatch_workgroups(widest.div_ceil(8), tallest.div_ceil(8), rects.len() as u32);
+        work.dispatches += 1;
+        Ok(work)
+    }
+
+    /// The uniform for `rects` (at most [`MAX_MASK_RECTS`]) of `layout`,
+    /// the tables' offsets those [`GpuResidueMask::write_tables`] used.
+    fn params_for(&self, layout: &TextureLayout, pass: Option<TexturePass>, rects: &[[u32; 4]]) -> ResidueMaskParams {
+        let mut params = ResidueMaskParams {
+            pitch_m: [
+                (layout.glass_size_m[0] / layout.width as f64) as f32,
+                (layout.glass_size_m[1] / layout.height as f64) as f32,
+            ],
+            glass_height_m: layout.glass_size_m[1] as f32,
+            wipers: layout.wipers.len() as u32,
+            rects: rects.len() as u32,
+            ..Default::default()
+        };
+        let (mut profile_offset, mut coef_offset) = (0u32, 0u32);
+        for (slot, w) in params.wiper.iter_mut().zip(&layout.wipers) {
+            *slot = MaskWiper {
+                pivot_m: w.pivot_m.map(|v| v as f32),
+                park_angle_rad: w.park_angle_rad as f32,
+                sweep_rad: w.sweep_rad as f32,
+                profile_start_m: w.profile_start_m as f32,
+                profile_end_m: w.profile_end_m as f32,
+                profile_per_m: (1.0 / w.profile_step_m) as f32,
+                profile_offset,
+                profile_len: w.profile.len() as u32,
+                cells_per_fraction: w.cells_per_fraction as f32,
+                cells: w.cells as u32,
+                coef_offset,
+                has_pass: pass.is_some() as u32,
+                outward: pass.is_some_and(|p| p.outward) as u32,
+                reached: pass.map_or(0.0, |p| p.reached as f32),
+                _pad0: 0,
+            };
+            profile_offset += w.profile.len() as u32;
+            coef_offset += w.coef.len() as u32;
+        }
+        for (slot, r) in params.rect.iter_mut().zip(rects) {
+            *slot = MaskRect { origin: [r[0], r[1]], size: [r[2] - r[0], r[3] - r[1]] };
+        }
+        params
+    }
+
+    /// Writes the profiles and the chatter cells where they differ from
+    /// those on the GPU (the profiles change with the blades or the mask's
+    /// size, the cells when a stroke starts or ends).
+    fn write_tables(&mut self, queue: &wgpu::Queue, layout: &Arc<TextureLayout>) -> GpuWork {
+        let mut work = GpuWork::default();
+        if self.tables.as_ref().is_some_and(|t| Arc::ptr_eq(&t.from, layout)) {
+            return work;
+        }
+        let profiles: Vec<f32> = layout.wipers.iter().flat_map(|w| w.profile.iter().copied()).collect();
+        let coefs: Vec<[f32; 2]> =
+            layout.wipers.iter().flat_map(|w| w.coef.iter().map(|c| c.map(|v| v as f32))).collect();
+        let (profile_bytes, coef_bytes): (&[u8], &[u8]) = (bytemuck::cast_slice(&profiles), bytemuck::cast_slice(&coefs));
+        let same = |a: &TextureLayout, f: fn(&TextureWiper, &TextureWiper) -> bool| {
+            a.wipers.len() == layout.wipers.len() && a.wipers.iter().zip(&layout.wipers).all(|(x, y)| f(x, y))
+        };
+        let fits = |buffer: &wgpu::Buffer, bytes: &[u8]| buffer.size() as usize >= bytes.len();
+        match &mut self.tables {
+            Some(t) if fits(&t.profiles, profile_bytes) && fits(&t.coefs, coef_bytes) => {
+                if !same(&t.from, |x, y| x.profile == y.profile) {
+                    queue.write_buffer(&t.profiles, 0, profile_bytes);
+                    work.upload_bytes += profile_bytes.len() as u64;
+                }
+                if !same(&t.from, |x, y| x.coef == y.coef) {
+                    queue.write_buffer(&t.coefs, 0, coef_bytes);
+                    work.upload_bytes += coef_bytes.len() as u64;
+                }
+                t.from = layout.clone();
+            }
+            _ => {
+                let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+                let make = |bytes: &[u8], label| {
+                    let buffer = self.kernels.buffer(bytes.len().max(16), storage, label);
+                    queue.write_buffer(&buffer, 0, bytes);
+                    buffer
+                };
+                let profiles = make(profile_bytes, "windshield:residue_mask:profiles");
+                let coefs = make(coef_bytes, "windshield:residue_mask:coefs");
+                work.upload_bytes += (profile_bytes.len() + coef_bytes.len()) as u64;
+                self.tables = Some(Tables { profiles, coefs, from: layout.clone() });
+            }
+        }
+        work
+    }
+}
