@@ -57,7 +57,7 @@ pub use maths::GlarePsf;
 pub use maths::psf_texture::MAX_GLARE_HDR_VALUE;
 pub use render_world::glare_pass::{GlarePassReport, GlarePassStats};
 pub use settings::{
-    EyeGlare, GlareMethod, GlareMode, GlareSource, PerSourceDrawing, PsfCompute, PsfScheduling, Residue,
+    EyeGlare, GlareMethod, GlareMode, GlareSource, MaskCompute, PerSourceDrawing, PsfCompute, PsfScheduling, Residue,
     SourceDiscovery, SourceSpectrumKind, Windshield,
 };
 pub use stats::WindshieldStats;
@@ -65,7 +65,7 @@ pub use stats::WindshieldStats;
 /// `use bevy_windshield_diffraction::prelude::*;`: what an app writes.
 pub mod prelude {
     pub use crate::{
-        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, NoGlareOcclusion, PsfCompute, PsfScheduling,
+        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, MaskCompute, NoGlareOcclusion, PsfCompute, PsfScheduling,
         Residue, SourceDiscovery, SourceSpectrumKind, VisibleGlare, Windshield, WindshieldDiffractionPlugin,
         WindshieldMask, WindshieldStats, WindshieldSystems, Wiper, WiperMode,
     };
@@ -110,6 +110,7 @@ impl Plugin for WindshieldDiffractionPlugin {
             render_world::convolution::ConvolutionPlugin,
             render_world::glare_pass::GlarePassPlugin,
             render_world::mask_upload::MaskUploadPlugin,
+            render_world::mask_gpu::MaskGpuPlugin,
         ));
         app.configure_sets(
             PostUpdate,

@@ -22,6 +22,26 @@ pub enum PsfCompute {
     Gpu,
 }
 
+/// Where the windshield-wide mask image ([`crate::WindshieldMask`]) is
+/// made as the wipers move.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum MaskCompute {
+    /// Where the windshield's PSFs are ([`Windshield::psf_compute`]): on
+    /// the GPU where they run there, else on the CPU.
+    #[default]
+    Auto,
+    /// On the CPU: the image's data in the main world stays current (what
+    /// an app that reads the texels on the CPU needs), and each frame's
+    /// changed rectangles are copied to its texture.
+    Cpu,
+    /// On the GPU wherever the app renders and the device passed the
+    /// capability check (software adapters included): each frame's changed
+    /// rectangles are evaluated there from the wiper state, so no texel
+    /// crosses the bus and the CPU evaluates none. The image's data in the
+    /// main world is then left as it was (it no longer follows the wipers).
+    Gpu,
+}
+
 /// How per-source glare is drawn (a resource; the app's choice for all
 /// windshields, read every frame).
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -220,6 +240,9 @@ pub struct Windshield {
     /// Size of the windshield-wide mask texture, texels. Default 1024 × 512;
     /// each 2–8192.
     pub mask_size: UVec2,
+    /// Where the mask image's texels are made as the wipers move. Default
+    /// `Auto` (where the PSFs are).
+    pub mask_compute: MaskCompute,
     /// Which lights count as sources. Default `LightsAndEmissive`.
     pub discovery: SourceDiscovery,
     /// Smallest point/spot light intensity that makes glare, lumens.
@@ -276,6 +299,7 @@ impl Windshield {
         wetness: 1.0,
         seed: 1,
         mask_size: UVec2::new(1024, 512),
+        mask_compute: MaskCompute::Auto,
         discovery: SourceDiscovery::LightsAndEmissive,
         source_threshold_lm: 400.0,
         emissive_threshold_nits: 1000.0,

@@ -28,7 +28,7 @@ use windshield_optics::wiper::texture_layout::{TextureLayout, TexturePass, Textu
 pub const MAX_MASK_RECTS: usize = 16;
 
 /// Wipers the uniform has room for (the optics crate allows four).
-const MAX_MASK_WIPERS: usize = 4;
+pub const MAX_MASK_WIPERS: usize = 4;
 
 /// One wiper's numbers, as `residue_mask.wgsl`'s `MaskWiper`.
 #[repr(C)]
@@ -97,7 +97,8 @@ impl GpuResidueMask {
     }
 
     /// Records the evaluation of `rects` (`[x0, y0, x1, y1)` texels) of
-    /// `layout`'s texture into `target`, a view of an `R32Float` texture of
+    /// `layout`'s texture, with the stroke in progress at `pass` (for a
+    /// layout made earlier in the same stroke), into `target`, a view of an `R32Float` texture of
     /// the layout's size made with `STORAGE_BINDING`. The tables are written
     /// where they differ from the last layout's. Refused, with nothing
     /// recorded, for more wipers than the pass holds or rectangles outside
@@ -107,6 +108,7 @@ impl GpuResidueMask {
         queue: &wgpu::Queue,
         encoder: &mut wgpu::CommandEncoder,
         layout: &Arc<TextureLayout>,
+        pass: Option<TexturePass>,
         rects: &[[u32; 4]],
         target: &wgpu::TextureView,
     ) -> Result<GpuWork, String> {
@@ -129,7 +131,7 @@ impl GpuResidueMask {
         } else {
             rects
         };
-        let params = self.params_for(layout, layout.pass, rects);
+        let params = self.params_for(layout, pass, rects);
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         work.upload_bytes += size_of::<ResidueMaskParams>() as u64;
         let Some(tables) = &self.tables else { return Err("mask tables missing".into()) };

@@ -6,8 +6,10 @@
 use crate::settings::{Residue, Windshield};
 use bevy::asset::RenderAssetUsages;
 use bevy::prelude::*;
-use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat, TextureUsages};
+use std::sync::Arc;
 use windshield_optics::wiper::texture::{ResidueTexture, TexelRect};
+use windshield_optics::wiper::texture_layout::{TextureLayout, TexturePass};
 use windshield_optics::wiper::{SweepSegment, WiperArm, WiperMode, WiperSystem};
 
 /// The windshield's residue as an image the user can read: `R32Float`
@@ -26,6 +28,10 @@ pub struct WindshieldMask {
 pub struct MaskChanges {
     /// `[min, max)` texel rectangles.
     pub rects: Vec<URect>,
+    /// Whether the GPU makes these texels, from the wiper state
+    /// ([`crate::MaskCompute`]): the image's data in the main world then
+    /// does not hold them.
+    pub on_gpu: bool,
 }
 
 /// Present (inserted by the plugin) where a render sub-app copies the
@@ -53,6 +59,33 @@ pub struct WindshieldResidue {
     pub(crate) dirty: Vec<TexelRect>,
     /// Warnings already logged (each once).
     pub(crate) warned: bevy::platform::collections::HashSet<String>,
+    /// Present while the GPU makes the mask's texels: what it evaluates.
+    /// The CPU texture's texels are then behind the wipers.
+    pub(crate) gpu_mask: Option<GpuMaskState>,
+}
+
+/// Set (in both worlds: one shared flag) when the render world's mask pass
+/// failed on this device; the masks are then made on the CPU again.
+#[derive(Resource, Clone, Default)]
+pub(crate) struct GpuMaskFailed(Arc<std::sync::atomic::AtomicBool>);
+
+impl GpuMaskFailed {
+    pub(crate) fn get(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    pub(crate) fn set(&self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// What the render world's mask pass evaluates: the texture's layout
+/// (remade when a stroke starts or ends, or the texture is remade) and
+/// where the stroke in progress has reached this frame.
+#[derive(Clone, Debug)]
+pub(crate) struct GpuMaskState {
+    pub layout: Arc<TextureLayout>,
+    pub pass: Option<TexturePass>,
 }
 
 /// Streaks clean glass as `Residue::NightAfterRain` describes: 20 s of
@@ -94,6 +127,7 @@ impl WindshieldResidue {
             segments: Vec::new(),
             dirty: Vec::new(),
             warned: Default::default(),
+            gpu_mask: None,
         })
     }
 
@@ -165,6 +199,13 @@ impl WindshieldResidue {
     /// Applies swept segments to the texture and the image; returns the
     /// number of texels written.
     pub(crate) fn apply_segments(&mut self, segments: &[SweepSegment], images: Option<&mut Assets<Image>>) -> usize {
+        if self.gpu_mask.is_some() {
+            // The GPU evaluates these rectangles; the CPU evaluates none.
+            let rects = self.texture.swept_rects(&self.wipers, segments);
+            let written = rects.iter().map(|r| r.area()).sum();
+            self.dirty.extend(rects);
+            return written;
+        }
         let rects = self.texture.apply(&self.wipers, segments);
         let written = rects.iter().map(|r| r.area()).sum();
         // Untracked: a change event would make Bevy re-extract and upload
@@ -177,6 +218,36 @@ impl WindshieldResidue {
         }
         self.dirty.extend(rects);
         written
+    }
+
+    /// Makes the mask's texels on the GPU (`on_gpu`) or on the CPU from
+    /// now on, bringing the GPU's layout up to date with the wipers. Back on
+    /// the CPU, its texture (behind the wipers while the GPU made the
+    /// texels) is evaluated whole once, and the whole glass reported
+    /// written. Returns the texels written.
+    pub(crate) fn make_mask_on(&mut self, on_gpu: bool, images: Option<&mut Assets<Image>>) -> usize {
+        if !on_gpu {
+            if self.gpu_mask.take().is_none() {
+                return 0;
+            }
+            let size = UVec2::new(self.texture.width() as u32, self.texture.height() as u32);
+            let written = self.rewrite_texture(size, images);
+            self.dirty.push(TexelRect { x0: 0, y0: 0, x1: self.texture.width(), y1: self.texture.height() });
+            return written;
+        }
+        let key = TextureLayout::key_of(&self.wipers);
+        let (w, h) = (self.texture.width(), self.texture.height());
+        let current = self.gpu_mask.as_ref().is_some_and(|m| {
+            m.layout.key == key && (m.layout.width, m.layout.height) == (w, h) && m.layout.wipers.len() == self.wipers.wipers().len()
+        });
+        if !current {
+            let layout = Arc::new(self.texture.layout(&self.wipers));
+            self.gpu_mask = Some(GpuMaskState { layout, pass: None });
+        }
+        if let Some(m) = &mut self.gpu_mask {
+            m.pass = TextureLayout::pass_of(&self.wipers);
+        }
+        0
     }
 
     /// The optics crate's wiper system (stroke history and blades): the
@@ -239,6 +310,9 @@ fn mask_image(texture: &ResidueTexture) -> Image {
         TextureFormat::R32Float,
         RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
     );
+    // Storage too: where the GPU makes the texels (`MaskCompute`), its
+    // mask pass writes them into this texture.
+    image.texture_descriptor.usage |= TextureUsages::STORAGE_BINDING;
     let all = TexelRect { x0: 0, y0: 0, x1: texture.width(), y1: texture.height() };
     write_rects(&mut image, texture, &[all]);
     image

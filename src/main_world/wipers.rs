@@ -1,7 +1,8 @@
 //! [`Wiper`]: one blade on a windshield, and the system that sweeps it.
 
-use super::residue::{MaskChanges, MaskRectUploads, WindshieldResidue};
-use crate::settings::Windshield;
+use super::psf::gpu_support::{GpuPsfContext, GpuPsfSupport};
+use super::residue::{GpuMaskFailed, MaskChanges, MaskRectUploads, WindshieldResidue};
+use crate::settings::{MaskCompute, PsfCompute, Windshield};
 use crate::stats::WindshieldStats;
 use bevy::prelude::*;
 use windshield_optics::wiper::{WiperArm, WiperMode as OpticsMode, WiperSystem};
@@ -116,9 +117,15 @@ pub fn animate_wipers(
     mut shields: Query<(Entity, &Windshield, &mut WindshieldResidue, &mut WindshieldStats, &mut MaskChanges)>,
     mut images: Option<ResMut<Assets<Image>>>,
     uploads: Option<Res<MaskRectUploads>>,
+    gpu: (Option<Res<GpuPsfContext>>, Option<Res<GpuPsfSupport>>, Option<Res<GpuMaskFailed>>),
     work: Res<crate::stats::PluginWork>,
 ) {
     let _span = work.span();
+    let (context, support, failed) = gpu;
+    // The render world's mask pass can take the texels: the app renders,
+    // the device passed the capability check, and the pass has not failed.
+    let pass_ready = uploads.is_some() && context.is_some() && failed.is_some_and(|f| !f.get());
+    let hardware = support.is_some_and(|s| !s.software);
     for (shield, settings, mut residue, mut stats, mut changes) in &mut shields {
         if !changes.rects.is_empty() {
             changes.rects.clear();
@@ -157,6 +164,19 @@ pub fn animate_wipers(
             // Validated with the settings: an error is unreachable.
             let _ = residue.wipers.set_wetness(wetness);
         }
+        let on_gpu = pass_ready
+            && residue.wipers.wipers().len() <= crate::gpu::residue_mask::MAX_MASK_WIPERS
+            && mask_reaches_render_world(&residue, images.as_deref())
+            && match settings.mask_compute {
+                MaskCompute::Cpu => false,
+                MaskCompute::Gpu => true,
+                MaskCompute::Auto => match settings.psf_compute {
+                    PsfCompute::Cpu => false,
+                    PsfCompute::Gpu => true,
+                    PsfCompute::Auto => hardware,
+                },
+            };
+        stats.mask_texels_written += residue.make_mask_on(on_gpu, images.as_deref_mut());
         if !(residue.wipers.is_parked() && residue.wipers.mode() == OpticsMode::Off) {
             let mut segments = std::mem::take(&mut residue.segments);
             if residue.wipers.try_advance(time.delta_secs_f64(), &mut segments).is_ok() {
@@ -170,7 +190,10 @@ pub fn animate_wipers(
             .iter()
             .map(|r| URect::new(r.x0 as u32, r.y0 as u32, r.x1 as u32, r.y1 as u32));
         changes.rects.extend(rects);
-        if uploads.is_some() && mask_reaches_render_world(&residue, images.as_deref()) {
+        // The GPU's layout brought to where the blades are now.
+        residue.make_mask_on(on_gpu, None);
+        changes.on_gpu = residue.gpu_mask.is_some();
+        if !changes.on_gpu && uploads.is_some() && mask_reaches_render_world(&residue, images.as_deref()) {
             let texels: u32 = changes.rects.iter().map(|r| r.width() * r.height()).sum();
             stats.mask_upload_bytes += texels as usize * MASK_TEXEL_BYTES;
             stats.gpu_upload_bytes += texels as usize * MASK_TEXEL_BYTES;

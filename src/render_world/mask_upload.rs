@@ -69,7 +69,7 @@ fn extract_mask_rects(
     pending.0.retain(|id, _| images.contains(*id));
     for (mask, changes) in &masks {
         let Some(image) = images.get(&mask.image) else { continue };
-        if changes.rects.is_empty() || !image.asset_usage.contains(RenderAssetUsages::RENDER_WORLD) {
+        if changes.rects.is_empty() || changes.on_gpu || !image.asset_usage.contains(RenderAssetUsages::RENDER_WORLD) {
             continue;
         }
         let (Some(data), Some(texel)) = (image.data.as_deref(), texel_bytes(image)) else { continue };

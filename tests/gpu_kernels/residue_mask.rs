@@ -8,7 +8,7 @@ use super::support::device;
 use bevy_windshield_diffraction::gpu::{GpuKernels, GpuResidueMask};
 use std::sync::Arc;
 use windshield_optics::wiper::texture::ResidueTexture;
-use windshield_optics::wiper::texture_layout::TextureLayout;
+use windshield_optics::wiper::texture_layout::{TextureLayout, TexturePass};
 use windshield_optics::wiper::{WiperMode, WiperSystem};
 
 const W: u32 = 256;
@@ -62,12 +62,13 @@ fn run(
     kernels: &GpuKernels,
     queue: &wgpu::Queue,
     layout: &Arc<TextureLayout>,
+    pass: Option<TexturePass>,
     rects: &[[u32; 4]],
     texture: &wgpu::Texture,
 ) -> bevy_windshield_diffraction::gpu::GpuWork {
     let view = texture.create_view(&Default::default());
     let mut encoder = kernels.device().create_command_encoder(&Default::default());
-    let work = mask.encode(queue, &mut encoder, layout, rects, &view).unwrap();
+    let work = mask.encode(queue, &mut encoder, layout, pass, rects, &view).unwrap();
     queue.submit([encoder.finish()]);
     work
 }
@@ -114,7 +115,7 @@ fn the_whole_mask_is_the_layouts_parked_and_mid_stroke() {
         glass.advance(seconds);
         let cpu = ResidueTexture::try_new(&glass, W as usize, H as usize).unwrap();
         let layout = Arc::new(cpu.layout(&glass));
-        let work = run(&mut mask, &kernels, &queue, &layout, &[[0, 0, W, H]], &texture);
+        let work = run(&mut mask, &kernels, &queue, &layout, layout.pass, &[[0, 0, W, H]], &texture);
         assert_eq!(work.dispatches, 1);
         assert_eq!(work.readbacks, 0);
         let gpu = read_mask(&kernels, &queue, &texture);
@@ -140,7 +141,7 @@ fn frames_of_swept_rectangles_keep_the_mask_whole() {
     let mut glass = WiperSystem::night_after_rain(11);
     let mut cpu = ResidueTexture::try_new(&glass, W as usize, H as usize).unwrap();
     let layout = Arc::new(cpu.layout(&glass));
-    let first = run(&mut mask, &kernels, &queue, &layout, &[[0, 0, W, H]], &texture);
+    let first = run(&mut mask, &kernels, &queue, &layout, None, &[[0, 0, W, H]], &texture);
     glass.set_mode(WiperMode::Low).unwrap();
     let mut last = layout;
     let (mut table_writes, mut frames_with_rects) = (0, 0);
@@ -151,13 +152,15 @@ fn frames_of_swept_rectangles_keep_the_mask_whole() {
             .iter()
             .map(|r| [r.x0 as u32, r.y0 as u32, r.x1 as u32, r.y1 as u32])
             .collect();
+        // The layout remade only when a stroke starts or ends, as the
+        // plugin remakes it; the pass each frame.
         let layout = if TextureLayout::key_of(&glass) == last.key {
-            Arc::new(TextureLayout { pass: TextureLayout::pass_of(&glass), ..(*last).clone() })
+            last.clone()
         } else {
             table_writes += 1;
             Arc::new(cpu.layout(&glass))
         };
-        let work = run(&mut mask, &kernels, &queue, &layout, &rects, &texture);
+        let work = run(&mut mask, &kernels, &queue, &layout, TextureLayout::pass_of(&glass), &rects, &texture);
         if !rects.is_empty() {
             frames_with_rects += 1;
             assert_eq!(work.dispatches, 1);
@@ -185,13 +188,13 @@ fn bad_rectangles_and_too_many_are_handled() {
     let view = texture.create_view(&Default::default());
     let mut encoder = kernels.device().create_command_encoder(&Default::default());
     for bad in [[0, 0, W + 1, H], [5, 5, 5, 9], [0, 7, 3, 2]] {
-        let e = mask.encode(&queue, &mut encoder, &layout, &[bad], &view).unwrap_err();
+        let e = mask.encode(&queue, &mut encoder, &layout, None, &[bad], &view).unwrap_err();
         assert!(e.contains("outside") || e.contains("empty"), "{e}");
     }
     // Twenty small rectangles: merged into their bounding one, every texel
     // of which is the layout's.
     let many: Vec<[u32; 4]> = (0..20).map(|k| [10 * k, 3 * k, 10 * k + 4, 3 * k + 5]).collect();
-    let work = mask.encode(&queue, &mut encoder, &layout, &many, &view).unwrap();
+    let work = mask.encode(&queue, &mut encoder, &layout, None, &many, &view).unwrap();
     assert_eq!(work.dispatches, 1);
     queue.submit([encoder.finish()]);
     let gpu = read_mask(&kernels, &queue, &texture);

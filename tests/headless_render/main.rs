@@ -10,6 +10,7 @@ mod colour_and_cameras;
 mod gpu_plugin;
 mod gpu_readbacks;
 mod lifecycle;
+mod mask_gpu;
 mod mask_upload;
 mod occlusion;
 mod render;

@@ -1,0 +1,138 @@
+//! The mask made on the GPU (`MaskCompute::Gpu`): while the blade wipes, no
+//! texel crosses the bus and the CPU evaluates none (the frame uploads its
+//! uniform and, when a stroke starts or ends, the chatter cells); once the
+//! blade parks, the texture read back from the GPU is the optics crate's
+//! CPU texture of the same wiper state, evaluated afresh. Back on the CPU,
+//! the main world's mask is evaluated whole once and copied, and the GPU's
+//! texture is the main world's again, texel for texel.
+
+use bevy::prelude::*;
+use bevy::render::gpu_readback::{Readback, ReadbackComplete};
+use bevy::time::TimeUpdateStrategy;
+use bevy_windshield_diffraction::WindshieldResidue;
+use bevy_windshield_diffraction::prelude::*;
+use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use windshield_optics::wiper::texture::ResidueTexture;
+
+const MASK: UVec2 = UVec2::new(256, 128);
+
+fn mask_data(r: &HeadlessRenderer, cam: Entity) -> Vec<u8> {
+    let mask = r.world().get::<WindshieldMask>(cam).expect("a mask");
+    r.world().resource::<Assets<Image>>().get(&mask.image).and_then(|i| i.data.clone()).expect("mask data")
+}
+
+/// The mask's texture, read back from the GPU.
+fn gpu_texels(r: &mut HeadlessRenderer, cam: Entity) -> Vec<f32> {
+    let got: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();
+    let sink = got.clone();
+    let image = r.world().get::<WindshieldMask>(cam).unwrap().image.clone();
+    let reader = r
+        .world_mut()
+        .spawn(Readback::texture(image))
+        .observe(move |done: On<ReadbackComplete>| {
+            *sink.lock().unwrap() = Some(done.data.clone());
+        })
+        .id();
+    for _ in 0..10 {
+        r.step().unwrap();
+        if got.lock().unwrap().is_some() {
+            break;
+        }
+    }
+    r.world_mut().despawn(reader);
+    let bytes = got.lock().unwrap().take().expect("the mask texture was read back");
+    bytes.chunks(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect()
+}
+
+#[test]
+fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let mut cam = Entity::PLACEHOLDER;
+    let mut r = HeadlessRenderer::new(160, 90, |app, target| {
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 30.0)));
+        cam = app
+            .world_mut()
+            .spawn((
+                Camera3d::default(),
+                Camera::default(),
+                bevy::camera::RenderTarget::Image(target.into()),
+                Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
+            ))
+            .id();
+        app.world_mut().spawn(Wiper { mode: WiperMode::High, ..Wiper::driver(cam) });
+    });
+    r.step().unwrap();
+    let initial = mask_data(&r, cam);
+    let (mut wiping_frames, mut uploads) = (0, Vec::new());
+    for _ in 0..45 {
+        r.step().unwrap();
+        let stats = *r.world().get::<WindshieldStats>(cam).unwrap();
+        let changes = r.world().get::<MaskChanges>(cam).unwrap();
+        assert!(changes.on_gpu, "the GPU makes the texels");
+        let texels: u32 = changes.rects.iter().map(|r| r.width() * r.height()).sum();
+        assert_eq!(stats.mask_upload_bytes, 0, "no texel crosses the bus");
+        assert_eq!(stats.mask_texels_written, texels as usize, "the swept rectangles' texels are written");
+        wiping_frames += usize::from(texels > 0);
+        uploads.push(stats.gpu_upload_bytes);
+    }
+    eprintln!("{wiping_frames} wiping frames uploaded {uploads:?} bytes");
+    assert!(wiping_frames > 20, "the blade swept on {wiping_frames} of 45 frames");
+    // The render world's bytes reach the stats a frame late. The first
+    // wiping frame writes the blade's filtered profile (about 6 KB at this
+    // size); every other one its uniform, and a new stroke the chatter cells.
+    let large = uploads.iter().filter(|&&b| b >= 4096).count();
+    assert!(large <= 1, "only the first frame writes the profile: {uploads:?}");
+    assert!(uploads.iter().filter(|&&b| b > 0).count() > 20, "the uniforms are counted: {uploads:?}");
+    assert_eq!(mask_data(&r, cam), initial, "the main world's data is left as it was");
+    for mut w in r.world_mut().query::<&mut Wiper>().iter_mut(r.world_mut()) {
+        w.mode = WiperMode::Off;
+    }
+    let mut quiet = 0;
+    for _ in 0..120 {
+        r.step().unwrap();
+        let written = r.world().get::<WindshieldStats>(cam).unwrap().mask_texels_written;
+        quiet = if written == 0 { quiet + 1 } else { 0 };
+        if quiet >= 3 {
+            break;
+        }
+    }
+    assert!(quiet >= 3, "the blade parked");
+    // The CPU's texture of the same state, evaluated afresh: the reference.
+    let wipers = r.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
+    let want = ResidueTexture::try_new(&wipers, MASK.x as usize, MASK.y as usize).unwrap();
+    let got = gpu_texels(&mut r, cam);
+    assert_eq!(got.len(), want.amplitude().len());
+    let size = wipers.glass_size_m();
+    let (mut worst, mut at_ends, mut streaked) = (0.0f32, 0, 0);
+    for (i, (g, c)) in got.iter().zip(want.amplitude()).enumerate() {
+        // A texel within 2e-5 of either end of the sweep may fall on the
+        // other side in f32 (the residue jumps there): either value is right.
+        let (row, col) = ((i / MASK.x as usize) as f64, (i % MASK.x as usize) as f64);
+        let p = [(col + 0.5) * size[0] / MASK.x as f64, size[1] - (row + 0.5) * size[1] / MASK.y as f64];
+        let s = wipers.wipers()[0].arm.polar(p).1;
+        if s.abs() < 2e-5 || (s - 1.0).abs() < 2e-5 {
+            at_ends += 1;
+            continue;
+        }
+        worst = worst.max((g - c).abs());
+        streaked += (*c < 0.999) as usize;
+    }
+    eprintln!("GPU mask against the CPU's: worst {worst:e} over {streaked} streaked texels, {at_ends} at the sweep's ends");
+    assert!(streaked > 3000, "the glass is streaked: {streaked}");
+    assert!(worst < 1e-5, "the GPU's mask against the CPU's texture: {worst:e}");
+
+    // Back on the CPU: the main world's mask is evaluated whole once.
+    r.world_mut().get_mut::<Windshield>(cam).unwrap().mask_compute = MaskCompute::Cpu;
+    r.step().unwrap();
+    let stats = *r.world().get::<WindshieldStats>(cam).unwrap();
+    assert_eq!(stats.mask_texels_written, (MASK.x * MASK.y) as usize, "the whole mask, once");
+    assert!(!r.world().get::<MaskChanges>(cam).unwrap().on_gpu);
+    let cpu: Vec<f32> = mask_data(&r, cam).chunks(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+    assert_eq!(cpu, want.amplitude(), "the main world's data is the CPU's texture again");
+    let got = gpu_texels(&mut r, cam);
+    assert_eq!(got, cpu, "the GPU's texture is the main world's again");
+}
