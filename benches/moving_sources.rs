@@ -8,7 +8,8 @@
 //! interactive and balanced presets with a single window, and at the field
 //! on a plane (a Fresnel single window, 1024², 64 wavelengths), each drawn
 //! by the glare pass; the interactive single window also with the older
-//! quads.
+//! quads; and the balanced preset with the blade pair wiping, so that the
+//! mask follows them every frame.
 //!
 //! Per frame it reports the median of `WindshieldStats::cpu_time_s` (all
 //! the plugin's CPU time: systems in both worlds and PSF jobs, thread CPU
@@ -81,7 +82,15 @@ struct Row {
     gpu_ms: f64,
 }
 
-fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerSourceDrawing, frames: usize) -> Row {
+/// One row: `preset` with its PSFs on `device`, drawn by `drawing`, with
+/// the blade pair wiping at low speed where `wiping` (else parked, as the
+/// glass is left after rain).
+fn run(
+    name: &'static str,
+    preset: Windshield,
+    (device, drawing, wiping): (PsfCompute, PerSourceDrawing, bool),
+    frames: usize,
+) -> Row {
     let shield = Windshield { psf_compute: device, ..preset };
     let mut r = HeadlessRenderer::new(320, 180, move |app, target| {
         app.insert_resource(PsfScheduling::WithinFrame)
@@ -98,7 +107,11 @@ fn run(name: &'static str, preset: Windshield, device: PsfCompute, drawing: PerS
                 Mover { phase: i as f32 * 16.0 / SOURCES as f32 },
             ));
         }
-        world.spawn((Camera3d::default(), RenderTarget::Image(target.into()), shield));
+        let camera = world.spawn((Camera3d::default(), RenderTarget::Image(target.into()), shield)).id();
+        if wiping {
+            world.spawn(Wiper { mode: WiperMode::Low, ..Wiper::driver(camera) });
+            world.spawn(Wiper { mode: WiperMode::Low, ..Wiper::passenger(camera) });
+        }
     });
     if let Err(e) = r.warm_up() {
         eprintln!("{name}: warm-up failed: {e}");
@@ -172,20 +185,30 @@ fn main() {
         ("clean glass, driver-assistance camera", Windshield { residue: Residue::Clean, ..Windshield::ADAS_CAMERA }),
         ("field on a plane", Windshield::FIELD_ON_A_PLANE),
     ];
+    // The wipers running: the mask follows them every frame (made where the
+    // PSFs are, `MaskCompute::Auto`).
+    let wiping = [
+        ("balanced, wipers running", Windshield::BALANCED),
+        (
+            "balanced, wipers running, mask on the CPU",
+            Windshield { mask_compute: MaskCompute::Cpu, ..Windshield::BALANCED },
+        ),
+    ];
     let only = std::env::var("ONLY").unwrap_or_default();
     let mut rows = Vec::new();
     let mut plan = Vec::new();
-    for (name, preset) in configs {
+    for ((name, preset), wiping) in configs.into_iter().map(|c| (c, false)).chain(wiping.into_iter().map(|c| (c, true)))
+    {
         for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
-            plan.push((name, preset.clone(), device, PerSourceDrawing::AtlasPass));
+            plan.push((name, preset.clone(), (device, PerSourceDrawing::AtlasPass, wiping)));
         }
     }
     for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
-        plan.push(("interactive, single window", single.clone(), device, PerSourceDrawing::Quads));
+        plan.push(("interactive, single window", single.clone(), (device, PerSourceDrawing::Quads, false)));
     }
-    for (name, preset, device, drawing) in plan {
+    for (name, preset, (device, drawing, wiping)) in plan {
         if format!("{name}/{device:?}/{drawing:?}").contains(only.as_str()) {
-            rows.push(run(name, preset, device, drawing, frames));
+            rows.push(run(name, preset, (device, drawing, wiping), frames));
         }
     }
     println!("{SOURCES} sources crossing the glass every frame, {frames} frames each, per frame:");

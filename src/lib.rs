@@ -65,9 +65,9 @@ pub use stats::WindshieldStats;
 /// `use bevy_windshield_diffraction::prelude::*;`: what an app writes.
 pub mod prelude {
     pub use crate::{
-        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, MaskCompute, NoGlareOcclusion, PsfCompute, PsfScheduling,
-        Residue, SourceDiscovery, SourceSpectrumKind, VisibleGlare, Windshield, WindshieldDiffractionPlugin,
-        WindshieldMask, WindshieldStats, WindshieldSystems, Wiper, WiperMode,
+        EyeGlare, GlareMethod, GlareMode, GlareSource, MaskChanges, MaskCompute, NoGlareOcclusion, PsfCompute,
+        PsfScheduling, Residue, SourceDiscovery, SourceSpectrumKind, VisibleGlare, Windshield,
+        WindshieldDiffractionPlugin, WindshieldMask, WindshieldStats, WindshieldSystems, Wiper, WiperMode,
     };
 }
 

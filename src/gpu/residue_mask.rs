@@ -211,7 +211,8 @@ impl GpuResidueMask {
         let profiles: Vec<f32> = layout.wipers.iter().flat_map(|w| w.profile.iter().copied()).collect();
         let coefs: Vec<[f32; 2]> =
             layout.wipers.iter().flat_map(|w| w.coef.iter().map(|c| c.map(|v| v as f32))).collect();
-        let (profile_bytes, coef_bytes): (&[u8], &[u8]) = (bytemuck::cast_slice(&profiles), bytemuck::cast_slice(&coefs));
+        let (profile_bytes, coef_bytes): (&[u8], &[u8]) =
+            (bytemuck::cast_slice(&profiles), bytemuck::cast_slice(&coefs));
         let same = |a: &TextureLayout, f: fn(&TextureWiper, &TextureWiper) -> bool| {
             a.wipers.len() == layout.wipers.len() && a.wipers.iter().zip(&layout.wipers).all(|(x, y)| f(x, y))
         };

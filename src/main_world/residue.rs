@@ -238,7 +238,9 @@ impl WindshieldResidue {
         let key = TextureLayout::key_of(&self.wipers);
         let (w, h) = (self.texture.width(), self.texture.height());
         let current = self.gpu_mask.as_ref().is_some_and(|m| {
-            m.layout.key == key && (m.layout.width, m.layout.height) == (w, h) && m.layout.wipers.len() == self.wipers.wipers().len()
+            m.layout.key == key
+                && (m.layout.width, m.layout.height) == (w, h)
+                && m.layout.wipers.len() == self.wipers.wipers().len()
         });
         if !current {
             let layout = Arc::new(self.texture.layout(&self.wipers));

@@ -66,10 +66,8 @@ fn extract_mask_evaluations(
         let Some(state) = residue.gpu_mask.as_ref().filter(|_| changes.on_gpu && !changes.rects.is_empty()) else {
             continue;
         };
-        let waiting = pending
-            .masks
-            .entry(mask.image.id())
-            .or_insert_with(|| Waiting { state: state.clone(), rects: Vec::new() });
+        let waiting =
+            pending.masks.entry(mask.image.id()).or_insert_with(|| Waiting { state: state.clone(), rects: Vec::new() });
         waiting.state = state.clone();
         waiting.rects.extend_from_slice(&changes.rects);
     }
@@ -103,7 +101,10 @@ fn evaluate_masks(
         let d = &gpu.texture_descriptor;
         let layout = &waiting.state.layout;
         if d.format != TextureFormat::R32Float || !d.usage.contains(TextureUsages::STORAGE_BINDING) {
-            error = Some(format!("the mask texture is {:?} with {:?}: it needs R32Float with storage use", d.format, d.usage));
+            error = Some(format!(
+                "the mask texture is {:?} with {:?}: it needs R32Float with storage use",
+                d.format, d.usage
+            ));
             return false;
         }
         if (d.size.width as usize, d.size.height as usize) != (layout.width, layout.height) {

@@ -123,7 +123,9 @@ fn the_whole_mask_is_the_layouts_parked_and_mid_stroke() {
         assert!(streaked > 3000, "the glass is streaked: {streaked} texels");
         let (e_layout, skipped) = worst(&gpu, |i| layout.amplitude_at(i / W as usize, i % W as usize), &glass);
         let (e_cpu, _) = worst(&gpu, |i| cpu.amplitude()[i] as f64, &glass);
-        eprintln!("moving {moving} {seconds} s: layout {e_layout:e}, CPU texture {e_cpu:e}, {skipped} texels at an edge");
+        eprintln!(
+            "moving {moving} {seconds} s: layout {e_layout:e}, CPU texture {e_cpu:e}, {skipped} texels at an edge"
+        );
         assert!(e_layout < 1e-5 && e_cpu < 1e-5, "moving {moving}, {seconds} s: {e_layout:e}, {e_cpu:e}");
         assert!(skipped < (W + H) as usize, "{skipped} texels left out at the edges");
     }
@@ -164,11 +166,18 @@ fn frames_of_swept_rectangles_keep_the_mask_whole() {
         if !rects.is_empty() {
             frames_with_rects += 1;
             assert_eq!(work.dispatches, 1);
-            assert!(work.upload_bytes < 8 * 1024, "a frame uploads its uniform and at most the chatter cells: {}", work.upload_bytes);
+            assert!(
+                work.upload_bytes < 8 * 1024,
+                "a frame uploads its uniform and at most the chatter cells: {}",
+                work.upload_bytes
+            );
         }
         last = layout;
     }
-    assert!(frames_with_rects > 30 && table_writes >= 1, "{frames_with_rects} frames wiped, {table_writes} new strokes");
+    assert!(
+        frames_with_rects > 30 && table_writes >= 1,
+        "{frames_with_rects} frames wiped, {table_writes} new strokes"
+    );
     assert!(first.upload_bytes > 8 * 1024, "the first frame wrote the profiles: {}", first.upload_bytes);
     cpu.recompute_full(&glass);
     let gpu = read_mask(&kernels, &queue, &texture);

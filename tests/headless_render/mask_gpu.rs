@@ -121,7 +121,9 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
         worst = worst.max((g - c).abs());
         streaked += (*c < 0.999) as usize;
     }
-    eprintln!("GPU mask against the CPU's: worst {worst:e} over {streaked} streaked texels, {at_ends} at the sweep's ends");
+    eprintln!(
+        "GPU mask against the CPU's: worst {worst:e} over {streaked} streaked texels, {at_ends} at the sweep's ends"
+    );
     assert!(streaked > 3000, "the glass is streaked: {streaked}");
     assert!(worst < 1e-5, "the GPU's mask against the CPU's texture: {worst:e}");
 

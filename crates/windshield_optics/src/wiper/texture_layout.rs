@@ -109,7 +109,9 @@ impl TextureLayout {
 
     /// Where `system`'s stroke in progress has reached now.
     pub fn pass_of(system: &WiperSystem) -> Option<TexturePass> {
-        system.current_stroke().map(|s: Stroke| TexturePass { outward: s.outward, reached: s.fraction_at(system.time_s()) })
+        system
+            .current_stroke()
+            .map(|s: Stroke| TexturePass { outward: s.outward, reached: s.fraction_at(system.time_s()) })
     }
 
     /// Texel `(row, col)`'s amplitude transmittance, evaluated in `f64` as
