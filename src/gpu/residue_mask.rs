@@ -81,11 +81,14 @@ struct Tables {
     from: Arc<TextureLayout>,
 }
 
-/// The mask pass on one device: its uniform and the tables last written.
+/// The mask pass on one device: its uniform, the tables last written, and
+/// the bind group of the last texture written (made again only for a new
+/// texture or new tables: a bind group costs a descriptor set).
 pub struct GpuResidueMask {
     kernels: GpuKernels,
     params: wgpu::Buffer,
     tables: Option<Tables>,
+    bound: Option<(wgpu::Texture, wgpu::BindGroup)>,
 }
 
 impl GpuResidueMask {
@@ -93,13 +96,13 @@ impl GpuResidueMask {
     pub fn new(kernels: &GpuKernels) -> Self {
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
         let params = kernels.buffer(size_of::<ResidueMaskParams>(), usage, "windshield:residue_mask:params");
-        Self { kernels: kernels.clone(), params, tables: None }
+        Self { kernels: kernels.clone(), params, tables: None, bound: None }
     }
 
     /// Records the evaluation of `rects` (`[x0, y0, x1, y1)` texels) of
     /// `layout`'s texture, with the stroke in progress at `pass` (for a
-    /// layout made earlier in the same stroke), into `target`, a view of an `R32Float` texture of
-    /// the layout's size made with `STORAGE_BINDING`. The tables are written
+    /// layout made earlier in the same stroke), into `target`, an `R32Float`
+    /// texture of the layout's size made with `STORAGE_BINDING`. The tables are written
     /// where they differ from the last layout's. Refused, with nothing
     /// recorded, for more wipers than the pass holds or rectangles outside
     /// the texture.
@@ -110,7 +113,7 @@ impl GpuResidueMask {
         layout: &Arc<TextureLayout>,
         pass: Option<TexturePass>,
         rects: &[[u32; 4]],
-        target: &wgpu::TextureView,
+        target: &wgpu::Texture,
     ) -> Result<GpuWork, String> {
         if layout.wipers.len() > MAX_MASK_WIPERS {
             return Err(format!("{} wipers: the GPU mask holds at most {MAX_MASK_WIPERS}", layout.wipers.len()));
@@ -136,16 +139,21 @@ impl GpuResidueMask {
         work.upload_bytes += size_of::<ResidueMaskParams>() as u64;
         let Some(tables) = &self.tables else { return Err("mask tables missing".into()) };
         let pipeline = self.kernels.compute(Kernel::ResidueMask);
-        let group = self.kernels.device().create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("windshield:residue_mask"),
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: self.params.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: tables.profiles.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: tables.coefs.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(target) },
-            ],
-        });
+        if self.bound.as_ref().is_none_or(|(texture, _)| texture != target) {
+            let view = target.create_view(&Default::default());
+            let group = self.kernels.device().create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("windshield:residue_mask"),
+                layout: &pipeline.get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: self.params.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: tables.profiles.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: tables.coefs.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) },
+                ],
+            });
+            self.bound = Some((target.clone(), group));
+        }
+        let Some((_, group)) = &self.bound else { return Err("mask bind group missing".into()) };
         let widest = rects.iter().map(|r| r[2] - r[0]).max().unwrap_or(0);
         let tallest = rects.iter().map(|r| r[3] - r[1]).max().unwrap_or(0);
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -153,7 +161,7 @@ impl GpuResidueMask {
             timestamp_writes: None,
         });
         pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, &group, &[]);
+        pass.set_bind_group(0, group, &[]);
         pass.dispatch_workgroups(widest.div_ceil(8), tallest.div_ceil(8), rects.len() as u32);
         work.dispatches += 1;
         Ok(work)
@@ -240,6 +248,7 @@ impl GpuResidueMask {
                 let coefs = make(coef_bytes, "windshield:residue_mask:coefs");
                 work.upload_bytes += (profile_bytes.len() + coef_bytes.len()) as u64;
                 self.tables = Some(Tables { profiles, coefs, from: layout.clone() });
+                self.bound = None; // it bound the old buffers
             }
         }
         work

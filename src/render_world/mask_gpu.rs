@@ -116,8 +116,7 @@ fn evaluate_masks(
         let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut encoder =
             device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:residue_mask") });
-        let view = gpu.texture.create_view(&Default::default());
-        let result = pass.encode(&queue, &mut encoder, layout, waiting.state.pass, &rects, &view);
+        let result = pass.encode(&queue, &mut encoder, layout, waiting.state.pass, &rects, &gpu.texture);
         if result.is_ok() {
             queue.submit([encoder.finish()]);
         }

@@ -66,9 +66,8 @@ fn run(
     rects: &[[u32; 4]],
     texture: &wgpu::Texture,
 ) -> bevy_windshield_diffraction::gpu::GpuWork {
-    let view = texture.create_view(&Default::default());
     let mut encoder = kernels.device().create_command_encoder(&Default::default());
-    let work = mask.encode(queue, &mut encoder, layout, pass, rects, &view).unwrap();
+    let work = mask.encode(queue, &mut encoder, layout, pass, rects, texture).unwrap();
     queue.submit([encoder.finish()]);
     work
 }
@@ -194,16 +193,15 @@ fn bad_rectangles_and_too_many_are_handled() {
     let glass = WiperSystem::night_after_rain(3);
     let cpu = ResidueTexture::try_new(&glass, W as usize, H as usize).unwrap();
     let layout = Arc::new(cpu.layout(&glass));
-    let view = texture.create_view(&Default::default());
     let mut encoder = kernels.device().create_command_encoder(&Default::default());
     for bad in [[0, 0, W + 1, H], [5, 5, 5, 9], [0, 7, 3, 2]] {
-        let e = mask.encode(&queue, &mut encoder, &layout, None, &[bad], &view).unwrap_err();
+        let e = mask.encode(&queue, &mut encoder, &layout, None, &[bad], &texture).unwrap_err();
         assert!(e.contains("outside") || e.contains("empty"), "{e}");
     }
     // Twenty small rectangles: merged into their bounding one, every texel
     // of which is the layout's.
     let many: Vec<[u32; 4]> = (0..20).map(|k| [10 * k, 3 * k, 10 * k + 4, 3 * k + 5]).collect();
-    let work = mask.encode(&queue, &mut encoder, &layout, None, &many, &view).unwrap();
+    let work = mask.encode(&queue, &mut encoder, &layout, None, &many, &texture).unwrap();
     assert_eq!(work.dispatches, 1);
     queue.submit([encoder.finish()]);
     let gpu = read_mask(&kernels, &queue, &texture);
