@@ -89,6 +89,9 @@ pub struct GpuResidueMask {
     params: wgpu::Buffer,
     tables: Option<Tables>,
     bound: Option<(wgpu::Texture, wgpu::BindGroup)>,
+    /// The workgroups of the dispatch [`GpuResidueMask::prepare`] readied
+    /// and [`GpuResidueMask::record`] has not recorded yet.
+    ready: Option<[u32; 3]>,
 }
 
 impl GpuResidueMask {
@@ -96,7 +99,7 @@ impl GpuResidueMask {
     pub fn new(kernels: &GpuKernels) -> Self {
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
         let params = kernels.buffer(size_of::<ResidueMaskParams>(), usage, "windshield:residue_mask:params");
-        Self { kernels: kernels.clone(), params, tables: None, bound: None }
+        Self { kernels: kernels.clone(), params, tables: None, bound: None, ready: None }
     }
 
     /// Records the evaluation of `rects` (`[x0, y0, x1, y1)` texels) of
@@ -115,6 +118,38 @@ impl GpuResidueMask {
         rects: &[[u32; 4]],
         target: &wgpu::Texture,
     ) -> Result<GpuWork, String> {
+        let work = self.prepare(queue, layout, pass, rects, target)?;
+        self.record(encoder);
+        Ok(work)
+    }
+
+    /// Records the dispatch [`GpuResidueMask::prepare`] readied, if any,
+    /// into `encoder` (a frame's, submitted after the queue writes that
+    /// prepare made): one compute pass, one dispatch.
+    pub fn record(&mut self, encoder: &mut wgpu::CommandEncoder) {
+        let (Some(groups), Some((_, group))) = (self.ready.take(), &self.bound) else { return };
+        let mut compute = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("windshield:residue_mask"),
+            timestamp_writes: None,
+        });
+        compute.set_pipeline(self.kernels.compute(Kernel::ResidueMask));
+        compute.set_bind_group(0, group, &[]);
+        compute.dispatch_workgroups(groups[0], groups[1], groups[2]);
+    }
+
+    /// [`GpuResidueMask::encode`]'s writes, bind group and checks, the
+    /// dispatch left for [`GpuResidueMask::record`]: every wgpu call that
+    /// can fail validation is made here, so that a caller can scope them.
+    /// A second prepare before the record replaces the first.
+    pub fn prepare(
+        &mut self,
+        queue: &wgpu::Queue,
+        layout: &Arc<TextureLayout>,
+        pass: Option<TexturePass>,
+        rects: &[[u32; 4]],
+        target: &wgpu::Texture,
+    ) -> Result<GpuWork, String> {
+        self.ready = None;
         if layout.wipers.len() > MAX_MASK_WIPERS {
             return Err(format!("{} wipers: the GPU mask holds at most {MAX_MASK_WIPERS}", layout.wipers.len()));
         }
@@ -153,16 +188,9 @@ impl GpuResidueMask {
             });
             self.bound = Some((target.clone(), group));
         }
-        let Some((_, group)) = &self.bound else { return Err("mask bind group missing".into()) };
         let widest = rects.iter().map(|r| r[2] - r[0]).max().unwrap_or(0);
         let tallest = rects.iter().map(|r| r[3] - r[1]).max().unwrap_or(0);
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("windshield:residue_mask"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, group, &[]);
-        pass.dispatch_workgroups(widest.div_ceil(8), tallest.div_ceil(8), rects.len() as u32);
+        self.ready = Some([widest.div_ceil(8), tallest.div_ceil(8), rects.len() as u32]);
         work.dispatches += 1;
         Ok(work)
     }

@@ -1,9 +1,11 @@
 //! The mask's changed rectangles evaluated on the GPU ([`crate::MaskCompute`]):
 //! each frame the rectangles a windshield's blades swept, with the layout of
 //! its residue, are taken during extraction, and after Bevy has prepared
-//! its images one dispatch per mask writes them into the mask's texture
-//! from the wiper state ([`crate::gpu::GpuResidueMask`]). No texel is
-//! evaluated on the CPU or crosses the bus.
+//! its images each mask's dispatch is readied ([`crate::gpu::GpuResidueMask`]:
+//! its uniform and, when a stroke starts or ends, its tables written) and
+//! recorded into the frame's own encoder in the `RenderGraph` schedule,
+//! before the cameras render. No texel is evaluated on the CPU or crosses
+//! the bus, and the mask costs no submission of its own.
 //!
 //! A mask whose texture does not exist yet waits, its rectangles merged
 //! (the evaluation depends on the state alone, so the newest layout serves
@@ -15,11 +17,12 @@
 use crate::gpu::{GpuKernels, GpuResidueMask, GpuWork};
 use crate::main_world::residue::{GpuMaskFailed, GpuMaskState, MaskChanges, WindshieldMask, WindshieldResidue};
 use crate::stats::PluginWork;
+use bevy::core_pipeline::schedule::camera_driver;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::{TextureFormat, TextureUsages};
-use bevy::render::renderer::{RenderDevice, RenderQueue};
+use bevy::render::renderer::{RenderContext, RenderDevice, RenderGraph, RenderQueue};
 use bevy::render::texture::GpuImage;
 use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 
@@ -34,7 +37,8 @@ impl Plugin for MaskGpuPlugin {
             .insert_resource(failed.clone())
             .init_resource::<PendingMaskEvaluations>()
             .add_systems(ExtractSchedule, extract_mask_evaluations)
-            .add_systems(Render, evaluate_masks.in_set(RenderSystems::PrepareResources));
+            .add_systems(Render, prepare_mask_evaluations.in_set(RenderSystems::PrepareResources))
+            .add_systems(RenderGraph, record_mask_evaluations.before(camera_driver));
         app.insert_resource(failed);
     }
 }
@@ -48,8 +52,11 @@ struct Waiting {
 #[derive(Resource, Default)]
 struct PendingMaskEvaluations {
     masks: HashMap<AssetId<Image>, Waiting>,
-    /// The pass on the render device (made on first use).
-    pass: Option<(GpuKernels, GpuResidueMask)>,
+    /// The render device's kernels (made on first use).
+    kernels: Option<GpuKernels>,
+    /// Each mask's pass (its own uniform and tables: several windshields'
+    /// masks are written in one submission), freed with its image.
+    passes: HashMap<AssetId<Image>, GpuResidueMask>,
 }
 
 /// Takes each GPU-made mask's rectangles of this frame (render world,
@@ -62,6 +69,7 @@ fn extract_mask_evaluations(
 ) {
     let _span = work.as_ref().map(|w| w.span());
     pending.masks.retain(|id, _| images.contains(*id));
+    pending.passes.retain(|id, _| images.contains(*id));
     for (mask, changes, residue) in &masks {
         let Some(state) = residue.gpu_mask.as_ref().filter(|_| changes.on_gpu && !changes.rects.is_empty()) else {
             continue;
@@ -73,9 +81,11 @@ fn extract_mask_evaluations(
     }
 }
 
-/// Evaluates the waiting rectangles into the masks' textures (render world,
-/// after Bevy prepared its images), one dispatch and one submission a mask.
-fn evaluate_masks(
+/// Readies each waiting mask's dispatch (render world, after Bevy prepared
+/// its images): the queue writes and the bind group, inside the device's
+/// error scopes. The dispatches are recorded into the frame's own encoder
+/// by [`record_mask_evaluations`].
+fn prepare_mask_evaluations(
     mut pending: ResMut<PendingMaskEvaluations>,
     gpu_images: Res<RenderAssets<GpuImage>>,
     device: Res<RenderDevice>,
@@ -89,11 +99,7 @@ fn evaluate_masks(
         return;
     }
     let pending = &mut *pending;
-    let (kernels, pass) = pending.pass.get_or_insert_with(|| {
-        let kernels = GpuKernels::new(device.wgpu_device());
-        let pass = GpuResidueMask::new(&kernels);
-        (kernels, pass)
-    });
+    let kernels = pending.kernels.get_or_insert_with(|| GpuKernels::new(device.wgpu_device()));
     let mut total = GpuWork::default();
     let mut error = None;
     pending.masks.retain(|id, waiting| {
@@ -111,20 +117,20 @@ fn evaluate_masks(
             return false; // resized since: the new image was made whole on the CPU
         }
         let rects: Vec<[u32; 4]> = waiting.rects.iter().map(|r| [r.min.x, r.min.y, r.max.x, r.max.y]).collect();
-        let device = kernels.device();
-        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let mut encoder =
-            device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("windshield:residue_mask") });
-        let result = pass.encode(&queue, &mut encoder, layout, waiting.state.pass, &rects, &gpu.texture);
-        if result.is_ok() {
-            queue.submit([encoder.finish()]);
-        }
+        let pass = pending.passes.entry(*id).or_insert_with(|| GpuResidueMask::new(kernels));
+        let wgpu_device = kernels.device();
+        let oom = wgpu_device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = wgpu_device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let result = pass.prepare(&queue, layout, waiting.state.pass, &rects, &gpu.texture);
         let reported = bevy::tasks::block_on(validation.pop()).or(bevy::tasks::block_on(oom.pop()));
         match (result, reported) {
             (Ok(w), None) => total += w,
             (Err(e), _) => error = Some(e),
-            (_, Some(e)) => error = Some(format!("the GPU reported an error: {e}")),
+            (_, Some(e)) => {
+                // Nothing of it may reach the frame's encoder.
+                let _ = pass.prepare(&queue, layout, None, &[], &gpu.texture);
+                error = Some(format!("the GPU reported an error: {e}"));
+            }
         }
         false
     });
@@ -134,5 +140,22 @@ fn evaluate_masks(
     }
     if let Some(work) = &work {
         work.add_gpu(total);
+    }
+}
+
+/// Records the readied dispatches into the frame's command encoder, before
+/// the cameras render (camera-independent work, submitted with the frame).
+fn record_mask_evaluations(
+    mut ctx: RenderContext,
+    mut pending: ResMut<PendingMaskEvaluations>,
+    failed: Res<GpuMaskFailed>,
+    work: Option<Res<PluginWork>>,
+) {
+    let _span = work.as_ref().map(|w| w.span());
+    if failed.get() {
+        return;
+    }
+    for pass in pending.passes.values_mut() {
+        pass.record(ctx.command_encoder());
     }
 }

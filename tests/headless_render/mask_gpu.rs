@@ -138,3 +138,48 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
     let got = gpu_texels(&mut r, cam);
     assert_eq!(got, cpu, "the GPU's texture is the main world's again");
 }
+
+/// An app that takes the storage use away from the mask's image: the GPU's
+/// mask pass cannot write it, says so once, and the mask is made on the CPU
+/// from then on (the whole of it once, then the swept rectangles copied),
+/// with no panic.
+#[test]
+fn a_mask_the_gpu_cannot_write_goes_back_to_the_cpu() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let mut cam = Entity::PLACEHOLDER;
+    let mut r = HeadlessRenderer::new(64, 64, |app, target| {
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 30.0)));
+        cam = app
+            .world_mut()
+            .spawn((
+                Camera3d::default(),
+                Camera::default(),
+                bevy::camera::RenderTarget::Image(target.into()),
+                Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
+            ))
+            .id();
+        app.world_mut().spawn(Wiper { mode: WiperMode::High, ..Wiper::driver(cam) });
+    });
+    for _ in 0..5 {
+        r.step().unwrap();
+    }
+    assert!(r.world().get::<MaskChanges>(cam).unwrap().on_gpu);
+    let image = r.world().get::<WindshieldMask>(cam).unwrap().image.clone();
+    r.world_mut().resource_mut::<Assets<Image>>().get_mut(&image).unwrap().texture_descriptor.usage =
+        bevy::render::render_resource::TextureUsages::TEXTURE_BINDING
+            | bevy::render::render_resource::TextureUsages::COPY_DST;
+    let mut whole = false;
+    for _ in 0..10 {
+        r.step().unwrap();
+        let stats = *r.world().get::<WindshieldStats>(cam).unwrap();
+        whole |= stats.mask_texels_written >= (MASK.x * MASK.y) as usize;
+    }
+    let changes = r.world().get::<MaskChanges>(cam).unwrap().clone();
+    assert!(!changes.on_gpu, "the mask is made on the CPU again");
+    assert!(whole, "the whole mask was evaluated once on the CPU");
+    let stats = *r.world().get::<WindshieldStats>(cam).unwrap();
+    let texels: u32 = changes.rects.iter().map(|r| r.width() * r.height()).sum();
+    assert_eq!(stats.mask_upload_bytes, 4 * texels as usize, "its rectangles are copied as on the CPU path");
+}
