@@ -86,6 +86,24 @@ fn incremental_update_equals_full_recomputation() {
     assert!(touched < 400 * 320 * 160 / 4, "touched {touched} texels in 400 frames");
 }
 
+/// The rectangles a sweep changes, without evaluating a texel, are those
+/// the incremental update reports, frame by frame (an evaluator that keeps
+/// the texture elsewhere relies on them).
+#[test]
+fn swept_rectangles_are_the_updates_own() {
+    let mut s = both_wipers(4);
+    s.set_mode(WiperMode::Low).unwrap();
+    let mut tex = ResidueTexture::try_new(&s, 256, 128).unwrap();
+    let mut frames_with_rects = 0;
+    for _ in 0..90 {
+        let seg = s.advance(1.0 / 30.0);
+        let predicted = tex.swept_rects(&s, &seg);
+        assert_eq!(tex.apply(&s, &seg), predicted);
+        frames_with_rects += usize::from(!predicted.is_empty());
+    }
+    assert!(frames_with_rects > 60, "the blades swept on {frames_with_rects} of 90 frames");
+}
+
 #[test]
 fn a_parked_wiper_changes_nothing_and_residue_stays_where_blades_passed() {
     let mut s = WiperSystem::night_after_rain(5);

@@ -89,12 +89,18 @@ impl WiperArm {
     #[inline]
     pub fn polar(&self, p: [f64; 2]) -> (f64, f64) {
         let (du, dv) = (p[0] - self.pivot_m[0], p[1] - self.pivot_m[1]);
-        let r = du.hypot(dv);
+        (du.hypot(dv), self.fraction_of_offset(du, dv))
+    }
+
+    /// The sweep fraction of the point `(du, dv)` metres from the pivot
+    /// ([`WiperArm::polar`]'s second value).
+    #[inline]
+    pub(crate) fn fraction_of_offset(&self, du: f64, dv: f64) -> f64 {
         let mut a = dv.atan2(du) - self.park_angle_rad;
         // Angle offset into the sweep's own half-turn window.
         let mid = 0.5 * self.sweep_rad;
         a = (a - mid + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI + mid;
-        (r, a / self.sweep_rad)
+        a / self.sweep_rad
     }
 
     /// Angle from +u of sweep fraction `s`, radians.

@@ -14,8 +14,9 @@
 //! evaluation sums in closed form.
 
 use super::blade::FilteredProfile;
-use super::{SweepSegment, WiperSystem};
+use super::{CHATTER_CELL_RAD, SweepSegment, WiperSystem};
 use crate::error::OpticsError;
+use crate::rng::hash_unit;
 use std::f64::consts::FRAC_PI_2;
 
 /// Side of the square tiles culled against a swept sector, texels.
@@ -177,6 +178,40 @@ impl ResidueTexture {
                 let tile_radius = std::f64::consts::FRAC_1_SQRT_2 * TILE as f64 * pu.max(pv);
                 let layer = &mut self.layers[w];
                 let profile = &self.profiles[w];
+                // The wedge the segment swept as a cone about its middle
+                // direction: a texel more than its half-angle (and a margin
+                // far above rounding) off the middle is not covered, which a
+                // dot product tells without the arctangent; the rest take
+                // the exact test. Most texels of a kept tile are off a thin
+                // wedge.
+                let (a_lo, a_hi) = (wiper.arm.angle_at(lo), wiper.arm.angle_at(hi));
+                let (mid, half) = (0.5 * (a_lo + a_hi), 0.5 * (a_hi - a_lo).abs() + 1e-6);
+                let cone_cos = if half < std::f64::consts::PI { half.cos() } else { -2.0 };
+                let (mu, mv) = (mid.cos(), mid.sin());
+                let pivot = wiper.arm.pivot_m;
+                // The stroke's chatter lattice over the cells the segment
+                // spans, hashed once: a texel then reads its two values
+                // instead of hashing them (the same numbers, in the same
+                // order, as `WiperSystem::chatter`).
+                let seed = system.chatter_seed(w, &seg.stroke);
+                let cells_per_frac = wiper.arm.sweep_rad.abs() / CHATTER_CELL_RAD;
+                let first_cell = (lo.max(0.0) * cells_per_frac) as i64;
+                let last_cell = (hi.clamp(0.0, 1.0) * cells_per_frac) as i64 + 1;
+                let lattice: Vec<f64> = (first_cell..=last_cell).map(|c| hash_unit(seed, c as u64)).collect();
+                let chatter = |frac: f64| {
+                    let x = frac * wiper.arm.sweep_rad.abs() / CHATTER_CELL_RAD;
+                    // x ≥ 0 (a covered fraction lies in [0, 1]): truncation
+                    // is the floor.
+                    let i = x as i64;
+                    match (lattice.get((i - first_cell) as usize), lattice.get((i + 1 - first_cell) as usize)) {
+                        (Some(&a), Some(&b)) if i >= first_cell => {
+                            let f = x - i as f64;
+                            let s = f * f * (3.0 - 2.0 * f);
+                            0.7 + 0.3 * (a + s * (b - a))
+                        }
+                        _ => system.chatter(wiper, &seg.stroke, frac),
+                    }
+                };
                 for ty in (rect.y0..rect.y1).step_by(TILE) {
                     for tx in (rect.x0..rect.x1).step_by(TILE) {
                         let (y_end, x_end) = ((ty + TILE).min(rect.y1), (tx + TILE).min(rect.x1));
@@ -197,19 +232,20 @@ impl ResidueTexture {
                         for row in ty..y_end {
                             let v = self.glass_size_m[1] - (row as f64 + 0.5) * pv;
                             for col in tx..x_end {
-                                let p = [(col as f64 + 0.5) * pu, v];
-                                let (r, frac) = wiper.arm.polar(p);
-                                if !seg.covers(frac) {
+                                // `WiperArm::polar`'s numbers, the angle last.
+                                let (du, dv) = ((col as f64 + 0.5) * pu - pivot[0], v - pivot[1]);
+                                let r = du.hypot(dv);
+                                let delta = profile.at(r);
+                                if delta == 0.0 || du * mu + dv * mv < r * cone_cos {
                                     continue;
                                 }
-                                let delta = profile.at(r);
-                                if delta == 0.0 {
+                                let frac = wiper.arm.fraction_of_offset(du, dv);
+                                if !seg.covers(frac) {
                                     continue;
                                 }
                                 let s = &seg.stroke;
                                 let i = row * self.width + col;
-                                let rho = (1.0 - s.removal) * layer[i] as f64
-                                    + s.deposit * system.chatter(wiper, s, frac) * delta;
+                                let rho = (1.0 - s.removal) * layer[i] as f64 + s.deposit * chatter(frac) * delta;
                                 layer[i] = rho as f32;
                             }
                         }
