@@ -10,8 +10,9 @@
 //!   change;
 //! - each wiper's chatter cells (two numbers a 1.5° cell, about 1.1 KB a
 //!   wiper), when a stroke starts or ends;
-//! - [`ResidueMaskParams`] (544 bytes) on every frame that changes texels:
-//!   where the stroke in progress has reached, and the rectangles.
+//! - [`ResidueMaskParams`] (288 bytes) and 16 bytes a rectangle on every
+//!   frame that changes texels: where the stroke in progress has reached,
+//!   and the runs of swept tiles.
 //!
 //! Against the CPU's texels this is the whole of it: a wiping frame of the
 //! default 1024 × 512 mask changed about 80 000 texels, 330 KB.
@@ -22,10 +23,11 @@ use bytemuck::{Pod, Zeroable};
 use std::sync::Arc;
 use windshield_optics::wiper::texture_layout::{TextureLayout, TexturePass, TextureWiper};
 
-/// Rectangles one dispatch evaluates; more are merged into their bounding
-/// rectangle (the evaluation is a function of the state alone, so texels
-/// evaluated again keep their value).
-pub const MAX_MASK_RECTS: usize = 16;
+/// Rectangles one dispatch evaluates (workgroup z; a frame's swept tiles
+/// are tens); more are merged into their bounding rectangle (the
+/// evaluation is a function of the state alone, so texels evaluated again
+/// keep their value).
+pub const MAX_MASK_RECTS: usize = 4096;
 
 /// Wipers the uniform has room for (the optics crate allows four).
 pub const MAX_MASK_WIPERS: usize = 4;
@@ -71,7 +73,6 @@ pub struct ResidueMaskParams {
     pub _pad1: u32,
     pub _pad2: u32,
     pub wiper: [MaskWiper; MAX_MASK_WIPERS],
-    pub rect: [MaskRect; MAX_MASK_RECTS],
 }
 
 /// The tables on the GPU and the layout they were written from.
@@ -89,6 +90,8 @@ pub struct GpuResidueMask {
     params: wgpu::Buffer,
     tables: Option<Tables>,
     bound: Option<(wgpu::Texture, wgpu::BindGroup)>,
+    /// The frame's rectangles (16 bytes each), grown as needed.
+    rects: wgpu::Buffer,
     /// The workgroups of the dispatch [`GpuResidueMask::prepare`] readied
     /// and [`GpuResidueMask::record`] has not recorded yet.
     ready: Option<[u32; 3]>,
@@ -99,7 +102,13 @@ impl GpuResidueMask {
     pub fn new(kernels: &GpuKernels) -> Self {
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
         let params = kernels.buffer(size_of::<ResidueMaskParams>(), usage, "windshield:residue_mask:params");
-        Self { kernels: kernels.clone(), params, tables: None, bound: None, ready: None }
+        let rects = Self::rect_buffer(kernels, 64);
+        Self { kernels: kernels.clone(), params, tables: None, bound: None, rects, ready: None }
+    }
+
+    fn rect_buffer(kernels: &GpuKernels, rects: usize) -> wgpu::Buffer {
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        kernels.buffer(rects * size_of::<MaskRect>(), usage, "windshield:residue_mask:rects")
     }
 
     /// Records the evaluation of `rects` (`[x0, y0, x1, y1)` texels) of
@@ -169,9 +178,17 @@ impl GpuResidueMask {
         } else {
             rects
         };
-        let params = self.params_for(layout, pass, rects);
+        let params = self.params_for(layout, pass, rects.len());
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        work.upload_bytes += size_of::<ResidueMaskParams>() as u64;
+        let list: Vec<MaskRect> =
+            rects.iter().map(|r| MaskRect { origin: [r[0], r[1]], size: [r[2] - r[0], r[3] - r[1]] }).collect();
+        let bytes: &[u8] = bytemuck::cast_slice(&list);
+        if self.rects.size() < bytes.len() as u64 {
+            self.rects = Self::rect_buffer(&self.kernels, list.len().next_power_of_two());
+            self.bound = None; // it bound the old buffer
+        }
+        queue.write_buffer(&self.rects, 0, bytes);
+        work.upload_bytes += (size_of::<ResidueMaskParams>() + bytes.len()) as u64;
         let Some(tables) = &self.tables else { return Err("mask tables missing".into()) };
         let pipeline = self.kernels.compute(Kernel::ResidueMask);
         if self.bound.as_ref().is_none_or(|(texture, _)| texture != target) {
@@ -184,6 +201,7 @@ impl GpuResidueMask {
                     wgpu::BindGroupEntry { binding: 1, resource: tables.profiles.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 2, resource: tables.coefs.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) },
+                    wgpu::BindGroupEntry { binding: 4, resource: self.rects.as_entire_binding() },
                 ],
             });
             self.bound = Some((target.clone(), group));
@@ -195,9 +213,9 @@ impl GpuResidueMask {
         Ok(work)
     }
 
-    /// The uniform for `rects` (at most [`MAX_MASK_RECTS`]) of `layout`,
+    /// The uniform for `rects` rectangles of `layout`,
     /// the tables' offsets those [`GpuResidueMask::write_tables`] used.
-    fn params_for(&self, layout: &TextureLayout, pass: Option<TexturePass>, rects: &[[u32; 4]]) -> ResidueMaskParams {
+    fn params_for(&self, layout: &TextureLayout, pass: Option<TexturePass>, rects: usize) -> ResidueMaskParams {
         let mut params = ResidueMaskParams {
             pitch_m: [
                 (layout.glass_size_m[0] / layout.width as f64) as f32,
@@ -205,7 +223,7 @@ impl GpuResidueMask {
             ],
             glass_height_m: layout.glass_size_m[1] as f32,
             wipers: layout.wipers.len() as u32,
-            rects: rects.len() as u32,
+            rects: rects as u32,
             ..Default::default()
         };
         let (mut profile_offset, mut coef_offset) = (0u32, 0u32);
@@ -229,9 +247,6 @@ impl GpuResidueMask {
             };
             profile_offset += w.profile.len() as u32;
             coef_offset += w.coef.len() as u32;
-        }
-        for (slot, r) in params.rect.iter_mut().zip(rects) {
-            *slot = MaskRect { origin: [r[0], r[1]], size: [r[2] - r[0], r[3] - r[1]] };
         }
         params
     }

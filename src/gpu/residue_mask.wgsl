@@ -42,13 +42,14 @@ struct ResidueMaskParams {
     _pad1: u32,
     _pad2: u32,
     wiper: array<MaskWiper, 4>,
-    rect: array<MaskRect, 16>,
 }
 
 @group(0) @binding(0) var<uniform> mp: ResidueMaskParams;
 @group(0) @binding(1) var<storage, read> profiles: array<f32>;
 @group(0) @binding(2) var<storage, read> coefs: array<vec2<f32>>;
 @group(0) @binding(3) var mask_out: texture_storage_2d<r32float, write>;
+// The frame's rectangles, workgroup z one each.
+@group(0) @binding(4) var<storage, read> rects: array<MaskRect>;
 
 const PI: f32 = 3.14159265358979;
 const TAU: f32 = 6.28318530717959;
@@ -87,8 +88,11 @@ fn accumulation(w: MaskWiper, s: f32) -> f32 {
 
 @compute @workgroup_size(8, 8)
 fn residue_mask(@builtin(global_invocation_id) id: vec3<u32>) {
-    let rect = mp.rect[id.z];
-    if id.z >= mp.rects || id.x >= rect.size.x || id.y >= rect.size.y {
+    if id.z >= mp.rects {
+        return;
+    }
+    let rect = rects[id.z];
+    if id.x >= rect.size.x || id.y >= rect.size.y {
         return;
     }
     let texel = rect.origin + id.xy;

@@ -5,7 +5,7 @@
 //! what the bus carries, and the refusals.
 
 use super::support::device;
-use bevy_windshield_diffraction::gpu::{GpuKernels, GpuResidueMask};
+use bevy_windshield_diffraction::gpu::{GpuKernels, GpuResidueMask, MAX_MASK_RECTS};
 use std::sync::Arc;
 use windshield_optics::wiper::texture::ResidueTexture;
 use windshield_optics::wiper::texture_layout::{TextureLayout, TexturePass};
@@ -198,22 +198,38 @@ fn bad_rectangles_and_too_many_are_handled() {
         let e = mask.encode(&queue, &mut encoder, &layout, None, &[bad], &texture).unwrap_err();
         assert!(e.contains("outside") || e.contains("empty"), "{e}");
     }
-    // Twenty small rectangles: merged into their bounding one, every texel
-    // of which is the layout's.
+    // Twenty small rectangles, evaluated each (the texture's other texels
+    // keep their zeros); then more than the pass takes, merged into their
+    // bounding rectangle, every texel of which is the layout's.
     let many: Vec<[u32; 4]> = (0..20).map(|k| [10 * k, 3 * k, 10 * k + 4, 3 * k + 5]).collect();
     let work = mask.encode(&queue, &mut encoder, &layout, None, &many, &texture).unwrap();
     assert_eq!(work.dispatches, 1);
     queue.submit([encoder.finish()]);
     let gpu = read_mask(&kernels, &queue, &texture);
-    let (mut e, mut inside) = (0.0f64, 0);
-    for y in 0..62 {
-        for x in 0..194 {
-            if at_an_edge(&glass, (y * W + x) as usize, 2e-5) {
-                continue;
+    let check = |gpu: &[f32], inside: &dyn Fn(u32, u32) -> bool| {
+        let (mut e, mut count) = (0.0f64, 0);
+        for y in 0..H {
+            for x in 0..W {
+                let g = gpu[(y * W + x) as usize] as f64;
+                if !inside(x, y) {
+                    assert_eq!(g, 0.0, "texel ({x}, {y}) outside every rectangle was written");
+                } else if !at_an_edge(&glass, (y * W + x) as usize, 2e-5) {
+                    e = e.max((g - layout.amplitude_at(y as usize, x as usize)).abs());
+                    count += 1;
+                }
             }
-            e = e.max((gpu[(y * W + x) as usize] as f64 - layout.amplitude_at(y as usize, x as usize)).abs());
-            inside += 1;
         }
-    }
-    assert!(e < 1e-5, "the merged rectangle's {inside} texels: {e:e}");
+        assert!(e < 1e-5, "{count} texels inside: {e:e}");
+        count
+    };
+    let n = check(&gpu, &|x, y| many.iter().any(|r| x >= r[0] && x < r[2] && y >= r[1] && y < r[3]));
+    assert_eq!(n, 20 * 20, "every texel of the twenty rectangles");
+    let fresh = mask_texture(&kernels);
+    let tiny: Vec<[u32; 4]> =
+        (0..MAX_MASK_RECTS as u32 + 1).map(|k| [k % 200, k % 61, k % 200 + 1, k % 61 + 1]).collect();
+    let mut encoder = kernels.device().create_command_encoder(&Default::default());
+    mask.encode(&queue, &mut encoder, &layout, None, &tiny, &fresh).unwrap();
+    queue.submit([encoder.finish()]);
+    let gpu = read_mask(&kernels, &queue, &fresh);
+    check(&gpu, &|x, y| x < 200 && y < 61);
 }

@@ -156,26 +156,19 @@ impl ResidueTexture {
     }
 
     /// Applies the segments the system just swept (from
-    /// [`WiperSystem::advance`]) and returns the texel rectangles changed.
-    /// Cost is proportional to the swept sectors' bounding boxes.
+    /// [`WiperSystem::advance`]) and returns the texel rectangles changed:
+    /// runs of the 16×16 tiles the swept sectors can touch (a thin wedge's
+    /// tiles, not its bounding box). Cost is proportional to those tiles.
     pub fn apply(&mut self, system: &WiperSystem, segments: &[SweepSegment]) -> Vec<TexelRect> {
-        let mut dirty = Vec::new();
-        let mut tiles = Vec::new();
-        let h = self.footprint_m();
+        let mut changed = Vec::new();
         let (pu, pv) = self.pitch();
         for seg in segments {
             for (w, wiper) in system.wipers().iter().enumerate() {
-                let Some(rect) = self.sector_rect(
-                    seg,
-                    &wiper.arm,
-                    wiper.blade.inner_m() - h,
-                    wiper.blade.inner_m() + wiper.blade.length_m() + h,
-                ) else {
+                let tiles = self.sector_tiles(seg, wiper);
+                if tiles.is_empty() {
                     continue;
-                };
+                }
                 let (lo, hi) = if seg.from <= seg.to { (seg.from, seg.to) } else { (seg.to, seg.from) };
-                let (r_in, r_out) = (wiper.blade.inner_m() - h, wiper.blade.inner_m() + wiper.blade.length_m() + h);
-                let tile_radius = std::f64::consts::FRAC_1_SQRT_2 * TILE as f64 * pu.max(pv);
                 let layer = &mut self.layers[w];
                 let profile = &self.profiles[w];
                 // The wedge the segment swept as a cone about its middle
@@ -212,52 +205,35 @@ impl ResidueTexture {
                         _ => system.chatter(wiper, &seg.stroke, frac),
                     }
                 };
-                for ty in (rect.y0..rect.y1).step_by(TILE) {
-                    for tx in (rect.x0..rect.x1).step_by(TILE) {
-                        let (y_end, x_end) = ((ty + TILE).min(rect.y1), (tx + TILE).min(rect.x1));
-                        // Cull tiles whose circumscribed circle misses the
-                        // annular sector: most of a thin wedge's bounding box.
-                        let q = [0.5 * (tx + x_end) as f64 * pu, self.glass_size_m[1] - 0.5 * (ty + y_end) as f64 * pv];
-                        let (rq, fq) = wiper.arm.polar(q);
-                        if rq + tile_radius < r_in || rq - tile_radius > r_out {
-                            continue;
-                        }
-                        if rq > tile_radius {
-                            let half = (tile_radius / rq).asin() / wiper.arm.sweep_rad.abs();
-                            if fq + half < lo || fq - half > hi {
+                for tile in &tiles {
+                    for row in tile.y0..tile.y1 {
+                        let v = self.glass_size_m[1] - (row as f64 + 0.5) * pv;
+                        for col in tile.x0..tile.x1 {
+                            // `WiperArm::polar`'s numbers, the angle last.
+                            let (du, dv) = ((col as f64 + 0.5) * pu - pivot[0], v - pivot[1]);
+                            let r = du.hypot(dv);
+                            let delta = profile.at(r);
+                            if delta == 0.0 || du * mu + dv * mv < r * cone_cos {
                                 continue;
                             }
-                        }
-                        tiles.push(TexelRect { x0: tx, y0: ty, x1: x_end, y1: y_end });
-                        for row in ty..y_end {
-                            let v = self.glass_size_m[1] - (row as f64 + 0.5) * pv;
-                            for col in tx..x_end {
-                                // `WiperArm::polar`'s numbers, the angle last.
-                                let (du, dv) = ((col as f64 + 0.5) * pu - pivot[0], v - pivot[1]);
-                                let r = du.hypot(dv);
-                                let delta = profile.at(r);
-                                if delta == 0.0 || du * mu + dv * mv < r * cone_cos {
-                                    continue;
-                                }
-                                let frac = wiper.arm.fraction_of_offset(du, dv);
-                                if !seg.covers(frac) {
-                                    continue;
-                                }
-                                let s = &seg.stroke;
-                                let i = row * self.width + col;
-                                let rho = (1.0 - s.removal) * layer[i] as f64 + s.deposit * chatter(frac) * delta;
-                                layer[i] = rho as f32;
+                            let frac = wiper.arm.fraction_of_offset(du, dv);
+                            if !seg.covers(frac) {
+                                continue;
                             }
+                            let s = &seg.stroke;
+                            let i = row * self.width + col;
+                            let rho = (1.0 - s.removal) * layer[i] as f64 + s.deposit * chatter(frac) * delta;
+                            layer[i] = rho as f32;
                         }
                     }
                 }
-                dirty.push(rect);
+                changed.extend(tile_runs(&tiles));
             }
         }
-        for r in &tiles {
+        for r in &changed {
             self.update_amplitude(*r);
         }
-        dirty
+        changed
     }
 
     /// The texel rectangles [`ResidueTexture::apply`] would change for
@@ -265,15 +241,44 @@ impl ResidueTexture {
     /// the texture elsewhere (the plugin's GPU mask), which then owns the
     /// texels and leaves this texture's values behind.
     pub fn swept_rects(&self, system: &WiperSystem, segments: &[SweepSegment]) -> Vec<TexelRect> {
-        let h = self.footprint_m();
         let mut rects = Vec::new();
         for seg in segments {
             for wiper in system.wipers() {
-                let (r_in, r_out) = (wiper.blade.inner_m() - h, wiper.blade.inner_m() + wiper.blade.length_m() + h);
-                rects.extend(self.sector_rect(seg, &wiper.arm, r_in, r_out));
+                rects.extend(tile_runs(&self.sector_tiles(seg, wiper)));
             }
         }
         rects
+    }
+
+    /// The 16×16 tiles, row by row, that the annular sector `seg` sweeps
+    /// with `wiper`'s blade (widened by the texel footprint) can touch: the
+    /// tiles of its bounding box whose circumscribed circle meets it.
+    fn sector_tiles(&self, seg: &SweepSegment, wiper: &super::Wiper) -> Vec<TexelRect> {
+        let h = self.footprint_m();
+        let (r_in, r_out) = (wiper.blade.inner_m() - h, wiper.blade.inner_m() + wiper.blade.length_m() + h);
+        let Some(rect) = self.sector_rect(seg, &wiper.arm, r_in, r_out) else { return Vec::new() };
+        let (lo, hi) = if seg.from <= seg.to { (seg.from, seg.to) } else { (seg.to, seg.from) };
+        let (pu, pv) = self.pitch();
+        let tile_radius = std::f64::consts::FRAC_1_SQRT_2 * TILE as f64 * pu.max(pv);
+        let mut tiles = Vec::new();
+        for ty in (rect.y0..rect.y1).step_by(TILE) {
+            for tx in (rect.x0..rect.x1).step_by(TILE) {
+                let (y_end, x_end) = ((ty + TILE).min(rect.y1), (tx + TILE).min(rect.x1));
+                let q = [0.5 * (tx + x_end) as f64 * pu, self.glass_size_m[1] - 0.5 * (ty + y_end) as f64 * pv];
+                let (rq, fq) = wiper.arm.polar(q);
+                if rq + tile_radius < r_in || rq - tile_radius > r_out {
+                    continue;
+                }
+                if rq > tile_radius {
+                    let half = (tile_radius / rq).asin() / wiper.arm.sweep_rad.abs();
+                    if fq + half < lo || fq - half > hi {
+                        continue;
+                    }
+                }
+                tiles.push(TexelRect { x0: tx, y0: ty, x1: x_end, y1: y_end });
+            }
+        }
+        tiles
     }
 
     /// Bounding texel rectangle of the annular sector a segment swept.
@@ -310,4 +315,17 @@ impl ResidueTexture {
         let y1 = ((((self.glass_size_m[1] - vmin) / pv).ceil() + 1.0).max(0.0) as usize).min(self.height);
         (x0 < x1 && y0 < y1).then_some(TexelRect { x0, y0, x1, y1 })
     }
+}
+
+/// Row-major tiles merged into runs: side by side in one tile row, one
+/// rectangle.
+fn tile_runs(tiles: &[TexelRect]) -> Vec<TexelRect> {
+    let mut runs: Vec<TexelRect> = Vec::new();
+    for t in tiles {
+        match runs.last_mut() {
+            Some(run) if run.y0 == t.y0 && run.y1 == t.y1 && run.x1 == t.x0 => run.x1 = t.x1,
+            _ => runs.push(*t),
+        }
+    }
+    runs
 }
