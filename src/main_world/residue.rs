@@ -285,6 +285,14 @@ impl WindshieldResidue {
         })
     }
 
+    /// Texels spanning `distance_m` of glass along either axis, rounded up
+    /// (the finer axis's pitch).
+    pub(crate) fn texels_spanning(&self, distance_m: f32) -> usize {
+        let pitch =
+            (self.glass_size_m.x / self.texture.width() as f32).min(self.glass_size_m.y / self.texture.height() as f32);
+        (distance_m / pitch).ceil().clamp(0.0, 1e6) as usize
+    }
+
     /// The texel holding glass point `uv` (metres).
     pub(crate) fn texel_of(&self, uv: Vec2) -> (usize, usize) {
         let (w, h) = (self.texture.width() as f32, self.texture.height() as f32);

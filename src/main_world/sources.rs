@@ -204,15 +204,30 @@ pub(crate) fn discover_sources(
         let key = settings.psf_settings();
         let dirty = std::mem::take(&mut residue.dirty);
         let residue = &*residue;
-        let swept = |uv: Vec2| {
+        // A PSF reads the glass within its footprint of its point: the
+        // pupil's square (its half-diagonal) and, for the focused observer,
+        // the ring its outer band's light leaves (d·θ at the eye's distance
+        // d and the reach θ, stretched by the obliquity) with that band's
+        // sub-patches on it (at most a pupil's square each). It is stale
+        // when a sweep changed texels that close (a texel more for the
+        // texel grid's rounding). A reach widened for a bright source is
+        // not followed: its outer ring is checked at the settings' reach.
+        let swept = |uv: Vec2, incidence_rad: f32| {
+            let half_diagonal_m = settings.pupil_diameter_m * std::f32::consts::FRAC_1_SQRT_2;
+            let mut footprint_m = half_diagonal_m;
+            if settings.focused_observer && settings.glare_reach_rad > 0.0 {
+                let ring_m = settings.distance_m * settings.glare_reach_rad.tan() / incidence_rad.cos().max(0.1);
+                footprint_m += ring_m + half_diagonal_m;
+            }
+            let m = residue.texels_spanning(footprint_m) + 1;
             let (row, col) = residue.texel_of(uv);
-            dirty.iter().any(|r| row + 1 >= r.y0 && row < r.y1 + 1 && col + 1 >= r.x0 && col < r.x1 + 1)
+            dirty.iter().any(|r| row + m >= r.y0 && row < r.y1 + m && col + m >= r.x0 && col < r.x1 + m)
         };
         let mut seen = HashSet::new();
         if settings.glare_mode == GlareMode::Convolution {
             // One kernel: the glass on the view axis (+z in the eye frame).
             let kernel = glass.crossing(DVec3::Z).map(|c| {
-                cache.track(camera, inputs(&c, SourceSpectrumKind::Equal, key), swept(c.uv), settings);
+                cache.track(camera, inputs(&c, SourceSpectrumKind::Equal, key), swept(c.uv, c.incidence_rad), settings);
                 seen.insert(camera);
                 VisibleSource {
                     entity: camera,
@@ -324,7 +339,7 @@ pub(crate) fn discover_sources(
             }
             let intensity = intensity * shown;
             let spectrum = marker.map(|g| g.spectrum).unwrap_or(SourceSpectrumKind::Halogen);
-            cache.track(entity, inputs(&c, spectrum, key), swept(c.uv), settings);
+            cache.track(entity, inputs(&c, spectrum, key), swept(c.uv, c.incidence_rad), settings);
             stats.sources_visible += 1;
             visible.sources.push(VisibleSource {
                 entity,

@@ -266,3 +266,73 @@ fn a_moved_source_is_judged_by_its_first_psf_at_its_reach() {
     assert_eq!(second, first, "judged by the first PSF at its reach");
     assert_ne!(after.edge_over_peak, edge, "whose edge is not the new PSF's");
 }
+
+/// While a blade wipes, a static scene recomputes the PSFs whose footprint
+/// on the glass the blade passed, each once a pass, and no other: a light
+/// seen through glass the sweep never reaches keeps its PSF for a whole
+/// wiping cycle, however close the sweep's bounding box comes.
+#[test]
+fn a_sweep_recomputes_the_psfs_whose_glass_it_passed_and_only_those() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    let mut lights = Vec::new();
+    for i in 0..7 {
+        for j in 0..4 {
+            lights.push(light(&mut app, Vec3::new(-9.0 + 3.0 * i as f32, -9.0 + 3.0 * j as f32, -30.0)));
+        }
+    }
+    // A short blade, so that much of the glass in view lies beyond its reach.
+    app.world_mut().spawn(Wiper { mode: WiperMode::Off, blade_length_m: 0.25, ..Wiper::driver(cam) });
+    settle(&mut app, cam);
+    settle(&mut app, cam);
+    // Each light's glass point, and whether the driver's blade (widened by
+    // the footprint and a tile) ever comes near it.
+    let wipers = app.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
+    let arm = wipers.wipers()[0].arm;
+    let glare = app.world().get::<VisibleGlare>(cam).unwrap();
+    let margin_m = 0.03;
+    let near = |uv: Vec2| {
+        let (r, s) = arm.polar([uv.x as f64, uv.y as f64]);
+        let r_ok = r > arm.blade_inner_m - margin_m && r < arm.blade_inner_m + arm.blade_length_m + margin_m;
+        let slack = margin_m / r.max(1e-3) / arm.sweep_rad.abs();
+        r_ok && s > -slack && s < 1.0 + slack
+    };
+    let inside = |uv: Vec2| {
+        let (r, s) = arm.polar([uv.x as f64, uv.y as f64]);
+        r > arm.blade_inner_m + 0.01 && r < arm.blade_inner_m + arm.blade_length_m - 0.01 && s > 0.05 && s < 0.95
+    };
+    let placed: Vec<(Entity, bool, bool)> =
+        glare.sources.iter().map(|s| (s.entity, inside(s.glass_uv_m), near(s.glass_uv_m))).collect();
+    let (swept, clear) = (placed.iter().filter(|p| p.1).count(), placed.iter().filter(|p| !p.2).count());
+    assert!(swept >= 3 && clear >= 3, "lights under the sweep: {swept}, far from it: {clear} of {}", placed.len());
+    let psf = |app: &App, e: Entity| app.world().get::<PsfCache>(cam).unwrap().psf(e).cloned();
+    let mut last: Vec<_> = placed.iter().map(|p| psf(&app, p.0)).collect();
+    let mut renewed = vec![0usize; placed.len()];
+    for mut w in app.world_mut().query::<&mut Wiper>().iter_mut(app.world_mut()) {
+        w.mode = WiperMode::Low;
+    }
+    // A low-speed cycle, out and back (the blade starts from its park).
+    for _ in 0..360 {
+        app.update();
+        std::thread::sleep(Duration::from_millis(2));
+        for (k, p) in placed.iter().enumerate() {
+            let now = psf(&app, p.0);
+            if !match (&now, &last[k]) {
+                (Some(a), Some(b)) => std::sync::Arc::ptr_eq(a, b),
+                (None, None) => true,
+                _ => false,
+            } {
+                renewed[k] += 1;
+                last[k] = now;
+            }
+        }
+    }
+    for (k, (_, inside, near)) in placed.iter().enumerate() {
+        if *inside {
+            assert!(renewed[k] >= 1, "light {k} under the sweep kept its PSF");
+        }
+        if !*near {
+            assert_eq!(renewed[k], 0, "light {k}, far from the sweep, was recomputed {} times", renewed[k]);
+        }
+    }
+}
