@@ -208,15 +208,17 @@ pub(crate) fn discover_sources(
         // pupil's square (its half-diagonal) and, for the focused observer,
         // the ring its outer band's light leaves (d·θ at the eye's distance
         // d and the reach θ, stretched by the obliquity) with that band's
-        // sub-patches on it (at most a pupil's square each). It is stale
-        // when a sweep changed texels that close (a texel more for the
-        // texel grid's rounding). A reach widened for a bright source is
-        // not followed: its outer ring is checked at the settings' reach.
-        let swept = |uv: Vec2, incidence_rad: f32| {
+        // sub-patches on it (at most a pupil's square each), at the reach of
+        // the source's level (doubled a level, at most 20°, as its job
+        // takes it). It is stale when a sweep changed texels that close (a
+        // texel more for the texel grid's rounding).
+        let swept = |uv: Vec2, incidence_rad: f32, reach_level: u8| {
             let half_diagonal_m = settings.pupil_diameter_m * std::f32::consts::FRAC_1_SQRT_2;
             let mut footprint_m = half_diagonal_m;
             if settings.focused_observer && settings.glare_reach_rad > 0.0 {
-                let ring_m = settings.distance_m * settings.glare_reach_rad.tan() / incidence_rad.cos().max(0.1);
+                let reach_rad =
+                    (settings.glare_reach_rad * (1u32 << reach_level.min(8)) as f32).min(20f32.to_radians());
+                let ring_m = settings.distance_m * reach_rad.tan() / incidence_rad.cos().max(0.1);
                 footprint_m += ring_m + half_diagonal_m;
             }
             let m = residue.texels_spanning(footprint_m) + 1;
@@ -227,7 +229,12 @@ pub(crate) fn discover_sources(
         if settings.glare_mode == GlareMode::Convolution {
             // One kernel: the glass on the view axis (+z in the eye frame).
             let kernel = glass.crossing(DVec3::Z).map(|c| {
-                cache.track(camera, inputs(&c, SourceSpectrumKind::Equal, key), swept(c.uv, c.incidence_rad), settings);
+                cache.track(
+                    camera,
+                    inputs(&c, SourceSpectrumKind::Equal, key),
+                    |level| swept(c.uv, c.incidence_rad, level),
+                    settings,
+                );
                 seen.insert(camera);
                 VisibleSource {
                     entity: camera,
@@ -339,7 +346,7 @@ pub(crate) fn discover_sources(
             }
             let intensity = intensity * shown;
             let spectrum = marker.map(|g| g.spectrum).unwrap_or(SourceSpectrumKind::Halogen);
-            cache.track(entity, inputs(&c, spectrum, key), swept(c.uv, c.incidence_rad), settings);
+            cache.track(entity, inputs(&c, spectrum, key), |level| swept(c.uv, c.incidence_rad, level), settings);
             stats.sources_visible += 1;
             visible.sources.push(VisibleSource {
                 entity,

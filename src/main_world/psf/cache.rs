@@ -144,8 +144,16 @@ impl PsfCache {
     }
 
     /// Keeps a cache entry for `source` (new ones stale), marked stale when
-    /// its inputs moved past the tolerances or its patch was swept.
-    pub(crate) fn track(&mut self, source: Entity, inputs: PsfInputs, swept: bool, settings: &Windshield) {
+    /// its inputs moved past the tolerances or its patch was swept (`swept`
+    /// is asked at the source's reach level: a wider reach's PSF may read
+    /// more of the glass).
+    pub(crate) fn track(
+        &mut self,
+        source: Entity,
+        inputs: PsfInputs,
+        swept: impl Fn(u8) -> bool,
+        settings: &Windshield,
+    ) {
         let next = &mut self.next_generation;
         let record = self.sources.entry(source).or_insert_with(|| {
             *next += 1;
@@ -164,7 +172,7 @@ impl PsfCache {
             }
         });
         let inputs = PsfInputs { reach_level: record.reach_level, ..inputs };
-        record.refresh(inputs, swept, settings);
+        record.refresh(inputs, swept(record.reach_level), settings);
     }
 
     /// The record a batch result for `(source, generation)` belongs to: None
@@ -283,18 +291,18 @@ mod tests {
         let mut cache = PsfCache::default();
         let s = Entity::from_raw_u32(3).unwrap();
         let settings = Windshield::default();
-        cache.track(s, inputs(0.2), false, &settings);
+        cache.track(s, inputs(0.2), |_| false, &settings);
         let first = cache.sources[&s].generation;
         assert!(cache.awaiting(s, first).is_some());
         cache.sources.clear(); // out of view
         assert!(cache.awaiting(s, first).is_none(), "no record: the result is dropped");
-        cache.track(s, inputs(0.9), false, &settings);
+        cache.track(s, inputs(0.9), |_| false, &settings);
         let second = cache.sources[&s].generation;
         assert_ne!(first, second);
         assert!(cache.awaiting(s, first).is_none(), "the old batch's result is not the new record's");
         assert!(cache.awaiting(s, second).is_some());
         // Kept while the source stays: tracking it again keeps its generation.
-        cache.track(s, inputs(0.9), false, &settings);
+        cache.track(s, inputs(0.9), |_| false, &settings);
         assert_eq!(cache.sources[&s].generation, second);
     }
 
