@@ -149,6 +149,15 @@ impl Plugin for WindshieldDiffractionPlugin {
                 stats::publish_stats.in_set(WindshieldSystems::Diagnostics),
             ),
         );
+        if app.get_sub_app(bevy::render::RenderApp).is_some() {
+            // Only where a render world copies the masks (images exist).
+            app.add_systems(
+                PostUpdate,
+                wipers::rewrite_modified_gpu_masks
+                    .after(wipers::animate_wipers)
+                    .in_set(WindshieldSystems::AnimateWipers),
+            );
+        }
     }
 }
 

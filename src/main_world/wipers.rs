@@ -204,6 +204,27 @@ pub fn animate_wipers(
 /// Bytes of one mask texel (`R32Float`).
 const MASK_TEXEL_BYTES: usize = 4;
 
+/// Where the GPU makes a mask, an app that changed its image (a mutable
+/// borrow is enough) has Bevy upload the image's data, which the wipers
+/// left behind; when the change event arrives (the next frame) the whole
+/// mask is evaluated on the GPU again, after Bevy's upload. The PSFs stay:
+/// the residue did not change.
+pub(crate) fn rewrite_modified_gpu_masks(
+    mut events: MessageReader<AssetEvent<Image>>,
+    mut shields: Query<(&WindshieldResidue, &mut MaskChanges, &mut WindshieldStats)>,
+) {
+    for event in events.read() {
+        let AssetEvent::Modified { id } = event else { continue };
+        for (residue, mut changes, mut stats) in &mut shields {
+            if residue.gpu_mask.is_some() && residue.mask.as_ref().is_some_and(|m| m.id() == *id) {
+                let (w, h) = (residue.texture.width() as u32, residue.texture.height() as u32);
+                changes.rects.push(URect::new(0, 0, w, h));
+                stats.mask_texels_written += (w * h) as usize;
+            }
+        }
+    }
+}
+
 /// Whether the render world holds a copy of the mask (the image exists and
 /// is meant for it), i.e. whether changed rectangles are copied to the GPU.
 fn mask_reaches_render_world(residue: &WindshieldResidue, images: Option<&Assets<Image>>) -> bool {

@@ -2,7 +2,9 @@
 //! texel crosses the bus and the CPU evaluates none (the frame uploads its
 //! uniform and, when a stroke starts or ends, the chatter cells); once the
 //! blade parks, the texture read back from the GPU is the optics crate's
-//! CPU texture of the same wiper state, evaluated afresh. Back on the CPU,
+//! CPU texture of the same wiper state, evaluated afresh, and stays so when
+//! the app changes the image (Bevy then uploads its stale data and
+//! the GPU evaluates the whole mask again). Back on the CPU,
 //! the main world's mask is evaluated whole once and copied, and the GPU's
 //! texture is the main world's again, texel for texel.
 
@@ -104,28 +106,45 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
     // The CPU's texture of the same state, evaluated afresh: the reference.
     let wipers = r.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
     let want = ResidueTexture::try_new(&wipers, MASK.x as usize, MASK.y as usize).unwrap();
-    let got = gpu_texels(&mut r, cam);
-    assert_eq!(got.len(), want.amplitude().len());
     let size = wipers.glass_size_m();
-    let (mut worst, mut at_ends, mut streaked) = (0.0f32, 0, 0);
-    for (i, (g, c)) in got.iter().zip(want.amplitude()).enumerate() {
-        // A texel within 2e-5 of either end of the sweep may fall on the
-        // other side in f32 (the residue jumps there): either value is right.
-        let (row, col) = ((i / MASK.x as usize) as f64, (i % MASK.x as usize) as f64);
-        let p = [(col + 0.5) * size[0] / MASK.x as f64, size[1] - (row + 0.5) * size[1] / MASK.y as f64];
-        let s = wipers.wipers()[0].arm.polar(p).1;
-        if s.abs() < 2e-5 || (s - 1.0).abs() < 2e-5 {
-            at_ends += 1;
-            continue;
+    let against_cpu = |got: &[f32]| {
+        assert_eq!(got.len(), want.amplitude().len());
+        let (mut worst, mut at_ends, mut streaked) = (0.0f32, 0, 0);
+        for (i, (g, c)) in got.iter().zip(want.amplitude()).enumerate() {
+            // A texel within 2e-5 of either end of the sweep may fall on the
+            // other side in f32 (the residue jumps there): either is right.
+            let (row, col) = ((i / MASK.x as usize) as f64, (i % MASK.x as usize) as f64);
+            let p = [(col + 0.5) * size[0] / MASK.x as f64, size[1] - (row + 0.5) * size[1] / MASK.y as f64];
+            let s = wipers.wipers()[0].arm.polar(p).1;
+            if s.abs() < 2e-5 || (s - 1.0).abs() < 2e-5 {
+                at_ends += 1;
+                continue;
+            }
+            worst = worst.max((g - c).abs());
+            streaked += (*c < 0.999) as usize;
         }
-        worst = worst.max((g - c).abs());
-        streaked += (*c < 0.999) as usize;
+        eprintln!("GPU mask against the CPU's: worst {worst:e} over {streaked} streaked texels, {at_ends} at the ends");
+        assert!(streaked > 3000, "the glass is streaked: {streaked}");
+        assert!(worst < 1e-5, "the GPU's mask against the CPU's texture: {worst:e}");
+    };
+    let got = gpu_texels(&mut r, cam);
+    against_cpu(&got);
+    // The app changes the image (its sampler, to the same): Bevy uploads the
+    // main world's data, which the wipers left behind, and the plugin
+    // evaluates the whole mask on the GPU again when the change event
+    // reaches it (the next frame).
+    let image = r.world().get::<WindshieldMask>(cam).unwrap().image.clone();
+    if let Some(mut image) = r.world_mut().resource_mut::<Assets<Image>>().get_mut(&image) {
+        image.sampler = image.sampler.clone();
     }
-    eprintln!(
-        "GPU mask against the CPU's: worst {worst:e} over {streaked} streaked texels, {at_ends} at the sweep's ends"
-    );
-    assert!(streaked > 3000, "the glass is streaked: {streaked}");
-    assert!(worst < 1e-5, "the GPU's mask against the CPU's texture: {worst:e}");
+    let mut written = Vec::new();
+    for _ in 0..2 {
+        r.step().unwrap();
+        written.push(r.world().get::<WindshieldStats>(cam).unwrap().mask_texels_written);
+    }
+    assert_eq!(written.iter().sum::<usize>(), (MASK.x * MASK.y) as usize, "the whole mask, once: {written:?}");
+    let got = gpu_texels(&mut r, cam);
+    against_cpu(&got);
 
     // Back on the CPU: the main world's mask is evaluated whole once.
     r.world_mut().get_mut::<Windshield>(cam).unwrap().mask_compute = MaskCompute::Cpu;
