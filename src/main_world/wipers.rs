@@ -4,6 +4,7 @@ use super::psf::gpu_support::{GpuPsfContext, GpuPsfSupport};
 use super::residue::{GpuMaskFailed, MaskChanges, MaskRectUploads, WindshieldResidue};
 use crate::settings::{MaskCompute, PsfCompute, Windshield};
 use crate::stats::WindshieldStats;
+use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use windshield_optics::wiper::{WiperArm, WiperMode as OpticsMode, WiperSystem};
 
@@ -109,6 +110,15 @@ fn mode_rank(m: WiperMode) -> u8 {
     }
 }
 
+/// What tells whether the GPU can make the masks: its device passed the
+/// capability check (and what kind it is), and the mask pass has not failed.
+#[derive(SystemParam)]
+pub(crate) struct GpuMaskDevice<'w> {
+    context: Option<Res<'w, GpuPsfContext>>,
+    support: Option<Res<'w, GpuPsfSupport>>,
+    failed: Option<Res<'w, GpuMaskFailed>>,
+}
+
 /// Advances each windshield's wipers by the frame's time and writes only
 /// the swept texels into its mask image. Parked wipers cost nothing.
 pub fn animate_wipers(
@@ -117,15 +127,14 @@ pub fn animate_wipers(
     mut shields: Query<(Entity, &Windshield, &mut WindshieldResidue, &mut WindshieldStats, &mut MaskChanges)>,
     mut images: Option<ResMut<Assets<Image>>>,
     uploads: Option<Res<MaskRectUploads>>,
-    gpu: (Option<Res<GpuPsfContext>>, Option<Res<GpuPsfSupport>>, Option<Res<GpuMaskFailed>>),
+    gpu: GpuMaskDevice,
     work: Res<crate::stats::PluginWork>,
 ) {
     let _span = work.span();
-    let (context, support, failed) = gpu;
     // The render world's mask pass can take the texels: the app renders,
     // the device passed the capability check, and the pass has not failed.
-    let pass_ready = uploads.is_some() && context.is_some() && failed.is_some_and(|f| !f.get());
-    let hardware = support.is_some_and(|s| !s.software);
+    let pass_ready = uploads.is_some() && gpu.context.is_some() && gpu.failed.is_some_and(|f| !f.get());
+    let hardware = gpu.support.is_some_and(|s| !s.software);
     for (shield, settings, mut residue, mut stats, mut changes) in &mut shields {
         if !changes.rects.is_empty() {
             changes.rects.clear();
