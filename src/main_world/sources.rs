@@ -66,6 +66,23 @@ pub struct VisibleGlare {
     pub kernel: Option<VisibleSource>,
 }
 
+/// How far from a source's glass point its PSF reads the glass, metres:
+/// the pupil's square (its half-diagonal) and, for the focused observer,
+/// the ring its outer band's light leaves (d·θ at the eye's distance d and
+/// the reach θ, stretched by the obliquity at `incidence_rad`) with that
+/// band's sub-patches on it (at most a pupil's square each). The reach is
+/// the source's at `reach_level`: doubled a level, at most 20°, as its job
+/// takes it.
+pub(crate) fn psf_footprint_m(settings: &Windshield, incidence_rad: f32, reach_level: u8) -> f32 {
+    let half_diagonal_m = settings.pupil_diameter_m * std::f32::consts::FRAC_1_SQRT_2;
+    if !(settings.focused_observer && settings.glare_reach_rad > 0.0) {
+        return half_diagonal_m;
+    }
+    let reach_rad = (settings.glare_reach_rad * (1u32 << reach_level.min(8)) as f32).min(20f32.to_radians());
+    let ring_m = settings.distance_m * reach_rad.tan() / incidence_rad.cos().max(0.1);
+    2.0 * half_diagonal_m + ring_m
+}
+
 /// What a PSF for a source of `spectrum` crossing at `c` depends on.
 fn inputs(c: &Crossing, spectrum: SourceSpectrumKind, settings: PsfSettings) -> PsfInputs {
     PsfInputs {
@@ -204,24 +221,10 @@ pub(crate) fn discover_sources(
         let key = settings.psf_settings();
         let dirty = std::mem::take(&mut residue.dirty);
         let residue = &*residue;
-        // A PSF reads the glass within its footprint of its point: the
-        // pupil's square (its half-diagonal) and, for the focused observer,
-        // the ring its outer band's light leaves (d·θ at the eye's distance
-        // d and the reach θ, stretched by the obliquity) with that band's
-        // sub-patches on it (at most a pupil's square each), at the reach of
-        // the source's level (doubled a level, at most 20°, as its job
-        // takes it). It is stale when a sweep changed texels that close (a
-        // texel more for the texel grid's rounding).
+        // A source is stale when a sweep changed texels within its PSF's
+        // footprint (a texel more for the texel grid's rounding).
         let swept = |uv: Vec2, incidence_rad: f32, reach_level: u8| {
-            let half_diagonal_m = settings.pupil_diameter_m * std::f32::consts::FRAC_1_SQRT_2;
-            let mut footprint_m = half_diagonal_m;
-            if settings.focused_observer && settings.glare_reach_rad > 0.0 {
-                let reach_rad =
-                    (settings.glare_reach_rad * (1u32 << reach_level.min(8)) as f32).min(20f32.to_radians());
-                let ring_m = settings.distance_m * reach_rad.tan() / incidence_rad.cos().max(0.1);
-                footprint_m += ring_m + half_diagonal_m;
-            }
-            let m = residue.texels_spanning(footprint_m) + 1;
+            let m = residue.texels_spanning(psf_footprint_m(settings, incidence_rad, reach_level)) + 1;
             let (row, col) = residue.texel_of(uv);
             dirty.iter().any(|r| row + m >= r.y0 && row < r.y1 + m && col + m >= r.x0 && col < r.x1 + m)
         };
@@ -376,5 +379,31 @@ pub(crate) fn attach_psfs(mut shields: Query<(&PsfCache, &mut VisibleGlare)>, wo
         for s in visible.sources.iter_mut().chain(visible.kernel.as_mut()) {
             s.psf = cache.psf(s.entity).cloned();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The footprint: the pupil's square alone from the footprint; for the
+    /// focused observer the ring at the reach (0.7 m × tan 6.4° = 78 mm
+    /// straight on, twice that at 60° incidence), growing with the reach's
+    /// level up to 20°.
+    #[test]
+    fn a_psfs_footprint_is_the_pupil_or_the_focused_observers_ring() {
+        let interactive = Windshield::INTERACTIVE;
+        let pupil = interactive.pupil_diameter_m * std::f32::consts::FRAC_1_SQRT_2;
+        assert_eq!(psf_footprint_m(&interactive, 1.0, 3), pupil, "the footprint presets read their pupil");
+        let focused = Windshield { focused_observer: true, ..Windshield::INTERACTIVE };
+        let ring = focused.distance_m * focused.glare_reach_rad.tan();
+        assert!((psf_footprint_m(&focused, 0.0, 0) - (2.0 * pupil + ring)).abs() < 1e-6);
+        assert!((psf_footprint_m(&focused, std::f32::consts::FRAC_PI_3, 0) - (2.0 * pupil + 2.0 * ring)).abs() < 1e-5);
+        let widened: Vec<f32> = (0..6).map(|l| psf_footprint_m(&focused, 0.0, l)).collect();
+        assert!(widened.windows(2).all(|w| w[1] >= w[0]), "{widened:?}");
+        let most = 2.0 * pupil + focused.distance_m * 20f32.to_radians().tan();
+        assert!((widened[5] - most).abs() < 1e-6, "capped at 20°: {widened:?}");
+        let single = Windshield { glare_reach_rad: 0.0, ..focused };
+        assert_eq!(psf_footprint_m(&single, 0.0, 2), pupil, "a single window reads its pupil");
     }
 }
