@@ -86,6 +86,49 @@ fn incremental_update_equals_full_recomputation() {
     assert!(touched < 400 * 320 * 160 / 4, "touched {touched} texels in 400 frames");
 }
 
+/// The full evaluation reads `A(s)` from the chatter cells: it is the
+/// strokes' own sum (`WiperSystem::accumulation`, stroke by stroke) times
+/// the filtered profile, texel by texel, mid-stroke and parked.
+#[test]
+fn the_full_texture_is_the_stroke_sum_texel_by_texel() {
+    for seconds in [0.0, 0.4] {
+        let mut s = both_wipers(9);
+        s.set_mode(WiperMode::Low).unwrap();
+        s.advance(3.0);
+        if seconds == 0.0 {
+            s.set_mode(WiperMode::Off).unwrap();
+            s.advance(3.0);
+        } else {
+            s.advance(seconds);
+        }
+        let (w, h) = (160usize, 80usize);
+        let tex = ResidueTexture::try_new(&s, w, h).unwrap();
+        let size = s.glass_size_m();
+        let footprint = (size[0] / w as f64).max(size[1] / h as f64);
+        let profiles: Vec<_> = s.wipers().iter().map(|wp| wp.blade.filtered(footprint)).collect();
+        let (mut worst, mut streaked) = (0.0f64, 0);
+        for row in 0..h {
+            for col in 0..w {
+                let p = [(col as f64 + 0.5) * size[0] / w as f64, size[1] - (row as f64 + 0.5) * size[1] / h as f64];
+                let want: f64 = s
+                    .wipers()
+                    .iter()
+                    .enumerate()
+                    .map(|(k, wp)| {
+                        let (r, frac) = wp.arm.polar(p);
+                        1.0 - (profiles[k].at(r) * s.accumulation(k, frac)) as f32 as f64
+                    })
+                    .product();
+                let got = tex.amplitude()[row * w + col] as f64;
+                worst = worst.max((got - want).abs());
+                streaked += (got < 0.999) as usize;
+            }
+        }
+        assert!(streaked > 1000, "{streaked} streaked texels");
+        assert!(worst < 1e-6, "{seconds} s into the stroke: {worst:e}");
+    }
+}
+
 /// The rectangles a sweep changes, without evaluating a texel, are those
 /// the incremental update reports, frame by frame (an evaluator that keeps
 /// the texture elsewhere relies on them).

@@ -120,7 +120,9 @@ impl ResidueTexture {
     /// incremental update is tested against): the blade profile filtered
     /// at the texel footprint (tabulated at 1/16 texel for the system's
     /// current blades; within 2.3e-4 of the exact filter) times the
-    /// closed-form stroke accumulation.
+    /// closed-form stroke accumulation, read from the chatter cells (two
+    /// numbers a 1.5° cell: the strokes' sum, regrouped) where the profile
+    /// is not zero.
     pub fn recompute_full(&mut self, system: &WiperSystem) {
         let footprint = self.footprint_m();
         self.profiles = system.wipers().iter().map(|w| w.blade.filtered(footprint)).collect();
@@ -129,16 +131,26 @@ impl ResidueTexture {
         }
         let (pu, pv) = self.pitch();
         let top = self.glass_size_m[1];
+        let pass = system.current_stroke().map(|s| (s, s.fraction_at(system.time_s())));
         for (w, layer) in self.layers.iter_mut().enumerate() {
             let arm = &system.wipers()[w].arm;
             let profile = &self.profiles[w];
+            let cells = system.chatter_cells(w, 0.0, 1.0);
             for row in 0..self.height {
+                let dv = top - (row as f64 + 0.5) * pv - arm.pivot_m[1];
                 for col in 0..self.width {
-                    let p = [(col as f64 + 0.5) * pu, top - (row as f64 + 0.5) * pv];
-                    let (r, frac) = arm.polar(p);
-                    let delta = profile.at(r);
-                    layer[row * self.width + col] =
-                        if delta == 0.0 { 0.0 } else { (delta * system.accumulation(w, frac)) as f32 };
+                    // `WiperArm::polar`'s numbers, the angle only where
+                    // the blade's profile reaches.
+                    let du = (col as f64 + 0.5) * pu - arm.pivot_m[0];
+                    let delta = profile.at(du.hypot(dv));
+                    layer[row * self.width + col] = if delta == 0.0 {
+                        0.0
+                    } else {
+                        let frac = arm.fraction_of_offset(du, dv);
+                        let passed = pass.is_some_and(|(s, reached)| s.has_passed(frac, reached));
+                        let a = if (0.0..=1.0).contains(&frac) { cells.at(frac, passed) } else { 0.0 };
+                        (delta * a) as f32
+                    };
                 }
             }
         }
