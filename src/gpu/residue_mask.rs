@@ -148,8 +148,8 @@ impl GpuResidueMask {
 
     /// [`GpuResidueMask::encode`]'s writes, bind group and checks, the
     /// dispatch left for [`GpuResidueMask::record`]: every wgpu call that
-    /// can fail validation is made here, so that a caller can scope them.
-    /// A second prepare before the record replaces the first.
+    /// could fail validation is made here, after the checks that keep it
+    /// from failing. A second prepare before the record replaces the first.
     pub fn prepare(
         &mut self,
         queue: &wgpu::Queue,

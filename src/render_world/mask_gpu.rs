@@ -9,8 +9,9 @@
 //!
 //! A mask whose texture does not exist yet waits, its rectangles merged
 //! (the evaluation depends on the state alone, so the newest layout serves
-//! for every rectangle that waited). Where the pass fails (a device error
-//! in its scope, a texture without storage use), it warns once and sets
+//! for every rectangle that waited). Where the pass cannot run (a texture
+//! without storage use or of another format, more wipers than it holds),
+//! it warns once and sets
 //! [`GpuMaskFailed`]: the main world then makes the masks on the CPU again,
 //! the whole texture once.
 
@@ -82,8 +83,8 @@ fn extract_mask_evaluations(
 }
 
 /// Readies each waiting mask's dispatch (render world, after Bevy prepared
-/// its images): the queue writes and the bind group, inside the device's
-/// error scopes. The dispatches are recorded into the frame's own encoder
+/// its images): the queue writes and the bind group, after checking what
+/// could fail. The dispatches are recorded into the frame's own encoder
 /// by [`record_mask_evaluations`].
 fn prepare_mask_evaluations(
     mut pending: ResMut<PendingMaskEvaluations>,
@@ -118,19 +119,15 @@ fn prepare_mask_evaluations(
         }
         let rects: Vec<[u32; 4]> = waiting.rects.iter().map(|r| [r.min.x, r.min.y, r.max.x, r.max.y]).collect();
         let pass = pending.passes.entry(*id).or_insert_with(|| GpuResidueMask::new(kernels));
-        let wgpu_device = kernels.device();
-        let oom = wgpu_device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let validation = wgpu_device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let result = pass.prepare(&queue, layout, waiting.state.pass, &rects, &gpu.texture);
-        let reported = bevy::tasks::block_on(validation.pop()).or(bevy::tasks::block_on(oom.pop()));
-        match (result, reported) {
-            (Ok(w), None) => total += w,
-            (Err(e), _) => error = Some(e),
-            (_, Some(e)) => {
-                // Nothing of it may reach the frame's encoder.
-                let _ = pass.prepare(&queue, layout, None, &[], &gpu.texture);
-                error = Some(format!("the GPU reported an error: {e}"));
-            }
+        // No error scope here: wgpu's scopes are a stack per thread, this
+        // system runs on the task pool's threads with every other system,
+        // and a pop here once panicked in CI as out of order (the cause
+        // not found). What could fail validation is checked first instead:
+        // the texture's format, use and size above, the rectangles and the
+        // wipers in `prepare`; its buffers are small.
+        match pass.prepare(&queue, layout, waiting.state.pass, &rects, &gpu.texture) {
+            Ok(w) => total += w,
+            Err(e) => error = Some(e),
         }
         false
     });
