@@ -56,7 +56,7 @@ fn main() {
         for (v, per_pass) in [1, 2, DISPATCHES].into_iter().enumerate() {
             let t = CpuSpan::start();
             let mut encoder = device.create_command_encoder(&Default::default());
-            for chunk in 0..DISPATCHES / per_pass {
+            for _ in 0..DISPATCHES / per_pass {
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                     label: Some("windshield:pass_overhead"),
                     timestamp_writes: None,
@@ -66,7 +66,6 @@ fn main() {
                     pass.set_bind_group(0, &group, &[]);
                     pass.dispatch_workgroups(4, 1, 1);
                 }
-                let _ = chunk;
             }
             let recorded = t.elapsed_s();
             let commands = encoder.finish();

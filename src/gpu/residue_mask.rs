@@ -5,19 +5,20 @@
 //! reference; `tests/gpu_kernels/residue_mask.rs` holds the two together).
 //!
 //! What crosses the bus, and when:
-//! - each blade's profile filtered at the texel footprint (about 26 KB a
-//!   blade for a 1024-texel-wide mask), when the blades or the mask's size
-//!   change;
-//! - each wiper's chatter cells (two numbers a 1.5° cell, about 1.1 KB a
-//!   wiper), when a stroke starts or ends;
+//! - each blade's profile filtered at the texel footprint (26 and 22 KB
+//!   for the default pair on the default 1024 × 512 mask), when the blades
+//!   or the mask's size change;
+//! - each wiper's chatter cells (two numbers a 1.5° cell: 1 080 and 952
+//!   bytes for the default pair), when a stroke starts or ends;
 //! - [`ResidueMaskParams`] (288 bytes) and 16 bytes a rectangle on every
 //!   frame that changes texels: where the stroke in progress has reached,
 //!   and the runs of swept tiles.
 //!
-//! Against the CPU's texels this is the whole of it: a wiping frame of the
-//! default 1024 × 512 mask changed about 80 000 texels, 330 KB.
+//! Against the CPU's texels this is the whole of it: in the night drive at
+//! its defaults the CPU-made mask uploaded 151 KB a frame (docs/SPEED.md).
 
 use super::kernels::{GpuKernels, Kernel};
+use super::residue::MAX_WIPERS;
 use super::work::GpuWork;
 use bytemuck::{Pod, Zeroable};
 use std::sync::Arc;
@@ -28,9 +29,6 @@ use windshield_optics::wiper::texture_layout::{TextureLayout, TexturePass, Textu
 /// evaluation is a function of the state alone, so texels evaluated again
 /// keep their value).
 pub const MAX_MASK_RECTS: usize = 4096;
-
-/// Wipers the uniform has room for (the optics crate allows four).
-pub const MAX_MASK_WIPERS: usize = 4;
 
 /// One wiper's numbers, as `residue_mask.wgsl`'s `MaskWiper`.
 #[repr(C)]
@@ -72,7 +70,7 @@ pub struct ResidueMaskParams {
     pub _pad0: u32,
     pub _pad1: u32,
     pub _pad2: u32,
-    pub wiper: [MaskWiper; MAX_MASK_WIPERS],
+    pub wiper: [MaskWiper; MAX_WIPERS],
 }
 
 /// The tables on the GPU and the layout they were written from.
@@ -159,8 +157,8 @@ impl GpuResidueMask {
         target: &wgpu::Texture,
     ) -> Result<GpuWork, String> {
         self.ready = None;
-        if layout.wipers.len() > MAX_MASK_WIPERS {
-            return Err(format!("{} wipers: the GPU mask holds at most {MAX_MASK_WIPERS}", layout.wipers.len()));
+        if layout.wipers.len() > MAX_WIPERS {
+            return Err(format!("{} wipers: the GPU mask holds at most {MAX_WIPERS}", layout.wipers.len()));
         }
         let (w, h) = (layout.width as u32, layout.height as u32);
         if let Some(r) = rects.iter().find(|r| !(r[0] < r[2] && r[1] < r[3] && r[2] <= w && r[3] <= h)) {
@@ -229,14 +227,14 @@ impl GpuResidueMask {
         let (mut profile_offset, mut coef_offset) = (0u32, 0u32);
         for (slot, w) in params.wiper.iter_mut().zip(&layout.wipers) {
             *slot = MaskWiper {
-                pivot_m: w.pivot_m.map(|v| v as f32),
-                park_angle_rad: w.park_angle_rad as f32,
-                sweep_rad: w.sweep_rad as f32,
-                profile_start_m: w.profile_start_m as f32,
-                profile_end_m: w.profile_end_m as f32,
-                profile_per_m: (1.0 / w.profile_step_m) as f32,
+                pivot_m: w.arm.pivot_m.map(|v| v as f32),
+                park_angle_rad: w.arm.park_angle_rad as f32,
+                sweep_rad: w.arm.sweep_rad as f32,
+                profile_start_m: w.profile.start_m() as f32,
+                profile_end_m: w.profile.end_m() as f32,
+                profile_per_m: (1.0 / w.profile.step_m()) as f32,
                 profile_offset,
-                profile_len: w.profile.len() as u32,
+                profile_len: w.profile.values().len() as u32,
                 cells_per_fraction: w.cells_per_fraction as f32,
                 cells: w.cells as u32,
                 coef_offset,
@@ -245,7 +243,7 @@ impl GpuResidueMask {
                 reached: pass.map_or(0.0, |p| p.reached as f32),
                 _pad0: 0,
             };
-            profile_offset += w.profile.len() as u32;
+            profile_offset += w.profile.values().len() as u32;
             coef_offset += w.coef.len() as u32;
         }
         params
@@ -259,7 +257,7 @@ impl GpuResidueMask {
         if self.tables.as_ref().is_some_and(|t| Arc::ptr_eq(&t.from, layout)) {
             return work;
         }
-        let profiles: Vec<f32> = layout.wipers.iter().flat_map(|w| w.profile.iter().copied()).collect();
+        let profiles: Vec<f32> = layout.wipers.iter().flat_map(|w| w.profile.values().iter().copied()).collect();
         let coefs: Vec<[f32; 2]> =
             layout.wipers.iter().flat_map(|w| w.coef.iter().map(|c| c.map(|v| v as f32))).collect();
         let (profile_bytes, coef_bytes): (&[u8], &[u8]) =

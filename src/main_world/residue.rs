@@ -237,11 +237,9 @@ impl WindshieldResidue {
         }
         let key = TextureLayout::key_of(&self.wipers);
         let (w, h) = (self.texture.width(), self.texture.height());
-        let current = self.gpu_mask.as_ref().is_some_and(|m| {
-            m.layout.key == key
-                && (m.layout.width, m.layout.height) == (w, h)
-                && m.layout.wipers.len() == self.wipers.wipers().len()
-        });
+        // New blades make a new system, and so a new key.
+        let current =
+            self.gpu_mask.as_ref().is_some_and(|m| m.layout.key == key && (m.layout.width, m.layout.height) == (w, h));
         if !current {
             let layout = Arc::new(self.texture.layout(&self.wipers));
             self.gpu_mask = Some(GpuMaskState { layout, pass: None });

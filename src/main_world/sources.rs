@@ -224,6 +224,9 @@ pub(crate) fn discover_sources(
         // A source is stale when a sweep changed texels within its PSF's
         // footprint (a texel more for the texel grid's rounding).
         let swept = |uv: Vec2, incidence_rad: f32, reach_level: u8| {
+            if dirty.is_empty() {
+                return false;
+            }
             let m = residue.texels_spanning(psf_footprint_m(settings, incidence_rad, reach_level)) + 1;
             let (row, col) = residue.texel_of(uv);
             dirty.iter().any(|r| row + m >= r.y0 && row < r.y1 + m && col + m >= r.x0 && col < r.x1 + m)

@@ -174,7 +174,7 @@ pub fn animate_wipers(
             let _ = residue.wipers.set_wetness(wetness);
         }
         let on_gpu = pass_ready
-            && residue.wipers.wipers().len() <= crate::gpu::residue_mask::MAX_MASK_WIPERS
+            && residue.wipers.wipers().len() <= crate::gpu::residue::MAX_WIPERS
             && mask_reaches_render_world(&residue, images.as_deref())
             && match settings.mask_compute {
                 MaskCompute::Cpu => false,

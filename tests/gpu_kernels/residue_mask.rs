@@ -116,7 +116,6 @@ fn the_whole_mask_is_the_layouts_parked_and_mid_stroke() {
         let layout = Arc::new(cpu.layout(&glass));
         let work = run(&mut mask, &kernels, &queue, &layout, layout.pass, &[[0, 0, W, H]], &texture);
         assert_eq!(work.dispatches, 1);
-        assert_eq!(work.readbacks, 0);
         let gpu = read_mask(&kernels, &queue, &texture);
         let streaked = gpu.iter().filter(|&&a| a < 0.999).count();
         assert!(streaked > 3000, "the glass is streaked: {streaked} texels");

@@ -10,20 +10,13 @@
 
 use bevy::prelude::*;
 use bevy::render::gpu_readback::{Readback, ReadbackComplete};
-use bevy::time::TimeUpdateStrategy;
 use bevy_windshield_diffraction::WindshieldResidue;
 use bevy_windshield_diffraction::prelude::*;
 use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 use windshield_optics::wiper::texture::ResidueTexture;
 
 const MASK: UVec2 = UVec2::new(256, 128);
-
-fn mask_data(r: &HeadlessRenderer, cam: Entity) -> Vec<u8> {
-    let mask = r.world().get::<WindshieldMask>(cam).expect("a mask");
-    r.world().resource::<Assets<Image>>().get(&mask.image).and_then(|i| i.data.clone()).expect("mask data")
-}
 
 /// The mask's texture, read back from the GPU.
 fn gpu_texels(r: &mut HeadlessRenderer, cam: Entity) -> Vec<f32> {
@@ -53,22 +46,13 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let mut cam = Entity::PLACEHOLDER;
-    let mut r = HeadlessRenderer::new(160, 90, |app, target| {
-        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 30.0)));
-        cam = app
-            .world_mut()
-            .spawn((
-                Camera3d::default(),
-                Camera::default(),
-                bevy::camera::RenderTarget::Image(target.into()),
-                Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
-            ))
-            .id();
-        app.world_mut().spawn(Wiper { mode: WiperMode::High, ..Wiper::driver(cam) });
-    });
+    let (mut r, cam) = super::support::wiping_camera(
+        160,
+        90,
+        Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
+    );
     r.step().unwrap();
-    let initial = mask_data(&r, cam);
+    let initial = super::support::mask_data(&r, cam);
     let (mut wiping_frames, mut uploads) = (0, Vec::new());
     for _ in 0..45 {
         r.step().unwrap();
@@ -89,20 +73,8 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
     let large = uploads.iter().filter(|&&b| b >= 4096).count();
     assert!(large <= 1, "only the first frame writes the profile: {uploads:?}");
     assert!(uploads.iter().filter(|&&b| b > 0).count() > 20, "the uniforms are counted: {uploads:?}");
-    assert_eq!(mask_data(&r, cam), initial, "the main world's data is left as it was");
-    for mut w in r.world_mut().query::<&mut Wiper>().iter_mut(r.world_mut()) {
-        w.mode = WiperMode::Off;
-    }
-    let mut quiet = 0;
-    for _ in 0..120 {
-        r.step().unwrap();
-        let written = r.world().get::<WindshieldStats>(cam).unwrap().mask_texels_written;
-        quiet = if written == 0 { quiet + 1 } else { 0 };
-        if quiet >= 3 {
-            break;
-        }
-    }
-    assert!(quiet >= 3, "the blade parked");
+    assert_eq!(super::support::mask_data(&r, cam), initial, "the main world's data is left as it was");
+    super::support::park_blades(&mut r, cam);
     // The CPU's texture of the same state, evaluated afresh: the reference.
     let wipers = r.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
     let want = ResidueTexture::try_new(&wipers, MASK.x as usize, MASK.y as usize).unwrap();
@@ -152,7 +124,8 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
     let stats = *r.world().get::<WindshieldStats>(cam).unwrap();
     assert_eq!(stats.mask_texels_written, (MASK.x * MASK.y) as usize, "the whole mask, once");
     assert!(!r.world().get::<MaskChanges>(cam).unwrap().on_gpu);
-    let cpu: Vec<f32> = mask_data(&r, cam).chunks(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+    let cpu: Vec<f32> =
+        super::support::mask_data(&r, cam).chunks(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
     assert_eq!(cpu, want.amplitude(), "the main world's data is the CPU's texture again");
     let got = gpu_texels(&mut r, cam);
     assert_eq!(got, cpu, "the GPU's texture is the main world's again");
@@ -167,20 +140,11 @@ fn a_mask_the_gpu_cannot_write_goes_back_to_the_cpu() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let mut cam = Entity::PLACEHOLDER;
-    let mut r = HeadlessRenderer::new(64, 64, |app, target| {
-        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 30.0)));
-        cam = app
-            .world_mut()
-            .spawn((
-                Camera3d::default(),
-                Camera::default(),
-                bevy::camera::RenderTarget::Image(target.into()),
-                Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
-            ))
-            .id();
-        app.world_mut().spawn(Wiper { mode: WiperMode::High, ..Wiper::driver(cam) });
-    });
+    let (mut r, cam) = super::support::wiping_camera(
+        64,
+        64,
+        Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
+    );
     for _ in 0..5 {
         r.step().unwrap();
     }

@@ -6,43 +6,22 @@
 
 use bevy::prelude::*;
 use bevy::render::gpu_readback::{Readback, ReadbackComplete};
-use bevy::time::TimeUpdateStrategy;
 use bevy_windshield_diffraction::prelude::*;
-use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 const MASK: UVec2 = UVec2::new(256, 128);
 /// The whole mask, bytes (`R32Float`).
 const MASK_BYTES: usize = (MASK.x * MASK.y * 4) as usize;
-
-fn mask_data(r: &HeadlessRenderer, cam: Entity) -> Vec<u8> {
-    let mask = r.world().get::<WindshieldMask>(cam).expect("a mask");
-    r.world().resource::<Assets<Image>>().get(&mask.image).and_then(|i| i.data.clone()).expect("mask data")
-}
 
 #[test]
 fn the_gpu_mask_follows_the_wipers_by_rectangle_copies_alone() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let mut cam = Entity::PLACEHOLDER;
-    let mut r = HeadlessRenderer::new(160, 90, |app, target| {
-        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 30.0)));
-        cam = app
-            .world_mut()
-            .spawn((
-                Camera3d::default(),
-                Camera::default(),
-                bevy::camera::RenderTarget::Image(target.into()),
-                Windshield { mask_size: MASK, ..default() },
-            ))
-            .id();
-        app.world_mut().spawn(Wiper { mode: WiperMode::High, ..Wiper::driver(cam) });
-    });
+    let (mut r, cam) = super::support::wiping_camera(160, 90, Windshield { mask_size: MASK, ..default() });
     let initial = {
         r.step().unwrap();
-        mask_data(&r, cam)
+        super::support::mask_data(&r, cam)
     };
     let (mut wiping_frames, mut uploaded) = (0, 0);
     for _ in 0..45 {
@@ -58,20 +37,8 @@ fn the_gpu_mask_follows_the_wipers_by_rectangle_copies_alone() {
     eprintln!("{wiping_frames} wiping frames uploaded {uploaded} bytes (the mask is {MASK_BYTES})");
     assert!(wiping_frames > 20, "the blade swept on {wiping_frames} of 45 frames");
     // Park the blade and wait until it no longer writes.
-    for mut w in r.world_mut().query::<&mut Wiper>().iter_mut(r.world_mut()) {
-        w.mode = WiperMode::Off;
-    }
-    let mut quiet = 0;
-    for _ in 0..120 {
-        r.step().unwrap();
-        let written = r.world().get::<WindshieldStats>(cam).unwrap().mask_texels_written;
-        quiet = if written == 0 { quiet + 1 } else { 0 };
-        if quiet >= 3 {
-            break;
-        }
-    }
-    assert!(quiet >= 3, "the blade parked");
-    let want = mask_data(&r, cam);
+    super::support::park_blades(&mut r, cam);
+    let want = super::support::mask_data(&r, cam);
     assert_ne!(want, initial, "the wipers changed the mask");
     // Read the texture back from the GPU.
     let got: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();

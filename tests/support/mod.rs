@@ -57,6 +57,56 @@ pub fn four_lights_through(
 
 /// Whether the renderer's device has timestamp queries (the plugin then
 /// times its GPU passes).
+/// A `w`×`h` headless app stepped at 30 frames a second: a camera seen
+/// through `shield`, with the driver's blade wiping fast. Returns the app
+/// and the camera.
+pub fn wiping_camera(
+    w: u32,
+    h: u32,
+    shield: bevy_windshield_diffraction::Windshield,
+) -> (test_utils::HeadlessRenderer, bevy::prelude::Entity) {
+    use bevy::prelude::*;
+    use bevy_windshield_diffraction::{Wiper, WiperMode};
+    let mut cam = Entity::PLACEHOLDER;
+    let r = test_utils::HeadlessRenderer::new(w, h, |app, target| {
+        app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(std::time::Duration::from_secs_f64(
+            1.0 / 30.0,
+        )));
+        cam = app
+            .world_mut()
+            .spawn((Camera3d::default(), Camera::default(), bevy::camera::RenderTarget::Image(target.into()), shield))
+            .id();
+        app.world_mut().spawn(Wiper { mode: WiperMode::High, ..Wiper::driver(cam) });
+    });
+    (r, cam)
+}
+
+/// Switches every blade off and steps until `cam`'s mask has been left
+/// alone for three frames (the blade parked), at most 120 frames.
+pub fn park_blades(r: &mut test_utils::HeadlessRenderer, cam: bevy::prelude::Entity) {
+    use bevy_windshield_diffraction::{WindshieldStats, Wiper, WiperMode};
+    for mut w in r.world_mut().query::<&mut Wiper>().iter_mut(r.world_mut()) {
+        w.mode = WiperMode::Off;
+    }
+    let mut quiet = 0;
+    for _ in 0..120 {
+        r.step().unwrap();
+        let written = r.world().get::<WindshieldStats>(cam).unwrap().mask_texels_written;
+        quiet = if written == 0 { quiet + 1 } else { 0 };
+        if quiet >= 3 {
+            return;
+        }
+    }
+    panic!("the blade did not park in 120 frames");
+}
+
+/// The main world's data of the mask image of `cam`'s windshield.
+pub fn mask_data(r: &test_utils::HeadlessRenderer, cam: bevy::prelude::Entity) -> Vec<u8> {
+    use bevy::prelude::*;
+    let mask = r.world().get::<bevy_windshield_diffraction::WindshieldMask>(cam).expect("a mask");
+    r.world().resource::<Assets<Image>>().get(&mask.image).and_then(|i| i.data.clone()).expect("mask data")
+}
+
 pub fn timestamps(r: &test_utils::HeadlessRenderer) -> bool {
     r.world().resource::<bevy::render::renderer::RenderDevice>().features().contains(wgpu::Features::TIMESTAMP_QUERY)
 }

@@ -135,13 +135,33 @@ impl BladeProfile {
 /// 1 µm integrals (38 % of a texture frame before, by perf).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilteredProfile {
-    pub(crate) start_m: f64,
-    pub(crate) end_m: f64,
-    pub(crate) inv_step: f64,
-    pub(crate) values: Vec<f32>,
+    start_m: f64,
+    end_m: f64,
+    inv_step: f64,
+    values: Vec<f32>,
 }
 
 impl FilteredProfile {
+    /// Radius of the table's first point, metres.
+    pub fn start_m(&self) -> f64 {
+        self.start_m
+    }
+
+    /// Radius from which the filtered profile is zero, metres.
+    pub fn end_m(&self) -> f64 {
+        self.end_m
+    }
+
+    /// Spacing of the table's points, metres (1/16 of the footprint).
+    pub fn step_m(&self) -> f64 {
+        1.0 / self.inv_step
+    }
+
+    /// The filtered profile at `start_m + k·step_m`, `k` = 0, 1, …
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
     /// δ filtered at this table's footprint at radius `r_m` (0 off the blade).
     #[inline]
     pub fn at(&self, r_m: f64) -> f64 {

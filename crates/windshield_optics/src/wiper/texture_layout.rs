@@ -4,14 +4,13 @@
 //!
 //! Texel `(row, col)`'s centre `p` is placed as in [`ResidueTexture`]. Per
 //! wiper, `(r, s)` are `p`'s radius about the pivot and its sweep fraction
-//! ([`super::WiperArm::polar`]: the angle from the parked blade, wrapped
-//! into the half-turn window centred on the sweep, over the sweep). The
-//! residue is `ρ = δ̄(r)·A(s)`:
+//! ([`super::WiperArm::polar`] of [`TextureWiper::arm`]: the angle from the
+//! parked blade, wrapped into the half-turn window centred on the sweep,
+//! over the sweep). The residue is `ρ = δ̄(r)·A(s)`:
 //! - `δ̄` is the blade profile filtered at the texel footprint
-//!   ([`super::blade::FilteredProfile`]): the linear interpolant of
-//!   [`TextureWiper::profile`] at `x = (r − profile_start_m)/profile_step_m`,
-//!   zero unless `profile_start_m < r < profile_end_m` and `x` lies below
-//!   the table's last point;
+//!   ([`TextureWiper::profile`], [`super::blade::FilteredProfile::at`]): the
+//!   linear interpolant of its values at `x = (r − start)/step`, zero unless
+//!   `start < r < end` and `x` lies below the table's last point;
 //! - `A(s)` is zero outside `[0, 1]` and inside it `c₀ + c₁·σ(f)` with
 //!   `σ(f) = f²(3 − 2f)`, `x = s·cells_per_fraction` clamped to
 //!   `[0, cells·(1 − ε)]`, cell `k = ⌊x⌋`, `f = x − k` and `[c₀, c₁]` =
@@ -25,26 +24,17 @@
 //! `f64`). Only [`TextureLayout::pass`] moves while the blades do; the rest
 //! changes with [`TextureLayout::key_of`].
 
+use super::blade::FilteredProfile;
 use super::texture::ResidueTexture;
-use super::{Stroke, WiperSystem};
+use super::{Stroke, WiperArm, WiperSystem};
 
 /// One wiper's share of a texture's layout (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TextureWiper {
-    /// Pivot, glass metres.
-    pub pivot_m: [f64; 2],
-    /// Parked angle from +u, radians.
-    pub park_angle_rad: f64,
-    /// Signed sweep, radians.
-    pub sweep_rad: f64,
-    /// Radius of the profile table's first point, metres.
-    pub profile_start_m: f64,
-    /// Radius beyond which the filtered profile is zero, metres.
-    pub profile_end_m: f64,
-    /// Spacing of the table's points, metres (1/16 of the footprint).
-    pub profile_step_m: f64,
-    /// The filtered profile at `profile_start_m + k·profile_step_m`.
-    pub profile: Vec<f32>,
+    /// The wiper's arm (its pivot, parked angle and sweep).
+    pub arm: WiperArm,
+    /// Its blade's profile filtered at the texel footprint.
+    pub profile: FilteredProfile,
     /// Chatter cells per unit of sweep fraction (`|sweep| / 1.5°`).
     pub cells_per_fraction: f64,
     /// Cells over the whole sweep (≥ 1).
@@ -122,8 +112,8 @@ impl TextureLayout {
         self.wipers
             .iter()
             .map(|w| {
-                let (r, s) = polar(w, p);
-                1.0 - w.profile_at(r) * self.accumulation(w, s)
+                let (r, s) = w.arm.polar(p);
+                1.0 - w.profile.at(r) * self.accumulation(w, s)
             })
             .product()
     }
@@ -142,30 +132,6 @@ impl TextureLayout {
     }
 }
 
-impl TextureWiper {
-    fn profile_at(&self, r_m: f64) -> f64 {
-        if !(r_m > self.profile_start_m && r_m < self.profile_end_m) {
-            return 0.0;
-        }
-        let x = (r_m - self.profile_start_m) / self.profile_step_m;
-        if x >= (self.profile.len() - 1) as f64 {
-            return 0.0;
-        }
-        let i = x as usize;
-        let f = (x - i as f64) as f32;
-        (self.profile[i] + f * (self.profile[i + 1] - self.profile[i])) as f64
-    }
-}
-
-/// `p`'s radius and sweep fraction about `w`'s pivot, as [`super::WiperArm::polar`].
-fn polar(w: &TextureWiper, p: [f64; 2]) -> (f64, f64) {
-    let (du, dv) = (p[0] - w.pivot_m[0], p[1] - w.pivot_m[1]);
-    let mut a = dv.atan2(du) - w.park_angle_rad;
-    let mid = 0.5 * w.sweep_rad;
-    a = (a - mid + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI + mid;
-    (du.hypot(dv), a / w.sweep_rad)
-}
-
 impl ResidueTexture {
     /// This texture's layout for `system` now (the system its blades'
     /// profiles were filtered for: the one it was made or last fully
@@ -179,13 +145,8 @@ impl ResidueTexture {
             .map(|(w, (wiper, profile))| {
                 let cells = system.chatter_cells(w, 0.0, 1.0);
                 TextureWiper {
-                    pivot_m: wiper.arm.pivot_m,
-                    park_angle_rad: wiper.arm.park_angle_rad,
-                    sweep_rad: wiper.arm.sweep_rad,
-                    profile_start_m: profile.start_m,
-                    profile_end_m: profile.end_m,
-                    profile_step_m: 1.0 / profile.inv_step,
-                    profile: profile.values.clone(),
+                    arm: wiper.arm,
+                    profile: profile.clone(),
                     cells_per_fraction: cells.x_per_frac,
                     cells: cells.cells,
                     coef: cells.coef,
