@@ -142,8 +142,14 @@ fn a_source_moving_every_frame_still_gets_psfs() {
     let cam = camera(&mut app, Windshield::default());
     let car = light(&mut app, Vec3::new(-3.0, 0.0, -30.0));
     let mut completed = 0;
-    for frame in 0..600 {
-        let x = -3.0 + 0.02 * frame as f32;
+    // Frames until three PSFs finished, however long the machine takes
+    // (two minutes at most, as `settle`): the other tests of this binary
+    // share its two cores, so a count of frames is no bound.
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    let mut frame = 0u32;
+    while std::time::Instant::now() < deadline {
+        let x = -3.0 + 0.02 * (frame % 600) as f32;
+        frame += 1;
         *app.world_mut().get_mut::<GlobalTransform>(car).unwrap() =
             GlobalTransform::from_translation(Vec3::new(x, 0.0, -30.0));
         app.update();
