@@ -13,7 +13,7 @@
 //! Energy `Σ I·Δx2²` equals `Σ |u1|²·Δx1²` (Parseval) up to rounding.
 
 use crate::chirp::{axis_chirp, chirped_row};
-use crate::column_fft::{LANES, Lanes};
+use crate::column_fft::{LANES, Lanes, prefetch_ahead};
 use crate::error::{OpticsError, positive};
 use crate::fft2::{Fft2, ifftshift_index};
 use crate::grid::{Field, Grid};
@@ -270,6 +270,14 @@ impl<T: Real> Propagator<T> {
         self.fft.rows_forward(&mut self.work, |m, row| {
             // Natural row m of the FFT holds centred mask row ys (ifftshift).
             let ys = ifftshift_index(m, n);
+            // The mask is the caller's buffer, on ordinary 4 KiB pages where
+            // the hardware prefetchers stop at every page; at 1024² it is
+            // read from memory, not cache, once the PSF's other buffers have
+            // passed through. Asking for the row MASK_PREFETCH_ROWS ahead
+            // took 0.86–0.94 of the 1024² PSF's time (docs/SPEED.md).
+            if m + MASK_PREFETCH_ROWS < n {
+                prefetch_ahead(data, ifftshift_index(m + MASK_PREFETCH_ROWS, n) * n, n);
+            }
             let src = &data[ys * n..(ys + 1) * n];
             // As Field::support_half_width: scanning in from both ends stops
             // at the first non-zero sample, in a row that is in cache.
@@ -356,6 +364,10 @@ unsafe fn squared_block<T: Real>(rows: &[Lanes<T>], out: *mut T, n: usize, kx0: 
         }
     }
 }
+
+/// Mask rows ahead of the row pass that are asked for early (a row of a
+/// 1024² f32 mask is 8 KiB; 2, 4 and 8 rows ahead measured alike).
+const MASK_PREFETCH_ROWS: usize = 8;
 
 /// What the row pass found while it loaded the mask.
 struct RowChecks {
