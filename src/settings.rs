@@ -37,8 +37,11 @@ pub enum MaskCompute {
     /// On the GPU wherever the app renders and the device passed the
     /// capability check (software adapters included): each frame's changed
     /// rectangles are evaluated there from the wiper state, so no texel
-    /// crosses the bus and the CPU evaluates none. The image's data in the
-    /// main world is then left as it was (it no longer follows the wipers).
+    /// crosses the bus and the CPU evaluates none, not even when the mask
+    /// is made, resized or given new blades (the GPU then evaluates it
+    /// whole). The image's data in the main world is then left as it was
+    /// (it no longer follows the wipers); for a mask the GPU made from the
+    /// start it reads clean glass (1.0).
     Gpu,
 }
 

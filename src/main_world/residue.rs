@@ -62,6 +62,21 @@ pub struct WindshieldResidue {
     /// Present while the GPU makes the mask's texels: what it evaluates.
     /// The CPU texture's texels are then behind the wipers.
     pub(crate) gpu_mask: Option<GpuMaskState>,
+    /// Where the residue's texels are current.
+    texels: Texels,
+}
+
+/// Where a mask's texels hold the residue.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Texels {
+    /// Nowhere yet: the texture and the image read clean glass (a mask
+    /// made for the GPU, before its first evaluation there).
+    Nowhere,
+    /// The CPU's texture and the image's data; the render world's copy
+    /// follows them through the changed rectangles.
+    Cpu,
+    /// The render world's texture alone (the GPU makes them).
+    Gpu,
 }
 
 /// Set (in both worlds: one shared flag) when the render world's mask pass
@@ -107,13 +122,20 @@ impl WindshieldResidue {
     }
 
     /// The residue for validated `settings`, with the default blade pair
-    /// until [`crate::Wiper`]s say otherwise.
-    pub(crate) fn new(settings: &Windshield, images: Option<&mut Assets<Image>>) -> Result<Self, String> {
+    /// until [`crate::Wiper`]s say otherwise. Where the GPU will make the
+    /// texels (`on_gpu`), the CPU evaluates none: the texture and the image
+    /// read clean glass until the GPU's first evaluation of the whole mask.
+    pub(crate) fn new(settings: &Windshield, on_gpu: bool, images: Option<&mut Assets<Image>>) -> Result<Self, String> {
         let arms = vec![WiperSystem::driver_arm(), WiperSystem::passenger_tandem_arm()];
         let (residue, seed, glass_size_m) = (settings.residue, settings.seed, settings.glass_size_m);
         let wipers = wiper_system(residue, seed, glass_size_m, &arms)?;
-        let texture = ResidueTexture::try_new(&wipers, settings.mask_size.x as usize, settings.mask_size.y as usize)
-            .map_err(|e| format!("Windshield.mask_size: {e}"))?;
+        let (w, h) = (settings.mask_size.x as usize, settings.mask_size.y as usize);
+        let (texture, texels) = if on_gpu {
+            (ResidueTexture::try_unevaluated(&wipers, w, h), Texels::Nowhere)
+        } else {
+            (ResidueTexture::try_new(&wipers, w, h), Texels::Cpu)
+        };
+        let texture = texture.map_err(|e| format!("Windshield.mask_size: {e}"))?;
         let mask = images.map(|images| images.add(mask_image(&texture)));
         Ok(Self {
             wipers,
@@ -128,6 +150,7 @@ impl WindshieldResidue {
             dirty: Vec::new(),
             warned: Default::default(),
             gpu_mask: None,
+            texels,
         })
     }
 
@@ -147,11 +170,48 @@ impl WindshieldResidue {
     ) -> Result<usize, String> {
         self.wipers = wiper_system(self.residue, self.seed, self.glass_size_m, arms)?;
         self.arms = arms.to_vec();
-        let size = UVec2::new(self.texture.width() as u32, self.texture.height() as u32);
-        let written = self.rewrite_texture(size, images);
+        let (w, h) = (self.texture.width(), self.texture.height());
+        if self.texels != Texels::Cpu {
+            // The texels are not the CPU's: the texture takes on the new
+            // blades unevaluated, and whoever makes the texels next (see
+            // `make_mask_on`) evaluates the whole mask and reports the whole
+            // glass swept, which makes every PSF stale.
+            match ResidueTexture::try_unevaluated(&self.wipers, w, h) {
+                Ok(texture) => self.texture = texture,
+                Err(e) => warn!("windshield mask not remade for the new blades: {e}"),
+            }
+            self.texels = Texels::Nowhere;
+            return Ok(0);
+        }
+        let written = self.rewrite_texture(UVec2::new(w as u32, h as u32), images);
         // The residue itself changed everywhere: every PSF is stale.
-        self.dirty.push(TexelRect { x0: 0, y0: 0, x1: self.texture.width(), y1: self.texture.height() });
+        self.dirty.push(TexelRect { x0: 0, y0: 0, x1: w, y1: h });
         Ok(written)
+    }
+
+    /// Remakes the texture and the image at `size` texels (a validated
+    /// `mask_size`): evaluated on the CPU, or (`on_gpu`) left for the GPU
+    /// to evaluate whole, the new image reading clean glass until then.
+    pub(crate) fn resize_texture(&mut self, size: UVec2, on_gpu: bool, images: Option<&mut Assets<Image>>) {
+        if !on_gpu {
+            self.rewrite_texture(size, images);
+            self.texels = Texels::Cpu;
+            return;
+        }
+        match ResidueTexture::try_unevaluated(&self.wipers, size.x as usize, size.y as usize) {
+            Ok(texture) => self.texture = texture,
+            Err(e) => {
+                warn!("windshield mask not resized: {e}");
+                return;
+            }
+        }
+        self.texels = Texels::Nowhere;
+        if let Some(images) = images {
+            if let Some(old) = self.mask.take() {
+                images.remove(&old);
+            }
+            self.mask = Some(images.add(mask_image(&self.texture)));
+        }
     }
 
     /// Re-evaluates the whole texture at `size` texels (a validated
@@ -224,17 +284,32 @@ impl WindshieldResidue {
     /// now on, bringing the GPU's layout up to date with the wipers. Back on
     /// the CPU, its texture (behind the wipers while the GPU made the
     /// texels) is evaluated whole once, and the whole glass reported
-    /// written. Returns the texels written.
+    /// written; so is a mask no one has evaluated yet, on whichever side
+    /// (the whole glass then reads as swept, and every PSF as stale: a
+    /// new mask's, new blades', or a resized GPU mask's). Returns the
+    /// texels written.
     pub(crate) fn make_mask_on(&mut self, on_gpu: bool, images: Option<&mut Assets<Image>>) -> usize {
+        let all = TexelRect { x0: 0, y0: 0, x1: self.texture.width(), y1: self.texture.height() };
         if !on_gpu {
-            if self.gpu_mask.take().is_none() {
+            self.gpu_mask = None;
+            if self.texels == Texels::Cpu {
                 return 0;
             }
             let size = UVec2::new(self.texture.width() as u32, self.texture.height() as u32);
             let written = self.rewrite_texture(size, images);
-            self.dirty.push(TexelRect { x0: 0, y0: 0, x1: self.texture.width(), y1: self.texture.height() });
+            self.texels = Texels::Cpu;
+            self.dirty.push(all);
             return written;
         }
+        // A mask no one has evaluated yet is evaluated whole on the GPU,
+        // with the layout made below; one the CPU made is the GPU's copy
+        // already.
+        let mut written = 0;
+        if self.texels == Texels::Nowhere {
+            self.dirty.push(all);
+            written = all.area();
+        }
+        self.texels = Texels::Gpu;
         let key = TextureLayout::key_of(&self.wipers);
         let (w, h) = (self.texture.width(), self.texture.height());
         // New blades make a new system, and so a new key.
@@ -247,7 +322,7 @@ impl WindshieldResidue {
         if let Some(m) = &mut self.gpu_mask {
             m.pass = TextureLayout::pass_of(&self.wipers);
         }
-        0
+        written
     }
 
     /// The optics crate's wiper system (stroke history and blades): the

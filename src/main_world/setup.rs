@@ -11,6 +11,7 @@ use super::occlusion::OcclusionHistory;
 use super::psf::cache::PsfCache;
 use super::residue::{MaskChanges, WindshieldMask, WindshieldResidue};
 use super::sources::VisibleGlare;
+use super::wipers::GpuMaskDevice;
 use crate::maths::glass::GlassGeometry;
 use crate::settings::Windshield;
 use crate::stats::WindshieldStats;
@@ -48,6 +49,7 @@ pub(crate) fn setup_windshields(
     mut commands: Commands,
     mut shields: Query<(Entity, &Windshield, Option<&mut WindshieldResidue>), Changed<Windshield>>,
     mut images: Option<ResMut<Assets<Image>>>,
+    gpu: GpuMaskDevice,
     work: Res<crate::stats::PluginWork>,
 ) {
     let _span = work.span();
@@ -69,7 +71,8 @@ pub(crate) fn setup_windshields(
                 let mut e = commands.entity(entity);
                 e.try_insert(glass);
                 if resized {
-                    residue.rewrite_texture(size, images.as_deref_mut());
+                    let on_gpu = gpu.wants_gpu(settings, residue.wipers.wipers().len());
+                    residue.resize_texture(size, on_gpu, images.as_deref_mut());
                     if let Some(mask) = residue.mask.clone() {
                         e.try_insert(WindshieldMask { image: mask });
                     }
@@ -77,7 +80,11 @@ pub(crate) fn setup_windshields(
             }
             old => {
                 free_mask(old.as_deref(), images.as_deref_mut());
-                match WindshieldResidue::new(settings, images.as_deref_mut()) {
+                // Where the GPU will make the texels, the CPU evaluates none
+                // (the default blade pair's count: other blades remake the
+                // texture anyway).
+                let on_gpu = gpu.wants_gpu(settings, 2);
+                match WindshieldResidue::new(settings, on_gpu, images.as_deref_mut()) {
                     Ok(residue) => {
                         let mut e = commands.entity(entity);
                         if let Some(mask) = residue.mask.clone() {

@@ -110,13 +110,36 @@ fn mode_rank(m: WiperMode) -> u8 {
     }
 }
 
-/// What tells whether the GPU can make the masks: its device passed the
-/// capability check (and what kind it is), and the mask pass has not failed.
+/// What tells whether the GPU can make the masks: the app renders, its
+/// device passed the capability check (and what kind it is), and the mask
+/// pass has not failed.
 #[derive(SystemParam)]
 pub(crate) struct GpuMaskDevice<'w> {
+    uploads: Option<Res<'w, MaskRectUploads>>,
     context: Option<Res<'w, GpuPsfContext>>,
     support: Option<Res<'w, GpuPsfSupport>>,
     failed: Option<Res<'w, GpuMaskFailed>>,
+}
+
+impl GpuMaskDevice<'_> {
+    /// Whether the GPU makes the texels of a mask with `settings` and
+    /// `wipers` blades ([`MaskCompute`]; `Auto` follows the PSFs).
+    pub(crate) fn wants_gpu(&self, settings: &Windshield, wipers: usize) -> bool {
+        let pass_ready =
+            self.uploads.is_some() && self.context.is_some() && self.failed.as_ref().is_some_and(|f| !f.get());
+        let hardware = self.support.as_ref().is_some_and(|s| !s.software);
+        pass_ready
+            && wipers <= crate::gpu::residue::MAX_WIPERS
+            && match settings.mask_compute {
+                MaskCompute::Cpu => false,
+                MaskCompute::Gpu => true,
+                MaskCompute::Auto => match settings.psf_compute {
+                    PsfCompute::Cpu => false,
+                    PsfCompute::Gpu => true,
+                    PsfCompute::Auto => hardware,
+                },
+            }
+    }
 }
 
 /// Advances each windshield's wipers by the frame's time and writes only
@@ -126,15 +149,11 @@ pub fn animate_wipers(
     wipers: Query<(Entity, &Wiper)>,
     mut shields: Query<(Entity, &Windshield, &mut WindshieldResidue, &mut WindshieldStats, &mut MaskChanges)>,
     mut images: Option<ResMut<Assets<Image>>>,
-    uploads: Option<Res<MaskRectUploads>>,
     gpu: GpuMaskDevice,
     work: Res<crate::stats::PluginWork>,
 ) {
     let _span = work.span();
-    // The render world's mask pass can take the texels: the app renders,
-    // the device passed the capability check, and the pass has not failed.
-    let pass_ready = uploads.is_some() && gpu.context.is_some() && gpu.failed.is_some_and(|f| !f.get());
-    let hardware = gpu.support.is_some_and(|s| !s.software);
+    let uploads = gpu.uploads.is_some();
     for (shield, settings, mut residue, mut stats, mut changes) in &mut shields {
         if !changes.rects.is_empty() {
             changes.rects.clear();
@@ -173,18 +192,8 @@ pub fn animate_wipers(
             // Validated with the settings: an error is unreachable.
             let _ = residue.wipers.set_wetness(wetness);
         }
-        let on_gpu = pass_ready
-            && residue.wipers.wipers().len() <= crate::gpu::residue::MAX_WIPERS
-            && mask_reaches_render_world(&residue, images.as_deref())
-            && match settings.mask_compute {
-                MaskCompute::Cpu => false,
-                MaskCompute::Gpu => true,
-                MaskCompute::Auto => match settings.psf_compute {
-                    PsfCompute::Cpu => false,
-                    PsfCompute::Gpu => true,
-                    PsfCompute::Auto => hardware,
-                },
-            };
+        let on_gpu = gpu.wants_gpu(settings, residue.wipers.wipers().len())
+            && mask_reaches_render_world(&residue, images.as_deref());
         stats.mask_texels_written += residue.make_mask_on(on_gpu, images.as_deref_mut());
         if !(residue.wipers.is_parked() && residue.wipers.mode() == OpticsMode::Off) {
             let mut segments = std::mem::take(&mut residue.segments);
@@ -202,7 +211,7 @@ pub fn animate_wipers(
         // The GPU's layout brought to where the blades are now.
         residue.make_mask_on(on_gpu, None);
         changes.on_gpu = residue.gpu_mask.is_some();
-        if !changes.on_gpu && uploads.is_some() && mask_reaches_render_world(&residue, images.as_deref()) {
+        if !changes.on_gpu && uploads && mask_reaches_render_world(&residue, images.as_deref()) {
             let texels: u32 = changes.rects.iter().map(|r| r.width() * r.height()).sum();
             stats.mask_upload_bytes += texels as usize * MASK_TEXEL_BYTES;
             stats.gpu_upload_bytes += texels as usize * MASK_TEXEL_BYTES;

@@ -78,27 +78,7 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
     // The CPU's texture of the same state, evaluated afresh: the reference.
     let wipers = r.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
     let want = ResidueTexture::try_new(&wipers, MASK.x as usize, MASK.y as usize).unwrap();
-    let size = wipers.glass_size_m();
-    let against_cpu = |got: &[f32]| {
-        assert_eq!(got.len(), want.amplitude().len());
-        let (mut worst, mut at_ends, mut streaked) = (0.0f32, 0, 0);
-        for (i, (g, c)) in got.iter().zip(want.amplitude()).enumerate() {
-            // A texel within 2e-5 of either end of the sweep may fall on the
-            // other side in f32 (the residue jumps there): either is right.
-            let (row, col) = ((i / MASK.x as usize) as f64, (i % MASK.x as usize) as f64);
-            let p = [(col + 0.5) * size[0] / MASK.x as f64, size[1] - (row + 0.5) * size[1] / MASK.y as f64];
-            let s = wipers.wipers()[0].arm.polar(p).1;
-            if s.abs() < 2e-5 || (s - 1.0).abs() < 2e-5 {
-                at_ends += 1;
-                continue;
-            }
-            worst = worst.max((g - c).abs());
-            streaked += (*c < 0.999) as usize;
-        }
-        eprintln!("GPU mask against the CPU's: worst {worst:e} over {streaked} streaked texels, {at_ends} at the ends");
-        assert!(streaked > 3000, "the glass is streaked: {streaked}");
-        assert!(worst < 1e-5, "the GPU's mask against the CPU's texture: {worst:e}");
-    };
+    let against_cpu = |got: &[f32]| assert_is_the_cpu_texture(got, &wipers, &want);
     let got = gpu_texels(&mut r, cam);
     against_cpu(&got);
     // The app changes the image (its sampler, to the same): Bevy uploads the
@@ -165,4 +145,74 @@ fn a_mask_the_gpu_cannot_write_goes_back_to_the_cpu() {
     let stats = *r.world().get::<WindshieldStats>(cam).unwrap();
     let texels: u32 = changes.rects.iter().map(|r| r.width() * r.height()).sum();
     assert_eq!(stats.mask_upload_bytes, 4 * texels as usize, "its rectangles are copied as on the CPU path");
+}
+
+/// `got` (a mask's texels read back) against the optics crate's CPU texture
+/// `want` of the state `wipers`, evaluated afresh: within 1e-5 of it.
+fn assert_is_the_cpu_texture(got: &[f32], wipers: &windshield_optics::wiper::WiperSystem, want: &ResidueTexture) {
+    assert_eq!(got.len(), want.amplitude().len());
+    let size = wipers.glass_size_m();
+    let (mut worst, mut at_ends, mut streaked) = (0.0f32, 0, 0);
+    for (i, (g, c)) in got.iter().zip(want.amplitude()).enumerate() {
+        // A texel within 2e-5 of either end of a sweep may fall on the
+        // other side in f32 (the residue jumps there): either is right.
+        let (row, col) = ((i / MASK.x as usize) as f64, (i % MASK.x as usize) as f64);
+        let p = [(col + 0.5) * size[0] / MASK.x as f64, size[1] - (row + 0.5) * size[1] / MASK.y as f64];
+        if wipers.wipers().iter().any(|w| {
+            let s = w.arm.polar(p).1;
+            s.abs() < 2e-5 || (s - 1.0).abs() < 2e-5
+        }) {
+            at_ends += 1;
+            continue;
+        }
+        worst = worst.max((g - c).abs());
+        streaked += (*c < 0.999) as usize;
+    }
+    eprintln!("GPU mask against the CPU's: worst {worst:e} over {streaked} streaked texels, {at_ends} at the ends");
+    assert!(streaked > 3000, "the glass is streaked: {streaked}");
+    assert!(worst < 1e-5, "the GPU's mask against the CPU's texture: {worst:e}");
+}
+
+/// A mask the GPU makes from the start has none of its texels evaluated on
+/// the CPU, neither when it is made nor when the app gives it new blades:
+/// the main world's data reads clean glass throughout, while the texture
+/// read back from the GPU is, each time, the optics crate's CPU texture of
+/// the same wiper state, the whole of it evaluated there once.
+#[test]
+fn a_mask_made_on_the_gpu_from_the_start_is_evaluated_whole_there() {
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let (mut r, cam) = super::support::wiping_camera(
+        64,
+        64,
+        Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
+    );
+    let clean: Vec<u8> = std::iter::repeat_n(1f32.to_le_bytes(), (MASK.x * MASK.y) as usize).flatten().collect();
+    r.step().unwrap();
+    super::support::park_blades(&mut r, cam);
+    assert!(r.world().get::<MaskChanges>(cam).unwrap().on_gpu);
+    assert!(super::support::mask_data(&r, cam) == clean, "the CPU evaluated no texel");
+    let reference = |r: &HeadlessRenderer| {
+        let wipers = r.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
+        let want = ResidueTexture::try_new(&wipers, MASK.x as usize, MASK.y as usize).unwrap();
+        (wipers, want)
+    };
+    let (wipers, want) = reference(&r);
+    assert_eq!(wipers.wipers().len(), 1, "the spawned driver's blade alone");
+    assert_is_the_cpu_texture(&gpu_texels(&mut r, cam), &wipers, &want);
+
+    // New blades: the tandem pair, parked. The GPU evaluates the whole
+    // mask again, the CPU still none.
+    r.world_mut().spawn(Wiper { mode: WiperMode::Off, ..Wiper::passenger(cam) });
+    let mut written = Vec::new();
+    for _ in 0..3 {
+        r.step().unwrap();
+        written.push(r.world().get::<WindshieldStats>(cam).unwrap().mask_texels_written);
+    }
+    assert_eq!(written.iter().sum::<usize>(), (MASK.x * MASK.y) as usize, "the whole mask, once: {written:?}");
+    assert!(super::support::mask_data(&r, cam) == clean, "the CPU evaluated no texel");
+    let (wipers, want) = reference(&r);
+    assert_eq!(wipers.wipers().len(), 2);
+    assert_is_the_cpu_texture(&gpu_texels(&mut r, cam), &wipers, &want);
 }

@@ -2,18 +2,19 @@
 //! get their PSFs the GPU path reads back nothing (each PSF is baked into
 //! its atlas slot on the GPU), dispatches its passes and uploads the wiper
 //! state (once), each mask's and bake pass's parameters, never a mask or a
-//! texture; the CPU path dispatches nothing and uploads the glare
-//! textures. Once
+//! texture, and evaluates the windshield's mask whole once, there too; the
+//! CPU path dispatches nothing and uploads the glare textures. Once
 //! the PSFs hold, a static scene with parked wipers costs no readback, no
 //! dispatch and no upload on either path, only some CPU time.
 
 use bevy::prelude::*;
 use bevy_windshield_diffraction::WindshieldResidue;
 use bevy_windshield_diffraction::prelude::*;
+use windshield_optics::wiper::texture::ResidueTexture;
 
 /// Counters summed over the frames until four PSFs are drawn and the
 /// render world has caught up, then over ten frames of the same scene.
-fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usize) {
+fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usize, usize) {
     let mut r = super::support::four_lights(compute);
     let timed = super::support::timestamps(&r);
     let add = |sum: &mut WindshieldStats, s: &WindshieldStats| {
@@ -70,12 +71,17 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
     // (f32) and every wiper's chatter terms (16 bytes each).
     let world = r.world_mut();
     let lights: Vec<Entity> = world.query_filtered::<Entity, With<PointLight>>().iter(world).collect();
-    let wiper_state = {
-        let residue = world.query::<&WindshieldResidue>().single(world).unwrap();
+    let (wiper_state, mask_tables) = {
+        let (residue, shield) = world.query::<(&WindshieldResidue, &Windshield)>().single(world).unwrap();
         let wipers = residue.wipers();
-        (0..wipers.wipers().len())
+        let state = (0..wipers.wipers().len())
             .map(|w| wipers.wipers()[w].blade.cell_means().len() * 4 + wipers.chatter_terms(w).len() * 16)
-            .sum()
+            .sum();
+        // The windshield's mask as the GPU evaluates it: each blade's
+        // filtered profile (f32) and each wiper's chatter cells (2 × f32).
+        let (w, h) = (shield.mask_size.x as usize, shield.mask_size.y as usize);
+        let layout = ResidueTexture::try_unevaluated(wipers, w, h).unwrap().layout(wipers);
+        (state, layout.wipers.iter().map(|w| w.profile.values().len() * 4 + w.coef.len() * 8).sum())
     };
     for l in lights {
         world.despawn(l);
@@ -85,7 +91,7 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
     }
     let pass = r.glare_pass_stats().expect("the glare pass ran");
     assert_eq!((pass.instances, pass.draws, pass.passes, pass.atlas_slots), (0, 0, 0, 0), "no source: {pass:?}");
-    (warm, still, timed, wiper_state)
+    (warm, still, timed, wiper_state, mask_tables)
 }
 
 #[test]
@@ -93,8 +99,8 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let (gpu, gpu_still, timed, state) = counters(PsfCompute::Gpu);
-    let (cpu, cpu_still, _, _) = counters(PsfCompute::Cpu);
+    let (gpu, gpu_still, timed, state, mask_tables) = counters(PsfCompute::Gpu);
+    let (cpu, cpu_still, _, _, _) = counters(PsfCompute::Cpu);
     eprintln!("GPU path, until drawn: {gpu:?}");
     eprintln!("CPU path, until drawn: {cpu:?}");
     assert_eq!((gpu.psfs_on_gpu, gpu.psf_gpu_batches), (4, 1), "one batch of four");
@@ -106,7 +112,9 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     // for the four mip levels down to 16² and one for the last four.
     let _ = timed;
     assert_eq!(gpu.gpu_readbacks, 0, "the GPU path reads nothing back");
-    assert_eq!(gpu.gpu_dispatches, 3 + 4 + (2 + 1 + 1));
+    // And the windshield's mask, evaluated whole on the GPU once (where the
+    // PSFs are made there, so is the mask: `MaskCompute::Auto`).
+    assert_eq!(gpu.gpu_dispatches, 3 + 4 + (2 + 1 + 1) + 1);
     // The wiper state once, each mask's parameters (608 + 48 bytes), the
     // chirp table, the uniform, 256 bytes a bake pass's parameters (the
     // peak pass shares level 0's) and 32 bytes a baked PSF's record: no
@@ -118,11 +126,14 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     // difference may hold whole writes more or fewer, and nothing else.
     let params = 4 * (608 + 48);
     let bake = (1 + 1 + 1) * 256 + 4 * 32;
+    // The mask pass's uniform, its one rectangle (16 bytes) and its tables.
+    let mask =
+        std::mem::size_of::<bevy_windshield_diffraction::gpu::residue_mask::ResidueMaskParams>() + 16 + mask_tables;
     let textures = 4 * (bevy_windshield_diffraction::gpu::glare_atlas::mip_chain_bytes(256) as usize + 4);
     assert_eq!((cpu.gpu_readbacks, cpu.gpu_dispatches), (0, 0), "the CPU path asks nothing of the GPU but textures");
     assert!(cpu.gpu_upload_bytes >= textures, "the CPU path's glare textures are uploaded");
-    let residual =
-        (gpu.gpu_upload_bytes + textures) as i64 - (cpu.gpu_upload_bytes + state + params + 256 * 8 + 16 + bake) as i64;
+    let residual = (gpu.gpu_upload_bytes + textures) as i64
+        - (cpu.gpu_upload_bytes + state + params + 256 * 8 + 16 + bake + mask) as i64;
     let write = 4 * 48 + 80;
     assert!(
         residual % write == 0 && residual.abs() <= 2 * write,

@@ -58,6 +58,19 @@ impl ResidueTexture {
     /// A texture of `width`×`height` texels (each 2–8192) evaluated in full
     /// from the system's current state.
     pub fn try_new(system: &WiperSystem, width: usize, height: usize) -> Result<Self, OpticsError> {
+        let mut t = Self::try_unevaluated(system, width, height)?;
+        t.recompute_full(system);
+        Ok(t)
+    }
+
+    /// A texture of `width`×`height` texels (each 2–8192) for the system's
+    /// blades, none of its texels evaluated: they read clean glass
+    /// (amplitude 1) until [`ResidueTexture::recompute_full`]. Its layout
+    /// ([`ResidueTexture::layout`]) and swept rectangles
+    /// ([`ResidueTexture::swept_rects`]) are ready: for an evaluator that
+    /// keeps the texels elsewhere (the plugin's GPU mask), which then spares
+    /// the whole texture's evaluation here.
+    pub fn try_unevaluated(system: &WiperSystem, width: usize, height: usize) -> Result<Self, OpticsError> {
         for (name, v) in [("width", width), ("height", height)] {
             if !(2..=8192).contains(&v) {
                 return Err(OpticsError::BadSize { name, value: v, valid: "between 2 and 8192" });
@@ -71,8 +84,14 @@ impl ResidueTexture {
             amplitude: vec![1.0; width * height],
             profiles: Vec::new(),
         };
-        t.recompute_full(system);
+        t.filter_profiles(system);
         Ok(t)
+    }
+
+    /// Each blade's profile filtered at the texel footprint.
+    fn filter_profiles(&mut self, system: &WiperSystem) {
+        let footprint = self.footprint_m();
+        self.profiles = system.wipers().iter().map(|w| w.blade.filtered(footprint)).collect();
     }
 
     /// Width in texels.
@@ -124,8 +143,7 @@ impl ResidueTexture {
     /// numbers a 1.5° cell: the strokes' sum, regrouped) where the profile
     /// is not zero.
     pub fn recompute_full(&mut self, system: &WiperSystem) {
-        let footprint = self.footprint_m();
-        self.profiles = system.wipers().iter().map(|w| w.blade.filtered(footprint)).collect();
+        self.filter_profiles(system);
         if self.layers.len() != system.wipers().len() {
             self.layers = vec![vec![0.0; self.width * self.height]; system.wipers().len()];
         }

@@ -193,6 +193,28 @@ mod tests {
         }
     }
 
+    /// A texture left unevaluated reads clean glass, yet gives the layout
+    /// and the swept rectangles of the evaluated one: an evaluator elsewhere
+    /// needs no texel of it.
+    #[test]
+    fn an_unevaluated_texture_has_the_evaluated_ones_layout() {
+        let mut glass = WiperSystem::night_after_rain(5);
+        glass.set_mode(WiperMode::Low).unwrap();
+        let mut segments = Vec::new();
+        glass.try_advance(0.2, &mut segments).unwrap();
+        let evaluated = ResidueTexture::try_new(&glass, 192, 96).unwrap();
+        let unevaluated = ResidueTexture::try_unevaluated(&glass, 192, 96).unwrap();
+        assert!(unevaluated.amplitude().iter().all(|&a| a == 1.0), "no texel evaluated");
+        assert!(evaluated.amplitude().iter().any(|&a| a < 0.999), "the test glass is streaked");
+        assert_eq!(unevaluated.layout(&glass), evaluated.layout(&glass));
+        assert!(!segments.is_empty());
+        assert_eq!(unevaluated.swept_rects(&glass, &segments), evaluated.swept_rects(&glass, &segments));
+        assert!(matches!(
+            ResidueTexture::try_unevaluated(&glass, 1, 96),
+            Err(crate::OpticsError::BadSize { name: "width", .. })
+        ));
+    }
+
     #[test]
     fn the_key_moves_with_the_strokes_only() {
         let mut glass = WiperSystem::night_after_rain(5);
