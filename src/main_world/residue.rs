@@ -45,6 +45,7 @@ pub(crate) struct MaskRectUploads;
 #[derive(Component)]
 pub struct WindshieldResidue {
     pub(crate) wipers: WiperSystem,
+    /// The blades `wipers` was built from.
     pub(crate) arms: Vec<WiperArm>,
     /// The last blades refused (so they are not rebuilt every frame).
     pub(crate) rejected_arms: Vec<WiperArm>,
@@ -139,7 +140,9 @@ impl WindshieldResidue {
         let mask = images.map(|images| images.add(mask_image(&texture)));
         Ok(Self {
             wipers,
-            arms: Vec::new(),
+            // The blades it was made with: an app that spawns this very
+            // pair (what the examples and the README do) rebuilds nothing.
+            arms,
             rejected_arms: Vec::new(),
             texture,
             mask,

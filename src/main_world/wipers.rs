@@ -165,7 +165,11 @@ pub fn animate_wipers(
             // Blades changed (added, removed, moved): rebuild the glass from
             // them, once; blades already refused are not retried every frame
             // (building a blade's tables costs tens of milliseconds).
-            let same = |list: &[WiperArm]| list.iter().copied().eq(mine().map(Wiper::arm));
+            // At a `Wiper`'s own precision (f32): the pair the residue was
+            // made with is then the pair `Wiper::driver` and
+            // `Wiper::passenger` spawn, and spawning it rebuilds nothing.
+            let same =
+                |list: &[WiperArm]| list.iter().map(|a| Wiper::from_arm(shield, *a).arm()).eq(mine().map(Wiper::arm));
             if !same(&residue.arms) && !same(&residue.rejected_arms) {
                 let arms: Vec<WiperArm> = mine().map(Wiper::arm).collect();
                 match residue.rebuild_with_arms(&arms, images.as_deref_mut()) {

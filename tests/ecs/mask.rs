@@ -9,7 +9,7 @@ fn the_mask_changes_while_wipers_run_and_not_while_parked() {
     let cam = camera(&mut app, Windshield::default());
     app.world_mut().spawn(Wiper::driver(cam));
     app.world_mut().spawn(Wiper::passenger(cam));
-    app.update(); // adopts the blades: one full write
+    app.update(); // adopts the blades the residue was made with: nothing to rebuild
     let before = mask_bytes(&app, cam);
     for _ in 0..30 {
         app.update();
@@ -100,4 +100,31 @@ fn despawned_wipers_stop_and_glare_off_keeps_nothing_swept() {
         app.update();
         assert_eq!(stats(&app, cam).mask_texels_written, 0, "parked: the mask is left alone");
     }
+}
+
+/// Spawning the blade pair the residue was made with (what the README and
+/// the examples do) rebuilds nothing: no texel written, the mask's bytes
+/// as they were. Other blades rebuild the glass once, the whole mask
+/// written that frame and never again while they are parked.
+#[test]
+fn the_default_blades_rebuild_nothing_and_others_rebuild_once() {
+    let mut app = app();
+    let cam = camera(&mut app, Windshield::default());
+    app.update();
+    let made = mask_bytes(&app, cam);
+    app.world_mut().spawn(Wiper::driver(cam));
+    let passenger = app.world_mut().spawn(Wiper::passenger(cam)).id();
+    for _ in 0..3 {
+        app.update();
+        assert_eq!(stats(&app, cam).mask_texels_written, 0, "the same blades: nothing rebuilt");
+    }
+    assert_eq!(mask_bytes(&app, cam), made);
+    app.world_mut().despawn(passenger);
+    let mut written = Vec::new();
+    for _ in 0..3 {
+        app.update();
+        written.push(stats(&app, cam).mask_texels_written);
+    }
+    assert_eq!(written, [1024 * 512, 0, 0], "the driver's blade alone: the whole mask once");
+    assert_ne!(mask_bytes(&app, cam), made, "the passenger's streaks are gone");
 }
