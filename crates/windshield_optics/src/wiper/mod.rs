@@ -37,6 +37,7 @@ pub mod motion;
 pub mod patch;
 mod patch_kernel;
 pub mod patch_layout;
+mod patch_lookups;
 pub mod texture;
 pub mod texture_layout;
 

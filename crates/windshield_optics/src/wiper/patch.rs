@@ -24,7 +24,8 @@
 use super::WiperSystem;
 use super::blade::TentTable;
 use super::chatter_cells::AccumulationTable;
-use super::patch_kernel::{RowWiper, fast_row};
+use super::patch_kernel::fast_row;
+use super::patch_lookups::RowWiper;
 use crate::error::{OpticsError, in_range, positive};
 use crate::grid::{Field, Grid};
 use crate::real::Real;
