@@ -347,15 +347,22 @@ impl WiperSystem {
             .map_init(
                 || (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]),
                 |(radius, frac, total, amp), (i, row_out)| {
-                    total.fill(0.0);
-                    amp.fill(1.0);
                     let (total, amp) = (&mut total[..], &mut amp[..]);
+                    // The row's sums start at 0 and 1: written by its first
+                    // fast wiper (0 + ρ, 1 − ρ), else filled here.
+                    let mut fresh = true;
                     let p0 = grid.position(i, 0);
                     for (w, ((table, tent), kernel)) in tables.iter().zip(&tents).zip(&kernels).enumerate() {
                         let Some(tent) = tent else { continue };
                         if let Some(k) = kernel {
-                            fast_row(k, p0, step, [radius, frac], [total, amp]);
+                            fast_row(k, p0, step, [radius, frac], [total, amp], fresh);
+                            fresh = false;
                             continue;
+                        }
+                        if fresh {
+                            total.fill(0.0);
+                            amp.fill(1.0);
+                            fresh = false;
                         }
                         // Large patches, or around a pivot: the exact polar
                         // coordinates and, without a table, the exact sum.
@@ -377,6 +384,10 @@ impl WiperSystem {
                             total[j] += rho;
                             amp[j] *= 1.0 - rho;
                         }
+                    }
+                    if fresh {
+                        total.fill(0.0);
+                        amp.fill(1.0);
                     }
                     write(total, amp, row_out)
                 },

@@ -149,38 +149,68 @@ fn fast_row_polar(series: &RowSeries, mid: f64, radius: &mut [f64], frac: &mut [
 }
 
 /// Adds the wiper's residue to a row: sample `j` at `p0 + j·step` (glass
-/// metres); `total += ρ`, `amp *= 1 − ρ`. `scratch` holds two rows of
-/// radius and sweep fraction.
-pub(super) fn fast_row(w: &RowWiper, p0: [f64; 2], step: [f64; 2], scratch: [&mut [f64]; 2], out: [&mut [f64]; 2]) {
+/// metres); `total += ρ`, `amp *= 1 − ρ`, or, where `first` (the row's
+/// first wiper: `total` and `amp` not yet written), `total = 0 + ρ`,
+/// `amp = 1 − ρ`, the same values. `scratch` holds two rows of radius and
+/// sweep fraction.
+pub(super) fn fast_row(
+    w: &RowWiper,
+    p0: [f64; 2],
+    step: [f64; 2],
+    scratch: [&mut [f64]; 2],
+    out: [&mut [f64]; 2],
+    first: bool,
+) {
     #[cfg(target_arch = "x86_64")]
     if has_avx512() {
         // SAFETY: the CPU has AVX-512 F, VL and DQ, checked just above.
-        unsafe { fast_row_avx512(w, p0, step, scratch, out) };
+        unsafe { fast_row_avx512(w, p0, step, scratch, out, first) };
         return;
     }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        unsafe { fast_row_avx2(w, p0, step, scratch, out) };
+        unsafe { fast_row_avx2(w, p0, step, scratch, out, first) };
         return;
     }
-    fast_row_body(w, p0, step, scratch, out);
+    fast_row_body(w, p0, step, scratch, out, first);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
-fn fast_row_avx512(w: &RowWiper, p0: [f64; 2], step: [f64; 2], scratch: [&mut [f64]; 2], out: [&mut [f64]; 2]) {
-    fast_row_body(w, p0, step, scratch, out);
+fn fast_row_avx512(
+    w: &RowWiper,
+    p0: [f64; 2],
+    step: [f64; 2],
+    scratch: [&mut [f64]; 2],
+    out: [&mut [f64]; 2],
+    first: bool,
+) {
+    fast_row_body(w, p0, step, scratch, out, first);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn fast_row_avx2(w: &RowWiper, p0: [f64; 2], step: [f64; 2], scratch: [&mut [f64]; 2], out: [&mut [f64]; 2]) {
-    fast_row_body(w, p0, step, scratch, out);
+fn fast_row_avx2(
+    w: &RowWiper,
+    p0: [f64; 2],
+    step: [f64; 2],
+    scratch: [&mut [f64]; 2],
+    out: [&mut [f64]; 2],
+    first: bool,
+) {
+    fast_row_body(w, p0, step, scratch, out, first);
 }
 
 #[inline(always)]
-fn fast_row_body(w: &RowWiper, p0: [f64; 2], step: [f64; 2], scratch: [&mut [f64]; 2], out: [&mut [f64]; 2]) {
+fn fast_row_body(
+    w: &RowWiper,
+    p0: [f64; 2],
+    step: [f64; 2],
+    scratch: [&mut [f64]; 2],
+    out: [&mut [f64]; 2],
+    first: bool,
+) {
     let [radius, frac] = scratch;
     let [total, amp] = out;
     let n = total.len().min(amp.len()).min(radius.len()).min(frac.len());
@@ -188,11 +218,15 @@ fn fast_row_body(w: &RowWiper, p0: [f64; 2], step: [f64; 2], scratch: [&mut [f64
     let series = RowSeries::new(w, p0, step, n);
     let mid = (n / 2) as f64;
     fast_row_polar(&series, mid, radius, frac);
-    let done = lookups_simd(w, radius, frac, total, amp);
+    let done = lookups_simd(w, radius, frac, total, amp, first);
     for j in done..n {
         let rho = residue(w, radius[j], frac[j]);
-        total[j] += rho;
-        amp[j] *= 1.0 - rho;
+        if first {
+            (total[j], amp[j]) = (0.0 + rho, 1.0 - rho);
+        } else {
+            total[j] += rho;
+            amp[j] *= 1.0 - rho;
+        }
     }
 }
 

@@ -40,9 +40,12 @@ pub(super) fn residue(w: &RowWiper, r: f64, s: f64) -> f64 {
 }
 
 /// [`residue`] four samples at a time with AVX2, the same
-/// operations in the same order (so the same bits); returns how many
-/// samples it did (a multiple of four; 0 without AVX2). `radius` and `frac`
-/// are overwritten.
+/// operations in the same order (so the same bits), added into the row:
+/// `total += ρ`, `amp *= 1 − ρ`, or where `first` (the row's first wiper,
+/// `total` and `amp` not yet written) `total = 0 + ρ`, `amp = 1 − ρ`, the
+/// same values without the row's fill and loads. Returns how many samples
+/// it did (a multiple of four; 0 without AVX2). `radius` and `frac` are
+/// overwritten.
 #[inline(always)]
 pub(super) fn lookups_simd(
     w: &RowWiper,
@@ -50,6 +53,7 @@ pub(super) fn lookups_simd(
     frac: &mut [f64],
     total: &mut [f64],
     amp: &mut [f64],
+    first: bool,
 ) -> usize {
     let c = w.cells;
     assert!(c.coef.len() == 2 * c.cells + 1 && c.cells >= 1 && c.cells < 1 << 29, "chatter cells: {}", c.cells);
@@ -57,15 +61,27 @@ pub(super) fn lookups_simd(
     if has_avx512() {
         // SAFETY: the CPU has the three AVX-512 parts used (checked above);
         // see the function for the bounds of every read.
-        return unsafe { lookups_avx512(w, radius, frac, total, amp) };
+        return unsafe {
+            if first {
+                lookups_avx512::<true>(w, radius, frac, total, amp)
+            } else {
+                lookups_avx512::<false>(w, radius, frac, total, amp)
+            }
+        };
     }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked above); see the function for the
         // bounds of every read.
-        return unsafe { lookups_avx2(w, radius, frac, total, amp) };
+        return unsafe {
+            if first {
+                lookups_avx2::<true>(w, radius, frac, total, amp)
+            } else {
+                lookups_avx2::<false>(w, radius, frac, total, amp)
+            }
+        };
     }
-    let _ = (radius, frac, total, amp);
+    let _ = (radius, frac, total, amp, first);
     0
 }
 
@@ -95,7 +111,7 @@ const BLOCK: usize = 64;
 /// and kept too few samples in flight to hide the reads.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn lookups_avx2(
+unsafe fn lookups_avx2<const FIRST: bool>(
     w: &RowWiper,
     radius: &mut [f64],
     frac: &mut [f64],
@@ -191,10 +207,15 @@ unsafe fn lookups_avx2(
                 let value = _mm256_min_pd(_mm256_max_pd(_mm256_add_pd(v, _mm256_mul_pd(offset, slope)), zero), one);
                 let a = _mm256_add_pd(c0, _mm256_mul_pd(c1, smooth));
                 let rho = _mm256_mul_pd(value, a);
-                let tp = total.as_mut_ptr().add(j);
-                _mm256_storeu_pd(tp, _mm256_add_pd(_mm256_loadu_pd(tp), rho));
-                let ap = amp.as_mut_ptr().add(j);
-                _mm256_storeu_pd(ap, _mm256_mul_pd(_mm256_loadu_pd(ap), _mm256_sub_pd(one, rho)));
+                let (tp, ap) = (total.as_mut_ptr().add(j), amp.as_mut_ptr().add(j));
+                if FIRST {
+                    // 0 + ρ, not ρ: the sum's own bits (a −0 becomes +0).
+                    _mm256_storeu_pd(tp, _mm256_add_pd(zero, rho));
+                    _mm256_storeu_pd(ap, _mm256_sub_pd(one, rho));
+                } else {
+                    _mm256_storeu_pd(tp, _mm256_add_pd(_mm256_loadu_pd(tp), rho));
+                    _mm256_storeu_pd(ap, _mm256_mul_pd(_mm256_loadu_pd(ap), _mm256_sub_pd(one, rho)));
+                }
             }
             j += 4;
         }
@@ -207,7 +228,7 @@ unsafe fn lookups_avx2(
 /// operations on twice the lanes, the comparisons as mask registers.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
-unsafe fn lookups_avx512(
+unsafe fn lookups_avx512<const FIRST: bool>(
     w: &RowWiper,
     radius: &mut [f64],
     frac: &mut [f64],
@@ -219,10 +240,10 @@ unsafe fn lookups_avx512(
     // coefficient and one permute reads them for eight samples.
     if w.cells.coef.len() <= 8 {
         // SAFETY: the caller's promise, and the entries fit (just checked).
-        unsafe { lookups_avx512_with::<true>(w, radius, frac, total, amp) }
+        unsafe { lookups_avx512_with::<true, FIRST>(w, radius, frac, total, amp) }
     } else {
         // SAFETY: the caller's promise.
-        unsafe { lookups_avx512_with::<false>(w, radius, frac, total, amp) }
+        unsafe { lookups_avx512_with::<false, FIRST>(w, radius, frac, total, amp) }
     }
 }
 
@@ -230,7 +251,7 @@ unsafe fn lookups_avx512(
 /// (`PERMUTE`, at most eight entries) or from memory.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
-unsafe fn lookups_avx512_with<const PERMUTE: bool>(
+unsafe fn lookups_avx512_with<const PERMUTE: bool, const FIRST: bool>(
     w: &RowWiper,
     radius: &mut [f64],
     frac: &mut [f64],
@@ -333,10 +354,14 @@ unsafe fn lookups_avx512_with<const PERMUTE: bool>(
                     _mm512_add_pd(c0, _mm512_mul_pd(c1, _mm512_loadu_pd(frac.as_ptr().add(j))))
                 };
                 let rho = _mm512_mul_pd(value, a);
-                let tp = total.as_mut_ptr().add(j);
-                _mm512_storeu_pd(tp, _mm512_add_pd(_mm512_loadu_pd(tp), rho));
-                let ap = amp.as_mut_ptr().add(j);
-                _mm512_storeu_pd(ap, _mm512_mul_pd(_mm512_loadu_pd(ap), _mm512_sub_pd(one, rho)));
+                let (tp, ap) = (total.as_mut_ptr().add(j), amp.as_mut_ptr().add(j));
+                if FIRST {
+                    _mm512_storeu_pd(tp, _mm512_add_pd(zero, rho));
+                    _mm512_storeu_pd(ap, _mm512_sub_pd(one, rho));
+                } else {
+                    _mm512_storeu_pd(tp, _mm512_add_pd(_mm512_loadu_pd(tp), rho));
+                    _mm512_storeu_pd(ap, _mm512_mul_pd(_mm512_loadu_pd(ap), _mm512_sub_pd(one, rho)));
+                }
             }
             j += 8;
         }
@@ -433,26 +458,36 @@ mod tests {
                 type Lookups = unsafe fn(&RowWiper, &mut [f64], &mut [f64], &mut [f64], &mut [f64]) -> usize;
                 // (The chosen AVX-512 path reads the entries by a permute
                 // for two cells, from memory for five.)
-                let mut paths: Vec<(&str, Lookups, usize)> = Vec::new();
+                // Each path adds into a row (`false`) or writes a row's
+                // first values (`true`: 0 + ρ and 1 − ρ).
+                let mut paths: Vec<(&str, Lookups, usize, bool)> = Vec::new();
                 #[cfg(target_arch = "x86_64")]
                 {
                     if std::arch::is_x86_feature_detected!("avx2") {
-                        paths.push(("avx2", lookups_avx2, n / 4 * 4));
+                        paths.push(("avx2", lookups_avx2::<false>, n / 4 * 4, false));
+                        paths.push(("avx2, first", lookups_avx2::<true>, n / 4 * 4, true));
                     }
                     if has_avx512() {
-                        paths.push(("avx512", lookups_avx512, n / 8 * 8));
-                        paths.push(("avx512, cells from memory", lookups_avx512_with::<false>, n / 8 * 8));
+                        paths.push(("avx512", lookups_avx512::<false>, n / 8 * 8, false));
+                        paths.push(("avx512, first", lookups_avx512::<true>, n / 8 * 8, true));
+                        let memory = lookups_avx512_with::<false, false>;
+                        paths.push(("avx512, cells from memory", memory, n / 8 * 8, false));
+                        let memory = lookups_avx512_with::<false, true>;
+                        paths.push(("avx512, cells from memory, first", memory, n / 8 * 8, true));
                     }
                 }
-                for (name, lookups, expected) in paths {
+                for (name, lookups, expected, first) in paths {
                     let (mut total, mut amp) = (vec![0.25; n], vec![0.75; n]);
                     // SAFETY: the CPU has what the path needs (checked above).
                     let done = unsafe { lookups(&w, &mut radius.clone(), &mut frac.clone(), &mut total, &mut amp) };
                     assert_eq!(done, expected, "the {name} path's samples");
                     for j in 0..n {
                         let rho = residue(&w, radius[j], frac[j]);
-                        let (want_total, want_amp) =
-                            if j < done { (0.25 + rho, 0.75 * (1.0 - rho)) } else { (0.25, 0.75) };
+                        let (want_total, want_amp) = match (j < done, first) {
+                            (true, false) => (0.25 + rho, 0.75 * (1.0 - rho)),
+                            (true, true) => (0.0 + rho, 1.0 * (1.0 - rho)),
+                            (false, _) => (0.25, 0.75),
+                        };
                         let got = (total[j].to_bits(), amp[j].to_bits());
                         assert_eq!(got, (want_total.to_bits(), want_amp.to_bits()), "{name}, sample {j}");
                     }
