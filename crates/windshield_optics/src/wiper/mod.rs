@@ -38,6 +38,7 @@ pub mod patch;
 mod patch_kernel;
 pub mod patch_layout;
 mod patch_lookups;
+mod patch_store;
 pub mod texture;
 pub mod texture_layout;
 

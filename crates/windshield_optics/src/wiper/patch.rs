@@ -26,6 +26,7 @@ use super::blade::TentTable;
 use super::chatter_cells::AccumulationTable;
 use super::patch_kernel::fast_row;
 use super::patch_lookups::RowWiper;
+use super::patch_store::{bounded_moduli, store_amplitude};
 use crate::error::{OpticsError, in_range, positive};
 use crate::grid::{Field, Grid};
 use crate::real::Real;
@@ -267,11 +268,11 @@ impl WiperSystem {
     /// out_row)` turns each row into the caller's values while it is in
     /// cache, so that no whole-grid residue array is kept where none is
     /// needed; it must write every value of `out_row` (`grid.n_along` of
-    /// them), and say whether every |amp| is within [`MODULUS_LIMIT`]
+    /// them), and say whether every |amp| is within [`super::patch_store::MODULUS_LIMIT`]
     /// (checked as it writes, while the row is in registers). The values go into `values`' allocation (its contents are
     /// dropped), so that a caller that keeps one patch's buffer for the next
     /// pays no page faults. Returns the values, row-major, and whether every
-    /// amplitude is within [`MODULUS_LIMIT`] (false where one is NaN), found
+    /// amplitude is within [`super::patch_store::MODULUS_LIMIT`] (false where one is NaN), found
     /// while each row is in cache: the output is written once and never read
     /// back here, which at 512² saved a zeroing pass and two validation
     /// passes over 4 MiB.
@@ -496,14 +497,7 @@ impl WiperSystem {
                 }
                 bounded_moduli(amp)
             }),
-            None => self.residue_rows(&patch, sampling, reuse, |_, amp, row| {
-                let mut bounded = true;
-                for (t, &amp) in row.iter_mut().zip(amp) {
-                    t.write(Complex::new(T::of_f64(amp), T::zero()));
-                    bounded &= amp.abs() <= MODULUS_LIMIT;
-                }
-                bounded
-            }),
+            None => self.residue_rows(&patch, sampling, reuse, |_, amp, row| store_amplitude(amp, row)),
         };
         // |t| = |Π(1 − ρ)| with or without the film's phase, so the rows'
         // largest modulus is the whole check of a transmittance; the full
@@ -513,19 +507,6 @@ impl WiperSystem {
         }
         Ok(Field::from_checked_transmittance(grid, data))
     }
-}
-
-/// The largest |amplitude| a transmittance may have: 1, with room for
-/// rounding.
-const MODULUS_LIMIT: f64 = 1.0 + 1e-6;
-
-/// Whether every |a| of a row is within [`MODULUS_LIMIT`] (false where one
-/// is NaN, whose comparisons fail). One comparison and an `and` a value,
-/// with no branch, so that the loop packs several values to an instruction
-/// (the NaN-aware running maximum it replaced was a compare and a branch
-/// per value, 8 % of a 512² patch).
-fn bounded_moduli(amp: &[f64]) -> bool {
-    amp.iter().fold(true, |ok, &a| ok & (a.abs() <= MODULUS_LIMIT))
 }
 
 #[cfg(test)]
