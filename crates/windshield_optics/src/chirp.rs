@@ -27,7 +27,7 @@ pub fn axis_chirp<T: Real>(n: usize, alpha: f64, out: &mut Vec<Complex<T>>) {
 /// Row `src` of a mask times the chirp, rotated by `c = ⌊N/2⌋` (the row's
 /// ifftshift): `dst[k] = src[(k + c) mod N]·(chirp[(k + c) mod N]·cy)`, with
 /// `cy` the row's own axis phasor. Returns whether every sample of `src` is
-/// finite ([`crate::grid::all_finite`], made while the row is in cache).
+/// finite (`grid::all_finite`, made while the row is in cache).
 ///
 /// The loop is compiled three times, for the baseline target, AVX2 and
 /// AVX-512, and the widest the CPU has is chosen at run time: the row pass

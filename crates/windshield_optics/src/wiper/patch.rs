@@ -11,7 +11,7 @@
 //! Speed: every stroke's chatter is value noise over the same 1.5° cells
 //! of the arc, so over a patch (which spans one or two of them) the stroke
 //! accumulation `A(s)` is exactly two numbers a cell and a smoothstep
-//! ([`super::chatter_cells`]); where the stroke in progress has passed a
+//! (`chatter_cells.rs`); where the stroke in progress has passed a
 //! sample, two more, chosen per sample, so the blade's edge, where `A`
 //! jumps, is resolved exactly. The blade profile filtered at the sample's
 //! footprint is tabulated over the patch's radii as the piecewise-linear

@@ -1,7 +1,7 @@
 //! A micro patch described for an evaluator outside this crate: the plugin's
 //! GPU kernel evaluates the same residue as [`WiperSystem::micro_patch`]
 //! from these numbers and from two kinds of data that change rarely, each
-//! blade's cell means ([`BladeProfile::cell_means`], new only with a new
+//! blade's cell means ([`super::blade::BladeProfile::cell_means`], new only with a new
 //! blade) and each wiper's chatter terms ([`WiperSystem::chatter_terms`],
 //! new only when a stroke ends).
 //!
