@@ -18,6 +18,20 @@ use windshield_optics::wiper::texture::ResidueTexture;
 
 const MASK: UVec2 = UVec2::new(256, 128);
 
+/// A `w`×`h` app whose camera's `MASK`-sized mask the GPU makes, the
+/// driver's blade wiping fast.
+fn gpu_mask_camera(w: u32, h: u32) -> (HeadlessRenderer, Entity) {
+    super::support::wiping_camera(w, h, Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() })
+}
+
+/// `cam`'s wiper state and the optics crate's CPU texture of it, evaluated
+/// afresh: the reference.
+fn cpu_reference(r: &HeadlessRenderer, cam: Entity) -> (windshield_optics::wiper::WiperSystem, ResidueTexture) {
+    let wipers = r.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
+    let want = ResidueTexture::try_new(&wipers, MASK.x as usize, MASK.y as usize).unwrap();
+    (wipers, want)
+}
+
 /// The mask's texture, read back from the GPU.
 fn gpu_texels(r: &mut HeadlessRenderer, cam: Entity) -> Vec<f32> {
     let got: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();
@@ -46,11 +60,7 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let (mut r, cam) = super::support::wiping_camera(
-        160,
-        90,
-        Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
-    );
+    let (mut r, cam) = gpu_mask_camera(160, 90);
     r.step().unwrap();
     let initial = super::support::mask_data(&r, cam);
     let (mut wiping_frames, mut uploads) = (0, Vec::new());
@@ -75,9 +85,7 @@ fn the_mask_made_on_the_gpu_follows_the_wipers_with_no_texel_uploaded() {
     assert!(uploads.iter().filter(|&&b| b > 0).count() > 20, "the uniforms are counted: {uploads:?}");
     assert_eq!(super::support::mask_data(&r, cam), initial, "the main world's data is left as it was");
     super::support::park_blades(&mut r, cam);
-    // The CPU's texture of the same state, evaluated afresh: the reference.
-    let wipers = r.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
-    let want = ResidueTexture::try_new(&wipers, MASK.x as usize, MASK.y as usize).unwrap();
+    let (wipers, want) = cpu_reference(&r, cam);
     let against_cpu = |got: &[f32]| assert_is_the_cpu_texture(got, &wipers, &want);
     let got = gpu_texels(&mut r, cam);
     against_cpu(&got);
@@ -120,11 +128,7 @@ fn a_mask_the_gpu_cannot_write_goes_back_to_the_cpu() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let (mut r, cam) = super::support::wiping_camera(
-        64,
-        64,
-        Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
-    );
+    let (mut r, cam) = gpu_mask_camera(64, 64);
     for _ in 0..5 {
         r.step().unwrap();
     }
@@ -183,22 +187,13 @@ fn a_mask_made_on_the_gpu_from_the_start_is_evaluated_whole_there() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let (mut r, cam) = super::support::wiping_camera(
-        64,
-        64,
-        Windshield { mask_size: MASK, mask_compute: MaskCompute::Gpu, ..default() },
-    );
+    let (mut r, cam) = gpu_mask_camera(64, 64);
     let clean: Vec<u8> = std::iter::repeat_n(1f32.to_le_bytes(), (MASK.x * MASK.y) as usize).flatten().collect();
     r.step().unwrap();
     super::support::park_blades(&mut r, cam);
     assert!(r.world().get::<MaskChanges>(cam).unwrap().on_gpu);
     assert!(super::support::mask_data(&r, cam) == clean, "the CPU evaluated no texel");
-    let reference = |r: &HeadlessRenderer| {
-        let wipers = r.world().get::<WindshieldResidue>(cam).unwrap().wipers().clone();
-        let want = ResidueTexture::try_new(&wipers, MASK.x as usize, MASK.y as usize).unwrap();
-        (wipers, want)
-    };
-    let (wipers, want) = reference(&r);
+    let (wipers, want) = cpu_reference(&r, cam);
     assert_eq!(wipers.wipers().len(), 1, "the spawned driver's blade alone");
     assert_is_the_cpu_texture(&gpu_texels(&mut r, cam), &wipers, &want);
 
@@ -212,7 +207,7 @@ fn a_mask_made_on_the_gpu_from_the_start_is_evaluated_whole_there() {
     }
     assert_eq!(written.iter().sum::<usize>(), (MASK.x * MASK.y) as usize, "the whole mask, once: {written:?}");
     assert!(super::support::mask_data(&r, cam) == clean, "the CPU evaluated no texel");
-    let (wipers, want) = reference(&r);
+    let (wipers, want) = cpu_reference(&r, cam);
     assert_eq!(wipers.wipers().len(), 2);
     assert_is_the_cpu_texture(&gpu_texels(&mut r, cam), &wipers, &want);
 }
