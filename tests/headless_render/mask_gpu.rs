@@ -160,8 +160,9 @@ fn assert_is_the_cpu_texture(got: &[f32], wipers: &windshield_optics::wiper::Wip
     for (i, (g, c)) in got.iter().zip(want.amplitude()).enumerate() {
         // A texel within 2e-5 of either end of a sweep may fall on the
         // other side in f32 (the residue jumps there): either is right.
-        let (row, col) = ((i / MASK.x as usize) as f64, (i % MASK.x as usize) as f64);
-        let p = [(col + 0.5) * size[0] / MASK.x as f64, size[1] - (row + 0.5) * size[1] / MASK.y as f64];
+        let (w, h) = (want.width(), want.height());
+        let (row, col) = ((i / w) as f64, (i % w) as f64);
+        let p = [(col + 0.5) * size[0] / w as f64, size[1] - (row + 0.5) * size[1] / h as f64];
         if wipers.wipers().iter().any(|w| {
             let s = w.arm.polar(p).1;
             s.abs() < 2e-5 || (s - 1.0).abs() < 2e-5
@@ -173,12 +174,13 @@ fn assert_is_the_cpu_texture(got: &[f32], wipers: &windshield_optics::wiper::Wip
         streaked += (*c < 0.999) as usize;
     }
     eprintln!("GPU mask against the CPU's: worst {worst:e} over {streaked} streaked texels, {at_ends} at the ends");
-    assert!(streaked > 3000, "the glass is streaked: {streaked}");
+    assert!(streaked > want.amplitude().len() / 12, "the glass is streaked: {streaked}");
     assert!(worst < 1e-5, "the GPU's mask against the CPU's texture: {worst:e}");
 }
 
 /// A mask the GPU makes from the start has none of its texels evaluated on
-/// the CPU, neither when it is made nor when the app gives it new blades:
+/// the CPU, neither when it is made, nor when the app gives it new blades,
+/// nor when it is resized:
 /// the main world's data reads clean glass throughout, while the texture
 /// read back from the GPU is, each time, the optics crate's CPU texture of
 /// the same wiper state, the whole of it evaluated there once.
@@ -209,5 +211,21 @@ fn a_mask_made_on_the_gpu_from_the_start_is_evaluated_whole_there() {
     assert!(super::support::mask_data(&r, cam) == clean, "the CPU evaluated no texel");
     let (wipers, want) = cpu_reference(&r, cam);
     assert_eq!(wipers.wipers().len(), 2);
+    assert_is_the_cpu_texture(&gpu_texels(&mut r, cam), &wipers, &want);
+
+    // Resized: a new image, evaluated whole on the GPU at its new size.
+    let resized = UVec2::new(128, 96);
+    let old_image = r.world().get::<WindshieldMask>(cam).unwrap().image.id();
+    r.world_mut().get_mut::<Windshield>(cam).unwrap().mask_size = resized;
+    let mut written = 0;
+    for _ in 0..3 {
+        r.step().unwrap();
+        written += r.world().get::<WindshieldStats>(cam).unwrap().mask_texels_written;
+    }
+    assert_ne!(r.world().get::<WindshieldMask>(cam).unwrap().image.id(), old_image, "a new image");
+    assert_eq!(written, (resized.x * resized.y) as usize, "the whole new mask, once");
+    let clean: Vec<u8> = std::iter::repeat_n(1f32.to_le_bytes(), (resized.x * resized.y) as usize).flatten().collect();
+    assert!(super::support::mask_data(&r, cam) == clean, "the CPU evaluated no texel");
+    let want = ResidueTexture::try_new(&wipers, resized.x as usize, resized.y as usize).unwrap();
     assert_is_the_cpu_texture(&gpu_texels(&mut r, cam), &wipers, &want);
 }
