@@ -60,24 +60,29 @@ pub struct WindshieldResidue {
     pub(crate) dirty: Vec<TexelRect>,
     /// Warnings already logged (each once).
     pub(crate) warned: bevy::platform::collections::HashSet<String>,
-    /// Present while the GPU makes the mask's texels: what it evaluates.
-    /// The CPU texture's texels are then behind the wipers.
-    pub(crate) gpu_mask: Option<GpuMaskState>,
     /// Where the residue's texels are current.
     texels: Texels,
 }
 
 /// Where a mask's texels hold the residue.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug)]
 enum Texels {
     /// Nowhere yet: the texture and the image read clean glass (a mask
-    /// made for the GPU, before its first evaluation there).
+    /// made for the GPU, before its first evaluation there), or the blades
+    /// changed while the GPU made them.
     Nowhere,
     /// The CPU's texture and the image's data; the render world's copy
     /// follows them through the changed rectangles.
     Cpu,
-    /// The render world's texture alone (the GPU makes them).
-    Gpu,
+    /// The render world's texture alone: the GPU makes them from this
+    /// state, and the CPU texture's texels are behind the wipers.
+    Gpu(GpuMaskState),
+}
+
+/// The blades a residue is made with until [`crate::Wiper`]s say
+/// otherwise: the driver's and the tandem passenger's.
+pub(crate) fn default_arms() -> [WiperArm; 2] {
+    [WiperSystem::driver_arm(), WiperSystem::passenger_tandem_arm()]
 }
 
 /// Set (in both worlds: one shared flag) when the render world's mask pass
@@ -127,7 +132,7 @@ impl WindshieldResidue {
     /// texels (`on_gpu`), the CPU evaluates none: the texture and the image
     /// read clean glass until the GPU's first evaluation of the whole mask.
     pub(crate) fn new(settings: &Windshield, on_gpu: bool, images: Option<&mut Assets<Image>>) -> Result<Self, String> {
-        let arms = vec![WiperSystem::driver_arm(), WiperSystem::passenger_tandem_arm()];
+        let arms = default_arms().to_vec();
         let (residue, seed, glass_size_m) = (settings.residue, settings.seed, settings.glass_size_m);
         let wipers = wiper_system(residue, seed, glass_size_m, &arms)?;
         let (w, h) = (settings.mask_size.x as usize, settings.mask_size.y as usize);
@@ -152,7 +157,6 @@ impl WindshieldResidue {
             segments: Vec::new(),
             dirty: Vec::new(),
             warned: Default::default(),
-            gpu_mask: None,
             texels,
         })
     }
@@ -163,9 +167,11 @@ impl WindshieldResidue {
             == (settings.residue, settings.seed, settings.glass_size_m.to_array().map(f32::to_bits))
     }
 
-    /// Replaces the blades (keeping the mask image handle) and re-evaluates
-    /// the whole texture and image once; every source's PSF is then stale.
-    /// Returns the texels written.
+    /// Replaces the blades (keeping the mask image handle); every source's
+    /// PSF is then stale. Where the CPU makes the texels the whole texture
+    /// and image are re-evaluated now (the texels written are returned);
+    /// else whoever makes them next evaluates the whole mask
+    /// ([`WindshieldResidue::make_mask_on`]).
     pub(crate) fn rebuild_with_arms(
         &mut self,
         arms: &[WiperArm],
@@ -174,16 +180,9 @@ impl WindshieldResidue {
         self.wipers = wiper_system(self.residue, self.seed, self.glass_size_m, arms)?;
         self.arms = arms.to_vec();
         let (w, h) = (self.texture.width(), self.texture.height());
-        if self.texels != Texels::Cpu {
-            // The texels are not the CPU's: the texture takes on the new
-            // blades unevaluated, and whoever makes the texels next (see
-            // `make_mask_on`) evaluates the whole mask and reports the whole
-            // glass swept, which makes every PSF stale.
-            match ResidueTexture::try_unevaluated(&self.wipers, w, h) {
-                Ok(texture) => self.texture = texture,
-                Err(e) => warn!("windshield mask not remade for the new blades: {e}"),
-            }
-            self.texels = Texels::Nowhere;
+        if !matches!(self.texels, Texels::Cpu) {
+            // Reported as the whole glass swept when it is evaluated.
+            self.leave_unevaluated(w, h);
             return Ok(0);
         }
         let written = self.rewrite_texture(UVec2::new(w as u32, h as u32), images);
@@ -201,19 +200,31 @@ impl WindshieldResidue {
             self.texels = Texels::Cpu;
             return;
         }
-        match ResidueTexture::try_unevaluated(&self.wipers, size.x as usize, size.y as usize) {
-            Ok(texture) => self.texture = texture,
-            Err(e) => {
-                warn!("windshield mask not resized: {e}");
-                return;
-            }
+        if !self.leave_unevaluated(size.x as usize, size.y as usize) {
+            return;
         }
-        self.texels = Texels::Nowhere;
         if let Some(images) = images {
             if let Some(old) = self.mask.take() {
                 images.remove(&old);
             }
             self.mask = Some(images.add(mask_image(&self.texture)));
+        }
+    }
+
+    /// A texture of `w`×`h` texels for the current blades, none evaluated,
+    /// for whoever makes the texels next; false (the old texture kept) if
+    /// the size is refused, which validated settings never are.
+    fn leave_unevaluated(&mut self, w: usize, h: usize) -> bool {
+        match ResidueTexture::try_unevaluated(&self.wipers, w, h) {
+            Ok(texture) => {
+                self.texture = texture;
+                self.texels = Texels::Nowhere;
+                true
+            }
+            Err(e) => {
+                warn!("windshield mask not remade: {e}");
+                false
+            }
         }
     }
 
@@ -262,7 +273,7 @@ impl WindshieldResidue {
     /// Applies swept segments to the texture and the image; returns the
     /// number of texels written.
     pub(crate) fn apply_segments(&mut self, segments: &[SweepSegment], images: Option<&mut Assets<Image>>) -> usize {
-        if self.gpu_mask.is_some() {
+        if self.gpu_mask().is_some() {
             // The GPU evaluates these rectangles; the CPU evaluates none.
             let rects = self.texture.swept_rects(&self.wipers, segments);
             let written = rects.iter().map(|r| r.area()).sum();
@@ -294,8 +305,7 @@ impl WindshieldResidue {
     pub(crate) fn make_mask_on(&mut self, on_gpu: bool, images: Option<&mut Assets<Image>>) -> usize {
         let all = TexelRect { x0: 0, y0: 0, x1: self.texture.width(), y1: self.texture.height() };
         if !on_gpu {
-            self.gpu_mask = None;
-            if self.texels == Texels::Cpu {
+            if matches!(self.texels, Texels::Cpu) {
                 return 0;
             }
             let size = UVec2::new(self.texture.width() as u32, self.texture.height() as u32);
@@ -304,28 +314,32 @@ impl WindshieldResidue {
             self.dirty.push(all);
             return written;
         }
-        // A mask no one has evaluated yet is evaluated whole on the GPU,
-        // with the layout made below; one the CPU made is the GPU's copy
-        // already.
-        let mut written = 0;
-        if self.texels == Texels::Nowhere {
-            self.dirty.push(all);
-            written = all.area();
-        }
-        self.texels = Texels::Gpu;
         let key = TextureLayout::key_of(&self.wipers);
         let (w, h) = (self.texture.width(), self.texture.height());
-        // New blades make a new system, and so a new key.
-        let current =
-            self.gpu_mask.as_ref().is_some_and(|m| m.layout.key == key && (m.layout.width, m.layout.height) == (w, h));
-        if !current {
-            let layout = Arc::new(self.texture.layout(&self.wipers));
-            self.gpu_mask = Some(GpuMaskState { layout, pass: None });
-        }
-        if let Some(m) = &mut self.gpu_mask {
-            m.pass = TextureLayout::pass_of(&self.wipers);
-        }
+        let mut written = 0;
+        let layout = match std::mem::replace(&mut self.texels, Texels::Nowhere) {
+            // New blades make a new system, and so a new key.
+            Texels::Gpu(m) if m.layout.key == key && (m.layout.width, m.layout.height) == (w, h) => m.layout,
+            old => {
+                // A mask no one has evaluated yet is evaluated whole on the
+                // GPU; one the CPU made is the GPU's copy already.
+                if matches!(old, Texels::Nowhere) {
+                    self.dirty.push(all);
+                    written = all.area();
+                }
+                Arc::new(self.texture.layout(&self.wipers))
+            }
+        };
+        self.texels = Texels::Gpu(GpuMaskState { layout, pass: TextureLayout::pass_of(&self.wipers) });
         written
+    }
+
+    /// What the GPU makes the mask's texels from, while it makes them.
+    pub(crate) fn gpu_mask(&self) -> Option<&GpuMaskState> {
+        match &self.texels {
+            Texels::Gpu(state) => Some(state),
+            _ => None,
+        }
     }
 
     /// The optics crate's wiper system (stroke history and blades): the

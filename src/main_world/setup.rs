@@ -9,7 +9,7 @@ use super::glare_quads::GlareSprites;
 use super::glass::WindshieldGlass;
 use super::occlusion::OcclusionHistory;
 use super::psf::cache::PsfCache;
-use super::residue::{MaskChanges, WindshieldMask, WindshieldResidue};
+use super::residue::{MaskChanges, WindshieldMask, WindshieldResidue, default_arms};
 use super::sources::VisibleGlare;
 use super::wipers::GpuMaskDevice;
 use crate::maths::glass::GlassGeometry;
@@ -81,9 +81,9 @@ pub(crate) fn setup_windshields(
             old => {
                 free_mask(old.as_deref(), images.as_deref_mut());
                 // Where the GPU will make the texels, the CPU evaluates none
-                // (the default blade pair's count: other blades remake the
-                // texture anyway).
-                let on_gpu = gpu.wants_gpu(settings, 2);
+                // (other blades than the default pair remake the texture
+                // anyway).
+                let on_gpu = gpu.wants_gpu(settings, default_arms().len());
                 match WindshieldResidue::new(settings, on_gpu, images.as_deref_mut()) {
                     Ok(residue) => {
                         let mut e = commands.entity(entity);

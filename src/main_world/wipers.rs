@@ -214,7 +214,7 @@ pub fn animate_wipers(
         changes.rects.extend(rects);
         // The GPU's layout brought to where the blades are now.
         residue.make_mask_on(on_gpu, None);
-        changes.on_gpu = residue.gpu_mask.is_some();
+        changes.on_gpu = residue.gpu_mask().is_some();
         if !changes.on_gpu && uploads && mask_reaches_render_world(&residue, images.as_deref()) {
             let texels: u32 = changes.rects.iter().map(|r| r.width() * r.height()).sum();
             stats.mask_upload_bytes += texels as usize * MASK_TEXEL_BYTES;
@@ -238,7 +238,7 @@ pub(crate) fn rewrite_modified_gpu_masks(
     for event in events.read() {
         let AssetEvent::Modified { id } = event else { continue };
         for (residue, mut changes, mut stats) in &mut shields {
-            if residue.gpu_mask.is_some() && residue.mask.as_ref().is_some_and(|m| m.id() == *id) {
+            if residue.gpu_mask().is_some() && residue.mask.as_ref().is_some_and(|m| m.id() == *id) {
                 let (w, h) = (residue.texture.width() as u32, residue.texture.height() as u32);
                 changes.rects.push(URect::new(0, 0, w, h));
                 stats.mask_texels_written += (w * h) as usize;

@@ -72,7 +72,7 @@ fn extract_mask_evaluations(
     pending.masks.retain(|id, _| images.contains(*id));
     pending.passes.retain(|id, _| images.contains(*id));
     for (mask, changes, residue) in &masks {
-        let Some(state) = residue.gpu_mask.as_ref().filter(|_| changes.on_gpu && !changes.rects.is_empty()) else {
+        let Some(state) = residue.gpu_mask().filter(|_| changes.on_gpu && !changes.rects.is_empty()) else {
             continue;
         };
         let waiting =
