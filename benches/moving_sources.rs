@@ -7,9 +7,8 @@
 //! camera's on clean glass no blade has streaked, at the
 //! interactive and balanced presets with a single window, and at the field
 //! on a plane (a Fresnel single window, 1024², 64 wavelengths), each drawn
-//! by the glare pass; the interactive single window also with the older
-//! quads; and the balanced preset with the blade pair wiping, so that the
-//! mask follows them every frame.
+//! by the glare pass; and the balanced preset with the blade pair wiping,
+//! so that the mask follows them every frame.
 //!
 //! Per frame it reports the median of `WindshieldStats::cpu_time_s` (all
 //! the plugin's CPU time: systems in both worlds and PSF jobs, thread CPU
@@ -19,8 +18,7 @@
 //! dispatches, PSFs finished (and of those on the GPU) and the GPU time of
 //! the PSF passes where the adapter has timestamp queries, and the median
 //! wall time of the whole frame (Bevy's systems and the GPU's work
-//! included: what the glare pass saves in images and materials shows
-//! there, not in the plugin's own time). PSFs are waited
+//! included). PSFs are waited
 //! for within each frame (`PsfScheduling::WithinFrame`), so every frame
 //! pays for its 16 PSFs and a seed gives the same work on any machine.
 //!
@@ -29,13 +27,12 @@
 //! `FRAMES=N` (default 20); `PINNED=1` makes rayon's global pool with each
 //! worker on a CPU of its own (`windshield_optics::threads::pin_global_pool`);
 //! `ONLY=text` runs only the rows whose
-//! `preset/device/drawing` (as in `balanced/Gpu/AtlasPass`) contains it,
+//! `preset/device/wiping` (as in `balanced/Gpu/parked`) contains it,
 //! for a profiler.
 
 use bevy::camera::RenderTarget;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
-use bevy_windshield_diffraction::PerSourceDrawing;
 use bevy_windshield_diffraction::prelude::*;
 use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 use std::time::Duration;
@@ -68,7 +65,7 @@ fn sweep(mut lights: Query<(&mut Transform, &Mover)>, mut frame: Local<u32>) {
 struct Row {
     name: &'static str,
     device: PsfCompute,
-    drawing: PerSourceDrawing,
+    wiping: bool,
     wall_ms: f64,
     cpu_ms: f64,
     psf_cpu_ms: f64,
@@ -82,19 +79,13 @@ struct Row {
     gpu_ms: f64,
 }
 
-/// One row: `preset` with its PSFs on `device`, drawn by `drawing`, with
+/// One row: `preset` with its PSFs on `device`, with
 /// the blade pair wiping at low speed where `wiping` (else parked, as the
 /// glass is left after rain).
-fn run(
-    name: &'static str,
-    preset: Windshield,
-    (device, drawing, wiping): (PsfCompute, PerSourceDrawing, bool),
-    frames: usize,
-) -> Row {
+fn run(name: &'static str, preset: Windshield, (device, wiping): (PsfCompute, bool), frames: usize) -> Row {
     let shield = Windshield { psf_compute: device, ..preset };
     let mut r = HeadlessRenderer::new(320, 180, move |app, target| {
         app.insert_resource(PsfScheduling::WithinFrame)
-            .insert_resource(drawing)
             .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
             .add_systems(Update, sweep);
         let world = app.world_mut();
@@ -147,7 +138,7 @@ fn run(
     Row {
         name,
         device,
-        drawing,
+        wiping,
         wall_ms: 1e3 * median(wall),
         cpu_ms: 1e3 * median(cpu),
         psf_cpu_ms: 1e3 * median(psf_cpu),
@@ -174,11 +165,10 @@ fn main() {
             eprintln!("PINNED=1: {e}");
         }
     }
-    let single = Windshield { glare_reach_rad: 0.0, ..Windshield::INTERACTIVE };
     let configs = [
         ("interactive", Windshield::INTERACTIVE),
         ("balanced", Windshield::BALANCED),
-        ("interactive, single window", single.clone()),
+        ("interactive, single window", Windshield { glare_reach_rad: 0.0, ..Windshield::INTERACTIVE }),
         ("balanced, single window", Windshield { glare_reach_rad: 0.0, ..Windshield::BALANCED }),
         ("reference (focused observer)", Windshield::REFERENCE),
         ("driver-assistance camera (focused)", Windshield::ADAS_CAMERA),
@@ -200,29 +190,27 @@ fn main() {
     for ((name, preset), wiping) in configs.into_iter().map(|c| (c, false)).chain(wiping.into_iter().map(|c| (c, true)))
     {
         for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
-            plan.push((name, preset.clone(), (device, PerSourceDrawing::AtlasPass, wiping)));
+            plan.push((name, preset.clone(), (device, wiping)));
         }
     }
-    for device in [PsfCompute::Cpu, PsfCompute::Gpu] {
-        plan.push(("interactive, single window", single.clone(), (device, PerSourceDrawing::Quads, false)));
-    }
-    for (name, preset, (device, drawing, wiping)) in plan {
-        if format!("{name}/{device:?}/{drawing:?}").contains(only.as_str()) {
-            rows.push(run(name, preset, (device, drawing, wiping), frames));
+    for (name, preset, (device, wiping)) in plan {
+        let blades = if wiping { "wiping" } else { "parked" };
+        if format!("{name}/{device:?}/{blades}").contains(only.as_str()) {
+            rows.push(run(name, preset, (device, wiping), frames));
         }
     }
     println!("{SOURCES} sources crossing the glass every frame, {frames} frames each, per frame:");
     println!();
     println!(
-        "| preset | PSF device | drawn by | CPU time ms (median) | of which PSF jobs ms | occlusion ms | frame wall ms (median) | PSFs | on GPU | readbacks | readbacks, 2nd half | upload KiB | dispatches | GPU PSF passes ms |"
+        "| preset | PSF device | blades | CPU time ms (median) | of which PSF jobs ms | occlusion ms | frame wall ms (median) | PSFs | on GPU | readbacks | readbacks, 2nd half | upload KiB | dispatches | GPU PSF passes ms |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {:?} | {:?} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
+            "| {} | {:?} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
             r.name,
             r.device,
-            r.drawing,
+            if r.wiping { "wiping" } else { "parked" },
             r.cpu_ms,
             r.psf_cpu_ms,
             r.occlusion_ms,

@@ -43,22 +43,21 @@ use bevy::prelude::*;
 use bevy::transform::TransformSystems;
 pub use main_world::convolution_glare::ConvolutionGlare;
 pub use main_world::glare_instances::{GLARE_QUAD_DISTANCE_M, GlareInstances, SourceGlare, glare_luminance_nits};
-pub use main_world::glare_quads::{GLARE_LAYER_BASE, GlareSprites};
 pub use main_world::glass::WindshieldGlass;
 pub use main_world::occlusion::{NoGlareOcclusion, OcclusionHistory};
 pub use main_world::psf::cache::PsfCache;
 pub use main_world::psf::gpu_support::{GpuPsfContext, GpuPsfSupport};
 pub use main_world::residue::{MaskChanges, WindshieldMask, WindshieldResidue};
 pub use main_world::setup::WindshieldDisabled;
-pub use main_world::sources::{GlareSprite, SourcePsf, VisibleGlare, VisibleSource, psf_towards};
+pub use main_world::sources::{SourcePsf, VisibleGlare, VisibleSource, psf_towards};
 pub use main_world::wipers::{Wiper, WiperMode};
-use main_world::{convolution_glare, glare_instances, glare_quads, psf, setup, sources, wipers};
+use main_world::{convolution_glare, glare_instances, psf, setup, sources, wipers};
 pub use maths::GlarePsf;
 pub use maths::psf_texture::MAX_GLARE_HDR_VALUE;
 pub use render_world::glare_pass::{GlarePassReport, GlarePassStats};
 pub use settings::{
-    EyeGlare, GlareMethod, GlareMode, GlareSource, MaskCompute, PerSourceDrawing, PsfCompute, PsfScheduling, Residue,
-    SourceDiscovery, SourceSpectrumKind, Windshield,
+    EyeGlare, GlareMethod, GlareMode, GlareSource, MaskCompute, PsfCompute, PsfScheduling, Residue, SourceDiscovery,
+    SourceSpectrumKind, Windshield,
 };
 pub use stats::WindshieldStats;
 
@@ -98,9 +97,7 @@ impl Plugin for WindshieldDiffractionPlugin {
         app.register_type::<Windshield>()
             .register_type::<Wiper>()
             .register_type::<GlareSource>()
-            .register_type::<NoGlareOcclusion>()
-            .register_type::<PerSourceDrawing>()
-            .init_resource::<PerSourceDrawing>();
+            .register_type::<NoGlareOcclusion>();
         // The GPU is checked when a render device appears (and again if it
         // is recreated after a loss), before any PSF is started.
         app.add_systems(PreUpdate, psf::gpu_support::detect_gpu);
@@ -123,11 +120,7 @@ impl Plugin for WindshieldDiffractionPlugin {
                 WindshieldSystems::Diagnostics,
             )
                 .chain()
-                .after(TransformSystems::Propagate)
-                // The glare quads are placed from this frame's camera; culled
-                // with last frame's transforms, a quad 0.12 m ahead of a
-                // camera moving 0.5 m per frame is behind it.
-                .before(VisibilitySystems::CheckVisibility),
+                .after(TransformSystems::Propagate),
         )
         .add_systems(
             PostUpdate,
@@ -141,10 +134,7 @@ impl Plugin for WindshieldDiffractionPlugin {
                     .in_set(WindshieldSystems::DiscoverSources)
                     .after(VisibilitySystems::CalculateBounds),
                 (psf::compute_psfs, sources::attach_psfs).chain().in_set(WindshieldSystems::ComputePsfs),
-                (
-                    (glare_instances::collect_glare_instances, glare_quads::draw_glare_quads).chain(),
-                    convolution_glare::sync_convolution_glare,
-                )
+                (glare_instances::collect_glare_instances, convolution_glare::sync_convolution_glare)
                     .in_set(WindshieldSystems::Draw),
                 stats::publish_stats.in_set(WindshieldSystems::Diagnostics),
             ),

@@ -45,21 +45,6 @@ pub enum MaskCompute {
     Gpu,
 }
 
-/// How per-source glare is drawn (a resource; the app's choice for all
-/// windshields, read every frame).
-#[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
-pub enum PerSourceDrawing {
-    /// The render world's glare pass: every visible source's PSF from the
-    /// PSF atlas on the GPU, one instanced draw per view (per PSF size), in
-    /// `Core3d` before bloom and tonemapping. No entity or asset per PSF.
-    #[default]
-    AtlasPass,
-    /// An additive mesh quad per source with its own image and material,
-    /// drawn in Bevy's transparent pass: the older way, kept as the
-    /// reference the glare pass is checked against.
-    Quads,
-}
-
 /// When the CPU PSFs are waited for.
 ///
 /// `Background` (the default) never blocks a frame: a changed source shows

@@ -101,8 +101,7 @@ pub struct WindshieldStats {
     pub gpu_readbacks: usize,
     /// Bytes the plugin wrote to the GPU: its PSF jobs' inputs, new glare
     /// textures (whole mip chains), the mask's rectangles, the convolution's
-    /// kernel and parameters. Bevy's own uniforms for the quads' meshes and
-    /// materials (some hundred bytes each) are not counted.
+    /// kernel and parameters, and the glare pass's instances.
     pub gpu_upload_bytes: usize,
     /// Compute dispatches the plugin recorded: its PSF jobs finished this
     /// frame and, the frame before, the convolution's passes. The render

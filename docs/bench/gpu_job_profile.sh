@@ -18,7 +18,7 @@ bench=${BENCH:-}
 data="${KEEP:-$(mktemp -d)}"
 mkdir -p "$data"
 trap '[[ -n "${KEEP:-}" ]] || rm -rf "$data"; kill "$pid" 2>/dev/null || true' EXIT
-ONLY="${ONLY:-balanced/Gpu/AtlasPass}" FRAMES="${FRAMES:-60}" "$bench" --bench >"$data/bench.txt" 2>&1 &
+ONLY="${ONLY:-balanced/Gpu/parked}" FRAMES="${FRAMES:-60}" "$bench" --bench >"$data/bench.txt" 2>&1 &
 pid=$!
 sleep "${WARM_S:-45}"
 tid=$(grep -l '^Async Compute' /proc/"$pid"/task/*/comm 2>/dev/null | head -1 | cut -d/ -f5 || true)
@@ -26,5 +26,5 @@ tid=$(grep -l '^Async Compute' /proc/"$pid"/task/*/comm 2>/dev/null | head -1 | 
 timeout "${RECORD_S:-60}" perf record -q -t "$tid" -F "${FREQ:-20000}" --call-graph dwarf,16384 \
   -o "$data/perf.data" >/dev/null 2>&1 || true
 perf script -i "$data/perf.data" -F ip,sym,dso 2>/dev/null >"$data/stacks.txt"
-echo "# $(nproc) cores: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); ${ONLY:-balanced/Gpu/AtlasPass}"
+echo "# $(nproc) cores: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); ${ONLY:-balanced/Gpu/parked}"
 python3 docs/bench/gpu_job_profile.py "$data/stacks.txt"

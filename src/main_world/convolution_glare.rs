@@ -13,7 +13,7 @@
 //! Order: after the main passes (the frame is complete), before bloom (the
 //! windshield scatters light before it reaches the lens or eye whose
 //! scatter bloom stands for; bloom then spreads the glare too, as it does
-//! the per-source quads drawn in the transparent pass) and before
+//! the per-source glare pass's) and before
 //! tonemapping (glare is light, added in linear HDR). Auto-exposure and the
 //! effect stack order themselves only against tonemapping, so they may run
 //! either side of it.

@@ -1,9 +1,8 @@
 //! What per-source glare ([`crate::GlareMode::PerSource`]) draws this
 //! frame: for each windshield camera, one [`SourceGlare`] per visible
 //! source with a PSF, in [`GlareInstances`] on the camera. The render
-//! world's glare pass draws them from the PSF atlas
-//! ([`crate::PerSourceDrawing::AtlasPass`], the default); the older quads
-//! draw the same list as meshes ([`crate::PerSourceDrawing::Quads`]).
+//! world's glare pass draws them from the PSF atlas, one instanced quad
+//! each.
 //!
 //! Radiometry (small angles): a point light of `I` lumens at distance r
 //! gives the pupil an illuminance `E = I/(4π r²)` lux; sample i of a
@@ -20,7 +19,6 @@ use super::psf::cache::PsfCache;
 use super::sources::VisibleGlare;
 use crate::maths::GlarePsf;
 use crate::maths::psf_texture::{MAX_GLARE_HDR_VALUE, psf_texture};
-use crate::settings::PerSourceDrawing;
 use bevy::camera::Exposure;
 use bevy::ecs::query::QueryItem;
 use bevy::prelude::*;
@@ -78,6 +76,17 @@ impl SourceGlare {
     pub fn half_side_m(&self) -> f32 {
         0.5 * GLARE_QUAD_DISTANCE_M * self.psf.n as f32 * self.psf.angular_pitch_rad as f32
     }
+
+    /// The centre of its quad in view space, metres: in the plane facing
+    /// the camera [`GLARE_QUAD_DISTANCE_M`] along the source's direction,
+    /// placed so that the PSF's axis, sample (⌊N/2⌋, ⌊N/2⌋) of its centred
+    /// grid (texel column N/2 from the left, row N/2 from the top), lies on
+    /// that direction. The quad's own centre is the corner between the four
+    /// middle texels: half a texel left of and above the axis sample.
+    pub fn quad_centre_view_m(&self) -> Vec3 {
+        let texel_m = GLARE_QUAD_DISTANCE_M * self.psf.angular_pitch_rad as f32;
+        self.direction_view * GLARE_QUAD_DISTANCE_M + Vec3::new(-0.5 * texel_m, 0.5 * texel_m, 0.0)
+    }
 }
 
 /// Luminance of a peak texel, nits, before the brightness limit: the light
@@ -94,9 +103,6 @@ pub struct GlareInstances {
     pub exposure: f32,
     /// The brightest HDR value a quad writes ([`MAX_GLARE_HDR_VALUE`]).
     pub max_hdr_value: f32,
-    /// Whether the render world's glare pass draws them (false: the quads
-    /// do, or nothing renders).
-    pub atlas_pass: bool,
     /// One per visible source with a PSF.
     pub sources: Vec<SourceGlare>,
 }
@@ -107,8 +113,7 @@ impl ExtractComponent for GlareInstances {
     type Out = Self;
 
     fn extract_component(glare: QueryItem<'_, '_, Self::QueryData>) -> Option<Self> {
-        // Only what the glare pass draws goes to the render world.
-        glare.atlas_pass.then(|| glare.clone())
+        Some(glare.clone())
     }
 }
 
@@ -127,7 +132,6 @@ pub(crate) fn collect_glare_instances(
         Option<&mut PsfCache>,
     )>,
     sources: Query<&GlobalTransform>,
-    drawing: Option<Res<PerSourceDrawing>>,
     scheduling: Option<Res<crate::PsfScheduling>>,
     work: Res<crate::stats::PluginWork>,
 ) {
@@ -135,7 +139,6 @@ pub(crate) fn collect_glare_instances(
     // Frames that are a function of the inputs widen a reach in the frame
     // a CPU PSF would, whatever the GPU's speed.
     let wait = scheduling.is_some_and(|s| *s == crate::PsfScheduling::WithinFrame);
-    let atlas_pass = drawing.is_none_or(|d| *d == PerSourceDrawing::AtlasPass);
     for (camera, camera_gt, glare, mut instances, exposure, mut cache) in &mut cameras {
         let exposure = exposure.copied().unwrap_or_default().exposure();
         let eye = camera_gt.translation();
@@ -181,7 +184,7 @@ pub(crate) fn collect_glare_instances(
             }
             list.push(g);
         }
-        let next = GlareInstances { exposure, max_hdr_value: MAX_GLARE_HDR_VALUE, atlas_pass, sources: list };
+        let next = GlareInstances { exposure, max_hdr_value: MAX_GLARE_HDR_VALUE, sources: list };
         match instances.as_deref_mut() {
             Some(i) => *i = next,
             None => {

@@ -10,14 +10,12 @@
 //!   ([`occlusion`]) how much of each the scene's opaque meshes leave in view.
 //! - [`psf`]: the PSF cache and its jobs on the async compute pool (CPU or GPU).
 //! - [`glare_instances`]: what [`crate::GlareMode::PerSource`] draws, per
-//!   camera, for the render world's glare pass (or [`glare_quads`], the
-//!   older mesh quads).
+//!   camera, for the render world's glare pass.
 //! - [`convolution_glare`]: the kernel handed to the render world in
 //!   [`crate::GlareMode::Convolution`].
 
 pub mod convolution_glare;
 pub mod glare_instances;
-pub mod glare_quads;
 pub mod glass;
 pub mod occlusion;
 pub mod psf;

@@ -16,7 +16,7 @@
 //! What hides a light: a mesh with a `StandardMaterial` that is opaque or
 //! alpha-masked and emits nothing (an emissive mesh is a lamp, whose own
 //! housing does not hide its light), or a mesh with any other material;
-//! not the source's own mesh, a hidden entity, glare quads, or an entity
+//! not the source's own mesh, a hidden entity, or an entity
 //! marked [`NoGlareOcclusion`]. Hits in the last `margin` of a ray (the
 //! light's radius, at least [`MIN_MARGIN_M`]) are not counted, so that a
 //! light set just inside its lamp's surface still shines.
@@ -112,7 +112,7 @@ pub(crate) struct OcclusionCost {
 
 impl OcclusionScene {
     /// The occluders among `items` (see the module's rules; the caller
-    /// leaves out glare quads and [`NoGlareOcclusion`] meshes).
+    /// leaves out [`NoGlareOcclusion`] meshes).
     pub(crate) fn gather<'q>(
         &mut self,
         items: impl IntoIterator<Item = OccluderItem<'q>>,

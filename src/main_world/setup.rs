@@ -5,7 +5,6 @@
 
 use super::convolution_glare::ConvolutionGlare;
 use super::glare_instances::GlareInstances;
-use super::glare_quads::GlareSprites;
 use super::glass::WindshieldGlass;
 use super::occlusion::OcclusionHistory;
 use super::psf::cache::PsfCache;
@@ -31,7 +30,6 @@ type PluginComponents = (
     VisibleGlare,
     WindshieldStats,
     MaskChanges,
-    GlareSprites,
     GlareInstances,
     ConvolutionGlare,
     OcclusionHistory,

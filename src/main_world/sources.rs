@@ -21,16 +21,6 @@ use bevy::prelude::*;
 use std::sync::Arc;
 use windshield_optics::OpticsError;
 
-/// Marks the entities the plugin draws glare with: never glare sources
-/// themselves (their emissive material would otherwise be discovered).
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
-pub struct GlareSprite {
-    /// The camera whose windshield makes this glare.
-    pub camera: Entity,
-    /// The light it belongs to.
-    pub source: Entity,
-}
-
 /// A source seen through the windshield this frame.
 #[derive(Debug, Clone)]
 pub struct VisibleSource {
@@ -190,9 +180,9 @@ pub(crate) fn discover_sources(
         &mut VisibleGlare,
         &mut OcclusionHistory,
     )>,
-    candidates: Query<Candidate, Without<GlareSprite>>,
+    candidates: Query<Candidate>,
     materials: Option<Res<Assets<StandardMaterial>>>,
-    occluders: Query<OccluderItem, (Without<GlareSprite>, Without<NoGlareOcclusion>)>,
+    occluders: Query<OccluderItem, Without<NoGlareOcclusion>>,
     meshes: Option<Res<Assets<Mesh>>>,
     time: Res<Time>,
     mut scene: Local<OcclusionScene>,

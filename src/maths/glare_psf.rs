@@ -159,8 +159,8 @@ impl GlarePsf {
     /// Whether this PSF lives on the GPU only: computed there and baked
     /// into its atlas slot there, never read back. Its `intensity` is then
     /// empty and its `transmitted_fraction` 0 (the slot holds its
-    /// brightness); the glare pass draws it, the quads and the convolution
-    /// do not use it.
+    /// brightness); the glare pass draws it, the convolution does not use
+    /// it.
     pub fn is_resident(&self) -> bool {
         self.resident.is_some()
     }

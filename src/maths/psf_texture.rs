@@ -1,46 +1,22 @@
 //! The glare as drawn: a PSF's samples with the Airy core removed and the
 //! window's edge tapered, and its peak-normalised Rgba16Float texture with
-//! a mip chain. Shared by the per-source quads and the convolution kernel.
+//! a mip chain. Shared by the per-source glare pass (CPU PSFs' atlas
+//! slots) and the convolution kernel.
 //!
 //! The central 5×5 samples (the Airy core, ±2.5 λ/D) are left out: that is
 //! the direct image of the source, which the scene renders itself.
 
 use super::GlarePsf;
-use bevy::asset::RenderAssetUsages;
-use bevy::image::Image;
-use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
-use windshield_optics::storage::{mip_levels, rgba16f_mip_chain};
+use windshield_optics::storage::rgba16f_mip_chain;
 
-/// Largest value a glare quad (or the convolution) writes into the HDR
+/// Largest value a glare pass quad (or the convolution) writes into the HDR
 /// target (after the camera's exposure). Bevy's HDR target is Rgba16Float
 /// (max 65 504): a brighter sum stores Inf, which comes out of tonemapping
 /// black. A quarter of the range leaves room for two overlapping clamped
 /// quads and as much of the scene's own light again (half, 32 768, did not:
-/// two such quads alone sum to 65 536, tests/plugin.rs); the display
+/// two such quads alone sum to 65 536); the display
 /// saturates long before (1.0 is white).
 pub const MAX_GLARE_HDR_VALUE: f32 = 16_384.0;
-
-/// Peak-normalised [`glare_weights`] as an Rgba16Float image, and the
-/// peak's share of the light.
-pub(crate) fn psf_image(psf: &GlarePsf) -> (Image, f32) {
-    let n = psf.n as u32;
-    let (data, peak) = match &psf.texture {
-        // Made by the PSF's job on the pool, off the frame.
-        Some(t) => (t.0.clone(), t.1),
-        None => psf_texture(psf),
-    };
-    let size = Extent3d { width: n, height: n, depth_or_array_layers: 1 };
-    let mut image = Image::default();
-    image.texture_descriptor.size = size;
-    image.texture_descriptor.dimension = TextureDimension::D2;
-    image.texture_descriptor.format = TextureFormat::Rgba16Float;
-    image.texture_descriptor.mip_level_count = mip_levels(psf.n) as u32;
-    image.data = Some(data);
-    image.asset_usage = RenderAssetUsages::RENDER_WORLD;
-    // The whole chain, sampled trilinearly whatever the app's default.
-    image.sampler = bevy::image::ImageSampler::linear();
-    (image, peak)
-}
 
 /// The PSF's glare per sample, linear RGB, with the unit-sum normalisation
 /// of [`GlarePsf`]: the core (the direct image the scene renders, the
@@ -77,8 +53,8 @@ pub(crate) fn glare_weights(psf: &GlarePsf) -> Vec<[f32; 3]> {
     }
 }
 
-/// The Rgba16Float bytes of [`psf_image`] (the [`glare_weights`] over
-/// their peak) with their mip chain, and the peak. Each level is the 2×2
+/// The Rgba16Float bytes of a PSF's glare texture (the [`glare_weights`]
+/// over their peak) with their mip chain, and the peak. Each level is the 2×2
 /// mean of the one above: a 1024² PSF drawn on a quad 20 pixels wide is
 /// then sampled from a level near its footprint, and keeps the light of
 /// streaks thinner than a pixel (sampled from level 0 alone it speckled
@@ -116,9 +92,8 @@ mod tests {
         }
         intensity[5] = 3e30;
         let psf = GlarePsf::new(n, 1e-4, intensity.clone(), None, 0.5);
-        let (image, peak) = psf_image(&psf);
+        let (data, peak) = psf_texture(&psf);
         assert_eq!(peak, 3e30, "the peak's scale is kept in f32");
-        let data = image.data.as_ref().unwrap();
         let c = n / 2;
         for (i, v) in intensity.iter().enumerate() {
             let got = half::f16::from_le_bytes([data[8 * i], data[8 * i + 1]]).to_f32();
@@ -141,9 +116,8 @@ mod tests {
         // of itself), never zero; far below the f32 bound of 2e-6 × peak.
         let mut psf = psf;
         psf.intensity[5] = 1.0;
-        let (image, peak) = psf_image(&psf);
+        let (data, peak) = psf_texture(&psf);
         assert_eq!(peak, 1.0);
-        let data = image.data.as_ref().unwrap();
         for (i, v) in psf.intensity.iter().enumerate() {
             let got = half::f16::from_le_bytes([data[8 * i], data[8 * i + 1]]).to_f32();
             let (y, x) = ((i / n) as f32 - c as f32, (i % n) as f32 - c as f32);
@@ -153,8 +127,8 @@ mod tests {
             }
         }
         // The mip chain: every level down to 1×1, each keeping the light.
-        let texels: usize = (0..mip_levels(n)).map(|k| (n >> k) * (n >> k)).sum();
-        assert_eq!((data.len(), image.texture_descriptor.mip_level_count), (texels * 8, 7));
+        let texels: usize = (0..windshield_optics::storage::mip_levels(n)).map(|k| (n >> k) * (n >> k)).sum();
+        assert_eq!(data.len(), texels * 8);
         let level_sum = |k: usize| {
             let start: usize = (0..k).map(|j| (n >> j) * (n >> j)).sum();
             let side = n >> k;

@@ -1,4 +1,4 @@
-//! The render world's per-source glare ([`crate::PerSourceDrawing::AtlasPass`]):
+//! The render world's per-source glare ([`crate::GlareMode::PerSource`]):
 //! each view's [`GlareInstances`] are extracted; every PSF they use gets a
 //! slot of the device's [`GlareAtlas`] (its baked texture uploaded once,
 //! when the PSF is new), kept while any view draws it and freed the first
@@ -9,7 +9,7 @@
 
 use crate::gpu::params::{GlareInstance, GlareView};
 use crate::gpu::{AtlasSlot, GlareViewPass, GpuKernels};
-use crate::main_world::glare_instances::{GLARE_QUAD_DISTANCE_M, GlareInstances, glare_luminance_nits};
+use crate::main_world::glare_instances::{GlareInstances, glare_luminance_nits};
 use crate::maths::GlarePsf;
 use crate::maths::glare_psf::AtlasHandle;
 use crate::maths::psf_texture::psf_texture;
@@ -202,7 +202,7 @@ fn prepare_glare_pass(
                     }
                 };
                 let pitch = s.psf.angular_pitch_rad as f32;
-                let centre = s.direction_view * GLARE_QUAD_DISTANCE_M;
+                let centre = s.quad_centre_view_m();
                 list.push((
                     slot.page,
                     GlareInstance {

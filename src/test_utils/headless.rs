@@ -180,7 +180,7 @@ impl HeadlessRenderer {
     /// Steps with virtual time paused (nothing moves, no wiper sweeps)
     /// until the renderer is ready: at least 8 frames, then until for 3
     /// frames in a row no pipeline waited and none was added (shaders load
-    /// asynchronously, and glare quads add pipelines a few frames in;
+    /// asynchronously, and the glare pass adds pipelines a few frames in;
     /// before that, frames lack what they should show). At most 600
     /// frames. Returns the frames it took. Recordings that start after it
     /// are the same on a fast or a slow machine.
@@ -340,12 +340,7 @@ pub fn render_headlight_scene(
     for step in 0..4000 {
         renderer.step()?;
         let world = renderer.world_mut();
-        let sprites = world.query::<&crate::GlareSprite>().iter(world).count()
-            + world
-                .query::<&crate::GlareInstances>()
-                .iter(world)
-                .filter(|g| g.atlas_pass && !g.sources.is_empty())
-                .count();
+        let sprites = world.query::<&crate::GlareInstances>().iter(world).filter(|g| !g.sources.is_empty()).count();
         let kernels = world.query::<&crate::ConvolutionGlare>().iter(world).count();
         // Nothing to wait for: every source this windshield sees is hidden.
         let nothing_to_draw = step >= 8

@@ -88,16 +88,16 @@ fn the_eye_glare_adds_the_cie_146_function() {
 }
 
 /// A coloured source glares in its own colour: red, amber and green lights
-/// (and a red emissive bulb, with no light) tint their quads' emissive with
-/// their linear RGB, scaled to unit luminance, so the glare's chromaticity
-/// is the source's; a white light stays white.
+/// (and a red emissive bulb, with no light) tint their glare instances
+/// with their linear RGB, scaled to unit luminance, so the glare's
+/// chromaticity is the source's and its brightness the light's; a white
+/// light stays white.
 #[test]
 fn coloured_sources_glare_in_their_own_colour() {
     use bevy::pbr::StandardMaterial;
-    use bevy_windshield_diffraction::GlareSprite;
+    use bevy_windshield_diffraction::GlareInstances;
     let mut app = app();
     app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
-    app.insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
     let cam = camera(&mut app, Windshield::default());
     let colours = [Color::srgb(1.0, 0.0, 0.0), Color::srgb(1.0, 0.5, 0.0), Color::srgb(0.0, 1.0, 0.2), Color::WHITE];
     let lights: Vec<(Entity, LinearRgba)> = colours
@@ -133,20 +133,16 @@ fn coloured_sources_glare_in_their_own_colour() {
         );
         (x / (x + y + z), y / (x + y + z))
     };
-    let sprites: Vec<(Entity, Handle<StandardMaterial>)> = app
-        .world_mut()
-        .query::<(&GlareSprite, &MeshMaterial3d<StandardMaterial>)>()
-        .iter(app.world())
-        .map(|(s, m)| (s.source, m.0.clone()))
-        .collect();
-    let materials = app.world().resource::<Assets<StandardMaterial>>();
-    let emissive_of = |source: Entity| {
-        let (_, m) = sprites.iter().find(|(s, _)| *s == source).expect("a quad for every source");
-        let e = materials.get(m).unwrap().emissive;
-        [e.red, e.green, e.blue]
+    let glare = app.world().get::<GlareInstances>(cam).expect("instances on the camera");
+    let colour_of = |source: Entity| {
+        let s = glare.sources.iter().find(|s| s.source == source).expect("an instance for every source");
+        s.color.to_array()
     };
     for (source, want) in lights.iter().map(|(e, c)| (*e, [c.red, c.green, c.blue])).chain([(tail, [1.0, 0.0, 0.0])]) {
-        let (got, want_xy) = (xy(emissive_of(source)), xy(want));
+        let colour = colour_of(source);
+        let luminance = 0.2126 * colour[0] + 0.7152 * colour[1] + 0.0722 * colour[2];
+        assert!((luminance - 1.0).abs() < 1e-4, "the colour carries no brightness: luminance {luminance}");
+        let (got, want_xy) = (xy(colour), xy(want));
         assert!(
             (got.0 - want_xy.0).abs() < 0.02 && (got.1 - want_xy.1).abs() < 0.02,
             "glare chromaticity {got:?}, the source's {want_xy:?}"

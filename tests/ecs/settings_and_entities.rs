@@ -87,16 +87,15 @@ fn presets_validate_and_the_default_is_streaked_glass() {
 }
 
 /// An app that clears its scene (a level change: every `Mesh3d` entity
-/// despawned, the plugin's glare quads with them) keeps running: no command
-/// of the plugin touches a despawned quad (Bevy's default error handler
-/// panics on one), and the lights still in view get new quads.
+/// despawned) keeps running: the plugin owns no entity the app could
+/// despawn (its glare is each camera's instance list), nothing panics, and
+/// the lights still in view keep their glare.
 #[test]
 fn despawning_every_mesh_mid_drive_neither_panics_nor_loses_the_glare() {
     use bevy::pbr::StandardMaterial;
-    use bevy_windshield_diffraction::GlareSprite;
+    use bevy_windshield_diffraction::GlareInstances;
     let mut app = app();
     app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
-    app.insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
     let cam = camera(&mut app, Windshield::default());
     // Traffic: three lights drifting across the view, and the scene's meshes
     // (a bulb beside each light, the road).
@@ -118,16 +117,16 @@ fn despawning_every_mesh_mid_drive_neither_panics_nor_loses_the_glare() {
     }
     settle(&mut app, cam);
     app.update();
-    let quads = |app: &mut App| app.world_mut().query::<&GlareSprite>().iter(app.world()).count();
-    assert_eq!(quads(&mut app), 3, "one quad per light before the level change");
-    // The level change: every mesh goes, the glare quads included.
+    let drawn = |app: &App| app.world().get::<GlareInstances>(cam).map_or(0, |g| g.sources.len());
+    assert_eq!(drawn(&app), 3, "one instance per light before the level change");
+    // The level change: every mesh goes.
     let meshes: Vec<Entity> = app.world_mut().query_filtered::<Entity, With<Mesh3d>>().iter(app.world()).collect();
-    assert!(meshes.len() >= 6, "bulbs and quads are meshes: {}", meshes.len());
+    assert_eq!(meshes.len(), 3, "the bulbs are the only meshes: the plugin spawns none");
     for e in meshes {
         app.world_mut().despawn(e);
     }
     for _ in 0..5 {
         app.update();
     }
-    assert_eq!(quads(&mut app), 3, "the lights still in view get their glare back");
+    assert_eq!(drawn(&app), 3, "the lights still in view keep their glare");
 }

@@ -1,9 +1,10 @@
 //! The plugin's GPU PSF path on a real adapter (lavapipe in CI): the
 //! capability check runs when the render device appears, and a source's
 //! PSF computed on the GPU matches the CPU's (rel-L2 ≤ 1e-5, max ≤ 1e-5 ×
-//! peak, the GPU parity bounds of tests/gpu_fft.rs), read back where the
-//! quads draw it, and baked into its atlas slot on the GPU, never read back,
-//! where the glare pass draws it (the slot against the CPU's drawn glare).
+//! peak, the GPU parity bounds of the GPU FFT's tests), read back where the
+//! CPU needs it (the convolution's kernel), and baked into its atlas slot on
+//! the GPU, never read back, where the glare pass draws it (the slot against
+//! the CPU's drawn glare).
 //! Without an adapter: skipped, except under CI, where it fails.
 
 use bevy::camera::RenderTarget;
@@ -12,15 +13,14 @@ use bevy_windshield_diffraction::prelude::*;
 use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
 use bevy_windshield_diffraction::{GpuPsfSupport, WindshieldStats};
 
-/// The PSF of one headlight 30 m ahead (with `spectral` wavelengths),
-/// computed where `compute` says: Y per sample (then R, G, B when spectral).
-/// Drawn by the quads, so that a GPU PSF is read back.
+/// The convolution's kernel (the PSF of the glass on the view axis, with
+/// `spectral` wavelengths), computed where `compute` says: Y per sample
+/// (then R, G, B when spectral). A kernel is read back from the GPU: the
+/// CPU turns it into the convolution's spectrum.
 fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32>, bool, GpuPsfSupport, bool) {
     let mut r = HeadlessRenderer::new(64, 64, move |app, target| {
-        app.insert_resource(PsfScheduling::WithinFrame)
-            .insert_resource(bevy_windshield_diffraction::PerSourceDrawing::Quads);
+        app.insert_resource(PsfScheduling::WithinFrame);
         let world = app.world_mut();
-        world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(-1.0, -0.3, -30.0)));
         world.spawn((
             Camera3d::default(),
             RenderTarget::Image(target.into()),
@@ -29,6 +29,7 @@ fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32
                 method,
                 spectral_samples: spectral,
                 glare_reach_rad: 0.0,
+                glare_mode: GlareMode::Convolution,
                 ..Windshield::default()
             },
         ));
@@ -36,8 +37,8 @@ fn psf_with(compute: PsfCompute, method: GlareMethod, spectral: u32) -> (Vec<f32
     for _ in 0..20 {
         r.step().unwrap();
         let world = r.world_mut();
-        let mut q = world.query::<(&VisibleGlare, &WindshieldStats)>();
-        let found = q.iter(world).find_map(|(g, _)| g.sources.first().and_then(|s| s.psf.clone()));
+        let mut q = world.query::<&VisibleGlare>();
+        let found = q.iter(world).find_map(|g| g.kernel.as_ref().and_then(|k| k.psf.clone()));
         if let Some(psf) = found {
             let support = r.world().resource::<GpuPsfSupport>().clone();
             let mut values = psf.intensity.clone();
@@ -83,54 +84,9 @@ fn gpu_psfs_match_the_cpu_and_the_check_ran() {
     }
 }
 
-/// Several sources changing in one frame: with the GPU their monochrome
-/// PSFs run as one batch (one dispatch per pass), each equal to its CPU
-/// PSF within the parity bounds.
-#[test]
-fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
-    if !super::support::adapter_or_skip() {
-        return;
-    }
-    let psfs = |compute: PsfCompute| -> (Vec<(f32, Vec<f32>, bool)>, usize) {
-        let mut r = super::support::four_lights_drawn(compute, bevy_windshield_diffraction::PerSourceDrawing::Quads);
-        let mut batches = 0;
-        for _ in 0..20 {
-            r.step().unwrap();
-            let world = r.world_mut();
-            let (glare, stats) = world.query::<(&VisibleGlare, &WindshieldStats)>().single(world).unwrap();
-            batches += stats.psf_gpu_batches;
-            if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
-                let mut out: Vec<_> = glare
-                    .sources
-                    .iter()
-                    .map(|s| {
-                        let p = s.psf.as_ref().unwrap();
-                        (s.ndc.x, p.intensity.clone(), p.on_gpu)
-                    })
-                    .collect();
-                out.sort_by(|a, b| a.0.total_cmp(&b.0));
-                return (out, batches);
-            }
-        }
-        panic!("no PSFs after 20 frames");
-    };
-    let (cpu, cpu_batches) = psfs(PsfCompute::Cpu);
-    let (gpu, gpu_batches) = psfs(PsfCompute::Gpu);
-    assert_eq!((cpu_batches, gpu_batches), (0, 1), "the four GPU PSFs ran as one batch");
-    for ((xc, c, c_gpu), (xg, g, g_gpu)) in cpu.iter().zip(&gpu) {
-        assert!(!c_gpu && *g_gpu && (xc - xg).abs() < 1e-6);
-        let peak = c.iter().cloned().fold(0.0f32, f32::max) as f64;
-        let num: f64 = g.iter().zip(c).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
-        let den: f64 = c.iter().map(|b| (*b as f64).powi(2)).sum();
-        let worst = g.iter().zip(c).map(|(a, b)| (*a as f64 - *b as f64).abs()).fold(0.0, f64::max);
-        let rel = (num / den).sqrt();
-        eprintln!("source at ndc x {xc:+.3}: batched GPU vs CPU rel-L2 {rel:.2e}, max {:.2e} x peak", worst / peak);
-        assert!(rel <= 1e-5 && worst <= 1e-5 * peak);
-    }
-}
-
-/// Where the glare pass draws them (the default), the four sources' GPU
-/// PSFs are never read back: each is baked into its atlas slot on the GPU.
+/// The four sources' GPU PSFs, changing in the same frame, run as one batch
+/// (one dispatch per pass) and are never read back: each is baked into its
+/// atlas slot on the GPU.
 /// The slot holds the CPU PSF's drawn glare (the core out, the window
 /// tapered, over its peak) within the two f16 steps and the cos bound of
 /// the bake's own test, and its scale (τ × the peak's share of the light)
@@ -138,16 +94,26 @@ fn a_frames_sources_run_as_one_gpu_batch_and_match_the_cpu() {
 /// Steps `r` until its four sources have PSFs: the renderer, and each
 /// source's NDC x with its PSF, left to right.
 fn four_psfs(
-    mut r: HeadlessRenderer,
+    r: HeadlessRenderer,
 ) -> (HeadlessRenderer, Vec<(f32, std::sync::Arc<bevy_windshield_diffraction::GlarePsf>)>) {
+    let (r, psfs, _) = four_psfs_counted(r);
+    (r, psfs)
+}
+
+/// [`four_psfs`], and the GPU batches that finished until then.
+fn four_psfs_counted(
+    mut r: HeadlessRenderer,
+) -> (HeadlessRenderer, Vec<(f32, std::sync::Arc<bevy_windshield_diffraction::GlarePsf>)>, usize) {
+    let mut batches = 0;
     for _ in 0..20 {
         r.step().unwrap();
         let world = r.world_mut();
-        let glare = world.query::<&VisibleGlare>().single(world).unwrap().clone();
+        let (glare, stats) = world.query::<(&VisibleGlare, &WindshieldStats)>().single(world).unwrap();
+        batches += stats.psf_gpu_batches;
         if glare.sources.len() == 4 && glare.sources.iter().all(|s| s.psf.is_some()) {
             let mut out: Vec<_> = glare.sources.iter().map(|s| (s.ndc.x, s.psf.clone().unwrap())).collect();
             out.sort_by(|a, b| a.0.total_cmp(&b.0));
-            return (r, out);
+            return (r, out, batches);
         }
     }
     panic!("no PSFs after 20 frames");
@@ -165,9 +131,10 @@ fn baked_gpu_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let drawn = |compute: PsfCompute| four_psfs(super::support::four_lights(compute));
-    let (_, cpu) = drawn(PsfCompute::Cpu);
-    let (r, gpu) = drawn(PsfCompute::Gpu);
+    let drawn = |compute: PsfCompute| four_psfs_counted(super::support::four_lights(compute));
+    let (_, cpu, cpu_batches) = drawn(PsfCompute::Cpu);
+    let (r, gpu, gpu_batches) = drawn(PsfCompute::Gpu);
+    assert_eq!((cpu_batches, gpu_batches), (0, 1), "the four GPU PSFs ran as one batch");
     for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
         assert!((xc - xg).abs() < 1e-6);
         assert!(!c.is_resident() && g.is_resident() && g.on_gpu, "the GPU's PSF stays there");
@@ -268,12 +235,12 @@ fn gpu_colour_psfs_on_clean_glass_hold_the_cpus_glare() {
 /// peak would divide into, at a scale of zero.
 #[test]
 fn gpu_psfs_on_clean_glass_without_the_pupils_diffraction_hold_nothing() {
-    use bevy_windshield_diffraction::{PerSourceDrawing, Residue};
+    use bevy_windshield_diffraction::Residue;
     if !super::support::adapter_or_skip() {
         return;
     }
     let shield = Windshield { residue: Residue::Clean, ..Windshield::INTERACTIVE };
-    let (r, gpu) = four_psfs(super::support::four_lights_through(PsfCompute::Gpu, PerSourceDrawing::AtlasPass, shield));
+    let (r, gpu) = four_psfs(super::support::four_lights_through(PsfCompute::Gpu, shield));
     for (x, g) in &gpu {
         assert!(g.is_resident() && g.on_gpu, "x {x:+.3}: {:?}", g.gpu_error);
         let (texels, scale) = r.read_resident_slot_rgb(g).unwrap();
@@ -289,13 +256,10 @@ fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
 /// [`multiscale_slots_hold_the_cpus_glare`], with at least `least_resident`
 /// of the four PSFs on the GPU.
 fn slots_hold_the_cpus_glare(preset: Windshield, least_resident: usize) {
-    use bevy_windshield_diffraction::PerSourceDrawing;
     if !super::support::adapter_or_skip() {
         return;
     }
-    let drawn = |compute: PsfCompute| {
-        four_psfs(super::support::four_lights_through(compute, PerSourceDrawing::AtlasPass, preset.clone()))
-    };
+    let drawn = |compute: PsfCompute| four_psfs(super::support::four_lights_through(compute, preset.clone()));
     let (_, cpu) = drawn(PsfCompute::Cpu);
     let (mut r, gpu) = drawn(PsfCompute::Gpu);
     // The edge and peak come back without a wait, within a few frames.
@@ -380,13 +344,10 @@ fn gpu_fresnel_colour_single_windows_hold_the_cpus_glare_in_their_atlas_slots() 
 }
 
 fn colour_slots_hold_the_cpus_glare(shield: Windshield) {
-    use bevy_windshield_diffraction::PerSourceDrawing;
     if !super::support::adapter_or_skip() {
         return;
     }
-    let drawn = |compute: PsfCompute| {
-        four_psfs(super::support::four_lights_through(compute, PerSourceDrawing::AtlasPass, shield.clone()))
-    };
+    let drawn = |compute: PsfCompute| four_psfs(super::support::four_lights_through(compute, shield.clone()));
     let (_, cpu) = drawn(PsfCompute::Cpu);
     let (r, gpu) = drawn(PsfCompute::Gpu);
     // The four, started in one frame, are one batch: its work is counted

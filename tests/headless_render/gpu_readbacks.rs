@@ -9,9 +9,9 @@
 
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
+use bevy_windshield_diffraction::PsfScheduling;
 use bevy_windshield_diffraction::prelude::*;
 use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
-use bevy_windshield_diffraction::{PerSourceDrawing, PsfScheduling};
 use std::time::Duration;
 
 /// The lights slide sideways by this much a frame, metres, at 30 m: a
@@ -39,7 +39,6 @@ fn moving_lights() -> (HeadlessRenderer, Entity) {
     let mut camera = None;
     let r = HeadlessRenderer::new(64, 64, |app, target| {
         app.insert_resource(PsfScheduling::WithinFrame)
-            .insert_resource(PerSourceDrawing::AtlasPass)
             // 60 frames a second, however long lavapipe takes: the wipers
             // sweep at their real pace per frame.
             .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
@@ -130,7 +129,7 @@ fn moving_sources_read_nothing_back_until_a_wiper_sweeps_their_glass_points() {
 /// frame.
 fn widening(compute: PsfCompute, frames: usize) -> Vec<Vec<usize>> {
     let mut r = HeadlessRenderer::new(64, 64, |app, target| {
-        app.insert_resource(PsfScheduling::WithinFrame).insert_resource(PerSourceDrawing::AtlasPass);
+        app.insert_resource(PsfScheduling::WithinFrame);
         let world = app.world_mut();
         world.spawn((PointLight { intensity: 2e6, ..default() }, Transform::from_xyz(-1.0, -0.3, -30.0)));
         let shield = Windshield { psf_compute: compute, ..Windshield::default() };

@@ -7,6 +7,7 @@
 mod support;
 
 mod colour_and_cameras;
+mod glare_radiometry;
 mod gpu_plugin;
 mod gpu_readbacks;
 mod lifecycle;

@@ -219,52 +219,6 @@ fn a_1e5_to_1_headlight_neither_overflows_nor_disturbs_the_backdrop() {
     }
 }
 
-/// The glare pass (the default: instanced quads from the PSF atlas) and the
-/// older mesh quads draw the same glare through Bevy's frame: the light
-/// they add around the README's headlight agrees within 2 % (measured:
-/// 0.12 %), along the same axis, perpendicular on screen to the residue's
-/// arcs. Measured on the tonemapped sRGB frames, so equal HDR light gives
-/// equal bytes.
-#[test]
-fn the_glare_pass_adds_the_same_light_as_the_quads() {
-    use bevy_windshield_diffraction::PerSourceDrawing;
-    use bevy_windshield_diffraction::test_utils::render_headlight_scene;
-    if !super::support::adapter_or_skip() {
-        return;
-    }
-    let (w, h) = (480usize, 270usize);
-    let settings = Windshield::default();
-    let pass = render_headlight_frame(Some(settings.clone()), w as u32, h as u32).unwrap();
-    let quads = render_headlight_scene(Some(settings.clone()), w as u32, h as u32, None, |world| {
-        world.insert_resource(PerSourceDrawing::Quads);
-    })
-    .unwrap();
-    let off = render_headlight_frame(None, w as u32, h as u32).unwrap();
-    let t = (22.5f64).to_radians().tan();
-    let ndc_x = (HEADLIGHT_M.x as f64 / -HEADLIGHT_M.z as f64) / (t * w as f64 / h as f64);
-    let ndc_y = (HEADLIGHT_M.y as f64 / -HEADLIGHT_M.z as f64) / t;
-    let c = (((1.0 + ndc_x) / 2.0 * w as f64) as usize, ((1.0 - ndc_y) / 2.0 * h as f64) as usize);
-    let r = 60.min(c.0).min(c.1).min(w - 1 - c.0).min(h - 1 - c.1);
-    let (axis_pass, added_pass) = added_light_axis(&pass, &off, w, c, r);
-    let (axis_quads, added_quads) = added_light_axis(&quads, &off, w, c, r);
-    let expected = residue_streak_normal_on_screen(&settings, w, h);
-    let off_by = |a: f64| {
-        let d = (a - expected).rem_euclid(std::f64::consts::PI);
-        d.min(std::f64::consts::PI - d).to_degrees()
-    };
-    eprintln!(
-        "added luma within {r} px: glare pass {added_pass:.0}, quads {added_quads:.0} ({:+.2} %); axes {:.1}° and {:.1}°, residue normal {:.1}°",
-        100.0 * (added_pass / added_quads - 1.0),
-        axis_pass.to_degrees(),
-        axis_quads.to_degrees(),
-        expected.to_degrees()
-    );
-    assert!(added_quads > 100.0, "the quads add light: {added_quads}");
-    assert!((added_pass / added_quads - 1.0).abs() <= 0.02, "glare pass {added_pass} vs quads {added_quads}");
-    assert!(off_by(axis_pass) < 15.0, "the glare pass's streak is {:.1}° off the residue's normal", off_by(axis_pass));
-    assert!(off_by(axis_quads) < 15.0, "the quads' streak is {:.1}° off the residue's normal", off_by(axis_quads));
-}
-
 /// The principal axis (radians, x right, y down, modulo π) and the summed
 /// luma of the light `on` adds to `off` within `r` pixels of (cx, cy).
 fn added_light_axis(on: &[u8], off: &[u8], w: usize, (cx, cy): (usize, usize), r: usize) -> (f64, f64) {

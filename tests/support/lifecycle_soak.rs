@@ -1,15 +1,13 @@
 //! The lifecycle soak shared by the ECS tier (`tests/lifecycle.rs`) and the
 //! headless tier (`tests/headless_render/lifecycle.rs`): several hundred
 //! frames of an app that spawns and despawns oncoming cars with lights,
-//! despawns every mesh at once (glare quads included), then the wipers,
+//! despawns every mesh at once, then the wipers,
 //! replaces the camera, toggles glare, and switches the glare mode and the
 //! PSF device. Each count the plugin keeps is asserted every frame.
 
 use bevy::prelude::*;
 use bevy_windshield_diffraction::prelude::*;
-use bevy_windshield_diffraction::{
-    GlareInstances, GlareSprite, GpuPsfContext, OcclusionHistory, PsfCache, WindshieldResidue,
-};
+use bevy_windshield_diffraction::{GlareInstances, GpuPsfContext, OcclusionHistory, PsfCache, WindshieldResidue};
 
 /// A small, quick PSF: the soak is about bookkeeping, not optics.
 pub fn soak_settings() -> Windshield {
@@ -120,7 +118,7 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         }
         most_cars = most_cars.max(cars.len());
         match frame {
-            // A level change: every mesh goes at once, quads included.
+            // A level change: every mesh goes at once.
             100 => {
                 let meshes: Vec<Entity> = world.query_filtered::<Entity, With<Mesh3d>>().iter(world).collect();
                 for e in meshes {
@@ -157,12 +155,10 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         // with the frames gone by.
         let world = app.world_mut();
         let live = world.query_filtered::<(), With<PointLight>>().iter(world).count();
-        let quads = world.query::<&GlareSprite>().iter(world).count();
         let images = world.resource::<Assets<Image>>().len();
         let materials = world.resource::<Assets<StandardMaterial>>().len();
         let meshes = world.resource::<Assets<Mesh>>().len();
         let entities = world.entities().count_spawned() as usize;
-        assert!(quads <= live, "frame {frame}: {quads} quads for {live} lights");
         // The atlas holds the PSFs in view: one camera, so per light at most
         // the PSF drawn, the one before it (still extracted, the render
         // world running up to a frame behind) and the next one, baked into
@@ -185,16 +181,14 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
             most_slots = most_slots.max(a.atlas_slots);
         }
         let world = app.world_mut();
-        // Per source at most the shown and the pending image and material;
-        // one mask image per windshield.
-        assert!(images <= own.images + 2 * live + 1, "frame {frame}: {images} images for {live} lights ({own:?})");
-        assert!(materials <= own.materials + 2 * live, "frame {frame}: {materials} materials for {live} lights");
-        assert!(meshes <= own.meshes + 3, "frame {frame}: {meshes} meshes (bulb, road, the quads' one; {own:?})");
+        // The glare is drawn from the atlas: the plugin's one image is the
+        // windshield's mask, and it makes no material, mesh or entity.
+        assert!(images <= own.images + 1, "frame {frame}: {images} images for {live} lights ({own:?})");
+        assert_eq!(materials, own.materials, "frame {frame}: {materials} materials for {live} lights");
+        assert!(meshes <= own.meshes + 2, "frame {frame}: {meshes} meshes (the bulb and the road; {own:?})");
         let base = *base_entities.get_or_insert(entities);
-        assert!(
-            entities <= base + 2 * live + 4,
-            "frame {frame}: {entities} entities for {live} lights ({base} at first)"
-        );
+        // The cars (one entity each) come and go; the rest is the app's.
+        assert!(entities <= base + live + 4, "frame {frame}: {entities} entities for {live} lights ({base} at first)");
         if let Some(cache) = world.get::<PsfCache>(cam) {
             assert!(cache.sources_tracked() <= live, "frame {frame}: {} cache entries", cache.sources_tracked());
             assert!(cache.batches_running() <= 1, "frame {frame}: {} batches", cache.batches_running());
@@ -215,8 +209,8 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         }
     }
     assert!(most_cars >= 6, "traffic: at most {most_cars} cars at once");
-    // The replacement camera has its glare: sources in view with PSFs and
-    // their quads.
+    // The replacement camera has its glare: sources in view with PSFs, in
+    // its glare pass's instances.
     let world = app.world_mut();
     assert!(world.get::<Windshield>(cam).unwrap().glare);
     let glare = world.get::<VisibleGlare>(cam).expect("the new camera is set up");
@@ -226,10 +220,8 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         "glare on the new camera: {with_psf} of {}",
         glare.sources.len()
     );
-    let own = world.query::<&GlareSprite>().iter(world).filter(|g| g.camera == cam).count();
     let instances = world.get::<GlareInstances>(cam).map_or(0, |g| g.sources.len());
-    assert!(own + instances > 0, "the new camera's glare is drawn");
-    assert_eq!(own, 0, "the glare pass draws it, no quad");
+    assert!(instances > 0, "the new camera's glare is drawn");
     if app.glare_pass_stats().is_some() {
         assert!(most_slots > 0, "the atlas held the PSFs drawn");
     }

@@ -20,29 +20,19 @@ pub fn adapter_or_skip() -> bool {
 /// seen through a single-window windshield whose PSFs run on `compute`,
 /// waited for within each frame.
 pub fn four_lights(compute: bevy_windshield_diffraction::PsfCompute) -> test_utils::HeadlessRenderer {
-    four_lights_drawn(compute, bevy_windshield_diffraction::PerSourceDrawing::AtlasPass)
-}
-
-/// [`four_lights`] with their glare drawn by `drawing` (the quads' PSFs are
-/// read back from the GPU; the glare pass's are baked there).
-pub fn four_lights_drawn(
-    compute: bevy_windshield_diffraction::PsfCompute,
-    drawing: bevy_windshield_diffraction::PerSourceDrawing,
-) -> test_utils::HeadlessRenderer {
     let shield = bevy_windshield_diffraction::Windshield { glare_reach_rad: 0.0, ..Default::default() };
-    four_lights_through(compute, drawing, shield)
+    four_lights_through(compute, shield)
 }
 
-/// [`four_lights_drawn`] through `shield` (its `psf_compute` replaced).
+/// [`four_lights`] through `shield` (its `psf_compute` replaced).
 pub fn four_lights_through(
     compute: bevy_windshield_diffraction::PsfCompute,
-    drawing: bevy_windshield_diffraction::PerSourceDrawing,
     shield: bevy_windshield_diffraction::Windshield,
 ) -> test_utils::HeadlessRenderer {
     use bevy::prelude::*;
     use bevy_windshield_diffraction::{PsfScheduling, Windshield};
     test_utils::HeadlessRenderer::new(64, 64, move |app, target| {
-        app.insert_resource(PsfScheduling::WithinFrame).insert_resource(drawing);
+        app.insert_resource(PsfScheduling::WithinFrame);
         let world = app.world_mut();
         for x in [-3.0, -1.0, 1.0, 3.0] {
             world.spawn((PointLight { intensity: 1e5, ..default() }, Transform::from_xyz(x, -0.3, -30.0)));

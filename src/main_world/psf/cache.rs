@@ -189,18 +189,6 @@ impl PsfCache {
         self.batches.retain(|b| b.sources.iter().any(|(e, g)| sources.get(e).is_some_and(|r| r.generation == *g)));
     }
 
-    /// Asks for `source`'s PSF again, read back, where the one it has lives
-    /// on the GPU only (a drawing that needs it on the CPU took over).
-    pub(crate) fn recompute_resident(&mut self, source: Entity) {
-        if let Some(r) = self.sources.get_mut(&source)
-            && r.psf.as_ref().is_some_and(|p| p.is_resident())
-            && r.task.is_none()
-            && !r.batched
-        {
-            r.stale = true;
-        }
-    }
-
     /// The edge over peak and the brightest sample (sr⁻¹) last measured for
     /// `source`'s held PSF's reach: what judges whether its reach widens,
     /// on the CPU path and the GPU path alike.

@@ -15,7 +15,7 @@ use super::residue::WindshieldResidue;
 use crate::maths::GlarePsf;
 use crate::maths::glare_psf::AtlasHandle;
 use crate::maths::psf_texture::psf_texture;
-use crate::settings::{GlareMode, PerSourceDrawing, PsfCompute, PsfScheduling, Windshield};
+use crate::settings::{GlareMode, PsfCompute, PsfScheduling, Windshield};
 use crate::stats::WindshieldStats;
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, futures::check_ready};
@@ -75,7 +75,6 @@ pub(crate) fn compute_psfs(
     scheduling: Option<Res<PsfScheduling>>,
     gpu: Option<Res<GpuPsfContext>>,
     support: Option<Res<GpuPsfSupport>>,
-    drawing: Option<Res<PerSourceDrawing>>,
     atlas: Option<Res<AtlasHandle>>,
     work: Res<crate::stats::PluginWork>,
 ) {
@@ -91,12 +90,8 @@ pub(crate) fn compute_psfs(
         };
         // The glare pass draws this windshield's sources from the atlas: GPU
         // PSFs are baked there on the GPU, never read back (the convolution's
-        // kernel and the quads need theirs on the CPU).
-        let resident = atlas
-            .as_ref()
-            .filter(|_| drawing.as_ref().is_none_or(|d| **d == PerSourceDrawing::AtlasPass))
-            .filter(|_| settings.glare_mode == GlareMode::PerSource)
-            .map(|a| (**a).clone());
+        // kernel needs its own on the CPU).
+        let resident = atlas.as_ref().filter(|_| settings.glare_mode == GlareMode::PerSource).map(|a| (**a).clone());
         let mut failures = Vec::new();
         // Monochrome jobs for the GPU, and multi-scale and colour PSFs that
         // stay on it, start together: one batched transform per pass, or one submission,
