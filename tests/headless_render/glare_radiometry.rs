@@ -15,8 +15,15 @@
 //!   angle (2·tan(22.5°)/h)²/(1 + X² + Y²)^{3/2} (X, Y its image-plane
 //!   coordinates at unit focal length).
 //!
-//! So Σ pixels HDR luminance × Ω_pixel = exposure · E · T · τ · Σ_i w_i cos φ,
-//! and the light's centroid on screen is the samples' centroid projected.
+//! So Σ pixels HDR luminance × Ω_pixel = exposure · E · T · τ · Σ_i w_i cos φ
+//! (the quad's plane at distance |p| = √(1 + offset²) along each sample's
+//! ray adds 1/|p|², a few 10⁻⁴ here), and the light's centroid on screen is
+//! the samples' centroid projected.
+//!
+//! How much of a streak thinner than a pixel the frame keeps depends on
+//! where it falls between pixel centres (the GPU samples the mip chain at
+//! the pixel's footprint): the light is checked at four sub-pixel
+//! positions, each and on average.
 
 use bevy::camera::{Exposure, RenderTarget};
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
@@ -28,20 +35,24 @@ use bevy_windshield_diffraction::{GlareInstances, GlarePsf};
 use std::sync::Arc;
 
 /// The light, camera space (metres): 3° off the view axis, as the README's
-/// headlight.
+/// headlight; moved by `LIGHT_STEPS_M` for the other sub-pixel positions.
 const LIGHT_M: Vec3 = Vec3::new(-1.5, -0.5, -30.0);
+/// A third of a pixel apart at 30 m (a pixel is 0.17° at 480 × 270).
+const LIGHT_STEPS_M: [Vec3; 4] =
+    [Vec3::ZERO, Vec3::new(0.03, 0.021, 0.0), Vec3::new(0.06, 0.042, 0.0), Vec3::new(0.09, 0.063, 0.0)];
 /// Its intensity, lumens (a low beam towards the driver, 500 cd).
 const LIGHT_LM: f32 = 4.0 * std::f32::consts::PI * 500.0;
 /// The night drive's exposure.
 const EV100: f32 = 2.5;
 
-/// One HDR frame (linear RGBA f32 per pixel, row-major) of the light
-/// through `shield`, and the PSF and transmittance the frame drew it with.
-fn frame(shield: Windshield, w: usize, h: usize) -> (Vec<[f32; 4]>, Arc<GlarePsf>, f32) {
+/// One HDR frame (linear RGBA f32 per pixel, row-major) of the light at
+/// `light_m` through `shield`, and the PSF and transmittance the frame drew
+/// it with.
+fn frame(shield: Windshield, light_m: Vec3, w: usize, h: usize) -> (Vec<[f32; 4]>, Arc<GlarePsf>, f32) {
     let mut r = HeadlessRenderer::with_format(w as u32, h as u32, TextureFormat::Rgba16Float, move |app, target| {
         app.insert_resource(PsfScheduling::WithinFrame);
         let world = app.world_mut();
-        world.spawn((PointLight { intensity: LIGHT_LM, ..default() }, Transform::from_translation(LIGHT_M)));
+        world.spawn((PointLight { intensity: LIGHT_LM, ..default() }, Transform::from_translation(light_m)));
         world.spawn((
             Camera3d::default(),
             // Black around the glare: the frame holds its light alone.
@@ -91,7 +102,7 @@ fn luma(c: [f32; 3]) -> f64 {
 /// exposure, i.e. Σ HDR luminance × Ω_pixel) and its centroid in pixels,
 /// from `psf` by the module's formulas; and the fraction of its light that
 /// falls outside the frame.
-fn predicted(psf: &GlarePsf, transmittance: f32, w: usize, h: usize) -> (f64, [f64; 2], f64) {
+fn predicted(psf: &GlarePsf, transmittance: f32, light_m: Vec3, w: usize, h: usize) -> (f64, [f64; 2], f64) {
     let n = psf.n;
     let c = n / 2;
     let k = psf.core_half_width;
@@ -107,13 +118,13 @@ fn predicted(psf: &GlarePsf, transmittance: f32, w: usize, h: usize) -> (f64, [f
         luma(rgb) * taper
     };
     let exposure = Exposure { ev100: EV100 }.exposure() as f64;
-    let r2 = LIGHT_M.length_squared() as f64;
+    let r2 = light_m.length_squared() as f64;
     let lux = LIGHT_LM as f64 / (4.0 * std::f64::consts::PI * r2);
     let scale = exposure * lux * transmittance as f64 * psf.transmitted_fraction as f64;
     // Sample (row, col) sits at angles ((col − c)·Δθ, −(row − c)·Δθ) from
     // the light, on the plane facing the camera through the light's
     // direction: projected by the pinhole.
-    let dir = LIGHT_M.as_dvec3().normalize();
+    let dir = light_m.as_dvec3().normalize();
     let (t, aspect) = ((22.5f64).to_radians().tan(), w as f64 / h as f64);
     let pitch = psf.angular_pitch_rad;
     let (mut light, mut mx, mut my, mut outside) = (0.0, 0.0, 0.0, 0.0);
@@ -125,7 +136,7 @@ fn predicted(psf: &GlarePsf, transmittance: f32, w: usize, h: usize) -> (f64, [f
         let (du, dv) = (((i % n) as f64 - c as f64) * pitch, -((i / n) as f64 - c as f64) * pitch);
         let p = dir + bevy::math::DVec3::new(du, dv, 0.0);
         let cos_phi = -p.z / p.length();
-        let lit = scale * v * cos_phi;
+        let lit = scale * v * cos_phi / p.length_squared();
         let (ndc_x, ndc_y) = ((p.x / -p.z) / (t * aspect), (p.y / -p.z) / t);
         let (x, y) = ((1.0 + ndc_x) / 2.0 * w as f64, (1.0 - ndc_y) / 2.0 * h as f64);
         // The frame shows the samples that land in it.
@@ -160,45 +171,58 @@ fn measured(hdr: &[[f32; 4]], w: usize, h: usize) -> (f64, [f64; 2]) {
 
 /// The default glare, drawn by the glare pass from a PSF made on the CPU
 /// and from one made (and baked) on the GPU, holds the light its CPU PSF
-/// predicts within 2 % (measured: see the printout), centred where the
-/// samples project within a third of a pixel. Nothing else in the frame is
-/// lit, every value is finite, and the source is far below the f16 clamp.
+/// predicts: within 2.5 % at each of four sub-pixel positions and 1 % on
+/// their average (measured: −1.8 to +1.9 % each, −0.8 % on average),
+/// centred where the samples project within a quarter of a pixel (0.13 px).
+/// Nothing else in the frame is lit, every value is finite, and the source
+/// is far below the f16 clamp.
 #[test]
 fn the_glare_pass_draws_the_light_its_psf_predicts() {
     if !super::support::adapter_or_skip() {
         return;
     }
     let (w, h) = (480usize, 270usize);
-    let (cpu_frame, cpu_psf, transmittance) =
-        frame(Windshield { psf_compute: PsfCompute::Cpu, ..Windshield::default() }, w, h);
-    assert!(!cpu_psf.is_resident() && !cpu_psf.intensity.is_empty());
-    let (want, want_at, outside) = predicted(&cpu_psf, transmittance, w, h);
-    eprintln!("{:.2} % of the glare's light falls outside the frame", 100.0 * outside);
-    let (gpu_frame, gpu_psf, _) = frame(Windshield { psf_compute: PsfCompute::Gpu, ..Windshield::default() }, w, h);
-    for (name, hdr) in [("CPU PSF", &cpu_frame), ("GPU PSF", &gpu_frame)] {
-        assert!(hdr.iter().flatten().all(|v| v.is_finite() && *v >= 0.0), "{name}: a non-finite or negative value");
-        let brightest = hdr.iter().map(|p| luma([p[0], p[1], p[2]])).fold(0.0, f64::max);
-        assert!(
-            brightest > 0.0 && brightest < 0.1 * bevy_windshield_diffraction::MAX_GLARE_HDR_VALUE as f64,
-            "{name}: brightest {brightest}, not near the clamp"
-        );
-        let (got, at) = measured(hdr, w, h);
+    let mut ratios = [Vec::new(), Vec::new()];
+    for step in LIGHT_STEPS_M {
+        let at = LIGHT_M + step;
+        let (cpu_frame, cpu_psf, transmittance) =
+            frame(Windshield { psf_compute: PsfCompute::Cpu, ..Windshield::default() }, at, w, h);
+        assert!(!cpu_psf.is_resident() && !cpu_psf.intensity.is_empty());
+        let (want, want_at, outside) = predicted(&cpu_psf, transmittance, at, w, h);
+        let (gpu_frame, gpu_psf, _) =
+            frame(Windshield { psf_compute: PsfCompute::Gpu, ..Windshield::default() }, at, w, h);
         eprintln!(
-            "{name}: {got:.4e} lux after exposure against {want:.4e} predicted ({:+.3} %); centroid ({:.2}, {:.2}) px against ({:.2}, {:.2})",
-            100.0 * (got / want - 1.0),
-            at[0],
-            at[1],
-            want_at[0],
-            want_at[1]
+            "light at {at}: {}² samples at {:.3e} rad, {:.2} % of its light outside the frame; the GPU's PSF resident: {}",
+            cpu_psf.n,
+            cpu_psf.angular_pitch_rad,
+            100.0 * outside,
+            gpu_psf.is_resident()
         );
-        assert!((got / want - 1.0).abs() <= 0.02, "{name}: {got} against {want}");
-        let off = ((at[0] - want_at[0]).powi(2) + (at[1] - want_at[1]).powi(2)).sqrt();
-        assert!(off <= 1.0 / 3.0, "{name}: the glare's centroid is {off:.2} px from its PSF's");
+        for (k, (name, hdr)) in [("CPU PSF", &cpu_frame), ("GPU PSF", &gpu_frame)].into_iter().enumerate() {
+            assert!(hdr.iter().flatten().all(|v| v.is_finite() && *v >= 0.0), "{name}: a non-finite or negative value");
+            let brightest = hdr.iter().map(|p| luma([p[0], p[1], p[2]])).fold(0.0, f64::max);
+            assert!(
+                brightest > 0.0 && brightest < 0.1 * bevy_windshield_diffraction::MAX_GLARE_HDR_VALUE as f64,
+                "{name}: brightest {brightest}, not near the clamp"
+            );
+            let (got, at) = measured(hdr, w, h);
+            eprintln!(
+                "  {name}: {got:.4e} lux after exposure against {want:.4e} predicted ({:+.3} %); centroid ({:.2}, {:.2}) px against ({:.2}, {:.2})",
+                100.0 * (got / want - 1.0),
+                at[0],
+                at[1],
+                want_at[0],
+                want_at[1]
+            );
+            assert!((got / want - 1.0).abs() <= 0.025, "{name}: {got} against {want}");
+            let off = ((at[0] - want_at[0]).powi(2) + (at[1] - want_at[1]).powi(2)).sqrt();
+            assert!(off <= 0.25, "{name}: the glare's centroid is {off:.2} px from its PSF's");
+            ratios[k].push(got / want);
+        }
     }
-    eprintln!(
-        "GPU PSF resident in the atlas: {}, {}² samples at {:.3e} rad",
-        gpu_psf.is_resident(),
-        gpu_psf.n,
-        gpu_psf.angular_pitch_rad
-    );
+    for (name, r) in ["CPU PSF", "GPU PSF"].iter().zip(&ratios) {
+        let mean = r.iter().sum::<f64>() / r.len() as f64;
+        eprintln!("{name}: {:+.3} % on average over the four positions", 100.0 * (mean - 1.0));
+        assert!((mean - 1.0).abs() <= 0.01, "{name}: {mean} of the predicted light on average");
+    }
 }
