@@ -199,9 +199,13 @@ fn uniform_structs_match_their_rust_mirrors() {
     check(
         "GlareInstance",
         size_of::<GlareInstance>(),
-        &fields!(GlareInstance: centre, half_side, color, luminance, axis, layer, _pad0),
+        &fields!(GlareInstance: direction, half_extent, color, luminance, axis, layer, side),
     );
-    check("GlareView", size_of::<GlareView>(), &fields!(GlareView: clip_from_view, max_value, _pad0, _pad1, _pad2));
+    check(
+        "GlareView",
+        size_of::<GlareView>(),
+        &fields!(GlareView: clip_from_view, max_value, quad_distance_m, _pad1, _pad2),
+    );
     check(
         "GlareBake",
         size_of::<GlareBake>(),

@@ -211,21 +211,25 @@ struct MaskParams {
     _pad3: f32,
 }
 
-// One source's glare quad (glare_pass.wgsl), an element of a storage
-// array: a camera-facing square in view space, textured from an atlas
-// layer, its light the slot's scale × luminance × colour at a unit texel.
+// One source's glare (glare_pass.wgsl), an element of a storage array:
+// an atlas layer's PSF around a direction, its samples a grid in the
+// direction cosines about it, its light the slot's scale × luminance ×
+// colour at a unit texel on the source's direction.
 struct GlareInstance {
-    // View-space centre, metres, and half the side.
-    centre: vec3<f32>,
-    half_side: f32,
+    // Unit view-space direction towards the source, and half the PSF's
+    // side in direction cosines (N·pitch/2).
+    direction: vec3<f32>,
+    half_extent: f32,
     // Linear Rec.709 colour of unit luminance, and the HDR value of a
     // peak texel per unit of the slot's scale.
     color: vec3<f32>,
     luminance: f32,
-    // The texture's u axis in the view plane, (cos, sin) from view +x.
+    // The texture's u axis about the direction, (cos, sin) from the view's
+    // +x projected off the direction.
     axis: vec2<f32>,
     layer: u32,
-    _pad0: u32,
+    // Texels per side, N.
+    side: u32,
 }
 
 // The glare pass's per-view uniform.
@@ -233,7 +237,8 @@ struct GlareView {
     clip_from_view: mat4x4<f32>,
     // The brightest HDR value a glare quad writes.
     max_value: f32,
-    _pad0: f32,
+    // How far the quads' planes are from the eye, metres.
+    quad_distance_m: f32,
     _pad1: f32,
     _pad2: f32,
 }

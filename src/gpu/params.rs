@@ -281,29 +281,35 @@ pub struct MaskParams {
     pub _pad3: f32,
 }
 
-/// `GlareInstance`: one source's glare quad in `glare_pass.wgsl` (an
-/// element of a storage array: 16-byte multiple, no padding between
-/// elements).
+/// `GlareInstance`: one source's glare in `glare_pass.wgsl` (an element of
+/// a storage array: 16-byte multiple, no padding between elements). The
+/// PSF's samples are a grid in the direction cosines (α, β) about the
+/// source's direction s, along the axes e_u, e_v (see `axis`): sample
+/// (column c, row r) is drawn at the direction α·e_u + β·e_v + γ·s with
+/// α = (c − N/2)·pitch, β = (N/2 − r)·pitch, γ = √(1 − α² − β²).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GlareInstance {
-    /// The quad's centre in view space, metres (Bevy's view space: +x
-    /// right, +y up, the camera looking along −z).
-    pub centre: [f32; 3],
-    /// Half the quad's side, metres (it is square, facing the camera).
-    pub half_side: f32,
+    /// The unit direction towards the source in view space (Bevy's view
+    /// space: +x right, +y up, the camera looking along −z).
+    pub direction: [f32; 3],
+    /// Half the PSF's side in direction cosines: N · pitch / 2 (pitch in
+    /// radians, a direction cosine per sample at small angles).
+    pub half_extent: f32,
     /// The source's colour (unit luminance), linear Rec.709.
     pub color: [f32; 3],
     /// HDR value per unit of the slot's scale at a peak texel: the light
     /// at the pupil × the glass's transmittance / the PSF's pitch² × the
     /// camera's exposure.
     pub luminance: f32,
-    /// The texture's u axis in the view plane, (cos, sin) from view +x.
+    /// The texture's u axis about the direction, (cos, sin) from e_x, the
+    /// view's +x with its component along the direction removed (e_y =
+    /// e_x × s: the view's +y for a source straight ahead).
     pub axis: [f32; 2],
     /// The atlas layer of its PSF.
     pub layer: u32,
-    /// Padding to 16 bytes.
-    pub _pad0: u32,
+    /// Texels per side of its PSF, N.
+    pub side: u32,
 }
 
 /// `GlareView`: the glare pass's per-view uniform.
@@ -314,8 +320,9 @@ pub struct GlareView {
     pub clip_from_view: [[f32; 4]; 4],
     /// The brightest HDR value a glare quad writes.
     pub max_value: f32,
-    /// Padding to 16 bytes.
-    pub _pad0: f32,
+    /// How far from the eye the quads are drawn, metres (beyond the near
+    /// plane; the glare's angles do not depend on it).
+    pub quad_distance_m: f32,
     /// Padding to 16 bytes.
     pub _pad1: f32,
     /// Padding to 16 bytes.

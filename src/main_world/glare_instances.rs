@@ -4,13 +4,15 @@
 //! world's glare pass draws them from the PSF atlas, one instanced quad
 //! each.
 //!
-//! Radiometry (small angles): a point light of `I` lumens at distance r
-//! gives the pupil an illuminance `E = I/(4π r²)` lux; sample i of a
-//! unit-sum PSF of angular pitch Δθ then has luminance `E·T·τ·p_i/Δθ²`
-//! nits (T: the glass's Fresnel transmittance, τ: the patch's transmitted
-//! fraction). The drawn texture holds p_i over its peak, so a texel of
-//! value t is `E·T·τ·peak·t/Δθ²` nits: [`glare_luminance_nits`] with
-//! [`SourceGlare::psf_scale`].
+//! Radiometry: a point light of `I` lumens at distance r gives the pupil an
+//! illuminance `E = I/(4π r²)` lux. A unit-sum PSF's samples p_i are a grid
+//! of pitch Δθ in the direction cosines (α, β) about the source's
+//! direction, so sample i covers the solid angle Δθ²/γ (γ the cosine of
+//! its angle from the source) and has luminance `E·T·τ·p_i·γ/Δθ²` nits (T:
+//! the glass's Fresnel transmittance, τ: the patch's transmitted fraction);
+//! near the source γ = 1. The drawn texture holds p_i over its peak, so a
+//! texel of value t is `E·T·τ·peak·t·γ/Δθ²` nits: [`glare_luminance_nits`]
+//! with [`SourceGlare::psf_scale`], times γ in the glare pass.
 //!
 //! A bright source whose streak is still visible where its PSF ends gets
 //! its reach doubled (its PSF is computed again, wider).
@@ -25,9 +27,9 @@ use bevy::prelude::*;
 use bevy::render::extract_component::ExtractComponent;
 use std::sync::Arc;
 
-/// Distance of the glare quads from the eye, metres (beyond Bevy's default
-/// 0.1 m near plane, in front of any cockpit geometry). The quad's size
-/// scales with it, so the glare's angular size does not depend on it.
+/// Distance of the glare quads' planes from the eye, metres (beyond Bevy's
+/// default 0.1 m near plane, in front of any cockpit geometry). The quad's
+/// size scales with it, so the glare's angles do not depend on it.
 pub const GLARE_QUAD_DISTANCE_M: f32 = 0.12;
 
 /// The least HDR value (after the camera's exposure) that shows: about one
@@ -72,20 +74,13 @@ impl SourceGlare {
         self.psf.transmitted_fraction * peak
     }
 
-    /// Half the side of its quad at [`GLARE_QUAD_DISTANCE_M`], metres.
-    pub fn half_side_m(&self) -> f32 {
-        0.5 * GLARE_QUAD_DISTANCE_M * self.psf.n as f32 * self.psf.angular_pitch_rad as f32
-    }
-
-    /// The centre of its quad in view space, metres: in the plane facing
-    /// the camera [`GLARE_QUAD_DISTANCE_M`] along the source's direction,
-    /// placed so that the PSF's axis, sample (⌊N/2⌋, ⌊N/2⌋) of its centred
-    /// grid (texel column N/2 from the left, row N/2 from the top), lies on
-    /// that direction. The quad's own centre is the corner between the four
-    /// middle texels: half a texel left of and above the axis sample.
-    pub fn quad_centre_view_m(&self) -> Vec3 {
-        let texel_m = GLARE_QUAD_DISTANCE_M * self.psf.angular_pitch_rad as f32;
-        self.direction_view * GLARE_QUAD_DISTANCE_M + Vec3::new(-0.5 * texel_m, 0.5 * texel_m, 0.0)
+    /// Half its PSF's side in direction cosines about the source's
+    /// direction, N · pitch / 2: the glare pass draws sample (column c,
+    /// row r) of the centred grid at α = (c − N/2)·pitch to the right and
+    /// β = (N/2 − r)·pitch up, so that the PSF's axis sample (N/2, N/2)
+    /// lies on the source's direction (see `GlareInstance`).
+    pub fn half_extent(&self) -> f32 {
+        0.5 * self.psf.n as f32 * self.psf.angular_pitch_rad as f32
     }
 }
 

@@ -9,7 +9,7 @@
 
 use crate::gpu::params::{GlareInstance, GlareView};
 use crate::gpu::{AtlasSlot, GlareViewPass, GpuKernels};
-use crate::main_world::glare_instances::{GlareInstances, glare_luminance_nits};
+use crate::main_world::glare_instances::{GLARE_QUAD_DISTANCE_M, GlareInstances, glare_luminance_nits};
 use crate::maths::GlarePsf;
 use crate::maths::glare_psf::AtlasHandle;
 use crate::maths::psf_texture::psf_texture;
@@ -202,25 +202,29 @@ fn prepare_glare_pass(
                     }
                 };
                 let pitch = s.psf.angular_pitch_rad as f32;
-                let centre = s.quad_centre_view_m();
+                // A source at the eye has no direction: nothing to draw.
+                if s.direction_view == Vec3::ZERO {
+                    continue;
+                }
                 list.push((
                     slot.page,
                     GlareInstance {
-                        centre: centre.to_array(),
-                        half_side: s.half_side_m(),
+                        direction: s.direction_view.to_array(),
+                        half_extent: s.half_extent(),
                         color: s.color.to_array(),
                         // The slot's scale (τ·peak) is the atlas's; this is the rest.
                         luminance: glare_luminance_nits(s.illuminance_lux, s.transmittance, 1.0, pitch)
                             * glare.exposure,
                         axis: [1.0, 0.0],
                         layer: slot.layer,
-                        _pad0: 0,
+                        side: s.psf.n as u32,
                     },
                 ));
             }
             let uniform = GlareView {
                 clip_from_view: view.clip_from_view.to_cols_array_2d(),
                 max_value: glare.max_hdr_value,
+                quad_distance_m: GLARE_QUAD_DISTANCE_M,
                 ..Default::default()
             };
             let mut created = None;

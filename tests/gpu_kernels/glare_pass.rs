@@ -1,9 +1,11 @@
 //! The glare atlas and the instanced glare pass (`src/gpu/glare_atlas.rs`,
 //! `src/gpu/glare_pass.rs`) against what they must draw, worked out here
-//! from the texels alone: a quad that covers the target texel for pixel
-//! draws each texel's value × its brightness; a quad drawn small keeps its
-//! light; a turned quad turns its texture; a full page grows without
-//! losing what it held.
+//! from the texels alone: a PSF whose samples fall one on each pixel's
+//! direction draws each texel's value × its brightness; drawn small it
+//! keeps its light; turned, its texture turns; a full page grows without
+//! losing what it held. The views are narrow (±0.06°), where the pass's
+//! direction cosines and the pixels' tangents agree to 10⁻⁶; the wide
+//! angles are `tests/headless_render/glare_radiometry.rs`'s.
 
 use super::convolution::{read_texture, texture};
 use super::support::device;
@@ -14,12 +16,26 @@ use bevy_windshield_diffraction::windshield_optics::rng::SplitMix64;
 use bevy_windshield_diffraction::windshield_optics::storage::rgba16f_mip_chain;
 use half::f16;
 
-/// A view whose clip space is view x and y (depth 0.5): a quad centred at
-/// the origin with half side 1 covers the target exactly.
-fn flat_view(max_value: f32) -> GlareView {
+/// The views' focal length, in units of the target's half side: the
+/// target spans ±1/FOCAL in tangent (±0.057°).
+const FOCAL: f32 = 1000.0;
+
+/// A pinhole view of an `n`-pixel square target looking along −z (depth
+/// 0.5 everywhere), shifted by half a pixel so that pixel (i, j)'s centre
+/// looks along the direction cosines ((i − n/2)·p, (n/2 − j)·p), p =
+/// 2/(n·FOCAL): a side-`n` PSF straight ahead with half extent 1/FOCAL
+/// puts its sample (column i, row j) on pixel (i, j).
+fn narrow_view(max_value: f32, n: usize) -> GlareView {
+    let half_pixel = 1.0 / n as f32;
     GlareView {
-        clip_from_view: [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0; 4], [0.0, 0.0, 0.5, 1.0]],
+        clip_from_view: [
+            [FOCAL, 0.0, 0.0, 0.0],
+            [0.0, FOCAL, 0.0, 0.0],
+            [-half_pixel, half_pixel, -0.5, -1.0],
+            [0.0, 0.0, 0.0, 0.0],
+        ],
         max_value,
+        quad_distance_m: 0.12,
         ..Default::default()
     }
 }
@@ -41,8 +57,40 @@ fn level0(chain: &[u8], n: usize) -> Vec<[f32; 3]> {
         .collect()
 }
 
-fn instance(half_side: f32, color: [f32; 3], luminance: f32, layer: u32) -> GlareInstance {
-    GlareInstance { centre: [0.0, 0.0, -1.0], half_side, color, luminance, axis: [1.0, 0.0], layer, _pad0: 0 }
+/// How far a pixel drawn texel for texel may be from `want`, texel `i`'s
+/// value (channel `c`) × its brightness in `scaled`: one f16 step of the
+/// output (2⁻¹⁰ relative: the conversion may truncate, as lavapipe's
+/// does, and γ is 1 − 10⁻⁶ there), the subnormals' step, and a share
+/// `LEAK` of its brightest neighbour. The pass finds a pixel's sample from
+/// its direction, in f32 from the fragment's interpolated view position:
+/// the sample lands a little off the texel's centre, and linear filtering
+/// mixes in that share of the neighbours (measured on lavapipe: at most
+/// 4·10⁻⁵ of a texel; the bound is 10⁻⁴).
+fn texel_tolerance(want: f32, scaled: &[[f32; 3]], i: usize, c: usize, n: usize) -> f32 {
+    const LEAK: f32 = 1e-4;
+    let (x, y) = ((i % n) as i64, (i / n) as i64);
+    let mut brightest = 0.0f32;
+    for (dx, dy) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
+        let (u, v) = (x + dx, y + dy);
+        if (0..n as i64).contains(&u) && (0..n as i64).contains(&v) {
+            brightest = brightest.max(scaled[(v as usize) * n + u as usize][c]);
+        }
+    }
+    want * 2f32.powi(-10) + 1e-7 + LEAK * brightest
+}
+
+/// A side-`side` PSF straight ahead, `size` times the extent that puts one
+/// sample on each pixel of a `side`-pixel [`narrow_view`].
+fn instance(size: f32, color: [f32; 3], luminance: f32, layer: u32, side: usize) -> GlareInstance {
+    GlareInstance {
+        direction: [0.0, 0.0, -1.0],
+        half_extent: size / FOCAL,
+        color,
+        luminance,
+        axis: [1.0, 0.0],
+        layer,
+        side: side as u32,
+    }
 }
 
 /// Draws `instances` into a fresh black n×n Rgba16Float target.
@@ -80,22 +128,92 @@ fn a_quad_texel_for_pixel_draws_each_texel_times_its_brightness() {
     assert_eq!(work.upload_bytes, mip_chain_bytes(n as u32) + 4);
     assert_eq!((slot.layer, atlas.occupied()), (0, 1));
     let (color, luminance) = ([1.2, 0.9, 0.4], 300.0);
-    let got =
-        draw(&kernels, &queue, &atlas, &flat_view(16_384.0), &[(slot.page, instance(1.0, color, luminance, 0))], n);
-    let want_level = level0(&chain, n);
+    let got = draw(
+        &kernels,
+        &queue,
+        &atlas,
+        &narrow_view(16_384.0, n),
+        &[(slot.page, instance(1.0, color, luminance, 0, n))],
+        n,
+    );
     let brightness = luminance * scale;
+    let want_level: Vec<[f32; 3]> =
+        level0(&chain, n).iter().map(|t| std::array::from_fn(|c| brightness * color[c] * t[c])).collect();
     let mut worst = 0.0f32;
-    for (i, (g, t)) in got.iter().zip(&want_level).enumerate() {
+    for (i, (g, want)) in got.iter().zip(&want_level).enumerate() {
         for c in 0..3 {
-            let want = brightness * color[c] * t[c];
-            // f16 output: half an ulp (2^-11 relative) and the subnormals' step.
-            let err = (g[c] - want).abs();
-            assert!(err <= want * 1e-3 + 1e-7, "pixel {i} channel {c}: {} vs {want}", g[c]);
-            worst = worst.max(err / want.max(1e-7));
+            let err = (g[c] - want[c]).abs();
+            let bound = texel_tolerance(want[c], &want_level, i, c, n);
+            assert!(err <= bound, "pixel {i} channel {c}: {} vs {} (bound {bound:e})", g[c], want[c]);
+            worst = worst.max(err / bound);
         }
         assert_eq!(g[3], 1.0, "the target's alpha is kept");
     }
-    println!("texel-for-pixel: worst relative error {worst:.2e}");
+    println!("texel-for-pixel: worst error {worst:.2} of its bound");
+}
+
+/// Far from its source a PSF's light lands where its direction cosines
+/// say and keeps its share: a blob of light 20° right of the source (α =
+/// 0.344, a Gaussian of σ = 2 samples on a 64² grid of pitch 1/64) seen
+/// through a 90° view comes out with its light-weighted α within 0.05 of a
+/// sample of 0.344, and its light (Σ luminance × pixel solid angle) the
+/// blob's Σ t · pitch² within 1 % (measured: α to 10⁻⁵, 0.998 of the
+/// light). Drawn linearly in the tangent, as the pass once did, the blob
+/// sat at α = 0.324 (1.3 samples short) with 0.844 of its light.
+#[test]
+fn light_far_from_the_source_lands_at_its_direction_cosines() {
+    let Some((kernels, queue)) = device() else { return };
+    let (n, target) = (64usize, 256usize);
+    let pitch = 1.0 / n as f64;
+    let (c0, r0, sigma) = (54.0f64, 32.0f64, 2.0f64);
+    let texels: Vec<[f32; 3]> = (0..n * n)
+        .map(|i| {
+            let (dx, dy) = ((i % n) as f64 - c0, (i / n) as f64 - r0);
+            [(-(dx * dx + dy * dy) / (2.0 * sigma * sigma)).exp() as f32; 3]
+        })
+        .collect();
+    let chain = rgba16f_mip_chain(&texels, n);
+    let mut atlas = GlareAtlas::new(kernels.device());
+    let (slot, _) = atlas.insert(&queue, n as u32, &chain, 1.0).unwrap();
+    // A pinhole of focal length 1 (±45°), the source straight ahead.
+    let view = GlareView {
+        clip_from_view: [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -0.5, -1.0], [0.0; 4]],
+        max_value: 16_384.0,
+        quad_distance_m: 0.12,
+        ..Default::default()
+    };
+    let glare = GlareInstance {
+        direction: [0.0, 0.0, -1.0],
+        half_extent: (0.5 * n as f64 * pitch) as f32,
+        color: [1.0; 3],
+        luminance: 1.0,
+        axis: [1.0, 0.0],
+        layer: slot.layer,
+        side: n as u32,
+    };
+    let got = draw(&kernels, &queue, &atlas, &view, &[(slot.page, glare)], target);
+    let (mut light, mut alpha, mut beta) = (0.0, 0.0, 0.0);
+    let side = 2.0 / target as f64;
+    for (i, p) in got.iter().enumerate() {
+        let (x, y) = ((i % target) as f64 + 0.5, (i / target) as f64 + 0.5);
+        let (tx, ty) = (x * side - 1.0, 1.0 - y * side);
+        let norm = (1.0 + tx * tx + ty * ty).sqrt();
+        let omega = side * side / norm.powi(3);
+        let lit = p[0] as f64 * omega;
+        light += lit;
+        alpha += lit * tx / norm;
+        beta += lit * ty / norm;
+    }
+    let (alpha, beta) = (alpha / light, beta / light);
+    let want_alpha = (c0 - n as f64 / 2.0) * pitch;
+    let want_light: f64 = texels.iter().map(|t| t[0] as f64).sum::<f64>() * pitch * pitch;
+    println!(
+        "20° from the source: α {alpha:.5} against {want_alpha:.5}, β {beta:.5}; light {:.4} of the blob's",
+        light / want_light
+    );
+    assert!((alpha - want_alpha).abs() <= 0.05 * pitch, "α {alpha} against {want_alpha}");
+    assert!(beta.abs() <= 0.05 * pitch, "β {beta}");
+    assert!((light / want_light - 1.0).abs() <= 0.01, "light {light} against {want_light}");
 }
 
 #[test]
@@ -114,9 +232,9 @@ fn a_quad_drawn_small_keeps_its_light_and_a_turned_quad_turns_its_texture() {
     let texel_light: f64 = texels.iter().map(|t| t[0] as f64).sum();
     // A quarter the side: 16 pixels for 64 texels, sampled from level 2 (4×4
     // means), at an off-centre spot: each pixel is 16 texels' worth.
-    let mut small = instance(0.25, [1.0; 3], 1.0, slot.layer);
-    small.centre = [0.3, -0.2, -1.0];
-    let got = draw(&kernels, &queue, &atlas, &flat_view(16_384.0), &[(slot.page, small)], target);
+    let mut small = instance(0.25, [1.0; 3], 1.0, slot.layer, n);
+    small.direction = bevy::math::Vec3::new(0.3 / FOCAL, -0.2 / FOCAL, -1.0).normalize().to_array();
+    let got = draw(&kernels, &queue, &atlas, &narrow_view(16_384.0, target), &[(slot.page, small)], target);
     let drawn = light(&got) * 16.0;
     assert!((drawn - texel_light).abs() <= 0.02 * texel_light, "light kept: {drawn} vs {texel_light}");
     // The streak lies along the screen's x: nearly all its light in 2 rows.
@@ -126,7 +244,7 @@ fn a_quad_drawn_small_keeps_its_light_and_a_turned_quad_turns_its_texture() {
     assert!(sorted[0] + sorted[1] >= 0.95 * light(&got), "a horizontal streak: rows {rows:?}");
     // Turned a quarter: the same streak along the screen's y.
     small.axis = [0.0, 1.0];
-    let got = draw(&kernels, &queue, &atlas, &flat_view(16_384.0), &[(slot.page, small)], target);
+    let got = draw(&kernels, &queue, &atlas, &narrow_view(16_384.0, target), &[(slot.page, small)], target);
     let cols: Vec<f64> = (0..target).map(|x| (0..target).map(|y| got[y * target + x][0] as f64).sum()).collect();
     let mut sorted = cols.clone();
     sorted.sort_by(|a, b| b.total_cmp(a));
@@ -143,27 +261,43 @@ fn brightness_is_clamped_and_non_finite_light_draws_nothing() {
     let mut atlas = GlareAtlas::new(kernels.device());
     let (slot, _) = atlas.insert(&queue, n as u32, &chain, 1.0).unwrap();
     // Far over the limit: the brightest channel lands on it exactly.
-    let got =
-        draw(&kernels, &queue, &atlas, &flat_view(1000.0), &[(slot.page, instance(1.0, [2.0, 1.0, 0.5], 1e30, 0))], n);
+    let got = draw(
+        &kernels,
+        &queue,
+        &atlas,
+        &narrow_view(1000.0, n),
+        &[(slot.page, instance(1.0, [2.0, 1.0, 0.5], 1e30, 0, n))],
+        n,
+    );
     for p in &got {
-        assert_eq!((p[0], p[1], p[2]), (1000.0, 500.0, 250.0));
+        // On the limit, or the f16 step below it (γ = 1 − 10⁻⁶ there; the
+        // conversion may truncate).
+        for (got, limit) in [(p[0], 1000.0), (p[1], 500.0), (p[2], 250.0)] {
+            assert!(got <= limit && got >= limit * (1.0 - 2f32.powi(-10)), "{p:?}");
+        }
     }
-    let got =
-        draw(&kernels, &queue, &atlas, &flat_view(1000.0), &[(slot.page, instance(1.0, [1.0; 3], f32::NAN, 0))], n);
+    let got = draw(
+        &kernels,
+        &queue,
+        &atlas,
+        &narrow_view(1000.0, n),
+        &[(slot.page, instance(1.0, [1.0; 3], f32::NAN, 0, n))],
+        n,
+    );
     assert!(got.iter().all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0), "NaN light adds nothing");
     // A frame that changes nothing writes nothing; a changed instance writes
     // the instances alone.
     let mut pass = GlareViewPass::new(&kernels, wgpu::TextureFormat::Rgba16Float).unwrap();
-    let one = [(slot.page, instance(1.0, [1.0; 3], 2.0, 0))];
-    assert_eq!(pass.prepare(&queue, &atlas, &flat_view(1000.0), &one).upload_bytes, 48 + 80);
-    assert_eq!(pass.prepare(&queue, &atlas, &flat_view(1000.0), &one).upload_bytes, 0);
-    let brighter = [(slot.page, instance(1.0, [1.0; 3], 3.0, 0))];
-    assert_eq!(pass.prepare(&queue, &atlas, &flat_view(1000.0), &brighter).upload_bytes, 48);
+    let one = [(slot.page, instance(1.0, [1.0; 3], 2.0, 0, n))];
+    assert_eq!(pass.prepare(&queue, &atlas, &narrow_view(1000.0, n), &one).upload_bytes, 48 + 80);
+    assert_eq!(pass.prepare(&queue, &atlas, &narrow_view(1000.0, n), &one).upload_bytes, 0);
+    let brighter = [(slot.page, instance(1.0, [1.0; 3], 3.0, 0, n))];
+    assert_eq!(pass.prepare(&queue, &atlas, &narrow_view(1000.0, n), &brighter).upload_bytes, 48);
     assert_eq!((pass.instance_count(), pass.draw_count()), (1, 1));
-    assert_eq!(pass.prepare(&queue, &atlas, &flat_view(1000.0), &[]).upload_bytes, 0);
+    assert_eq!(pass.prepare(&queue, &atlas, &narrow_view(1000.0, n), &[]).upload_bytes, 0);
     assert_eq!((pass.instance_count(), pass.draw_count()), (0, 0), "nothing to draw: no pass");
     // An instance of a page the atlas lacks is dropped, and nothing is drawn.
-    let got = draw(&kernels, &queue, &atlas, &flat_view(1000.0), &[(5, instance(1.0, [1.0; 3], 1.0, 0))], n);
+    let got = draw(&kernels, &queue, &atlas, &narrow_view(1000.0, n), &[(5, instance(1.0, [1.0; 3], 1.0, 0, n))], n);
     assert!(got.iter().all(|p| p[0] == 0.0));
 }
 
@@ -189,14 +323,14 @@ fn pages_grow_on_the_gpu_and_slots_are_recycled() {
             &kernels,
             &queue,
             &atlas,
-            &flat_view(16_384.0),
-            &[(slot.page, instance(1.0, [1.0; 3], 1.0, slot.layer))],
+            &narrow_view(16_384.0, n),
+            &[(slot.page, instance(1.0, [1.0; 3], 1.0, slot.layer, n))],
             n,
         );
-        let want = level0(&chains[k], n);
-        for (g, t) in got.iter().zip(&want) {
-            let w = (1.0 + k as f32) * t[1];
-            assert!((g[1] - w).abs() <= w * 1e-3 + 1e-7, "slot {k}: {} vs {w}", g[1]);
+        let want: Vec<[f32; 3]> = level0(&chains[k], n).iter().map(|t| t.map(|v| (1.0 + k as f32) * v)).collect();
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            let bound = texel_tolerance(w[1], &want, i, 1, n);
+            assert!((g[1] - w[1]).abs() <= bound, "slot {k}, pixel {i}: {} vs {}", g[1], w[1]);
         }
     }
     // Freed slots are handed out again, lowest first; a second free is ignored.

@@ -9,16 +9,19 @@
 //!   removed (and the window tapered where the PSF is a single window),
 //!   times the glass's transmittance T and the patch's transmitted
 //!   fraction τ;
-//! - each sample a solid angle Δθ²·cos φ (a square of side Δθ at unit
-//!   distance, on a plane facing the camera, seen φ off the view axis);
+//! - the samples a grid of pitch Δθ in the direction cosines (α, β) about
+//!   the light's direction s (the far field's coordinates), sample (column
+//!   c, row r) at α = (c − N/2)·Δθ along the view's right (e_x, the view's
+//!   +x off s) and β = (N/2 − r)·Δθ up (e_y = e_x × s), so along the
+//!   direction α·e_x + β·e_y + γ·s, γ = √(1 − α² − β²); whatever the
+//!   angle, a sample's light is its share of the light;
 //! - each pixel of a pinhole camera of vertical field of view 45° a solid
 //!   angle (2·tan(22.5°)/h)²/(1 + X² + Y²)^{3/2} (X, Y its image-plane
 //!   coordinates at unit focal length).
 //!
-//! So Σ pixels HDR luminance × Ω_pixel = exposure · E · T · τ · Σ_i w_i cos φ
-//! (the quad's plane at distance |p| = √(1 + offset²) along each sample's
-//! ray adds 1/|p|², a few 10⁻⁴ here), and the light's centroid on screen is
-//! the samples' centroid projected.
+//! So Σ pixels HDR luminance × Ω_pixel = exposure · E · T · τ · Σ_i w_i over
+//! the samples in the frame, and the light's centroid on screen is the
+//! samples' centroid projected.
 //!
 //! How much of a streak thinner than a pixel the frame keeps depends on
 //! where it falls between pixel centres (the GPU samples the mip chain at
@@ -121,10 +124,11 @@ fn predicted(psf: &GlarePsf, transmittance: f32, light_m: Vec3, w: usize, h: usi
     let r2 = light_m.length_squared() as f64;
     let lux = LIGHT_LM as f64 / (4.0 * std::f64::consts::PI * r2);
     let scale = exposure * lux * transmittance as f64 * psf.transmitted_fraction as f64;
-    // Sample (row, col) sits at angles ((col − c)·Δθ, −(row − c)·Δθ) from
-    // the light, on the plane facing the camera through the light's
-    // direction: projected by the pinhole.
+    // Sample (row, col) looks along α·e_x + β·e_y + γ·s: projected by the
+    // pinhole.
     let dir = light_m.as_dvec3().normalize();
+    let e_x = (bevy::math::DVec3::X - dir.x * dir).normalize();
+    let e_y = e_x.cross(dir);
     let (t, aspect) = ((22.5f64).to_radians().tan(), w as f64 / h as f64);
     let pitch = psf.angular_pitch_rad;
     let (mut light, mut mx, mut my, mut outside) = (0.0, 0.0, 0.0, 0.0);
@@ -133,10 +137,10 @@ fn predicted(psf: &GlarePsf, transmittance: f32, light_m: Vec3, w: usize, h: usi
         if v == 0.0 {
             continue;
         }
-        let (du, dv) = (((i % n) as f64 - c as f64) * pitch, -((i / n) as f64 - c as f64) * pitch);
-        let p = dir + bevy::math::DVec3::new(du, dv, 0.0);
-        let cos_phi = -p.z / p.length();
-        let lit = scale * v * cos_phi / p.length_squared();
+        let (alpha, beta) = (((i % n) as f64 - c as f64) * pitch, -((i / n) as f64 - c as f64) * pitch);
+        let gamma = (1.0 - alpha * alpha - beta * beta).max(0.0).sqrt();
+        let p = alpha * e_x + beta * e_y + gamma * dir;
+        let lit = scale * v;
         let (ndc_x, ndc_y) = ((p.x / -p.z) / (t * aspect), (p.y / -p.z) / t);
         let (x, y) = ((1.0 + ndc_x) / 2.0 * w as f64, (1.0 - ndc_y) / 2.0 * h as f64);
         // The frame shows the samples that land in it.
@@ -172,7 +176,7 @@ fn measured(hdr: &[[f32; 4]], w: usize, h: usize) -> (f64, [f64; 2]) {
 /// The default glare, drawn by the glare pass from a PSF made on the CPU
 /// and from one made (and baked) on the GPU, holds the light its CPU PSF
 /// predicts: within 2.5 % at each of four sub-pixel positions and 1 % on
-/// their average (measured: −1.8 to +1.9 % each, −0.8 % on average),
+/// their average (measured: −1.9 to +1.8 % each, −0.8 % on average),
 /// centred where the samples project within a quarter of a pixel (0.13 px).
 /// Nothing else in the frame is lit, every value is finite, and the source
 /// is far below the f16 clamp.
