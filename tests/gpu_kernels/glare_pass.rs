@@ -285,6 +285,20 @@ fn brightness_is_clamped_and_non_finite_light_draws_nothing() {
         n,
     );
     assert!(got.iter().all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0), "NaN light adds nothing");
+    // A PSF wider than the hemisphere (half extent 2 in direction cosines),
+    // its source 80° off the view axis: the quad stays finite, and what is
+    // drawn is finite and no brighter than the limit.
+    let wide =
+        GlareInstance { direction: [0.985, 0.0, -0.174], half_extent: 2.0, ..instance(1.0, [1.0; 3], 1.0, 0, n) };
+    let view = GlareView {
+        clip_from_view: [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -0.5, -1.0], [0.0; 4]],
+        max_value: 1000.0,
+        quad_distance_m: 0.12,
+        ..Default::default()
+    };
+    let got = draw(&kernels, &queue, &atlas, &view, &[(slot.page, wide)], n);
+    assert!(got.iter().all(|p| p[..3].iter().all(|v| v.is_finite() && (0.0..=1000.0).contains(v))), "{got:?}");
+    assert!(got.iter().any(|p| p[0] > 0.0), "the part of its glare in view is drawn");
     // A frame that changes nothing writes nothing; a changed instance writes
     // the instances alone.
     let mut pass = GlareViewPass::new(&kernels, wgpu::TextureFormat::Rgba16Float).unwrap();
