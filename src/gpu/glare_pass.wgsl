@@ -113,5 +113,12 @@ fn glare_texels(in: QuadOut) -> @location(0) vec4<f32> {
     // of uv between neighbouring fragments.
     let t = textureSample(atlas, atlas_sampler, uv, in.layer).rgb;
     let inside = all(uv >= vec2<f32>(0.0)) && all(uv <= vec2<f32>(1.0)) && gamma > 0.0;
-    return vec4<f32>(select(vec3<f32>(0.0), glare_finite_or_zero(in.rgb * t * gamma, view.max_value), inside), 0.0);
+    let light = select(vec3<f32>(0.0), glare_finite_or_zero(in.rgb * t * gamma, view.max_value), inside);
+    // Most of a quad holds no light (a multi-scale PSF is zero beyond its
+    // streaks' bands and its reach): adding zero changes nothing, so its
+    // blend (a read and a write of the target) is skipped.
+    if all(light == vec3<f32>(0.0)) {
+        discard;
+    }
+    return vec4<f32>(light, 0.0);
 }
