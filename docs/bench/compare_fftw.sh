@@ -57,4 +57,6 @@ rm -f "$log"
 # round runs every contender once, so the machine's slow spells cancel out
 # of each round's quotient.
 cargo build --release -q --manifest-path docs/bench/interleaved/Cargo.toml
+# Both orders of making the contenders (see the harness's docs).
 "$CARGO_TARGET_DIR/release/interleaved" "${INTERLEAVED_ROUNDS:-200}"
+"$CARGO_TARGET_DIR/release/interleaved" "${INTERLEAVED_ROUNDS:-200}" reversed

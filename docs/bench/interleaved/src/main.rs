@@ -8,7 +8,12 @@
 //! - the 512² micro patch (stored in f32, as the f32 PSF reads it; and in
 //!   f64) / the 512² far-field and Fresnel PSFs, one thread.
 //!
-//! Arguments: rounds (default 60). Prints one JSON line per ratio.
+//! Arguments: rounds (default 60); `reversed` makes the contenders in the
+//! reverse order. Where each one's buffers land depends on the order they
+//! are made in, and on this project's shared 2-core machine that alone
+//! moved a one-process ratio of two identical PSFs to 0.91–0.96 or
+//! 1.06–1.07 by which was made first: run both orders and take both.
+//! Prints one JSON line per ratio.
 
 use serde_json::json;
 use std::time::Instant;
@@ -79,20 +84,29 @@ fn fftw_run(n: usize) -> Box<dyn FnMut()> {
 
 fn main() {
     let rounds: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(60);
+    let reversed = std::env::args().nth(2).is_some_and(|s| s == "reversed");
     // The command line's pools (each worker on a CPU of its own).
     let one = pinned_pool(1).expect("pool");
     let two = pinned_pool(2).expect("pool");
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
-    let mut runs: Vec<Run> = vec![
-        ("fftw_1024_1t", fftw_run(1024)),
-        ("psf_1024_1t", psf_run(1024, Method::Fresnel, &one)),
-        ("psf_1024_2t", psf_run(1024, Method::Fresnel, &two)),
-        ("far_512_1t", psf_run(512, Method::Fraunhofer, &one)),
-        ("psf_512_1t", psf_run(512, Method::Fresnel, &one)),
+    type Make<'a> = Box<dyn Fn() -> Box<dyn FnMut() + 'a> + 'a>;
+    let makers: Vec<(&'static str, Make)> = vec![
+        ("fftw_1024_1t", Box::new(|| fftw_run(1024))),
+        ("psf_1024_1t", Box::new(|| psf_run(1024, Method::Fresnel, &one))),
+        ("psf_1024_2t", Box::new(|| psf_run(1024, Method::Fresnel, &two))),
+        ("far_512_1t", Box::new(|| psf_run(512, Method::Fraunhofer, &one))),
+        ("psf_512_1t", Box::new(|| psf_run(512, Method::Fresnel, &one))),
         // The patch stored in f32, as the f32 transforms read it, and in f64.
-        ("patch_512_1t", patch_run::<f32>(&glass, &one)),
-        ("patch_f64_512_1t", patch_run::<f64>(&glass, &one)),
+        ("patch_512_1t", Box::new(|| patch_run::<f32>(&glass, &one))),
+        ("patch_f64_512_1t", Box::new(|| patch_run::<f64>(&glass, &one))),
     ];
+    // Made in the order asked for; run and reported in the listed order.
+    let mut made: Vec<Option<Run>> = makers.iter().map(|_| None).collect();
+    let order: Vec<usize> = if reversed { (0..makers.len()).rev().collect() } else { (0..makers.len()).collect() };
+    for k in order {
+        made[k] = Some((makers[k].0, makers[k].1()));
+    }
+    let mut runs: Vec<Run> = made.into_iter().map(|r| r.expect("every contender made")).collect();
     let mut times = vec![Vec::with_capacity(rounds); runs.len()];
     for round in 0..rounds + 2 {
         for (k, (_, run)) in runs.iter_mut().enumerate() {
@@ -105,7 +119,7 @@ fn main() {
         }
     }
     let at = |name: &str| runs.iter().position(|(n, _)| *n == name).expect("contender");
-    println!("# {} rounds, call by call", rounds);
+    println!("# {} rounds, call by call, contenders made in {} order", rounds, if reversed { "reverse" } else { "listed" });
     for (k, (name, _)) in runs.iter().enumerate() {
         println!("{}", json!({ "what": name, "median_seconds": median(times[k].clone()) }));
     }
@@ -117,6 +131,6 @@ fn main() {
         ("patch_f64_512_1t", "far_512_1t", ""),
     ] {
         let q: Vec<f64> = times[at(a)].iter().zip(&times[at(b)]).map(|(x, y)| x / y).collect();
-        println!("{}", json!({ "ratio": format!("{a} / {b}"), "goal": goal, "median": median(q) }));
+        println!("{}", json!({ "ratio": format!("{a} / {b}"), "goal": goal, "median": median(q), "reversed": reversed }));
     }
 }
