@@ -235,9 +235,11 @@ impl SourceRecord {
     }
 
     /// Whether a PSF started now is to bring its edge and peak back: none
-    /// was measured at its reach since its glass point was last swept.
+    /// was measured at its reach since its glass point was last swept, and
+    /// its reach can still widen (the edge judges nothing else: at
+    /// [`MAX_REACH_LEVEL`] a resident PSF reads nothing back).
     pub(crate) fn measures_edge(&self) -> bool {
-        self.edge.as_ref().is_none_or(|(_, k)| *k != self.key())
+        self.inputs.reach_level < MAX_REACH_LEVEL && self.edge.as_ref().is_none_or(|(_, k)| *k != self.key())
     }
 
     /// Marks it stale when its inputs moved past the tolerances or its
@@ -292,6 +294,24 @@ mod tests {
         // Kept while the source stays: tracking it again keeps its generation.
         cache.track(s, inputs(0.9), |_| false, &settings);
         assert_eq!(cache.sources[&s].generation, second);
+    }
+
+    /// A source's PSF brings its edge back while its reach can still widen
+    /// (its first at a reach, or after a sweep), never at the widest reach:
+    /// there the edge judges nothing, and a GPU PSF reads nothing back.
+    #[test]
+    fn the_edge_is_measured_only_while_the_reach_can_widen() {
+        let mut cache = PsfCache::default();
+        let s = Entity::from_raw_u32(5).unwrap();
+        let settings = Windshield::default();
+        cache.track(s, inputs(0.2), |_| false, &settings);
+        for level in 0..=MAX_REACH_LEVEL {
+            let r = cache.sources.get_mut(&s).unwrap();
+            r.reach_level = level;
+            r.inputs.reach_level = level;
+            r.edge = None;
+            assert_eq!(r.measures_edge(), level < MAX_REACH_LEVEL, "reach level {level}");
+        }
     }
 
     /// Each warning once; past the limit none, and the set stays bounded
