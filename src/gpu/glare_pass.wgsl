@@ -98,7 +98,14 @@ fn glare_quad(@builtin(vertex_index) v: u32, @builtin(instance_index) i: u32) ->
     let finite = (bitcast<u32>(light) & 0x7f800000u) != 0x7f800000u;
     let peak = select(0.0, min(light, limit), finite && light > 0.0);
     let scale_offset = vec2<f32>(0.5 / max(g.half_extent, 1e-30), 0.5 / n);
-    return QuadOut(view.clip_from_view * vec4<f32>(p, 1.0), p, g.layer, g.color * peak, s, e_u, e_v, scale_offset);
+    // The pass has no depth: every point in front of the eye is given a
+    // depth halfway into the clip volume, so that no near plane (an app's
+    // may lie beyond the quad) or far plane clips the glare. Scaling p
+    // would move neither its pixel nor its direction, only its depth; the
+    // points behind the eye (w ≤ 0) are still clipped, and are off screen.
+    var clip = view.clip_from_view * vec4<f32>(p, 1.0);
+    clip.z = 0.5 * clip.w;
+    return QuadOut(clip, p, g.layer, g.color * peak, s, e_u, e_v, scale_offset);
 }
 
 @fragment

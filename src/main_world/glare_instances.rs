@@ -27,9 +27,10 @@ use bevy::prelude::*;
 use bevy::render::extract_component::ExtractComponent;
 use std::sync::Arc;
 
-/// Distance of the glare quads' planes from the eye, metres (beyond Bevy's
-/// default 0.1 m near plane, in front of any cockpit geometry). The quad's
-/// size scales with it, so the glare's angles do not depend on it.
+/// Distance of the glare quads' planes from the eye, metres. The quad's
+/// size scales with it, so the glare's angles do not depend on it, and the
+/// glare pass gives every point a depth of its own inside the clip volume,
+/// so no near plane clips it.
 pub const GLARE_QUAD_DISTANCE_M: f32 = 0.12;
 
 /// The least HDR value (after the camera's exposure) that shows: about one

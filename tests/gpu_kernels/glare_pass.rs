@@ -160,8 +160,21 @@ fn a_quad_texel_for_pixel_draws_each_texel_times_its_brightness() {
 /// blob's Σ t · pitch² within 1 % (measured: α to 10⁻⁵, 0.998 of the
 /// light). Drawn linearly in the tangent, as the pass once did, the blob
 /// sat at α = 0.324 (1.3 samples short) with 0.844 of its light.
+///
+/// The same through Bevy's own projection (reverse-Z, infinite far plane)
+/// with a near plane of 0.5 m, beyond the quads' 0.12 m: the glare is drawn
+/// whatever the app's near plane (before, the quads were clipped away).
 #[test]
 fn light_far_from_the_source_lands_at_its_direction_cosines() {
+    // Bevy's `perspective_infinite_reverse_rh`, focal length 1, near 0.5 m.
+    let bevy_view = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, -1.0], [0.0, 0.0, 0.5, 0.0]];
+    let plain_view = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -0.5, -1.0], [0.0; 4]];
+    for (name, clip_from_view) in [("90° view", plain_view), ("Bevy's projection, near 0.5 m", bevy_view)] {
+        far_light_lands_at_its_direction_cosines(name, clip_from_view);
+    }
+}
+
+fn far_light_lands_at_its_direction_cosines(name: &str, clip_from_view: [[f32; 4]; 4]) {
     let Some((kernels, queue)) = device() else { return };
     let (n, target) = (64usize, 256usize);
     let pitch = 1.0 / n as f64;
@@ -176,12 +189,7 @@ fn light_far_from_the_source_lands_at_its_direction_cosines() {
     let mut atlas = GlareAtlas::new(kernels.device());
     let (slot, _) = atlas.insert(&queue, n as u32, &chain, 1.0).unwrap();
     // A pinhole of focal length 1 (±45°), the source straight ahead.
-    let view = GlareView {
-        clip_from_view: [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -0.5, -1.0], [0.0; 4]],
-        max_value: 16_384.0,
-        quad_distance_m: 0.12,
-        ..Default::default()
-    };
+    let view = GlareView { clip_from_view, max_value: 16_384.0, quad_distance_m: 0.12, ..Default::default() };
     let glare = GlareInstance {
         direction: [0.0, 0.0, -1.0],
         half_extent: (0.5 * n as f64 * pitch) as f32,
@@ -208,7 +216,7 @@ fn light_far_from_the_source_lands_at_its_direction_cosines() {
     let want_alpha = (c0 - n as f64 / 2.0) * pitch;
     let want_light: f64 = texels.iter().map(|t| t[0] as f64).sum::<f64>() * pitch * pitch;
     println!(
-        "20° from the source: α {alpha:.5} against {want_alpha:.5}, β {beta:.5}; light {:.4} of the blob's",
+        "{name}, 20° from the source: α {alpha:.5} against {want_alpha:.5}, β {beta:.5}; light {:.4} of the blob's",
         light / want_light
     );
     assert!((alpha - want_alpha).abs() <= 0.05 * pitch, "α {alpha} against {want_alpha}");
