@@ -45,11 +45,18 @@ impl OwnAssets {
     #[allow(dead_code)]
     pub fn of(world: &World) -> Self {
         Self {
-            images: world.resource::<Assets<Image>>().len(),
+            images: allocated_images(world),
             meshes: world.resource::<Assets<Mesh>>().len(),
             materials: world.resource::<Assets<StandardMaterial>>().len(),
         }
     }
+}
+
+/// The images the app and the plugin made: Bevy's built-in ones (fixed
+/// UUIDs, such as its 1×1 defaults, which a renderer inserts on its first
+/// frames) are not counted.
+pub fn allocated_images(world: &World) -> usize {
+    world.resource::<Assets<Image>>().ids().filter(|id| matches!(id, AssetId::Index { .. })).count()
 }
 
 /// The camera's two wipers, running fast.
@@ -155,7 +162,7 @@ pub fn soak(app: &mut impl SoakApp, frames: u32) -> Entity {
         // with the frames gone by.
         let world = app.world_mut();
         let live = world.query_filtered::<(), With<PointLight>>().iter(world).count();
-        let images = world.resource::<Assets<Image>>().len();
+        let images = allocated_images(world);
         let materials = world.resource::<Assets<StandardMaterial>>().len();
         let meshes = world.resource::<Assets<Mesh>>().len();
         let entities = world.entities().count_spawned() as usize;
