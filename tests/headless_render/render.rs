@@ -37,6 +37,38 @@ fn glare_adds_light_around_the_headlight_only() {
     assert_eq!(corner_on, corner_off, "far from the source the frame is unchanged");
 }
 
+/// The glare does not depend on the camera's near plane: with a near plane
+/// of 0.5 m (beyond the glare quads' 0.12 m, as a simulator may set it for
+/// depth precision) the README's headlight gets the light it gets at Bevy's
+/// default 0.1 m, within 1 %. Before the glare pass set its own depth, the
+/// near plane clipped every quad and the glare vanished.
+#[test]
+fn the_glare_does_not_depend_on_the_near_plane() {
+    use bevy::prelude::{Camera3d, Entity, PerspectiveProjection, Projection, With};
+    use bevy_windshield_diffraction::test_utils::render_headlight_scene;
+    if !super::support::adapter_or_skip() {
+        return;
+    }
+    let (w, h) = (320usize, 180usize);
+    let with_near = |near: f32, glare: bool| {
+        render_headlight_scene(glare.then(Windshield::default), w as u32, h as u32, None, move |world| {
+            let cams: Vec<Entity> = world.query_filtered::<Entity, With<Camera3d>>().iter(world).collect();
+            for c in cams {
+                world
+                    .entity_mut(c)
+                    .insert(Projection::Perspective(PerspectiveProjection { near, ..Default::default() }));
+            }
+        })
+        .unwrap()
+    };
+    let lum = |f: &[u8]| luminance_in(f, w, 0, 0, w - 1, h - 1);
+    let added = |near: f32| lum(&with_near(near, true)) - lum(&with_near(near, false));
+    let (default_near, far_near) = (added(0.1), added(0.5));
+    eprintln!("glare's added luma: near 0.1 m {default_near:.0}, near 0.5 m {far_near:.0}");
+    assert!(default_near > 0.0, "the glare adds light");
+    assert!((far_near / default_near - 1.0).abs() <= 0.01, "near 0.5 m: {far_near} against {default_near}");
+}
+
 /// What a new user sees: `Windshield::default()` on the README's scene
 /// (an emissive headlight and its point light 30 m ahead, 480×270, Bevy's
 /// 45° field of view). The glare is a streak, not a bigger dot: it adds
