@@ -320,8 +320,9 @@ pub struct GlareView {
     pub clip_from_view: [[f32; 4]; 4],
     /// The brightest HDR value a glare quad writes.
     pub max_value: f32,
-    /// How far from the eye the quads are drawn, metres (beyond the near
-    /// plane; the glare's angles do not depend on it).
+    /// How far from the eye the quads' planes are, metres: neither the
+    /// glare's angles nor its clipping depend on it (the pass sets each
+    /// vertex's depth itself).
     pub quad_distance_m: f32,
     /// Padding to 16 bytes.
     pub _pad1: f32,

@@ -58,7 +58,7 @@ pub(crate) fn glare_weights(psf: &GlarePsf) -> Vec<[f32; 3]> {
 /// mean of the one above: a 1024² PSF drawn on a quad 20 pixels wide is
 /// then sampled from a level near its footprint, and keeps the light of
 /// streaks thinner than a pixel (sampled from level 0 alone it speckled
-/// and lost a third of its light in `tests/render.rs`).
+/// and lost a third of its light in `tests/headless_render/render.rs`).
 pub(crate) fn psf_texture(psf: &GlarePsf) -> (Vec<u8>, f32) {
     let weights = glare_weights(psf);
     // The peak of the untapered glare (the core left out), kept in f32.

@@ -340,12 +340,12 @@ pub fn render_headlight_scene(
     for step in 0..4000 {
         renderer.step()?;
         let world = renderer.world_mut();
-        let sprites = world.query::<&crate::GlareInstances>().iter(world).filter(|g| !g.sources.is_empty()).count();
+        let drawn = world.query::<&crate::GlareInstances>().iter(world).filter(|g| !g.sources.is_empty()).count();
         let kernels = world.query::<&crate::ConvolutionGlare>().iter(world).count();
         // Nothing to wait for: every source this windshield sees is hidden.
         let nothing_to_draw = step >= 8
             && world.query::<&crate::VisibleGlare>().iter(world).all(|g| g.sources.is_empty() && g.kernel.is_none());
-        if !glare || sprites + kernels > 0 || nothing_to_draw {
+        if !glare || drawn + kernels > 0 || nothing_to_draw {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(5));

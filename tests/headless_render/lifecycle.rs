@@ -1,6 +1,6 @@
 //! The lifecycle soak of `support/lifecycle_soak.rs` in a rendering app on
-//! lavapipe: the same 400 frames as the ECS tier, now with glare quads
-//! drawn, the convolution pass planned, GPU PSFs at three sizes (64², 128²,
+//! lavapipe: the same 400 frames as the ECS tier, now with the glare pass
+//! drawing, the convolution pass planned, GPU PSFs at three sizes (64², 128²,
 //! 256²) while the device is the GPU, and the camera's render target
 //! replaced with the camera. The counts are the ECS tier's, plus the GPU
 //! plans kept (at most two).

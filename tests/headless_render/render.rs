@@ -310,7 +310,7 @@ fn convolution_glare_adds_the_same_streak_as_the_per_source_quad() {
     let conv = render_headlight_scene(Some(convolution), w as u32, h as u32, None, lamp_at_night).unwrap();
     // The per-source glare from the light the bulb's disc sends (the scene's
     // point light is far stronger than its emissive sphere): E = L·πR²/d²,
-    // and the quads take E = I/(4πd²), so I = 4π²R²L.
+    // and the per-source glare takes E = I/(4πd²), so I = 4π²R²L.
     use bevy_windshield_diffraction::GlareSource;
     use bevy_windshield_diffraction::test_utils::{HEADLIGHT_NITS, HEADLIGHT_RADIUS_M};
     let [r_nits, g_nits, b_nits] = HEADLIGHT_NITS;
