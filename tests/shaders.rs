@@ -3,17 +3,18 @@
 //! WGSL checked field by field against its `#[repr(C)]` mirror in Rust.
 
 use bevy_windshield_diffraction::gpu::kernels::{
-    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_MIXED_WGSL, FFT_WGSL, GLARE_BAKE_WGSL, GLARE_PASS_WGSL, MULTISCALE_WGSL,
-    PSF_WGSL, RESIDUE_WGSL,
+    CONVOLUTION_WGSL, FFT_GLOBAL_WGSL, FFT_MIXED_WGSL, FFT_WGSL, GLARE_BAKE_WGSL, GLARE_PASS_WGSL, MULTISCALE_SUB_WGSL,
+    MULTISCALE_WGSL, PSF_WGSL, RESIDUE_WGSL,
 };
 use bevy_windshield_diffraction::gpu::params::{
-    BakePass, ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, MixedStage, MsParams, PsfParams,
-    ResidueParams, ResidueWiper, SpectralWeight, StageParams,
+    BakePass, ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, MixedStage, MsParams,
+    MsSubParams, PsfParams, ResidueParams, ResidueWiper, SpectralWeight, StageParams,
 };
 use std::mem::{offset_of, size_of};
 
-const SOURCES: [(&str, &str); 9] = [
+const SOURCES: [(&str, &str); 10] = [
     ("multiscale.wgsl", MULTISCALE_WGSL),
+    ("multiscale_sub.wgsl", MULTISCALE_SUB_WGSL),
     ("fft.wgsl", FFT_WGSL),
     ("fft_global.wgsl", FFT_GLOBAL_WGSL),
     ("fft_mixed.wgsl", FFT_MIXED_WGSL),
@@ -37,12 +38,13 @@ fn wgsl_validates_without_a_device() {
     }
 }
 
-/// The complex helpers exist once, in common.wgsl: no pass file defines
-/// its own (a copy could drift, e.g. a sign in one shader's product).
+/// The complex helpers and the multi-scale passes' shared ones exist once,
+/// in common.wgsl: no pass file defines its own (a copy could drift, e.g. a
+/// sign in one shader's product, a blend in one file's levels).
 #[test]
 fn complex_arithmetic_is_defined_once() {
     for (name, source) in SOURCES {
-        for f in ["fn cmul(", "fn conj(", "fn mul_i("] {
+        for f in ["fn cmul(", "fn conj(", "fn mul_i(", "fn ramp(", "fn sinc4(", "fn signed_index("] {
             assert_eq!(source.matches(f).count(), 1, "{name}: {f} defined once (in common.wgsl)");
         }
     }
@@ -127,6 +129,27 @@ fn uniform_structs_match_their_rust_mirrors() {
             row_last,
             level0_alone,
             dir
+        ),
+    );
+    check(
+        "MsSubParams",
+        size_of::<MsSubParams>(),
+        &fields!(
+            MsSubParams: levels,
+            m,
+            count,
+            out_n,
+            patch_base,
+            fft_base,
+            von_mises,
+            kappa,
+            hann_sum,
+            pi_over_m,
+            blend_start,
+            _pad0,
+            edges,
+            pitch,
+            norm
         ),
     );
     check("PsfParams", size_of::<PsfParams>(), &fields!(PsfParams: n, scale, wavelengths, flags));

@@ -1,7 +1,9 @@
 // Shared by every kernel of this folder (prepended to each shader by
 // kernels.rs): complex numbers as vec2<f32> (x real, y imaginary), and the
 // uniform structs, each mirrored field for field by a #[repr(C)] struct in
-// params.rs (tests/shaders.rs checks both layouts with naga).
+// params.rs (tests/shaders.rs checks both layouts with naga), and the small
+// helpers the multi-scale passes share (signed DFT indices, the levels'
+// smoothstep, the tent's sinc⁴).
 
 fn cmul(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x);
@@ -364,4 +366,66 @@ struct MsParams {
     // Each set of rows: its direction, glass (u, v), in x and y; in z the
     // side of the source whose angles it holds along it (+1, −1; 0: both).
     dir: array<vec4<f32>, 8>,
+}
+
+// The multi-scale PSF's sub-patch levels (multiscale_sub.wgsl), one a PSF:
+// on unstreaked glass with residue, levels 1…L are the mean of sub_n² sub-
+// patches, Welch's averaged periodograms. Angles in drawn samples.
+struct MsSubParams {
+    // Levels beyond level 0, a sub-patch's side, sub-patches a level, the
+    // drawn grid's side.
+    levels: u32,
+    m: u32,
+    count: u32,
+    out_n: u32,
+    // This PSF's first sub-patch sample in the batch's patch buffer (its
+    // patches one after another, level by level), and in the transforms'.
+    patch_base: u32,
+    fft_base: u32,
+    // 1: each sub-patch weighted by exp(κ(cos(φ − a) − 1)) towards the
+    // directions φ it looks along (the focused observer); 0: a plain mean.
+    von_mises: u32,
+    kappa: f32,
+    // Σ of the Hann window over a sub-patch (its weighted mean's divisor);
+    // π/m, the tent's argument per index; where a blend starts, as a
+    // fraction of its edge.
+    hann_sum: f32,
+    pi_over_m: f32,
+    blend_start: f32,
+    _pad0: u32,
+    // The levels' outer angles from level 0's (index 0) to the reach (index
+    // levels), drawn samples, four a vec4.
+    edges: array<vec4<f32>, 4>,
+    // Per level (index l − 1): its DFT pitch, drawn samples, and
+    // 1/(m²·Σw²·pitch²) with the pitch in radians, the periodogram's norm.
+    pitch: array<vec4<f32>, 3>,
+    norm: array<vec4<f32>, 3>,
+}
+
+// Signed DFT index of natural-order index k of n.
+fn signed_index(k: u32, n: u32) -> i32 {
+    return select(i32(k) - i32(n), i32(k), k < n / 2u);
+}
+
+// Smoothstep from 0 at a to 1 at b.
+fn ramp(t: f32, a: f32, b: f32) -> f32 {
+    if t <= a {
+        return 0.0;
+    }
+    if t >= b {
+        return 1.0;
+    }
+    let x = (t - a) / (b - a);
+    return x * x * (3.0 - 2.0 * x);
+}
+
+// sinc⁴ of x radians (sin x / x), its Taylor series to x¹²: within 1e-9
+// for |x| ≤ π/2, the most any pass asks (the tent's transfer, which the
+// wiper patch's docs state, is divided out inside half its band only).
+fn sinc4(x: f32) -> f32 {
+    let u = x * x;
+    let s = 1.0 + u * (-1.0 / 6.0 + u * (1.0 / 120.0 + u * (-1.0 / 5040.0 + u * (1.0 / 362880.0
+        + u * (-1.0 / 39916800.0 + u * (1.0 / 6227020800.0))))));
+    let s2 = s * s;
+    return s2 * s2;
 }

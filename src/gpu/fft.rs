@@ -15,8 +15,11 @@ use wgpu::util::DeviceExt;
 /// Largest N the workgroup-memory kernel holds (2 × N × 8 bytes ≤ 16 KiB,
 /// WebGPU's guaranteed `maxComputeWorkgroupStorageSize`).
 pub const MAX_WORKGROUP_N: usize = 1024;
-/// Most transforms one plan batches (the PSFs of a frame's sources).
-pub const MAX_BATCH: usize = 64;
+/// Most transforms one plan batches (a frame's PSFs, or their sub-patches):
+/// a dispatch spans the batch along one axis, and WebGPU guarantees 65 535
+/// workgroups a dimension (`maxComputeWorkgroupsPerDimension`). The
+/// device's largest storage binding usually binds fewer.
+pub const MAX_BATCH: usize = 65_535;
 /// Largest N planned: above [`MAX_WORKGROUP_N`] every radix-2 stage is
 /// its own dispatch over global memory (2 log2 N dispatches, ping-pong).
 pub const MAX_N: usize = 2048;

@@ -18,6 +18,8 @@ pub const FFT_GLOBAL_WGSL: &str = concat!(include_str!("common.wgsl"), include_s
 pub const FFT_MIXED_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("fft_mixed.wgsl"));
 /// The multi-scale PSF's statistics, energies, gather and foreshortening (`multiscale.wgsl`).
 pub const MULTISCALE_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("multiscale.wgsl"));
+/// The multi-scale PSF's sub-patch levels, on unstreaked glass (`multiscale_sub.wgsl`).
+pub const MULTISCALE_SUB_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("multiscale_sub.wgsl"));
 /// The PSF's chirp, intensity and spectral passes (`psf.wgsl`).
 pub const PSF_WGSL: &str = concat!(include_str!("common.wgsl"), include_str!("psf.wgsl"));
 /// The residue patch's table and sample passes (`residue.wgsl`).
@@ -66,6 +68,9 @@ pub(crate) enum Kernel {
     MsSums,
     MsRescale,
     MsForeshorten,
+    MsSubLoad,
+    MsSubDensity,
+    MsSubGather,
 }
 
 impl Kernel {
@@ -100,12 +105,15 @@ impl Kernel {
             Kernel::MsSums => (MULTISCALE_WGSL, "ms_sums", "windshield:multiscale:sums"),
             Kernel::MsRescale => (MULTISCALE_WGSL, "ms_rescale", "windshield:multiscale:rescale"),
             Kernel::MsForeshorten => (MULTISCALE_WGSL, "ms_foreshorten", "windshield:multiscale:foreshorten"),
+            Kernel::MsSubLoad => (MULTISCALE_SUB_WGSL, "ms_sub_load", "windshield:multiscale:sub_load"),
+            Kernel::MsSubDensity => (MULTISCALE_SUB_WGSL, "ms_sub_density", "windshield:multiscale:sub_density"),
+            Kernel::MsSubGather => (MULTISCALE_SUB_WGSL, "ms_sub_gather", "windshield:multiscale:sub_gather"),
         }
     }
 }
 
 /// How many [`Kernel`]s there are.
-const KERNELS: usize = Kernel::MsForeshorten as usize + 1;
+const KERNELS: usize = Kernel::MsSubGather as usize + 1;
 
 struct Shared {
     device: wgpu::Device,
@@ -262,5 +270,20 @@ impl GpuKernels {
             usage,
             mapped_at_creation: false,
         })
+    }
+}
+
+/// Records `passes` (pipeline, bind group, workgroups) in one compute pass.
+pub(crate) fn record(
+    encoder: &mut wgpu::CommandEncoder,
+    label: &str,
+    passes: &[((&wgpu::ComputePipeline, wgpu::BindGroup), [u32; 3])],
+) {
+    let mut pass =
+        encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+    for ((pipeline, group), g) in passes {
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, group, &[]);
+        pass.dispatch_workgroups(g[0], g[1], g[2]);
     }
 }

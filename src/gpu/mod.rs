@@ -43,6 +43,7 @@ pub mod multiscale;
 mod multiscale_item;
 mod multiscale_params;
 mod multiscale_plan;
+mod multiscale_sub;
 pub mod param_stage;
 pub mod params;
 pub mod pending_edge;

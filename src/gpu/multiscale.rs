@@ -2,14 +2,16 @@
 //! (`windshield_optics::multiscale`) on the GPU, from the wiper state to
 //! the glare seen through the raked glass, with nothing read back: the
 //! residue patches come from [`GpuResidue`], level 0's transform from
-//! [`GpuFft2`](super::GpuFft2), the streak rows' from [`GpuLineFft`](super::GpuLineFft), and `multiscale.wgsl`
-//! does the rest (its header lists the passes).
+//! and the sub-patches' from [`GpuFft2`](super::GpuFft2), the streak rows'
+//! from [`GpuLineFft`](super::GpuLineFft), and `multiscale.wgsl` and
+//! `multiscale_sub.wgsl` do the rest (their headers list the passes).
 //!
 //! What it computes is the CPU's definition: level 0 and, on streaked
-//! glass, the streak rows, the mean field removed or the clean pupil's Airy
-//! tail kept (on clear unstreaked glass, where the CPU's averaged
-//! sub-patches hold no light, level 0 and that tail alone), the tent
-//! undone, the levels' weights, nothing beyond the reach;
+//! glass, the streak rows, on unstreaked glass the averaged sub-patches
+//! (`multiscale_sub.wgsl`; where every one is clear glass their
+//! mean-removed light is zero, and level 0 draws alone), the mean field
+//! removed or the clean pupil's Airy tail kept, the tent undone, the
+//! levels' weights, nothing beyond the reach;
 //! from the pupil's footprint (`observer_distance_m` = 0) one row group
 //! over every angle beyond level 0, for the focused observer one group a
 //! band of angles, each with its own row length, its sets taken from the
@@ -18,10 +20,9 @@
 //! wavelength into X, Y, Z (the optics crate's `spectral::rescale`); then
 //! the foreshortening, the eye's own glare where asked for, and in colour
 //! linear Rec.709. What it refuses, by name, so that the caller keeps the
-//! CPU's PSF: unstreaked glass where the reach needs more than level 0 and
-//! residue lies under one of the CPU's averaged sub-patches (a thin band
-//! along a sweep's edges), a row count with a prime factor above 5, and a
-//! focused observer in more bands than [`MAX_ROW_GROUPS`].
+//! CPU's PSF: a row count with a prime factor above 5, a focused observer
+//! in more bands than [`MAX_ROW_GROUPS`], and sub-patches in more levels
+//! than `MAX_SUB_LEVELS` (12).
 //!
 //! The CPU does the bookkeeping ([`super::multiscale_item`]): the streak
 //! directions, the grids and their layouts, the rows' chords, and the
@@ -31,10 +32,11 @@
 //! PSF records alone is its uniforms' copies.
 
 use super::bind_cache::BindCache;
-use super::kernels::{GpuKernels, Kernel};
+use super::kernels::{GpuKernels, Kernel, record};
 pub use super::multiscale_item::{MAX_ROW_GROUPS, MAX_WAVELENGTHS, MsItem, Seen, gpu_directions};
 use super::multiscale_item::{Prepared, Shape, prepare};
 use super::multiscale_plan::{Plan, STATS, make_plan};
+use super::multiscale_sub::{SubTargets, encode_sub};
 use super::param_stage::ParamStage;
 use super::params::MsParams;
 use super::pending_edge::EdgeCopy;
@@ -394,6 +396,10 @@ impl GpuMultiScale {
                     jobs.push(job(layout, gp.patch_base + ((slot * sets + d) * k) * m));
                 }
             }
+            let sub_n2 = shape.sub.m * shape.sub.m;
+            for (i, layout) in p.sub.iter().flat_map(|s| &s.layouts).enumerate() {
+                jobs.push(job(layout, plan.sub_patch_at(slot) + i * sub_n2));
+            }
         }
         shared += residue.encode_patches(queue, stage, encoder, &jobs, Some(&plan.patches))?;
         let pupils: Vec<PupilJob> = (0..count)
@@ -465,6 +471,13 @@ impl GpuMultiScale {
             passes.push((gather, [side, side, b]));
             shared.dispatches += passes.len() as u32;
             record(encoder, "windshield:multiscale:rows", &passes);
+        }
+
+        // Unstreaked glass with residue: the sub-patch levels added.
+        if let Some(sub) = &plan.sub {
+            let subs: Vec<_> = chunk.iter().filter_map(|(_, p)| p.sub.as_ref()).collect();
+            let targets = SubTargets { patches: &plan.patches, patch_base: plan.sub_patch_at(0), glass: &plan.glass };
+            shared += encode_sub(&mut bind, stage, encoder, sub, shape.sub, &subs, &targets)?;
         }
 
         // The colour, the sums, the view.
@@ -558,20 +571,5 @@ impl GpuMultiScale {
             glare_fraction: stats[4],
             edge_over_peak: stats[6],
         })
-    }
-}
-
-/// Records `passes` (pipeline, bind group, workgroups) in one compute pass.
-fn record(
-    encoder: &mut wgpu::CommandEncoder,
-    label: &str,
-    passes: &[((&wgpu::ComputePipeline, wgpu::BindGroup), [u32; 3])],
-) {
-    let mut pass =
-        encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
-    for ((pipeline, group), g) in passes {
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, group, &[]);
-        pass.dispatch_workgroups(g[0], g[1], g[2]);
     }
 }

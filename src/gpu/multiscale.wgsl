@@ -3,7 +3,8 @@
 // the model; this file follows the monochrome far field from the pupil's
 // footprint): level 0, the whole pupil, for the core and the light near it,
 // and the streak rows along each direction the residue is streaked across
-// for every angle beyond. The CPU splats each spectral sample into the
+// for every angle beyond (on unstreaked glass the sub-patches of
+// multiscale_sub.wgsl). The CPU splats each spectral sample into the
 // drawn grid bilinearly; here each drawn sample gathers the spectral
 // samples whose splat reaches it, with the same weights, so that no two
 // threads add into one sample and the sums need no atomics. Angles are in
@@ -16,7 +17,9 @@
 // residue rows (residue.wgsl), the row and column FFTs (fft_mixed.wgsl),
 // ms_rows_energy; then ms_gather; for each further row group (the focused
 // observer's bands) its mean, load, FFTs and energies, then
-// ms_gather_rows; in colour ms_rescale, then ms_foreshorten and ms_sums.
+// ms_gather_rows; on unstreaked glass with residue the sub-patch levels
+// (multiscale_sub.wgsl); in colour ms_rescale, then ms_foreshorten and
+// ms_sums.
 //
 // Every pass runs a batch of PSFs of one shape (the same n0, out_n, k and
 // row groups, each group's m and sets) at once: workgroup z names the PSF
@@ -67,34 +70,6 @@ const STATS: u32 = 16u;
 // First statistics slot of this invocation's PSF.
 fn st() -> u32 {
     return pb * STATS;
-}
-
-// Signed DFT index of natural-order index k of n.
-fn signed_index(k: u32, n: u32) -> i32 {
-    return select(i32(k) - i32(n), i32(k), k < n / 2u);
-}
-
-// Smoothstep from 0 at a to 1 at b.
-fn ramp(t: f32, a: f32, b: f32) -> f32 {
-    if t <= a {
-        return 0.0;
-    }
-    if t >= b {
-        return 1.0;
-    }
-    let x = (t - a) / (b - a);
-    return x * x * (3.0 - 2.0 * x);
-}
-
-// sinc⁴ of x radians (sin x / x), its Taylor series to x¹²: within 1e-9
-// for |x| ≤ π/2, the most any pass asks (the tent's transfer, which the
-// wiper patch's docs state, is divided out inside half its band only).
-fn sinc4(x: f32) -> f32 {
-    let u = x * x;
-    let s = 1.0 + u * (-1.0 / 6.0 + u * (1.0 / 120.0 + u * (-1.0 / 5040.0 + u * (1.0 / 362880.0
-        + u * (-1.0 / 39916800.0 + u * (1.0 / 6227020800.0))))));
-    let s2 = s * s;
-    return s2 * s2;
 }
 
 @compute @workgroup_size(256)

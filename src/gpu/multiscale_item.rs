@@ -7,7 +7,8 @@
 
 use super::fft_mixed::radices;
 use super::multiscale_params::{RowBand, add_eye, ms_params, row_params};
-use super::params::MsParams;
+use super::multiscale_sub::{PreparedSub, SubShape, prepare_sub};
+use super::params::{MAX_SUB_LEVELS, MsParams};
 use super::residue_params::{MAX_WIPERS, exact_part};
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::multiscale::{BLEND_START, MultiScale};
@@ -64,6 +65,8 @@ pub(super) struct Shape {
     /// Each row group's samples per row and sets of rows, `(m, sets)`;
     /// `(0, 0)` past the last group.
     pub groups: [(usize, usize); MAX_ROW_GROUPS],
+    /// Its sub-patch levels (unstreaked glass with residue; none otherwise).
+    pub sub: SubShape,
 }
 
 impl Shape {
@@ -85,20 +88,21 @@ impl Shape {
 
     /// Bytes of each per-PSF part of a plan's buffers: level 0 (its patch,
     /// its transform, its energies), the residue rows of every group, the
-    /// transforms and energies of the largest group, and the drawn grids
-    /// (glass, view, X Y Z, R G B).
+    /// transforms and energies of the largest group, the sub-patches and
+    /// their transforms, and the drawn grids (glass, view, X Y Z, R G B).
     pub fn bytes_per_psf(&self) -> usize {
         self.n0 * self.n0 * 20
             + self.row_samples().max(1) * 8
             + self.most_group_samples().max(1) * 20
+            + self.sub.samples() * 16
             + self.out_n * self.out_n * 36
     }
 
     /// The largest single buffer one PSF takes a part of (the device's
     /// storage binding limit holds for it times the batch): the patches'
-    /// holds its rows and its level 0.
+    /// holds its rows, its level 0 and its sub-patches.
     pub fn largest_binding_per_psf(&self) -> usize {
-        ((self.n0 * self.n0 + self.row_samples().max(1)) * 8).max(self.out_n * self.out_n * 16)
+        ((self.n0 * self.n0 + self.row_samples().max(1) + self.sub.samples()) * 8).max(self.out_n * self.out_n * 16)
     }
 }
 
@@ -124,20 +128,23 @@ pub(super) struct Prepared<'a> {
     pub lambdas: Vec<[f32; 4]>,
     pub wavelength_m: f64,
     pub level0: PatchLayout,
+    /// Its sub-patch levels, on unstreaked glass with residue under them.
+    pub sub: Option<PreparedSub>,
 }
 
 /// Whether the GPU computes `ms`'s PSF at `center_m` of `wipers` (see the
 /// multiscale module's docs), with the streak directions it would use.
 pub fn gpu_directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<Vec<[f64; 2]>, String> {
     let ms = ms.validate().map_err(|e| e.to_string())?;
-    directions(wipers, center_m, &ms)
+    directions(wipers, center_m, &ms).map(|(dirs, _)| dirs)
 }
 
-/// [`gpu_directions`] for settings already validated.
-fn directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<Vec<[f64; 2]>, String> {
+/// [`gpu_directions`] for settings already validated, and whether the PSF
+/// takes sub-patch levels (unstreaked glass with residue under them).
+fn directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<(Vec<[f64; 2]>, bool), String> {
     let edges = ms.level_edges_rad();
     if edges.len() == 1 {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), false));
     }
     if ms.observer_distance_m != 0.0 && edges.len() - 1 > MAX_ROW_GROUPS {
         return Err(format!(
@@ -156,24 +163,30 @@ fn directions(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Resu
     let center = [center_m[0].clamp(0.0, w), center_m[1].clamp(0.0, h)];
     let dirs = wipers.streak_directions(center);
     if dirs.is_empty() {
-        // Unstreaked glass: the CPU averages sub-patches beyond level 0.
-        // Where every one of them is clear its mean-removed light is
-        // exactly zero, and the PSF is level 0 with the clean pupil's Airy
-        // tail, which the passes draw with no rows.
-        return unstreaked_and_clear(wipers, center_m, ms).map(|()| Vec::new());
+        // Unstreaked glass: the CPU averages sub-patches beyond level 0,
+        // and so do the sub-patch passes, unless every one is clear.
+        let sub = !unstreaked_and_clear(wipers, center_m, ms);
+        if sub && edges.len() - 1 > MAX_SUB_LEVELS {
+            return Err(format!(
+                "{} levels of sub-patches beyond level 0: the GPU takes at most {MAX_SUB_LEVELS}",
+                edges.len() - 1
+            ));
+        }
+        return Ok((Vec::new(), sub));
     }
     if dirs.len() > MAX_WIPERS {
         return Err(format!("{} streak directions, the GPU takes {MAX_WIPERS}", dirs.len()));
     }
-    Ok(dirs)
+    Ok((dirs, false))
 }
 
-/// Whether the glass at `center_m` is, beyond level 0, what the passes
-/// draw with no rows (see [`directions`]): every sub-patch the CPU would
-/// average is clear glass (`WiperSystem::is_clear`, exact). The levels'
-/// weights beyond level 0 sum to the one rise the passes weight the Airy
-/// tail by.
-fn unstreaked_and_clear(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> Result<(), String> {
+/// Whether the unstreaked glass at `center_m` is, beyond level 0, what the
+/// passes draw with no rows and no sub-patches: every sub-patch the CPU
+/// would average is clear glass (`WiperSystem::is_clear`, exact), so that
+/// their mean-removed light is exactly zero and the PSF is level 0 with
+/// the clean pupil's Airy tail. The levels' weights beyond level 0 sum to
+/// the one rise the passes weight the tail by.
+fn unstreaked_and_clear(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScale) -> bool {
     let [w, h] = wipers.glass_size_m();
     let squares: Vec<([f64; 2], f64)> = ms
         .sub_patch_squares(center_m)
@@ -191,14 +204,7 @@ fn unstreaked_and_clear(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiScal
         }
     }
     let around = ([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])], (hi[0] - lo[0]).max(hi[1] - lo[1]));
-    let clear = wipers.is_clear(around.0, around.1, ms.sub_n)
-        || squares.iter().all(|&(c, size)| wipers.is_clear(c, size, ms.sub_n));
-    if !clear {
-        return Err("no blade streaked the glass here, but residue lies under the sub-patches the CPU averages \
-                    beyond level 0: they are not on the GPU"
-            .into());
-    }
-    Ok(())
+    wipers.is_clear(around.0, around.1, ms.sub_n) || squares.iter().all(|&(c, size)| wipers.is_clear(c, size, ms.sub_n))
 }
 
 /// Plans `item`, refusing by name what [`gpu_directions`] refuses and
@@ -221,7 +227,7 @@ pub(super) fn prepare<'a>(item: &MsItem<'a>) -> Result<Prepared<'a>, String> {
         })
         .collect();
     let wipers = item.wipers;
-    let dirs = directions(wipers, item.center_m, &ms)?;
+    let (dirs, needs_sub) = directions(wipers, item.center_m, &ms)?;
     let [w, h] = wipers.glass_size_m();
     let clamp = |c: [f64; 2]| [c[0].clamp(0.0, w), c[1].clamp(0.0, h)];
     let center = clamp(item.center_m);
@@ -284,8 +290,10 @@ pub(super) fn prepare<'a>(item: &MsItem<'a>) -> Result<Prepared<'a>, String> {
     for (g, group) in shape_groups.iter_mut().zip(&groups) {
         *g = (group.params.m as usize, group.layouts.len());
     }
+    let sub = if needs_sub { Some(prepare_sub(wipers, item.center_m, &ms)?) } else { None };
     let k = if groups.is_empty() { 0 } else { ms.line_rows };
-    let shape = Shape { n0: ms.core_n, out_n: ms.out_n, k, groups: shape_groups };
+    let sub_shape = sub.as_ref().map_or(SubShape::default(), |s| s.shape);
+    let shape = Shape { n0: ms.core_n, out_n: ms.out_n, k, groups: shape_groups, sub: sub_shape };
     let params = groups.first().map_or(params, |g| g.params);
-    Ok(Prepared { wipers, shape, params, groups, lambdas, wavelength_m: ms.wavelength_m, level0 })
+    Ok(Prepared { wipers, shape, params, groups, lambdas, wavelength_m: ms.wavelength_m, level0, sub })
 }

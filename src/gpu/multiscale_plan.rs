@@ -8,6 +8,7 @@ use super::fft::GpuFft2;
 use super::fft_mixed::{GpuLineFft, LineLayout};
 use super::kernels::GpuKernels;
 use super::multiscale_item::{MAX_WAVELENGTHS, Shape};
+use super::multiscale_sub::{SubPlan, make_sub_plan};
 use super::params::{MAX_ROW_SETS, MsParams};
 
 /// Slots of a PSF's statistics (`multiscale.wgsl` names them).
@@ -46,7 +47,8 @@ pub(super) struct Plan {
     pub(super) stats: wgpu::Buffer,
     pub(super) lambdas: wgpu::Buffer,
     /// The residue rows, group after group (in each, every PSF's sets one
-    /// block after another), then every PSF's level-0 patch.
+    /// block after another), then every PSF's level-0 patch, then every
+    /// PSF's sub-patches.
     pub(super) patches: wgpu::Buffer,
     /// One group's rows at a time, loaded and transformed.
     pub(super) rows_a: wgpu::Buffer,
@@ -63,6 +65,8 @@ pub(super) struct Plan {
     pub(super) view: wgpu::Buffer,
     pub(super) xyz_glass: wgpu::Buffer,
     pub(super) rgb_view: wgpu::Buffer,
+    /// The sub-patch levels' buffers, where the shape has them.
+    pub(super) sub: Option<SubPlan>,
 }
 
 impl Plan {
@@ -72,6 +76,12 @@ impl Plan {
         let Shape { n0, .. } = self.shape;
         self.capacity * self.shape.row_samples().max(1) + slot * n0 * n0
     }
+
+    /// The first sample of PSF `slot`'s sub-patches in [`Plan::patches`],
+    /// after every PSF's level 0.
+    pub(super) fn sub_patch_at(&self, slot: usize) -> usize {
+        self.level0_patch_at(self.capacity) + slot * self.shape.sub.samples()
+    }
 }
 
 /// Buffers and FFT plans for `capacity` PSFs of `shape`.
@@ -80,16 +90,19 @@ pub(super) fn make_plan(k: &GpuKernels, shape: Shape, capacity: usize) -> Result
     let Shape { n0, out_n, k: rows, .. } = shape;
     let row_samples = shape.row_samples().max(1) * capacity;
     let group_samples = shape.most_group_samples().max(1) * capacity;
-    // The patches: every group's rows, then every PSF's level 0.
-    let patch_samples = row_samples + n0 * n0 * capacity;
+    // The patches: every group's rows, then every PSF's level 0, then its
+    // sub-patches.
+    let patch_samples = row_samples + (n0 * n0 + shape.sub.samples()) * capacity;
     let limit = k.device().limits().max_storage_buffer_binding_size;
     if (patch_samples * 8) as u64 > limit {
         return Err(format!(
-            "{capacity} × ({} residue row samples and {n0}² more) exceed the device's storage binding limit {limit}",
-            shape.row_samples()
+            "{capacity} × ({} residue row samples, {n0}² and {} more) exceed the device's storage binding limit {limit}",
+            shape.row_samples(),
+            shape.sub.samples()
         ));
     }
     let fft0 = GpuFft2::new_batched_resident(k, n0, capacity)?;
+    let sub = make_sub_plan(k, shape.sub, capacity)?;
     let rows_a = k.buffer(group_samples * 8, U::STORAGE, "windshield:multiscale:rows_a");
     let rows_b = k.buffer(group_samples * 8, U::STORAGE, "windshield:multiscale:rows_b");
     let mut groups = Vec::new();
@@ -147,5 +160,6 @@ pub(super) fn make_plan(k: &GpuKernels, shape: Shape, capacity: usize) -> Result
         view: f32_buffer(grid, "windshield:multiscale:view"),
         xyz_glass: f32_buffer(4 * grid, "windshield:multiscale:xyz_glass"),
         rgb_view: f32_buffer(3 * grid, "windshield:multiscale:rgb_view"),
+        sub,
     })
 }

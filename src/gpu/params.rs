@@ -475,3 +475,47 @@ pub struct MsParams {
 /// Most sets of streak rows one row group of a PSF holds: two sides of
 /// each of four blades' directions.
 pub const MAX_ROW_SETS: usize = 8;
+
+/// Most sub-patch levels beyond level 0 one PSF takes (`MsSubParams`
+/// holds their edges, pitches and norms in fixed arrays).
+pub const MAX_SUB_LEVELS: usize = 12;
+
+/// `MsSubParams`: the multi-scale PSF's sub-patch levels
+/// (`multiscale_sub.wgsl`), one a PSF. Angles are in samples of the drawn
+/// grid.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct MsSubParams {
+    /// Levels beyond level 0 (1 … [`MAX_SUB_LEVELS`]).
+    pub levels: u32,
+    /// A sub-patch's samples per side.
+    pub m: u32,
+    /// Sub-patches a level.
+    pub count: u32,
+    /// The drawn grid's samples per side.
+    pub out_n: u32,
+    /// This PSF's first sub-patch sample in the batch's patch buffer.
+    pub patch_base: u32,
+    /// This PSF's first sub-patch sample in the batch's transforms.
+    pub fft_base: u32,
+    /// 1: each sub-patch weighted towards the directions it looks along
+    /// (the focused observer, von Mises); 0: a plain mean.
+    pub von_mises: u32,
+    /// The von Mises concentration κ.
+    pub kappa: f32,
+    /// Σ of the Hann window over a sub-patch.
+    pub hann_sum: f32,
+    /// π/m: the tent's argument per index.
+    pub pi_over_m: f32,
+    /// Where a blend starts, as a fraction of its edge.
+    pub blend_start: f32,
+    /// Padding to 16 bytes.
+    pub _pad0: u32,
+    /// The levels' outer angles, level 0's first, the reach last, drawn
+    /// samples (index l of `[[f32; 4]; 4]` flattened).
+    pub edges: [[f32; 4]; 4],
+    /// Per level beyond 0 (index l − 1): its DFT pitch, drawn samples.
+    pub pitch: [[f32; 4]; 3],
+    /// Per level beyond 0: 1/(m²·Σw²·pitch²), pitch in radians.
+    pub norm: [[f32; 4]; 3],
+}

@@ -287,5 +287,5 @@ fn batched_psfs_equal_single_ones() {
     assert!(err.contains("masks[1][9]"), "{err}");
     let err = batched.psf_batch_blocking(&queue, &[&good, &good, &good], pitch, lambda, d, false).unwrap_err();
     assert!(err.contains("1 to 2"), "{err}");
-    assert!(GpuPsf::new_batched(&kernels, 2048, 1000).is_err(), "beyond MAX_BATCH and the binding limit");
+    assert!(GpuPsf::new_batched(&kernels, 2048, 1000).is_err(), "beyond the device's largest storage binding");
 }

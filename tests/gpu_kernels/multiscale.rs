@@ -222,7 +222,16 @@ fn gpu_multiscale_refuses_what_it_does_not_compute_by_name() {
     let err =
         gpu.run(&queue, &mut residue, &wipers, center, &bad, &Seen::along(normal)).expect_err("not a power of two");
     assert!(err.contains("out_n"), "{err}");
-    // Unstreaked glass with residue under its sub-patches: `multiscale_unstreaked`.
+    // Unstreaked glass with residue under its sub-patches in more levels
+    // than the sub-patch passes hold (17: a 20° reach at a ratio of 1.5
+    // from a 32² level 0); fewer: `multiscale_unstreaked`.
+    let arm = wipers.wipers()[0].arm;
+    let angle = arm.park_angle_rad - 1e-3 / 0.4;
+    let past = [arm.pivot_m[0] + 0.4 * angle.cos(), arm.pivot_m[1] + 0.4 * angle.sin()];
+    let deep = MultiScale { core_n: 32, reach_rad: 20f64.to_radians(), level_ratio: 1.5, ..MultiScale::DEFAULT };
+    assert!(deep.level_edges_rad().len() - 1 > 12);
+    let err = gpu.run(&queue, &mut residue, &wipers, past, &deep, &Seen::along(normal)).expect_err("17 levels");
+    assert!(err.contains("levels of sub-patches"), "{err}");
     let none: &[(f64, [f64; 3])] = &[];
     let err = gpu
         .run(

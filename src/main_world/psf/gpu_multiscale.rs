@@ -15,9 +15,10 @@
 //! Monochrome or in colour (one far field rescaled per wavelength), with or
 //! without the eye's own glare, from the pupil's footprint or for the
 //! focused observer (the reference and driver-assistance camera presets),
-//! on streaked glass and on clear glass no blade has streaked; glass the
-//! GPU refuses (residue under the CPU's averaged sub-patches, a band along
-//! a sweep's edges) stays on the CPU ([`super::multiscale_job`]).
+//! on streaked glass and on glass no blade has streaked (clear, or with
+//! residue under the sub-patches averaged there); settings the GPU refuses
+//! (`GpuMultiScale`'s docs name them) stay on the CPU
+//! ([`super::multiscale_job`]).
 
 use super::gpu_support::GpuContext;
 use super::multiscale_job::{WideGlare, colour_weights, settings};

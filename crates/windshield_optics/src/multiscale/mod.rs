@@ -227,13 +227,33 @@ impl MultiScale {
     /// the reach): each one's centre, glass metres (a sampler moves one off
     /// its glass onto it), and side, metres, of `sub_n`² samples each.
     pub fn sub_patch_squares(&self, center_m: [f64; 2]) -> Vec<([f64; 2], f64)> {
+        self.sub_patch_levels(center_m)
+            .into_iter()
+            .flat_map(|level| level.patches.into_iter().map(move |(c, _)| (c, level.size_m)))
+            .collect()
+    }
+
+    /// Levels 1…L of the sub-patches [`multiscale_psf`] averages where no
+    /// blade streaked the glass around `center_m` (none when level 0 holds
+    /// the reach), in order: what the GPU's passes take to compute the same
+    /// PSF.
+    pub fn sub_patch_levels(&self, center_m: [f64; 2]) -> Vec<SubPatchLevel> {
         let edges = self.level_edges_rad();
         (1..edges.len())
-            .flat_map(|l| {
-                let (_, size, centres) = level_sub_patches(self, &edges, center_m, l);
-                centres.into_iter().map(move |(c, _)| (c, size))
+            .map(|l| {
+                let (pitch_m, size_m, patches) = level_sub_patches(self, &edges, center_m, l);
+                SubPatchLevel { pitch_m, size_m, patches }
             })
             .collect()
+    }
+
+    /// The von Mises concentration κ by which the focused observer weights
+    /// the sub-patches towards the directions that look through them, the
+    /// weight `exp(κ(cos(φ − a) − 1))` for a sub-patch looking along `a`
+    /// and an angle towards φ (see the module docs); None without an
+    /// observer distance (a plain mean).
+    pub fn sub_patch_concentration(&self) -> Option<f64> {
+        (self.observer_distance_m > 0.0).then(|| azimuth_concentration(self.sub_patches))
     }
 
     /// Samples the PSF takes from the glass (its cost, with the FFTs).
@@ -270,6 +290,20 @@ impl GlareGrid {
     pub fn glare_fraction(&self) -> f64 {
         self.psf_sr.iter().sum::<f64>() * self.angular_pitch_rad.powi(2)
     }
+}
+
+/// One level of the averaged sub-patches ([`MultiScale::sub_patch_levels`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SubPatchLevel {
+    /// Sample pitch, metres: a quarter of the wavelength over the level's
+    /// outer angle, so that its band ends at half its Nyquist angle.
+    pub pitch_m: f64,
+    /// Side of each sub-patch, metres (`sub_n` samples).
+    pub size_m: f64,
+    /// Each sub-patch's centre (glass metres, before the sampler moves it
+    /// onto its glass) and the azimuth (radians, on the glass from +u
+    /// towards +v) it looks towards.
+    pub patches: Vec<([f64; 2], f64)>,
 }
 
 /// One level's density on its own DFT grid (natural order), sr⁻¹.
@@ -418,10 +452,11 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
 
     // Levels 1…L elsewhere: averaged sub-patches, each band from where its
     // light leaves.
-    let sub_levels = if directions.is_empty() { edges.len() } else { 1 };
-    for l in 1..sub_levels {
+    let sub_levels = if directions.is_empty() { ms.sub_patch_levels(center_m) } else { Vec::new() };
+    let spread = ms.sub_patch_concentration();
+    for (l, level) in (1..).zip(&sub_levels) {
         let m = ms.sub_n;
-        let (dx, size, centres) = level_sub_patches(&ms, &edges, center_m, l);
+        let (dx, size, centres) = (level.pitch_m, level.size_m, &level.patches);
         let levels: Vec<Result<(Level, f64), OpticsError>> =
             centres.par_iter().map(|&(c, _)| sub_patch_level(glass, c, size, m, dx, lambda)).collect();
         let mut parts = Vec::with_capacity(levels.len());
@@ -431,7 +466,6 @@ pub fn multiscale_psf<S: PatchSampler + ?Sized>(
         ffts += parts.len();
         samples += parts.len() * m * m;
         let azimuths: Vec<f64> = centres.iter().map(|c| c.1).collect();
-        let spread = if ms.observer_distance_m > 0.0 { Some(azimuth_concentration(parts.len())) } else { None };
         out.par_chunks_mut(out_n).enumerate().for_each(|(i, row)| {
             for (j, o) in row.iter_mut().enumerate() {
                 let (ty, tx) = ((i as f64 - oc) * out_pitch, (j as f64 - oc) * out_pitch);
