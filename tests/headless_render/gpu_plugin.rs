@@ -174,21 +174,21 @@ fn baked_gpu_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
 /// with the CPU's scale and edge once those are back.
 #[test]
 fn gpu_multiscale_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
-    multiscale_slots_hold_the_cpus_glare(Windshield::INTERACTIVE);
+    slots_hold_the_cpus_glare(Windshield::INTERACTIVE);
 }
 
 /// The same in colour: the balanced preset's 8 wavelengths, each slot's
 /// linear Rec.709 texels against the CPU PSF's over its brightest channel.
 #[test]
 fn gpu_colour_multiscale_psfs_hold_the_cpus_glare_in_their_atlas_slots() {
-    multiscale_slots_hold_the_cpus_glare(Windshield::BALANCED);
+    slots_hold_the_cpus_glare(Windshield::BALANCED);
 }
 
 /// With the eye's own glare (a 60-year-old's, CIE 146) in colour.
 #[test]
 fn gpu_multiscale_psfs_with_the_eyes_glare_hold_the_cpus_glare() {
     use bevy_windshield_diffraction::EyeGlare;
-    multiscale_slots_hold_the_cpus_glare(Windshield {
+    slots_hold_the_cpus_glare(Windshield {
         eye_glare: Some(EyeGlare { age_years: 60.0, pigmentation: 1.0 }),
         ..Windshield::BALANCED
     });
@@ -199,14 +199,14 @@ fn gpu_multiscale_psfs_with_the_eyes_glare_hold_the_cpus_glare() {
 /// 5 cm behind the glass, its aperture's diffraction kept).
 #[test]
 fn gpu_focused_observer_psfs_for_a_camera_hold_the_cpus_glare() {
-    multiscale_slots_hold_the_cpus_glare(Windshield::ADAS_CAMERA);
+    slots_hold_the_cpus_glare(Windshield::ADAS_CAMERA);
 }
 
 /// The focused observer in the reference preset's colour (16 wavelengths,
 /// 512² drawn, a 256² core).
 #[test]
 fn gpu_focused_observer_psfs_in_colour_hold_the_cpus_glare() {
-    multiscale_slots_hold_the_cpus_glare(Windshield::REFERENCE);
+    slots_hold_the_cpus_glare(Windshield::REFERENCE);
 }
 
 /// On clean glass (`Residue::Clean`: no blade has streaked it, and the CPU
@@ -216,17 +216,14 @@ fn gpu_focused_observer_psfs_in_colour_hold_the_cpus_glare() {
 #[test]
 fn gpu_psfs_on_clean_glass_hold_the_cpus_glare() {
     use bevy_windshield_diffraction::Residue;
-    slots_hold_the_cpus_glare(Windshield { residue: Residue::Clean, ..Windshield::ADAS_CAMERA }, 4);
+    slots_hold_the_cpus_glare(Windshield { residue: Residue::Clean, ..Windshield::ADAS_CAMERA });
 }
 
 /// The same from the pupil's footprint, in the balanced preset's colour.
 #[test]
 fn gpu_colour_psfs_on_clean_glass_hold_the_cpus_glare() {
     use bevy_windshield_diffraction::Residue;
-    slots_hold_the_cpus_glare(
-        Windshield { residue: Residue::Clean, pupil_diffraction: true, ..Windshield::BALANCED },
-        4,
-    );
+    slots_hold_the_cpus_glare(Windshield { residue: Residue::Clean, pupil_diffraction: true, ..Windshield::BALANCED });
 }
 
 /// On clean glass with the mean field removed (the eye's presets: the
@@ -249,13 +246,10 @@ fn gpu_psfs_on_clean_glass_without_the_pupils_diffraction_hold_nothing() {
     }
 }
 
-fn multiscale_slots_hold_the_cpus_glare(preset: Windshield) {
-    slots_hold_the_cpus_glare(preset, 2);
-}
-
-/// [`multiscale_slots_hold_the_cpus_glare`], with at least `least_resident`
-/// of the four PSFs on the GPU.
-fn slots_hold_the_cpus_glare(preset: Windshield, least_resident: usize) {
+/// Every one of the four sources' PSFs made on the GPU, whatever glass it
+/// crosses (streaked, clear, or unstreaked with residue under the
+/// sub-patches averaged there), each slot the CPU's glare.
+fn slots_hold_the_cpus_glare(preset: Windshield) {
     if !super::support::adapter_or_skip() {
         return;
     }
@@ -270,16 +264,9 @@ fn slots_hold_the_cpus_glare(preset: Windshield, least_resident: usize) {
         r.step().unwrap();
     }
     let colour = preset.spectral_samples > 1;
-    let mut resident = 0;
     for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
         assert!((xc - xg).abs() < 1e-6);
-        if !g.is_resident() {
-            // Glass the GPU does not compute (residue under the sub-patches the
-            // CPU averages where no blade streaked it): the CPU's PSF.
-            assert!(g.gpu_error.is_none() && !g.on_gpu, "x {xg:+.3}: {:?}", g.gpu_error);
-            continue;
-        }
-        resident += 1;
+        assert!(g.is_resident(), "x {xg:+.3}: not on the GPU ({:?})", g.gpu_error);
         assert!(g.on_gpu && g.intensity.is_empty() && g.gpu_work.readbacks == 1, "{:?}", g.gpu_work);
         assert_eq!((g.n, g.core_half_width, g.edge_taper), (c.n, 0, false));
         assert!((g.angular_pitch_rad / c.angular_pitch_rad - 1.0).abs() < 1e-12);
@@ -316,7 +303,6 @@ fn slots_hold_the_cpus_glare(preset: Windshield, least_resident: usize) {
         assert!(rel <= 1e-5 && rel_peak <= 1e-5, "scale {scale} / peak {peak_sr} vs {want_scale}");
         assert!((edge - c.edge_over_peak).abs() <= 1e-5 * c.edge_over_peak.max(1e-3), "edge {edge}");
     }
-    assert!(resident >= least_resident, "{resident} of the four PSFs on the GPU");
 }
 
 /// A single window in colour (far field, 8 wavelengths) where the glare
