@@ -4,7 +4,7 @@
 #   - windshield-optics' Fresnel PSF (mask -> intensity, f32) against FFTW's
 #     complex 2-D FFT of the same size (fftwf, FFTW_MEASURE), one and two
 #     threads;
-#   - the PSF on two threads against one;
+#   - the PSF on two threads against one, and FFTW's own two against one;
 #   - the 512² micro patch (stored in f32, as the f32 PSF reads it, and in
 #     f64) against the 512² Fresnel and far-field PSFs, one thread.
 # Needs: apt-get install -y libfftw3-dev. Output: JSON lines on stdout, then
@@ -44,6 +44,9 @@ for n in sizes:
         print(json.dumps({"ratio": "psf/fftw", "n": n, "threads": t, "median": statistics.median(r), "rounds": r}))
     r = [med("psf", n, 1, k) / med("psf", n, 2, k) for k in rounds]
     print(json.dumps({"ratio": "psf 1 thread / 2 threads", "n": n, "median": statistics.median(r), "rounds": r}))
+    # FFTW's own: what this machine gives a well-tuned transform for a second thread.
+    r = [med("fftw", n, 1, k) / med("fftw", n, 2, k) for k in rounds]
+    print(json.dumps({"ratio": "fftw 1 thread / 2 threads", "n": n, "median": statistics.median(r), "rounds": r}))
 if 512 in sizes:
     r = [med("patch", 512, 1, k) / med("psf", 512, 1, k) for k in rounds]
     print(json.dumps({"ratio": "patch/psf", "n": 512, "threads": 1, "median": statistics.median(r), "rounds": r}))

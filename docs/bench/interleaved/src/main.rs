@@ -4,7 +4,9 @@
 //!
 //! - Fresnel PSF (f32, mask → intensity, 1024²) / FFTW's complex 2-D FFT of
 //!   the same size in place (fftwf, FFTW_MEASURE), one thread each;
-//! - the PSF on one thread / the PSF on two;
+//! - the PSF on one thread / the PSF on two, and FFTW's own one thread /
+//!   two (its threads library), what this machine gives a well-tuned
+//!   transform for a second thread;
 //! - the 512² micro patch (stored in f32, as the f32 PSF reads it; and in
 //!   f64) / the 512² far-field and Fresnel PSFs, one thread.
 //!
@@ -34,6 +36,8 @@ unsafe extern "C" {
     fn fftwf_malloc(bytes: usize) -> *mut f32;
     fn fftwf_plan_dft_2d(n0: i32, n1: i32, input: *mut f32, output: *mut f32, sign: i32, flags: u32) -> *mut FftwPlan;
     fn fftwf_execute(plan: *mut FftwPlan);
+    fn fftwf_init_threads() -> i32;
+    fn fftwf_plan_with_nthreads(threads: i32);
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -69,10 +73,12 @@ fn patch_run<'a, T: Real>(glass: &'a WiperSystem, pool: &'a rayon::ThreadPool) -
     })
 }
 
-fn fftw_run(n: usize) -> Box<dyn FnMut()> {
+fn fftw_run(n: usize, threads: i32) -> Box<dyn FnMut()> {
     // SAFETY: the buffer holds n² complex f32 and lives as long as the plan
-    // (never freed: the process ends with the bench).
+    // (never freed: the process ends with the bench); the threads library
+    // was initialised in main, and each plan takes the count set before it.
     unsafe {
+        fftwf_plan_with_nthreads(threads);
         let buf = fftwf_malloc(8 * n * n);
         let plan = fftwf_plan_dft_2d(n as i32, n as i32, buf, buf, FFTW_FORWARD, FFTW_MEASURE);
         for i in 0..2 * n * n {
@@ -89,9 +95,12 @@ fn main() {
     let one = pinned_pool(1).expect("pool");
     let two = pinned_pool(2).expect("pool");
     let glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
+    // SAFETY: called once, before any plan is made.
+    assert!(unsafe { fftwf_init_threads() } != 0, "FFTW's threads library initialises");
     type Make<'a> = Box<dyn Fn() -> Box<dyn FnMut() + 'a> + 'a>;
     let makers: Vec<(&'static str, Make)> = vec![
-        ("fftw_1024_1t", Box::new(|| fftw_run(1024))),
+        ("fftw_1024_1t", Box::new(|| fftw_run(1024, 1))),
+        ("fftw_1024_2t", Box::new(|| fftw_run(1024, 2))),
         ("psf_1024_1t", Box::new(|| psf_run(1024, Method::Fresnel, &one))),
         ("psf_1024_2t", Box::new(|| psf_run(1024, Method::Fresnel, &two))),
         ("far_512_1t", Box::new(|| psf_run(512, Method::Fraunhofer, &one))),
@@ -126,6 +135,7 @@ fn main() {
     for (a, b, goal) in [
         ("psf_1024_1t", "fftw_1024_1t", "<= 1.0"),
         ("psf_1024_1t", "psf_1024_2t", ">= 1.7"),
+        ("fftw_1024_1t", "fftw_1024_2t", ""),
         ("patch_512_1t", "far_512_1t", "<= 1.0"),
         ("patch_512_1t", "psf_512_1t", ""),
         ("patch_f64_512_1t", "far_512_1t", ""),
