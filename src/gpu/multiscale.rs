@@ -39,7 +39,7 @@ use super::multiscale_plan::{Plan, STATS, make_plan};
 use super::multiscale_sub::{SubTargets, encode_sub};
 use super::param_stage::ParamStage;
 use super::params::MsParams;
-use super::pending_edge::EdgeCopy;
+use super::pending_edge::EdgeCopies;
 use super::readback::{f32s, read_back};
 use super::residue::{GpuResidue, PatchJob, PupilJob};
 use super::work::GpuWork;
@@ -106,7 +106,6 @@ pub struct MsChunk<'a> {
     /// In colour, every PSF's linear Rec.709 ([`GpuGlare::rgb_view_sr`]).
     pub rgb_view: &'a wgpu::Buffer,
     stats: &'a wgpu::Buffer,
-    device: &'a wgpu::Device,
     /// The chunk's PSFs, in their items' order.
     pub psfs: Vec<MsRecorded>,
 }
@@ -118,11 +117,17 @@ impl MsChunk<'_> {
     }
 
     /// Records into `encoder` the copy of `psf`'s
-    /// [`PendingEdge`](super::PendingEdge) values; start its readback once
-    /// `encoder` is submitted ([`EdgeCopy::start`]).
-    pub fn edge_copy(&self, encoder: &mut wgpu::CommandEncoder, psf: &MsRecorded) -> EdgeCopy {
+    /// [`PendingEdge`](super::PendingEdge) values among `copies`, and
+    /// returns its index there (None where `copies` is full); start their
+    /// readback once `encoder` is submitted ([`EdgeCopies::start`]).
+    pub fn edge_copy(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        psf: &MsRecorded,
+        copies: &mut EdgeCopies,
+    ) -> Option<usize> {
         // Slots 6 … 9: the edge over the peak, then the view's brightest.
-        EdgeCopy::record(self.device, encoder, self.stats, ((psf.slot * STATS + 6) * 4) as u64)
+        copies.record(encoder, self.stats, ((psf.slot * STATS + 6) * 4) as u64)
     }
 }
 
@@ -521,14 +526,7 @@ impl GpuMultiScale {
             .map(|(slot, (item, p))| MsRecorded { item: *item, slot, colour: !p.lambdas.is_empty() })
             .collect();
         let last = psfs.last().map(|r| (shape, r.slot, r.colour));
-        let out = MsChunk {
-            out_n,
-            view: &plan.view,
-            rgb_view: &plan.rgb_view,
-            stats: &plan.stats,
-            device: self.kernels.device(),
-            psfs,
-        };
+        let out = MsChunk { out_n, view: &plan.view, rgb_view: &plan.rgb_view, stats: &plan.stats, psfs };
         after(stage, encoder, &out)?;
         self.last = last;
         Ok(works)

@@ -264,10 +264,13 @@ fn slots_hold_the_cpus_glare(preset: Windshield) {
         r.step().unwrap();
     }
     let colour = preset.spectral_samples > 1;
+    // The four measure their edges in one batch: one readback for all.
+    let readbacks: u32 = gpu.iter().map(|(_, g)| g.gpu_work.readbacks).sum();
+    assert_eq!(readbacks, 1, "one map for the batch's edges");
     for ((xc, c), (xg, g)) in cpu.iter().zip(&gpu) {
         assert!((xc - xg).abs() < 1e-6);
         assert!(g.is_resident(), "x {xg:+.3}: not on the GPU ({:?})", g.gpu_error);
-        assert!(g.on_gpu && g.intensity.is_empty() && g.gpu_work.readbacks == 1, "{:?}", g.gpu_work);
+        assert!(g.on_gpu && g.intensity.is_empty(), "{:?}", g.gpu_work);
         assert_eq!((g.n, g.core_half_width, g.edge_taper), (c.n, 0, false));
         assert!((g.angular_pitch_rad / c.angular_pitch_rad - 1.0).abs() < 1e-12);
         assert_eq!(c.rgb.is_some(), colour);

@@ -5,7 +5,8 @@
 //! that cross the glass every frame, one of them bright enough that its
 //! reach doubles, get a new PSF every frame and, once each is measured at
 //! its reach, read nothing back for a hundred frames; a wiper running over
-//! their glass points makes them measure again.
+//! their glass points makes them measure again, a frame's measurements
+//! read back together in one map.
 
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
@@ -112,8 +113,11 @@ fn moving_sources_read_nothing_back_until_a_wiper_sweeps_their_glass_points() {
     world.spawn(Wiper { mode: WiperMode::High, ..Wiper::passenger(camera) });
     // A second and a half of wiping, both blades at their fast speed.
     let (mut readbacks, mut psfs) = (0, 0);
-    for _ in 0..90 {
+    for frame in 0..90 {
         let (s, _) = step(&mut r);
+        // However many sources a frame's sweep crossed, their edges come
+        // back in one map.
+        assert!(s.gpu_readbacks <= 1, "frame {frame}: {} readbacks", s.gpu_readbacks);
         readbacks += s.gpu_readbacks;
         psfs += s.psfs_completed;
     }

@@ -23,7 +23,7 @@
 use super::gpu_support::GpuContext;
 use super::multiscale_job::{WideGlare, colour_weights, settings};
 use crate::gpu::multiscale::gpu_directions;
-use crate::gpu::pending_edge::EdgeCopy;
+use crate::gpu::pending_edge::EdgeCopies;
 use crate::gpu::{AtlasSlot, BakeJob, GlareAtlas, GpuMultiScale, GpuResidue, GpuWork, MsItem, ParamStage, Seen};
 use crate::maths::glare_psf::{AtlasHandle, GlarePsf, ResidentSlot};
 use crate::settings::SourceSpectrumKind;
@@ -81,19 +81,23 @@ struct Recorder<'a> {
     encoder: wgpu::CommandEncoder,
 }
 
-/// What one PSF's recording came to: its slot, its work, its edge copy.
-type Recorded = Result<(AtlasSlot, GpuWork, Option<EdgeCopy>), String>;
+/// What one PSF's recording came to: its slot, its work, its edge copy's
+/// index among the batch's.
+type Recorded = Result<(AtlasSlot, GpuWork, Option<usize>), String>;
 
 impl Recorder<'_> {
     /// Records every PSF of `batch` with its plan into a slot of `atlas`
     /// (those of one shape by the same passes, [`GpuMultiScale::encode_batch`]),
     /// each chunk's bakes after its passes, and with `measure` the copy of
-    /// a PSF's edge and peak; a PSF refused keeps no slot.
+    /// a PSF's edge and peak into `edges` (one buffer, so that the batch
+    /// reads back once, counted in the first copy's PSF); a PSF refused
+    /// keeps no slot.
     fn record_all(
         &mut self,
         batch: &[(&WideGlare, bool)],
         planned: &[Result<Planned, String>],
         atlas: &mut GlareAtlas,
+        edges: &mut EdgeCopies,
     ) -> Vec<Recorded> {
         // Every slot before any bake: a page that grows is copied at once,
         // so a bake recorded earlier would miss the copy.
@@ -112,7 +116,7 @@ impl Recorder<'_> {
                 ready.push(i);
             }
         }
-        let mut extra: Vec<(GpuWork, Option<EdgeCopy>)> = (0..items.len()).map(|_| Default::default()).collect();
+        let mut extra: Vec<(GpuWork, Option<usize>)> = (0..items.len()).map(|_| Default::default()).collect();
         let gpu = self.gpu;
         let atlas_ref = &*atlas;
         let works = self.multiscale.encode_batch(
@@ -155,8 +159,10 @@ impl Recorder<'_> {
                         e.0 += bake;
                     }
                     if batch[ready[r.item]].1 {
-                        e.1 = Some(chunk.edge_copy(encoder, r));
-                        e.0 += GpuWork { readbacks: 1, ..GpuWork::default() };
+                        e.1 = chunk.edge_copy(encoder, r, edges);
+                        if e.1 == Some(0) {
+                            e.0 += GpuWork { readbacks: 1, ..GpuWork::default() };
+                        }
                     }
                 }
                 Ok(())
@@ -206,16 +212,17 @@ pub(crate) fn resident_psfs(
             // The atlas stays locked until the submission: a page grown by
             // another thread meanwhile would be a copy of the page this
             // batch's bakes were recorded into, made before they ran.
-            let (results, atlas_id) = atlas.with(device, |atlas| {
+            let (results, edges, atlas_id) = atlas.with(device, |atlas| {
                 gpu.with_stage(|stage| {
                     let encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                         label: Some("windshield:psf:multiscale"),
                     });
                     let mut r = Recorder { gpu, multiscale, residue, queue, stage, encoder };
-                    let results = r.record_all(batch, &planned, atlas);
+                    let mut edges = EdgeCopies::new(device, batch.iter().filter(|(_, measure)| *measure).count());
+                    let results = r.record_all(batch, &planned, atlas, &mut edges);
                     let Recorder { stage, encoder, .. } = r;
                     stage.submit(queue, [encoder.finish()]);
-                    (results, atlas.id())
+                    (results, edges.start(), atlas.id())
                 })
             })??;
             // Slots held from here, so that a device error below frees them.
@@ -225,7 +232,7 @@ pub(crate) fn resident_psfs(
                     .map(|r| {
                         r.map(|(slot, work, edge)| {
                             let slot = Arc::new(ResidentSlot { atlas: atlas.clone(), atlas_id, slot });
-                            (slot, work, edge.map(EdgeCopy::start))
+                            (slot, work, edge.and_then(|k| edges.get(k).cloned()))
                         })
                     })
                     .collect::<Vec<_>>(),
