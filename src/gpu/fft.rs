@@ -215,26 +215,40 @@ impl GpuFft2 {
         timestamps: Option<(&Timestamps, u32)>,
         count: usize,
     ) {
-        let count = count.clamp(1, self.batch) as u32;
         for (i, label) in ["windshield:fft:rows_pass", "windshield:fft:columns_pass"].into_iter().enumerate() {
             let timestamp_writes = timestamps.map(|(t, first)| t.compute_writes(first + i as u32));
             let mut pass =
                 encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes });
-            match &self.lines {
-                Lines::Workgroup { pipeline, rows, columns } => {
-                    pass.set_pipeline(pipeline);
-                    pass.set_bind_group(0, if i == 0 { rows } else { columns }, &[]);
-                    pass.dispatch_workgroups(self.n as u32, count, 1);
-                }
-                Lines::Global { pipeline, stages, .. } => {
-                    // Dispatches in one pass are ordered, each seeing the
-                    // previous one's writes (WebGPU's usage scopes).
-                    pass.set_pipeline(pipeline);
-                    let half = stages.len() / 2;
-                    for group in &stages[i * half..(i + 1) * half] {
-                        pass.set_bind_group(0, group, &[]);
-                        pass.dispatch_workgroups((self.n as u32 / 2).div_ceil(256), self.n as u32, count);
-                    }
+            self.dispatch_direction(&mut pass, i, count);
+        }
+    }
+
+    /// As [`GpuFft2::encode_batch`], untimed, into a pass the caller has
+    /// open (the rows, then the columns): a caller with several passes'
+    /// work in a row records them all in one.
+    pub(crate) fn encode_batch_in(&self, pass: &mut wgpu::ComputePass, count: usize) {
+        for i in 0..2 {
+            self.dispatch_direction(pass, i, count);
+        }
+    }
+
+    /// The rows' (`direction` 0) or the columns' (1) dispatches.
+    fn dispatch_direction(&self, pass: &mut wgpu::ComputePass, direction: usize, count: usize) {
+        let count = count.clamp(1, self.batch) as u32;
+        match &self.lines {
+            Lines::Workgroup { pipeline, rows, columns } => {
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, if direction == 0 { rows } else { columns }, &[]);
+                pass.dispatch_workgroups(self.n as u32, count, 1);
+            }
+            Lines::Global { pipeline, stages, .. } => {
+                // Dispatches in one pass are ordered, each seeing the
+                // previous one's writes (WebGPU's usage scopes).
+                pass.set_pipeline(pipeline);
+                let half = stages.len() / 2;
+                for group in &stages[direction * half..(direction + 1) * half] {
+                    pass.set_bind_group(0, group, &[]);
+                    pass.dispatch_workgroups((self.n as u32 / 2).div_ceil(256), self.n as u32, count);
                 }
             }
         }

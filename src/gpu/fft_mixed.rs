@@ -169,11 +169,16 @@ impl GpuLineFft {
     /// only (clamped to 1 … its batches): a plan made for a full batch of
     /// PSFs runs a frame's fewer.
     pub fn encode_batches(&self, encoder: &mut wgpu::CommandEncoder, batches: usize) {
-        let batches = (batches as u32).clamp(1, self.groups[2]);
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("windshield:fft_mixed"),
             timestamp_writes: None,
         });
+        self.encode_batches_in(&mut pass, batches);
+    }
+
+    /// As [`GpuLineFft::encode_batches`], into a pass the caller has open.
+    pub(crate) fn encode_batches_in(&self, pass: &mut wgpu::ComputePass, batches: usize) {
+        let batches = (batches as u32).clamp(1, self.groups[2]);
         pass.set_pipeline(&self.pipeline);
         for group in &self.stages {
             pass.set_bind_group(0, group, &[]);

@@ -273,14 +273,15 @@ impl GpuKernels {
     }
 }
 
-/// Records `passes` (pipeline, bind group, workgroups) in one compute pass.
-pub(crate) fn record(
-    encoder: &mut wgpu::CommandEncoder,
-    label: &str,
+/// Records `passes` (pipeline, bind group, workgroups) into a compute pass
+/// the caller has open. Dispatches in one pass run in order, each seeing
+/// the writes of those before (WebGPU's usage scopes are per dispatch), so
+/// work that needs no copy in between shares a pass, which costs the CPU
+/// one pass's begin, end and tracking instead of one each.
+pub(crate) fn record_in(
+    pass: &mut wgpu::ComputePass,
     passes: &[((&wgpu::ComputePipeline, wgpu::BindGroup), [u32; 3])],
 ) {
-    let mut pass =
-        encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
     for ((pipeline, group), g) in passes {
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[]);

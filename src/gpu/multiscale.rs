@@ -32,11 +32,11 @@
 //! PSF records alone is its uniforms' copies.
 
 use super::bind_cache::BindCache;
-use super::kernels::{GpuKernels, Kernel, record};
+use super::kernels::{GpuKernels, Kernel, record_in};
 pub use super::multiscale_item::{MAX_ROW_GROUPS, MAX_WAVELENGTHS, MsItem, Seen, gpu_directions};
 use super::multiscale_item::{Prepared, Shape, prepare};
 use super::multiscale_plan::{Plan, STATS, make_plan};
-use super::multiscale_sub::{SubTargets, encode_sub};
+use super::multiscale_sub::{SubTargets, record_sub, write_sub_params};
 use super::param_stage::ParamStage;
 use super::params::MsParams;
 use super::pending_edge::EdgeCopies;
@@ -411,6 +411,12 @@ impl GpuMultiScale {
             .map(|slot| PupilJob { view: ObliqueView::NORMAL, source_offset: plan.level0_patch_at(slot), slot })
             .collect();
         shared += residue.encode_pupils(stage, encoder, n0, Some(&plan.patches), &pupils, plan.fft0.data())?;
+        // The sub-patch levels' uniforms, before the one pass below opens.
+        let subs: Vec<_> = chunk.iter().filter_map(|(_, p)| p.sub.as_ref()).collect();
+        if let Some(sub) = &plan.sub {
+            let patch_base = plan.sub_patch_at(0);
+            shared.upload_bytes += write_sub_params(stage, encoder, sub, shape.sub, &subs, patch_base)?;
+        }
         let kernels = &self.kernels;
         let binds = &mut self.binds;
         let mut bind = |kernel: Kernel, buffers: &[(u32, &wgpu::Buffer)]| {
@@ -419,6 +425,12 @@ impl GpuMultiScale {
         let b = count as u32;
         let groups = |samples: usize| (samples as u32).div_ceil(256);
         let data0 = plan.fft0.data();
+        // Every dispatch from here to the sums in one compute pass: none
+        // needs a copy in between, and each sees the writes of those before.
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("windshield:multiscale"),
+            timestamp_writes: None,
+        });
         let mut passes =
             vec![(bind(Kernel::MsPupilStats, &[(0, &plan.params), (1, data0), (2, &plan.stats)]), [1, 1, b])];
         if chunk.iter().any(|(_, p)| p.params.remove_mean != 0) {
@@ -427,11 +439,11 @@ impl GpuMultiScale {
                 [groups(n0 * n0), 1, b],
             ));
         }
-        record(encoder, "windshield:multiscale:pupil", &passes);
-        plan.fft0.encode_batch(encoder, None, count);
+        record_in(&mut pass, &passes);
+        plan.fft0.encode_batch_in(&mut pass, count);
         let energy0 =
             bind(Kernel::MsLevel0Energy, &[(0, &plan.params), (1, data0), (2, &plan.stats), (6, &plan.energy0)]);
-        record(encoder, "windshield:multiscale:level0_energy", &[(energy0, [groups(n0 * n0), 1, b])]);
+        record_in(&mut pass, &[(energy0, [groups(n0 * n0), 1, b])]);
         shared.dispatches += passes.len() as u32 + plan.fft0.dispatches() + 1;
 
         // Each row group: loaded with their chords (after each set's own
@@ -459,9 +471,9 @@ impl GpuMultiScale {
                     (15, &plan.set_means),
                 ];
                 loads.push((bind(Kernel::MsRowsLoad, &buffers), rows_groups));
-                record(encoder, "windshield:multiscale:rows_load", &loads);
-                gp.along.encode_batches(encoder, count);
-                gp.across.encode_batches(encoder, count * sets);
+                record_in(&mut pass, &loads);
+                gp.along.encode_batches_in(&mut pass, count);
+                gp.across.encode_batches_in(&mut pass, count * sets);
                 shared.dispatches += loads.len() as u32 + gp.along.dispatches() + gp.across.dispatches();
                 let buffers = [(0, params), (7, &plan.energy_rows), (11, gp.spectrum(plan))];
                 passes.push((bind(Kernel::MsRowsEnergy, &buffers), rows_groups));
@@ -475,14 +487,13 @@ impl GpuMultiScale {
             };
             passes.push((gather, [side, side, b]));
             shared.dispatches += passes.len() as u32;
-            record(encoder, "windshield:multiscale:rows", &passes);
+            record_in(&mut pass, &passes);
         }
 
         // Unstreaked glass with residue: the sub-patch levels added.
         if let Some(sub) = &plan.sub {
-            let subs: Vec<_> = chunk.iter().filter_map(|(_, p)| p.sub.as_ref()).collect();
-            let targets = SubTargets { patches: &plan.patches, patch_base: plan.sub_patch_at(0), glass: &plan.glass };
-            shared += encode_sub(&mut bind, stage, encoder, sub, shape.sub, &subs, &targets)?;
+            let targets = SubTargets { patches: &plan.patches, glass: &plan.glass };
+            shared.dispatches += record_sub(&mut bind, &mut pass, sub, shape.sub, subs.len(), &targets);
         }
 
         // The colour, the sums, the view.
@@ -510,14 +521,14 @@ impl GpuMultiScale {
             ),
             [side, side, b],
         ));
-        record(encoder, "windshield:multiscale:draw", &passes);
-        shared.dispatches += passes.len() as u32;
         let sums = bind(
             Kernel::MsSums,
             &[(0, &plan.params), (2, &plan.stats), (8, &plan.glass), (9, &plan.view), (14, &plan.rgb_view)],
         );
-        record(encoder, "windshield:multiscale:sums", &[(sums, [1, 1, b])]);
-        shared.dispatches += 1;
+        passes.push((sums, [1, 1, b]));
+        record_in(&mut pass, &passes);
+        shared.dispatches += passes.len() as u32;
+        drop(pass);
         works[0] += shared;
 
         let psfs: Vec<MsRecorded> = chunk

@@ -102,7 +102,7 @@ pub(super) fn make_plan(k: &GpuKernels, shape: Shape, capacity: usize) -> Result
         ));
     }
     let fft0 = GpuFft2::new_batched_resident(k, n0, capacity)?;
-    let sub = make_sub_plan(k, shape.sub, capacity)?;
+    let sub = make_sub_plan(k, shape.sub, out_n, capacity)?;
     let rows_a = k.buffer(group_samples * 8, U::STORAGE, "windshield:multiscale:rows_a");
     let rows_b = k.buffer(group_samples * 8, U::STORAGE, "windshield:multiscale:rows_b");
     let mut groups = Vec::new();

@@ -5,14 +5,13 @@
 //! and the sums read the whole PSF. What the CPU plans per PSF
 //! ([`prepare_sub`]: every sub-patch's residue layout, its azimuth, each
 //! level's pitch and norm, computed in f64 and rounded once), the plan's
-//! buffers ([`SubPlan`]), and the passes ([`encode_sub`];
-//! `multiscale_sub.wgsl` lists them).
+//! buffers ([`SubPlan`]), their uniforms ([`write_sub_params`]) and the
+//! passes ([`record_sub`]; `multiscale_sub.wgsl` lists them).
 
 use super::fft::GpuFft2;
-use super::kernels::{GpuKernels, Kernel, record};
+use super::kernels::{GpuKernels, Kernel, record_in};
 use super::param_stage::ParamStage;
 use super::params::{MAX_SUB_LEVELS, MsSubParams};
-use super::work::GpuWork;
 use windshield_optics::multiscale::{BLEND_START, MultiScale};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch_layout::PatchLayout;
@@ -108,80 +107,94 @@ pub(super) fn prepare_sub(wipers: &WiperSystem, center_m: [f64; 2], ms: &MultiSc
 /// PSF's uniform and azimuths.
 pub(super) struct SubPlan {
     pub fft: GpuFft2,
+    /// The drawn grid's samples per side.
+    pub out_n: u32,
     pub params: wgpu::Buffer,
     pub azimuths: wgpu::Buffer,
 }
 
-/// Buffers for `capacity` PSFs of `shape` (None where it has no levels).
-pub(super) fn make_sub_plan(k: &GpuKernels, shape: SubShape, capacity: usize) -> Result<Option<SubPlan>, String> {
+/// Buffers for `capacity` PSFs of `shape` drawn on `out_n`² grids (None
+/// where it has no levels).
+pub(super) fn make_sub_plan(
+    k: &GpuKernels,
+    shape: SubShape,
+    out_n: usize,
+    capacity: usize,
+) -> Result<Option<SubPlan>, String> {
     use wgpu::BufferUsages as U;
     if shape.levels == 0 {
         return Ok(None);
     }
     Ok(Some(SubPlan {
         fft: GpuFft2::new_batched_resident(k, shape.m, capacity * shape.patches())?,
+        out_n: out_n as u32,
         params: k.buffer(capacity * size_of::<MsSubParams>(), U::STORAGE | U::COPY_DST, "windshield:multiscale:sub"),
         azimuths: k.buffer(capacity * shape.patches() * 4, U::STORAGE | U::COPY_DST, "windshield:multiscale:azimuths"),
     }))
 }
 
-/// Where a chunk's sub-patches lie: the plan's patch buffer, its first
-/// PSF's first sub-patch sample there, and the drawn grids they add into.
+/// Where a chunk's sub-patches lie: the plan's patch buffer and the drawn
+/// grids they add into.
 pub(super) struct SubTargets<'a> {
     pub patches: &'a wgpu::Buffer,
-    pub patch_base: usize,
     pub glass: &'a wgpu::Buffer,
 }
 
-/// Records the sub-patch levels of a chunk's PSFs (`subs`, in their slots'
-/// order, every one of `shape`) after their patches were recorded into
-/// `targets.patches` and level 0's gather into `targets.glass`: their
-/// uniforms and azimuths through `stage`, then the four passes.
-/// A kernel's pipeline and its group 0 over (binding, buffer) pairs, as
-/// the caller's bind cache makes them.
-pub(super) type Bind<'k, 'b> =
-    dyn FnMut(Kernel, &[(u32, &wgpu::Buffer)]) -> (&'k wgpu::ComputePipeline, wgpu::BindGroup) + 'b;
-
-/// Records the sub-patch levels of a chunk's PSFs (`subs`, in their slots'
-/// order, every one of `shape`) after their patches were recorded into
-/// `targets.patches` and level 0's gather into `targets.glass`: their
-/// uniforms and azimuths through `stage`, then the four passes.
-pub(super) fn encode_sub(
-    bind: &mut Bind,
+/// Writes the uniforms and azimuths of a chunk's PSFs' sub-patch levels
+/// (`subs`, in their slots' order, every one of `shape`, their patches
+/// from sample `patch_base` of the plan's patch buffer) through `stage`:
+/// before the pass that [`record_sub`] records into opens. Returns the
+/// bytes staged.
+pub(super) fn write_sub_params(
     stage: &mut ParamStage,
     encoder: &mut wgpu::CommandEncoder,
     plan: &SubPlan,
     shape: SubShape,
     subs: &[&PreparedSub],
-    targets: &SubTargets,
-) -> Result<GpuWork, String> {
+    patch_base: usize,
+) -> Result<u64, String> {
     let per_psf = shape.samples();
     let params: Vec<MsSubParams> = subs
         .iter()
         .enumerate()
         .map(|(slot, s)| MsSubParams {
-            patch_base: (targets.patch_base + slot * per_psf) as u32,
+            patch_base: (patch_base + slot * per_psf) as u32,
             fft_base: (slot * per_psf) as u32,
             ..s.params
         })
         .collect();
     let azimuths: Vec<f32> = subs.iter().flat_map(|s| s.azimuths.iter().copied()).collect();
-    let mut work = GpuWork {
-        upload_bytes: stage.write(encoder, &plan.params, 0, bytemuck::cast_slice(&params))?
-            + stage.write(encoder, &plan.azimuths, 0, bytemuck::cast_slice(&azimuths))?,
-        ..GpuWork::default()
-    };
-    let b = subs.len() as u32;
+    Ok(stage.write(encoder, &plan.params, 0, bytemuck::cast_slice(&params))?
+        + stage.write(encoder, &plan.azimuths, 0, bytemuck::cast_slice(&azimuths))?)
+}
+
+/// A kernel's pipeline and its group 0 over (binding, buffer) pairs, as
+/// the caller's bind cache makes them.
+pub(super) type Bind<'k, 'b> =
+    dyn FnMut(Kernel, &[(u32, &wgpu::Buffer)]) -> (&'k wgpu::ComputePipeline, wgpu::BindGroup) + 'b;
+
+/// Records the sub-patch levels of a chunk's `count` PSFs into `pass`,
+/// after their patches' pass and level 0's gather and with their uniforms
+/// written ([`write_sub_params`]): the load, the transforms, the densities
+/// and the gather. Returns the dispatches recorded.
+pub(super) fn record_sub(
+    bind: &mut Bind,
+    pass: &mut wgpu::ComputePass,
+    plan: &SubPlan,
+    shape: SubShape,
+    count: usize,
+    targets: &SubTargets,
+) -> u32 {
+    let b = count as u32;
     let patches = shape.patches() as u32;
     let spectra = plan.fft.data();
     let load = bind(Kernel::MsSubLoad, &[(0, &plan.params), (1, targets.patches), (2, spectra)]);
-    record(encoder, "windshield:multiscale:sub_load", &[(load, [patches, 1, b])]);
-    plan.fft.encode_batch(encoder, None, subs.len() * shape.patches());
+    record_in(pass, &[(load, [patches, 1, b])]);
+    plan.fft.encode_batch_in(pass, count * shape.patches());
     let density = bind(Kernel::MsSubDensity, &[(0, &plan.params), (2, spectra)]);
     let samples = ((shape.m * shape.m) as u32).div_ceil(256);
-    let side = params.first().map_or(0, |p| p.out_n).div_ceil(16);
+    let side = plan.out_n.div_ceil(16);
     let gather = bind(Kernel::MsSubGather, &[(0, &plan.params), (2, spectra), (3, &plan.azimuths), (4, targets.glass)]);
-    record(encoder, "windshield:multiscale:sub_levels", &[(density, [samples, patches, b]), (gather, [side, side, b])]);
-    work.dispatches += 3 + plan.fft.dispatches();
-    Ok(work)
+    record_in(pass, &[(density, [samples, patches, b]), (gather, [side, side, b])]);
+    3 + plan.fft.dispatches()
 }
