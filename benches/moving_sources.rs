@@ -14,7 +14,8 @@
 //! the plugin's CPU time: systems in both worlds and PSF jobs, thread CPU
 //! time), and the means of the GPU readbacks (over all frames, and over
 //! the second half alone: a GPU multi-scale PSF reads its edge back only as
-//! its source's first at a reach), bytes uploaded, compute
+//! its source's first at a reach), bytes uploaded (the mean, the most in
+//! one frame, and the frames over the GPU path's 64 KiB goal), compute
 //! dispatches, PSFs finished (and of those on the GPU) and the GPU time of
 //! the PSF passes where the adapter has timestamp queries, and the median
 //! wall time of the whole frame (Bevy's systems and the GPU's work
@@ -73,6 +74,10 @@ struct Row {
     readbacks: f64,
     late_readbacks: f64,
     upload_kib: f64,
+    /// The most bytes one frame uploaded, KiB, and how many frames
+    /// uploaded more than the GPU path's 64 KiB goal.
+    most_upload_kib: f64,
+    frames_over_64_kib: usize,
     dispatches: f64,
     psfs: f64,
     on_gpu: f64,
@@ -110,6 +115,7 @@ fn run(name: &'static str, preset: Windshield, (device, wiping): (PsfCompute, bo
     let (mut cpu, mut readbacks, mut upload, mut dispatches, mut psfs, mut on_gpu, mut gpu_s) =
         (Vec::new(), 0, 0, 0, 0, 0, 0.0);
     let mut late_readbacks = 0;
+    let (mut most_upload, mut over_64_kib) = (0, 0);
     let mut wall = Vec::new();
     let (mut psf_cpu, mut occlusion) = (Vec::new(), Vec::new());
     for frame in 0..frames {
@@ -129,6 +135,8 @@ fn run(name: &'static str, preset: Windshield, (device, wiping): (PsfCompute, bo
             late_readbacks += s.gpu_readbacks;
         }
         upload += s.gpu_upload_bytes;
+        most_upload = most_upload.max(s.gpu_upload_bytes);
+        over_64_kib += usize::from(s.gpu_upload_bytes > 64 << 10);
         dispatches += s.gpu_dispatches;
         psfs += s.psfs_completed;
         on_gpu += s.psfs_on_gpu;
@@ -146,6 +154,8 @@ fn run(name: &'static str, preset: Windshield, (device, wiping): (PsfCompute, bo
         readbacks: per(readbacks),
         late_readbacks: late_readbacks as f64 / (frames - frames / 2).max(1) as f64,
         upload_kib: per(upload) / 1024.0,
+        most_upload_kib: most_upload as f64 / 1024.0,
+        frames_over_64_kib: over_64_kib,
         dispatches: per(dispatches),
         psfs: per(psfs),
         on_gpu: per(on_gpu),
@@ -202,12 +212,12 @@ fn main() {
     println!("{SOURCES} sources crossing the glass every frame, {frames} frames each, per frame:");
     println!();
     println!(
-        "| preset | PSF device | blades | CPU time ms (median) | of which PSF jobs ms | occlusion ms | frame wall ms (median) | PSFs | on GPU | readbacks | readbacks, 2nd half | upload KiB | dispatches | GPU PSF passes ms |"
+        "| preset | PSF device | blades | CPU time ms (median) | of which PSF jobs ms | occlusion ms | frame wall ms (median) | PSFs | on GPU | readbacks | readbacks, 2nd half | upload KiB | most in a frame KiB | frames over 64 KiB | dispatches | GPU PSF passes ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {:?} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.2} |",
+            "| {} | {:?} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.0} | {} | {:.1} | {:.2} |",
             r.name,
             r.device,
             if r.wiping { "wiping" } else { "parked" },
@@ -220,6 +230,8 @@ fn main() {
             r.readbacks,
             r.late_readbacks,
             r.upload_kib,
+            r.most_upload_kib,
+            r.frames_over_64_kib,
             r.dispatches,
             r.gpu_ms
         );

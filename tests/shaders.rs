@@ -8,8 +8,9 @@ use bevy_windshield_diffraction::gpu::kernels::{
 };
 use bevy_windshield_diffraction::gpu::params::{
     BakePass, ConvParams, FftParams, GlareBake, GlareInstance, GlareView, MaskParams, MixedStage, MsParams,
-    MsSubParams, PsfParams, ResidueParams, ResidueWiper, SpectralWeight, StageParams,
+    MsSubParams, PsfParams, ResidueBlade, ResidueParams, ResidueWiper, SpectralWeight, StageParams,
 };
+use bevy_windshield_diffraction::gpu::residue;
 use std::mem::{offset_of, size_of};
 
 const SOURCES: [(&str, &str); 10] = [
@@ -173,25 +174,19 @@ fn uniform_structs_match_their_rust_mirrors() {
         ),
     );
     check(
+        "ResidueBlade",
+        size_of::<ResidueBlade>(),
+        &fields!(ResidueBlade: blade_offset, blade_cells, chatter_offset, chatter_count),
+    );
+    check(
         "ResidueWiper",
         size_of::<ResidueWiper>(),
         &fields!(
-            ResidueWiper: swept,
-            blade_offset,
-            blade_cells,
-            chatter_offset,
-            chatter_count,
+            ResidueWiper: flags,
             center_cell,
-            _pad_t0,
-            _pad_t1,
             chatter_cell_lo,
-            has_current,
-            current_outward,
             current_seed_lo,
             current_seed_hi,
-            _pad0,
-            _pad1,
-            _pad2,
             center_cell_frac,
             along_j_hi,
             along_j_lo,
@@ -210,9 +205,14 @@ fn uniform_structs_match_their_rust_mirrors() {
             chatter_step,
             current_deposit,
             current_removal,
-            _pad3,
-            _pad4
+            _pad0
         ),
+    );
+    // The residue pass's uniform block: the offsets its Rust side writes at.
+    check(
+        "ResidueBatch",
+        residue::BATCH_BYTES,
+        &[("blades", 0), ("patches", residue::BATCH_PATCHES_OFFSET), ("wipers", residue::BATCH_WIPERS_OFFSET)],
     );
     check(
         "MaskParams",
@@ -259,8 +259,7 @@ fn uniform_structs_match_their_rust_mirrors() {
             half_width_cells,
             inv_h2,
             film_turns,
-            out_offset,
-            wiper
+            out_offset
         ),
     );
 }

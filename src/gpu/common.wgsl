@@ -111,33 +111,30 @@ struct ConvParams {
 }
 
 
-// One wiper's part of a residue patch (residue.wgsl; the optics crate's
+// Where one wiper's synced data lie for a batch of residue patches
+// (residue.wgsl): its blade's 1 µm cell means in blade_cells and its
+// completed strokes in chatter_terms. The same for the whole batch.
+struct ResidueBlade {
+    blade_offset: u32,
+    blade_cells: u32,
+    chatter_offset: u32,
+    chatter_count: u32,
+}
+
+// One wiper's part of one residue patch (residue.wgsl; the optics crate's
 // PatchWiper, reduced so that every f32 holds a small number: see
 // residue.rs). Cells are the blade profile's 1 µm cells.
 struct ResidueWiper {
-    // 0: the blade misses the patch (adds nothing).
-    swept: u32,
-    // First cell of this blade in blade_cells, and its number of cells.
-    blade_offset: u32,
-    blade_cells: u32,
-    // This wiper's chatter terms in chatter_terms.
-    chatter_offset: u32,
-    chatter_count: u32,
+    // Bits: 1 the blade reaches the patch (else the wiper adds nothing),
+    // 2 a stroke is in progress, 4 it runs outwards.
+    flags: u32,
     // Integer part of the patch centre's cell coordinate (r − inner)/1 µm.
     center_cell: i32,
-    // Unused (the table holds every point: residue_tables).
-    _pad_t0: u32,
-    _pad_t1: u32,
     // Integer part of the first table point's chatter coordinate.
     chatter_cell_lo: i32,
-    // The stroke in progress: whether there is one, its direction, its seed.
-    has_current: u32,
-    current_outward: u32,
+    // The stroke in progress's chatter seed, low and high words.
     current_seed_lo: u32,
     current_seed_hi: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
     // Fractional part of the centre's cell coordinate.
     center_cell_frac: f32,
     // Cells along the centre's direction per sample index, split so that
@@ -168,15 +165,16 @@ struct ResidueWiper {
     // The stroke in progress: deposit and removal.
     current_deposit: f32,
     current_removal: f32,
-    _pad3: f32,
-    _pad4: f32,
+    _pad0: f32,
 }
 
-// A residue patch of residue.wgsl: samples, tent, film, wipers.
+// A residue patch of residue.wgsl: samples, tent, film (its wipers'
+// parts are entries p·wipers … of ResidueBatch.wipers).
 struct ResidueParams {
     // Samples per row and rows.
     n_along: u32,
     rows: u32,
+    // Wipers, the same for every patch of a batch.
     wipers: u32,
     // 1: the film's phase is applied.
     film: u32,
@@ -187,7 +185,15 @@ struct ResidueParams {
     film_turns: f32,
     // The patch's first sample in the output buffer.
     out_offset: u32,
-    wiper: array<ResidueWiper, 4>,
+}
+
+// A dispatch's residue patches (residue.rs's UNIFORM_BATCH of them, and
+// MAX_WIPERS wipers): only the wipers a patch has are sent, so the
+// patches' wiper parts are packed, not an array of four a patch.
+struct ResidueBatch {
+    blades: array<ResidueBlade, 4>,
+    patches: array<ResidueParams, 64>,
+    wipers: array<ResidueWiper, 256>,
 }
 
 // The pupil and foreshortening pass of residue.wgsl: an n×n patch times

@@ -147,14 +147,13 @@ pub struct ConvParams {
     pub _pad0: f32,
 }
 
-/// `ResidueWiper`: one wiper's part of a residue patch (`residue.wgsl`).
-/// Cells are the blade profile's 1 µm cells; see `residue.rs` for how each
-/// value is reduced from the optics crate's `PatchWiper`.
+/// `ResidueBlade`: where one wiper's synced data lie for a batch of
+/// residue patches (`residue.wgsl`): its blade's 1 µm cell means in the
+/// cell buffer and its completed strokes in the chatter buffer. The same
+/// for every patch of a batch, so sent once a batch, not once a patch.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct ResidueWiper {
-    /// 0: the blade misses the patch.
-    pub swept: u32,
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct ResidueBlade {
     /// First cell of this blade in the cell buffer.
     pub blade_offset: u32,
     /// Cells of this blade.
@@ -163,28 +162,24 @@ pub struct ResidueWiper {
     pub chatter_offset: u32,
     /// Chatter terms of this wiper.
     pub chatter_count: u32,
+}
+
+/// `ResidueWiper`: one wiper's part of one residue patch (`residue.wgsl`).
+/// Cells are the blade profile's 1 µm cells; see `residue.rs` for how each
+/// value is reduced from the optics crate's `PatchWiper`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ResidueWiper {
+    /// Bits: [`RESIDUE_SWEPT`], [`RESIDUE_HAS_CURRENT`], [`RESIDUE_OUTWARD`].
+    pub flags: u32,
     /// Integer part of the centre's cell coordinate.
     pub center_cell: i32,
-    /// Unused: the table of `A` holds every point, those beyond the
-    /// sweep's ends too (`residue.wgsl`'s `residue_tables`).
-    pub _pad_t0: u32,
-    pub _pad_t1: u32,
     /// Integer part of the first table point's chatter coordinate.
     pub chatter_cell_lo: i32,
-    /// 1 while a stroke is in progress.
-    pub has_current: u32,
-    /// 1 where that stroke runs outwards.
-    pub current_outward: u32,
-    /// Low word of that stroke's chatter seed.
+    /// Low word of the stroke in progress's chatter seed.
     pub current_seed_lo: u32,
-    /// High word of that stroke's chatter seed.
+    /// High word of that seed.
     pub current_seed_hi: u32,
-    /// Padding to 16 bytes.
-    pub _pad0: u32,
-    /// Padding to 16 bytes.
-    pub _pad1: u32,
-    /// Padding to 16 bytes.
-    pub _pad2: u32,
     /// Fractional part of the centre's cell coordinate.
     pub center_cell_frac: f32,
     /// Cells along the centre's direction per sample along a row (exact part).
@@ -222,12 +217,19 @@ pub struct ResidueWiper {
     /// The stroke in progress: its removal.
     pub current_removal: f32,
     /// Padding to 16 bytes.
-    pub _pad3: f32,
-    /// Padding to 16 bytes.
-    pub _pad4: f32,
+    pub _pad0: f32,
 }
 
-/// `ResidueParams`: one residue patch of `residue.wgsl`.
+/// [`ResidueWiper::flags`]: the blade reaches the patch (else the wiper
+/// adds nothing).
+pub const RESIDUE_SWEPT: u32 = 1;
+/// [`ResidueWiper::flags`]: a stroke is in progress.
+pub const RESIDUE_HAS_CURRENT: u32 = 2;
+/// [`ResidueWiper::flags`]: that stroke runs outwards.
+pub const RESIDUE_OUTWARD: u32 = 4;
+
+/// `ResidueParams`: one residue patch of `residue.wgsl` (its wipers'
+/// parts follow in the batch's wiper array, `wipers` of them a patch).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct ResidueParams {
@@ -235,7 +237,7 @@ pub struct ResidueParams {
     pub n_along: u32,
     /// Rows.
     pub rows: u32,
-    /// Wipers (1–4).
+    /// Wipers (1–4), the same for every patch of a batch.
     pub wipers: u32,
     /// 1: the film's phase is applied.
     pub film: u32,
@@ -247,8 +249,6 @@ pub struct ResidueParams {
     pub film_turns: f32,
     /// The patch's first sample in its output buffer.
     pub out_offset: u32,
-    /// The wipers (unused entries zero).
-    pub wiper: [ResidueWiper; 4],
 }
 
 /// `MaskParams`: the pupil and foreshortening pass of `residue.wgsl`.

@@ -9,14 +9,17 @@
 //!   the system (a PSF job's snapshot) uploads nothing;
 //! - each wiper's chatter terms (16 bytes a completed stroke, about 70 of
 //!   them), when a stroke ends;
-//! - per patch, one [`ResidueParams`] (608 bytes), and for a PSF's mask
-//!   (the patch times the pupil, foreshortened: [`GpuResidue::encode_pupil_mask`])
-//!   one [`MaskParams`] (48 bytes).
+//! - per dispatch of patches, where each wiper's cells and terms lie (16
+//!   bytes a wiper); per patch, its grid (32 bytes) and each wiper's part
+//!   (96 bytes: 224 bytes for the product's two wipers); and for a PSF's
+//!   mask (the patch times the pupil, foreshortened:
+//!   [`GpuResidue::encode_pupil_mask`]) one [`MaskParams`] (48 bytes).
 //!
 //! A frame's patches of every PSF run in the same two passes
 //! ([`GpuResidue::encode_patches`]) and its masks in one
 //! ([`GpuResidue::encode_pupils`]): workgroup z names the patch, whose
-//! uniform is one element of a uniform array ([`UNIFORM_BATCH`] a dispatch).
+//! grid and wipers are elements of one uniform block ([`UNIFORM_BATCH`]
+//! patches a dispatch).
 //!
 //! f32 holds 24 bits, and a sample's radius (about 0.5 m, the profile read
 //! at a fraction of its 1 µm cells) needs about 40. So nothing here is sent
@@ -32,10 +35,10 @@
 use super::bind_cache::BindCache;
 use super::kernels::{GpuKernels, Kernel};
 use super::param_stage::ParamStage;
-use super::params::{MaskParams, ResidueParams};
+use super::params::{MaskParams, ResidueBlade, ResidueWiper};
 use super::readback::read_back;
-pub use super::residue_params::MAX_WIPERS;
-use super::residue_params::{mask_params, residue_params};
+pub use super::residue_params::{BATCH_BYTES, BATCH_PATCHES_OFFSET, BATCH_WIPERS_OFFSET, MAX_WIPERS, UNIFORM_BATCH};
+use super::residue_params::{PatchUniform, mask_params, residue_blades, residue_params};
 use super::timestamps::{MaskPass, MaskTimes, Timestamps};
 use super::work::GpuWork;
 use windshield_optics::glass::oblique::ObliqueView;
@@ -50,14 +53,6 @@ const SAMPLES_PER_GROUP: usize = 256;
 /// The most workgroups along one dimension of a dispatch (wgpu's default
 /// limit).
 const MAX_GROUPS: usize = 65_535;
-
-/// Patches (or masks) one dispatch runs: its uniforms are one uniform
-/// array of this many (`residue.wgsl`; 38 912 bytes of patches, within the
-/// 64 KiB every device binds). A storage array of any length measured
-/// slower on lavapipe, which loaded every parameter per invocation: the
-/// 256² patch's samples pass took 27.7 ms against 14.8 ms, the pupil pass
-/// 3.9 against 1.4 (`benches/gpu_psf.rs`, the same hour).
-pub const UNIFORM_BATCH: usize = 64;
 
 /// Bytes of one patch's accumulation tables: per wiper, 257 values over
 /// the completed strokes and 257 with the stroke in progress.
@@ -88,15 +83,15 @@ pub struct PupilJob {
 /// of the largest batch so far.
 pub struct GpuResidue {
     kernels: GpuKernels,
-    /// The patches' uniforms, [`UNIFORM_BATCH`] a buffer, as many buffers
-    /// as the largest batch so far needed.
+    /// The patches' uniform blocks ([`BATCH_BYTES`], [`UNIFORM_BATCH`]
+    /// patches a block), as many as the largest batch so far needed.
     params: Vec<wgpu::Buffer>,
     /// The masks' uniforms, likewise.
     mask_params: Vec<wgpu::Buffer>,
-    /// The cell means of every blade, one after another, and the blades
-    /// they were made from (kept, so that `shares_tables_with` can never
-    /// compare against a freed table).
-    blades: Option<(wgpu::Buffer, Vec<BladeProfile>, Vec<u32>)>,
+    /// The cell means of every blade, one after another, the blades they
+    /// were made from (kept, so that `shares_tables_with` can never compare
+    /// against a freed table), and each blade's first cell and cells.
+    blades: Option<(wgpu::Buffer, Vec<BladeProfile>, Vec<u32>, Vec<u32>)>,
     /// Every wiper's chatter terms, one after another, what they were, and
     /// the history revision they were made from.
     chatter: Option<(wgpu::Buffer, Vec<Vec<ChatterTerm>>, u64)>,
@@ -171,10 +166,11 @@ impl GpuResidue {
         let mut bytes = 0u64;
         if !self.holds_blades_of(wipers) {
             let mut cells: Vec<f32> = Vec::new();
-            let mut offsets = Vec::new();
+            let (mut offsets, mut counts) = (Vec::new(), Vec::new());
             for w in wipers.wipers() {
                 offsets.push(cells.len() as u32);
                 cells.extend(w.blade.cell_means().map(|c| c as f32));
+                counts.push(cells.len() as u32 - offsets.last().copied().unwrap_or(0));
             }
             let size = std::mem::size_of_val(cells.as_slice());
             let limit = self.kernels.device().limits().max_storage_buffer_binding_size as usize;
@@ -187,7 +183,7 @@ impl GpuResidue {
             self.binds.clear();
             queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&cells));
             bytes += size as u64;
-            self.blades = Some((buffer, wipers.wipers().iter().map(|w| w.blade.clone()).collect(), offsets));
+            self.blades = Some((buffer, wipers.wipers().iter().map(|w| w.blade.clone()).collect(), offsets, counts));
         }
         // The same history as last time (a clone of the same system, no
         // stroke since): the same terms, not rebuilt.
@@ -242,7 +238,7 @@ impl GpuResidue {
     /// Whether the uploaded cell means are `wipers`' blades' (their tables
     /// shared: the same blades, or a clone's).
     fn holds_blades_of(&self, wipers: &WiperSystem) -> bool {
-        self.blades.as_ref().is_some_and(|(_, kept, _)| {
+        self.blades.as_ref().is_some_and(|(_, kept, _, _)| {
             kept.len() == wipers.wipers().len()
                 && kept.iter().zip(wipers.wipers()).all(|(k, w)| k.shares_tables_with(&w.blade))
         })
@@ -278,7 +274,8 @@ impl GpuResidue {
     /// of it with the same strokes: a frame's PSF jobs) run in the same two
     /// passes, workgroup z the patch, so that a frame's patches cost two
     /// dispatches, not two each. Returns the work recorded: the state's
-    /// uploads, 608 bytes a patch, two dispatches a state.
+    /// uploads, 64 bytes a dispatch and a patch's 32 bytes and 96 a wiper
+    /// (224 for two wipers), two dispatches a state.
     pub fn encode_patches(
         &mut self,
         queue: &wgpu::Queue,
@@ -301,7 +298,7 @@ impl GpuResidue {
             }
         }
         let mut work = GpuWork::default();
-        let mut pending: Vec<ResidueParams> = Vec::with_capacity(jobs.len());
+        let mut pending: Vec<PatchUniform> = Vec::with_capacity(jobs.len());
         for job in jobs {
             if !self.holds_state_of(job.wipers) {
                 // The patches so far read the state they were made from.
@@ -319,16 +316,25 @@ impl GpuResidue {
         Ok(work)
     }
 
-    /// `layout`'s uniform against the synced state, its samples from
-    /// `out_offset`.
+    /// Where each wiper's synced data lie, for the uniform of every batch
+    /// of patches made against the synced state.
+    fn synced_blades(&self) -> Result<[ResidueBlade; MAX_WIPERS], String> {
+        let (Some((_, _, offsets, counts)), Some((_, terms, _))) = (&self.blades, &self.chatter) else {
+            return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
+        };
+        Ok(residue_blades(offsets, counts, terms))
+    }
+
+    /// `layout`'s part of the uniform against the synced state, its samples
+    /// from `out_offset`.
     fn params_of(
         &self,
         layout: &PatchLayout,
         film: Option<Film>,
         wavelength_m: f64,
         out_offset: usize,
-    ) -> Result<ResidueParams, String> {
-        let (Some((_, blades, offsets)), Some((_, terms, _))) = (&self.blades, &self.chatter) else {
+    ) -> Result<PatchUniform, String> {
+        let Some((_, blades, _, _)) = &self.blades else {
             return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
         };
         if layout.wipers.len() != blades.len() || layout.wipers.len() > MAX_WIPERS {
@@ -350,8 +356,8 @@ impl GpuResidue {
         if out_offset > u32::MAX as usize - samples {
             return Err(format!("patch samples from {out_offset} overrun a 32-bit index"));
         }
-        let mut params = residue_params(layout, film, wavelength_m, offsets, terms)?;
-        params.out_offset = out_offset as u32;
+        let mut params = residue_params(layout, film, wavelength_m, &self.synced_blades()?)?;
+        params.head.out_offset = out_offset as u32;
         Ok(params)
     }
 
@@ -362,11 +368,12 @@ impl GpuResidue {
         &mut self,
         stage: &mut ParamStage,
         encoder: &mut wgpu::CommandEncoder,
-        patches: &[ResidueParams],
+        patches: &[PatchUniform],
         target: Option<&wgpu::Buffer>,
     ) -> Result<GpuWork, String> {
         use wgpu::BufferUsages as U;
-        let end = patches.iter().map(|p| p.out_offset as usize + (p.n_along * p.rows) as usize).max().unwrap_or(0);
+        let end = patches.iter().map(|p| p.head.out_offset as usize + (p.head.n_along * p.head.rows) as usize);
+        let end = end.max().unwrap_or(0);
         // A target's own size was checked by encode_patches, before anything
         // was recorded.
         let limit = self.kernels.device().limits().max_storage_buffer_binding_size as u64;
@@ -379,8 +386,9 @@ impl GpuResidue {
             self.binds.clear();
         }
         let chunks = patches.len().div_ceil(UNIFORM_BATCH);
-        grow_uniforms::<ResidueParams>(&self.kernels, &mut self.params, chunks, "windshield:residue:params");
-        let (Some((blade_buffer, _, _)), Some((chatter_buffer, _, _))) = (&self.blades, &self.chatter) else {
+        grow_uniforms(&self.kernels, &mut self.params, chunks, BATCH_BYTES, "windshield:residue:params");
+        let blades = self.synced_blades()?;
+        let (Some((blade_buffer, _, _, _)), Some((chatter_buffer, _, _))) = (&self.blades, &self.chatter) else {
             return Err("the residue patch needs a synced wiper state (GpuResidue::sync) first".into());
         };
         let out = match target {
@@ -389,7 +397,18 @@ impl GpuResidue {
         };
         let mut work = GpuWork::default();
         for (chunk, params) in patches.chunks(UNIFORM_BATCH).zip(&self.params) {
-            stage.write(encoder, params, 0, bytemuck::cast_slice(chunk))?;
+            // Every patch of a batch has the state's wipers (params_of), so
+            // patch p's parts are entries p·wipers … of the wiper array.
+            let wipers = chunk[0].head.wipers as usize;
+            if chunk.iter().any(|p| p.head.wipers as usize != wipers) {
+                return Err("a batch of residue patches of different wiper counts".into());
+            }
+            let mut head: Vec<u8> = bytemuck::cast_slice(&blades).to_vec();
+            head.extend(chunk.iter().flat_map(|p| bytemuck::bytes_of(&p.head).iter().copied()));
+            let parts: Vec<ResidueWiper> = chunk.iter().flat_map(|p| p.wipers[..wipers].iter().copied()).collect();
+            work.upload_bytes += stage.write(encoder, params, 0, &head)?;
+            work.upload_bytes +=
+                stage.write(encoder, params, BATCH_WIPERS_OFFSET as u64, bytemuck::cast_slice(&parts))?;
             let k = &self.kernels;
             let (tables, samples_pass) = (k.compute(Kernel::ResidueTables), k.compute(Kernel::ResidueSamples));
             let g_tables = self.binds.get(
@@ -404,13 +423,12 @@ impl GpuResidue {
                 "windshield:residue:samples",
                 &[(0, params), (1, blade_buffer), (3, &self.tables), (4, out)],
             );
-            let wipers = chunk.iter().map(|p| p.wipers).max().unwrap_or(0);
             let count = chunk.len() as u32;
-            self.pass(encoder, MaskPass::Tables, tables, &g_tables, [TABLE_POINTS.div_ceil(64) as u32, wipers, count]);
-            let most = chunk.iter().map(|p| (p.n_along * p.rows) as usize).max().unwrap_or(0);
+            let table_groups = [TABLE_POINTS.div_ceil(64) as u32, wipers as u32, count];
+            self.pass(encoder, MaskPass::Tables, tables, &g_tables, table_groups);
+            let most = chunk.iter().map(|p| (p.head.n_along * p.head.rows) as usize).max().unwrap_or(0);
             let groups = most.div_ceil(SAMPLES_PER_GROUP) as u32;
             self.pass(encoder, MaskPass::Samples, samples_pass, &g_samples, [groups, 1, count]);
-            work.upload_bytes += std::mem::size_of_val(chunk) as u64;
             work.dispatches += 2;
         }
         Ok(work)
@@ -516,7 +534,8 @@ impl GpuResidue {
             params.push(mask_params(n, job.view, job.source_offset, job.slot)?);
         }
         let chunks = params.len().div_ceil(UNIFORM_BATCH);
-        grow_uniforms::<MaskParams>(&self.kernels, &mut self.mask_params, chunks, "windshield:residue:mask_params");
+        let bytes = UNIFORM_BATCH * std::mem::size_of::<MaskParams>();
+        grow_uniforms(&self.kernels, &mut self.mask_params, chunks, bytes, "windshield:residue:mask_params");
         let mut work = GpuWork::default();
         for (chunk, uniforms) in params.chunks(UNIFORM_BATCH).zip(&self.mask_params) {
             stage.write(encoder, uniforms, 0, bytemuck::cast_slice(chunk))?;
@@ -566,11 +585,11 @@ impl GpuResidue {
     }
 }
 
-/// Grows `buffers` to `count` uniform buffers of [`UNIFORM_BATCH`] `T`s each
-/// (one a dispatch of a batch), kept for the next batch.
-fn grow_uniforms<T>(kernels: &GpuKernels, buffers: &mut Vec<wgpu::Buffer>, count: usize, label: &str) {
+/// Grows `buffers` to `count` uniform buffers of `bytes` each (one a
+/// dispatch of a batch), kept for the next batch.
+fn grow_uniforms(kernels: &GpuKernels, buffers: &mut Vec<wgpu::Buffer>, count: usize, bytes: usize, label: &str) {
     use wgpu::BufferUsages as U;
     while buffers.len() < count {
-        buffers.push(kernels.buffer(UNIFORM_BATCH * std::mem::size_of::<T>(), U::UNIFORM | U::COPY_DST, label));
+        buffers.push(kernels.buffer(bytes, U::UNIFORM | U::COPY_DST, label));
     }
 }

@@ -2,15 +2,15 @@
 // state, as the optics crate's WiperSystem::micro_patch computes it (its
 // wiper/patch_layout.rs states the model this file follows). Two passes,
 // each over a batch of patches (workgroup z the patch, each with its own
-// uniform in a uniform array): residue_tables tabulates each wiper's
+// entries in one uniform block): residue_tables tabulates each wiper's
 // stroke accumulation A(s) at 257 points over the patch (completed
 // strokes, then with the stroke in progress), and residue_samples
 // evaluates every sample: the blade profile tent-filtered from its 1 µm
 // cell means, times A from the table, over the wipers. Every f32 holds a
 // number near 1 (residue.rs explains the split).
 
-// A dispatch's patches' uniforms (residue.rs's UNIFORM_BATCH of them).
-@group(0) @binding(0) var<uniform> rps: array<ResidueParams, 64>;
+// A dispatch's patches (residue.rs's UNIFORM_BATCH of them).
+@group(0) @binding(0) var<uniform> batch: ResidueBatch;
 @group(0) @binding(1) var<storage, read> blade_cells: array<f32>;
 // Per term: seed low and high words, the weight's bits, unused.
 @group(0) @binding(2) var<storage, read> chatter_terms: array<vec4<u32>>;
@@ -27,6 +27,15 @@ const TABLE_POINTS: u32 = 257u;
 const MAX_WIPERS: u32 = 4u;
 // Samples a workgroup of residue_samples evaluates.
 const SAMPLES_PER_GROUP: u32 = 256u;
+// ResidueWiper.flags' bits.
+const SWEPT: u32 = 1u;
+const HAS_CURRENT: u32 = 2u;
+const OUTWARD: u32 = 4u;
+
+// Wiper w's part of this invocation's patch.
+fn patch_wiper(w: u32) -> ResidueWiper {
+    return batch.wipers[pi * batch.patches[pi].wipers + w];
+}
 
 // 64-bit words as vec2<u32>(low, high): WGSL has no u64.
 fn mul_hi32(a: u32, b: u32) -> u32 {
@@ -83,10 +92,11 @@ fn residue_tables(@builtin(global_invocation_id) id: vec3<u32>) {
     pi = id.z;
     let k = id.x;
     let w = id.y;
-    if k >= TABLE_POINTS || w >= rps[pi].wipers {
+    if k >= TABLE_POINTS || w >= batch.patches[pi].wipers {
         return;
     }
-    let wp = rps[pi].wiper[w];
+    let wp = patch_wiper(w);
+    let blade = batch.blades[w];
     // Every point, those beyond the sweep's ends too: A's formula holds
     // there, so that a sample inside the sweep next to its end interpolates
     // between two values of A (a zero beyond the end put it off by up to
@@ -97,12 +107,12 @@ fn residue_tables(@builtin(global_invocation_id) id: vec3<u32>) {
     let whole = floor(local);
     let cell = wp.chatter_cell_lo + i32(whole);
     let f = local - whole;
-    for (var t = 0u; t < wp.chatter_count; t++) {
-        let term = chatter_terms[wp.chatter_offset + t];
+    for (var t = 0u; t < blade.chatter_count; t++) {
+        let term = chatter_terms[blade.chatter_offset + t];
         completed += bitcast<f32>(term.z) * chatter(term.xy, cell, f);
     }
     var with_current = completed;
-    if wp.has_current != 0u {
+    if (wp.flags & HAS_CURRENT) != 0u {
         let seed = vec2<u32>(wp.current_seed_lo, wp.current_seed_hi);
         with_current = wp.current_deposit * chatter(seed, cell, f) + (1.0 - wp.current_removal) * completed;
     }
@@ -111,21 +121,21 @@ fn residue_tables(@builtin(global_invocation_id) id: vec3<u32>) {
     accumulation[base + TABLE_POINTS + k] = with_current;
 }
 
-fn cell_mean(wp: ResidueWiper, q: i32) -> f32 {
-    if q < 0 || q >= i32(wp.blade_cells) {
+fn cell_mean(blade: ResidueBlade, q: i32) -> f32 {
+    if q < 0 || q >= i32(blade.blade_cells) {
         return 0.0;
     }
-    return blade_cells[wp.blade_offset + u32(q)];
+    return blade_cells[blade.blade_offset + u32(q)];
 }
 
 // The profile at cell coordinate cell + f (0 ≤ f < 1) through the tent of
 // half-width H: (Ĩ₂(x + H) − 2Ĩ₂(x) + Ĩ₂(x − H))/H², with I₁, I₂ summed
 // from this cell (J1 = J2 = 0 here) forwards and backwards, so that both
 // differences hold about H²/2 and no large number is cancelled.
-fn filtered_profile(wp: ResidueWiper, cell: i32, f: f32) -> f32 {
-    let h = rps[pi].half_width_cells;
+fn filtered_profile(blade: ResidueBlade, cell: i32, f: f32) -> f32 {
+    let h = batch.patches[pi].half_width_cells;
     let x = f32(cell) + f;
-    if !(x > -h && x < f32(wp.blade_cells) + h) {
+    if !(x > -h && x < f32(blade.blade_cells) + h) {
         return 0.0;
     }
     let up_pos = f + h;
@@ -139,7 +149,7 @@ fn filtered_profile(wp: ResidueWiper, cell: i32, f: f32) -> f32 {
         if q == up {
             j2_up = j2;
         }
-        let j1_next = j1 + cell_mean(wp, cell + q);
+        let j1_next = j1 + cell_mean(blade, cell + q);
         j2 += 0.5 * (j1 + j1_next);
         j1 = j1_next;
         if q == 0 {
@@ -158,12 +168,12 @@ fn filtered_profile(wp: ResidueWiper, cell: i32, f: f32) -> f32 {
         if q == dn + 1 {
             j2_dn_next = j2;
         }
-        let j1_prev = j1 - cell_mean(wp, cell + q - 1);
+        let j1_prev = j1 - cell_mean(blade, cell + q - 1);
         j2 -= 0.5 * (j1_prev + j1);
         j1 = j1_prev;
     }
     let at_minus = j2 + phi_dn * (j2_dn_next - j2);
-    return clamp(((at_plus - at_x) - (at_x - at_minus)) * rps[pi].inv_h2, 0.0, 1.0);
+    return clamp(((at_plus - at_x) - (at_x - at_minus)) * batch.patches[pi].inv_h2, 0.0, 1.0);
 }
 
 // A workgroup evaluates 256 consecutive samples of its patch, row-major,
@@ -172,8 +182,8 @@ fn filtered_profile(wp: ResidueWiper, cell: i32, f: f32) -> f32 {
 @compute @workgroup_size(256)
 fn residue_samples(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_index) local: u32) {
     pi = group.z;
-    let n_along = rps[pi].n_along;
-    let rows = rps[pi].rows;
+    let n_along = batch.patches[pi].n_along;
+    let rows = batch.patches[pi].rows;
     let index = group.x * SAMPLES_PER_GROUP + local;
     if index >= n_along * rows {
         return;
@@ -185,9 +195,9 @@ fn residue_samples(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invoc
     let ip = f32(i32(rows / 2u) - i32(row));
     var total = 0.0;
     var amp = 1.0;
-    for (var w = 0u; w < rps[pi].wipers; w++) {
-        let wp = rps[pi].wiper[w];
-        if wp.swept == 0u {
+    for (var w = 0u; w < batch.patches[pi].wipers; w++) {
+        let wp = patch_wiper(w);
+        if (wp.flags & SWEPT) == 0u {
             continue;
         }
         // The radius in cells: the centre's, the offset along its direction
@@ -203,13 +213,13 @@ fn residue_samples(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invoc
         var f = (lin - whole) + wp.center_cell_frac + lin_lo + bow;
         let carry = floor(f);
         f -= carry;
-        let delta = filtered_profile(wp, wp.center_cell + i32(whole) + i32(carry), f);
+        let delta = filtered_profile(batch.blades[w], wp.center_cell + i32(whole) + i32(carry), f);
         // The sweep fraction relative to the centre's.
         let s = atan(t) * wp.inv_sweep;
         let in_sweep = s >= wp.fraction_min && s <= wp.fraction_max;
         var passed = false;
-        if wp.has_current != 0u {
-            passed = select(s >= wp.reached, s <= wp.reached, wp.current_outward != 0u);
+        if (wp.flags & HAS_CURRENT) != 0u {
+            passed = select(s >= wp.reached, s <= wp.reached, (wp.flags & OUTWARD) != 0u);
         }
         let ta = clamp(wp.table_offset + s * wp.table_per_fraction, 0.0, f32(TABLE_POINTS - 1u));
         let k = min(u32(ta), TABLE_POINTS - 2u);
@@ -221,11 +231,11 @@ fn residue_samples(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invoc
         amp *= 1.0 - rho;
     }
     var out = vec2<f32>(amp, 0.0);
-    if rps[pi].film != 0u {
-        let phase = 6.283185307179586 * fract(rps[pi].film_turns * total);
+    if batch.patches[pi].film != 0u {
+        let phase = 6.283185307179586 * fract(batch.patches[pi].film_turns * total);
         out = amp * vec2<f32>(cos(phase), sin(phase));
     }
-    patch_out[rps[pi].out_offset + index] = out;
+    patch_out[batch.patches[pi].out_offset + index] = out;
 }
 
 @group(0) @binding(5) var<storage, read_write> masks: array<vec2<f32>>;

@@ -1,9 +1,13 @@
-//! The residue patch's uniforms (`ResidueParams`, one `ResidueWiper` a
-//! wiper) from the optics crate's `PatchLayout`: what `residue.wgsl` reads
-//! for a patch, each large number split so that f32 holds it (see
-//! `residue.rs`'s module docs).
+//! The residue pass's uniform (`residue.wgsl`'s `ResidueBatch`) from the
+//! optics crate's `PatchLayout`s: per batch, where each wiper's synced
+//! data lie (`ResidueBlade`); per patch, its grid (`ResidueParams`) and
+//! each wiper's part (`ResidueWiper`), each large number split so that
+//! f32 holds it (see `residue.rs`'s module docs).
 
-use super::params::{MaskParams, ResidueParams, ResidueWiper};
+use super::params::{
+    MaskParams, RESIDUE_HAS_CURRENT, RESIDUE_OUTWARD, RESIDUE_SWEPT, ResidueBlade, ResidueParams, ResidueWiper,
+};
+use std::mem::size_of;
 use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::wiper::blade::PROFILE_STEP_M;
 use windshield_optics::wiper::patch::Film;
@@ -12,6 +16,34 @@ use windshield_optics::wiper::patch_layout::{ChatterTerm, PatchLayout, PatchWipe
 /// Most wipers a patch has (the optics crate's limit, and the uniform's
 /// array of wipers).
 pub const MAX_WIPERS: usize = 4;
+
+/// Patches (or masks) one dispatch runs: their uniforms are one uniform
+/// block (`residue.wgsl`; [`BATCH_BYTES`], within the 64 KiB every device
+/// binds). A storage array of any length measured slower on lavapipe,
+/// which loaded every parameter per invocation: the 256² patch's samples
+/// pass took 27.7 ms against 14.8 ms, the pupil pass 3.9 against 1.4
+/// (`benches/gpu_psf.rs`, the same hour).
+pub const UNIFORM_BATCH: usize = 64;
+
+/// Byte offset of the patches' [`ResidueParams`] in the residue uniform
+/// (after each wiper's [`ResidueBlade`]).
+pub const BATCH_PATCHES_OFFSET: usize = MAX_WIPERS * size_of::<ResidueBlade>();
+
+/// Byte offset of the patches' [`ResidueWiper`]s in the residue uniform:
+/// patch `p`'s wiper `w` is entry `p·wipers + w`, so a batch of
+/// two-wiper patches sends two entries a patch, not [`MAX_WIPERS`].
+pub const BATCH_WIPERS_OFFSET: usize = BATCH_PATCHES_OFFSET + UNIFORM_BATCH * size_of::<ResidueParams>();
+
+/// Bytes of the residue uniform.
+pub const BATCH_BYTES: usize = BATCH_WIPERS_OFFSET + UNIFORM_BATCH * MAX_WIPERS * size_of::<ResidueWiper>();
+
+/// One patch's part of the residue uniform: its grid, and its wipers'
+/// parts (`wipers[..head.wipers]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct PatchUniform {
+    pub head: ResidueParams,
+    pub wipers: [ResidueWiper; MAX_WIPERS],
+}
 
 /// `x·2^q` rounded, over `2^q`, with `q` the largest for which `x·2^q·m`
 /// stays below 2²² for every index `|m| ≤ max_index`: then index × the
@@ -23,8 +55,8 @@ pub(crate) fn exact_part(x: f64, other: f64, max_index: f64) -> f64 {
     (x * scale).round() / scale
 }
 
-/// One wiper's uniform from its layout (see the module docs).
-fn residue_wiper(layout: &PatchLayout, w: &PatchWiper, blade_offset: u32, chatter: (u32, u32)) -> ResidueWiper {
+/// One wiper's part of a patch from its layout (see the module docs).
+fn residue_wiper(layout: &PatchLayout, w: &PatchWiper) -> ResidueWiper {
     if w.misses {
         return ResidueWiper::default();
     }
@@ -43,16 +75,13 @@ fn residue_wiper(layout: &PatchLayout, w: &PatchWiper, blade_offset: u32, chatte
     let s_c = w.center_fraction;
     let current = w.current;
     let current_seed = current.map_or(0, |c| c.seed);
+    let flags = RESIDUE_SWEPT
+        | if current.is_some() { RESIDUE_HAS_CURRENT } else { 0 }
+        | if current.is_some_and(|c| c.outward) { RESIDUE_OUTWARD } else { 0 };
     ResidueWiper {
-        swept: 1,
-        blade_offset,
-        blade_cells: w.blade_cells as u32,
-        chatter_offset: chatter.0,
-        chatter_count: chatter.1,
+        flags,
         center_cell: center_cell as i32,
         chatter_cell_lo: chatter_lo.floor() as i32,
-        has_current: current.is_some() as u32,
-        current_outward: current.is_some_and(|c| c.outward) as u32,
         current_seed_lo: current_seed as u32,
         current_seed_hi: (current_seed >> 32) as u32,
         center_cell_frac: (center_cells - center_cell) as f32,
@@ -77,14 +106,38 @@ fn residue_wiper(layout: &PatchLayout, w: &PatchWiper, blade_offset: u32, chatte
     }
 }
 
-/// The patch's uniform, with the film checked as the CPU checks it.
+/// Where each wiper's synced data lie: its blade's cells from
+/// `blade_offsets[w]` (`blade_cells[w]` of them) and its chatter `terms[w]`,
+/// one wiper's after another's.
+pub(super) fn residue_blades(
+    blade_offsets: &[u32],
+    blade_cells: &[u32],
+    terms: &[Vec<ChatterTerm>],
+) -> [ResidueBlade; MAX_WIPERS] {
+    let mut blades = [ResidueBlade::default(); MAX_WIPERS];
+    let mut chatter_offset = 0u32;
+    for (w, blade) in blades.iter_mut().enumerate().take(blade_offsets.len().min(terms.len())) {
+        let count = terms[w].len() as u32;
+        *blade = ResidueBlade {
+            blade_offset: blade_offsets[w],
+            blade_cells: blade_cells.get(w).copied().unwrap_or(0),
+            chatter_offset,
+            chatter_count: count,
+        };
+        chatter_offset += count;
+    }
+    blades
+}
+
+/// The patch's part of the uniform, with the film checked as the CPU
+/// checks it, against `blades` (the synced state's: every wiper the layout
+/// sweeps must have the blade the state holds).
 pub(super) fn residue_params(
     layout: &PatchLayout,
     film: Option<Film>,
     wavelength_m: f64,
-    blade_offsets: &[u32],
-    terms: &[Vec<ChatterTerm>],
-) -> Result<ResidueParams, String> {
+    blades: &[ResidueBlade; MAX_WIPERS],
+) -> Result<PatchUniform, String> {
     if !(wavelength_m.is_finite() && wavelength_m > 0.0) {
         return Err(format!("wavelength_m = {wavelength_m} is invalid: must be finite and greater than 0"));
     }
@@ -96,9 +149,12 @@ pub(super) fn residue_params(
             return Err(format!("film_index = {} is invalid: must be between 1 and 2", f.index));
         }
     }
+    if layout.wipers.len() > MAX_WIPERS {
+        return Err(format!("layout has {} wipers: at most {MAX_WIPERS}", layout.wipers.len()));
+    }
     let g = &layout.grid;
     let h = layout.filter_half_width_m / PROFILE_STEP_M;
-    let mut params = ResidueParams {
+    let head = ResidueParams {
         n_along: g.n_along as u32,
         rows: g.rows as u32,
         wipers: layout.wipers.len() as u32,
@@ -106,15 +162,19 @@ pub(super) fn residue_params(
         half_width_cells: h as f32,
         inv_h2: (1.0 / (h * h)) as f32,
         film_turns: film.map_or(0.0, |f| (f.index - 1.0) * f.thickness_m / wavelength_m) as f32,
-        ..ResidueParams::default()
+        out_offset: 0,
     };
-    let mut chatter_offset = 0u32;
+    let mut wipers = [ResidueWiper::default(); MAX_WIPERS];
     for (i, w) in layout.wipers.iter().enumerate() {
-        let count = terms[i].len() as u32;
-        params.wiper[i] = residue_wiper(layout, w, blade_offsets[i], (chatter_offset, count));
-        chatter_offset += count;
+        if !w.misses && w.blade_cells != blades[i].blade_cells as usize {
+            return Err(format!(
+                "wiper {i}'s layout has a blade of {} cells, the synced state {}: the layout is of another system",
+                w.blade_cells, blades[i].blade_cells
+            ));
+        }
+        wipers[i] = residue_wiper(layout, w);
     }
-    Ok(params)
+    Ok(PatchUniform { head, wipers })
 }
 
 /// The pupil pass's uniform for an `n`×`n` patch read from sample

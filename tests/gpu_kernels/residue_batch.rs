@@ -121,6 +121,66 @@ fn a_batch_of_patches_and_masks_has_the_bits_of_each_made_alone() {
     }
 }
 
+/// A batch of one state sends per dispatch where each wiper's data lie,
+/// and per patch its grid and only the wipers it has (two here, not the
+/// uniform's four): 70 patches fill one block of 64 and start a second,
+/// and a patch on each side of the boundary, mid-stroke, has the bits it
+/// has when made alone.
+#[test]
+fn a_batch_uploads_each_patchs_own_wipers_only() {
+    use bevy_windshield_diffraction::gpu::params::{ResidueBlade, ResidueParams, ResidueWiper};
+    use bevy_windshield_diffraction::gpu::residue::{MAX_WIPERS, UNIFORM_BATCH};
+    use std::mem::size_of;
+    let Some((kernels, queue)) = device() else { return };
+    let mut wiping = WiperSystem::night_after_rain(7);
+    wiping.set_mode(WiperMode::Low).expect("valid");
+    wiping.advance(0.9);
+    let wipers = wiping.wipers().len();
+    assert_eq!(wipers, 2, "the product's two wipers");
+    let center = wiping.default_patch_center_m();
+    let count = UNIFORM_BATCH + 6;
+    let layouts: Vec<PatchLayout> = (0..count)
+        .map(|i| {
+            let c = [center[0] - 0.15 + 0.004 * i as f64, center[1] + 0.001 * (i % 7) as f64];
+            wiping.micro_patch_layout(c, PUPIL_M, 32).expect("fast")
+        })
+        .collect();
+    let target = storage(&kernels, count * 32 * 32);
+    let jobs: Vec<PatchJob> = layouts
+        .iter()
+        .enumerate()
+        .map(|(i, layout)| PatchJob {
+            wipers: &wiping,
+            layout,
+            film: None,
+            wavelength_m: 550e-9,
+            out_offset: i * 32 * 32,
+        })
+        .collect();
+    let mut residue = GpuResidue::new(&kernels);
+    residue.sync(&queue, &wiping).expect("syncs");
+    let mut stage = ParamStage::new(&kernels);
+    let mut encoder = kernels.device().create_command_encoder(&Default::default());
+    let work = residue.encode_patches(&queue, &mut stage, &mut encoder, &jobs, Some(&target)).expect("records");
+    let blocks = count.div_ceil(UNIFORM_BATCH);
+    let per_patch = size_of::<ResidueParams>() + wipers * size_of::<ResidueWiper>();
+    assert_eq!(per_patch, 224, "32 bytes of grid and 96 a wiper");
+    let want = blocks * MAX_WIPERS * size_of::<ResidueBlade>() + count * per_patch;
+    assert_eq!((work.dispatches, work.upload_bytes), (2 * blocks as u32, want as u64), "{work:?}");
+    stage.submit(&queue, [encoder.finish()]);
+    let batch = read_buffer(&kernels, &queue, &target, (count * 32 * 32 * 8) as u64);
+    let mut alone = GpuResidue::new(&kernels);
+    let mut residue_seen = false;
+    for i in [0, UNIFORM_BATCH - 1, UNIFORM_BATCH, count - 1] {
+        let own = alone.patch_blocking(&queue, &wiping, &layouts[i], None, 550e-9).expect("runs");
+        let got = &batch[i * 32 * 32..(i + 1) * 32 * 32];
+        let differ = own.iter().zip(got).filter(|(a, b)| a != b).count();
+        assert_eq!(differ, 0, "patch {i}: {differ} samples differ from the patch made alone");
+        residue_seen |= own.iter().any(|s| s[0] < 0.999);
+    }
+    assert!(residue_seen, "the patches compared hold residue, not only clear glass");
+}
+
 #[test]
 fn batches_that_overrun_their_buffers_are_refused_by_name() {
     let Some((kernels, queue)) = device() else { return };

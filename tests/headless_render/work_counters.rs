@@ -13,8 +13,10 @@ use bevy_windshield_diffraction::prelude::*;
 use windshield_optics::wiper::texture::ResidueTexture;
 
 /// Counters summed over the frames until four PSFs are drawn and the
-/// render world has caught up, then over ten frames of the same scene.
-fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usize, usize) {
+/// render world has caught up, then over ten frames of the same scene;
+/// whether the GPU timed its passes; the wiper state's bytes, the mask's
+/// tables' bytes and the wipers.
+fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usize, usize, usize) {
     let mut r = super::support::four_lights(compute);
     let timed = super::support::timestamps(&r);
     let add = |sum: &mut WindshieldStats, s: &WindshieldStats| {
@@ -71,7 +73,7 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
     // (f32) and every wiper's chatter terms (16 bytes each).
     let world = r.world_mut();
     let lights: Vec<Entity> = world.query_filtered::<Entity, With<PointLight>>().iter(world).collect();
-    let (wiper_state, mask_tables) = {
+    let (wiper_state, mask_tables, wiper_count) = {
         let (residue, shield) = world.query::<(&WindshieldResidue, &Windshield)>().single(world).unwrap();
         let wipers = residue.wipers();
         let state = (0..wipers.wipers().len())
@@ -81,7 +83,8 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
         // filtered profile (f32) and each wiper's chatter cells (2 × f32).
         let (w, h) = (shield.mask_size.x as usize, shield.mask_size.y as usize);
         let layout = ResidueTexture::try_unevaluated(wipers, w, h).unwrap().layout(wipers);
-        (state, layout.wipers.iter().map(|w| w.profile.values().len() * 4 + w.coef.len() * 8).sum())
+        let tables = layout.wipers.iter().map(|w| w.profile.values().len() * 4 + w.coef.len() * 8).sum();
+        (state, tables, wipers.wipers().len())
     };
     for l in lights {
         world.despawn(l);
@@ -91,7 +94,7 @@ fn counters(compute: PsfCompute) -> (WindshieldStats, WindshieldStats, bool, usi
     }
     let pass = r.glare_pass_stats().expect("the glare pass ran");
     assert_eq!((pass.instances, pass.draws, pass.passes, pass.atlas_slots), (0, 0, 0, 0), "no source: {pass:?}");
-    (warm, still, timed, wiper_state, mask_tables)
+    (warm, still, timed, wiper_state, mask_tables, wiper_count)
 }
 
 #[test]
@@ -99,8 +102,8 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     if !super::support::adapter_or_skip() {
         return;
     }
-    let (gpu, gpu_still, timed, state, mask_tables) = counters(PsfCompute::Gpu);
-    let (cpu, cpu_still, _, _, _) = counters(PsfCompute::Cpu);
+    let (gpu, gpu_still, timed, state, mask_tables, wipers) = counters(PsfCompute::Gpu);
+    let (cpu, cpu_still, _, _, _, _) = counters(PsfCompute::Cpu);
     eprintln!("GPU path, until drawn: {gpu:?}");
     eprintln!("CPU path, until drawn: {cpu:?}");
     assert_eq!((gpu.psfs_on_gpu, gpu.psf_gpu_batches), (4, 1), "one batch of four");
@@ -115,7 +118,9 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     // And the windshield's mask, evaluated whole on the GPU once (where the
     // PSFs are made there, so is the mask: `MaskCompute::Auto`).
     assert_eq!(gpu.gpu_dispatches, 3 + 4 + (2 + 1 + 1) + 1);
-    // The wiper state once, each mask's parameters (608 + 48 bytes), the
+    // The wiper state once, the residue batch's blades (16 bytes a wiper
+    // slot), each mask's parameters (its grid's 32 bytes, 96 a wiper, 48 for
+    // its pupil), the
     // chirp table, the uniform, 256 bytes a bake pass's parameters (the
     // peak pass shares level 0's) and 32 bytes a baked PSF's record: no
     // mask, no texture.
@@ -124,7 +129,13 @@ fn gpu_work_is_counted_and_a_static_scene_does_none() {
     // the view's 80: how many such writes fall in the frames counted
     // depends on when the render world (its own thread) runs, so the
     // difference may hold whole writes more or fewer, and nothing else.
-    let params = 4 * (608 + 48);
+    let params = {
+        use bevy_windshield_diffraction::gpu::params::{MaskParams, ResidueBlade, ResidueParams, ResidueWiper};
+        use bevy_windshield_diffraction::gpu::residue::MAX_WIPERS;
+        use std::mem::size_of;
+        MAX_WIPERS * size_of::<ResidueBlade>()
+            + 4 * (size_of::<ResidueParams>() + wipers * size_of::<ResidueWiper>() + size_of::<MaskParams>())
+    };
     let bake = (1 + 1 + 1) * 256 + 4 * 32;
     // The mask pass's uniform, its one rectangle (16 bytes) and its tables.
     let mask =

@@ -25,8 +25,7 @@ pub struct GpuPsfSupport {
 const LARGEST_BINDING_BYTES: u64 = (MAX_N * MAX_N * 16) as u64;
 
 /// Bytes of the residue pass's uniform array (its patches' parameters).
-const RESIDUE_UNIFORM_BYTES: u64 =
-    (crate::gpu::residue::UNIFORM_BATCH * std::mem::size_of::<crate::gpu::params::ResidueParams>()) as u64;
+const RESIDUE_UNIFORM_BYTES: u64 = crate::gpu::residue::BATCH_BYTES as u64;
 
 /// The limits the GPU PSFs need (src/gpu/fft.wgsl, src/gpu/psf.rs): two
 /// N-point complex f32 rows in workgroup memory at N = [`MAX_WORKGROUP_N`],
@@ -36,7 +35,7 @@ const RESIDUE_UNIFORM_BYTES: u64 =
 /// below 32 MiB there: one field a batch at 2048²); and the most storage
 /// buffers one pass binds, the multi-scale foreshortening's six (its
 /// batch's uniforms, statistics, the glass grid, the view, X Y Z, R G B);
-/// and the residue pass's uniform array of a dispatch's patches (38 912
+/// and the residue pass's uniform block of a dispatch's patches (26 688
 /// bytes).
 pub fn check_limits(limits: &wgpu::Limits, compute_shaders: bool) -> Result<(), String> {
     if !compute_shaders {
@@ -333,7 +332,7 @@ mod tests {
         assert!(e.contains("max_storage_buffers_per_shader_stage is 5, the GPU PSFs need 6"), "{e}");
         let uniform16k = wgpu::Limits { max_uniform_buffer_binding_size: 16 << 10, ..good.clone() };
         let e = check_limits(&uniform16k, true).unwrap_err();
-        assert!(e.contains("max_uniform_buffer_binding_size is 16384, the GPU PSFs need 38912"), "{e}");
+        assert!(e.contains("max_uniform_buffer_binding_size is 16384, the GPU PSFs need 26688"), "{e}");
         let webgl = wgpu::Limits::downlevel_webgl2_defaults();
         assert!(check_limits(&webgl, true).is_err(), "WebGL2 limits cannot run the FFT");
     }
