@@ -101,16 +101,6 @@ impl EdgeCopies {
         Some(self.count - 1)
     }
 
-    /// Copies recorded so far (a batch with any reads back once).
-    pub fn len(&self) -> usize {
-        self.count
-    }
-
-    /// Whether none was recorded.
-    pub fn is_empty(&self) -> bool {
-        self.count == 0
-    }
-
     /// Maps the copies when the GPU has run them, never waiting (call once
     /// the encoder they were recorded into has been submitted): one
     /// [`PendingEdge`] per copy, in the order recorded.
