@@ -3,7 +3,8 @@
 # a slow spell of a shared machine falls on both sides of each ratio:
 #   - windshield-optics' Fresnel PSF (mask -> intensity, f32) against FFTW's
 #     complex 2-D FFT of the same size (fftwf, FFTW_MEASURE), one and two
-#     threads;
+#     threads, the built-in mask held as the amplitude mask it is; and on
+#     one thread held as a complex field, as a mask with a phase film is;
 #   - the PSF on two threads against one, and FFTW's own two against one;
 #   - the 512² micro patch (stored in f32, as the f32 PSF reads it, and in
 #     f64) against the 512² Fresnel and far-field PSFs, one thread.
@@ -25,6 +26,8 @@ for round in $(seq "${ROUNDS:-3}"); do
       "$fftw" "$n" "$t" "$repeat" | sed "s/^{/{\"round\":$round,\"what\":\"fftw\",/" | tee -a "$log"
       "$bin" bench --what psf --n "$n" --threads "$t" --repeat "$repeat" | sed "s/^{/{\"round\":$round,/" | tee -a "$log"
     done
+    # The same mask held as a complex field, as a phase film needs.
+    "$bin" bench --what psf --mask complex --n "$n" --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,\"complex\":1,/" | tee -a "$log"
   done
   "$bin" bench --what patch --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,/" | tee -a "$log"
   "$bin" bench --what patch --precision f64 --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,\"f64\":1,/" | tee -a "$log"
@@ -33,15 +36,18 @@ done
 python3 - "$log" <<'EOF'
 import json, statistics, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
-def med(what, n, t, r, far=False, f64=False):
+def med(what, n, t, r, far=False, f64=False, complex=False):
     return next(x["median_seconds"] for x in rows if x["what"] == what and x["n"] == n and x["threads"] == t
-                and x["round"] == r and bool(x.get("far")) == far and bool(x.get("f64")) == f64)
+                and x["round"] == r and bool(x.get("far")) == far and bool(x.get("f64")) == f64
+                and bool(x.get("complex")) == complex)
 rounds = sorted({x["round"] for x in rows})
 sizes = sorted({x["n"] for x in rows if x["what"] == "fftw"})
 for n in sizes:
     for t in (1, 2):
         r = [med("psf", n, t, k) / med("fftw", n, t, k) for k in rounds]
         print(json.dumps({"ratio": "psf/fftw", "n": n, "threads": t, "median": statistics.median(r), "rounds": r}))
+    r = [med("psf", n, 1, k, complex=True) / med("fftw", n, 1, k) for k in rounds]
+    print(json.dumps({"ratio": "psf (complex mask)/fftw", "n": n, "threads": 1, "median": statistics.median(r), "rounds": r}))
     r = [med("psf", n, 1, k) / med("psf", n, 2, k) for k in rounds]
     print(json.dumps({"ratio": "psf 1 thread / 2 threads", "n": n, "median": statistics.median(r), "rounds": r}))
     # FFTW's own: what this machine gives a well-tuned transform for a second thread.

@@ -83,6 +83,55 @@ fn chirped_row_body<T: Real>(src: &[Complex<T>], chirp: &[Complex<T>], cy: Compl
     finite
 }
 
+/// [`chirped_row`] of a real row (an amplitude mask's): `dst[k] =
+/// (chirp[(k + c) mod N]·cy)·src[(k + c) mod N]`, the same bits as the
+/// complex row with zero imaginary parts up to the sign of zeros (a zero
+/// imaginary part adds `±0`), reading half the bytes. The row is finite by
+/// construction ([`crate::AmplitudeMask`] checks its samples), so nothing
+/// is checked here.
+pub fn chirped_real_row<T: Real>(src: &[T], chirp: &[Complex<T>], cy: Complex<T>, dst: &mut [Complex<T>]) {
+    assert!(src.len() == dst.len() && chirp.len() == dst.len(), "row of {}, chirp of {}", src.len(), chirp.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512 F, checked just above.
+            return unsafe { chirped_real_row_avx512(src, chirp, cy, dst) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { chirped_real_row_avx2(src, chirp, cy, dst) };
+        }
+    }
+    chirped_real_row_body(src, chirp, cy, dst)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn chirped_real_row_avx512<T: Real>(src: &[T], chirp: &[Complex<T>], cy: Complex<T>, dst: &mut [Complex<T>]) {
+    chirped_real_row_body(src, chirp, cy, dst)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn chirped_real_row_avx2<T: Real>(src: &[T], chirp: &[Complex<T>], cy: Complex<T>, dst: &mut [Complex<T>]) {
+    chirped_real_row_body(src, chirp, cy, dst)
+}
+
+#[inline(always)]
+fn chirped_real_row_body<T: Real>(src: &[T], chirp: &[Complex<T>], cy: Complex<T>, dst: &mut [Complex<T>]) {
+    let n = dst.len();
+    let c = n / 2;
+    let (head, tail) = dst.split_at_mut(n - c);
+    for (v, (s, ch)) in head.iter_mut().zip(src[c..].iter().zip(&chirp[c..])) {
+        let w = *ch * cy;
+        *v = Complex::new(*s * w.re, *s * w.im);
+    }
+    for (v, (s, ch)) in tail.iter_mut().zip(src[..c].iter().zip(&chirp[..c])) {
+        let w = *ch * cy;
+        *v = Complex::new(*s * w.re, *s * w.im);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -53,6 +53,7 @@
 //! The random generator is SplitMix64 in [`rng`], so that golden hashes
 //! depend on this crate alone.
 
+pub mod amplitude_mask;
 #[cfg(feature = "batch")]
 pub mod batch;
 pub mod chirp;
@@ -79,6 +80,7 @@ pub mod straylight;
 pub mod threads;
 pub mod wiper;
 
+pub use amplitude_mask::AmplitudeMask;
 pub use error::OpticsError;
 pub use glam;
 pub use grid::{Field, Grid};

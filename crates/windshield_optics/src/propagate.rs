@@ -12,7 +12,8 @@
 //! far field, Huygens) or `Δx1` (angular spectrum), centred at index ⌊N/2⌋.
 //! Energy `Σ I·Δx2²` equals `Σ |u1|²·Δx1²` (Parseval) up to rounding.
 
-use crate::chirp::{axis_chirp, chirped_row};
+use crate::amplitude_mask::AmplitudeMask;
+use crate::chirp::{axis_chirp, chirped_real_row, chirped_row};
 use crate::column_fft::{LANES, Lanes, prefetch_ahead};
 use crate::error::{OpticsError, positive};
 use crate::fft2::{Fft2, ifftshift_index};
@@ -223,6 +224,37 @@ impl<T: Real> Propagator<T> {
         Ok(method)
     }
 
+    /// Computes the PSF of a real amplitude mask into `out`, as
+    /// [`Propagator::psf_into`] of the same mask as a [`Field`] gives it
+    /// (the same bits), and returns the method used. The Fresnel and
+    /// far-field transforms (and `Auto` where it resolves to Fresnel) read
+    /// the mask's real samples only, half the bytes of the complex field's;
+    /// the angular spectrum and Huygens transform a complex copy. On error
+    /// `out` is left untouched.
+    pub fn amplitude_psf_into(
+        &mut self,
+        mask: &AmplitudeMask<T>,
+        prop: Propagation,
+        method: Method,
+        out: &mut Psf<T>,
+    ) -> Result<Method, OpticsError> {
+        let n = self.n();
+        if mask.grid().n() != n {
+            return Err(OpticsError::SizeMismatch { name: "mask", expected: n * n, got: mask.grid().len() });
+        }
+        let limit_m = || {
+            let dx = mask.grid().pitch_m();
+            2.0 * mask.support_half_width() as f64 * dx * dx / prop.wavelength_m
+        };
+        let method = match method {
+            Method::Fresnel | Method::Fraunhofer => method,
+            Method::Auto if prop.distance_m >= limit_m() => Method::Fresnel,
+            _ => return self.psf_into(&mask.to_field(), prop, method, out),
+        };
+        let rows = self.chirped_real_rows(mask, prop, method == Method::Fresnel);
+        self.finish_single_fft(mask.grid(), rows, prop, method, out)
+    }
+
     /// The Fresnel and far-field PSFs, which read the mask once: its checks
     /// (finite samples, the support behind the Fresnel limit) are made while
     /// the row pass loads each row, and the output is written only once they
@@ -240,7 +272,20 @@ impl<T: Real> Propagator<T> {
             // The full scan names the first bad sample.
             mask.check_finite()?;
         }
-        let input = mask.grid();
+        self.finish_single_fft(mask.grid(), rows, prop, method, out)
+    }
+
+    /// The column pass of a single-FFT PSF whose row pass found `rows`:
+    /// the Fresnel sampling limit checked on the support it measured, then
+    /// |·|² written into `out` (untouched on error).
+    fn finish_single_fft(
+        &mut self,
+        input: Grid,
+        rows: RowChecks,
+        prop: Propagation,
+        method: Method,
+        out: &mut Psf<T>,
+    ) -> Result<Method, OpticsError> {
         if method == Method::Fresnel {
             let dx = input.pitch_m();
             let limit_m = 2.0 * rows.support_half_width as f64 * dx * dx / prop.wavelength_m;
@@ -256,13 +301,53 @@ impl<T: Real> Propagator<T> {
     /// Chirp (optional) × mask → the row FFTs in `work`, checking each row
     /// as it is loaded (see [`RowChecks`]).
     fn chirped_rows(&mut self, mask: &Field<T>, prop: Propagation, with_chirp: bool) -> RowChecks {
-        let grid = mask.grid();
+        let n = mask.grid().n();
+        let data = mask.data();
+        let zero = Complex::new(T::zero(), T::zero());
+        self.chirped_rows_by(mask.grid(), prop, with_chirp, |m, ys, chirp, row| {
+            prefetch_mask_row(data, m, n);
+            let src = &data[ys * n..(ys + 1) * n];
+            // As Field::support_half_width: scanning in from both ends stops
+            // at the first non-zero sample, in a row that is in cache.
+            let Some(first) = src.iter().position(|z| *z != zero) else {
+                return LoadedRow { ends: None, finite: crate::grid::all_finite(src) };
+            };
+            let last = src.iter().rposition(|z| *z != zero).unwrap_or(first);
+            // The ifftshift of the row is a rotation by ⌊N/2⌋.
+            let finite = chirped_row(src, chirp, chirp[ys], row);
+            LoadedRow { ends: Some((first, last)), finite }
+        })
+    }
+
+    /// [`Propagator::chirped_rows`] of a real mask: half the bytes read, no
+    /// finite check (an [`AmplitudeMask`] is checked when made).
+    fn chirped_real_rows(&mut self, mask: &AmplitudeMask<T>, prop: Propagation, with_chirp: bool) -> RowChecks {
+        let n = mask.grid().n();
+        let data = mask.data();
+        self.chirped_rows_by(mask.grid(), prop, with_chirp, |m, ys, chirp, row| {
+            prefetch_mask_row(data, m, n);
+            let src = &data[ys * n..(ys + 1) * n];
+            let Some(first) = src.iter().position(|a| *a != T::zero()) else {
+                return LoadedRow { ends: None, finite: true };
+            };
+            let last = src.iter().rposition(|a| *a != T::zero()).unwrap_or(first);
+            chirped_real_row(src, chirp, chirp[ys], row);
+            LoadedRow { ends: Some((first, last)), finite: true }
+        })
+    }
+
+    /// The row pass around `load(m, ys, chirp, row)`, which fills FFT row
+    /// `m` from centred mask row `ys` times the chirp and says what it
+    /// found; a row it found empty is zeroed here and not transformed.
+    fn chirped_rows_by<L>(&mut self, grid: Grid, prop: Propagation, with_chirp: bool, load: L) -> RowChecks
+    where
+        L: Fn(usize, usize, &[Complex<T>], &mut [Complex<T>]) -> LoadedRow + Sync,
+    {
         let n = grid.n();
         let alpha = if with_chirp { grid.pitch_m().powi(2) / (prop.wavelength_m * prop.distance_m) } else { 0.0 };
         axis_chirp::<T>(n, alpha, &mut self.chirp);
         crate::memory::resize_scratch(&mut self.work, grid.len(), Complex::new(T::zero(), T::zero()));
         let chirp = &self.chirp;
-        let data = mask.data();
         let zero = Complex::new(T::zero(), T::zero());
         let c = n / 2;
         let non_finite = AtomicBool::new(false);
@@ -270,31 +355,16 @@ impl<T: Real> Propagator<T> {
         self.fft.rows_forward(&mut self.work, |m, row| {
             // Natural row m of the FFT holds centred mask row ys (ifftshift).
             let ys = ifftshift_index(m, n);
-            // The mask is the caller's buffer, on ordinary 4 KiB pages where
-            // the hardware prefetchers stop at every page; at 1024² it is
-            // read from memory, not cache, once the PSF's other buffers have
-            // passed through. Asking for the row MASK_PREFETCH_ROWS ahead
-            // took 0.86–0.94 of the 1024² PSF's time (docs/SPEED.md).
-            if m + MASK_PREFETCH_ROWS < n {
-                prefetch_ahead(data, ifftshift_index(m + MASK_PREFETCH_ROWS, n) * n, n);
+            let loaded = load(m, ys, chirp, row);
+            if !loaded.finite {
+                non_finite.store(true, Ordering::Relaxed);
             }
-            let src = &data[ys * n..(ys + 1) * n];
-            // As Field::support_half_width: scanning in from both ends stops
-            // at the first non-zero sample, in a row that is in cache.
-            let Some(first) = src.iter().position(|z| *z != zero) else {
-                if !crate::grid::all_finite(src) {
-                    non_finite.store(true, Ordering::Relaxed);
-                }
+            let Some((first, last)) = loaded.ends else {
                 row.fill(zero);
                 return false;
             };
-            let last = src.iter().rposition(|z| *z != zero).unwrap_or(first);
             let reach = first.abs_diff(c).max(last.abs_diff(c)).max(ys.abs_diff(c));
             support.fetch_max(reach, Ordering::Relaxed);
-            // The ifftshift of the row is a rotation by ⌊N/2⌋.
-            if !chirped_row(src, chirp, chirp[ys], row) {
-                non_finite.store(true, Ordering::Relaxed);
-            }
             true
         });
         RowChecks { finite: !non_finite.into_inner(), support_half_width: support.into_inner() }
@@ -375,6 +445,27 @@ struct RowChecks {
     finite: bool,
     /// [`Field::support_half_width`] of the mask.
     support_half_width: usize,
+}
+
+/// What loading one mask row found.
+struct LoadedRow {
+    /// The row's first and last non-zero samples; `None` for an empty row.
+    ends: Option<(usize, usize)>,
+    /// Every sample of the row is finite.
+    finite: bool,
+}
+
+/// Asks for the mask row that the row pass loads [`MASK_PREFETCH_ROWS`]
+/// after FFT row `m`. The mask is the caller's buffer, on ordinary 4 KiB
+/// pages where the hardware prefetchers stop at every page; at 1024² it is
+/// read from memory, not cache, once the PSF's other buffers have passed
+/// through. Asking for the row ahead took 0.86–0.94 of the 1024² PSF's time
+/// (docs/SPEED.md).
+#[inline(always)]
+fn prefetch_mask_row<S>(data: &[S], m: usize, n: usize) {
+    if m + MASK_PREFETCH_ROWS < n {
+        prefetch_ahead(data, ifftshift_index(m + MASK_PREFETCH_ROWS, n) * n, n);
+    }
 }
 
 /// The output buffer shared by the column blocks, which write disjoint

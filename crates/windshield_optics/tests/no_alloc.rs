@@ -10,7 +10,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use windshield_optics::{Field, Grid, Method, Propagation, Propagator, Psf, masks};
+use windshield_optics::{AmplitudeMask, Field, Grid, Method, Propagation, Propagator, Psf, masks};
 
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
@@ -41,6 +41,7 @@ fn psf_into_does_not_allocate_in_steady_state() {
     let n = 256;
     let (amp, pitch) = masks::default_patch(n);
     let mask = Field::<f64>::try_from_amplitude(Grid::try_new(n, pitch).unwrap(), &amp).unwrap().cast::<f32>();
+    let real = AmplitudeMask::from_real_field(&mask).expect("an amplitude mask");
     let prop = Propagation::try_new(550e-9, 0.7).unwrap();
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -60,6 +61,14 @@ fn psf_into_does_not_allocate_in_steady_state() {
                 }
                 let made = ALLOCATIONS.load(Ordering::Relaxed) - before;
                 assert_eq!(made, 0, "{threads} thread(s), {method:?}: {made} allocations in 5 PSFs");
+                // The real mask's row pass, in the same buffers.
+                p.amplitude_psf_into(&real, prop, method, &mut out).unwrap();
+                let before = ALLOCATIONS.load(Ordering::Relaxed);
+                for _ in 0..5 {
+                    p.amplitude_psf_into(&real, prop, method, &mut out).unwrap();
+                }
+                let made = ALLOCATIONS.load(Ordering::Relaxed) - before;
+                assert_eq!(made, 0, "{threads} thread(s), {method:?}, amplitude mask: {made} allocations in 5 PSFs");
             }
         });
         // A dropped pool's workers exit later, on their own time, and a

@@ -249,20 +249,30 @@ pub fn spectral_psf<T: Real>(
     let mut values = vec![0.0f64; n * n];
     let mut propagator = Propagator::<T>::new(n)?;
     let mut psf = Psf::empty(n);
+    // A mask with no phase is read as real samples, half the bytes a PSF.
+    let amplitude = crate::AmplitudeMask::from_real_field(mask);
+    let mut psf_at = |l: f64, psf: &mut Psf<T>| -> Result<(), OpticsError> {
+        let prop = Propagation::try_new(l, distance_m)?;
+        match &amplitude {
+            Some(real) => propagator.amplitude_psf_into(real, prop, method, psf)?,
+            None => propagator.psf_into(mask, prop, method, psf)?,
+        };
+        Ok(())
+    };
     match strategy {
         SpectralMethod::PerWavelength => {
             for &(l, w) in &weights {
                 if w == [0.0; 3] {
                     continue;
                 }
-                propagator.psf_into(mask, Propagation::try_new(l, distance_m)?, method, &mut psf)?;
+                psf_at(l, &mut psf)?;
                 resample(&psf, target, 1.0, 1.0, &mut values);
                 accumulate(&mut acc, &values, w);
             }
         }
         SpectralMethod::Rescale => {
             let lc = 0.5 * (band.start_m + band.end_m);
-            propagator.psf_into(mask, Propagation::try_new(lc, distance_m)?, method, &mut psf)?;
+            psf_at(lc, &mut psf)?;
             for &(l, w) in &weights {
                 if w == [0.0; 3] {
                     continue;

@@ -3,7 +3,9 @@
 //! ratio is the median over rounds of that round's quotient.
 //!
 //! - Fresnel PSF (f32, mask → intensity, 1024²) / FFTW's complex 2-D FFT of
-//!   the same size in place (fftwf, FFTW_MEASURE), one thread each;
+//!   the same size in place (fftwf, FFTW_MEASURE), one thread each, the
+//!   built-in mask held as the amplitude mask it is, and held as a complex
+//!   field (what a mask with a phase film costs);
 //! - the PSF on one thread / the PSF on two, and FFTW's own one thread /
 //!   two (its threads library), what this machine gives a well-tuned
 //!   transform for a second thread;
@@ -22,7 +24,7 @@ use std::time::Instant;
 use windshield_optics::threads::pinned_pool;
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch::PatchSampling;
-use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
+use windshield_optics::{AmplitudeMask, Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
 
 #[repr(C)]
 struct FftwPlan {
@@ -48,7 +50,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// A contender: a name and one call of its work.
 type Run<'a> = (&'static str, Box<dyn FnMut() + 'a>);
 
-fn psf_run(n: usize, method: Method, pool: &rayon::ThreadPool) -> Box<dyn FnMut() + '_> {
+/// The PSF of the built-in mask, held as an amplitude mask (`real`: what a
+/// mask with no phase is) or as a complex field (what a phase film needs).
+fn psf_run(n: usize, method: Method, real: bool, pool: &rayon::ThreadPool) -> Box<dyn FnMut() + '_> {
     let (amp, pitch) = masks::default_patch(n);
     let amp: Vec<f32> = amp.iter().map(|&a| a as f32).collect();
     let mask = Field::try_from_amplitude(Grid::try_new(n, pitch).expect("grid"), &amp).expect("mask");
@@ -56,8 +60,15 @@ fn psf_run(n: usize, method: Method, pool: &rayon::ThreadPool) -> Box<dyn FnMut(
     let prop = Propagation::try_new(HELIUM_D_M, 0.7f64.max(fresnel_limit_m(&mask, HELIUM_D_M))).expect("propagation");
     let mut propagator = Propagator::<f32>::new(n).expect("propagator");
     let mut out = Psf::empty(n);
+    let amplitude = AmplitudeMask::from_real_field(&mask).expect("no phase");
     Box::new(move || {
-        pool.install(|| propagator.psf_into(&mask, prop, method, &mut out).expect("psf"));
+        pool.install(|| {
+            if real {
+                propagator.amplitude_psf_into(&amplitude, prop, method, &mut out).expect("psf");
+            } else {
+                propagator.psf_into(&mask, prop, method, &mut out).expect("psf");
+            }
+        })
     })
 }
 
@@ -101,10 +112,11 @@ fn main() {
     let makers: Vec<(&'static str, Make)> = vec![
         ("fftw_1024_1t", Box::new(|| fftw_run(1024, 1))),
         ("fftw_1024_2t", Box::new(|| fftw_run(1024, 2))),
-        ("psf_1024_1t", Box::new(|| psf_run(1024, Method::Fresnel, &one))),
-        ("psf_1024_2t", Box::new(|| psf_run(1024, Method::Fresnel, &two))),
-        ("far_512_1t", Box::new(|| psf_run(512, Method::Fraunhofer, &one))),
-        ("psf_512_1t", Box::new(|| psf_run(512, Method::Fresnel, &one))),
+        ("psf_1024_1t", Box::new(|| psf_run(1024, Method::Fresnel, true, &one))),
+        ("psf_complex_1024_1t", Box::new(|| psf_run(1024, Method::Fresnel, false, &one))),
+        ("psf_1024_2t", Box::new(|| psf_run(1024, Method::Fresnel, true, &two))),
+        ("far_512_1t", Box::new(|| psf_run(512, Method::Fraunhofer, true, &one))),
+        ("psf_512_1t", Box::new(|| psf_run(512, Method::Fresnel, true, &one))),
         // The patch stored in f32, as the f32 transforms read it, and in f64.
         ("patch_512_1t", Box::new(|| patch_run::<f32>(&glass, &one))),
         ("patch_f64_512_1t", Box::new(|| patch_run::<f64>(&glass, &one))),
@@ -134,6 +146,7 @@ fn main() {
     }
     for (a, b, goal) in [
         ("psf_1024_1t", "fftw_1024_1t", "<= 1.0"),
+        ("psf_complex_1024_1t", "fftw_1024_1t", ""),
         ("psf_1024_1t", "psf_1024_2t", ">= 1.7"),
         ("fftw_1024_1t", "fftw_1024_2t", ""),
         ("patch_512_1t", "far_512_1t", "<= 1.0"),

@@ -1,7 +1,8 @@
 //! `windshield-optics bench`: times one stage, or a whole source, in memory.
 //!
 //! `--what psf`: mask → intensity of the built-in mask (the transform
-//! alone). `--what patch`: the micro patch of the built-in glass, the
+//! alone), held as an amplitude mask or, with `--mask complex`, as a
+//! complex field. `--what patch`: the micro patch of the built-in glass, the
 //! residue's transmittance evaluated from the wiper state. `--what
 //! pipeline`: what one source's glare costs the plugin on the CPU at a
 //! preset: the multi-scale far field (its patch and streak rows sampled,
@@ -19,7 +20,9 @@ use windshield_optics::glass::oblique::ObliqueView;
 use windshield_optics::spectral::{Band, SourceSpectrum};
 use windshield_optics::wiper::WiperSystem;
 use windshield_optics::wiper::patch::PatchSampling;
-use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks};
+use windshield_optics::{
+    AmplitudeMask, Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Psf, Real, fresnel_limit_m, masks,
+};
 
 /// Pupil (patch side) of the `patch` stage, metres: the eye's 6 mm.
 const PATCH_SIZE_M: f64 = 6e-3;
@@ -32,6 +35,24 @@ pub enum What {
     Patch,
     /// One source as the plugin pays it: multi-scale PSF, oblique view, texture.
     Pipeline,
+}
+
+/// How the `psf` stage holds the built-in mask, which has no phase.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MaskKind {
+    /// One real sample a point (`AmplitudeMask`): the row pass reads half the bytes.
+    Amplitude,
+    /// One complex sample a point (`Field`), as a mask with a phase film is held.
+    Complex,
+}
+
+impl MaskKind {
+    fn name(self) -> &'static str {
+        match self {
+            MaskKind::Amplitude => "amplitude",
+            MaskKind::Complex => "complex",
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -56,6 +77,9 @@ pub struct BenchArgs {
     /// psf only.
     #[arg(long, value_enum, default_value_t = MethodArg::Fresnel)]
     method: MethodArg,
+    /// psf only: how the mask is held (the same PSF either way).
+    #[arg(long, value_enum, default_value_t = MaskKind::Amplitude)]
+    mask: MaskKind,
     /// psf: the transform's precision; patch: the samples' storage (computed in f64 either way;
     /// f32 is what an f32 transform reads).
     #[arg(long, value_enum, default_value_t = Precision::F32)]
@@ -97,11 +121,18 @@ fn time(repeat: usize, mut f: impl FnMut() -> Result<(), UserError>) -> Result<V
     Ok(times)
 }
 
-fn time_psf<T: Real>(mask: &Field<f64>, method: Method, repeat: usize) -> Result<Vec<f64>, UserError> {
+fn time_psf<T: Real>(mask: &Field<f64>, kind: MaskKind, method: Method, repeat: usize) -> Result<Vec<f64>, UserError> {
     let prop = Propagation::try_new(HELIUM_D_M, distance_m(mask))?;
     let mask = mask.cast::<T>();
     let mut propagator = Propagator::<T>::new(mask.grid().n())?;
     let mut out = Psf::empty(mask.grid().n());
+    if kind == MaskKind::Amplitude {
+        let real = AmplitudeMask::from_real_field(&mask).expect("the built-in mask has no phase");
+        return time(repeat, || {
+            propagator.amplitude_psf_into(&real, prop, method, &mut out)?;
+            Ok(())
+        });
+    }
     time(repeat, || {
         propagator.psf_into(&mask, prop, method, &mut out)?;
         Ok(())
@@ -118,12 +149,13 @@ fn psf(a: &BenchArgs) -> Result<(Vec<f64>, Value), UserError> {
     let (amp, pitch) = masks::default_patch(grid.n());
     let mask = Field::try_from_amplitude(Grid::try_new(n, pitch)?, &amp)?;
     let times = with_threads(a.threads, || match a.precision {
-        Precision::F32 => time_psf::<f32>(&mask, method, a.repeat),
-        Precision::F64 => time_psf::<f64>(&mask, method, a.repeat),
+        Precision::F32 => time_psf::<f32>(&mask, a.mask, method, a.repeat),
+        Precision::F64 => time_psf::<f64>(&mask, a.mask, method, a.repeat),
     })??;
     let info = json!({
         "n": n,
         "method": method.name(),
+        "mask": a.mask.name(),
         "precision": a.precision.name(),
         "distance_m": distance_m(&mask),
     });

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 use windshield_optics::glass::oblique::{ObliqueView, foreshorten};
 use windshield_optics::spectral::{Band, SourceSpectrum, SpectralMethod, spectral_psf};
-use windshield_optics::{Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Real, fresnel_limit_m, masks};
+use windshield_optics::{
+    AmplitudeMask, Field, Grid, HELIUM_D_M, Method, Propagation, Propagator, Real, fresnel_limit_m, masks,
+};
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
 pub enum MethodArg {
@@ -219,8 +221,18 @@ pub fn compute<T: Real>(
 ) -> Result<(windshield_optics::Psf<f64>, f64), UserError> {
     let mask_t = mask.cast::<T>();
     let mut propagator = Propagator::<T>::new(mask.grid().n())?;
+    // A mask with no phase (the built-in one, a grey image) is read as real
+    // samples, half the bytes; the PSF is the same.
+    let amplitude = AmplitudeMask::from_real_field(&mask_t);
     let start = Instant::now();
-    let psf = propagator.psf(&mask_t, prop, method)?;
+    let psf = match &amplitude {
+        Some(real) => {
+            let mut out = windshield_optics::Psf::empty(mask.grid().n());
+            propagator.amplitude_psf_into(real, prop, method, &mut out)?;
+            out
+        }
+        None => propagator.psf(&mask_t, prop, method)?,
+    };
     let seconds = start.elapsed().as_secs_f64();
     let intensity = psf.intensity.iter().map(|v| v.as_f64()).collect();
     Ok((
