@@ -31,7 +31,8 @@ for round in $(seq "${ROUNDS:-3}"); do
   done
   "$bin" bench --what patch --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,/" | tee -a "$log"
   "$bin" bench --what patch --precision f64 --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,\"f64\":1,/" | tee -a "$log"
-  "$bin" bench --what psf --method fraunhofer --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,\"far\":1,/" | tee -a "$log"
+  # The patch is a complex field (its film's phase): its PSF is the complex field's.
+  "$bin" bench --what psf --mask complex --method fraunhofer --n 512 --threads 1 --repeat "$repeat" | sed "s/^{/{\"round\":$round,\"far\":1,/" | tee -a "$log"
 done
 python3 - "$log" <<'EOF'
 import json, statistics, sys
@@ -54,7 +55,7 @@ for n in sizes:
     r = [med("fftw", n, 1, k) / med("fftw", n, 2, k) for k in rounds]
     print(json.dumps({"ratio": "fftw 1 thread / 2 threads", "n": n, "median": statistics.median(r), "rounds": r}))
 if 512 in sizes:
-    r = [med("patch", 512, 1, k) / med("psf", 512, 1, k) for k in rounds]
+    r = [med("patch", 512, 1, k) / med("psf", 512, 1, k, complex=True) for k in rounds]
     print(json.dumps({"ratio": "patch/psf", "n": 512, "threads": 1, "median": statistics.median(r), "rounds": r}))
     r = [med("patch", 512, 1, k) / med("psf", 512, 1, k, far=True) for k in rounds]
     print(json.dumps({"ratio": "patch/far-field psf", "n": 512, "threads": 1, "median": statistics.median(r), "rounds": r}))

@@ -10,7 +10,8 @@
 //!   two (its threads library), what this machine gives a well-tuned
 //!   transform for a second thread;
 //! - the 512² micro patch (stored in f32, as the f32 PSF reads it; and in
-//!   f64) / the 512² far-field and Fresnel PSFs, one thread.
+//!   f64) / the 512² far-field and Fresnel PSFs of a complex field (what the
+//!   patch is), one thread.
 //!
 //! Arguments: rounds (default 60); `reversed` makes the contenders in the
 //! reverse order. Where each one's buffers land depends on the order they
@@ -115,8 +116,10 @@ fn main() {
         ("psf_1024_1t", Box::new(|| psf_run(1024, Method::Fresnel, true, &one))),
         ("psf_complex_1024_1t", Box::new(|| psf_run(1024, Method::Fresnel, false, &one))),
         ("psf_1024_2t", Box::new(|| psf_run(1024, Method::Fresnel, true, &two))),
-        ("far_512_1t", Box::new(|| psf_run(512, Method::Fraunhofer, true, &one))),
-        ("psf_512_1t", Box::new(|| psf_run(512, Method::Fresnel, true, &one))),
+        // The patch's own PSFs: the patch is a complex field (its film's
+        // phase), so they are the complex field's.
+        ("far_512_1t", Box::new(|| psf_run(512, Method::Fraunhofer, false, &one))),
+        ("psf_512_1t", Box::new(|| psf_run(512, Method::Fresnel, false, &one))),
         // The patch stored in f32, as the f32 transforms read it, and in f64.
         ("patch_512_1t", Box::new(|| patch_run::<f32>(&glass, &one))),
         ("patch_f64_512_1t", Box::new(|| patch_run::<f64>(&glass, &one))),
