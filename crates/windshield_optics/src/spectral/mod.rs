@@ -249,8 +249,13 @@ pub fn spectral_psf<T: Real>(
     let mut values = vec![0.0f64; n * n];
     let mut propagator = Propagator::<T>::new(n)?;
     let mut psf = Psf::empty(n);
-    // A mask with no phase is read as real samples, half the bytes a PSF.
-    let amplitude = crate::AmplitudeMask::from_real_field(mask);
+    // A mask with no phase is read as real samples, half the bytes a PSF;
+    // taking them out costs a pass over the mask, which one PSF (Rescale)
+    // would not win back.
+    let amplitude = match strategy {
+        SpectralMethod::PerWavelength => crate::AmplitudeMask::from_real_field(mask),
+        SpectralMethod::Rescale => None,
+    };
     let mut psf_at = |l: f64, psf: &mut Psf<T>| -> Result<(), OpticsError> {
         let prop = Propagation::try_new(l, distance_m)?;
         match &amplitude {
