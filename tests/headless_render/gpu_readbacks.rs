@@ -1,18 +1,19 @@
 //! What the GPU path reads back while sources move, on lavapipe: a
 //! multi-scale PSF baked on the GPU brings its edge and peak back (16
 //! bytes, for the reach's widening) only when it is its source's first at
-//! a reach or the first since a wiper swept its glass point. Four lights
-//! that cross the glass every frame, one of them bright enough that its
-//! reach doubles, get a new PSF every frame and, once each is measured at
-//! its reach, read nothing back for a hundred frames; a wiper running over
-//! their glass points makes them measure again, a frame's measurements
-//! read back together in one map.
+//! a reach, or the first since a sweep changed the residue at its glass
+//! point otherwise than by a factor. Four lights that cross the glass
+//! every frame, one of them bright enough that its reach doubles, get a
+//! new PSF every frame and, once each is measured at its reach, read
+//! nothing back for a hundred frames; nor while both wipers sweep their
+//! streaked glass points, each sweep scaling the residue there (and so the
+//! measured edge) by its new deposit.
 
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
-use bevy_windshield_diffraction::PsfScheduling;
 use bevy_windshield_diffraction::prelude::*;
 use bevy_windshield_diffraction::test_utils::HeadlessRenderer;
+use bevy_windshield_diffraction::{PsfCache, PsfScheduling};
 use std::time::Duration;
 
 /// The lights slide sideways by this much a frame, metres, at 30 m: a
@@ -71,7 +72,7 @@ fn step(r: &mut HeadlessRenderer) -> (WindshieldStats, Vec<usize>) {
 }
 
 #[test]
-fn moving_sources_read_nothing_back_until_a_wiper_sweeps_their_glass_points() {
+fn moving_sources_read_nothing_back_while_the_wipers_sweep_streaked_glass() {
     if !super::support::adapter_or_skip() {
         return;
     }
@@ -115,17 +116,21 @@ fn moving_sources_read_nothing_back_until_a_wiper_sweeps_their_glass_points() {
     let (mut readbacks, mut psfs) = (0, 0);
     for frame in 0..90 {
         let (s, _) = step(&mut r);
-        // However many sources a frame's sweep crossed, their edges come
-        // back in one map.
-        assert!(s.gpu_readbacks <= 1, "frame {frame}: {} readbacks", s.gpu_readbacks);
         readbacks += s.gpu_readbacks;
         psfs += s.psfs_completed;
     }
-    eprintln!("90 frames of wiping: {readbacks} readbacks, {psfs} PSFs");
-    // Each sweep of a glass point is one measurement of its source's next
-    // PSF; the PSFs between sweeps measure nothing.
-    assert!(readbacks > 0, "the swept sources measured again");
-    assert!(readbacks < psfs, "{readbacks} readbacks for {psfs} PSFs");
+    let world = r.world_mut();
+    let lights: Vec<Entity> = world.query_filtered::<Entity, With<Mover>>().iter(world).collect();
+    let cache = world.get::<PsfCache>(camera).expect("the windshield's PSF cache");
+    let sweeps: u32 = lights.iter().filter_map(|l| cache.sweeps(*l)).sum();
+    eprintln!("90 frames of wiping: {sweeps} sweeps of the lights' glass points, {readbacks} readbacks, {psfs} PSFs");
+    assert!(sweeps >= 4, "the blades swept the lights' glass points: {sweeps}");
+    assert!(psfs >= 4 * 85, "a new PSF a light a frame: {psfs}");
+    // The glass under the lights was streaked before: each sweep leaves a
+    // new deposit there, which scales the measured edge, so no PSF is
+    // measured again (the cache's tests check that a sweep that streaks
+    // clean glass, or changes the wipers' shares, is).
+    assert_eq!(readbacks, 0, "sweeps that scale the residue read nothing back");
 }
 
 /// The sides of the PSFs drawn in each of a bright still light's first

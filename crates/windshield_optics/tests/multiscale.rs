@@ -233,3 +233,71 @@ fn bad_multiscale_settings_name_their_field() {
         assert!(e.contains(name), "{name}: {e}");
     }
 }
+
+/// The brightest glare in the outer tenth of the reach, sr⁻¹ (what the
+/// plugin's widening judges, with the core at 0).
+fn edge_sr(g: &windshield_optics::multiscale::GlareGrid) -> f64 {
+    let (n, c) = (g.n, (g.n / 2) as f64);
+    let mut edge = 0.0f64;
+    for (k, v) in g.psf_sr.iter().enumerate() {
+        let (dy, dx) = ((k / n) as f64 - c, (k % n) as f64 - c);
+        if (0.9..=1.0).contains(&((dy * dy + dx * dx).sqrt() / c)) {
+            edge = edge.max(*v);
+        }
+    }
+    edge
+}
+
+/// At a glass point a sweep changes the residue `δ(r)·A(s)` by its
+/// deposit `A` alone, and under one blade the transmittance is `1 − δ·A`,
+/// so the glare (the mean field removed) and the streaks' brightness at the
+/// reach's edge scale as `A²` (what lets the
+/// plugin judge a reach after a sweep without measuring it again): on the
+/// built-in glass with the blades running, over the sweeps of 4 s at three
+/// points, within 3 % wherever the deposit changed (1.5 % when measured
+/// over five points and 13 sweeps).
+#[test]
+fn a_sweep_scales_the_glare_at_the_reach_as_the_deposit_squared() {
+    let mut glass = WiperSystem::night_after_rain(masks::BUILT_IN_GLASS_SEED);
+    let c = glass.default_patch_center_m();
+    let points = [c, [c[0] - 0.2, c[1]], [c[0] + 0.25, c[1] + 0.05]];
+    // The deposit of the one wiper whose blade reaches p (each point here
+    // lies under one blade).
+    let deposit = |glass: &WiperSystem, p: [f64; 2]| -> f64 {
+        let under: Vec<f64> = glass
+            .wipers()
+            .iter()
+            .enumerate()
+            .filter_map(|(w, wiper)| {
+                let (r, frac) = wiper.arm.polar(p);
+                let inner = wiper.arm.blade_inner_m;
+                let reaches = (inner..=inner + wiper.arm.blade_length_m).contains(&r) && (0.0..=1.0).contains(&frac);
+                reaches.then(|| glass.accumulation(w, frac))
+            })
+            .collect();
+        assert_eq!(under.len(), 1, "one blade reaches {p:?}");
+        under[0]
+    };
+    glass.set_mode(windshield_optics::wiper::WiperMode::Low).unwrap();
+    let ms = MultiScale::DEFAULT;
+    let mut before: Vec<(f64, f64)> =
+        points.iter().map(|&p| (edge_sr(&multiscale_psf(&glass, p, &ms).unwrap()), deposit(&glass, p))).collect();
+    let mut changed = 0;
+    for _ in 0..8 {
+        glass.advance(0.5);
+        for (p, b) in points.iter().zip(&mut before) {
+            let now = (edge_sr(&multiscale_psf(&glass, *p, &ms).unwrap()), deposit(&glass, *p));
+            let predicted = (now.1 / b.1).powi(2);
+            let actual = now.0 / b.0;
+            // Where no blade passed the centre, the glare moves only where
+            // one passed the patch's edge (tiny changes; the same bound).
+            changed += ((predicted - 1.0).abs() > 1e-6) as usize;
+            assert!(
+                (actual / predicted - 1.0).abs() < 0.03,
+                "at {p:?}: the edge ×{actual:.3}, the deposit² ×{predicted:.3}"
+            );
+            *b = now;
+        }
+    }
+    assert!(changed >= 6, "the blades changed the deposit at the points {changed} times");
+}

@@ -1,6 +1,7 @@
 //! The PSF cache of one windshield: per source, what its PSF was computed
 //! for, the PSF, and the task computing the next one.
 
+use super::sweep_residue::SweepResidue;
 use crate::gpu::PendingEdge;
 use crate::maths::GlarePsf;
 use crate::settings::{PsfSettings, SourceSpectrumKind, Windshield};
@@ -69,12 +70,32 @@ impl MeasuredEdge {
     }
 }
 
-/// What a PSF's edge and peak were measured for: its reach's doublings and
-/// the sweeps of its glass point before it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// What a PSF's edge and peak were measured for: its reach's doublings,
+/// the sweeps of its glass point before it, and the residue they left
+/// there.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub(crate) struct EdgeKey {
     pub reach_level: u8,
     pub sweeps: u32,
+    pub residue: SweepResidue,
+}
+
+impl EdgeKey {
+    /// Whether an edge measured at this key judges a PSF started at `later`,
+    /// and the factor its brightness takes there: 1 at the same reach with
+    /// no sweep between; after sweeps, the factor the residue they left
+    /// gives the streaks ([`SweepResidue::glare_factor`]); `None` at
+    /// another reach, or where the sweeps changed the residue otherwise
+    /// than by a factor (measure again).
+    pub fn judges(&self, later: &EdgeKey) -> Option<f32> {
+        if self.reach_level != later.reach_level {
+            return None;
+        }
+        if self.sweeps == later.sweeps {
+            return Some(1.0);
+        }
+        self.residue.glare_factor(&later.residue)
+    }
 }
 
 /// Several sources' PSFs computed by one task, the GPU transforms batched.
@@ -138,6 +159,12 @@ impl PsfCache {
         self.warned.len()
     }
 
+    /// How many times a wiper swept `source`'s glass point while it was in
+    /// view (`None` for a source not tracked).
+    pub fn sweeps(&self, source: Entity) -> Option<u32> {
+        self.sources.get(&source).map(|r| r.sweeps)
+    }
+
     /// The PSF cached for `source`, if one is done.
     pub fn psf(&self, source: Entity) -> Option<&Arc<GlarePsf>> {
         self.sources.get(&source).and_then(|r| r.psf.as_ref())
@@ -190,24 +217,30 @@ impl PsfCache {
     }
 
     /// The edge over peak and the brightest sample (sr⁻¹) last measured for
-    /// `source`'s held PSF's reach: what judges whether its reach widens,
-    /// on the CPU path and the GPU path alike.
+    /// `source`'s held PSF's reach, the brightest scaled by what the sweeps
+    /// since did to the residue: what judges whether its reach widens, on
+    /// the CPU path and the GPU path alike.
     ///
-    /// A PSF is measured when it is the first at its reach or since a
-    /// wiper swept its glass point ([`SourceRecord::measures_edge`]): one
-    /// that stays on the GPU brings these back then only; the PSFs in
-    /// between, as the source moves along the glass, use the latest, on
-    /// the CPU too, so that both paths widen the same reaches in the same
-    /// frames. Both are maxima over
+    /// A PSF is measured when it is the first at its reach, or the first
+    /// since a sweep changed the residue at its glass point otherwise than
+    /// by a factor ([`SourceRecord::measures_edge`], [`EdgeKey::judges`]):
+    /// one that stays on the GPU brings these back then only; the PSFs in
+    /// between, as the source moves along the glass and the wipers pass,
+    /// use the latest, on the CPU too, so that both paths widen the same
+    /// reaches in the same frames. Both are maxima over
     /// speckle: between glass points a quarter pupil apart they vary by
     /// tens of per cent, and their product (the edge's brightness) stayed
     /// within a factor 3.2 over 30 cm of the built-in glass (multi-scale
     /// default, every 5 mm), so the latest measurement judges the reach as
-    /// well as a new one would.
+    /// well as a new one would. A sweep at one point scales the streaks'
+    /// brightness as the square of the deposit it leaves, within 1.5 % (see
+    /// [`SweepResidue`]); the edge over peak is a ratio of two such
+    /// brightnesses and keeps.
     pub fn edge_and_peak_sr(&self, source: Entity) -> Option<[f32; 2]> {
         let r = self.sources.get(&source)?;
         let (edge, key) = r.edge.as_ref()?;
-        (key.reach_level == r.held.reach_level).then(|| edge.get()).flatten()
+        let factor = key.judges(&r.held)?;
+        edge.get().map(|[edge_over_peak, peak_sr]| [edge_over_peak, peak_sr * factor])
     }
 
     /// Asks for `source`'s PSF again with its reach doubled, up to
@@ -229,17 +262,24 @@ impl PsfCache {
 }
 
 impl SourceRecord {
-    /// The key of a PSF started now.
-    pub(crate) fn key(&self) -> EdgeKey {
-        EdgeKey { reach_level: self.inputs.reach_level, sweeps: self.sweeps }
+    /// The key of a PSF started now, `residue` the wipers' deposits at its
+    /// glass point.
+    pub(crate) fn key(&self, residue: SweepResidue) -> EdgeKey {
+        EdgeKey { reach_level: self.inputs.reach_level, sweeps: self.sweeps, residue }
     }
 
-    /// Whether a PSF started now is to bring its edge and peak back: none
-    /// was measured at its reach since its glass point was last swept, and
-    /// its reach can still widen (the edge judges nothing else: at
-    /// [`MAX_REACH_LEVEL`] a resident PSF reads nothing back).
-    pub(crate) fn measures_edge(&self) -> bool {
-        self.inputs.reach_level < MAX_REACH_LEVEL && self.edge.as_ref().is_none_or(|(_, k)| *k != self.key())
+    /// Whether the latest measured edge judges a PSF started at `key`
+    /// ([`EdgeKey::judges`]).
+    pub(crate) fn edge_judges(&self, key: &EdgeKey) -> bool {
+        self.edge.as_ref().is_some_and(|(_, k)| k.judges(key).is_some())
+    }
+
+    /// Whether a PSF started at `key` is to bring its edge and peak back:
+    /// no measurement judges it, and its reach can still widen (the edge
+    /// judges nothing else: at [`MAX_REACH_LEVEL`] a resident PSF reads
+    /// nothing back).
+    pub(crate) fn measures_edge(&self, key: &EdgeKey) -> bool {
+        self.inputs.reach_level < MAX_REACH_LEVEL && !self.edge_judges(key)
     }
 
     /// Marks it stale when its inputs moved past the tolerances or its
@@ -310,8 +350,49 @@ mod tests {
             r.reach_level = level;
             r.inputs.reach_level = level;
             r.edge = None;
-            assert_eq!(r.measures_edge(), level < MAX_REACH_LEVEL, "reach level {level}");
+            let key = r.key(SweepResidue::default());
+            assert_eq!(r.measures_edge(&key), level < MAX_REACH_LEVEL, "reach level {level}");
         }
+    }
+
+    /// After a sweep the latest edge judges the next PSF where the sweep
+    /// scaled the residue, its brightest sample scaled as the deposit
+    /// squared; where the sweep streaked clean glass it is measured again.
+    #[test]
+    fn a_sweep_that_scales_the_residue_needs_no_new_measurement() {
+        let glass = windshield_optics::wiper::WiperSystem::night_after_rain(24301);
+        let c = glass.default_patch_center_m();
+        let uv = Vec2::new(c[0] as f32, c[1] as f32);
+        let mut cache = PsfCache::default();
+        let s = Entity::from_raw_u32(7).unwrap();
+        let settings = Windshield::default();
+        cache.track(s, PsfInputs { glass_uv_m: uv, ..inputs(0.2) }, |_| false, &settings);
+        let residue = SweepResidue::at(&glass, uv);
+        let r = cache.sources.get_mut(&s).unwrap();
+        let measured = r.key(residue);
+        assert!(r.measures_edge(&measured), "the first PSF is measured");
+        r.edge = Some((MeasuredEdge::Known([0.01, 500.0]), measured));
+        r.held = measured;
+        assert_eq!(cache.edge_and_peak_sr(s), Some([0.01, 500.0]));
+        // The wipers pass: the same deposits, then ones 1.5 times as large.
+        let r = cache.sources.get_mut(&s).unwrap();
+        r.sweeps += 1;
+        let same = r.key(residue);
+        assert!(!r.measures_edge(&same), "a sweep that left the deposit as it was");
+        let mut scaled = residue;
+        scaled.scale_for_test(1.5);
+        let later = r.key(scaled);
+        assert!(!r.measures_edge(&later), "a sweep that scaled the deposit");
+        r.held = later;
+        let [edge, peak] = cache.edge_and_peak_sr(s).unwrap();
+        assert_eq!(edge, 0.01, "the edge over peak keeps");
+        assert!((peak - 500.0 * 2.25).abs() < 1e-2, "the peak scales as the deposit squared: {peak}");
+        // A sweep over clean glass: measured again.
+        let r = cache.sources.get_mut(&s).unwrap();
+        r.edge = Some((MeasuredEdge::Known([0.01, 500.0]), r.key(SweepResidue::default())));
+        r.sweeps += 1;
+        let streaked = r.key(residue);
+        assert!(r.measures_edge(&streaked), "clean glass streaked");
     }
 
     /// Each warning once; past the limit none, and the set stays bounded

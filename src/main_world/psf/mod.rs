@@ -10,6 +10,7 @@ pub mod gpu_support;
 pub(crate) mod job;
 mod multiscale_job;
 mod spectral_job;
+mod sweep_residue;
 
 use super::residue::WindshieldResidue;
 use crate::maths::GlarePsf;
@@ -23,6 +24,7 @@ use cache::{MeasuredEdge, PsfBatch, PsfCache, SourceRecord, Warning};
 use gpu_support::{GpuPsfContext, GpuPsfSupport};
 use job::PsfJob;
 use std::sync::Arc;
+use sweep_residue::SweepResidue;
 use windshield_optics::OpticsError;
 
 /// Takes one finished PSF into its source's record and the stats.
@@ -50,7 +52,7 @@ fn collect(
             }
             // The first PSF at its key measures its edge and peak: on its
             // way back from the GPU, or here from the CPU's PSF.
-            let first = record.edge.as_ref().is_none_or(|(_, k)| *k != record.started);
+            let first = !record.edge_judges(&record.started);
             if let Some(edge) = &psf.pending_edge {
                 record.edge = Some((MeasuredEdge::Pending(edge.clone()), record.started));
             } else if first && !psf.is_resident() {
@@ -143,9 +145,9 @@ pub(crate) fn compute_psfs(
                 // start as soon as it finishes, its result is shown meanwhile.
                 if round == 0 && record.stale && record.task.is_none() && !record.batched {
                     record.stale = false;
-                    record.started = record.key();
+                    record.started = record.key(SweepResidue::at(residue.wipers(), record.inputs.glass_uv_m));
                     let mut job = PsfJob::new(settings, residue.wipers(), record.inputs, gpu.clone());
-                    job.measure_edge = record.measures_edge();
+                    job.measure_edge = record.measures_edge(&record.started);
                     // The kernel (keyed by the camera) is never drawn by the pass.
                     job.resident = resident.clone().filter(|_| *source != shield);
                     stats.psfs_started += 1;
