@@ -114,7 +114,7 @@ fn moving_sources_read_nothing_back_while_the_wipers_sweep_streaked_glass() {
     world.spawn(Wiper { mode: WiperMode::High, ..Wiper::passenger(camera) });
     // A second and a half of wiping, both blades at their fast speed.
     let (mut readbacks, mut psfs) = (0, 0);
-    for frame in 0..90 {
+    for _ in 0..90 {
         let (s, _) = step(&mut r);
         readbacks += s.gpu_readbacks;
         psfs += s.psfs_completed;
