@@ -54,6 +54,7 @@
 //! depend on this crate alone.
 
 pub mod amplitude_mask;
+mod angular_spectrum;
 #[cfg(feature = "batch")]
 pub mod batch;
 pub mod chirp;

@@ -13,6 +13,7 @@
 //! Energy `Σ I·Δx2²` equals `Σ |u1|²·Δx1²` (Parseval) up to rounding.
 
 use crate::amplitude_mask::AmplitudeMask;
+use crate::angular_spectrum::AngularSpectrum;
 use crate::chirp::{axis_chirp, chirped_real_row, chirped_row};
 use crate::column_fft::{LANES, Lanes, prefetch_ahead};
 use crate::error::{OpticsError, positive};
@@ -20,7 +21,6 @@ use crate::fft2::{Fft2, ifftshift_index};
 use crate::grid::{Field, Grid};
 use crate::huygens;
 use crate::real::Real;
-use rayon::prelude::*;
 use rustfft::num_complex::Complex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -216,7 +216,7 @@ impl<T: Real> Propagator<T> {
         match method {
             Method::AngularSpectrum => {
                 let angular = self.angular.get_or_insert_with(|| AngularSpectrum::new(n));
-                angular.intensity(mask, prop, &mut out.intensity);
+                angular.intensity(mask, prop.wavelength_m, prop.distance_m, &mut out.intensity);
             }
             Method::Huygens => huygens::intensity_into(mask, prop, out.grid, &mut out.intensity),
             Method::Fresnel | Method::Fraunhofer | Method::Auto => unreachable!("resolved above"),
@@ -475,73 +475,3 @@ struct SharedOut<T>(*mut T);
 // `columns_forward_each`, which joins all tasks before returning.
 unsafe impl<T: Send> Sync for SharedOut<T> {}
 unsafe impl<T: Send> Send for SharedOut<T> {}
-
-/// The band-limited angular-spectrum method on a 2N-padded grid
-/// (Matsushima & Shimobaba 2009): `u2 = IFFT{FFT{u1}·H}`,
-/// `H = exp(j2πd(√(1/λ² − f²) − 1/λ))` for propagating waves inside the
-/// band limit `|f_x|,|f_y| ≤ 1/(λ√((2Δf·d)² + 1))`, `Δf = 1/(2NΔx)`, else 0.
-/// The constant phase `e^{jkd}` is dropped (intensity only).
-struct AngularSpectrum<T: Real> {
-    n: usize,
-    fft: Fft2<T>,
-    buf: Vec<Complex<T>>,
-    transfer: Vec<Complex<T>>,
-    transfer_key: Option<(f64, f64, f64)>,
-}
-
-impl<T: Real> AngularSpectrum<T> {
-    fn new(n: usize) -> Self {
-        Self { n, fft: Fft2::new(2 * n), buf: Vec::new(), transfer: Vec::new(), transfer_key: None }
-    }
-
-    fn intensity(&mut self, mask: &Field<T>, prop: Propagation, out: &mut [T]) {
-        let (n, m) = (self.n, 2 * self.n);
-        let dx = mask.grid().pitch_m();
-        self.update_transfer(dx, prop);
-        let zero = Complex::new(T::zero(), T::zero());
-        self.buf.clear();
-        crate::memory::resize_scratch(&mut self.buf, m * m, zero);
-        // Centred sample i sits at padded index i − ⌊N/2⌋ + N, centre N = ⌊M/2⌋.
-        let off = n - n / 2;
-        for (y, row) in mask.data().chunks_exact(n).enumerate() {
-            self.buf[(y + off) * m + off..(y + off) * m + off + n].copy_from_slice(row);
-        }
-        self.fft.forward(&mut self.buf);
-        self.buf.par_iter_mut().zip(self.transfer.par_iter()).for_each(|(v, h)| *v = *v * *h);
-        self.fft.inverse(&mut self.buf);
-        let scale = T::of_f64(1.0 / (m as f64 * m as f64).powi(2));
-        for (y, dst) in out.chunks_exact_mut(n).enumerate() {
-            let src = &self.buf[(y + off) * m + off..][..n];
-            for (o, v) in dst.iter_mut().zip(src) {
-                *o = v.norm_sqr() * scale;
-            }
-        }
-    }
-
-    fn update_transfer(&mut self, dx: f64, prop: Propagation) {
-        let key = (dx, prop.wavelength_m, prop.distance_m);
-        if self.transfer_key == Some(key) {
-            return;
-        }
-        let m = 2 * self.n;
-        let (lambda, d) = (prop.wavelength_m, prop.distance_m);
-        let df = 1.0 / (m as f64 * dx);
-        let f_limit = 1.0 / (lambda * ((2.0 * df * d).powi(2) + 1.0).sqrt());
-        let inv_l2 = 1.0 / (lambda * lambda);
-        let freq = |k: usize| if k < m.div_ceil(2) { k as f64 * df } else { (k as f64 - m as f64) * df };
-        self.transfer.clear();
-        self.transfer.extend((0..m * m).map(|i| {
-            let (fy, fx) = (freq(i / m), freq(i % m));
-            let f2 = fx * fx + fy * fy;
-            if fx.abs() > f_limit || fy.abs() > f_limit || f2 >= inv_l2 {
-                return Complex::new(T::zero(), T::zero());
-            }
-            // √(1/λ² − f²) − 1/λ = −f²/(√(1/λ² − f²) + 1/λ): no cancellation.
-            let dkz = -f2 / ((inv_l2 - f2).sqrt() + 1.0 / lambda);
-            let turns = (d * dkz).rem_euclid(1.0);
-            let (s, c) = (2.0 * std::f64::consts::PI * turns).sin_cos();
-            Complex::new(T::of_f64(c), T::of_f64(s))
-        }));
-        self.transfer_key = Some(key);
-    }
-}
