@@ -83,6 +83,9 @@ fn moving_sources_read_nothing_back_while_the_wipers_sweep_streaked_glass() {
     loop {
         let (s, sides) = step(&mut r);
         warm += 1;
+        // The first frame measures all four at once: their edges come back
+        // in one map.
+        assert!(s.gpu_readbacks <= 1, "warm-up frame {warm}: {} readbacks", s.gpu_readbacks);
         assert!(warm <= 40, "the bright light widened within 40 frames: {sides:?}");
         if sides == [256, 256, 256, 512] && s.gpu_readbacks == 0 {
             break;

@@ -64,20 +64,13 @@ impl<T: Real> AmplitudeMask<T> {
     /// the methods that transform a complex field in place.
     pub fn to_field(&self) -> Field<T> {
         let data = self.data.iter().map(|&a| Complex::new(a, T::zero())).collect();
-        Field::try_new(self.grid, data).expect("checked samples are finite")
+        // Amplitudes in [0, 1] are a transmittance already checked.
+        Field::from_checked_transmittance(self.grid, data)
     }
 
     /// Half-width in samples of the support, as [`Field::support_half_width`].
     pub fn support_half_width(&self) -> usize {
-        let n = self.grid.n();
-        let c = self.grid.center();
-        let mut half = 0usize;
-        for (y, row) in self.data.chunks_exact(n).enumerate() {
-            let Some(first) = row.iter().position(|a| *a != T::zero()) else { continue };
-            let last = row.iter().rposition(|a| *a != T::zero()).unwrap_or(first);
-            half = half.max(first.abs_diff(c)).max(last.abs_diff(c)).max(y.abs_diff(c));
-        }
-        half
+        crate::grid::support_half_width_of(&self.data, self.grid, T::zero())
     }
 }
 

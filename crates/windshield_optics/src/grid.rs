@@ -165,19 +165,7 @@ impl<T: Real> Field<T> {
     /// Half-width in samples of the support: the largest `|i − ⌊N/2⌋|` over
     /// rows and columns that hold a non-zero sample (0 for an opaque field).
     pub fn support_half_width(&self) -> usize {
-        let n = self.grid.n;
-        let c = self.grid.center() as isize;
-        let zero = Complex::new(T::zero(), T::zero());
-        let mut half = 0usize;
-        for (y, row) in self.data.chunks_exact(n).enumerate() {
-            // Scanning in from both ends stops at the first non-zero sample:
-            // a mask that fills its grid costs two reads per row.
-            let Some(first) = row.iter().position(|z| *z != zero) else { continue };
-            let last = row.iter().rposition(|z| *z != zero).expect("a non-zero sample exists");
-            let reach = (first as isize - c).unsigned_abs().max((last as isize - c).unsigned_abs());
-            half = half.max(reach).max((y as isize - c).unsigned_abs());
-        }
-        half
+        support_half_width_of(&self.data, self.grid, Complex::new(T::zero(), T::zero()))
     }
 
     /// Checks every sample is finite (what each transform does first).
@@ -229,6 +217,21 @@ fn max_norm_sqr<T: Real>(data: &[Complex<T>]) -> T {
     }
     let rest = chunks.remainder().iter().map(|z| z.norm_sqr());
     lanes.into_iter().chain(rest).fold(T::zero(), |a, m| if m > a { m } else { a })
+}
+
+/// [`Field::support_half_width`] of row-major samples on `grid`, `zero`
+/// the empty sample (a complex or a real zero).
+pub(crate) fn support_half_width_of<S: PartialEq>(data: &[S], grid: Grid, zero: S) -> usize {
+    let c = grid.center();
+    let mut half = 0usize;
+    for (y, row) in data.chunks_exact(grid.n).enumerate() {
+        // Scanning in from both ends stops at the first non-zero sample:
+        // a mask that fills its grid costs two reads per row.
+        let Some(first) = row.iter().position(|z| *z != zero) else { continue };
+        let last = row.iter().rposition(|z| *z != zero).unwrap_or(first);
+        half = half.max(first.abs_diff(c)).max(last.abs_diff(c)).max(y.abs_diff(c));
+    }
+    half
 }
 
 fn check_len(name: &'static str, grid: Grid, got: usize) -> Result<(), OpticsError> {

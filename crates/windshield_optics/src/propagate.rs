@@ -152,8 +152,13 @@ impl<T: Real> Psf<T> {
 /// The chirp's local frequency `x/(λd)` must stay below Nyquist `1/(2Δx)`
 /// over the support (docs/PHYSICS.md §2; Voelz and Roggemann 2009).
 pub fn fresnel_limit_m<T: Real>(mask: &Field<T>, wavelength_m: f64) -> f64 {
-    let dx = mask.grid().pitch_m();
-    2.0 * mask.support_half_width() as f64 * dx * dx / wavelength_m
+    sampling_limit_m(mask.support_half_width(), mask.grid().pitch_m(), wavelength_m)
+}
+
+/// [`fresnel_limit_m`] of a support `half_width` samples of `pitch_m` about
+/// the axis.
+fn sampling_limit_m(half_width: usize, pitch_m: f64, wavelength_m: f64) -> f64 {
+    2.0 * half_width as f64 * pitch_m * pitch_m / wavelength_m
 }
 
 /// Computes PSFs of N×N masks, reusing plans and buffers across calls: a
@@ -177,6 +182,16 @@ impl<T: Real> Propagator<T> {
         self.fft.n()
     }
 
+    /// A mask on another grid than this propagator's is refused, by name.
+    fn check_size(&self, grid: Grid) -> Result<(), OpticsError> {
+        let n = self.n();
+        if grid.n() == n {
+            Ok(())
+        } else {
+            Err(OpticsError::SizeMismatch { name: "mask", expected: n * n, got: grid.len() })
+        }
+    }
+
     /// Computes the PSF of `mask` into a new buffer.
     pub fn psf(&mut self, mask: &Field<T>, prop: Propagation, method: Method) -> Result<Psf<T>, OpticsError> {
         let mut out = Psf::empty(mask.grid().n());
@@ -193,10 +208,8 @@ impl<T: Real> Propagator<T> {
         method: Method,
         out: &mut Psf<T>,
     ) -> Result<Method, OpticsError> {
+        self.check_size(mask.grid())?;
         let n = self.n();
-        if mask.grid().n() != n {
-            return Err(OpticsError::SizeMismatch { name: "mask", expected: n * n, got: mask.grid().len() });
-        }
         if matches!(method, Method::Fresnel | Method::Fraunhofer) {
             return self.single_fft_into(mask, prop, method, out);
         }
@@ -238,14 +251,8 @@ impl<T: Real> Propagator<T> {
         method: Method,
         out: &mut Psf<T>,
     ) -> Result<Method, OpticsError> {
-        let n = self.n();
-        if mask.grid().n() != n {
-            return Err(OpticsError::SizeMismatch { name: "mask", expected: n * n, got: mask.grid().len() });
-        }
-        let limit_m = || {
-            let dx = mask.grid().pitch_m();
-            2.0 * mask.support_half_width() as f64 * dx * dx / prop.wavelength_m
-        };
+        self.check_size(mask.grid())?;
+        let limit_m = || sampling_limit_m(mask.support_half_width(), mask.grid().pitch_m(), prop.wavelength_m);
         let method = match method {
             Method::Fresnel | Method::Fraunhofer => method,
             Method::Auto if prop.distance_m >= limit_m() => Method::Fresnel,
@@ -288,7 +295,7 @@ impl<T: Real> Propagator<T> {
     ) -> Result<Method, OpticsError> {
         if method == Method::Fresnel {
             let dx = input.pitch_m();
-            let limit_m = 2.0 * rows.support_half_width as f64 * dx * dx / prop.wavelength_m;
+            let limit_m = sampling_limit_m(rows.support_half_width, dx, prop.wavelength_m);
             if prop.distance_m < limit_m {
                 return Err(OpticsError::BelowSamplingLimit { distance_m: prop.distance_m, limit_m });
             }

@@ -36,6 +36,16 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The allocations of 5 calls of `psf` after one that sizes its buffers.
+fn steady_allocations(mut psf: impl FnMut()) -> usize {
+    psf();
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for _ in 0..5 {
+        psf();
+    }
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
 #[test]
 fn psf_into_does_not_allocate_in_steady_state() {
     let n = 256;
@@ -54,20 +64,10 @@ fn psf_into_does_not_allocate_in_steady_state() {
             p.psf_into(&mask, prop, Method::Fresnel, &mut out).unwrap();
             assert!(ALLOCATIONS.load(Ordering::Relaxed) > start, "the counter sees the first call size its buffers");
             for method in [Method::Fresnel, Method::Fraunhofer] {
-                p.psf_into(&mask, prop, method, &mut out).unwrap();
-                let before = ALLOCATIONS.load(Ordering::Relaxed);
-                for _ in 0..5 {
-                    p.psf_into(&mask, prop, method, &mut out).unwrap();
-                }
-                let made = ALLOCATIONS.load(Ordering::Relaxed) - before;
+                let made = steady_allocations(|| _ = p.psf_into(&mask, prop, method, &mut out).unwrap());
                 assert_eq!(made, 0, "{threads} thread(s), {method:?}: {made} allocations in 5 PSFs");
                 // The real mask's row pass, in the same buffers.
-                p.amplitude_psf_into(&real, prop, method, &mut out).unwrap();
-                let before = ALLOCATIONS.load(Ordering::Relaxed);
-                for _ in 0..5 {
-                    p.amplitude_psf_into(&real, prop, method, &mut out).unwrap();
-                }
-                let made = ALLOCATIONS.load(Ordering::Relaxed) - before;
+                let made = steady_allocations(|| _ = p.amplitude_psf_into(&real, prop, method, &mut out).unwrap());
                 assert_eq!(made, 0, "{threads} thread(s), {method:?}, amplitude mask: {made} allocations in 5 PSFs");
             }
         });
